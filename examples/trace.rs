@@ -1,0 +1,27 @@
+//! Prints the effector and the nearest particles over time for one instance (CPU reference).
+use cloth_gpu::sim::{cpu, SimConfig};
+fn main() {
+    let cfg = SimConfig::default();
+    let idx: u64 = std::env::args().nth(1).map(|s| s.parse().unwrap()).unwrap_or(3);
+    let (push, params) = cfg.reference_batch(1, idx..idx + 1);
+    println!("{:?}", push[0]);
+    let mut b = cpu::CpuBatch::new(params.clone());
+    for s in 0..400u32 {
+        let check = (s + 1) % cfg.check_interval == 0;
+        b.substep(cfg.dt, check, cfg.collides(b.step));
+        if s % 20 == 0 {
+            let (c, act) = cpu::effector_at(&params[0], b.step as f32 * cfg.dt);
+            // nearest particle to effector
+            let mut best = (f32::MAX, 0usize);
+            for (k, p) in b.positions.iter().enumerate() {
+                let d = ((p[0] - c.x).powi(2) + (p[1] - c.y).powi(2)).sqrt();
+                if d < best.0 { best = (d, k); }
+            }
+            let p = b.positions[best.1];
+            let p0 = b.positions[0];
+            println!("step {} eff ({:.4},{:.4},{:.4}) {} nearest #{} d={:.4} at ({:.4},{:.4},{:.4}) corner ({:.4},{:.4},{:.4}) done {} speed {:.3}",
+                b.step, c.x, c.y, c.z, act, best.1, best.0, p[0], p[1], p[2], p0[0], p0[1], p0[2], b.states[0].done, b.states[0].max_speed);
+        }
+        if b.all_done() { println!("done at {}", b.step); break; }
+    }
+}

@@ -1,0 +1,95 @@
+// Every few substeps: one workgroup per cloth measures speed and health, and decides whether the
+// cloth is done (settled, past the settle cap, or non-finite). Mirrors src/sim/cpu.rs::check_stats
+// and apply_check.
+
+@group(0) @binding(0) var<uniform> step_u: StepUniform;
+@group(0) @binding(1) var<storage, read> params: array<InstanceParams>;
+@group(0) @binding(2) var<storage, read_write> state: array<InstanceState>;
+@group(0) @binding(3) var<storage, read> pos: array<vec4<f32>>;
+@group(0) @binding(4) var<storage, read> vel: array<vec4<f32>>;
+@group(0) @binding(5) var<storage, read> grid_count: array<u32>;
+
+const CHECK_THREADS: u32 = 64u;
+var<workgroup> red: array<vec4<f32>, CHECK_THREADS>;
+var<workgroup> red_flags: array<u32, CHECK_THREADS>;
+
+@compute @workgroup_size(64)
+fn check(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let inst = wid.x;
+    if inst >= step_u.instances {
+        return;
+    }
+    let prm = params[inst];
+    let base = inst * PARTICLES;
+    let dt = step_u.dt;
+    let c = effector_at(prm, f32(step_u.step) * dt);
+    // x: speed, y: strain, z: ground penetration, w: effector penetration.
+    var m = vec4<f32>(0.0);
+    var flags = 0u;
+    for (var p = lid; p < PARTICLES; p += CHECK_THREADS) {
+        let x4 = pos[base + p];
+        let v4 = vel[base + p];
+        if !is_finite_vec(x4) || !is_finite_vec(v4) {
+            flags |= 1u;
+            continue;
+        }
+        let xi = x4.xyz;
+        m.x = max(m.x, length(v4.xyz));
+        if p % GRID_N + 1u < GRID_N {
+            m.y = max(m.y, abs(length(xi - pos[base + p + 1u].xyz) / CELL - 1.0));
+        }
+        if p / GRID_N + 1u < GRID_N {
+            m.y = max(m.y, abs(length(xi - pos[base + p + GRID_N].xyz) / CELL - 1.0));
+        }
+        m.z = max(m.z, rest_height(prm, p) - xi.z);
+        if c.w > 0.5 {
+            m.w = max(m.w, EFFECTOR_RADIUS + prm.thickness - length(xi - c.xyz));
+        }
+    }
+    for (var k = lid; k < HASH_CELLS; k += CHECK_THREADS) {
+        if grid_count[inst * HASH_CELLS + k] > HASH_CAPACITY {
+            flags |= 2u;
+        }
+    }
+    red[lid] = m;
+    red_flags[lid] = flags;
+    workgroupBarrier();
+    for (var s = CHECK_THREADS / 2u; s > 0u; s = s / 2u) {
+        if lid < s {
+            red[lid] = max(red[lid], red[lid + s]);
+            red_flags[lid] = red_flags[lid] | red_flags[lid + s];
+        }
+        workgroupBarrier();
+    }
+    if lid != 0u {
+        return;
+    }
+    var st = state[inst];
+    if st.done != 0u {
+        return;
+    }
+    let r = red[0];
+    let f = red_flags[0];
+    st.max_speed = r.x;
+    st.max_strain = max(st.max_strain, r.y);
+    st.max_ground_penetration = max(st.max_ground_penetration, r.z);
+    st.max_effector_penetration = max(st.max_effector_penetration, r.w);
+    if (f & 2u) != 0u {
+        st.hash_overflow = 1u;
+    }
+    let t = f32(step_u.step) * dt;
+    let t_settle = prm.t_descend + prm.t_push + prm.t_lift;
+    if (f & 1u) != 0u {
+        st.non_finite = 1u;
+        st.done = 1u;
+    } else if t >= t_settle && r.x < prm.settle_speed {
+        st.done = 1u;
+        st.settled = 1u;
+    } else if t >= t_settle + prm.t_settle_max {
+        st.done = 1u;
+    }
+    if st.done != 0u {
+        st.done_step = step_u.step;
+    }
+    state[inst] = st;
+}

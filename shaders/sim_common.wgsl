@@ -1,0 +1,55 @@
+// Shared by the simulation shaders. The Rust side prepends the constants (cloth::wgsl_constants)
+// (also cpu::FIXED_SCALE, FINITE_LIMIT, BUCKLE_WEIGHT) and the struct declarations (sim::layout); src/sim/cpu.rs is the CPU twin of every function here.
+
+
+fn texture01(p: u32) -> f32 {
+    var x = p * 747796405u + 2891336453u;
+    x = ((x >> ((x >> 28u) + 4u)) ^ x) * 277803737u;
+    x = (x >> 22u) ^ x;
+    return f32(x >> 8u) * (1.0 / 16777216.0);
+}
+
+fn rest_height(prm: InstanceParams, p: u32) -> f32 {
+    return prm.thickness + prm.roughness * texture01(p);
+}
+
+fn predict(x: vec3<f32>, v: vec3<f32>, prm: InstanceParams, dt: f32) -> vec3<f32> {
+    let vd = v * (1.0 - prm.damping * dt) - vec3<f32>(0.0, 0.0, prm.gravity * dt);
+    return x + vd * dt;
+}
+
+// Effector centre at time t in xyz, w = 1 while it is in play.
+fn effector_at(prm: InstanceParams, t: f32) -> vec4<f32> {
+    let start = vec2<f32>(prm.start_x, prm.start_y);
+    let end = vec2<f32>(prm.end_x, prm.end_y);
+    let t1 = prm.t_descend;
+    let t2 = t1 + prm.t_push;
+    let t3 = t2 + prm.t_lift;
+    if t <= t1 {
+        let s = t / prm.t_descend;
+        return vec4<f32>(start, prm.hover_z + (prm.press_z - prm.hover_z) * s, 1.0);
+    } else if t <= t2 {
+        let s = (t - t1) / prm.t_push;
+        return vec4<f32>(start + (end - start) * s, prm.press_z, 1.0);
+    } else if t <= t3 {
+        let s = (t - t2) / prm.t_lift;
+        return vec4<f32>(end, prm.press_z + (prm.hover_z - prm.press_z) * s, 1.0);
+    }
+    return vec4<f32>(end, prm.hover_z, 0.0);
+}
+
+fn is_finite_vec(p: vec4<f32>) -> bool {
+    // Bit test rather than x != x, which a compiler may fold away.
+    for (var k = 0u; k < 4u; k++) {
+        let bits = bitcast<u32>(p[k]);
+        if (bits & 0x7f800000u) == 0x7f800000u || abs(p[k]) >= FINITE_LIMIT {
+            return false;
+        }
+    }
+    return true;
+}
+
+fn hash_cell(x: vec3<f32>) -> vec2<i32> {
+    let c = vec2<i32>(floor(x.xy / HASH_CELL));
+    return c & vec2<i32>(i32(HASH_DIM) - 1);
+}

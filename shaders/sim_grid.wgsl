@@ -1,0 +1,34 @@
+// Self-collision hash grid: one 32×32 wrapped grid of HASH_CAPACITY slots per cloth, rebuilt from
+// the positions at the start of every substep.
+
+@group(0) @binding(0) var<uniform> step_u: StepUniform;
+@group(0) @binding(1) var<storage, read> state: array<InstanceState>;
+@group(0) @binding(2) var<storage, read> pos: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read_write> grid_count: array<atomic<u32>>;
+@group(0) @binding(4) var<storage, read_write> grid_slot: array<u32>;
+
+@compute @workgroup_size(128)
+fn clear(@builtin(global_invocation_id) gid: vec3<u32>) {
+    if gid.x >= step_u.instances * HASH_CELLS {
+        return;
+    }
+    atomicStore(&grid_count[gid.x], 0u);
+}
+
+@compute @workgroup_size(128)
+fn insert(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let g = gid.x;
+    if g >= step_u.instances * PARTICLES {
+        return;
+    }
+    let inst = g / PARTICLES;
+    if state[inst].done != 0u {
+        return;
+    }
+    let c = hash_cell(pos[g].xyz);
+    let cell = inst * HASH_CELLS + u32(c.y) * HASH_DIM + u32(c.x);
+    let slot = atomicAdd(&grid_count[cell], 1u);
+    if slot < HASH_CAPACITY {
+        grid_slot[cell * HASH_CAPACITY + slot] = g % PARTICLES;
+    }
+}

@@ -1,0 +1,207 @@
+//! Mesh views of a simulated cloth: OBJ export and the self-intersection count.
+
+use super::{particle_index, triangles, GRID_N};
+use glam::Vec3;
+use std::io::Write;
+
+fn v3(p: [f32; 4]) -> Vec3 {
+    Vec3::new(p[0], p[1], p[2])
+}
+
+/// Writes one cloth as a Wavefront OBJ (positions in metres, per-vertex normals, triangles).
+pub fn write_obj(path: &std::path::Path, positions: &[[f32; 4]], comment: &str) -> crate::Result<()> {
+    let tris = triangles();
+    let mut normals = vec![Vec3::ZERO; positions.len()];
+    for t in &tris {
+        let [a, b, c] = t.map(|k| v3(positions[k as usize]));
+        let n = (b - a).cross(c - a);
+        for &k in t {
+            normals[k as usize] += n;
+        }
+    }
+    let mut s = String::new();
+    for line in comment.lines() {
+        s.push_str(&format!("# {line}\n"));
+    }
+    s.push_str("o cloth\n");
+    for p in positions {
+        s.push_str(&format!("v {:.6} {:.6} {:.6}\n", p[0], p[1], p[2]));
+    }
+    for n in &normals {
+        let n = n.normalize_or(Vec3::Z);
+        s.push_str(&format!("vn {:.4} {:.4} {:.4}\n", n.x, n.y, n.z));
+    }
+    for t in &tris {
+        let [a, b, c] = t.map(|k| k + 1);
+        s.push_str(&format!("f {a}//{a} {b}//{b} {c}//{c}\n"));
+    }
+    let tmp = path.with_extension("obj.tmp");
+    let write = || -> std::io::Result<()> {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(s.as_bytes())?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    };
+    write().map_err(|e| crate::Error::io(path, e))
+}
+
+/// The mesh edges: structural edges and the triangles' diagonals.
+pub fn edges() -> Vec<[u32; 2]> {
+    let mut e = Vec::new();
+    for j in 0..GRID_N {
+        for i in 0..GRID_N {
+            let a = particle_index(i, j);
+            if i + 1 < GRID_N {
+                e.push([a, a + 1]);
+            }
+            if j + 1 < GRID_N {
+                e.push([a, a + GRID_N]);
+            }
+            if i + 1 < GRID_N && j + 1 < GRID_N {
+                e.push([a, a + GRID_N + 1]);
+            }
+        }
+    }
+    e
+}
+
+/// Whether segment p–q crosses triangle a–b–c (Möller–Trumbore, open on both ends).
+fn segment_hits_triangle(p: Vec3, q: Vec3, a: Vec3, b: Vec3, c: Vec3) -> bool {
+    let d = q - p;
+    let e1 = b - a;
+    let e2 = c - a;
+    let h = d.cross(e2);
+    let det = e1.dot(h);
+    if det.abs() < 1e-14 {
+        return false;
+    }
+    let f = 1.0 / det;
+    let s = p - a;
+    let u = f * s.dot(h);
+    if !(0.0..=1.0).contains(&u) {
+        return false;
+    }
+    let qv = s.cross(e1);
+    let v = f * d.dot(qv);
+    if v < 0.0 || u + v > 1.0 {
+        return false;
+    }
+    let t = f * e2.dot(qv);
+    t > 1e-4 && t < 1.0 - 1e-4
+}
+
+/// Counts (edge, triangle) pairs of one cloth that cross each other, skipping pairs that share a
+/// vertex. Zero for any cloth whose layers do not pass through each other.
+pub fn self_intersections(positions: &[[f32; 4]]) -> u32 {
+    let tris = triangles();
+    // Bin triangles into an 8 mm xy grid by their bounding boxes; an edge only meets triangles in
+    // the cells its own box covers.
+    const BIN: f32 = 0.008;
+    let cell = |x: f32| (x / BIN).floor() as i32;
+    let mut bins: std::collections::HashMap<(i32, i32), Vec<u32>> = std::collections::HashMap::new();
+    let boxes: Vec<(Vec3, Vec3)> = tris
+        .iter()
+        .map(|t| {
+            let [a, b, c] = t.map(|k| v3(positions[k as usize]));
+            (a.min(b).min(c), a.max(b).max(c))
+        })
+        .collect();
+    for (k, (lo, hi)) in boxes.iter().enumerate() {
+        for cy in cell(lo.y)..=cell(hi.y) {
+            for cx in cell(lo.x)..=cell(hi.x) {
+                bins.entry((cx, cy)).or_default().push(k as u32);
+            }
+        }
+    }
+    let mut count = 0;
+    for [ea, eb] in edges() {
+        let (p, q) = (v3(positions[ea as usize]), v3(positions[eb as usize]));
+        let (lo, hi) = (p.min(q), p.max(q));
+        for cy in cell(lo.y)..=cell(hi.y) {
+            for cx in cell(lo.x)..=cell(hi.x) {
+                let Some(list) = bins.get(&(cx, cy)) else { continue };
+                for &k in list {
+                    let (tlo, thi) = boxes[k as usize];
+                    // Count each pair once: in the cell holding the low corner of the boxes' overlap.
+                    let ox = lo.x.max(tlo.x);
+                    let oy = lo.y.max(tlo.y);
+                    if cell(ox) != cx || cell(oy) != cy {
+                        continue;
+                    }
+                    if hi.x < tlo.x || thi.x < lo.x || hi.y < tlo.y || thi.y < lo.y || hi.z < tlo.z || thi.z < lo.z {
+                        continue;
+                    }
+                    let t = tris[k as usize];
+                    if t.contains(&ea) || t.contains(&eb) {
+                        continue;
+                    }
+                    let [a, b, c] = t.map(|m| v3(positions[m as usize]));
+                    if segment_hits_triangle(p, q, a, b, c) {
+                        count += 1;
+                    }
+                }
+            }
+        }
+    }
+    count
+}
+
+/// Largest |length/rest − 1| over the structural edges of one cloth.
+pub fn max_structural_strain(positions: &[[f32; 4]]) -> f32 {
+    edges()
+        .into_iter()
+        .filter(|[a, b]| b - a == 1 || b - a == GRID_N)
+        .map(|[a, b]| ((v3(positions[a as usize]) - v3(positions[b as usize])).length() / super::CELL - 1.0).abs())
+        .fold(0.0, f32::max)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cloth::{rest_xy, PARTICLES};
+
+    fn flat(z: f32) -> Vec<[f32; 4]> {
+        (0..PARTICLES).map(|p| {
+            let [x, y] = rest_xy(p % GRID_N, p / GRID_N);
+            [x, y, z, 1.0]
+        }).collect()
+    }
+
+    #[test]
+    fn flat_cloth_has_no_intersections_and_no_strain() {
+        let x = flat(0.0005);
+        assert_eq!(self_intersections(&x), 0);
+        assert!(max_structural_strain(&x) < 1e-5);
+    }
+
+    #[test]
+    fn a_corner_pushed_through_the_cloth_is_counted() {
+        // Fold the left third over the middle, then push one fold particle below the lower layer:
+        // its edges now pierce the layer underneath.
+        let mut x = flat(0.0005);
+        for p in 0..PARTICLES {
+            let (i, j) = (p % GRID_N, p / GRID_N);
+            if i < 8 {
+                let [_, y] = rest_xy(i, j);
+                let mirrored = rest_xy(15 - i, j)[0];
+                x[p as usize] = [mirrored, y, 0.0035, 1.0];
+            }
+        }
+        assert_eq!(self_intersections(&x), 0, "a clean fold does not intersect");
+        let k = particle_index(3, 12) as usize;
+        x[k][2] = -0.003;
+        assert!(self_intersections(&x) > 0);
+    }
+
+    #[test]
+    fn obj_export_writes_every_vertex_and_face() {
+        let dir = std::env::temp_dir().join(format!("cloth-gpu-obj-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("c.obj");
+        write_obj(&path, &flat(0.0005), "test").unwrap();
+        let s = std::fs::read_to_string(&path).unwrap();
+        assert_eq!(s.lines().filter(|l| l.starts_with("v ")).count(), PARTICLES as usize);
+        assert_eq!(s.lines().filter(|l| l.starts_with("f ")).count(), crate::cloth::TRIANGLES as usize);
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+}

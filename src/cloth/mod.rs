@@ -1,0 +1,266 @@
+//! The cloth: its grid, its constraint stencil, its material and the one source of truth for the
+//! constants the shaders share (see [`wgsl_constants`]).
+//!
+//! World frame: metres, z up, the table is the plane z = 0, the flat cloth is centred on the origin
+//! and spans [-SIZE/2, SIZE/2]² with particle (0, 0) at the bottom-left corner (-x, -y).
+
+pub mod mesh;
+
+use serde::{Deserialize, Serialize};
+
+/// Particles along one side of the cloth.
+pub const GRID_N: u32 = 26;
+/// Particles per cloth.
+pub const PARTICLES: u32 = GRID_N * GRID_N;
+/// Side of the square cloth, m (10 cm).
+pub const SIZE: f32 = 0.10;
+/// Edge of one grid cell, m (4 mm).
+pub const CELL: f32 = SIZE / (GRID_N - 1) as f32;
+/// Radius of the spherical end effector, m (3 mm).
+pub const EFFECTOR_RADIUS: f32 = 0.003;
+/// Triangles per cloth (two right triangles per cell).
+pub const TRIANGLES: u32 = 2 * (GRID_N - 1) * (GRID_N - 1);
+
+/// Side of one self-collision hash cell, m. Must be at least the self-collision distance so that a
+/// 3×3 cell query finds every close pair.
+pub const HASH_CELL: f32 = 0.004;
+/// Hash cells along x and y; positions wrap, so far particles only cost a distance test.
+pub const HASH_DIM: u32 = 32;
+/// Particle slots per hash cell; more particles than this in one cell is reported as overflow.
+pub const HASH_CAPACITY: u32 = 8;
+
+/// The 12-neighbour constraint stencil: (di, dj, kind) with kind 0 = stretch (structural edge),
+/// 1 = shear (diagonal), 2 = bending (distance across two cells).
+pub const STENCIL: [(i32, i32, u32); 12] = [
+    (1, 0, 0),
+    (-1, 0, 0),
+    (0, 1, 0),
+    (0, -1, 0),
+    (1, 1, 1),
+    (-1, -1, 1),
+    (1, -1, 1),
+    (-1, 1, 1),
+    (2, 0, 2),
+    (-2, 0, 2),
+    (0, 2, 2),
+    (0, -2, 2),
+];
+
+/// Rest length of a stencil constraint of the given kind, m.
+pub fn rest_length(kind: u32) -> f32 {
+    match kind {
+        0 => CELL,
+        1 => CELL * std::f32::consts::SQRT_2,
+        _ => 2.0 * CELL,
+    }
+}
+
+/// Index of particle (i, j): i along x (column), j along y (row).
+pub fn particle_index(i: u32, j: u32) -> u32 {
+    j * GRID_N + i
+}
+
+/// Rest (flat) position of particle (i, j) in the xy plane, m.
+pub fn rest_xy(i: u32, j: u32) -> [f32; 2] {
+    [-0.5 * SIZE + i as f32 * CELL, -0.5 * SIZE + j as f32 * CELL]
+}
+
+/// World position of the bottom-left corner (particle (0, 0)) of the flat cloth, m.
+pub fn corner_xy() -> [f32; 2] {
+    rest_xy(0, 0)
+}
+
+/// Triangle list of one cloth, counter-clockwise seen from +z: each cell (i, j) is split along its
+/// (i, j)–(i+1, j+1) diagonal into two isosceles right triangles.
+pub fn triangles() -> Vec<[u32; 3]> {
+    let mut t = Vec::with_capacity(TRIANGLES as usize);
+    for j in 0..GRID_N - 1 {
+        for i in 0..GRID_N - 1 {
+            let a = particle_index(i, j);
+            let b = particle_index(i + 1, j);
+            let c = particle_index(i + 1, j + 1);
+            let d = particle_index(i, j + 1);
+            t.push([a, b, c]);
+            t.push([a, c, d]);
+        }
+    }
+    t
+}
+
+/// A deterministic per-particle value in [0, 1): the cloth's weave "texture". Mirrored bit for bit
+/// by `texture01` in `shaders/sim_common.wgsl`.
+pub fn texture01(p: u32) -> f32 {
+    let mut x = p.wrapping_mul(747_796_405).wrapping_add(2_891_336_453);
+    x = ((x >> ((x >> 28) + 4)) ^ x).wrapping_mul(277_803_737);
+    x = (x >> 22) ^ x;
+    (x >> 8) as f32 * (1.0 / 16_777_216.0)
+}
+
+/// Material of one cloth instance. Compliances are XPBD compliances of distance constraints (the
+/// inverse of a spring stiffness), m/N; 0 is perfectly stiff.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Material {
+    /// Areal mass density, kg/m². Light cotton is 0.1–0.15.
+    pub areal_density: f32,
+    /// Gravitational acceleration, m/s² (acts along −z).
+    pub gravity: f32,
+    /// Compliance of structural edges, m/N.
+    pub stretch_compliance: f32,
+    /// Compliance of the cell diagonals, m/N.
+    pub shear_compliance: f32,
+    /// Compliance of the two-cell distance constraints that resist bending, m/N.
+    pub bend_compliance: f32,
+    /// Linear velocity damping rate, 1/s.
+    pub damping: f32,
+    /// Half the cloth's thickness, m: particle centres rest this high above the table.
+    pub thickness: f32,
+    /// Height variation of the weave, m: each particle rests up to this much higher. A perfectly
+    /// planar cloth on a plane can never leave it, so without it compression never buckles into folds.
+    pub roughness: f32,
+    /// Minimum distance between non-adjacent particles of the same cloth, m (the fold thickness).
+    pub self_distance: f32,
+    /// Static and kinetic friction coefficients, cloth on table.
+    pub table_static_friction: f32,
+    pub table_kinetic_friction: f32,
+    /// Static and kinetic friction coefficients, effector on cloth.
+    pub effector_static_friction: f32,
+    pub effector_kinetic_friction: f32,
+}
+
+impl Default for Material {
+    fn default() -> Self {
+        Self {
+            areal_density: 0.12,
+            gravity: 9.81,
+            stretch_compliance: 1e-6,
+            shear_compliance: 1e-5,
+            bend_compliance: 2.0,
+            damping: 2.0,
+            thickness: 0.0005,
+            roughness: 0.00005,
+            self_distance: 0.003,
+            table_static_friction: 0.5,
+            table_kinetic_friction: 0.4,
+            effector_static_friction: 1.0,
+            effector_kinetic_friction: 0.8,
+        }
+    }
+}
+
+impl Material {
+    /// Mass of one particle, kg.
+    pub fn particle_mass(&self) -> f32 {
+        self.areal_density * SIZE * SIZE / PARTICLES as f32
+    }
+
+    /// Checks the ranges the solver is built for.
+    pub fn validate(&self) -> crate::Result<()> {
+        let bad = |what: &str| Err(crate::Error::InvalidParameter(what.to_string()));
+        let finite = [
+            self.areal_density,
+            self.gravity,
+            self.stretch_compliance,
+            self.shear_compliance,
+            self.bend_compliance,
+            self.damping,
+            self.thickness,
+            self.roughness,
+            self.self_distance,
+            self.table_static_friction,
+            self.table_kinetic_friction,
+            self.effector_static_friction,
+            self.effector_kinetic_friction,
+        ];
+        if finite.iter().any(|v| !v.is_finite()) {
+            return bad("material parameters must be finite numbers");
+        }
+        if !(0.001..=10.0).contains(&self.areal_density) {
+            return bad("areal_density must be within 0.001..10 kg/m²");
+        }
+        if self.stretch_compliance < 0.0 || self.shear_compliance < 0.0 || self.bend_compliance < 0.0 {
+            return bad("compliances must be ≥ 0 m/N");
+        }
+        if !(0.00005..=0.002).contains(&self.thickness) {
+            return bad("thickness must be within 0.05..2 mm");
+        }
+        if self.self_distance > HASH_CELL || self.self_distance < 2.0 * self.thickness {
+            return bad("self_distance must lie within 2·thickness..4 mm (the hash cell)");
+        }
+        if self.damping < 0.0 || self.roughness < 0.0 {
+            return bad("damping and roughness must be ≥ 0");
+        }
+        if self.table_kinetic_friction > self.table_static_friction
+            || self.effector_kinetic_friction > self.effector_static_friction
+            || self.table_kinetic_friction < 0.0
+            || self.effector_kinetic_friction < 0.0
+        {
+            return bad("friction coefficients must satisfy 0 ≤ kinetic ≤ static");
+        }
+        Ok(())
+    }
+}
+
+/// The constants above as WGSL source, prepended to every shader so no number is typed twice.
+pub fn wgsl_constants() -> String {
+    let mut s = String::new();
+    let mut c = |name: &str, value: String| s.push_str(&format!("const {name} = {value};\n"));
+    c("GRID_N", format!("{GRID_N}u"));
+    c("PARTICLES", format!("{PARTICLES}u"));
+    c("CELL", format!("{CELL:e}"));
+    c("EFFECTOR_RADIUS", format!("{EFFECTOR_RADIUS:e}"));
+    c("HASH_CELL", format!("{HASH_CELL:e}"));
+    c("HASH_DIM", format!("{HASH_DIM}u"));
+    c("HASH_CELLS", format!("{}u", HASH_DIM * HASH_DIM));
+    c("HASH_CAPACITY", format!("{HASH_CAPACITY}u"));
+    // Functions with a switch rather than const arrays: a dynamically indexed const array becomes
+    // a per-invocation scratch copy on some drivers (llvmpipe among them), which is slow.
+    s.push_str("fn stencil(k: u32) -> vec3<i32> {\n    switch k {\n");
+    for (k, (i, j, kind)) in STENCIL.iter().enumerate() {
+        s.push_str(&format!("        case {k}u: {{ return vec3<i32>({i}, {j}, {kind}); }}\n"));
+    }
+    s.push_str("        default: { return vec3<i32>(0, 0, 0); }\n    }\n}\n");
+    s.push_str("fn rest_length(kind: u32) -> f32 {\n    switch kind {\n");
+    for kind in 0..3 {
+        s.push_str(&format!("        case {kind}u: {{ return {:e}; }}\n", rest_length(kind)));
+    }
+    s.push_str("        default: { return 0.0; }\n    }\n}\n");
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grid_geometry() {
+        assert!((CELL - 0.004).abs() < 1e-7);
+        assert_eq!(triangles().len() as u32, TRIANGLES);
+        let [x, y] = rest_xy(GRID_N - 1, GRID_N - 1);
+        assert!((x - 0.05).abs() < 1e-6 && (y - 0.05).abs() < 1e-6);
+        // Every triangle is counter-clockwise seen from +z.
+        for t in triangles() {
+            let p: Vec<[f32; 2]> =
+                t.iter().map(|&k| rest_xy(k % GRID_N, k / GRID_N)).collect();
+            let cross = (p[1][0] - p[0][0]) * (p[2][1] - p[0][1]) - (p[1][1] - p[0][1]) * (p[2][0] - p[0][0]);
+            assert!(cross > 0.0);
+        }
+    }
+
+    #[test]
+    fn default_material_is_valid_and_bad_ones_are_refused() {
+        Material::default().validate().unwrap();
+        let m = Material { thickness: -1.0, ..Material::default() };
+        assert!(m.validate().is_err());
+        let m = Material { gravity: f32::NAN, ..Material::default() };
+        assert!(m.validate().is_err());
+    }
+
+    #[test]
+    fn texture_is_spread_over_unit_interval() {
+        let v: Vec<f32> = (0..PARTICLES).map(texture01).collect();
+        assert!(v.iter().all(|x| (0.0..1.0).contains(x)));
+        let mean = v.iter().sum::<f32>() / v.len() as f32;
+        assert!((mean - 0.5).abs() < 0.05, "mean {mean}");
+    }
+}

@@ -1,0 +1,14 @@
+//! cloth-gpu: batched cloth simulation on one wgpu device, for robot-learning data on cloth
+//! smoothing.
+//!
+//! Stages, each reading what the one before left on the GPU:
+//! [`cloth`] (geometry, material, constants) → [`sim`] (XPBD pipelines and their CPU reference).
+
+pub mod bench;
+pub mod cloth;
+pub mod error;
+pub mod gpu;
+pub mod rng;
+pub mod sim;
+
+pub use error::{Error, Result};

@@ -1,0 +1,330 @@
+//! The simulator's GPU pipelines: the self-collision hash grid, the XPBD substep and the check.
+//! One struct per pipeline; [`SimChunk`] owns the buffers of one chunk of instances.
+
+use super::layout::{InstanceParams, InstanceState, StepUniform};
+use super::{initial_positions, SimConfig, SimOutput};
+use crate::cloth::{self, HASH_CAPACITY, HASH_DIM, PARTICLES};
+use crate::gpu::GpuContext;
+use crate::{Error, Result};
+use wgpu::util::DeviceExt;
+
+/// Substeps recorded into one submission; the host reads the done flags between submissions.
+pub const SUBMIT_STEPS: u32 = 64;
+const WORKGROUP: u32 = 128;
+const HASH_CELLS: u64 = (HASH_DIM * HASH_DIM) as u64;
+const VEC4: u64 = 16;
+
+/// Full WGSL source of a simulation shader: shared constants and structs, common functions, body.
+pub fn shader_source(body: &str) -> String {
+    format!(
+        "{}{}\n{}\n{}\n{}\n{}\n{}",
+        cloth::wgsl_constants(),
+        super::cpu::wgsl_constants(),
+        InstanceParams::wgsl(),
+        InstanceState::wgsl(),
+        StepUniform::wgsl(),
+        include_str!("../../shaders/sim_common.wgsl"),
+        body
+    )
+}
+
+fn module(device: &wgpu::Device, label: &str, body: &str) -> wgpu::ShaderModule {
+    device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some(label),
+        source: wgpu::ShaderSource::Wgsl(shader_source(body).into()),
+    })
+}
+
+fn storage(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Storage { read_only },
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
+        count: None,
+    }
+}
+
+fn step_uniform_entry() -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding: 0,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Uniform,
+            has_dynamic_offset: true,
+            min_binding_size: wgpu::BufferSize::new(std::mem::size_of::<StepUniform>() as u64),
+        },
+        count: None,
+    }
+}
+
+fn pipeline(device: &wgpu::Device, label: &str, layout: &wgpu::BindGroupLayout, module: &wgpu::ShaderModule, entry: &str) -> wgpu::ComputePipeline {
+    let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some(label),
+        bind_group_layouts: &[Some(layout)],
+        immediate_size: 0,
+    });
+    device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some(label),
+        layout: Some(&pl),
+        module,
+        entry_point: Some(entry),
+        compilation_options: Default::default(),
+        cache: None,
+    })
+}
+
+fn bind(device: &wgpu::Device, label: &str, layout: &wgpu::BindGroupLayout, buffers: &[&wgpu::Buffer], uniform: &wgpu::Buffer) -> wgpu::BindGroup {
+    let mut entries = vec![wgpu::BindGroupEntry {
+        binding: 0,
+        resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+            buffer: uniform,
+            offset: 0,
+            size: wgpu::BufferSize::new(std::mem::size_of::<StepUniform>() as u64),
+        }),
+    }];
+    for (k, b) in buffers.iter().enumerate() {
+        entries.push(wgpu::BindGroupEntry { binding: k as u32 + 1, resource: b.as_entire_binding() });
+    }
+    device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(label), layout, entries: &entries })
+}
+
+/// Clears and fills the self-collision hash grid.
+pub struct GridPipeline {
+    layout: wgpu::BindGroupLayout,
+    clear: wgpu::ComputePipeline,
+    insert: wgpu::ComputePipeline,
+}
+
+impl GridPipeline {
+    pub fn new(device: &wgpu::Device) -> Self {
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("grid layout"),
+            entries: &[step_uniform_entry(), storage(1, true), storage(2, true), storage(3, false), storage(4, false)],
+        });
+        let m = module(device, "sim_grid.wgsl", include_str!("../../shaders/sim_grid.wgsl"));
+        Self {
+            clear: pipeline(device, "grid clear", &layout, &m, "clear"),
+            insert: pipeline(device, "grid insert", &layout, &m, "insert"),
+            layout,
+        }
+    }
+}
+
+/// One XPBD substep for every particle.
+pub struct SolvePipeline {
+    layout: wgpu::BindGroupLayout,
+    pipeline: wgpu::ComputePipeline,
+}
+
+impl SolvePipeline {
+    pub fn new(device: &wgpu::Device) -> Self {
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("solve layout"),
+            entries: &[
+                step_uniform_entry(),
+                storage(1, true),
+                storage(2, true),
+                storage(3, true),
+                storage(4, true),
+                storage(5, false),
+                storage(6, false),
+                storage(7, true),
+                storage(8, true),
+            ],
+        });
+        let m = module(device, "sim_solve.wgsl", include_str!("../../shaders/sim_solve.wgsl"));
+        Self { pipeline: pipeline(device, "solve", &layout, &m, "solve"), layout }
+    }
+}
+
+/// Speed and health check, and the settle decision.
+pub struct CheckPipeline {
+    layout: wgpu::BindGroupLayout,
+    pipeline: wgpu::ComputePipeline,
+}
+
+impl CheckPipeline {
+    pub fn new(device: &wgpu::Device) -> Self {
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("check layout"),
+            entries: &[step_uniform_entry(), storage(1, true), storage(2, false), storage(3, true), storage(4, true), storage(5, true)],
+        });
+        let m = module(device, "sim_check.wgsl", include_str!("../../shaders/sim_check.wgsl"));
+        Self { pipeline: pipeline(device, "check", &layout, &m, "check"), layout }
+    }
+}
+
+/// All simulation pipelines, built once per process.
+pub struct Simulator {
+    grid: GridPipeline,
+    solve: SolvePipeline,
+    check: CheckPipeline,
+    /// Largest number of instances one chunk may hold on this device.
+    pub max_chunk: usize,
+    uniform_stride: u64,
+}
+
+/// The GPU buffers of one chunk of instances, kept on the GPU after the run so later stages (the
+/// renderer) can read the positions where they are.
+pub struct SimChunk {
+    pub instances: usize,
+    /// Substeps executed.
+    pub substeps: u32,
+    pos: [wgpu::Buffer; 2],
+    vel: [wgpu::Buffer; 2],
+    state: wgpu::Buffer,
+    _params: wgpu::Buffer,
+    _grid_count: wgpu::Buffer,
+    _grid_slot: wgpu::Buffer,
+}
+
+impl SimChunk {
+    /// The buffer holding the latest positions (`vec4<f32>` per particle, instance-major).
+    pub fn positions(&self) -> &wgpu::Buffer {
+        &self.pos[(self.substeps % 2) as usize]
+    }
+
+    pub fn read_positions(&self, ctx: &GpuContext) -> Result<Vec<[f32; 4]>> {
+        let bytes = ctx.read_buffer(self.positions(), self.instances as u64 * PARTICLES as u64 * VEC4)?;
+        Ok(bytemuck::cast_slice(&bytes).to_vec())
+    }
+
+    pub fn read_velocities(&self, ctx: &GpuContext) -> Result<Vec<[f32; 4]>> {
+        let bytes = ctx.read_buffer(&self.vel[(self.substeps % 2) as usize], self.instances as u64 * PARTICLES as u64 * VEC4)?;
+        Ok(bytemuck::cast_slice(&bytes).to_vec())
+    }
+
+    pub fn read_states(&self, ctx: &GpuContext) -> Result<Vec<InstanceState>> {
+        let bytes = ctx.read_buffer(&self.state, (self.instances * std::mem::size_of::<InstanceState>()) as u64)?;
+        Ok(bytemuck::cast_slice(&bytes).to_vec())
+    }
+}
+
+impl Simulator {
+    pub fn new(ctx: &GpuContext) -> Self {
+        let l = &ctx.limits;
+        let binding = (l.max_storage_buffer_binding_size as u64).min(l.max_buffer_size);
+        // The biggest per-instance buffers decide how many instances fit in one binding.
+        let per_instance = [PARTICLES as u64 * VEC4, HASH_CELLS * HASH_CAPACITY as u64 * 4, std::mem::size_of::<InstanceParams>() as u64];
+        let by_memory = per_instance.iter().map(|b| binding / b).min().unwrap_or(1);
+        let by_dispatch = l.max_compute_workgroups_per_dimension as u64 * WORKGROUP as u64 / PARTICLES as u64;
+        let max_chunk = by_memory.min(by_dispatch).min(l.max_compute_workgroups_per_dimension as u64).max(1) as usize;
+        let align = l.min_uniform_buffer_offset_alignment as u64;
+        let uniform_stride = (std::mem::size_of::<StepUniform>() as u64).div_ceil(align) * align;
+        log::debug!("simulator: at most {max_chunk} instances per chunk");
+        Self {
+            grid: GridPipeline::new(&ctx.device),
+            solve: SolvePipeline::new(&ctx.device),
+            check: CheckPipeline::new(&ctx.device),
+            max_chunk,
+            uniform_stride,
+        }
+    }
+
+    /// Simulates any number of instances, chunked to the device's limits, and reads them back.
+    pub fn run(&self, ctx: &GpuContext, cfg: &SimConfig, params: &[InstanceParams], progress: &mut dyn FnMut(u64)) -> Result<SimOutput> {
+        let mut out = SimOutput { positions: Vec::with_capacity(params.len() * PARTICLES as usize), states: Vec::new(), substeps: 0 };
+        for chunk in params.chunks(self.max_chunk) {
+            let sim = self.run_chunk(ctx, cfg, chunk, &mut |_| {})?;
+            out.positions.extend(sim.read_positions(ctx)?);
+            out.states.extend(sim.read_states(ctx)?);
+            out.substeps = out.substeps.max(sim.substeps);
+            progress(chunk.len() as u64);
+        }
+        Ok(out)
+    }
+
+    /// Simulates one chunk (at most `max_chunk` instances) to the end and keeps it on the GPU.
+    /// `progress` receives the substep count after each submission.
+    pub fn run_chunk(&self, ctx: &GpuContext, cfg: &SimConfig, params: &[InstanceParams], progress: &mut dyn FnMut(u32)) -> Result<SimChunk> {
+        cfg.validate()?;
+        let n = params.len();
+        if n == 0 || n > self.max_chunk {
+            return Err(Error::InvalidParameter(format!("a chunk holds 1..={} instances, not {n}", self.max_chunk)));
+        }
+        let dev = &ctx.device;
+        let init = |label: &str, contents: &[u8], usage: wgpu::BufferUsages| {
+            dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage })
+        };
+        let store = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST;
+        let x0: Vec<[f32; 4]> = params.iter().flat_map(initial_positions).collect();
+        let v0 = vec![[0f32; 4]; x0.len()];
+        let pos = [init("positions A", bytemuck::cast_slice(&x0), store | wgpu::BufferUsages::VERTEX), init("positions B", bytemuck::cast_slice(&x0), store | wgpu::BufferUsages::VERTEX)];
+        let vel = [init("velocities A", bytemuck::cast_slice(&v0), store), init("velocities B", bytemuck::cast_slice(&v0), store)];
+        let params_buf = init("instance params", bytemuck::cast_slice(params), store);
+        let state = init("instance state", bytemuck::cast_slice(&vec![InstanceState::default(); n]), store);
+        let grid_count = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("grid counts"), size: n as u64 * HASH_CELLS * 4, usage: store, mapped_at_creation: false });
+        let grid_slot = dev.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("grid slots"),
+            size: n as u64 * HASH_CELLS * HASH_CAPACITY as u64 * 4,
+            usage: store,
+            mapped_at_creation: false,
+        });
+        let uniform = dev.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("step uniforms"),
+            size: self.uniform_stride * (SUBMIT_STEPS as u64 + 1),
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        // Ping-pong: parity k reads set k and writes set 1 − k.
+        let grid_bg: Vec<wgpu::BindGroup> = (0..2).map(|k| bind(dev, "grid bind group", &self.grid.layout, &[&state, &pos[k], &grid_count, &grid_slot], &uniform)).collect();
+        let solve_bg: Vec<wgpu::BindGroup> = (0..2)
+            .map(|k| bind(dev, "solve bind group", &self.solve.layout, &[&params_buf, &state, &pos[k], &vel[k], &pos[1 - k], &vel[1 - k], &grid_count, &grid_slot], &uniform))
+            .collect();
+        let check_bg: Vec<wgpu::BindGroup> =
+            (0..2).map(|k| bind(dev, "check bind group", &self.check.layout, &[&params_buf, &state, &pos[k], &vel[k], &grid_count], &uniform)).collect();
+
+        let particle_groups = (n as u32 * PARTICLES).div_ceil(WORKGROUP);
+        let cell_groups = (n as u32 * HASH_CELLS as u32).div_ceil(WORKGROUP);
+        let max_steps = cfg.max_substeps(params);
+        let mut step = 0u32;
+        while step < max_steps {
+            let count = SUBMIT_STEPS.min(max_steps - step);
+            let mut data = vec![0u8; uniform.size() as usize];
+            for j in 0..=count {
+                let u = StepUniform { step: step + j, dt: cfg.dt, instances: n as u32, collide: cfg.collides(step + j) as u32 };
+                let at = (j as u64 * self.uniform_stride) as usize;
+                data[at..at + 16].copy_from_slice(bytemuck::bytes_of(&u));
+            }
+            ctx.queue.write_buffer(&uniform, 0, &data);
+            let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("substeps") });
+            {
+                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("substeps"), timestamp_writes: None });
+                for j in 0..count {
+                    let s = step + j;
+                    let parity = (s % 2) as usize;
+                    let off = [(j as u64 * self.uniform_stride) as u32];
+                    if cfg.collides(s) {
+                        pass.set_bind_group(0, &grid_bg[parity], &off);
+                        pass.set_pipeline(&self.grid.clear);
+                        pass.dispatch_workgroups(cell_groups, 1, 1);
+                        pass.set_pipeline(&self.grid.insert);
+                        pass.dispatch_workgroups(particle_groups, 1, 1);
+                    }
+                    pass.set_pipeline(&self.solve.pipeline);
+                    pass.set_bind_group(0, &solve_bg[parity], &off);
+                    pass.dispatch_workgroups(particle_groups, 1, 1);
+                    if (s + 1) % cfg.check_interval == 0 {
+                        let off_after = [((j + 1) as u64 * self.uniform_stride) as u32];
+                        pass.set_pipeline(&self.check.pipeline);
+                        pass.set_bind_group(0, &check_bg[1 - parity], &off_after);
+                        pass.dispatch_workgroups(n as u32, 1, 1);
+                    }
+                }
+            }
+            ctx.queue.submit([enc.finish()]);
+            step += count;
+            progress(step);
+            let bytes = ctx.read_buffer(&state, (n * std::mem::size_of::<InstanceState>()) as u64)?;
+            let states: &[InstanceState] = bytemuck::cast_slice(&bytes);
+            if states.iter().all(|s| s.done != 0) {
+                break;
+            }
+        }
+        Ok(SimChunk { instances: n, substeps: step, pos, vel, state, _params: params_buf, _grid_count: grid_count, _grid_slot: grid_slot })
+    }
+}

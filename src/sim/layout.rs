@@ -1,0 +1,129 @@
+//! Structs shared bit for bit by Rust and WGSL. Each is declared once, in [`gpu_struct!`], which
+//! emits both the `#[repr(C)]` Rust struct and its WGSL twin, so their layouts cannot drift apart.
+
+/// Scalar types allowed in GPU structs (4-byte scalars only, so std430 and `repr(C)` agree).
+pub trait WgslScalar {
+    const WGSL: &'static str;
+}
+impl WgslScalar for f32 {
+    const WGSL: &'static str = "f32";
+}
+impl WgslScalar for u32 {
+    const WGSL: &'static str = "u32";
+}
+
+macro_rules! gpu_struct {
+    ($(#[$m:meta])* pub struct $name:ident { $( $(#[$fm:meta])* pub $field:ident : $ty:ty ),* $(,)? }) => {
+        $(#[$m])*
+        #[repr(C)]
+        #[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable, serde::Serialize)]
+        pub struct $name { $( $(#[$fm])* pub $field: $ty ),* }
+
+        impl $name {
+            /// The WGSL declaration of this struct.
+            pub fn wgsl() -> String {
+                let mut s = format!("struct {} {{\n", stringify!($name));
+                $( s.push_str(&format!("    {}: {},\n", stringify!($field), <$ty as WgslScalar>::WGSL)); )*
+                s.push_str("}\n");
+                s
+            }
+        }
+    };
+}
+
+gpu_struct! {
+    /// Everything one instance needs: its effector trajectory and its material. Lengths in m, times
+    /// in s, compliances in m/N.
+    pub struct InstanceParams {
+        /// Press point (where the push starts), world xy.
+        pub start_x: f32,
+        pub start_y: f32,
+        /// Where the push ends, world xy.
+        pub end_x: f32,
+        pub end_y: f32,
+        /// Effector centre height while pushing, and while hovering clear of the cloth.
+        pub press_z: f32,
+        pub hover_z: f32,
+        /// Phase durations: descend and press, push, lift.
+        pub t_descend: f32,
+        pub t_push: f32,
+        pub t_lift: f32,
+        /// Longest settle after the lift; settled when every particle is slower than settle_speed (m/s).
+        pub t_settle_max: f32,
+        pub settle_speed: f32,
+        pub inv_mass: f32,
+        pub gravity: f32,
+        pub damping: f32,
+        pub thickness: f32,
+        pub roughness: f32,
+        pub stretch_compliance: f32,
+        pub shear_compliance: f32,
+        pub bend_compliance: f32,
+        pub self_distance: f32,
+        pub table_mu_s: f32,
+        pub table_mu_k: f32,
+        pub effector_mu_s: f32,
+        pub effector_mu_k: f32,
+        /// Jacobi relaxation applied to every constraint correction.
+        pub relaxation: f32,
+        pub _pad0: f32,
+        pub _pad1: f32,
+        pub _pad2: f32,
+    }
+}
+
+gpu_struct! {
+    /// Per-instance progress and health, written by the check kernel (and its CPU twin).
+    pub struct InstanceState {
+        /// 1 once the instance stopped stepping (settled, hit the settle cap, or went non-finite).
+        pub done: u32,
+        /// 1 when it stopped because it came to rest.
+        pub settled: u32,
+        /// Substep count at which it stopped.
+        pub done_step: u32,
+        /// 1 if any position or velocity was NaN or infinite at a check.
+        pub non_finite: u32,
+        /// Fastest particle at the latest check, m/s.
+        pub max_speed: f32,
+        /// Largest |length/rest − 1| of a structural edge seen at any check.
+        pub max_strain: f32,
+        /// Deepest particle below its rest height above the table seen at any check, m.
+        pub max_ground_penetration: f32,
+        /// Deepest particle inside the effector (beyond contact distance) seen at any check, m.
+        pub max_effector_penetration: f32,
+        /// 1 if a self-collision hash cell ever held more particles than it has slots.
+        pub hash_overflow: u32,
+        pub _pad0: u32,
+        pub _pad1: u32,
+        pub _pad2: u32,
+    }
+}
+
+gpu_struct! {
+    /// Per-dispatch values, read through a dynamic offset into a uniform buffer.
+    pub struct StepUniform {
+        /// Substeps completed before this dispatch.
+        pub step: u32,
+        /// Substep length, s.
+        pub dt: f32,
+        /// Instances in this chunk.
+        pub instances: u32,
+        /// 1 on substeps that rebuild the hash grid and resolve self-collisions.
+        pub collide: u32,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn structs_are_whole_vec4s_and_wgsl_lists_every_field() {
+        assert_eq!(std::mem::size_of::<InstanceParams>() % 16, 0);
+        assert_eq!(std::mem::size_of::<InstanceState>() % 16, 0);
+        assert_eq!(std::mem::size_of::<StepUniform>(), 16);
+        let w = InstanceParams::wgsl();
+        assert_eq!(w.matches(": f32").count() * 4, std::mem::size_of::<InstanceParams>());
+        assert!(w.starts_with("struct InstanceParams {"));
+    }
+}

@@ -1,0 +1,123 @@
+//! The batched XPBD simulator: GPU pipelines ([`gpu`]), their CPU reference ([`cpu`]), the
+//! reference scenario ([`scenario`]) and per-instance health ([`health`]).
+
+pub mod cpu;
+pub mod gpu;
+pub mod health;
+pub mod layout;
+pub mod scenario;
+
+use crate::cloth::{self, Material, GRID_N, PARTICLES};
+use layout::InstanceParams;
+use serde::{Deserialize, Serialize};
+
+/// Solver and scenario settings shared by a whole batch.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimConfig {
+    /// Substep length, s. Every constraint is solved once per substep ("small steps" XPBD).
+    pub dt: f32,
+    /// Jacobi relaxation of each constraint correction; the 12-neighbour stencil is stable below ~0.5.
+    pub relaxation: f32,
+    /// Substeps between speed/health checks (the settle test).
+    pub check_interval: u32,
+    /// Self-collisions are resolved on every this many substeps (the costliest part of a substep).
+    pub self_collision_interval: u32,
+    /// A cloth has settled when its fastest particle is slower than this, m/s.
+    pub settle_speed: f32,
+    /// Longest settle after the lift before giving up on "still", s.
+    pub settle_time_max: f32,
+    pub material: Material,
+    pub scenario: scenario::ScenarioConfig,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self {
+            dt: 0.002,
+            relaxation: 0.35,
+            check_interval: 8,
+            self_collision_interval: 4,
+            settle_speed: 0.01,
+            settle_time_max: 0.4,
+            material: Material::default(),
+            scenario: scenario::ScenarioConfig::default(),
+        }
+    }
+}
+
+impl SimConfig {
+    pub fn validate(&self) -> crate::Result<()> {
+        let bad = |what: &str| Err(crate::Error::InvalidParameter(what.to_string()));
+        if !(self.dt.is_finite() && (1e-5..=0.01).contains(&self.dt)) {
+            return bad("dt must be within 0.01..10 ms");
+        }
+        if !(self.relaxation.is_finite() && self.relaxation > 0.0 && self.relaxation <= 1.0) {
+            return bad("relaxation must be within (0, 1]");
+        }
+        if self.check_interval == 0 || self.check_interval > 1000 {
+            return bad("check_interval must be within 1..1000 substeps");
+        }
+        if self.self_collision_interval == 0 || self.self_collision_interval > 100 {
+            return bad("self_collision_interval must be within 1..100 substeps");
+        }
+        if !(self.settle_speed.is_finite() && self.settle_speed > 0.0) {
+            return bad("settle_speed must be > 0 m/s");
+        }
+        if !(self.settle_time_max.is_finite() && (0.0..=60.0).contains(&self.settle_time_max)) {
+            return bad("settle_time_max must be within 0..60 s");
+        }
+        self.material.validate()?;
+        self.scenario.validate()
+    }
+
+    /// The seeded reference pushes `indices` of batch `seed`, packed for the GPU.
+    pub fn reference_batch(&self, seed: u64, indices: impl IntoIterator<Item = u64>) -> (Vec<scenario::Push>, Vec<InstanceParams>) {
+        indices
+            .into_iter()
+            .map(|i| {
+                let push = scenario::Push::draw(&self.scenario, &self.material, seed, i);
+                let prm = push.instance_params(self);
+                (push, prm)
+            })
+            .unzip()
+    }
+
+    /// Whether substep `step` (0-based) resolves self-collisions.
+    pub fn collides(&self, step: u32) -> bool {
+        step % self.self_collision_interval == 0
+    }
+
+    /// Substeps after which every instance of `params` has certainly stopped.
+    pub fn max_substeps(&self, params: &[InstanceParams]) -> u32 {
+        let t = params.iter().map(|p| scenario::settle_start(p) + p.t_settle_max).fold(0.0f32, f32::max);
+        let steps = (t / self.dt).ceil() as u32 + 1;
+        steps.div_ceil(self.check_interval) * self.check_interval + self.check_interval
+    }
+}
+
+/// The flat cloth at rest on the table, as the solver stores it (xyz, w = 1).
+pub fn initial_positions(prm: &InstanceParams) -> Vec<[f32; 4]> {
+    (0..PARTICLES)
+        .map(|p| {
+            let [x, y] = cloth::rest_xy(p % GRID_N, p / GRID_N);
+            [x, y, cpu::rest_height(prm, p), 1.0]
+        })
+        .collect()
+}
+
+/// A finished batch read back to the CPU.
+#[derive(Clone, Debug)]
+pub struct SimOutput {
+    /// `PARTICLES` positions per instance, instance-major, m (w = 1).
+    pub positions: Vec<[f32; 4]>,
+    pub states: Vec<layout::InstanceState>,
+    /// Substeps the longest-running chunk executed.
+    pub substeps: u32,
+}
+
+impl SimOutput {
+    pub fn instance_positions(&self, k: usize) -> &[[f32; 4]] {
+        &self.positions[k * PARTICLES as usize..(k + 1) * PARTICLES as usize]
+    }
+}

@@ -1,0 +1,208 @@
+//! The reference scenario: press near the bottom-left corner, push towards the centre, lift, settle.
+
+use super::layout::InstanceParams;
+use super::SimConfig;
+use crate::cloth::{self, EFFECTOR_RADIUS};
+use crate::rng::SplitMix64;
+use serde::{Deserialize, Serialize};
+
+/// How pushes are drawn and executed.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ScenarioConfig {
+    /// The press point lies within this distance of the bottom-left corner, on the cloth, m.
+    pub press_radius: f32,
+    /// Push directions are uniform in [min_angle, max_angle], degrees from the bottom edge (+x).
+    pub min_angle_deg: f32,
+    pub max_angle_deg: f32,
+    /// Push distances are uniform in [min_distance, max_distance], m. The minimum keeps every
+    /// sample visibly deformed: a push under 1 cm moves the corner by less than three pixels at
+    /// 256² and leaves a label that the image cannot support.
+    pub min_distance: f32,
+    pub max_distance: f32,
+    /// Effector speed while pushing, m/s.
+    pub push_speed: f32,
+    /// How far the effector's lowest point sinks below the cloth's top surface while pressing, m.
+    pub press_depth: f32,
+    /// Clearance of the effector's lowest point above the cloth while hovering, m.
+    pub hover_clearance: f32,
+    /// Durations of the descent onto the cloth and of the lift, s.
+    pub descend_time: f32,
+    pub lift_time: f32,
+}
+
+impl Default for ScenarioConfig {
+    fn default() -> Self {
+        Self {
+            press_radius: 0.004,
+            min_angle_deg: 15.0,
+            max_angle_deg: 75.0,
+            min_distance: 0.01,
+            max_distance: 0.07,
+            push_speed: 0.15,
+            press_depth: 0.0006,
+            hover_clearance: 0.002,
+            descend_time: 0.03,
+            lift_time: 0.03,
+        }
+    }
+}
+
+impl ScenarioConfig {
+    pub fn validate(&self) -> crate::Result<()> {
+        let bad = |what: &str| Err(crate::Error::InvalidParameter(what.to_string()));
+        let v = [
+            self.press_radius,
+            self.min_angle_deg,
+            self.max_angle_deg,
+            self.min_distance,
+            self.max_distance,
+            self.push_speed,
+            self.press_depth,
+            self.hover_clearance,
+            self.descend_time,
+            self.lift_time,
+        ];
+        if v.iter().any(|x| !x.is_finite()) {
+            return bad("scenario parameters must be finite numbers");
+        }
+        if !(0.0..=0.02).contains(&self.press_radius) {
+            return bad("press_radius must be within 0..20 mm");
+        }
+        if !(0.0 <= self.min_angle_deg && self.min_angle_deg <= self.max_angle_deg && self.max_angle_deg <= 90.0) {
+            return bad("push angles must satisfy 0 ≤ min_angle_deg ≤ max_angle_deg ≤ 90");
+        }
+        if !(0.0 < self.min_distance && self.min_distance <= self.max_distance && self.max_distance <= 0.1) {
+            return bad("push distances must satisfy 0 < min_distance ≤ max_distance ≤ 0.1 m");
+        }
+        if !(0.005..=2.0).contains(&self.push_speed) {
+            return bad("push_speed must be within 0.005..2 m/s");
+        }
+        if !(0.0..=0.002).contains(&self.press_depth) {
+            return bad("press_depth must be within 0..2 mm");
+        }
+        if self.hover_clearance < 0.0 || self.descend_time <= 0.0 || self.lift_time <= 0.0 {
+            return bad("hover_clearance must be ≥ 0 and descend/lift times > 0");
+        }
+        Ok(())
+    }
+}
+
+/// One drawn push, in world coordinates (m) and its draw parameters.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Push {
+    pub seed: u64,
+    pub index: u64,
+    /// Press point minus the corner, m.
+    pub press_offset: [f32; 2],
+    /// Push direction, degrees from +x.
+    pub angle_deg: f32,
+    /// Push length, m.
+    pub distance: f32,
+    /// Effector centre where the push starts and ends, m.
+    pub start: [f32; 3],
+    pub end: [f32; 3],
+}
+
+impl Push {
+    /// Draws instance `index` of the batch seeded by `seed`; independent of every other instance.
+    pub fn draw(cfg: &ScenarioConfig, material: &cloth::Material, seed: u64, index: u64) -> Self {
+        let mut rng = SplitMix64::for_instance(seed, index);
+        // Uniform over the quarter disc around the corner that lies on the cloth.
+        let r = cfg.press_radius as f64 * rng.next_f64().sqrt();
+        let phi = rng.uniform(0.0, std::f64::consts::FRAC_PI_2);
+        let angle = rng.uniform(cfg.min_angle_deg as f64, cfg.max_angle_deg as f64);
+        let distance = rng.uniform(cfg.min_distance as f64, cfg.max_distance as f64) as f32;
+        Self::new(cfg, material, seed, index, [(r * phi.cos()) as f32, (r * phi.sin()) as f32], angle as f32, distance)
+    }
+
+    /// A push with given parameters (used to replay or to script a motion).
+    pub fn new(
+        cfg: &ScenarioConfig,
+        material: &cloth::Material,
+        seed: u64,
+        index: u64,
+        press_offset: [f32; 2],
+        angle_deg: f32,
+        distance: f32,
+    ) -> Self {
+        let [cx, cy] = cloth::corner_xy();
+        let press_z = press_height(cfg, material);
+        let (s, c) = angle_deg.to_radians().sin_cos();
+        let start = [cx + press_offset[0], cy + press_offset[1], press_z];
+        let end = [start[0] + distance * c, start[1] + distance * s, press_z];
+        Self { seed, index, press_offset, angle_deg, distance, start, end }
+    }
+
+    /// Packs this push, the material and the solver settings into the GPU's per-instance record.
+    pub fn instance_params(&self, sim: &SimConfig) -> InstanceParams {
+        let m = &sim.material;
+        let s = &sim.scenario;
+        InstanceParams {
+            start_x: self.start[0],
+            start_y: self.start[1],
+            end_x: self.end[0],
+            end_y: self.end[1],
+            press_z: self.start[2],
+            hover_z: 2.0 * m.thickness + m.roughness + EFFECTOR_RADIUS + s.hover_clearance,
+            t_descend: s.descend_time,
+            t_push: self.distance / s.push_speed,
+            t_lift: s.lift_time,
+            t_settle_max: sim.settle_time_max,
+            settle_speed: sim.settle_speed,
+            inv_mass: 1.0 / m.particle_mass(),
+            gravity: m.gravity,
+            damping: m.damping,
+            thickness: m.thickness,
+            roughness: m.roughness,
+            stretch_compliance: m.stretch_compliance,
+            shear_compliance: m.shear_compliance,
+            bend_compliance: m.bend_compliance,
+            self_distance: m.self_distance,
+            table_mu_s: m.table_static_friction,
+            table_mu_k: m.table_kinetic_friction,
+            effector_mu_s: m.effector_static_friction,
+            effector_mu_k: m.effector_kinetic_friction,
+            relaxation: sim.relaxation,
+            ..Default::default()
+        }
+    }
+}
+
+/// Effector centre height while pressing: its lowest point `press_depth` below the cloth's top.
+pub fn press_height(cfg: &ScenarioConfig, material: &cloth::Material) -> f32 {
+    2.0 * material.thickness + EFFECTOR_RADIUS - cfg.press_depth
+}
+
+/// Time from the start until the lift ends and settling begins, s.
+pub fn settle_start(p: &InstanceParams) -> f32 {
+    p.t_descend + p.t_push + p.t_lift
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn draws_cover_the_documented_ranges() {
+        let cfg = ScenarioConfig::default();
+        let m = cloth::Material::default();
+        let [cx, cy] = cloth::corner_xy();
+        let pushes: Vec<Push> = (0..2000).map(|i| Push::draw(&cfg, &m, 42, i)).collect();
+        for p in &pushes {
+            let r = (p.press_offset[0].powi(2) + p.press_offset[1].powi(2)).sqrt();
+            assert!(r <= cfg.press_radius + 1e-6);
+            assert!(p.press_offset[0] >= 0.0 && p.press_offset[1] >= 0.0, "press point on the cloth");
+            assert!((15.0..=75.0).contains(&p.angle_deg));
+            assert!((0.01..=0.07).contains(&p.distance));
+            assert!((p.start[0] - cx - p.press_offset[0]).abs() < 1e-6 && (p.start[1] - cy - p.press_offset[1]).abs() < 1e-6);
+            let moved = ((p.end[0] - p.start[0]).powi(2) + (p.end[1] - p.start[1]).powi(2)).sqrt();
+            assert!((moved - p.distance).abs() < 1e-5);
+        }
+        let max_angle = pushes.iter().map(|p| p.angle_deg).fold(0.0, f32::max);
+        let min_angle = pushes.iter().map(|p| p.angle_deg).fold(90.0, f32::min);
+        assert!(max_angle > 74.0 && min_angle < 16.0);
+        // Re-drawing one instance alone gives the same push.
+        assert_eq!(Push::draw(&cfg, &m, 42, 1234), pushes[1234]);
+    }
+}
