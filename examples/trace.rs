@@ -1,7 +1,9 @@
 //! Prints the effector and the nearest particles over time for one instance (CPU reference).
 use cloth_gpu::sim::{cpu, SimConfig};
 fn main() {
-    let cfg = SimConfig::default();
+    let mut cfg = SimConfig::default();
+    if let Ok(dt) = std::env::var("DT") { cfg.dt = dt.parse().unwrap(); }
+    if let Ok(v) = std::env::var("SPEED") { cfg.scenario.push_speed = v.parse().unwrap(); }
     let idx: u64 = std::env::args().nth(1).map(|s| s.parse().unwrap()).unwrap_or(3);
     let (push, params) = cfg.reference_batch(1, idx..idx + 1);
     println!("{:?}", push[0]);
@@ -9,7 +11,7 @@ fn main() {
     for s in 0..400u32 {
         let check = (s + 1) % cfg.check_interval == 0;
         b.substep(cfg.dt, check, cfg.collides(b.step));
-        if s % 20 == 0 {
+        if s % 20 == 0 && s < 200 {
             let (c, act) = cpu::effector_at(&params[0], b.step as f32 * cfg.dt);
             // nearest particle to effector
             let mut best = (f32::MAX, 0usize);

@@ -130,6 +130,7 @@ fn solve(@builtin(global_invocation_id) gid: vec3<u32>) {
     if c1.w > 0.5 && length(pi - c1.xyz) < EFFECTOR_REACH {
         var push = vec3<f32>(0.0);
         var hits = 0u;
+        var grip = 0.0;
         for (var cj = j - 1; cj <= j; cj++) {
             for (var ci = i - 1; ci <= i; ci++) {
                 if ci < 0 || cj < 0 || ci >= n - 1 || cj >= n - 1 {
@@ -161,6 +162,7 @@ fn solve(@builtin(global_invocation_id) gid: vec3<u32>) {
                     if pen > 0.0 && dist > 1e-9 {
                         push += diff * (pen * bary[slot] / (dist * dot(bary, bary)));
                         hits += 1u;
+                        grip = max(grip, pen);
                     }
                 }
             }
@@ -174,10 +176,10 @@ fn solve(@builtin(global_invocation_id) gid: vec3<u32>) {
                 var rel = (pn - xi) - (c1.xyz - c0.xyz);
                 rel -= nrm * dot(rel, nrm);
                 let rl = length(rel);
-                if rl < prm.effector_mu_s * dn {
+                if rl < prm.effector_mu_s * grip {
                     pn -= rel;
                 } else if rl > 0.0 {
-                    pn -= rel * min(prm.effector_mu_k * dn / rl, 1.0);
+                    pn -= rel * min(prm.effector_mu_k * grip / rl, 1.0);
                 }
             }
         }
@@ -200,17 +202,15 @@ fn buckle(p: vec3<f32>, a: vec3<f32>, b: vec3<f32>) -> vec3<f32> {
     let perp = o - ch * dot(o, ch);
     let h = sqrt(CELL * CELL - 0.25 * d * d);
     let pl = length(perp);
-    var dir = vec3<f32>(0.0);
     if pl > 0.25 * h {
-        dir = perp / pl;
-    } else {
-        let up = vec3<f32>(0.0, 0.0, 1.0) - ch * ch.z;
-        let ul = length(up);
-        if ul < 1e-6 {
-            return vec3<f32>(0.0);
-        }
-        dir = up / ul;
+        return vec3<f32>(0.0);
     }
+    let up = vec3<f32>(0.0, 0.0, 1.0) - ch * ch.z;
+    let ul = length(up);
+    if ul < 1e-6 {
+        return vec3<f32>(0.0);
+    }
+    let dir = up / ul;
     return dir * h - perp;
 }
 

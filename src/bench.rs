@@ -63,7 +63,7 @@ pub fn bench_sim(ctx: &GpuContext, cfg: &SimConfig, counts: &[u64], seed: u64, c
         rows.push(g);
         if n <= cpu_max {
             let t = Instant::now();
-            let out = cpu::run(cfg, &params)?;
+            let out = cpu::run(cfg, &params, None)?;
             let mut c = row("cpu-reference", "serial Rust, 1 thread", n, &out, t.elapsed().as_secs_f64());
             c.gpu_cpu_ratio = Some(gpu_rate / c.samples_per_s);
             emit(&c);

@@ -212,6 +212,11 @@ fn bench_sim(counts: Vec<u64>, seed: u64, cpu_max: u64, json: bool, gpu: GpuArgs
 }
 
 fn main() {
+    // Headless machines: without XDG_RUNTIME_DIR the Vulkan loader's Wayland probe prints a
+    // spurious "error:" line before every run.
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+        std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
+    }
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn")).init();
     let cli = Cli::parse();
     let result = match cli.command {

@@ -123,9 +123,9 @@ pub fn closest_barycentric(p: Vec3, a: Vec3, b: Vec3, c: Vec3) -> Vec3 {
 ///
 /// Cloth is nearly inextensible, so a compressed row must leave its chord. A Jacobi gather cannot
 /// find that escape by itself: for three particles in line the two stretch corrections of the
-/// middle one cancel exactly. When the chord is shorter than two cells, this moves the particle
-/// towards the circle of positions that keep both its edges at rest length: on the side it is
-/// already bent towards, or upward (away from the table) while it is still nearly in line.
+/// middle one cancel exactly. While the particle is still nearly in line with a chord compressed
+/// by more than [`BUCKLE_STRAIN`], this moves it towards the circle of positions that keep both
+/// its edges at rest length, upward (the table is below); once it is bent, it does nothing.
 pub fn buckle(p: Vec3, a: Vec3, b: Vec3) -> Vec3 {
     let c = b - a;
     let d = c.length();
@@ -137,16 +137,16 @@ pub fn buckle(p: Vec3, a: Vec3, b: Vec3) -> Vec3 {
     let perp = o - ch * o.dot(ch);
     let h = (cloth::CELL * cloth::CELL - 0.25 * d * d).sqrt();
     let pl = perp.length();
-    let dir = if pl > 0.25 * h {
-        perp / pl
-    } else {
-        let up = Vec3::Z - ch * ch.z;
-        let ul = up.length();
-        if ul < 1e-6 {
-            return Vec3::ZERO;
-        }
-        up / ul
-    };
+    if pl > 0.25 * h {
+        // Already bent: stretch, bending and gravity take it from here.
+        return Vec3::ZERO;
+    }
+    let up = Vec3::Z - ch * ch.z;
+    let ul = up.length();
+    if ul < 1e-6 {
+        return Vec3::ZERO;
+    }
+    let dir = up / ul;
     dir * h - perp
 }
 
@@ -254,6 +254,7 @@ pub fn solve_particle(prm: &InstanceParams, x: &[[f32; 4]], v: &[[f32; 4]], p: u
     if active && (pi - c1).length() < EFFECTOR_REACH {
         let mut push = Vec3::ZERO;
         let mut count = 0u32;
+        let mut grip = 0.0f32;
         for cj in (j - 1)..=j {
             for ci in (i - 1)..=i {
                 if ci < 0 || cj < 0 || ci >= n - 1 || cj >= n - 1 {
@@ -276,6 +277,7 @@ pub fn solve_particle(prm: &InstanceParams, x: &[[f32; 4]], v: &[[f32; 4]], p: u
                     if pen > 0.0 && dist > 1e-9 {
                         push += diff * (pen * bary[slot] / (dist * bary.dot(bary)));
                         count += 1;
+                        grip = grip.max(pen);
                     }
                 }
             }
@@ -289,10 +291,12 @@ pub fn solve_particle(prm: &InstanceParams, x: &[[f32; 4]], v: &[[f32; 4]], p: u
                 let mut rel = (pn - xi) - (c1 - c0);
                 rel -= nrm * rel.dot(nrm);
                 let rl = rel.length();
-                if rl < prm.effector_mu_s * dn {
+                // The friction budget is the contact's depth: every vertex of a pressed triangle is
+                // held, not just the one nearest the effector.
+                if rl < prm.effector_mu_s * grip {
                     pn -= rel;
                 } else if rl > 0.0 {
-                    pn -= rel * (prm.effector_mu_k * dn / rl).min(1.0);
+                    pn -= rel * (prm.effector_mu_k * grip / rl).min(1.0);
                 }
             }
         }
@@ -382,6 +386,11 @@ pub struct CpuBatch {
 impl CpuBatch {
     pub fn new(params: Vec<InstanceParams>) -> Self {
         let positions = params.iter().flat_map(super::initial_positions).collect();
+        Self::with_positions(params, positions)
+    }
+
+    /// A batch starting from given positions (`PARTICLES` per instance) at rest.
+    pub fn with_positions(params: Vec<InstanceParams>, positions: Vec<[f32; 4]>) -> Self {
         let velocities = vec![[0.0; 4]; params.len() * PARTICLES as usize];
         let states = vec![InstanceState::default(); params.len()];
         Self { params, positions, velocities, states, step: 0 }
@@ -422,9 +431,10 @@ impl CpuBatch {
 }
 
 /// Simulates a batch on the CPU exactly as [`super::gpu::Simulator::run`] does on the GPU.
-pub fn run(cfg: &SimConfig, params: &[InstanceParams]) -> crate::Result<super::SimOutput> {
+/// With `limit`, stops after that many substeps.
+pub fn run(cfg: &SimConfig, params: &[InstanceParams], limit: Option<u32>) -> crate::Result<super::SimOutput> {
     cfg.validate()?;
-    let max_steps = cfg.max_substeps(params);
+    let max_steps = cfg.max_substeps(params).min(limit.unwrap_or(u32::MAX));
     let mut batch = CpuBatch::new(params.to_vec());
     while batch.step < max_steps {
         let check = (batch.step + 1) % cfg.check_interval == 0;

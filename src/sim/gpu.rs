@@ -229,7 +229,7 @@ impl Simulator {
     pub fn run(&self, ctx: &GpuContext, cfg: &SimConfig, params: &[InstanceParams], progress: &mut dyn FnMut(u64)) -> Result<SimOutput> {
         let mut out = SimOutput { positions: Vec::with_capacity(params.len() * PARTICLES as usize), states: Vec::new(), substeps: 0 };
         for chunk in params.chunks(self.max_chunk) {
-            let sim = self.run_chunk(ctx, cfg, chunk, &mut |_| {})?;
+            let sim = self.run_chunk(ctx, cfg, chunk, None, None, &mut |_| {})?;
             out.positions.extend(sim.read_positions(ctx)?);
             out.states.extend(sim.read_states(ctx)?);
             out.substeps = out.substeps.max(sim.substeps);
@@ -238,9 +238,18 @@ impl Simulator {
         Ok(out)
     }
 
-    /// Simulates one chunk (at most `max_chunk` instances) to the end and keeps it on the GPU.
+    /// Simulates one chunk (at most `max_chunk` instances) to the end, or for at most `limit`
+    /// substeps, and keeps it on the GPU. It starts flat unless `start` gives the positions.
     /// `progress` receives the substep count after each submission.
-    pub fn run_chunk(&self, ctx: &GpuContext, cfg: &SimConfig, params: &[InstanceParams], progress: &mut dyn FnMut(u32)) -> Result<SimChunk> {
+    pub fn run_chunk(
+        &self,
+        ctx: &GpuContext,
+        cfg: &SimConfig,
+        params: &[InstanceParams],
+        start: Option<&[[f32; 4]]>,
+        limit: Option<u32>,
+        progress: &mut dyn FnMut(u32),
+    ) -> Result<SimChunk> {
         cfg.validate()?;
         let n = params.len();
         if n == 0 || n > self.max_chunk {
@@ -251,7 +260,11 @@ impl Simulator {
             dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage })
         };
         let store = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST;
-        let x0: Vec<[f32; 4]> = params.iter().flat_map(initial_positions).collect();
+        let x0: Vec<[f32; 4]> = match start {
+            Some(x) if x.len() == n * PARTICLES as usize => x.to_vec(),
+            Some(x) => return Err(Error::InvalidParameter(format!("{} start positions for {n} instances", x.len()))),
+            None => params.iter().flat_map(initial_positions).collect(),
+        };
         let v0 = vec![[0f32; 4]; x0.len()];
         let pos = [init("positions A", bytemuck::cast_slice(&x0), store | wgpu::BufferUsages::VERTEX), init("positions B", bytemuck::cast_slice(&x0), store | wgpu::BufferUsages::VERTEX)];
         let vel = [init("velocities A", bytemuck::cast_slice(&v0), store), init("velocities B", bytemuck::cast_slice(&v0), store)];
@@ -280,7 +293,7 @@ impl Simulator {
 
         let particle_groups = (n as u32 * PARTICLES).div_ceil(WORKGROUP);
         let cell_groups = (n as u32 * HASH_CELLS as u32).div_ceil(WORKGROUP);
-        let max_steps = cfg.max_substeps(params);
+        let max_steps = cfg.max_substeps(params).min(limit.unwrap_or(u32::MAX));
         let mut step = 0u32;
         while step < max_steps {
             let count = SUBMIT_STEPS.min(max_steps - step);

@@ -34,7 +34,7 @@ pub struct SimConfig {
 impl Default for SimConfig {
     fn default() -> Self {
         Self {
-            dt: 0.002,
+            dt: 0.001,
             relaxation: 0.35,
             check_interval: 8,
             self_collision_interval: 4,

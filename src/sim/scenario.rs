@@ -39,7 +39,7 @@ impl Default for ScenarioConfig {
             max_angle_deg: 75.0,
             min_distance: 0.01,
             max_distance: 0.07,
-            push_speed: 0.15,
+            push_speed: 0.1,
             press_depth: 0.0006,
             hover_clearance: 0.002,
             descend_time: 0.03,

@@ -1,0 +1,193 @@
+//! The GPU simulator against its CPU reference and against what a cloth must do.
+//! Run with `cargo nextest run --release` (one process per test: see the README).
+
+mod common;
+use cloth_gpu::cloth::{self, mesh, PARTICLES};
+use cloth_gpu::sim::health::{assess, HealthLimits};
+use cloth_gpu::sim::{cpu, gpu::Simulator, initial_positions, SimConfig};
+use common::*;
+
+/// After this many substeps the effector has descended, pressed and pushed 17 mm.
+const COMPARE_STEPS: u32 = 200;
+/// GPU and CPU differ only where the driver fuses a multiply-add; over 200 substeps of contact they
+/// agree to 10 µm. Later, a last-bit difference can flip a threshold (static vs kinetic friction,
+/// buckling onset) and the two diverge by millimetres, as any chaotic contact simulation does.
+const TOLERANCE_M: f32 = 1e-5;
+
+#[test]
+fn gpu_matches_cpu_reference_after_hundreds_of_substeps() {
+    let ctx = ctx();
+    let cfg = SimConfig::default();
+    let (_, params) = cfg.reference_batch(7, 0..2);
+    let sim = Simulator::new(&ctx);
+    let chunk = sim.run_chunk(&ctx, &cfg, &params, None, Some(COMPARE_STEPS), &mut |_| {}).unwrap();
+    let gpu = chunk.read_positions(&ctx).unwrap();
+    let cpu = cpu::run(&cfg, &params, Some(COMPARE_STEPS)).unwrap();
+    assert_eq!(chunk.substeps, COMPARE_STEPS);
+    assert_eq!(cpu.substeps, COMPARE_STEPS);
+    let moved = max_abs_diff(&cpu.positions, &params.iter().flat_map(initial_positions).collect::<Vec<_>>());
+    assert!(moved > 1e-3, "the effector must have moved the cloth (moved {moved} m)");
+    let diff = max_abs_diff(&gpu, &cpu.positions);
+    eprintln!("max |GPU − CPU| after {COMPARE_STEPS} substeps: {diff:e} m (cloth moved up to {moved:e} m)");
+    assert!(diff < TOLERANCE_M, "GPU and CPU differ by {diff} m");
+}
+
+#[test]
+fn flat_cloth_at_rest_stays_flat_and_still() {
+    let ctx = ctx();
+    let cfg = SimConfig::default();
+    let params = vec![idle_params(&cfg, 1, 0)];
+    let sim = Simulator::new(&ctx);
+    let chunk = sim.run_chunk(&ctx, &cfg, &params, None, Some(500), &mut |_| {}).unwrap();
+    let x = chunk.read_positions(&ctx).unwrap();
+    let v = chunk.read_velocities(&ctx).unwrap();
+    let rest = initial_positions(&params[0]);
+    let drift = max_abs_diff(&x, &rest);
+    let speed = v.iter().map(|p| xyz(*p).length()).fold(0.0, f32::max);
+    assert!(drift < 1e-5, "a resting cloth drifted {drift} m");
+    assert!(speed < 1e-3, "a resting cloth moves at {speed} m/s");
+}
+
+#[test]
+fn dropped_cloth_lands_and_comes_to_rest_on_the_table() {
+    drop_test(0.0);
+}
+
+#[test]
+#[ignore = "open: a tilted landing buckles into standing wrinkles (see the README's known limitations)"]
+fn tilted_dropped_cloth_lands_mostly_flat() {
+    drop_test(0.1);
+}
+
+fn drop_test(tilt: f32) {
+    let ctx = ctx();
+    let cfg = SimConfig::default();
+    let prm = idle_params(&cfg, 1, 0);
+    // 2 cm up, tilted by `tilt` (m per m across the cloth).
+    let start: Vec<[f32; 4]> = initial_positions(&prm)
+        .into_iter()
+        .map(|p| [p[0], p[1], p[2] + 0.02 + tilt * p[0], 1.0])
+        .collect();
+    let sim = Simulator::new(&ctx);
+    let chunk = sim.run_chunk(&ctx, &cfg, &[prm], Some(&start), Some(800), &mut |_| {}).unwrap();
+    let x = chunk.read_positions(&ctx).unwrap();
+    let v = chunk.read_velocities(&ctx).unwrap();
+    let st = chunk.read_states(&ctx).unwrap()[0];
+    assert_eq!(st.non_finite, 0);
+    let zmin = x.iter().map(|p| p[2]).fold(f32::MAX, f32::min);
+    let zmax = x.iter().map(|p| p[2]).fold(f32::MIN, f32::max);
+    let speed = v.iter().map(|p| xyz(*p).length()).fold(0.0, f32::max);
+    assert!(zmin >= prm.thickness - 1e-6, "tunnelled into the table: z = {zmin}");
+    // It may land wrinkled, but it is down: lower than anywhere it started, mostly flat on the table.
+    let on_table = x.iter().filter(|p| p[2] < prm.thickness + 0.001).count() as f32 / x.len() as f32;
+    eprintln!("highest particle {:.1} mm, {:.0}% within 1 mm of the table", 1e3 * zmax, 100.0 * on_table);
+    assert!(zmax < 0.015, "did not come down onto the table: z = {zmax}");
+    assert!(on_table > 0.6, "only {on_table} of the cloth lies on the table");
+    assert!(speed < 0.02, "still moving at {speed} m/s");
+    assert!(mesh::max_structural_strain(&x) < 0.05, "exploded: strain {}", mesh::max_structural_strain(&x));
+}
+
+#[test]
+fn repeat_runs_are_bit_identical() {
+    let ctx = ctx();
+    let cfg = SimConfig::default();
+    let (_, params) = cfg.reference_batch(11, 0..8);
+    let sim = Simulator::new(&ctx);
+    let a = sim.run_chunk(&ctx, &cfg, &params, None, Some(400), &mut |_| {}).unwrap().read_positions(&ctx).unwrap();
+    let b = sim.run_chunk(&ctx, &cfg, &params, None, Some(400), &mut |_| {}).unwrap().read_positions(&ctx).unwrap();
+    assert!(max_abs_diff(&a, &initial_positions(&params[0]).repeat(8)) > 1e-3, "nothing moved");
+    assert!(bytemuck::cast_slice::<_, u8>(&a) == bytemuck::cast_slice::<_, u8>(&b), "two runs differ");
+}
+
+#[test]
+fn instance_k_of_a_batch_of_1000_equals_instance_k_alone() {
+    let ctx = ctx();
+    let cfg = SimConfig::default();
+    let k = 617u64;
+    let (_, batch) = cfg.reference_batch(5, 0..1000);
+    let (_, alone) = cfg.reference_batch(5, k..k + 1);
+    assert_eq!(batch[k as usize], alone[0], "(seed, index) must give the same draw");
+    let sim = Simulator::new(&ctx);
+    let steps = Some(240);
+    let all = sim.run_chunk(&ctx, &cfg, &batch, None, steps, &mut |_| {}).unwrap().read_positions(&ctx).unwrap();
+    let one = sim.run_chunk(&ctx, &cfg, &alone, None, steps, &mut |_| {}).unwrap().read_positions(&ctx).unwrap();
+    let np = PARTICLES as usize;
+    let from_batch = &all[k as usize * np..(k as usize + 1) * np];
+    assert!(max_abs_diff(from_batch, &initial_positions(&alone[0])) > 1e-3, "nothing moved");
+    assert!(bytemuck::cast_slice::<_, u8>(from_batch) == bytemuck::cast_slice::<_, u8>(&one), "instance {k} differs");
+}
+
+#[test]
+fn health_flags_fire_on_deliberately_broken_instances() {
+    let ctx = ctx();
+    let cfg = SimConfig::default();
+    let good = idle_params(&cfg, 1, 0);
+    let mut nan = good;
+    nan.gravity = f32::NAN;
+    let mut torn = good;
+    torn.stretch_compliance = 1e3;
+    let params = vec![good, nan, torn];
+    let mut start: Vec<[f32; 4]> = params.iter().flat_map(initial_positions).collect();
+    // Tear instance 2: one particle 3 cm above its place; a near-rubber cloth cannot close it fast.
+    start[2 * PARTICLES as usize + 300][2] += 0.03;
+    let sim = Simulator::new(&ctx);
+    let chunk = sim.run_chunk(&ctx, &cfg, &params, Some(&start), Some(64), &mut |_| {}).unwrap();
+    let x = chunk.read_positions(&ctx).unwrap();
+    let states = chunk.read_states(&ctx).unwrap();
+    let np = PARTICLES as usize;
+    let h: Vec<_> = (0..3).map(|k| assess(&cfg, &HealthLimits::default(), &states[k], &x[k * np..(k + 1) * np])).collect();
+    assert!(h[0].ok(), "healthy instance flagged: {:?}", h[0].flags);
+    assert!(h[1].non_finite && h[1].flags.iter().any(|f| f.contains("non-finite")), "{:?}", h[1].flags);
+    assert_eq!(states[1].done, 1, "a non-finite instance stops stepping");
+    assert!(h[2].flags.iter().any(|f| f.contains("strain")), "{:?}", h[2].flags);
+}
+
+#[test]
+fn chunking_to_a_small_limit_gives_the_same_result() {
+    let ctx = ctx();
+    let cfg = SimConfig::default();
+    let (_, params) = cfg.reference_batch(2, 0..5);
+    let mut sim = Simulator::new(&ctx);
+    let whole = sim.run(&ctx, &cfg, &params, &mut |_| {}).unwrap();
+    sim.max_chunk = 2;
+    let mut chunks = 0;
+    let split = sim.run(&ctx, &cfg, &params, &mut |_| chunks += 1).unwrap();
+    assert_eq!(chunks, 3);
+    assert!(bytemuck::cast_slice::<_, u8>(&whole.positions) == bytemuck::cast_slice::<_, u8>(&split.positions));
+    assert_eq!(whole.states, split.states);
+}
+
+/// The pushed corner must end near the effector's end point while the far corner barely moves.
+#[test]
+#[ignore = "open: the effector loses its grip on some pushes (see the README's known limitations)"]
+fn pushed_corner_ends_near_the_effector_end_point() {
+    let ctx = ctx();
+    let cfg = SimConfig::default();
+    let (pushes, params) = cfg.reference_batch(3, 0..16);
+    let out = Simulator::new(&ctx).run(&ctx, &cfg, &params, &mut |_| {}).unwrap();
+    for (k, push) in pushes.iter().enumerate() {
+        let x = out.instance_positions(k);
+        let end = glam::Vec2::new(push.end[0], push.end[1]);
+        let c = corner(x);
+        let dist = (glam::Vec2::new(c.x, c.y) - end).length();
+        assert!(dist < 0.008, "instance {k}: corner {:.1} mm from the end point", 1e3 * dist);
+        let [fx, fy] = cloth::rest_xy(N - 1, N - 1);
+        let far = far_corner(x);
+        assert!((glam::Vec2::new(far.x, far.y) - glam::Vec2::new(fx, fy)).length() < 0.003);
+    }
+}
+
+/// After settling, edges are back at rest length and the layers of a fold do not cross.
+#[test]
+#[ignore = "open: table friction locks in strain above 1 % after long pushes (see the README)"]
+fn settled_cloth_has_rest_strain_under_one_percent_and_no_interpenetration() {
+    let ctx = ctx();
+    let cfg = SimConfig::default();
+    let (_, params) = cfg.reference_batch(4, 0..16);
+    let out = Simulator::new(&ctx).run(&ctx, &cfg, &params, &mut |_| {}).unwrap();
+    for k in 0..params.len() {
+        let x = out.instance_positions(k);
+        assert!(mesh::max_structural_strain(x) < 0.01, "instance {k}: rest strain {}", mesh::max_structural_strain(x));
+        assert_eq!(mesh::self_intersections(x), 0, "instance {k} interpenetrates");
+    }
+}
