@@ -1,3 +1,5 @@
+//! How far the GPU and the CPU reference drift apart over the first 300 substeps of a push:
+//! `cargo run --release --example compare`.
 use cloth_gpu::gpu::{AdapterChoice, GpuContext};
 use cloth_gpu::sim::{cpu, gpu::Simulator, SimConfig};
 fn main() {

@@ -1,4 +1,5 @@
-//! Prints the effector and the nearest particles over time for one instance (CPU reference).
+//! Prints, for one instance on the CPU reference, the effector and the particle nearest to it every
+//! 20 substeps: `DT=0.001 SPEED=0.1 cargo run --release --example trace -- 3`.
 use cloth_gpu::sim::{cpu, SimConfig};
 fn main() {
     let mut cfg = SimConfig::default();

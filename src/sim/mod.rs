@@ -121,3 +121,33 @@ impl SimOutput {
         &self.positions[k * PARTICLES as usize..(k + 1) * PARTICLES as usize]
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shipped_default_config_is_the_built_in_default() {
+        let text = include_str!("../../assets/default.toml");
+        let parsed: SimConfig = toml::from_str(text).unwrap();
+        assert_eq!(parsed, SimConfig::default());
+    }
+
+    #[test]
+    fn unknown_keys_and_bad_ranges_are_refused() {
+        assert!(toml::from_str::<SimConfig>("stifness = 1.0").is_err());
+        let cfg: SimConfig = toml::from_str("dt = 0.5").unwrap();
+        assert!(cfg.validate().is_err());
+        assert!(SimConfig { relaxation: 0.0, ..SimConfig::default() }.validate().is_err());
+    }
+
+    #[test]
+    fn max_substeps_covers_the_longest_instance() {
+        let cfg = SimConfig::default();
+        let (_, params) = cfg.reference_batch(1, 0..50);
+        let steps = cfg.max_substeps(&params);
+        let longest = params.iter().map(|p| scenario::settle_start(p) + p.t_settle_max).fold(0.0, f32::max);
+        assert!(steps as f32 * cfg.dt >= longest);
+        assert_eq!(steps % cfg.check_interval, 0);
+    }
+}
