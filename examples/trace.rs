@@ -11,7 +11,7 @@ fn main() {
     let mut b = cpu::CpuBatch::new(params.clone());
     for s in 0..400u32 {
         let check = (s + 1) % cfg.check_interval == 0;
-        b.substep(cfg.dt, check, cfg.collides(b.step));
+        b.substep(cfg.dt, cfg.iterations, check, cfg.collides(b.step));
         if s % 20 == 0 && s < 200 {
             let (c, act) = cpu::effector_at(&params[0], b.step as f32 * cfg.dt);
             // nearest particle to effector

@@ -36,10 +36,10 @@ fn check(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index)
         let xi = x4.xyz;
         m.x = max(m.x, length(v4.xyz));
         if p % GRID_N + 1u < GRID_N {
-            m.y = max(m.y, abs(length(xi - pos[base + p + 1u].xyz) / CELL - 1.0));
+            m.y = max(m.y, length(xi - pos[base + p + 1u].xyz) / CELL - 1.0);
         }
         if p / GRID_N + 1u < GRID_N {
-            m.y = max(m.y, abs(length(xi - pos[base + p + GRID_N].xyz) / CELL - 1.0));
+            m.y = max(m.y, length(xi - pos[base + p + GRID_N].xyz) / CELL - 1.0);
         }
         m.z = max(m.z, rest_height(prm, p) - xi.z);
         if c.w > 0.5 {
@@ -78,7 +78,7 @@ fn check(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index)
         st.hash_overflow = 1u;
     }
     let t = f32(step_u.step) * dt;
-    let t_settle = prm.t_descend + prm.t_push + prm.t_lift;
+    let t_settle = prm.t_descend + prm.t_push + prm.t_dwell + prm.t_lift;
     if (f & 1u) != 0u {
         st.non_finite = 1u;
         st.done = 1u;

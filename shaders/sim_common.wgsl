@@ -1,5 +1,6 @@
-// Shared by the simulation shaders. The Rust side prepends the constants (cloth::wgsl_constants)
-// (also cpu::FIXED_SCALE, FINITE_LIMIT, BUCKLE_WEIGHT) and the struct declarations (sim::layout); src/sim/cpu.rs is the CPU twin of every function here.
+// Shared by the simulation shaders. The Rust side prepends the constants
+// (cloth::wgsl_constants, sim::cpu::wgsl_constants) and the struct declarations (sim::layout);
+// src/sim/cpu.rs is the CPU twin of every function here.
 
 
 fn texture01(p: u32) -> f32 {
@@ -7,6 +8,11 @@ fn texture01(p: u32) -> f32 {
     x = ((x >> ((x >> 28u) + 4u)) ^ x) * 277803737u;
     x = (x >> 22u) ^ x;
     return f32(x >> 8u) * (1.0 / 16777216.0);
+}
+
+// Flat rest position of particle p (cloth::rest_xy).
+fn rest_xy(p: u32) -> vec2<f32> {
+    return vec2<f32>(-0.5 * SIZE + f32(p % GRID_N) * CELL, -0.5 * SIZE + f32(p / GRID_N) * CELL);
 }
 
 fn rest_height(prm: InstanceParams, p: u32) -> f32 {
@@ -24,15 +30,18 @@ fn effector_at(prm: InstanceParams, t: f32) -> vec4<f32> {
     let end = vec2<f32>(prm.end_x, prm.end_y);
     let t1 = prm.t_descend;
     let t2 = t1 + prm.t_push;
-    let t3 = t2 + prm.t_lift;
+    let t2d = t2 + prm.t_dwell;
+    let t3 = t2d + prm.t_lift;
     if t <= t1 {
         let s = t / prm.t_descend;
         return vec4<f32>(start, prm.hover_z + (prm.press_z - prm.hover_z) * s, 1.0);
     } else if t <= t2 {
         let s = (t - t1) / prm.t_push;
         return vec4<f32>(start + (end - start) * s, prm.press_z, 1.0);
+    } else if t <= t2d {
+        return vec4<f32>(end, prm.press_z, 1.0);
     } else if t <= t3 {
-        let s = (t - t2) / prm.t_lift;
+        let s = (t - t2d) / prm.t_lift;
         return vec4<f32>(end, prm.press_z + (prm.hover_z - prm.press_z) * s, 1.0);
     }
     return vec4<f32>(end, prm.hover_z, 0.0);

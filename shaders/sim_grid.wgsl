@@ -1,4 +1,4 @@
-// Self-collision hash grid: one 32×32 wrapped grid of HASH_CAPACITY slots per cloth, rebuilt from
+// Layer-separation hash grid: one 32×32 wrapped grid of HASH_CAPACITY slots per cloth, rebuilt from
 // the positions at the start of every substep.
 
 @group(0) @binding(0) var<uniform> step_u: StepUniform;

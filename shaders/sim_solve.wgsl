@@ -1,22 +1,77 @@
-// One XPBD substep for every particle of every cloth, gathered per particle (no float atomics).
-// The numbered steps match src/sim/cpu.rs::solve_particle.
+// One XPBD substep in three entry points, mirroring src/sim/cpu.rs:
+// `predict` (1), `project` (2: one conflict-free pass of edges, in place), `collide` (4–7: a
+// per-particle gather, no float atomics).
 
 @group(0) @binding(0) var<uniform> step_u: StepUniform;
-@group(0) @binding(1) var<storage, read> params: array<InstanceParams>;
-@group(0) @binding(2) var<storage, read> state: array<InstanceState>;
-@group(0) @binding(3) var<storage, read> pos_in: array<vec4<f32>>;
-@group(0) @binding(4) var<storage, read> vel_in: array<vec4<f32>>;
-@group(0) @binding(5) var<storage, read_write> pos_out: array<vec4<f32>>;
-@group(0) @binding(6) var<storage, read_write> vel_out: array<vec4<f32>>;
-@group(0) @binding(7) var<storage, read> grid_count: array<u32>;
-@group(0) @binding(8) var<storage, read> grid_slot: array<u32>;
+@group(0) @binding(1) var<uniform> pass_u: PassUniform;
+@group(0) @binding(2) var<storage, read> params: array<InstanceParams>;
+@group(0) @binding(3) var<storage, read> state: array<InstanceState>;
+@group(0) @binding(4) var<storage, read> pos_in: array<vec4<f32>>;
+@group(0) @binding(5) var<storage, read_write> vel: array<vec4<f32>>;
+@group(0) @binding(6) var<storage, read_write> pred: array<vec4<f32>>;
+@group(0) @binding(7) var<storage, read_write> pos_out: array<vec4<f32>>;
+@group(0) @binding(8) var<storage, read> grid_count: array<u32>;
+@group(0) @binding(9) var<storage, read> grid_slot: array<u32>;
+@group(0) @binding(10) var<storage, read> edges: array<vec2<u32>>;
 
-fn pred(base: u32, q: u32, prm: InstanceParams, dt: f32) -> vec3<f32> {
-    return predict(pos_in[base + q].xyz, vel_in[base + q].xyz, prm, dt);
+@compute @workgroup_size(128)
+fn predict_step(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let g = gid.x;
+    if g >= step_u.instances * PARTICLES {
+        return;
+    }
+    let inst = g / PARTICLES;
+    if state[inst].done != 0u {
+        pred[g] = pos_in[g];
+        return;
+    }
+    pred[g] = vec4<f32>(predict(pos_in[g].xyz, vel[g].xyz, params[inst], step_u.dt), 1.0);
 }
 
 @compute @workgroup_size(128)
-fn solve(@builtin(global_invocation_id) gid: vec3<u32>) {
+fn project(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let t = gid.x;
+    if t >= step_u.instances * pass_u.count {
+        return;
+    }
+    let inst = t / pass_u.count;
+    if state[inst].done != 0u {
+        return;
+    }
+    let prm = params[inst];
+    let e = edges[pass_u.offset + t % pass_u.count];
+    let a = inst * PARTICLES + e.x;
+    let b = inst * PARTICLES + e.y;
+    let pa = pred[a].xyz;
+    let pb = pred[b].xyz;
+    let d = pa - pb;
+    let l = length(d);
+    if l < 1e-9 {
+        return;
+    }
+    let c = l - rest_length(pass_u.kind);
+    var compliance = prm.bend_compliance;
+    if pass_u.kind < 2u && c < 0.0 {
+        compliance = prm.compression_compliance;
+    } else if pass_u.kind == 0u {
+        compliance = prm.stretch_compliance;
+    } else if pass_u.kind == 1u {
+        compliance = prm.shear_compliance;
+    }
+    let dt = step_u.dt;
+    let alpha = compliance / (dt * dt);
+    let gamma = compliance * prm.constraint_damping / dt;
+    let w = prm.inv_mass;
+    let nrm = d / l;
+    let closing = dot(nrm, (pa - pos_in[a].xyz) - (pb - pos_in[b].xyz));
+    let dlambda = (-c - gamma * closing) / ((1.0 + gamma) * (w + w) + alpha);
+    let corr = nrm * (w * dlambda);
+    pred[a] = vec4<f32>(pa + corr, 1.0);
+    pred[b] = vec4<f32>(pb - corr, 1.0);
+}
+
+@compute @workgroup_size(128)
+fn collide(@builtin(global_invocation_id) gid: vec3<u32>) {
     let g = gid.x;
     if g >= step_u.instances * PARTICLES {
         return;
@@ -27,88 +82,67 @@ fn solve(@builtin(global_invocation_id) gid: vec3<u32>) {
     let x4 = pos_in[g];
     if state[inst].done != 0u {
         pos_out[g] = x4;
-        vel_out[g] = vel_in[g];
         return;
     }
     let prm = params[inst];
     let dt = step_u.dt;
     let xi = x4.xyz;
-    let pi = pred(base, p, prm, dt);
+    let qi = pred[g].xyz;
     let i = i32(p % GRID_N);
     let j = i32(p / GRID_N);
     let n = i32(GRID_N);
-    let w = prm.inv_mass;
-
-    // 2. Distance constraints.
     var dx = vec3<f32>(0.0);
-    for (var k = 0u; k < 12u; k++) {
-        let o = stencil(k);
-        let ni = i + o.x;
-        let nj = j + o.y;
-        if ni < 0 || nj < 0 || ni >= n || nj >= n {
-            continue;
-        }
-        let d = pi - pred(base, u32(nj * n + ni), prm, dt);
-        let l = length(d);
-        if l < 1e-9 {
-            continue;
-        }
-        let kind = u32(o.z);
-        var compliance = prm.bend_compliance;
-        if kind == 0u {
-            compliance = prm.stretch_compliance;
-        } else if kind == 1u {
-            compliance = prm.shear_compliance;
-        }
-        let alpha = compliance / (dt * dt);
-        let lambda = -(l - rest_length(kind)) / (w + w + alpha);
-        dx += d * (prm.relaxation * w * lambda / l);
-    }
 
-    // 2b. Buckling of compressed rows and columns (src/sim/cpu.rs::buckle).
-    for (var axis = 0; axis < 2; axis++) {
-        let o = vec2<i32>(1 - axis, axis);
-        let ai = i - o.x;
-        let aj = j - o.y;
-        let bi = i + o.x;
-        let bj = j + o.y;
-        if ai < 0 || aj < 0 || bi >= n || bj >= n {
-            continue;
-        }
-        dx += buckle(pi, pred(base, u32(aj * n + ai), prm, dt), pred(base, u32(bj * n + bi), prm, dt)) * (prm.relaxation * BUCKLE_WEIGHT);
-    }
+    // 4. Tether to the effector's grip while it pushes.
+    dx += tether(prm, p, qi + dx, f32(step_u.step + 1u) * dt);
 
-    // 3. Self-collision over the 3×3 hash cells around this particle, in fixed point.
-    let home = hash_cell(xi);
-    var acc = vec3<i32>(0);
-    let reach = select(-2, 1, step_u.collide != 0u);
-    for (var oy = -1; oy <= reach; oy++) {
-        for (var ox = -1; ox <= 1; ox++) {
-            let c = (home + vec2<i32>(ox, oy)) & vec2<i32>(i32(HASH_DIM) - 1);
-            let cell = inst * HASH_CELLS + u32(c.y) * HASH_DIM + u32(c.x);
-            let count = min(grid_count[cell], HASH_CAPACITY);
-            for (var s = 0u; s < count; s++) {
-                let q = grid_slot[cell * HASH_CAPACITY + s];
-                let qi = i32(q % GRID_N);
-                let qj = i32(q / GRID_N);
-                if abs(qi - i) <= 1 && abs(qj - j) <= 1 {
-                    continue;
+    // 5. Layers: keep other layers `self_distance` away along this particle's normal, looking in
+    // the 3×3 hash cells around it (cpu.rs::layer_intrusion).
+    let nrm4 = surface_normal(base, i, j);
+    let nrm = nrm4.xyz;
+    var lift_up = 0.0;
+    var lift_down = 0.0;
+    if step_u.collide != 0u && nrm4.w > 0.5 {
+        let home = hash_cell(xi);
+        for (var oy = -1; oy <= 1; oy++) {
+            for (var ox = -1; ox <= 1; ox++) {
+                let c = (home + vec2<i32>(ox, oy)) & vec2<i32>(i32(HASH_DIM) - 1);
+                let cell = inst * HASH_CELLS + u32(c.y) * HASH_DIM + u32(c.x);
+                let count = min(grid_count[cell], HASH_CAPACITY);
+                for (var s = 0u; s < count; s++) {
+                    let o = grid_slot[cell * HASH_CAPACITY + s];
+                    let oi = i32(o % GRID_N);
+                    let oj = i32(o / GRID_N);
+                    if abs(oi - i) <= SELF_EXCLUDE && abs(oj - j) <= SELF_EXCLUDE {
+                        continue;
+                    }
+                    let d = qi - pred[base + o].xyz;
+                    let h = dot(d, nrm);
+                    if length(d - nrm * h) >= LAYER_REACH {
+                        continue;
+                    }
+                    let h0 = dot(xi - pos_in[base + o].xyz, nrm);
+                    var above = h >= 0.0;
+                    if h0 != 0.0 {
+                        above = h0 > 0.0;
+                    }
+                    if above {
+                        lift_up = max(lift_up, prm.self_distance - h);
+                    } else {
+                        lift_down = max(lift_down, prm.self_distance + h);
+                    }
                 }
-                let d = pi - pred(base, q, prm, dt);
-                let l = length(d);
-                if l >= prm.self_distance || l < 1e-9 {
-                    continue;
-                }
-                let cc = d * (0.5 * prm.relaxation * (prm.self_distance - l) / l);
-                acc += vec3<i32>(floor(cc * FIXED_SCALE + 0.5));
             }
         }
     }
-    dx += vec3<f32>(acc) / FIXED_SCALE;
+    let separation = lift_up - lift_down;
+    if nrm4.w > 0.5 {
+        dx += nrm * (prm.relaxation * separation);
+    }
 
-    var pn = pi + dx;
+    var pn = qi + dx;
 
-    // 4. Table.
+    // 6. Table.
     let r = rest_height(prm, p);
     if pn.z < r {
         let depth = r - pn.z;
@@ -123,11 +157,10 @@ fn solve(@builtin(global_invocation_id) gid: vec3<u32>) {
         }
     }
 
-    // 5. Effector against the triangles containing this particle.
+    // 7. Effector against the triangles containing this particle.
     let c0 = effector_at(prm, f32(step_u.step) * dt);
     let c1 = effector_at(prm, f32(step_u.step + 1u) * dt);
-    // Only particles within reach of a triangle the effector can touch look at their triangles.
-    if c1.w > 0.5 && length(pi - c1.xyz) < EFFECTOR_REACH {
+    if c1.w > 0.5 && length(qi - c1.xyz) < EFFECTOR_REACH {
         var push = vec3<f32>(0.0);
         var hits = 0u;
         var grip = 0.0;
@@ -151,67 +184,87 @@ fn solve(@builtin(global_invocation_id) gid: vec3<u32>) {
                     if slot == 3u {
                         continue;
                     }
-                    let pa = pred(base, tri.x, prm, dt);
-                    let pb = pred(base, tri.y, prm, dt);
-                    let pc = pred(base, tri.z, prm, dt);
+                    let pa = pred[base + tri.x].xyz;
+                    let pb = pred[base + tri.y].xyz;
+                    let pc = pred[base + tri.z].xyz;
                     let bary = closest_barycentric(c1.xyz, pa, pb, pc);
-                    let q = pa * bary.x + pb * bary.y + pc * bary.z;
-                    let diff = q - c1.xyz;
+                    let near = pa * bary.x + pb * bary.y + pc * bary.z;
+                    let diff = near - c1.xyz;
                     let dist = length(diff);
-                    let pen = EFFECTOR_RADIUS + prm.thickness - dist;
-                    if pen > 0.0 && dist > 1e-9 {
-                        push += diff * (pen * bary[slot] / (dist * dot(bary, bary)));
+                    let touch = EFFECTOR_RADIUS + prm.thickness - dist;
+                    if touch > 0.0 && dist > 1e-9 {
+                        grip = max(grip, touch);
                         hits += 1u;
-                        grip = max(grip, pen);
+                        let pen = touch - prm.press_depth;
+                        if pen > 0.0 {
+                            push += diff * (pen * bary[slot] / (dist * dot(bary, bary)));
+                        }
                     }
                 }
             }
         }
         if hits > 0u {
-            let corr = push / f32(hits);
-            let dn = length(corr);
-            pn += corr;
-            if dn > 0.0 {
-                let nrm = corr / dn;
-                var rel = (pn - xi) - (c1.xyz - c0.xyz);
-                rel -= nrm * dot(rel, nrm);
-                let rl = length(rel);
-                if rl < prm.effector_mu_s * grip {
-                    pn -= rel;
-                } else if rl > 0.0 {
-                    pn -= rel * min(prm.effector_mu_k * grip / rl, 1.0);
-                }
+            pn += push / f32(hits);
+            var rel = (pn - xi) - (c1.xyz - c0.xyz);
+            rel.z = 0.0;
+            let rl = length(rel);
+            if rl < prm.effector_mu_s * grip {
+                pn -= rel;
+            } else if rl > 0.0 {
+                pn -= rel * min(prm.effector_mu_k * grip / rl, 1.0);
             }
         }
     }
 
-    // 6. Never below the table.
+    // Friction against the layer this particle rests on (taken as still).
+    if nrm4.w > 0.5 && separation != 0.0 {
+        var slip = pn - xi;
+        slip -= nrm * dot(slip, nrm);
+        let sl = length(slip);
+        let budget = prm.self_friction * prm.relaxation * abs(separation);
+        if sl < budget {
+            pn -= slip;
+        } else if sl > 0.0 {
+            pn -= slip * (budget / sl);
+        }
+    }
+
+    // Never below the table.
     pn.z = max(pn.z, r);
     pos_out[g] = vec4<f32>(pn, 1.0);
-    vel_out[g] = vec4<f32>((pn - xi) / dt, 0.0);
+    vel[g] = vec4<f32>((pn - xi) / dt, 0.0);
 }
 
-fn buckle(p: vec3<f32>, a: vec3<f32>, b: vec3<f32>) -> vec3<f32> {
-    let c = b - a;
-    let d = length(c);
-    if d >= 2.0 * CELL * (1.0 - BUCKLE_STRAIN) || d < 1e-9 {
+// Unit normal of the cloth at particle (i, j) in xyz, w = 1 when defined (cpu.rs::surface_normal).
+fn surface_normal(base: u32, i: i32, j: i32) -> vec4<f32> {
+    let n = i32(GRID_N);
+    let r = u32(j * n + min(i + 1, n - 1));
+    let l = u32(j * n + max(i - 1, 0));
+    let u = u32(min(j + 1, n - 1) * n + i);
+    let d = u32(max(j - 1, 0) * n + i);
+    let c = cross(pred[base + r].xyz - pred[base + l].xyz, pred[base + u].xyz - pred[base + d].xyz);
+    let len = length(c);
+    if len > 1e-12 {
+        return vec4<f32>(c / len, 1.0);
+    }
+    return vec4<f32>(0.0);
+}
+
+fn tether(prm: InstanceParams, p: u32, q: vec3<f32>, t: f32) -> vec3<f32> {
+    let t1 = prm.t_descend;
+    if t <= t1 || t > t1 + prm.t_push + prm.t_dwell {
         return vec3<f32>(0.0);
     }
-    let ch = c / d;
-    let o = p - (a + b) * 0.5;
-    let perp = o - ch * dot(o, ch);
-    let h = sqrt(CELL * CELL - 0.25 * d * d);
-    let pl = length(perp);
-    if pl > 0.25 * h {
+    let c = effector_at(prm, t);
+    let anchor = vec3<f32>(c.x, c.y, prm.thickness);
+    let rest = rest_xy(p);
+    let reach = length(vec2<f32>(rest.x - prm.start_x, rest.y - prm.start_y)) + TETHER_SLACK;
+    let d = q - anchor;
+    let l = length(d);
+    if l <= reach {
         return vec3<f32>(0.0);
     }
-    let up = vec3<f32>(0.0, 0.0, 1.0) - ch * ch.z;
-    let ul = length(up);
-    if ul < 1e-6 {
-        return vec3<f32>(0.0);
-    }
-    let dir = up / ul;
-    return dir * h - perp;
+    return d * ((reach - l) / l);
 }
 
 fn closest_barycentric(p: vec3<f32>, a: vec3<f32>, b: vec3<f32>, c: vec3<f32>) -> vec3<f32> {

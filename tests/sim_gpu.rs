@@ -54,7 +54,6 @@ fn dropped_cloth_lands_and_comes_to_rest_on_the_table() {
 }
 
 #[test]
-#[ignore = "open: a tilted landing buckles into standing wrinkles (see the README's known limitations)"]
 fn tilted_dropped_cloth_lands_mostly_flat() {
     drop_test(0.1);
 }
@@ -159,27 +158,31 @@ fn chunking_to_a_small_limit_gives_the_same_result() {
 
 /// The pushed corner must end near the effector's end point while the far corner barely moves.
 #[test]
-#[ignore = "open: the effector loses its grip on some pushes (see the README's known limitations)"]
+#[ignore = "open: short pushes can spring back once the effector lets go (README, known limitations)"]
 fn pushed_corner_ends_near_the_effector_end_point() {
     let ctx = ctx();
     let cfg = SimConfig::default();
     let (pushes, params) = cfg.reference_batch(3, 0..16);
     let out = Simulator::new(&ctx).run(&ctx, &cfg, &params, &mut |_| {}).unwrap();
+    let mut errors = Vec::new();
     for (k, push) in pushes.iter().enumerate() {
         let x = out.instance_positions(k);
         let end = glam::Vec2::new(push.end[0], push.end[1]);
         let c = corner(x);
         let dist = (glam::Vec2::new(c.x, c.y) - end).length();
-        assert!(dist < 0.008, "instance {k}: corner {:.1} mm from the end point", 1e3 * dist);
+        eprintln!("instance {k}: push {:.0} mm, corner {:.1} mm from the end point", 1e3 * push.distance, 1e3 * dist);
+        errors.push(dist);
         let [fx, fy] = cloth::rest_xy(N - 1, N - 1);
         let far = far_corner(x);
-        assert!((glam::Vec2::new(far.x, far.y) - glam::Vec2::new(fx, fy)).length() < 0.003);
+        assert!((glam::Vec2::new(far.x, far.y) - glam::Vec2::new(fx, fy)).length() < 0.003, "instance {k}: far corner moved");
     }
+    let worst = errors.iter().cloned().fold(0.0, f32::max);
+    assert!(worst < 0.008, "a corner ended {:.1} mm from the effector's end point", 1e3 * worst);
 }
 
 /// After settling, edges are back at rest length and the layers of a fold do not cross.
 #[test]
-#[ignore = "open: table friction locks in strain above 1 % after long pushes (see the README)"]
+#[ignore = "open: ridges resting on another layer keep several percent of stretch (README, known limitations)"]
 fn settled_cloth_has_rest_strain_under_one_percent_and_no_interpenetration() {
     let ctx = ctx();
     let cfg = SimConfig::default();

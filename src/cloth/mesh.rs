@@ -146,12 +146,13 @@ pub fn self_intersections(positions: &[[f32; 4]]) -> u32 {
     count
 }
 
-/// Largest |length/rest − 1| over the structural edges of one cloth.
+/// Largest stretch (length/rest − 1, tension only) over the structural edges of one cloth.
+/// Compression is not strain here: cloth takes it up by buckling.
 pub fn max_structural_strain(positions: &[[f32; 4]]) -> f32 {
     edges()
         .into_iter()
         .filter(|[a, b]| b - a == 1 || b - a == GRID_N)
-        .map(|[a, b]| ((v3(positions[a as usize]) - v3(positions[b as usize])).length() / super::CELL - 1.0).abs())
+        .map(|[a, b]| (v3(positions[a as usize]) - v3(positions[b as usize])).length() / super::CELL - 1.0)
         .fold(0.0, f32::max)
 }
 

@@ -21,32 +21,58 @@ pub const EFFECTOR_RADIUS: f32 = 0.003;
 /// Triangles per cloth (two right triangles per cell).
 pub const TRIANGLES: u32 = 2 * (GRID_N - 1) * (GRID_N - 1);
 
-/// Side of one self-collision hash cell, m. Must be at least the self-collision distance so that a
-/// 3×3 cell query finds every close pair.
-pub const HASH_CELL: f32 = 0.004;
+/// Side of one hash cell for layer separation, m. At least the farthest a layer test reaches
+/// (3 mm along the normal and 3 mm sideways: 4.24 mm), so a 3×3 cell query finds every close pair.
+pub const HASH_CELL: f32 = 0.0045;
 /// Hash cells along x and y; positions wrap, so far particles only cost a distance test.
 pub const HASH_DIM: u32 = 32;
 /// Particle slots per hash cell; more particles than this in one cell is reported as overflow.
 pub const HASH_CAPACITY: u32 = 8;
 
-/// The 12-neighbour constraint stencil: (di, dj, kind) with kind 0 = stretch (structural edge),
-/// 1 = shear (diagonal), 2 = bending (distance across two cells).
-pub const STENCIL: [(i32, i32, u32); 12] = [
-    (1, 0, 0),
-    (-1, 0, 0),
-    (0, 1, 0),
-    (0, -1, 0),
-    (1, 1, 1),
-    (-1, -1, 1),
-    (1, -1, 1),
-    (-1, 1, 1),
-    (2, 0, 2),
-    (-2, 0, 2),
-    (0, 2, 2),
-    (0, -2, 2),
-];
+/// Distance-constraint families as (di, dj, kind): an edge joins particle (i, j) to
+/// (i + di, j + dj). Kind 0 = stretch (structural edges), 1 = shear (both cell diagonals),
+/// 2 = bending (distance across two cells). Each particle meets 12 of these edges.
+pub const CONSTRAINT_FAMILIES: [(i32, i32, u32); 6] = [(2, 0, 2), (0, 2, 2), (1, 1, 1), (1, -1, 1), (1, 0, 0), (0, 1, 0)];
 
-/// Rest length of a stencil constraint of the given kind, m.
+/// One Gauss–Seidel pass: edges of one kind that share no particle, so a GPU can project them all
+/// at once, in place, and in any order, with the same result.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ConstraintPass {
+    pub kind: u32,
+    /// Particle index pairs within one cloth.
+    pub edges: Vec<[u32; 2]>,
+}
+
+/// The constraint passes of one substep, in solve order: bending, shear, then stretch (the
+/// stiffest last, so it is the best satisfied). Each family is split into two colours by the
+/// parity of its start along the edge's direction (in blocks of two cells for bending).
+pub fn constraint_passes() -> Vec<ConstraintPass> {
+    let n = GRID_N as i32;
+    let mut passes = Vec::new();
+    for &(di, dj, kind) in CONSTRAINT_FAMILIES.iter() {
+        for colour in 0..2 {
+            let mut edges = Vec::new();
+            for j in 0..n {
+                for i in 0..n {
+                    let (bi, bj) = (i + di, j + dj);
+                    if bi < 0 || bj < 0 || bi >= n || bj >= n {
+                        continue;
+                    }
+                    let along = if di != 0 { i } else { j };
+                    let block = if kind == 2 { 2 } else { 1 };
+                    if (along / block) % 2 != colour {
+                        continue;
+                    }
+                    edges.push([particle_index(i as u32, j as u32), particle_index(bi as u32, bj as u32)]);
+                }
+            }
+            passes.push(ConstraintPass { kind, edges });
+        }
+    }
+    passes
+}
+
+/// Rest length of a constraint of the given kind, m.
 pub fn rest_length(kind: u32) -> f32 {
     match kind {
         0 => CELL,
@@ -111,15 +137,25 @@ pub struct Material {
     pub shear_compliance: f32,
     /// Compliance of the two-cell distance constraints that resist bending, m/N.
     pub bend_compliance: f32,
+    /// Compliance of stretch and shear edges while compressed, m/N. Stiff by default: a cloth that
+    /// may shrink in its plane stores the push as compression and springs back flat once the
+    /// effector lets go, where a stiff one has to buckle and fold.
+    pub compression_compliance: f32,
     /// Linear velocity damping rate, 1/s.
     pub damping: f32,
+    /// Damping of the distance constraints (XPBD stiffness-proportional damping), s. Compliant
+    /// constraints are springs: undamped, bending and compression ring at ~50 Hz for ever.
+    /// About 2·√(mass·compliance) damps them critically.
+    pub constraint_damping: f32,
     /// Half the cloth's thickness, m: particle centres rest this high above the table.
     pub thickness: f32,
     /// Height variation of the weave, m: each particle rests up to this much higher. A perfectly
     /// planar cloth on a plane can never leave it, so without it compression never buckles into folds.
     pub roughness: f32,
-    /// Minimum distance between non-adjacent particles of the same cloth, m (the fold thickness).
+    /// Distance kept between two layers of the same cloth, m (the thickness of a fold).
     pub self_distance: f32,
+    /// Friction coefficient between touching layers of the cloth (a fold on the cloth below).
+    pub self_friction: f32,
     /// Static and kinetic friction coefficients, cloth on table.
     pub table_static_friction: f32,
     pub table_kinetic_friction: f32,
@@ -136,12 +172,15 @@ impl Default for Material {
             stretch_compliance: 1e-6,
             shear_compliance: 1e-5,
             bend_compliance: 2.0,
+            compression_compliance: 1e-6,
             damping: 2.0,
+            constraint_damping: 0.005,
             thickness: 0.0005,
             roughness: 0.00005,
             self_distance: 0.003,
-            table_static_friction: 0.5,
-            table_kinetic_friction: 0.4,
+            self_friction: 0.5,
+            table_static_friction: 0.8,
+            table_kinetic_friction: 0.6,
             effector_static_friction: 1.0,
             effector_kinetic_friction: 0.8,
         }
@@ -163,10 +202,13 @@ impl Material {
             self.stretch_compliance,
             self.shear_compliance,
             self.bend_compliance,
+            self.compression_compliance,
             self.damping,
+            self.constraint_damping,
             self.thickness,
             self.roughness,
             self.self_distance,
+            self.self_friction,
             self.table_static_friction,
             self.table_kinetic_friction,
             self.effector_static_friction,
@@ -178,17 +220,17 @@ impl Material {
         if !(0.001..=10.0).contains(&self.areal_density) {
             return bad("areal_density must be within 0.001..10 kg/m²");
         }
-        if self.stretch_compliance < 0.0 || self.shear_compliance < 0.0 || self.bend_compliance < 0.0 {
+        if self.stretch_compliance < 0.0 || self.shear_compliance < 0.0 || self.bend_compliance < 0.0 || self.compression_compliance < 0.0 {
             return bad("compliances must be ≥ 0 m/N");
         }
         if !(0.00005..=0.002).contains(&self.thickness) {
             return bad("thickness must be within 0.05..2 mm");
         }
-        if self.self_distance > HASH_CELL || self.self_distance < 2.0 * self.thickness {
-            return bad("self_distance must lie within 2·thickness..4 mm (the hash cell)");
+        if self.self_distance > 0.003 || self.self_distance < 2.0 * self.thickness {
+            return bad("self_distance must lie within 2·thickness..3 mm");
         }
-        if self.damping < 0.0 || self.roughness < 0.0 {
-            return bad("damping and roughness must be ≥ 0");
+        if self.damping < 0.0 || self.roughness < 0.0 || self.constraint_damping < 0.0 || self.self_friction < 0.0 {
+            return bad("damping, constraint_damping, self_friction and roughness must be ≥ 0");
         }
         if self.table_kinetic_friction > self.table_static_friction
             || self.effector_kinetic_friction > self.effector_static_friction
@@ -208,18 +250,14 @@ pub fn wgsl_constants() -> String {
     c("GRID_N", format!("{GRID_N}u"));
     c("PARTICLES", format!("{PARTICLES}u"));
     c("CELL", format!("{CELL:e}"));
+    c("SIZE", format!("{SIZE:e}"));
     c("EFFECTOR_RADIUS", format!("{EFFECTOR_RADIUS:e}"));
     c("HASH_CELL", format!("{HASH_CELL:e}"));
     c("HASH_DIM", format!("{HASH_DIM}u"));
     c("HASH_CELLS", format!("{}u", HASH_DIM * HASH_DIM));
     c("HASH_CAPACITY", format!("{HASH_CAPACITY}u"));
-    // Functions with a switch rather than const arrays: a dynamically indexed const array becomes
-    // a per-invocation scratch copy on some drivers (llvmpipe among them), which is slow.
-    s.push_str("fn stencil(k: u32) -> vec3<i32> {\n    switch k {\n");
-    for (k, (i, j, kind)) in STENCIL.iter().enumerate() {
-        s.push_str(&format!("        case {k}u: {{ return vec3<i32>({i}, {j}, {kind}); }}\n"));
-    }
-    s.push_str("        default: { return vec3<i32>(0, 0, 0); }\n    }\n}\n");
+    // A function with a switch rather than a const array: a dynamically indexed const array
+    // becomes a per-invocation scratch copy on some drivers (llvmpipe among them), which is slow.
     s.push_str("fn rest_length(kind: u32) -> f32 {\n    switch kind {\n");
     for kind in 0..3 {
         s.push_str(&format!("        case {kind}u: {{ return {:e}; }}\n", rest_length(kind)));
@@ -245,6 +283,26 @@ mod tests {
             let cross = (p[1][0] - p[0][0]) * (p[2][1] - p[0][1]) - (p[1][1] - p[0][1]) * (p[2][0] - p[0][0]);
             assert!(cross > 0.0);
         }
+    }
+
+    #[test]
+    fn constraint_passes_are_conflict_free_and_cover_every_edge_once() {
+        let passes = constraint_passes();
+        assert_eq!(passes.len(), 12);
+        let mut all = std::collections::HashSet::new();
+        for pass in &passes {
+            let mut seen = std::collections::HashSet::new();
+            for &[a, b] in &pass.edges {
+                assert!(seen.insert(a) && seen.insert(b), "particle shared within a pass");
+                let (ai, aj, bi, bj) = (a % GRID_N, a / GRID_N, b % GRID_N, b / GRID_N);
+                let d = ((ai as f32 - bi as f32).powi(2) + (aj as f32 - bj as f32).powi(2)).sqrt() * CELL;
+                assert!((d - rest_length(pass.kind)).abs() < 1e-6);
+                assert!(all.insert((a.min(b), a.max(b))), "edge twice");
+            }
+        }
+        // 12 constraints per interior particle, each shared by two particles.
+        let expected = 2 * 25 * 26 + 2 * 25 * 25 + 2 * 24 * 26;
+        assert_eq!(all.len(), expected);
     }
 
     #[test]

@@ -1,23 +1,20 @@
 //! The CPU reference: a plain, serial implementation of exactly the step the shaders run
 //! (`shaders/sim_solve.wgsl`, `shaders/sim_check.wgsl`). The tests hold the GPU to it.
 //!
-//! One substep, per particle, reading only the previous substep's state (a Jacobi gather, so the
-//! order of particles does not matter and the GPU can run them all at once):
-//! 1. predict: damp the velocity, add gravity, move;
-//! 2. XPBD distance constraints of the 12-neighbour stencil (stretch, shear, bending), relaxed;
-//! 3. self-collision against non-adjacent particles of the same cloth closer than `self_distance`,
-//!    summed in fixed point so the sum does not depend on the order the hash grid lists them in;
-//! 4. table contact with Coulomb friction (static: undo the slip; kinetic: shorten it);
-//! 5. effector contact against the incident triangles, with friction relative to the effector;
-//! 6. never below the table; velocity from the position change.
+//! One substep:
+//! 1. predict every particle: damp the velocity, add gravity, move;
+//! 2. project the distance constraints (bending, shear, stretch) in twelve passes of edges that
+//!    share no particle (graph colouring: Gauss–Seidel from pass to pass, parallel and order-free
+//!    within one), XPBD with compliances in m/N and stiffness-proportional damping;
+//! 4.–7. then, per particle, reading only the result of 2 (a gather, so the particles can run in
+//!    any order): the effector tether, layer separation against other parts of the same cloth,
+//!    table contact with Coulomb friction, effector contact with friction; never below the table;
+//!    velocity from the motion.
 
 use super::layout::{InstanceParams, InstanceState};
 use super::SimConfig;
-use crate::cloth::{self, EFFECTOR_RADIUS, GRID_N, HASH_CELL, HASH_DIM, PARTICLES, STENCIL};
+use crate::cloth::{self, EFFECTOR_RADIUS, GRID_N, HASH_CELL, HASH_DIM, PARTICLES};
 use glam::{Vec2, Vec3};
-
-/// Fixed-point scale of self-collision corrections: 1 unit = 1 nm, so ±2 m fit an i32.
-pub const FIXED_SCALE: f32 = 1.0e9;
 
 /// Particles at a check farther than this from a finite number are flagged non-finite, m.
 pub const FINITE_LIMIT: f32 = 1.0e6;
@@ -26,17 +23,22 @@ pub const FINITE_LIMIT: f32 = 1.0e6;
 /// its radius, the contact thickness allowance (≤ 2 mm) and a cell diagonal, m.
 pub const EFFECTOR_REACH: f32 = EFFECTOR_RADIUS + 0.002 + 1.5 * cloth::CELL;
 
-/// Share of the relaxation given to the buckling correction.
-pub const BUCKLE_WEIGHT: f32 = 0.2;
+/// Particles within this many grid steps of each other (in both i and j) never self-collide: a
+/// tight crease brings them closer than the self-collision distance, and pushing them apart would
+/// stretch the crease open.
+pub const SELF_EXCLUDE: i32 = 2;
 
-/// Compression of a row's chord below which it stays in plane (small compressions are taken up
-/// by the stretch constraints; only real pushes buckle).
-pub const BUCKLE_STRAIN: f32 = 0.03;
+/// Slack of the effector tethers, m.
+pub const TETHER_SLACK: f32 = 0.0005;
+
+/// Sideways reach of a particle's share of its layer, m: a little over half a cell diagonal, so
+/// the shares of a flat layer cover it without gaps.
+pub const LAYER_REACH: f32 = 0.75 * cloth::CELL;
 
 /// The solver constants above as WGSL source.
 pub fn wgsl_constants() -> String {
     format!(
-        "const FIXED_SCALE: f32 = {FIXED_SCALE:e};\nconst FINITE_LIMIT: f32 = {FINITE_LIMIT:e};\nconst BUCKLE_WEIGHT: f32 = {BUCKLE_WEIGHT:e};\nconst BUCKLE_STRAIN: f32 = {BUCKLE_STRAIN:e};\nconst EFFECTOR_REACH: f32 = {EFFECTOR_REACH:e};\n"
+        "const FINITE_LIMIT: f32 = {FINITE_LIMIT:e};\nconst LAYER_REACH: f32 = {LAYER_REACH:e};\nconst EFFECTOR_REACH: f32 = {EFFECTOR_REACH:e};\nconst TETHER_SLACK: f32 = {TETHER_SLACK:e};\nconst SELF_EXCLUDE: i32 = {SELF_EXCLUDE};\n"
     )
 }
 
@@ -61,15 +63,18 @@ pub fn effector_at(prm: &InstanceParams, t: f32) -> (Vec3, bool) {
     let end = Vec2::new(prm.end_x, prm.end_y);
     let t1 = prm.t_descend;
     let t2 = t1 + prm.t_push;
-    let t3 = t2 + prm.t_lift;
+    let t2d = t2 + prm.t_dwell;
+    let t3 = t2d + prm.t_lift;
     if t <= t1 {
         let s = t / prm.t_descend;
         (start.extend(prm.hover_z + (prm.press_z - prm.hover_z) * s), true)
     } else if t <= t2 {
         let s = (t - t1) / prm.t_push;
         ((start + (end - start) * s).extend(prm.press_z), true)
+    } else if t <= t2d {
+        (end.extend(prm.press_z), true)
     } else if t <= t3 {
-        let s = (t - t2) / prm.t_lift;
+        let s = (t - t2d) / prm.t_lift;
         (end.extend(prm.press_z + (prm.hover_z - prm.press_z) * s), true)
     } else {
         (end.extend(prm.hover_z), false)
@@ -119,35 +124,57 @@ pub fn closest_barycentric(p: Vec3, a: Vec3, b: Vec3, c: Vec3) -> Vec3 {
     Vec3::new(1.0 - v - w, v, w)
 }
 
-/// The buckling correction of a particle at `p` between its row (or column) neighbours `a`, `b`.
-///
-/// Cloth is nearly inextensible, so a compressed row must leave its chord. A Jacobi gather cannot
-/// find that escape by itself: for three particles in line the two stretch corrections of the
-/// middle one cancel exactly. While the particle is still nearly in line with a chord compressed
-/// by more than [`BUCKLE_STRAIN`], this moves it towards the circle of positions that keep both
-/// its edges at rest length, upward (the table is below); once it is bent, it does nothing.
-pub fn buckle(p: Vec3, a: Vec3, b: Vec3) -> Vec3 {
-    let c = b - a;
-    let d = c.length();
-    if d >= 2.0 * cloth::CELL * (1.0 - BUCKLE_STRAIN) || d < 1e-9 {
+/// Unit normal of the cloth at particle (i, j) from its row and column neighbours (one-sided at
+/// the border), or `None` where the cloth is folded flat onto itself there.
+pub fn surface_normal(q: &dyn Fn(u32) -> Vec3, i: i32, j: i32) -> Option<Vec3> {
+    let n = GRID_N as i32;
+    let at = |a: i32, b: i32| q((b.clamp(0, n - 1) * n + a.clamp(0, n - 1)) as u32);
+    let u = at(i + 1, j) - at(i - 1, j);
+    let v = at(i, j + 1) - at(i, j - 1);
+    let c = u.cross(v);
+    let l = c.length();
+    (l > 1e-12).then(|| c / l)
+}
+
+/// How far particle `q` (start of substep `x`) intrudes into the layer of width `self_distance`
+/// around particle `qo` (`xo`), measured along the normal `nrm`, and from which side (0: +normal,
+/// 1: −normal). The side is the one the particle was on at the start of the substep, so a layer
+/// cannot be pushed through. Only particles within [`LAYER_REACH`] sideways count: every point of
+/// a layer has one of its particles that close, so layers keep an even distance instead of resting
+/// on particle-sized bumps.
+pub fn layer_intrusion(prm: &InstanceParams, nrm: Vec3, q: Vec3, x: Vec3, qo: Vec3, xo: Vec3) -> Option<(usize, f32)> {
+    let d = q - qo;
+    let h = d.dot(nrm);
+    if (d - nrm * h).length() >= LAYER_REACH {
+        return None;
+    }
+    let h0 = (x - xo).dot(nrm);
+    let above = if h0 != 0.0 { h0 > 0.0 } else { h >= 0.0 };
+    let depth = if above { prm.self_distance - h } else { prm.self_distance + h };
+    (depth > 0.0).then_some((if above { 0 } else { 1 }, depth))
+}
+
+/// Long-range attachment to the pressed point (Kim et al. 2012): while the effector pushes (and
+/// holds at the end), no
+/// particle may be farther from the grip than it was from the press point in the flat cloth (plus
+/// [`TETHER_SLACK`]). A pinched cloth is inextensible, but one Gauss–Seidel sweep per substep
+/// passes the pull on only a few cells a substep, and the cloth behind the effector would stretch. Returns the correction
+/// for a particle (index `p`) currently at `q`.
+pub fn tether(prm: &InstanceParams, p: u32, q: Vec3, t: f32) -> Vec3 {
+    let t1 = prm.t_descend;
+    if t <= t1 || t > t1 + prm.t_push + prm.t_dwell {
         return Vec3::ZERO;
     }
-    let ch = c / d;
-    let o = p - (a + b) * 0.5;
-    let perp = o - ch * o.dot(ch);
-    let h = (cloth::CELL * cloth::CELL - 0.25 * d * d).sqrt();
-    let pl = perp.length();
-    if pl > 0.25 * h {
-        // Already bent: stretch, bending and gravity take it from here.
+    let (c, _) = effector_at(prm, t);
+    let anchor = Vec3::new(c.x, c.y, prm.thickness);
+    let [rx, ry] = cloth::rest_xy(p % GRID_N, p / GRID_N);
+    let reach = Vec2::new(rx - prm.start_x, ry - prm.start_y).length() + TETHER_SLACK;
+    let d = q - anchor;
+    let l = d.length();
+    if l <= reach {
         return Vec3::ZERO;
     }
-    let up = Vec3::Z - ch * ch.z;
-    let ul = up.length();
-    if ul < 1e-6 {
-        return Vec3::ZERO;
-    }
-    let dir = up / ul;
-    dir * h - perp
+    d * ((reach - l) / l)
 }
 
 /// Wrapped self-collision hash cell of a position (as the GPU grid computes it).
@@ -165,73 +192,72 @@ fn cells_adjacent(a: (i32, i32), b: (i32, i32)) -> bool {
     near(a.0, b.0) && near(a.1, b.1)
 }
 
-/// One substep of one particle. `x`, `v` are the instance's positions and velocities at the start
-/// of the substep; `step` is the number of substeps already done.
-pub fn solve_particle(prm: &InstanceParams, x: &[[f32; 4]], v: &[[f32; 4]], p: u32, step: u32, dt: f32, collide: bool) -> ([f32; 4], [f32; 4]) {
-    let pred = |q: u32| predict(v3(x[q as usize]), v3(v[q as usize]), prm, dt);
-    let xi = v3(x[p as usize]);
-    let pi = pred(p);
-    let (i, j) = ((p % GRID_N) as i32, (p / GRID_N) as i32);
+/// 2. One edge's XPBD projection (a single iteration, so the multiplier starts at zero), with
+/// stiffness-proportional damping (Macklin et al. 2016, eq. 26) against the motion since the start
+/// of the substep (`xa`, `xb`).
+pub fn project_edge(prm: &InstanceParams, kind: u32, pa: Vec3, pb: Vec3, xa: Vec3, xb: Vec3, dt: f32) -> (Vec3, Vec3) {
+    let d = pa - pb;
+    let l = d.length();
+    if l < 1e-9 {
+        return (pa, pb);
+    }
+    let c = l - cloth::rest_length(kind);
+    let compliance = match kind {
+        _ if kind < 2 && c < 0.0 => prm.compression_compliance,
+        0 => prm.stretch_compliance,
+        1 => prm.shear_compliance,
+        _ => prm.bend_compliance,
+    };
+    let alpha = compliance / (dt * dt);
+    let gamma = compliance * prm.constraint_damping / dt;
     let w = prm.inv_mass;
+    let n = d / l;
+    let closing = n.dot((pa - xa) - (pb - xb));
+    let dlambda = (-c - gamma * closing) / ((1.0 + gamma) * (w + w) + alpha);
+    let corr = n * (w * dlambda);
+    (pa + corr, pb - corr)
+}
+
+/// 4–7. Everything after the constraint passes, for one particle: the effector tether, layer
+/// separation, table and effector contact, velocity. `x` holds the instance's positions at the
+/// start of the substep, `q` its positions after the constraint passes; `step` substeps are done.
+pub fn collide_particle(prm: &InstanceParams, x: &[[f32; 4]], q: &[[f32; 4]], p: u32, step: u32, dt: f32, collide: bool) -> ([f32; 4], [f32; 4]) {
+    let qv = |k: u32| v3(q[k as usize]);
+    let xi = v3(x[p as usize]);
+    let qi = qv(p);
+    let (i, j) = ((p % GRID_N) as i32, (p / GRID_N) as i32);
     let n = GRID_N as i32;
-
-    // 2. Distance constraints.
     let mut dx = Vec3::ZERO;
-    for &(di, dj, kind) in STENCIL.iter() {
-        let (ni, nj) = (i + di, j + dj);
-        if ni < 0 || nj < 0 || ni >= n || nj >= n {
-            continue;
-        }
-        let d = pi - pred((nj * n + ni) as u32);
-        let l = d.length();
-        if l < 1e-9 {
-            continue;
-        }
-        let compliance = match kind {
-            0 => prm.stretch_compliance,
-            1 => prm.shear_compliance,
-            _ => prm.bend_compliance,
-        };
-        let alpha = compliance / (dt * dt);
-        let lambda = -(l - cloth::rest_length(kind)) / (w + w + alpha);
-        dx += d * (prm.relaxation * w * lambda / l);
-    }
 
-    // 2b. Buckling: a compressed row or column escapes out of its chord's line (see `buckle`).
-    for (di, dj) in [(1, 0), (0, 1)] {
-        let (ai, aj, bi, bj) = (i - di, j - dj, i + di, j + dj);
-        if ai < 0 || aj < 0 || bi >= n || bj >= n {
-            continue;
-        }
-        dx += buckle(pi, pred((aj * n + ai) as u32), pred((bj * n + bi) as u32)) * (prm.relaxation * BUCKLE_WEIGHT);
-    }
+    // 4. Tether to the effector's grip while it pushes.
+    dx += tether(prm, p, qi + dx, (step + 1) as f32 * dt);
 
-    // 3. Self-collision, in fixed point.
-    let home = hash_cell(xi);
-    let mut acc = [0i32; 3];
-    for q in (0..PARTICLES).filter(|_| collide) {
-        let (qi, qj) = ((q % GRID_N) as i32, (q / GRID_N) as i32);
-        if (qi - i).abs() <= 1 && (qj - j).abs() <= 1 {
-            continue;
-        }
-        if !cells_adjacent(home, hash_cell(v3(x[q as usize]))) {
-            continue;
-        }
-        let d = pi - pred(q);
-        let l = d.length();
-        if l >= prm.self_distance || l < 1e-9 {
-            continue;
-        }
-        let c = d * (0.5 * prm.relaxation * (prm.self_distance - l) / l);
-        for k in 0..3 {
-            acc[k] = acc[k].wrapping_add((c[k] * FIXED_SCALE + 0.5).floor() as i32);
+    // 5. Layers: keep other layers of the cloth `self_distance` away along this particle's normal.
+    let nrm = surface_normal(&qv, i, j);
+    let mut lift = [0.0f32; 2]; // deepest intrusion from the +normal and the −normal side
+    if let (true, Some(nrm)) = (collide, nrm) {
+        let home = hash_cell(xi);
+        for o in 0..PARTICLES {
+            let (oi, oj) = ((o % GRID_N) as i32, (o / GRID_N) as i32);
+            if (oi - i).abs() <= SELF_EXCLUDE && (oj - j).abs() <= SELF_EXCLUDE {
+                continue;
+            }
+            if !cells_adjacent(home, hash_cell(v3(x[o as usize]))) {
+                continue;
+            }
+            if let Some((side, depth)) = layer_intrusion(prm, nrm, qi, xi, qv(o), v3(x[o as usize])) {
+                lift[side] = lift[side].max(depth);
+            }
         }
     }
-    dx += Vec3::new(acc[0] as f32, acc[1] as f32, acc[2] as f32) / FIXED_SCALE;
+    let separation = lift[0] - lift[1];
+    if let Some(nrm) = nrm {
+        dx += nrm * (prm.relaxation * separation);
+    }
 
-    let mut pn = pi + dx;
+    let mut pn = qi + dx;
 
-    // 4. Table.
+    // 6. Table.
     let r = rest_height(prm, p);
     if pn.z < r {
         let depth = r - pn.z;
@@ -248,10 +274,10 @@ pub fn solve_particle(prm: &InstanceParams, x: &[[f32; 4]], v: &[[f32; 4]], p: u
         }
     }
 
-    // 5. Effector, against the (up to six) triangles that contain this particle.
+    // 7. Effector, against the (up to six) triangles that contain this particle.
     let (c0, _) = effector_at(prm, step as f32 * dt);
     let (c1, active) = effector_at(prm, (step + 1) as f32 * dt);
-    if active && (pi - c1).length() < EFFECTOR_REACH {
+    if active && (qi - c1).length() < EFFECTOR_REACH {
         let mut push = Vec3::ZERO;
         let mut count = 0u32;
         let mut grip = 0.0f32;
@@ -266,43 +292,55 @@ pub fn solve_particle(prm: &InstanceParams, x: &[[f32; 4]], v: &[[f32; 4]], p: u
                 let d = a + GRID_N;
                 for tri in [[a, b, c], [a, c, d]] {
                     let Some(slot) = tri.iter().position(|&t| t == p) else { continue };
-                    let pa = pred(tri[0]);
-                    let pb = pred(tri[1]);
-                    let pc = pred(tri[2]);
+                    let (pa, pb, pc) = (qv(tri[0]), qv(tri[1]), qv(tri[2]));
                     let bary = closest_barycentric(c1, pa, pb, pc);
-                    let q = pa * bary.x + pb * bary.y + pc * bary.z;
-                    let diff = q - c1;
+                    let near = pa * bary.x + pb * bary.y + pc * bary.z;
+                    let diff = near - c1;
                     let dist = diff.length();
-                    let pen = EFFECTOR_RADIUS + prm.thickness - dist;
-                    if pen > 0.0 && dist > 1e-9 {
-                        push += diff * (pen * bary[slot] / (dist * bary.dot(bary)));
+                    // Touching: within the effector's radius plus the cloth's half thickness. Pushed
+                    // aside only past the squeezed thickness, so a pressed cloth is not squirted out
+                    // sideways; the squeeze is what the friction grips with.
+                    let touch = EFFECTOR_RADIUS + prm.thickness - dist;
+                    if touch > 0.0 && dist > 1e-9 {
+                        grip = grip.max(touch);
                         count += 1;
-                        grip = grip.max(pen);
+                        let pen = touch - prm.press_depth;
+                        if pen > 0.0 {
+                            push += diff * (pen * bary[slot] / (dist * bary.dot(bary)));
+                        }
                     }
                 }
             }
         }
         if count > 0 {
-            let corr = push / count as f32;
-            let dn = corr.length();
-            pn += corr;
-            if dn > 0.0 {
-                let nrm = corr / dn;
-                let mut rel = (pn - xi) - (c1 - c0);
-                rel -= nrm * rel.dot(nrm);
-                let rl = rel.length();
-                // The friction budget is the contact's depth: every vertex of a pressed triangle is
-                // held, not just the one nearest the effector.
-                if rl < prm.effector_mu_s * grip {
-                    pn -= rel;
-                } else if rl > 0.0 {
-                    pn -= rel * (prm.effector_mu_k * grip / rl).min(1.0);
-                }
+            pn += push / count as f32;
+            // Friction in the table's plane (the effector presses the cloth onto the table), with
+            // the contact's depth as its budget: every vertex of a pressed triangle is held.
+            let mut rel = (pn - xi) - (c1 - c0);
+            rel.z = 0.0;
+            let rl = rel.length();
+            if rl < prm.effector_mu_s * grip {
+                pn -= rel;
+            } else if rl > 0.0 {
+                pn -= rel * (prm.effector_mu_k * grip / rl).min(1.0);
             }
         }
     }
 
-    // 6. Never below the table (the effector may have pressed it there).
+    // Friction against the layer this particle rests on (taken as still), as on the table.
+    if let (Some(nrm), true) = (nrm, separation != 0.0) {
+        let mut slip = pn - xi;
+        slip -= nrm * slip.dot(nrm);
+        let sl = slip.length();
+        let budget = prm.self_friction * prm.relaxation * separation.abs();
+        if sl < budget {
+            pn -= slip;
+        } else if sl > 0.0 {
+            pn -= slip * (budget / sl);
+        }
+    }
+
+    // Never below the table (the effector may have pressed it there).
     pn.z = pn.z.max(r);
     let vn = (pn - xi) / dt;
     ([pn.x, pn.y, pn.z, 1.0], [vn.x, vn.y, vn.z, 0.0])
@@ -336,10 +374,10 @@ pub fn check_stats(prm: &InstanceParams, x: &[[f32; 4]], v: &[[f32; 4]], step: u
         s.max_speed = s.max_speed.max(v3(vp).length());
         let (i, j) = (p % GRID_N, p / GRID_N);
         if i + 1 < GRID_N {
-            s.max_strain = s.max_strain.max(((xi - v3(x[p as usize + 1])).length() / cloth::CELL - 1.0).abs());
+            s.max_strain = s.max_strain.max((xi - v3(x[p as usize + 1])).length() / cloth::CELL - 1.0);
         }
         if j + 1 < GRID_N {
-            s.max_strain = s.max_strain.max(((xi - v3(x[(p + GRID_N) as usize])).length() / cloth::CELL - 1.0).abs());
+            s.max_strain = s.max_strain.max((xi - v3(x[(p + GRID_N) as usize])).length() / cloth::CELL - 1.0);
         }
         s.max_ground_penetration = s.max_ground_penetration.max(rest_height(prm, p) - xi.z);
         if active {
@@ -396,9 +434,11 @@ impl CpuBatch {
         Self { params, positions, velocities, states, step: 0 }
     }
 
-    /// Advances every unfinished instance by one substep, then checks if `check` is true.
-    pub fn substep(&mut self, dt: f32, check: bool, collide: bool) {
+    /// Advances every unfinished instance by one substep (`iterations` sweeps over the constraint
+    /// passes), then checks if `check` is true.
+    pub fn substep(&mut self, dt: f32, iterations: u32, check: bool, collide: bool) {
         let np = PARTICLES as usize;
+        let passes = cloth::constraint_passes();
         let mut nx = self.positions.clone();
         let mut nv = self.velocities.clone();
         for (k, prm) in self.params.iter().enumerate() {
@@ -407,8 +447,26 @@ impl CpuBatch {
             }
             let range = k * np..(k + 1) * np;
             let (x, v) = (&self.positions[range.clone()], &self.velocities[range.clone()]);
+            // 1. Predict.
+            let mut q: Vec<[f32; 4]> = x
+                .iter()
+                .zip(v)
+                .map(|(a, b)| {
+                    let p = predict(v3(*a), v3(*b), prm, dt);
+                    [p.x, p.y, p.z, 1.0]
+                })
+                .collect();
+            // 2. Constraint passes, Gauss–Seidel from pass to pass.
+            for pass in (0..iterations).flat_map(|_| passes.iter()) {
+                for &[a, b] in &pass.edges {
+                    let (pa, pb) = project_edge(prm, pass.kind, v3(q[a as usize]), v3(q[b as usize]), v3(x[a as usize]), v3(x[b as usize]), dt);
+                    q[a as usize] = [pa.x, pa.y, pa.z, 1.0];
+                    q[b as usize] = [pb.x, pb.y, pb.z, 1.0];
+                }
+            }
+            // 4–7. Contacts.
             for p in 0..PARTICLES {
-                let (a, b) = solve_particle(prm, x, v, p, self.step, dt, collide);
+                let (a, b) = collide_particle(prm, x, &q, p, self.step, dt, collide);
                 nx[k * np + p as usize] = a;
                 nv[k * np + p as usize] = b;
             }
@@ -438,7 +496,7 @@ pub fn run(cfg: &SimConfig, params: &[InstanceParams], limit: Option<u32>) -> cr
     let mut batch = CpuBatch::new(params.to_vec());
     while batch.step < max_steps {
         let check = (batch.step + 1) % cfg.check_interval == 0;
-        batch.substep(cfg.dt, check, cfg.collides(batch.step));
+        batch.substep(cfg.dt, cfg.iterations, check, cfg.collides(batch.step));
         // The GPU looks at the done flags once per submission; stopping in between changes nothing
         // because done instances no longer move.
         if check && batch.all_done() {

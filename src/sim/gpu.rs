@@ -1,7 +1,7 @@
 //! The simulator's GPU pipelines: the self-collision hash grid, the XPBD substep and the check.
 //! One struct per pipeline; [`SimChunk`] owns the buffers of one chunk of instances.
 
-use super::layout::{InstanceParams, InstanceState, StepUniform};
+use super::layout::{InstanceParams, InstanceState, PassUniform, StepUniform};
 use super::{initial_positions, SimConfig, SimOutput};
 use crate::cloth::{self, HASH_CAPACITY, HASH_DIM, PARTICLES};
 use crate::gpu::GpuContext;
@@ -13,16 +13,18 @@ pub const SUBMIT_STEPS: u32 = 64;
 const WORKGROUP: u32 = 128;
 const HASH_CELLS: u64 = (HASH_DIM * HASH_DIM) as u64;
 const VEC4: u64 = 16;
+const UNIFORM_SIZE: u64 = 16;
 
 /// Full WGSL source of a simulation shader: shared constants and structs, common functions, body.
 pub fn shader_source(body: &str) -> String {
     format!(
-        "{}{}\n{}\n{}\n{}\n{}\n{}",
+        "{}{}\n{}\n{}\n{}\n{}\n{}\n{}",
         cloth::wgsl_constants(),
         super::cpu::wgsl_constants(),
         InstanceParams::wgsl(),
         InstanceState::wgsl(),
         StepUniform::wgsl(),
+        PassUniform::wgsl(),
         include_str!("../../shaders/sim_common.wgsl"),
         body
     )
@@ -48,16 +50,28 @@ fn storage(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
     }
 }
 
-fn step_uniform_entry() -> wgpu::BindGroupLayoutEntry {
+/// A 16-byte uniform read through a dynamic offset (the step, or the constraint pass).
+fn dynamic_uniform(binding: u32) -> wgpu::BindGroupLayoutEntry {
     wgpu::BindGroupLayoutEntry {
-        binding: 0,
+        binding,
         visibility: wgpu::ShaderStages::COMPUTE,
         ty: wgpu::BindingType::Buffer {
             ty: wgpu::BufferBindingType::Uniform,
             has_dynamic_offset: true,
-            min_binding_size: wgpu::BufferSize::new(std::mem::size_of::<StepUniform>() as u64),
+            min_binding_size: wgpu::BufferSize::new(UNIFORM_SIZE),
         },
         count: None,
+    }
+}
+
+fn step_uniform_entry() -> wgpu::BindGroupLayoutEntry {
+    dynamic_uniform(0)
+}
+
+fn uniform_binding(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
+    wgpu::BindGroupEntry {
+        binding,
+        resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding { buffer, offset: 0, size: wgpu::BufferSize::new(UNIFORM_SIZE) }),
     }
 }
 
@@ -77,17 +91,11 @@ fn pipeline(device: &wgpu::Device, label: &str, layout: &wgpu::BindGroupLayout, 
     })
 }
 
-fn bind(device: &wgpu::Device, label: &str, layout: &wgpu::BindGroupLayout, buffers: &[&wgpu::Buffer], uniform: &wgpu::Buffer) -> wgpu::BindGroup {
-    let mut entries = vec![wgpu::BindGroupEntry {
-        binding: 0,
-        resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
-            buffer: uniform,
-            offset: 0,
-            size: wgpu::BufferSize::new(std::mem::size_of::<StepUniform>() as u64),
-        }),
-    }];
+/// Binds `uniforms` (dynamic-offset uniforms) first, then `buffers` as storage, in binding order.
+fn bind(device: &wgpu::Device, label: &str, layout: &wgpu::BindGroupLayout, uniforms: &[&wgpu::Buffer], buffers: &[&wgpu::Buffer]) -> wgpu::BindGroup {
+    let mut entries: Vec<wgpu::BindGroupEntry> = uniforms.iter().enumerate().map(|(k, u)| uniform_binding(k as u32, u)).collect();
     for (k, b) in buffers.iter().enumerate() {
-        entries.push(wgpu::BindGroupEntry { binding: k as u32 + 1, resource: b.as_entire_binding() });
+        entries.push(wgpu::BindGroupEntry { binding: (uniforms.len() + k) as u32, resource: b.as_entire_binding() });
     }
     device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(label), layout, entries: &entries })
 }
@@ -114,10 +122,12 @@ impl GridPipeline {
     }
 }
 
-/// One XPBD substep for every particle.
+/// One XPBD substep: predict, the constraint passes, then contacts (three entry points, one layout).
 pub struct SolvePipeline {
     layout: wgpu::BindGroupLayout,
-    pipeline: wgpu::ComputePipeline,
+    predict: wgpu::ComputePipeline,
+    project: wgpu::ComputePipeline,
+    collide: wgpu::ComputePipeline,
 }
 
 impl SolvePipeline {
@@ -125,19 +135,26 @@ impl SolvePipeline {
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("solve layout"),
             entries: &[
-                step_uniform_entry(),
-                storage(1, true),
+                dynamic_uniform(0),
+                dynamic_uniform(1),
                 storage(2, true),
                 storage(3, true),
                 storage(4, true),
                 storage(5, false),
                 storage(6, false),
-                storage(7, true),
+                storage(7, false),
                 storage(8, true),
+                storage(9, true),
+                storage(10, true),
             ],
         });
         let m = module(device, "sim_solve.wgsl", include_str!("../../shaders/sim_solve.wgsl"));
-        Self { pipeline: pipeline(device, "solve", &layout, &m, "solve"), layout }
+        Self {
+            predict: pipeline(device, "predict", &layout, &m, "predict_step"),
+            project: pipeline(device, "project", &layout, &m, "project"),
+            collide: pipeline(device, "collide", &layout, &m, "collide"),
+            layout,
+        }
     }
 }
 
@@ -166,6 +183,10 @@ pub struct Simulator {
     /// Largest number of instances one chunk may hold on this device.
     pub max_chunk: usize,
     uniform_stride: u64,
+    /// The constraint passes' edges, concatenated, and one `PassUniform` per pass.
+    edges: wgpu::Buffer,
+    passes: wgpu::Buffer,
+    pass_counts: Vec<u32>,
 }
 
 /// The GPU buffers of one chunk of instances, kept on the GPU after the run so later stages (the
@@ -175,8 +196,9 @@ pub struct SimChunk {
     /// Substeps executed.
     pub substeps: u32,
     pos: [wgpu::Buffer; 2],
-    vel: [wgpu::Buffer; 2],
+    vel: wgpu::Buffer,
     state: wgpu::Buffer,
+    _pred: wgpu::Buffer,
     _params: wgpu::Buffer,
     _grid_count: wgpu::Buffer,
     _grid_slot: wgpu::Buffer,
@@ -194,7 +216,7 @@ impl SimChunk {
     }
 
     pub fn read_velocities(&self, ctx: &GpuContext) -> Result<Vec<[f32; 4]>> {
-        let bytes = ctx.read_buffer(&self.vel[(self.substeps % 2) as usize], self.instances as u64 * PARTICLES as u64 * VEC4)?;
+        let bytes = ctx.read_buffer(&self.vel, self.instances as u64 * PARTICLES as u64 * VEC4)?;
         Ok(bytemuck::cast_slice(&bytes).to_vec())
     }
 
@@ -216,12 +238,30 @@ impl Simulator {
         let align = l.min_uniform_buffer_offset_alignment as u64;
         let uniform_stride = (std::mem::size_of::<StepUniform>() as u64).div_ceil(align) * align;
         log::debug!("simulator: at most {max_chunk} instances per chunk");
+        let constraint_passes = cloth::constraint_passes();
+        let mut edges: Vec<[u32; 2]> = Vec::new();
+        let mut pass_data = vec![0u8; uniform_stride as usize * constraint_passes.len()];
+        for (k, pass) in constraint_passes.iter().enumerate() {
+            let u = PassUniform { offset: edges.len() as u32, count: pass.edges.len() as u32, kind: pass.kind, _pad: 0 };
+            let at = k * uniform_stride as usize;
+            pass_data[at..at + UNIFORM_SIZE as usize].copy_from_slice(bytemuck::bytes_of(&u));
+            edges.extend(&pass.edges);
+        }
+        let dev = &ctx.device;
+        let edges = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("constraint edges"), contents: bytemuck::cast_slice(&edges), usage: wgpu::BufferUsages::STORAGE });
+        let passes = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("constraint passes"), contents: &pass_data, usage: wgpu::BufferUsages::UNIFORM });
+        // A project dispatch has one thread per edge of the pass per instance.
+        let widest = constraint_passes.iter().map(|p| p.edges.len() as u64).max().unwrap_or(1);
+        let max_chunk = max_chunk.min((l.max_compute_workgroups_per_dimension as u64 * WORKGROUP as u64 / widest) as usize).max(1);
         Self {
-            grid: GridPipeline::new(&ctx.device),
-            solve: SolvePipeline::new(&ctx.device),
-            check: CheckPipeline::new(&ctx.device),
+            grid: GridPipeline::new(dev),
+            solve: SolvePipeline::new(dev),
+            check: CheckPipeline::new(dev),
             max_chunk,
             uniform_stride,
+            edges,
+            passes,
+            pass_counts: constraint_passes.iter().map(|p| p.edges.len() as u32).collect(),
         }
     }
 
@@ -267,7 +307,8 @@ impl Simulator {
         };
         let v0 = vec![[0f32; 4]; x0.len()];
         let pos = [init("positions A", bytemuck::cast_slice(&x0), store | wgpu::BufferUsages::VERTEX), init("positions B", bytemuck::cast_slice(&x0), store | wgpu::BufferUsages::VERTEX)];
-        let vel = [init("velocities A", bytemuck::cast_slice(&v0), store), init("velocities B", bytemuck::cast_slice(&v0), store)];
+        let vel = init("velocities", bytemuck::cast_slice(&v0), store);
+        let pred = init("predicted positions", bytemuck::cast_slice(&x0), store);
         let params_buf = init("instance params", bytemuck::cast_slice(params), store);
         let state = init("instance state", bytemuck::cast_slice(&vec![InstanceState::default(); n]), store);
         let grid_count = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("grid counts"), size: n as u64 * HASH_CELLS * 4, usage: store, mapped_at_creation: false });
@@ -283,13 +324,15 @@ impl Simulator {
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        // Ping-pong: parity k reads set k and writes set 1 − k.
-        let grid_bg: Vec<wgpu::BindGroup> = (0..2).map(|k| bind(dev, "grid bind group", &self.grid.layout, &[&state, &pos[k], &grid_count, &grid_slot], &uniform)).collect();
+        // Ping-pong: parity k reads positions k and writes positions 1 − k.
+        let grid_bg: Vec<wgpu::BindGroup> = (0..2).map(|k| bind(dev, "grid bind group", &self.grid.layout, &[&uniform], &[&state, &pos[k], &grid_count, &grid_slot])).collect();
         let solve_bg: Vec<wgpu::BindGroup> = (0..2)
-            .map(|k| bind(dev, "solve bind group", &self.solve.layout, &[&params_buf, &state, &pos[k], &vel[k], &pos[1 - k], &vel[1 - k], &grid_count, &grid_slot], &uniform))
+            .map(|k| {
+                bind(dev, "solve bind group", &self.solve.layout, &[&uniform, &self.passes], &[&params_buf, &state, &pos[k], &vel, &pred, &pos[1 - k], &grid_count, &grid_slot, &self.edges])
+            })
             .collect();
         let check_bg: Vec<wgpu::BindGroup> =
-            (0..2).map(|k| bind(dev, "check bind group", &self.check.layout, &[&params_buf, &state, &pos[k], &vel[k], &grid_count], &uniform)).collect();
+            (0..2).map(|k| bind(dev, "check bind group", &self.check.layout, &[&uniform], &[&params_buf, &state, &pos[k], &vel, &grid_count])).collect();
 
         let particle_groups = (n as u32 * PARTICLES).div_ceil(WORKGROUP);
         let cell_groups = (n as u32 * HASH_CELLS as u32).div_ceil(WORKGROUP);
@@ -318,8 +361,16 @@ impl Simulator {
                         pass.set_pipeline(&self.grid.insert);
                         pass.dispatch_workgroups(particle_groups, 1, 1);
                     }
-                    pass.set_pipeline(&self.solve.pipeline);
-                    pass.set_bind_group(0, &solve_bg[parity], &off);
+                    let at = |k: usize| [off[0], (k as u64 * self.uniform_stride) as u32];
+                    pass.set_bind_group(0, &solve_bg[parity], &at(0));
+                    pass.set_pipeline(&self.solve.predict);
+                    pass.dispatch_workgroups(particle_groups, 1, 1);
+                    pass.set_pipeline(&self.solve.project);
+                    for (k, &count) in (0..cfg.iterations).flat_map(|_| self.pass_counts.iter().enumerate()) {
+                        pass.set_bind_group(0, &solve_bg[parity], &at(k));
+                        pass.dispatch_workgroups((n as u32 * count).div_ceil(WORKGROUP), 1, 1);
+                    }
+                    pass.set_pipeline(&self.solve.collide);
                     pass.dispatch_workgroups(particle_groups, 1, 1);
                     if (s + 1) % cfg.check_interval == 0 {
                         let off_after = [((j + 1) as u64 * self.uniform_stride) as u32];
@@ -338,6 +389,6 @@ impl Simulator {
                 break;
             }
         }
-        Ok(SimChunk { instances: n, substeps: step, pos, vel, state, _params: params_buf, _grid_count: grid_count, _grid_slot: grid_slot })
+        Ok(SimChunk { instances: n, substeps: step, pos, vel, state, _pred: pred, _params: params_buf, _grid_count: grid_count, _grid_slot: grid_slot })
     }
 }

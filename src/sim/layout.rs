@@ -44,9 +44,10 @@ gpu_struct! {
         /// Effector centre height while pushing, and while hovering clear of the cloth.
         pub press_z: f32,
         pub hover_z: f32,
-        /// Phase durations: descend and press, push, lift.
+        /// Phase durations: descend and press, push, hold still at the end, lift.
         pub t_descend: f32,
         pub t_push: f32,
+        pub t_dwell: f32,
         pub t_lift: f32,
         /// Longest settle after the lift; settled when every particle is slower than settle_speed (m/s).
         pub t_settle_max: f32,
@@ -64,9 +65,17 @@ gpu_struct! {
         pub table_mu_k: f32,
         pub effector_mu_s: f32,
         pub effector_mu_k: f32,
-        /// Jacobi relaxation applied to every constraint correction.
+        /// Relaxation of the layer-separation gather.
         pub relaxation: f32,
-        pub _pad0: f32,
+        /// How far the effector may sink into the cloth's thickness without pushing it aside, m:
+        /// the squeezed cloth under a pressing effector.
+        pub press_depth: f32,
+        /// Compliance of stretch and shear edges while shorter than at rest, m/N.
+        pub compression_compliance: f32,
+        /// Stiffness-proportional damping of the distance constraints, s.
+        pub constraint_damping: f32,
+        /// Friction coefficient between touching layers of the cloth.
+        pub self_friction: f32,
         pub _pad1: f32,
         pub _pad2: f32,
     }
@@ -85,7 +94,7 @@ gpu_struct! {
         pub non_finite: u32,
         /// Fastest particle at the latest check, m/s.
         pub max_speed: f32,
-        /// Largest |length/rest − 1| of a structural edge seen at any check.
+        /// Largest stretch (length/rest − 1) of a structural edge seen at any check.
         pub max_strain: f32,
         /// Deepest particle below its rest height above the table seen at any check, m.
         pub max_ground_penetration: f32,
@@ -110,6 +119,16 @@ gpu_struct! {
         pub instances: u32,
         /// 1 on substeps that rebuild the hash grid and resolve self-collisions.
         pub collide: u32,
+    }
+}
+
+gpu_struct! {
+    /// Which constraint pass a `project` dispatch runs: a slice of the edge buffer and its kind.
+    pub struct PassUniform {
+        pub offset: u32,
+        pub count: u32,
+        pub kind: u32,
+        pub _pad: u32,
     }
 }
 

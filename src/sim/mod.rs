@@ -17,11 +17,15 @@ use serde::{Deserialize, Serialize};
 pub struct SimConfig {
     /// Substep length, s. Every constraint is solved once per substep ("small steps" XPBD).
     pub dt: f32,
-    /// Jacobi relaxation of each constraint correction; the 12-neighbour stencil is stable below ~0.5.
+    /// Gauss–Seidel sweeps over the constraint passes per substep.
+    pub iterations: u32,
+    /// Relaxation of the layer-separation gather (several particles of another layer may push one
+    /// particle at once); stable below ~0.5.
     pub relaxation: f32,
     /// Substeps between speed/health checks (the settle test).
     pub check_interval: u32,
-    /// Self-collisions are resolved on every this many substeps (the costliest part of a substep).
+    /// Layers are kept apart on every this many substeps (the costliest part of a substep; more
+    /// than 1 makes folds jitter and settle late).
     pub self_collision_interval: u32,
     /// A cloth has settled when its fastest particle is slower than this, m/s.
     pub settle_speed: f32,
@@ -35,9 +39,10 @@ impl Default for SimConfig {
     fn default() -> Self {
         Self {
             dt: 0.001,
+            iterations: 1,
             relaxation: 0.35,
             check_interval: 8,
-            self_collision_interval: 4,
+            self_collision_interval: 1,
             settle_speed: 0.01,
             settle_time_max: 0.4,
             material: Material::default(),
@@ -54,6 +59,9 @@ impl SimConfig {
         }
         if !(self.relaxation.is_finite() && self.relaxation > 0.0 && self.relaxation <= 1.0) {
             return bad("relaxation must be within (0, 1]");
+        }
+        if self.iterations == 0 || self.iterations > 32 {
+            return bad("iterations must be within 1..32");
         }
         if self.check_interval == 0 || self.check_interval > 1000 {
             return bad("check_interval must be within 1..1000 substeps");

@@ -26,8 +26,11 @@ pub struct ScenarioConfig {
     pub press_depth: f32,
     /// Clearance of the effector's lowest point above the cloth while hovering, m.
     pub hover_clearance: f32,
-    /// Durations of the descent onto the cloth and of the lift, s.
+    /// Durations of the descent onto the cloth, of the hold at the end of the push (the cloth
+    /// relaxes while the corner is still pressed, so it springs back less once released), and of
+    /// the lift, s.
     pub descend_time: f32,
+    pub dwell_time: f32,
     pub lift_time: f32,
 }
 
@@ -43,6 +46,7 @@ impl Default for ScenarioConfig {
             press_depth: 0.0006,
             hover_clearance: 0.002,
             descend_time: 0.03,
+            dwell_time: 0.0,
             lift_time: 0.03,
         }
     }
@@ -61,6 +65,7 @@ impl ScenarioConfig {
             self.press_depth,
             self.hover_clearance,
             self.descend_time,
+            self.dwell_time,
             self.lift_time,
         ];
         if v.iter().any(|x| !x.is_finite()) {
@@ -81,8 +86,8 @@ impl ScenarioConfig {
         if !(0.0..=0.002).contains(&self.press_depth) {
             return bad("press_depth must be within 0..2 mm");
         }
-        if self.hover_clearance < 0.0 || self.descend_time <= 0.0 || self.lift_time <= 0.0 {
-            return bad("hover_clearance must be ≥ 0 and descend/lift times > 0");
+        if self.hover_clearance < 0.0 || self.descend_time <= 0.0 || self.lift_time <= 0.0 || self.dwell_time < 0.0 {
+            return bad("hover_clearance and dwell_time must be ≥ 0, descend/lift times > 0");
         }
         Ok(())
     }
@@ -147,6 +152,7 @@ impl Push {
             hover_z: 2.0 * m.thickness + m.roughness + EFFECTOR_RADIUS + s.hover_clearance,
             t_descend: s.descend_time,
             t_push: self.distance / s.push_speed,
+            t_dwell: s.dwell_time,
             t_lift: s.lift_time,
             t_settle_max: sim.settle_time_max,
             settle_speed: sim.settle_speed,
@@ -158,12 +164,16 @@ impl Push {
             stretch_compliance: m.stretch_compliance,
             shear_compliance: m.shear_compliance,
             bend_compliance: m.bend_compliance,
+            compression_compliance: m.compression_compliance,
+            constraint_damping: m.constraint_damping,
+            self_friction: m.self_friction,
             self_distance: m.self_distance,
             table_mu_s: m.table_static_friction,
             table_mu_k: m.table_kinetic_friction,
             effector_mu_s: m.effector_static_friction,
             effector_mu_k: m.effector_kinetic_friction,
             relaxation: sim.relaxation,
+            press_depth: s.press_depth,
             ..Default::default()
         }
     }
@@ -176,7 +186,7 @@ pub fn press_height(cfg: &ScenarioConfig, material: &cloth::Material) -> f32 {
 
 /// Time from the start until the lift ends and settling begins, s.
 pub fn settle_start(p: &InstanceParams) -> f32 {
-    p.t_descend + p.t_push + p.t_lift
+    p.t_descend + p.t_push + p.t_dwell + p.t_lift
 }
 
 #[cfg(test)]

@@ -1,0 +1,34 @@
+//! Per-instance outcome of the reference scenario on the GPU, for tuning: corner error against the
+//! effector's end point, far-corner drift, rest strain, intersections, settling.
+//! `cargo run --release --example physics_report -- [CONFIG.toml] [COUNT]`
+use cloth_gpu::cloth::{mesh, GRID_N, PARTICLES, rest_xy};
+use cloth_gpu::gpu::{AdapterChoice, GpuContext};
+use cloth_gpu::sim::{gpu::Simulator, SimConfig};
+fn main() {
+    let a: Vec<String> = std::env::args().collect();
+    let cfg: SimConfig = a.get(1).filter(|s| !s.is_empty()).map(|p| toml::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()).unwrap_or_default();
+    let count: u64 = a.get(2).map(|s| s.parse().unwrap()).unwrap_or(16);
+    let ctx = GpuContext::new(AdapterChoice::Auto).unwrap();
+    let (pushes, params) = cfg.reference_batch(1, 0..count);
+    let t = std::time::Instant::now();
+    let out = Simulator::new(&ctx).run(&ctx, &cfg, &params, &mut |_| {}).unwrap();
+    let wall = t.elapsed().as_secs_f64();
+    let [fx, fy] = rest_xy(GRID_N - 1, GRID_N - 1);
+    let (mut ce, mut fe, mut rs, mut si, mut st) = (vec![], vec![], vec![], 0, 0);
+    for (k, p) in pushes.iter().enumerate() {
+        let x = out.instance_positions(k);
+        let c = x[0];
+        let corner_err = ((c[0] - p.end[0]).powi(2) + (c[1] - p.end[1]).powi(2)).sqrt() - (p.press_offset[0].powi(2) + p.press_offset[1].powi(2)).sqrt();
+        let f = x[(PARTICLES - 1) as usize];
+        let far = ((f[0] - fx).powi(2) + (f[1] - fy).powi(2)).sqrt();
+        let strain = mesh::max_structural_strain(x);
+        let inter = mesh::self_intersections(x);
+        let zmax = x.iter().map(|p| p[2]).fold(0.0, f32::max);
+        println!("#{k:2} dist {:4.1} mm angle {:4.1}: corner err {:5.1} mm, far drift {:4.1} mm, rest strain {:4.1}%, zmax {:4.1} mm, intersect {inter}, settled {}",
+            p.distance * 1e3, p.angle_deg, corner_err * 1e3, far * 1e3, strain * 100.0, zmax * 1e3, out.states[k].settled);
+        ce.push(corner_err.abs() * 1e3); fe.push(far * 1e3); rs.push(strain * 100.0); if inter > 0 { si += 1 }; st += out.states[k].settled;
+    }
+    let mean = |v: &Vec<f32>| v.iter().sum::<f32>() / v.len() as f32;
+    println!("MEAN corner err {:.1} mm, far drift {:.1} mm, rest strain {:.2}% (max {:.2}), intersecting {si}/{count}, settled {st}/{count}, substeps {}, wall {wall:.1} s",
+        mean(&ce), mean(&fe), mean(&rs), rs.iter().cloned().fold(0.0, f32::max), out.substeps);
+}

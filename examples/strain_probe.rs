@@ -1,0 +1,53 @@
+//! After a full run (CPU reference), follow the most stretched structural edge through one more
+//! substep: its strain after prediction, after each constraint pass, and after contacts.
+use cloth_gpu::cloth::{self, GRID_N, PARTICLES};
+use cloth_gpu::sim::{cpu, SimConfig};
+use glam::Vec3;
+fn main() {
+    let a: Vec<String> = std::env::args().collect();
+    let idx: u64 = a[1].parse().unwrap();
+    let cfg: SimConfig = a.get(2).map(|p| toml::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()).unwrap_or_default();
+    let (_, params) = cfg.reference_batch(1, idx..idx + 1);
+    let out = cpu::run(&cfg, &params, None).unwrap();
+    let x = &out.positions;
+    let vel0 = vec![[0.0f32; 4]; x.len()];
+    let v3 = |p: [f32; 4]| Vec3::new(p[0], p[1], p[2]);
+    let mut worst = (0.0f32, 0u32, 0u32);
+    for p in 0..PARTICLES {
+        for q in [p + 1, p + GRID_N] {
+            if q < PARTICLES && (q != p + 1 || p % GRID_N + 1 < GRID_N) {
+                let s = (v3(x[p as usize]) - v3(x[q as usize])).length() / cloth::CELL - 1.0;
+                if s > worst.0 { worst = (s, p, q); }
+            }
+        }
+    }
+    let (s0, ea, eb) = worst;
+    let col = ea % GRID_N;
+    let vertical = eb == ea + GRID_N;
+    let line: Vec<String> = (0..GRID_N - 1).map(|t| {
+        let (a, b) = if vertical { (t * GRID_N + col, (t + 1) * GRID_N + col) } else { ((ea / GRID_N) * GRID_N + t, (ea / GRID_N) * GRID_N + t + 1) };
+        format!("{:+.0}%@{:.1}", ((v3(x[a as usize]) - v3(x[b as usize])).length() / cloth::CELL - 1.0) * 100.0, x[a as usize][2] * 1e3)
+    }).collect();
+    println!("line through the worst edge (strain@z mm): {}", line.join(" "));
+    println!("worst edge {ea}-{eb} strain {:.2}% at z {:.2} mm, settled {}", s0 * 100.0, x[ea as usize][2] * 1e3, out.states[0].settled);
+    let strain = |q: &[[f32; 4]]| (v3(q[ea as usize]) - v3(q[eb as usize])).length() / cloth::CELL - 1.0;
+    let prm = &params[0];
+    let dt = cfg.dt;
+    let mut q: Vec<[f32; 4]> = x.iter().zip(&vel0).map(|(a, b)| { let p = cpu::predict(v3(*a), v3(*b), prm, dt); [p.x, p.y, p.z, 1.0] }).collect();
+    println!("after predict {:.2}%", strain(&q) * 100.0);
+    for (k, pass) in cloth::constraint_passes().iter().enumerate() {
+        for &[a, b] in &pass.edges {
+            let (pa, pb) = cpu::project_edge(prm, pass.kind, v3(q[a as usize]), v3(q[b as usize]), v3(x[a as usize]), v3(x[b as usize]), dt);
+            q[a as usize] = [pa.x, pa.y, pa.z, 1.0];
+            q[b as usize] = [pb.x, pb.y, pb.z, 1.0];
+        }
+        println!("after pass {k} (kind {}) {:.2}%", pass.kind, strain(&q) * 100.0);
+    }
+    let mut nx = x.clone();
+    for p in 0..PARTICLES { nx[p as usize] = cpu::collide_particle(prm, x, &q, p, out.substeps, dt, true).0; }
+    println!("after contacts {:.2}%", strain(&nx) * 100.0);
+    for p in [ea, eb] {
+        let d = v3(nx[p as usize]) - v3(q[p as usize]);
+        println!("  particle {p} ({},{}) moved by contacts {:.3} mm: {:?}", p % GRID_N, p / GRID_N, d.length() * 1e3, d * 1e3);
+    }
+}
