@@ -2,12 +2,16 @@
 //! smoothing.
 //!
 //! Stages, each reading what the one before left on the GPU:
-//! [`cloth`] (geometry, material, constants) → [`sim`] (XPBD pipelines and their CPU reference).
+//! [`cloth`] (geometry, material, constants) → [`sim`] (XPBD pipelines and their CPU reference)
+//! → [`render`] (images from the simulator's buffers) → [`dataset`] (PNG, labels, manifest).
 
 pub mod bench;
 pub mod cloth;
+pub mod config;
+pub mod dataset;
 pub mod error;
 pub mod gpu;
+pub mod render;
 pub mod rng;
 pub mod sim;
 

@@ -4,11 +4,13 @@ use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
 use cloth_gpu::gpu::{AdapterChoice, GpuContext};
 use cloth_gpu::sim::health::{self, HealthLimits};
-use cloth_gpu::sim::{gpu::Simulator, SimConfig};
+use cloth_gpu::config::Config;
+use cloth_gpu::dataset::{self, GenerateSpec, Shard};
+use cloth_gpu::sim::gpu::Simulator;
 use cloth_gpu::{bench, cloth, Error};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 #[derive(Parser)]
@@ -50,6 +52,54 @@ enum Command {
         #[command(flatten)]
         gpu: GpuArgs,
     },
+    /// Make a training dataset: simulate, render, label and write N samples (resumable).
+    Generate {
+        /// Number of samples.
+        #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
+        instances: u64,
+        /// Output folder (images/, labels.csv, manifest.json).
+        #[arg(long, default_value = "data/train")]
+        out: PathBuf,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Image side in pixels (overrides the config's render.size).
+        #[arg(long, value_parser = clap::value_parser!(u32).range(16..=4096))]
+        size: Option<u32>,
+        /// Draw at size × this and downsample (overrides render.supersample; the reference: 4).
+        #[arg(long, value_parser = clap::value_parser!(u32).range(1..=8))]
+        supersample: Option<u32>,
+        /// Samples simulated and rendered together (default: what the device fits, at most 1024).
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..=100_000))]
+        batch: Option<u64>,
+        /// Make only slice K of N (ids i with i mod N = K); join slices with `merge`.
+        #[arg(long)]
+        shard: Option<Shard>,
+        /// Replace a dataset in --out that was made with other settings.
+        #[arg(long)]
+        force: bool,
+        #[command(flatten)]
+        gpu: GpuArgs,
+    },
+    /// Join `generate --shard K/N` folders into one dataset, checking every file.
+    Merge {
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// The shard folders.
+        #[arg(required = true)]
+        shards: Vec<PathBuf>,
+        #[command(flatten)]
+        gpu: GpuArgs,
+    },
+    /// A contact sheet of samples: target grab point as an orange cross, drop point as a yellow one.
+    Preview {
+        /// Dataset folder.
+        data: PathBuf,
+        #[arg(long, default_value = "sheet.png")]
+        out: PathBuf,
+        #[arg(long, default_value_t = 16, value_parser = clap::value_parser!(u64).range(1..=1024))]
+        count: u64,
+    },
     /// Measure throughput; prints one JSON object per measurement (with --json) or a table.
     Bench {
         #[command(subcommand)]
@@ -59,6 +109,17 @@ enum Command {
 
 #[derive(Subcommand)]
 enum BenchWhat {
+    /// End-to-end dataset generation into a temporary folder, with the split between stages.
+    Generate {
+        #[arg(long, default_value_t = 3000, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+        instances: u64,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        gpu: GpuArgs,
+    },
     /// Whole scenarios per second at several batch sizes, GPU and CPU reference.
     Sim {
         /// Comma-separated instance counts.
@@ -77,18 +138,6 @@ enum BenchWhat {
     },
 }
 
-fn load_config(path: Option<&Path>) -> anyhow::Result<SimConfig> {
-    let cfg = match path {
-        None => SimConfig::default(),
-        Some(p) => {
-            let text = std::fs::read_to_string(p).map_err(|e| Error::io(p, e))?;
-            toml::from_str(&text).map_err(|e| Error::InvalidParameter(format!("{}: {}", p.display(), e.message())))?
-        }
-    };
-    cfg.validate()?;
-    Ok(cfg)
-}
-
 fn progress_bar(len: u64, what: &str) -> ProgressBar {
     if std::io::stderr().is_terminal() {
         let pb = ProgressBar::new(len);
@@ -101,7 +150,7 @@ fn progress_bar(len: u64, what: &str) -> ProgressBar {
 }
 
 fn simulate(instances: u64, seed: u64, first: u64, export: Option<PathBuf>, json: bool, gpu: GpuArgs) -> anyhow::Result<()> {
-    let cfg = load_config(gpu.config.as_deref())?;
+    let cfg = Config::load(gpu.config.as_deref())?.sim;
     if let Some(dir) = &export {
         std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
         let probe = dir.join(".cloth-gpu-write-test");
@@ -190,7 +239,7 @@ fn bench_sim(counts: Vec<u64>, seed: u64, cpu_max: u64, json: bool, gpu: GpuArgs
     if counts.is_empty() || counts.contains(&0) {
         return Err(Error::InvalidParameter("--instances takes positive counts, e.g. 1,100,1000".into()).into());
     }
-    let cfg = load_config(gpu.config.as_deref())?;
+    let cfg = Config::load(gpu.config.as_deref())?.sim;
     let ctx = GpuContext::new(gpu.adapter)?;
     if !json {
         eprintln!("adapter: {}", ctx.describe());
@@ -211,6 +260,97 @@ fn bench_sim(counts: Vec<u64>, seed: u64, cpu_max: u64, json: bool, gpu: GpuArgs
     Ok(())
 }
 
+/// Progress on a terminal (bar with ETA) or as plain periodic lines otherwise.
+fn sample_progress(what: &'static str) -> impl FnMut(u64, u64) {
+    let tty = std::io::stderr().is_terminal();
+    let mut bar: Option<ProgressBar> = None;
+    let start = Instant::now();
+    let mut last = 0u64;
+    move |done, total| {
+        if tty {
+            let pb = bar.get_or_insert_with(|| progress_bar(total, what));
+            pb.set_position(done);
+            if done == total {
+                pb.finish_and_clear();
+            }
+        } else if done == total || done >= last + (total / 20).max(1) {
+            last = done;
+            let t = start.elapsed().as_secs_f64();
+            eprintln!("{what}: {done}/{total} samples ({t:.1} s)");
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn generate(
+    instances: u64,
+    out: PathBuf,
+    seed: u64,
+    size: Option<u32>,
+    supersample: Option<u32>,
+    batch: Option<u64>,
+    shard: Option<Shard>,
+    force: bool,
+    gpu: GpuArgs,
+) -> anyhow::Result<()> {
+    let mut config = Config::load(gpu.config.as_deref())?;
+    if let Some(s) = size {
+        config.render.size = s;
+    }
+    if let Some(k) = supersample {
+        config.render.supersample = k;
+    }
+    config.validate()?;
+    let spec = GenerateSpec { config, seed, instances, shard, batch: batch.map(|b| b as usize), force };
+    let ctx = GpuContext::new(gpu.adapter)?;
+    eprintln!("adapter: {}", ctx.describe());
+    let summary = dataset::generate(&ctx, &spec, &out, &mut sample_progress("generating"))?;
+    let t = &summary.times;
+    println!(
+        "{} samples in {} ({} new, {} resumed); {} flagged by health checks (see labels.csv: healthy, health_flags); {:.1} s",
+        summary.samples,
+        out.display(),
+        summary.written,
+        summary.resumed,
+        summary.flagged,
+        t.total_s
+    );
+    println!(
+        "time: simulate {:.1} s, render {:.1} s, health {:.1} s, encode+write {:.1} s (on {} threads), finish {:.1} s",
+        t.simulate_s,
+        t.render_s,
+        t.health_s,
+        t.encode_write_s,
+        std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
+        t.finish_s
+    );
+    Ok(())
+}
+
+fn bench_generate(instances: u64, seed: u64, json: bool, gpu: GpuArgs) -> anyhow::Result<()> {
+    let config = Config::load(gpu.config.as_deref())?;
+    let ctx = GpuContext::new(gpu.adapter)?;
+    let dir = std::env::temp_dir().join(format!("cloth-gpu-bench-{}", std::process::id()));
+    let spec = GenerateSpec { config, seed, instances, shard: None, batch: None, force: true };
+    let summary = dataset::generate(&ctx, &spec, &dir, &mut |_, _| {});
+    let _ = std::fs::remove_dir_all(&dir);
+    let summary = summary?;
+    let t = &summary.times;
+    let row = serde_json::json!({
+        "instances": instances, "wall_s": t.total_s, "samples_per_s": instances as f64 / t.total_s,
+        "simulate_s": t.simulate_s, "render_s": t.render_s, "health_s": t.health_s,
+        "encode_write_s_thread_sum": t.encode_write_s, "finish_s": t.finish_s,
+        "flagged": summary.flagged, "settled": summary.settled, "adapter": ctx.describe(),
+        "vs_reference_pybullet": (instances as f64 / t.total_s) / (1.0 / 7.4),
+    });
+    if json {
+        println!("{row}");
+    } else {
+        println!("{}", serde_json::to_string_pretty(&row).unwrap());
+    }
+    Ok(())
+}
+
 fn main() {
     // Headless machines: without XDG_RUNTIME_DIR the Vulkan loader's Wayland probe prints a
     // spurious "error:" line before every run.
@@ -221,7 +361,22 @@ fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Simulate { instances, seed, first, export_mesh, json, gpu } => simulate(instances, seed, first, export_mesh, json, gpu),
+        Command::Generate { instances, out, seed, size, supersample, batch, shard, force, gpu } => {
+            generate(instances, out, seed, size, supersample, batch, shard, force, gpu)
+        }
+        Command::Merge { out, shards, gpu } => (|| {
+            let ctx = GpuContext::new(gpu.adapter)?;
+            let s = dataset::merge(&ctx, &shards, &out)?;
+            println!("merged {} shards: {} samples in {}", shards.len(), s.samples, out.display());
+            Ok(())
+        })(),
+        Command::Preview { data, out, count } => (|| {
+            let n = dataset::preview::contact_sheet(&data, &out, count as usize)?;
+            println!("{} samples on {}", n, out.display());
+            Ok(())
+        })(),
         Command::Bench { what: BenchWhat::Sim { instances, seed, cpu_max, json, gpu } } => bench_sim(instances, seed, cpu_max, json, gpu),
+        Command::Bench { what: BenchWhat::Generate { instances, seed, json, gpu } } => bench_generate(instances, seed, json, gpu),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

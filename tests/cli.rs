@@ -50,3 +50,66 @@ fn simulate_exports_one_mesh_per_instance() {
     assert_eq!(text.lines().filter(|l| l.starts_with("v ")).count(), 676);
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn generate_refuses_bad_input_with_exit_code_2_and_writes_nothing() {
+    let dir = std::env::temp_dir().join(format!("cloth-gpu-badgen-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let cases: Vec<Vec<String>> = vec![
+        vec!["--instances".into(), "0".into()],
+        vec!["--instances".into(), "-3".into()],
+        vec!["--instances".into(), "many".into()],
+        vec!["--instances".into(), "4".into(), "--shard".into(), "3/2".into()],
+        vec!["--instances".into(), "4".into(), "--size".into(), "9".into()],
+    ];
+    for args in cases {
+        let out = cloth_gpu().arg("generate").args(&args).arg("--out").arg(&dir).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+        assert!(!dir.exists(), "{args:?} wrote {}", dir.display());
+    }
+    let out = cloth_gpu().args(["generate", "--instances", "2", "--out", "/proc/cloth-gpu-cannot-write-here"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.lines().filter(|l| l.starts_with("error")).count(), 1, "{err}");
+}
+
+#[test]
+fn generate_then_preview_make_a_dataset_and_a_contact_sheet() {
+    let dir = std::env::temp_dir().join(format!("cloth-gpu-gen-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = cloth_gpu().args(["generate", "--instances", "4", "--size", "64", "--seed", "5", "--out"]).arg(&dir).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let labels = std::fs::read_to_string(dir.join("labels.csv")).unwrap();
+    assert_eq!(labels.lines().count(), 5);
+    let manifest: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(manifest["samples"], 4);
+    assert_eq!(manifest["files_sha256"].as_object().unwrap().len(), 5);
+    let sheet = dir.join("sheet.png");
+    let out = cloth_gpu().arg("preview").arg(&dir).arg("--out").arg(&sheet).args(["--count", "4"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let bytes = std::fs::read(&sheet).unwrap();
+    assert_eq!(&bytes[1..4], b"PNG");
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn a_killed_generate_rerun_with_the_same_command_gives_the_uninterrupted_files() {
+    let base = std::env::temp_dir().join(format!("cloth-gpu-kill-{}", std::process::id()));
+    let (whole, killed) = (base.join("whole"), base.join("killed"));
+    let args = ["generate", "--instances", "24", "--size", "48", "--supersample", "1", "--batch", "4", "--seed", "3", "--out"];
+    let ok = cloth_gpu().args(args).arg(&whole).output().unwrap();
+    assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
+    // Kill it part-way (where exactly does not matter: any moment must be recoverable).
+    let mut child = cloth_gpu().args(args).arg(&killed).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let _ = child.kill();
+    let _ = child.wait();
+    let rerun = cloth_gpu().args(args).arg(&killed).output().unwrap();
+    assert!(rerun.status.success(), "{}", String::from_utf8_lossy(&rerun.stderr));
+    for name in ["labels.csv", "manifest.json"] {
+        assert_eq!(std::fs::read(whole.join(name)).unwrap(), std::fs::read(killed.join(name)).unwrap(), "{name} differs");
+    }
+    let count = std::fs::read_dir(killed.join("images")).unwrap().filter(|e| e.as_ref().unwrap().path().extension().is_some_and(|x| x == "png")).count();
+    assert_eq!(count, 24, "stray or missing images");
+    std::fs::remove_dir_all(base).unwrap();
+}

@@ -26,8 +26,10 @@ pub const TRIANGLES: u32 = 2 * (GRID_N - 1) * (GRID_N - 1);
 pub const HASH_CELL: f32 = 0.0045;
 /// Hash cells along x and y; positions wrap, so far particles only cost a distance test.
 pub const HASH_DIM: u32 = 32;
-/// Particle slots per hash cell; more particles than this in one cell is reported as overflow.
-pub const HASH_CAPACITY: u32 = 8;
+/// Particle slots per hash cell. More particles than this in one cell is reported as overflow: the
+/// particles left out are then chosen by the GPU's atomic order, and the run is no longer
+/// guaranteed to be bit-reproducible.
+pub const HASH_CAPACITY: u32 = 16;
 
 /// Distance-constraint families as (di, dj, kind): an edge joins particle (i, j) to
 /// (i + di, j + dj). Kind 0 = stretch (structural edges), 1 = shear (both cell diagonals),

@@ -135,13 +135,6 @@ mod tests {
     use super::*;
 
     #[test]
-    fn shipped_default_config_is_the_built_in_default() {
-        let text = include_str!("../../assets/default.toml");
-        let parsed: SimConfig = toml::from_str(text).unwrap();
-        assert_eq!(parsed, SimConfig::default());
-    }
-
-    #[test]
     fn unknown_keys_and_bad_ranges_are_refused() {
         assert!(toml::from_str::<SimConfig>("stifness = 1.0").is_err());
         let cfg: SimConfig = toml::from_str("dt = 0.5").unwrap();

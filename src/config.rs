@@ -1,0 +1,80 @@
+//! The settings file (`--config`, TOML): solver, material and scenario keys as in [`SimConfig`],
+//! plus a `[render]` table ([`RenderSettings`], with `[render.camera]`). Unknown keys are refused.
+
+use crate::render::RenderSettings;
+use crate::sim::SimConfig;
+use crate::{Error, Result};
+use serde::Serialize;
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct Config {
+    #[serde(flatten)]
+    pub sim: SimConfig,
+    pub render: RenderSettings,
+}
+
+impl Config {
+    pub fn from_toml(text: &str, origin: &str) -> Result<Self> {
+        let mut table: toml::Table = toml::from_str(text).map_err(|e| Error::InvalidParameter(format!("{origin}: {}", e.message())))?;
+        let render = match table.remove("render") {
+            Some(v) => v.try_into().map_err(|e: toml::de::Error| Error::InvalidParameter(format!("{origin}: [render]: {}", e.message())))?,
+            None => RenderSettings::default(),
+        };
+        let sim: SimConfig = table.try_into().map_err(|e: toml::de::Error| Error::InvalidParameter(format!("{origin}: {}", e.message())))?;
+        let cfg = Self { sim, render };
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// The inverse of serialising a `Config` to JSON (as a manifest records it).
+    pub fn from_json(value: &serde_json::Value) -> Result<Self> {
+        let bad = |e: serde_json::Error| Error::InvalidParameter(format!("recorded config: {e}"));
+        let mut map = value.as_object().cloned().ok_or_else(|| Error::InvalidParameter("recorded config is not an object".into()))?;
+        let render = map.remove("render").map(serde_json::from_value).transpose().map_err(bad)?.unwrap_or_default();
+        let sim = serde_json::from_value(serde_json::Value::Object(map)).map_err(bad)?;
+        let cfg = Self { sim, render };
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    pub fn load(path: Option<&std::path::Path>) -> Result<Self> {
+        match path {
+            None => Ok(Self::default()),
+            Some(p) => {
+                let text = std::fs::read_to_string(p).map_err(|e| Error::io(p, e))?;
+                Self::from_toml(&text, &p.display().to_string())
+            }
+        }
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        self.sim.validate()?;
+        self.render.validate()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shipped_default_config_is_the_built_in_default() {
+        let cfg = Config::from_toml(include_str!("../assets/default.toml"), "default.toml").unwrap();
+        assert_eq!(cfg, Config::default());
+    }
+
+    #[test]
+    fn json_round_trip() {
+        let cfg = Config::default();
+        assert_eq!(Config::from_json(&serde_json::to_value(&cfg).unwrap()).unwrap(), cfg);
+    }
+
+    #[test]
+    fn unknown_keys_are_refused_in_every_table() {
+        for bad in ["stifness = 1.0", "[material]\nstifness = 1.0", "[render]\nsise = 3", "[render.camera]\nzoom = 2.0"] {
+            let err = Config::from_toml(bad, "t").unwrap_err().to_string();
+            assert!(err.contains("unknown field"), "{bad}: {err}");
+        }
+        assert!(Config::from_toml("[render]\nsize = 3", "t").is_err(), "out of range");
+    }
+}

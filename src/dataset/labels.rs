@@ -1,0 +1,131 @@
+//! One row of `labels.csv`: the smoothing motion in pixels and metres, the push that made the
+//! sample, what re-simulates it, and its health.
+
+use crate::render::Camera;
+use crate::sim::health::Health;
+use crate::sim::scenario::Push;
+use glam::Vec3;
+
+/// Column names of `labels.csv`, in order.
+pub const COLUMNS: [&str; 21] = [
+    "id",
+    "image",
+    "seed",
+    "index",
+    "grab_u",
+    "grab_v",
+    "drop_u",
+    "drop_v",
+    "grab_x",
+    "grab_y",
+    "drop_x",
+    "drop_y",
+    "push_angle_deg",
+    "push_distance_m",
+    "press_dx_m",
+    "press_dy_m",
+    "settled",
+    "substeps",
+    "corner_error_m",
+    "healthy",
+    "health_flags",
+];
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct LabelRow {
+    pub id: u64,
+    pub seed: u64,
+    pub push: Push,
+    /// Smoothing motion: grab where the effector left the displaced corner, drop where the push
+    /// started; pixels (origin top-left, y down, pixel centres at +0.5) and world metres.
+    pub grab_px: [f32; 2],
+    pub drop_px: [f32; 2],
+    pub grab_m: [f32; 2],
+    pub drop_m: [f32; 2],
+    pub settled: bool,
+    pub substeps: u32,
+    /// How far the cloth's corner ended from where the push should have left it (the effector's
+    /// end point plus the corner's offset from the press point), m.
+    pub corner_error: f32,
+    pub flags: Vec<String>,
+}
+
+/// A corner that ended farther than this from where the push left it is flagged: the image then
+/// no longer shows what the grab label says.
+pub const CORNER_ERROR_LIMIT: f32 = 0.01;
+
+impl LabelRow {
+    /// Labels of one simulated sample. Grab and drop are projected at the height of the cloth's
+    /// particles on the table (`surface_z`), through the same camera as the image.
+    /// `corner` is the final position of the cloth's corner particle.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(id: u64, seed: u64, push: &Push, health: &Health, corner: [f32; 4], camera: &Camera, size: u32, surface_z: f32) -> Self {
+        let grab = Vec3::new(push.end[0], push.end[1], surface_z);
+        let drop = Vec3::new(push.start[0], push.start[1], surface_z);
+        let expect = [push.end[0] - push.press_offset[0], push.end[1] - push.press_offset[1]];
+        let corner_error = ((corner[0] - expect[0]).powi(2) + (corner[1] - expect[1]).powi(2)).sqrt();
+        let mut flags = health.flags.clone();
+        if !corner_error.is_finite() || corner_error > CORNER_ERROR_LIMIT {
+            flags.push(format!("corner ended {:.1} mm from where the push left it", 1e3 * corner_error));
+        }
+        Self {
+            id,
+            seed,
+            push: push.clone(),
+            grab_px: camera.project(grab, size),
+            drop_px: camera.project(drop, size),
+            grab_m: [grab.x, grab.y],
+            drop_m: [drop.x, drop.y],
+            settled: health.settled,
+            substeps: health.substeps,
+            corner_error,
+            flags,
+        }
+    }
+
+    pub fn image_name(id: u64) -> String {
+        format!("images/{id:06}.png")
+    }
+
+    /// The CSV line (no newline). Fixed formatting, so the same sample always writes the same bytes.
+    pub fn to_csv(&self) -> String {
+        let flags = self.flags.join("; ").replace('"', "'");
+        format!(
+            "{},{},{},{},{:.3},{:.3},{:.3},{:.3},{:.6},{:.6},{:.6},{:.6},{:.4},{:.6},{:.6},{:.6},{},{},{:.6},{},\"{}\"",
+            self.id,
+            Self::image_name(self.id),
+            self.seed,
+            self.push.index,
+            self.grab_px[0],
+            self.grab_px[1],
+            self.drop_px[0],
+            self.drop_px[1],
+            self.grab_m[0],
+            self.grab_m[1],
+            self.drop_m[0],
+            self.drop_m[1],
+            self.push.angle_deg,
+            self.push.distance,
+            self.push.press_offset[0],
+            self.push.press_offset[1],
+            self.settled as u8,
+            self.substeps,
+            self.corner_error,
+            self.flags.is_empty() as u8,
+            flags
+        )
+    }
+
+    pub fn header() -> String {
+        COLUMNS.join(",")
+    }
+}
+
+/// The id of a `labels.csv` line (its first field), if it is a complete data line.
+pub fn line_id(line: &str) -> Option<u64> {
+    let fields = line.matches(',').count() + 1;
+    if fields < COLUMNS.len() || !line.ends_with('"') {
+        return None;
+    }
+    line.split(',').next()?.parse().ok()
+}

@@ -1,0 +1,62 @@
+//! The dataset on disk: `images/NNNNNN.png` (RGB8), `labels.csv` (a header and one row per
+//! sample, sorted by id), `manifest.json` (settings, adapter, camera, counts, a SHA-256 of every
+//! file). Written so that nothing is half-written: every file goes to a temporary name and is
+//! renamed, a label row is appended only after its image is durable, and a killed run rerun with
+//! the same command completes to the same bytes.
+
+pub mod labels;
+pub mod preview;
+mod writer;
+
+pub use labels::{LabelRow, COLUMNS};
+pub use writer::{generate, merge, GenerateSpec, GenerateSummary, Shard, StageTimes};
+
+use crate::{Error, Result};
+use std::io::Write;
+use std::path::Path;
+
+/// Writes `bytes` to `path` atomically: a temporary sibling, fsync, rename.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let tmp = path.with_file_name(format!(".{}.tmp", path.file_name().and_then(|n| n.to_str()).unwrap_or("file")));
+    let run = || -> std::io::Result<()> {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    };
+    run().map_err(|e| Error::io(path, e))
+}
+
+/// SHA-256 of a byte string, hex.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    use sha2::Digest;
+    let d = sha2::Sha256::digest(bytes);
+    d.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// Encodes a `width × height` RGB8 image as PNG (deterministic for the same pixels).
+pub fn encode_png(rgb: &[u8], width: u32, height: u32) -> Result<Vec<u8>> {
+    let mut out = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut out, width, height);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut w = enc.write_header().map_err(|e| Error::InvalidParameter(format!("PNG: {e}")))?;
+        w.write_image_data(rgb).map_err(|e| Error::InvalidParameter(format!("PNG: {e}")))?;
+    }
+    Ok(out)
+}
+
+/// Decodes an RGB8 PNG into (pixels, side); errors name the file.
+pub fn decode_png(path: &Path) -> Result<(Vec<u8>, u32)> {
+    let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let bad = |what: String| Error::InvalidParameter(format!("{}: {what}", path.display()));
+    let mut reader = png::Decoder::new(std::io::BufReader::new(file)).read_info().map_err(|e| bad(e.to_string()))?;
+    let mut buf = vec![0; reader.output_buffer_size().ok_or_else(|| bad("image too large".into()))?];
+    let info = reader.next_frame(&mut buf).map_err(|e| bad(e.to_string()))?;
+    if info.color_type != png::ColorType::Rgb || info.bit_depth != png::BitDepth::Eight || info.width != info.height {
+        return Err(bad(format!("expected a square RGB8 image, found {:?} {:?} {}×{}", info.color_type, info.bit_depth, info.width, info.height)));
+    }
+    buf.truncate(info.buffer_size());
+    Ok((buf, info.width))
+}

@@ -1,0 +1,82 @@
+//! `cloth-gpu preview`: a contact sheet of samples with the target grab point as an orange cross
+//! and the drop point as a yellow cross, as in the reference's figures.
+
+use super::{decode_png, encode_png, write_atomic, COLUMNS};
+use crate::{Error, Result};
+use std::path::Path;
+
+pub const GRAB_COLOUR: [u8; 3] = [255, 120, 0];
+pub const DROP_COLOUR: [u8; 3] = [255, 230, 0];
+
+/// Draws a cross of half-width `r` px centred at pixel coordinates `(u, v)`.
+pub fn draw_cross(rgb: &mut [u8], size: u32, u: f32, v: f32, r: i32, colour: [u8; 3]) {
+    let (cx, cy) = (u.floor() as i32, v.floor() as i32);
+    for d in -r..=r {
+        for (x, y) in [(cx + d, cy + d), (cx + d, cy - d), (cx + d + 1, cy + d), (cx + d + 1, cy - d)] {
+            if x >= 0 && y >= 0 && (x as u32) < size && (y as u32) < size {
+                let at = ((y as u32 * size + x as u32) * 3) as usize;
+                rgb[at..at + 3].copy_from_slice(&colour);
+            }
+        }
+    }
+}
+
+/// Reads `labels.csv` of a dataset folder into (image, grab, drop) for its first `count` rows.
+pub fn read_targets(data: &Path, count: usize) -> Result<Vec<(String, [f32; 2], [f32; 2])>> {
+    let path = data.join("labels.csv");
+    let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).ok_or_else(|| Error::InvalidParameter(format!("{}: no column {name:?}", path.display())));
+    let (im, gu, gv, du, dv) = (col(COLUMNS[1])?, col("grab_u")?, col("grab_v")?, col("drop_u")?, col("drop_v")?);
+    let mut out = Vec::new();
+    for (row, line) in lines.take(count).enumerate() {
+        let f: Vec<&str> = line.split(',').collect();
+        let num = |k: usize| -> Result<f32> {
+            f.get(k).and_then(|s| s.parse().ok()).ok_or_else(|| Error::InvalidParameter(format!("{}: row {}: bad or missing field {}", path.display(), row + 2, header[k])))
+        };
+        let image = f.get(im).ok_or_else(|| Error::InvalidParameter(format!("{}: row {}: no image", path.display(), row + 2)))?.to_string();
+        out.push((image, [num(gu)?, num(gv)?], [num(du)?, num(dv)?]));
+    }
+    Ok(out)
+}
+
+/// Writes a contact sheet of the first `count` samples of `data` to `out` (PNG).
+pub fn contact_sheet(data: &Path, out: &Path, count: usize) -> Result<usize> {
+    if count == 0 {
+        return Err(Error::InvalidParameter("--count must be at least 1".into()));
+    }
+    let targets = read_targets(data, count)?;
+    if targets.is_empty() {
+        return Err(Error::InvalidParameter(format!("{}: no samples", data.display())));
+    }
+    let cols = (targets.len() as f64).sqrt().ceil() as u32;
+    let rows = (targets.len() as u32).div_ceil(cols);
+    let mut tiles = Vec::new();
+    for (image, grab, drop) in &targets {
+        let (mut rgb, size) = decode_png(&data.join(image))?;
+        let r = (size as i32 / 40).max(3);
+        draw_cross(&mut rgb, size, drop[0], drop[1], r, DROP_COLOUR);
+        draw_cross(&mut rgb, size, grab[0], grab[1], r, GRAB_COLOUR);
+        tiles.push((rgb, size));
+    }
+    let size = tiles[0].1;
+    if tiles.iter().any(|t| t.1 != size) {
+        return Err(Error::InvalidParameter(format!("{}: images of different sizes", data.display())));
+    }
+    let gap = 4;
+    let side_w = cols * size + (cols + 1) * gap;
+    let side_h = rows * size + (rows + 1) * gap;
+    let mut sheet = vec![255u8; (side_w * side_h * 3) as usize];
+    for (k, (rgb, _)) in tiles.iter().enumerate() {
+        let (tx, ty) = (k as u32 % cols, k as u32 / cols);
+        let (x0, y0) = (gap + tx * (size + gap), gap + ty * (size + gap));
+        for y in 0..size {
+            let src = &rgb[(y * size * 3) as usize..((y + 1) * size * 3) as usize];
+            let at = (((y0 + y) * side_w + x0) * 3) as usize;
+            sheet[at..at + src.len()].copy_from_slice(src);
+        }
+    }
+    write_atomic(out, &encode_png(&sheet, side_w, side_h)?)?;
+    Ok(tiles.len())
+}

@@ -1,0 +1,427 @@
+//! `generate` and `merge`: simulate, render, encode and write a dataset, resumably.
+
+use super::labels::{line_id, LabelRow};
+use super::{encode_png, sha256_hex, write_atomic};
+use crate::cloth::PARTICLES;
+use crate::config::Config;
+use crate::gpu::GpuContext;
+use crate::render::ClothRenderer;
+use crate::sim::gpu::Simulator;
+use crate::sim::health::{assess, HealthLimits};
+use crate::{Error, Result};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::mpsc;
+use std::time::Instant;
+
+const PARTIAL: &str = "labels.partial.csv";
+const RUN: &str = "run.json";
+
+/// Slice `k` of `n` of a dataset: the ids `i` with `i % n == k`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Shard {
+    pub k: u64,
+    pub n: u64,
+}
+
+impl std::str::FromStr for Shard {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        let (k, n) = s.split_once('/').ok_or_else(|| format!("a shard is K/N (e.g. 0/4), not {s:?}"))?;
+        let k: u64 = k.trim().parse().map_err(|_| format!("shard index {k:?} is not a whole number"))?;
+        let n: u64 = n.trim().parse().map_err(|_| format!("shard count {n:?} is not a whole number"))?;
+        if n == 0 || k >= n {
+            return Err(format!("shard {k}/{n}: need 0 ≤ K < N"));
+        }
+        Ok(Self { k, n })
+    }
+}
+
+/// What to generate.
+#[derive(Clone, Debug)]
+pub struct GenerateSpec {
+    pub config: Config,
+    pub seed: u64,
+    pub instances: u64,
+    pub shard: Option<Shard>,
+    /// Instances simulated and rendered together (default: what fits the device, at most 1024).
+    pub batch: Option<usize>,
+    /// Replace a dataset made with other settings instead of refusing.
+    pub force: bool,
+}
+
+/// The settings a dataset's bytes depend on; a rerun must match them to resume.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+struct Identity {
+    tool: String,
+    config: serde_json::Value,
+    seed: u64,
+    instances: u64,
+    shard: Option<Shard>,
+}
+
+impl Identity {
+    fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).expect("identity serialises")
+    }
+}
+
+impl GenerateSpec {
+    fn identity(&self) -> Identity {
+        Identity {
+            tool: env!("CARGO_PKG_VERSION").to_string(),
+            config: serde_json::to_value(&self.config).expect("config serialises"),
+            seed: self.seed,
+            instances: self.instances,
+            shard: self.shard,
+        }
+    }
+
+    fn ids(&self) -> Vec<u64> {
+        (0..self.instances).filter(|i| self.shard.is_none_or(|s| i % s.n == s.k)).collect()
+    }
+}
+
+/// Wall time per stage, s (encoding and writing run on worker threads beside the GPU work).
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct StageTimes {
+    pub simulate_s: f64,
+    pub render_s: f64,
+    pub health_s: f64,
+    pub encode_write_s: f64,
+    pub finish_s: f64,
+    pub total_s: f64,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct GenerateSummary {
+    pub samples: u64,
+    pub written: u64,
+    pub resumed: u64,
+    pub flagged: u64,
+    pub settled: u64,
+    pub times: StageTimes,
+}
+
+fn check_writable(out: &Path) -> Result<()> {
+    std::fs::create_dir_all(out.join("images")).map_err(|e| Error::io(out, e))?;
+    let probe = out.join(".write-test");
+    std::fs::write(&probe, b"").map_err(|e| Error::io(out, e))?;
+    std::fs::remove_file(&probe).map_err(|e| Error::io(&probe, e))
+}
+
+/// Validates everything that can be validated before anything is written.
+fn preflight(spec: &GenerateSpec, out: &Path) -> Result<()> {
+    if spec.instances == 0 {
+        return Err(Error::InvalidParameter("--instances must be at least 1".into()));
+    }
+    if spec.batch == Some(0) {
+        return Err(Error::InvalidParameter("--batch must be at least 1".into()));
+    }
+    spec.config.validate()?;
+    if out.exists() && !out.is_dir() {
+        return Err(Error::InvalidParameter(format!("{} exists and is not a folder", out.display())));
+    }
+    let run = out.join(RUN);
+    if run.exists() && !spec.force {
+        // Compared as text: numbers read back from JSON need not equal the f32 they came from.
+        let text = std::fs::read_to_string(&run).map_err(|e| Error::io(&run, e))?;
+        if text != spec.identity().to_json() {
+            return Err(Error::InvalidParameter(format!(
+                "{} holds a dataset made with other settings (seed, count, shard or config); choose another --out or pass --force to replace it",
+                out.display()
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Generates (or completes) the dataset `spec` describes in `out`. `progress(done, total)` is
+/// called as samples become durable.
+pub fn generate(ctx: &GpuContext, spec: &GenerateSpec, out: &Path, progress: &mut dyn FnMut(u64, u64)) -> Result<GenerateSummary> {
+    let t0 = Instant::now();
+    preflight(spec, out)?;
+    if spec.force && out.join(RUN).exists() {
+        for name in [RUN, PARTIAL, "labels.csv", "manifest.json"] {
+            let _ = std::fs::remove_file(out.join(name));
+        }
+        let _ = std::fs::remove_dir_all(out.join("images"));
+    }
+    check_writable(out)?;
+    // Temporary files of a killed run (write_atomic's `.NAME.tmp`) are never valid: drop them.
+    for dir in [out.to_path_buf(), out.join("images")] {
+        if let Ok(entries) = std::fs::read_dir(&dir) {
+            for e in entries.flatten() {
+                let name = e.file_name().to_string_lossy().to_string();
+                if name.starts_with('.') && name.ends_with(".tmp") {
+                    let _ = std::fs::remove_file(e.path());
+                }
+            }
+        }
+    }
+    let identity = spec.identity();
+    write_atomic(&out.join(RUN), identity.to_json().as_bytes())?;
+
+    let ids = spec.ids();
+    let total = ids.len() as u64;
+    // Resume: rows already durable whose image is there.
+    let mut rows: BTreeMap<u64, String> = BTreeMap::new();
+    let partial_path = out.join(PARTIAL);
+    if let Ok(text) = std::fs::read_to_string(&partial_path) {
+        for line in text.lines() {
+            if let Some(id) = line_id(line) {
+                if out.join(LabelRow::image_name(id)).exists() {
+                    rows.insert(id, line.to_string());
+                }
+            }
+        }
+    } else if let Ok(text) = std::fs::read_to_string(out.join("labels.csv")) {
+        for line in text.lines().skip(1) {
+            if let Some(id) = line_id(line) {
+                if out.join(LabelRow::image_name(id)).exists() {
+                    rows.insert(id, line.to_string());
+                }
+            }
+        }
+    }
+    let resumed = rows.len() as u64;
+    let todo: Vec<u64> = ids.iter().copied().filter(|i| !rows.contains_key(i)).collect();
+    progress(resumed, total);
+
+    let mut times = StageTimes::default();
+    let mut flagged = rows.values().filter(|l| l.contains(",0,\"")).count() as u64;
+    let mut settled = 0u64;
+    if !todo.is_empty() {
+        let mut partial = std::fs::OpenOptions::new().create(true).append(true).open(&partial_path).map_err(|e| Error::io(&partial_path, e))?;
+        // Rewrite the partial file from what is known good (drops a torn last line).
+        {
+            let mut f = std::fs::File::create(&partial_path).map_err(|e| Error::io(&partial_path, e))?;
+            for line in rows.values() {
+                writeln!(f, "{line}").map_err(|e| Error::io(&partial_path, e))?;
+            }
+            f.sync_all().map_err(|e| Error::io(&partial_path, e))?;
+        }
+        let sim = Simulator::new(ctx);
+        let renderer = ClothRenderer::new(ctx, &spec.config.render)?;
+        let batch = spec.batch.unwrap_or(1024).min(sim.max_chunk).max(1);
+        let size = spec.config.render.size;
+        let surface_z = spec.config.sim.material.thickness;
+
+        // Encoders: as many threads as cores, fed while the GPU works on the next batch.
+        let workers = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2);
+        let (job_tx, job_rx) = mpsc::sync_channel::<(u64, Vec<u8>, String)>(2 * batch);
+        let job_rx = std::sync::Arc::new(std::sync::Mutex::new(job_rx));
+        let (done_tx, done_rx) = mpsc::channel::<Result<(u64, String, f64)>>();
+        let mut handles = Vec::new();
+        for _ in 0..workers {
+            let rx = job_rx.clone();
+            let tx = done_tx.clone();
+            let dir = out.to_path_buf();
+            handles.push(std::thread::spawn(move || loop {
+                let job = rx.lock().expect("job queue").recv();
+                let Ok((id, rgb, row)) = job else { break };
+                let t = Instant::now();
+                let r = encode_png(&rgb, size, size).and_then(|png| write_atomic(&dir.join(LabelRow::image_name(id)), &png)).map(|_| (id, row, t.elapsed().as_secs_f64()));
+                if tx.send(r).is_err() {
+                    break;
+                }
+            }));
+        }
+        drop(done_tx);
+        let mut done = resumed;
+        let mut pending = 0usize;
+        let mut record = |r: Result<(u64, String, f64)>, partial: &mut std::fs::File, times: &mut StageTimes| -> Result<()> {
+            let (id, row, secs) = r?;
+            writeln!(partial, "{row}").map_err(|e| Error::io(&partial_path, e))?;
+            rows.insert(id, row);
+            times.encode_write_s += secs;
+            done += 1;
+            progress(done, total);
+            Ok(())
+        };
+        let limits = HealthLimits::default();
+        let mut failure = None;
+        'batches: for chunk in todo.chunks(batch) {
+            let t = Instant::now();
+            let (pushes, params) = spec.config.sim.reference_batch(spec.seed, chunk.iter().copied());
+            let simulated = sim.run_chunk(ctx, &spec.config.sim, &params, None, None, &mut |_| {})?;
+            times.simulate_s += t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            let items: Vec<(usize, u64)> = chunk.iter().enumerate().map(|(k, &id)| (k, id)).collect();
+            let images = renderer.render_ids(ctx, simulated.positions(), &items)?;
+            times.render_s += t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            let x = simulated.read_positions(ctx)?;
+            let states = simulated.read_states(ctx)?;
+            let np = PARTICLES as usize;
+            let labels: Vec<LabelRow> = (0..chunk.len())
+                .map(|k| {
+                    let h = assess(&spec.config.sim, &limits, &states[k], &x[k * np..(k + 1) * np]);
+                    LabelRow::new(chunk[k], spec.seed, &pushes[k], &h, x[k * np], &spec.config.render.camera, size, surface_z)
+                })
+                .collect();
+            times.health_s += t.elapsed().as_secs_f64();
+            for (k, (rgb, label)) in images.into_iter().zip(labels).enumerate() {
+                flagged += (!label.flags.is_empty()) as u64;
+                settled += label.settled as u64;
+                if job_tx.send((chunk[k], rgb, label.to_csv())).is_err() {
+                    break 'batches;
+                }
+                pending += 1;
+                while let Ok(r) = done_rx.try_recv() {
+                    pending -= 1;
+                    if let Err(e) = record(r, &mut partial, &mut times) {
+                        failure = Some(e);
+                        break 'batches;
+                    }
+                }
+            }
+            partial.sync_data().map_err(|e| Error::io(&partial_path, e))?;
+        }
+        drop(job_tx);
+        while pending > 0 && failure.is_none() {
+            match done_rx.recv() {
+                Ok(r) => {
+                    pending -= 1;
+                    if let Err(e) = record(r, &mut partial, &mut times) {
+                        failure = Some(e);
+                    }
+                }
+                Err(_) => break,
+            }
+        }
+        for h in handles {
+            let _ = h.join();
+        }
+        if let Some(e) = failure {
+            return Err(e);
+        }
+        partial.sync_all().map_err(|e| Error::io(&partial_path, e))?;
+    }
+
+    let t = Instant::now();
+    finish(ctx, spec, out, &rows, &ids)?;
+    times.finish_s = t.elapsed().as_secs_f64();
+    times.total_s = t0.elapsed().as_secs_f64();
+    Ok(GenerateSummary { samples: total, written: total - resumed, resumed, flagged, settled, times })
+}
+
+/// Writes `labels.csv` (sorted) and `manifest.json`, then drops the partial file.
+fn finish(ctx: &GpuContext, spec: &GenerateSpec, out: &Path, rows: &BTreeMap<u64, String>, ids: &[u64]) -> Result<()> {
+    if rows.len() != ids.len() || ids.iter().any(|i| !rows.contains_key(i)) {
+        return Err(Error::InvalidParameter(format!("{}: {} of {} samples present; rerun the same command to complete it", out.display(), rows.len(), ids.len())));
+    }
+    let mut csv = LabelRow::header();
+    csv.push('\n');
+    for line in rows.values() {
+        csv.push_str(line);
+        csv.push('\n');
+    }
+    write_atomic(&out.join("labels.csv"), csv.as_bytes())?;
+    let manifest = manifest(&ctx.describe(), spec, out, rows.keys().copied())?;
+    write_atomic(&out.join("manifest.json"), manifest.as_bytes())?;
+    let _ = std::fs::remove_file(out.join(PARTIAL));
+    Ok(())
+}
+
+/// The manifest: settings, adapter, camera, counts and a SHA-256 of every file.
+fn manifest(adapter: &str, spec: &GenerateSpec, out: &Path, ids: impl Iterator<Item = u64>) -> Result<String> {
+    let mut files = BTreeMap::new();
+    for id in ids {
+        let name = LabelRow::image_name(id);
+        let bytes = std::fs::read(out.join(&name)).map_err(|e| Error::io(out.join(&name), e))?;
+        files.insert(name, sha256_hex(&bytes));
+    }
+    let labels = std::fs::read(out.join("labels.csv")).map_err(|e| Error::io(out.join("labels.csv"), e))?;
+    files.insert("labels.csv".to_string(), sha256_hex(&labels));
+    let cam = &spec.config.render.camera;
+    let size = spec.config.render.size;
+    let m = serde_json::json!({
+        "tool": "cloth-gpu",
+        "version": env!("CARGO_PKG_VERSION"),
+        "git_commit": option_env!("CLOTH_GPU_GIT_COMMIT").unwrap_or("unknown"),
+        "adapter": adapter,
+        "seed": spec.seed,
+        "instances": spec.instances,
+        "shard": spec.shard,
+        "samples": files.len() - 1,
+        "image": {"width": size, "height": size, "channels": 3, "format": "png", "pixel_convention": "origin top-left, x right, y down, pixel centres at +0.5"},
+        "camera": {
+            "intrinsics": {"fx": cam.focal_px(size), "fy": cam.focal_px(size), "cx": size as f32 * 0.5, "cy": size as f32 * 0.5, "width": size, "height": size},
+            "extrinsics": {"position_m": [0.0, 0.0, cam.height], "looks_at_m": [0.0, 0.0, 0.0], "image_up_is": "+y", "view_matrix_col_major": cam.view().to_cols_array()},
+            "view_proj_col_major": cam.view_proj().to_cols_array(),
+        },
+        "config": spec.config,
+        "labels": {"columns": super::COLUMNS, "grab": "where the effector left the displaced corner", "drop": "where the push started", "label_height_m": spec.config.sim.material.thickness},
+        "files_sha256": files,
+    });
+    Ok(serde_json::to_string_pretty(&m).expect("manifest serialises"))
+}
+
+/// Joins the shards in `inputs` (each a finished `generate --shard K/N` folder of one run) into `out`,
+/// checking every file against its shard's manifest.
+pub fn merge(ctx: &GpuContext, inputs: &[PathBuf], out: &Path) -> Result<GenerateSummary> {
+    let t0 = Instant::now();
+    if inputs.is_empty() {
+        return Err(Error::InvalidParameter("merge needs at least one shard folder".into()));
+    }
+    let mut base: Option<Identity> = None;
+    let mut seen = std::collections::BTreeSet::new();
+    let mut rows = BTreeMap::new();
+    let mut sources = Vec::new();
+    for dir in inputs {
+        let read = |name: &str| std::fs::read_to_string(dir.join(name)).map_err(|e| Error::io(dir.join(name), e));
+        let id: Identity = serde_json::from_str(&read(RUN)?).map_err(|e| Error::InvalidParameter(format!("{}: {e}", dir.join(RUN).display())))?;
+        let manifest: serde_json::Value = serde_json::from_str(&read("manifest.json")?).map_err(|e| Error::InvalidParameter(format!("{}: unfinished or corrupt shard ({e})", dir.display())))?;
+        let shard = id.shard.ok_or_else(|| Error::InvalidParameter(format!("{} is not a shard", dir.display())))?;
+        let mut whole = id.clone();
+        whole.shard = None;
+        match &base {
+            None => base = Some(whole),
+            Some(b) if b.to_json() != whole.to_json() => return Err(Error::InvalidParameter(format!("{} was made with other settings than {}", dir.display(), inputs[0].display()))),
+            _ => {}
+        }
+        if !seen.insert(shard.k) || shard.n != id.shard.map(|s| s.n).unwrap_or(0) {
+            return Err(Error::InvalidParameter(format!("shard {}/{} given twice", shard.k, shard.n)));
+        }
+        let sums = &manifest["files_sha256"];
+        for line in read("labels.csv")?.lines().skip(1) {
+            let rid = line_id(line).ok_or_else(|| Error::InvalidParameter(format!("{}: bad row {line:?}", dir.join("labels.csv").display())))?;
+            let name = LabelRow::image_name(rid);
+            let bytes = std::fs::read(dir.join(&name)).map_err(|e| Error::io(dir.join(&name), e))?;
+            if sums[&name].as_str() != Some(sha256_hex(&bytes).as_str()) {
+                return Err(Error::InvalidParameter(format!("{}: checksum does not match its manifest", dir.join(&name).display())));
+            }
+            rows.insert(rid, line.to_string());
+            sources.push((rid, bytes));
+        }
+        if seen.len() as u64 > shard.n {
+            return Err(Error::InvalidParameter("more shards than the run has".into()));
+        }
+    }
+    let identity = base.expect("at least one input");
+    let n = inputs.len() as u64;
+    let config = Config::from_json(&identity.config)?;
+    let spec = GenerateSpec { config, seed: identity.seed, instances: identity.instances, shard: None, batch: None, force: false };
+    let ids = spec.ids();
+    if rows.len() != ids.len() {
+        return Err(Error::InvalidParameter(format!("the shards hold {} of {} samples (all {n} shards are needed)", rows.len(), ids.len())));
+    }
+    check_writable(out)?;
+    for (rid, bytes) in &sources {
+        write_atomic(&out.join(LabelRow::image_name(*rid)), bytes)?;
+    }
+    write_atomic(&out.join(RUN), spec.identity().to_json().as_bytes())?;
+    finish(ctx, &spec, out, &rows, &ids)?;
+    let flagged = rows.values().filter(|l| l.contains(",0,\"")).count() as u64;
+    Ok(GenerateSummary {
+        samples: ids.len() as u64,
+        written: ids.len() as u64,
+        resumed: 0,
+        flagged,
+        settled: 0,
+        times: StageTimes { total_s: t0.elapsed().as_secs_f64(), ..Default::default() },
+    })
+}

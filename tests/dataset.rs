@@ -1,0 +1,181 @@
+//! Rendering, labels and the dataset on disk (lavapipe).
+
+mod common;
+use cloth_gpu::cloth::{self, PARTICLES};
+use cloth_gpu::config::Config;
+use cloth_gpu::dataset::{self, GenerateSpec, Shard};
+use cloth_gpu::render::{ClothRenderer, RenderSettings};
+use cloth_gpu::sim::{gpu::Simulator, initial_positions};
+use common::*;
+use std::path::{Path, PathBuf};
+use wgpu::util::DeviceExt;
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("cloth-gpu-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn small_config() -> Config {
+    let mut c = Config::default();
+    c.render.size = 64;
+    c.render.supersample = 2;
+    c
+}
+
+fn positions_buffer(ctx: &cloth_gpu::gpu::GpuContext, x: &[[f32; 4]]) -> wgpu::Buffer {
+    ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("test positions"), contents: bytemuck::cast_slice(x), usage: wgpu::BufferUsages::VERTEX })
+}
+
+fn is_table(rgb: &[u8], size: u32, u: f32, v: f32, table: [f32; 3]) -> bool {
+    let at = ((v as u32 * size + u as u32) * 3) as usize;
+    (0..3).all(|c| (rgb[at + c] as f32 - table[c] * 255.0).abs() < 3.0)
+}
+
+fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut out = Vec::new();
+    for name in ["labels.csv", "manifest.json"] {
+        out.push((name.to_string(), std::fs::read(dir.join(name)).unwrap()));
+    }
+    let mut images: Vec<_> = std::fs::read_dir(dir.join("images")).unwrap().map(|e| e.unwrap().path()).collect();
+    images.sort();
+    for p in images {
+        out.push((p.file_name().unwrap().to_string_lossy().to_string(), std::fs::read(&p).unwrap()));
+    }
+    out
+}
+
+#[test]
+fn a_marker_at_a_known_world_point_is_found_at_its_projected_pixel() {
+    let ctx = ctx();
+    let settings = RenderSettings { size: 128, supersample: 4, ..RenderSettings::default() };
+    let renderer = ClothRenderer::new(&ctx, &settings).unwrap();
+    // Every particle of a "cloth" squeezed into a 1.6 mm square around the marker.
+    let targets = [glam::Vec3::new(0.021, -0.033, 0.0005), glam::Vec3::new(-0.045, 0.04, 0.004)];
+    let mut x = Vec::new();
+    for t in targets {
+        for p in 0..PARTICLES {
+            let (i, j) = ((p % cloth::GRID_N) as f32 / 25.0 - 0.5, (p / cloth::GRID_N) as f32 / 25.0 - 0.5);
+            x.push([t.x + 0.0016 * i, t.y + 0.0016 * j, t.z, 1.0]);
+        }
+    }
+    let images = renderer.render(&ctx, &positions_buffer(&ctx, &x), 0..2).unwrap();
+    for (img, t) in images.iter().zip(targets) {
+        let (mut su, mut sv, mut n) = (0.0, 0.0, 0.0);
+        for v in 0..128u32 {
+            for u in 0..128u32 {
+                let at = ((v * 128 + u) * 3) as usize;
+                let diff: f32 = (0..3).map(|c| (img[at + c] as f32 - settings.table_colour[c] * 255.0).abs()).sum();
+                let w = if diff > 40.0 { 1.0 } else { 0.0 };
+                su += w * (u as f32 + 0.5);
+                sv += w * (v as f32 + 0.5);
+                n += w;
+            }
+        }
+        let found = [su / n, sv / n];
+        let expect = settings.camera.project(t, 128);
+        let err = ((found[0] - expect[0]).powi(2) + (found[1] - expect[1]).powi(2)).sqrt();
+        assert!(n > 1.0, "marker not drawn");
+        assert!(err < 1.0, "marker at {found:?}, projected {expect:?} ({err} px)");
+    }
+}
+
+#[test]
+fn cloth_shows_where_it_projects_and_the_pushed_corner_changes() {
+    let ctx = ctx();
+    let cfg = small_config();
+    let renderer = ClothRenderer::new(&ctx, &cfg.render).unwrap();
+    let (pushes, params) = cfg.sim.reference_batch(3, 0..4);
+    let flat: Vec<[f32; 4]> = params.iter().flat_map(initial_positions).collect();
+    let flat_images = renderer.render(&ctx, &positions_buffer(&ctx, &flat), 0..4).unwrap();
+    let chunk = Simulator::new(&ctx).run_chunk(&ctx, &cfg.sim, &params, None, None, &mut |_| {}).unwrap();
+    let pushed_images = renderer.render(&ctx, chunk.positions(), 0..4).unwrap();
+    let cam = &cfg.render.camera;
+    let size = cfg.render.size;
+    let table = cfg.render.table_colour;
+    for k in 0..4 {
+        let img = &flat_images[k];
+        // Inside the flat cloth's projection: cloth; a margin outside it: table.
+        for (x, y) in [(0.0, 0.0), (0.045, 0.045), (-0.045, 0.045), (0.045, -0.045)] {
+            let uv = cam.project(glam::Vec3::new(x, y, 0.0), size);
+            assert!(!is_table(img, size, uv[0], uv[1], table), "no cloth at ({x}, {y})");
+        }
+        for (x, y) in [(0.058, 0.0), (0.0, -0.058), (-0.058, 0.058)] {
+            let uv = cam.project(glam::Vec3::new(x, y, 0.0), size);
+            assert!(is_table(img, size, uv[0], uv[1], table), "cloth outside the flat cloth at ({x}, {y})");
+        }
+        // The bottom-left quarter changes after the push; the top-right quarter barely does.
+        let region = |img: &Vec<u8>, u0: u32, v0: u32| -> Vec<u8> {
+            (v0..v0 + size / 4).flat_map(|v| (u0..u0 + size / 4).flat_map(move |u| ((v * size + u) * 3) as usize..((v * size + u) * 3 + 3) as usize)).map(|i| img[i]).collect()
+        };
+        let c0 = cam.project(glam::Vec3::new(-0.05, -0.05, 0.0), size);
+        let (u0, v0) = (c0[0] as u32, c0[1] as u32 - size / 4);
+        let changed = region(&flat_images[k], u0, v0).iter().zip(region(&pushed_images[k], u0, v0)).filter(|(a, b)| (**a as i32 - *b as i32).abs() > 10).count();
+        assert!(changed > 30, "instance {k} (push {:.0} mm): corner region unchanged", 1e3 * pushes[k].distance);
+        // And the grab pixel lies on cloth.
+        let grab = cam.project(glam::Vec3::new(pushes[k].end[0], pushes[k].end[1], 0.0), size);
+        assert!(!is_table(&pushed_images[k], size, grab[0], grab[1], table), "instance {k}: grab pixel on the table");
+    }
+}
+
+fn spec(instances: u64, shard: Option<Shard>) -> GenerateSpec {
+    GenerateSpec { config: small_config(), seed: 9, instances, shard, batch: Some(4), force: false }
+}
+
+#[test]
+fn same_seed_gives_identical_files_and_an_interrupted_run_resumes_to_them() {
+    let ctx = ctx();
+    let (a, b) = (tmp("a"), tmp("b"));
+    dataset::generate(&ctx, &spec(10, None), &a, &mut |_, _| {}).unwrap();
+    dataset::generate(&ctx, &spec(10, None), &b, &mut |_, _| {}).unwrap();
+    let fa = files(&a);
+    assert_eq!(fa.len(), 12);
+    assert!(fa == files(&b), "two runs with one seed differ");
+    let header = String::from_utf8(fa[0].1.clone()).unwrap();
+    assert_eq!(header.lines().count(), 11);
+    // A run killed mid-way: some images written, their rows partly durable, a torn last line, no
+    // final labels.csv or manifest.
+    std::fs::remove_file(b.join("manifest.json")).unwrap();
+    let rows: Vec<String> = std::fs::read_to_string(b.join("labels.csv")).unwrap().lines().skip(1).map(String::from).collect();
+    std::fs::remove_file(b.join("labels.csv")).unwrap();
+    for id in [3, 7, 8] {
+        std::fs::remove_file(b.join(format!("images/{id:06}.png"))).unwrap();
+    }
+    std::fs::write(b.join("images/000009.png"), b"half a png").unwrap(); // image renamed in but row never written
+    let mut partial = rows[..6].join("\n");
+    partial.push('\n');
+    partial.push_str(&rows[6][..20]);
+    std::fs::write(b.join("labels.partial.csv"), partial).unwrap();
+    let summary = dataset::generate(&ctx, &spec(10, None), &b, &mut |_, _| {}).unwrap();
+    assert_eq!(summary.resumed, 5, "rows 0-5 minus the deleted image 3");
+    assert!(fa == files(&b), "the resumed run differs from the uninterrupted one");
+    assert!(!b.join("labels.partial.csv").exists());
+    // A rerun with other settings is refused and writes nothing.
+    let mut other = spec(10, None);
+    other.seed = 10;
+    let err = dataset::generate(&ctx, &other, &b, &mut |_, _| {}).unwrap_err().to_string();
+    assert!(err.contains("--force"), "{err}");
+    assert!(fa == files(&b));
+    std::fs::remove_dir_all(a).unwrap();
+    std::fs::remove_dir_all(b).unwrap();
+}
+
+#[test]
+fn the_union_of_shards_equals_the_whole_run() {
+    let ctx = ctx();
+    let (whole, s0, s1, merged) = (tmp("whole"), tmp("s0"), tmp("s1"), tmp("merged"));
+    dataset::generate(&ctx, &spec(7, None), &whole, &mut |_, _| {}).unwrap();
+    dataset::generate(&ctx, &spec(7, Some(Shard { k: 0, n: 2 })), &s0, &mut |_, _| {}).unwrap();
+    dataset::generate(&ctx, &spec(7, Some(Shard { k: 1, n: 2 })), &s1, &mut |_, _| {}).unwrap();
+    assert_eq!(std::fs::read_dir(s0.join("images")).unwrap().count(), 4);
+    // Each shard's images are byte-identical to the whole run's.
+    for (name, bytes) in files(&s0).into_iter().skip(2) {
+        assert_eq!(bytes, std::fs::read(whole.join("images").join(&name)).unwrap(), "{name}");
+    }
+    assert!(dataset::merge(&ctx, &[s0.clone()], &merged).is_err(), "one shard of two is not a dataset");
+    dataset::merge(&ctx, &[s1.clone(), s0.clone()], &merged).unwrap();
+    assert!(files(&whole) == files(&merged), "merged shards differ from the whole run");
+    for d in [whole, s0, s1, merged] {
+        std::fs::remove_dir_all(d).unwrap();
+    }
+}
