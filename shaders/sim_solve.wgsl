@@ -1,9 +1,9 @@
-// One XPBD substep in three entry points, mirroring src/sim/cpu.rs:
-// `predict` (1), `project` (2: one conflict-free pass of edges, in place), `collide` (4–7: a
-// per-particle gather, no float atomics).
+// One XPBD substep in two entry points, mirroring src/sim/cpu.rs: `constraints` (1–2: predict and
+// the conflict-free constraint passes, one workgroup per cloth) and `collide` (4–7: a per-particle
+// gather, no float atomics).
 
 @group(0) @binding(0) var<uniform> step_u: StepUniform;
-@group(0) @binding(1) var<uniform> pass_u: PassUniform;
+@group(0) @binding(1) var<uniform> solve_u: SolveUniform;
 @group(0) @binding(2) var<storage, read> params: array<InstanceParams>;
 @group(0) @binding(3) var<storage, read> state: array<InstanceState>;
 @group(0) @binding(4) var<storage, read> pos_in: array<vec4<f32>>;
@@ -13,61 +13,82 @@
 @group(0) @binding(8) var<storage, read> grid_count: array<u32>;
 @group(0) @binding(9) var<storage, read> grid_slot: array<u32>;
 @group(0) @binding(10) var<storage, read> edges: array<vec2<u32>>;
+// The constraint passes, in solve order.
+@group(0) @binding(11) var<storage, read> passes: array<PassUniform>;
 
-@compute @workgroup_size(128)
-fn predict_step(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let g = gid.x;
-    if g >= step_u.instances * PARTICLES {
-        return;
-    }
-    let inst = g / PARTICLES;
-    if state[inst].done != 0u {
-        pred[g] = pos_in[g];
-        return;
-    }
-    pred[g] = vec4<f32>(predict(pos_in[g].xyz, vel[g].xyz, params[inst], step_u.dt), 1.0);
-}
+// 1–2. One workgroup per cloth: predict into workgroup memory, project every constraint pass there
+// (a barrier between passes), write the result to `pred`. One dispatch instead of thirteen.
+const CONSTRAINT_THREADS: u32 = 64u;
+var<workgroup> q: array<vec3<f32>, PARTICLES>;
+var<workgroup> skip: u32;
 
-@compute @workgroup_size(128)
-fn project(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let t = gid.x;
-    if t >= step_u.instances * pass_u.count {
-        return;
-    }
-    let inst = t / pass_u.count;
-    if state[inst].done != 0u {
-        return;
-    }
-    let prm = params[inst];
-    let e = edges[pass_u.offset + t % pass_u.count];
-    let a = inst * PARTICLES + e.x;
-    let b = inst * PARTICLES + e.y;
-    let pa = pred[a].xyz;
-    let pb = pred[b].xyz;
+fn project_edge(prm: PassParams, kind: u32, a: u32, b: u32, base: u32) {
+    let pa = q[a];
+    let pb = q[b];
     let d = pa - pb;
     let l = length(d);
     if l < 1e-9 {
         return;
     }
-    let c = l - rest_length(pass_u.kind);
-    var compliance = prm.bend_compliance;
-    if pass_u.kind < 2u && c < 0.0 {
-        compliance = prm.compression_compliance;
-    } else if pass_u.kind == 0u {
-        compliance = prm.stretch_compliance;
-    } else if pass_u.kind == 1u {
-        compliance = prm.shear_compliance;
+    let c = l - rest_length(kind);
+    var compliance = prm.bend;
+    if kind < 2u && c < 0.0 {
+        compliance = prm.compression;
+    } else if kind == 0u {
+        compliance = prm.stretch;
+    } else if kind == 1u {
+        compliance = prm.shear;
     }
     let dt = step_u.dt;
     let alpha = compliance / (dt * dt);
-    let gamma = compliance * prm.constraint_damping / dt;
+    let gamma = compliance * prm.damping / dt;
     let w = prm.inv_mass;
     let nrm = d / l;
-    let closing = dot(nrm, (pa - pos_in[a].xyz) - (pb - pos_in[b].xyz));
+    let closing = dot(nrm, (pa - pos_in[base + a].xyz) - (pb - pos_in[base + b].xyz));
     let dlambda = (-c - gamma * closing) / ((1.0 + gamma) * (w + w) + alpha);
     let corr = nrm * (w * dlambda);
-    pred[a] = vec4<f32>(pa + corr, 1.0);
-    pred[b] = vec4<f32>(pb - corr, 1.0);
+    q[a] = pa + corr;
+    q[b] = pb - corr;
+}
+
+struct PassParams {
+    inv_mass: f32,
+    stretch: f32,
+    shear: f32,
+    bend: f32,
+    compression: f32,
+    damping: f32,
+}
+
+@compute @workgroup_size(CONSTRAINT_THREADS)
+fn constraints(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let inst = wid.x;
+    let base = inst * PARTICLES;
+    if lid == 0u {
+        skip = select(0u, 1u, inst >= step_u.instances || state[min(inst, step_u.instances - 1u)].done != 0u);
+    }
+    // Done cloths skip the work (collide copies their positions); the flag is read uniformly so
+    // every barrier below is reached by the whole workgroup or by none of it.
+    if workgroupUniformLoad(&skip) != 0u {
+        return;
+    }
+    let prm = params[inst];
+    let pp = PassParams(prm.inv_mass, prm.stretch_compliance, prm.shear_compliance, prm.bend_compliance, prm.compression_compliance, prm.constraint_damping);
+    for (var p = lid; p < PARTICLES; p += CONSTRAINT_THREADS) {
+        q[p] = predict(pos_in[base + p].xyz, vel[base + p].xyz, prm, step_u.dt);
+    }
+    workgroupBarrier();
+    for (var k = 0u; k < solve_u.passes * solve_u.iterations; k++) {
+        let info = passes[k % solve_u.passes];
+        for (var e = lid; e < info.count; e += CONSTRAINT_THREADS) {
+            let edge = edges[info.offset + e];
+            project_edge(pp, info.kind, edge.x, edge.y, base);
+        }
+        workgroupBarrier();
+    }
+    for (var p = lid; p < PARTICLES; p += CONSTRAINT_THREADS) {
+        pred[base + p] = vec4<f32>(q[p], 1.0);
+    }
 }
 
 @compute @workgroup_size(128)

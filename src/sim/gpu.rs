@@ -1,7 +1,7 @@
 //! The simulator's GPU pipelines: the self-collision hash grid, the XPBD substep and the check.
 //! One struct per pipeline; [`SimChunk`] owns the buffers of one chunk of instances.
 
-use super::layout::{InstanceParams, InstanceState, PassUniform, StepUniform};
+use super::layout::{InstanceParams, InstanceState, PassUniform, SolveUniform, StepUniform};
 use super::{initial_positions, SimConfig, SimOutput};
 use crate::cloth::{self, HASH_CAPACITY, HASH_DIM, PARTICLES};
 use crate::gpu::GpuContext;
@@ -18,12 +18,13 @@ const UNIFORM_SIZE: u64 = 16;
 /// Full WGSL source of a simulation shader: shared constants and structs, common functions, body.
 pub fn shader_source(body: &str) -> String {
     format!(
-        "{}{}\n{}\n{}\n{}\n{}\n{}\n{}",
+        "{}{}\n{}\n{}\n{}\n{}\n{}\n{}\n{}",
         cloth::wgsl_constants(),
         super::cpu::wgsl_constants(),
         InstanceParams::wgsl(),
         InstanceState::wgsl(),
         StepUniform::wgsl(),
+        SolveUniform::wgsl(),
         PassUniform::wgsl(),
         include_str!("../../shaders/sim_common.wgsl"),
         body
@@ -122,11 +123,11 @@ impl GridPipeline {
     }
 }
 
-/// One XPBD substep: predict, the constraint passes, then contacts (three entry points, one layout).
+/// One XPBD substep: predict and the constraint passes (one workgroup per cloth), then contacts
+/// (one thread per particle); two entry points, one layout.
 pub struct SolvePipeline {
     layout: wgpu::BindGroupLayout,
-    predict: wgpu::ComputePipeline,
-    project: wgpu::ComputePipeline,
+    constraints: wgpu::ComputePipeline,
     collide: wgpu::ComputePipeline,
 }
 
@@ -136,7 +137,12 @@ impl SolvePipeline {
             label: Some("solve layout"),
             entries: &[
                 dynamic_uniform(0),
-                dynamic_uniform(1),
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: wgpu::ShaderStages::COMPUTE,
+                    ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: wgpu::BufferSize::new(UNIFORM_SIZE) },
+                    count: None,
+                },
                 storage(2, true),
                 storage(3, true),
                 storage(4, true),
@@ -146,12 +152,12 @@ impl SolvePipeline {
                 storage(8, true),
                 storage(9, true),
                 storage(10, true),
+                storage(11, true),
             ],
         });
         let m = module(device, "sim_solve.wgsl", include_str!("../../shaders/sim_solve.wgsl"));
         Self {
-            predict: pipeline(device, "predict", &layout, &m, "predict_step"),
-            project: pipeline(device, "project", &layout, &m, "project"),
+            constraints: pipeline(device, "constraints", &layout, &m, "constraints"),
             collide: pipeline(device, "collide", &layout, &m, "collide"),
             layout,
         }
@@ -186,7 +192,7 @@ pub struct Simulator {
     /// The constraint passes' edges, concatenated, and one `PassUniform` per pass.
     edges: wgpu::Buffer,
     passes: wgpu::Buffer,
-    pass_counts: Vec<u32>,
+    pass_count: u32,
 }
 
 /// The GPU buffers of one chunk of instances, kept on the GPU after the run so later stages (the
@@ -240,19 +246,14 @@ impl Simulator {
         log::debug!("simulator: at most {max_chunk} instances per chunk");
         let constraint_passes = cloth::constraint_passes();
         let mut edges: Vec<[u32; 2]> = Vec::new();
-        let mut pass_data = vec![0u8; uniform_stride as usize * constraint_passes.len()];
-        for (k, pass) in constraint_passes.iter().enumerate() {
-            let u = PassUniform { offset: edges.len() as u32, count: pass.edges.len() as u32, kind: pass.kind, _pad: 0 };
-            let at = k * uniform_stride as usize;
-            pass_data[at..at + UNIFORM_SIZE as usize].copy_from_slice(bytemuck::bytes_of(&u));
+        let mut pass_data = Vec::new();
+        for pass in &constraint_passes {
+            pass_data.push(PassUniform { offset: edges.len() as u32, count: pass.edges.len() as u32, kind: pass.kind, _pad: 0 });
             edges.extend(&pass.edges);
         }
         let dev = &ctx.device;
         let edges = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("constraint edges"), contents: bytemuck::cast_slice(&edges), usage: wgpu::BufferUsages::STORAGE });
-        let passes = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("constraint passes"), contents: &pass_data, usage: wgpu::BufferUsages::UNIFORM });
-        // A project dispatch has one thread per edge of the pass per instance.
-        let widest = constraint_passes.iter().map(|p| p.edges.len() as u64).max().unwrap_or(1);
-        let max_chunk = max_chunk.min((l.max_compute_workgroups_per_dimension as u64 * WORKGROUP as u64 / widest) as usize).max(1);
+        let passes = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("constraint passes"), contents: bytemuck::cast_slice(&pass_data), usage: wgpu::BufferUsages::STORAGE });
         Self {
             grid: GridPipeline::new(dev),
             solve: SolvePipeline::new(dev),
@@ -261,7 +262,7 @@ impl Simulator {
             uniform_stride,
             edges,
             passes,
-            pass_counts: constraint_passes.iter().map(|p| p.edges.len() as u32).collect(),
+            pass_count: constraint_passes.len() as u32,
         }
     }
 
@@ -326,9 +327,17 @@ impl Simulator {
         });
         // Ping-pong: parity k reads positions k and writes positions 1 − k.
         let grid_bg: Vec<wgpu::BindGroup> = (0..2).map(|k| bind(dev, "grid bind group", &self.grid.layout, &[&uniform], &[&state, &pos[k], &grid_count, &grid_slot])).collect();
+        let solve_u = init(
+            "solve uniform",
+            bytemuck::bytes_of(&SolveUniform { passes: self.pass_count, iterations: cfg.iterations, _pad0: 0, _pad1: 0 }),
+            wgpu::BufferUsages::UNIFORM,
+        );
         let solve_bg: Vec<wgpu::BindGroup> = (0..2)
             .map(|k| {
-                bind(dev, "solve bind group", &self.solve.layout, &[&uniform, &self.passes], &[&params_buf, &state, &pos[k], &vel, &pred, &pos[1 - k], &grid_count, &grid_slot, &self.edges])
+                let mut entries = vec![uniform_binding(0, &uniform), wgpu::BindGroupEntry { binding: 1, resource: solve_u.as_entire_binding() }];
+                let storage = [&params_buf, &state, &pos[k], &vel, &pred, &pos[1 - k], &grid_count, &grid_slot, &self.edges, &self.passes];
+                entries.extend(storage.iter().enumerate().map(|(i, b)| wgpu::BindGroupEntry { binding: i as u32 + 2, resource: b.as_entire_binding() }));
+                dev.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("solve bind group"), layout: &self.solve.layout, entries: &entries })
             })
             .collect();
         let check_bg: Vec<wgpu::BindGroup> =
@@ -361,15 +370,9 @@ impl Simulator {
                         pass.set_pipeline(&self.grid.insert);
                         pass.dispatch_workgroups(particle_groups, 1, 1);
                     }
-                    let at = |k: usize| [off[0], (k as u64 * self.uniform_stride) as u32];
-                    pass.set_bind_group(0, &solve_bg[parity], &at(0));
-                    pass.set_pipeline(&self.solve.predict);
-                    pass.dispatch_workgroups(particle_groups, 1, 1);
-                    pass.set_pipeline(&self.solve.project);
-                    for (k, &count) in (0..cfg.iterations).flat_map(|_| self.pass_counts.iter().enumerate()) {
-                        pass.set_bind_group(0, &solve_bg[parity], &at(k));
-                        pass.dispatch_workgroups((n as u32 * count).div_ceil(WORKGROUP), 1, 1);
-                    }
+                    pass.set_bind_group(0, &solve_bg[parity], &off);
+                    pass.set_pipeline(&self.solve.constraints);
+                    pass.dispatch_workgroups(n as u32, 1, 1);
                     pass.set_pipeline(&self.solve.collide);
                     pass.dispatch_workgroups(particle_groups, 1, 1);
                     if (s + 1) % cfg.check_interval == 0 {

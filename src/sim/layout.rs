@@ -123,7 +123,17 @@ gpu_struct! {
 }
 
 gpu_struct! {
-    /// Which constraint pass a `project` dispatch runs: a slice of the edge buffer and its kind.
+    /// How the constraint kernel sweeps: passes in the pass buffer, sweeps per substep.
+    pub struct SolveUniform {
+        pub passes: u32,
+        pub iterations: u32,
+        pub _pad0: u32,
+        pub _pad1: u32,
+    }
+}
+
+gpu_struct! {
+    /// One constraint pass: a slice of the edge buffer and its kind.
     pub struct PassUniform {
         pub offset: u32,
         pub count: u32,
