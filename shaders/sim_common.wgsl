@@ -58,7 +58,13 @@ fn is_finite_vec(p: vec4<f32>) -> bool {
     return true;
 }
 
+// A hash cell index wrapped into 0..HASH_DIM (a Euclidean remainder, like Rust's rem_euclid).
+fn wrap_cell(c: vec2<i32>) -> vec2<i32> {
+    let d = vec2<i32>(i32(HASH_DIM));
+    return ((c % d) + d) % d;
+}
+
 fn hash_cell(x: vec3<f32>) -> vec2<i32> {
     let c = vec2<i32>(floor(x.xy / HASH_CELL));
-    return c & vec2<i32>(i32(HASH_DIM) - 1);
+    return wrap_cell(c);
 }

@@ -127,7 +127,7 @@ fn collide(@builtin(global_invocation_id) gid: vec3<u32>) {
         let home = hash_cell(xi);
         for (var oy = -1; oy <= 1; oy++) {
             for (var ox = -1; ox <= 1; ox++) {
-                let c = (home + vec2<i32>(ox, oy)) & vec2<i32>(i32(HASH_DIM) - 1);
+                let c = wrap_cell(home + vec2<i32>(ox, oy));
                 let cell = inst * HASH_CELLS + u32(c.y) * HASH_DIM + u32(c.x);
                 let count = min(grid_count[cell], HASH_CAPACITY);
                 for (var s = 0u; s < count; s++) {

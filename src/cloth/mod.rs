@@ -24,12 +24,14 @@ pub const TRIANGLES: u32 = 2 * (GRID_N - 1) * (GRID_N - 1);
 /// Side of one hash cell for layer separation, m. At least the farthest a layer test reaches
 /// (3 mm along the normal and 3 mm sideways: 4.24 mm), so a 3×3 cell query finds every close pair.
 pub const HASH_CELL: f32 = 0.0045;
-/// Hash cells along x and y; positions wrap, so far particles only cost a distance test.
-pub const HASH_DIM: u32 = 32;
+/// Hash cells along x and y. Positions wrap (modulo), so far particles only cost a distance test;
+/// 24 cells of 4.5 mm (108 mm) just cover the cloth, and a small grid keeps the per-cloth memory,
+/// and with it the cache misses of large batches, down.
+pub const HASH_DIM: u32 = 24;
 /// Particle slots per hash cell. More particles than this in one cell is reported as overflow: the
 /// particles left out are then chosen by the GPU's atomic order, and the run is no longer
 /// guaranteed to be bit-reproducible.
-pub const HASH_CAPACITY: u32 = 16;
+pub const HASH_CAPACITY: u32 = 12;
 
 /// Distance-constraint families as (di, dj, kind): an edge joins particle (i, j) to
 /// (i + di, j + dj). Kind 0 = stretch (structural edges), 1 = shear (both cell diagonals),
@@ -305,6 +307,12 @@ mod tests {
         // 12 constraints per interior particle, each shared by two particles.
         let expected = 2 * 25 * 26 + 2 * 25 * 25 + 2 * 24 * 26;
         assert_eq!(all.len(), expected);
+    }
+
+    #[test]
+    fn hash_grid_covers_the_cloth_and_a_layer_test() {
+        assert!(HASH_DIM as f32 * HASH_CELL > SIZE);
+        assert!(HASH_CELL >= (0.003f32 * 0.003 + 0.003 * 0.003).sqrt());
     }
 
     #[test]

@@ -181,7 +181,7 @@ pub fn tether(prm: &InstanceParams, p: u32, q: Vec3, t: f32) -> Vec3 {
 pub fn hash_cell(x: Vec3) -> (i32, i32) {
     let cx = (x.x / HASH_CELL).floor() as i32;
     let cy = (x.y / HASH_CELL).floor() as i32;
-    (cx & (HASH_DIM as i32 - 1), cy & (HASH_DIM as i32 - 1))
+    (cx.rem_euclid(HASH_DIM as i32), cy.rem_euclid(HASH_DIM as i32))
 }
 
 fn cells_adjacent(a: (i32, i32), b: (i32, i32)) -> bool {
