@@ -7,7 +7,7 @@
 @group(0) @binding(3) var<storage, read_write> grid_count: array<atomic<u32>>;
 @group(0) @binding(4) var<storage, read_write> grid_slot: array<u32>;
 
-@compute @workgroup_size(128)
+@compute @workgroup_size(PARTICLE_THREADS)
 fn clear(@builtin(global_invocation_id) gid: vec3<u32>) {
     if gid.x >= step_u.instances * HASH_CELLS {
         return;
@@ -15,7 +15,7 @@ fn clear(@builtin(global_invocation_id) gid: vec3<u32>) {
     atomicStore(&grid_count[gid.x], 0u);
 }
 
-@compute @workgroup_size(128)
+@compute @workgroup_size(PARTICLE_THREADS)
 fn insert(@builtin(global_invocation_id) gid: vec3<u32>) {
     let g = gid.x;
     if g >= step_u.instances * PARTICLES {

@@ -91,7 +91,7 @@ fn constraints(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_
     }
 }
 
-@compute @workgroup_size(128)
+@compute @workgroup_size(PARTICLE_THREADS)
 fn collide(@builtin(global_invocation_id) gid: vec3<u32>) {
     let g = gid.x;
     if g >= step_u.instances * PARTICLES {

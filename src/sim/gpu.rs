@@ -10,6 +10,7 @@ use wgpu::util::DeviceExt;
 
 /// Substeps recorded into one submission; the host reads the done flags between submissions.
 pub const SUBMIT_STEPS: u32 = 64;
+/// Threads per workgroup of the per-particle kernels (emitted into the shaders as PARTICLE_THREADS).
 const WORKGROUP: u32 = 128;
 const HASH_CELLS: u64 = (HASH_DIM * HASH_DIM) as u64;
 const VEC4: u64 = 16;
@@ -18,7 +19,7 @@ const UNIFORM_SIZE: u64 = 16;
 /// Full WGSL source of a simulation shader: shared constants and structs, common functions, body.
 pub fn shader_source(body: &str) -> String {
     format!(
-        "{}{}\n{}\n{}\n{}\n{}\n{}\n{}\n{}",
+        "{}{}const PARTICLE_THREADS: u32 = {WORKGROUP}u;\n{}\n{}\n{}\n{}\n{}\n{}\n{}",
         cloth::wgsl_constants(),
         super::cpu::wgsl_constants(),
         InstanceParams::wgsl(),
