@@ -21,8 +21,11 @@ pub fn draw_cross(rgb: &mut [u8], size: u32, u: f32, v: f32, r: i32, colour: [u8
     }
 }
 
-/// Reads `labels.csv` of a dataset folder into (image, grab, drop) for its first `count` rows.
-pub fn read_targets(data: &Path, count: usize) -> Result<Vec<(String, [f32; 2], [f32; 2])>> {
+/// One sample's image path (relative to the dataset) and its grab and drop pixels.
+pub type Target = (String, [f32; 2], [f32; 2]);
+
+/// Reads `labels.csv` of a dataset folder into targets for its first `count` rows.
+pub fn read_targets(data: &Path, count: usize) -> Result<Vec<Target>> {
     let path = data.join("labels.csv");
     let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
     let mut lines = text.lines();

@@ -312,7 +312,7 @@ impl ClothRenderer {
         let tile = s * k;
         let (x0, y0) = ((slot % self.per_row) * tile, (slot / self.per_row) * tile);
         let mut img = vec![0u8; (s * s * 3) as usize];
-        let norm = (k * k) as u32;
+        let norm = k * k;
         for y in 0..s {
             for x in 0..s {
                 let mut acc = [0u32; 3];

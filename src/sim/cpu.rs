@@ -6,10 +6,11 @@
 //! 2. project the distance constraints (bending, shear, stretch) in twelve passes of edges that
 //!    share no particle (graph colouring: Gauss–Seidel from pass to pass, parallel and order-free
 //!    within one), XPBD with compliances in m/N and stiffness-proportional damping;
-//! 4.–7. then, per particle, reading only the result of 2 (a gather, so the particles can run in
-//!    any order): the effector tether, layer separation against other parts of the same cloth,
-//!    table contact with Coulomb friction, effector contact with friction; never below the table;
-//!    velocity from the motion.
+//!
+//! Then (steps 4–7), per particle, reading only the result of 2 (a gather, so the particles can run
+//! in any order): the effector tether, layer separation against other parts of the same cloth,
+//! table contact with Coulomb friction, effector contact with friction; never below the table;
+//! velocity from the motion.
 
 use super::layout::{InstanceParams, InstanceState};
 use super::SimConfig;
@@ -192,7 +193,7 @@ fn cells_adjacent(a: (i32, i32), b: (i32, i32)) -> bool {
     near(a.0, b.0) && near(a.1, b.1)
 }
 
-/// 2. One edge's XPBD projection (a single iteration, so the multiplier starts at zero), with
+/// Step 2: one edge's XPBD projection (a single iteration, so the multiplier starts at zero), with
 /// stiffness-proportional damping (Macklin et al. 2016, eq. 26) against the motion since the start
 /// of the substep (`xa`, `xb`).
 pub fn project_edge(prm: &InstanceParams, kind: u32, pa: Vec3, pb: Vec3, xa: Vec3, xb: Vec3, dt: f32) -> (Vec3, Vec3) {
@@ -218,7 +219,7 @@ pub fn project_edge(prm: &InstanceParams, kind: u32, pa: Vec3, pb: Vec3, xa: Vec
     (pa + corr, pb - corr)
 }
 
-/// 4–7. Everything after the constraint passes, for one particle: the effector tether, layer
+/// Steps 4–7: everything after the constraint passes, for one particle: the effector tether, layer
 /// separation, table and effector contact, velocity. `x` holds the instance's positions at the
 /// start of the substep, `q` its positions after the constraint passes; `step` substeps are done.
 pub fn collide_particle(prm: &InstanceParams, x: &[[f32; 4]], q: &[[f32; 4]], p: u32, step: u32, dt: f32, collide: bool) -> ([f32; 4], [f32; 4]) {
@@ -495,7 +496,7 @@ pub fn run(cfg: &SimConfig, params: &[InstanceParams], limit: Option<u32>) -> cr
     let max_steps = cfg.max_substeps(params).min(limit.unwrap_or(u32::MAX));
     let mut batch = CpuBatch::new(params.to_vec());
     while batch.step < max_steps {
-        let check = (batch.step + 1) % cfg.check_interval == 0;
+        let check = (batch.step + 1).is_multiple_of(cfg.check_interval);
         batch.substep(cfg.dt, cfg.iterations, check, cfg.collides(batch.step));
         // The GPU looks at the done flags once per submission; stopping in between changes nothing
         // because done instances no longer move.

@@ -236,7 +236,7 @@ impl SimChunk {
 impl Simulator {
     pub fn new(ctx: &GpuContext) -> Self {
         let l = &ctx.limits;
-        let binding = (l.max_storage_buffer_binding_size as u64).min(l.max_buffer_size);
+        let binding = l.max_storage_buffer_binding_size.min(l.max_buffer_size);
         // The biggest per-instance buffers decide how many instances fit in one binding.
         let per_instance = [PARTICLES as u64 * VEC4, HASH_CELLS * HASH_CAPACITY as u64 * 4, std::mem::size_of::<InstanceParams>() as u64];
         let by_memory = per_instance.iter().map(|b| binding / b).min().unwrap_or(1);
@@ -376,7 +376,7 @@ impl Simulator {
                     pass.dispatch_workgroups(n as u32, 1, 1);
                     pass.set_pipeline(&self.solve.collide);
                     pass.dispatch_workgroups(particle_groups, 1, 1);
-                    if (s + 1) % cfg.check_interval == 0 {
+                    if (s + 1).is_multiple_of(cfg.check_interval) {
                         let off_after = [((j + 1) as u64 * self.uniform_stride) as u32];
                         pass.set_pipeline(&self.check.pipeline);
                         pass.set_bind_group(0, &check_bg[1 - parity], &off_after);

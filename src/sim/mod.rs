@@ -93,7 +93,7 @@ impl SimConfig {
 
     /// Whether substep `step` (0-based) resolves self-collisions.
     pub fn collides(&self, step: u32) -> bool {
-        step % self.self_collision_interval == 0
+        step.is_multiple_of(self.self_collision_interval)
     }
 
     /// Substeps after which every instance of `params` has certainly stopped.
