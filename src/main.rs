@@ -60,6 +60,7 @@ enum Command {
         /// Output folder (images/, labels.csv, manifest.json).
         #[arg(long, default_value = "data/train")]
         out: PathBuf,
+        /// Seed of the dataset: sample i of seed S is the same in every run, batch and shard.
         #[arg(long, default_value_t = 1)]
         seed: u64,
         /// Image side in pixels (overrides the config's render.size).
@@ -111,10 +112,12 @@ enum Command {
 enum BenchWhat {
     /// End-to-end dataset generation into a temporary folder, with the split between stages.
     Generate {
+        /// Samples to generate (into a temporary folder that is removed afterwards).
         #[arg(long, default_value_t = 3000, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
         instances: u64,
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// One JSON object (else pretty-printed).
         #[arg(long)]
         json: bool,
         #[command(flatten)]
@@ -125,6 +128,7 @@ enum BenchWhat {
         /// Comma-separated instance counts.
         #[arg(long, value_delimiter = ',', default_value = "1,100,1000,3000,10000")]
         instances: Vec<u64>,
+        /// Seed of the reference pushes.
         #[arg(long, default_value_t = 1)]
         seed: u64,
         /// Also run the serial CPU reference for counts up to this.
