@@ -18,7 +18,8 @@ fn main() {
     for (k, p) in pushes.iter().enumerate() {
         let x = out.instance_positions(k);
         let c = x[0];
-        let corner_err = ((c[0] - p.end[0]).powi(2) + (c[1] - p.end[1]).powi(2)).sqrt() - (p.press_offset[0].powi(2) + p.press_offset[1].powi(2)).sqrt();
+        let e = p.corner_end();
+        let corner_err = ((c[0] - e[0]).powi(2) + (c[1] - e[1]).powi(2)).sqrt();
         let f = x[(PARTICLES - 1) as usize];
         let far = ((f[0] - fx).powi(2) + (f[1] - fy).powi(2)).sqrt();
         let strain = mesh::max_structural_strain(x);

@@ -142,28 +142,38 @@ impl GpuContext {
 
     /// Copies `size` bytes of `buffer` from offset 0 back to the CPU (blocking).
     pub fn read_buffer(&self, buffer: &wgpu::Buffer, size: u64) -> Result<Vec<u8>> {
-        let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
+        self.read_buffer_via(buffer, &self.staging_buffer(size), size)
+    }
+
+    /// A mappable buffer to read back up to `size` bytes through [`Self::read_buffer_via`].
+    pub fn staging_buffer(&self, size: u64) -> wgpu::Buffer {
+        self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("read-back staging"),
             size,
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
-        });
+        })
+    }
+
+    /// Copies `size` bytes of `buffer` back through `staging` (for reads repeated in a loop).
+    pub fn read_buffer_via(&self, buffer: &wgpu::Buffer, staging: &wgpu::Buffer, size: u64) -> Result<Vec<u8>> {
         let mut enc = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("read-back") });
-        enc.copy_buffer_to_buffer(buffer, 0, &staging, 0, size);
+        enc.copy_buffer_to_buffer(buffer, 0, staging, 0, size);
         self.queue.submit([enc.finish()]);
-        let slice = staging.slice(..);
+        let slice = staging.slice(..size);
+        self.map_read_blocking(slice)?;
+        let data = slice.get_mapped_range().map_err(|e| Error::ReadBack(e.to_string()))?.to_vec();
+        staging.unmap();
+        Ok(data)
+    }
+
+    /// Maps `slice` for reading and waits until the GPU work before it is done.
+    pub fn map_read_blocking(&self, slice: wgpu::BufferSlice<'_>) -> Result<()> {
         let (tx, rx) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
         });
-        self.device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| Error::ReadBack(e.to_string()))?;
-        rx.recv()
-            .map_err(|e| Error::ReadBack(e.to_string()))?
-            .map_err(|e| Error::ReadBack(e.to_string()))?;
-        let data = slice.get_mapped_range().map_err(|e| Error::ReadBack(e.to_string()))?.to_vec();
-        staging.unmap();
-        Ok(data)
+        self.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| Error::ReadBack(e.to_string()))?;
+        rx.recv().map_err(|e| Error::ReadBack(e.to_string()))?.map_err(|e| Error::ReadBack(e.to_string()))
     }
 }

@@ -11,6 +11,7 @@ pub mod config;
 pub mod dataset;
 pub mod error;
 pub mod gpu;
+pub mod io;
 pub mod render;
 pub mod rng;
 pub mod sim;

@@ -165,19 +165,14 @@ fn simulate(instances: u64, seed: u64, first: u64, export: Option<PathBuf>, json
     eprintln!("adapter: {}", ctx.describe());
     let sim = Simulator::new(&ctx);
     let (pushes, params) = cfg.reference_batch(seed, first..first + instances);
-    let pb = progress_bar(instances, "simulating");
-    let plain = !std::io::stderr().is_terminal() && instances > sim.max_chunk as u64;
+    let mut progress = sample_progress("simulating");
     let t = Instant::now();
     let mut done = 0;
     let out = sim.run(&ctx, &cfg, &params, &mut |n| {
-        pb.inc(n);
         done += n;
-        if plain {
-            eprintln!("simulated {done}/{instances} instances ({:.1} s)", t.elapsed().as_secs_f64());
-        }
+        progress(done, instances);
     })?;
     let wall = t.elapsed().as_secs_f64();
-    pb.finish_and_clear();
     let limits = HealthLimits::default();
     let healths: Vec<_> =
         (0..params.len()).map(|k| health::assess(&cfg, &limits, &out.states[k], out.instance_positions(k))).collect();
@@ -280,7 +275,7 @@ fn sample_progress(what: &'static str) -> impl FnMut(u64, u64) {
         } else if done == total || done >= last + (total / 20).max(1) {
             last = done;
             let t = start.elapsed().as_secs_f64();
-            eprintln!("{what}: {done}/{total} samples ({t:.1} s)");
+            eprintln!("{what}: {done}/{total} ({t:.1} s)");
         }
     }
 }

@@ -2,7 +2,6 @@
 
 use super::{particle_index, triangles, GRID_N};
 use glam::Vec3;
-use std::io::Write;
 
 fn v3(p: [f32; 4]) -> Vec3 {
     Vec3::new(p[0], p[1], p[2])
@@ -35,14 +34,7 @@ pub fn write_obj(path: &std::path::Path, positions: &[[f32; 4]], comment: &str) 
         let [a, b, c] = t.map(|k| k + 1);
         s.push_str(&format!("f {a}//{a} {b}//{b} {c}//{c}\n"));
     }
-    let tmp = path.with_extension("obj.tmp");
-    let write = || -> std::io::Result<()> {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(s.as_bytes())?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    };
-    write().map_err(|e| crate::Error::io(path, e))
+    crate::io::write_atomic(path, s.as_bytes())
 }
 
 /// The mesh edges: structural edges and the triangles' diagonals.

@@ -62,7 +62,7 @@ impl LabelRow {
     pub fn new(id: u64, seed: u64, push: &Push, health: &Health, corner: [f32; 4], camera: &Camera, size: u32, surface_z: f32) -> Self {
         let grab = Vec3::new(push.end[0], push.end[1], surface_z);
         let drop = Vec3::new(push.start[0], push.start[1], surface_z);
-        let expect = [push.end[0] - push.press_offset[0], push.end[1] - push.press_offset[1]];
+        let expect = push.corner_end();
         let corner_error = ((corner[0] - expect[0]).powi(2) + (corner[1] - expect[1]).powi(2)).sqrt();
         let mut flags = health.flags.clone();
         if !corner_error.is_finite() || corner_error > CORNER_ERROR_LIMIT {
@@ -119,6 +119,14 @@ impl LabelRow {
     pub fn header() -> String {
         COLUMNS.join(",")
     }
+}
+
+/// Whether a `labels.csv` data line says the sample settled and is healthy.
+pub fn line_settled_healthy(line: &str) -> (bool, bool) {
+    let col = |name: &str| COLUMNS.iter().position(|c| *c == name).expect("known column");
+    let fields: Vec<&str> = line.split(',').collect();
+    let flag = |name: &str| fields.get(col(name)) == Some(&"1");
+    (flag("settled"), flag("healthy"))
 }
 
 /// The id of a `labels.csv` line (its first field), if it is a complete data line.

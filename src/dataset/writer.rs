@@ -1,6 +1,6 @@
 //! `generate` and `merge`: simulate, render, encode and write a dataset, resumably.
 
-use super::labels::{line_id, LabelRow};
+use super::labels::{line_id, line_settled_healthy, LabelRow};
 use super::{encode_png, sha256_hex, write_atomic};
 use crate::cloth::PARTICLES;
 use crate::config::Config;
@@ -167,42 +167,24 @@ pub fn generate(ctx: &GpuContext, spec: &GenerateSpec, out: &Path, progress: &mu
     let ids = spec.ids();
     let total = ids.len() as u64;
     // Resume: rows already durable whose image is there.
-    let mut rows: BTreeMap<u64, String> = BTreeMap::new();
     let partial_path = out.join(PARTIAL);
-    if let Ok(text) = std::fs::read_to_string(&partial_path) {
-        for line in text.lines() {
-            if let Some(id) = line_id(line) {
-                if out.join(LabelRow::image_name(id)).exists() {
-                    rows.insert(id, line.to_string());
-                }
-            }
-        }
-    } else if let Ok(text) = std::fs::read_to_string(out.join("labels.csv")) {
-        for line in text.lines().skip(1) {
-            if let Some(id) = line_id(line) {
-                if out.join(LabelRow::image_name(id)).exists() {
-                    rows.insert(id, line.to_string());
-                }
-            }
-        }
-    }
+    // A partial file is newer than any labels.csv; a header line has no id and is skipped.
+    let known = std::fs::read_to_string(&partial_path).or_else(|_| std::fs::read_to_string(out.join("labels.csv"))).unwrap_or_default();
+    let mut rows: BTreeMap<u64, String> = known
+        .lines()
+        .filter_map(|line| line_id(line).map(|id| (id, line.to_string())))
+        .filter(|(id, _)| out.join(LabelRow::image_name(*id)).exists())
+        .collect();
     let resumed = rows.len() as u64;
     let todo: Vec<u64> = ids.iter().copied().filter(|i| !rows.contains_key(i)).collect();
     progress(resumed, total);
 
     let mut times = StageTimes::default();
-    let mut flagged = rows.values().filter(|l| l.contains(",0,\"")).count() as u64;
-    let mut settled = 0u64;
     if !todo.is_empty() {
-        let mut partial = std::fs::OpenOptions::new().create(true).append(true).open(&partial_path).map_err(|e| Error::io(&partial_path, e))?;
-        // Rewrite the partial file from what is known good (drops a torn last line).
-        {
-            let mut f = std::fs::File::create(&partial_path).map_err(|e| Error::io(&partial_path, e))?;
-            for line in rows.values() {
-                writeln!(f, "{line}").map_err(|e| Error::io(&partial_path, e))?;
-            }
-            f.sync_all().map_err(|e| Error::io(&partial_path, e))?;
-        }
+        // Restart the partial file from what is known good (drops a torn last line), then append.
+        let known: String = rows.values().map(|line| format!("{line}\n")).collect();
+        write_atomic(&partial_path, known.as_bytes())?;
+        let mut partial = std::fs::OpenOptions::new().append(true).open(&partial_path).map_err(|e| Error::io(&partial_path, e))?;
         let sim = Simulator::new(ctx);
         let renderer = ClothRenderer::new(ctx, &spec.config.render)?;
         let batch = spec.batch.unwrap_or(1024).min(sim.max_chunk).max(1);
@@ -264,8 +246,6 @@ pub fn generate(ctx: &GpuContext, spec: &GenerateSpec, out: &Path, progress: &mu
                 .collect();
             times.health_s += t.elapsed().as_secs_f64();
             for (k, (rgb, label)) in images.into_iter().zip(labels).enumerate() {
-                flagged += (!label.flags.is_empty()) as u64;
-                settled += label.settled as u64;
                 if job_tx.send((chunk[k], rgb, label.to_csv())).is_err() {
                     break 'batches;
                 }
@@ -305,7 +285,13 @@ pub fn generate(ctx: &GpuContext, spec: &GenerateSpec, out: &Path, progress: &mu
     finish(ctx, spec, out, &rows, &ids)?;
     times.finish_s = t.elapsed().as_secs_f64();
     times.total_s = t0.elapsed().as_secs_f64();
+    let (settled, flagged) = tally(&rows);
     Ok(GenerateSummary { samples: total, written: total - resumed, resumed, flagged, settled, times })
+}
+
+/// (settled, flagged) counts of the label rows.
+fn tally(rows: &BTreeMap<u64, String>) -> (u64, u64) {
+    rows.values().map(|l| line_settled_healthy(l)).fold((0, 0), |(s, f), (settled, healthy)| (s + settled as u64, f + !healthy as u64))
 }
 
 /// Writes `labels.csv` (sorted) and `manifest.json`, then drops the partial file.
@@ -415,13 +401,13 @@ pub fn merge(ctx: &GpuContext, inputs: &[PathBuf], out: &Path) -> Result<Generat
     }
     write_atomic(&out.join(RUN), spec.identity().to_json().as_bytes())?;
     finish(ctx, &spec, out, &rows, &ids)?;
-    let flagged = rows.values().filter(|l| l.contains(",0,\"")).count() as u64;
+    let (settled, flagged) = tally(&rows);
     Ok(GenerateSummary {
         samples: ids.len() as u64,
         written: ids.len() as u64,
         resumed: 0,
         flagged,
-        settled: 0,
+        settled,
         times: StageTimes { total_s: t0.elapsed().as_secs_f64(), ..Default::default() },
     })
 }

@@ -92,9 +92,10 @@ pub struct ClothRenderer {
     settings: RenderSettings,
     /// Tiles per atlas row; an atlas holds `per_row²` cloths.
     pub per_row: u32,
-    atlas_msaa: wgpu::Texture,
+    atlas_msaa: wgpu::TextureView,
+    atlas_resolve: wgpu::TextureView,
+    depth: wgpu::TextureView,
     atlas: wgpu::Texture,
-    depth: wgpu::Texture,
     readback: wgpu::Buffer,
     padded_row: u32,
 }
@@ -201,7 +202,20 @@ impl ClothRenderer {
         });
         let tris: Vec<u32> = cloth::triangles().into_iter().flatten().collect();
         let indices = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("cloth triangles"), contents: bytemuck::cast_slice(&tris), usage: wgpu::BufferUsages::INDEX });
-        Ok(Self { pipeline, bind_group, indices, index_count: tris.len() as u32, settings: settings.clone(), per_row, atlas_msaa, atlas, depth, readback, padded_row })
+        Ok(Self {
+            pipeline,
+            bind_group,
+            indices,
+            index_count: tris.len() as u32,
+            settings: settings.clone(),
+            per_row,
+            atlas_msaa: atlas_msaa.create_view(&Default::default()),
+            atlas_resolve: atlas.create_view(&Default::default()),
+            depth: depth.create_view(&Default::default()),
+            atlas,
+            readback,
+            padded_row,
+        })
     }
 
     pub fn settings(&self) -> &RenderSettings {
@@ -249,25 +263,22 @@ impl ClothRenderer {
     fn render_atlas(&self, ctx: &GpuContext, positions: &wgpu::Buffer, page: &[(usize, u32)]) -> Result<Vec<Vec<u8>>> {
         let tile = self.settings.tile();
         let side = self.per_row * tile;
-        let msaa_view = self.atlas_msaa.create_view(&Default::default());
-        let resolve_view = self.atlas.create_view(&Default::default());
-        let depth_view = self.depth.create_view(&Default::default());
         let t = self.settings.table_colour;
         let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("render atlas") });
         {
             let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("cloth atlas"),
                 color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &msaa_view,
+                    view: &self.atlas_msaa,
                     depth_slice: None,
-                    resolve_target: Some(&resolve_view),
+                    resolve_target: Some(&self.atlas_resolve),
                     ops: wgpu::Operations {
                         load: wgpu::LoadOp::Clear(wgpu::Color { r: t[0] as f64, g: t[1] as f64, b: t[2] as f64, a: 1.0 }),
                         store: wgpu::StoreOp::Discard,
                     },
                 })],
                 depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &depth_view,
+                    view: &self.depth,
                     depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Discard }),
                     stencil_ops: None,
                 }),
@@ -292,12 +303,7 @@ impl ClothRenderer {
         );
         ctx.queue.submit([enc.finish()]);
         let slice = self.readback.slice(..);
-        let (tx, rx) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
-        });
-        ctx.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| Error::ReadBack(e.to_string()))?;
-        rx.recv().map_err(|e| Error::ReadBack(e.to_string()))?.map_err(|e| Error::ReadBack(e.to_string()))?;
+        ctx.map_read_blocking(slice)?;
         let images = {
             let data = slice.get_mapped_range().map_err(|e| Error::ReadBack(e.to_string()))?;
             page.iter().map(|&(_, slot)| self.extract_tile(&data, slot)).collect()

@@ -52,7 +52,7 @@ fn storage(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
     }
 }
 
-/// A 16-byte uniform read through a dynamic offset (the step, or the constraint pass).
+/// A 16-byte uniform read through a dynamic offset (the step).
 fn dynamic_uniform(binding: u32) -> wgpu::BindGroupLayoutEntry {
     wgpu::BindGroupLayoutEntry {
         binding,
@@ -64,10 +64,6 @@ fn dynamic_uniform(binding: u32) -> wgpu::BindGroupLayoutEntry {
         },
         count: None,
     }
-}
-
-fn step_uniform_entry() -> wgpu::BindGroupLayoutEntry {
-    dynamic_uniform(0)
 }
 
 fn uniform_binding(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
@@ -93,7 +89,7 @@ fn pipeline(device: &wgpu::Device, label: &str, layout: &wgpu::BindGroupLayout, 
     })
 }
 
-/// Binds `uniforms` (dynamic-offset uniforms) first, then `buffers` as storage, in binding order.
+/// Binds `uniforms` (16-byte uniforms) first, then `buffers` as storage, in binding order.
 fn bind(device: &wgpu::Device, label: &str, layout: &wgpu::BindGroupLayout, uniforms: &[&wgpu::Buffer], buffers: &[&wgpu::Buffer]) -> wgpu::BindGroup {
     let mut entries: Vec<wgpu::BindGroupEntry> = uniforms.iter().enumerate().map(|(k, u)| uniform_binding(k as u32, u)).collect();
     for (k, b) in buffers.iter().enumerate() {
@@ -113,7 +109,7 @@ impl GridPipeline {
     pub fn new(device: &wgpu::Device) -> Self {
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("grid layout"),
-            entries: &[step_uniform_entry(), storage(1, true), storage(2, true), storage(3, false), storage(4, false)],
+            entries: &[dynamic_uniform(0), storage(1, true), storage(2, true), storage(3, false), storage(4, false)],
         });
         let m = module(device, "sim_grid.wgsl", include_str!("../../shaders/sim_grid.wgsl"));
         Self {
@@ -175,7 +171,7 @@ impl CheckPipeline {
     pub fn new(device: &wgpu::Device) -> Self {
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("check layout"),
-            entries: &[step_uniform_entry(), storage(1, true), storage(2, false), storage(3, true), storage(4, true), storage(5, true)],
+            entries: &[dynamic_uniform(0), storage(1, true), storage(2, false), storage(3, true), storage(4, true), storage(5, true)],
         });
         let m = module(device, "sim_check.wgsl", include_str!("../../shaders/sim_check.wgsl"));
         Self { pipeline: pipeline(device, "check", &layout, &m, "check"), layout }
@@ -335,10 +331,8 @@ impl Simulator {
         );
         let solve_bg: Vec<wgpu::BindGroup> = (0..2)
             .map(|k| {
-                let mut entries = vec![uniform_binding(0, &uniform), wgpu::BindGroupEntry { binding: 1, resource: solve_u.as_entire_binding() }];
                 let storage = [&params_buf, &state, &pos[k], &vel, &pred, &pos[1 - k], &grid_count, &grid_slot, &self.edges, &self.passes];
-                entries.extend(storage.iter().enumerate().map(|(i, b)| wgpu::BindGroupEntry { binding: i as u32 + 2, resource: b.as_entire_binding() }));
-                dev.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("solve bind group"), layout: &self.solve.layout, entries: &entries })
+                bind(dev, "solve bind group", &self.solve.layout, &[&uniform, &solve_u], &storage)
             })
             .collect();
         let check_bg: Vec<wgpu::BindGroup> =
@@ -347,10 +341,12 @@ impl Simulator {
         let particle_groups = (n as u32 * PARTICLES).div_ceil(WORKGROUP);
         let cell_groups = (n as u32 * HASH_CELLS as u32).div_ceil(WORKGROUP);
         let max_steps = cfg.max_substeps(params).min(limit.unwrap_or(u32::MAX));
+        let state_bytes = (n * std::mem::size_of::<InstanceState>()) as u64;
+        let state_staging = ctx.staging_buffer(state_bytes);
+        let mut data = vec![0u8; uniform.size() as usize];
         let mut step = 0u32;
         while step < max_steps {
             let count = SUBMIT_STEPS.min(max_steps - step);
-            let mut data = vec![0u8; uniform.size() as usize];
             for j in 0..=count {
                 let u = StepUniform { step: step + j, dt: cfg.dt, instances: n as u32, collide: cfg.collides(step + j) as u32 };
                 let at = (j as u64 * self.uniform_stride) as usize;
@@ -387,7 +383,7 @@ impl Simulator {
             ctx.queue.submit([enc.finish()]);
             step += count;
             progress(step);
-            let bytes = ctx.read_buffer(&state, (n * std::mem::size_of::<InstanceState>()) as u64)?;
+            let bytes = ctx.read_buffer_via(&state, &state_staging, state_bytes)?;
             let states: &[InstanceState] = bytemuck::cast_slice(&bytes);
             if states.iter().all(|s| s.done != 0) {
                 break;

@@ -139,6 +139,12 @@ impl Push {
         Self { seed, index, press_offset, angle_deg, distance, start, end }
     }
 
+    /// Where the cloth's corner ends if it follows the effector: the end point minus the corner's
+    /// offset from the press point, world xy (m).
+    pub fn corner_end(&self) -> [f32; 2] {
+        [self.end[0] - self.press_offset[0], self.end[1] - self.press_offset[1]]
+    }
+
     /// Packs this push, the material and the solver settings into the GPU's per-instance record.
     pub fn instance_params(&self, sim: &SimConfig) -> InstanceParams {
         let m = &sim.material;
