@@ -279,7 +279,7 @@ fn tether(prm: InstanceParams, p: u32, q: vec3<f32>, t: f32) -> vec3<f32> {
     let c = effector_at(prm, t);
     let anchor = vec3<f32>(c.x, c.y, prm.thickness);
     let rest = rest_xy(p);
-    let reach = length(vec2<f32>(rest.x - prm.start_x, rest.y - prm.start_y)) + TETHER_SLACK;
+    let reach = length(vec2<f32>(rest.x - prm.grip_x, rest.y - prm.grip_y)) + TETHER_SLACK;
     let d = q - anchor;
     let l = length(d);
     if l <= reach {

@@ -72,3 +72,73 @@ pub fn bench_sim(ctx: &GpuContext, cfg: &SimConfig, counts: &[u64], seed: u64, c
     }
     Ok(rows)
 }
+
+/// One `bench train` measurement.
+#[derive(Clone, Debug, Serialize)]
+pub struct TrainBenchRow {
+    /// "wgpu" or "flex".
+    pub backend: String,
+    /// "train" (forward, backward, Adam step) or "infer" (forward only).
+    pub task: String,
+    pub batch: usize,
+    /// Images per forward pass (batches larger than the device's buffers allow are split).
+    pub images_per_pass: usize,
+    pub img_per_s: f64,
+    pub steps: usize,
+    pub device: String,
+    /// img/s divided by PyTorch 2.15's on a 2-core CPU (29.9 training at batch 10, 34.1 at 64,
+    /// 62.8 inference at 64; `shared/reference/figures.md`).
+    pub vs_pytorch_cpu: Option<f64>,
+}
+
+/// The paper's CNN on random 256² images: training img/s at each training batch and inference
+/// img/s at each inference batch, `steps` timed steps after one warm-up.
+pub fn bench_train(dev: &crate::learn::LearnDevice, device_name: &str, train_batches: &[usize], infer_batches: &[usize], steps: usize, emit: &mut dyn FnMut(&TrainBenchRow)) -> crate::Result<()> {
+    use crate::learn::{inference::predict_normalised, model::PaperCnn, training};
+    let pytorch = |task: &str, b: usize| match (task, b) {
+        ("train", 10) => Some(29.9),
+        ("train", 64) => Some(34.1),
+        ("infer", 64) => Some(62.8),
+        _ => None,
+    };
+    let max_b = train_batches.iter().chain(infer_batches).copied().max().unwrap_or(1);
+    let mut rng = crate::rng::SplitMix64::new(7);
+    let images: Vec<Vec<u8>> = (0..max_b).map(|_| (0..256 * 256 * 3).map(|_| (rng.next_u64() & 0xff) as u8).collect()).collect();
+    let targets: Vec<[f32; 4]> = (0..max_b).map(|_| [0.3, 0.4, 0.5, 0.6]).collect();
+    let set = crate::learn::data::ImageSet::from_memory(256, images, targets);
+    let ad = dev.autodiff();
+    ad.seed(1);
+    for &b in train_batches {
+        let mut model = PaperCnn::new(&ad);
+        let mut optim = training::new_optimizer(&training::TrainConfig::default());
+        let idx: Vec<usize> = (0..b).collect();
+        let per_pass = dev.images_per_pass().min(b);
+        let mut time = 0.0;
+        for s in 0..=steps {
+            let t = Instant::now();
+            let (m, _) = training::step(model, &mut optim, &set, &idx, per_pass, 1e-4, &ad);
+            model = m;
+            dev.sync()?;
+            if s > 0 {
+                time += t.elapsed().as_secs_f64();
+            }
+        }
+        let rate = (b * steps) as f64 / time;
+        emit(&TrainBenchRow { backend: dev.name.into(), task: "train".into(), batch: b, images_per_pass: per_pass, img_per_s: rate, steps, device: device_name.into(), vs_pytorch_cpu: pytorch("train", b).map(|p| rate / p) });
+    }
+    let model = PaperCnn::new(&dev.device);
+    for &b in infer_batches {
+        let refs: Vec<&[u8]> = set.images[..b].iter().map(|i| i.as_slice()).collect();
+        let mut time = 0.0;
+        for s in 0..=steps {
+            let t = Instant::now();
+            predict_normalised(&model, &refs, 256, dev)?;
+            if s > 0 {
+                time += t.elapsed().as_secs_f64();
+            }
+        }
+        let rate = (b * steps) as f64 / time;
+        emit(&TrainBenchRow { backend: dev.name.into(), task: "infer".into(), batch: b, images_per_pass: dev.images_per_pass().min(b).min(64), img_per_s: rate, steps, device: device_name.into(), vs_pytorch_cpu: pytorch("infer", b).map(|p| rate / p) });
+    }
+    Ok(())
+}

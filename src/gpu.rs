@@ -18,8 +18,11 @@ pub enum AdapterChoice {
 
 /// The process-wide GPU context.
 pub struct GpuContext {
-    // Field order is drop order: the queue and device go before the adapter and instance, which
-    // keeps software Vulkan from crashing at exit (wgpu issue 2949).
+    // Field order is drop order: Burn's handle, then the queue and device go before the adapter
+    // and instance, which keeps software Vulkan from crashing at exit (wgpu issue 2949).
+    /// Burn's device on this same wgpu device, made on first use (Burn registers one runtime per
+    /// hand-over, so it is made once per process).
+    burn: std::sync::OnceLock<burn::tensor::Device>,
     pub queue: wgpu::Queue,
     pub device: wgpu::Device,
     pub adapter: wgpu::Adapter,
@@ -128,7 +131,24 @@ impl GpuContext {
             limits.max_compute_invocations_per_workgroup,
             limits.max_compute_workgroups_per_dimension,
         );
-        Ok(Self { queue, device, adapter, instance, info, limits })
+        Ok(Self { burn: std::sync::OnceLock::new(), queue, device, adapter, instance, info, limits })
+    }
+
+    /// Burn's wgpu device on this context's own instance, adapter, device and queue, so training
+    /// shares the device that simulates and renders. Made once; later calls clone it.
+    pub fn burn_device(&self) -> Result<burn::tensor::Device> {
+        if let Some(d) = self.burn.get() {
+            return Ok(d.clone());
+        }
+        let setup = burn::tensor::wgpu::WgpuSetup {
+            instance: self.instance.clone(),
+            adapter: self.adapter.clone(),
+            device: self.device.clone(),
+            queue: self.queue.clone(),
+            backend: self.info.backend,
+        };
+        let device = burn::tensor::Device::wgpu_options().setup(setup).init().map_err(|e| Error::Device(format!("handing the device to Burn: {e}")))?;
+        Ok(self.burn.get_or_init(|| device).clone())
     }
 
     /// A one-line description: name, backend and type.

@@ -7,7 +7,9 @@ use cloth_gpu::sim::health::{self, HealthLimits};
 use cloth_gpu::config::Config;
 use cloth_gpu::dataset::{self, GenerateSpec, Shard};
 use cloth_gpu::sim::gpu::Simulator;
-use cloth_gpu::{bench, cloth, Error};
+use cloth_gpu::learn::{training::TrainConfig, BackendChoice, LearnDevice};
+use cloth_gpu::learn::inference::Predictor;
+use cloth_gpu::{bench, cloth, eval, Error};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -28,6 +30,29 @@ struct GpuArgs {
     /// Solver, material and scenario settings (TOML; keys as in `assets/default.toml`).
     #[arg(long)]
     config: Option<PathBuf>,
+}
+
+#[derive(Args, Clone)]
+struct LearnArgs {
+    /// Burn backend: auto (wgpu on a hardware GPU, flex on a software adapter), wgpu or flex.
+    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
+    backend: BackendChoice,
+    /// Which wgpu adapter (for the wgpu backend and for simulating).
+    #[arg(long, value_enum, default_value_t = AdapterChoice::Auto)]
+    adapter: AdapterChoice,
+}
+
+impl LearnArgs {
+    /// The GPU context (when the backend or the task needs one) and the Burn device.
+    fn open(&self, need_gpu: bool) -> anyhow::Result<(Option<GpuContext>, LearnDevice)> {
+        let ctx = if need_gpu || self.backend != BackendChoice::Flex { Some(GpuContext::new(self.adapter)?) } else { None };
+        if let Some(c) = &ctx {
+            eprintln!("adapter: {}", c.describe());
+        }
+        let dev = LearnDevice::new(ctx.as_ref(), self.backend)?;
+        eprintln!("learning on Burn {} ({} images per pass at most)", dev.name, dev.images_per_pass());
+        Ok((ctx, dev))
+    }
 }
 
 #[derive(Subcommand)]
@@ -101,6 +126,88 @@ enum Command {
         #[arg(long, default_value_t = 16, value_parser = clap::value_parser!(u64).range(1..=1024))]
         count: u64,
     },
+    /// Train the reference CNN on a dataset (resumes from the run's checkpoint after a kill).
+    Train {
+        /// Dataset folder (labels.csv, images/, manifest.json).
+        #[arg(long, default_value = "data/train")]
+        data: PathBuf,
+        /// Run folder: checkpoint, best model, metrics.csv, loss curves.
+        #[arg(long, default_value = "runs/default")]
+        out: PathBuf,
+        /// Most epochs (the reference: 1500).
+        #[arg(long, default_value_t = 1500, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+        epochs: u64,
+        /// Adam's learning rate (the reference: 1e-7, which barely moves; see the README).
+        #[arg(long, default_value_t = 1e-4)]
+        lr: f64,
+        /// Images per optimiser step (split into smaller passes where the device needs it).
+        #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..=4096))]
+        batch: u64,
+        /// Seed of the train/validation split, the initial weights and the epochs' order.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Early stopping: epochs without a better validation loss.
+        #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+        patience: u64,
+        /// Share of the dataset held out for validation.
+        #[arg(long, default_value_t = 0.1)]
+        val_fraction: f64,
+        /// Train on at most this many of the training samples (0: all).
+        #[arg(long, default_value_t = 0)]
+        max_train_samples: u64,
+        /// Stop after the epoch that passes this many seconds of training (0: no cap).
+        #[arg(long, default_value_t = 0.0)]
+        time_limit: f64,
+        /// Start afresh in a run folder that holds another run.
+        #[arg(long)]
+        force: bool,
+        #[command(flatten)]
+        learn: LearnArgs,
+    },
+    /// Predict grab and drop pixels for one image with a trained run.
+    Predict {
+        /// Run folder made by `train`.
+        #[arg(long)]
+        model: PathBuf,
+        /// RGB PNG at the size the model was trained on.
+        #[arg(long)]
+        image: PathBuf,
+        #[command(flatten)]
+        learn: LearnArgs,
+    },
+    /// The reference's error table, a violin plot and overlays for a test set (report.md).
+    Evaluate {
+        #[arg(long)]
+        model: PathBuf,
+        /// Test dataset folder (generated separately from the training set).
+        #[arg(long, default_value = "data/test")]
+        data: PathBuf,
+        #[arg(long, default_value = "report")]
+        out: PathBuf,
+        /// Test images drawn with targets and predictions on overlays.png.
+        #[arg(long, default_value_t = 16)]
+        overlays: usize,
+        #[command(flatten)]
+        learn: LearnArgs,
+    },
+    /// Execute predicted smoothing motions in the simulator; coverage for model, oracle and no-op.
+    Smooth {
+        /// Run folder made by `train` (without it only the oracle and no-op policies run).
+        #[arg(long)]
+        model: Option<PathBuf>,
+        #[arg(long, default_value = "data/test")]
+        data: PathBuf,
+        #[arg(long, default_value = "report")]
+        out: PathBuf,
+        /// Predict-and-act rounds per cloth.
+        #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=20))]
+        steps: u64,
+        /// Only the first N test cloths.
+        #[arg(long)]
+        count: Option<usize>,
+        #[command(flatten)]
+        learn: LearnArgs,
+    },
     /// Measure throughput; prints one JSON object per measurement (with --json) or a table.
     Bench {
         #[command(subcommand)]
@@ -122,6 +229,23 @@ enum BenchWhat {
         json: bool,
         #[command(flatten)]
         gpu: GpuArgs,
+    },
+    /// The paper's CNN on random images: training img/s (batch 10, 64) and inference img/s (64).
+    Train {
+        /// Backends to measure (comma-separated; wgpu needs an adapter).
+        #[arg(long, value_delimiter = ',', default_value = "flex,wgpu")]
+        backends: Vec<BackendChoice>,
+        #[arg(long, value_delimiter = ',', default_value = "10,64")]
+        train_batches: Vec<usize>,
+        #[arg(long, value_delimiter = ',', default_value = "64")]
+        infer_batches: Vec<usize>,
+        /// Timed steps per measurement (after one warm-up step).
+        #[arg(long, default_value_t = 3)]
+        steps: usize,
+        #[arg(long)]
+        json: bool,
+        #[arg(long, value_enum, default_value_t = AdapterChoice::Auto)]
+        adapter: AdapterChoice,
     },
     /// Whole scenarios per second at several batch sizes, GPU and CPU reference.
     Sim {
@@ -350,6 +474,58 @@ fn bench_generate(instances: u64, seed: u64, json: bool, gpu: GpuArgs) -> anyhow
     Ok(())
 }
 
+#[allow(clippy::too_many_arguments)]
+fn train(data: PathBuf, out: PathBuf, cfg: TrainConfig, force: bool, learn: LearnArgs) -> anyhow::Result<()> {
+    cfg.validate()?;
+    let (_ctx, dev) = learn.open(false)?;
+    let tty = std::io::stderr().is_terminal();
+    let bar = if tty { Some(progress_bar(0, "epoch")) } else { None };
+    println!("{:>6} {:>11} {:>11} {:>9} {:>9} {:>8} {:>7}", "epoch", "train_loss", "val_loss", "grab_px", "drop_px", "img/s", "time_s");
+    let mut report = |m: &cloth_gpu::learn::training::EpochMetrics, best: bool| {
+        let line = format!("{:>6} {:>11.4e} {:>11.4e} {:>9.2} {:>9.2} {:>8.2} {:>7.0}{}", m.epoch, m.train_loss, m.val_loss, m.val_grab_px, m.val_drop_px, m.img_per_s, m.seconds, if best { "  *best" } else { "" });
+        match &bar {
+            Some(b) => b.println(line),
+            None => println!("{line}"),
+        }
+    };
+    let mut batches = |done: u64, total: u64| {
+        if let Some(b) = &bar {
+            b.set_length(total);
+            b.set_position(done);
+        }
+    };
+    let s = cloth_gpu::learn::training::train(&dev, &data, &out, &cfg, force, &mut report, &mut batches)?;
+    if let Some(b) = &bar {
+        b.finish_and_clear();
+    }
+    if s.resumed_from > 0 {
+        println!("resumed after epoch {}", s.resumed_from);
+    }
+    println!("stopped after {} epochs: {} ({:.0} s of training, {} train / {} validation samples)", s.epochs, s.stopped, s.seconds, s.train_samples, s.val_samples);
+    if let Some(b) = &s.best {
+        println!(
+            "best epoch {}: validation grab {:.2} px, drop {:.2} px (always predicting the training mean: {:.2} / {:.2} px); model in {}",
+            b.epoch,
+            b.val_grab_px,
+            b.val_drop_px,
+            s.baseline_grab_px,
+            s.baseline_drop_px,
+            out.join("model.bpk").display()
+        );
+    }
+    Ok(())
+}
+
+fn predict(model: PathBuf, image: PathBuf, learn: LearnArgs) -> anyhow::Result<()> {
+    let (rgb, size) = dataset::decode_png(&image)?;
+    let (_ctx, dev) = learn.open(false)?;
+    let p = Predictor::load(&model, &dev)?;
+    let y = p.predict_px(&[rgb.as_slice()], size)?[0];
+    println!("grab {:.2} {:.2}", y[0], y[1]);
+    println!("drop {:.2} {:.2}", y[2], y[3]);
+    Ok(())
+}
+
 fn main() {
     // Headless machines: without XDG_RUNTIME_DIR the Vulkan loader's Wayland probe prints a
     // spurious "error:" line before every run.
@@ -372,6 +548,71 @@ fn main() {
         Command::Preview { data, out, count } => (|| {
             let n = dataset::preview::contact_sheet(&data, &out, count as usize)?;
             println!("{} samples on {}", n, out.display());
+            Ok(())
+        })(),
+        Command::Train { data, out, epochs, lr, batch, seed, patience, val_fraction, max_train_samples, time_limit, force, learn } => {
+            let cfg = TrainConfig {
+                lr,
+                batch: batch as usize,
+                max_epochs: epochs as usize,
+                patience: patience as usize,
+                val_fraction,
+                seed,
+                max_train_samples: max_train_samples as usize,
+                time_limit_s: time_limit,
+                ..TrainConfig::default()
+            };
+            train(data, out, cfg, force, learn)
+        }
+        Command::Predict { model, image, learn } => predict(model, image, learn),
+        Command::Evaluate { model, data, out, overlays, learn } => (|| {
+            let (_ctx, dev) = learn.open(false)?;
+            let p = Predictor::load(&model, &dev)?;
+            let r = eval::evaluate(&p, &data, &out, overlays)?;
+            println!("{} test images; mean error grab {:.2} px ({:.2} mm), drop {:.2} px ({:.2} mm); mean baseline grab {:.2} px, drop {:.2} px",
+                r.samples, r.grab.px.mean, r.grab.mm.mean, r.drop.px.mean, r.drop.mm.mean, r.grab.baseline_px.mean, r.drop.baseline_px.mean);
+            println!("report: {}", out.join("report.md").display());
+            Ok(())
+        })(),
+        Command::Smooth { model, data, out, steps, count, learn } => (|| {
+            let (ctx, dev) = learn.open(true)?;
+            let ctx = ctx.expect("smoothing opens the GPU context");
+            let p = model.as_deref().map(|m| Predictor::load(m, &dev)).transpose()?;
+            let r = eval::smooth(&ctx, p.as_ref(), &data, &out, steps as usize, count, &mut |m| eprintln!("{m}"))?;
+            println!("{} cloths, {} step(s); {} of them re-rendered identical to the dataset", r.samples, r.steps, r.replay_identical);
+            for p in &r.policies {
+                let last = p.mean_coverage.len() - 1;
+                println!("{:>8?}: coverage {:.3} -> {:.3}, corner error {:.1} -> {:.1} mm, improvement {:.2}, success {:.0}%",
+                    p.policy, p.mean_coverage[0], p.mean_coverage[last], p.mean_corner_error_mm[0], p.mean_corner_error_mm[last], p.mean_improvement, 100.0 * p.success_rate);
+            }
+            println!("report: {}", out.join("smooth.md").display());
+            Ok(())
+        })(),
+        Command::Bench { what: BenchWhat::Train { backends, train_batches, infer_batches, steps, json, adapter } } => (|| {
+            if steps == 0 || train_batches.contains(&0) || infer_batches.contains(&0) {
+                return Err(Error::InvalidParameter("--steps and batch sizes must be at least 1".into()).into());
+            }
+            let mut ctx = None;
+            for b in backends {
+                let dev = match b {
+                    BackendChoice::Flex => LearnDevice::new(None, b)?,
+                    _ => {
+                        if ctx.is_none() {
+                            ctx = Some(GpuContext::new(adapter)?);
+                        }
+                        LearnDevice::new(ctx.as_ref(), b)?
+                    }
+                };
+                let name = if dev.name == "flex" { format!("CPU, {} threads", std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)) } else { ctx.as_ref().map(|c| c.describe()).unwrap_or_default() };
+                bench::bench_train(&dev, &name, &train_batches, &infer_batches, steps, &mut |r| {
+                    if json {
+                        println!("{}", serde_json::to_string(r).unwrap());
+                    } else {
+                        println!("{:>5} {:>5} batch {:>4} ({:>3}/pass): {:>8.2} img/s{}  [{}]", r.backend, r.task, r.batch, r.images_per_pass, r.img_per_s,
+                            r.vs_pytorch_cpu.map(|x| format!(" = {x:.2}× PyTorch CPU")).unwrap_or_default(), r.device);
+                    }
+                })?;
+            }
             Ok(())
         })(),
         Command::Bench { what: BenchWhat::Sim { instances, seed, cpu_max, json, gpu } } => bench_sim(instances, seed, cpu_max, json, gpu),

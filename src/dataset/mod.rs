@@ -6,9 +6,11 @@
 
 pub mod labels;
 pub mod preview;
+pub mod reader;
 mod writer;
 
 pub use labels::{LabelRow, COLUMNS};
+pub use reader::{DatasetDir, Sample};
 pub use writer::{generate, merge, GenerateSpec, GenerateSummary, Shard, StageTimes};
 
 pub use crate::io::write_atomic;

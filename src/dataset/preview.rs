@@ -1,7 +1,7 @@
 //! `cloth-gpu preview`: a contact sheet of samples with the target grab point as an orange cross
 //! and the drop point as a yellow cross, as in the reference's figures.
 
-use super::{decode_png, encode_png, write_atomic, COLUMNS};
+use super::{decode_png, encode_png, reader::read_labels, write_atomic};
 use crate::{Error, Result};
 use std::path::Path;
 
@@ -21,35 +21,12 @@ pub fn draw_cross(rgb: &mut [u8], size: u32, u: f32, v: f32, r: i32, colour: [u8
     }
 }
 
-/// One sample's image path (relative to the dataset) and its grab and drop pixels.
-pub type Target = (String, [f32; 2], [f32; 2]);
-
-/// Reads `labels.csv` of a dataset folder into targets for its first `count` rows.
-pub fn read_targets(data: &Path, count: usize) -> Result<Vec<Target>> {
-    let path = data.join("labels.csv");
-    let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
-    let col = |name: &str| header.iter().position(|h| *h == name).ok_or_else(|| Error::InvalidParameter(format!("{}: no column {name:?}", path.display())));
-    let (im, gu, gv, du, dv) = (col(COLUMNS[1])?, col("grab_u")?, col("grab_v")?, col("drop_u")?, col("drop_v")?);
-    let mut out = Vec::new();
-    for (row, line) in lines.take(count).enumerate() {
-        let f: Vec<&str> = line.split(',').collect();
-        let num = |k: usize| -> Result<f32> {
-            f.get(k).and_then(|s| s.parse().ok()).ok_or_else(|| Error::InvalidParameter(format!("{}: row {}: bad or missing field {}", path.display(), row + 2, header[k])))
-        };
-        let image = f.get(im).ok_or_else(|| Error::InvalidParameter(format!("{}: row {}: no image", path.display(), row + 2)))?.to_string();
-        out.push((image, [num(gu)?, num(gv)?], [num(du)?, num(dv)?]));
-    }
-    Ok(out)
-}
-
 /// Writes a contact sheet of the first `count` samples of `data` to `out` (PNG).
 pub fn contact_sheet(data: &Path, out: &Path, count: usize) -> Result<usize> {
     if count == 0 {
         return Err(Error::InvalidParameter("--count must be at least 1".into()));
     }
-    let targets = read_targets(data, count)?;
+    let targets: Vec<_> = read_labels(&data.join("labels.csv"))?.into_iter().take(count).map(|s| (s.image, s.grab_px, s.drop_px)).collect();
     if targets.is_empty() {
         return Err(Error::InvalidParameter(format!("{}: no samples", data.display())));
     }

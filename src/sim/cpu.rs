@@ -157,7 +157,7 @@ pub fn layer_intrusion(prm: &InstanceParams, nrm: Vec3, q: Vec3, x: Vec3, qo: Ve
 
 /// Long-range attachment to the pressed point (Kim et al. 2012): while the effector pushes (and
 /// holds at the end), no
-/// particle may be farther from the grip than it was from the press point in the flat cloth (plus
+/// particle may be farther from the grip than it is from the gripped material point in the flat cloth (plus
 /// [`TETHER_SLACK`]). A pinched cloth is inextensible, but one Gauss–Seidel sweep per substep
 /// passes the pull on only a few cells a substep, and the cloth behind the effector would stretch. Returns the correction
 /// for a particle (index `p`) currently at `q`.
@@ -169,7 +169,7 @@ pub fn tether(prm: &InstanceParams, p: u32, q: Vec3, t: f32) -> Vec3 {
     let (c, _) = effector_at(prm, t);
     let anchor = Vec3::new(c.x, c.y, prm.thickness);
     let [rx, ry] = cloth::rest_xy(p % GRID_N, p / GRID_N);
-    let reach = Vec2::new(rx - prm.start_x, ry - prm.start_y).length() + TETHER_SLACK;
+    let reach = Vec2::new(rx - prm.grip_x, ry - prm.grip_y).length() + TETHER_SLACK;
     let d = q - anchor;
     let l = d.length();
     if l <= reach {

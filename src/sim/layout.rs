@@ -76,8 +76,10 @@ gpu_struct! {
         pub constraint_damping: f32,
         /// Friction coefficient between touching layers of the cloth.
         pub self_friction: f32,
-        pub _pad1: f32,
-        pub _pad2: f32,
+        /// Rest (flat-cloth) xy of the material point the effector grips, m: the tether measures
+        /// reach in the cloth's own coordinates, so a push may start on a deformed cloth.
+        pub grip_x: f32,
+        pub grip_y: f32,
     }
 }
 

@@ -180,7 +180,9 @@ impl Push {
             effector_mu_k: m.effector_kinetic_friction,
             relaxation: sim.relaxation,
             press_depth: s.press_depth,
-            ..Default::default()
+            // The flat cloth is pressed where it lies: the grip's rest point is the press point.
+            grip_x: self.start[0],
+            grip_y: self.start[1],
         }
     }
 }

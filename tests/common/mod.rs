@@ -15,6 +15,7 @@ pub fn idle_params(cfg: &SimConfig, seed: u64, i: u64) -> InstanceParams {
     let (_, mut p) = cfg.reference_batch(seed, i..i + 1);
     p[0].start_x = 1.0;
     p[0].end_x = 1.0;
+    p[0].grip_x = 1.0;
     p[0]
 }
 

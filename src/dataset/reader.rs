@@ -1,0 +1,137 @@
+//! Reading a finished dataset folder back: its manifest (settings, image size) and its label rows.
+//! Every error names the file, and for labels the row (1-based, the header is row 1).
+
+use super::COLUMNS;
+use crate::config::Config;
+use crate::{Error, Result};
+use std::path::{Path, PathBuf};
+
+/// One label row, as the learner and the evaluator need it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Sample {
+    pub id: u64,
+    /// Image path relative to the dataset folder.
+    pub image: String,
+    pub seed: u64,
+    pub index: u64,
+    /// Grab and drop, pixels (origin top-left, y down, centres at +0.5).
+    pub grab_px: [f32; 2],
+    pub drop_px: [f32; 2],
+    /// Grab and drop on the table, world metres.
+    pub grab_m: [f32; 2],
+    pub drop_m: [f32; 2],
+    pub healthy: bool,
+    /// How far the corner ended from where the push should have left it, m (labels beyond
+    /// [`super::labels::CORNER_ERROR_LIMIT`] do not show where the corner is).
+    pub corner_error: f32,
+}
+
+/// A dataset folder: where it is, the config it was made with, and its samples in id order.
+#[derive(Clone, Debug)]
+pub struct DatasetDir {
+    pub dir: PathBuf,
+    pub config: Config,
+    /// Image side, pixels.
+    pub size: u32,
+    pub samples: Vec<Sample>,
+}
+
+impl DatasetDir {
+    /// Opens `dir`: reads `manifest.json` and `labels.csv` (images are read later, on demand).
+    pub fn open(dir: &Path) -> Result<Self> {
+        let mpath = dir.join("manifest.json");
+        let text = std::fs::read_to_string(&mpath).map_err(|e| Error::io(&mpath, e))?;
+        let bad = |what: String| Error::InvalidParameter(format!("{}: {what}", mpath.display()));
+        let m: serde_json::Value = serde_json::from_str(&text).map_err(|e| bad(format!("not valid JSON ({e}); is the dataset finished?")))?;
+        let config = Config::from_json(&m["config"]).map_err(|e| bad(e.to_string()))?;
+        let size = m["image"]["width"].as_u64().ok_or_else(|| bad("no image.width".into()))? as u32;
+        let samples = read_labels(&dir.join("labels.csv"))?;
+        if samples.is_empty() {
+            return Err(Error::InvalidParameter(format!("{}: no samples", dir.join("labels.csv").display())));
+        }
+        Ok(Self { dir: dir.to_path_buf(), config, size, samples })
+    }
+
+    pub fn image_path(&self, s: &Sample) -> PathBuf {
+        self.dir.join(&s.image)
+    }
+
+    /// Decodes one sample's image (RGB8, `size × size`), checking its size against the manifest.
+    pub fn load_image(&self, s: &Sample) -> Result<Vec<u8>> {
+        let path = self.image_path(s);
+        let (rgb, side) = super::decode_png(&path)?;
+        if side != self.size {
+            return Err(Error::InvalidParameter(format!("{}: {side}×{side} px, the manifest says {}", path.display(), self.size)));
+        }
+        Ok(rgb)
+    }
+}
+
+/// Parses `labels.csv`. The flags column is last and quoted, so splitting on commas is safe for
+/// every column before it.
+pub fn read_labels(path: &Path) -> Result<Vec<Sample>> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).ok_or_else(|| Error::InvalidParameter(format!("{}: no column {name:?}", path.display())));
+    let want = ["id", "image", "seed", "index", "grab_u", "grab_v", "drop_u", "drop_v", "grab_x", "grab_y", "drop_x", "drop_y", "healthy", "corner_error_m"];
+    debug_assert!(want.iter().all(|w| COLUMNS.contains(w)));
+    let cols: Vec<usize> = want.iter().map(|w| col(w)).collect::<Result<_>>()?;
+    let mut out = Vec::new();
+    for (k, line) in lines.enumerate() {
+        let row = k + 2;
+        if line.is_empty() {
+            continue;
+        }
+        let f: Vec<&str> = line.split(',').collect();
+        let field = |j: usize| -> Result<&str> {
+            f.get(cols[j]).copied().ok_or_else(|| Error::InvalidParameter(format!("{}: row {row}: missing field {} (truncated row?)", path.display(), want[j])))
+        };
+        let num = |j: usize| -> Result<f32> {
+            let s = field(j)?;
+            s.parse::<f32>().ok().filter(|v| v.is_finite()).ok_or_else(|| Error::InvalidParameter(format!("{}: row {row}: {} = {s:?} is not a number", path.display(), want[j])))
+        };
+        let int = |j: usize| -> Result<u64> {
+            let s = field(j)?;
+            s.parse().map_err(|_| Error::InvalidParameter(format!("{}: row {row}: {} = {s:?} is not a whole number", path.display(), want[j])))
+        };
+        out.push(Sample {
+            id: int(0)?,
+            image: field(1)?.to_string(),
+            seed: int(2)?,
+            index: int(3)?,
+            grab_px: [num(4)?, num(5)?],
+            drop_px: [num(6)?, num(7)?],
+            grab_m: [num(8)?, num(9)?],
+            drop_m: [num(10)?, num(11)?],
+            healthy: field(12)? == "1",
+            corner_error: num(13)?,
+        });
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bad_rows_are_named() {
+        let dir = std::env::temp_dir().join(format!("cloth-gpu-reader-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("labels.csv");
+        let good = "0,images/000000.png,1,0,10.0,20.0,30.0,40.0,0.01,0.02,0.03,0.04,45.0,0.05,0.001,0.001,1,100,0.001,1,\"\"";
+        std::fs::write(&path, format!("{}\n{good}\n", COLUMNS.join(","))).unwrap();
+        let rows = read_labels(&path).unwrap();
+        assert_eq!(rows.len(), 1);
+        assert_eq!(rows[0].grab_px, [10.0, 20.0]);
+        assert_eq!(rows[0].drop_m, [0.03, 0.04]);
+        std::fs::write(&path, format!("{}\n{good}\n0,images/000001.png,1,1,abc", COLUMNS.join(","))).unwrap();
+        let e = read_labels(&path).unwrap_err().to_string();
+        assert!(e.contains("row 3") && e.contains("grab_u") && e.contains("labels.csv"), "{e}");
+        std::fs::write(&path, format!("{}\n0,images/000001.png,1,1,1.0,2.0", COLUMNS.join(","))).unwrap();
+        let e = read_labels(&path).unwrap_err().to_string();
+        assert!(e.contains("row 2") && e.contains("truncated"), "{e}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}

@@ -1,0 +1,133 @@
+//! Judging a trained model: [`report`] measures its pixel errors like the reference does (and
+//! against a trivial baseline); [`smooth`] executes its motions in the simulator and measures how
+//! flat the cloth gets ([`coverage`]).
+
+pub mod coverage;
+pub mod report;
+pub mod smooth;
+
+use crate::dataset::DatasetDir;
+use crate::gpu::GpuContext;
+use crate::io::write_atomic;
+use crate::learn::inference::Predictor;
+use crate::plot::Canvas;
+use crate::{Error, Result};
+use serde::Serialize;
+use smooth::{Batch, Policy, PolicyReport, Smoother};
+use std::path::Path;
+
+/// `cloth-gpu evaluate`: predicts every test image, writes the report into `out`.
+pub fn evaluate(predictor: &Predictor, test_dir: &Path, out: &Path, overlays: usize) -> Result<report::EvalReport> {
+    let test = DatasetDir::open(test_dir)?;
+    let images: Vec<Vec<u8>> = test.samples.iter().map(|s| test.load_image(s)).collect::<Result<_>>()?;
+    let refs: Vec<&[u8]> = images.iter().map(|i| i.as_slice()).collect();
+    let pred = predictor.predict_px(&refs, test.size)?;
+    let baseline = predictor.card.train_mean.map(|v| v * test.size as f32);
+    let rep = report::build(&test, &pred, baseline, predictor.card.epoch);
+    report::write(out, &test, &images, &pred, &rep, overlays)?;
+    Ok(rep)
+}
+
+/// What `cloth-gpu smooth` writes to `smooth.json`.
+#[derive(Clone, Debug, Serialize)]
+pub struct SmoothReport {
+    pub samples: usize,
+    pub steps: usize,
+    /// Re-simulated samples whose re-rendered image equals the dataset's byte for byte.
+    pub replay_identical: usize,
+    pub policies: Vec<PolicyReport>,
+}
+
+/// `cloth-gpu smooth`: every policy on the first `count` test cloths (all when `None`), `steps`
+/// predict-and-act rounds each; report, before/after sheet and `smooth.md` into `out`.
+pub fn smooth(ctx: &GpuContext, predictor: Option<&Predictor>, test_dir: &Path, out: &Path, steps: usize, count: Option<usize>, progress: &mut dyn FnMut(&str)) -> Result<SmoothReport> {
+    if steps == 0 {
+        return Err(Error::InvalidParameter("--steps must be at least 1".into()));
+    }
+    let mut test = DatasetDir::open(test_dir)?;
+    if let Some(c) = count {
+        test.samples.truncate(c.max(1));
+    }
+    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    let smoother = Smoother::new(ctx, &test)?;
+    progress("re-simulating the test cloths");
+    let start = smoother.replay()?;
+    let mut identical = 0;
+    for (s, img) in test.samples.iter().zip(&start.images) {
+        if test.load_image(s)? == *img {
+            identical += 1;
+        }
+    }
+    if identical < test.samples.len() {
+        log::warn!("{} of {} re-simulated cloths do not render to their dataset image", test.samples.len() - identical, test.samples.len());
+    }
+    let size = test.size;
+    let mut model = |images: &[Vec<u8>]| -> Result<Vec<[f32; 4]>> {
+        let p = predictor.ok_or_else(|| Error::InvalidParameter("no model".into()))?;
+        let refs: Vec<&[u8]> = images.iter().map(|i| i.as_slice()).collect();
+        p.predict_px(&refs, size)
+    };
+    let ids: Vec<u64> = test.samples.iter().map(|s| s.id).collect();
+    let label_ok: Vec<bool> = test.samples.iter().map(|s| s.corner_error <= crate::dataset::labels::CORNER_ERROR_LIMIT).collect();
+    let mut policies = Vec::new();
+    let mut finals: Vec<(Policy, Batch)> = Vec::new();
+    let order: Vec<Policy> = if predictor.is_some() { vec![Policy::Model, Policy::Oracle, Policy::Nothing] } else { vec![Policy::Oracle, Policy::Nothing] };
+    for policy in order {
+        let mut states = vec![start.clone()];
+        for step in 0..steps {
+            if policy == Policy::Nothing {
+                states.push(start.clone());
+                continue;
+            }
+            progress(&format!("{policy:?}: step {}/{steps}", step + 1));
+            let now = states.last().expect("a state");
+            let motions = smoother.motions(policy, step, now, &mut model)?;
+            let next = smoother.act(now, &motions)?;
+            states.push(next);
+        }
+        policies.push(PolicyReport::from_states(policy, &ids, &label_ok, &states));
+        finals.push((policy, states.pop().expect("a state")));
+    }
+    let report = SmoothReport { samples: ids.len(), steps, replay_identical: identical, policies };
+    write_atomic(&out.join("smooth.json"), serde_json::to_string_pretty(&report).expect("report serialises").as_bytes())?;
+    // Before/after sheet: first row before, then one row per acting policy, 8 cloths wide.
+    let cols = ids.len().min(8);
+    let mut tiles: Vec<Canvas> = start.images.iter().take(cols).map(|i| Canvas::from_rgb(i.clone(), size, size)).collect();
+    for (policy, b) in &finals {
+        if *policy != Policy::Nothing {
+            tiles.extend(b.images.iter().take(cols).map(|i| Canvas::from_rgb(i.clone(), size, size)));
+        }
+    }
+    report::tile(&tiles, cols).save(&out.join("smooth_sheet.png"))?;
+    write_atomic(&out.join("smooth.md"), smooth_markdown(&report, &finals).as_bytes())?;
+    Ok(report)
+}
+
+fn smooth_markdown(r: &SmoothReport, finals: &[(Policy, Batch)]) -> String {
+    let mut md = format!(
+        "# Closed-loop smoothing: {} test cloths, {} step(s)\n\n{} of {} re-simulated cloths rendered to exactly their dataset image.\n\n",
+        r.samples, r.steps, r.replay_identical, r.samples
+    );
+    md.push_str("| policy | coverage before | coverage after | corner error before (mm) | after (mm) | normalised improvement | success (coverage ≥ 0.95) | labels-ok cloths: coverage after | success |\n|---|---|---|---|---|---|---|---|---|\n");
+    for p in &r.policies {
+        let last = p.mean_coverage.len() - 1;
+        md.push_str(&format!(
+            "| {:?} | {:.3} | {:.3} | {:.1} | {:.1} | {:.2} (over {}) | {:.0}% | {:.3} (of {}) | {:.0}% |\n",
+            p.policy,
+            p.mean_coverage[0],
+            p.mean_coverage[last],
+            p.mean_corner_error_mm[0],
+            p.mean_corner_error_mm[last],
+            p.mean_improvement,
+            p.crumpled,
+            100.0 * p.success_rate,
+            p.labels_ok.mean_coverage_after,
+            p.labels_ok.samples,
+            100.0 * p.labels_ok.success_rate
+        ));
+    }
+    md.push_str("\nCoverage: area of the cloth seen from above over the flat cloth's area. Normalised improvement (cov − cov₀)/(1 − cov₀), averaged over the cloths with cov₀ ≤ 0.98. *Labels-ok*: cloths whose corner ended within 1 cm of where the push should have left it; on the others (short pushes that sprang back) the recorded grab point is not on the corner, so even the oracle grabs the middle of the cloth.\n");
+    let rows: Vec<String> = finals.iter().filter(|f| f.0 != Policy::Nothing).map(|f| format!("{:?}", f.0)).collect();
+    md.push_str(&format!("\n![before and after](smooth_sheet.png)\n\nRows: before, then after {}.\n", rows.join(", then after ")));
+    md
+}

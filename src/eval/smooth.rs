@@ -1,0 +1,245 @@
+//! `cloth-gpu smooth`: closes the loop. Each test cloth is re-simulated from its recorded seed and
+//! index (and its image re-rendered and compared with the dataset's, byte for byte), then a policy's
+//! smoothing motion is executed with the same effector: press at the grab point unprojected onto
+//! the table, drag to the drop point, lift, settle. Reported per policy: coverage, corner error,
+//! normalised improvement and success rate (coverage ≥ [`SUCCESS_COVERAGE`]).
+
+use super::coverage::{corner_error, coverage, normalised_improvement};
+use crate::cloth::{self, GRID_N, PARTICLES};
+use crate::config::Config;
+use crate::dataset::{DatasetDir, Sample};
+use crate::gpu::GpuContext;
+use crate::render::ClothRenderer;
+use crate::sim::gpu::Simulator;
+use crate::sim::layout::InstanceParams;
+use crate::sim::scenario::Push;
+use crate::Result;
+use serde::Serialize;
+
+/// Maps images (HWC RGB8) to predicted `[grab_u, grab_v, drop_u, drop_v]` in pixels.
+pub type ImagePolicy<'a> = dyn FnMut(&[Vec<u8>]) -> Result<Vec<[f32; 4]>> + 'a;
+
+/// A cloth counts as smoothed at this coverage or more.
+pub const SUCCESS_COVERAGE: f32 = 0.95;
+
+/// Who chooses the motion.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Policy {
+    /// The trained model, from the current image.
+    Model,
+    /// The true labels at the first step; later, the corner particle's true position and its
+    /// place in the flat cloth.
+    Oracle,
+    /// No motion.
+    Nothing,
+}
+
+/// Cloth states of a batch on the CPU (positions, `PARTICLES` per instance) and their images.
+#[derive(Clone)]
+pub struct Batch {
+    pub positions: Vec<[f32; 4]>,
+    pub images: Vec<Vec<u8>>,
+}
+
+impl Batch {
+    pub fn cloth(&self, k: usize) -> &[[f32; 4]] {
+        &self.positions[k * PARTICLES as usize..(k + 1) * PARTICLES as usize]
+    }
+}
+
+/// The simulator and renderer a smoothing run uses, with the test set's settings.
+pub struct Smoother<'a> {
+    ctx: &'a GpuContext,
+    config: Config,
+    sim: Simulator,
+    renderer: ClothRenderer,
+    samples: Vec<Sample>,
+    size: u32,
+}
+
+impl<'a> Smoother<'a> {
+    pub fn new(ctx: &'a GpuContext, test: &DatasetDir) -> Result<Self> {
+        Ok(Self { ctx, config: test.config.clone(), sim: Simulator::new(ctx), renderer: ClothRenderer::new(ctx, &test.config.render)?, samples: test.samples.clone(), size: test.size })
+    }
+
+    /// Simulates `params` from `start` (flat when `None`) in chunks and renders each sample in its
+    /// own atlas slot (by id), as `generate` did.
+    fn run(&self, params: &[InstanceParams], start: Option<&Batch>) -> Result<Batch> {
+        let np = PARTICLES as usize;
+        let mut out = Batch { positions: Vec::with_capacity(params.len() * np), images: Vec::with_capacity(params.len()) };
+        let mut at = 0;
+        for chunk in params.chunks(self.sim.max_chunk) {
+            let x0 = start.map(|b| &b.positions[at * np..(at + chunk.len()) * np]);
+            let run = self.sim.run_chunk(self.ctx, &self.config.sim, chunk, x0, None, &mut |_| {})?;
+            let items: Vec<(usize, u64)> = (0..chunk.len()).map(|k| (k, self.samples[at + k].id)).collect();
+            out.images.extend(self.renderer.render_ids(self.ctx, run.positions(), &items)?);
+            out.positions.extend(run.read_positions(self.ctx)?);
+            at += chunk.len();
+        }
+        Ok(out)
+    }
+
+    /// Every sample re-simulated from (seed, index) with the dataset's settings.
+    pub fn replay(&self) -> Result<Batch> {
+        let params: Vec<InstanceParams> = self
+            .samples
+            .iter()
+            .map(|s| Push::draw(&self.config.sim.scenario, &self.config.sim.material, s.seed, s.index).instance_params(&self.config.sim))
+            .collect();
+        self.run(&params, None)
+    }
+
+    /// Table point (m) under pixel `uv` at the cloth's resting height.
+    pub fn unproject(&self, uv: [f32; 2]) -> [f32; 2] {
+        let p = self.config.render.camera.unproject_to_plane(uv, self.size, self.config.sim.material.thickness);
+        [p.x, p.y]
+    }
+
+    /// Executes one motion per cloth (`[grab_x, grab_y, drop_x, drop_y]`, m) from `state`.
+    pub fn act(&self, state: &Batch, motions: &[[f32; 4]]) -> Result<Batch> {
+        let params: Vec<InstanceParams> = motions.iter().enumerate().map(|(k, m)| self.motion_params(state.cloth(k), *m)).collect();
+        self.run(&params, Some(state))
+    }
+
+    /// A push from the grab to the drop point. The tether grips the material point of the cloth
+    /// nearest the grab point (the top layer where layers overlap), in its flat-cloth coordinates.
+    pub fn motion_params(&self, cloth_now: &[[f32; 4]], m: [f32; 4]) -> InstanceParams {
+        let s = &self.config.sim;
+        let [cx, cy] = cloth::corner_xy();
+        let (dx, dy) = (m[2] - m[0], m[3] - m[1]);
+        let distance = (dx * dx + dy * dy).sqrt().max(1e-4);
+        let push = Push::new(&s.scenario, &s.material, 0, 0, [m[0] - cx, m[1] - cy], dy.atan2(dx).to_degrees(), distance);
+        let mut prm = push.instance_params(s);
+        let p = grip_particle(cloth_now, [m[0], m[1]]);
+        [prm.grip_x, prm.grip_y] = cloth::rest_xy(p as u32 % GRID_N, p as u32 / GRID_N);
+        // Press into the top layer only: on a fold, pressing to the single layer's height would
+        // pinch both layers and drag the cloth underneath along.
+        let lift = (cloth_now[p][2] - s.material.thickness).max(0.0);
+        prm.press_z += lift;
+        prm.hover_z += lift;
+        prm
+    }
+
+    /// The motion a policy chooses for every cloth of `state`, m; `model` maps images to px.
+    pub fn motions(&self, policy: Policy, step: usize, state: &Batch, model: &mut ImagePolicy) -> Result<Vec<[f32; 4]>> {
+        Ok(match policy {
+            Policy::Model => model(&state.images)?
+                .into_iter()
+                .map(|p| {
+                    let (g, d) = (self.unproject([p[0], p[1]]), self.unproject([p[2], p[3]]));
+                    [g[0], g[1], d[0], d[1]]
+                })
+                .collect(),
+            Policy::Oracle if step == 0 => self.samples.iter().map(|s| [s.grab_m[0], s.grab_m[1], s.drop_m[0], s.drop_m[1]]).collect(),
+            Policy::Oracle => (0..self.samples.len())
+                .map(|k| {
+                    let q = state.cloth(k)[0];
+                    let [cx, cy] = cloth::corner_xy();
+                    [q[0], q[1], cx, cy]
+                })
+                .collect(),
+            Policy::Nothing => Vec::new(),
+        })
+    }
+}
+
+/// A grasp at most this far from the cloth's corner (xy, m) takes the corner, as a pinch at a
+/// free corner would; farther away it takes the material under the effector.
+pub const CORNER_SNAP: f32 = 0.010;
+
+/// The particle a grasp at `at` holds: the corner (particle 0) when it lies within
+/// [`CORNER_SNAP`], else the one nearest in xy, preferring the top layer (among particles within
+/// one cell of the nearest, the highest).
+pub fn grip_particle(cloth_now: &[[f32; 4]], at: [f32; 2]) -> usize {
+    let c = cloth_now[0];
+    if (c[0] - at[0]).powi(2) + (c[1] - at[1]).powi(2) <= CORNER_SNAP * CORNER_SNAP {
+        return 0;
+    }
+    let d2 = |q: &[f32; 4]| (q[0] - at[0]).powi(2) + (q[1] - at[1]).powi(2);
+    let nearest = cloth_now.iter().map(d2).fold(f32::MAX, f32::min);
+    let reach = (nearest.sqrt() + cloth::CELL).powi(2);
+    (0..cloth_now.len()).filter(|&p| d2(&cloth_now[p]) <= reach).max_by(|&a, &b| cloth_now[a][2].total_cmp(&cloth_now[b][2])).unwrap_or(0)
+}
+
+/// Normalised improvement is averaged over cloths at least this far from flat (1 − coverage):
+/// nearer flat it divides by almost nothing.
+pub const CRUMPLED: f32 = 0.02;
+
+/// Means over a subset of the test cloths.
+#[derive(Clone, Debug, Serialize)]
+pub struct Subset {
+    pub samples: usize,
+    pub mean_coverage_before: f32,
+    pub mean_coverage_after: f32,
+    pub success_rate: f32,
+}
+
+/// One policy's results over the test set.
+#[derive(Clone, Debug, Serialize)]
+pub struct PolicyReport {
+    pub policy: Policy,
+    /// The same over the cloths whose labels show the corner (corner error ≤ 1 cm): the rest
+    /// sprang back after the push, so their recorded grab point is not on the corner.
+    pub labels_ok: Subset,
+    /// Cloths the normalised improvement is averaged over (coverage before ≤ 1 − [`CRUMPLED`]).
+    pub crumpled: usize,
+    /// Mean coverage before and after each step (index 0: before any motion).
+    pub mean_coverage: Vec<f32>,
+    pub mean_corner_error_mm: Vec<f32>,
+    /// Mean normalised improvement after the last step.
+    pub mean_improvement: f32,
+    /// Share of cloths at coverage ≥ 0.95 after the last step.
+    pub success_rate: f32,
+    /// Per sample: (id, coverage before, coverage after the last step).
+    pub per_sample: Vec<(u64, f32, f32)>,
+}
+
+impl PolicyReport {
+    /// `label_ok[k]`: whether cloth k's label shows its corner.
+    pub fn from_states(policy: Policy, ids: &[u64], label_ok: &[bool], states: &[Batch]) -> Self {
+        let n = ids.len();
+        let cov: Vec<Vec<f32>> = states.iter().map(|b| (0..n).map(|k| coverage(b.cloth(k))).collect()).collect();
+        let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len().max(1) as f32;
+        let corner: Vec<f32> = states.iter().map(|b| mean(&(0..n).map(|k| 1e3 * corner_error(b.cloth(k))).collect::<Vec<_>>())).collect();
+        let (first, last) = (&cov[0], &cov[cov.len() - 1]);
+        let improvement: Vec<f32> = first.iter().zip(last).filter(|(a, _)| **a <= 1.0 - CRUMPLED).map(|(a, b)| normalised_improvement(*a, *b)).collect();
+        let ok: Vec<usize> = (0..n).filter(|&k| label_ok[k]).collect();
+        let labels_ok = Subset {
+            samples: ok.len(),
+            mean_coverage_before: mean(&ok.iter().map(|&k| first[k]).collect::<Vec<_>>()),
+            mean_coverage_after: mean(&ok.iter().map(|&k| last[k]).collect::<Vec<_>>()),
+            success_rate: ok.iter().filter(|&&k| last[k] >= SUCCESS_COVERAGE).count() as f32 / ok.len().max(1) as f32,
+        };
+        Self {
+            policy,
+            labels_ok,
+            crumpled: improvement.len(),
+            mean_coverage: cov.iter().map(|c| mean(c)).collect(),
+            mean_corner_error_mm: corner,
+            mean_improvement: mean(&improvement),
+            success_rate: last.iter().filter(|c| **c >= SUCCESS_COVERAGE).count() as f32 / n.max(1) as f32,
+            per_sample: ids.iter().zip(first.iter().zip(last)).map(|(id, (a, b))| (*id, *a, *b)).collect(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grip_prefers_the_top_layer() {
+        let mut x: Vec<[f32; 4]> = (0..PARTICLES)
+            .map(|p| {
+                let [a, b] = cloth::rest_xy(p % GRID_N, p / GRID_N);
+                [a, b, 0.0005, 1.0]
+            })
+            .collect();
+        // Lay the corner particle on top of particle (3, 3).
+        let under = cloth::rest_xy(3, 3);
+        x[0] = [under[0] + 0.0002, under[1], 0.0015, 1.0];
+        assert_eq!(grip_particle(&x, under), 0);
+        assert_eq!(grip_particle(&x, cloth::rest_xy(10, 12)), cloth::particle_index(10, 12) as usize);
+    }
+}

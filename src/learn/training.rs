@@ -1,0 +1,447 @@
+//! `cloth-gpu train`: Adam with weight decay on the MSE of normalised targets, early stopping on
+//! validation loss, the best model kept, a checkpoint after every epoch to resume from after a
+//! kill, and per-epoch metrics on screen, in `metrics.csv` and as loss-curve PNGs.
+//!
+//! A run folder holds:
+//! - `train.json`: the config and the dataset it trains on (a rerun with other settings refuses);
+//! - `metrics.csv`: one row per finished epoch;
+//! - `checkpoint/` (`model.bpk`, `optim.bpk`, `state.json`): the latest epoch, swapped in whole;
+//! - `model.bpk` + `model.json`: the best epoch so far (what `predict`, `evaluate`, `smooth` load);
+//! - `loss.png`, `errors.png`: the curves.
+
+use super::data::{shuffle, split, ImageSet};
+use super::inference::{card_path, predict_normalised, weights_path, ModelCard};
+use super::model::{ModelKind, PaperCnn, PAPER_INPUT};
+use super::LearnDevice;
+use crate::io::write_atomic;
+use crate::plot::{line_chart, BLUE, GREEN, ORANGE};
+use crate::rng::SplitMix64;
+use crate::{Error, Result};
+use burn::nn::loss::{MseLoss, Reduction};
+use burn::optim::decay::WeightDecayConfig;
+use burn::optim::{AdamConfig, GradientsAccumulator, GradientsParams, ModuleOptimizer};
+use burn::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use std::time::Instant;
+
+/// Every hyperparameter of a training run, with the defaults `cloth-gpu train` uses.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainConfig {
+    pub model: ModelKind,
+    /// Adam's learning rate. The reference used 1e-7; with targets normalised to the image side
+    /// that barely moves in 100 epochs (see the README's measurements), so the default is 1e-4.
+    pub lr: f64,
+    /// L2 weight decay (the reference's 1e-4).
+    pub weight_decay: f32,
+    /// Images per optimiser step (the reference's 10). Split into smaller passes where one
+    /// buffer cannot hold the batch; gradients are accumulated, so the step is the same.
+    pub batch: usize,
+    /// Most epochs (the reference's 1500).
+    pub max_epochs: usize,
+    /// Stop after this many epochs without a better validation loss (the reference's 100).
+    pub patience: usize,
+    /// Share of the dataset held out for validation, by a seeded shuffle.
+    pub val_fraction: f64,
+    /// Seeds the split, the weights' initialisation and each epoch's order.
+    pub seed: u64,
+    /// Train on at most this many of the training samples (0: all), for reduced protocols.
+    pub max_train_samples: usize,
+    /// Stop after the epoch that passes this much training time, s (0: no cap).
+    pub time_limit_s: f64,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            model: ModelKind::Paper,
+            lr: 1e-4,
+            weight_decay: 1e-4,
+            batch: 10,
+            max_epochs: 1500,
+            patience: 100,
+            val_fraction: 0.1,
+            seed: 1,
+            max_train_samples: 0,
+            time_limit_s: 0.0,
+        }
+    }
+}
+
+impl TrainConfig {
+    pub fn validate(&self) -> Result<()> {
+        let bad = |m: String| Err(Error::InvalidParameter(m));
+        if !(self.lr > 0.0 && self.lr.is_finite()) {
+            return bad(format!("learning rate must be positive, not {}", self.lr));
+        }
+        if self.batch == 0 || self.max_epochs == 0 || self.patience == 0 {
+            return bad("--batch, --epochs and --patience must be at least 1".into());
+        }
+        if self.weight_decay.is_nan() || self.weight_decay < 0.0 || self.time_limit_s.is_nan() || self.time_limit_s < 0.0 {
+            return bad("weight decay and the time limit must not be negative".into());
+        }
+        Ok(())
+    }
+
+    /// The settings that must match to resume a run (the stopping rules may change).
+    fn identity(&self) -> Self {
+        Self { max_epochs: 0, patience: 0, time_limit_s: 0.0, ..self.clone() }
+    }
+}
+
+/// What `train.json` records.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+struct RunIdentity {
+    config: TrainConfig,
+    data: String,
+    /// SHA-256 of the dataset's labels.csv: resuming on other data is refused.
+    labels_sha256: String,
+}
+
+/// Progress between epochs, saved with each checkpoint.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+struct TrainState {
+    /// Epochs finished.
+    epoch: usize,
+    best_epoch: usize,
+    best_val_loss: f32,
+    /// Training seconds so far (excluding data loading).
+    seconds: f64,
+}
+
+/// One row of `metrics.csv`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EpochMetrics {
+    pub epoch: usize,
+    pub train_loss: f32,
+    pub val_loss: f32,
+    pub val_grab_px: f32,
+    pub val_drop_px: f32,
+    pub seconds: f64,
+    pub img_per_s: f64,
+}
+
+const METRICS_HEADER: &str = "epoch,train_loss,val_loss,val_grab_px,val_drop_px,seconds,train_img_per_s";
+
+impl EpochMetrics {
+    fn to_csv(&self) -> String {
+        format!("{},{:.6e},{:.6e},{:.4},{:.4},{:.1},{:.2}", self.epoch, self.train_loss, self.val_loss, self.val_grab_px, self.val_drop_px, self.seconds, self.img_per_s)
+    }
+
+    fn parse(line: &str) -> Option<Self> {
+        let f: Vec<&str> = line.split(',').collect();
+        Some(Self {
+            epoch: f.first()?.parse().ok()?,
+            train_loss: f.get(1)?.parse().ok()?,
+            val_loss: f.get(2)?.parse().ok()?,
+            val_grab_px: f.get(3)?.parse().ok()?,
+            val_drop_px: f.get(4)?.parse().ok()?,
+            seconds: f.get(5)?.parse().ok()?,
+            img_per_s: f.get(6)?.parse().ok()?,
+        })
+    }
+}
+
+/// Why training stopped, and the best epoch.
+#[derive(Clone, Debug)]
+pub struct TrainSummary {
+    pub epochs: usize,
+    pub resumed_from: usize,
+    pub best_epoch: usize,
+    pub best: Option<EpochMetrics>,
+    pub stopped: String,
+    pub train_samples: usize,
+    pub val_samples: usize,
+    /// Validation errors of always predicting the training mean, px.
+    pub baseline_grab_px: f32,
+    pub baseline_drop_px: f32,
+    pub seconds: f64,
+}
+
+/// Mean grab and drop errors in px of normalised predictions against targets.
+pub fn pixel_errors(pred: &[[f32; 4]], target: &[[f32; 4]], size: u32) -> (f32, f32) {
+    let s = size as f32;
+    let n = pred.len().max(1) as f32;
+    let (mut g, mut d) = (0.0, 0.0);
+    for (p, t) in pred.iter().zip(target) {
+        g += s * ((p[0] - t[0]).powi(2) + (p[1] - t[1]).powi(2)).sqrt();
+        d += s * ((p[2] - t[2]).powi(2) + (p[3] - t[3]).powi(2)).sqrt();
+    }
+    (g / n, d / n)
+}
+
+fn mse(pred: &[[f32; 4]], target: &[[f32; 4]]) -> f32 {
+    let sum: f32 = pred.iter().zip(target).map(|(p, t)| (0..4).map(|k| (p[k] - t[k]).powi(2)).sum::<f32>()).sum();
+    sum / (4 * pred.len().max(1)) as f32
+}
+
+fn bad_file(path: &Path, e: impl std::fmt::Debug) -> Error {
+    Error::InvalidParameter(format!("{}: {e:?}", path.display()))
+}
+
+/// One optimiser step on `indices`: passes of at most `per_pass` images whose gradients are
+/// accumulated (each pass's loss weighted by its share), so a split batch steps as a whole one.
+/// Returns the model and the batch's mean loss.
+pub fn step(model: PaperCnn, optim: &mut ModuleOptimizer, set: &ImageSet, indices: &[usize], per_pass: usize, lr: f64, ad: &Device) -> (PaperCnn, f32) {
+    let mut acc = GradientsAccumulator::<PaperCnn>::new();
+    let mut loss_sum = 0.0;
+    for part in indices.chunks(per_pass) {
+        let (x, t) = set.batch(part, ad);
+        let loss = MseLoss::new().forward(model.forward(x), t, Reduction::Mean);
+        let share = part.len() as f32 / indices.len() as f32;
+        let weighted = loss.clone() * share;
+        let grads = GradientsParams::from_grads(weighted.backward(), &model);
+        loss_sum += loss.into_scalar::<f32>() * share;
+        acc.accumulate(&model, grads);
+    }
+    (optim.step(lr, model, acc.grads()), loss_sum)
+}
+
+pub fn new_optimizer(cfg: &TrainConfig) -> ModuleOptimizer {
+    AdamConfig::new().with_weight_decay(Some(WeightDecayConfig::new(cfg.weight_decay))).init()
+}
+
+/// Writes the checkpoint folder whole: into `checkpoint.tmp`, then swapped in by renames, so a
+/// kill leaves either the old or the new one.
+fn save_checkpoint(out: &Path, model: &PaperCnn, optim: &ModuleOptimizer, state: &TrainState) -> Result<()> {
+    let tmp = out.join("checkpoint.tmp");
+    let cur = out.join("checkpoint");
+    let old = out.join("checkpoint.old");
+    if tmp.exists() {
+        std::fs::remove_dir_all(&tmp).map_err(|e| Error::io(&tmp, e))?;
+    }
+    std::fs::create_dir_all(&tmp).map_err(|e| Error::io(&tmp, e))?;
+    model.clone().save_file(tmp.join("model.bpk")).map_err(|e| bad_file(&tmp, e))?;
+    optim.save(tmp.join("optim.bpk")).map_err(|e| bad_file(&tmp, e))?;
+    write_atomic(&tmp.join("state.json"), serde_json::to_string_pretty(state).expect("state serialises").as_bytes())?;
+    if cur.exists() {
+        if old.exists() {
+            std::fs::remove_dir_all(&old).map_err(|e| Error::io(&old, e))?;
+        }
+        std::fs::rename(&cur, &old).map_err(|e| Error::io(&cur, e))?;
+    }
+    std::fs::rename(&tmp, &cur).map_err(|e| Error::io(&tmp, e))?;
+    if old.exists() {
+        std::fs::remove_dir_all(&old).map_err(|e| Error::io(&old, e))?;
+    }
+    Ok(())
+}
+
+/// The checkpoint to resume from: `checkpoint/`, or `checkpoint.old/` if a kill fell between the
+/// two renames.
+fn find_checkpoint(out: &Path) -> Option<std::path::PathBuf> {
+    ["checkpoint", "checkpoint.old"].iter().map(|n| out.join(n)).find(|p| p.join("state.json").exists())
+}
+
+fn load_checkpoint(dir: &Path, cfg: &TrainConfig, ad: &Device) -> Result<(PaperCnn, ModuleOptimizer, TrainState)> {
+    let sp = dir.join("state.json");
+    let text = std::fs::read_to_string(&sp).map_err(|e| Error::io(&sp, e))?;
+    let state: TrainState = serde_json::from_str(&text).map_err(|e| bad_file(&sp, e))?;
+    let mp = dir.join("model.bpk");
+    let model = PaperCnn::new(ad).try_load_file(&mp).map_err(|e| bad_file(&mp, e))?;
+    let op = dir.join("optim.bpk");
+    // The optimiser's state is put on Burn's default device when loaded and moves to each
+    // parameter's device at the next step; the CPU default avoids opening a second GPU runtime.
+    std::env::set_var("BURN_DEVICE", "flex");
+    let optim = new_optimizer(cfg).load(&op);
+    std::env::remove_var("BURN_DEVICE");
+    let optim = optim.map_err(|e| bad_file(&op, e))?;
+    Ok((model, optim, state))
+}
+
+fn read_metrics(path: &Path, up_to: usize) -> Vec<EpochMetrics> {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    text.lines().skip(1).filter_map(EpochMetrics::parse).filter(|m| m.epoch <= up_to).collect()
+}
+
+fn write_metrics(path: &Path, rows: &[EpochMetrics]) -> Result<()> {
+    let mut s = String::from(METRICS_HEADER);
+    s.push('\n');
+    for r in rows {
+        s.push_str(&r.to_csv());
+        s.push('\n');
+    }
+    write_atomic(path, s.as_bytes())
+}
+
+/// Loss and error curves from the metrics so far.
+pub fn write_curves(out: &Path, rows: &[EpochMetrics], baseline: (f32, f32)) -> Result<()> {
+    let pts = |f: &dyn Fn(&EpochMetrics) -> f32| rows.iter().map(|r| (r.epoch as f32, f(r))).collect::<Vec<_>>();
+    line_chart("Loss (MSE of targets / image side)", "epoch", "loss", &[("train", pts(&|r| r.train_loss), BLUE), ("validation", pts(&|r| r.val_loss), ORANGE)], true).save(&out.join("loss.png"))?;
+    let flat = |v: f32| rows.iter().map(|r| (r.epoch as f32, v)).collect::<Vec<_>>();
+    line_chart(
+        "Validation mean error (px)",
+        "epoch",
+        "px",
+        &[
+            ("grab", pts(&|r| r.val_grab_px), ORANGE),
+            ("drop", pts(&|r| r.val_drop_px), BLUE),
+            ("grab, mean baseline", flat(baseline.0), [255, 200, 150]),
+            ("drop, mean baseline", flat(baseline.1), GREEN),
+        ],
+        false,
+    )
+    .save(&out.join("errors.png"))
+}
+
+/// Trains on `data` into the run folder `out`, resuming from its checkpoint when one exists with
+/// the same settings (refused when they differ, unless `force`, which starts afresh).
+/// `report` receives each finished epoch; `batch_progress` (done, total) the batches within one.
+pub fn train(
+    dev: &LearnDevice,
+    data: &Path,
+    out: &Path,
+    cfg: &TrainConfig,
+    force: bool,
+    report: &mut dyn FnMut(&EpochMetrics, bool),
+    batch_progress: &mut dyn FnMut(u64, u64),
+) -> Result<TrainSummary> {
+    cfg.validate()?;
+    let set = ImageSet::load(data, &|_| {})?;
+    if set.size as usize != PAPER_INPUT {
+        return Err(Error::InvalidParameter(format!("the paper model takes {PAPER_INPUT}×{PAPER_INPUT} images; {} has {}×{}", data.display(), set.size, set.size)));
+    }
+    let (mut train_idx, val_idx) = split(set.len(), cfg.val_fraction, cfg.seed)?;
+    if cfg.max_train_samples > 0 {
+        train_idx.truncate(cfg.max_train_samples);
+    }
+    let labels = std::fs::read(data.join("labels.csv")).map_err(|e| Error::io(data.join("labels.csv"), e))?;
+    let identity = RunIdentity { config: cfg.identity(), data: data.display().to_string(), labels_sha256: crate::dataset::sha256_hex(&labels) };
+    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    let id_path = out.join("train.json");
+    let ad = dev.autodiff();
+    let mut resume = None;
+    if let Ok(text) = std::fs::read_to_string(&id_path) {
+        let same = serde_json::from_str::<RunIdentity>(&text).map(|r| RunIdentity { data: identity.data.clone(), ..r } == identity).unwrap_or(false);
+        if !same && !force {
+            return Err(Error::InvalidParameter(format!("{} holds a run with other settings or data; use another --out or --force to start afresh", out.display())));
+        }
+        if same && !force {
+            resume = find_checkpoint(out);
+        }
+    }
+    if force {
+        for name in ["checkpoint", "checkpoint.old", "checkpoint.tmp"] {
+            let p = out.join(name);
+            if p.exists() {
+                std::fs::remove_dir_all(&p).map_err(|e| Error::io(&p, e))?;
+            }
+        }
+        for name in ["metrics.csv", "model.bpk", "model.json", "loss.png", "errors.png"] {
+            std::fs::remove_file(out.join(name)).ok();
+        }
+    }
+    write_atomic(&id_path, serde_json::to_string_pretty(&identity).expect("identity serialises").as_bytes())?;
+
+    let (mut model, mut optim, mut state) = match &resume {
+        Some(dir) => load_checkpoint(dir, cfg, &ad)?,
+        None => {
+            ad.seed(cfg.seed);
+            (PaperCnn::new(&ad), new_optimizer(cfg), TrainState { epoch: 0, best_epoch: 0, best_val_loss: f32::INFINITY, seconds: 0.0 })
+        }
+    };
+    let resumed_from = state.epoch;
+    let metrics_path = out.join("metrics.csv");
+    let mut rows = read_metrics(&metrics_path, state.epoch);
+    let train_mean = set.mean_target(&train_idx);
+    let val_targets: Vec<[f32; 4]> = val_idx.iter().map(|&i| set.targets[i]).collect();
+    let baseline = pixel_errors(&vec![train_mean; val_idx.len()], &val_targets, set.size);
+    let per_pass = dev.images_per_pass().min(cfg.batch);
+    let mut best = rows.iter().find(|r| r.epoch == state.best_epoch).cloned();
+    let mut stopped = format!("reached --epochs {}", cfg.max_epochs);
+    let val_images: Vec<&[u8]> = val_idx.iter().map(|&i| set.images[i].as_slice()).collect();
+
+    while state.epoch < cfg.max_epochs {
+        if state.epoch - state.best_epoch >= cfg.patience && state.best_epoch > 0 {
+            stopped = format!("no better validation loss for {} epochs", cfg.patience);
+            break;
+        }
+        if cfg.time_limit_s > 0.0 && state.seconds >= cfg.time_limit_s {
+            stopped = format!("time limit {} s", cfg.time_limit_s);
+            break;
+        }
+        let t0 = Instant::now();
+        let mut order = train_idx.clone();
+        shuffle(&mut order, &mut SplitMix64::for_instance(cfg.seed, state.epoch as u64));
+        let batches = order.len().div_ceil(cfg.batch) as u64;
+        let mut loss_sum = 0.0f64;
+        for (b, batch) in order.chunks(cfg.batch).enumerate() {
+            let (m, loss) = step(model, &mut optim, &set, batch, per_pass, cfg.lr, &ad);
+            model = m;
+            loss_sum += loss as f64 * batch.len() as f64;
+            batch_progress(b as u64 + 1, batches);
+        }
+        let train_secs = t0.elapsed().as_secs_f64();
+        let valid = model.valid();
+        let pred = predict_normalised(&valid, &val_images, set.size, dev)?;
+        let (g, d) = pixel_errors(&pred, &val_targets, set.size);
+        state.epoch += 1;
+        state.seconds += t0.elapsed().as_secs_f64();
+        let row = EpochMetrics {
+            epoch: state.epoch,
+            train_loss: (loss_sum / order.len() as f64) as f32,
+            val_loss: mse(&pred, &val_targets),
+            val_grab_px: g,
+            val_drop_px: d,
+            seconds: state.seconds,
+            img_per_s: order.len() as f64 / train_secs,
+        };
+        if !row.train_loss.is_finite() || !row.val_loss.is_finite() {
+            return Err(Error::InvalidParameter(format!("training diverged at epoch {} (loss not finite); try a smaller --lr", state.epoch)));
+        }
+        let improved = row.val_loss < state.best_val_loss;
+        if improved {
+            state.best_val_loss = row.val_loss;
+            state.best_epoch = state.epoch;
+            valid.clone().save_file(out.join("model.tmp.bpk")).map_err(|e| bad_file(out, e))?;
+            std::fs::rename(out.join("model.tmp.bpk"), weights_path(out)).map_err(|e| Error::io(out, e))?;
+            let card = ModelCard { model: cfg.model, input: set.size, epoch: state.epoch, val_loss: row.val_loss, val_grab_px: g, val_drop_px: d, train_mean, data: data.display().to_string() };
+            write_atomic(&card_path(out), serde_json::to_string_pretty(&card).expect("card serialises").as_bytes())?;
+            best = Some(row.clone());
+        }
+        rows.push(row.clone());
+        // Metrics first, then the checkpoint: a kill between them redoes this epoch, and the row
+        // past the checkpoint is dropped on resume.
+        write_metrics(&metrics_path, &rows)?;
+        save_checkpoint(out, &model, &optim, &state)?;
+        write_curves(out, &rows, baseline)?;
+        report(&row, improved);
+    }
+    if state.epoch >= cfg.max_epochs && rows.last().map(|r| r.epoch) == Some(state.epoch) {
+        stopped = format!("reached --epochs {}", cfg.max_epochs);
+    }
+    Ok(TrainSummary {
+        epochs: state.epoch,
+        resumed_from,
+        best_epoch: state.best_epoch,
+        best,
+        stopped,
+        train_samples: train_idx.len(),
+        val_samples: val_idx.len(),
+        baseline_grab_px: baseline.0,
+        baseline_drop_px: baseline.1,
+        seconds: state.seconds,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn metrics_rows_round_trip() {
+        let m = EpochMetrics { epoch: 3, train_loss: 0.0125, val_loss: 0.02, val_grab_px: 4.5, val_drop_px: 6.25, seconds: 12.5, img_per_s: 7.25 };
+        let back = EpochMetrics::parse(&m.to_csv()).unwrap();
+        assert_eq!(back, m);
+        assert_eq!(METRICS_HEADER.split(',').count(), m.to_csv().split(',').count());
+    }
+
+    #[test]
+    fn pixel_errors_are_euclidean_in_pixels() {
+        let (g, d) = pixel_errors(&[[0.5, 0.5, 0.1, 0.1]], &[[0.5 + 3.0 / 256.0, 0.5 + 4.0 / 256.0, 0.1, 0.1]], 256);
+        assert!((g - 5.0).abs() < 1e-4 && d == 0.0);
+        assert!(TrainConfig { lr: 0.0, ..TrainConfig::default() }.validate().is_err());
+        assert!(TrainConfig { batch: 0, ..TrainConfig::default() }.validate().is_err());
+    }
+}

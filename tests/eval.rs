@@ -1,0 +1,58 @@
+//! Closing the loop on tiny data (lavapipe): re-simulated test cloths match their images, the oracle
+//! smooths them, doing nothing changes nothing, and every reported number matches the files.
+
+mod common;
+use cloth_gpu::config::Config;
+use cloth_gpu::dataset::{self, GenerateSpec};
+use cloth_gpu::eval::{self, coverage::coverage};
+use std::path::PathBuf;
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("cloth-gpu-eval-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+#[test]
+fn the_oracle_smooths_and_doing_nothing_does_not() {
+    let ctx = common::ctx();
+    let data = tmp("data");
+    let mut config = Config::default();
+    config.render.size = 64;
+    config.render.supersample = 1;
+    let spec = GenerateSpec { config, seed: 5, instances: 8, shard: None, batch: None, force: false };
+    dataset::generate(&ctx, &spec, &data, &mut |_, _| {}).unwrap();
+    let out = tmp("out");
+    let r = eval::smooth(&ctx, None, &data, &out, 1, None, &mut |_| {}).unwrap();
+    assert_eq!(r.replay_identical, 8, "every re-simulated cloth renders to its dataset image");
+    let oracle = &r.policies[0];
+    let nothing = &r.policies[1];
+    assert_eq!(format!("{:?}", oracle.policy), "Oracle");
+    assert_eq!(nothing.mean_coverage[0], nothing.mean_coverage[1], "doing nothing leaves coverage where it was");
+    // Where the labels show the corner (the others sprang back flat after a short push), the
+    // oracle's motion restores the cloth.
+    let ok = &oracle.labels_ok;
+    assert!(ok.samples >= 4, "{ok:?}");
+    assert!(ok.mean_coverage_before < 0.95, "the pushes crumpled the cloths: {ok:?}");
+    assert!(ok.mean_coverage_after > 0.95, "the oracle restores coverage close to 1: {ok:?} {:?}", oracle.per_sample);
+    assert!(oracle.mean_corner_error_mm[1] < 0.5 * oracle.mean_corner_error_mm[0], "{:?}", oracle.mean_corner_error_mm);
+    assert_eq!(nothing.labels_ok.mean_coverage_after, ok.mean_coverage_before);
+    // smooth.json says what the per-sample numbers say.
+    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("smooth.json")).unwrap()).unwrap();
+    for p in json["policies"].as_array().unwrap() {
+        let per = p["per_sample"].as_array().unwrap();
+        let mean_after = per.iter().map(|s| s[2].as_f64().unwrap()).sum::<f64>() / per.len() as f64;
+        let mean_before = per.iter().map(|s| s[1].as_f64().unwrap()).sum::<f64>() / per.len() as f64;
+        let cov = p["mean_coverage"].as_array().unwrap();
+        assert!((cov[0].as_f64().unwrap() - mean_before).abs() < 1e-5);
+        assert!((cov[cov.len() - 1].as_f64().unwrap() - mean_after).abs() < 1e-5);
+        let success = per.iter().filter(|s| s[2].as_f64().unwrap() >= 0.95).count() as f64 / per.len() as f64;
+        assert!((p["success_rate"].as_f64().unwrap() - success).abs() < 1e-6);
+    }
+    assert!(out.join("smooth_sheet.png").exists() && out.join("smooth.md").exists());
+    // The flat cloth's coverage is 1 (the definition's fixed point).
+    let flat = cloth_gpu::sim::initial_positions(&spec.config.sim.reference_batch(3, 0..1).1[0]);
+    assert!((coverage(&flat) - 1.0).abs() < 1e-3);
+    std::fs::remove_dir_all(&data).ok();
+    std::fs::remove_dir_all(&out).ok();
+}
