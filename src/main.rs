@@ -1,5 +1,10 @@
 //! The `cloth-gpu` command line: parses, calls the library, maps errors to exit codes.
 
+/// mimalloc keeps freed pages for reuse: with the system allocator every large tensor Burn's CPU
+/// backend makes is a fresh mmap, and page faults took a fifth of training time.
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
 use cloth_gpu::gpu::{AdapterChoice, GpuContext};
