@@ -143,7 +143,7 @@ enum Command {
         #[arg(long, default_value_t = 1500, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
         epochs: u64,
         /// Adam's learning rate (the reference: 1e-7, which barely moves; see the README).
-        #[arg(long, default_value_t = 1e-4)]
+        #[arg(long, default_value_t = 3e-4)]
         lr: f64,
         /// Images per optimiser step (split into smaller passes where the device needs it).
         #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..=4096))]
@@ -163,6 +163,9 @@ enum Command {
         /// Stop after the epoch that passes this many seconds of training (0: no cap).
         #[arg(long, default_value_t = 0.0)]
         time_limit: f64,
+        /// Learn the targets themselves, not their offset from the training mean.
+        #[arg(long)]
+        no_center: bool,
         /// Start afresh in a run folder that holds another run.
         #[arg(long)]
         force: bool,
@@ -555,7 +558,7 @@ fn main() {
             println!("{} samples on {}", n, out.display());
             Ok(())
         })(),
-        Command::Train { data, out, epochs, lr, batch, seed, patience, val_fraction, max_train_samples, time_limit, force, learn } => {
+        Command::Train { data, out, epochs, lr, batch, seed, patience, val_fraction, max_train_samples, time_limit, no_center, force, learn } => {
             let cfg = TrainConfig {
                 lr,
                 batch: batch as usize,
@@ -565,6 +568,7 @@ fn main() {
                 seed,
                 max_train_samples: max_train_samples as usize,
                 time_limit_s: time_limit,
+                center_targets: !no_center,
                 ..TrainConfig::default()
             };
             train(data, out, cfg, force, learn)

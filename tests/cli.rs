@@ -113,3 +113,21 @@ fn a_killed_generate_rerun_with_the_same_command_gives_the_uninterrupted_files()
     assert_eq!(count, 24, "stray or missing images");
     std::fs::remove_dir_all(base).unwrap();
 }
+
+#[test]
+fn learning_commands_explain_bad_input() {
+    let dir = std::env::temp_dir().join(format!("cloth-gpu-cli-learn-{}", std::process::id()));
+    let run = dir.join("run");
+    // No dataset: the missing file is named, exit 2, no run folder content beyond nothing.
+    let out = cloth_gpu().args(["train", "--backend", "flex", "--data"]).arg(dir.join("nowhere")).arg("--out").arg(&run).output().unwrap();
+    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("manifest.json") && !err.contains("panicked"), "{err}");
+    assert!(!run.join("train.json").exists(), "nothing written for a failed start");
+    let out = cloth_gpu().args(["train", "--backend", "flex", "--lr", "-1"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let out = cloth_gpu().args(["predict", "--backend", "flex", "--model"]).arg(&run).arg("--image").arg(dir.join("x.png")).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("x.png"));
+    std::fs::remove_dir_all(dir).ok();
+}

@@ -22,6 +22,9 @@ pub struct ModelCard {
     pub val_drop_px: f32,
     /// The training samples' mean target, normalised (the trivial baseline's prediction).
     pub train_mean: [f32; 4],
+    /// Added to the network's output (normalised): the network learns the offset from it.
+    #[serde(default)]
+    pub target_offset: [f32; 4],
     pub data: String,
 }
 
@@ -63,7 +66,8 @@ impl Predictor {
             return Err(Error::InvalidParameter(format!("an image of {} bytes is not {size}×{size} RGB", bad.len())));
         }
         let out = predict_normalised(&self.model, images, size, &self.dev)?;
-        Ok(out.into_iter().map(|t| t.map(|v| v * size as f32)).collect())
+        let o = self.card.target_offset;
+        Ok(out.into_iter().map(|t| [0, 1, 2, 3].map(|k| (t[k] + o[k]) * size as f32)).collect())
     }
 }
 

@@ -31,7 +31,8 @@ use std::time::Instant;
 pub struct TrainConfig {
     pub model: ModelKind,
     /// Adam's learning rate. The reference used 1e-7; with targets normalised to the image side
-    /// that barely moves in 100 epochs (see the README's measurements), so the default is 1e-4.
+    /// that barely moves (README: 180 px grab error after 6 epochs), 3e-4 learned fastest of the
+    /// rates measured.
     pub lr: f64,
     /// L2 weight decay (the reference's 1e-4).
     pub weight_decay: f32,
@@ -50,13 +51,16 @@ pub struct TrainConfig {
     pub max_train_samples: usize,
     /// Stop after the epoch that passes this much training time, s (0: no cap).
     pub time_limit_s: f64,
+    /// Learn the offset from the training set's mean target rather than the target itself, so
+    /// the network starts at the trivial baseline instead of at zero (same architecture).
+    pub center_targets: bool,
 }
 
 impl Default for TrainConfig {
     fn default() -> Self {
         Self {
             model: ModelKind::Paper,
-            lr: 1e-4,
+            lr: 3e-4,
             weight_decay: 1e-4,
             batch: 10,
             max_epochs: 1500,
@@ -65,6 +69,7 @@ impl Default for TrainConfig {
             seed: 1,
             max_train_samples: 0,
             time_limit_s: 0.0,
+            center_targets: true,
         }
     }
 }
@@ -298,7 +303,7 @@ pub fn train(
     batch_progress: &mut dyn FnMut(u64, u64),
 ) -> Result<TrainSummary> {
     cfg.validate()?;
-    let set = ImageSet::load(data, &|_| {})?;
+    let mut set = ImageSet::load(data, &|_| {})?;
     if set.size as usize != PAPER_INPUT {
         return Err(Error::InvalidParameter(format!("the paper model takes {PAPER_INPUT}×{PAPER_INPUT} images; {} has {}×{}", data.display(), set.size, set.size)));
     }
@@ -345,8 +350,15 @@ pub fn train(
     let metrics_path = out.join("metrics.csv");
     let mut rows = read_metrics(&metrics_path, state.epoch);
     let train_mean = set.mean_target(&train_idx);
+    let raw_val: Vec<[f32; 4]> = val_idx.iter().map(|&i| set.targets[i]).collect();
+    let baseline = pixel_errors(&vec![train_mean; val_idx.len()], &raw_val, set.size);
+    let target_offset = if cfg.center_targets { train_mean } else { [0.0; 4] };
+    for t in &mut set.targets {
+        for (v, o) in t.iter_mut().zip(target_offset) {
+            *v -= o;
+        }
+    }
     let val_targets: Vec<[f32; 4]> = val_idx.iter().map(|&i| set.targets[i]).collect();
-    let baseline = pixel_errors(&vec![train_mean; val_idx.len()], &val_targets, set.size);
     let per_pass = dev.images_per_pass().min(cfg.batch);
     let mut best = rows.iter().find(|r| r.epoch == state.best_epoch).cloned();
     let mut stopped = format!("reached --epochs {}", cfg.max_epochs);
@@ -396,7 +408,7 @@ pub fn train(
             state.best_epoch = state.epoch;
             valid.clone().save_file(out.join("model.tmp.bpk")).map_err(|e| bad_file(out, e))?;
             std::fs::rename(out.join("model.tmp.bpk"), weights_path(out)).map_err(|e| Error::io(out, e))?;
-            let card = ModelCard { model: cfg.model, input: set.size, epoch: state.epoch, val_loss: row.val_loss, val_grab_px: g, val_drop_px: d, train_mean, data: data.display().to_string() };
+            let card = ModelCard { model: cfg.model, input: set.size, epoch: state.epoch, val_loss: row.val_loss, val_grab_px: g, val_drop_px: d, train_mean, target_offset, data: data.display().to_string() };
             write_atomic(&card_path(out), serde_json::to_string_pretty(&card).expect("card serialises").as_bytes())?;
             best = Some(row.clone());
         }

@@ -1,0 +1,50 @@
+//! Burn's wgpu backend on the process's own wgpu device (lavapipe here): the hand-over works, a
+//! batch larger than one buffer holds is split, and the GPU predicts what the CPU backend predicts
+//! with the same weights.
+
+mod common;
+use burn::prelude::*;
+use cloth_gpu::learn::inference::predict_normalised;
+use cloth_gpu::learn::model::PaperCnn;
+use cloth_gpu::learn::{BackendChoice, LearnDevice};
+use cloth_gpu::rng::SplitMix64;
+
+#[test]
+fn wgpu_on_the_shared_device_matches_flex() {
+    let ctx = common::ctx();
+    let gpu = LearnDevice::new(Some(&ctx), BackendChoice::Wgpu).unwrap();
+    let cpu = LearnDevice::new(None, BackendChoice::Flex).unwrap();
+    assert_eq!(gpu.name, "wgpu");
+    // The same Burn device comes back on a second request (one runtime per process).
+    let again = LearnDevice::new(Some(&ctx), BackendChoice::Wgpu).unwrap();
+    assert_eq!(format!("{:?}", again.device), format!("{:?}", gpu.device));
+    // Pretend the device holds only 2 images per buffer, so 5 images take 3 passes.
+    let small = LearnDevice { max_buffer: 2 * cloth_gpu::learn::model::PAPER_LARGEST_ACTIVATION_BYTES, ..gpu.clone() };
+    assert_eq!(small.images_per_pass(), 2);
+    let dir = std::env::temp_dir().join(format!("cloth-gpu-wgpu-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    cpu.device.seed(3);
+    let path = dir.join("m.bpk");
+    PaperCnn::new(&cpu.device).save_file(&path).unwrap();
+    let on_cpu = PaperCnn::new(&cpu.device).try_load_file(&path).unwrap();
+    let on_gpu = PaperCnn::new(&gpu.device).try_load_file(&path).unwrap();
+    let mut rng = SplitMix64::new(1);
+    let images: Vec<Vec<u8>> = (0..5).map(|_| (0..256 * 256 * 3).map(|_| (rng.next_u64() & 0xff) as u8).collect()).collect();
+    let refs: Vec<&[u8]> = images.iter().map(|i| i.as_slice()).collect();
+    let a = predict_normalised(&on_cpu, &refs, 256, &cpu).unwrap();
+    let b = predict_normalised(&on_gpu, &refs, 256, &small).unwrap();
+    gpu.sync().unwrap();
+    assert_eq!(b.len(), 5);
+    for (p, q) in a.iter().zip(&b) {
+        for k in 0..4 {
+            assert!((p[k] - q[k]).abs() < 1e-3 + 1e-3 * p[k].abs(), "flex {p:?} vs wgpu {q:?}");
+        }
+    }
+    // The device still simulates after Burn used it.
+    let sim = cloth_gpu::sim::gpu::Simulator::new(&ctx);
+    let cfg = cloth_gpu::sim::SimConfig::default();
+    let (_, params) = cfg.reference_batch(1, 0..1);
+    let run = sim.run_chunk(&ctx, &cfg, &params, None, Some(16), &mut |_| {}).unwrap();
+    assert!(run.read_positions(&ctx).unwrap().iter().all(|p| p[2].is_finite()));
+    std::fs::remove_dir_all(&dir).ok();
+}
