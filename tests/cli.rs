@@ -1,5 +1,6 @@
 //! The command line as a user meets it: clear errors, exit codes, exported meshes.
 
+mod common;
 use std::process::Command;
 
 fn cloth_gpu() -> Command {
@@ -130,4 +131,39 @@ fn learning_commands_explain_bad_input() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("x.png"));
     std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+fn a_killed_training_rerun_with_the_same_command_continues_to_the_same_run() {
+    let base = std::env::temp_dir().join(format!("cloth-gpu-kill-train-{}", std::process::id()));
+    let data = base.join("data");
+    common::synthetic_dataset(&data, 12, 11);
+    let train = |out: &std::path::Path| {
+        let mut c = cloth_gpu();
+        c.args(["train", "--backend", "flex", "--epochs", "4", "--batch", "4", "--val-fraction", "0.25", "--data"]).arg(&data).arg("--out").arg(out);
+        c
+    };
+    let whole = base.join("whole");
+    assert!(train(&whole).output().unwrap().status.success());
+    // Kill as soon as the first epoch's checkpoint is in place, mid-way through the next epoch.
+    let killed = base.join("killed");
+    let mut child = train(&killed).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
+    let t = std::time::Instant::now();
+    while !killed.join("checkpoint/state.json").exists() && t.elapsed().as_secs() < 120 {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let _ = child.kill();
+    let _ = child.wait();
+    let out = train(&killed).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let resumed: usize = stdout.lines().find_map(|l| l.strip_prefix("resumed after epoch ")).and_then(|n| n.trim().parse().ok()).expect("the rerun resumed");
+    assert!((1..4).contains(&resumed), "killed mid-run, not after it: resumed after epoch {resumed}");
+    // The same epochs with the same losses and errors (timings differ).
+    let rows = |d: &std::path::Path| std::fs::read_to_string(d.join("metrics.csv")).unwrap().lines().map(|l| l.split(',').take(5).collect::<Vec<_>>().join(",")).collect::<Vec<_>>();
+    assert_eq!(rows(&killed), rows(&whole));
+    assert_eq!(rows(&whole).len(), 5);
+    assert_eq!(std::fs::read(killed.join("model.json")).ok().map(|b| b.len() > 0), Some(true));
+    std::fs::remove_dir_all(base).ok();
 }

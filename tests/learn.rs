@@ -2,47 +2,21 @@
 //! from its checkpoint exactly where it stopped. Data: a small synthetic dataset folder in the
 //! real format (manifest.json, labels.csv, images/), a bright square where the grab point is.
 
-use cloth_gpu::config::Config;
-use cloth_gpu::dataset::{encode_png, COLUMNS};
 use cloth_gpu::learn::data::ImageSet;
 use cloth_gpu::learn::inference::{predict_normalised, Predictor};
 use cloth_gpu::learn::model::PaperCnn;
 use cloth_gpu::learn::training::{new_optimizer, step, train, TrainConfig};
 use cloth_gpu::learn::{BackendChoice, LearnDevice};
-use cloth_gpu::rng::SplitMix64;
 use burn::prelude::*;
 use std::path::{Path, PathBuf};
+
+mod common;
+use common::synthetic_dataset;
 
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("cloth-gpu-learn-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     d
-}
-
-/// `n` 256² samples: grey table, a bright 24 px square centred on the grab point.
-fn synthetic_dataset(dir: &Path, n: usize, seed: u64) {
-    std::fs::create_dir_all(dir.join("images")).unwrap();
-    let size = 256u32;
-    let mut rng = SplitMix64::new(seed);
-    let mut csv = COLUMNS.join(",") + "\n";
-    for id in 0..n {
-        let (gu, gv) = (40.0 + 170.0 * rng.next_f64() as f32, 40.0 + 170.0 * rng.next_f64() as f32);
-        let (du, dv) = (60.0 + 20.0 * rng.next_f64() as f32, 190.0 + 20.0 * rng.next_f64() as f32);
-        let mut rgb = vec![90u8; (size * size * 3) as usize];
-        for y in 0..size {
-            for x in 0..size {
-                if (x as f32 - gu).abs() < 12.0 && (y as f32 - gv).abs() < 12.0 {
-                    let at = ((y * size + x) * 3) as usize;
-                    rgb[at..at + 3].copy_from_slice(&[250, 240, 230]);
-                }
-            }
-        }
-        std::fs::write(dir.join(format!("images/{id:06}.png")), encode_png(&rgb, size, size).unwrap()).unwrap();
-        csv.push_str(&format!("{id},images/{id:06}.png,1,{id},{gu:.3},{gv:.3},{du:.3},{dv:.3},0,0,0,0,45,0.05,0,0,1,100,0,1,\"\"\n"));
-    }
-    std::fs::write(dir.join("labels.csv"), csv).unwrap();
-    let manifest = serde_json::json!({"config": Config::default(), "image": {"width": size, "height": size}});
-    std::fs::write(dir.join("manifest.json"), serde_json::to_string(&manifest).unwrap()).unwrap();
 }
 
 fn flex() -> LearnDevice {
