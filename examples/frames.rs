@@ -13,9 +13,9 @@ fn main() {
     let mut b = cpu::CpuBatch::new(params.clone());
     let max = cfg.max_substeps(&params);
     while b.step < max && !b.all_done() {
-        let check = (b.step + 1) % cfg.check_interval == 0;
+        let check = (b.step + 1).is_multiple_of(cfg.check_interval);
         b.substep(cfg.dt, cfg.iterations, check, cfg.collides(b.step));
-        if b.step % every == 0 {
+        if b.step.is_multiple_of(every) {
             let (c, _) = cpu::effector_at(&params[0], b.step as f32 * cfg.dt);
             let k = &b.positions[0];
             let vmax = b.velocities.iter().map(|v| (v[0]*v[0]+v[1]*v[1]+v[2]*v[2]).sqrt()).fold(0.0, f32::max);

@@ -164,6 +164,6 @@ fn a_killed_training_rerun_with_the_same_command_continues_to_the_same_run() {
     let rows = |d: &std::path::Path| std::fs::read_to_string(d.join("metrics.csv")).unwrap().lines().map(|l| l.split(',').take(5).collect::<Vec<_>>().join(",")).collect::<Vec<_>>();
     assert_eq!(rows(&killed), rows(&whole));
     assert_eq!(rows(&whole).len(), 5);
-    assert_eq!(std::fs::read(killed.join("model.json")).ok().map(|b| b.len() > 0), Some(true));
+    assert!(std::fs::read(killed.join("model.json")).is_ok_and(|b| !b.is_empty()), "the best model is saved");
     std::fs::remove_dir_all(base).ok();
 }

@@ -172,7 +172,7 @@ fn the_union_of_shards_equals_the_whole_run() {
     for (name, bytes) in files(&s0).into_iter().skip(2) {
         assert_eq!(bytes, std::fs::read(whole.join("images").join(&name)).unwrap(), "{name}");
     }
-    assert!(dataset::merge(&ctx, &[s0.clone()], &merged).is_err(), "one shard of two is not a dataset");
+    assert!(dataset::merge(&ctx, std::slice::from_ref(&s0), &merged).is_err(), "one shard of two is not a dataset");
     dataset::merge(&ctx, &[s1.clone(), s0.clone()], &merged).unwrap();
     assert!(files(&whole) == files(&merged), "merged shards differ from the whole run");
     for d in [whole, s0, s1, merged] {
