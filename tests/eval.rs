@@ -23,19 +23,20 @@ fn the_oracle_smooths_and_doing_nothing_does_not() {
     let spec = GenerateSpec { config, seed: 5, instances: 8, shard: None, batch: None, force: false };
     dataset::generate(&ctx, &spec, &data, &mut |_, _| {}).unwrap();
     let out = tmp("out");
-    let r = eval::smooth(&ctx, None, &data, &out, 1, None, &mut |_| {}).unwrap();
+    let r = eval::smooth(&ctx, None, &data, &out, 2, None, &mut |_| {}).unwrap();
+    assert_eq!(r.policies[0].mean_coverage.len(), 3, "before, after step 1, after step 2");
     assert_eq!(r.replay_identical, 8, "every re-simulated cloth renders to its dataset image");
     let oracle = &r.policies[0];
     let nothing = &r.policies[1];
     assert_eq!(format!("{:?}", oracle.policy), "Oracle");
-    assert_eq!(nothing.mean_coverage[0], nothing.mean_coverage[1], "doing nothing leaves coverage where it was");
+    assert!(nothing.mean_coverage.iter().all(|c| *c == nothing.mean_coverage[0]), "doing nothing leaves coverage where it was");
     // Where the labels show the corner (the others sprang back flat after a short push), the
     // oracle's motion restores the cloth.
     let ok = &oracle.labels_ok;
     assert!(ok.samples >= 4, "{ok:?}");
     assert!(ok.mean_coverage_before < 0.95, "the pushes crumpled the cloths: {ok:?}");
     assert!(ok.mean_coverage_after > 0.95, "the oracle restores coverage close to 1: {ok:?} {:?}", oracle.per_sample);
-    assert!(oracle.mean_corner_error_mm[1] < 0.5 * oracle.mean_corner_error_mm[0], "{:?}", oracle.mean_corner_error_mm);
+    assert!(oracle.mean_corner_error_mm[2] < 0.5 * oracle.mean_corner_error_mm[0], "{:?}", oracle.mean_corner_error_mm);
     assert_eq!(nothing.labels_ok.mean_coverage_after, ok.mean_coverage_before);
     // smooth.json says what the per-sample numbers say.
     let json: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("smooth.json")).unwrap()).unwrap();
