@@ -14,6 +14,7 @@ use cloth_gpu::dataset::{self, GenerateSpec, Shard};
 use cloth_gpu::sim::gpu::Simulator;
 use cloth_gpu::learn::{training::TrainConfig, BackendChoice, LearnDevice};
 use cloth_gpu::learn::inference::Predictor;
+use cloth_gpu::learn::model::ModelKind;
 use cloth_gpu::{bench, cloth, eval, Error};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
@@ -166,6 +167,9 @@ enum Command {
         /// Learn the targets themselves, not their offset from the training mean.
         #[arg(long)]
         no_center: bool,
+        /// Network (only the reference's CNN so far).
+        #[arg(long, value_enum, default_value_t = ModelKind::Paper)]
+        model: ModelKind,
         /// Start afresh in a run folder that holds another run.
         #[arg(long)]
         force: bool,
@@ -558,7 +562,7 @@ fn main() {
             println!("{} samples on {}", n, out.display());
             Ok(())
         })(),
-        Command::Train { data, out, epochs, lr, batch, seed, patience, val_fraction, max_train_samples, time_limit, no_center, force, learn } => {
+        Command::Train { data, out, epochs, lr, batch, seed, patience, val_fraction, max_train_samples, time_limit, no_center, model, force, learn } => {
             let cfg = TrainConfig {
                 lr,
                 batch: batch as usize,
@@ -569,6 +573,7 @@ fn main() {
                 max_train_samples: max_train_samples as usize,
                 time_limit_s: time_limit,
                 center_targets: !no_center,
+                model,
                 ..TrainConfig::default()
             };
             train(data, out, cfg, force, learn)
