@@ -233,13 +233,24 @@ pub fn quantile(sorted: &[f32], q: f32) -> f32 {
     sorted[i] * (1.0 - t) + sorted[j] * t
 }
 
+/// Scott's rule bandwidth of a Gaussian kernel density estimate.
+fn bandwidth(values: &[f32]) -> f32 {
+    let v: Vec<f32> = values.iter().copied().filter(|x| x.is_finite()).collect();
+    let n = v.len().max(1) as f32;
+    let mean = v.iter().sum::<f32>() / n;
+    let sd = (v.iter().map(|x| (x - mean).powi(2)).sum::<f32>() / n).sqrt();
+    1.06 * sd * n.powf(-0.2)
+}
+
 /// Violin plots (Gaussian kernel density, Scott's bandwidth) with a box from the first to the third
 /// quartile, the median, whiskers to the extremes within 1.5 IQR, and every value as a dot beside it.
 /// `marks` draws a dashed reference line per group (e.g. the trivial baseline's mean).
 pub fn violin(title: &str, ylabel: &str, groups: &[(&str, Vec<f32>, [u8; 3])], marks: &[(usize, f32, &str)]) -> Canvas {
     let mut c = Canvas::new(240 * groups.len().max(1) as u32 + 80, 480);
     let all: Vec<f32> = groups.iter().flat_map(|g| g.1.iter().copied()).chain(marks.iter().map(|m| m.1)).filter(|v| v.is_finite()).collect();
-    let hi = all.iter().copied().fold(0.0f32, f32::max).max(1e-3) * 1.08;
+    // Room above the largest value for the violin's tail (two bandwidths).
+    let tail = groups.iter().map(|g| 2.0 * bandwidth(&g.1)).fold(0.0f32, f32::max);
+    let hi = (all.iter().copied().fold(0.0f32, f32::max) + tail).max(1e-3) * 1.05;
     let f = Frame { x0: 70.0, y0: 50.0, x1: c.width as f32 - 10.0, y1: 430.0, xr: (0.0, groups.len() as f32), yr: (0.0, hi), log_y: false };
     axes(&mut c, &f, title, "", ylabel, false);
     for (k, (name, values, col)) in groups.iter().enumerate() {
@@ -250,10 +261,8 @@ pub fn violin(title: &str, ylabel: &str, groups: &[(&str, Vec<f32>, [u8; 3])], m
         if v.is_empty() {
             continue;
         }
-        let n = v.len() as f32;
-        let mean = v.iter().sum::<f32>() / n;
-        let sd = (v.iter().map(|x| (x - mean).powi(2)).sum::<f32>() / n).sqrt();
-        let bw = (1.06 * sd * n.powf(-0.2)).max(hi * 1e-3);
+        let mean = v.iter().sum::<f32>() / v.len() as f32;
+        let bw = bandwidth(&v).max(hi * 1e-3);
         let density = |y: f32| v.iter().map(|x| (-0.5 * ((y - x) / bw).powi(2)).exp()).sum::<f32>();
         let (ylo, yhi) = (f.fy(v[0] - 2.0 * bw).min(f.y1), f.fy(v[v.len() - 1] + 2.0 * bw).max(f.y0));
         let rows: Vec<(i32, f32)> = (yhi as i32..=ylo as i32).map(|py| (py, density(f.yr.0 + (f.y1 - py as f32) / (f.y1 - f.y0) * (f.yr.1 - f.yr.0)))).collect();
