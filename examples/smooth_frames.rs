@@ -2,7 +2,8 @@
 //! `cargo run --release --example smooth_frames -- DATA SAMPLE OUT.png`.
 use cloth_gpu::dataset::DatasetDir;
 use cloth_gpu::eval::smooth::{Policy, Smoother};
-use cloth_gpu::eval::{coverage::coverage, report::tile};
+use cloth_gpu::eval::coverage::coverage;
+use cloth_gpu::plot::tile;
 use cloth_gpu::gpu::{AdapterChoice, GpuContext};
 use cloth_gpu::plot::Canvas;
 use cloth_gpu::render::ClothRenderer;

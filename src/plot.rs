@@ -51,11 +51,6 @@ impl Canvas {
         Circle::new(top_left, diameter).into_styled(PrimitiveStyle::with_fill(colour(c))).draw(self).ok();
     }
 
-    pub fn ring(&mut self, at: (f32, f32), diameter: u32, c: [u8; 3]) {
-        let top_left = Point::new((at.0 - diameter as f32 / 2.0).round() as i32, (at.1 - diameter as f32 / 2.0).round() as i32);
-        Circle::new(top_left, diameter).into_styled(PrimitiveStyle::with_stroke(colour(c), 2)).draw(self).ok();
-    }
-
     pub fn rect(&mut self, x0: f32, y0: f32, x1: f32, y1: f32, fill: Option<[u8; 3]>, stroke: Option<[u8; 3]>) {
         let r = Rectangle::with_corners(Point::new(x0.round() as i32, y0.round() as i32), Point::new(x1.round() as i32, y1.round() as i32));
         let mut style = PrimitiveStyle::new();
@@ -104,6 +99,24 @@ impl DrawTarget for Canvas {
         }
         Ok(())
     }
+}
+
+/// Tiles equal-sized canvases into a sheet, `cols` wide, on white with a 4 px gap.
+pub fn tile(tiles: &[Canvas], cols: usize) -> Canvas {
+    let (w, h) = (tiles[0].width, tiles[0].height);
+    let cols = cols.min(tiles.len()).max(1) as u32;
+    let rows = (tiles.len() as u32).div_ceil(cols);
+    let gap = 4;
+    let mut sheet = Canvas::new(cols * w + (cols + 1) * gap, rows * h + (rows + 1) * gap);
+    for (k, t) in tiles.iter().enumerate() {
+        let (x0, y0) = (gap + (k as u32 % cols) * (w + gap), gap + (k as u32 / cols) * (h + gap));
+        for y in 0..t.height.min(h) {
+            let src = &t.rgb[(y * t.width * 3) as usize..((y * t.width + t.width.min(w)) * 3) as usize];
+            let at = (((y0 + y) * sheet.width + x0) * 3) as usize;
+            sheet.rgb[at..at + src.len()].copy_from_slice(src);
+        }
+    }
+    sheet
 }
 
 /// A plot area inside a canvas with data ranges on both axes.

@@ -27,7 +27,7 @@ fn flex() -> LearnDevice {
 fn the_model_overfits_a_tiny_batch() {
     let dir = tmp("overfit");
     synthetic_dataset(&dir, 4, 3);
-    let set = ImageSet::load(&dir, &|_| {}).unwrap();
+    let set = ImageSet::load(&dir).unwrap();
     let dev = flex();
     let ad = dev.autodiff();
     ad.seed(5);
@@ -51,7 +51,7 @@ fn the_model_overfits_a_tiny_batch() {
 fn split_passes_step_like_one_batch_and_save_load_predicts_the_same() {
     let dir = tmp("saveload");
     synthetic_dataset(&dir, 4, 4);
-    let set = ImageSet::load(&dir, &|_| {}).unwrap();
+    let set = ImageSet::load(&dir).unwrap();
     let dev = flex();
     let ad = dev.autodiff();
     let idx: Vec<usize> = (0..4).collect();
@@ -99,7 +99,7 @@ fn a_resumed_run_continues_where_it_stopped() {
     assert_eq!(rows(&parts), rows(&whole));
     assert_eq!(rows(&parts).len(), 4);
     // The checkpoints hold the same weights (their files differ only in parameter ids).
-    let set = ImageSet::load(&data, &|_| {}).unwrap();
+    let set = ImageSet::load(&data).unwrap();
     let refs: Vec<&[u8]> = set.images.iter().map(|i| i.as_slice()).collect();
     let ckpt = |d: &Path| predict_normalised(&PaperCnn::new(&dev.device).try_load_file(d.join("checkpoint/model.bpk")).unwrap(), &refs, 256, &dev).unwrap();
     assert!(ckpt(&parts) == ckpt(&whole), "the resumed run ends with other weights than the uninterrupted one");
@@ -121,10 +121,10 @@ fn a_corrupt_image_is_named() {
     let dir = tmp("corrupt");
     synthetic_dataset(&dir, 3, 6);
     std::fs::write(dir.join("images/000001.png"), b"\x89PNG truncated").unwrap();
-    let e = ImageSet::load(&dir, &|_| {}).err().expect("a corrupt image is an error").to_string();
+    let e = ImageSet::load(&dir).err().expect("a corrupt image is an error").to_string();
     assert!(e.contains("000001.png"), "{e}");
     std::fs::remove_file(dir.join("images/000002.png")).unwrap();
-    let e = ImageSet::load(&dir, &|_| {}).err().unwrap().to_string();
+    let e = ImageSet::load(&dir).err().unwrap().to_string();
     assert!(e.contains("000001.png") || e.contains("000002.png"), "{e}");
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -1,7 +1,8 @@
 //! `cloth-gpu preview`: a contact sheet of samples with the target grab point as an orange cross
 //! and the drop point as a yellow cross, as in the reference's figures.
 
-use super::{decode_png, encode_png, reader::read_labels, write_atomic};
+use super::{decode_png, reader::read_labels};
+use crate::plot::{tile, Canvas};
 use crate::{Error, Result};
 use std::path::Path;
 
@@ -21,6 +22,13 @@ pub fn draw_cross(rgb: &mut [u8], size: u32, u: f32, v: f32, r: i32, colour: [u8
     }
 }
 
+/// The target marks of the reference's figures: grab as an orange cross, drop as a yellow one.
+pub fn mark_targets(rgb: &mut [u8], size: u32, grab: [f32; 2], drop: [f32; 2]) {
+    let r = (size as i32 / 40).max(3);
+    draw_cross(rgb, size, drop[0], drop[1], r, DROP_COLOUR);
+    draw_cross(rgb, size, grab[0], grab[1], r, GRAB_COLOUR);
+}
+
 /// Writes a contact sheet of the first `count` samples of `data` to `out` (PNG).
 pub fn contact_sheet(data: &Path, out: &Path, count: usize) -> Result<usize> {
     if count == 0 {
@@ -30,33 +38,16 @@ pub fn contact_sheet(data: &Path, out: &Path, count: usize) -> Result<usize> {
     if targets.is_empty() {
         return Err(Error::InvalidParameter(format!("{}: no samples", data.display())));
     }
-    let cols = (targets.len() as f64).sqrt().ceil() as u32;
-    let rows = (targets.len() as u32).div_ceil(cols);
     let mut tiles = Vec::new();
     for (image, grab, drop) in &targets {
         let (mut rgb, size) = decode_png(&data.join(image))?;
-        let r = (size as i32 / 40).max(3);
-        draw_cross(&mut rgb, size, drop[0], drop[1], r, DROP_COLOUR);
-        draw_cross(&mut rgb, size, grab[0], grab[1], r, GRAB_COLOUR);
-        tiles.push((rgb, size));
+        mark_targets(&mut rgb, size, *grab, *drop);
+        tiles.push(Canvas::from_rgb(rgb, size, size));
     }
-    let size = tiles[0].1;
-    if tiles.iter().any(|t| t.1 != size) {
+    if tiles.iter().any(|t| t.width != tiles[0].width) {
         return Err(Error::InvalidParameter(format!("{}: images of different sizes", data.display())));
     }
-    let gap = 4;
-    let side_w = cols * size + (cols + 1) * gap;
-    let side_h = rows * size + (rows + 1) * gap;
-    let mut sheet = vec![255u8; (side_w * side_h * 3) as usize];
-    for (k, (rgb, _)) in tiles.iter().enumerate() {
-        let (tx, ty) = (k as u32 % cols, k as u32 / cols);
-        let (x0, y0) = (gap + tx * (size + gap), gap + ty * (size + gap));
-        for y in 0..size {
-            let src = &rgb[(y * size * 3) as usize..((y + 1) * size * 3) as usize];
-            let at = (((y0 + y) * side_w + x0) * 3) as usize;
-            sheet[at..at + src.len()].copy_from_slice(src);
-        }
-    }
-    write_atomic(out, &encode_png(&sheet, side_w, side_h)?)?;
+    let cols = (tiles.len() as f64).sqrt().ceil() as usize;
+    tile(&tiles, cols).save(out)?;
     Ok(tiles.len())
 }

@@ -52,6 +52,13 @@ impl DatasetDir {
         Ok(Self { dir: dir.to_path_buf(), config, size, samples })
     }
 
+    /// The table point (world xy, m) under pixel `uv`, at the height the labels are projected
+    /// from (the cloth's resting particle height), through the dataset's camera.
+    pub fn table_point(&self, uv: [f32; 2]) -> [f32; 2] {
+        let p = self.config.render.camera.unproject_to_plane(uv, self.size, self.config.sim.material.thickness);
+        [p.x, p.y]
+    }
+
     pub fn image_path(&self, s: &Sample) -> PathBuf {
         self.dir.join(&s.image)
     }

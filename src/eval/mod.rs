@@ -98,7 +98,7 @@ pub fn smooth(ctx: &GpuContext, predictor: Option<&Predictor>, test_dir: &Path, 
             tiles.extend(b.images.iter().take(cols).map(|i| Canvas::from_rgb(i.clone(), size, size)));
         }
     }
-    report::tile(&tiles, cols).save(&out.join("smooth_sheet.png"))?;
+    crate::plot::tile(&tiles, cols).save(&out.join("smooth_sheet.png"))?;
     write_atomic(&out.join("smooth.md"), smooth_markdown(&report, &finals).as_bytes())?;
     Ok(report)
 }

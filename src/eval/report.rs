@@ -3,10 +3,10 @@
 //! predicting the training set's mean point; a violin plot (Fig. 5); overlays of test images with
 //! target crosses and predicted dots (Figs. 1 and 4); `report.json` and `report.md`.
 
-use crate::dataset::preview::{draw_cross, DROP_COLOUR, GRAB_COLOUR};
+use crate::dataset::preview::mark_targets;
 use crate::dataset::{DatasetDir, Sample};
 use crate::io::write_atomic;
-use crate::plot::{quantile, violin, Canvas, BLUE, ORANGE};
+use crate::plot::{quantile, tile, violin, Canvas, BLUE, ORANGE};
 use crate::{Error, Result};
 use serde::Serialize;
 use std::path::Path;
@@ -62,36 +62,32 @@ fn dist(a: [f32; 2], b: [f32; 2]) -> f32 {
 /// Builds the report from predictions in px (`[grab_u, grab_v, drop_u, drop_v]` per sample) and
 /// the baseline's single prediction in px.
 pub fn build(test: &DatasetDir, pred_px: &[[f32; 4]], baseline_px: [f32; 4], model_epoch: usize) -> EvalReport {
-    let cam = &test.config.render.camera;
-    let z = test.config.sim.material.thickness;
-    let to_m = |uv: [f32; 2]| {
-        let p = cam.unproject_to_plane(uv, test.size, z);
-        [p.x, p.y]
+    // `at` picks grab (0) or drop (2) out of a [u, v, u, v] prediction, and the target with it.
+    let target = |s: &Sample, at: usize| if at == 0 { (s.grab_px, s.grab_m) } else { (s.drop_px, s.drop_m) };
+    let point = |at: usize| {
+        let errors = |p: &dyn Fn(usize) -> [f32; 2]| -> (Vec<f32>, Vec<f32>) {
+            test.samples
+                .iter()
+                .enumerate()
+                .map(|(k, s)| {
+                    let (px, m) = target(s, at);
+                    (dist(p(k), px), 1e3 * dist(test.table_point(p(k)), m))
+                })
+                .unzip()
+        };
+        let (px, mm) = errors(&|k| [pred_px[k][at], pred_px[k][at + 1]]);
+        let (bpx, bmm) = errors(&|_| [baseline_px[at], baseline_px[at + 1]]);
+        (PointReport { px: Stats::of(&px), mm: Stats::of(&mm), baseline_px: Stats::of(&bpx), baseline_mm: Stats::of(&bmm) }, px)
     };
-    let mut e = [Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new()];
-    let mut per = Vec::new();
-    for (s, p) in test.samples.iter().zip(pred_px) {
-        let (pg, pd) = ([p[0], p[1]], [p[2], p[3]]);
-        let (bg, bd) = ([baseline_px[0], baseline_px[1]], [baseline_px[2], baseline_px[3]]);
-        let g = dist(pg, s.grab_px);
-        let d = dist(pd, s.drop_px);
-        per.push((s.id, g, d));
-        e[0].push(g);
-        e[1].push(1e3 * dist(to_m(pg), s.grab_m));
-        e[2].push(dist(bg, s.grab_px));
-        e[3].push(1e3 * dist(to_m(bg), s.grab_m));
-        e[4].push(d);
-        e[5].push(1e3 * dist(to_m(pd), s.drop_m));
-        e[6].push(dist(bd, s.drop_px));
-        e[7].push(1e3 * dist(to_m(bd), s.drop_m));
-    }
-    let point = |k: usize| PointReport { px: Stats::of(&e[k]), mm: Stats::of(&e[k + 1]), baseline_px: Stats::of(&e[k + 2]), baseline_mm: Stats::of(&e[k + 3]) };
+    let (grab, grab_px) = point(0);
+    let (drop, drop_px) = point(2);
+    let per: Vec<(u64, f32, f32)> = test.samples.iter().zip(grab_px.into_iter().zip(drop_px)).map(|(s, (g, d))| (s.id, g, d)).collect();
     EvalReport {
         samples: per.len(),
         image_size: test.size,
         model_epoch,
-        grab: point(0),
-        drop: point(4),
+        grab,
+        drop,
         reference_px: serde_json::json!({"grab": {"mean": 5.43, "median": 4.77, "min": 0.14, "max": 15.22}, "drop": {"mean": 7.08, "median": 6.97, "min": 0.66, "max": 21.24}, "test_images": 200}),
         per_sample_px: per,
     }
@@ -100,32 +96,12 @@ pub fn build(test: &DatasetDir, pred_px: &[[f32; 4]], baseline_px: [f32; 4], mod
 /// An image with its target crosses and predicted dots.
 pub fn overlay(rgb: &[u8], size: u32, s: &Sample, pred: [f32; 4]) -> Canvas {
     let mut img = rgb.to_vec();
-    let r = (size as i32 / 40).max(3);
-    draw_cross(&mut img, size, s.drop_px[0], s.drop_px[1], r, DROP_COLOUR);
-    draw_cross(&mut img, size, s.grab_px[0], s.grab_px[1], r, GRAB_COLOUR);
+    mark_targets(&mut img, size, s.grab_px, s.drop_px);
     let mut c = Canvas::from_rgb(img, size, size);
     let d = (size / 40).max(4);
     c.dot((pred[0], pred[1]), d, PRED_GRAB_COLOUR);
     c.dot((pred[2], pred[3]), d, PRED_DROP_COLOUR);
     c
-}
-
-/// Tiles equal-sized canvases into a sheet, `cols` wide, on white with a 4 px gap.
-pub fn tile(tiles: &[Canvas], cols: usize) -> Canvas {
-    let (w, h) = (tiles[0].width, tiles[0].height);
-    let cols = cols.min(tiles.len()).max(1) as u32;
-    let rows = (tiles.len() as u32).div_ceil(cols);
-    let gap = 4;
-    let mut sheet = Canvas::new(cols * w + (cols + 1) * gap, rows * h + (rows + 1) * gap);
-    for (k, t) in tiles.iter().enumerate() {
-        let (x0, y0) = (gap + (k as u32 % cols) * (w + gap), gap + (k as u32 / cols) * (h + gap));
-        for y in 0..t.height.min(h) {
-            let src = &t.rgb[(y * t.width * 3) as usize..((y * t.width + t.width.min(w)) * 3) as usize];
-            let at = (((y0 + y) * sheet.width + x0) * 3) as usize;
-            sheet.rgb[at..at + src.len()].copy_from_slice(src);
-        }
-    }
-    sheet
 }
 
 fn row(name: &str, s: &Stats, b: &Stats) -> String {

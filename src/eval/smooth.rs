@@ -6,8 +6,7 @@
 
 use super::coverage::{corner_error, coverage, normalised_improvement};
 use crate::cloth::{self, GRID_N, PARTICLES};
-use crate::config::Config;
-use crate::dataset::{DatasetDir, Sample};
+use crate::dataset::DatasetDir;
 use crate::gpu::GpuContext;
 use crate::render::ClothRenderer;
 use crate::sim::gpu::Simulator;
@@ -51,16 +50,14 @@ impl Batch {
 /// The simulator and renderer a smoothing run uses, with the test set's settings.
 pub struct Smoother<'a> {
     ctx: &'a GpuContext,
-    config: Config,
+    test: DatasetDir,
     sim: Simulator,
     renderer: ClothRenderer,
-    samples: Vec<Sample>,
-    size: u32,
 }
 
 impl<'a> Smoother<'a> {
     pub fn new(ctx: &'a GpuContext, test: &DatasetDir) -> Result<Self> {
-        Ok(Self { ctx, config: test.config.clone(), sim: Simulator::new(ctx), renderer: ClothRenderer::new(ctx, &test.config.render)?, samples: test.samples.clone(), size: test.size })
+        Ok(Self { ctx, test: test.clone(), sim: Simulator::new(ctx), renderer: ClothRenderer::new(ctx, &test.config.render)? })
     }
 
     /// Simulates `params` from `start` (flat when `None`) in chunks and renders each sample in its
@@ -71,8 +68,8 @@ impl<'a> Smoother<'a> {
         let mut at = 0;
         for chunk in params.chunks(self.sim.max_chunk) {
             let x0 = start.map(|b| &b.positions[at * np..(at + chunk.len()) * np]);
-            let run = self.sim.run_chunk(self.ctx, &self.config.sim, chunk, x0, None, &mut |_| {})?;
-            let items: Vec<(usize, u64)> = (0..chunk.len()).map(|k| (k, self.samples[at + k].id)).collect();
+            let run = self.sim.run_chunk(self.ctx, &self.test.config.sim, chunk, x0, None, &mut |_| {})?;
+            let items: Vec<(usize, u64)> = (0..chunk.len()).map(|k| (k, self.test.samples[at + k].id)).collect();
             out.images.extend(self.renderer.render_ids(self.ctx, run.positions(), &items)?);
             out.positions.extend(run.read_positions(self.ctx)?);
             at += chunk.len();
@@ -82,18 +79,9 @@ impl<'a> Smoother<'a> {
 
     /// Every sample re-simulated from (seed, index) with the dataset's settings.
     pub fn replay(&self) -> Result<Batch> {
-        let params: Vec<InstanceParams> = self
-            .samples
-            .iter()
-            .map(|s| Push::draw(&self.config.sim.scenario, &self.config.sim.material, s.seed, s.index).instance_params(&self.config.sim))
-            .collect();
+        let sim = &self.test.config.sim;
+        let params: Vec<InstanceParams> = self.test.samples.iter().map(|s| Push::draw(&sim.scenario, &sim.material, s.seed, s.index).instance_params(sim)).collect();
         self.run(&params, None)
-    }
-
-    /// Table point (m) under pixel `uv` at the cloth's resting height.
-    pub fn unproject(&self, uv: [f32; 2]) -> [f32; 2] {
-        let p = self.config.render.camera.unproject_to_plane(uv, self.size, self.config.sim.material.thickness);
-        [p.x, p.y]
     }
 
     /// Executes one motion per cloth (`[grab_x, grab_y, drop_x, drop_y]`, m) from `state`.
@@ -105,7 +93,7 @@ impl<'a> Smoother<'a> {
     /// A push from the grab to the drop point. The tether grips the material point of the cloth
     /// nearest the grab point (the top layer where layers overlap), in its flat-cloth coordinates.
     pub fn motion_params(&self, cloth_now: &[[f32; 4]], m: [f32; 4]) -> InstanceParams {
-        let s = &self.config.sim;
+        let s = &self.test.config.sim;
         let [cx, cy] = cloth::corner_xy();
         let (dx, dy) = (m[2] - m[0], m[3] - m[1]);
         let distance = (dx * dx + dy * dy).sqrt().max(1e-4);
@@ -127,12 +115,12 @@ impl<'a> Smoother<'a> {
             Policy::Model => model(&state.images)?
                 .into_iter()
                 .map(|p| {
-                    let (g, d) = (self.unproject([p[0], p[1]]), self.unproject([p[2], p[3]]));
+                    let (g, d) = (self.test.table_point([p[0], p[1]]), self.test.table_point([p[2], p[3]]));
                     [g[0], g[1], d[0], d[1]]
                 })
                 .collect(),
-            Policy::Oracle if step == 0 => self.samples.iter().map(|s| [s.grab_m[0], s.grab_m[1], s.drop_m[0], s.drop_m[1]]).collect(),
-            Policy::Oracle => (0..self.samples.len())
+            Policy::Oracle if step == 0 => self.test.samples.iter().map(|s| [s.grab_m[0], s.grab_m[1], s.drop_m[0], s.drop_m[1]]).collect(),
+            Policy::Oracle => (0..self.test.samples.len())
                 .map(|k| {
                     let q = state.cloth(k)[0];
                     let [cx, cy] = cloth::corner_xy();

@@ -21,9 +21,9 @@ pub struct ImageSet {
 
 impl ImageSet {
     /// Loads every image of `dir` (on all cores); an unreadable image is an error naming it.
-    pub fn load(dir: &Path, progress: &(dyn Fn(u64) + Sync)) -> Result<Self> {
+    pub fn load(dir: &Path) -> Result<Self> {
         let ds = DatasetDir::open(dir)?;
-        let images = load_images(&ds, progress)?;
+        let images = load_images(&ds)?;
         let s = ds.size as f32;
         let targets = ds.samples.iter().map(|r| [r.grab_px[0] / s, r.grab_px[1] / s, r.drop_px[0] / s, r.drop_px[1] / s]).collect();
         Ok(Self { size: ds.size, images, targets, samples: ds.samples })
@@ -61,7 +61,7 @@ impl ImageSet {
     }
 }
 
-fn load_images(ds: &DatasetDir, progress: &(dyn Fn(u64) + Sync)) -> Result<Vec<Vec<u8>>> {
+fn load_images(ds: &DatasetDir) -> Result<Vec<Vec<u8>>> {
     let n = ds.samples.len();
     let threads = std::thread::available_parallelism().map(|t| t.get()).unwrap_or(1).min(n);
     let mut out: Vec<Option<Result<Vec<u8>>>> = (0..n).map(|_| None).collect();
@@ -71,7 +71,6 @@ fn load_images(ds: &DatasetDir, progress: &(dyn Fn(u64) + Sync)) -> Result<Vec<V
             s.spawn(move || {
                 for (k, slot) in part.iter_mut().enumerate() {
                     *slot = Some(ds.load_image(&ds.samples[base + k]));
-                    progress(1);
                 }
             });
         }

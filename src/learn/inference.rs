@@ -53,10 +53,6 @@ impl Predictor {
         Ok(Self { card, model, dev: dev.clone() })
     }
 
-    pub fn from_model(model: PaperCnn, card: ModelCard, dev: &LearnDevice) -> Self {
-        Self { card, model, dev: dev.clone() }
-    }
-
     /// Grab u, v and drop u, v in pixels of `size`-pixel images (HWC RGB8).
     pub fn predict_px(&self, images: &[&[u8]], size: u32) -> Result<Vec<[f32; 4]>> {
         if size as usize != PAPER_INPUT || size != self.card.input {

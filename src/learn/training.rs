@@ -303,7 +303,7 @@ pub fn train(
     batch_progress: &mut dyn FnMut(u64, u64),
 ) -> Result<TrainSummary> {
     cfg.validate()?;
-    let mut set = ImageSet::load(data, &|_| {})?;
+    let mut set = ImageSet::load(data)?;
     if set.size as usize != PAPER_INPUT {
         return Err(Error::InvalidParameter(format!("the paper model takes {PAPER_INPUT}×{PAPER_INPUT} images; {} has {}×{}", data.display(), set.size, set.size)));
     }
