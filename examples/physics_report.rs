@@ -6,7 +6,7 @@ use cloth_gpu::gpu::{AdapterChoice, GpuContext};
 use cloth_gpu::sim::{gpu::Simulator, SimConfig};
 fn main() {
     let a: Vec<String> = std::env::args().collect();
-    let cfg: SimConfig = a.get(1).filter(|s| !s.is_empty()).map(|p| toml::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()).unwrap_or_default();
+    let cfg: SimConfig = cloth_gpu::config::Config::load(a.get(1).filter(|s| !s.is_empty()).map(std::path::Path::new)).unwrap().sim;
     let count: u64 = a.get(2).map(|s| s.parse().unwrap()).unwrap_or(16);
     let ctx = GpuContext::new(AdapterChoice::Auto).unwrap();
     let (pushes, params) = cfg.reference_batch(1, 0..count);
@@ -27,9 +27,25 @@ fn main() {
         let zmax = x.iter().map(|p| p[2]).fold(0.0, f32::max);
         println!("#{k:2} dist {:4.1} mm angle {:4.1}: corner err {:5.1} mm, far drift {:4.1} mm, rest strain {:4.1}%, zmax {:4.1} mm, intersect {inter}, settled {}",
             p.distance * 1e3, p.angle_deg, corner_err * 1e3, far * 1e3, strain * 100.0, zmax * 1e3, out.states[k].settled);
+        if std::env::var("DETAIL").ok().and_then(|d| d.parse::<usize>().ok()) == Some(k) { detail(x); }
         ce.push(corner_err.abs() * 1e3); fe.push(far * 1e3); rs.push(strain * 100.0); if inter > 0 { si += 1 }; st += out.states[k].settled;
     }
     let mean = |v: &Vec<f32>| v.iter().sum::<f32>() / v.len() as f32;
-    println!("MEAN corner err {:.1} mm, far drift {:.1} mm, rest strain {:.2}% (max {:.2}), intersecting {si}/{count}, settled {st}/{count}, substeps {}, wall {wall:.1} s",
-        mean(&ce), mean(&fe), mean(&rs), rs.iter().cloned().fold(0.0, f32::max), out.substeps);
+    let median = |v: &Vec<f32>| { let mut s = v.clone(); s.sort_by(f32::total_cmp); s[s.len() / 2] };
+    let within = |v: &Vec<f32>, mm: f32| v.iter().filter(|&&e| e <= mm).count();
+    let active = out.states.iter().map(|s| s.done_step as f64).sum::<f64>() / count as f64;
+    println!("MEAN corner err {:.1} mm (within 5 mm: {}, 1 cm: {}), far drift {:.1} mm, rest strain {:.2}% (median {:.2}, max {:.2}, under 1%: {}), intersecting {si}/{count}, settled {st}/{count}, substeps {} (mean active {active:.0}), wall {wall:.1} s",
+        mean(&ce), within(&ce, 5.0), within(&ce, 10.0), mean(&fe), mean(&rs), median(&rs), rs.iter().cloned().fold(0.0, f32::max), rs.iter().filter(|&&r| r < 1.0).count(), out.substeps);
+}
+// DETAIL=k: print instance k's stretched edges (grid coordinates, strain, heights).
+#[allow(dead_code)]
+pub fn detail(x: &[[f32; 4]]) {
+    for a in 0..PARTICLES {
+        for b in [a + 1, a + GRID_N] {
+            if b >= PARTICLES || (b == a + 1 && a % GRID_N == GRID_N - 1) { continue; }
+            let (p, q) = (x[a as usize], x[b as usize]);
+            let l = ((p[0]-q[0]).powi(2) + (p[1]-q[1]).powi(2) + (p[2]-q[2]).powi(2)).sqrt() / cloth_gpu::cloth::CELL - 1.0;
+            if l.abs() > 0.02 { println!("  ({:2},{:2})-({:2},{:2}) strain {:+5.1}% z {:.2}/{:.2} mm", a % GRID_N, a / GRID_N, b % GRID_N, b / GRID_N, l * 100.0, p[2]*1e3, q[2]*1e3); }
+        }
+    }
 }

@@ -6,11 +6,19 @@ use glam::Vec3;
 fn main() {
     let a: Vec<String> = std::env::args().collect();
     let idx: u64 = a[1].parse().unwrap();
-    let cfg: SimConfig = a.get(2).map(|p| toml::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()).unwrap_or_default();
-    let (_, params) = cfg.reference_batch(1, idx..idx + 1);
-    let out = cpu::run(&cfg, &params, None).unwrap();
-    let x = &out.positions;
-    let vel0 = vec![[0.0f32; 4]; x.len()];
+    let cfg: SimConfig = cloth_gpu::config::Config::load(a.get(2).map(std::path::Path::new)).unwrap().sim;
+    // The scenario under SCENARIO_CONFIG (default: the config given), then RELAX substeps more
+    // under the config given with the effector gone, to see what holds strain.
+    let scen = std::env::var("SCENARIO_CONFIG").map(|p| cloth_gpu::config::Config::load(Some(std::path::Path::new(&p))).unwrap().sim).unwrap_or(cfg.clone());
+    let (_, params) = scen.reference_batch(1, idx..idx + 1);
+    let out = cpu::run(&scen, &params, None).unwrap();
+    let (_, mut params) = cfg.reference_batch(1, idx..idx + 1);
+    params[0].start_x = 1.0; params[0].end_x = 1.0; params[0].grip_x = 1.0;
+    let relax: u32 = std::env::var("RELAX").map(|s| s.parse().unwrap()).unwrap_or(0);
+    let mut b = cpu::CpuBatch::with_positions(params.clone(), out.positions.clone());
+    for _ in 0..relax { b.substep(cfg.dt, cfg.iterations, false, true); }
+    let x = &b.positions;
+    let vel0 = b.velocities.clone();
     let v3 = |p: [f32; 4]| Vec3::new(p[0], p[1], p[2]);
     let mut worst = (0.0f32, 0u32, 0u32);
     for p in 0..PARTICLES {
@@ -44,7 +52,7 @@ fn main() {
         println!("after pass {k} (kind {}) {:.2}%", pass.kind, strain(&q) * 100.0);
     }
     let mut nx = x.clone();
-    for p in 0..PARTICLES { nx[p as usize] = cpu::collide_particle(prm, x, &q, p, out.substeps, dt, true).0; }
+    for p in 0..PARTICLES { nx[p as usize] = cpu::collide_particle(prm, x, &q, p, b.step, dt, cfg.collides(b.step)).0; }
     println!("after contacts {:.2}%", strain(&nx) * 100.0);
     for p in [ea, eb] {
         let d = v3(nx[p as usize]) - v3(q[p as usize]);

@@ -8,6 +8,8 @@
 @group(0) @binding(3) var<storage, read> pos: array<vec4<f32>>;
 @group(0) @binding(4) var<storage, read> vel: array<vec4<f32>>;
 @group(0) @binding(5) var<storage, read> grid_count: array<u32>;
+// Positions at the previous check: the settle test measures displacement since then.
+@group(0) @binding(6) var<storage, read_write> anchor: array<vec4<f32>>;
 
 const CHECK_THREADS: u32 = 64u;
 var<workgroup> red: array<vec4<f32>, CHECK_THREADS>;
@@ -23,6 +25,7 @@ fn check(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index)
     let base = inst * PARTICLES;
     let dt = step_u.dt;
     let c = effector_at(prm, f32(step_u.step) * dt);
+    let elapsed = f32(step_u.step - state[inst].last_check_step) * dt;
     // x: speed, y: strain, z: ground penetration, w: effector penetration.
     var m = vec4<f32>(0.0);
     var flags = 0u;
@@ -34,7 +37,8 @@ fn check(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index)
             continue;
         }
         let xi = x4.xyz;
-        m.x = max(m.x, length(v4.xyz));
+        m.x = max(m.x, length(xi - anchor[base + p].xyz) / elapsed);
+        anchor[base + p] = x4;
         if p % GRID_N + 1u < GRID_N {
             m.y = max(m.y, length(xi - pos[base + p + 1u].xyz) / CELL - 1.0);
         }
@@ -71,6 +75,7 @@ fn check(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index)
     let r = red[0];
     let f = red_flags[0];
     st.max_speed = r.x;
+    st.last_check_step = step_u.step;
     st.max_strain = max(st.max_strain, r.y);
     st.max_ground_penetration = max(st.max_ground_penetration, r.z);
     st.max_effector_penetration = max(st.max_effector_penetration, r.w);

@@ -119,11 +119,15 @@ fn collide(@builtin(global_invocation_id) gid: vec3<u32>) {
 
     // 5. Layers: keep other layers `self_distance` away along this particle's normal, looking in
     // the 3×3 hash cells around it (cpu.rs::layer_intrusion).
-    let nrm4 = surface_normal(base, i, j);
+    // The normal serves only the layer pass and its friction: skipped on substeps without one.
+    var nrm4 = vec4<f32>(0.0);
+    if step_u.collide != 0u {
+        nrm4 = surface_normal(base, i, j);
+    }
     let nrm = nrm4.xyz;
     var lift_up = 0.0;
     var lift_down = 0.0;
-    if step_u.collide != 0u && nrm4.w > 0.5 {
+    if nrm4.w > 0.5 {
         let home = hash_cell(xi);
         for (var oy = -1; oy <= 1; oy++) {
             for (var ox = -1; ox <= 1; ox++) {

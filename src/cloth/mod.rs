@@ -145,7 +145,9 @@ pub struct Material {
     /// may shrink in its plane stores the push as compression and springs back flat once the
     /// effector lets go, where a stiff one has to buckle and fold.
     pub compression_compliance: f32,
-    /// Linear velocity damping rate, 1/s.
+    /// Linear velocity damping rate, 1/s: air drag and the weave's internal friction. 20/s keeps a
+    /// released fold from springing back and flapping (over 256 pushes it brought 179 corners to
+    /// within 5 mm of the effector's end point where 2/s brought 145).
     pub damping: f32,
     /// Damping of the distance constraints (XPBD stiffness-proportional damping), s. Compliant
     /// constraints are springs: undamped, bending and compression ring at ~50 Hz for ever.
@@ -177,7 +179,7 @@ impl Default for Material {
             shear_compliance: 1e-5,
             bend_compliance: 2.0,
             compression_compliance: 1e-6,
-            damping: 2.0,
+            damping: 20.0,
             constraint_damping: 0.005,
             thickness: 0.0005,
             roughness: 0.00005,

@@ -234,9 +234,10 @@ pub fn collide_particle(prm: &InstanceParams, x: &[[f32; 4]], q: &[[f32; 4]], p:
     dx += tether(prm, p, qi + dx, (step + 1) as f32 * dt);
 
     // 5. Layers: keep other layers of the cloth `self_distance` away along this particle's normal.
-    let nrm = surface_normal(&qv, i, j);
+    // The normal serves only this pass and its friction: skipped on substeps without one.
+    let nrm = if collide { surface_normal(&qv, i, j) } else { None };
     let mut lift = [0.0f32; 2]; // deepest intrusion from the +normal and the −normal side
-    if let (true, Some(nrm)) = (collide, nrm) {
+    if let Some(nrm) = nrm {
         let home = hash_cell(xi);
         for o in 0..PARTICLES {
             let (oi, oj) = ((o % GRID_N) as i32, (o / GRID_N) as i32);
@@ -362,7 +363,8 @@ fn is_finite_vec(p: [f32; 4]) -> bool {
 }
 
 /// Measures one instance after `step` substeps (mirrors `check` in `shaders/sim_check.wgsl`).
-pub fn check_stats(prm: &InstanceParams, x: &[[f32; 4]], v: &[[f32; 4]], step: u32, dt: f32) -> CheckStats {
+/// `anchor` holds its positions at the previous check, `elapsed` the time since then, s.
+pub fn check_stats(prm: &InstanceParams, x: &[[f32; 4]], v: &[[f32; 4]], anchor: &[[f32; 4]], elapsed: f32, step: u32, dt: f32) -> CheckStats {
     let mut s = CheckStats::default();
     let (c, active) = effector_at(prm, step as f32 * dt);
     for p in 0..PARTICLES {
@@ -372,7 +374,7 @@ pub fn check_stats(prm: &InstanceParams, x: &[[f32; 4]], v: &[[f32; 4]], step: u
             continue;
         }
         let xi = v3(xp);
-        s.max_speed = s.max_speed.max(v3(vp).length());
+        s.max_speed = s.max_speed.max((xi - v3(anchor[p as usize])).length() / elapsed);
         let (i, j) = (p % GRID_N, p / GRID_N);
         if i + 1 < GRID_N {
             s.max_strain = s.max_strain.max((xi - v3(x[p as usize + 1])).length() / cloth::CELL - 1.0);
@@ -394,6 +396,7 @@ pub fn apply_check(prm: &InstanceParams, st: &mut InstanceState, s: &CheckStats,
         return;
     }
     st.max_speed = s.max_speed;
+    st.last_check_step = step;
     st.max_strain = st.max_strain.max(s.max_strain);
     st.max_ground_penetration = st.max_ground_penetration.max(s.max_ground_penetration);
     st.max_effector_penetration = st.max_effector_penetration.max(s.max_effector_penetration);
@@ -418,6 +421,8 @@ pub struct CpuBatch {
     pub params: Vec<InstanceParams>,
     pub positions: Vec<[f32; 4]>,
     pub velocities: Vec<[f32; 4]>,
+    /// Positions at each instance's latest check (the settle test's reference).
+    pub anchors: Vec<[f32; 4]>,
     pub states: Vec<InstanceState>,
     pub step: u32,
 }
@@ -432,7 +437,7 @@ impl CpuBatch {
     pub fn with_positions(params: Vec<InstanceParams>, positions: Vec<[f32; 4]>) -> Self {
         let velocities = vec![[0.0; 4]; params.len() * PARTICLES as usize];
         let states = vec![InstanceState::default(); params.len()];
-        Self { params, positions, velocities, states, step: 0 }
+        Self { params, anchors: positions.clone(), positions, velocities, states, step: 0 }
     }
 
     /// Advances every unfinished instance by one substep (`iterations` sweeps over the constraint
@@ -477,9 +482,14 @@ impl CpuBatch {
         self.step += 1;
         if check {
             for (k, prm) in self.params.iter().enumerate() {
+                if self.states[k].done != 0 {
+                    continue;
+                }
                 let range = k * np..(k + 1) * np;
-                let s = check_stats(prm, &self.positions[range.clone()], &self.velocities[range], self.step, dt);
+                let elapsed = (self.step - self.states[k].last_check_step) as f32 * dt;
+                let s = check_stats(prm, &self.positions[range.clone()], &self.velocities[range.clone()], &self.anchors[range.clone()], elapsed, self.step, dt);
                 apply_check(prm, &mut self.states[k], &s, self.step, dt);
+                self.anchors[range.clone()].copy_from_slice(&self.positions[range]);
             }
         }
     }

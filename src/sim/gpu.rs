@@ -171,7 +171,7 @@ impl CheckPipeline {
     pub fn new(device: &wgpu::Device) -> Self {
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("check layout"),
-            entries: &[dynamic_uniform(0), storage(1, true), storage(2, false), storage(3, true), storage(4, true), storage(5, true)],
+            entries: &[dynamic_uniform(0), storage(1, true), storage(2, false), storage(3, true), storage(4, true), storage(5, true), storage(6, false)],
         });
         let m = module(device, "sim_check.wgsl", include_str!("../../shaders/sim_check.wgsl"));
         Self { pipeline: pipeline(device, "check", &layout, &m, "check"), layout }
@@ -202,6 +202,7 @@ pub struct SimChunk {
     vel: wgpu::Buffer,
     state: wgpu::Buffer,
     _pred: wgpu::Buffer,
+    _anchor: wgpu::Buffer,
     _params: wgpu::Buffer,
     _grid_count: wgpu::Buffer,
     _grid_slot: wgpu::Buffer,
@@ -307,6 +308,7 @@ impl Simulator {
         let pos = [init("positions A", bytemuck::cast_slice(&x0), store | wgpu::BufferUsages::VERTEX), init("positions B", bytemuck::cast_slice(&x0), store | wgpu::BufferUsages::VERTEX)];
         let vel = init("velocities", bytemuck::cast_slice(&v0), store);
         let pred = init("predicted positions", bytemuck::cast_slice(&x0), store);
+        let anchor = init("settle anchors", bytemuck::cast_slice(&x0), store);
         let params_buf = init("instance params", bytemuck::cast_slice(params), store);
         let state = init("instance state", bytemuck::cast_slice(&vec![InstanceState::default(); n]), store);
         let grid_count = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("grid counts"), size: n as u64 * HASH_CELLS * 4, usage: store, mapped_at_creation: false });
@@ -336,7 +338,7 @@ impl Simulator {
             })
             .collect();
         let check_bg: Vec<wgpu::BindGroup> =
-            (0..2).map(|k| bind(dev, "check bind group", &self.check.layout, &[&uniform], &[&params_buf, &state, &pos[k], &vel, &grid_count])).collect();
+            (0..2).map(|k| bind(dev, "check bind group", &self.check.layout, &[&uniform], &[&params_buf, &state, &pos[k], &vel, &grid_count, &anchor])).collect();
 
         let particle_groups = (n as u32 * PARTICLES).div_ceil(WORKGROUP);
         let cell_groups = (n as u32 * HASH_CELLS as u32).div_ceil(WORKGROUP);
@@ -389,6 +391,6 @@ impl Simulator {
                 break;
             }
         }
-        Ok(SimChunk { instances: n, substeps: step, pos, vel, state, _pred: pred, _params: params_buf, _grid_count: grid_count, _grid_slot: grid_slot })
+        Ok(SimChunk { instances: n, substeps: step, pos, vel, state, _pred: pred, _anchor: anchor, _params: params_buf, _grid_count: grid_count, _grid_slot: grid_slot })
     }
 }

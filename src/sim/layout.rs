@@ -94,7 +94,8 @@ gpu_struct! {
         pub done_step: u32,
         /// 1 if any position or velocity was NaN or infinite at a check.
         pub non_finite: u32,
-        /// Fastest particle at the latest check, m/s.
+        /// Fastest particle at the latest check, m/s: its displacement since the check before,
+        /// divided by the time between them (a still cloth that jitters in place reads as still).
         pub max_speed: f32,
         /// Largest stretch (length/rest − 1) of a structural edge seen at any check.
         pub max_strain: f32,
@@ -104,7 +105,8 @@ gpu_struct! {
         pub max_effector_penetration: f32,
         /// 1 if a self-collision hash cell ever held more particles than it has slots.
         pub hash_overflow: u32,
-        pub _pad0: u32,
+        /// Substep count at the latest check (where `max_speed`'s interval starts).
+        pub last_check_step: u32,
         pub _pad1: u32,
         pub _pad2: u32,
     }

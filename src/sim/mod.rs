@@ -24,10 +24,13 @@ pub struct SimConfig {
     pub relaxation: f32,
     /// Substeps between speed/health checks (the settle test).
     pub check_interval: u32,
-    /// Layers are kept apart on every this many substeps (the costliest part of a substep; more
-    /// than 1 makes folds jitter and settle late).
+    /// Layers are kept apart on every this many substeps (the costliest part of a substep). Every
+    /// second substep is about 12 % faster and folds as well, but layers slip past each other
+    /// while a fold is pulled open, and the oracle's smoothing restores less (labels-ok coverage
+    /// 0.95 against 0.98 over 40 cloths).
     pub self_collision_interval: u32,
-    /// A cloth has settled when its fastest particle is slower than this, m/s.
+    /// A cloth has settled when no particle moved faster than this, on average, since the
+    /// previous check, m/s.
     pub settle_speed: f32,
     /// Longest settle after the lift before giving up on "still", s.
     pub settle_time_max: f32,

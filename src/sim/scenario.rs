@@ -42,7 +42,7 @@ impl Default for ScenarioConfig {
             max_angle_deg: 75.0,
             min_distance: 0.01,
             max_distance: 0.07,
-            push_speed: 0.1,
+            push_speed: 0.15,
             press_depth: 0.0006,
             hover_clearance: 0.002,
             descend_time: 0.03,
