@@ -1,6 +1,6 @@
-// One XPBD substep in two entry points, mirroring src/sim/cpu.rs: `constraints` (1–2: predict and
-// the conflict-free constraint passes, one workgroup per cloth) and `collide` (4–7: a per-particle
-// gather, no float atomics).
+// One XPBD substep in two steps, mirroring src/sim/cpu.rs: `constraints` or `constraints_serial`
+// (1–2: predict and the conflict-free constraint passes, one workgroup or one invocation per cloth)
+// and `collide` (4–7: a per-particle gather, no float atomics).
 
 @group(0) @binding(0) var<uniform> step_u: StepUniform;
 @group(0) @binding(1) var<uniform> solve_u: SolveUniform;
@@ -25,10 +25,18 @@ var<workgroup> skip: u32;
 fn project_edge(prm: PassParams, kind: u32, a: u32, b: u32, base: u32) {
     let pa = q[a];
     let pb = q[b];
+    let corr = edge_correction(prm, kind, pa, pb, pos_in[base + a].xyz, pos_in[base + b].xyz);
+    q[a] = pa + corr;
+    q[b] = pb - corr;
+}
+
+// The correction to add to a (and subtract from b) projecting one edge; xa, xb are the edge's ends
+// at the start of the substep (for the damping term).
+fn edge_correction(prm: PassParams, kind: u32, pa: vec3<f32>, pb: vec3<f32>, xa: vec3<f32>, xb: vec3<f32>) -> vec3<f32> {
     let d = pa - pb;
     let l = length(d);
     if l < 1e-9 {
-        return;
+        return vec3<f32>(0.0);
     }
     let c = l - rest_length(kind);
     var compliance = prm.bend;
@@ -44,11 +52,9 @@ fn project_edge(prm: PassParams, kind: u32, a: u32, b: u32, base: u32) {
     let gamma = compliance * prm.damping / dt;
     let w = prm.inv_mass;
     let nrm = d / l;
-    let closing = dot(nrm, (pa - pos_in[base + a].xyz) - (pb - pos_in[base + b].xyz));
+    let closing = dot(nrm, (pa - xa) - (pb - xb));
     let dlambda = (-c - gamma * closing) / ((1.0 + gamma) * (w + w) + alpha);
-    let corr = nrm * (w * dlambda);
-    q[a] = pa + corr;
-    q[b] = pb - corr;
+    return nrm * (w * dlambda);
 }
 
 struct PassParams {
@@ -88,6 +94,38 @@ fn constraints(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_
     }
     for (var p = lid; p < PARTICLES; p += CONSTRAINT_THREADS) {
         pred[base + p] = vec4<f32>(q[p], 1.0);
+    }
+}
+
+// The same as `constraints`, one invocation per cloth working in `pred` serially: no barriers,
+// and SIMD lanes run different cloths in lockstep (for CPU adapters).
+@compute @workgroup_size(SERIAL_THREADS)
+fn constraints_serial(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let inst = gid.x;
+    if inst >= step_u.instances {
+        return;
+    }
+    if state[inst].done != 0u {
+        return;
+    }
+    let base = inst * PARTICLES;
+    let prm = params[inst];
+    let pp = PassParams(prm.inv_mass, prm.stretch_compliance, prm.shear_compliance, prm.bend_compliance, prm.compression_compliance, prm.constraint_damping);
+    for (var p = 0u; p < PARTICLES; p++) {
+        pred[base + p] = vec4<f32>(predict(pos_in[base + p].xyz, vel[base + p].xyz, prm, step_u.dt), 1.0);
+    }
+    for (var k = 0u; k < solve_u.passes * solve_u.iterations; k++) {
+        let info = passes[k % solve_u.passes];
+        for (var e = 0u; e < info.count; e++) {
+            let edge = edges[info.offset + e];
+            let a = base + edge.x;
+            let b = base + edge.y;
+            let pa = pred[a].xyz;
+            let pb = pred[b].xyz;
+            let corr = edge_correction(pp, info.kind, pa, pb, pos_in[a].xyz, pos_in[b].xyz);
+            pred[a] = vec4<f32>(pa + corr, 1.0);
+            pred[b] = vec4<f32>(pb - corr, 1.0);
+        }
     }
 }
 

@@ -4,7 +4,8 @@
 mod common;
 use cloth_gpu::cloth::{self, mesh, PARTICLES};
 use cloth_gpu::sim::health::{assess, HealthLimits};
-use cloth_gpu::sim::{cpu, gpu::Simulator, initial_positions, SimConfig};
+use cloth_gpu::sim::gpu::{ConstraintKernel, Simulator};
+use cloth_gpu::sim::{cpu, initial_positions, SimConfig};
 use common::*;
 
 /// After this many substeps the effector has descended, pressed and pushed 17 mm.
@@ -96,6 +97,23 @@ fn repeat_runs_are_bit_identical() {
     let b = sim.run_chunk(&ctx, &cfg, &params, None, Some(400), &mut |_| {}).unwrap().read_positions(&ctx).unwrap();
     assert!(max_abs_diff(&a, &initial_positions(&params[0]).repeat(8)) > 1e-3, "nothing moved");
     assert!(bytemuck::cast_slice::<_, u8>(&a) == bytemuck::cast_slice::<_, u8>(&b), "two runs differ");
+}
+
+#[test]
+fn both_constraint_kernels_give_bit_identical_results() {
+    let ctx = ctx();
+    let cfg = SimConfig::default();
+    // 20 cloths: more than one workgroup of the per-cloth kernel, the last one partly empty.
+    let (_, params) = cfg.reference_batch(13, 0..20);
+    let run = |kernel| {
+        let sim = Simulator::with_kernel(&ctx, kernel);
+        assert_eq!(sim.kernel, kernel);
+        sim.run_chunk(&ctx, &cfg, &params, None, Some(400), &mut |_| {}).unwrap().read_positions(&ctx).unwrap()
+    };
+    let a = run(ConstraintKernel::Workgroup);
+    let b = run(ConstraintKernel::PerCloth);
+    assert!(max_abs_diff(&a, &initial_positions(&params[0]).repeat(20)) > 1e-3, "nothing moved");
+    assert!(bytemuck::cast_slice::<_, u8>(&a) == bytemuck::cast_slice::<_, u8>(&b), "the kernels differ");
 }
 
 #[test]

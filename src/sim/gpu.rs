@@ -12,6 +12,8 @@ use wgpu::util::DeviceExt;
 pub const SUBMIT_STEPS: u32 = 64;
 /// Threads per workgroup of the per-particle kernels (emitted into the shaders as PARTICLE_THREADS).
 const WORKGROUP: u32 = 128;
+/// Cloths per workgroup of the per-cloth constraint kernel (emitted as SERIAL_THREADS).
+const SERIAL: u32 = 16;
 const HASH_CELLS: u64 = (HASH_DIM * HASH_DIM) as u64;
 const VEC4: u64 = 16;
 const UNIFORM_SIZE: u64 = 16;
@@ -19,7 +21,7 @@ const UNIFORM_SIZE: u64 = 16;
 /// Full WGSL source of a simulation shader: shared constants and structs, common functions, body.
 pub fn shader_source(body: &str) -> String {
     format!(
-        "{}{}const PARTICLE_THREADS: u32 = {WORKGROUP}u;\n{}\n{}\n{}\n{}\n{}\n{}\n{}",
+        "const SERIAL_THREADS: u32 = {SERIAL}u;\n{}{}const PARTICLE_THREADS: u32 = {WORKGROUP}u;\n{}\n{}\n{}\n{}\n{}\n{}\n{}",
         cloth::wgsl_constants(),
         super::cpu::wgsl_constants(),
         InstanceParams::wgsl(),
@@ -125,6 +127,7 @@ impl GridPipeline {
 pub struct SolvePipeline {
     layout: wgpu::BindGroupLayout,
     constraints: wgpu::ComputePipeline,
+    constraints_serial: wgpu::ComputePipeline,
     collide: wgpu::ComputePipeline,
 }
 
@@ -155,6 +158,7 @@ impl SolvePipeline {
         let m = module(device, "sim_solve.wgsl", include_str!("../../shaders/sim_solve.wgsl"));
         Self {
             constraints: pipeline(device, "constraints", &layout, &m, "constraints"),
+            constraints_serial: pipeline(device, "constraints (serial)", &layout, &m, "constraints_serial"),
             collide: pipeline(device, "collide", &layout, &m, "collide"),
             layout,
         }
@@ -178,6 +182,29 @@ impl CheckPipeline {
     }
 }
 
+/// How the constraint passes are parallelised. Both give bit-identical results (the edges of a
+/// pass share no particle, so their order within a pass changes nothing).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ConstraintKernel {
+    /// One workgroup per cloth, a pass's edges across its threads, a barrier between passes: for
+    /// GPUs.
+    Workgroup,
+    /// One invocation per cloth, every pass in turn: no barriers, and SIMD lanes run different
+    /// cloths in lockstep. About 15 % faster per substep on lavapipe (2 cores).
+    PerCloth,
+}
+
+impl ConstraintKernel {
+    /// The faster kind for this adapter: per cloth on a CPU (software) adapter, else per workgroup.
+    pub fn for_adapter(ctx: &GpuContext) -> Self {
+        if ctx.is_software() {
+            Self::PerCloth
+        } else {
+            Self::Workgroup
+        }
+    }
+}
+
 /// All simulation pipelines, built once per process.
 pub struct Simulator {
     grid: GridPipeline,
@@ -185,6 +212,7 @@ pub struct Simulator {
     check: CheckPipeline,
     /// Largest number of instances one chunk may hold on this device.
     pub max_chunk: usize,
+    pub kernel: ConstraintKernel,
     uniform_stride: u64,
     /// The constraint passes' edges, concatenated, and one `PassUniform` per pass.
     edges: wgpu::Buffer,
@@ -231,7 +259,12 @@ impl SimChunk {
 }
 
 impl Simulator {
+    /// The pipelines, with the constraint kernel suited to the adapter.
     pub fn new(ctx: &GpuContext) -> Self {
+        Self::with_kernel(ctx, ConstraintKernel::for_adapter(ctx))
+    }
+
+    pub fn with_kernel(ctx: &GpuContext, kernel: ConstraintKernel) -> Self {
         let l = &ctx.limits;
         let binding = l.max_storage_buffer_binding_size.min(l.max_buffer_size);
         // The biggest per-instance buffers decide how many instances fit in one binding.
@@ -241,7 +274,7 @@ impl Simulator {
         let max_chunk = by_memory.min(by_dispatch).min(l.max_compute_workgroups_per_dimension as u64).max(1) as usize;
         let align = l.min_uniform_buffer_offset_alignment as u64;
         let uniform_stride = (std::mem::size_of::<StepUniform>() as u64).div_ceil(align) * align;
-        log::debug!("simulator: at most {max_chunk} instances per chunk");
+        log::debug!("simulator: at most {max_chunk} instances per chunk, constraint kernel {kernel:?}");
         let constraint_passes = cloth::constraint_passes();
         let mut edges: Vec<[u32; 2]> = Vec::new();
         let mut pass_data = Vec::new();
@@ -257,6 +290,7 @@ impl Simulator {
             solve: SolvePipeline::new(dev),
             check: CheckPipeline::new(dev),
             max_chunk,
+            kernel,
             uniform_stride,
             edges,
             passes,
@@ -370,8 +404,13 @@ impl Simulator {
                         pass.dispatch_workgroups(particle_groups, 1, 1);
                     }
                     pass.set_bind_group(0, &solve_bg[parity], &off);
-                    pass.set_pipeline(&self.solve.constraints);
-                    pass.dispatch_workgroups(n as u32, 1, 1);
+                    if self.kernel == ConstraintKernel::PerCloth {
+                        pass.set_pipeline(&self.solve.constraints_serial);
+                        pass.dispatch_workgroups((n as u32).div_ceil(SERIAL), 1, 1);
+                    } else {
+                        pass.set_pipeline(&self.solve.constraints);
+                        pass.dispatch_workgroups(n as u32, 1, 1);
+                    }
                     pass.set_pipeline(&self.solve.collide);
                     pass.dispatch_workgroups(particle_groups, 1, 1);
                     if (s + 1).is_multiple_of(cfg.check_interval) {
