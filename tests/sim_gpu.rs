@@ -34,6 +34,38 @@ fn gpu_matches_cpu_reference_after_hundreds_of_substeps() {
 }
 
 #[test]
+fn gpu_settle_decisions_match_the_cpu_reference() {
+    let ctx = ctx();
+    let cfg = SimConfig::default();
+    // A flat cloth at rest, and one let go 3 mm above the table: the first is still at its first
+    // check after the lift time, the second once it has landed (displacement since the previous
+    // check, so the GPU must carry each check's positions to the next).
+    let mut prm = idle_params(&cfg, 1, 0);
+    // An effector that is done within 3 ms, so settling is judged from the start.
+    (prm.t_descend, prm.t_push, prm.t_dwell, prm.t_lift) = (0.001, 0.001, 0.0, 0.001);
+    let params = vec![prm, prm];
+    let mut start: Vec<[f32; 4]> = params.iter().flat_map(initial_positions).collect();
+    for p in &mut start[PARTICLES as usize..] {
+        p[2] += 0.003;
+    }
+    let sim = Simulator::new(&ctx);
+    let gpu = sim.run_chunk(&ctx, &cfg, &params, Some(&start), None, &mut |_| {}).unwrap().read_states(&ctx).unwrap();
+    let mut cpu = cpu::CpuBatch::with_positions(params.clone(), start);
+    while !cpu.all_done() {
+        let check = (cpu.step + 1).is_multiple_of(cfg.check_interval);
+        cpu.substep(cfg.dt, cfg.iterations, check, cfg.collides(cpu.step));
+    }
+    let first_check = (cloth_gpu::sim::scenario::settle_start(&params[0]) / cfg.dt) as u32 / cfg.check_interval * cfg.check_interval;
+    for (g, c) in gpu.iter().zip(&cpu.states) {
+        assert_eq!((g.done, g.settled), (1, 1), "{g:?}");
+        assert_eq!((c.done, c.settled), (1, 1), "{c:?}");
+        assert!(g.done_step.abs_diff(c.done_step) <= cfg.check_interval, "GPU {g:?} CPU {c:?}");
+    }
+    assert!(gpu[0].done_step <= first_check + 2 * cfg.check_interval, "a still cloth settles at once: {:?}", gpu[0]);
+    assert!(gpu[1].done_step > gpu[0].done_step, "the dropped cloth needs time to land: {:?}", gpu[1]);
+}
+
+#[test]
 fn flat_cloth_at_rest_stays_flat_and_still() {
     let ctx = ctx();
     let cfg = SimConfig::default();

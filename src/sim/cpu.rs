@@ -516,3 +516,36 @@ pub fn run(cfg: &SimConfig, params: &[InstanceParams], limit: Option<u32>) -> cr
     }
     Ok(super::SimOutput { positions: batch.positions, states: batch.states, substeps: batch.step })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The settle test reads displacement since the previous check, not the last velocity.
+    #[test]
+    fn settle_speed_is_displacement_over_the_check_interval() {
+        let cfg = SimConfig::default();
+        let (_, params) = cfg.reference_batch(1, 0..1);
+        let prm = &params[0];
+        let x = super::super::initial_positions(prm);
+        let fast = vec![[0.5, 0.0, 0.0, 0.0]; x.len()];
+        // Just after the lift, well before the settle cap.
+        let dt = cfg.dt;
+        let step = (super::super::scenario::settle_start(prm) / dt) as u32 + 16;
+        // Jittering in place: fast velocities, no displacement since the last check.
+        let still = check_stats(prm, &x, &fast, &x, 8.0 * dt, step, dt);
+        assert_eq!(still.max_speed, 0.0);
+        // One particle 2 mm away from where it was 8 ms ago: 0.25 m/s.
+        let mut moved = x.clone();
+        moved[100][1] += 0.002;
+        let s = check_stats(prm, &moved, &fast, &x, 8.0 * dt, step, dt);
+        assert!((s.max_speed - 0.25).abs() < 1e-3, "{}", s.max_speed);
+        // Past the lift, the first decides "settled", the second does not.
+        let mut st = InstanceState::default();
+        apply_check(prm, &mut st, &still, step, dt);
+        assert_eq!((st.done, st.settled, st.last_check_step), (1, 1, step));
+        let mut st = InstanceState::default();
+        apply_check(prm, &mut st, &s, step, dt);
+        assert_eq!((st.done, st.settled, st.last_check_step), (0, 0, step));
+    }
+}
