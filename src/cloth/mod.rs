@@ -146,7 +146,7 @@ pub struct Material {
     /// effector lets go, where a stiff one has to buckle and fold.
     pub compression_compliance: f32,
     /// Linear velocity damping rate, 1/s: air drag and the weave's internal friction. 20/s keeps a
-    /// released fold from springing back and flapping (over 256 pushes it brought 179 corners to
+    /// released fold from springing back and flapping (over 256 pushes it brought 176 corners to
     /// within 5 mm of the effector's end point where 2/s brought 145).
     pub damping: f32,
     /// Damping of the distance constraints (XPBD stiffness-proportional damping), s. Compliant

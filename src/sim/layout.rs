@@ -49,7 +49,8 @@ gpu_struct! {
         pub t_push: f32,
         pub t_dwell: f32,
         pub t_lift: f32,
-        /// Longest settle after the lift; settled when every particle is slower than settle_speed (m/s).
+        /// Longest settle after the lift; settled when no particle moved faster than settle_speed (m/s) on
+        /// average since the previous check.
         pub t_settle_max: f32,
         pub settle_speed: f32,
         pub inv_mass: f32,
