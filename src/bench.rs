@@ -23,6 +23,9 @@ pub struct SimBenchRow {
     /// Instances that came to rest before the settle cap.
     pub settled: u64,
     pub adapter: String,
+    /// For the GPU: how its constraint passes ran, "Workgroup" or "PerCloth" (`ConstraintKernel`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub constraint_kernel: Option<String>,
     /// For the CPU reference: GPU samples/s at the same count divided by CPU samples/s.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub gpu_cpu_ratio: Option<f64>,
@@ -41,6 +44,7 @@ fn row(solver: &str, adapter: &str, n: u64, out: &SimOutput, wall: f64) -> SimBe
         ms_per_sample: 1e3 * wall / n as f64,
         settled: out.states.iter().filter(|s| s.settled != 0).count() as u64,
         adapter: adapter.to_string(),
+        constraint_kernel: None,
         gpu_cpu_ratio: None,
     }
 }
@@ -57,7 +61,8 @@ pub fn bench_sim(ctx: &GpuContext, cfg: &SimConfig, counts: &[u64], seed: u64, c
         let (_, params) = cfg.reference_batch(seed, 0..n);
         let t = Instant::now();
         let out = sim.run(ctx, cfg, &params, &mut |_| {})?;
-        let g = row("gpu", &ctx.describe(), n, &out, t.elapsed().as_secs_f64());
+        let mut g = row("gpu", &ctx.describe(), n, &out, t.elapsed().as_secs_f64());
+        g.constraint_kernel = Some(format!("{:?}", sim.kernel));
         emit(&g);
         let gpu_rate = g.samples_per_s;
         rows.push(g);

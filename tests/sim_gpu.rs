@@ -244,3 +244,24 @@ fn settled_cloth_has_rest_strain_under_one_percent_and_no_interpenetration() {
         assert_eq!(mesh::self_intersections(x), 0, "instance {k} interpenetrates");
     }
 }
+
+#[test]
+fn bench_sim_rows_carry_the_documented_keys() {
+    let ctx = ctx();
+    let cfg = SimConfig::default();
+    let mut emitted = 0;
+    let rows = cloth_gpu::bench::bench_sim(&ctx, &cfg, &[1], 1, 1, &mut |_| emitted += 1).unwrap();
+    assert_eq!((rows.len(), emitted), (2, 2), "one GPU and one CPU-reference row");
+    let (gpu, cpu) = (&rows[0], &rows[1]);
+    assert_eq!((gpu.solver.as_str(), cpu.solver.as_str()), ("gpu", "cpu-reference"));
+    assert_eq!(gpu.constraint_kernel.as_deref(), Some(format!("{:?}", Simulator::new(&ctx).kernel).as_str()));
+    assert_eq!(cpu.constraint_kernel, None);
+    let ratio = cpu.gpu_cpu_ratio.unwrap();
+    assert!((ratio - gpu.samples_per_s / cpu.samples_per_s).abs() < 1e-9 * ratio);
+    let json = serde_json::to_value(gpu).unwrap();
+    for key in ["solver", "instances", "particles", "substeps", "wall_s", "particle_substeps_per_s", "samples_per_s", "ms_per_sample", "settled", "adapter", "constraint_kernel"] {
+        assert!(json.get(key).is_some(), "missing {key}");
+    }
+    assert_eq!(gpu.particles, PARTICLES as u64);
+    assert!((gpu.particle_substeps_per_s - gpu.particles as f64 * gpu.substeps as f64 / gpu.wall_s).abs() < 1e-6 * gpu.particle_substeps_per_s);
+}
