@@ -38,8 +38,7 @@ fn main() {
         mean(&ce), within(&ce, 5.0), within(&ce, 10.0), mean(&fe), mean(&rs), median(&rs), rs.iter().cloned().fold(0.0, f32::max), rs.iter().filter(|&&r| r < 1.0).count(), out.substeps);
 }
 // DETAIL=k: print instance k's stretched edges (grid coordinates, strain, heights).
-#[allow(dead_code)]
-pub fn detail(x: &[[f32; 4]]) {
+fn detail(x: &[[f32; 4]]) {
     for a in 0..PARTICLES {
         for b in [a + 1, a + GRID_N] {
             if b >= PARTICLES || (b == a + 1 && a % GRID_N == GRID_N - 1) { continue; }

@@ -1,4 +1,4 @@
-// One XPBD substep in two steps, mirroring src/sim/cpu.rs: `constraints` or `constraints_serial`
+// One XPBD substep in two steps, mirroring src/sim/cpu.rs: `constraints` or `constraints_per_cloth`
 // (1–2: predict and the conflict-free constraint passes, one workgroup or one invocation per cloth)
 // and `collide` (4–7: a per-particle gather, no float atomics).
 
@@ -99,8 +99,8 @@ fn constraints(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_
 
 // The same as `constraints`, one invocation per cloth working in `pred` serially: no barriers,
 // and SIMD lanes run different cloths in lockstep (for CPU adapters).
-@compute @workgroup_size(SERIAL_THREADS)
-fn constraints_serial(@builtin(global_invocation_id) gid: vec3<u32>) {
+@compute @workgroup_size(CLOTHS_PER_GROUP)
+fn constraints_per_cloth(@builtin(global_invocation_id) gid: vec3<u32>) {
     let inst = gid.x;
     if inst >= step_u.instances {
         return;

@@ -28,7 +28,7 @@ fn missing_adapter_is_one_clear_error_line() {
 
 #[test]
 fn unknown_config_key_is_refused() {
-    let dir = std::env::temp_dir().join(format!("cloth-gpu-cli-{}", std::process::id()));
+    let dir = common::tmp("cli");
     std::fs::create_dir_all(&dir).unwrap();
     let cfg = dir.join("bad.toml");
     std::fs::write(&cfg, "dt = 0.001\nstifness = 3\n").unwrap();
@@ -40,7 +40,7 @@ fn unknown_config_key_is_refused() {
 
 #[test]
 fn simulate_exports_one_mesh_per_instance() {
-    let dir = std::env::temp_dir().join(format!("cloth-gpu-mesh-{}", std::process::id()));
+    let dir = common::tmp("mesh");
     let out = cloth_gpu().args(["simulate", "--instances", "3", "--seed", "9", "--json", "--export-mesh"]).arg(&dir).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
@@ -54,8 +54,7 @@ fn simulate_exports_one_mesh_per_instance() {
 
 #[test]
 fn generate_refuses_bad_input_with_exit_code_2_and_writes_nothing() {
-    let dir = std::env::temp_dir().join(format!("cloth-gpu-badgen-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+    let dir = common::tmp("badgen");
     let cases: Vec<Vec<String>> = vec![
         vec!["--instances".into(), "0".into()],
         vec!["--instances".into(), "-3".into()],
@@ -76,8 +75,7 @@ fn generate_refuses_bad_input_with_exit_code_2_and_writes_nothing() {
 
 #[test]
 fn generate_then_preview_make_a_dataset_and_a_contact_sheet() {
-    let dir = std::env::temp_dir().join(format!("cloth-gpu-gen-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+    let dir = common::tmp("gen");
     let out = cloth_gpu().args(["generate", "--instances", "4", "--size", "64", "--seed", "5", "--out"]).arg(&dir).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let labels = std::fs::read_to_string(dir.join("labels.csv")).unwrap();
@@ -95,7 +93,7 @@ fn generate_then_preview_make_a_dataset_and_a_contact_sheet() {
 
 #[test]
 fn a_killed_generate_rerun_with_the_same_command_gives_the_uninterrupted_files() {
-    let base = std::env::temp_dir().join(format!("cloth-gpu-kill-{}", std::process::id()));
+    let base = common::tmp("kill");
     let (whole, killed) = (base.join("whole"), base.join("killed"));
     let args = ["generate", "--instances", "24", "--size", "48", "--supersample", "1", "--batch", "4", "--seed", "3", "--out"];
     let ok = cloth_gpu().args(args).arg(&whole).output().unwrap();
@@ -117,7 +115,7 @@ fn a_killed_generate_rerun_with_the_same_command_gives_the_uninterrupted_files()
 
 #[test]
 fn learning_commands_explain_bad_input() {
-    let dir = std::env::temp_dir().join(format!("cloth-gpu-cli-learn-{}", std::process::id()));
+    let dir = common::tmp("cli-learn");
     let run = dir.join("run");
     // No dataset: the missing file is named, exit 2, no run folder content beyond nothing.
     let out = cloth_gpu().args(["train", "--backend", "flex", "--data"]).arg(dir.join("nowhere")).arg("--out").arg(&run).output().unwrap();
@@ -135,7 +133,7 @@ fn learning_commands_explain_bad_input() {
 
 #[test]
 fn a_killed_training_rerun_with_the_same_command_continues_to_the_same_run() {
-    let base = std::env::temp_dir().join(format!("cloth-gpu-kill-train-{}", std::process::id()));
+    let base = common::tmp("kill-train");
     let data = base.join("data");
     common::synthetic_dataset(&data, 12, 11);
     let train = |out: &std::path::Path| {

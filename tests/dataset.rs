@@ -7,14 +7,8 @@ use cloth_gpu::dataset::{self, GenerateSpec, Shard};
 use cloth_gpu::render::{ClothRenderer, RenderSettings};
 use cloth_gpu::sim::{gpu::Simulator, initial_positions};
 use common::*;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use wgpu::util::DeviceExt;
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("cloth-gpu-test-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
 
 fn small_config() -> Config {
     let mut c = Config::default();

@@ -2,16 +2,10 @@
 //! smooths them, doing nothing changes nothing, and every reported number matches the files.
 
 mod common;
+use common::tmp;
 use cloth_gpu::config::Config;
 use cloth_gpu::dataset::{self, GenerateSpec};
 use cloth_gpu::eval::{self, coverage::coverage};
-use std::path::PathBuf;
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("cloth-gpu-eval-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
 
 #[test]
 fn the_oracle_smooths_and_doing_nothing_does_not() {

@@ -8,16 +8,10 @@ use cloth_gpu::learn::model::PaperCnn;
 use cloth_gpu::learn::training::{new_optimizer, step, train, TrainConfig};
 use cloth_gpu::learn::{BackendChoice, LearnDevice};
 use burn::prelude::*;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 mod common;
-use common::synthetic_dataset;
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("cloth-gpu-learn-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
-}
+use common::{synthetic_dataset, tmp};
 
 fn flex() -> LearnDevice {
     LearnDevice::new(None, BackendChoice::Flex).unwrap()

@@ -21,7 +21,7 @@ fn wgpu_on_the_shared_device_matches_flex() {
     // Pretend the device holds only 2 images per buffer, so 5 images take 3 passes.
     let small = LearnDevice { max_buffer: 2 * cloth_gpu::learn::model::PAPER_LARGEST_ACTIVATION_BYTES, ..gpu.clone() };
     assert_eq!(small.images_per_pass(), 2);
-    let dir = std::env::temp_dir().join(format!("cloth-gpu-wgpu-{}", std::process::id()));
+    let dir = common::tmp("wgpu");
     std::fs::create_dir_all(&dir).unwrap();
     cpu.device.seed(3);
     let path = dir.join("m.bpk");

@@ -51,10 +51,7 @@ fn gpu_settle_decisions_match_the_cpu_reference() {
     let sim = Simulator::new(&ctx);
     let gpu = sim.run_chunk(&ctx, &cfg, &params, Some(&start), None, &mut |_| {}).unwrap().read_states(&ctx).unwrap();
     let mut cpu = cpu::CpuBatch::with_positions(params.clone(), start);
-    while !cpu.all_done() {
-        let check = (cpu.step + 1).is_multiple_of(cfg.check_interval);
-        cpu.substep(cfg.dt, cfg.iterations, check, cfg.collides(cpu.step));
-    }
+    cpu.run_to_end(&cfg, cfg.max_substeps(&params));
     let first_check = (cloth_gpu::sim::scenario::settle_start(&params[0]) / cfg.dt) as u32 / cfg.check_interval * cfg.check_interval;
     for (g, c) in gpu.iter().zip(&cpu.states) {
         assert_eq!((g.done, g.settled), (1, 1), "{g:?}");

@@ -497,6 +497,20 @@ impl CpuBatch {
     pub fn all_done(&self) -> bool {
         self.states.iter().all(|s| s.done != 0)
     }
+
+    /// Steps on the GPU's schedule (checks every `check_interval`, layers as `cfg.collides` says)
+    /// until every instance is done or `max_steps` substeps have run.
+    pub fn run_to_end(&mut self, cfg: &SimConfig, max_steps: u32) {
+        while self.step < max_steps {
+            let check = (self.step + 1).is_multiple_of(cfg.check_interval);
+            self.substep(cfg.dt, cfg.iterations, check, cfg.collides(self.step));
+            // The GPU looks at the done flags once per submission; stopping in between changes
+            // nothing because done instances no longer move.
+            if check && self.all_done() {
+                break;
+            }
+        }
+    }
 }
 
 /// Simulates a batch on the CPU exactly as [`super::gpu::Simulator::run`] does on the GPU.
@@ -505,15 +519,7 @@ pub fn run(cfg: &SimConfig, params: &[InstanceParams], limit: Option<u32>) -> cr
     cfg.validate()?;
     let max_steps = cfg.max_substeps(params).min(limit.unwrap_or(u32::MAX));
     let mut batch = CpuBatch::new(params.to_vec());
-    while batch.step < max_steps {
-        let check = (batch.step + 1).is_multiple_of(cfg.check_interval);
-        batch.substep(cfg.dt, cfg.iterations, check, cfg.collides(batch.step));
-        // The GPU looks at the done flags once per submission; stopping in between changes nothing
-        // because done instances no longer move.
-        if check && batch.all_done() {
-            break;
-        }
-    }
+    batch.run_to_end(cfg, max_steps);
     Ok(super::SimOutput { positions: batch.positions, states: batch.states, substeps: batch.step })
 }
 

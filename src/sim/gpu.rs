@@ -12,8 +12,8 @@ use wgpu::util::DeviceExt;
 pub const SUBMIT_STEPS: u32 = 64;
 /// Threads per workgroup of the per-particle kernels (emitted into the shaders as PARTICLE_THREADS).
 const WORKGROUP: u32 = 128;
-/// Cloths per workgroup of the per-cloth constraint kernel (emitted as SERIAL_THREADS).
-const SERIAL: u32 = 16;
+/// Cloths per workgroup of the per-cloth constraint kernel (emitted as CLOTHS_PER_GROUP).
+const CLOTHS_PER_GROUP: u32 = 16;
 const HASH_CELLS: u64 = (HASH_DIM * HASH_DIM) as u64;
 const VEC4: u64 = 16;
 const UNIFORM_SIZE: u64 = 16;
@@ -21,7 +21,7 @@ const UNIFORM_SIZE: u64 = 16;
 /// Full WGSL source of a simulation shader: shared constants and structs, common functions, body.
 pub fn shader_source(body: &str) -> String {
     format!(
-        "const SERIAL_THREADS: u32 = {SERIAL}u;\n{}{}const PARTICLE_THREADS: u32 = {WORKGROUP}u;\n{}\n{}\n{}\n{}\n{}\n{}\n{}",
+        "const CLOTHS_PER_GROUP: u32 = {CLOTHS_PER_GROUP}u;\n{}{}const PARTICLE_THREADS: u32 = {WORKGROUP}u;\n{}\n{}\n{}\n{}\n{}\n{}\n{}",
         cloth::wgsl_constants(),
         super::cpu::wgsl_constants(),
         InstanceParams::wgsl(),
@@ -122,17 +122,54 @@ impl GridPipeline {
     }
 }
 
-/// One XPBD substep: predict and the constraint passes (one workgroup per cloth), then contacts
-/// (one thread per particle); two entry points, one layout.
+/// How the constraint passes are parallelised. Both give bit-identical results (the edges of a
+/// pass share no particle, so their order within a pass changes nothing).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ConstraintKernel {
+    /// One workgroup per cloth, a pass's edges across its threads, a barrier between passes: for
+    /// GPUs.
+    Workgroup,
+    /// One invocation per cloth, every pass in turn: no barriers, and SIMD lanes run different
+    /// cloths in lockstep. About 15 % faster per substep on lavapipe (2 cores).
+    PerCloth,
+}
+
+impl ConstraintKernel {
+    /// The faster kind for this adapter: per cloth on a CPU (software) adapter, else per workgroup.
+    pub fn for_adapter(ctx: &GpuContext) -> Self {
+        if ctx.is_software() {
+            Self::PerCloth
+        } else {
+            Self::Workgroup
+        }
+    }
+
+    fn entry_point(self) -> &'static str {
+        match self {
+            Self::Workgroup => "constraints",
+            Self::PerCloth => "constraints_per_cloth",
+        }
+    }
+
+    /// Workgroups that cover `instances` cloths.
+    fn workgroups(self, instances: u32) -> u32 {
+        match self {
+            Self::Workgroup => instances,
+            Self::PerCloth => instances.div_ceil(CLOTHS_PER_GROUP),
+        }
+    }
+}
+
+/// One XPBD substep: predict and the constraint passes (the kernel `ConstraintKernel` names), then
+/// contacts (one thread per particle); two entry points, one layout.
 pub struct SolvePipeline {
     layout: wgpu::BindGroupLayout,
     constraints: wgpu::ComputePipeline,
-    constraints_serial: wgpu::ComputePipeline,
     collide: wgpu::ComputePipeline,
 }
 
 impl SolvePipeline {
-    pub fn new(device: &wgpu::Device) -> Self {
+    pub fn new(device: &wgpu::Device, kernel: ConstraintKernel) -> Self {
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("solve layout"),
             entries: &[
@@ -157,8 +194,7 @@ impl SolvePipeline {
         });
         let m = module(device, "sim_solve.wgsl", include_str!("../../shaders/sim_solve.wgsl"));
         Self {
-            constraints: pipeline(device, "constraints", &layout, &m, "constraints"),
-            constraints_serial: pipeline(device, "constraints (serial)", &layout, &m, "constraints_serial"),
+            constraints: pipeline(device, kernel.entry_point(), &layout, &m, kernel.entry_point()),
             collide: pipeline(device, "collide", &layout, &m, "collide"),
             layout,
         }
@@ -179,29 +215,6 @@ impl CheckPipeline {
         });
         let m = module(device, "sim_check.wgsl", include_str!("../../shaders/sim_check.wgsl"));
         Self { pipeline: pipeline(device, "check", &layout, &m, "check"), layout }
-    }
-}
-
-/// How the constraint passes are parallelised. Both give bit-identical results (the edges of a
-/// pass share no particle, so their order within a pass changes nothing).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ConstraintKernel {
-    /// One workgroup per cloth, a pass's edges across its threads, a barrier between passes: for
-    /// GPUs.
-    Workgroup,
-    /// One invocation per cloth, every pass in turn: no barriers, and SIMD lanes run different
-    /// cloths in lockstep. About 15 % faster per substep on lavapipe (2 cores).
-    PerCloth,
-}
-
-impl ConstraintKernel {
-    /// The faster kind for this adapter: per cloth on a CPU (software) adapter, else per workgroup.
-    pub fn for_adapter(ctx: &GpuContext) -> Self {
-        if ctx.is_software() {
-            Self::PerCloth
-        } else {
-            Self::Workgroup
-        }
     }
 }
 
@@ -287,7 +300,7 @@ impl Simulator {
         let passes = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("constraint passes"), contents: bytemuck::cast_slice(&pass_data), usage: wgpu::BufferUsages::STORAGE });
         Self {
             grid: GridPipeline::new(dev),
-            solve: SolvePipeline::new(dev),
+            solve: SolvePipeline::new(dev, kernel),
             check: CheckPipeline::new(dev),
             max_chunk,
             kernel,
@@ -375,6 +388,7 @@ impl Simulator {
             (0..2).map(|k| bind(dev, "check bind group", &self.check.layout, &[&uniform], &[&params_buf, &state, &pos[k], &vel, &grid_count, &anchor])).collect();
 
         let particle_groups = (n as u32 * PARTICLES).div_ceil(WORKGROUP);
+        let constraint_groups = self.kernel.workgroups(n as u32);
         let cell_groups = (n as u32 * HASH_CELLS as u32).div_ceil(WORKGROUP);
         let max_steps = cfg.max_substeps(params).min(limit.unwrap_or(u32::MAX));
         let state_bytes = (n * std::mem::size_of::<InstanceState>()) as u64;
@@ -404,13 +418,8 @@ impl Simulator {
                         pass.dispatch_workgroups(particle_groups, 1, 1);
                     }
                     pass.set_bind_group(0, &solve_bg[parity], &off);
-                    if self.kernel == ConstraintKernel::PerCloth {
-                        pass.set_pipeline(&self.solve.constraints_serial);
-                        pass.dispatch_workgroups((n as u32).div_ceil(SERIAL), 1, 1);
-                    } else {
-                        pass.set_pipeline(&self.solve.constraints);
-                        pass.dispatch_workgroups(n as u32, 1, 1);
-                    }
+                    pass.set_pipeline(&self.solve.constraints);
+                    pass.dispatch_workgroups(constraint_groups, 1, 1);
                     pass.set_pipeline(&self.solve.collide);
                     pass.dispatch_workgroups(particle_groups, 1, 1);
                     if (s + 1).is_multiple_of(cfg.check_interval) {

@@ -5,7 +5,14 @@ use cloth_gpu::cloth::{GRID_N, PARTICLES};
 use cloth_gpu::gpu::{AdapterChoice, GpuContext};
 use cloth_gpu::sim::layout::InstanceParams;
 use cloth_gpu::sim::SimConfig;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+/// A folder under the temp dir for this process only, removed first if an earlier run left it.
+pub fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("cloth-gpu-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
 
 pub fn ctx() -> GpuContext {
     GpuContext::new(AdapterChoice::Auto).expect("a wgpu adapter (lavapipe: apt-get install mesa-vulkan-drivers)")
