@@ -6,6 +6,9 @@
 @group(0) @binding(2) var<storage, read> pos: array<vec4<f32>>;
 @group(0) @binding(3) var<storage, read_write> grid_count: array<atomic<u32>>;
 @group(0) @binding(4) var<storage, read_write> grid_slot: array<u32>;
+// Per cell, the rows (bit j) and the columns (bit i) of the grid particles in it: lets a particle
+// whose neighbourhood holds only its own grid neighbours skip the layer gather (sim_solve.wgsl).
+@group(0) @binding(5) var<storage, read_write> grid_span: array<atomic<u32>>;
 
 @compute @workgroup_size(PARTICLE_THREADS)
 fn clear(@builtin(global_invocation_id) gid: vec3<u32>) {
@@ -13,6 +16,8 @@ fn clear(@builtin(global_invocation_id) gid: vec3<u32>) {
         return;
     }
     atomicStore(&grid_count[gid.x], 0u);
+    atomicStore(&grid_span[2u * gid.x], 0u);
+    atomicStore(&grid_span[2u * gid.x + 1u], 0u);
 }
 
 @compute @workgroup_size(PARTICLE_THREADS)
@@ -27,8 +32,11 @@ fn insert(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
     let c = hash_cell(pos[g].xyz);
     let cell = inst * HASH_CELLS + u32(c.y) * HASH_DIM + u32(c.x);
+    let p = g % PARTICLES;
+    atomicOr(&grid_span[2u * cell], 1u << (p / GRID_N));
+    atomicOr(&grid_span[2u * cell + 1u], 1u << (p % GRID_N));
     let slot = atomicAdd(&grid_count[cell], 1u);
     if slot < HASH_CAPACITY {
-        grid_slot[cell * HASH_CAPACITY + slot] = g % PARTICLES;
+        grid_slot[cell * HASH_CAPACITY + slot] = p;
     }
 }

@@ -15,6 +15,7 @@
 @group(0) @binding(10) var<storage, read> edges: array<vec2<u32>>;
 // The constraint passes, in solve order.
 @group(0) @binding(11) var<storage, read> passes: array<PassUniform>;
+@group(0) @binding(12) var<storage, read> grid_span: array<u32>;
 
 // 1–2. One workgroup per cloth: predict into workgroup memory, project every constraint pass there
 // (a barrier between passes), write the result to `pred`. One dispatch instead of thirteen.
@@ -165,8 +166,8 @@ fn collide(@builtin(global_invocation_id) gid: vec3<u32>) {
     let nrm = nrm4.xyz;
     var lift_up = 0.0;
     var lift_down = 0.0;
-    if nrm4.w > 0.5 {
-        let home = hash_cell(xi);
+    let home = hash_cell(xi);
+    if nrm4.w > 0.5 && !only_grid_neighbours(inst, home, i, j) {
         for (var oy = -1; oy <= 1; oy++) {
             for (var ox = -1; ox <= 1; ox++) {
                 let c = wrap_cell(home + vec2<i32>(ox, oy));
@@ -296,6 +297,30 @@ fn collide(@builtin(global_invocation_id) gid: vec3<u32>) {
     pn.z = max(pn.z, r);
     pos_out[g] = vec4<f32>(pn, 1.0);
     vel[g] = vec4<f32>((pn - xi) / dt, 0.0);
+}
+
+// Whether every particle in the 3×3 hash cells around `home` is within SELF_EXCLUDE grid steps of
+// (i, j), so the layer gather would skip them all: it then changes nothing and is not run. A flat
+// cloth passes (a cell is wider than a grid step); folds, bunching and the grid's wrap do not.
+fn only_grid_neighbours(inst: u32, home: vec2<i32>, i: i32, j: i32) -> bool {
+    var rows = 0u;
+    var cols = 0u;
+    for (var oy = -1; oy <= 1; oy++) {
+        for (var ox = -1; ox <= 1; ox++) {
+            let c = wrap_cell(home + vec2<i32>(ox, oy));
+            let cell = inst * HASH_CELLS + u32(c.y) * HASH_DIM + u32(c.x);
+            rows |= grid_span[2u * cell];
+            cols |= grid_span[2u * cell + 1u];
+        }
+    }
+    return (rows & ~grid_window(j)) == 0u && (cols & ~grid_window(i)) == 0u;
+}
+
+// Bits k − SELF_EXCLUDE ..= k + SELF_EXCLUDE, clipped to the grid.
+fn grid_window(k: i32) -> u32 {
+    let lo = u32(max(k - SELF_EXCLUDE, 0));
+    let hi = u32(min(k + SELF_EXCLUDE, i32(GRID_N) - 1));
+    return ((2u << hi) - 1u) & ~((1u << lo) - 1u);
 }
 
 // Unit normal of the cloth at particle (i, j) in xyz, w = 1 when defined (cpu.rs::surface_normal).

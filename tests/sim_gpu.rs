@@ -33,6 +33,38 @@ fn gpu_matches_cpu_reference_after_hundreds_of_substeps() {
     assert!(diff < TOLERANCE_M, "GPU and CPU differ by {diff} m");
 }
 
+/// A corner folded flat over the cloth, 1 mm above it (closer than the layer distance): the layer
+/// pass lifts the flap off the layer below. The GPU skips the layer gather where a particle's hash
+/// neighbourhood holds only its grid neighbours; the CPU reference always runs it, so agreement here
+/// shows the shortcut changes nothing.
+#[test]
+fn gpu_separates_folded_layers_like_the_cpu_reference() {
+    let ctx = ctx();
+    let cfg = SimConfig::default();
+    let params = vec![idle_params(&cfg, 1, 0)];
+    let rest = initial_positions(&params[0]);
+    let mut start = rest.clone();
+    // Particles with i + j < 8 are mirrored across the line i + j = 8 onto the cloth.
+    let n = N as usize;
+    let flap: Vec<usize> = (0..n * n).filter(|p| p % n + p / n < 8).collect();
+    for &p in &flap {
+        let (i, j) = (p % n, p / n);
+        let under = rest[(8 - i) * n + (8 - j)];
+        start[p] = [under[0], under[1], under[2] + 0.001, 1.0];
+    }
+    let steps = 20;
+    let gpu = Simulator::new(&ctx).run_chunk(&ctx, &cfg, &params, Some(&start), Some(steps), &mut |_| {}).unwrap().read_positions(&ctx).unwrap();
+    let mut cpu = cpu::CpuBatch::with_positions(params.clone(), start.clone());
+    for _ in 0..steps {
+        cpu.substep(cfg.dt, cfg.iterations, false, cfg.collides(cpu.step));
+    }
+    let diff = max_abs_diff(&gpu, &cpu.positions);
+    assert!(diff < TOLERANCE_M, "GPU and CPU differ by {diff} m");
+    // Gravity alone would lower the flap; the layer below must have pushed it up.
+    let mean_z = |x: &[[f32; 4]]| flap.iter().map(|&p| x[p][2]).sum::<f32>() / flap.len() as f32;
+    assert!(mean_z(&gpu) > mean_z(&start) + 2e-4, "flap at {} m, started at {} m", mean_z(&gpu), mean_z(&start));
+}
+
 #[test]
 fn gpu_settle_decisions_match_the_cpu_reference() {
     let ctx = ctx();

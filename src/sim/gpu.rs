@@ -111,7 +111,7 @@ impl GridPipeline {
     pub fn new(device: &wgpu::Device) -> Self {
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("grid layout"),
-            entries: &[dynamic_uniform(0), storage(1, true), storage(2, true), storage(3, false), storage(4, false)],
+            entries: &[dynamic_uniform(0), storage(1, true), storage(2, true), storage(3, false), storage(4, false), storage(5, false)],
         });
         let m = module(device, "sim_grid.wgsl", include_str!("../../shaders/sim_grid.wgsl"));
         Self {
@@ -190,6 +190,7 @@ impl SolvePipeline {
                 storage(9, true),
                 storage(10, true),
                 storage(11, true),
+                storage(12, true),
             ],
         });
         let m = module(device, "sim_solve.wgsl", include_str!("../../shaders/sim_solve.wgsl"));
@@ -247,6 +248,7 @@ pub struct SimChunk {
     _params: wgpu::Buffer,
     _grid_count: wgpu::Buffer,
     _grid_slot: wgpu::Buffer,
+    _grid_span: wgpu::Buffer,
 }
 
 impl SimChunk {
@@ -365,6 +367,7 @@ impl Simulator {
             usage: store,
             mapped_at_creation: false,
         });
+        let grid_span = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("grid spans"), size: n as u64 * HASH_CELLS * 8, usage: store, mapped_at_creation: false });
         let uniform = dev.create_buffer(&wgpu::BufferDescriptor {
             label: Some("step uniforms"),
             size: self.uniform_stride * (SUBMIT_STEPS as u64 + 1),
@@ -372,7 +375,7 @@ impl Simulator {
             mapped_at_creation: false,
         });
         // Ping-pong: parity k reads positions k and writes positions 1 − k.
-        let grid_bg: Vec<wgpu::BindGroup> = (0..2).map(|k| bind(dev, "grid bind group", &self.grid.layout, &[&uniform], &[&state, &pos[k], &grid_count, &grid_slot])).collect();
+        let grid_bg: Vec<wgpu::BindGroup> = (0..2).map(|k| bind(dev, "grid bind group", &self.grid.layout, &[&uniform], &[&state, &pos[k], &grid_count, &grid_slot, &grid_span])).collect();
         let solve_u = init(
             "solve uniform",
             bytemuck::bytes_of(&SolveUniform { passes: self.pass_count, iterations: cfg.iterations, _pad0: 0, _pad1: 0 }),
@@ -380,7 +383,7 @@ impl Simulator {
         );
         let solve_bg: Vec<wgpu::BindGroup> = (0..2)
             .map(|k| {
-                let storage = [&params_buf, &state, &pos[k], &vel, &pred, &pos[1 - k], &grid_count, &grid_slot, &self.edges, &self.passes];
+                let storage = [&params_buf, &state, &pos[k], &vel, &pred, &pos[1 - k], &grid_count, &grid_slot, &self.edges, &self.passes, &grid_span];
                 bind(dev, "solve bind group", &self.solve.layout, &[&uniform, &solve_u], &storage)
             })
             .collect();
@@ -439,6 +442,6 @@ impl Simulator {
                 break;
             }
         }
-        Ok(SimChunk { instances: n, substeps: step, pos, vel, state, _pred: pred, _anchor: anchor, _params: params_buf, _grid_count: grid_count, _grid_slot: grid_slot })
+        Ok(SimChunk { instances: n, substeps: step, pos, vel, state, _pred: pred, _anchor: anchor, _params: params_buf, _grid_count: grid_count, _grid_slot: grid_slot, _grid_span: grid_span })
     }
 }
