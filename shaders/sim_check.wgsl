@@ -10,6 +10,8 @@
 @group(0) @binding(5) var<storage, read> grid_count: array<u32>;
 // Positions at the previous check: the settle test measures displacement since then.
 @group(0) @binding(6) var<storage, read_write> anchor: array<vec4<f32>>;
+// The cloths still running, packed (sim_grid.wgsl).
+@group(0) @binding(7) var<storage, read> running: array<u32>;
 
 const CHECK_THREADS: u32 = 64u;
 var<workgroup> red: array<vec4<f32>, CHECK_THREADS>;
@@ -17,10 +19,10 @@ var<workgroup> red_flags: array<u32, CHECK_THREADS>;
 
 @compute @workgroup_size(64)
 fn check(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
-    let inst = wid.x;
-    if inst >= step_u.instances {
+    if wid.x >= step_u.running {
         return;
     }
+    let inst = running[wid.x];
     let prm = params[inst];
     let base = inst * PARTICLES;
     let dt = step_u.dt;

@@ -9,30 +9,32 @@
 // Per cell, the rows (bit j) and the columns (bit i) of the grid particles in it: lets a particle
 // whose neighbourhood holds only its own grid neighbours skip the layer gather (sim_solve.wgsl).
 @group(0) @binding(5) var<storage, read_write> grid_span: array<atomic<u32>>;
+// The cloths still running, packed: done cloths cost no invocations.
+@group(0) @binding(6) var<storage, read> running: array<u32>;
 
 @compute @workgroup_size(PARTICLE_THREADS)
 fn clear(@builtin(global_invocation_id) gid: vec3<u32>) {
-    if gid.x >= step_u.instances * HASH_CELLS {
+    if gid.x >= step_u.running * HASH_CELLS {
         return;
     }
-    atomicStore(&grid_count[gid.x], 0u);
-    atomicStore(&grid_span[2u * gid.x], 0u);
-    atomicStore(&grid_span[2u * gid.x + 1u], 0u);
+    let cell = running[gid.x / HASH_CELLS] * HASH_CELLS + gid.x % HASH_CELLS;
+    atomicStore(&grid_count[cell], 0u);
+    atomicStore(&grid_span[2u * cell], 0u);
+    atomicStore(&grid_span[2u * cell + 1u], 0u);
 }
 
 @compute @workgroup_size(PARTICLE_THREADS)
 fn insert(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let g = gid.x;
-    if g >= step_u.instances * PARTICLES {
+    if gid.x >= step_u.running * PARTICLES {
         return;
     }
-    let inst = g / PARTICLES;
+    let inst = running[gid.x / PARTICLES];
     if state[inst].done != 0u {
         return;
     }
-    let c = hash_cell(pos[g].xyz);
+    let p = gid.x % PARTICLES;
+    let c = hash_cell(pos[inst * PARTICLES + p].xyz);
     let cell = inst * HASH_CELLS + u32(c.y) * HASH_DIM + u32(c.x);
-    let p = g % PARTICLES;
     atomicOr(&grid_span[2u * cell], 1u << (p / GRID_N));
     atomicOr(&grid_span[2u * cell + 1u], 1u << (p % GRID_N));
     let slot = atomicAdd(&grid_count[cell], 1u);

@@ -16,6 +16,8 @@
 // The constraint passes, in solve order.
 @group(0) @binding(11) var<storage, read> passes: array<PassUniform>;
 @group(0) @binding(12) var<storage, read> grid_span: array<u32>;
+// The cloths still running, packed (sim_grid.wgsl).
+@group(0) @binding(13) var<storage, read> running: array<u32>;
 
 // 1–2. One workgroup per cloth: predict into workgroup memory, project every constraint pass there
 // (a barrier between passes), write the result to `pred`. One dispatch instead of thirteen.
@@ -69,10 +71,10 @@ struct PassParams {
 
 @compute @workgroup_size(CONSTRAINT_THREADS)
 fn constraints(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
-    let inst = wid.x;
+    let inst = running[min(wid.x, step_u.running - 1u)];
     let base = inst * PARTICLES;
     if lid == 0u {
-        skip = select(0u, 1u, inst >= step_u.instances || state[min(inst, step_u.instances - 1u)].done != 0u);
+        skip = select(0u, 1u, wid.x >= step_u.running || state[inst].done != 0u);
     }
     // Done cloths skip the work (collide copies their positions); the flag is read uniformly so
     // every barrier below is reached by the whole workgroup or by none of it.
@@ -102,10 +104,10 @@ fn constraints(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_
 // and SIMD lanes run different cloths in lockstep (for CPU adapters).
 @compute @workgroup_size(CLOTHS_PER_GROUP)
 fn constraints_per_cloth(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let inst = gid.x;
-    if inst >= step_u.instances {
+    if gid.x >= step_u.running {
         return;
     }
+    let inst = running[gid.x];
     if state[inst].done != 0u {
         return;
     }
@@ -132,13 +134,13 @@ fn constraints_per_cloth(@builtin(global_invocation_id) gid: vec3<u32>) {
 
 @compute @workgroup_size(PARTICLE_THREADS)
 fn collide(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let g = gid.x;
-    if g >= step_u.instances * PARTICLES {
+    if gid.x >= step_u.running * PARTICLES {
         return;
     }
-    let inst = g / PARTICLES;
-    let p = g % PARTICLES;
+    let inst = running[gid.x / PARTICLES];
+    let p = gid.x % PARTICLES;
     let base = inst * PARTICLES;
+    let g = base + p;
     let x4 = pos_in[g];
     if state[inst].done != 0u {
         pos_out[g] = x4;

@@ -65,6 +65,36 @@ fn gpu_separates_folded_layers_like_the_cpu_reference() {
     assert!(mean_z(&gpu) > mean_z(&start) + 2e-4, "flap at {} m, started at {} m", mean_z(&gpu), mean_z(&start));
 }
 
+/// Finished cloths are no longer dispatched while the rest of their chunk runs on; they must keep
+/// exactly the positions they finished with. Cloth A is cut off by its settle cap while still
+/// falling, at the end of the first submission; B falls on. A read after an odd number of substeps
+/// (the other position buffer) must equal A run alone.
+#[test]
+fn a_cloth_finished_early_keeps_its_final_positions() {
+    use cloth_gpu::sim::gpu::SUBMIT_STEPS;
+    let ctx = ctx();
+    let cfg = SimConfig::default();
+    let mut a = idle_params(&cfg, 1, 0);
+    (a.t_descend, a.t_push, a.t_dwell, a.t_lift) = (0.001, 0.001, 0.0, 0.001);
+    let mut b = a;
+    // Done at the check after substep SUBMIT_STEPS, not at the one before.
+    a.t_settle_max = (SUBMIT_STEPS - cfg.check_interval / 2) as f32 * cfg.dt - 0.003;
+    b.t_settle_max = 1.0;
+    let dropped = |prm: &cloth_gpu::sim::layout::InstanceParams| initial_positions(prm).into_iter().map(|p| [p[0], p[1], p[2] + 0.02, 1.0]).collect::<Vec<_>>();
+    let sim = Simulator::new(&ctx);
+    let alone = sim.run_chunk(&ctx, &cfg, &[a], Some(&dropped(&a)), None, &mut |_| {}).unwrap();
+    assert_eq!(alone.substeps, SUBMIT_STEPS, "A must finish at the end of the first submission");
+    let start: Vec<[f32; 4]> = [dropped(&a), dropped(&b)].concat();
+    let limit = SUBMIT_STEPS + 7;
+    let both = sim.run_chunk(&ctx, &cfg, &[a, b], Some(&start), Some(limit), &mut |_| {}).unwrap();
+    assert_eq!(both.substeps, limit);
+    let (x_alone, x_both) = (alone.read_positions(&ctx).unwrap(), both.read_positions(&ctx).unwrap());
+    let n = PARTICLES as usize;
+    assert!(max_abs_diff(&x_alone, &start[..n]) > 1e-3, "A must have been falling");
+    assert_eq!(x_both[..n], x_alone[..], "A changed after it finished");
+    assert_eq!(both.read_states(&ctx).unwrap()[0].done_step, SUBMIT_STEPS);
+}
+
 #[test]
 fn gpu_settle_decisions_match_the_cpu_reference() {
     let ctx = ctx();

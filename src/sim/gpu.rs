@@ -111,7 +111,7 @@ impl GridPipeline {
     pub fn new(device: &wgpu::Device) -> Self {
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("grid layout"),
-            entries: &[dynamic_uniform(0), storage(1, true), storage(2, true), storage(3, false), storage(4, false), storage(5, false)],
+            entries: &[dynamic_uniform(0), storage(1, true), storage(2, true), storage(3, false), storage(4, false), storage(5, false), storage(6, true)],
         });
         let m = module(device, "sim_grid.wgsl", include_str!("../../shaders/sim_grid.wgsl"));
         Self {
@@ -191,6 +191,7 @@ impl SolvePipeline {
                 storage(10, true),
                 storage(11, true),
                 storage(12, true),
+                storage(13, true),
             ],
         });
         let m = module(device, "sim_solve.wgsl", include_str!("../../shaders/sim_solve.wgsl"));
@@ -212,7 +213,7 @@ impl CheckPipeline {
     pub fn new(device: &wgpu::Device) -> Self {
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("check layout"),
-            entries: &[dynamic_uniform(0), storage(1, true), storage(2, false), storage(3, true), storage(4, true), storage(5, true), storage(6, false)],
+            entries: &[dynamic_uniform(0), storage(1, true), storage(2, false), storage(3, true), storage(4, true), storage(5, true), storage(6, false), storage(7, true)],
         });
         let m = module(device, "sim_check.wgsl", include_str!("../../shaders/sim_check.wgsl"));
         Self { pipeline: pipeline(device, "check", &layout, &m, "check"), layout }
@@ -368,6 +369,10 @@ impl Simulator {
             mapped_at_creation: false,
         });
         let grid_span = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("grid spans"), size: n as u64 * HASH_CELLS * 8, usage: store, mapped_at_creation: false });
+        // The cloths not yet done, packed, rewritten before each submission: every kernel runs over
+        // these only, so finished cloths cost nothing while the slowest settle.
+        let all: Vec<u32> = (0..n as u32).collect();
+        let active_buf = init("active cloths", bytemuck::cast_slice(&all), wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST);
         let uniform = dev.create_buffer(&wgpu::BufferDescriptor {
             label: Some("step uniforms"),
             size: self.uniform_stride * (SUBMIT_STEPS as u64 + 1),
@@ -375,7 +380,7 @@ impl Simulator {
             mapped_at_creation: false,
         });
         // Ping-pong: parity k reads positions k and writes positions 1 − k.
-        let grid_bg: Vec<wgpu::BindGroup> = (0..2).map(|k| bind(dev, "grid bind group", &self.grid.layout, &[&uniform], &[&state, &pos[k], &grid_count, &grid_slot, &grid_span])).collect();
+        let grid_bg: Vec<wgpu::BindGroup> = (0..2).map(|k| bind(dev, "grid bind group", &self.grid.layout, &[&uniform], &[&state, &pos[k], &grid_count, &grid_slot, &grid_span, &active_buf])).collect();
         let solve_u = init(
             "solve uniform",
             bytemuck::bytes_of(&SolveUniform { passes: self.pass_count, iterations: cfg.iterations, _pad0: 0, _pad1: 0 }),
@@ -383,29 +388,32 @@ impl Simulator {
         );
         let solve_bg: Vec<wgpu::BindGroup> = (0..2)
             .map(|k| {
-                let storage = [&params_buf, &state, &pos[k], &vel, &pred, &pos[1 - k], &grid_count, &grid_slot, &self.edges, &self.passes, &grid_span];
+                let storage = [&params_buf, &state, &pos[k], &vel, &pred, &pos[1 - k], &grid_count, &grid_slot, &self.edges, &self.passes, &grid_span, &active_buf];
                 bind(dev, "solve bind group", &self.solve.layout, &[&uniform, &solve_u], &storage)
             })
             .collect();
         let check_bg: Vec<wgpu::BindGroup> =
-            (0..2).map(|k| bind(dev, "check bind group", &self.check.layout, &[&uniform], &[&params_buf, &state, &pos[k], &vel, &grid_count, &anchor])).collect();
+            (0..2).map(|k| bind(dev, "check bind group", &self.check.layout, &[&uniform], &[&params_buf, &state, &pos[k], &vel, &grid_count, &anchor, &active_buf])).collect();
 
-        let particle_groups = (n as u32 * PARTICLES).div_ceil(WORKGROUP);
-        let constraint_groups = self.kernel.workgroups(n as u32);
-        let cell_groups = (n as u32 * HASH_CELLS as u32).div_ceil(WORKGROUP);
         let max_steps = cfg.max_substeps(params).min(limit.unwrap_or(u32::MAX));
         let state_bytes = (n * std::mem::size_of::<InstanceState>()) as u64;
         let state_staging = ctx.staging_buffer(state_bytes);
         let mut data = vec![0u8; uniform.size() as usize];
         let mut step = 0u32;
+        let mut active = all;
         while step < max_steps {
             let count = SUBMIT_STEPS.min(max_steps - step);
+            let na = active.len() as u32;
             for j in 0..=count {
-                let u = StepUniform { step: step + j, dt: cfg.dt, instances: n as u32, collide: cfg.collides(step + j) as u32 };
+                let u = StepUniform { step: step + j, dt: cfg.dt, running: na, collide: cfg.collides(step + j) as u32 };
                 let at = (j as u64 * self.uniform_stride) as usize;
                 data[at..at + 16].copy_from_slice(bytemuck::bytes_of(&u));
             }
             ctx.queue.write_buffer(&uniform, 0, &data);
+            ctx.queue.write_buffer(&active_buf, 0, bytemuck::cast_slice(&active));
+            let particle_groups = (na * PARTICLES).div_ceil(WORKGROUP);
+            let constraint_groups = self.kernel.workgroups(na);
+            let cell_groups = (na * HASH_CELLS as u32).div_ceil(WORKGROUP);
             let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("substeps") });
             {
                 let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("substeps"), timestamp_writes: None });
@@ -429,7 +437,7 @@ impl Simulator {
                         let off_after = [((j + 1) as u64 * self.uniform_stride) as u32];
                         pass.set_pipeline(&self.check.pipeline);
                         pass.set_bind_group(0, &check_bg[1 - parity], &off_after);
-                        pass.dispatch_workgroups(n as u32, 1, 1);
+                        pass.dispatch_workgroups(na, 1, 1);
                     }
                 }
             }
@@ -438,7 +446,23 @@ impl Simulator {
             progress(step);
             let bytes = ctx.read_buffer_via(&state, &state_staging, state_bytes)?;
             let states: &[InstanceState] = bytemuck::cast_slice(&bytes);
-            if states.iter().all(|s| s.done != 0) {
+            // Retire the cloths that finished: after this they are never dispatched, so both
+            // position buffers must hold their final positions (the ping-pong stops for them).
+            let latest = &pos[(step % 2) as usize];
+            let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("retire cloths") });
+            let cloth_bytes = PARTICLES as u64 * VEC4;
+            let before = active.len();
+            active.retain(|&k| {
+                let finished = states[k as usize].done != 0;
+                if finished {
+                    enc.copy_buffer_to_buffer(latest, k as u64 * cloth_bytes, &pos[1 - (step % 2) as usize], k as u64 * cloth_bytes, cloth_bytes);
+                }
+                !finished
+            });
+            if active.len() < before {
+                ctx.queue.submit([enc.finish()]);
+            }
+            if active.is_empty() {
                 break;
             }
         }

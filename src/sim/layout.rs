@@ -120,8 +120,8 @@ gpu_struct! {
         pub step: u32,
         /// Substep length, s.
         pub dt: f32,
-        /// Instances in this chunk.
-        pub instances: u32,
+        /// Cloths in the running list (`running` in the shaders): those not yet done when this submission began.
+        pub running: u32,
         /// 1 on substeps that rebuild the hash grid and resolve self-collisions.
         pub collide: u32,
     }
