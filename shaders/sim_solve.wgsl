@@ -160,16 +160,18 @@ fn collide(@builtin(global_invocation_id) gid: vec3<u32>) {
 
     // 5. Layers: keep other layers `self_distance` away along this particle's normal, looking in
     // the 3×3 hash cells around it (cpu.rs::layer_intrusion).
-    // The normal serves only the layer pass and its friction: skipped on substeps without one.
+    // The normal serves only the gather and its friction: computed only on substeps with a layer
+    // pass, for particles whose neighbourhood holds another layer (elsewhere the gather would find
+    // nothing and change nothing).
+    let home = hash_cell(xi);
     var nrm4 = vec4<f32>(0.0);
-    if step_u.collide != 0u {
+    if step_u.collide != 0u && !only_grid_neighbours(inst, home, i, j) {
         nrm4 = surface_normal(base, i, j);
     }
     let nrm = nrm4.xyz;
     var lift_up = 0.0;
     var lift_down = 0.0;
-    let home = hash_cell(xi);
-    if nrm4.w > 0.5 && !only_grid_neighbours(inst, home, i, j) {
+    if nrm4.w > 0.5 {
         for (var oy = -1; oy <= 1; oy++) {
             for (var ox = -1; ox <= 1; ox++) {
                 let c = wrap_cell(home + vec2<i32>(ox, oy));
