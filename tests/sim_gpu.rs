@@ -74,8 +74,7 @@ fn a_cloth_finished_early_keeps_its_final_positions() {
     use cloth_gpu::sim::gpu::SUBMIT_STEPS;
     let ctx = ctx();
     let cfg = SimConfig::default();
-    let mut a = idle_params(&cfg, 1, 0);
-    (a.t_descend, a.t_push, a.t_dwell, a.t_lift) = (0.001, 0.001, 0.0, 0.001);
+    let mut a = settling_params(&cfg, 1, 0);
     let mut b = a;
     // Done at the check after substep SUBMIT_STEPS, not at the one before.
     a.t_settle_max = (SUBMIT_STEPS - cfg.check_interval / 2) as f32 * cfg.dt - 0.003;
@@ -102,9 +101,7 @@ fn gpu_settle_decisions_match_the_cpu_reference() {
     // A flat cloth at rest, and one let go 3 mm above the table: the first is still at its first
     // check after the lift time, the second once it has landed (displacement since the previous
     // check, so the GPU must carry each check's positions to the next).
-    let mut prm = idle_params(&cfg, 1, 0);
-    // An effector that is done within 3 ms, so settling is judged from the start.
-    (prm.t_descend, prm.t_push, prm.t_dwell, prm.t_lift) = (0.001, 0.001, 0.0, 0.001);
+    let prm = settling_params(&cfg, 1, 0);
     let params = vec![prm, prm];
     let mut start: Vec<[f32; 4]> = params.iter().flat_map(initial_positions).collect();
     for p in &mut start[PARTICLES as usize..] {

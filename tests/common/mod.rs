@@ -27,6 +27,14 @@ pub fn idle_params(cfg: &SimConfig, seed: u64, i: u64) -> InstanceParams {
     p[0]
 }
 
+/// Like `idle_params`, with the effector's phases over within 3 ms, so settling is judged from the
+/// start.
+pub fn settling_params(cfg: &SimConfig, seed: u64, i: u64) -> InstanceParams {
+    let mut p = idle_params(cfg, seed, i);
+    (p.t_descend, p.t_push, p.t_dwell, p.t_lift) = (0.001, 0.001, 0.0, 0.001);
+    p
+}
+
 pub fn max_abs_diff(a: &[[f32; 4]], b: &[[f32; 4]]) -> f32 {
     a.iter().zip(b).flat_map(|(p, q)| (0..3).map(move |k| (p[k] - q[k]).abs())).fold(0.0, f32::max)
 }
