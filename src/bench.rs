@@ -15,7 +15,11 @@ pub struct SimBenchRow {
     pub particles: u64,
     /// Substeps executed by the longest-running chunk.
     pub substeps: u32,
+    /// Substeps an instance ran until it was done, averaged over the instances: finished cloths
+    /// are no longer stepped, so this, not `substeps`, is the work done.
+    pub mean_substeps: f64,
     pub wall_s: f64,
+    /// Particle-substeps executed per second: `particles × mean_substeps / wall_s`.
     pub particle_substeps_per_s: f64,
     /// Whole scenarios (press, push, lift, settle) per second.
     pub samples_per_s: f64,
@@ -33,13 +37,16 @@ pub struct SimBenchRow {
 
 fn row(solver: &str, adapter: &str, n: u64, out: &SimOutput, wall: f64) -> SimBenchRow {
     let particles = n * PARTICLES as u64;
+    let ran = |s: &crate::sim::layout::InstanceState| if s.done != 0 { s.done_step } else { out.substeps };
+    let mean_substeps = out.states.iter().map(|s| ran(s) as f64).sum::<f64>() / n as f64;
     SimBenchRow {
         solver: solver.to_string(),
         instances: n,
         particles,
         substeps: out.substeps,
+        mean_substeps,
         wall_s: wall,
-        particle_substeps_per_s: particles as f64 * out.substeps as f64 / wall,
+        particle_substeps_per_s: particles as f64 * mean_substeps / wall,
         samples_per_s: n as f64 / wall,
         ms_per_sample: 1e3 * wall / n as f64,
         settled: out.states.iter().filter(|s| s.settled != 0).count() as u64,

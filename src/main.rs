@@ -378,15 +378,15 @@ fn bench_sim(counts: Vec<u64>, seed: u64, cpu_max: u64, json: bool, gpu: GpuArgs
     let ctx = GpuContext::new(gpu.adapter)?;
     if !json {
         eprintln!("adapter: {}", ctx.describe());
-        println!("{:>14} {:>9} {:>9} {:>9} {:>10} {:>14} {:>10} {:>8}", "solver", "instances", "substeps", "wall_s", "samples/s", "part·substep/s", "ms/sample", "gpu/cpu");
+        println!("{:>14} {:>9} {:>9} {:>7} {:>9} {:>10} {:>14} {:>10} {:>8}", "solver", "instances", "substeps", "mean", "wall_s", "samples/s", "part·substep/s", "ms/sample", "gpu/cpu");
     }
     bench::bench_sim(&ctx, &cfg, &counts, seed, cpu_max, &mut |r| {
         if json {
             println!("{}", serde_json::to_string(r).unwrap());
         } else {
             println!(
-                "{:>14} {:>9} {:>9} {:>9.3} {:>10.2} {:>14.3e} {:>10.2} {:>8}",
-                r.solver, r.instances, r.substeps, r.wall_s, r.samples_per_s, r.particle_substeps_per_s, r.ms_per_sample,
+                "{:>14} {:>9} {:>9} {:>7.0} {:>9.3} {:>10.2} {:>14.3e} {:>10.2} {:>8}",
+                r.solver, r.instances, r.substeps, r.mean_substeps, r.wall_s, r.samples_per_s, r.particle_substeps_per_s, r.ms_per_sample,
                 r.gpu_cpu_ratio.map(|x| format!("{x:.1}×")).unwrap_or_default()
             );
         }

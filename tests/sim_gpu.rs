@@ -315,9 +315,11 @@ fn bench_sim_rows_carry_the_documented_keys() {
     let ratio = cpu.gpu_cpu_ratio.unwrap();
     assert!((ratio - gpu.samples_per_s / cpu.samples_per_s).abs() < 1e-9 * ratio);
     let json = serde_json::to_value(gpu).unwrap();
-    for key in ["solver", "instances", "particles", "substeps", "wall_s", "particle_substeps_per_s", "samples_per_s", "ms_per_sample", "settled", "adapter", "constraint_kernel"] {
+    for key in ["solver", "instances", "particles", "substeps", "mean_substeps", "wall_s", "particle_substeps_per_s", "samples_per_s", "ms_per_sample", "settled", "adapter", "constraint_kernel"] {
         assert!(json.get(key).is_some(), "missing {key}");
     }
     assert_eq!(gpu.particles, PARTICLES as u64);
-    assert!((gpu.particle_substeps_per_s - gpu.particles as f64 * gpu.substeps as f64 / gpu.wall_s).abs() < 1e-6 * gpu.particle_substeps_per_s);
+    // One instance: it ran until it was done, and that is the batch's length.
+    assert_eq!(gpu.mean_substeps, gpu.substeps as f64);
+    assert!((gpu.particle_substeps_per_s - gpu.particles as f64 * gpu.mean_substeps / gpu.wall_s).abs() < 1e-6 * gpu.particle_substeps_per_s);
 }
