@@ -319,7 +319,8 @@ fn bench_sim_rows_carry_the_documented_keys() {
         assert!(json.get(key).is_some(), "missing {key}");
     }
     assert_eq!(gpu.particles, PARTICLES as u64);
-    // One instance: it ran until it was done, and that is the batch's length.
-    assert_eq!(gpu.mean_substeps, gpu.substeps as f64);
+    // One instance: done at a check, within the last submission of the batch.
+    let submit = cloth_gpu::sim::gpu::SUBMIT_STEPS as f64;
+    assert!(gpu.mean_substeps <= gpu.substeps as f64 && gpu.mean_substeps > gpu.substeps as f64 - submit, "{} of {}", gpu.mean_substeps, gpu.substeps);
     assert!((gpu.particle_substeps_per_s - gpu.particles as f64 * gpu.mean_substeps / gpu.wall_s).abs() < 1e-6 * gpu.particle_substeps_per_s);
 }

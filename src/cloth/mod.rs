@@ -162,7 +162,9 @@ pub struct Material {
     pub self_distance: f32,
     /// Friction coefficient between touching layers of the cloth (a fold on the cloth below).
     pub self_friction: f32,
-    /// Static and kinetic friction coefficients, cloth on table.
+    /// Static and kinetic friction coefficients, cloth on table. The defaults (1.1, 0.9) are
+    /// cotton on a rubber mat or felt; at 0.8/0.6 (bare wood) most pushes under 2 cm spring back
+    /// once the effector lifts.
     pub table_static_friction: f32,
     pub table_kinetic_friction: f32,
     /// Static and kinetic friction coefficients, effector on cloth.
@@ -185,8 +187,8 @@ impl Default for Material {
             roughness: 0.00005,
             self_distance: 0.003,
             self_friction: 0.5,
-            table_static_friction: 0.8,
-            table_kinetic_friction: 0.6,
+            table_static_friction: 1.1,
+            table_kinetic_friction: 0.9,
             effector_static_friction: 1.0,
             effector_kinetic_friction: 0.8,
         }
