@@ -372,7 +372,7 @@ impl Simulator {
         // The cloths not yet done, packed, rewritten before each submission: every kernel runs over
         // these only, so finished cloths cost nothing while the slowest settle.
         let all: Vec<u32> = (0..n as u32).collect();
-        let active_buf = init("active cloths", bytemuck::cast_slice(&all), wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST);
+        let running_buf = init("running cloths", bytemuck::cast_slice(&all), wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST);
         let uniform = dev.create_buffer(&wgpu::BufferDescriptor {
             label: Some("step uniforms"),
             size: self.uniform_stride * (SUBMIT_STEPS as u64 + 1),
@@ -380,7 +380,7 @@ impl Simulator {
             mapped_at_creation: false,
         });
         // Ping-pong: parity k reads positions k and writes positions 1 − k.
-        let grid_bg: Vec<wgpu::BindGroup> = (0..2).map(|k| bind(dev, "grid bind group", &self.grid.layout, &[&uniform], &[&state, &pos[k], &grid_count, &grid_slot, &grid_span, &active_buf])).collect();
+        let grid_bg: Vec<wgpu::BindGroup> = (0..2).map(|k| bind(dev, "grid bind group", &self.grid.layout, &[&uniform], &[&state, &pos[k], &grid_count, &grid_slot, &grid_span, &running_buf])).collect();
         let solve_u = init(
             "solve uniform",
             bytemuck::bytes_of(&SolveUniform { passes: self.pass_count, iterations: cfg.iterations, _pad0: 0, _pad1: 0 }),
@@ -388,29 +388,29 @@ impl Simulator {
         );
         let solve_bg: Vec<wgpu::BindGroup> = (0..2)
             .map(|k| {
-                let storage = [&params_buf, &state, &pos[k], &vel, &pred, &pos[1 - k], &grid_count, &grid_slot, &self.edges, &self.passes, &grid_span, &active_buf];
+                let storage = [&params_buf, &state, &pos[k], &vel, &pred, &pos[1 - k], &grid_count, &grid_slot, &self.edges, &self.passes, &grid_span, &running_buf];
                 bind(dev, "solve bind group", &self.solve.layout, &[&uniform, &solve_u], &storage)
             })
             .collect();
         let check_bg: Vec<wgpu::BindGroup> =
-            (0..2).map(|k| bind(dev, "check bind group", &self.check.layout, &[&uniform], &[&params_buf, &state, &pos[k], &vel, &grid_count, &anchor, &active_buf])).collect();
+            (0..2).map(|k| bind(dev, "check bind group", &self.check.layout, &[&uniform], &[&params_buf, &state, &pos[k], &vel, &grid_count, &anchor, &running_buf])).collect();
 
         let max_steps = cfg.max_substeps(params).min(limit.unwrap_or(u32::MAX));
         let state_bytes = (n * std::mem::size_of::<InstanceState>()) as u64;
         let state_staging = ctx.staging_buffer(state_bytes);
         let mut data = vec![0u8; uniform.size() as usize];
         let mut step = 0u32;
-        let mut active = all;
+        let mut running = all;
         while step < max_steps {
             let count = SUBMIT_STEPS.min(max_steps - step);
-            let na = active.len() as u32;
+            let na = running.len() as u32;
             for j in 0..=count {
                 let u = StepUniform { step: step + j, dt: cfg.dt, running: na, collide: cfg.collides(step + j) as u32 };
                 let at = (j as u64 * self.uniform_stride) as usize;
                 data[at..at + 16].copy_from_slice(bytemuck::bytes_of(&u));
             }
             ctx.queue.write_buffer(&uniform, 0, &data);
-            ctx.queue.write_buffer(&active_buf, 0, bytemuck::cast_slice(&active));
+            ctx.queue.write_buffer(&running_buf, 0, bytemuck::cast_slice(&running));
             let particle_groups = (na * PARTICLES).div_ceil(WORKGROUP);
             let constraint_groups = self.kernel.workgroups(na);
             let cell_groups = (na * HASH_CELLS as u32).div_ceil(WORKGROUP);
@@ -451,18 +451,18 @@ impl Simulator {
             let latest = &pos[(step % 2) as usize];
             let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("retire cloths") });
             let cloth_bytes = PARTICLES as u64 * VEC4;
-            let before = active.len();
-            active.retain(|&k| {
+            let before = running.len();
+            running.retain(|&k| {
                 let finished = states[k as usize].done != 0;
                 if finished {
                     enc.copy_buffer_to_buffer(latest, k as u64 * cloth_bytes, &pos[1 - (step % 2) as usize], k as u64 * cloth_bytes, cloth_bytes);
                 }
                 !finished
             });
-            if active.len() < before {
+            if running.len() < before {
                 ctx.queue.submit([enc.finish()]);
             }
-            if active.is_empty() {
+            if running.is_empty() {
                 break;
             }
         }
