@@ -68,3 +68,8 @@ fn hash_cell(x: vec3<f32>) -> vec2<i32> {
     let c = vec2<i32>(floor(x.xy / HASH_CELL));
     return wrap_cell(c);
 }
+
+// Index into cloth `inst`'s slice of the hash-grid buffers of wrapped cell `c`.
+fn cell_index(inst: u32, c: vec2<i32>) -> u32 {
+    return inst * HASH_CELLS + u32(c.y) * HASH_DIM + u32(c.x);
+}

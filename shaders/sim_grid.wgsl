@@ -33,8 +33,7 @@ fn insert(@builtin(global_invocation_id) gid: vec3<u32>) {
         return;
     }
     let p = gid.x % PARTICLES;
-    let c = hash_cell(pos[inst * PARTICLES + p].xyz);
-    let cell = inst * HASH_CELLS + u32(c.y) * HASH_DIM + u32(c.x);
+    let cell = cell_index(inst, hash_cell(pos[inst * PARTICLES + p].xyz));
     atomicOr(&grid_span[2u * cell], 1u << (p / GRID_N));
     atomicOr(&grid_span[2u * cell + 1u], 1u << (p % GRID_N));
     let slot = atomicAdd(&grid_count[cell], 1u);

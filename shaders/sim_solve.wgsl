@@ -174,8 +174,7 @@ fn collide(@builtin(global_invocation_id) gid: vec3<u32>) {
     if nrm4.w > 0.5 {
         for (var oy = -1; oy <= 1; oy++) {
             for (var ox = -1; ox <= 1; ox++) {
-                let c = wrap_cell(home + vec2<i32>(ox, oy));
-                let cell = inst * HASH_CELLS + u32(c.y) * HASH_DIM + u32(c.x);
+                let cell = cell_index(inst, wrap_cell(home + vec2<i32>(ox, oy)));
                 let count = min(grid_count[cell], HASH_CAPACITY);
                 for (var s = 0u; s < count; s++) {
                     let o = grid_slot[cell * HASH_CAPACITY + s];
@@ -311,8 +310,7 @@ fn only_grid_neighbours(inst: u32, home: vec2<i32>, i: i32, j: i32) -> bool {
     var cols = 0u;
     for (var oy = -1; oy <= 1; oy++) {
         for (var ox = -1; ox <= 1; ox++) {
-            let c = wrap_cell(home + vec2<i32>(ox, oy));
-            let cell = inst * HASH_CELLS + u32(c.y) * HASH_DIM + u32(c.x);
+            let cell = cell_index(inst, wrap_cell(home + vec2<i32>(ox, oy)));
             rows |= grid_span[2u * cell];
             cols |= grid_span[2u * cell + 1u];
         }

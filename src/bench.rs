@@ -2,6 +2,7 @@
 
 use crate::cloth::PARTICLES;
 use crate::gpu::GpuContext;
+use crate::sim::layout::InstanceState;
 use crate::sim::{cpu, gpu::Simulator, SimConfig, SimOutput};
 use serde::Serialize;
 use std::time::Instant;
@@ -37,7 +38,8 @@ pub struct SimBenchRow {
 
 fn row(solver: &str, adapter: &str, n: u64, out: &SimOutput, wall: f64) -> SimBenchRow {
     let particles = n * PARTICLES as u64;
-    let ran = |s: &crate::sim::layout::InstanceState| if s.done != 0 { s.done_step } else { out.substeps };
+    // An instance not done by the end ran every substep.
+    let ran = |s: &InstanceState| if s.done != 0 { s.done_step } else { out.substeps };
     let mean_substeps = out.states.iter().map(|s| ran(s) as f64).sum::<f64>() / n as f64;
     SimBenchRow {
         solver: solver.to_string(),

@@ -5,6 +5,7 @@ mod common;
 use cloth_gpu::cloth::{self, mesh, PARTICLES};
 use cloth_gpu::sim::health::{assess, HealthLimits};
 use cloth_gpu::sim::gpu::{ConstraintKernel, Simulator};
+use cloth_gpu::sim::layout::InstanceParams;
 use cloth_gpu::sim::{cpu, initial_positions, SimConfig};
 use common::*;
 
@@ -79,7 +80,7 @@ fn a_cloth_finished_early_keeps_its_final_positions() {
     // Done at the check after substep SUBMIT_STEPS, not at the one before.
     a.t_settle_max = (SUBMIT_STEPS - cfg.check_interval / 2) as f32 * cfg.dt - 0.003;
     b.t_settle_max = 1.0;
-    let dropped = |prm: &cloth_gpu::sim::layout::InstanceParams| initial_positions(prm).into_iter().map(|p| [p[0], p[1], p[2] + 0.02, 1.0]).collect::<Vec<_>>();
+    let dropped = |prm: &InstanceParams| initial_positions(prm).into_iter().map(|p| [p[0], p[1], p[2] + 0.02, 1.0]).collect::<Vec<_>>();
     let sim = Simulator::new(&ctx);
     let alone = sim.run_chunk(&ctx, &cfg, &[a], Some(&dropped(&a)), None, &mut |_| {}).unwrap();
     assert_eq!(alone.substeps, SUBMIT_STEPS, "A must finish at the end of the first submission");

@@ -448,20 +448,17 @@ impl Simulator {
             let states: &[InstanceState] = bytemuck::cast_slice(&bytes);
             // Retire the cloths that finished: after this they are never dispatched, so both
             // position buffers must hold their final positions (the ping-pong stops for them).
-            let latest = &pos[(step % 2) as usize];
-            let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("retire cloths") });
-            let cloth_bytes = PARTICLES as u64 * VEC4;
-            let before = running.len();
-            running.retain(|&k| {
-                let finished = states[k as usize].done != 0;
-                if finished {
-                    enc.copy_buffer_to_buffer(latest, k as u64 * cloth_bytes, &pos[1 - (step % 2) as usize], k as u64 * cloth_bytes, cloth_bytes);
+            let (finished, still): (Vec<u32>, Vec<u32>) = running.iter().partition(|&&k| states[k as usize].done != 0);
+            if !finished.is_empty() {
+                let (latest, other) = (&pos[(step % 2) as usize], &pos[1 - (step % 2) as usize]);
+                let cloth_bytes = PARTICLES as u64 * VEC4;
+                let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("retire cloths") });
+                for k in finished {
+                    enc.copy_buffer_to_buffer(latest, k as u64 * cloth_bytes, other, k as u64 * cloth_bytes, cloth_bytes);
                 }
-                !finished
-            });
-            if running.len() < before {
                 ctx.queue.submit([enc.finish()]);
             }
+            running = still;
             if running.is_empty() {
                 break;
             }
