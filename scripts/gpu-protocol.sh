@@ -1,24 +1,27 @@
 #!/usr/bin/env bash
 # The reference protocol end to end, into one folder: generate 3000 training and 200 test samples,
-# train the paper's CNN with early stopping, evaluate like the paper, then smooth in closed loop.
+# train a network (the paper's CNN unless --model) with early stopping, evaluate like the paper, then smooth.
 #
-#   scripts/gpu-protocol.sh [--reduced] [--out DIR] [--time-limit SECONDS]
+#   scripts/gpu-protocol.sh [--reduced] [--out DIR] [--time-limit SECONDS] [--model paper|keypoint]
 #
 # Full protocol (a GPU machine): training is capped at --time-limit seconds (default 360) so the
 # whole script fits 10 minutes; the cap and the epochs it allowed are in DIR/report/.
-# --reduced: the 2-core CPU protocol (fewer samples and epochs, same model; under 30 minutes).
+# --reduced: the 2-core CPU protocol (fewer samples and epochs; under 30 minutes).
+# --model: the network to train (default paper, the reference's CNN; keypoint is ours).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 reduced=0
 out=protocol
 time_limit=""
+model=paper
 while [ $# -gt 0 ]; do
     case "$1" in
         --reduced) reduced=1 ;;
         --out) out="$2"; shift ;;
         --time-limit) time_limit="$2"; shift ;;
-        -h|--help) sed -n 2,10p "$0"; exit 0 ;;
+        --model) model="$2"; shift ;;
+        -h|--help) sed -n 2,11p "$0"; exit 0 ;;
         *) echo "error: unknown argument $1 (see --help)" >&2; exit 2 ;;
     esac
     shift
@@ -40,8 +43,8 @@ stamp() { echo "[$(( $(date +%s) - start )) s] $*" | tee -a "$log"; }
 stamp "generate $train_n training samples (seed 1) and $test_n test samples (seed 2)"
 "$bin" generate --instances "$train_n" --out "$out/data/train" --seed 1 2>>"$log" | tee -a "$log"
 "$bin" generate --instances "$test_n" --out "$out/data/test" --seed 2 2>>"$log" | tee -a "$log"
-stamp "train (at most $epochs epochs, patience $patience, time limit $limit s)"
-"$bin" train --data "$out/data/train" --out "$out/run" --epochs "$epochs" --patience "$patience" --time-limit "$limit" 2>>"$log" | tee -a "$log"
+stamp "train the $model network (at most $epochs epochs, patience $patience, time limit $limit s)"
+"$bin" train --data "$out/data/train" --out "$out/run" --model "$model" --epochs "$epochs" --patience "$patience" --time-limit "$limit" 2>>"$log" | tee -a "$log"
 stamp "evaluate on the test set"
 "$bin" evaluate --model "$out/run" --data "$out/data/test" --out "$out/report" 2>>"$log" | tee -a "$log"
 stamp "smooth $smooth_n test cloths in closed loop"

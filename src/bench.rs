@@ -2,6 +2,7 @@
 
 use crate::cloth::PARTICLES;
 use crate::gpu::GpuContext;
+use crate::learn::model::ModelKind;
 use crate::sim::layout::InstanceState;
 use crate::sim::{cpu, gpu::Simulator, SimConfig, SimOutput};
 use serde::Serialize;
@@ -92,6 +93,8 @@ pub fn bench_sim(ctx: &GpuContext, cfg: &SimConfig, counts: &[u64], seed: u64, c
 pub struct TrainBenchRow {
     /// "wgpu" or "flex".
     pub backend: String,
+    /// The network measured.
+    pub model: ModelKind,
     /// "train" (forward, backward, Adam step) or "infer" (forward only).
     pub task: String,
     pub batch: usize,
@@ -105,14 +108,15 @@ pub struct TrainBenchRow {
     pub vs_pytorch_cpu: Option<f64>,
 }
 
-/// The paper's CNN on random 256² images: training img/s at each training batch and inference
-/// img/s at each inference batch, `steps` timed steps after one warm-up.
-pub fn bench_train(dev: &crate::learn::LearnDevice, device_name: &str, train_batches: &[usize], infer_batches: &[usize], steps: usize, emit: &mut dyn FnMut(&TrainBenchRow)) -> crate::Result<()> {
-    use crate::learn::{inference::predict_normalised, model::PaperCnn, training};
-    let pytorch = |task: &str, b: usize| match (task, b) {
-        ("train", 10) => Some(29.9),
-        ("train", 64) => Some(34.1),
-        ("infer", 64) => Some(62.8),
+/// Each network of `models` on random 256² images: training img/s at each training batch and
+/// inference img/s at each inference batch, `steps` timed steps after one warm-up.
+pub fn bench_train(dev: &crate::learn::LearnDevice, device_name: &str, models: &[ModelKind], train_batches: &[usize], infer_batches: &[usize], steps: usize, emit: &mut dyn FnMut(&TrainBenchRow)) -> crate::Result<()> {
+    use crate::learn::{inference::predict_normalised, model::Net, training};
+    // PyTorch's figures are for the paper's CNN only.
+    let pytorch = |model: ModelKind, task: &str, b: usize| match (model, task, b) {
+        (ModelKind::Paper, "train", 10) => Some(29.9),
+        (ModelKind::Paper, "train", 64) => Some(34.1),
+        (ModelKind::Paper, "infer", 64) => Some(62.8),
         _ => None,
     };
     let max_b = train_batches.iter().chain(infer_batches).copied().max().unwrap_or(1);
@@ -122,37 +126,48 @@ pub fn bench_train(dev: &crate::learn::LearnDevice, device_name: &str, train_bat
     let set = crate::learn::data::ImageSet::from_memory(256, images, targets);
     let ad = dev.autodiff();
     ad.seed(1);
-    for &b in train_batches {
-        let mut model = PaperCnn::new(&ad);
-        let mut optim = training::new_optimizer(&training::TrainConfig::default());
-        let idx: Vec<usize> = (0..b).collect();
-        let per_pass = dev.images_per_pass().min(b);
-        let mut time = 0.0;
-        for s in 0..=steps {
-            let t = Instant::now();
-            let (m, _) = training::step(model, &mut optim, &set, &idx, per_pass, 1e-4, &ad);
-            model = m;
-            dev.sync()?;
-            if s > 0 {
-                time += t.elapsed().as_secs_f64();
+    for &kind in models {
+        let row = |task: &str, batch: usize, images_per_pass: usize, rate: f64| TrainBenchRow {
+            backend: dev.name.into(),
+            model: kind,
+            task: task.into(),
+            batch,
+            images_per_pass,
+            img_per_s: rate,
+            steps,
+            device: device_name.into(),
+            vs_pytorch_cpu: pytorch(kind, task, batch).map(|p| rate / p),
+        };
+        for &b in train_batches {
+            let mut model = Net::new(kind, &ad);
+            let mut optim = training::new_optimizer(&training::TrainConfig::default());
+            let idx: Vec<usize> = (0..b).collect();
+            let per_pass = dev.images_per_pass(kind, 256).min(b);
+            let mut time = 0.0;
+            for s in 0..=steps {
+                let t = Instant::now();
+                let (m, _) = training::step(model, &mut optim, &set, &idx, per_pass, 1e-4, &ad);
+                model = m;
+                dev.sync()?;
+                if s > 0 {
+                    time += t.elapsed().as_secs_f64();
+                }
             }
+            emit(&row("train", b, per_pass, (b * steps) as f64 / time));
         }
-        let rate = (b * steps) as f64 / time;
-        emit(&TrainBenchRow { backend: dev.name.into(), task: "train".into(), batch: b, images_per_pass: per_pass, img_per_s: rate, steps, device: device_name.into(), vs_pytorch_cpu: pytorch("train", b).map(|p| rate / p) });
-    }
-    let model = PaperCnn::new(&dev.device);
-    for &b in infer_batches {
-        let refs: Vec<&[u8]> = set.images[..b].iter().map(|i| i.as_slice()).collect();
-        let mut time = 0.0;
-        for s in 0..=steps {
-            let t = Instant::now();
-            predict_normalised(&model, &refs, 256, dev)?;
-            if s > 0 {
-                time += t.elapsed().as_secs_f64();
+        let model = Net::new(kind, &dev.device);
+        for &b in infer_batches {
+            let refs: Vec<&[u8]> = set.images[..b].iter().map(|i| i.as_slice()).collect();
+            let mut time = 0.0;
+            for s in 0..=steps {
+                let t = Instant::now();
+                predict_normalised(&model, &refs, 256, dev)?;
+                if s > 0 {
+                    time += t.elapsed().as_secs_f64();
+                }
             }
+            emit(&row("infer", b, dev.images_per_pass(kind, 256).min(b).min(64), (b * steps) as f64 / time));
         }
-        let rate = (b * steps) as f64 / time;
-        emit(&TrainBenchRow { backend: dev.name.into(), task: "infer".into(), batch: b, images_per_pass: dev.images_per_pass().min(b).min(64), img_per_s: rate, steps, device: device_name.into(), vs_pytorch_cpu: pytorch("infer", b).map(|p| rate / p) });
     }
     Ok(())
 }

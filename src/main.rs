@@ -56,7 +56,7 @@ impl LearnArgs {
             eprintln!("adapter: {}", c.describe());
         }
         let dev = LearnDevice::new(ctx.as_ref(), self.backend)?;
-        eprintln!("learning on Burn {} ({} images per pass at most)", dev.name, dev.images_per_pass());
+        eprintln!("learning on Burn {}", dev.name);
         Ok((ctx, dev))
     }
 }
@@ -132,7 +132,7 @@ enum Command {
         #[arg(long, default_value_t = 16, value_parser = clap::value_parser!(u64).range(1..=1024))]
         count: u64,
     },
-    /// Train the reference CNN on a dataset (resumes from the run's checkpoint after a kill).
+    /// Train a network on a dataset (resumes from the run's checkpoint after a kill).
     Train {
         /// Dataset folder (labels.csv, images/, manifest.json).
         #[arg(long, default_value = "data/train")]
@@ -143,9 +143,10 @@ enum Command {
         /// Most epochs (the reference: 1500).
         #[arg(long, default_value_t = 1500, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
         epochs: u64,
-        /// Adam's learning rate (the reference: 1e-7, which barely moves; see the README).
-        #[arg(long, default_value_t = 3e-4)]
-        lr: f64,
+        /// Adam's learning rate [default: 3e-4 for paper, 1e-3 for keypoint] (the reference:
+        /// 1e-7, which barely moves; see the README).
+        #[arg(long)]
+        lr: Option<f64>,
         /// Images per optimiser step (split into smaller passes where the device needs it).
         #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..=4096))]
         batch: u64,
@@ -167,7 +168,7 @@ enum Command {
         /// Learn the targets themselves, not their offset from the training mean.
         #[arg(long)]
         no_center: bool,
-        /// Network (only the reference's CNN so far).
+        /// Network: `paper`, the reference's CNN; `keypoint`, ours (heatmaps and soft-argmax).
         #[arg(long, value_enum, default_value_t = ModelKind::Paper)]
         model: ModelKind,
         /// Start afresh in a run folder that holds another run.
@@ -242,8 +243,11 @@ enum BenchWhat {
         #[command(flatten)]
         gpu: GpuArgs,
     },
-    /// The paper's CNN on random images: training img/s (batch 10, 64) and inference img/s (64).
+    /// The networks on random images: training img/s (batch 10, 64) and inference img/s (64).
     Train {
+        /// Networks to measure (comma-separated).
+        #[arg(long, value_delimiter = ',', default_value = "paper,keypoint")]
+        models: Vec<ModelKind>,
         /// Backends to measure (comma-separated; wgpu needs an adapter).
         #[arg(long, value_delimiter = ',', default_value = "flex,wgpu")]
         backends: Vec<BackendChoice>,
@@ -564,7 +568,7 @@ fn main() {
         })(),
         Command::Train { data, out, epochs, lr, batch, seed, patience, val_fraction, max_train_samples, time_limit, no_center, model, force, learn } => {
             let cfg = TrainConfig {
-                lr,
+                lr: lr.unwrap_or(model.default_lr()),
                 batch: batch as usize,
                 max_epochs: epochs as usize,
                 patience: patience as usize,
@@ -602,7 +606,7 @@ fn main() {
             println!("report: {}", out.join("smooth.md").display());
             Ok(())
         })(),
-        Command::Bench { what: BenchWhat::Train { backends, train_batches, infer_batches, steps, json, adapter } } => (|| {
+        Command::Bench { what: BenchWhat::Train { models, backends, train_batches, infer_batches, steps, json, adapter } } => (|| {
             if steps == 0 || train_batches.contains(&0) || infer_batches.contains(&0) {
                 return Err(Error::InvalidParameter("--steps and batch sizes must be at least 1".into()).into());
             }
@@ -618,11 +622,11 @@ fn main() {
                     }
                 };
                 let name = if dev.name == "flex" { format!("CPU, {} threads", std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)) } else { ctx.as_ref().map(|c| c.describe()).unwrap_or_default() };
-                bench::bench_train(&dev, &name, &train_batches, &infer_batches, steps, &mut |r| {
+                bench::bench_train(&dev, &name, &models, &train_batches, &infer_batches, steps, &mut |r| {
                     if json {
                         println!("{}", serde_json::to_string(r).unwrap());
                     } else {
-                        println!("{:>5} {:>5} batch {:>4} ({:>3}/pass): {:>8.2} img/s{}  [{}]", r.backend, r.task, r.batch, r.images_per_pass, r.img_per_s,
+                        println!("{:>5} {:>8} {:>5} batch {:>4} ({:>3}/pass): {:>8.2} img/s{}  [{}]", r.backend, format!("{:?}", r.model).to_lowercase(), r.task, r.batch, r.images_per_pass, r.img_per_s,
                             r.vs_pytorch_cpu.map(|x| format!(" = {x:.2}× PyTorch CPU")).unwrap_or_default(), r.device);
                     }
                 })?;

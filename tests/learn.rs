@@ -4,7 +4,7 @@
 
 use cloth_gpu::learn::data::ImageSet;
 use cloth_gpu::learn::inference::{predict_normalised, Predictor};
-use cloth_gpu::learn::model::PaperCnn;
+use cloth_gpu::learn::model::{ModelKind, Net};
 use cloth_gpu::learn::training::{new_optimizer, step, train, TrainConfig};
 use cloth_gpu::learn::{BackendChoice, LearnDevice};
 use burn::prelude::*;
@@ -17,28 +17,63 @@ fn flex() -> LearnDevice {
     LearnDevice::new(None, BackendChoice::Flex).unwrap()
 }
 
-#[test]
-fn the_model_overfits_a_tiny_batch() {
-    let dir = tmp("overfit");
+fn overfits_a_tiny_batch(kind: ModelKind, lr: f64) {
+    let dir = tmp(&format!("overfit-{kind:?}"));
     synthetic_dataset(&dir, 4, 3);
     let set = ImageSet::load(&dir).unwrap();
     let dev = flex();
     let ad = dev.autodiff();
     ad.seed(5);
-    let mut model = PaperCnn::new(&ad);
+    let mut model = Net::new(kind, &ad);
     let cfg = TrainConfig { weight_decay: 0.0, ..TrainConfig::default() };
     let mut optim = new_optimizer(&cfg);
     let idx: Vec<usize> = (0..4).collect();
     let mut losses = Vec::new();
     for _ in 0..60 {
-        let (m, loss) = step(model, &mut optim, &set, &idx, 4, 5e-4, &ad);
+        let (m, loss) = step(model, &mut optim, &set, &idx, 4, lr, &ad);
         model = m;
         losses.push(loss);
     }
     let first = losses[0];
     let last = losses[losses.len() - 5..].iter().copied().fold(f32::MAX, f32::min);
-    assert!(last * 10.0 <= first, "loss fell from {first} only to {last}: {losses:?}");
+    assert!(last * 10.0 <= first, "{kind:?}: loss fell from {first} only to {last}: {losses:?}");
     std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn the_paper_model_overfits_a_tiny_batch() {
+    overfits_a_tiny_batch(ModelKind::Paper, 5e-4);
+}
+
+#[test]
+fn the_keypoint_model_overfits_a_tiny_batch() {
+    overfits_a_tiny_batch(ModelKind::Keypoint, 3e-3);
+}
+
+/// A keypoint run trains, records its kind and no target offset, and loads back as that network.
+#[test]
+fn a_keypoint_run_saves_and_predicts_in_image_pixels() {
+    let data = tmp("keypoint-data");
+    let run = tmp("keypoint-run");
+    synthetic_dataset(&data, 8, 11);
+    let dev = flex();
+    let cfg = TrainConfig { model: ModelKind::Keypoint, max_epochs: 2, batch: 4, val_fraction: 0.25, ..TrainConfig::default() };
+    train(&dev, &data, &run, &cfg, false, &mut |_, _| {}, &mut |_, _| {}).unwrap();
+    let p = Predictor::load(&run, &dev).unwrap();
+    assert_eq!((p.card.model, p.card.target_offset), (ModelKind::Keypoint, [0.0; 4]));
+    let set = ImageSet::load(&data).unwrap();
+    let refs: Vec<&[u8]> = set.images.iter().map(|i| i.as_slice()).collect();
+    let net = Net::load_weights(ModelKind::Keypoint, &run.join("model.bpk"), &dev.device).unwrap();
+    let raw = predict_normalised(&net, &refs, 256, &dev).unwrap();
+    let px = p.predict_px(&refs, 256).unwrap();
+    for (r, q) in raw.iter().zip(&px) {
+        assert!((0..4).all(|k| (r[k] * 256.0 - q[k]).abs() < 1e-3), "{r:?} vs {q:?}");
+    }
+    // The paper's weights are not a keypoint network.
+    assert!(Net::load_weights(ModelKind::Paper, &run.join("model.bpk"), &dev.device).is_err());
+    for d in [data, run] {
+        std::fs::remove_dir_all(d).ok();
+    }
 }
 
 #[test]
@@ -54,7 +89,7 @@ fn split_passes_step_like_one_batch_and_save_load_predicts_the_same() {
     let mut out = Vec::new();
     for per_pass in [4, 1] {
         ad.seed(9);
-        let model = PaperCnn::new(&ad);
+        let model = Net::new(ModelKind::Paper, &ad);
         let mut optim = new_optimizer(&cfg);
         let (model, _) = step(model, &mut optim, &set, &idx, per_pass, 1e-3, &ad);
         let refs: Vec<&[u8]> = set.images.iter().map(|i| i.as_slice()).collect();
@@ -66,8 +101,8 @@ fn split_passes_step_like_one_batch_and_save_load_predicts_the_same() {
         }
     }
     let path = dir.join("m.bpk");
-    out[0].0.clone().save_file(&path).unwrap();
-    let loaded = PaperCnn::new(&dev.device).try_load_file(&path).unwrap();
+    out[0].0.clone().save_weights(&path).unwrap();
+    let loaded = Net::load_weights(ModelKind::Paper, &path, &dev.device).unwrap();
     let refs: Vec<&[u8]> = set.images.iter().map(|i| i.as_slice()).collect();
     assert_eq!(predict_normalised(&loaded, &refs, 256, &dev).unwrap(), out[0].1, "loaded weights predict exactly the same");
     std::fs::remove_dir_all(&dir).ok();
@@ -95,7 +130,7 @@ fn a_resumed_run_continues_where_it_stopped() {
     // The checkpoints hold the same weights (their files differ only in parameter ids).
     let set = ImageSet::load(&data).unwrap();
     let refs: Vec<&[u8]> = set.images.iter().map(|i| i.as_slice()).collect();
-    let ckpt = |d: &Path| predict_normalised(&PaperCnn::new(&dev.device).try_load_file(d.join("checkpoint/model.bpk")).unwrap(), &refs, 256, &dev).unwrap();
+    let ckpt = |d: &Path| predict_normalised(&Net::load_weights(ModelKind::Paper, &d.join("checkpoint/model.bpk"), &dev.device).unwrap(), &refs, 256, &dev).unwrap();
     assert!(ckpt(&parts) == ckpt(&whole), "the resumed run ends with other weights than the uninterrupted one");
     // Other settings in the same folder are refused; the best model loads and predicts.
     let other = TrainConfig { lr: 1e-2, ..cfg(3) };

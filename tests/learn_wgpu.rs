@@ -3,9 +3,8 @@
 //! with the same weights.
 
 mod common;
-use burn::prelude::*;
 use cloth_gpu::learn::inference::predict_normalised;
-use cloth_gpu::learn::model::PaperCnn;
+use cloth_gpu::learn::model::{ModelKind, Net};
 use cloth_gpu::learn::{BackendChoice, LearnDevice};
 use cloth_gpu::rng::SplitMix64;
 
@@ -20,14 +19,14 @@ fn wgpu_on_the_shared_device_matches_flex() {
     assert_eq!(format!("{:?}", again.device), format!("{:?}", gpu.device));
     // Pretend the device holds only 2 images per buffer, so 5 images take 3 passes.
     let small = LearnDevice { max_buffer: 2 * cloth_gpu::learn::model::PAPER_LARGEST_ACTIVATION_BYTES, ..gpu.clone() };
-    assert_eq!(small.images_per_pass(), 2);
+    assert_eq!(small.images_per_pass(ModelKind::Paper, 256), 2);
     let dir = common::tmp("wgpu");
     std::fs::create_dir_all(&dir).unwrap();
     cpu.device.seed(3);
     let path = dir.join("m.bpk");
-    PaperCnn::new(&cpu.device).save_file(&path).unwrap();
-    let on_cpu = PaperCnn::new(&cpu.device).try_load_file(&path).unwrap();
-    let on_gpu = PaperCnn::new(&gpu.device).try_load_file(&path).unwrap();
+    Net::new(ModelKind::Paper, &cpu.device).save_weights(&path).unwrap();
+    let on_cpu = Net::load_weights(ModelKind::Paper, &path, &cpu.device).unwrap();
+    let on_gpu = Net::load_weights(ModelKind::Paper, &path, &gpu.device).unwrap();
     let mut rng = SplitMix64::new(1);
     let images: Vec<Vec<u8>> = (0..5).map(|_| (0..256 * 256 * 3).map(|_| (rng.next_u64() & 0xff) as u8).collect()).collect();
     let refs: Vec<&[u8]> = images.iter().map(|i| i.as_slice()).collect();

@@ -1,11 +1,10 @@
 //! A trained run folder → grab and drop pixels for images. Batches are split so that no pass
-//! exceeds the device's buffer limit (lavapipe: 128 MiB, 16 images of the paper's CNN).
+//! exceeds the device's buffer limit (lavapipe: 128 MiB, 16 images of the paper's CNN at 256²).
 
 use super::data::images_tensor;
-use super::model::{ModelKind, PaperCnn, PAPER_INPUT};
+use super::model::{ModelKind, Net};
 use super::LearnDevice;
 use crate::{Error, Result};
-use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -39,7 +38,7 @@ pub fn weights_path(run: &Path) -> PathBuf {
 /// A loaded model on a device.
 pub struct Predictor {
     pub card: ModelCard,
-    model: PaperCnn,
+    model: Net,
     dev: LearnDevice,
 }
 
@@ -49,13 +48,13 @@ impl Predictor {
         let text = std::fs::read_to_string(&cpath).map_err(|e| Error::io(&cpath, e))?;
         let card: ModelCard = serde_json::from_str(&text).map_err(|e| Error::InvalidParameter(format!("{}: {e}", cpath.display())))?;
         let wpath = weights_path(run);
-        let model = PaperCnn::new(&dev.device).try_load_file(&wpath).map_err(|e| Error::InvalidParameter(format!("{}: {e:?}", wpath.display())))?;
+        let model = Net::load_weights(card.model, &wpath, &dev.device).map_err(|e| Error::InvalidParameter(format!("{}: {e:?}", wpath.display())))?;
         Ok(Self { card, model, dev: dev.clone() })
     }
 
     /// Grab u, v and drop u, v in pixels of `size`-pixel images (HWC RGB8).
     pub fn predict_px(&self, images: &[&[u8]], size: u32) -> Result<Vec<[f32; 4]>> {
-        if size as usize != PAPER_INPUT || size != self.card.input {
+        if size != self.card.input {
             return Err(Error::InvalidParameter(format!("the model takes {0}×{0} images, not {size}×{size}", self.card.input)));
         }
         if let Some(bad) = images.iter().find(|i| i.len() != (size * size * 3) as usize) {
@@ -69,9 +68,9 @@ impl Predictor {
 
 /// Normalised predictions of `model` (plain, not autodiff) for `images`, in passes of at most
 /// [`LearnDevice::images_per_pass`] images.
-pub fn predict_normalised(model: &PaperCnn, images: &[&[u8]], size: u32, dev: &LearnDevice) -> Result<Vec<[f32; 4]>> {
+pub fn predict_normalised(model: &Net, images: &[&[u8]], size: u32, dev: &LearnDevice) -> Result<Vec<[f32; 4]>> {
     let mut out = Vec::with_capacity(images.len());
-    for part in images.chunks(dev.images_per_pass().min(64)) {
+    for part in images.chunks(dev.images_per_pass(model.kind(), size).min(64)) {
         let x = images_tensor(part.iter().copied(), size, &dev.device);
         let y = model.forward(x).into_data().try_to_vec::<f32>().map_err(|e| Error::ReadBack(format!("{e:?}")))?;
         out.extend(y.chunks_exact(4).map(|c| [c[0], c[1], c[2], c[3]]));

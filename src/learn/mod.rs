@@ -1,5 +1,5 @@
 //! Learning the smoothing motion from images with Burn, split as Burn's examples split it:
-//! [`data`] (dataset folder → tensors), [`model`] (the reference CNN), [`training`] (Adam, early
+//! [`data`] (dataset folder → tensors), [`model`] (the reference CNN and our keypoint network), [`training`] (Adam, early
 //! stopping, checkpoints, metrics), [`inference`] (a trained run → grab and drop pixels).
 //!
 //! Two Burn backends: `wgpu`, on the very device that simulates and renders (handed over by
@@ -62,10 +62,10 @@ impl LearnDevice {
         self.device.clone().autodiff()
     }
 
-    /// How many images one forward (or forward and backward) pass may hold so that the largest
-    /// activation fits one buffer.
-    pub fn images_per_pass(&self) -> usize {
-        (self.max_buffer / model::PAPER_LARGEST_ACTIVATION_BYTES).clamp(1, 1 << 20) as usize
+    /// How many `size`-pixel images one forward (or forward and backward) pass of `kind` may
+    /// hold so that its largest activation fits one buffer.
+    pub fn images_per_pass(&self, kind: model::ModelKind, size: u32) -> usize {
+        (self.max_buffer / kind.largest_activation_bytes(size).max(1)).clamp(1, 1 << 20) as usize
     }
 
     /// Waits for queued Burn work, so our own queue work can read what Burn wrote.

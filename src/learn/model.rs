@@ -1,21 +1,163 @@
-//! The reference CNN ("Cloth Smoothing Simulation with Vision-to-Motion Skill Model", section 2),
-//! exactly: three valid convolutions with ReLU and max-pooling, then four fully connected layers.
-//! Input `[n, 3, 256, 256]` in 0..1; output `[n, 4]`: grab u, v and drop u, v divided by the
-//! image side.
+//! The networks that map an image to the smoothing motion. Input `[n, 3, size, size]` in 0..1;
+//! output `[n, 4]`: grab u, v and drop u, v divided by the image side.
+//!
+//! - [`PaperCnn`]: the reference CNN ("Cloth Smoothing Simulation with Vision-to-Motion Skill
+//!   Model", section 2), exactly: three valid convolutions with ReLU and max-pooling, then four
+//!   fully connected layers regressing the four numbers.
+//! - [`KeypointNet`]: ours, fully convolutional: one heatmap per point at a quarter of the image's
+//!   resolution and its soft-argmax (the heatmap's expected position). Finding where the corner is
+//!   is then the same job everywhere in the image, which 400 training images teach far better
+//!   than a dense layer that must learn each position on its own.
 
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
-use burn::nn::{Linear, LinearConfig, Relu};
+use burn::nn::{Linear, LinearConfig, PaddingConfig2d, Relu};
 use burn::prelude::*;
+use burn::tensor::activation::{log_softmax, softmax};
+use burn::tensor::TensorData;
 use serde::{Deserialize, Serialize};
 
-/// Which network to build. Only the paper's for now; others may join it, `paper` stays.
+/// Which network to build.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum ModelKind {
-    /// The reference CNN, 3,638,356 parameters.
+    /// The reference CNN, 3,638,356 parameters, 256² images only.
     #[default]
     Paper,
+    /// Heatmaps and soft-argmax, 43,490 parameters, any image side divisible by 4.
+    Keypoint,
+}
+
+impl ModelKind {
+    /// Refuses an image side the network cannot take.
+    pub fn check_input(self, size: u32) -> Result<(), String> {
+        match self {
+            Self::Paper if size as usize != PAPER_INPUT => Err(format!("the paper model takes {PAPER_INPUT}×{PAPER_INPUT} images, not {size}×{size}")),
+            Self::Keypoint if size < 32 || size % 4 != 0 => Err(format!("the keypoint model takes image sides divisible by 4 from 32 px, not {size}")),
+            _ => Ok(()),
+        }
+    }
+
+    /// Bytes of the largest activation one image of side `size` makes in a forward pass, which
+    /// decides how many images one GPU buffer (binding) can hold.
+    pub fn largest_activation_bytes(self, size: u32) -> u64 {
+        match self {
+            Self::Paper => PAPER_LARGEST_ACTIVATION_BYTES,
+            // The stem's 16 channels at half resolution, or the context layers' 34 at a quarter.
+            Self::Keypoint => {
+                let (half, quarter) = ((size as u64 / 2).pow(2), (size as u64 / 4).pow(2));
+                4 * (16 * half).max((KEYPOINT_WIDTH as u64 + 2) * quarter)
+            }
+        }
+    }
+
+    /// Adam's learning rate `cloth-gpu train` uses unless told (each the best of those measured;
+    /// README).
+    pub fn default_lr(self) -> f64 {
+        match self {
+            Self::Paper => 3e-4,
+            Self::Keypoint => 1e-3,
+        }
+    }
+
+    /// Whether the network regresses offsets from the training mean (`TrainConfig::center_targets`):
+    /// the paper's dense head does; a soft-argmax already answers in image coordinates.
+    pub fn regresses(self) -> bool {
+        self == Self::Paper
+    }
+}
+
+/// Any of the networks, as one Burn module (saved and loaded the same way).
+#[derive(Module, Debug)]
+pub enum Net {
+    Paper(PaperCnn),
+    Keypoint(KeypointNet),
+}
+
+impl Net {
+    pub fn new(kind: ModelKind, device: &Device) -> Self {
+        match kind {
+            ModelKind::Paper => Self::Paper(PaperCnn::new(device)),
+            ModelKind::Keypoint => Self::Keypoint(KeypointNet::new(device)),
+        }
+    }
+
+    /// Saves the weights as the bare network (no enum level in the tensor names), so a paper run
+    /// saved before there was a choice of network still loads.
+    pub fn save_weights(self, path: &std::path::Path) -> Result<(), burn::store::RecordError> {
+        match self {
+            Self::Paper(m) => m.save_file(path),
+            Self::Keypoint(m) => m.save_file(path),
+        }
+    }
+
+    /// Loads weights [`Net::save_weights`] wrote for a network of `kind`; another network's
+    /// weights are refused (their tensor names differ).
+    pub fn load_weights(kind: ModelKind, path: &std::path::Path, device: &Device) -> Result<Self, burn::store::RecordError> {
+        Ok(match kind {
+            ModelKind::Paper => Self::Paper(PaperCnn::new(device).try_load_file(path)?),
+            ModelKind::Keypoint => Self::Keypoint(KeypointNet::new(device).try_load_file(path)?),
+        })
+    }
+
+    pub fn kind(&self) -> ModelKind {
+        match self {
+            Self::Paper(_) => ModelKind::Paper,
+            Self::Keypoint(_) => ModelKind::Keypoint,
+        }
+    }
+
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<2> {
+        match self {
+            Self::Paper(m) => m.forward(x),
+            Self::Keypoint(m) => m.forward(x),
+        }
+    }
+
+    /// The training objective on a batch and, separately, the MSE of the predicted targets (what
+    /// is reported, so that every network's curves compare). `targets` as the network answers
+    /// them: `[n, 4]`, normalised.
+    pub fn loss(&self, x: Tensor<4>, targets: Tensor<2>) -> (Tensor<1>, Tensor<1>) {
+        let mse = |pred: Tensor<2>, t: Tensor<2>| (pred - t).powi_scalar(2).mean();
+        match self {
+            Self::Paper(m) => {
+                let l = mse(m.forward(x), targets);
+                (l.clone(), l)
+            }
+            Self::Keypoint(m) => {
+                let logits = m.heatmaps(x);
+                let coords = mse(soft_argmax(logits.clone()), targets.clone());
+                // The soft-argmax alone learns slowly from a flat start (its gradient is the
+                // distance-weighted spread of a nearly uniform map); the cross-entropy against a
+                // Gaussian at the target gives every cell a clear signal.
+                let ce = heatmap_cross_entropy(logits, targets, KEYPOINT_TARGET_SIGMA_CELLS);
+                (ce + coords.clone() * KEYPOINT_COORD_WEIGHT, coords)
+            }
+        }
+    }
+}
+
+/// Standard deviation of the Gaussian the keypoint heatmaps are taught, in heatmap cells (4 px).
+const KEYPOINT_TARGET_SIGMA_CELLS: f32 = 1.0;
+/// Weight of the coordinates' MSE (normalised units, ~1e-4 when trained) beside the heatmaps'
+/// cross-entropy, so that it still pulls the expected position onto the target.
+const KEYPOINT_COORD_WEIGHT: f32 = 1000.0;
+
+/// Mean cross-entropy of the softmax of `[n, 2, h, w]` logits against Gaussians of `sigma` cells
+/// centred at the `[n, 4]` normalised targets (grab u, v; drop u, v).
+pub fn heatmap_cross_entropy(logits: Tensor<4>, targets: Tensor<2>, sigma: f32) -> Tensor<1> {
+    let [n, _, h, w] = logits.dims();
+    let device = logits.device();
+    let (u, v) = cell_centres(h, w);
+    // Distances in cells, so the Gaussian is round on a non-square map too.
+    let grid = |c: Vec<f32>, scale: f32| Tensor::<3>::from_data(TensorData::new(c, [1, 1, h * w]), &device) * scale;
+    let t = targets.reshape([n, 2, 2]);
+    let tu = t.clone().narrow(2, 0, 1) * w as f32;
+    let tv = t.narrow(2, 1, 1) * h as f32;
+    let d2 = (grid(u, w as f32) - tu).powi_scalar(2) + (grid(v, h as f32) - tv).powi_scalar(2);
+    let target = softmax(d2 * (-0.5 / (sigma * sigma)), 2);
+    let logp = log_softmax(logits.reshape([n, 2, h * w]), 2);
+    (target * logp).sum_dim(2).mean().neg()
 }
 
 /// The image side the paper's network takes (its 6400-wide first dense layer fixes it).
@@ -73,6 +215,87 @@ impl PaperCnn {
 /// output), which decides how many images one GPU buffer (binding) can hold.
 pub const PAPER_LARGEST_ACTIVATION_BYTES: u64 = 32 * 251 * 251 * 4;
 
+/// Channels of the keypoint network's quarter-resolution layers.
+const KEYPOINT_WIDTH: usize = 32;
+/// Dilations of its context layers: together they see 129 px of the image around each heatmap
+/// cell, enough to tell the pushed corner from a fold's edge.
+const KEYPOINT_DILATIONS: [usize; 4] = [1, 2, 4, 8];
+
+#[derive(Module, Debug)]
+pub struct KeypointNet {
+    /// 3 → 16 channels, 5×5, stride 2.
+    stem: Conv2d,
+    /// 16 → 32, 3×3, stride 2: the heatmap's quarter resolution.
+    down: Conv2d,
+    /// 3×3 at the dilations above; the first also takes two channels of image coordinates, so
+    /// that the drop point (where the corner was, a place rather than a feature) can be found.
+    context: Vec<Conv2d>,
+    /// 1×1 to one heatmap logit per point (grab, drop).
+    head: Conv2d,
+    relu: Relu,
+}
+
+impl KeypointNet {
+    pub fn new(device: &Device) -> Self {
+        let w = KEYPOINT_WIDTH;
+        let pad = |p| PaddingConfig2d::Explicit(p, p, p, p);
+        let context = KEYPOINT_DILATIONS
+            .iter()
+            .enumerate()
+            .map(|(k, &d)| Conv2dConfig::new([if k == 0 { w + 2 } else { w }, w], [3, 3]).with_dilation([d, d]).with_padding(pad(d)).init(device))
+            .collect();
+        Self {
+            stem: Conv2dConfig::new([3, 16], [5, 5]).with_stride([2, 2]).with_padding(pad(2)).init(device),
+            down: Conv2dConfig::new([16, w], [3, 3]).with_stride([2, 2]).with_padding(pad(1)).init(device),
+            context,
+            head: Conv2dConfig::new([w, 2], [1, 1]).init(device),
+            relu: Relu::new(),
+        }
+    }
+
+    /// Heatmap logits `[n, 2, size/4, size/4]`: channel 0 the grab point, 1 the drop point.
+    pub fn heatmaps(&self, x: Tensor<4>) -> Tensor<4> {
+        let x = self.relu.forward(self.stem.forward(x));
+        let mut x = self.relu.forward(self.down.forward(x));
+        let [n, _, h, w] = x.dims();
+        let device = x.device();
+        for (k, conv) in self.context.iter().enumerate() {
+            if k == 0 {
+                let (u, v) = cell_centres(h, w);
+                let grid: Vec<f32> = u.iter().chain(&v).map(|c| 2.0 * c - 1.0).collect();
+                let coords = Tensor::<4>::from_data(TensorData::new(grid, [1, 2, h, w]), &device).expand([n, 2, h, w]);
+                x = Tensor::cat(vec![x, coords], 1);
+            }
+            x = self.relu.forward(conv.forward(x));
+        }
+        self.head.forward(x)
+    }
+
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<2> {
+        soft_argmax(self.heatmaps(x))
+    }
+}
+
+/// Each heatmap's softmax-weighted mean cell centre, normalised to the image side:
+/// `[n, 2, h, w]` logits → `[n, 4]` (u, v of channel 0, then of channel 1).
+pub fn soft_argmax(logits: Tensor<4>) -> Tensor<2> {
+    let [n, _, h, w] = logits.dims();
+    let device = logits.device();
+    let p = softmax(logits.reshape([n, 2, h * w]), 2);
+    let (u, v) = cell_centres(h, w);
+    let grid = |c: Vec<f32>| Tensor::<3>::from_data(TensorData::new(c, [1, 1, h * w]), &device);
+    let eu = (p.clone() * grid(u)).sum_dim(2);
+    let ev = (p * grid(v)).sum_dim(2);
+    Tensor::cat(vec![eu, ev], 2).reshape([n, 4])
+}
+
+/// Normalised image coordinates (u, v in 0..1) of the centres of an `h × w` grid of cells, row by row.
+fn cell_centres(h: usize, w: usize) -> (Vec<f32>, Vec<f32>) {
+    let u = (0..h * w).map(|i| ((i % w) as f32 + 0.5) / w as f32).collect();
+    let v = (0..h * w).map(|i| ((i / w) as f32 + 0.5) / h as f32).collect();
+    (u, v)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -85,5 +308,55 @@ mod tests {
         let x = Tensor::<4>::zeros([1, 3, 256, 256], &device);
         assert_eq!(m.features(x.clone()).dims(), [1, 256, 5, 5]);
         assert_eq!(m.forward(x).dims(), [1, 4]);
+    }
+
+    #[test]
+    fn keypoint_model_answers_inside_the_image_at_any_side() {
+        let device = Device::flex();
+        let m = KeypointNet::new(&device);
+        assert_eq!(m.num_params(), 43_490);
+        for size in [64, 256] {
+            let x = Tensor::<4>::random([2, 3, size, size], burn::tensor::Distribution::Uniform(0.0, 1.0), &device);
+            assert_eq!(m.heatmaps(x.clone()).dims(), [2, 2, size / 4, size / 4]);
+            let y = m.forward(x).into_data().try_to_vec::<f32>().unwrap();
+            assert_eq!(y.len(), 8);
+            assert!(y.iter().all(|c| (0.0..1.0).contains(c)), "a soft-argmax is a mean of cell centres: {y:?}");
+        }
+        assert!(ModelKind::Keypoint.check_input(30).is_err() && ModelKind::Keypoint.check_input(128).is_ok());
+        assert!(ModelKind::Paper.check_input(128).is_err());
+    }
+
+    #[test]
+    fn soft_argmax_finds_a_peak_and_averages_a_flat_map() {
+        let device = Device::flex();
+        let (h, w) = (16usize, 8usize);
+        // Channel 0 peaks at column 5, row 11; channel 1 is flat.
+        let mut logits = vec![0f32; 2 * h * w];
+        logits[11 * w + 5] = 50.0;
+        let y = soft_argmax(Tensor::<4>::from_data(TensorData::new(logits, [1, 2, h, w]), &device)).into_data().try_to_vec::<f32>().unwrap();
+        let want = [5.5 / 8.0, 11.5 / 16.0, 0.5, 0.5];
+        assert!(y.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-5), "{y:?} against {want:?}");
+    }
+
+    #[test]
+    fn heatmap_cross_entropy_is_least_for_logits_shaped_like_the_target() {
+        let device = Device::flex();
+        let (h, w) = (8usize, 8usize);
+        let target = Tensor::<2>::from_data(TensorData::new(vec![0.3f32, 0.6, 0.7, 0.2], [1, 4]), &device);
+        let ce = |logits: Vec<f32>| heatmap_cross_entropy(Tensor::<4>::from_data(TensorData::new(logits, [1, 2, h, w]), &device), target.clone(), 1.0).into_scalar::<f32>();
+        // Logits shaped like Gaussians (σ = 1 cell) at given centres, built by hand.
+        let (u, v) = cell_centres(h, w);
+        let gauss = |centres: [(f32, f32); 2]| {
+            let mut l = Vec::new();
+            for (tu, tv) in centres {
+                l.extend((0..h * w).map(|i| -0.5 * ((u[i] - tu) * w as f32).powi(2) - 0.5 * ((v[i] - tv) * h as f32).powi(2)));
+            }
+            l
+        };
+        let best = ce(gauss([(0.3, 0.6), (0.7, 0.2)]));
+        let shifted = ce(gauss([(0.45, 0.6), (0.7, 0.35)]));
+        let flat = ce(vec![0.0; 2 * h * w]);
+        assert!(best < shifted && shifted < flat, "matched {best}, shifted {shifted}, flat {flat}");
+        assert!((flat - (64f32).ln()).abs() < 1e-4, "a flat map costs log(cells): {flat}");
     }
 }

@@ -11,13 +11,12 @@
 
 use super::data::{shuffle, split, ImageSet};
 use super::inference::{card_path, predict_normalised, weights_path, ModelCard};
-use super::model::{ModelKind, PaperCnn, PAPER_INPUT};
+use super::model::{ModelKind, Net};
 use super::LearnDevice;
 use crate::io::write_atomic;
 use crate::plot::{line_chart, BLUE, GREEN, ORANGE};
 use crate::rng::SplitMix64;
 use crate::{Error, Result};
-use burn::nn::loss::{MseLoss, Reduction};
 use burn::optim::decay::WeightDecayConfig;
 use burn::optim::{AdamConfig, GradientsAccumulator, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
@@ -31,8 +30,8 @@ use std::time::Instant;
 pub struct TrainConfig {
     pub model: ModelKind,
     /// Adam's learning rate. The reference used 1e-7; with targets normalised to the image side
-    /// that barely moves (README: 180 px grab error after 6 epochs), 3e-4 learned fastest of the
-    /// rates measured.
+    /// that barely moves (README: 180 px grab error after 6 epochs). The default is
+    /// [`ModelKind::default_lr`] of the paper's network (3e-4, the fastest of those measured).
     pub lr: f64,
     /// L2 weight decay (the reference's 1e-4).
     pub weight_decay: f32,
@@ -52,7 +51,8 @@ pub struct TrainConfig {
     /// Stop after the epoch that passes this much training time, s (0: no cap).
     pub time_limit_s: f64,
     /// Learn the offset from the training set's mean target rather than the target itself, so
-    /// the network starts at the trivial baseline instead of at zero (same architecture).
+    /// the network starts at the trivial baseline instead of at zero (same architecture). Only
+    /// for the paper's regression head; the keypoint model answers in image coordinates.
     pub center_targets: bool,
 }
 
@@ -60,7 +60,7 @@ impl Default for TrainConfig {
     fn default() -> Self {
         Self {
             model: ModelKind::Paper,
-            lr: 3e-4,
+            lr: ModelKind::Paper.default_lr(),
             weight_decay: 1e-4,
             batch: 10,
             max_epochs: 1500,
@@ -187,17 +187,17 @@ fn bad_file(path: &Path, e: impl std::fmt::Debug) -> Error {
 
 /// One optimiser step on `indices`: passes of at most `per_pass` images whose gradients are
 /// accumulated (each pass's loss weighted by its share), so a split batch steps as a whole one.
-/// Returns the model and the batch's mean loss.
-pub fn step(model: PaperCnn, optim: &mut ModuleOptimizer, set: &ImageSet, indices: &[usize], per_pass: usize, lr: f64, ad: &Device) -> (PaperCnn, f32) {
-    let mut acc = GradientsAccumulator::<PaperCnn>::new();
+/// Returns the model and the batch's mean squared error of the targets (for the paper's network
+/// that is its objective; the keypoint network adds a heatmap term, see [`Net::loss`]).
+pub fn step(model: Net, optim: &mut ModuleOptimizer, set: &ImageSet, indices: &[usize], per_pass: usize, lr: f64, ad: &Device) -> (Net, f32) {
+    let mut acc = GradientsAccumulator::<Net>::new();
     let mut loss_sum = 0.0;
     for part in indices.chunks(per_pass) {
         let (x, t) = set.batch(part, ad);
-        let loss = MseLoss::new().forward(model.forward(x), t, Reduction::Mean);
+        let (objective, mse) = model.loss(x, t);
         let share = part.len() as f32 / indices.len() as f32;
-        let weighted = loss.clone() * share;
-        let grads = GradientsParams::from_grads(weighted.backward(), &model);
-        loss_sum += loss.into_scalar::<f32>() * share;
+        let grads = GradientsParams::from_grads((objective * share).backward(), &model);
+        loss_sum += mse.into_scalar::<f32>() * share;
         acc.accumulate(&model, grads);
     }
     (optim.step(lr, model, acc.grads()), loss_sum)
@@ -209,7 +209,7 @@ pub fn new_optimizer(cfg: &TrainConfig) -> ModuleOptimizer {
 
 /// Writes the checkpoint folder whole: into `checkpoint.tmp`, then swapped in by renames, so a
 /// kill leaves either the old or the new one.
-fn save_checkpoint(out: &Path, model: &PaperCnn, optim: &ModuleOptimizer, state: &TrainState) -> Result<()> {
+fn save_checkpoint(out: &Path, model: &Net, optim: &ModuleOptimizer, state: &TrainState) -> Result<()> {
     let tmp = out.join("checkpoint.tmp");
     let cur = out.join("checkpoint");
     let old = out.join("checkpoint.old");
@@ -217,7 +217,7 @@ fn save_checkpoint(out: &Path, model: &PaperCnn, optim: &ModuleOptimizer, state:
         std::fs::remove_dir_all(&tmp).map_err(|e| Error::io(&tmp, e))?;
     }
     std::fs::create_dir_all(&tmp).map_err(|e| Error::io(&tmp, e))?;
-    model.clone().save_file(tmp.join("model.bpk")).map_err(|e| bad_file(&tmp, e))?;
+    model.clone().save_weights(&tmp.join("model.bpk")).map_err(|e| bad_file(&tmp, e))?;
     optim.save(tmp.join("optim.bpk")).map_err(|e| bad_file(&tmp, e))?;
     write_atomic(&tmp.join("state.json"), serde_json::to_string_pretty(state).expect("state serialises").as_bytes())?;
     if cur.exists() {
@@ -239,12 +239,12 @@ fn find_checkpoint(out: &Path) -> Option<std::path::PathBuf> {
     ["checkpoint", "checkpoint.old"].iter().map(|n| out.join(n)).find(|p| p.join("state.json").exists())
 }
 
-fn load_checkpoint(dir: &Path, cfg: &TrainConfig, ad: &Device) -> Result<(PaperCnn, ModuleOptimizer, TrainState)> {
+fn load_checkpoint(dir: &Path, cfg: &TrainConfig, ad: &Device) -> Result<(Net, ModuleOptimizer, TrainState)> {
     let sp = dir.join("state.json");
     let text = std::fs::read_to_string(&sp).map_err(|e| Error::io(&sp, e))?;
     let state: TrainState = serde_json::from_str(&text).map_err(|e| bad_file(&sp, e))?;
     let mp = dir.join("model.bpk");
-    let model = PaperCnn::new(ad).try_load_file(&mp).map_err(|e| bad_file(&mp, e))?;
+    let model = Net::load_weights(cfg.model, &mp, ad).map_err(|e| bad_file(&mp, e))?;
     let op = dir.join("optim.bpk");
     // The optimiser's state is put on Burn's default device when loaded and moves to each
     // parameter's device at the next step; the CPU default avoids opening a second GPU runtime.
@@ -304,9 +304,7 @@ pub fn train(
 ) -> Result<TrainSummary> {
     cfg.validate()?;
     let mut set = ImageSet::load(data)?;
-    if set.size as usize != PAPER_INPUT {
-        return Err(Error::InvalidParameter(format!("the paper model takes {PAPER_INPUT}×{PAPER_INPUT} images; {} has {}×{}", data.display(), set.size, set.size)));
-    }
+    cfg.model.check_input(set.size).map_err(|e| Error::InvalidParameter(format!("{}: {e}", data.display())))?;
     let (mut train_idx, val_idx) = split(set.len(), cfg.val_fraction, cfg.seed)?;
     if cfg.max_train_samples > 0 {
         train_idx.truncate(cfg.max_train_samples);
@@ -343,7 +341,7 @@ pub fn train(
         Some(dir) => load_checkpoint(dir, cfg, &ad)?,
         None => {
             ad.seed(cfg.seed);
-            (PaperCnn::new(&ad), new_optimizer(cfg), TrainState { epoch: 0, best_epoch: 0, best_val_loss: f32::INFINITY, seconds: 0.0 })
+            (Net::new(cfg.model, &ad), new_optimizer(cfg), TrainState { epoch: 0, best_epoch: 0, best_val_loss: f32::INFINITY, seconds: 0.0 })
         }
     };
     let resumed_from = state.epoch;
@@ -352,14 +350,14 @@ pub fn train(
     let train_mean = set.mean_target(&train_idx);
     let raw_val: Vec<[f32; 4]> = val_idx.iter().map(|&i| set.targets[i]).collect();
     let baseline = pixel_errors(&vec![train_mean; val_idx.len()], &raw_val, set.size);
-    let target_offset = if cfg.center_targets { train_mean } else { [0.0; 4] };
+    let target_offset = if cfg.center_targets && cfg.model.regresses() { train_mean } else { [0.0; 4] };
     for t in &mut set.targets {
         for (v, o) in t.iter_mut().zip(target_offset) {
             *v -= o;
         }
     }
     let val_targets: Vec<[f32; 4]> = val_idx.iter().map(|&i| set.targets[i]).collect();
-    let per_pass = dev.images_per_pass().min(cfg.batch);
+    let per_pass = dev.images_per_pass(cfg.model, set.size).min(cfg.batch);
     let mut best = rows.iter().find(|r| r.epoch == state.best_epoch).cloned();
     let mut stopped = format!("reached --epochs {}", cfg.max_epochs);
     let val_images: Vec<&[u8]> = val_idx.iter().map(|&i| set.images[i].as_slice()).collect();
@@ -406,7 +404,7 @@ pub fn train(
         if improved {
             state.best_val_loss = row.val_loss;
             state.best_epoch = state.epoch;
-            valid.clone().save_file(out.join("model.tmp.bpk")).map_err(|e| bad_file(out, e))?;
+            valid.clone().save_weights(&out.join("model.tmp.bpk")).map_err(|e| bad_file(out, e))?;
             std::fs::rename(out.join("model.tmp.bpk"), weights_path(out)).map_err(|e| Error::io(out, e))?;
             let card = ModelCard { model: cfg.model, input: set.size, epoch: state.epoch, val_loss: row.val_loss, val_grab_px: g, val_drop_px: d, train_mean, target_offset, data: data.display().to_string() };
             write_atomic(&card_path(out), serde_json::to_string_pretty(&card).expect("card serialises").as_bytes())?;
