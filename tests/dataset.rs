@@ -112,6 +112,35 @@ fn cloth_shows_where_it_projects_and_the_pushed_corner_changes() {
     }
 }
 
+/// The grab label follows the pressed material: it lies on cloth in the image, and on the cloth it
+/// is as far from the corner as the press point was, whether or not the push sprang back (where
+/// the effector's end point is centimetres away).
+#[test]
+fn the_grab_label_is_where_the_pressed_material_ended_up() {
+    let ctx = ctx();
+    let dir = tmp("grab");
+    let spec = GenerateSpec { config: small_config(), seed: 3, instances: 12, shard: None, batch: None, force: false };
+    dataset::generate(&ctx, &spec, &dir, &mut |_, _| {}).unwrap();
+    let ds = dataset::DatasetDir::open(&dir).unwrap();
+    let (pushes, params) = spec.config.sim.reference_batch(3, 0..12);
+    let out = Simulator::new(&ctx).run(&ctx, &spec.config.sim, &params, &mut |_| {}).unwrap();
+    let size = ds.size;
+    let mut sprang_back = 0;
+    for (k, s) in ds.samples.iter().enumerate() {
+        let img = ds.load_image(s).unwrap();
+        let on_cloth = (-1..=1).any(|dv| (-1..=1).any(|du| !is_table(&img, size, s.grab_px[0] + du as f32, s.grab_px[1] + dv as f32, spec.config.render.table_colour)));
+        assert!(on_cloth, "sample {k}: grab pixel {:?} on the table", s.grab_px);
+        let corner = out.instance_positions(k)[0];
+        let from_corner = ((s.grab_m[0] - corner[0]).powi(2) + (s.grab_m[1] - corner[1]).powi(2)).sqrt();
+        let press = (pushes[k].press_offset[0].powi(2) + pushes[k].press_offset[1].powi(2)).sqrt();
+        assert!(from_corner <= 1.3 * press + 5e-4, "sample {k}: grab {:.1} mm from the corner, pressed {:.1} mm from it", 1e3 * from_corner, 1e3 * press);
+        let effector_end = ((s.grab_m[0] - pushes[k].end[0]).powi(2) + (s.grab_m[1] - pushes[k].end[1]).powi(2)).sqrt();
+        sprang_back += (effector_end > 0.005) as u32;
+    }
+    assert!(sprang_back > 0, "no sample of this seed sprang back, so the test shows nothing the old label did not");
+    std::fs::remove_dir_all(dir).ok();
+}
+
 fn spec(instances: u64, shard: Option<Shard>) -> GenerateSpec {
     GenerateSpec { config: small_config(), seed: 9, instances, shard, batch: Some(4), force: false }
 }

@@ -26,12 +26,12 @@ fn the_oracle_smooths_and_doing_nothing_does_not() {
     assert!(nothing.mean_coverage.iter().all(|c| *c == nothing.mean_coverage[0]), "doing nothing leaves coverage where it was");
     // Where the labels show the corner (the others sprang back flat after a short push), the
     // oracle's motion restores the cloth.
-    let ok = &oracle.labels_ok;
+    let ok = &oracle.push_held;
     assert!(ok.samples >= 4, "{ok:?}");
     assert!(ok.mean_coverage_before < 0.95, "the pushes crumpled the cloths: {ok:?}");
     assert!(ok.mean_coverage_after > 0.95, "the oracle restores coverage close to 1: {ok:?} {:?}", oracle.per_sample);
     assert!(oracle.mean_corner_error_mm[2] < 0.5 * oracle.mean_corner_error_mm[0], "{:?}", oracle.mean_corner_error_mm);
-    assert_eq!(nothing.labels_ok.mean_coverage_after, ok.mean_coverage_before);
+    assert_eq!(nothing.push_held.mean_coverage_after, ok.mean_coverage_before);
     // smooth.json says what the per-sample numbers say.
     let json: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("smooth.json")).unwrap()).unwrap();
     for p in json["policies"].as_array().unwrap() {

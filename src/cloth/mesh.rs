@@ -1,6 +1,7 @@
-//! Mesh views of a simulated cloth: OBJ export and the self-intersection count.
+//! Mesh views of a simulated cloth: OBJ export, the self-intersection count, stretch, and where
+//! a point of the cloth's material ended up.
 
-use super::{particle_index, triangles, GRID_N};
+use super::{particle_index, rest_xy, triangles, CELL, GRID_N};
 use glam::Vec3;
 
 fn v3(p: [f32; 4]) -> Vec3 {
@@ -148,6 +149,26 @@ pub fn max_structural_strain(positions: &[[f32; 4]]) -> f32 {
         .fold(0.0, f32::max)
 }
 
+/// Where the material point that lies at `rest` (world xy on the flat cloth, m) is in the deformed
+/// cloth `positions`: the same barycentric weights in the same triangle of the grid (each cell is
+/// split along its (i, j)–(i+1, j+1) diagonal, as [`triangles`] splits it). Points off the cloth
+/// are clamped onto its edge.
+pub fn material_point(positions: &[[f32; 4]], rest: [f32; 2]) -> Vec3 {
+    let [x0, y0] = rest_xy(0, 0);
+    let last = (GRID_N - 1) as f32;
+    let (gx, gy) = (((rest[0] - x0) / CELL).clamp(0.0, last), ((rest[1] - y0) / CELL).clamp(0.0, last));
+    let (i, j) = ((gx as u32).min(GRID_N - 2), (gy as u32).min(GRID_N - 2));
+    let (fx, fy) = (gx - i as f32, gy - j as f32);
+    let p = |di: u32, dj: u32| v3(positions[particle_index(i + di, j + dj) as usize]);
+    if fx >= fy {
+        // Triangle (i, j), (i+1, j), (i+1, j+1).
+        p(0, 0) * (1.0 - fx) + p(1, 0) * (fx - fy) + p(1, 1) * fy
+    } else {
+        // Triangle (i, j), (i+1, j+1), (i, j+1).
+        p(0, 0) * (1.0 - fy) + p(0, 1) * (fy - fx) + p(1, 1) * fx
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -196,5 +217,25 @@ mod tests {
         assert_eq!(s.lines().filter(|l| l.starts_with("v ")).count(), PARTICLES as usize);
         assert_eq!(s.lines().filter(|l| l.starts_with("f ")).count(), crate::cloth::TRIANGLES as usize);
         std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    #[test]
+    fn a_material_point_follows_the_cloth() {
+        // Flat: every point is where it was. Moved rigidly (turned 30° about z, lifted, shifted):
+        // the point moves with the cloth, in either triangle of its cell.
+        let x = flat(0.0005);
+        let (s, c) = 30f32.to_radians().sin_cos();
+        let moved = |p: Vec3| Vec3::new(c * p.x - s * p.y + 0.01, s * p.x + c * p.y - 0.02, p.z + 0.003);
+        let turned: Vec<[f32; 4]> = x.iter().map(|p| { let q = moved(v3(*p)); [q.x, q.y, q.z, 1.0] }).collect();
+        let [x0, y0] = rest_xy(0, 0);
+        for rest in [[x0 + 0.0031, y0 + 0.0007], [x0 + 0.0007, y0 + 0.0031], [0.0123, -0.0311], [x0, y0]] {
+            let p = Vec3::new(rest[0], rest[1], 0.0005);
+            assert!((material_point(&x, rest) - p).length() < 1e-6, "{rest:?}");
+            assert!((material_point(&turned, rest) - moved(p)).length() < 1e-6, "{rest:?} turned");
+        }
+        // A corner folded over: the point at the corner is where the corner particle went.
+        let mut folded = x.clone();
+        folded[0] = [0.01, 0.02, 0.004, 1.0];
+        assert!((material_point(&folded, [x0, y0]) - Vec3::new(0.01, 0.02, 0.004)).length() < 1e-6);
     }
 }

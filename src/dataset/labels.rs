@@ -36,8 +36,9 @@ pub struct LabelRow {
     pub id: u64,
     pub seed: u64,
     pub push: Push,
-    /// Smoothing motion: grab where the effector left the displaced corner, drop where the push
-    /// started; pixels (origin top-left, y down, pixel centres at +0.5) and world metres.
+    /// Smoothing motion: grab where the material the effector pressed ended up (on the displaced
+    /// corner), drop where the push started (where that material was); pixels (origin top-left,
+    /// y down, pixel centres at +0.5) and world metres.
     pub grab_px: [f32; 2],
     pub drop_px: [f32; 2],
     pub grab_m: [f32; 2],
@@ -50,18 +51,21 @@ pub struct LabelRow {
     pub flags: Vec<String>,
 }
 
-/// A corner that ended farther than this from where the push left it is flagged: the image then
-/// no longer shows what the grab label says.
+/// A corner that ended farther than this from where the push left it is flagged: the push sprang
+/// back (the labels still follow the material, so they match the image).
 pub const CORNER_ERROR_LIMIT: f32 = 0.01;
 
 impl LabelRow {
-    /// Labels of one simulated sample. Grab and drop are projected at the height of the cloth's
-    /// particles on the table (`surface_z`), through the same camera as the image.
-    /// `corner` is the final position of the cloth's corner particle.
+    /// Labels of one simulated sample from its final `positions`, through the same camera as the
+    /// image. Grab is the final position of the material point that lay under the press point
+    /// (projected at its height: it is what the image shows); drop, the press point on the flat
+    /// cloth, is projected at the height of the cloth's particles on the table (`surface_z`).
+    /// Where a push springs back, the grab point follows the material, not the effector's end.
     #[allow(clippy::too_many_arguments)]
-    pub fn new(id: u64, seed: u64, push: &Push, health: &Health, corner: [f32; 4], camera: &Camera, size: u32, surface_z: f32) -> Self {
-        let grab = Vec3::new(push.end[0], push.end[1], surface_z);
+    pub fn new(id: u64, seed: u64, push: &Push, health: &Health, positions: &[[f32; 4]], camera: &Camera, size: u32, surface_z: f32) -> Self {
+        let grab = crate::cloth::mesh::material_point(positions, [push.start[0], push.start[1]]);
         let drop = Vec3::new(push.start[0], push.start[1], surface_z);
+        let corner = positions[0];
         let expect = push.corner_end();
         let corner_error = ((corner[0] - expect[0]).powi(2) + (corner[1] - expect[1]).powi(2)).sqrt();
         let mut flags = health.flags.clone();

@@ -17,12 +17,13 @@ pub struct Sample {
     /// Grab and drop, pixels (origin top-left, y down, centres at +0.5).
     pub grab_px: [f32; 2],
     pub drop_px: [f32; 2],
-    /// Grab and drop on the table, world metres.
+    /// Grab and drop, world metres (grab: where the pressed material ended up; drop: its place
+    /// on the flat cloth).
     pub grab_m: [f32; 2],
     pub drop_m: [f32; 2],
     pub healthy: bool,
-    /// How far the corner ended from where the push should have left it, m (labels beyond
-    /// [`super::labels::CORNER_ERROR_LIMIT`] do not show where the corner is).
+    /// How far the corner ended from where the push should have left it, m (beyond
+    /// [`super::labels::CORNER_ERROR_LIMIT`] the push sprang back).
     pub corner_error: f32,
 }
 

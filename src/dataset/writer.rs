@@ -241,7 +241,7 @@ pub fn generate(ctx: &GpuContext, spec: &GenerateSpec, out: &Path, progress: &mu
             let labels: Vec<LabelRow> = (0..chunk.len())
                 .map(|k| {
                     let h = assess(&spec.config.sim, &limits, &states[k], &x[k * np..(k + 1) * np]);
-                    LabelRow::new(chunk[k], spec.seed, &pushes[k], &h, x[k * np], &spec.config.render.camera, size, surface_z)
+                    LabelRow::new(chunk[k], spec.seed, &pushes[k], &h, &x[k * np..(k + 1) * np], &spec.config.render.camera, size, surface_z)
                 })
                 .collect();
             times.health_s += t.elapsed().as_secs_f64();
@@ -340,7 +340,7 @@ fn manifest(adapter: &str, spec: &GenerateSpec, out: &Path, ids: impl Iterator<I
             "view_proj_col_major": cam.view_proj().to_cols_array(),
         },
         "config": spec.config,
-        "labels": {"columns": super::COLUMNS, "grab": "where the effector left the displaced corner", "drop": "where the push started", "label_height_m": spec.config.sim.material.thickness},
+        "labels": {"columns": super::COLUMNS, "grab": "where the material under the press point ended up (on the displaced corner)", "drop": "where the push started (that material's place on the flat cloth)", "label_height_m": spec.config.sim.material.thickness},
         "files_sha256": files,
     });
     Ok(serde_json::to_string_pretty(&m).expect("manifest serialises"))

@@ -68,7 +68,7 @@ pub fn smooth(ctx: &GpuContext, predictor: Option<&Predictor>, test_dir: &Path, 
         p.predict_px(&refs, size)
     };
     let ids: Vec<u64> = test.samples.iter().map(|s| s.id).collect();
-    let label_ok: Vec<bool> = test.samples.iter().map(|s| s.corner_error <= crate::dataset::labels::CORNER_ERROR_LIMIT).collect();
+    let push_held: Vec<bool> = test.samples.iter().map(|s| s.corner_error <= crate::dataset::labels::CORNER_ERROR_LIMIT).collect();
     let mut policies = Vec::new();
     let mut finals: Vec<(Policy, Batch)> = Vec::new();
     let order: Vec<Policy> = if predictor.is_some() { vec![Policy::Model, Policy::Oracle, Policy::Nothing] } else { vec![Policy::Oracle, Policy::Nothing] };
@@ -85,7 +85,7 @@ pub fn smooth(ctx: &GpuContext, predictor: Option<&Predictor>, test_dir: &Path, 
             let next = smoother.act(now, &motions)?;
             states.push(next);
         }
-        policies.push(PolicyReport::from_states(policy, &ids, &label_ok, &states));
+        policies.push(PolicyReport::from_states(policy, &ids, &push_held, &states));
         finals.push((policy, states.pop().expect("a state")));
     }
     let report = SmoothReport { samples: ids.len(), steps, replay_identical: identical, policies };
@@ -108,7 +108,7 @@ fn smooth_markdown(r: &SmoothReport, finals: &[(Policy, Batch)]) -> String {
         "# Closed-loop smoothing: {} test cloths, {} step(s)\n\n{} of {} re-simulated cloths rendered to exactly their dataset image.\n\n",
         r.samples, r.steps, r.replay_identical, r.samples
     );
-    md.push_str("| policy | coverage before | coverage after | corner error before (mm) | after (mm) | normalised improvement | success (coverage ≥ 0.95) | labels-ok cloths: coverage after | success |\n|---|---|---|---|---|---|---|---|---|\n");
+    md.push_str("| policy | coverage before | coverage after | corner error before (mm) | after (mm) | normalised improvement | success (coverage ≥ 0.95) | pushes that held: coverage after | success |\n|---|---|---|---|---|---|---|---|---|\n");
     for p in &r.policies {
         let last = p.mean_coverage.len() - 1;
         md.push_str(&format!(
@@ -121,12 +121,12 @@ fn smooth_markdown(r: &SmoothReport, finals: &[(Policy, Batch)]) -> String {
             p.mean_improvement,
             p.crumpled,
             100.0 * p.success_rate,
-            p.labels_ok.mean_coverage_after,
-            p.labels_ok.samples,
-            100.0 * p.labels_ok.success_rate
+            p.push_held.mean_coverage_after,
+            p.push_held.samples,
+            100.0 * p.push_held.success_rate
         ));
     }
-    md.push_str("\nCoverage: area of the cloth seen from above over the flat cloth's area. Normalised improvement (cov − cov₀)/(1 − cov₀), averaged over the cloths with cov₀ ≤ 0.98. *Labels-ok*: cloths whose corner ended within 1 cm of where the push should have left it; on the others (short pushes that sprang back) the recorded grab point is not on the corner, so even the oracle grabs the middle of the cloth.\n");
+    md.push_str("\nCoverage: area of the cloth seen from above over the flat cloth's area. Normalised improvement (cov − cov₀)/(1 − cov₀), averaged over the cloths with cov₀ ≤ 0.98. *Pushes that held*: cloths whose corner ended within 1 cm of where the push should have left it; the others (mostly short pushes) sprang back after the push. The labels follow the pressed material either way.\n");
     let rows: Vec<String> = finals.iter().filter(|f| f.0 != Policy::Nothing).map(|f| format!("{:?}", f.0)).collect();
     md.push_str(&format!("\n![before and after](smooth_sheet.png)\n\nRows: before, then after {}.\n", rows.join(", then after ")));
     md

@@ -167,9 +167,9 @@ pub struct Subset {
 #[derive(Clone, Debug, Serialize)]
 pub struct PolicyReport {
     pub policy: Policy,
-    /// The same over the cloths whose labels show the corner (corner error ≤ 1 cm): the rest
-    /// sprang back after the push, so their recorded grab point is not on the corner.
-    pub labels_ok: Subset,
+    /// The same over the cloths whose push held (corner error ≤ 1 cm); the rest sprang back
+    /// after the push and lie flatter from the start.
+    pub push_held: Subset,
     /// Cloths the normalised improvement is averaged over (coverage before ≤ 1 − [`CRUMPLED`]).
     pub crumpled: usize,
     /// Mean coverage before and after each step (index 0: before any motion).
@@ -184,16 +184,16 @@ pub struct PolicyReport {
 }
 
 impl PolicyReport {
-    /// `label_ok[k]`: whether cloth k's label shows its corner.
-    pub fn from_states(policy: Policy, ids: &[u64], label_ok: &[bool], states: &[Batch]) -> Self {
+    /// `push_held[k]`: whether cloth k's corner stayed within 1 cm of where the push left it.
+    pub fn from_states(policy: Policy, ids: &[u64], push_held: &[bool], states: &[Batch]) -> Self {
         let n = ids.len();
         let cov: Vec<Vec<f32>> = states.iter().map(|b| (0..n).map(|k| coverage(b.cloth(k))).collect()).collect();
         let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len().max(1) as f32;
         let corner: Vec<f32> = states.iter().map(|b| mean(&(0..n).map(|k| 1e3 * corner_error(b.cloth(k))).collect::<Vec<_>>())).collect();
         let (first, last) = (&cov[0], &cov[cov.len() - 1]);
         let improvement: Vec<f32> = first.iter().zip(last).filter(|(a, _)| **a <= 1.0 - CRUMPLED).map(|(a, b)| normalised_improvement(*a, *b)).collect();
-        let ok: Vec<usize> = (0..n).filter(|&k| label_ok[k]).collect();
-        let labels_ok = Subset {
+        let ok: Vec<usize> = (0..n).filter(|&k| push_held[k]).collect();
+        let push_held = Subset {
             samples: ok.len(),
             mean_coverage_before: mean(&ok.iter().map(|&k| first[k]).collect::<Vec<_>>()),
             mean_coverage_after: mean(&ok.iter().map(|&k| last[k]).collect::<Vec<_>>()),
@@ -201,7 +201,7 @@ impl PolicyReport {
         };
         Self {
             policy,
-            labels_ok,
+            push_held,
             crumpled: improvement.len(),
             mean_coverage: cov.iter().map(|c| mean(c)).collect(),
             mean_corner_error_mm: corner,

@@ -26,7 +26,7 @@ pub struct SimConfig {
     pub check_interval: u32,
     /// Layers are kept apart on every this many substeps (the costliest part of a substep). Every
     /// second substep is about 12 % faster and folds as well, but layers slip past each other
-    /// while a fold is pulled open, and the oracle's smoothing restores less (labels-ok coverage
+    /// while a fold is pulled open, and the oracle's smoothing restores less (coverage over the pushes that held,
     /// 0.95 against 0.98 over 40 cloths).
     pub self_collision_interval: u32,
     /// A cloth has settled when no particle moved faster than this, on average, since the
