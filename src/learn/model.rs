@@ -11,7 +11,7 @@
 
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
-use burn::nn::{Linear, LinearConfig, PaddingConfig2d, Relu};
+use burn::nn::{BatchNorm, BatchNormConfig, Linear, LinearConfig, PaddingConfig2d, Relu};
 use burn::prelude::*;
 use burn::tensor::activation::{log_softmax, softmax};
 use burn::tensor::TensorData;
@@ -24,7 +24,7 @@ pub enum ModelKind {
     /// The reference CNN, 3,638,356 parameters, 256² images only.
     #[default]
     Paper,
-    /// Heatmaps and soft-argmax, 43,490 parameters, any image side divisible by 4.
+    /// Heatmaps and soft-argmax, 44,194 parameters (352 of them batch-norm running statistics), any image side divisible by 4.
     Keypoint,
 }
 
@@ -232,13 +232,19 @@ pub struct KeypointNet {
     context: Vec<Conv2d>,
     /// 1×1 to one heatmap logit per point (grab, drop).
     head: Conv2d,
+    /// Batch norms after the stem, the down-sampling and each context layer, before the ReLU.
+    /// Without them the network learned half as fast (README).
+    norms: Vec<BatchNorm>,
     relu: Relu,
 }
+
+
 
 impl KeypointNet {
     pub fn new(device: &Device) -> Self {
         let w = KEYPOINT_WIDTH;
         let pad = |p| PaddingConfig2d::Explicit(p, p, p, p);
+        let norms = std::iter::once(16).chain(std::iter::repeat_n(w, 1 + KEYPOINT_DILATIONS.len())).map(|c| BatchNormConfig::new(c).init(device)).collect();
         let context = KEYPOINT_DILATIONS
             .iter()
             .enumerate()
@@ -249,14 +255,15 @@ impl KeypointNet {
             down: Conv2dConfig::new([16, w], [3, 3]).with_stride([2, 2]).with_padding(pad(1)).init(device),
             context,
             head: Conv2dConfig::new([w, 2], [1, 1]).init(device),
+            norms,
             relu: Relu::new(),
         }
     }
 
     /// Heatmap logits `[n, 2, size/4, size/4]`: channel 0 the grab point, 1 the drop point.
     pub fn heatmaps(&self, x: Tensor<4>) -> Tensor<4> {
-        let x = self.relu.forward(self.stem.forward(x));
-        let mut x = self.relu.forward(self.down.forward(x));
+        let x = self.relu.forward(self.norms[0].forward(self.stem.forward(x)));
+        let mut x = self.relu.forward(self.norms[1].forward(self.down.forward(x)));
         let [n, _, h, w] = x.dims();
         let device = x.device();
         for (k, conv) in self.context.iter().enumerate() {
@@ -266,7 +273,7 @@ impl KeypointNet {
                 let coords = Tensor::<4>::from_data(TensorData::new(grid, [1, 2, h, w]), &device).expand([n, 2, h, w]);
                 x = Tensor::cat(vec![x, coords], 1);
             }
-            x = self.relu.forward(conv.forward(x));
+            x = self.relu.forward(self.norms[2 + k].forward(conv.forward(x)));
         }
         self.head.forward(x)
     }
@@ -314,7 +321,7 @@ mod tests {
     fn keypoint_model_answers_inside_the_image_at_any_side() {
         let device = Device::flex();
         let m = KeypointNet::new(&device);
-        assert_eq!(m.num_params(), 43_490);
+        assert_eq!(m.num_params(), 44_194);
         for size in [64, 256] {
             let x = Tensor::<4>::random([2, 3, size, size], burn::tensor::Distribution::Uniform(0.0, 1.0), &device);
             assert_eq!(m.heatmaps(x.clone()).dims(), [2, 2, size / 4, size / 4]);
