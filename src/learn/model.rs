@@ -24,7 +24,8 @@ pub enum ModelKind {
     /// The reference CNN, 3,638,356 parameters, 256² images only.
     #[default]
     Paper,
-    /// Heatmaps and soft-argmax, 44,194 parameters (352 of them batch-norm running statistics), any image side divisible by 4.
+    /// Ours: heatmaps and soft-argmax, 44,194 parameters (352 of them batch-norm running
+    /// statistics), any image side divisible by 4.
     Keypoint,
 }
 
@@ -51,8 +52,9 @@ impl ModelKind {
         }
     }
 
-    /// Adam's learning rate `cloth-gpu train` uses unless told (each the best of those measured;
-    /// README).
+    /// Adam's learning rate `cloth-gpu train` uses unless told: for the paper's CNN the best of
+    /// those measured; for the keypoint network the rate its batch-norm form was measured at
+    /// (README, both).
     pub fn default_lr(self) -> f64 {
         match self {
             Self::Paper => 3e-4,
