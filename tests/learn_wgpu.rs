@@ -1,6 +1,6 @@
 //! Burn's wgpu backend on the process's own wgpu device (lavapipe here): the hand-over works, a
 //! batch larger than one buffer holds is split, and the GPU predicts what the CPU backend predicts
-//! with the same weights.
+//! with the same weights, for both networks.
 
 mod common;
 use cloth_gpu::learn::inference::predict_normalised;
@@ -17,26 +17,30 @@ fn wgpu_on_the_shared_device_matches_flex() {
     // The same Burn device comes back on a second request (one runtime per process).
     let again = LearnDevice::new(Some(&ctx), BackendChoice::Wgpu).unwrap();
     assert_eq!(format!("{:?}", again.device), format!("{:?}", gpu.device));
-    // Pretend the device holds only 2 images per buffer, so 5 images take 3 passes.
-    let small = LearnDevice { max_buffer: 2 * cloth_gpu::learn::model::PAPER_LARGEST_ACTIVATION_BYTES, ..gpu.clone() };
-    assert_eq!(small.images_per_pass(ModelKind::Paper, 256), 2);
     let dir = common::tmp("wgpu");
     std::fs::create_dir_all(&dir).unwrap();
-    cpu.device.seed(3);
-    let path = dir.join("m.bpk");
-    Net::new(ModelKind::Paper, &cpu.device).save_weights(&path).unwrap();
-    let on_cpu = Net::load_weights(ModelKind::Paper, &path, &cpu.device).unwrap();
-    let on_gpu = Net::load_weights(ModelKind::Paper, &path, &gpu.device).unwrap();
     let mut rng = SplitMix64::new(1);
     let images: Vec<Vec<u8>> = (0..5).map(|_| (0..256 * 256 * 3).map(|_| (rng.next_u64() & 0xff) as u8).collect()).collect();
     let refs: Vec<&[u8]> = images.iter().map(|i| i.as_slice()).collect();
-    let a = predict_normalised(&on_cpu, &refs, 256, &cpu).unwrap();
-    let b = predict_normalised(&on_gpu, &refs, 256, &small).unwrap();
-    gpu.sync().unwrap();
-    assert_eq!(b.len(), 5);
-    for (p, q) in a.iter().zip(&b) {
-        for k in 0..4 {
-            assert!((p[k] - q[k]).abs() < 1e-3 + 1e-3 * p[k].abs(), "flex {p:?} vs wgpu {q:?}");
+    for kind in [ModelKind::Paper, ModelKind::Keypoint] {
+        // Pretend the device holds only 2 images per buffer, so 5 images take 3 passes.
+        let small = LearnDevice { max_buffer: 2 * kind.largest_activation_bytes(256), ..gpu.clone() };
+        assert_eq!(small.images_per_pass(kind, 256), 2);
+        cpu.device.seed(3);
+        let path = dir.join(format!("{kind:?}.bpk"));
+        Net::new(kind, &cpu.device).save_weights(&path).unwrap();
+        let on_cpu = Net::load_weights(kind, &path, &cpu.device).unwrap();
+        let on_gpu = Net::load_weights(kind, &path, &gpu.device).unwrap();
+        let a = predict_normalised(&on_cpu, &refs, 256, &cpu).unwrap();
+        let b = predict_normalised(&on_gpu, &refs, 256, &small).unwrap();
+        gpu.sync().unwrap();
+        assert_eq!(b.len(), 5);
+        // The soft-argmax of an untrained network stays near the centre: hold it tighter.
+        let tol = if kind == ModelKind::Keypoint { 5e-5 } else { 1e-3 };
+        for (p, q) in a.iter().zip(&b) {
+            for k in 0..4 {
+                assert!((p[k] - q[k]).abs() < tol + tol * p[k].abs(), "{kind:?}: flex {p:?} vs wgpu {q:?}");
+            }
         }
     }
     // The device still simulates after Burn used it.
