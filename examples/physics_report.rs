@@ -14,7 +14,7 @@ fn main() {
     let out = Simulator::new(&ctx).run(&ctx, &cfg, &params, &mut |_| {}).unwrap();
     let wall = t.elapsed().as_secs_f64();
     let [fx, fy] = rest_xy(GRID_N - 1, GRID_N - 1);
-    let (mut ce, mut fe, mut rs, mut si, mut st) = (vec![], vec![], vec![], 0, 0);
+    let (mut ce, mut fe, mut rs, mut cs, mut si, mut st) = (vec![], vec![], vec![], vec![], 0, 0);
     for (k, p) in pushes.iter().enumerate() {
         let x = out.instance_positions(k);
         let c = x[0];
@@ -23,19 +23,20 @@ fn main() {
         let f = x[(PARTICLES - 1) as usize];
         let far = ((f[0] - fx).powi(2) + (f[1] - fy).powi(2)).sqrt();
         let strain = mesh::max_structural_strain(x);
+        let squeeze = structural_strains(x).into_iter().fold(0.0, f32::min);
         let inter = mesh::self_intersections(x);
         let zmax = x.iter().map(|p| p[2]).fold(0.0, f32::max);
         println!("#{k:2} dist {:4.1} mm angle {:4.1}: corner err {:5.1} mm, far drift {:4.1} mm, rest strain {:4.1}%, zmax {:4.1} mm, intersect {inter}, settled {}",
             p.distance * 1e3, p.angle_deg, corner_err * 1e3, far * 1e3, strain * 100.0, zmax * 1e3, out.states[k].settled);
         if std::env::var("DETAIL").ok().and_then(|d| d.parse::<usize>().ok()) == Some(k) { detail(x); }
-        ce.push(corner_err.abs() * 1e3); fe.push(far * 1e3); rs.push(strain * 100.0); if inter > 0 { si += 1 }; st += out.states[k].settled;
+        cs.push(-squeeze * 100.0); ce.push(corner_err.abs() * 1e3); fe.push(far * 1e3); rs.push(strain * 100.0); if inter > 0 { si += 1 }; st += out.states[k].settled;
     }
     let mean = |v: &Vec<f32>| v.iter().sum::<f32>() / v.len() as f32;
     let median = |v: &Vec<f32>| { let mut s = v.clone(); s.sort_by(f32::total_cmp); s[s.len() / 2] };
     let within = |v: &Vec<f32>, mm: f32| v.iter().filter(|&&e| e <= mm).count();
     let active = out.states.iter().map(|s| s.done_step as f64).sum::<f64>() / count as f64;
-    println!("MEAN corner err {:.1} mm (within 5 mm: {}, 1 cm: {}), far drift {:.1} mm, rest strain {:.2}% (median {:.2}, max {:.2}, under 1%: {}), intersecting {si}/{count}, settled {st}/{count}, substeps {} (mean active {active:.0}), wall {wall:.1} s",
-        mean(&ce), within(&ce, 5.0), within(&ce, 10.0), mean(&fe), mean(&rs), median(&rs), rs.iter().cloned().fold(0.0, f32::max), rs.iter().filter(|&&r| r < 1.0).count(), out.substeps);
+    println!("MEAN corner err {:.1} mm (within 5 mm: {}, 1 cm: {}), far drift {:.1} mm, rest strain {:.2}% (median {:.2}, max {:.2}, under 1%: {}), compression median {:.2}% max {:.2}%, intersecting {si}/{count}, settled {st}/{count}, substeps {} (mean active {active:.0}), wall {wall:.1} s",
+        mean(&ce), within(&ce, 5.0), within(&ce, 10.0), mean(&fe), mean(&rs), median(&rs), rs.iter().cloned().fold(0.0, f32::max), rs.iter().filter(|&&r| r < 1.0).count(), median(&cs), cs.iter().cloned().fold(0.0, f32::max), out.substeps);
 }
 // DETAIL=k: print instance k's stretched edges (grid coordinates, strain, heights).
 fn detail(x: &[[f32; 4]]) {
@@ -47,4 +48,17 @@ fn detail(x: &[[f32; 4]]) {
             if l.abs() > 0.02 { println!("  ({:2},{:2})-({:2},{:2}) strain {:+5.1}% z {:.2}/{:.2} mm", a % GRID_N, a / GRID_N, b % GRID_N, b / GRID_N, l * 100.0, p[2]*1e3, q[2]*1e3); }
         }
     }
+}
+
+// Strain of every structural edge (negative: compressed).
+fn structural_strains(x: &[[f32; 4]]) -> Vec<f32> {
+    let mut out = vec![];
+    for a in 0..PARTICLES {
+        for b in [a + 1, a + GRID_N] {
+            if b >= PARTICLES || (b == a + 1 && a % GRID_N == GRID_N - 1) { continue; }
+            let (p, q) = (x[a as usize], x[b as usize]);
+            out.push(((p[0]-q[0]).powi(2) + (p[1]-q[1]).powi(2) + (p[2]-q[2]).powi(2)).sqrt() / cloth_gpu::cloth::CELL - 1.0);
+        }
+    }
+    out
 }

@@ -44,10 +44,11 @@ fn main() {
     let mut q: Vec<[f32; 4]> = x.iter().zip(&vel0).map(|(a, b)| { let p = cpu::predict(v3(*a), v3(*b), prm, dt); [p.x, p.y, p.z, 1.0] }).collect();
     println!("after predict {:.2}%", strain(&q) * 100.0);
     for (k, pass) in cloth::constraint_passes().iter().enumerate() {
-        for &[a, b] in &pass.edges {
-            let (pa, pb) = cpu::project_edge(prm, pass.kind, v3(q[a as usize]), v3(q[b as usize]), v3(x[a as usize]), v3(x[b as usize]), dt);
-            q[a as usize] = [pa.x, pa.y, pa.z, 1.0];
-            q[b as usize] = [pb.x, pb.y, pb.z, 1.0];
+        for &[ia, ib] in &pass.edges {
+            let (a, b0) = (ia as usize, ib as usize);
+            let [pa, pb] = cpu::project_edge(prm, pass.kind, [v3(q[a]), v3(q[b0])], [v3(x[a]), v3(x[b0])], [v3(b.start[a]), v3(b.start[b0])], cpu::settling(prm, b.step, dt), dt);
+            q[a] = [pa.x, pa.y, pa.z, 1.0];
+            q[b0] = [pb.x, pb.y, pb.z, 1.0];
         }
         println!("after pass {k} (kind {}) {:.2}%", pass.kind, strain(&q) * 100.0);
     }

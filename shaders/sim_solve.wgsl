@@ -18,6 +18,8 @@
 @group(0) @binding(12) var<storage, read> grid_span: array<u32>;
 // The cloths still running, packed (sim_grid.wgsl).
 @group(0) @binding(13) var<storage, read> running: array<u32>;
+// Positions at the start of the motion: compression is resisted only below the lengths they give.
+@group(0) @binding(14) var<storage, read> start_pos: array<vec4<f32>>;
 
 // 1–2. One workgroup per cloth: predict into workgroup memory, project every constraint pass there
 // (a barrier between passes), write the result to `pred`. One dispatch instead of thirteen.
@@ -28,34 +30,44 @@ var<workgroup> skip: u32;
 fn project_edge(prm: PassParams, kind: u32, a: u32, b: u32, base: u32) {
     let pa = q[a];
     let pb = q[b];
-    let corr = edge_correction(prm, kind, pa, pb, pos_in[base + a].xyz, pos_in[base + b].xyz);
+    let corr = edge_correction(prm, kind, pa, pb, base + a, base + b);
     q[a] = pa + corr;
     q[b] = pb - corr;
 }
 
-// The correction to add to a (and subtract from b) projecting one edge; xa, xb are the edge's ends
-// at the start of the substep (for the damping term).
-fn edge_correction(prm: PassParams, kind: u32, pa: vec3<f32>, pb: vec3<f32>, xa: vec3<f32>, xb: vec3<f32>) -> vec3<f32> {
+// The correction to add to a (and subtract from b) projecting one edge (cpu.rs::project_edge);
+// ga, gb index the edge's ends in the position buffers (their start-of-substep positions serve the
+// damping term, their start-of-motion ones the compression).
+fn edge_correction(prm: PassParams, kind: u32, pa: vec3<f32>, pb: vec3<f32>, ga: u32, gb: u32) -> vec3<f32> {
     let d = pa - pb;
     let l = length(d);
     if l < 1e-9 {
         return vec3<f32>(0.0);
     }
-    let c = l - rest_length(kind);
+    let rest = rest_length(kind);
+    var c = l - rest;
     var compliance = prm.bend;
-    if kind < 2u && c < 0.0 {
-        compliance = prm.compression;
-    } else if kind == 0u {
+    if kind == 0u {
         compliance = prm.stretch;
     } else if kind == 1u {
         compliance = prm.shear;
+    }
+    if c < 0.0 {
+        let slack = min(length(start_pos[ga].xyz - start_pos[gb].xyz), rest);
+        if l >= slack {
+            return vec3<f32>(0.0);
+        }
+        c = l - slack;
+        if kind < 2u {
+            compliance = prm.compression;
+        }
     }
     let dt = step_u.dt;
     let alpha = compliance / (dt * dt);
     let gamma = compliance * prm.damping / dt;
     let w = prm.inv_mass;
     let nrm = d / l;
-    let closing = dot(nrm, (pa - xa) - (pb - xb));
+    let closing = dot(nrm, (pa - pos_in[ga].xyz) - (pb - pos_in[gb].xyz));
     let dlambda = (-c - gamma * closing) / ((1.0 + gamma) * (w + w) + alpha);
     return nrm * (w * dlambda);
 }
@@ -67,6 +79,14 @@ struct PassParams {
     bend: f32,
     compression: f32,
     damping: f32,
+}
+
+// This substep's constraint parameters: compression turns soft once the effector has lifted clear
+// (cpu.rs::settling).
+fn pass_params(prm: InstanceParams) -> PassParams {
+    let settling = f32(step_u.step) * step_u.dt > prm.t_descend + prm.t_push + prm.t_dwell + prm.t_lift;
+    let compression = select(prm.compression_compliance, prm.settle_compression_compliance, settling);
+    return PassParams(prm.inv_mass, prm.stretch_compliance, prm.shear_compliance, prm.bend_compliance, compression, prm.constraint_damping);
 }
 
 @compute @workgroup_size(CONSTRAINT_THREADS)
@@ -82,7 +102,7 @@ fn constraints(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_
         return;
     }
     let prm = params[inst];
-    let pp = PassParams(prm.inv_mass, prm.stretch_compliance, prm.shear_compliance, prm.bend_compliance, prm.compression_compliance, prm.constraint_damping);
+    let pp = pass_params(prm);
     for (var p = lid; p < PARTICLES; p += CONSTRAINT_THREADS) {
         q[p] = predict(pos_in[base + p].xyz, vel[base + p].xyz, prm, step_u.dt);
     }
@@ -113,7 +133,7 @@ fn constraints_per_cloth(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
     let base = inst * PARTICLES;
     let prm = params[inst];
-    let pp = PassParams(prm.inv_mass, prm.stretch_compliance, prm.shear_compliance, prm.bend_compliance, prm.compression_compliance, prm.constraint_damping);
+    let pp = pass_params(prm);
     for (var p = 0u; p < PARTICLES; p++) {
         pred[base + p] = vec4<f32>(predict(pos_in[base + p].xyz, vel[base + p].xyz, prm, step_u.dt), 1.0);
     }
@@ -125,7 +145,7 @@ fn constraints_per_cloth(@builtin(global_invocation_id) gid: vec3<u32>) {
             let b = base + edge.y;
             let pa = pred[a].xyz;
             let pb = pred[b].xyz;
-            let corr = edge_correction(pp, info.kind, pa, pb, pos_in[a].xyz, pos_in[b].xyz);
+            let corr = edge_correction(pp, info.kind, pa, pb, a, b);
             pred[a] = vec4<f32>(pa + corr, 1.0);
             pred[b] = vec4<f32>(pb - corr, 1.0);
         }

@@ -66,6 +66,36 @@ fn gpu_separates_folded_layers_like_the_cpu_reference() {
     assert!(mean_z(&gpu) > mean_z(&start) + 2e-4, "flap at {} m, started at {} m", mean_z(&gpu), mean_z(&start));
 }
 
+/// A cloth that starts a motion crumpled in its plane (every row squeezed to 80 % of its rest
+/// width) is slack up to its rest length: it must not spring back out while the effector is still
+/// descending (stiff compression, measured against the start) nor once it has lifted (soft
+/// compression), and the GPU must match the CPU reference through both phases.
+#[test]
+fn a_cloth_crumpled_at_the_start_stays_crumpled_and_gpu_matches_cpu() {
+    let ctx = ctx();
+    let cfg = SimConfig::default();
+    let pushed = idle_params(&cfg, 1, 0);
+    // No push phase at all, so the tether (which would pull the cloth towards the parked effector) never acts.
+    let lifted = InstanceParams { t_push: 0.0, ..settling_params(&cfg, 1, 0) };
+    assert!(pushed.t_descend > 0.02, "the first cloth's effector is still descending for 20 substeps");
+    let params = vec![pushed, lifted];
+    let squeeze = |p: [f32; 4]| [p[0] * 0.8, p[1], p[2], 1.0];
+    let start: Vec<[f32; 4]> = params.iter().flat_map(initial_positions).map(squeeze).collect();
+    let steps = 20;
+    let gpu = Simulator::new(&ctx).run_chunk(&ctx, &cfg, &params, Some(&start), Some(steps), &mut |_| {}).unwrap().read_positions(&ctx).unwrap();
+    let mut cpu = cpu::CpuBatch::with_positions(params.clone(), start.clone());
+    for _ in 0..steps {
+        cpu.substep(cfg.dt, cfg.iterations, false, cfg.collides(cpu.step));
+    }
+    let diff = max_abs_diff(&gpu, &cpu.positions);
+    assert!(diff < TOLERANCE_M, "GPU and CPU differ by {diff} m");
+    let n = PARTICLES as usize;
+    for (k, x) in gpu.chunks(n).enumerate() {
+        let width = x.iter().map(|p| p[0]).fold(f32::MIN, f32::max) - x.iter().map(|p| p[0]).fold(f32::MAX, f32::min);
+        assert!((width - 0.8 * cloth::SIZE).abs() < 2e-4, "cloth {k}: width {width} m, started at {} m", 0.8 * cloth::SIZE);
+    }
+}
+
 /// Finished cloths are no longer dispatched while the rest of their chunk runs on; they must keep
 /// exactly the positions they finished with. Cloth A is cut off by its settle cap while still
 /// falling, at the end of the first submission; B falls on. A read after an odd number of substeps
@@ -265,7 +295,6 @@ fn chunking_to_a_small_limit_gives_the_same_result() {
 
 /// The pushed corner must end near the effector's end point while the far corner barely moves.
 #[test]
-#[ignore = "open: short pushes can spring back once the effector lets go (README, known limitations)"]
 fn pushed_corner_ends_near_the_effector_end_point() {
     let ctx = ctx();
     let cfg = SimConfig::default();

@@ -141,10 +141,18 @@ pub struct Material {
     pub shear_compliance: f32,
     /// Compliance of the two-cell distance constraints that resist bending, m/N.
     pub bend_compliance: f32,
-    /// Compliance of stretch and shear edges while compressed, m/N. Stiff by default: a cloth that
-    /// may shrink in its plane stores the push as compression and springs back flat once the
-    /// effector lets go, where a stiff one has to buckle and fold.
+    /// Compliance of stretch and shear edges while compressed and the effector is in play, m/N.
+    /// Stiff by default: a cloth that may shrink in its plane while pushed stores the push as
+    /// compression, where a stiff one has to buckle and fold. Compression is measured from the
+    /// shorter of the rest length and the edge's length when the motion started, so a crumpled
+    /// cloth is slack until pulled out to its rest length.
     pub compression_compliance: f32,
+    /// Compliance of compressed edges once the effector has lifted clear, m/N. Cotton's yarns
+    /// rub and stay put: compression a push leaves in the weave does not push back. With the
+    /// push's stiff compression instead, the crushed material expands once the effector lets go
+    /// and drives the corner back (1 m/N: 240 of 256 corners end within 5 mm of where the push
+    /// left them, against 206 with 1e-6).
+    pub settle_compression_compliance: f32,
     /// Linear velocity damping rate, 1/s: air drag and the weave's internal friction. 20/s keeps a
     /// released fold from springing back and flapping (over 256 pushes it brought 176 corners to
     /// within 5 mm of the effector's end point where 2/s brought 145).
@@ -181,6 +189,7 @@ impl Default for Material {
             shear_compliance: 1e-5,
             bend_compliance: 2.0,
             compression_compliance: 1e-6,
+            settle_compression_compliance: 1.0,
             damping: 20.0,
             constraint_damping: 0.005,
             thickness: 0.0005,
@@ -211,6 +220,7 @@ impl Material {
             self.shear_compliance,
             self.bend_compliance,
             self.compression_compliance,
+            self.settle_compression_compliance,
             self.damping,
             self.constraint_damping,
             self.thickness,
@@ -228,7 +238,7 @@ impl Material {
         if !(0.001..=10.0).contains(&self.areal_density) {
             return bad("areal_density must be within 0.001..10 kg/m²");
         }
-        if self.stretch_compliance < 0.0 || self.shear_compliance < 0.0 || self.bend_compliance < 0.0 || self.compression_compliance < 0.0 {
+        if self.stretch_compliance < 0.0 || self.shear_compliance < 0.0 || self.bend_compliance < 0.0 || self.compression_compliance < 0.0 || self.settle_compression_compliance < 0.0 {
             return bad("compliances must be ≥ 0 m/N");
         }
         if !(0.00005..=0.002).contains(&self.thickness) {

@@ -195,28 +195,48 @@ fn cells_adjacent(a: (i32, i32), b: (i32, i32)) -> bool {
 
 /// Step 2: one edge's XPBD projection (a single iteration, so the multiplier starts at zero), with
 /// stiffness-proportional damping (Macklin et al. 2016, eq. 26) against the motion since the start
-/// of the substep (`xa`, `xb`).
-pub fn project_edge(prm: &InstanceParams, kind: u32, pa: Vec3, pb: Vec3, xa: Vec3, xb: Vec3, dt: f32) -> (Vec3, Vec3) {
+/// of the substep. `q` holds the edge's ends now, `x` at the start of the substep and `x0` at the
+/// start of the motion; `settling` is whether the effector has lifted clear. Returns the new ends.
+pub fn project_edge(prm: &InstanceParams, kind: u32, q: [Vec3; 2], x: [Vec3; 2], x0: [Vec3; 2], settling: bool, dt: f32) -> [Vec3; 2] {
+    let [pa, pb] = q;
     let d = pa - pb;
     let l = d.length();
     if l < 1e-9 {
-        return (pa, pb);
+        return q;
     }
-    let c = l - cloth::rest_length(kind);
-    let compliance = match kind {
-        _ if kind < 2 && c < 0.0 => prm.compression_compliance,
+    let rest = cloth::rest_length(kind);
+    let mut c = l - rest;
+    let mut compliance = match kind {
         0 => prm.stretch_compliance,
         1 => prm.shear_compliance,
         _ => prm.bend_compliance,
     };
+    if c < 0.0 {
+        // Compressed: resisted only below the length the edge had when the motion started, so a
+        // cloth crumpled or folded before it is slack until pulled out to its rest length.
+        let slack = (x0[0] - x0[1]).length().min(rest);
+        if l >= slack {
+            return q;
+        }
+        c = l - slack;
+        if kind < 2 {
+            compliance = if settling { prm.settle_compression_compliance } else { prm.compression_compliance };
+        }
+    }
     let alpha = compliance / (dt * dt);
     let gamma = compliance * prm.constraint_damping / dt;
     let w = prm.inv_mass;
     let n = d / l;
-    let closing = n.dot((pa - xa) - (pb - xb));
+    let closing = n.dot((pa - x[0]) - (pb - x[1]));
     let dlambda = (-c - gamma * closing) / ((1.0 + gamma) * (w + w) + alpha);
     let corr = n * (w * dlambda);
-    (pa + corr, pb - corr)
+    [pa + corr, pb - corr]
+}
+
+/// Whether the effector has lifted clear of instance `prm` by the start of substep `step`: its
+/// compression then turns soft (`settle_compression_compliance`).
+pub fn settling(prm: &InstanceParams, step: u32, dt: f32) -> bool {
+    step as f32 * dt > super::scenario::settle_start(prm)
 }
 
 /// Steps 4–7: everything after the constraint passes, for one particle: the effector tether, layer
@@ -423,6 +443,8 @@ pub struct CpuBatch {
     pub velocities: Vec<[f32; 4]>,
     /// Positions at each instance's latest check (the settle test's reference).
     pub anchors: Vec<[f32; 4]>,
+    /// Positions at the start of the motion (compression is measured against them).
+    pub start: Vec<[f32; 4]>,
     pub states: Vec<InstanceState>,
     pub step: u32,
 }
@@ -437,7 +459,7 @@ impl CpuBatch {
     pub fn with_positions(params: Vec<InstanceParams>, positions: Vec<[f32; 4]>) -> Self {
         let velocities = vec![[0.0; 4]; params.len() * PARTICLES as usize];
         let states = vec![InstanceState::default(); params.len()];
-        Self { params, anchors: positions.clone(), positions, velocities, states, step: 0 }
+        Self { params, anchors: positions.clone(), start: positions.clone(), positions, velocities, states, step: 0 }
     }
 
     /// Advances every unfinished instance by one substep (`iterations` sweeps over the constraint
@@ -452,7 +474,8 @@ impl CpuBatch {
                 continue;
             }
             let range = k * np..(k + 1) * np;
-            let (x, v) = (&self.positions[range.clone()], &self.velocities[range.clone()]);
+            let (x, v, x0) = (&self.positions[range.clone()], &self.velocities[range.clone()], &self.start[range.clone()]);
+            let settling = settling(prm, self.step, dt);
             // 1. Predict.
             let mut q: Vec<[f32; 4]> = x
                 .iter()
@@ -465,9 +488,10 @@ impl CpuBatch {
             // 2. Constraint passes, Gauss–Seidel from pass to pass.
             for pass in (0..iterations).flat_map(|_| passes.iter()) {
                 for &[a, b] in &pass.edges {
-                    let (pa, pb) = project_edge(prm, pass.kind, v3(q[a as usize]), v3(q[b as usize]), v3(x[a as usize]), v3(x[b as usize]), dt);
-                    q[a as usize] = [pa.x, pa.y, pa.z, 1.0];
-                    q[b as usize] = [pb.x, pb.y, pb.z, 1.0];
+                    let (a, b) = (a as usize, b as usize);
+                    let [pa, pb] = project_edge(prm, pass.kind, [v3(q[a]), v3(q[b])], [v3(x[a]), v3(x[b])], [v3(x0[a]), v3(x0[b])], settling, dt);
+                    q[a] = [pa.x, pa.y, pa.z, 1.0];
+                    q[b] = [pb.x, pb.y, pb.z, 1.0];
                 }
             }
             // 4–7. Contacts.

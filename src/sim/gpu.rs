@@ -192,6 +192,7 @@ impl SolvePipeline {
                 storage(11, true),
                 storage(12, true),
                 storage(13, true),
+                storage(14, true),
             ],
         });
         let m = module(device, "sim_solve.wgsl", include_str!("../../shaders/sim_solve.wgsl"));
@@ -359,6 +360,8 @@ impl Simulator {
         let vel = init("velocities", bytemuck::cast_slice(&v0), store);
         let pred = init("predicted positions", bytemuck::cast_slice(&x0), store);
         let anchor = init("settle anchors", bytemuck::cast_slice(&x0), store);
+        // Compression is measured against the cloth as the motion found it.
+        let start_pos = init("start positions", bytemuck::cast_slice(&x0), wgpu::BufferUsages::STORAGE);
         let params_buf = init("instance params", bytemuck::cast_slice(params), store);
         let state = init("instance state", bytemuck::cast_slice(&vec![InstanceState::default(); n]), store);
         let grid_count = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("grid counts"), size: n as u64 * HASH_CELLS * 4, usage: store, mapped_at_creation: false });
@@ -388,7 +391,7 @@ impl Simulator {
         );
         let solve_bg: Vec<wgpu::BindGroup> = (0..2)
             .map(|k| {
-                let storage = [&params_buf, &state, &pos[k], &vel, &pred, &pos[1 - k], &grid_count, &grid_slot, &self.edges, &self.passes, &grid_span, &running_buf];
+                let storage = [&params_buf, &state, &pos[k], &vel, &pred, &pos[1 - k], &grid_count, &grid_slot, &self.edges, &self.passes, &grid_span, &running_buf, &start_pos];
                 bind(dev, "solve bind group", &self.solve.layout, &[&uniform, &solve_u], &storage)
             })
             .collect();

@@ -71,8 +71,10 @@ gpu_struct! {
         /// How far the effector may sink into the cloth's thickness without pushing it aside, m:
         /// the squeezed cloth under a pressing effector.
         pub press_depth: f32,
-        /// Compliance of stretch and shear edges while shorter than at rest, m/N.
+        /// Compliance of stretch and shear edges while shorter than at rest (or than at the start
+        /// of the motion, if shorter), m/N; while the effector is in play, and after it lifted.
         pub compression_compliance: f32,
+        pub settle_compression_compliance: f32,
         /// Stiffness-proportional damping of the distance constraints, s.
         pub constraint_damping: f32,
         /// Friction coefficient between touching layers of the cloth.
@@ -81,6 +83,9 @@ gpu_struct! {
         /// reach in the cloth's own coordinates, so a push may start on a deformed cloth.
         pub grip_x: f32,
         pub grip_y: f32,
+        pub _pad0: f32,
+        pub _pad1: f32,
+        pub _pad2: f32,
     }
 }
 

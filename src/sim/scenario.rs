@@ -171,6 +171,7 @@ impl Push {
             shear_compliance: m.shear_compliance,
             bend_compliance: m.bend_compliance,
             compression_compliance: m.compression_compliance,
+            settle_compression_compliance: m.settle_compression_compliance,
             constraint_damping: m.constraint_damping,
             self_friction: m.self_friction,
             self_distance: m.self_distance,
@@ -183,6 +184,9 @@ impl Push {
             // The flat cloth is pressed where it lies: the grip's rest point is the press point.
             grip_x: self.start[0],
             grip_y: self.start[1],
+            _pad0: 0.0,
+            _pad1: 0.0,
+            _pad2: 0.0,
         }
     }
 }
