@@ -52,15 +52,13 @@ fn edge_correction(prm: PassParams, kind: u32, pa: vec3<f32>, pb: vec3<f32>, ga:
     } else if kind == 1u {
         compliance = prm.shear;
     }
-    if c < 0.0 {
+    if kind < 2u && c < 0.0 {
         let slack = min(length(start_pos[ga].xyz - start_pos[gb].xyz), rest);
         if l >= slack {
             return vec3<f32>(0.0);
         }
         c = l - slack;
-        if kind < 2u {
-            compliance = prm.compression;
-        }
+        compliance = prm.compression;
     }
     let dt = step_u.dt;
     let alpha = compliance / (dt * dt);

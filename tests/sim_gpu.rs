@@ -69,11 +69,13 @@ fn gpu_separates_folded_layers_like_the_cpu_reference() {
 /// A cloth that starts a motion crumpled in its plane (every row squeezed to 80 % of its rest
 /// width) is slack up to its rest length: it must not spring back out while the effector is still
 /// descending (stiff compression, measured against the start) nor once it has lifted (soft
-/// compression), and the GPU must match the CPU reference through both phases.
+/// compression), and the GPU must match the CPU reference through both phases. Bending is made
+/// negligible: its two-cell constraints are elastic and would unfold the crumple slowly.
 #[test]
 fn a_cloth_crumpled_at_the_start_stays_crumpled_and_gpu_matches_cpu() {
     let ctx = ctx();
-    let cfg = SimConfig::default();
+    let mut cfg = SimConfig::default();
+    cfg.material.bend_compliance = 1e3;
     let pushed = idle_params(&cfg, 1, 0);
     // No push phase at all, so the tether (which would pull the cloth towards the parked effector) never acts.
     let lifted = InstanceParams { t_push: 0.0, ..settling_params(&cfg, 1, 0) };

@@ -144,8 +144,8 @@ pub struct Material {
     /// Compliance of stretch and shear edges while compressed and the effector is in play, m/N.
     /// Stiff by default: a cloth that may shrink in its plane while pushed stores the push as
     /// compression, where a stiff one has to buckle and fold. Compression is measured from the
-    /// shorter of the rest length and the edge's length when the motion started, so a crumpled
-    /// cloth is slack until pulled out to its rest length.
+    /// shorter of the rest length and the edge's length when the motion started, so a cloth
+    /// crumpled by an earlier motion is slack until pulled out to its rest length.
     pub compression_compliance: f32,
     /// Compliance of compressed edges once the effector has lifted clear, m/N. Cotton's yarns
     /// rub and stay put: compression a push leaves in the weave does not push back. With the

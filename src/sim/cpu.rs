@@ -211,17 +211,16 @@ pub fn project_edge(prm: &InstanceParams, kind: u32, q: [Vec3; 2], x: [Vec3; 2],
         1 => prm.shear_compliance,
         _ => prm.bend_compliance,
     };
-    if c < 0.0 {
-        // Compressed: resisted only below the length the edge had when the motion started, so a
-        // cloth crumpled or folded before it is slack until pulled out to its rest length.
+    if kind < 2 && c < 0.0 {
+        // Compressed stretch or shear edge: resisted only below the length it had when the motion
+        // started, so a cloth crumpled before it is slack until pulled out to its rest length.
+        // (Bending stays elastic: a fold left by an earlier motion still tends to open.)
         let slack = (x0[0] - x0[1]).length().min(rest);
         if l >= slack {
             return q;
         }
         c = l - slack;
-        if kind < 2 {
-            compliance = if settling { prm.settle_compression_compliance } else { prm.compression_compliance };
-        }
+        compliance = if settling { prm.settle_compression_compliance } else { prm.compression_compliance };
     }
     let alpha = compliance / (dt * dt);
     let gamma = compliance * prm.constraint_damping / dt;
