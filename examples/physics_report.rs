@@ -23,7 +23,7 @@ fn main() {
         let f = x[(PARTICLES - 1) as usize];
         let far = ((f[0] - fx).powi(2) + (f[1] - fy).powi(2)).sqrt();
         let strain = mesh::max_structural_strain(x);
-        let squeeze = structural_strains(x).into_iter().fold(0.0, f32::min);
+        let squeeze = mesh::structural_strains(x).fold(0.0, f32::min);
         let inter = mesh::self_intersections(x);
         let zmax = x.iter().map(|p| p[2]).fold(0.0, f32::max);
         println!("#{k:2} dist {:4.1} mm angle {:4.1}: corner err {:5.1} mm, far drift {:4.1} mm, rest strain {:4.1}%, zmax {:4.1} mm, intersect {inter}, settled {}",
@@ -50,15 +50,3 @@ fn detail(x: &[[f32; 4]]) {
     }
 }
 
-// Strain of every structural edge (negative: compressed).
-fn structural_strains(x: &[[f32; 4]]) -> Vec<f32> {
-    let mut out = vec![];
-    for a in 0..PARTICLES {
-        for b in [a + 1, a + GRID_N] {
-            if b >= PARTICLES || (b == a + 1 && a % GRID_N == GRID_N - 1) { continue; }
-            let (p, q) = (x[a as usize], x[b as usize]);
-            out.push(((p[0]-q[0]).powi(2) + (p[1]-q[1]).powi(2) + (p[2]-q[2]).powi(2)).sqrt() / cloth_gpu::cloth::CELL - 1.0);
-        }
-    }
-    out
-}

@@ -44,11 +44,12 @@ fn main() {
     let mut q: Vec<[f32; 4]> = x.iter().zip(&vel0).map(|(a, b)| { let p = cpu::predict(v3(*a), v3(*b), prm, dt); [p.x, p.y, p.z, 1.0] }).collect();
     println!("after predict {:.2}%", strain(&q) * 100.0);
     for (k, pass) in cloth::constraint_passes().iter().enumerate() {
-        for &[ia, ib] in &pass.edges {
-            let (a, b0) = (ia as usize, ib as usize);
-            let [pa, pb] = cpu::project_edge(prm, pass.kind, [v3(q[a]), v3(q[b0])], [v3(x[a]), v3(x[b0])], [v3(b.start[a]), v3(b.start[b0])], cpu::settling(prm, b.step, dt), dt);
-            q[a] = [pa.x, pa.y, pa.z, 1.0];
-            q[b0] = [pb.x, pb.y, pb.z, 1.0];
+        let settling = cpu::settling(prm, b.step, dt);
+        for &[i, j] in &pass.edges {
+            let (i, j) = (i as usize, j as usize);
+            let [pi, pj] = cpu::project_edge(prm, pass.kind, [v3(q[i]), v3(q[j])], [v3(x[i]), v3(x[j])], [v3(b.start[i]), v3(b.start[j])], settling, dt);
+            q[i] = [pi.x, pi.y, pi.z, 1.0];
+            q[j] = [pj.x, pj.y, pj.z, 1.0];
         }
         println!("after pass {k} (kind {}) {:.2}%", pass.kind, strain(&q) * 100.0);
     }

@@ -85,7 +85,7 @@ fn check(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index)
         st.hash_overflow = 1u;
     }
     let t = f32(step_u.step) * dt;
-    let t_settle = prm.t_descend + prm.t_push + prm.t_dwell + prm.t_lift;
+    let t_settle = settle_start(prm);
     if (f & 1u) != 0u {
         st.non_finite = 1u;
         st.done = 1u;

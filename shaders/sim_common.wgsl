@@ -24,6 +24,11 @@ fn predict(x: vec3<f32>, v: vec3<f32>, prm: InstanceParams, dt: f32) -> vec3<f32
     return x + vd * dt;
 }
 
+// Time from the start until the lift ends and settling begins, s (scenario.rs::settle_start).
+fn settle_start(prm: InstanceParams) -> f32 {
+    return prm.t_descend + prm.t_push + prm.t_dwell + prm.t_lift;
+}
+
 // Effector centre at time t in xyz, w = 1 while it is in play.
 fn effector_at(prm: InstanceParams, t: f32) -> vec4<f32> {
     let start = vec2<f32>(prm.start_x, prm.start_y);

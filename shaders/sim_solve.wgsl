@@ -82,7 +82,7 @@ struct PassParams {
 // This substep's constraint parameters: compression turns soft once the effector has lifted clear
 // (cpu.rs::settling).
 fn pass_params(prm: InstanceParams) -> PassParams {
-    let settling = f32(step_u.step) * step_u.dt > prm.t_descend + prm.t_push + prm.t_dwell + prm.t_lift;
+    let settling = f32(step_u.step) * step_u.dt > settle_start(prm);
     let compression = select(prm.compression_compliance, prm.settle_compression_compliance, settling);
     return PassParams(prm.inv_mass, prm.stretch_compliance, prm.shear_compliance, prm.bend_compliance, compression, prm.constraint_damping);
 }

@@ -5,6 +5,7 @@ mod common;
 use cloth_gpu::cloth::{self, mesh, PARTICLES};
 use cloth_gpu::sim::health::{assess, HealthLimits};
 use cloth_gpu::sim::gpu::{ConstraintKernel, Simulator};
+use cloth_gpu::gpu::GpuContext;
 use cloth_gpu::sim::layout::InstanceParams;
 use cloth_gpu::sim::{cpu, initial_positions, SimConfig};
 use common::*;
@@ -34,6 +35,19 @@ fn gpu_matches_cpu_reference_after_hundreds_of_substeps() {
     assert!(diff < TOLERANCE_M, "GPU and CPU differ by {diff} m");
 }
 
+/// Runs `steps` substeps from `start` on the GPU and on the CPU reference, asserts that they agree
+/// within the tolerance, and returns the GPU's positions.
+fn gpu_matching_cpu_from(ctx: &GpuContext, cfg: &SimConfig, params: &[InstanceParams], start: &[[f32; 4]], steps: u32) -> Vec<[f32; 4]> {
+    let gpu = Simulator::new(ctx).run_chunk(ctx, cfg, params, Some(start), Some(steps), &mut |_| {}).unwrap().read_positions(ctx).unwrap();
+    let mut cpu = cpu::CpuBatch::with_positions(params.to_vec(), start.to_vec());
+    for _ in 0..steps {
+        cpu.substep(cfg.dt, cfg.iterations, false, cfg.collides(cpu.step));
+    }
+    let diff = max_abs_diff(&gpu, &cpu.positions);
+    assert!(diff < TOLERANCE_M, "GPU and CPU differ by {diff} m");
+    gpu
+}
+
 /// A corner folded flat over the cloth, 1 mm above it (closer than the layer distance): the layer
 /// pass lifts the flap off the layer below. The GPU skips the layer gather where a particle's hash
 /// neighbourhood holds only its grid neighbours; the CPU reference always runs it, so agreement here
@@ -53,14 +67,7 @@ fn gpu_separates_folded_layers_like_the_cpu_reference() {
         let under = rest[(8 - i) * n + (8 - j)];
         start[p] = [under[0], under[1], under[2] + 0.001, 1.0];
     }
-    let steps = 20;
-    let gpu = Simulator::new(&ctx).run_chunk(&ctx, &cfg, &params, Some(&start), Some(steps), &mut |_| {}).unwrap().read_positions(&ctx).unwrap();
-    let mut cpu = cpu::CpuBatch::with_positions(params.clone(), start.clone());
-    for _ in 0..steps {
-        cpu.substep(cfg.dt, cfg.iterations, false, cfg.collides(cpu.step));
-    }
-    let diff = max_abs_diff(&gpu, &cpu.positions);
-    assert!(diff < TOLERANCE_M, "GPU and CPU differ by {diff} m");
+    let gpu = gpu_matching_cpu_from(&ctx, &cfg, &params, &start, 20);
     // Gravity alone would lower the flap; the layer below must have pushed it up.
     let mean_z = |x: &[[f32; 4]]| flap.iter().map(|&p| x[p][2]).sum::<f32>() / flap.len() as f32;
     assert!(mean_z(&gpu) > mean_z(&start) + 2e-4, "flap at {} m, started at {} m", mean_z(&gpu), mean_z(&start));
@@ -83,14 +90,7 @@ fn a_cloth_crumpled_at_the_start_stays_crumpled_and_gpu_matches_cpu() {
     let params = vec![pushed, lifted];
     let squeeze = |p: [f32; 4]| [p[0] * 0.8, p[1], p[2], 1.0];
     let start: Vec<[f32; 4]> = params.iter().flat_map(initial_positions).map(squeeze).collect();
-    let steps = 20;
-    let gpu = Simulator::new(&ctx).run_chunk(&ctx, &cfg, &params, Some(&start), Some(steps), &mut |_| {}).unwrap().read_positions(&ctx).unwrap();
-    let mut cpu = cpu::CpuBatch::with_positions(params.clone(), start.clone());
-    for _ in 0..steps {
-        cpu.substep(cfg.dt, cfg.iterations, false, cfg.collides(cpu.step));
-    }
-    let diff = max_abs_diff(&gpu, &cpu.positions);
-    assert!(diff < TOLERANCE_M, "GPU and CPU differ by {diff} m");
+    let gpu = gpu_matching_cpu_from(&ctx, &cfg, &params, &start, 20);
     let n = PARTICLES as usize;
     for (k, x) in gpu.chunks(n).enumerate() {
         let width = x.iter().map(|p| p[0]).fold(f32::MIN, f32::max) - x.iter().map(|p| p[0]).fold(f32::MAX, f32::min);

@@ -139,14 +139,18 @@ pub fn self_intersections(positions: &[[f32; 4]]) -> u32 {
     count
 }
 
-/// Largest stretch (length/rest − 1, tension only) over the structural edges of one cloth.
-/// Compression is not strain here: cloth takes it up by buckling.
-pub fn max_structural_strain(positions: &[[f32; 4]]) -> f32 {
+/// Strain (length/rest − 1; negative when compressed) of every structural edge of one cloth.
+pub fn structural_strains(positions: &[[f32; 4]]) -> impl Iterator<Item = f32> + '_ {
     edges()
         .into_iter()
         .filter(|[a, b]| b - a == 1 || b - a == GRID_N)
         .map(|[a, b]| (v3(positions[a as usize]) - v3(positions[b as usize])).length() / super::CELL - 1.0)
-        .fold(0.0, f32::max)
+}
+
+/// Largest stretch (tension only) over the structural edges of one cloth. Compression is not
+/// strain here: cloth takes it up by buckling.
+pub fn max_structural_strain(positions: &[[f32; 4]]) -> f32 {
+    structural_strains(positions).fold(0.0, f32::max)
 }
 
 /// Where the material point that lies at `rest` (world xy on the flat cloth, m) is in the deformed

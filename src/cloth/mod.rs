@@ -150,7 +150,7 @@ pub struct Material {
     /// Compliance of compressed edges once the effector has lifted clear, m/N. Cotton's yarns
     /// rub and stay put: compression a push leaves in the weave does not push back. With the
     /// push's stiff compression instead, the crushed material expands once the effector lets go
-    /// and drives the corner back (1 m/N: 240 of 256 corners end within 5 mm of where the push
+    /// and drives the corner back (1 m/N: 241 of 256 corners end within 5 mm of where the push
     /// left them, against 206 with 1e-6).
     pub settle_compression_compliance: f32,
     /// Linear velocity damping rate, 1/s: air drag and the weave's internal friction. 20/s keeps a

@@ -74,6 +74,7 @@ gpu_struct! {
         /// Compliance of stretch and shear edges while shorter than at rest (or than at the start
         /// of the motion, if shorter), m/N; while the effector is in play, and after it lifted.
         pub compression_compliance: f32,
+        /// The same once the effector has lifted clear, m/N.
         pub settle_compression_compliance: f32,
         /// Stiffness-proportional damping of the distance constraints, s.
         pub constraint_damping: f32,
