@@ -1,4 +1,4 @@
-// Layer-separation hash grid: one 32×32 wrapped grid of HASH_CAPACITY slots per cloth, rebuilt from
+// Layer-separation hash grid: one HASH_DIM × HASH_DIM wrapped grid of HASH_CAPACITY slots per cloth, rebuilt from
 // the positions at the start of every substep.
 
 @group(0) @binding(0) var<uniform> step_u: StepUniform;

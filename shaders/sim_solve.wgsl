@@ -1,6 +1,7 @@
 // One XPBD substep in two steps, mirroring src/sim/cpu.rs: `constraints` or `constraints_per_cloth`
 // (1–2: predict and the conflict-free constraint passes, one workgroup or one invocation per cloth)
-// and `collide` (4–7: a per-particle gather, no float atomics).
+// and `collide` (4–7: a per-particle gather, no float atomics), with the layer gather between them
+// (sim_layers.wgsl).
 
 @group(0) @binding(0) var<uniform> step_u: StepUniform;
 @group(0) @binding(1) var<uniform> solve_u: SolveUniform;
@@ -10,16 +11,15 @@
 @group(0) @binding(5) var<storage, read_write> vel: array<vec4<f32>>;
 @group(0) @binding(6) var<storage, read_write> pred: array<vec4<f32>>;
 @group(0) @binding(7) var<storage, read_write> pos_out: array<vec4<f32>>;
-@group(0) @binding(8) var<storage, read> grid_count: array<u32>;
-@group(0) @binding(9) var<storage, read> grid_slot: array<u32>;
-@group(0) @binding(10) var<storage, read> edges: array<vec2<u32>>;
+@group(0) @binding(8) var<storage, read> edges: array<vec2<u32>>;
 // The constraint passes, in solve order.
-@group(0) @binding(11) var<storage, read> passes: array<PassUniform>;
-@group(0) @binding(12) var<storage, read> grid_span: array<u32>;
+@group(0) @binding(9) var<storage, read> passes: array<PassUniform>;
 // The cloths still running, packed (sim_grid.wgsl).
-@group(0) @binding(13) var<storage, read> running: array<u32>;
+@group(0) @binding(10) var<storage, read> running: array<u32>;
 // Positions at the start of the motion: compression is resisted only below the lengths they give.
-@group(0) @binding(14) var<storage, read> start_pos: array<vec4<f32>>;
+@group(0) @binding(11) var<storage, read> start_pos: array<vec4<f32>>;
+// The layer gather's result per particle (sim_layers.wgsl).
+@group(0) @binding(12) var<storage, read> layer_out: array<vec4<f32>>;
 
 // 1–2. One workgroup per cloth: predict into workgroup memory, project every constraint pass there
 // (a barrier between passes), write the result to `pred`. One dispatch instead of thirteen.
@@ -176,52 +176,16 @@ fn collide(@builtin(global_invocation_id) gid: vec3<u32>) {
     // 4. Tether to the effector's grip while it pushes.
     dx += tether(prm, p, qi + dx, f32(step_u.step + 1u) * dt);
 
-    // 5. Layers: keep other layers `self_distance` away along this particle's normal, looking in
-    // the 3×3 hash cells around it (cpu.rs::layer_intrusion).
-    // The normal serves only the gather and its friction: computed only on substeps with a layer
-    // pass, for particles whose neighbourhood holds another layer (elsewhere the gather would find
-    // nothing and change nothing).
-    let home = hash_cell(xi);
-    var nrm4 = vec4<f32>(0.0);
-    if step_u.collide != 0u && !only_grid_neighbours(inst, home, i, j) {
-        nrm4 = surface_normal(base, i, j);
+    // 5. Layers: the separation sim_layers.wgsl gathered along this particle's normal (zero where
+    // it did not gather: flat or single-layer neighbourhoods, substeps without a layer pass).
+    var layer = vec4<f32>(0.0);
+    if step_u.collide != 0u {
+        layer = layer_out[g];
     }
-    let nrm = nrm4.xyz;
-    var lift_up = 0.0;
-    var lift_down = 0.0;
-    if nrm4.w > 0.5 {
-        for (var oy = -1; oy <= 1; oy++) {
-            for (var ox = -1; ox <= 1; ox++) {
-                let cell = cell_index(inst, wrap_cell(home + vec2<i32>(ox, oy)));
-                let count = min(grid_count[cell], HASH_CAPACITY);
-                for (var s = 0u; s < count; s++) {
-                    let o = grid_slot[cell * HASH_CAPACITY + s];
-                    let oi = i32(o % GRID_N);
-                    let oj = i32(o / GRID_N);
-                    if abs(oi - i) <= SELF_EXCLUDE && abs(oj - j) <= SELF_EXCLUDE {
-                        continue;
-                    }
-                    let d = qi - pred[base + o].xyz;
-                    let h = dot(d, nrm);
-                    if length(d - nrm * h) >= LAYER_REACH {
-                        continue;
-                    }
-                    let h0 = dot(xi - pos_in[base + o].xyz, nrm);
-                    var above = h >= 0.0;
-                    if h0 != 0.0 {
-                        above = h0 > 0.0;
-                    }
-                    if above {
-                        lift_up = max(lift_up, prm.self_distance - h);
-                    } else {
-                        lift_down = max(lift_down, prm.self_distance + h);
-                    }
-                }
-            }
-        }
-    }
-    let separation = lift_up - lift_down;
-    if nrm4.w > 0.5 {
+    let nrm = layer.xyz;
+    let separation = layer.w;
+    let layered = dot(nrm, nrm) > 0.5;
+    if layered {
         dx += nrm * (prm.relaxation * separation);
     }
 
@@ -302,7 +266,7 @@ fn collide(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
 
     // Friction against the layer this particle rests on (taken as still).
-    if nrm4.w > 0.5 && separation != 0.0 {
+    if layered && separation != 0.0 {
         var slip = pn - xi;
         slip -= nrm * dot(slip, nrm);
         let sl = length(slip);
@@ -318,44 +282,6 @@ fn collide(@builtin(global_invocation_id) gid: vec3<u32>) {
     pn.z = max(pn.z, r);
     pos_out[g] = vec4<f32>(pn, 1.0);
     vel[g] = vec4<f32>((pn - xi) / dt, 0.0);
-}
-
-// Whether every particle in the 3×3 hash cells around `home` is within SELF_EXCLUDE grid steps of
-// (i, j), so the layer gather would skip them all: it then changes nothing and is not run. A flat
-// cloth passes (a cell is wider than a grid step); folds, bunching and the grid's wrap do not.
-fn only_grid_neighbours(inst: u32, home: vec2<i32>, i: i32, j: i32) -> bool {
-    var rows = 0u;
-    var cols = 0u;
-    for (var oy = -1; oy <= 1; oy++) {
-        for (var ox = -1; ox <= 1; ox++) {
-            let cell = cell_index(inst, wrap_cell(home + vec2<i32>(ox, oy)));
-            rows |= grid_span[2u * cell];
-            cols |= grid_span[2u * cell + 1u];
-        }
-    }
-    return (rows & ~grid_window(j)) == 0u && (cols & ~grid_window(i)) == 0u;
-}
-
-// Bits k − SELF_EXCLUDE ..= k + SELF_EXCLUDE, clipped to the grid.
-fn grid_window(k: i32) -> u32 {
-    let lo = u32(max(k - SELF_EXCLUDE, 0));
-    let hi = u32(min(k + SELF_EXCLUDE, i32(GRID_N) - 1));
-    return ((2u << hi) - 1u) & ~((1u << lo) - 1u);
-}
-
-// Unit normal of the cloth at particle (i, j) in xyz, w = 1 when defined (cpu.rs::surface_normal).
-fn surface_normal(base: u32, i: i32, j: i32) -> vec4<f32> {
-    let n = i32(GRID_N);
-    let r = u32(j * n + min(i + 1, n - 1));
-    let l = u32(j * n + max(i - 1, 0));
-    let u = u32(min(j + 1, n - 1) * n + i);
-    let d = u32(max(j - 1, 0) * n + i);
-    let c = cross(pred[base + r].xyz - pred[base + l].xyz, pred[base + u].xyz - pred[base + d].xyz);
-    let len = length(c);
-    if len > 1e-12 {
-        return vec4<f32>(c / len, 1.0);
-    }
-    return vec4<f32>(0.0);
 }
 
 fn tether(prm: InstanceParams, p: u32, q: vec3<f32>, t: f32) -> vec3<f32> {

@@ -1,4 +1,5 @@
-//! The simulator's GPU pipelines: the self-collision hash grid, the XPBD substep and the check.
+//! The simulator's GPU pipelines: the self-collision hash grid, the XPBD substep, the layer gather
+//! and the check.
 //! One struct per pipeline; [`SimChunk`] owns the buffers of one chunk of instances.
 
 use super::layout::{InstanceParams, InstanceState, PassUniform, SolveUniform, StepUniform};
@@ -191,8 +192,6 @@ impl SolvePipeline {
                 storage(10, true),
                 storage(11, true),
                 storage(12, true),
-                storage(13, true),
-                storage(14, true),
             ],
         });
         let m = module(device, "sim_solve.wgsl", include_str!("../../shaders/sim_solve.wgsl"));
@@ -201,6 +200,42 @@ impl SolvePipeline {
             collide: pipeline(device, "collide", &layout, &m, "collide"),
             layout,
         }
+    }
+}
+
+/// The layer gather on the particles that need it: `mark` queues them, `schedule` writes the
+/// indirect dispatch size, `gather` runs over the queue (sim_layers.wgsl).
+pub struct LayerPipeline {
+    layout: wgpu::BindGroupLayout,
+    /// `schedule`'s second group: the indirect dispatch size it writes.
+    size_layout: wgpu::BindGroupLayout,
+    mark: wgpu::ComputePipeline,
+    schedule: wgpu::ComputePipeline,
+    gather: wgpu::ComputePipeline,
+}
+
+impl LayerPipeline {
+    pub fn new(device: &wgpu::Device) -> Self {
+        let mut entries = vec![dynamic_uniform(0)];
+        entries.extend((1..=8).map(|b| storage(b, true)));
+        entries.extend((9..=11).map(|b| storage(b, false)));
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("layer layout"), entries: &entries });
+        let size_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("layer gather size layout"), entries: &[storage(0, false)] });
+        let m = module(device, "sim_layers.wgsl", include_str!("../../shaders/sim_layers.wgsl"));
+        let schedule_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("layer schedule"),
+            bind_group_layouts: &[Some(&layout), Some(&size_layout)],
+            immediate_size: 0,
+        });
+        let schedule = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some("layer schedule"),
+            layout: Some(&schedule_layout),
+            module: &m,
+            entry_point: Some("schedule"),
+            compilation_options: Default::default(),
+            cache: None,
+        });
+        Self { mark: pipeline(device, "layer mark", &layout, &m, "mark"), schedule, gather: pipeline(device, "layer gather", &layout, &m, "gather"), layout, size_layout }
     }
 }
 
@@ -225,6 +260,7 @@ impl CheckPipeline {
 pub struct Simulator {
     grid: GridPipeline,
     solve: SolvePipeline,
+    layers: LayerPipeline,
     check: CheckPipeline,
     /// Largest number of instances one chunk may hold on this device.
     pub max_chunk: usize,
@@ -251,6 +287,7 @@ pub struct SimChunk {
     _grid_count: wgpu::Buffer,
     _grid_slot: wgpu::Buffer,
     _grid_span: wgpu::Buffer,
+    _layers: [wgpu::Buffer; 4],
 }
 
 impl SimChunk {
@@ -305,6 +342,7 @@ impl Simulator {
         Self {
             grid: GridPipeline::new(dev),
             solve: SolvePipeline::new(dev, kernel),
+            layers: LayerPipeline::new(dev),
             check: CheckPipeline::new(dev),
             max_chunk,
             kernel,
@@ -372,6 +410,17 @@ impl Simulator {
             mapped_at_creation: false,
         });
         let grid_span = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("grid spans"), size: n as u64 * HASH_CELLS * 8, usage: store, mapped_at_creation: false });
+        let particles = n as u64 * PARTICLES as u64;
+        let layer_out = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("layer separations"), size: particles * VEC4, usage: store, mapped_at_creation: false });
+        let layer_queue = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("layer queue"), size: particles * 4, usage: store, mapped_at_creation: false });
+        // Particles queued and the queue's length; the gather's dispatch size (sim_layers.wgsl).
+        let layer_info = init("layer queue info", bytemuck::cast_slice(&[0u32; 2]), store);
+        let gather_size = init("layer gather size", bytemuck::cast_slice(&[0u32; 3]), store | wgpu::BufferUsages::INDIRECT);
+        let gather_size_bg = dev.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("layer gather size bind group"),
+            layout: &self.layers.size_layout,
+            entries: &[wgpu::BindGroupEntry { binding: 0, resource: gather_size.as_entire_binding() }],
+        });
         // The cloths not yet done, packed, rewritten before each submission: every kernel runs over
         // these only, so finished cloths cost nothing while the slowest settle.
         let all: Vec<u32> = (0..n as u32).collect();
@@ -391,8 +440,14 @@ impl Simulator {
         );
         let solve_bg: Vec<wgpu::BindGroup> = (0..2)
             .map(|k| {
-                let storage = [&params_buf, &state, &pos[k], &vel, &pred, &pos[1 - k], &grid_count, &grid_slot, &self.edges, &self.passes, &grid_span, &running_buf, &start_pos];
+                let storage = [&params_buf, &state, &pos[k], &vel, &pred, &pos[1 - k], &self.edges, &self.passes, &running_buf, &start_pos, &layer_out];
                 bind(dev, "solve bind group", &self.solve.layout, &[&uniform, &solve_u], &storage)
+            })
+            .collect();
+        let layer_bg: Vec<wgpu::BindGroup> = (0..2)
+            .map(|k| {
+                let storage = [&params_buf, &state, &pos[k], &pred, &grid_count, &grid_slot, &grid_span, &running_buf, &layer_out, &layer_queue, &layer_info];
+                bind(dev, "layer bind group", &self.layers.layout, &[&uniform], &storage)
             })
             .collect();
         let check_bg: Vec<wgpu::BindGroup> =
@@ -434,6 +489,17 @@ impl Simulator {
                     pass.set_bind_group(0, &solve_bg[parity], &off);
                     pass.set_pipeline(&self.solve.constraints);
                     pass.dispatch_workgroups(constraint_groups, 1, 1);
+                    if cfg.collides(s) {
+                        pass.set_bind_group(0, &layer_bg[parity], &off);
+                        pass.set_pipeline(&self.layers.mark);
+                        pass.dispatch_workgroups(particle_groups, 1, 1);
+                        pass.set_pipeline(&self.layers.schedule);
+                        pass.set_bind_group(1, &gather_size_bg, &[]);
+                        pass.dispatch_workgroups(1, 1, 1);
+                        pass.set_pipeline(&self.layers.gather);
+                        pass.dispatch_workgroups_indirect(&gather_size, 0);
+                        pass.set_bind_group(0, &solve_bg[parity], &off);
+                    }
                     pass.set_pipeline(&self.solve.collide);
                     pass.dispatch_workgroups(particle_groups, 1, 1);
                     if (s + 1).is_multiple_of(cfg.check_interval) {
@@ -466,6 +532,6 @@ impl Simulator {
                 break;
             }
         }
-        Ok(SimChunk { instances: n, substeps: step, pos, vel, state, _pred: pred, _anchor: anchor, _params: params_buf, _grid_count: grid_count, _grid_slot: grid_slot, _grid_span: grid_span })
+        Ok(SimChunk { instances: n, substeps: step, pos, vel, state, _pred: pred, _anchor: anchor, _params: params_buf, _grid_count: grid_count, _grid_slot: grid_slot, _grid_span: grid_span, _layers: [layer_out, layer_queue, layer_info, gather_size] })
     }
 }

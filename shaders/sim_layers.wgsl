@@ -1,0 +1,150 @@
+// Layer separation for one substep, between the constraint passes and `collide` (sim_solve.wgsl):
+// `mark` queues the particles whose neighbourhood holds another layer, `schedule` sizes an indirect
+// dispatch to the queue, and `gather` runs the layer gather on the queued particles only.
+// Queued particles are packed, so the SIMD lanes of a CPU adapter (and the warps of a GPU) are not
+// spent waiting on the ~85 % of particles a flat or single-layer neighbourhood lets skip it. Each
+// particle's result depends only on its own gather, so the queue's order (set by atomics) changes
+// nothing: results are bit-identical to gathering inline. Mirrors cpu.rs::layer_intrusion.
+
+@group(0) @binding(0) var<uniform> step_u: StepUniform;
+@group(0) @binding(1) var<storage, read> params: array<InstanceParams>;
+@group(0) @binding(2) var<storage, read> state: array<InstanceState>;
+@group(0) @binding(3) var<storage, read> pos_in: array<vec4<f32>>;
+@group(0) @binding(4) var<storage, read> pred: array<vec4<f32>>;
+@group(0) @binding(5) var<storage, read> grid_count: array<u32>;
+@group(0) @binding(6) var<storage, read> grid_slot: array<u32>;
+@group(0) @binding(7) var<storage, read> grid_span: array<u32>;
+// The cloths still running, packed (sim_grid.wgsl).
+@group(0) @binding(8) var<storage, read> running: array<u32>;
+// Per particle: the surface normal in xyz and the separation along it in w, m; all zero where no
+// gather ran (read by `collide`).
+@group(0) @binding(9) var<storage, read_write> layer_out: array<vec4<f32>>;
+// Global indices of the queued particles.
+@group(0) @binding(10) var<storage, read_write> queue: array<u32>;
+// [0]: particles queued so far this substep; [1]: the queue's length for the gather.
+@group(0) @binding(11) var<storage, read_write> queue_info: array<atomic<u32>>;
+// The gather's indirect dispatch size (workgroups x, y, z): bound for `schedule` only, as a
+// buffer cannot be storage and indirect in one dispatch.
+@group(1) @binding(0) var<storage, read_write> gather_size: array<u32, 3>;
+
+@compute @workgroup_size(PARTICLE_THREADS)
+fn mark(@builtin(global_invocation_id) gid: vec3<u32>) {
+    if gid.x >= step_u.running * PARTICLES {
+        return;
+    }
+    let inst = running[gid.x / PARTICLES];
+    if state[inst].done != 0u {
+        return;
+    }
+    let p = gid.x % PARTICLES;
+    let g = inst * PARTICLES + p;
+    layer_out[g] = vec4<f32>(0.0);
+    let i = i32(p % GRID_N);
+    let j = i32(p / GRID_N);
+    if !only_grid_neighbours(inst, hash_cell(pos_in[g].xyz), i, j) {
+        queue[atomicAdd(&queue_info[0], 1u)] = g;
+    }
+}
+
+@compute @workgroup_size(1)
+fn schedule() {
+    let n = atomicExchange(&queue_info[0], 0u);
+    atomicStore(&queue_info[1], n);
+    gather_size = array<u32, 3>((n + PARTICLE_THREADS - 1u) / PARTICLE_THREADS, 1u, 1u);
+}
+
+// Keep other layers `self_distance` away along this particle's normal, looking in the 3×3 hash
+// cells around it, on the side where they were at the start of the substep (so a layer cannot be
+// pushed through); the deepest intrusion from each side counts (a max, so the grid's order
+// cannot change the result).
+@compute @workgroup_size(PARTICLE_THREADS)
+fn gather(@builtin(global_invocation_id) gid: vec3<u32>) {
+    if gid.x >= atomicLoad(&queue_info[1]) {
+        return;
+    }
+    let g = queue[gid.x];
+    let inst = g / PARTICLES;
+    let p = g % PARTICLES;
+    let base = inst * PARTICLES;
+    let prm = params[inst];
+    let xi = pos_in[g].xyz;
+    let qi = pred[g].xyz;
+    let i = i32(p % GRID_N);
+    let j = i32(p / GRID_N);
+    let nrm4 = surface_normal(base, i, j);
+    if nrm4.w < 0.5 {
+        return;
+    }
+    let nrm = nrm4.xyz;
+    let home = hash_cell(xi);
+    var lift_up = 0.0;
+    var lift_down = 0.0;
+    for (var oy = -1; oy <= 1; oy++) {
+        for (var ox = -1; ox <= 1; ox++) {
+            let cell = cell_index(inst, wrap_cell(home + vec2<i32>(ox, oy)));
+            let count = min(grid_count[cell], HASH_CAPACITY);
+            for (var s = 0u; s < count; s++) {
+                let o = grid_slot[cell * HASH_CAPACITY + s];
+                let oi = i32(o % GRID_N);
+                let oj = i32(o / GRID_N);
+                if abs(oi - i) <= SELF_EXCLUDE && abs(oj - j) <= SELF_EXCLUDE {
+                    continue;
+                }
+                let d = qi - pred[base + o].xyz;
+                let h = dot(d, nrm);
+                if length(d - nrm * h) >= LAYER_REACH {
+                    continue;
+                }
+                let h0 = dot(xi - pos_in[base + o].xyz, nrm);
+                var above = h >= 0.0;
+                if h0 != 0.0 {
+                    above = h0 > 0.0;
+                }
+                if above {
+                    lift_up = max(lift_up, prm.self_distance - h);
+                } else {
+                    lift_down = max(lift_down, prm.self_distance + h);
+                }
+            }
+        }
+    }
+    layer_out[g] = vec4<f32>(nrm, lift_up - lift_down);
+}
+
+// Whether every particle in the 3×3 hash cells around `home` is within SELF_EXCLUDE grid steps of
+// (i, j), so the gather would skip them all: it then changes nothing and is not run. A flat
+// cloth passes (a cell is wider than a grid step); folds, bunching and the grid's wrap do not.
+fn only_grid_neighbours(inst: u32, home: vec2<i32>, i: i32, j: i32) -> bool {
+    var rows = 0u;
+    var cols = 0u;
+    for (var oy = -1; oy <= 1; oy++) {
+        for (var ox = -1; ox <= 1; ox++) {
+            let cell = cell_index(inst, wrap_cell(home + vec2<i32>(ox, oy)));
+            rows |= grid_span[2u * cell];
+            cols |= grid_span[2u * cell + 1u];
+        }
+    }
+    return (rows & ~grid_window(j)) == 0u && (cols & ~grid_window(i)) == 0u;
+}
+
+// Bits k − SELF_EXCLUDE ..= k + SELF_EXCLUDE, clipped to the grid.
+fn grid_window(k: i32) -> u32 {
+    let lo = u32(max(k - SELF_EXCLUDE, 0));
+    let hi = u32(min(k + SELF_EXCLUDE, i32(GRID_N) - 1));
+    return ((2u << hi) - 1u) & ~((1u << lo) - 1u);
+}
+
+// Unit normal of the cloth at particle (i, j) in xyz, w = 1 when defined (cpu.rs::surface_normal).
+fn surface_normal(base: u32, i: i32, j: i32) -> vec4<f32> {
+    let n = i32(GRID_N);
+    let r = u32(j * n + min(i + 1, n - 1));
+    let l = u32(j * n + max(i - 1, 0));
+    let u = u32(min(j + 1, n - 1) * n + i);
+    let d = u32(max(j - 1, 0) * n + i);
+    let c = cross(pred[base + r].xyz - pred[base + l].xyz, pred[base + u].xyz - pred[base + d].xyz);
+    let len = length(c);
+    if len > 1e-12 {
+        return vec4<f32>(c / len, 1.0);
+    }
+    return vec4<f32>(0.0);
+}
