@@ -135,6 +135,18 @@ fn a_resumed_run_continues_where_it_stopped() {
     // Other settings in the same folder are refused; the best model loads and predicts.
     let other = TrainConfig { lr: 1e-2, ..cfg(3) };
     assert!(train(&dev, &data, &parts, &other, false, &mut |_, _| {}, &mut |_, _| {}).unwrap_err().to_string().contains("--force"));
+    // So is the same run on other labels: one grab moved by a pixel.
+    let labels = data.join("labels.csv");
+    let text = std::fs::read_to_string(&labels).unwrap();
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    let col = lines[0].split(',').position(|h| h == "grab_u").unwrap();
+    let mut row: Vec<String> = lines[1].split(',').map(str::to_string).collect();
+    row[col] = format!("{}", row[col].parse::<f32>().unwrap() + 1.0);
+    lines[1] = row.join(",");
+    std::fs::write(&labels, lines.join("\n") + "\n").unwrap();
+    assert!(train(&dev, &data, &parts, &cfg(3), false, &mut |_, _| {}, &mut |_, _| {}).unwrap_err().to_string().contains("other settings or data"));
+    std::fs::write(&labels, &text).unwrap();
+    assert_eq!(train(&dev, &data, &parts, &cfg(3), false, &mut |_, _| {}, &mut |_, _| {}).unwrap().resumed_from, 3, "the original labels resume");
     let p = Predictor::load(&parts, &dev).unwrap();
     let img = std::fs::read(data.join("images/000000.png")).unwrap();
     assert!(!img.is_empty());

@@ -35,6 +35,8 @@ pub struct DatasetDir {
     /// Image side, pixels.
     pub size: u32,
     pub samples: Vec<Sample>,
+    /// SHA-256 of `labels.csv` as it was read (a training run records it to refuse other data).
+    pub labels_sha256: String,
 }
 
 impl DatasetDir {
@@ -46,11 +48,13 @@ impl DatasetDir {
         let m: serde_json::Value = serde_json::from_str(&text).map_err(|e| bad(format!("not valid JSON ({e}); is the dataset finished?")))?;
         let config = Config::from_json(&m["config"]).map_err(|e| bad(e.to_string()))?;
         let size = m["image"]["width"].as_u64().ok_or_else(|| bad("no image.width".into()))? as u32;
-        let samples = read_labels(&dir.join("labels.csv"))?;
+        let lpath = dir.join("labels.csv");
+        let text = std::fs::read_to_string(&lpath).map_err(|e| Error::io(&lpath, e))?;
+        let samples = parse_labels(&lpath, &text)?;
         if samples.is_empty() {
-            return Err(Error::InvalidParameter(format!("{}: no samples", dir.join("labels.csv").display())));
+            return Err(Error::InvalidParameter(format!("{}: no samples", lpath.display())));
         }
-        Ok(Self { dir: dir.to_path_buf(), config, size, samples })
+        Ok(Self { dir: dir.to_path_buf(), config, size, samples, labels_sha256: super::sha256_hex(text.as_bytes()) })
     }
 
     /// The table point (world xy, m) under pixel `uv`, at the height the labels are projected
@@ -79,6 +83,11 @@ impl DatasetDir {
 /// every column before it.
 pub fn read_labels(path: &Path) -> Result<Vec<Sample>> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    parse_labels(path, &text)
+}
+
+/// Parses the text of `labels.csv` (`path` names it in errors).
+fn parse_labels(path: &Path, text: &str) -> Result<Vec<Sample>> {
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
     let col = |name: &str| header.iter().position(|h| *h == name).ok_or_else(|| Error::InvalidParameter(format!("{}: no column {name:?}", path.display())));

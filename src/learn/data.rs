@@ -17,6 +17,8 @@ pub struct ImageSet {
     /// `[grab_u, grab_v, drop_u, drop_v] / size` per image.
     pub targets: Vec<[f32; 4]>,
     pub samples: Vec<Sample>,
+    /// SHA-256 of the dataset's `labels.csv` (empty for a set built in memory).
+    pub labels_sha256: String,
 }
 
 impl ImageSet {
@@ -26,12 +28,12 @@ impl ImageSet {
         let images = load_images(&ds)?;
         let s = ds.size as f32;
         let targets = ds.samples.iter().map(|r| [r.grab_px[0] / s, r.grab_px[1] / s, r.drop_px[0] / s, r.drop_px[1] / s]).collect();
-        Ok(Self { size: ds.size, images, targets, samples: ds.samples })
+        Ok(Self { size: ds.size, images, targets, samples: ds.samples, labels_sha256: ds.labels_sha256 })
     }
 
     /// A set from images already in memory (benchmarks, tests); no samples' metadata.
     pub fn from_memory(size: u32, images: Vec<Vec<u8>>, targets: Vec<[f32; 4]>) -> Self {
-        Self { size, images, targets, samples: Vec::new() }
+        Self { size, images, targets, samples: Vec::new(), labels_sha256: String::new() }
     }
 
     pub fn len(&self) -> usize {

@@ -309,8 +309,7 @@ pub fn train(
     if cfg.max_train_samples > 0 {
         train_idx.truncate(cfg.max_train_samples);
     }
-    let labels = std::fs::read(data.join("labels.csv")).map_err(|e| Error::io(data.join("labels.csv"), e))?;
-    let identity = RunIdentity { config: cfg.identity(), data: data.display().to_string(), labels_sha256: crate::dataset::sha256_hex(&labels) };
+    let identity = RunIdentity { config: cfg.identity(), data: data.display().to_string(), labels_sha256: set.labels_sha256.clone() };
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
     let id_path = out.join("train.json");
     let ad = dev.autodiff();
