@@ -11,10 +11,7 @@ fn main() {
     let cfg: SimConfig = a.get(4).map(|p| toml::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()).unwrap_or_default();
     let (push, params) = cfg.reference_batch(1, idx..idx + 1);
     let mut b = cpu::CpuBatch::new(params.clone());
-    let max = cfg.max_substeps(&params);
-    while b.step < max && !b.all_done() {
-        let check = (b.step + 1).is_multiple_of(cfg.check_interval);
-        b.substep(cfg.dt, cfg.iterations, check, cfg.collides(b.step));
+    b.run_to_end_watching(&cfg, cfg.max_substeps(&params), &mut |b| {
         if b.step.is_multiple_of(every) {
             let (c, _) = cpu::effector_at(&params[0], b.step as f32 * cfg.dt);
             let k = &b.positions[0];
@@ -25,5 +22,5 @@ fn main() {
                 100.0*mesh::max_structural_strain(&b.positions), b.states[0].max_speed, push[0]);
             mesh::write_obj(&dir.join(format!("f{:05}.obj", b.step)), &b.positions, &text).unwrap();
         }
-    }
+    });
 }

@@ -9,9 +9,8 @@ fn main() {
     let (push, params) = cfg.reference_batch(1, idx..idx + 1);
     println!("{:?}", push[0]);
     let mut b = cpu::CpuBatch::new(params.clone());
-    for s in 0..400u32 {
-        let check = (s + 1) % cfg.check_interval == 0;
-        b.substep(cfg.dt, cfg.iterations, check, cfg.collides(b.step));
+    b.run_to_end_watching(&cfg, 400, &mut |b| {
+        let s = b.step - 1;
         if s % 20 == 0 && s < 200 {
             let (c, act) = cpu::effector_at(&params[0], b.step as f32 * cfg.dt);
             // nearest particle to effector
@@ -25,6 +24,6 @@ fn main() {
             println!("step {} eff ({:.4},{:.4},{:.4}) {} nearest #{} d={:.4} at ({:.4},{:.4},{:.4}) corner ({:.4},{:.4},{:.4}) done {} speed {:.3}",
                 b.step, c.x, c.y, c.z, act, best.1, best.0, p[0], p[1], p[2], p0[0], p0[1], p0[2], b.states[0].done, b.states[0].max_speed);
         }
-        if b.all_done() { println!("done at {}", b.step); break; }
-    }
+    });
+    println!("stopped at {}, done {}", b.step, b.all_done());
 }

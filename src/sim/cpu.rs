@@ -524,9 +524,15 @@ impl CpuBatch {
     /// Steps on the GPU's schedule (checks every `check_interval`, layers as `cfg.collides` says)
     /// until every instance is done or `max_steps` substeps have run.
     pub fn run_to_end(&mut self, cfg: &SimConfig, max_steps: u32) {
+        self.run_to_end_watching(cfg, max_steps, &mut |_| {});
+    }
+
+    /// [`Self::run_to_end`], calling `watch` after every substep (diagnostics, frames).
+    pub fn run_to_end_watching(&mut self, cfg: &SimConfig, max_steps: u32, watch: &mut dyn FnMut(&Self)) {
         while self.step < max_steps {
             let check = (self.step + 1).is_multiple_of(cfg.check_interval);
             self.substep(cfg.dt, cfg.iterations, check, cfg.collides(self.step));
+            watch(self);
             // The GPU looks at the done flags once per submission; stopping in between changes
             // nothing because done instances no longer move.
             if check && self.all_done() {
