@@ -8,12 +8,16 @@ fn main() {
     let idx: u64 = a[1].parse().unwrap();
     let cfg: SimConfig = cloth_gpu::config::Config::load(a.get(2).map(std::path::Path::new)).unwrap().sim;
     // The scenario under SCENARIO_CONFIG (default: the config given), then RELAX substeps more
-    // under the config given with the effector gone, to see what holds strain.
+    // under the config given with the effector gone, to see what holds strain
+    // (`SCENARIO_CONFIG=a.toml RELAX=300 strain_probe 23 b.toml`).
     let scen = std::env::var("SCENARIO_CONFIG").map(|p| cloth_gpu::config::Config::load(Some(std::path::Path::new(&p))).unwrap().sim).unwrap_or(cfg.clone());
     let (_, params) = scen.reference_batch(1, idx..idx + 1);
     let out = cpu::run(&scen, &params, None).unwrap();
     let (_, mut params) = cfg.reference_batch(1, idx..idx + 1);
+    // Effector gone and (from the second substep) settling, so compression is as soft as after
+    // the lift: with the scenario's times the relaxation would run under stiff compression.
     params[0].start_x = 1.0; params[0].end_x = 1.0; params[0].grip_x = 1.0;
+    (params[0].t_descend, params[0].t_push, params[0].t_dwell, params[0].t_lift) = (1e-6, 1e-6, 0.0, 1e-6);
     let relax: u32 = std::env::var("RELAX").map(|s| s.parse().unwrap()).unwrap_or(0);
     let mut b = cpu::CpuBatch::with_positions(params.clone(), out.positions.clone());
     for _ in 0..relax { b.substep(cfg.dt, cfg.iterations, false, true); }
