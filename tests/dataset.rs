@@ -138,6 +138,21 @@ fn the_grab_label_is_where_the_pressed_material_ended_up() {
         sprang_back += (effector_end > 0.005) as u32;
     }
     assert!(sprang_back > 0, "no sample of this seed sprang back, so the test shows nothing the old label did not");
+    // The health columns hold the measurements of the re-simulated cloths.
+    let text = std::fs::read_to_string(dir.join("labels.csv")).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let limits = cloth_gpu::sim::health::HealthLimits::default();
+    for (k, line) in text.lines().skip(1).enumerate() {
+        let f: Vec<&str> = line.split(',').collect();
+        let h = cloth_gpu::sim::health::assess(&spec.config.sim, &limits, &out.states[k], out.instance_positions(k));
+        assert_eq!(f[col("max_strain")], format!("{:.4}", h.max_strain), "sample {k}");
+        assert_eq!(f[col("rest_strain")], format!("{:.4}", h.rest_strain), "sample {k}");
+        assert_eq!(f[col("effector_penetration_m")], format!("{:.6}", h.max_effector_penetration), "sample {k}");
+        assert_eq!(f[col("self_intersections")], h.self_intersections.to_string(), "sample {k}");
+        assert!(h.rest_strain > 0.0 && h.max_effector_penetration > 0.0, "sample {k}: the measurements are not all zero");
+    }
+    assert_eq!(text.lines().count(), 13);
     std::fs::remove_dir_all(dir).ok();
 }
 

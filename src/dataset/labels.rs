@@ -7,7 +7,7 @@ use crate::sim::scenario::Push;
 use glam::Vec3;
 
 /// Column names of `labels.csv`, in order.
-pub const COLUMNS: [&str; 21] = [
+pub const COLUMNS: [&str; 26] = [
     "id",
     "image",
     "seed",
@@ -27,6 +27,11 @@ pub const COLUMNS: [&str; 21] = [
     "settled",
     "substeps",
     "corner_error_m",
+    "max_strain",
+    "rest_strain",
+    "ground_penetration_m",
+    "effector_penetration_m",
+    "self_intersections",
     "healthy",
     "health_flags",
 ];
@@ -48,6 +53,13 @@ pub struct LabelRow {
     /// How far the cloth's corner ended from where the push should have left it (the effector's
     /// end point plus the corner's offset from the press point), m.
     pub corner_error: f32,
+    /// The health measurements the flags are drawn from (see [`Health`]), so a user can set
+    /// their own limits.
+    pub max_strain: f32,
+    pub rest_strain: f32,
+    pub ground_penetration: f32,
+    pub effector_penetration: f32,
+    pub self_intersections: u32,
     pub flags: Vec<String>,
 }
 
@@ -83,6 +95,11 @@ impl LabelRow {
             settled: health.settled,
             substeps: health.substeps,
             corner_error,
+            max_strain: health.max_strain,
+            rest_strain: health.rest_strain,
+            ground_penetration: health.max_ground_penetration,
+            effector_penetration: health.max_effector_penetration,
+            self_intersections: health.self_intersections,
             flags,
         }
     }
@@ -95,7 +112,7 @@ impl LabelRow {
     pub fn to_csv(&self) -> String {
         let flags = self.flags.join("; ").replace('"', "'");
         format!(
-            "{},{},{},{},{:.3},{:.3},{:.3},{:.3},{:.6},{:.6},{:.6},{:.6},{:.4},{:.6},{:.6},{:.6},{},{},{:.6},{},\"{}\"",
+            "{},{},{},{},{:.3},{:.3},{:.3},{:.3},{:.6},{:.6},{:.6},{:.6},{:.4},{:.6},{:.6},{:.6},{},{},{:.6},{:.4},{:.4},{:.6},{:.6},{},{},\"{}\"",
             self.id,
             Self::image_name(self.id),
             self.seed,
@@ -115,6 +132,11 @@ impl LabelRow {
             self.settled as u8,
             self.substeps,
             self.corner_error,
+            self.max_strain,
+            self.rest_strain,
+            self.ground_penetration,
+            self.effector_penetration,
+            self.self_intersections,
             self.flags.is_empty() as u8,
             flags
         )

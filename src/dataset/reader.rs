@@ -137,7 +137,7 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("cloth-gpu-reader-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("labels.csv");
-        let good = "0,images/000000.png,1,0,10.0,20.0,30.0,40.0,0.01,0.02,0.03,0.04,45.0,0.05,0.001,0.001,1,100,0.001,1,\"\"";
+        let good = "0,images/000000.png,1,0,10.0,20.0,30.0,40.0,0.01,0.02,0.03,0.04,45.0,0.05,0.001,0.001,1,100,0.001,0.1,0.05,0.0001,0.0009,0,1,\"\"";
         std::fs::write(&path, format!("{}\n{good}\n", COLUMNS.join(","))).unwrap();
         let rows = read_labels(&path).unwrap();
         assert_eq!(rows.len(), 1);
