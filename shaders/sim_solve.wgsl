@@ -62,10 +62,15 @@ fn edge_correction(prm: PassParams, kind: u32, pa: vec3<f32>, pb: vec3<f32>, ga:
     }
     let dt = step_u.dt;
     let alpha = compliance / (dt * dt);
-    let gamma = compliance * prm.damping / dt;
     let w = prm.inv_mass;
     let nrm = d / l;
-    let closing = dot(nrm, (pa - pos_in[ga].xyz) - (pb - pos_in[gb].xyz));
+    var gamma = compliance * prm.damping / dt;
+    var closing = 0.0;
+    if gamma >= DAMPING_MIN {
+        closing = dot(nrm, (pa - pos_in[ga].xyz) - (pb - pos_in[gb].xyz));
+    } else {
+        gamma = 0.0;
+    }
     let dlambda = (-c - gamma * closing) / ((1.0 + gamma) * (w + w) + alpha);
     return nrm * (w * dlambda);
 }

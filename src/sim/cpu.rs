@@ -36,10 +36,16 @@ pub const TETHER_SLACK: f32 = 0.0005;
 /// the shares of a flat layer cover it without gaps.
 pub const LAYER_REACH: f32 = 0.75 * cloth::CELL;
 
+/// Smallest stiffness-proportional damping factor (compliance × damping / dt) applied. Below it
+/// (stretch, shear and the push's compression: 5e-6 to 5e-5 at the defaults) the term changes a
+/// correction by less than that fraction, so it is dropped, and the GPU skips the two loads it
+/// needs: a fifth of the constraint kernel's time on lavapipe.
+pub const DAMPING_MIN: f32 = 1e-3;
+
 /// The solver constants above as WGSL source.
 pub fn wgsl_constants() -> String {
     format!(
-        "const FINITE_LIMIT: f32 = {FINITE_LIMIT:e};\nconst LAYER_REACH: f32 = {LAYER_REACH:e};\nconst EFFECTOR_REACH: f32 = {EFFECTOR_REACH:e};\nconst TETHER_SLACK: f32 = {TETHER_SLACK:e};\nconst SELF_EXCLUDE: i32 = {SELF_EXCLUDE};\n"
+        "const FINITE_LIMIT: f32 = {FINITE_LIMIT:e};\nconst LAYER_REACH: f32 = {LAYER_REACH:e};\nconst EFFECTOR_REACH: f32 = {EFFECTOR_REACH:e};\nconst TETHER_SLACK: f32 = {TETHER_SLACK:e};\nconst SELF_EXCLUDE: i32 = {SELF_EXCLUDE};\nconst DAMPING_MIN: f32 = {DAMPING_MIN:e};\n"
     )
 }
 
@@ -223,10 +229,15 @@ pub fn project_edge(prm: &InstanceParams, kind: u32, q: [Vec3; 2], x: [Vec3; 2],
         compliance = if settling { prm.settle_compression_compliance } else { prm.compression_compliance };
     }
     let alpha = compliance / (dt * dt);
-    let gamma = compliance * prm.constraint_damping / dt;
     let w = prm.inv_mass;
     let n = d / l;
-    let closing = n.dot((pa - x[0]) - (pb - x[1]));
+    let mut gamma = compliance * prm.constraint_damping / dt;
+    let mut closing = 0.0;
+    if gamma >= DAMPING_MIN {
+        closing = n.dot((pa - x[0]) - (pb - x[1]));
+    } else {
+        gamma = 0.0;
+    }
     let dlambda = (-c - gamma * closing) / ((1.0 + gamma) * (w + w) + alpha);
     let corr = n * (w * dlambda);
     [pa + corr, pb - corr]
