@@ -1,6 +1,6 @@
 //! Per-instance outcome of the reference scenario on the GPU, for tuning: corner error against the
 //! effector's end point, far-corner drift, rest strain, intersections, settling.
-//! `cargo run --release --example physics_report -- [CONFIG.toml] [COUNT]`
+//! `[SEED=S] cargo run --release --example physics_report -- [CONFIG.toml] [COUNT]` (seed 1).
 use cloth_gpu::cloth::{mesh, GRID_N, PARTICLES, rest_xy};
 use cloth_gpu::gpu::{AdapterChoice, GpuContext};
 use cloth_gpu::sim::{gpu::Simulator, SimConfig};
@@ -9,7 +9,8 @@ fn main() {
     let cfg: SimConfig = cloth_gpu::config::Config::load(a.get(1).filter(|s| !s.is_empty()).map(std::path::Path::new)).unwrap().sim;
     let count: u64 = a.get(2).map(|s| s.parse().unwrap()).unwrap_or(16);
     let ctx = GpuContext::new(AdapterChoice::Auto).unwrap();
-    let (pushes, params) = cfg.reference_batch(1, 0..count);
+    let seed: u64 = std::env::var("SEED").map(|s| s.parse().unwrap()).unwrap_or(1);
+    let (pushes, params) = cfg.reference_batch(seed, 0..count);
     let t = std::time::Instant::now();
     let out = Simulator::new(&ctx).run(&ctx, &cfg, &params, &mut |_| {}).unwrap();
     let wall = t.elapsed().as_secs_f64();
