@@ -24,6 +24,21 @@ fn predict(x: vec3<f32>, v: vec3<f32>, prm: InstanceParams, dt: f32) -> vec3<f32
     return x + vd * dt;
 }
 
+// The particle (global index) of invocation `k` of a per-particle kernel over the running cloths,
+// or NO_PARTICLE past their end or for a done cloth. Reads step_u, running and state, which every
+// simulation shader declares.
+const NO_PARTICLE: u32 = 0xffffffffu;
+fn running_particle(k: u32) -> u32 {
+    if k >= step_u.running * PARTICLES {
+        return NO_PARTICLE;
+    }
+    let inst = running[k / PARTICLES];
+    if state[inst].done != 0u {
+        return NO_PARTICLE;
+    }
+    return inst * PARTICLES + k % PARTICLES;
+}
+
 // Time from the start until the lift ends and settling begins, s (scenario.rs::settle_start).
 fn settle_start(prm: InstanceParams) -> f32 {
     return prm.t_descend + prm.t_push + prm.t_dwell + prm.t_lift;

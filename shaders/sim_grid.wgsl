@@ -25,15 +25,12 @@ fn clear(@builtin(global_invocation_id) gid: vec3<u32>) {
 
 @compute @workgroup_size(PARTICLE_THREADS)
 fn insert(@builtin(global_invocation_id) gid: vec3<u32>) {
-    if gid.x >= step_u.running * PARTICLES {
+    let g = running_particle(gid.x);
+    if g == NO_PARTICLE {
         return;
     }
-    let inst = running[gid.x / PARTICLES];
-    if state[inst].done != 0u {
-        return;
-    }
-    let p = gid.x % PARTICLES;
-    let cell = cell_index(inst, hash_cell(pos[inst * PARTICLES + p].xyz));
+    let p = g % PARTICLES;
+    let cell = cell_index(g / PARTICLES, hash_cell(pos[g].xyz));
     atomicOr(&grid_span[2u * cell], 1u << (p / GRID_N));
     atomicOr(&grid_span[2u * cell + 1u], 1u << (p % GRID_N));
     let slot = atomicAdd(&grid_count[cell], 1u);

@@ -29,15 +29,12 @@
 
 @compute @workgroup_size(PARTICLE_THREADS)
 fn mark(@builtin(global_invocation_id) gid: vec3<u32>) {
-    if gid.x >= step_u.running * PARTICLES {
+    let g = running_particle(gid.x);
+    if g == NO_PARTICLE {
         return;
     }
-    let inst = running[gid.x / PARTICLES];
-    if state[inst].done != 0u {
-        return;
-    }
-    let p = gid.x % PARTICLES;
-    let g = inst * PARTICLES + p;
+    let inst = g / PARTICLES;
+    let p = g % PARTICLES;
     layer_out[g] = vec4<f32>(0.0);
     let i = i32(p % GRID_N);
     let j = i32(p / GRID_N);

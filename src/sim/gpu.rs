@@ -77,11 +77,13 @@ fn uniform_binding(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<
 }
 
 fn pipeline(device: &wgpu::Device, label: &str, layout: &wgpu::BindGroupLayout, module: &wgpu::ShaderModule, entry: &str) -> wgpu::ComputePipeline {
-    let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-        label: Some(label),
-        bind_group_layouts: &[Some(layout)],
-        immediate_size: 0,
-    });
+    pipeline_groups(device, label, &[layout], module, entry)
+}
+
+/// [`pipeline`] for an entry point that reads more than one bind group (`layouts`, in group order).
+fn pipeline_groups(device: &wgpu::Device, label: &str, layouts: &[&wgpu::BindGroupLayout], module: &wgpu::ShaderModule, entry: &str) -> wgpu::ComputePipeline {
+    let groups: Vec<Option<&wgpu::BindGroupLayout>> = layouts.iter().map(|l| Some(*l)).collect();
+    let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some(label), bind_group_layouts: &groups, immediate_size: 0 });
     device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
         label: Some(label),
         layout: Some(&pl),
@@ -222,20 +224,13 @@ impl LayerPipeline {
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("layer layout"), entries: &entries });
         let size_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("layer gather size layout"), entries: &[storage(0, false)] });
         let m = module(device, "sim_layers.wgsl", include_str!("../../shaders/sim_layers.wgsl"));
-        let schedule_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("layer schedule"),
-            bind_group_layouts: &[Some(&layout), Some(&size_layout)],
-            immediate_size: 0,
-        });
-        let schedule = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some("layer schedule"),
-            layout: Some(&schedule_layout),
-            module: &m,
-            entry_point: Some("schedule"),
-            compilation_options: Default::default(),
-            cache: None,
-        });
-        Self { mark: pipeline(device, "layer mark", &layout, &m, "mark"), schedule, gather: pipeline(device, "layer gather", &layout, &m, "gather"), layout, size_layout }
+        Self {
+            mark: pipeline(device, "layer mark", &layout, &m, "mark"),
+            schedule: pipeline_groups(device, "layer schedule", &[&layout, &size_layout], &m, "schedule"),
+            gather: pipeline(device, "layer gather", &layout, &m, "gather"),
+            layout,
+            size_layout,
+        }
     }
 }
 
@@ -475,6 +470,8 @@ impl Simulator {
             let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("substeps") });
             {
                 let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("substeps"), timestamp_writes: None });
+                // Group 1 is read by `schedule` alone; the other pipelines leave it unused.
+                pass.set_bind_group(1, &gather_size_bg, &[]);
                 for j in 0..count {
                     let s = step + j;
                     let parity = (s % 2) as usize;
@@ -494,7 +491,6 @@ impl Simulator {
                         pass.set_pipeline(&self.layers.mark);
                         pass.dispatch_workgroups(particle_groups, 1, 1);
                         pass.set_pipeline(&self.layers.schedule);
-                        pass.set_bind_group(1, &gather_size_bg, &[]);
                         pass.dispatch_workgroups(1, 1, 1);
                         pass.set_pipeline(&self.layers.gather);
                         pass.dispatch_workgroups_indirect(&gather_size, 0);
