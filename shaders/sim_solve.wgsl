@@ -155,6 +155,42 @@ fn constraints_per_cloth(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
 }
 
+// After the last substep: the stretch relaxation of every cloth of the chunk, in `pos_out` (the
+// final positions), one invocation per cloth (cpu.rs::relax_stretch).
+@compute @workgroup_size(CLOTHS_PER_GROUP)
+fn relax(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let inst = gid.x;
+    if inst >= arrayLength(&params) {
+        return;
+    }
+    let prm = params[inst];
+    let base = inst * PARTICLES;
+    let rest = rest_length(0u);
+    for (var it = 0u; it < solve_u.relax_iterations; it++) {
+        for (var k = 0u; k < solve_u.passes; k++) {
+            let info = passes[k];
+            if info.kind != 0u {
+                continue;
+            }
+            for (var e = 0u; e < info.count; e++) {
+                let edge = edges[info.offset + e];
+                let pa = pos_out[base + edge.x].xyz;
+                let pb = pos_out[base + edge.y].xyz;
+                let d = pa - pb;
+                let l = length(d);
+                let c = l - rest;
+                if c > 0.0 {
+                    let corr = d * (RELAX_OMEGA * 0.5 * c / l);
+                    let na = pa - corr;
+                    let nb = pb + corr;
+                    pos_out[base + edge.x] = vec4<f32>(na.xy, max(na.z, rest_height(prm, edge.x)), 1.0);
+                    pos_out[base + edge.y] = vec4<f32>(nb.xy, max(nb.z, rest_height(prm, edge.y)), 1.0);
+                }
+            }
+        }
+    }
+}
+
 @compute @workgroup_size(PARTICLE_THREADS)
 fn collide(@builtin(global_invocation_id) gid: vec3<u32>) {
     if gid.x >= step_u.running * PARTICLES {

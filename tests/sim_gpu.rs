@@ -101,12 +101,13 @@ fn a_cloth_crumpled_at_the_start_stays_crumpled_and_gpu_matches_cpu() {
 /// Finished cloths are no longer dispatched while the rest of their chunk runs on; they must keep
 /// exactly the positions they finished with. Cloth A is cut off by its settle cap while still
 /// falling, at the end of the first submission; B falls on. A read after an odd number of substeps
-/// (the other position buffer) must equal A run alone.
+/// (the other position buffer) must equal A run alone. The stretch relaxation is off: it runs only
+/// once a whole chunk is done, so A alone would get it and A beside B, cut short, would not.
 #[test]
 fn a_cloth_finished_early_keeps_its_final_positions() {
     use cloth_gpu::sim::gpu::SUBMIT_STEPS;
     let ctx = ctx();
-    let cfg = SimConfig::default();
+    let cfg = SimConfig { relax_iterations: 0, ..SimConfig::default() };
     let mut a = settling_params(&cfg, 1, 0);
     let mut b = a;
     // Done at the check after substep SUBMIT_STEPS, not at the one before.
@@ -125,6 +126,33 @@ fn a_cloth_finished_early_keeps_its_final_positions() {
     assert!(max_abs_diff(&x_alone, &start[..n]) > 1e-3, "A must have been falling");
     assert_eq!(x_both[..n], x_alone[..], "A changed after it finished");
     assert_eq!(both.read_states(&ctx).unwrap()[0].done_step, SUBMIT_STEPS);
+}
+
+/// Once every cloth of a chunk is done, the GPU relaxes their stretch as the CPU reference does: a
+/// cloth laid on the table 6 % too wide, done after one check, ends at its rest length; with the
+/// relaxation off it is still stretched (static friction holds it over those few substeps).
+#[test]
+fn done_cloths_are_relaxed_to_rest_length_like_the_cpu_reference() {
+    let ctx = ctx();
+    let cfg = SimConfig::default();
+    let mut prm = settling_params(&cfg, 1, 0);
+    prm.t_settle_max = 0.002;
+    let params = vec![prm];
+    let start: Vec<[f32; 4]> = initial_positions(&prm).into_iter().map(|p| [p[0] * 1.06, p[1], p[2], 1.0]).collect();
+    let sim = Simulator::new(&ctx);
+    let run = |cfg: &SimConfig| sim.run_chunk(&ctx, cfg, &params, Some(&start), None, &mut |_| {}).unwrap().read_positions(&ctx).unwrap();
+    let gpu = run(&cfg);
+    let unrelaxed = run(&SimConfig { relax_iterations: 0, ..cfg.clone() });
+    let mut cpu = cpu::CpuBatch::with_positions(params.clone(), start.clone());
+    cpu.run_to_end(&cfg, cfg.max_substeps(&params));
+    assert!(cpu.all_done());
+    assert!(mesh::max_structural_strain(&unrelaxed) > 0.03, "unrelaxed stretch {}", mesh::max_structural_strain(&unrelaxed));
+    assert!(mesh::max_structural_strain(&gpu) < 1e-3, "GPU: stretch {} left", mesh::max_structural_strain(&gpu));
+    assert!(mesh::max_structural_strain(&cpu.positions) < 1e-3, "CPU: stretch {} left", mesh::max_structural_strain(&cpu.positions));
+    let diff = max_abs_diff(&gpu, &cpu.positions);
+    assert!(diff < TOLERANCE_M, "GPU and CPU differ by {diff} m");
+    // Never below the table.
+    assert!(gpu.iter().all(|p| p[2] >= prm.thickness), "a particle below the table");
 }
 
 #[test]
@@ -318,9 +346,9 @@ fn pushed_corner_ends_near_the_effector_end_point() {
     assert!(worst < 0.008, "a corner ended {:.1} mm from the effector's end point", 1e3 * worst);
 }
 
-/// After settling, edges are back at rest length and the layers of a fold do not cross.
+/// After settling (and the stretch relaxation), edges are back at rest length and the layers of a
+/// fold do not cross.
 #[test]
-#[ignore = "open: ridges resting on another layer keep several percent of stretch (README, known limitations)"]
 fn settled_cloth_has_rest_strain_under_one_percent_and_no_interpenetration() {
     let ctx = ctx();
     let cfg = SimConfig::default();

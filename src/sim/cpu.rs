@@ -42,10 +42,15 @@ pub const LAYER_REACH: f32 = 0.75 * cloth::CELL;
 /// needs: a fifth of the constraint kernel's time on lavapipe.
 pub const DAMPING_MIN: f32 = 1e-3;
 
+/// Over-relaxation of the stretch relaxation at rest ([`relax_stretch`]). Over 256 pushes the
+/// worst stretch left after 40 sweeps is 0.00 % at 1.8 and 1.6 % at 1.0 (which needs ~150 sweeps);
+/// an overshoot only shortens an edge, which the tension-only projection leaves, as cloth buckles.
+pub const RELAX_OMEGA: f32 = 1.8;
+
 /// The solver constants above as WGSL source.
 pub fn wgsl_constants() -> String {
     format!(
-        "const FINITE_LIMIT: f32 = {FINITE_LIMIT:e};\nconst LAYER_REACH: f32 = {LAYER_REACH:e};\nconst EFFECTOR_REACH: f32 = {EFFECTOR_REACH:e};\nconst TETHER_SLACK: f32 = {TETHER_SLACK:e};\nconst SELF_EXCLUDE: i32 = {SELF_EXCLUDE};\nconst DAMPING_MIN: f32 = {DAMPING_MIN:e};\n"
+        "const FINITE_LIMIT: f32 = {FINITE_LIMIT:e};\nconst LAYER_REACH: f32 = {LAYER_REACH:e};\nconst EFFECTOR_REACH: f32 = {EFFECTOR_REACH:e};\nconst TETHER_SLACK: f32 = {TETHER_SLACK:e};\nconst SELF_EXCLUDE: i32 = {SELF_EXCLUDE};\nconst DAMPING_MIN: f32 = {DAMPING_MIN:e};\nconst RELAX_OMEGA: f32 = {RELAX_OMEGA:e};\n"
     )
 }
 
@@ -241,6 +246,33 @@ pub fn project_edge(prm: &InstanceParams, kind: u32, q: [Vec3; 2], x: [Vec3; 2],
     let dlambda = (-c - gamma * closing) / ((1.0 + gamma) * (w + w) + alpha);
     let corr = n * (w * dlambda);
     [pa + corr, pb - corr]
+}
+
+/// Stretch relaxation of one finished cloth `x` (strain limiting at rest, after Provot 1995):
+/// `iterations` Gauss–Seidel sweeps over the stretch passes, each structural edge longer than
+/// its rest length projected back to it (over-relaxed by [`RELAX_OMEGA`]), shorter ones left
+/// alone, never below the table. Why: one solver iteration a substep leaves stiff cotton a few
+/// percent stretched where static friction holds the solver's small corrections (README, known
+/// limitations); a cloth at rest would have let it go. Moves particles by well under a millimetre.
+pub fn relax_stretch(prm: &InstanceParams, x: &mut [[f32; 4]], iterations: u32) {
+    let passes = cloth::constraint_passes();
+    let rest = cloth::rest_length(0);
+    for _ in 0..iterations {
+        for pass in passes.iter().filter(|p| p.kind == 0) {
+            for &[a, b] in &pass.edges {
+                let (pa, pb) = (v3(x[a as usize]), v3(x[b as usize]));
+                let d = pa - pb;
+                let l = d.length();
+                let c = l - rest;
+                if c > 0.0 {
+                    let corr = d * (RELAX_OMEGA * 0.5 * c / l);
+                    let (na, nb) = (pa - corr, pb + corr);
+                    x[a as usize] = [na.x, na.y, na.z.max(rest_height(prm, a)), 1.0];
+                    x[b as usize] = [nb.x, nb.y, nb.z.max(rest_height(prm, b)), 1.0];
+                }
+            }
+        }
+    }
 }
 
 /// Whether the effector has lifted clear of instance `prm` by the start of substep `step`: its
@@ -538,7 +570,8 @@ impl CpuBatch {
         self.run_to_end_watching(cfg, max_steps, &mut |_| {});
     }
 
-    /// [`Self::run_to_end`], calling `watch` after every substep (diagnostics, frames).
+    /// [`Self::run_to_end`], calling `watch` after every substep (diagnostics, frames). When every
+    /// instance is done, relaxes their stretch ([`relax_stretch`], `cfg.relax_iterations` sweeps).
     pub fn run_to_end_watching(&mut self, cfg: &SimConfig, max_steps: u32, watch: &mut dyn FnMut(&Self)) {
         while self.step < max_steps {
             let check = (self.step + 1).is_multiple_of(cfg.check_interval);
@@ -549,6 +582,17 @@ impl CpuBatch {
             if check && self.all_done() {
                 break;
             }
+        }
+        if self.all_done() {
+            self.relax(cfg.relax_iterations);
+        }
+    }
+
+    /// [`relax_stretch`] on every instance.
+    pub fn relax(&mut self, iterations: u32) {
+        let np = PARTICLES as usize;
+        for (prm, x) in self.params.iter().zip(self.positions.chunks_mut(np)) {
+            relax_stretch(prm, x, iterations);
         }
     }
 }

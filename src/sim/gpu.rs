@@ -169,6 +169,7 @@ pub struct SolvePipeline {
     layout: wgpu::BindGroupLayout,
     constraints: wgpu::ComputePipeline,
     collide: wgpu::ComputePipeline,
+    relax: wgpu::ComputePipeline,
 }
 
 impl SolvePipeline {
@@ -200,6 +201,7 @@ impl SolvePipeline {
         Self {
             constraints: pipeline(device, kernel.entry_point(), &layout, &m, kernel.entry_point()),
             collide: pipeline(device, "collide", &layout, &m, "collide"),
+            relax: pipeline(device, "stretch relaxation", &layout, &m, "relax"),
             layout,
         }
     }
@@ -430,7 +432,7 @@ impl Simulator {
         let grid_bg: Vec<wgpu::BindGroup> = (0..2).map(|k| bind(dev, "grid bind group", &self.grid.layout, &[&uniform], &[&state, &pos[k], &grid_count, &grid_slot, &grid_span, &running_buf])).collect();
         let solve_u = init(
             "solve uniform",
-            bytemuck::bytes_of(&SolveUniform { passes: self.pass_count, iterations: cfg.iterations, _pad0: 0, _pad1: 0 }),
+            bytemuck::bytes_of(&SolveUniform { passes: self.pass_count, iterations: cfg.iterations, relax_iterations: cfg.relax_iterations, _pad1: 0 }),
             wgpu::BufferUsages::UNIFORM,
         );
         let solve_bg: Vec<wgpu::BindGroup> = (0..2)
@@ -527,6 +529,18 @@ impl Simulator {
             if running.is_empty() {
                 break;
             }
+        }
+        // Every cloth done (not cut short by `limit`): relax the stretch left at rest, in the
+        // final positions (the bind group of the other parity writes them).
+        if running.is_empty() && cfg.relax_iterations > 0 {
+            let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("stretch relaxation") });
+            {
+                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("stretch relaxation"), timestamp_writes: None });
+                pass.set_pipeline(&self.solve.relax);
+                pass.set_bind_group(0, &solve_bg[1 - (step % 2) as usize], &[0]);
+                pass.dispatch_workgroups((n as u32).div_ceil(CLOTHS_PER_GROUP), 1, 1);
+            }
+            ctx.queue.submit([enc.finish()]);
         }
         Ok(SimChunk { instances: n, substeps: step, pos, vel, state, _pred: pred, _anchor: anchor, _params: params_buf, _grid_count: grid_count, _grid_slot: grid_slot, _grid_span: grid_span, _layers: [layer_out, layer_queue, layer_info, gather_size] })
     }

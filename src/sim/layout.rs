@@ -134,11 +134,12 @@ gpu_struct! {
 }
 
 gpu_struct! {
-    /// How the constraint kernel sweeps: passes in the pass buffer, sweeps per substep.
+    /// How the constraint kernel sweeps: passes in the pass buffer, sweeps per substep, and the
+    /// stretch relaxation's sweeps once the cloths are done.
     pub struct SolveUniform {
         pub passes: u32,
         pub iterations: u32,
-        pub _pad0: u32,
+        pub relax_iterations: u32,
         pub _pad1: u32,
     }
 }

@@ -34,6 +34,9 @@ pub struct SimConfig {
     pub settle_speed: f32,
     /// Longest settle after the lift before giving up on "still", s.
     pub settle_time_max: f32,
+    /// Sweeps of the stretch relaxation once a batch is done (`cpu::relax_stretch`); 0 leaves the
+    /// stretch the solver left at rest (a median 6 % at the worst edge).
+    pub relax_iterations: u32,
     pub material: Material,
     pub scenario: scenario::ScenarioConfig,
 }
@@ -48,6 +51,7 @@ impl Default for SimConfig {
             self_collision_interval: 1,
             settle_speed: 0.01,
             settle_time_max: 0.4,
+            relax_iterations: 40,
             material: Material::default(),
             scenario: scenario::ScenarioConfig::default(),
         }
@@ -77,6 +81,9 @@ impl SimConfig {
         }
         if !(self.settle_time_max.is_finite() && (0.0..=60.0).contains(&self.settle_time_max)) {
             return bad("settle_time_max must be within 0..60 s");
+        }
+        if self.relax_iterations > 1000 {
+            return bad("relax_iterations must be within 0..1000");
         }
         self.material.validate()?;
         self.scenario.validate()
