@@ -25,9 +25,10 @@ fn check(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index)
     let inst = running[wid.x];
     let prm = params[inst];
     let base = inst * PARTICLES;
-    let dt = step_u.dt;
-    let c = effector_at(prm, f32(step_u.step) * dt);
-    let elapsed = f32(step_u.step - state[inst].last_check_step) * dt;
+    let s0 = settle_step(prm, step_u.dt);
+    let t = step_time(prm, s0, step_u.step, step_u.dt);
+    let c = effector_at(prm, t);
+    let elapsed = t - step_time(prm, s0, state[inst].last_check_step, step_u.dt);
     // x: speed, y: strain, z: ground penetration, w: effector penetration.
     var m = vec4<f32>(0.0);
     var flags = 0u;
@@ -84,7 +85,6 @@ fn check(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index)
     if (f & 2u) != 0u {
         st.hash_overflow = 1u;
     }
-    let t = f32(step_u.step) * dt;
     let t_settle = settle_start(prm);
     if (f & 1u) != 0u {
         st.non_finite = 1u;

@@ -44,6 +44,29 @@ fn settle_start(prm: InstanceParams) -> f32 {
     return prm.t_descend + prm.t_push + prm.t_dwell + prm.t_lift;
 }
 
+// First substep of settling when the motion's substeps are dt long (scenario.rs::settle_step).
+fn settle_step(prm: InstanceParams, dt: f32) -> u32 {
+    let t = settle_start(prm);
+    var s = u32(max(floor(t / dt) - 1.0, 0.0));
+    while f32(s) * dt <= t {
+        s += 1u;
+    }
+    return s;
+}
+
+// Start time of substep `step`, settling from substep s0, s (scenario.rs::step_time).
+fn step_time(prm: InstanceParams, s0: u32, step: u32, dt: f32) -> f32 {
+    if step <= s0 {
+        return f32(step) * dt;
+    }
+    return f32(s0) * dt + f32(step - s0) * prm.settle_dt;
+}
+
+// Length of substep `step`, settling from substep s0, s (scenario.rs::step_dt).
+fn step_dt(prm: InstanceParams, s0: u32, step: u32, dt: f32) -> f32 {
+    return select(dt, prm.settle_dt, step >= s0);
+}
+
 // Effector centre at time t in xyz, w = 1 while it is in play.
 fn effector_at(prm: InstanceParams, t: f32) -> vec4<f32> {
     let start = vec2<f32>(prm.start_x, prm.start_y);

@@ -60,7 +60,7 @@ fn edge_correction(prm: PassParams, kind: u32, pa: vec3<f32>, pb: vec3<f32>, ga:
         c = l - slack;
         compliance = prm.compression;
     }
-    let dt = step_u.dt;
+    let dt = prm.dt;
     let alpha = compliance / (dt * dt);
     let w = prm.inv_mass;
     let nrm = d / l;
@@ -82,14 +82,17 @@ struct PassParams {
     bend: f32,
     compression: f32,
     damping: f32,
+    // This substep's length, s.
+    dt: f32,
 }
 
-// This substep's constraint parameters: compression turns soft once the effector has lifted clear
-// (cpu.rs::settling).
+// This substep's constraint parameters: compression turns soft and the substeps `settle_dt` long
+// once the effector has lifted clear (cpu.rs::settling).
 fn pass_params(prm: InstanceParams) -> PassParams {
-    let settling = f32(step_u.step) * step_u.dt > settle_start(prm);
+    let settling = step_u.step >= settle_step(prm, step_u.dt);
     let compression = select(prm.compression_compliance, prm.settle_compression_compliance, settling);
-    return PassParams(prm.inv_mass, prm.stretch_compliance, prm.shear_compliance, prm.bend_compliance, compression, prm.constraint_damping);
+    let dt = select(step_u.dt, prm.settle_dt, settling);
+    return PassParams(prm.inv_mass, prm.stretch_compliance, prm.shear_compliance, prm.bend_compliance, compression, prm.constraint_damping, dt);
 }
 
 @compute @workgroup_size(CONSTRAINT_THREADS)
@@ -107,7 +110,7 @@ fn constraints(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_
     let prm = params[inst];
     let pp = pass_params(prm);
     for (var p = lid; p < PARTICLES; p += CONSTRAINT_THREADS) {
-        q[p] = predict(pos_in[base + p].xyz, vel[base + p].xyz, prm, step_u.dt);
+        q[p] = predict(pos_in[base + p].xyz, vel[base + p].xyz, prm, pp.dt);
     }
     workgroupBarrier();
     for (var k = 0u; k < solve_u.passes * solve_u.iterations; k++) {
@@ -138,7 +141,7 @@ fn constraints_per_cloth(@builtin(global_invocation_id) gid: vec3<u32>) {
     let prm = params[inst];
     let pp = pass_params(prm);
     for (var p = 0u; p < PARTICLES; p++) {
-        pred[base + p] = vec4<f32>(predict(pos_in[base + p].xyz, vel[base + p].xyz, prm, step_u.dt), 1.0);
+        pred[base + p] = vec4<f32>(predict(pos_in[base + p].xyz, vel[base + p].xyz, prm, pp.dt), 1.0);
     }
     for (var k = 0u; k < solve_u.passes * solve_u.iterations; k++) {
         let info = passes[k % solve_u.passes];
@@ -206,7 +209,7 @@ fn collide(@builtin(global_invocation_id) gid: vec3<u32>) {
         return;
     }
     let prm = params[inst];
-    let dt = step_u.dt;
+    let s0 = settle_step(prm, step_u.dt);
     let xi = x4.xyz;
     let qi = pred[g].xyz;
     let i = i32(p % GRID_N);
@@ -215,7 +218,7 @@ fn collide(@builtin(global_invocation_id) gid: vec3<u32>) {
     var dx = vec3<f32>(0.0);
 
     // 4. Tether to the effector's grip while it pushes.
-    dx += tether(prm, p, qi + dx, f32(step_u.step + 1u) * dt);
+    dx += tether(prm, p, qi + dx, step_time(prm, s0, step_u.step + 1u, step_u.dt));
 
     // 5. Layers: the separation sim_layers.wgsl gathered along this particle's normal (zero where
     // it did not gather: flat or single-layer neighbourhoods, substeps without a layer pass).
@@ -248,8 +251,8 @@ fn collide(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
 
     // 7. Effector against the triangles containing this particle.
-    let c0 = effector_at(prm, f32(step_u.step) * dt);
-    let c1 = effector_at(prm, f32(step_u.step + 1u) * dt);
+    let c0 = effector_at(prm, step_time(prm, s0, step_u.step, step_u.dt));
+    let c1 = effector_at(prm, step_time(prm, s0, step_u.step + 1u, step_u.dt));
     if c1.w > 0.5 && length(qi - c1.xyz) < EFFECTOR_REACH {
         var push = vec3<f32>(0.0);
         var hits = 0u;
@@ -322,7 +325,7 @@ fn collide(@builtin(global_invocation_id) gid: vec3<u32>) {
     // Never below the table.
     pn.z = max(pn.z, r);
     pos_out[g] = vec4<f32>(pn, 1.0);
-    vel[g] = vec4<f32>((pn - xi) / dt, 0.0);
+    vel[g] = vec4<f32>((pn - xi) / step_dt(prm, s0, step_u.step, step_u.dt), 0.0);
 }
 
 fn tether(prm: InstanceParams, p: u32, q: vec3<f32>, t: f32) -> vec3<f32> {

@@ -342,7 +342,7 @@ fn simulate(instances: u64, seed: u64, first: u64, export: Option<PathBuf>, json
     let count = |f: &dyn Fn(&health::Health) -> bool| healths.iter().filter(|h| f(h)).count();
     if json {
         let summary = serde_json::json!({
-            "instances": instances, "seed": seed, "first": first, "substeps": out.substeps, "dt_s": cfg.dt,
+            "instances": instances, "seed": seed, "first": first, "substeps": out.substeps, "dt_s": cfg.dt, "settle_dt_s": cfg.settle_dt,
             "wall_s": wall, "adapter": ctx.describe(), "settled": settled, "flagged": flagged.len(),
             "flags": flagged.iter().map(|(i, f)| serde_json::json!({"index": i, "reasons": f})).collect::<Vec<_>>(),
             "max_rest_strain": healths.iter().map(|h| h.rest_strain).fold(0.0, f32::max),
@@ -350,7 +350,7 @@ fn simulate(instances: u64, seed: u64, first: u64, export: Option<PathBuf>, json
         println!("{summary}");
     } else {
         println!("instances        {instances} (seed {seed}, indices {first}..{})", first + instances);
-        println!("substeps         {} of {:.1} ms ({:.2} s simulated)", out.substeps, 1e3 * cfg.dt, out.substeps as f32 * cfg.dt);
+        println!("substeps         {} ({:.1} ms while the effector is in play, {:.1} ms settling)", out.substeps, 1e3 * cfg.dt, 1e3 * cfg.settle_dt);
         println!("wall time        {wall:.2} s ({:.1} samples/s)", instances as f64 / wall);
         println!("settled          {settled}/{instances} (the rest hit the {:.1} s settle cap)", cfg.settle_time_max);
         println!("health           {} ok, {} flagged", healths.len() - flagged.len(), flagged.len());

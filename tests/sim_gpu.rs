@@ -102,12 +102,14 @@ fn a_cloth_crumpled_at_the_start_stays_crumpled_and_gpu_matches_cpu() {
 /// exactly the positions they finished with. Cloth A is cut off by its settle cap while still
 /// falling, at the end of the first submission; B falls on. A read after an odd number of substeps
 /// (the other position buffer) must equal A run alone. The stretch relaxation is off: it runs only
-/// once a whole chunk is done, so A alone would get it and A beside B, cut short, would not.
+/// once a whole chunk is done, so A alone would get it and A beside B, cut short, would not. The
+/// substeps stay `dt` long while settling, so A's cap falls where the arithmetic below puts it.
 #[test]
 fn a_cloth_finished_early_keeps_its_final_positions() {
     use cloth_gpu::sim::gpu::SUBMIT_STEPS;
     let ctx = ctx();
-    let cfg = SimConfig { relax_iterations: 0, ..SimConfig::default() };
+    let base = SimConfig::default();
+    let cfg = SimConfig { relax_iterations: 0, settle_dt: base.dt, ..base };
     let mut a = settling_params(&cfg, 1, 0);
     let mut b = a;
     // Done at the check after substep SUBMIT_STEPS, not at the one before.

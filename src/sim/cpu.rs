@@ -13,6 +13,7 @@
 //! velocity from the motion.
 
 use super::layout::{InstanceParams, InstanceState};
+use super::scenario::{settle_step, step_dt, step_time};
 use super::SimConfig;
 use crate::cloth::{self, EFFECTOR_RADIUS, GRID_N, HASH_CELL, HASH_DIM, PARTICLES};
 use glam::{Vec2, Vec3};
@@ -278,13 +279,14 @@ pub fn relax_stretch(prm: &InstanceParams, x: &mut [[f32; 4]], iterations: u32) 
 /// Whether the effector has lifted clear of instance `prm` by the start of substep `step`: its
 /// compression then turns soft (`settle_compression_compliance`).
 pub fn settling(prm: &InstanceParams, step: u32, dt: f32) -> bool {
-    step as f32 * dt > super::scenario::settle_start(prm)
+    step >= super::scenario::settle_step(prm, dt)
 }
 
 /// Steps 4–7: everything after the constraint passes, for one particle: the effector tether, layer
 /// separation, table and effector contact, velocity. `x` holds the instance's positions at the
 /// start of the substep, `q` its positions after the constraint passes; `step` substeps are done.
 pub fn collide_particle(prm: &InstanceParams, x: &[[f32; 4]], q: &[[f32; 4]], p: u32, step: u32, dt: f32, collide: bool) -> ([f32; 4], [f32; 4]) {
+    let s0 = settle_step(prm, dt);
     let qv = |k: u32| v3(q[k as usize]);
     let xi = v3(x[p as usize]);
     let qi = qv(p);
@@ -293,7 +295,7 @@ pub fn collide_particle(prm: &InstanceParams, x: &[[f32; 4]], q: &[[f32; 4]], p:
     let mut dx = Vec3::ZERO;
 
     // 4. Tether to the effector's grip while it pushes.
-    dx += tether(prm, p, qi + dx, (step + 1) as f32 * dt);
+    dx += tether(prm, p, qi + dx, step_time(prm, s0, step + 1, dt));
 
     // 5. Layers: keep other layers of the cloth `self_distance` away along this particle's normal.
     // The normal serves only this pass and its friction: skipped on substeps without one.
@@ -339,8 +341,8 @@ pub fn collide_particle(prm: &InstanceParams, x: &[[f32; 4]], q: &[[f32; 4]], p:
     }
 
     // 7. Effector, against the (up to six) triangles that contain this particle.
-    let (c0, _) = effector_at(prm, step as f32 * dt);
-    let (c1, active) = effector_at(prm, (step + 1) as f32 * dt);
+    let (c0, _) = effector_at(prm, step_time(prm, s0, step, dt));
+    let (c1, active) = effector_at(prm, step_time(prm, s0, step + 1, dt));
     if active && (qi - c1).length() < EFFECTOR_REACH {
         let mut push = Vec3::ZERO;
         let mut count = 0u32;
@@ -406,7 +408,7 @@ pub fn collide_particle(prm: &InstanceParams, x: &[[f32; 4]], q: &[[f32; 4]], p:
 
     // Never below the table (the effector may have pressed it there).
     pn.z = pn.z.max(r);
-    let vn = (pn - xi) / dt;
+    let vn = (pn - xi) / step_dt(prm, s0, step, dt);
     ([pn.x, pn.y, pn.z, 1.0], [vn.x, vn.y, vn.z, 0.0])
 }
 
@@ -428,7 +430,7 @@ fn is_finite_vec(p: [f32; 4]) -> bool {
 /// `anchor` holds its positions at the previous check, `elapsed` the time since then, s.
 pub fn check_stats(prm: &InstanceParams, x: &[[f32; 4]], v: &[[f32; 4]], anchor: &[[f32; 4]], elapsed: f32, step: u32, dt: f32) -> CheckStats {
     let mut s = CheckStats::default();
-    let (c, active) = effector_at(prm, step as f32 * dt);
+    let (c, active) = effector_at(prm, step_time(prm, settle_step(prm, dt), step, dt));
     for p in 0..PARTICLES {
         let (xp, vp) = (x[p as usize], v[p as usize]);
         if !is_finite_vec(xp) || !is_finite_vec(vp) {
@@ -462,7 +464,7 @@ pub fn apply_check(prm: &InstanceParams, st: &mut InstanceState, s: &CheckStats,
     st.max_strain = st.max_strain.max(s.max_strain);
     st.max_ground_penetration = st.max_ground_penetration.max(s.max_ground_penetration);
     st.max_effector_penetration = st.max_effector_penetration.max(s.max_effector_penetration);
-    let t = step as f32 * dt;
+    let t = step_time(prm, settle_step(prm, dt), step, dt);
     let t_settle = super::scenario::settle_start(prm);
     if s.non_finite {
         st.non_finite = 1;
@@ -518,12 +520,14 @@ impl CpuBatch {
             let range = k * np..(k + 1) * np;
             let (x, v, x0) = (&self.positions[range.clone()], &self.velocities[range.clone()], &self.start[range.clone()]);
             let settling = settling(prm, self.step, dt);
+            // This substep's length, s (`dt` is the motion's).
+            let h = step_dt(prm, settle_step(prm, dt), self.step, dt);
             // 1. Predict.
             let mut q: Vec<[f32; 4]> = x
                 .iter()
                 .zip(v)
                 .map(|(a, b)| {
-                    let p = predict(v3(*a), v3(*b), prm, dt);
+                    let p = predict(v3(*a), v3(*b), prm, h);
                     [p.x, p.y, p.z, 1.0]
                 })
                 .collect();
@@ -531,7 +535,7 @@ impl CpuBatch {
             for pass in (0..iterations).flat_map(|_| passes.iter()) {
                 for &[a, b] in &pass.edges {
                     let (a, b) = (a as usize, b as usize);
-                    let [pa, pb] = project_edge(prm, pass.kind, [v3(q[a]), v3(q[b])], [v3(x[a]), v3(x[b])], [v3(x0[a]), v3(x0[b])], settling, dt);
+                    let [pa, pb] = project_edge(prm, pass.kind, [v3(q[a]), v3(q[b])], [v3(x[a]), v3(x[b])], [v3(x0[a]), v3(x0[b])], settling, h);
                     q[a] = [pa.x, pa.y, pa.z, 1.0];
                     q[b] = [pb.x, pb.y, pb.z, 1.0];
                 }
@@ -552,7 +556,8 @@ impl CpuBatch {
                     continue;
                 }
                 let range = k * np..(k + 1) * np;
-                let elapsed = (self.step - self.states[k].last_check_step) as f32 * dt;
+                let s0 = settle_step(prm, dt);
+                let elapsed = step_time(prm, s0, self.step, dt) - step_time(prm, s0, self.states[k].last_check_step, dt);
                 let s = check_stats(prm, &self.positions[range.clone()], &self.velocities[range.clone()], &self.anchors[range.clone()], elapsed, self.step, dt);
                 apply_check(prm, &mut self.states[k], &s, self.step, dt);
                 self.anchors[range.clone()].copy_from_slice(&self.positions[range]);

@@ -84,7 +84,8 @@ gpu_struct! {
         /// reach in the cloth's own coordinates, so a push may start on a deformed cloth.
         pub grip_x: f32,
         pub grip_y: f32,
-        pub _pad0: f32,
+        /// Substep length once the effector has lifted (the motion's is `StepUniform::dt`), s.
+        pub settle_dt: f32,
         pub _pad1: f32,
         pub _pad2: f32,
     }

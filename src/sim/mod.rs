@@ -15,8 +15,11 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SimConfig {
-    /// Substep length, s. Every constraint is solved once per substep ("small steps" XPBD).
+    /// Substep length while the effector is in play, s. Every constraint is solved once per
+    /// substep ("small steps" XPBD).
     pub dt: f32,
+    /// Substep length once it has lifted clear and the cloth settles, s (at least `dt`).
+    pub settle_dt: f32,
     /// Gauss–Seidel sweeps over the constraint passes per substep.
     pub iterations: u32,
     /// Relaxation of the layer-separation gather (several particles of another layer may push one
@@ -45,6 +48,7 @@ impl Default for SimConfig {
     fn default() -> Self {
         Self {
             dt: 0.001,
+            settle_dt: 0.002,
             iterations: 1,
             relaxation: 0.35,
             check_interval: 8,
@@ -63,6 +67,9 @@ impl SimConfig {
         let bad = |what: &str| Err(crate::Error::InvalidParameter(what.to_string()));
         if !(self.dt.is_finite() && (1e-5..=0.01).contains(&self.dt)) {
             return bad("dt must be within 0.01..10 ms");
+        }
+        if !(self.settle_dt.is_finite() && self.settle_dt >= self.dt && self.settle_dt <= 0.01) {
+            return bad("settle_dt must be within dt..10 ms");
         }
         if !(self.relaxation.is_finite() && self.relaxation > 0.0 && self.relaxation <= 1.0) {
             return bad("relaxation must be within (0, 1]");
@@ -108,8 +115,11 @@ impl SimConfig {
 
     /// Substeps after which every instance of `params` has certainly stopped.
     pub fn max_substeps(&self, params: &[InstanceParams]) -> u32 {
-        let t = params.iter().map(|p| scenario::settle_start(p) + p.t_settle_max).fold(0.0f32, f32::max);
-        let steps = (t / self.dt).ceil() as u32 + 1;
+        let steps = params
+            .iter()
+            .map(|p| scenario::settle_step(p, self.dt) + (p.t_settle_max / p.settle_dt).ceil() as u32 + 1)
+            .max()
+            .unwrap_or(1);
         steps.div_ceil(self.check_interval) * self.check_interval + self.check_interval
     }
 }
@@ -157,8 +167,12 @@ mod tests {
         let cfg = SimConfig::default();
         let (_, params) = cfg.reference_batch(1, 0..50);
         let steps = cfg.max_substeps(&params);
-        let longest = params.iter().map(|p| scenario::settle_start(p) + p.t_settle_max).fold(0.0, f32::max);
-        assert!(steps as f32 * cfg.dt >= longest);
+        // Longer substeps once settling: each instance's clock must reach its settle cap.
+        assert!(cfg.settle_dt > cfg.dt);
+        for p in &params {
+            let end = scenario::step_time(p, scenario::settle_step(p, cfg.dt), steps, cfg.dt);
+            assert!(end >= scenario::settle_start(p) + p.t_settle_max, "{end} s");
+        }
         assert_eq!(steps % cfg.check_interval, 0);
     }
 }

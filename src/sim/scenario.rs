@@ -184,7 +184,7 @@ impl Push {
             // The flat cloth is pressed where it lies: the grip's rest point is the press point.
             grip_x: self.start[0],
             grip_y: self.start[1],
-            _pad0: 0.0,
+            settle_dt: sim.settle_dt,
             _pad1: 0.0,
             _pad2: 0.0,
         }
@@ -201,9 +201,53 @@ pub fn settle_start(p: &InstanceParams) -> f32 {
     p.t_descend + p.t_push + p.t_dwell + p.t_lift
 }
 
+/// The first substep of settling when the motion's substeps are `dt` long (s): the first whose
+/// start, step × dt, is past [`settle_start`]. From it on substeps are `settle_dt` long.
+/// (`sim_common.wgsl::settle_step`; a search rather than a division, which WGSL does not round
+/// exactly.)
+pub fn settle_step(p: &InstanceParams, dt: f32) -> u32 {
+    let t = settle_start(p);
+    let mut s = ((t / dt).floor() - 1.0).max(0.0) as u32;
+    while s as f32 * dt <= t {
+        s += 1;
+    }
+    s
+}
+
+/// Start time of substep `step` of an instance whose settling begins at substep `s0`, s.
+pub fn step_time(p: &InstanceParams, s0: u32, step: u32, dt: f32) -> f32 {
+    if step <= s0 {
+        step as f32 * dt
+    } else {
+        s0 as f32 * dt + (step - s0) as f32 * p.settle_dt
+    }
+}
+
+/// Length of substep `step` of an instance whose settling begins at substep `s0`, s.
+pub fn step_dt(p: &InstanceParams, s0: u32, step: u32, dt: f32) -> f32 {
+    if step >= s0 { p.settle_dt } else { dt }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Settling starts at the first substep whose start is past the lift, as it did when all
+    /// substeps had one length; from there the clock advances by `settle_dt`.
+    #[test]
+    fn the_settle_clock_starts_after_the_lift() {
+        let sim = SimConfig::default();
+        let dt = sim.dt;
+        for i in 0..200 {
+            let p = Push::draw(&sim.scenario, &sim.material, 9, i).instance_params(&sim);
+            let s0 = settle_step(&p, dt);
+            assert!(s0 as f32 * dt > settle_start(&p) && (s0 - 1) as f32 * dt <= settle_start(&p), "push {i}: {s0}");
+            assert_eq!(step_time(&p, s0, s0 - 1, dt), (s0 - 1) as f32 * dt);
+            assert_eq!((step_dt(&p, s0, s0 - 1, dt), step_dt(&p, s0, s0, dt)), (dt, sim.settle_dt));
+            let later = step_time(&p, s0, s0 + 10, dt) - step_time(&p, s0, s0, dt);
+            assert!((later - 10.0 * sim.settle_dt).abs() < 1e-6, "{later}");
+        }
+    }
 
     #[test]
     fn draws_cover_the_documented_ranges() {
