@@ -158,14 +158,14 @@ fn constraints_per_cloth(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
 }
 
-// After the last substep: the stretch relaxation of every cloth of the chunk, in `pos_out` (the
+// The stretch relaxation of the cloths just done (`running` lists them), in `pos_out` (their
 // final positions), one invocation per cloth (cpu.rs::relax_stretch).
 @compute @workgroup_size(CLOTHS_PER_GROUP)
 fn relax(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let inst = gid.x;
-    if inst >= arrayLength(&params) {
+    if gid.x >= step_u.running {
         return;
     }
+    let inst = running[gid.x];
     let prm = params[inst];
     let base = inst * PARTICLES;
     let rest = rest_length(0u);

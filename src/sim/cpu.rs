@@ -491,6 +491,9 @@ pub struct CpuBatch {
     pub start: Vec<[f32; 4]>,
     pub states: Vec<InstanceState>,
     pub step: u32,
+    /// Sweeps of [`relax_stretch`] an instance gets when a check finds it done
+    /// (`SimConfig::relax_iterations`; [`Self::run_to_end`] sets it from its config).
+    pub relax_iterations: u32,
 }
 
 impl CpuBatch {
@@ -503,7 +506,8 @@ impl CpuBatch {
     pub fn with_positions(params: Vec<InstanceParams>, positions: Vec<[f32; 4]>) -> Self {
         let velocities = vec![[0.0; 4]; params.len() * PARTICLES as usize];
         let states = vec![InstanceState::default(); params.len()];
-        Self { params, anchors: positions.clone(), start: positions.clone(), positions, velocities, states, step: 0 }
+        let relax_iterations = SimConfig::default().relax_iterations;
+        Self { params, anchors: positions.clone(), start: positions.clone(), positions, velocities, states, step: 0, relax_iterations }
     }
 
     /// Advances every unfinished instance by one substep (`iterations` sweeps over the constraint
@@ -560,6 +564,9 @@ impl CpuBatch {
                 let elapsed = step_time(prm, s0, self.step, dt) - step_time(prm, s0, self.states[k].last_check_step, dt);
                 let s = check_stats(prm, &self.positions[range.clone()], &self.velocities[range.clone()], &self.anchors[range.clone()], elapsed, self.step, dt);
                 apply_check(prm, &mut self.states[k], &s, self.step, dt);
+                if self.states[k].done != 0 {
+                    relax_stretch(prm, &mut self.positions[range.clone()], self.relax_iterations);
+                }
                 self.anchors[range.clone()].copy_from_slice(&self.positions[range]);
             }
         }
@@ -575,9 +582,9 @@ impl CpuBatch {
         self.run_to_end_watching(cfg, max_steps, &mut |_| {});
     }
 
-    /// [`Self::run_to_end`], calling `watch` after every substep (diagnostics, frames). When every
-    /// instance is done, relaxes their stretch ([`relax_stretch`], `cfg.relax_iterations` sweeps).
+    /// [`Self::run_to_end`], calling `watch` after every substep (diagnostics, frames).
     pub fn run_to_end_watching(&mut self, cfg: &SimConfig, max_steps: u32, watch: &mut dyn FnMut(&Self)) {
+        self.relax_iterations = cfg.relax_iterations;
         while self.step < max_steps {
             let check = (self.step + 1).is_multiple_of(cfg.check_interval);
             self.substep(cfg.dt, cfg.iterations, check, cfg.collides(self.step));
@@ -587,17 +594,6 @@ impl CpuBatch {
             if check && self.all_done() {
                 break;
             }
-        }
-        if self.all_done() {
-            self.relax(cfg.relax_iterations);
-        }
-    }
-
-    /// [`relax_stretch`] on every instance.
-    pub fn relax(&mut self, iterations: u32) {
-        let np = PARTICLES as usize;
-        for (prm, x) in self.params.iter().zip(self.positions.chunks_mut(np)) {
-            relax_stretch(prm, x, iterations);
         }
     }
 }

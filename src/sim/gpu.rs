@@ -520,6 +520,18 @@ impl Simulator {
                 let (latest, other) = (&pos[(step % 2) as usize], &pos[1 - (step % 2) as usize]);
                 let cloth_bytes = PARTICLES as u64 * VEC4;
                 let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("retire cloths") });
+                if cfg.relax_iterations > 0 {
+                    // Relax the stretch they were left with, in their latest positions (the bind
+                    // group of the other parity writes those), over the finished ones only: the
+                    // list and the uniform are rewritten before the next submission anyway.
+                    let u = StepUniform { step, dt: cfg.dt, running: finished.len() as u32, collide: 0 };
+                    ctx.queue.write_buffer(&uniform, 0, bytemuck::bytes_of(&u));
+                    ctx.queue.write_buffer(&running_buf, 0, bytemuck::cast_slice(&finished));
+                    let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("stretch relaxation"), timestamp_writes: None });
+                    pass.set_pipeline(&self.solve.relax);
+                    pass.set_bind_group(0, &solve_bg[1 - (step % 2) as usize], &[0]);
+                    pass.dispatch_workgroups((finished.len() as u32).div_ceil(CLOTHS_PER_GROUP), 1, 1);
+                }
                 for k in finished {
                     enc.copy_buffer_to_buffer(latest, k as u64 * cloth_bytes, other, k as u64 * cloth_bytes, cloth_bytes);
                 }
@@ -529,18 +541,6 @@ impl Simulator {
             if running.is_empty() {
                 break;
             }
-        }
-        // Every cloth done (not cut short by `limit`): relax the stretch left at rest, in the
-        // final positions (the bind group of the other parity writes them).
-        if running.is_empty() && cfg.relax_iterations > 0 {
-            let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("stretch relaxation") });
-            {
-                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("stretch relaxation"), timestamp_writes: None });
-                pass.set_pipeline(&self.solve.relax);
-                pass.set_bind_group(0, &solve_bg[1 - (step % 2) as usize], &[0]);
-                pass.dispatch_workgroups((n as u32).div_ceil(CLOTHS_PER_GROUP), 1, 1);
-            }
-            ctx.queue.submit([enc.finish()]);
         }
         Ok(SimChunk { instances: n, substeps: step, pos, vel, state, _pred: pred, _anchor: anchor, _params: params_buf, _grid_count: grid_count, _grid_slot: grid_slot, _grid_span: grid_span, _layers: [layer_out, layer_queue, layer_info, gather_size] })
     }

@@ -45,9 +45,9 @@ impl Default for ScenarioConfig {
             push_speed: 0.15,
             press_depth: 0.0006,
             hover_clearance: 0.002,
-            descend_time: 0.03,
+            descend_time: 0.015,
             dwell_time: 0.0,
-            lift_time: 0.03,
+            lift_time: 0.015,
         }
     }
 }
