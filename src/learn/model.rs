@@ -34,7 +34,7 @@ impl ModelKind {
     pub fn check_input(self, size: u32) -> Result<(), String> {
         match self {
             Self::Paper if size as usize != PAPER_INPUT => Err(format!("the paper model takes {PAPER_INPUT}×{PAPER_INPUT} images, not {size}×{size}")),
-            Self::Keypoint if size < 32 || size % 4 != 0 => Err(format!("the keypoint model takes image sides divisible by 4 from 32 px, not {size}")),
+            Self::Keypoint if size < 32 || !size.is_multiple_of(4) => Err(format!("the keypoint model takes image sides divisible by 4 from 32 px, not {size}")),
             _ => Ok(()),
         }
     }
