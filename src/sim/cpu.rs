@@ -11,6 +11,10 @@
 //! in any order): the effector tether, layer separation against other parts of the same cloth,
 //! table contact with Coulomb friction, effector contact with friction; never below the table;
 //! velocity from the motion.
+//!
+//! A substep is `dt` long while the effector is in play and `settle_dt` once it has lifted
+//! (`scenario::step_time`). When a check finds an instance done, its stretch is relaxed
+//! ([`relax_stretch`]).
 
 use super::layout::{InstanceParams, InstanceState};
 use super::scenario::{settle_step, step_dt, step_time};

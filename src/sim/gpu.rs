@@ -1,5 +1,5 @@
-//! The simulator's GPU pipelines: the self-collision hash grid, the XPBD substep, the layer gather
-//! and the check.
+//! The simulator's GPU pipelines: the self-collision hash grid, the XPBD substep, the layer gather,
+//! the check, and the stretch relaxation of cloths that are done.
 //! One struct per pipeline; [`SimChunk`] owns the buffers of one chunk of instances.
 
 use super::layout::{InstanceParams, InstanceState, PassUniform, SolveUniform, StepUniform};
