@@ -11,6 +11,8 @@ fn main() {
     // under the config given with the effector gone, to see what holds strain
     // (`SCENARIO_CONFIG=a.toml RELAX=300 strain_probe 23 b.toml`).
     let scen = std::env::var("SCENARIO_CONFIG").map(|p| cloth_gpu::config::Config::load(Some(std::path::Path::new(&p))).unwrap().sim).unwrap_or(cfg.clone());
+    // The stretch as the solver leaves it: the relaxation at rest would take it away.
+    let scen = SimConfig { relax_iterations: 0, ..scen };
     let (_, params) = scen.reference_batch(1, idx..idx + 1);
     let out = cpu::run(&scen, &params, None).unwrap();
     let (_, mut params) = cfg.reference_batch(1, idx..idx + 1);
@@ -20,6 +22,7 @@ fn main() {
     (params[0].t_descend, params[0].t_push, params[0].t_dwell, params[0].t_lift) = (1e-6, 1e-6, 0.0, 1e-6);
     let relax: u32 = std::env::var("RELAX").map(|s| s.parse().unwrap()).unwrap_or(0);
     let mut b = cpu::CpuBatch::with_positions(params.clone(), out.positions.clone());
+    b.relax_iterations = 0;
     for _ in 0..relax { b.substep(cfg.dt, cfg.iterations, false, true); }
     let x = &b.positions;
     let vel0 = b.velocities.clone();
@@ -45,13 +48,15 @@ fn main() {
     let strain = |q: &[[f32; 4]]| (v3(q[ea as usize]) - v3(q[eb as usize])).length() / cloth::CELL - 1.0;
     let prm = &params[0];
     let dt = cfg.dt;
-    let mut q: Vec<[f32; 4]> = x.iter().zip(&vel0).map(|(a, b)| { let p = cpu::predict(v3(*a), v3(*b), prm, dt); [p.x, p.y, p.z, 1.0] }).collect();
+    // This substep's length (settle_dt once settling), as CpuBatch::substep takes it.
+    let h = cloth_gpu::sim::scenario::step_dt(prm, cloth_gpu::sim::scenario::settle_step(prm, dt), b.step, dt);
+    let mut q: Vec<[f32; 4]> = x.iter().zip(&vel0).map(|(a, b)| { let p = cpu::predict(v3(*a), v3(*b), prm, h); [p.x, p.y, p.z, 1.0] }).collect();
     println!("after predict {:.2}%", strain(&q) * 100.0);
     for (k, pass) in cloth::constraint_passes().iter().enumerate() {
         let settling = cpu::settling(prm, b.step, dt);
         for &[i, j] in &pass.edges {
             let (i, j) = (i as usize, j as usize);
-            let [pi, pj] = cpu::project_edge(prm, pass.kind, [v3(q[i]), v3(q[j])], [v3(x[i]), v3(x[j])], [v3(b.start[i]), v3(b.start[j])], settling, dt);
+            let [pi, pj] = cpu::project_edge(prm, pass.kind, [v3(q[i]), v3(q[j])], [v3(x[i]), v3(x[j])], [v3(b.start[i]), v3(b.start[j])], settling, h);
             q[i] = [pi.x, pi.y, pi.z, 1.0];
             q[j] = [pj.x, pj.y, pj.z, 1.0];
         }

@@ -3,7 +3,7 @@
 use cloth_gpu::sim::{cpu, SimConfig};
 fn main() {
     let mut cfg = SimConfig::default();
-    if let Ok(dt) = std::env::var("DT") { cfg.dt = dt.parse().unwrap(); }
+    if let Ok(dt) = std::env::var("DT") { cfg.dt = dt.parse().unwrap(); cfg.settle_dt = cfg.settle_dt.max(cfg.dt); }
     if let Ok(v) = std::env::var("SPEED") { cfg.scenario.push_speed = v.parse().unwrap(); }
     let idx: u64 = std::env::args().nth(1).map(|s| s.parse().unwrap()).unwrap_or(3);
     let (push, params) = cfg.reference_batch(1, idx..idx + 1);

@@ -30,6 +30,13 @@ impl Config {
     pub fn from_json(value: &serde_json::Value) -> Result<Self> {
         let bad = |e: serde_json::Error| Error::InvalidParameter(format!("recorded config: {e}"));
         let mut map = value.as_object().cloned().ok_or_else(|| Error::InvalidParameter("recorded config is not an object".into()))?;
+        // Recorded before these keys existed: the simulator then kept one substep length and did
+        // not relax, so the samples re-simulate as they were made.
+        if !map.contains_key("settle_dt") {
+            let dt = map.get("dt").cloned().unwrap_or_else(|| serde_json::json!(crate::sim::SimConfig::default().dt));
+            map.insert("settle_dt".into(), dt);
+        }
+        map.entry("relax_iterations").or_insert(serde_json::json!(0));
         let render = map.remove("render").map(serde_json::from_value).transpose().map_err(bad)?.unwrap_or_default();
         let sim = serde_json::from_value(serde_json::Value::Object(map)).map_err(bad)?;
         let cfg = Self { sim, render };
@@ -67,6 +74,20 @@ mod tests {
     fn json_round_trip() {
         let cfg = Config::default();
         assert_eq!(Config::from_json(&serde_json::to_value(&cfg).unwrap()).unwrap(), cfg);
+    }
+
+    /// A manifest written before `settle_dt` and `relax_iterations` existed re-simulates as it was
+    /// made: one substep length, no relaxation. Recorded values are kept.
+    #[test]
+    fn configs_recorded_before_the_settle_keys_keep_the_old_solver() {
+        let cfg = Config::default();
+        assert!(cfg.sim.settle_dt != cfg.sim.dt && cfg.sim.relax_iterations != 0);
+        let mut old = serde_json::to_value(&cfg).unwrap();
+        let map = old.as_object_mut().unwrap();
+        map.remove("settle_dt");
+        map.remove("relax_iterations");
+        let back = Config::from_json(&old).unwrap();
+        assert_eq!((back.sim.settle_dt, back.sim.relax_iterations), (cfg.sim.dt, 0));
     }
 
     #[test]

@@ -10,7 +10,7 @@ use cloth_gpu::sim::layout::InstanceParams;
 use cloth_gpu::sim::{cpu, initial_positions, SimConfig};
 use common::*;
 
-/// After this many substeps the effector has descended, pressed and pushed 17 mm.
+/// After this many substeps the effector has descended, pressed and pushed about 28 mm.
 const COMPARE_STEPS: u32 = 200;
 /// GPU and CPU differ only where the driver fuses a multiply-add; over 200 substeps of contact they
 /// agree to 10 µm. Later, a last-bit difference can flip a threshold (static vs kinetic friction,
@@ -153,6 +153,12 @@ fn done_cloths_are_relaxed_to_rest_length_like_the_cpu_reference() {
     assert!(mesh::max_structural_strain(&cpu.positions) < 1e-3, "CPU: stretch {} left", mesh::max_structural_strain(&cpu.positions));
     let diff = max_abs_diff(&gpu, &cpu.positions);
     assert!(diff < TOLERANCE_M, "GPU and CPU differ by {diff} m");
+    // Retired after an odd number of substeps (the other position buffer holds the latest): the
+    // same relaxed cloth.
+    let done_step = cpu.states[0].done_step;
+    let odd = sim.run_chunk(&ctx, &cfg, &params, Some(&start), Some(done_step + 1), &mut |_| {}).unwrap();
+    assert_eq!((odd.substeps % 2, odd.read_states(&ctx).unwrap()[0].done_step), (1, done_step));
+    assert!(odd.read_positions(&ctx).unwrap() == gpu, "relaxed into the wrong buffer at odd parity");
     // Never below the table.
     assert!(gpu.iter().all(|p| p[2] >= prm.thickness), "a particle below the table");
 }

@@ -125,7 +125,8 @@ gpu_struct! {
     pub struct StepUniform {
         /// Substeps completed before this dispatch.
         pub step: u32,
-        /// Substep length, s.
+        /// Substep length while the effector is in play, s (settling ones are
+        /// `InstanceParams::settle_dt`).
         pub dt: f32,
         /// Cloths in the running list (`running` in the shaders): those not yet done when this submission began.
         pub running: u32,

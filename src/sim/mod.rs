@@ -37,8 +37,8 @@ pub struct SimConfig {
     pub settle_speed: f32,
     /// Longest settle after the lift before giving up on "still", s.
     pub settle_time_max: f32,
-    /// Sweeps of the stretch relaxation once a batch is done (`cpu::relax_stretch`); 0 leaves the
-    /// stretch the solver left at rest (a median 6 % at the worst edge).
+    /// Sweeps of the stretch relaxation each cloth gets once it is done (`cpu::relax_stretch`);
+    /// 0 leaves the stretch the solver left at rest (a median 6 % at the worst edge).
     pub relax_iterations: u32,
     pub material: Material,
     pub scenario: scenario::ScenarioConfig,
