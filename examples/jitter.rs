@@ -16,7 +16,7 @@ fn main() {
     // Continue from the end at rest: which particles start moving again, and how fast?
     b.step = out.substeps;
     for s in 0..40 {
-        b.substep(cfg.dt, cfg.iterations, false, cfg.collides(b.step));
+        b.substep(&cfg, false, cfg.collides(b.step));
         if s % 10 == 9 {
             let mut v: Vec<(f32, usize)> = b.velocities.iter().enumerate().map(|(k, v)| ((v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt(), k)).collect();
             v.sort_by(|a, b| b.0.partial_cmp(&a.0).unwrap());

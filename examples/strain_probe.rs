@@ -22,8 +22,7 @@ fn main() {
     (params[0].t_descend, params[0].t_push, params[0].t_dwell, params[0].t_lift) = (1e-6, 1e-6, 0.0, 1e-6);
     let relax: u32 = std::env::var("RELAX").map(|s| s.parse().unwrap()).unwrap_or(0);
     let mut b = cpu::CpuBatch::with_positions(params.clone(), out.positions.clone());
-    b.relax_iterations = 0;
-    for _ in 0..relax { b.substep(cfg.dt, cfg.iterations, false, true); }
+    for _ in 0..relax { b.substep(&cfg, false, true); }
     let x = &b.positions;
     let vel0 = b.velocities.clone();
     let v3 = |p: [f32; 4]| Vec3::new(p[0], p[1], p[2]);

@@ -89,9 +89,10 @@ struct PassParams {
 // This substep's constraint parameters: compression turns soft and the substeps `settle_dt` long
 // once the effector has lifted clear (cpu.rs::settling).
 fn pass_params(prm: InstanceParams) -> PassParams {
-    let settling = step_u.step >= settle_step(prm, step_u.dt);
+    let s0 = settle_step(prm, step_u.dt);
+    let settling = step_u.step >= s0;
     let compression = select(prm.compression_compliance, prm.settle_compression_compliance, settling);
-    let dt = select(step_u.dt, prm.settle_dt, settling);
+    let dt = step_dt(prm, s0, step_u.step, step_u.dt);
     return PassParams(prm.inv_mass, prm.stretch_compliance, prm.shear_compliance, prm.bend_compliance, compression, prm.constraint_damping, dt);
 }
 

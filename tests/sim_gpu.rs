@@ -41,7 +41,7 @@ fn gpu_matching_cpu_from(ctx: &GpuContext, cfg: &SimConfig, params: &[InstancePa
     let gpu = Simulator::new(ctx).run_chunk(ctx, cfg, params, Some(start), Some(steps), &mut |_| {}).unwrap().read_positions(ctx).unwrap();
     let mut cpu = cpu::CpuBatch::with_positions(params.to_vec(), start.to_vec());
     for _ in 0..steps {
-        cpu.substep(cfg.dt, cfg.iterations, false, cfg.collides(cpu.step));
+        cpu.substep(cfg, false, cfg.collides(cpu.step));
     }
     let diff = max_abs_diff(&gpu, &cpu.positions);
     assert!(diff < TOLERANCE_M, "GPU and CPU differ by {diff} m");

@@ -495,9 +495,6 @@ pub struct CpuBatch {
     pub start: Vec<[f32; 4]>,
     pub states: Vec<InstanceState>,
     pub step: u32,
-    /// Sweeps of [`relax_stretch`] an instance gets when a check finds it done
-    /// (`SimConfig::relax_iterations`; [`Self::run_to_end`] sets it from its config).
-    pub relax_iterations: u32,
 }
 
 impl CpuBatch {
@@ -510,13 +507,14 @@ impl CpuBatch {
     pub fn with_positions(params: Vec<InstanceParams>, positions: Vec<[f32; 4]>) -> Self {
         let velocities = vec![[0.0; 4]; params.len() * PARTICLES as usize];
         let states = vec![InstanceState::default(); params.len()];
-        let relax_iterations = SimConfig::default().relax_iterations;
-        Self { params, anchors: positions.clone(), start: positions.clone(), positions, velocities, states, step: 0, relax_iterations }
+        Self { params, anchors: positions.clone(), start: positions.clone(), positions, velocities, states, step: 0 }
     }
 
-    /// Advances every unfinished instance by one substep (`iterations` sweeps over the constraint
-    /// passes), then checks if `check` is true.
-    pub fn substep(&mut self, dt: f32, iterations: u32, check: bool, collide: bool) {
+    /// Advances every unfinished instance by one substep (`cfg.iterations` sweeps over the
+    /// constraint passes; layers if `collide`), then checks if `check` is true, relaxing the
+    /// stretch of the instances the check finds done (`cfg.relax_iterations` sweeps).
+    pub fn substep(&mut self, cfg: &SimConfig, check: bool, collide: bool) {
+        let (dt, iterations) = (cfg.dt, cfg.iterations);
         let np = PARTICLES as usize;
         let passes = cloth::constraint_passes();
         let mut nx = self.positions.clone();
@@ -527,9 +525,10 @@ impl CpuBatch {
             }
             let range = k * np..(k + 1) * np;
             let (x, v, x0) = (&self.positions[range.clone()], &self.velocities[range.clone()], &self.start[range.clone()]);
-            let settling = settling(prm, self.step, dt);
+            let s0 = settle_step(prm, dt);
+            let settling = self.step >= s0;
             // This substep's length, s (`dt` is the motion's).
-            let h = step_dt(prm, settle_step(prm, dt), self.step, dt);
+            let h = step_dt(prm, s0, self.step, dt);
             // 1. Predict.
             let mut q: Vec<[f32; 4]> = x
                 .iter()
@@ -569,7 +568,7 @@ impl CpuBatch {
                 let s = check_stats(prm, &self.positions[range.clone()], &self.velocities[range.clone()], &self.anchors[range.clone()], elapsed, self.step, dt);
                 apply_check(prm, &mut self.states[k], &s, self.step, dt);
                 if self.states[k].done != 0 {
-                    relax_stretch(prm, &mut self.positions[range.clone()], self.relax_iterations);
+                    relax_stretch(prm, &mut self.positions[range.clone()], cfg.relax_iterations);
                 }
                 self.anchors[range.clone()].copy_from_slice(&self.positions[range]);
             }
@@ -588,10 +587,9 @@ impl CpuBatch {
 
     /// [`Self::run_to_end`], calling `watch` after every substep (diagnostics, frames).
     pub fn run_to_end_watching(&mut self, cfg: &SimConfig, max_steps: u32, watch: &mut dyn FnMut(&Self)) {
-        self.relax_iterations = cfg.relax_iterations;
         while self.step < max_steps {
             let check = (self.step + 1).is_multiple_of(cfg.check_interval);
-            self.substep(cfg.dt, cfg.iterations, check, cfg.collides(self.step));
+            self.substep(cfg, check, cfg.collides(self.step));
             watch(self);
             // The GPU looks at the done flags once per submission; stopping in between changes
             // nothing because done instances no longer move.
