@@ -19,7 +19,8 @@
 // Per particle: the surface normal in xyz and the separation along it in w, m; all zero where no
 // gather ran (read by `collide`).
 @group(0) @binding(9) var<storage, read_write> layer_out: array<vec4<f32>>;
-// Global indices of the queued particles.
+// Global indices of the queued particles (queued again later in the substep by sim_solve.wgsl's
+// `collide`, for `effector`, which `schedule` sizes the same way).
 @group(0) @binding(10) var<storage, read_write> queue: array<u32>;
 // [0]: particles queued so far this substep; [1]: the queue's length for the gather.
 @group(0) @binding(11) var<storage, read_write> queue_info: array<atomic<u32>>;

@@ -1,7 +1,11 @@
-// One XPBD substep in two steps, mirroring src/sim/cpu.rs: `constraints` or `constraints_per_cloth`
-// (1–2: predict and the conflict-free constraint passes, one workgroup or one invocation per cloth)
-// and `collide` (4–7: a per-particle gather, no float atomics), with the layer gather between them
-// (sim_layers.wgsl).
+// One XPBD substep, mirroring src/sim/cpu.rs: `step_motion` (each cloth's effector and clock, once
+// per cloth), `constraints` or `constraints_per_cloth` (1–2: predict and the conflict-free
+// constraint passes, one workgroup or one invocation per cloth), `collide` (4–7: a per-particle
+// gather, no float atomics) and `effector` (7 for the particles `collide` queued near the
+// effector), with the layer gather between constraints and collide (sim_layers.wgsl).
+// On a CPU adapter a kernel costs every invocation all of its code, branches taken or not (SIMD
+// lanes run masked): work that only some particles need gets its own queue and dispatch, and what
+// is the same for a whole cloth is computed once per cloth.
 
 @group(0) @binding(0) var<uniform> step_u: StepUniform;
 @group(0) @binding(1) var<uniform> solve_u: SolveUniform;
@@ -16,10 +20,20 @@
 @group(0) @binding(9) var<storage, read> passes: array<PassUniform>;
 // The cloths still running, packed (sim_grid.wgsl).
 @group(0) @binding(10) var<storage, read> running: array<u32>;
-// Positions at the start of the motion: compression is resisted only below the lengths they give.
+// Positions at the start of the motion: compression is resisted only below the lengths they give
+// (`edge_slack`).
 @group(0) @binding(11) var<storage, read> start_pos: array<vec4<f32>>;
 // The layer gather's result per particle (sim_layers.wgsl).
 @group(0) @binding(12) var<storage, read> layer_out: array<vec4<f32>>;
+// Each cloth's effector and clock for this substep (`motion`).
+@group(0) @binding(13) var<storage, read_write> motion: array<StepMotion>;
+// The particles near the effector, queued by `collide` for `effector` (the layer gather's queue,
+// free again by then; sim_layers.wgsl's `schedule` sizes the dispatch).
+@group(0) @binding(14) var<storage, read_write> queue: array<u32>;
+@group(0) @binding(15) var<storage, read_write> queue_info: array<atomic<u32>>;
+// Per cloth and edge (`edges` order), the length below which a stretch or shear edge resists
+// compression: its length at the start of the motion, or its rest length if shorter (`edge_slack`).
+@group(0) @binding(16) var<storage, read_write> slack: array<f32>;
 
 // 1–2. One workgroup per cloth: predict into workgroup memory, project every constraint pass there
 // (a barrier between passes), write the result to `pred`. One dispatch instead of thirteen.
@@ -27,43 +41,61 @@ const CONSTRAINT_THREADS: u32 = 64u;
 var<workgroup> q: array<vec3<f32>, PARTICLES>;
 var<workgroup> skip: u32;
 
-fn project_edge(prm: PassParams, kind: u32, a: u32, b: u32, base: u32) {
-    let pa = q[a];
-    let pb = q[b];
-    let corr = edge_correction(prm, kind, pa, pb, base + a, base + b);
-    q[a] = pa + corr;
-    q[b] = pb - corr;
+// Projects edge e of pass `info` (a conflict-free pass: its edges share no particle).
+fn project_edge(prm: PassParams, info: PassUniform, e: u32, base: u32, inst: u32) {
+    let edge = edges[info.offset + e];
+    let pa = q[edge.x];
+    let pb = q[edge.y];
+    var corr: vec3<f32>;
+    if info.kind == BEND {
+        corr = bend_correction(prm, pa, pb, base + edge.x, base + edge.y);
+    } else {
+        corr = edge_correction(prm, info.kind, pa, pb, base + edge.x, base + edge.y, slack[inst * EDGE_COUNT + info.offset + e]);
+    }
+    q[edge.x] = pa + corr;
+    q[edge.y] = pb - corr;
 }
 
-// The correction to add to a (and subtract from b) projecting one edge (cpu.rs::project_edge);
-// ga, gb index the edge's ends in the position buffers (their start-of-substep positions serve the
-// damping term, their start-of-motion ones the compression).
-fn edge_correction(prm: PassParams, kind: u32, pa: vec3<f32>, pb: vec3<f32>, ga: u32, gb: u32) -> vec3<f32> {
+const BEND: u32 = 2u;
+
+// The correction to add to a (and subtract from b) projecting one stretch or shear edge
+// (cpu.rs::project_edge); ga, gb index the edge's ends in the position buffers (their
+// start-of-substep positions serve the damping term); below `edge_slack` it resists compression.
+fn edge_correction(prm: PassParams, kind: u32, pa: vec3<f32>, pb: vec3<f32>, ga: u32, gb: u32, edge_slack: f32) -> vec3<f32> {
     let d = pa - pb;
     let l = length(d);
     if l < 1e-9 {
         return vec3<f32>(0.0);
     }
-    let rest = rest_length(kind);
-    var c = l - rest;
-    var compliance = prm.bend;
-    if kind == 0u {
-        compliance = prm.stretch;
-    } else if kind == 1u {
-        compliance = prm.shear;
-    }
-    if kind < 2u && c < 0.0 {
-        let slack = min(length(start_pos[ga].xyz - start_pos[gb].xyz), rest);
-        if l >= slack {
+    var c = l - rest_length(kind);
+    var compliance = select(prm.shear, prm.stretch, kind == 0u);
+    if c < 0.0 {
+        if l >= edge_slack {
             return vec3<f32>(0.0);
         }
-        c = l - slack;
+        c = l - edge_slack;
         compliance = prm.compression;
     }
+    return distance_correction(prm, d / l, c, compliance, pa, pb, ga, gb);
+}
+
+// The same for a bending edge, which never resists compression: its own loop in the constraint
+// kernels, as a CPU adapter pays for the compression test on every edge that merely skips it.
+fn bend_correction(prm: PassParams, pa: vec3<f32>, pb: vec3<f32>, ga: u32, gb: u32) -> vec3<f32> {
+    let d = pa - pb;
+    let l = length(d);
+    if l < 1e-9 {
+        return vec3<f32>(0.0);
+    }
+    return distance_correction(prm, d / l, l - rest_length(BEND), prm.bend, pa, pb, ga, gb);
+}
+
+// The XPBD step of a distance constraint with violation c along unit normal nrm, with
+// stiffness-proportional damping.
+fn distance_correction(prm: PassParams, nrm: vec3<f32>, c: f32, compliance: f32, pa: vec3<f32>, pb: vec3<f32>, ga: u32, gb: u32) -> vec3<f32> {
     let dt = prm.dt;
     let alpha = compliance / (dt * dt);
     let w = prm.inv_mass;
-    let nrm = d / l;
     var gamma = compliance * prm.damping / dt;
     var closing = 0.0;
     if gamma >= DAMPING_MIN {
@@ -117,8 +149,7 @@ fn constraints(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_
     for (var k = 0u; k < solve_u.passes * solve_u.iterations; k++) {
         let info = passes[k % solve_u.passes];
         for (var e = lid; e < info.count; e += CONSTRAINT_THREADS) {
-            let edge = edges[info.offset + e];
-            project_edge(pp, info.kind, edge.x, edge.y, base);
+            project_edge(pp, info, e, base, inst);
         }
         workgroupBarrier();
     }
@@ -144,17 +175,50 @@ fn constraints_per_cloth(@builtin(global_invocation_id) gid: vec3<u32>) {
     for (var p = 0u; p < PARTICLES; p++) {
         pred[base + p] = vec4<f32>(predict(pos_in[base + p].xyz, vel[base + p].xyz, prm, pp.dt), 1.0);
     }
+    let sbase = inst * EDGE_COUNT;
     for (var k = 0u; k < solve_u.passes * solve_u.iterations; k++) {
         let info = passes[k % solve_u.passes];
-        for (var e = 0u; e < info.count; e++) {
+        // Two loops, one of them empty: SIMD lanes run the same pass of different cloths, and a
+        // branch would cost both sides.
+        let bend = info.kind == BEND;
+        for (var e = 0u; e < select(info.count, 0u, bend); e++) {
             let edge = edges[info.offset + e];
             let a = base + edge.x;
             let b = base + edge.y;
             let pa = pred[a].xyz;
             let pb = pred[b].xyz;
-            let corr = edge_correction(pp, info.kind, pa, pb, a, b);
+            let corr = edge_correction(pp, info.kind, pa, pb, a, b, slack[sbase + info.offset + e]);
             pred[a] = vec4<f32>(pa + corr, 1.0);
             pred[b] = vec4<f32>(pb - corr, 1.0);
+        }
+        for (var e = 0u; e < select(0u, info.count, bend); e++) {
+            let edge = edges[info.offset + e];
+            let a = base + edge.x;
+            let b = base + edge.y;
+            let pa = pred[a].xyz;
+            let pb = pred[b].xyz;
+            let corr = bend_correction(pp, pa, pb, a, b);
+            pred[a] = vec4<f32>(pa + corr, 1.0);
+            pred[b] = vec4<f32>(pb - corr, 1.0);
+        }
+    }
+}
+
+// Once per run, one invocation per cloth: every edge's compression slack (`slack`), from the
+// positions the motion starts from.
+@compute @workgroup_size(CLOTHS_PER_GROUP)
+fn edge_slack(@builtin(global_invocation_id) gid: vec3<u32>) {
+    if gid.x >= step_u.running {
+        return;
+    }
+    let inst = running[gid.x];
+    let base = inst * PARTICLES;
+    for (var k = 0u; k < solve_u.passes; k++) {
+        let info = passes[k];
+        let rest = rest_length(info.kind);
+        for (var e = 0u; e < info.count; e++) {
+            let edge = edges[info.offset + e];
+            slack[inst * EDGE_COUNT + info.offset + e] = min(length(start_pos[base + edge.x].xyz - start_pos[base + edge.y].xyz), rest);
         }
     }
 }
@@ -195,6 +259,24 @@ fn relax(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
 }
 
+// 0. Each running cloth's effector positions and substep length, once per cloth.
+@compute @workgroup_size(CLOTHS_PER_GROUP)
+fn step_motion(@builtin(global_invocation_id) gid: vec3<u32>) {
+    if gid.x >= step_u.running {
+        return;
+    }
+    let inst = running[gid.x];
+    let prm = params[inst];
+    let s0 = settle_step(prm, step_u.dt);
+    let t1 = step_time(prm, s0, step_u.step + 1u, step_u.dt);
+    let c0 = effector_at(prm, step_time(prm, s0, step_u.step, step_u.dt));
+    let c1 = effector_at(prm, t1);
+    motion[inst] = StepMotion(c0.x, c0.y, c0.z, c1.x, c1.y, c1.z, c1.w, t1, step_dt(prm, s0, step_u.step, step_u.dt), 0.0, 0.0, 0.0);
+}
+
+// 4–7 for every particle but those near the effector, which `collide` queues for `effector`: a CPU
+// adapter runs every branch of a kernel on every invocation, so the effector's triangle tests
+// would cost all ~676 particles of a cloth what they cost the ~20 near it.
 @compute @workgroup_size(PARTICLE_THREADS)
 fn collide(@builtin(global_invocation_id) gid: vec3<u32>) {
     if gid.x >= step_u.running * PARTICLES {
@@ -210,16 +292,14 @@ fn collide(@builtin(global_invocation_id) gid: vec3<u32>) {
         return;
     }
     let prm = params[inst];
-    let s0 = settle_step(prm, step_u.dt);
+    let m = motion[inst];
+    let c1 = vec3<f32>(m.c1_x, m.c1_y, m.c1_z);
     let xi = x4.xyz;
     let qi = pred[g].xyz;
-    let i = i32(p % GRID_N);
-    let j = i32(p / GRID_N);
-    let n = i32(GRID_N);
     var dx = vec3<f32>(0.0);
 
     // 4. Tether to the effector's grip while it pushes.
-    dx += tether(prm, p, qi + dx, step_time(prm, s0, step_u.step + 1u, step_u.dt));
+    dx += tether(prm, p, qi + dx, m.t_next, c1.xy);
 
     // 5. Layers: the separation sim_layers.wgsl gathered along this particle's normal (zero where
     // it did not gather: flat or single-layer neighbourhoods, substeps without a layer pass).
@@ -251,67 +331,103 @@ fn collide(@builtin(global_invocation_id) gid: vec3<u32>) {
         }
     }
 
-    // 7. Effector against the triangles containing this particle.
-    let c0 = effector_at(prm, step_time(prm, s0, step_u.step, step_u.dt));
-    let c1 = effector_at(prm, step_time(prm, s0, step_u.step + 1u, step_u.dt));
-    if c1.w > 0.5 && length(qi - c1.xyz) < EFFECTOR_REACH {
-        var push = vec3<f32>(0.0);
-        var hits = 0u;
-        var grip = 0.0;
-        for (var cj = j - 1; cj <= j; cj++) {
-            for (var ci = i - 1; ci <= i; ci++) {
-                if ci < 0 || cj < 0 || ci >= n - 1 || cj >= n - 1 {
+    // 7. The effector's neighbourhood is finished by `effector`.
+    if m.c1_active > 0.5 && length(qi - c1) < EFFECTOR_REACH {
+        pos_out[g] = vec4<f32>(pn, 1.0);
+        queue[atomicAdd(&queue_info[0], 1u)] = g;
+        return;
+    }
+    finish(prm, g, p, xi, pn, layer, m.dt);
+}
+
+// 7. Effector against the triangles containing each queued particle (its position after 4–6 is
+// in `pos_out`), then the rest of `collide`.
+@compute @workgroup_size(PARTICLE_THREADS)
+fn effector(@builtin(global_invocation_id) gid: vec3<u32>) {
+    if gid.x >= atomicLoad(&queue_info[1]) {
+        return;
+    }
+    let g = queue[gid.x];
+    let inst = g / PARTICLES;
+    let p = g % PARTICLES;
+    let base = inst * PARTICLES;
+    let prm = params[inst];
+    let m = motion[inst];
+    let c0 = vec3<f32>(m.c0_x, m.c0_y, m.c0_z);
+    let c1 = vec3<f32>(m.c1_x, m.c1_y, m.c1_z);
+    let xi = pos_in[g].xyz;
+    var pn = pos_out[g].xyz;
+    let i = i32(p % GRID_N);
+    let j = i32(p / GRID_N);
+    let n = i32(GRID_N);
+    var push = vec3<f32>(0.0);
+    var hits = 0u;
+    var grip = 0.0;
+    for (var cj = j - 1; cj <= j; cj++) {
+        for (var ci = i - 1; ci <= i; ci++) {
+            if ci < 0 || cj < 0 || ci >= n - 1 || cj >= n - 1 {
+                continue;
+            }
+            let a = u32(cj * n + ci);
+            for (var t = 0u; t < 2u; t++) {
+                var tri = vec3<u32>(a, a + 1u, a + GRID_N + 1u);
+                if t == 1u {
+                    tri = vec3<u32>(a, a + GRID_N + 1u, a + GRID_N);
+                }
+                var slot = 3u;
+                for (var e = 0u; e < 3u; e++) {
+                    if tri[e] == p {
+                        slot = e;
+                    }
+                }
+                if slot == 3u {
                     continue;
                 }
-                let a = u32(cj * n + ci);
-                for (var t = 0u; t < 2u; t++) {
-                    var tri = vec3<u32>(a, a + 1u, a + GRID_N + 1u);
-                    if t == 1u {
-                        tri = vec3<u32>(a, a + GRID_N + 1u, a + GRID_N);
-                    }
-                    var slot = 3u;
-                    for (var e = 0u; e < 3u; e++) {
-                        if tri[e] == p {
-                            slot = e;
-                        }
-                    }
-                    if slot == 3u {
-                        continue;
-                    }
-                    let pa = pred[base + tri.x].xyz;
-                    let pb = pred[base + tri.y].xyz;
-                    let pc = pred[base + tri.z].xyz;
-                    let bary = closest_barycentric(c1.xyz, pa, pb, pc);
-                    let near = pa * bary.x + pb * bary.y + pc * bary.z;
-                    let diff = near - c1.xyz;
-                    let dist = length(diff);
-                    let touch = EFFECTOR_RADIUS + prm.thickness - dist;
-                    if touch > 0.0 && dist > 1e-9 {
-                        grip = max(grip, touch);
-                        hits += 1u;
-                        let pen = touch - prm.press_depth;
-                        if pen > 0.0 {
-                            push += diff * (pen * bary[slot] / (dist * dot(bary, bary)));
-                        }
+                let pa = pred[base + tri.x].xyz;
+                let pb = pred[base + tri.y].xyz;
+                let pc = pred[base + tri.z].xyz;
+                let bary = closest_barycentric(c1, pa, pb, pc);
+                let near = pa * bary.x + pb * bary.y + pc * bary.z;
+                let diff = near - c1;
+                let dist = length(diff);
+                let touch = EFFECTOR_RADIUS + prm.thickness - dist;
+                if touch > 0.0 && dist > 1e-9 {
+                    grip = max(grip, touch);
+                    hits += 1u;
+                    let pen = touch - prm.press_depth;
+                    if pen > 0.0 {
+                        push += diff * (pen * bary[slot] / (dist * dot(bary, bary)));
                     }
                 }
-            }
-        }
-        if hits > 0u {
-            pn += push / f32(hits);
-            var rel = (pn - xi) - (c1.xyz - c0.xyz);
-            rel.z = 0.0;
-            let rl = length(rel);
-            if rl < prm.effector_mu_s * grip {
-                pn -= rel;
-            } else if rl > 0.0 {
-                pn -= rel * min(prm.effector_mu_k * grip / rl, 1.0);
             }
         }
     }
+    if hits > 0u {
+        pn += push / f32(hits);
+        var rel = (pn - xi) - (c1 - c0);
+        rel.z = 0.0;
+        let rl = length(rel);
+        if rl < prm.effector_mu_s * grip {
+            pn -= rel;
+        } else if rl > 0.0 {
+            pn -= rel * min(prm.effector_mu_k * grip / rl, 1.0);
+        }
+    }
+    var layer = vec4<f32>(0.0);
+    if step_u.collide != 0u {
+        layer = layer_out[g];
+    }
+    finish(prm, g, p, xi, pn, layer, m.dt);
+}
 
+// The end of `collide`: friction against the layer the particle rests on (`layer`, the layer
+// gather's result), the table as a floor, the new position and velocity.
+fn finish(prm: InstanceParams, g: u32, p: u32, xi: vec3<f32>, pn_in: vec3<f32>, layer: vec4<f32>, dt: f32) {
+    var pn = pn_in;
+    let nrm = layer.xyz;
+    let separation = layer.w;
     // Friction against the layer this particle rests on (taken as still).
-    if layered && separation != 0.0 {
+    if dot(nrm, nrm) > 0.5 && separation != 0.0 {
         var slip = pn - xi;
         slip -= nrm * dot(slip, nrm);
         let sl = length(slip);
@@ -324,17 +440,17 @@ fn collide(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
 
     // Never below the table.
-    pn.z = max(pn.z, r);
+    pn.z = max(pn.z, rest_height(prm, p));
     pos_out[g] = vec4<f32>(pn, 1.0);
-    vel[g] = vec4<f32>((pn - xi) / step_dt(prm, s0, step_u.step, step_u.dt), 0.0);
+    vel[g] = vec4<f32>((pn - xi) / dt, 0.0);
 }
 
-fn tether(prm: InstanceParams, p: u32, q: vec3<f32>, t: f32) -> vec3<f32> {
+// `c` is the effector's centre at time t (cpu.rs::tether).
+fn tether(prm: InstanceParams, p: u32, q: vec3<f32>, t: f32, c: vec2<f32>) -> vec3<f32> {
     let t1 = prm.t_descend;
     if t <= t1 || t > t1 + prm.t_push + prm.t_dwell {
         return vec3<f32>(0.0);
     }
-    let c = effector_at(prm, t);
     let anchor = vec3<f32>(c.x, c.y, prm.thickness);
     let rest = rest_xy(p);
     let reach = length(vec2<f32>(rest.x - prm.grip_x, rest.y - prm.grip_y)) + TETHER_SLACK;

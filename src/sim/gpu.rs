@@ -2,7 +2,7 @@
 //! the check, and the stretch relaxation of cloths that are done.
 //! One struct per pipeline; [`SimChunk`] owns the buffers of one chunk of instances.
 
-use super::layout::{InstanceParams, InstanceState, PassUniform, SolveUniform, StepUniform};
+use super::layout::{InstanceParams, InstanceState, PassUniform, SolveUniform, StepMotion, StepUniform};
 use super::{initial_positions, SimConfig, SimOutput};
 use crate::cloth::{self, HASH_CAPACITY, HASH_DIM, PARTICLES};
 use crate::gpu::GpuContext;
@@ -19,14 +19,21 @@ const HASH_CELLS: u64 = (HASH_DIM * HASH_DIM) as u64;
 const VEC4: u64 = 16;
 const UNIFORM_SIZE: u64 = 16;
 
+/// Edges in all constraint passes together (`EDGE_COUNT` in the shaders).
+fn edge_count() -> u32 {
+    cloth::constraint_passes().iter().map(|p| p.edges.len() as u32).sum()
+}
+
 /// Full WGSL source of a simulation shader: shared constants and structs, common functions, body.
 pub fn shader_source(body: &str) -> String {
     format!(
-        "const CLOTHS_PER_GROUP: u32 = {CLOTHS_PER_GROUP}u;\n{}{}const PARTICLE_THREADS: u32 = {WORKGROUP}u;\n{}\n{}\n{}\n{}\n{}\n{}\n{}",
+        "const CLOTHS_PER_GROUP: u32 = {CLOTHS_PER_GROUP}u;\nconst EDGE_COUNT: u32 = {}u;\n{}{}const PARTICLE_THREADS: u32 = {WORKGROUP}u;\n{}\n{}\n{}\n{}\n{}\n{}\n{}\n{}",
+        edge_count(),
         cloth::wgsl_constants(),
         super::cpu::wgsl_constants(),
         InstanceParams::wgsl(),
         InstanceState::wgsl(),
+        StepMotion::wgsl(),
         StepUniform::wgsl(),
         SolveUniform::wgsl(),
         PassUniform::wgsl(),
@@ -163,13 +170,17 @@ impl ConstraintKernel {
     }
 }
 
-/// One XPBD substep: predict and the constraint passes (the kernel `ConstraintKernel` names), then
-/// contacts (one thread per particle); two entry points, one layout.
+/// One XPBD substep: each cloth's effector and clock (`motion`), predict and the constraint passes
+/// (the kernel `ConstraintKernel` names), then contacts (one thread per particle, and one per
+/// queued particle near the effector); one layout.
 pub struct SolvePipeline {
     layout: wgpu::BindGroupLayout,
+    motion: wgpu::ComputePipeline,
     constraints: wgpu::ComputePipeline,
     collide: wgpu::ComputePipeline,
+    effector: wgpu::ComputePipeline,
     relax: wgpu::ComputePipeline,
+    slack: wgpu::ComputePipeline,
 }
 
 impl SolvePipeline {
@@ -195,13 +206,20 @@ impl SolvePipeline {
                 storage(10, true),
                 storage(11, true),
                 storage(12, true),
+                storage(13, false),
+                storage(14, false),
+                storage(15, false),
+                storage(16, false),
             ],
         });
         let m = module(device, "sim_solve.wgsl", include_str!("../../shaders/sim_solve.wgsl"));
         Self {
             constraints: pipeline(device, kernel.entry_point(), &layout, &m, kernel.entry_point()),
+            motion: pipeline(device, "step motion", &layout, &m, "step_motion"),
             collide: pipeline(device, "collide", &layout, &m, "collide"),
+            effector: pipeline(device, "effector contact", &layout, &m, "effector"),
             relax: pipeline(device, "stretch relaxation", &layout, &m, "relax"),
+            slack: pipeline(device, "edge slack", &layout, &m, "edge_slack"),
             layout,
         }
     }
@@ -285,6 +303,8 @@ pub struct SimChunk {
     _grid_slot: wgpu::Buffer,
     _grid_span: wgpu::Buffer,
     _layers: [wgpu::Buffer; 4],
+    _motion: wgpu::Buffer,
+    _slack: wgpu::Buffer,
 }
 
 impl SimChunk {
@@ -319,7 +339,7 @@ impl Simulator {
         let l = &ctx.limits;
         let binding = l.max_storage_buffer_binding_size.min(l.max_buffer_size);
         // The biggest per-instance buffers decide how many instances fit in one binding.
-        let per_instance = [PARTICLES as u64 * VEC4, HASH_CELLS * HASH_CAPACITY as u64 * 4, std::mem::size_of::<InstanceParams>() as u64];
+        let per_instance = [PARTICLES as u64 * VEC4, HASH_CELLS * HASH_CAPACITY as u64 * 4, edge_count() as u64 * 4, std::mem::size_of::<InstanceParams>() as u64];
         let by_memory = per_instance.iter().map(|b| binding / b).min().unwrap_or(1);
         let by_dispatch = l.max_compute_workgroups_per_dimension as u64 * WORKGROUP as u64 / PARTICLES as u64;
         let max_chunk = by_memory.min(by_dispatch).min(l.max_compute_workgroups_per_dimension as u64).max(1) as usize;
@@ -408,6 +428,8 @@ impl Simulator {
         });
         let grid_span = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("grid spans"), size: n as u64 * HASH_CELLS * 8, usage: store, mapped_at_creation: false });
         let particles = n as u64 * PARTICLES as u64;
+        let slack = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("edge slack"), size: n as u64 * edge_count() as u64 * 4, usage: store, mapped_at_creation: false });
+        let motion = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("step motion"), size: (n * std::mem::size_of::<StepMotion>()) as u64, usage: store, mapped_at_creation: false });
         let layer_out = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("layer separations"), size: particles * VEC4, usage: store, mapped_at_creation: false });
         let layer_queue = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("layer queue"), size: particles * 4, usage: store, mapped_at_creation: false });
         // Particles queued and the queue's length; the gather's dispatch size (sim_layers.wgsl).
@@ -437,7 +459,7 @@ impl Simulator {
         );
         let solve_bg: Vec<wgpu::BindGroup> = (0..2)
             .map(|k| {
-                let storage = [&params_buf, &state, &pos[k], &vel, &pred, &pos[1 - k], &self.edges, &self.passes, &running_buf, &start_pos, &layer_out];
+                let storage = [&params_buf, &state, &pos[k], &vel, &pred, &pos[1 - k], &self.edges, &self.passes, &running_buf, &start_pos, &layer_out, &motion, &layer_queue, &layer_info, &slack];
                 bind(dev, "solve bind group", &self.solve.layout, &[&uniform, &solve_u], &storage)
             })
             .collect();
@@ -454,6 +476,19 @@ impl Simulator {
         let state_bytes = (n * std::mem::size_of::<InstanceState>()) as u64;
         let state_staging = ctx.staging_buffer(state_bytes);
         let mut data = vec![0u8; uniform.size() as usize];
+        {
+            // The compression slack of every edge, from the start positions, once.
+            let u = StepUniform { step: 0, dt: cfg.dt, running: n as u32, collide: 0 };
+            ctx.queue.write_buffer(&uniform, 0, bytemuck::bytes_of(&u));
+            let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("edge slack") });
+            {
+                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("edge slack"), timestamp_writes: None });
+                pass.set_pipeline(&self.solve.slack);
+                pass.set_bind_group(0, &solve_bg[0], &[0]);
+                pass.dispatch_workgroups((n as u32).div_ceil(CLOTHS_PER_GROUP), 1, 1);
+            }
+            ctx.queue.submit([enc.finish()]);
+        }
         let mut step = 0u32;
         let mut running = all;
         while step < max_steps {
@@ -468,6 +503,7 @@ impl Simulator {
             ctx.queue.write_buffer(&running_buf, 0, bytemuck::cast_slice(&running));
             let particle_groups = (na * PARTICLES).div_ceil(WORKGROUP);
             let constraint_groups = self.kernel.workgroups(na);
+            let cloth_groups = na.div_ceil(CLOTHS_PER_GROUP);
             let cell_groups = (na * HASH_CELLS as u32).div_ceil(WORKGROUP);
             let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("substeps") });
             {
@@ -486,6 +522,8 @@ impl Simulator {
                         pass.dispatch_workgroups(particle_groups, 1, 1);
                     }
                     pass.set_bind_group(0, &solve_bg[parity], &off);
+                    pass.set_pipeline(&self.solve.motion);
+                    pass.dispatch_workgroups(cloth_groups, 1, 1);
                     pass.set_pipeline(&self.solve.constraints);
                     pass.dispatch_workgroups(constraint_groups, 1, 1);
                     if cfg.collides(s) {
@@ -500,6 +538,13 @@ impl Simulator {
                     }
                     pass.set_pipeline(&self.solve.collide);
                     pass.dispatch_workgroups(particle_groups, 1, 1);
+                    // The particles `collide` queued near the effector.
+                    pass.set_bind_group(0, &layer_bg[parity], &off);
+                    pass.set_pipeline(&self.layers.schedule);
+                    pass.dispatch_workgroups(1, 1, 1);
+                    pass.set_bind_group(0, &solve_bg[parity], &off);
+                    pass.set_pipeline(&self.solve.effector);
+                    pass.dispatch_workgroups_indirect(&gather_size, 0);
                     if (s + 1).is_multiple_of(cfg.check_interval) {
                         let off_after = [((j + 1) as u64 * self.uniform_stride) as u32];
                         pass.set_pipeline(&self.check.pipeline);
@@ -542,6 +587,6 @@ impl Simulator {
                 break;
             }
         }
-        Ok(SimChunk { instances: n, substeps: step, pos, vel, state, _pred: pred, _anchor: anchor, _params: params_buf, _grid_count: grid_count, _grid_slot: grid_slot, _grid_span: grid_span, _layers: [layer_out, layer_queue, layer_info, gather_size] })
+        Ok(SimChunk { instances: n, substeps: step, pos, vel, state, _pred: pred, _anchor: anchor, _params: params_buf, _grid_count: grid_count, _grid_slot: grid_slot, _grid_span: grid_span, _layers: [layer_out, layer_queue, layer_info, gather_size], _motion: motion, _slack: slack })
     }
 }

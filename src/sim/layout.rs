@@ -121,6 +121,30 @@ gpu_struct! {
 }
 
 gpu_struct! {
+    /// Per-instance values of the current substep that every particle would otherwise recompute
+    /// (on a CPU adapter every branch of a kernel costs every invocation, taken or not): written
+    /// once per cloth by the `motion` kernel, read by `collide` and `effector` (sim_solve.wgsl).
+    pub struct StepMotion {
+        /// Effector centre at the start of the substep, m.
+        pub c0_x: f32,
+        pub c0_y: f32,
+        pub c0_z: f32,
+        /// Effector centre at the end of the substep, m, and 1 while it is in play.
+        pub c1_x: f32,
+        pub c1_y: f32,
+        pub c1_z: f32,
+        pub c1_active: f32,
+        /// Time at the end of the substep, s.
+        pub t_next: f32,
+        /// This substep's length, s.
+        pub dt: f32,
+        pub _pad0: f32,
+        pub _pad1: f32,
+        pub _pad2: f32,
+    }
+}
+
+gpu_struct! {
     /// Per-dispatch values, read through a dynamic offset into a uniform buffer.
     pub struct StepUniform {
         /// Substeps completed before this dispatch.
