@@ -3,9 +3,11 @@
 // constraint passes, one workgroup or one invocation per cloth), `collide` (4–7: a per-particle
 // gather, no float atomics) and `effector` (7 for the particles `collide` queued near the
 // effector), with the layer gather between constraints and collide (sim_layers.wgsl).
-// On a CPU adapter a kernel costs every invocation all of its code, branches taken or not (SIMD
-// lanes run masked): work that only some particles need gets its own queue and dispatch, and what
-// is the same for a whole cloth is computed once per cloth.
+// On a CPU adapter (lavapipe) a big kernel is slow for every invocation, even where its heavy
+// branch is not taken (measured: `collide` with the effector's triangle tests inline took 31 ms a
+// substep at 1000 cloths, 17 ms without them, though they run for ~20 particles of 676): work
+// that only some particles need gets its own queue and dispatch, and what is the same for a whole
+// cloth is computed once per cloth.
 
 @group(0) @binding(0) var<uniform> step_u: StepUniform;
 @group(0) @binding(1) var<uniform> solve_u: SolveUniform;
@@ -25,7 +27,7 @@
 @group(0) @binding(11) var<storage, read> start_pos: array<vec4<f32>>;
 // The layer gather's result per particle (sim_layers.wgsl).
 @group(0) @binding(12) var<storage, read> layer_out: array<vec4<f32>>;
-// Each cloth's effector and clock for this substep (`motion`).
+// Each cloth's effector and clock for this substep (`step_motion`).
 @group(0) @binding(13) var<storage, read_write> motion: array<StepMotion>;
 // The particles near the effector, queued by `collide` for `effector` (the layer gather's queue,
 // free again by then; sim_layers.wgsl's `schedule` sizes the dispatch).
@@ -79,8 +81,7 @@ fn edge_correction(prm: PassParams, kind: u32, pa: vec3<f32>, pb: vec3<f32>, ga:
     return distance_correction(prm, d / l, c, compliance, pa, pb, ga, gb);
 }
 
-// The same for a bending edge, which never resists compression: its own loop in the constraint
-// kernels, as a CPU adapter pays for the compression test on every edge that merely skips it.
+// The same for a bending edge, which never resists compression.
 fn bend_correction(prm: PassParams, pa: vec3<f32>, pb: vec3<f32>, ga: u32, gb: u32) -> vec3<f32> {
     let d = pa - pb;
     let l = length(d);
@@ -178,8 +179,7 @@ fn constraints_per_cloth(@builtin(global_invocation_id) gid: vec3<u32>) {
     let sbase = inst * EDGE_COUNT;
     for (var k = 0u; k < solve_u.passes * solve_u.iterations; k++) {
         let info = passes[k % solve_u.passes];
-        // Two loops, one of them empty: SIMD lanes run the same pass of different cloths, and a
-        // branch would cost both sides.
+        // Two loops, one of them empty, so the bending loop's body holds no compression test.
         let bend = info.kind == BEND;
         for (var e = 0u; e < select(info.count, 0u, bend); e++) {
             let edge = edges[info.offset + e];
@@ -274,9 +274,8 @@ fn step_motion(@builtin(global_invocation_id) gid: vec3<u32>) {
     motion[inst] = StepMotion(c0.x, c0.y, c0.z, c1.x, c1.y, c1.z, c1.w, t1, step_dt(prm, s0, step_u.step, step_u.dt), 0.0, 0.0, 0.0);
 }
 
-// 4–7 for every particle but those near the effector, which `collide` queues for `effector`: a CPU
-// adapter runs every branch of a kernel on every invocation, so the effector's triangle tests
-// would cost all ~676 particles of a cloth what they cost the ~20 near it.
+// 4–7 for every particle but those near the effector, which `collide` queues for `effector` (see
+// the top of this file: inline, the effector's triangle tests slowed every particle).
 @compute @workgroup_size(PARTICLE_THREADS)
 fn collide(@builtin(global_invocation_id) gid: vec3<u32>) {
     if gid.x >= step_u.running * PARTICLES {

@@ -170,7 +170,7 @@ impl ConstraintKernel {
     }
 }
 
-/// One XPBD substep: each cloth's effector and clock (`motion`), predict and the constraint passes
+/// One XPBD substep: each cloth's effector and clock (`step_motion`), predict and the constraint passes
 /// (the kernel `ConstraintKernel` names), then contacts (one thread per particle, and one per
 /// queued particle near the effector); one layout.
 pub struct SolvePipeline {

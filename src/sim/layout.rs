@@ -122,8 +122,8 @@ gpu_struct! {
 
 gpu_struct! {
     /// Per-instance values of the current substep that every particle would otherwise recompute
-    /// (on a CPU adapter every branch of a kernel costs every invocation, taken or not): written
-    /// once per cloth by the `motion` kernel, read by `collide` and `effector` (sim_solve.wgsl).
+    /// (the effector's path has four phases): written once per cloth by the `step_motion`
+    /// kernel, read by `collide` and `effector` (sim_solve.wgsl).
     pub struct StepMotion {
         /// Effector centre at the start of the substep, m.
         pub c0_x: f32,
