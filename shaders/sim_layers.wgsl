@@ -17,14 +17,16 @@
 // The cloths still running, packed (sim_grid.wgsl).
 @group(0) @binding(8) var<storage, read> running: array<u32>;
 // Per particle: the surface normal in xyz and the separation along it in w, m; all zero where no
-// gather ran (read by `collide`).
+// gather ran (read by sim_solve.wgsl's `collide` and `effector`).
 @group(0) @binding(9) var<storage, read_write> layer_out: array<vec4<f32>>;
 // Global indices of the queued particles (queued again later in the substep by sim_solve.wgsl's
 // `collide`, for `effector`, which `schedule` sizes the same way).
 @group(0) @binding(10) var<storage, read_write> queue: array<u32>;
-// [0]: particles queued so far this substep; [1]: the queue's length for the gather.
+// [0]: particles queued so far; [1]: the queue's length for the dispatch `schedule` sized (the
+// gather's, then `effector`'s).
 @group(0) @binding(11) var<storage, read_write> queue_info: array<atomic<u32>>;
-// The gather's indirect dispatch size (workgroups x, y, z): bound for `schedule` only, as a
+// The indirect dispatch size of the gather (and of `effector`) in workgroups x, y, z: bound for
+// `schedule` only, as a
 // buffer cannot be storage and indirect in one dispatch.
 @group(1) @binding(0) var<storage, read_write> gather_size: array<u32, 3>;
 

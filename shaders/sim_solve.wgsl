@@ -1,8 +1,10 @@
 // One XPBD substep, mirroring src/sim/cpu.rs: `step_motion` (each cloth's effector and clock, once
 // per cloth), `constraints` or `constraints_per_cloth` (1–2: predict and the conflict-free
-// constraint passes, one workgroup or one invocation per cloth), `collide` (4–7: a per-particle
-// gather, no float atomics) and `effector` (7 for the particles `collide` queued near the
-// effector), with the layer gather between constraints and collide (sim_layers.wgsl).
+// constraint passes, one workgroup or one invocation per cloth), `collide` (4–6 and the end of 7:
+// a per-particle gather, no float atomics; it queues the particles near the effector) and
+// `effector` (7 for those), with the layer gather between constraints and collide
+// (sim_layers.wgsl). Also here: `edge_slack` (once per run_chunk, before the first substep) and
+// `relax` (the stretch relaxation of cloths that are done).
 // On a CPU adapter (lavapipe) a big kernel is slow for every invocation, even where its heavy
 // branch is not taken (measured: `collide` with the effector's triangle tests inline took 31 ms a
 // substep at 1000 cloths, 17 ms without them, though they run for ~20 particles of 676): work
@@ -62,8 +64,8 @@ const BEND: u32 = 2u;
 
 // The correction to add to a (and subtract from b) projecting one stretch or shear edge
 // (cpu.rs::project_edge); ga, gb index the edge's ends in the position buffers (their
-// start-of-substep positions serve the damping term); below `edge_slack` it resists compression.
-fn edge_correction(prm: PassParams, kind: u32, pa: vec3<f32>, pb: vec3<f32>, ga: u32, gb: u32, edge_slack: f32) -> vec3<f32> {
+// start-of-substep positions serve the damping term); below `slack_len` it resists compression.
+fn edge_correction(prm: PassParams, kind: u32, pa: vec3<f32>, pb: vec3<f32>, ga: u32, gb: u32, slack_len: f32) -> vec3<f32> {
     let d = pa - pb;
     let l = length(d);
     if l < 1e-9 {
@@ -72,10 +74,10 @@ fn edge_correction(prm: PassParams, kind: u32, pa: vec3<f32>, pb: vec3<f32>, ga:
     var c = l - rest_length(kind);
     var compliance = select(prm.shear, prm.stretch, kind == 0u);
     if c < 0.0 {
-        if l >= edge_slack {
+        if l >= slack_len {
             return vec3<f32>(0.0);
         }
-        c = l - edge_slack;
+        c = l - slack_len;
         compliance = prm.compression;
     }
     return distance_correction(prm, d / l, c, compliance, pa, pb, ga, gb);
@@ -204,7 +206,7 @@ fn constraints_per_cloth(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
 }
 
-// Once per run, one invocation per cloth: every edge's compression slack (`slack`), from the
+// Once per run_chunk, one invocation per cloth: every edge's compression slack (`slack`), from the
 // positions the motion starts from.
 @compute @workgroup_size(CLOTHS_PER_GROUP)
 fn edge_slack(@builtin(global_invocation_id) gid: vec3<u32>) {

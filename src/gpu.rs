@@ -107,6 +107,13 @@ impl GpuContext {
         // The adapter's own limits and features: wgpu's defaults are far lower (e.g. 256
         // invocations per workgroup, 128 MiB buffers), and Burn wants the same device later.
         let limits = adapter.limits();
+        let needed = crate::sim::gpu::STORAGE_BUFFERS_PER_STAGE;
+        if limits.max_storage_buffers_per_shader_stage < needed {
+            return Err(Error::Device(format!(
+                "{} allows {} storage buffers per shader stage; the simulator needs {needed}",
+                info.name, limits.max_storage_buffers_per_shader_stage
+            )));
+        }
         let (device, queue) = adapter
             .request_device(&wgpu::DeviceDescriptor {
                 label: Some("cloth-gpu device"),

@@ -1,5 +1,6 @@
-//! The simulator's GPU pipelines: the self-collision hash grid, the XPBD substep, the layer gather,
-//! the check, and the stretch relaxation of cloths that are done.
+//! The simulator's GPU pipelines: the self-collision hash grid, the XPBD substep (with its
+//! once-per-run edge slack and its effector pass), the layer gather, the check, and the stretch
+//! relaxation of cloths that are done.
 //! One struct per pipeline; [`SimChunk`] owns the buffers of one chunk of instances.
 
 use super::layout::{InstanceParams, InstanceState, PassUniform, SolveUniform, StepMotion, StepUniform};
@@ -172,7 +173,8 @@ impl ConstraintKernel {
 
 /// One XPBD substep: each cloth's effector and clock (`step_motion`), predict and the constraint passes
 /// (the kernel `ConstraintKernel` names), then contacts (one thread per particle, and one per
-/// queued particle near the effector); one layout.
+/// queued particle near the effector); also each edge's compression slack once per run and the
+/// stretch relaxation of cloths that are done; one layout.
 pub struct SolvePipeline {
     layout: wgpu::BindGroupLayout,
     motion: wgpu::ComputePipeline,
@@ -183,34 +185,33 @@ pub struct SolvePipeline {
     slack: wgpu::ComputePipeline,
 }
 
+/// Whether each storage buffer of the solve layout is read-only, in binding order from 2 (the
+/// order of `storage` in `run_chunk`): params, state, positions in, velocities, predicted,
+/// positions out, edges, passes, running, start positions, layer results, step motion, queue,
+/// queue info, edge slack.
+const SOLVE_STORAGE: [bool; 15] = [true, true, true, false, false, false, true, true, true, true, true, false, false, false, false];
+
+/// The most storage buffers one simulation kernel binds (the solve layout's; the others bind
+/// fewer): a device must allow this many per shader stage ([`GpuContext::new`] checks).
+pub const STORAGE_BUFFERS_PER_STAGE: u32 = SOLVE_STORAGE.len() as u32;
+
+fn solve_layout_entries() -> Vec<wgpu::BindGroupLayoutEntry> {
+    let solve_uniform = wgpu::BindGroupLayoutEntry {
+        binding: 1,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: wgpu::BufferSize::new(UNIFORM_SIZE) },
+        count: None,
+    };
+    let mut entries = vec![dynamic_uniform(0), solve_uniform];
+    entries.extend(SOLVE_STORAGE.iter().enumerate().map(|(k, &read_only)| storage(2 + k as u32, read_only)));
+    entries
+}
+
 impl SolvePipeline {
     pub fn new(device: &wgpu::Device, kernel: ConstraintKernel) -> Self {
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("solve layout"),
-            entries: &[
-                dynamic_uniform(0),
-                wgpu::BindGroupLayoutEntry {
-                    binding: 1,
-                    visibility: wgpu::ShaderStages::COMPUTE,
-                    ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: wgpu::BufferSize::new(UNIFORM_SIZE) },
-                    count: None,
-                },
-                storage(2, true),
-                storage(3, true),
-                storage(4, true),
-                storage(5, false),
-                storage(6, false),
-                storage(7, false),
-                storage(8, true),
-                storage(9, true),
-                storage(10, true),
-                storage(11, true),
-                storage(12, true),
-                storage(13, false),
-                storage(14, false),
-                storage(15, false),
-                storage(16, false),
-            ],
+            entries: &solve_layout_entries(),
         });
         let m = module(device, "sim_solve.wgsl", include_str!("../../shaders/sim_solve.wgsl"));
         Self {
@@ -229,7 +230,8 @@ impl SolvePipeline {
 /// indirect dispatch size, `gather` runs over the queue (sim_layers.wgsl).
 pub struct LayerPipeline {
     layout: wgpu::BindGroupLayout,
-    /// `schedule`'s second group: the indirect dispatch size it writes.
+    /// `schedule`'s second group: the indirect dispatch size it writes (for the gather, and later
+    /// in the substep for the solve pipeline's `effector`).
     size_layout: wgpu::BindGroupLayout,
     mark: wgpu::ComputePipeline,
     schedule: wgpu::ComputePipeline,
@@ -432,7 +434,8 @@ impl Simulator {
         let motion = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("step motion"), size: (n * std::mem::size_of::<StepMotion>()) as u64, usage: store, mapped_at_creation: false });
         let layer_out = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("layer separations"), size: particles * VEC4, usage: store, mapped_at_creation: false });
         let layer_queue = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("layer queue"), size: particles * 4, usage: store, mapped_at_creation: false });
-        // Particles queued and the queue's length; the gather's dispatch size (sim_layers.wgsl).
+        // Particles queued and the queue's length; the dispatch size of the gather and of
+        // `effector` (sim_layers.wgsl).
         let layer_info = init("layer queue info", bytemuck::cast_slice(&[0u32; 2]), store);
         let gather_size = init("layer gather size", bytemuck::cast_slice(&[0u32; 3]), store | wgpu::BufferUsages::INDIRECT);
         let gather_size_bg = dev.create_bind_group(&wgpu::BindGroupDescriptor {
