@@ -54,7 +54,7 @@ fn project_edge(prm: PassParams, info: PassUniform, e: u32, base: u32, inst: u32
     if info.kind == BEND {
         corr = bend_correction(prm, pa, pb, base + edge.x, base + edge.y);
     } else {
-        corr = edge_correction(prm, info.kind, pa, pb, base + edge.x, base + edge.y, slack[inst * EDGE_COUNT + info.offset + e]);
+        corr = edge_correction(prm, info.kind, pa, pb, base + edge.x, base + edge.y, slack[inst * EDGES + info.offset + e]);
     }
     q[edge.x] = pa + corr;
     q[edge.y] = pb - corr;
@@ -122,13 +122,10 @@ struct PassParams {
 }
 
 // This substep's constraint parameters: compression turns soft and the substeps `settle_dt` long
-// once the effector has lifted clear (cpu.rs::settling).
-fn pass_params(prm: InstanceParams) -> PassParams {
-    let s0 = settle_step(prm, step_u.dt);
-    let settling = step_u.step >= s0;
-    let compression = select(prm.compression_compliance, prm.settle_compression_compliance, settling);
-    let dt = step_dt(prm, s0, step_u.step, step_u.dt);
-    return PassParams(prm.inv_mass, prm.stretch_compliance, prm.shear_compliance, prm.bend_compliance, compression, prm.constraint_damping, dt);
+// once the effector has lifted clear (cpu.rs::settling; `m` is the cloth's `step_motion`).
+fn pass_params(prm: InstanceParams, m: StepMotion) -> PassParams {
+    let compression = select(prm.compression_compliance, prm.settle_compression_compliance, m.settling != 0u);
+    return PassParams(prm.inv_mass, prm.stretch_compliance, prm.shear_compliance, prm.bend_compliance, compression, prm.constraint_damping, m.dt);
 }
 
 @compute @workgroup_size(CONSTRAINT_THREADS)
@@ -144,7 +141,7 @@ fn constraints(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_
         return;
     }
     let prm = params[inst];
-    let pp = pass_params(prm);
+    let pp = pass_params(prm, motion[inst]);
     for (var p = lid; p < PARTICLES; p += CONSTRAINT_THREADS) {
         q[p] = predict(pos_in[base + p].xyz, vel[base + p].xyz, prm, pp.dt);
     }
@@ -174,11 +171,11 @@ fn constraints_per_cloth(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
     let base = inst * PARTICLES;
     let prm = params[inst];
-    let pp = pass_params(prm);
+    let pp = pass_params(prm, motion[inst]);
     for (var p = 0u; p < PARTICLES; p++) {
         pred[base + p] = vec4<f32>(predict(pos_in[base + p].xyz, vel[base + p].xyz, prm, pp.dt), 1.0);
     }
-    let sbase = inst * EDGE_COUNT;
+    let sbase = inst * EDGES;
     for (var k = 0u; k < solve_u.passes * solve_u.iterations; k++) {
         let info = passes[k % solve_u.passes];
         // Two loops, one of them empty, so the bending loop's body holds no compression test.
@@ -220,7 +217,7 @@ fn edge_slack(@builtin(global_invocation_id) gid: vec3<u32>) {
         let rest = rest_length(info.kind);
         for (var e = 0u; e < info.count; e++) {
             let edge = edges[info.offset + e];
-            slack[inst * EDGE_COUNT + info.offset + e] = min(length(start_pos[base + edge.x].xyz - start_pos[base + edge.y].xyz), rest);
+            slack[inst * EDGES + info.offset + e] = min(length(start_pos[base + edge.x].xyz - start_pos[base + edge.y].xyz), rest);
         }
     }
 }
@@ -273,7 +270,8 @@ fn step_motion(@builtin(global_invocation_id) gid: vec3<u32>) {
     let t1 = step_time(prm, s0, step_u.step + 1u, step_u.dt);
     let c0 = effector_at(prm, step_time(prm, s0, step_u.step, step_u.dt));
     let c1 = effector_at(prm, t1);
-    motion[inst] = StepMotion(c0.x, c0.y, c0.z, c1.x, c1.y, c1.z, c1.w, t1, step_dt(prm, s0, step_u.step, step_u.dt), 0.0, 0.0, 0.0);
+    let settling = select(0u, 1u, step_u.step >= s0);
+    motion[inst] = StepMotion(c0.x, c0.y, c0.z, c1.x, c1.y, c1.z, c1.w, t1, step_dt(prm, s0, step_u.step, step_u.dt), settling, 0.0, 0.0);
 }
 
 // 4–7 for every particle but those near the effector, which `collide` queues for `effector` (see
@@ -304,10 +302,7 @@ fn collide(@builtin(global_invocation_id) gid: vec3<u32>) {
 
     // 5. Layers: the separation sim_layers.wgsl gathered along this particle's normal (zero where
     // it did not gather: flat or single-layer neighbourhoods, substeps without a layer pass).
-    var layer = vec4<f32>(0.0);
-    if step_u.collide != 0u {
-        layer = layer_out[g];
-    }
+    let layer = layer_result(g);
     let nrm = layer.xyz;
     let separation = layer.w;
     let layered = dot(nrm, nrm) > 0.5;
@@ -414,11 +409,16 @@ fn effector(@builtin(global_invocation_id) gid: vec3<u32>) {
             pn -= rel * min(prm.effector_mu_k * grip / rl, 1.0);
         }
     }
-    var layer = vec4<f32>(0.0);
-    if step_u.collide != 0u {
-        layer = layer_out[g];
-    }
+    let layer = layer_result(g);
     finish(prm, g, p, xi, pn, layer, m.dt);
+}
+
+// The layer gather's result for particle g: zero on substeps without a layer pass.
+fn layer_result(g: u32) -> vec4<f32> {
+    if step_u.collide != 0u {
+        return layer_out[g];
+    }
+    return vec4<f32>(0.0);
 }
 
 // The end of `collide`: friction against the layer the particle rests on (`layer`, the layer

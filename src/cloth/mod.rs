@@ -38,6 +38,19 @@ pub const HASH_CAPACITY: u32 = 12;
 /// 2 = bending (distance across two cells). Each particle meets 12 of these edges.
 pub const CONSTRAINT_FAMILIES: [(i32, i32, u32); 6] = [(2, 0, 2), (0, 2, 2), (1, 1, 1), (1, -1, 1), (1, 0, 0), (0, 1, 0)];
 
+/// Edges of all the families together (each family has (N − |di|)(N − |dj|) of them).
+pub const EDGES: u32 = {
+    let n = GRID_N as i32;
+    let mut total = 0;
+    let mut k = 0;
+    while k < CONSTRAINT_FAMILIES.len() {
+        let (di, dj, _) = CONSTRAINT_FAMILIES[k];
+        total += (n - di.abs()) * (n - dj.abs());
+        k += 1;
+    }
+    total as u32
+};
+
 /// One Gauss–Seidel pass: edges of one kind that share no particle, so a GPU can project them all
 /// at once, in place, and in any order, with the same result.
 #[derive(Clone, Debug, PartialEq)]
@@ -274,6 +287,7 @@ pub fn wgsl_constants() -> String {
     c("HASH_DIM", format!("{HASH_DIM}u"));
     c("HASH_CELLS", format!("{}u", HASH_DIM * HASH_DIM));
     c("HASH_CAPACITY", format!("{HASH_CAPACITY}u"));
+    c("EDGES", format!("{EDGES}u"));
     // A function with a switch rather than a const array: a dynamically indexed const array
     // becomes a per-invocation scratch copy on some drivers (llvmpipe among them), which is slow.
     s.push_str("fn rest_length(kind: u32) -> f32 {\n    switch kind {\n");
@@ -287,6 +301,11 @@ pub fn wgsl_constants() -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn edge_count_is_that_of_the_passes() {
+        assert_eq!(constraint_passes().iter().map(|p| p.edges.len() as u32).sum::<u32>(), EDGES);
+    }
 
     #[test]
     fn grid_geometry() {

@@ -20,16 +20,10 @@ const HASH_CELLS: u64 = (HASH_DIM * HASH_DIM) as u64;
 const VEC4: u64 = 16;
 const UNIFORM_SIZE: u64 = 16;
 
-/// Edges in all constraint passes together (`EDGE_COUNT` in the shaders).
-fn edge_count() -> u32 {
-    cloth::constraint_passes().iter().map(|p| p.edges.len() as u32).sum()
-}
-
 /// Full WGSL source of a simulation shader: shared constants and structs, common functions, body.
 pub fn shader_source(body: &str) -> String {
     format!(
-        "const CLOTHS_PER_GROUP: u32 = {CLOTHS_PER_GROUP}u;\nconst EDGE_COUNT: u32 = {}u;\n{}{}const PARTICLE_THREADS: u32 = {WORKGROUP}u;\n{}\n{}\n{}\n{}\n{}\n{}\n{}\n{}",
-        edge_count(),
+        "const CLOTHS_PER_GROUP: u32 = {CLOTHS_PER_GROUP}u;\n{}{}const PARTICLE_THREADS: u32 = {WORKGROUP}u;\n{}\n{}\n{}\n{}\n{}\n{}\n{}\n{}",
         cloth::wgsl_constants(),
         super::cpu::wgsl_constants(),
         InstanceParams::wgsl(),
@@ -341,7 +335,7 @@ impl Simulator {
         let l = &ctx.limits;
         let binding = l.max_storage_buffer_binding_size.min(l.max_buffer_size);
         // The biggest per-instance buffers decide how many instances fit in one binding.
-        let per_instance = [PARTICLES as u64 * VEC4, HASH_CELLS * HASH_CAPACITY as u64 * 4, edge_count() as u64 * 4, std::mem::size_of::<InstanceParams>() as u64];
+        let per_instance = [PARTICLES as u64 * VEC4, HASH_CELLS * HASH_CAPACITY as u64 * 4, cloth::EDGES as u64 * 4, std::mem::size_of::<InstanceParams>() as u64];
         let by_memory = per_instance.iter().map(|b| binding / b).min().unwrap_or(1);
         let by_dispatch = l.max_compute_workgroups_per_dimension as u64 * WORKGROUP as u64 / PARTICLES as u64;
         let max_chunk = by_memory.min(by_dispatch).min(l.max_compute_workgroups_per_dimension as u64).max(1) as usize;
@@ -430,7 +424,7 @@ impl Simulator {
         });
         let grid_span = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("grid spans"), size: n as u64 * HASH_CELLS * 8, usage: store, mapped_at_creation: false });
         let particles = n as u64 * PARTICLES as u64;
-        let slack = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("edge slack"), size: n as u64 * edge_count() as u64 * 4, usage: store, mapped_at_creation: false });
+        let slack = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("edge slack"), size: n as u64 * cloth::EDGES as u64 * 4, usage: store, mapped_at_creation: false });
         let motion = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("step motion"), size: (n * std::mem::size_of::<StepMotion>()) as u64, usage: store, mapped_at_creation: false });
         let layer_out = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("layer separations"), size: particles * VEC4, usage: store, mapped_at_creation: false });
         let layer_queue = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("layer queue"), size: particles * 4, usage: store, mapped_at_creation: false });
@@ -479,19 +473,6 @@ impl Simulator {
         let state_bytes = (n * std::mem::size_of::<InstanceState>()) as u64;
         let state_staging = ctx.staging_buffer(state_bytes);
         let mut data = vec![0u8; uniform.size() as usize];
-        {
-            // The compression slack of every edge, from the start positions, once.
-            let u = StepUniform { step: 0, dt: cfg.dt, running: n as u32, collide: 0 };
-            ctx.queue.write_buffer(&uniform, 0, bytemuck::bytes_of(&u));
-            let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("edge slack") });
-            {
-                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("edge slack"), timestamp_writes: None });
-                pass.set_pipeline(&self.solve.slack);
-                pass.set_bind_group(0, &solve_bg[0], &[0]);
-                pass.dispatch_workgroups((n as u32).div_ceil(CLOTHS_PER_GROUP), 1, 1);
-            }
-            ctx.queue.submit([enc.finish()]);
-        }
         let mut step = 0u32;
         let mut running = all;
         while step < max_steps {
@@ -513,6 +494,13 @@ impl Simulator {
                 let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("substeps"), timestamp_writes: None });
                 // Group 1 is read by `schedule` alone; the other pipelines leave it unused.
                 pass.set_bind_group(1, &gather_size_bg, &[]);
+                if step == 0 {
+                    // Every edge's compression slack, from the start positions, once (the first
+                    // submission's uniform 0 lists every cloth).
+                    pass.set_bind_group(0, &solve_bg[0], &[0]);
+                    pass.set_pipeline(&self.solve.slack);
+                    pass.dispatch_workgroups(cloth_groups, 1, 1);
+                }
                 for j in 0..count {
                     let s = step + j;
                     let parity = (s % 2) as usize;

@@ -123,7 +123,7 @@ gpu_struct! {
 gpu_struct! {
     /// Per-instance values of the current substep that every particle would otherwise recompute
     /// (the effector's path has four phases): written once per cloth by the `step_motion`
-    /// kernel, read by `collide` and `effector` (sim_solve.wgsl).
+    /// kernel, read by the constraint kernels, `collide` and `effector` (sim_solve.wgsl).
     pub struct StepMotion {
         /// Effector centre at the start of the substep, m.
         pub c0_x: f32,
@@ -138,7 +138,8 @@ gpu_struct! {
         pub t_next: f32,
         /// This substep's length, s.
         pub dt: f32,
-        pub _pad0: f32,
+        /// 1 once the effector has lifted clear (compression turns soft, substeps `settle_dt` long).
+        pub settling: u32,
         pub _pad1: f32,
         pub _pad2: f32,
     }
