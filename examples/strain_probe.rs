@@ -62,7 +62,9 @@ fn main() {
         println!("after pass {k} (kind {}) {:.2}%", pass.kind, strain(&q) * 100.0);
     }
     let mut nx = x.clone();
-    for p in 0..PARTICLES { nx[p as usize] = cpu::collide_particle(prm, x, &q, p, b.step, dt, cfg.collides(b.step)).0; }
+    // The hash cells the layer pass looks around: rebuilt on this substep or kept from the last.
+    let cells: Vec<(i32, i32)> = if cfg.rebuilds_grid(b.step) { x.iter().map(|&p| cpu::hash_cell(v3(p))).collect() } else { b.grid_cells.clone() };
+    for p in 0..PARTICLES { nx[p as usize] = cpu::collide_particle(prm, x, &q, &cells, p, b.step, dt, cfg.collides(b.step)).0; }
     println!("after contacts {:.2}%", strain(&nx) * 100.0);
     for p in [ea, eb] {
         let d = v3(nx[p as usize]) - v3(q[p as usize]);

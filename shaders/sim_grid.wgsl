@@ -1,5 +1,7 @@
 // Layer-separation hash grid: one HASH_DIM × HASH_DIM wrapped grid of HASH_CAPACITY slots per cloth, rebuilt from
-// the positions at the start of every substep.
+// the positions at the start of every `layer_grid_interval`-th layer pass (SimConfig::rebuilds_grid)
+// and kept in between: a cell is wide enough that layers moving less than GRID_DRIFT between
+// rebuilds are still found (cloth::HASH_CELL).
 
 @group(0) @binding(0) var<uniform> step_u: StepUniform;
 @group(0) @binding(1) var<storage, read> state: array<InstanceState>;
@@ -11,6 +13,9 @@
 @group(0) @binding(5) var<storage, read_write> grid_span: array<atomic<u32>>;
 // The cloths still running, packed: done cloths cost no invocations.
 @group(0) @binding(6) var<storage, read> running: array<u32>;
+// Per particle, its cell (y * HASH_DIM + x) when the grid was built: the layer pass looks around
+// that cell until the next rebuild, as cpu.rs does with CpuBatch::grid_cells.
+@group(0) @binding(7) var<storage, read_write> grid_home: array<u32>;
 
 @compute @workgroup_size(PARTICLE_THREADS)
 fn clear(@builtin(global_invocation_id) gid: vec3<u32>) {
@@ -30,7 +35,9 @@ fn insert(@builtin(global_invocation_id) gid: vec3<u32>) {
         return;
     }
     let p = g % PARTICLES;
-    let cell = cell_index(g / PARTICLES, hash_cell(pos[g].xyz));
+    let home = hash_cell(pos[g].xyz);
+    grid_home[g] = u32(home.y) * HASH_DIM + u32(home.x);
+    let cell = cell_index(g / PARTICLES, home);
     atomicOr(&grid_span[2u * cell], 1u << (p / GRID_N));
     atomicOr(&grid_span[2u * cell + 1u], 1u << (p % GRID_N));
     let slot = atomicAdd(&grid_count[cell], 1u);

@@ -1,6 +1,8 @@
 // Layer separation for one substep, between the constraint passes and `collide` (sim_solve.wgsl):
 // `mark` queues the particles whose neighbourhood holds another layer, `schedule` sizes an indirect
-// dispatch to the queue, and `gather` runs the layer gather on the queued particles only.
+// dispatch to the queue, and `gather` runs the layer gather on the queued particles only. `mark`
+// and `schedule` run when the hash grid is rebuilt (sim_grid.wgsl); the queue and its dispatch
+// size are kept until the next rebuild, as the grid is, and `gather` runs on every layer pass.
 // Queued particles are packed, so the SIMD lanes of a CPU adapter (and the warps of a GPU) are not
 // spent waiting on the ~85 % of particles a flat or single-layer neighbourhood lets skip it. Each
 // particle's result depends only on its own gather, so the queue's order (set by atomics) changes
@@ -16,19 +18,20 @@
 @group(0) @binding(7) var<storage, read> grid_span: array<u32>;
 // The cloths still running, packed (sim_grid.wgsl).
 @group(0) @binding(8) var<storage, read> running: array<u32>;
+// Each particle's cell when the grid was built (sim_grid.wgsl).
+@group(0) @binding(12) var<storage, read> grid_home: array<u32>;
 // Per particle: the surface normal in xyz and the separation along it in w, m; all zero where no
 // gather ran (read by sim_solve.wgsl's `collide` and `effector`).
 @group(0) @binding(9) var<storage, read_write> layer_out: array<vec4<f32>>;
-// Global indices of the queued particles (queued again later in the substep by sim_solve.wgsl's
-// `collide`, for `effector`, which `schedule` sizes the same way).
+// Two queues of global particle indices: the gather's in the first half, and in the second the
+// particles sim_solve.wgsl's `collide` queues near the effector for `effector` (EFFECTOR_QUEUE).
 @group(0) @binding(10) var<storage, read_write> queue: array<u32>;
-// [0]: particles queued so far; [1]: the queue's length for the dispatch `schedule` sized (the
-// gather's, then `effector`'s).
+// [0]: particles queued for the gather so far; [1]: the gather queue's length for the dispatch
+// `schedule` sized; [2] and [3]: the same for the effector queue (`schedule_effector`).
 @group(0) @binding(11) var<storage, read_write> queue_info: array<atomic<u32>>;
-// The indirect dispatch size of the gather (and of `effector`) in workgroups x, y, z: bound for
-// `schedule` only, as a
-// buffer cannot be storage and indirect in one dispatch.
-@group(1) @binding(0) var<storage, read_write> gather_size: array<u32, 3>;
+// The indirect dispatch sizes in workgroups x, y, z: the gather's in 0..3, `effector`'s in 3..6.
+// Bound for the schedules only, as a buffer cannot be storage and indirect in one dispatch.
+@group(1) @binding(0) var<storage, read_write> gather_size: array<u32, 6>;
 
 @compute @workgroup_size(PARTICLE_THREADS)
 fn mark(@builtin(global_invocation_id) gid: vec3<u32>) {
@@ -41,7 +44,7 @@ fn mark(@builtin(global_invocation_id) gid: vec3<u32>) {
     layer_out[g] = vec4<f32>(0.0);
     let i = i32(p % GRID_N);
     let j = i32(p / GRID_N);
-    if !only_grid_neighbours(inst, hash_cell(pos_in[g].xyz), i, j) {
+    if !only_grid_neighbours(inst, home_cell(g), i, j) {
         queue[atomicAdd(&queue_info[0], 1u)] = g;
     }
 }
@@ -50,11 +53,28 @@ fn mark(@builtin(global_invocation_id) gid: vec3<u32>) {
 fn schedule() {
     let n = atomicExchange(&queue_info[0], 0u);
     atomicStore(&queue_info[1], n);
-    gather_size = array<u32, 3>((n + PARTICLE_THREADS - 1u) / PARTICLE_THREADS, 1u, 1u);
+    gather_size[0] = (n + PARTICLE_THREADS - 1u) / PARTICLE_THREADS;
+    gather_size[1] = 1u;
+    gather_size[2] = 1u;
+}
+
+@compute @workgroup_size(1)
+fn schedule_effector() {
+    let n = atomicExchange(&queue_info[2], 0u);
+    atomicStore(&queue_info[3], n);
+    gather_size[3] = (n + PARTICLE_THREADS - 1u) / PARTICLE_THREADS;
+    gather_size[4] = 1u;
+    gather_size[5] = 1u;
+}
+
+// The particle's cell when the grid was built.
+fn home_cell(g: u32) -> vec2<i32> {
+    let c = grid_home[g];
+    return vec2<i32>(i32(c % HASH_DIM), i32(c / HASH_DIM));
 }
 
 // Keep other layers `self_distance` away along this particle's normal, looking in the 3×3 hash
-// cells around it, on the side where they were at the start of the substep (so a layer cannot be
+// cells around the one it was in when the grid was built, on the side where they were at the start of the substep (so a layer cannot be
 // pushed through); the deepest intrusion from each side counts (a max, so the grid's order
 // cannot change the result).
 @compute @workgroup_size(PARTICLE_THREADS)
@@ -73,10 +93,12 @@ fn gather(@builtin(global_invocation_id) gid: vec3<u32>) {
     let j = i32(p / GRID_N);
     let nrm4 = surface_normal(base, i, j);
     if nrm4.w < 0.5 {
+        // The queue outlives this substep: clear what an earlier one left.
+        layer_out[g] = vec4<f32>(0.0);
         return;
     }
     let nrm = nrm4.xyz;
-    let home = hash_cell(xi);
+    let home = home_cell(g);
     var lift_up = 0.0;
     var lift_down = 0.0;
     for (var oy = -1; oy <= 1; oy++) {

@@ -31,8 +31,9 @@
 @group(0) @binding(12) var<storage, read> layer_out: array<vec4<f32>>;
 // Each cloth's effector and clock for this substep (`step_motion`).
 @group(0) @binding(13) var<storage, read_write> motion: array<StepMotion>;
-// The particles near the effector, queued by `collide` for `effector` (the layer gather's queue,
-// free again by then; sim_layers.wgsl's `schedule` sizes the dispatch).
+// The particles near the effector, queued by `collide` for `effector` in the second half
+// (`effector_queue`; the first is the layer gather's), their count in [2] and the dispatched
+// length in [3] (sim_layers.wgsl's `schedule_effector` sizes the dispatch).
 @group(0) @binding(14) var<storage, read_write> queue: array<u32>;
 @group(0) @binding(15) var<storage, read_write> queue_info: array<atomic<u32>>;
 // Per cloth and edge (`edges` order), the length below which a stretch or shear edge resists
@@ -330,7 +331,7 @@ fn collide(@builtin(global_invocation_id) gid: vec3<u32>) {
     // 7. The effector's neighbourhood is finished by `effector`.
     if m.c1_active > 0.5 && length(qi - c1) < EFFECTOR_REACH {
         pos_out[g] = vec4<f32>(pn, 1.0);
-        queue[atomicAdd(&queue_info[0], 1u)] = g;
+        queue[effector_queue() + atomicAdd(&queue_info[2], 1u)] = g;
         return;
     }
     finish(prm, g, p, xi, pn, layer, m.dt);
@@ -340,10 +341,10 @@ fn collide(@builtin(global_invocation_id) gid: vec3<u32>) {
 // in `pos_out`), then the rest of `collide`.
 @compute @workgroup_size(PARTICLE_THREADS)
 fn effector(@builtin(global_invocation_id) gid: vec3<u32>) {
-    if gid.x >= atomicLoad(&queue_info[1]) {
+    if gid.x >= atomicLoad(&queue_info[3]) {
         return;
     }
-    let g = queue[gid.x];
+    let g = queue[effector_queue() + gid.x];
     let inst = g / PARTICLES;
     let p = g % PARTICLES;
     let base = inst * PARTICLES;
@@ -411,6 +412,12 @@ fn effector(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
     let layer = layer_result(g);
     finish(prm, g, p, xi, pn, layer, m.dt);
+}
+
+// Where the effector queue starts: the second half of the queue buffer (the layer gather's
+// queue, sim_layers.wgsl, is the first).
+fn effector_queue() -> u32 {
+    return arrayLength(&queue) / 2u;
 }
 
 // The layer gather's result for particle g: zero on substeps without a layer pass.

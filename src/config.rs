@@ -37,6 +37,9 @@ impl Config {
             map.insert("settle_dt".into(), dt);
         }
         map.entry("relax_iterations").or_insert(serde_json::json!(0));
+        // Recorded when the hash grid was rebuilt on every layer pass (its cells were narrower then,
+        // 4.5 mm against 5.25: this is the closest the solver comes to what it was).
+        map.entry("layer_grid_interval").or_insert(serde_json::json!(1));
         let render = map.remove("render").map(serde_json::from_value).transpose().map_err(bad)?.unwrap_or_default();
         let sim = serde_json::from_value(serde_json::Value::Object(map)).map_err(bad)?;
         let cfg = Self { sim, render };
@@ -81,13 +84,14 @@ mod tests {
     #[test]
     fn configs_recorded_before_the_settle_keys_keep_the_old_solver() {
         let cfg = Config::default();
-        assert!(cfg.sim.settle_dt != cfg.sim.dt && cfg.sim.relax_iterations != 0);
+        assert!(cfg.sim.settle_dt != cfg.sim.dt && cfg.sim.relax_iterations != 0 && cfg.sim.layer_grid_interval != 1);
         let mut old = serde_json::to_value(&cfg).unwrap();
         let map = old.as_object_mut().unwrap();
         map.remove("settle_dt");
         map.remove("relax_iterations");
+        map.remove("layer_grid_interval");
         let back = Config::from_json(&old).unwrap();
-        assert_eq!((back.sim.settle_dt, back.sim.relax_iterations), (cfg.sim.dt, 0));
+        assert_eq!((back.sim.settle_dt, back.sim.relax_iterations, back.sim.layer_grid_interval), (cfg.sim.dt, 0, 1));
     }
 
     #[test]

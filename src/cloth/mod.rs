@@ -21,17 +21,25 @@ pub const EFFECTOR_RADIUS: f32 = 0.003;
 /// Triangles per cloth (two right triangles per cell).
 pub const TRIANGLES: u32 = 2 * (GRID_N - 1) * (GRID_N - 1);
 
-/// Side of one hash cell for layer separation, m. At least the farthest a layer test reaches
-/// (3 mm along the normal and 3 mm sideways: 4.24 mm), so a 3×3 cell query finds every close pair.
-pub const HASH_CELL: f32 = 0.0045;
+/// How far a particle may drift sideways from where it was when the self-collision hash grid was
+/// built and still find every layer within reach, m. The grid is rebuilt every
+/// `SimConfig::layer_grid_interval` layer passes; the push moves the cloth 0.15 mm a substep.
+pub const GRID_DRIFT: f32 = 0.0005;
+/// Side of one hash cell for layer separation, m: the farthest a layer test reaches (3 mm along
+/// the normal and 3 mm sideways: 4.24 mm) plus the drift of both particles of a pair since the
+/// rebuild, so a 3×3 cell query around the cell a particle was in finds every close pair. At most
+/// 6 mm, or a flat cloth's particles would see more than their grid neighbours and all queue for
+/// the layer gather.
+pub const HASH_CELL: f32 = 0.00525;
 /// Hash cells along x and y. Positions wrap (modulo), so far particles only cost a distance test;
-/// 24 cells of 4.5 mm (108 mm) just cover the cloth, and a small grid keeps the per-cloth memory,
-/// and with it the cache misses of large batches, down.
+/// 24 cells (126 mm) cover the cloth with room to spare, so the flat cloth's opposite edges do not
+/// meet across the wrap, and a small grid keeps the per-cloth memory, and with it the cache misses
+/// of large batches, down.
 pub const HASH_DIM: u32 = 24;
 /// Particle slots per hash cell. More particles than this in one cell is reported as overflow: the
 /// particles left out are then chosen by the GPU's atomic order, and the run is no longer
 /// guaranteed to be bit-reproducible.
-pub const HASH_CAPACITY: u32 = 12;
+pub const HASH_CAPACITY: u32 = 16;
 
 /// Distance-constraint families as (di, dj, kind): an edge joins particle (i, j) to
 /// (i + di, j + dj). Kind 0 = stretch (structural edges), 1 = shear (both cell diagonals),
@@ -345,7 +353,9 @@ mod tests {
     #[test]
     fn hash_grid_covers_the_cloth_and_a_layer_test() {
         assert!(HASH_DIM as f32 * HASH_CELL > SIZE);
-        assert!(HASH_CELL >= (0.003f32 * 0.003 + 0.003 * 0.003).sqrt());
+        assert!(HASH_CELL >= (0.003f32 * 0.003 + 0.003 * 0.003).sqrt() + 2.0 * GRID_DRIFT);
+        // Three cells never span a flat cloth's particle and the one three grid steps away.
+        assert!(2.0 * HASH_CELL < 3.0 * CELL);
     }
 
     #[test]

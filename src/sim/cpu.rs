@@ -289,7 +289,7 @@ pub fn settling(prm: &InstanceParams, step: u32, dt: f32) -> bool {
 /// Steps 4–7: everything after the constraint passes, for one particle: the effector tether, layer
 /// separation, table and effector contact, velocity. `x` holds the instance's positions at the
 /// start of the substep, `q` its positions after the constraint passes; `step` substeps are done.
-pub fn collide_particle(prm: &InstanceParams, x: &[[f32; 4]], q: &[[f32; 4]], p: u32, step: u32, dt: f32, collide: bool) -> ([f32; 4], [f32; 4]) {
+pub fn collide_particle(prm: &InstanceParams, x: &[[f32; 4]], q: &[[f32; 4]], cells: &[(i32, i32)], p: u32, step: u32, dt: f32, collide: bool) -> ([f32; 4], [f32; 4]) {
     let s0 = settle_step(prm, dt);
     let qv = |k: u32| v3(q[k as usize]);
     let xi = v3(x[p as usize]);
@@ -306,13 +306,13 @@ pub fn collide_particle(prm: &InstanceParams, x: &[[f32; 4]], q: &[[f32; 4]], p:
     let nrm = if collide { surface_normal(&qv, i, j) } else { None };
     let mut lift = [0.0f32; 2]; // deepest intrusion from the +normal and the −normal side
     if let Some(nrm) = nrm {
-        let home = hash_cell(xi);
+        let home = cells[p as usize];
         for o in 0..PARTICLES {
             let (oi, oj) = ((o % GRID_N) as i32, (o / GRID_N) as i32);
             if (oi - i).abs() <= SELF_EXCLUDE && (oj - j).abs() <= SELF_EXCLUDE {
                 continue;
             }
-            if !cells_adjacent(home, hash_cell(v3(x[o as usize]))) {
+            if !cells_adjacent(home, cells[o as usize]) {
                 continue;
             }
             if let Some((side, depth)) = layer_intrusion(prm, nrm, qi, xi, qv(o), v3(x[o as usize])) {
@@ -494,6 +494,9 @@ pub struct CpuBatch {
     /// Positions at the start of the motion (compression is measured against them).
     pub start: Vec<[f32; 4]>,
     pub states: Vec<InstanceState>,
+    /// Each particle's self-collision hash cell at the latest grid rebuild
+    /// (`SimConfig::rebuilds_grid`): layers are looked for around it until the next.
+    pub grid_cells: Vec<(i32, i32)>,
     pub step: u32,
 }
 
@@ -507,7 +510,8 @@ impl CpuBatch {
     pub fn with_positions(params: Vec<InstanceParams>, positions: Vec<[f32; 4]>) -> Self {
         let velocities = vec![[0.0; 4]; params.len() * PARTICLES as usize];
         let states = vec![InstanceState::default(); params.len()];
-        Self { params, anchors: positions.clone(), start: positions.clone(), positions, velocities, states, step: 0 }
+        let grid_cells = positions.iter().map(|&x| hash_cell(v3(x))).collect();
+        Self { params, anchors: positions.clone(), start: positions.clone(), positions, velocities, states, grid_cells, step: 0 }
     }
 
     /// Advances every unfinished instance by one substep (`cfg.iterations` sweeps over the
@@ -519,11 +523,17 @@ impl CpuBatch {
         let passes = cloth::constraint_passes();
         let mut nx = self.positions.clone();
         let mut nv = self.velocities.clone();
+        let rebuild = collide && cfg.rebuilds_grid(self.step);
         for (k, prm) in self.params.iter().enumerate() {
             if self.states[k].done != 0 {
                 continue;
             }
             let range = k * np..(k + 1) * np;
+            if rebuild {
+                for (c, &x) in self.grid_cells[range.clone()].iter_mut().zip(&self.positions[range.clone()]) {
+                    *c = hash_cell(v3(x));
+                }
+            }
             let (x, v, x0) = (&self.positions[range.clone()], &self.velocities[range.clone()], &self.start[range.clone()]);
             let s0 = settle_step(prm, dt);
             let settling = self.step >= s0;
@@ -549,7 +559,7 @@ impl CpuBatch {
             }
             // 4–7. Contacts.
             for p in 0..PARTICLES {
-                let (a, b) = collide_particle(prm, x, &q, p, self.step, dt, collide);
+                let (a, b) = collide_particle(prm, x, &q, &self.grid_cells[range.clone()], p, self.step, dt, collide);
                 nx[k * np + p as usize] = a;
                 nv[k * np + p as usize] = b;
             }

@@ -116,7 +116,7 @@ impl GridPipeline {
     pub fn new(device: &wgpu::Device) -> Self {
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("grid layout"),
-            entries: &[dynamic_uniform(0), storage(1, true), storage(2, true), storage(3, false), storage(4, false), storage(5, false), storage(6, true)],
+            entries: &[dynamic_uniform(0), storage(1, true), storage(2, true), storage(3, false), storage(4, false), storage(5, false), storage(6, true), storage(7, false)],
         });
         let m = module(device, "sim_grid.wgsl", include_str!("../../shaders/sim_grid.wgsl"));
         Self {
@@ -229,6 +229,8 @@ pub struct LayerPipeline {
     size_layout: wgpu::BindGroupLayout,
     mark: wgpu::ComputePipeline,
     schedule: wgpu::ComputePipeline,
+    /// Sizes `effector`'s dispatch to the particles `collide` queued.
+    schedule_effector: wgpu::ComputePipeline,
     gather: wgpu::ComputePipeline,
 }
 
@@ -237,12 +239,14 @@ impl LayerPipeline {
         let mut entries = vec![dynamic_uniform(0)];
         entries.extend((1..=8).map(|b| storage(b, true)));
         entries.extend((9..=11).map(|b| storage(b, false)));
+        entries.push(storage(12, true));
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("layer layout"), entries: &entries });
         let size_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("layer gather size layout"), entries: &[storage(0, false)] });
         let m = module(device, "sim_layers.wgsl", include_str!("../../shaders/sim_layers.wgsl"));
         Self {
             mark: pipeline(device, "layer mark", &layout, &m, "mark"),
             schedule: pipeline_groups(device, "layer schedule", &[&layout, &size_layout], &m, "schedule"),
+            schedule_effector: pipeline_groups(device, "effector schedule", &[&layout, &size_layout], &m, "schedule_effector"),
             gather: pipeline(device, "layer gather", &layout, &m, "gather"),
             layout,
             size_layout,
@@ -298,6 +302,7 @@ pub struct SimChunk {
     _grid_count: wgpu::Buffer,
     _grid_slot: wgpu::Buffer,
     _grid_span: wgpu::Buffer,
+    _grid_home: wgpu::Buffer,
     _layers: [wgpu::Buffer; 4],
     _motion: wgpu::Buffer,
     _slack: wgpu::Buffer,
@@ -427,11 +432,14 @@ impl Simulator {
         let slack = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("edge slack"), size: n as u64 * cloth::EDGES as u64 * 4, usage: store, mapped_at_creation: false });
         let motion = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("step motion"), size: (n * std::mem::size_of::<StepMotion>()) as u64, usage: store, mapped_at_creation: false });
         let layer_out = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("layer separations"), size: particles * VEC4, usage: store, mapped_at_creation: false });
-        let layer_queue = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("layer queue"), size: particles * 4, usage: store, mapped_at_creation: false });
-        // Particles queued and the queue's length; the dispatch size of the gather and of
-        // `effector` (sim_layers.wgsl).
-        let layer_info = init("layer queue info", bytemuck::cast_slice(&[0u32; 2]), store);
-        let gather_size = init("layer gather size", bytemuck::cast_slice(&[0u32; 3]), store | wgpu::BufferUsages::INDIRECT);
+        // Each particle's hash cell when the grid was last built.
+        let grid_home = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("grid home cells"), size: particles * 4, usage: store, mapped_at_creation: false });
+        // The layer gather's queue, then the effector's: each particle at most once in each.
+        let layer_queue = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("layer and effector queues"), size: 2 * particles * 4, usage: store, mapped_at_creation: false });
+        // Per queue, particles queued and the queue's length; the dispatch sizes of the gather
+        // and of `effector` (sim_layers.wgsl).
+        let layer_info = init("queue info", bytemuck::cast_slice(&[0u32; 4]), store);
+        let gather_size = init("gather and effector sizes", bytemuck::cast_slice(&[0u32; 6]), store | wgpu::BufferUsages::INDIRECT);
         let gather_size_bg = dev.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("layer gather size bind group"),
             layout: &self.layers.size_layout,
@@ -448,7 +456,7 @@ impl Simulator {
             mapped_at_creation: false,
         });
         // Ping-pong: parity k reads positions k and writes positions 1 − k.
-        let grid_bg: Vec<wgpu::BindGroup> = (0..2).map(|k| bind(dev, "grid bind group", &self.grid.layout, &[&uniform], &[&state, &pos[k], &grid_count, &grid_slot, &grid_span, &running_buf])).collect();
+        let grid_bg: Vec<wgpu::BindGroup> = (0..2).map(|k| bind(dev, "grid bind group", &self.grid.layout, &[&uniform], &[&state, &pos[k], &grid_count, &grid_slot, &grid_span, &running_buf, &grid_home])).collect();
         let solve_u = init(
             "solve uniform",
             bytemuck::bytes_of(&SolveUniform { passes: self.pass_count, iterations: cfg.iterations, relax_iterations: cfg.relax_iterations, _pad1: 0 }),
@@ -462,7 +470,7 @@ impl Simulator {
             .collect();
         let layer_bg: Vec<wgpu::BindGroup> = (0..2)
             .map(|k| {
-                let storage = [&params_buf, &state, &pos[k], &pred, &grid_count, &grid_slot, &grid_span, &running_buf, &layer_out, &layer_queue, &layer_info];
+                let storage = [&params_buf, &state, &pos[k], &pred, &grid_count, &grid_slot, &grid_span, &running_buf, &layer_out, &layer_queue, &layer_info, &grid_home];
                 bind(dev, "layer bind group", &self.layers.layout, &[&uniform], &storage)
             })
             .collect();
@@ -505,7 +513,9 @@ impl Simulator {
                     let s = step + j;
                     let parity = (s % 2) as usize;
                     let off = [(j as u64 * self.uniform_stride) as u32];
-                    if cfg.collides(s) {
+                    // The grid, and with it the gather's queue, is kept between rebuilds.
+                    let rebuild = cfg.rebuilds_grid(s);
+                    if rebuild {
                         pass.set_bind_group(0, &grid_bg[parity], &off);
                         pass.set_pipeline(&self.grid.clear);
                         pass.dispatch_workgroups(cell_groups, 1, 1);
@@ -519,10 +529,12 @@ impl Simulator {
                     pass.dispatch_workgroups(constraint_groups, 1, 1);
                     if cfg.collides(s) {
                         pass.set_bind_group(0, &layer_bg[parity], &off);
-                        pass.set_pipeline(&self.layers.mark);
-                        pass.dispatch_workgroups(particle_groups, 1, 1);
-                        pass.set_pipeline(&self.layers.schedule);
-                        pass.dispatch_workgroups(1, 1, 1);
+                        if rebuild {
+                            pass.set_pipeline(&self.layers.mark);
+                            pass.dispatch_workgroups(particle_groups, 1, 1);
+                            pass.set_pipeline(&self.layers.schedule);
+                            pass.dispatch_workgroups(1, 1, 1);
+                        }
                         pass.set_pipeline(&self.layers.gather);
                         pass.dispatch_workgroups_indirect(&gather_size, 0);
                         pass.set_bind_group(0, &solve_bg[parity], &off);
@@ -531,11 +543,11 @@ impl Simulator {
                     pass.dispatch_workgroups(particle_groups, 1, 1);
                     // The particles `collide` queued near the effector.
                     pass.set_bind_group(0, &layer_bg[parity], &off);
-                    pass.set_pipeline(&self.layers.schedule);
+                    pass.set_pipeline(&self.layers.schedule_effector);
                     pass.dispatch_workgroups(1, 1, 1);
                     pass.set_bind_group(0, &solve_bg[parity], &off);
                     pass.set_pipeline(&self.solve.effector);
-                    pass.dispatch_workgroups_indirect(&gather_size, 0);
+                    pass.dispatch_workgroups_indirect(&gather_size, 12);
                     if (s + 1).is_multiple_of(cfg.check_interval) {
                         let off_after = [((j + 1) as u64 * self.uniform_stride) as u32];
                         pass.set_pipeline(&self.check.pipeline);
@@ -578,6 +590,6 @@ impl Simulator {
                 break;
             }
         }
-        Ok(SimChunk { instances: n, substeps: step, pos, vel, state, _pred: pred, _anchor: anchor, _params: params_buf, _grid_count: grid_count, _grid_slot: grid_slot, _grid_span: grid_span, _layers: [layer_out, layer_queue, layer_info, gather_size], _motion: motion, _slack: slack })
+        Ok(SimChunk { instances: n, substeps: step, pos, vel, state, _pred: pred, _anchor: anchor, _params: params_buf, _grid_count: grid_count, _grid_slot: grid_slot, _grid_span: grid_span, _grid_home: grid_home, _layers: [layer_out, layer_queue, layer_info, gather_size], _motion: motion, _slack: slack })
     }
 }

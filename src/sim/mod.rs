@@ -32,6 +32,11 @@ pub struct SimConfig {
     /// while a fold is pulled open, and the oracle's smoothing restores less (coverage over the pushes that held,
     /// 0.95 against 0.98 over 40 cloths).
     pub self_collision_interval: u32,
+    /// Layer passes between rebuilds of the self-collision hash grid (and of the list of
+    /// particles whose neighbourhood holds another layer). In between, each particle looks around
+    /// the cell it was in at the rebuild: [`cloth::HASH_CELL`] leaves room for layers to drift
+    /// [`cloth::GRID_DRIFT`] between rebuilds. 1 rebuilds on every layer pass.
+    pub layer_grid_interval: u32,
     /// A cloth has settled when no particle moved faster than this, on average, since the
     /// previous check, m/s.
     pub settle_speed: f32,
@@ -53,6 +58,7 @@ impl Default for SimConfig {
             relaxation: 0.35,
             check_interval: 8,
             self_collision_interval: 1,
+            layer_grid_interval: 3,
             settle_speed: 0.01,
             settle_time_max: 0.4,
             relax_iterations: 40,
@@ -83,6 +89,9 @@ impl SimConfig {
         if self.self_collision_interval == 0 || self.self_collision_interval > 100 {
             return bad("self_collision_interval must be within 1..100 substeps");
         }
+        if self.layer_grid_interval == 0 || self.layer_grid_interval > 16 {
+            return bad("layer_grid_interval must be within 1..16 layer passes");
+        }
         if !(self.settle_speed.is_finite() && self.settle_speed > 0.0) {
             return bad("settle_speed must be > 0 m/s");
         }
@@ -111,6 +120,11 @@ impl SimConfig {
     /// Whether substep `step` (0-based) resolves self-collisions.
     pub fn collides(&self, step: u32) -> bool {
         step.is_multiple_of(self.self_collision_interval)
+    }
+
+    /// Whether substep `step` rebuilds the self-collision hash grid before its layer pass.
+    pub fn rebuilds_grid(&self, step: u32) -> bool {
+        step.is_multiple_of(self.self_collision_interval * self.layer_grid_interval)
     }
 
     /// Substeps after which every instance of `params` has certainly stopped.
@@ -160,6 +174,19 @@ mod tests {
         let cfg: SimConfig = toml::from_str("dt = 0.5").unwrap();
         assert!(cfg.validate().is_err());
         assert!(SimConfig { relaxation: 0.0, ..SimConfig::default() }.validate().is_err());
+        assert!(SimConfig { layer_grid_interval: 0, ..SimConfig::default() }.validate().is_err());
+    }
+
+    /// The grid is rebuilt on the first substep (a chunk starts without one) and then on every
+    /// `layer_grid_interval`-th layer pass, never on a substep without one.
+    #[test]
+    fn grid_rebuilds_follow_the_layer_passes() {
+        let cfg = SimConfig { self_collision_interval: 2, layer_grid_interval: 3, ..SimConfig::default() };
+        let rebuilds: Vec<u32> = (0..20).filter(|&s| cfg.rebuilds_grid(s)).collect();
+        assert_eq!(rebuilds, [0, 6, 12, 18]);
+        assert!(rebuilds.iter().all(|&s| cfg.collides(s)));
+        let every = SimConfig { layer_grid_interval: 1, ..SimConfig::default() };
+        assert!((0..20).all(|s| every.rebuilds_grid(s) == every.collides(s)));
     }
 
     #[test]
