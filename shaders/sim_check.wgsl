@@ -16,6 +16,7 @@
 const CHECK_THREADS: u32 = 64u;
 var<workgroup> red: array<vec4<f32>, CHECK_THREADS>;
 var<workgroup> red_flags: array<u32, CHECK_THREADS>;
+var<workgroup> red_off_grip: array<f32, CHECK_THREADS>;
 
 @compute @workgroup_size(64)
 fn check(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
@@ -31,6 +32,8 @@ fn check(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index)
     let elapsed = t - step_time(prm, s0, state[inst].last_check_step, step_u.dt);
     // x: speed, y: strain, z: ground penetration, w: effector penetration.
     var m = vec4<f32>(0.0);
+    // Strain of the edges away from the grip (cpu.rs::check_stats).
+    var off_grip = 0.0;
     var flags = 0u;
     for (var p = lid; p < PARTICLES; p += CHECK_THREADS) {
         let x4 = pos[base + p];
@@ -42,11 +45,22 @@ fn check(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index)
         let xi = x4.xyz;
         m.x = max(m.x, length(xi - anchor[base + p].xyz) / elapsed);
         anchor[base + p] = x4;
-        if p % GRID_N + 1u < GRID_N {
-            m.y = max(m.y, length(xi - pos[base + p + 1u].xyz) / CELL - 1.0);
-        }
-        if p / GRID_N + 1u < GRID_N {
-            m.y = max(m.y, length(xi - pos[base + p + GRID_N].xyz) / CELL - 1.0);
+        let grip_i = c.w > 0.5 && length(xi - c.xyz) < GRIP_ZONE;
+        for (var e = 0u; e < 2u; e++) {
+            var more = p % GRID_N + 1u < GRID_N;
+            var o = p + 1u;
+            if e == 1u {
+                more = p / GRID_N + 1u < GRID_N;
+                o = p + GRID_N;
+            }
+            if more {
+                let y = pos[base + o].xyz;
+                let strain = length(xi - y) / CELL - 1.0;
+                m.y = max(m.y, strain);
+                if !(grip_i || (c.w > 0.5 && length(y - c.xyz) < GRIP_ZONE)) {
+                    off_grip = max(off_grip, strain);
+                }
+            }
         }
         m.z = max(m.z, rest_height(prm, p) - xi.z);
         if c.w > 0.5 {
@@ -60,11 +74,13 @@ fn check(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index)
     }
     red[lid] = m;
     red_flags[lid] = flags;
+    red_off_grip[lid] = off_grip;
     workgroupBarrier();
     for (var s = CHECK_THREADS / 2u; s > 0u; s = s / 2u) {
         if lid < s {
             red[lid] = max(red[lid], red[lid + s]);
             red_flags[lid] = red_flags[lid] | red_flags[lid + s];
+            red_off_grip[lid] = max(red_off_grip[lid], red_off_grip[lid + s]);
         }
         workgroupBarrier();
     }
@@ -80,6 +96,7 @@ fn check(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index)
     st.max_speed = r.x;
     st.last_check_step = step_u.step;
     st.max_strain = max(st.max_strain, r.y);
+    st.max_strain_off_grip = max(st.max_strain_off_grip, red_off_grip[0]);
     st.max_ground_penetration = max(st.max_ground_penetration, r.z);
     st.max_effector_penetration = max(st.max_effector_penetration, r.w);
     if (f & 2u) != 0u {

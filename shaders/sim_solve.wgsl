@@ -334,7 +334,7 @@ fn collide(@builtin(global_invocation_id) gid: vec3<u32>) {
         queue[effector_queue() + atomicAdd(&queue_info[2], 1u)] = g;
         return;
     }
-    finish(prm, g, p, xi, pn, layer, m.dt);
+    finish(prm, g, p, xi, pn, layer, m.dt, vec4<f32>(0.0));
 }
 
 // 7. Effector against the triangles containing each queued particle (its position after 4–6 is
@@ -411,7 +411,7 @@ fn effector(@builtin(global_invocation_id) gid: vec3<u32>) {
         }
     }
     let layer = layer_result(g);
-    finish(prm, g, p, xi, pn, layer, m.dt);
+    finish(prm, g, p, xi, pn, layer, m.dt, vec4<f32>(c1, 1.0));
 }
 
 // Where the effector queue starts: the second half of the queue buffer (the layer gather's
@@ -430,7 +430,7 @@ fn layer_result(g: u32) -> vec4<f32> {
 
 // The end of `collide`: friction against the layer the particle rests on (`layer`, the layer
 // gather's result), the table as a floor, the new position and velocity.
-fn finish(prm: InstanceParams, g: u32, p: u32, xi: vec3<f32>, pn_in: vec3<f32>, layer: vec4<f32>, dt: f32) {
+fn finish(prm: InstanceParams, g: u32, p: u32, xi: vec3<f32>, pn_in: vec3<f32>, layer: vec4<f32>, dt: f32, effector: vec4<f32>) {
     var pn = pn_in;
     let nrm = layer.xyz;
     let separation = layer.w;
@@ -444,6 +444,17 @@ fn finish(prm: InstanceParams, g: u32, p: u32, xi: vec3<f32>, pn_in: vec3<f32>, 
             pn -= slip;
         } else if sl > 0.0 {
             pn -= slip * (budget / sl);
+        }
+    }
+
+    // `effector`'s particles: never deeper in the sphere (centre `effector.xyz`) than the pressed
+    // particle under it, whatever the triangles and the layers did (cpu.rs::collide_particle).
+    if effector.w > 0.5 {
+        let out = pn - effector.xyz;
+        let ol = length(out);
+        let floor_dist = EFFECTOR_RADIUS + prm.thickness - prm.press_depth;
+        if ol < floor_dist && ol > 1e-9 {
+            pn += out * ((floor_dist - ol) / ol);
         }
     }
 

@@ -355,8 +355,14 @@ fn simulate(instances: u64, seed: u64, first: u64, export: Option<PathBuf>, json
         println!("settled          {settled}/{instances} (the rest hit the {:.1} s settle cap)", cfg.settle_time_max);
         println!("health           {} ok, {} flagged", healths.len() - flagged.len(), flagged.len());
         println!("  non-finite     {}", count(&|h| h.non_finite));
-        println!("  strain         {} (max during run {:.1}%, max at rest {:.2}%)", count(&|h| h.flags.iter().any(|f| f.contains("strain"))),
-            100.0 * healths.iter().map(|h| h.max_strain).fold(0.0, f32::max), 100.0 * healths.iter().map(|h| h.rest_strain).fold(0.0, f32::max));
+        let most = |f: &dyn Fn(&health::Health) -> f32| 100.0 * healths.iter().map(f).fold(0.0, f32::max);
+        println!(
+            "  strain         {} (max during run {:.1}% away from the grip, {:.1}% with it; max at rest {:.2}%)",
+            count(&|h| h.flags.iter().any(|f| f.contains("strain"))),
+            most(&|h| h.max_strain_off_grip),
+            most(&|h| h.max_strain),
+            most(&|h| h.rest_strain)
+        );
         println!("  table          {}", count(&|h| h.flags.iter().any(|f| f.contains("table"))));
         println!("  effector       {}", count(&|h| h.flags.iter().any(|f| f.contains("effector"))));
         println!("  self-intersect {}", count(&|h| h.self_intersections > 0));

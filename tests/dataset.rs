@@ -147,6 +147,8 @@ fn the_grab_label_is_where_the_pressed_material_ended_up() {
         let f: Vec<&str> = line.split(',').collect();
         let h = cloth_gpu::sim::health::assess(&spec.config.sim, &limits, &out.states[k], out.instance_positions(k));
         assert_eq!(f[col("max_strain")], format!("{:.4}", h.max_strain), "sample {k}");
+        assert_eq!(f[col("max_strain_off_grip")], format!("{:.4}", h.max_strain_off_grip), "sample {k}");
+        assert!(h.max_strain_off_grip <= h.max_strain, "sample {k}");
         assert_eq!(f[col("rest_strain")], format!("{:.4}", h.rest_strain), "sample {k}");
         assert_eq!(f[col("effector_penetration_m")], format!("{:.6}", h.max_effector_penetration), "sample {k}");
         assert_eq!(f[col("self_intersections")], h.self_intersections.to_string(), "sample {k}");

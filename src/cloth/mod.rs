@@ -39,7 +39,7 @@ pub const HASH_DIM: u32 = 24;
 /// Particle slots per hash cell. More particles than this in one cell is reported as overflow: the
 /// particles left out are then chosen by the GPU's atomic order, and the run is no longer
 /// guaranteed to be bit-reproducible.
-pub const HASH_CAPACITY: u32 = 16;
+pub const HASH_CAPACITY: u32 = 24;
 
 /// Distance-constraint families as (di, dj, kind): an edge joins particle (i, j) to
 /// (i + di, j + dj). Kind 0 = stretch (structural edges), 1 = shear (both cell diagonals),

@@ -7,7 +7,7 @@ use crate::sim::scenario::Push;
 use glam::Vec3;
 
 /// Column names of `labels.csv`, in order.
-pub const COLUMNS: [&str; 26] = [
+pub const COLUMNS: [&str; 27] = [
     "id",
     "image",
     "seed",
@@ -28,6 +28,7 @@ pub const COLUMNS: [&str; 26] = [
     "substeps",
     "corner_error_m",
     "max_strain",
+    "max_strain_off_grip",
     "rest_strain",
     "ground_penetration_m",
     "effector_penetration_m",
@@ -56,6 +57,7 @@ pub struct LabelRow {
     /// The health measurements the flags are drawn from (see [`Health`]), so a user can set
     /// their own limits.
     pub max_strain: f32,
+    pub max_strain_off_grip: f32,
     pub rest_strain: f32,
     pub ground_penetration: f32,
     pub effector_penetration: f32,
@@ -96,6 +98,7 @@ impl LabelRow {
             substeps: health.substeps,
             corner_error,
             max_strain: health.max_strain,
+            max_strain_off_grip: health.max_strain_off_grip,
             rest_strain: health.rest_strain,
             ground_penetration: health.max_ground_penetration,
             effector_penetration: health.max_effector_penetration,
@@ -112,7 +115,7 @@ impl LabelRow {
     pub fn to_csv(&self) -> String {
         let flags = self.flags.join("; ").replace('"', "'");
         format!(
-            "{},{},{},{},{:.3},{:.3},{:.3},{:.3},{:.6},{:.6},{:.6},{:.6},{:.4},{:.6},{:.6},{:.6},{},{},{:.6},{:.4},{:.4},{:.6},{:.6},{},{},\"{}\"",
+            "{},{},{},{},{:.3},{:.3},{:.3},{:.3},{:.6},{:.6},{:.6},{:.6},{:.4},{:.6},{:.6},{:.6},{},{},{:.6},{:.4},{:.4},{:.4},{:.6},{:.6},{},{},\"{}\"",
             self.id,
             Self::image_name(self.id),
             self.seed,
@@ -133,6 +136,7 @@ impl LabelRow {
             self.substeps,
             self.corner_error,
             self.max_strain,
+            self.max_strain_off_grip,
             self.rest_strain,
             self.ground_penetration,
             self.effector_penetration,

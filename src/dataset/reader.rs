@@ -137,12 +137,13 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("cloth-gpu-reader-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("labels.csv");
-        let good = "0,images/000000.png,1,0,10.0,20.0,30.0,40.0,0.01,0.02,0.03,0.04,45.0,0.05,0.001,0.001,1,100,0.001,0.1,0.05,0.0001,0.0009,0,1,\"\"";
+        let good = "0,images/000000.png,1,0,10.0,20.0,30.0,40.0,0.01,0.02,0.03,0.04,45.0,0.05,0.001,0.001,1,100,0.001,0.1,0.08,0.05,0.0001,0.0009,0,1,\"\"";
         std::fs::write(&path, format!("{}\n{good}\n", COLUMNS.join(","))).unwrap();
         let rows = read_labels(&path).unwrap();
         assert_eq!(rows.len(), 1);
         assert_eq!(rows[0].grab_px, [10.0, 20.0]);
         assert_eq!(rows[0].drop_m, [0.03, 0.04]);
+        assert!(rows[0].healthy);
         std::fs::write(&path, format!("{}\n{good}\n0,images/000001.png,1,1,abc", COLUMNS.join(","))).unwrap();
         let e = read_labels(&path).unwrap_err().to_string();
         assert!(e.contains("row 3") && e.contains("grab_u") && e.contains("labels.csv"), "{e}");

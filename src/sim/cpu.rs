@@ -34,6 +34,11 @@ pub const EFFECTOR_REACH: f32 = EFFECTOR_RADIUS + 0.002 + 1.5 * cloth::CELL;
 /// stretch the crease open.
 pub const SELF_EXCLUDE: i32 = 2;
 
+/// Edges with an end this close to the effector's centre are "at the grip" for the health
+/// measurements (`InstanceState::max_strain_off_grip`): the sphere, its contact thickness and one
+/// cell, m.
+pub const GRIP_ZONE: f32 = EFFECTOR_RADIUS + 0.0005 + cloth::CELL;
+
 /// Slack of the effector tethers, m.
 pub const TETHER_SLACK: f32 = 0.0005;
 
@@ -55,7 +60,7 @@ pub const RELAX_OMEGA: f32 = 1.8;
 /// The solver constants above as WGSL source.
 pub fn wgsl_constants() -> String {
     format!(
-        "const FINITE_LIMIT: f32 = {FINITE_LIMIT:e};\nconst LAYER_REACH: f32 = {LAYER_REACH:e};\nconst EFFECTOR_REACH: f32 = {EFFECTOR_REACH:e};\nconst TETHER_SLACK: f32 = {TETHER_SLACK:e};\nconst SELF_EXCLUDE: i32 = {SELF_EXCLUDE};\nconst DAMPING_MIN: f32 = {DAMPING_MIN:e};\nconst RELAX_OMEGA: f32 = {RELAX_OMEGA:e};\n"
+        "const FINITE_LIMIT: f32 = {FINITE_LIMIT:e};\nconst LAYER_REACH: f32 = {LAYER_REACH:e};\nconst EFFECTOR_REACH: f32 = {EFFECTOR_REACH:e};\nconst TETHER_SLACK: f32 = {TETHER_SLACK:e};\nconst GRIP_ZONE: f32 = {GRIP_ZONE:e};\nconst SELF_EXCLUDE: i32 = {SELF_EXCLUDE};\nconst DAMPING_MIN: f32 = {DAMPING_MIN:e};\nconst RELAX_OMEGA: f32 = {RELAX_OMEGA:e};\n"
     )
 }
 
@@ -410,6 +415,18 @@ pub fn collide_particle(prm: &InstanceParams, x: &[[f32; 4]], q: &[[f32; 4]], ce
         }
     }
 
+    // Near the effector: never deeper in the sphere than the pressed particle under it, whatever
+    // the triangles and the layers did (where a crumple wraps the sphere the triangles' pushes
+    // cancel, and layer friction holds the particle where it was).
+    if active && (qi - c1).length() < EFFECTOR_REACH {
+        let out = pn - c1;
+        let ol = out.length();
+        let floor_dist = EFFECTOR_RADIUS + prm.thickness - prm.press_depth;
+        if ol < floor_dist && ol > 1e-9 {
+            pn += out * ((floor_dist - ol) / ol);
+        }
+    }
+
     // Never below the table (the effector may have pressed it there).
     pn.z = pn.z.max(r);
     let vn = (pn - xi) / step_dt(prm, s0, step, dt);
@@ -422,6 +439,7 @@ pub struct CheckStats {
     pub non_finite: bool,
     pub max_speed: f32,
     pub max_strain: f32,
+    pub max_strain_off_grip: f32,
     pub max_ground_penetration: f32,
     pub max_effector_penetration: f32,
 }
@@ -444,11 +462,16 @@ pub fn check_stats(prm: &InstanceParams, x: &[[f32; 4]], v: &[[f32; 4]], anchor:
         let xi = v3(xp);
         s.max_speed = s.max_speed.max((xi - v3(anchor[p as usize])).length() / elapsed);
         let (i, j) = (p % GRID_N, p / GRID_N);
-        if i + 1 < GRID_N {
-            s.max_strain = s.max_strain.max((xi - v3(x[p as usize + 1])).length() / cloth::CELL - 1.0);
-        }
-        if j + 1 < GRID_N {
-            s.max_strain = s.max_strain.max((xi - v3(x[(p + GRID_N) as usize])).length() / cloth::CELL - 1.0);
+        let at_grip = |y: Vec3| active && ((xi - c).length() < GRIP_ZONE || (y - c).length() < GRIP_ZONE);
+        for (more, o) in [(i + 1 < GRID_N, p + 1), (j + 1 < GRID_N, p + GRID_N)] {
+            if more {
+                let y = v3(x[o as usize]);
+                let strain = (xi - y).length() / cloth::CELL - 1.0;
+                s.max_strain = s.max_strain.max(strain);
+                if !at_grip(y) {
+                    s.max_strain_off_grip = s.max_strain_off_grip.max(strain);
+                }
+            }
         }
         s.max_ground_penetration = s.max_ground_penetration.max(rest_height(prm, p) - xi.z);
         if active {
@@ -466,6 +489,7 @@ pub fn apply_check(prm: &InstanceParams, st: &mut InstanceState, s: &CheckStats,
     st.max_speed = s.max_speed;
     st.last_check_step = step;
     st.max_strain = st.max_strain.max(s.max_strain);
+    st.max_strain_off_grip = st.max_strain_off_grip.max(s.max_strain_off_grip);
     st.max_ground_penetration = st.max_ground_penetration.max(s.max_ground_penetration);
     st.max_effector_penetration = st.max_effector_penetration.max(s.max_effector_penetration);
     let t = step_time(prm, settle_step(prm, dt), step, dt);

@@ -115,7 +115,10 @@ gpu_struct! {
         pub hash_overflow: u32,
         /// Substep count at the latest check (where `max_speed`'s interval starts).
         pub last_check_step: u32,
-        pub _pad1: u32,
+        /// `max_strain` leaving out the edges at the grip: those with an end within
+        /// `cpu::GRIP_ZONE` of the effector's centre while it is in play (a 4 mm grid cannot wrap
+        /// the 3 mm sphere, so they stretch while it pushes, and relax once it lifts).
+        pub max_strain_off_grip: f32,
         pub _pad2: u32,
     }
 }

@@ -73,7 +73,7 @@ pub fn synthetic_dataset(dir: &Path, n: usize, seed: u64) {
             }
         }
         std::fs::write(dir.join(format!("images/{id:06}.png")), cloth_gpu::dataset::encode_png(&rgb, size, size).unwrap()).unwrap();
-        let row = format!("{id},images/{id:06}.png,1,{id},{gu:.3},{gv:.3},{du:.3},{dv:.3},0,0,0,0,45,0.05,0,0,1,100,0,0,0,0,0,0,1,\"\"\n");
+        let row = format!("{id},images/{id:06}.png,1,{id},{gu:.3},{gv:.3},{du:.3},{dv:.3},0,0,0,0,45,0.05,0,0,1,100,0,0,0,0,0,0,0,1,\"\"\n");
         assert_eq!(row.split(',').count(), cloth_gpu::dataset::COLUMNS.len(), "a synthetic row per column");
         csv.push_str(&row);
     }
