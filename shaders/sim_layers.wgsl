@@ -51,20 +51,22 @@ fn mark(@builtin(global_invocation_id) gid: vec3<u32>) {
 
 @compute @workgroup_size(1)
 fn schedule() {
-    let n = atomicExchange(&queue_info[0], 0u);
-    atomicStore(&queue_info[1], n);
-    gather_size[0] = (n + PARTICLE_THREADS - 1u) / PARTICLE_THREADS;
-    gather_size[1] = 1u;
-    gather_size[2] = 1u;
+    size_dispatch(0u);
 }
 
 @compute @workgroup_size(1)
 fn schedule_effector() {
-    let n = atomicExchange(&queue_info[2], 0u);
-    atomicStore(&queue_info[3], n);
-    gather_size[3] = (n + PARTICLE_THREADS - 1u) / PARTICLE_THREADS;
-    gather_size[4] = 1u;
-    gather_size[5] = 1u;
+    size_dispatch(1u);
+}
+
+// Queue q (0: the gather's, 1: the effector's): its length for the dispatch, the count reset for
+// the next, and the dispatch size in workgroups.
+fn size_dispatch(q: u32) {
+    let n = atomicExchange(&queue_info[2u * q], 0u);
+    atomicStore(&queue_info[2u * q + 1u], n);
+    gather_size[3u * q] = (n + PARTICLE_THREADS - 1u) / PARTICLE_THREADS;
+    gather_size[3u * q + 1u] = 1u;
+    gather_size[3u * q + 2u] = 1u;
 }
 
 // The particle's cell when the grid was built.
