@@ -7,7 +7,8 @@
 @group(0) @binding(2) var<storage, read_write> state: array<InstanceState>;
 @group(0) @binding(3) var<storage, read> pos: array<vec4<f32>>;
 @group(0) @binding(4) var<storage, read> vel: array<vec4<f32>>;
-@group(0) @binding(5) var<storage, read> grid_count: array<u32>;
+// Per cloth, 1 once a hash cell overflowed (sim_grid.wgsl's `insert`).
+@group(0) @binding(5) var<storage, read> grid_overflow: array<u32>;
 // Positions at the previous check: the settle test measures displacement since then.
 @group(0) @binding(6) var<storage, read_write> anchor: array<vec4<f32>>;
 // The cloths still running, packed (sim_grid.wgsl).
@@ -67,10 +68,8 @@ fn check(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index)
             m.w = max(m.w, EFFECTOR_RADIUS + prm.thickness - length(xi - c.xyz));
         }
     }
-    for (var k = lid; k < HASH_CELLS; k += CHECK_THREADS) {
-        if grid_count[inst * HASH_CELLS + k] > HASH_CAPACITY {
-            flags |= 2u;
-        }
+    if lid == 0u && grid_overflow[inst] != 0u {
+        flags |= 2u;
     }
     red[lid] = m;
     red_flags[lid] = flags;

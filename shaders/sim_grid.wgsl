@@ -16,6 +16,9 @@
 // Per particle, its cell (y * HASH_DIM + x) when the grid was built: the layer pass looks around
 // that cell until the next rebuild, as cpu.rs does with CpuBatch::grid_cells.
 @group(0) @binding(7) var<storage, read_write> grid_home: array<u32>;
+// Per cloth, 1 once a cell of one of its grids had more particles than slots (read by
+// sim_check.wgsl: every grid is checked, not only those a check happens to see).
+@group(0) @binding(8) var<storage, read_write> grid_overflow: array<u32>;
 
 @compute @workgroup_size(PARTICLE_THREADS)
 fn clear(@builtin(global_invocation_id) gid: vec3<u32>) {
@@ -43,5 +46,7 @@ fn insert(@builtin(global_invocation_id) gid: vec3<u32>) {
     let slot = atomicAdd(&grid_count[cell], 1u);
     if slot < HASH_CAPACITY {
         grid_slot[cell * HASH_CAPACITY + slot] = p;
+    } else {
+        grid_overflow[g / PARTICLES] = 1u;
     }
 }

@@ -24,7 +24,8 @@
 // gather ran (read by sim_solve.wgsl's `collide` and `effector`).
 @group(0) @binding(9) var<storage, read_write> layer_out: array<vec4<f32>>;
 // Two queues of global particle indices: the gather's in the first half, and in the second the
-// particles sim_solve.wgsl's `collide` queues near the effector for `effector` (EFFECTOR_QUEUE).
+// particles sim_solve.wgsl's `collide` queues near the effector for `effector` (its
+// `effector_queue()`).
 @group(0) @binding(10) var<storage, read_write> queue: array<u32>;
 // [0]: particles queued for the gather so far; [1]: the gather queue's length for the dispatch
 // `schedule` sized; [2] and [3]: the same for the effector queue (`schedule_effector`).

@@ -31,7 +31,7 @@ impl Config {
         let bad = |e: serde_json::Error| Error::InvalidParameter(format!("recorded config: {e}"));
         let mut map = value.as_object().cloned().ok_or_else(|| Error::InvalidParameter("recorded config is not an object".into()))?;
         // Recorded before these keys existed: the simulator then kept one substep length and did
-        // not relax, so the samples re-simulate as they were made.
+        // not relax, so the samples re-simulate with the settings they were made with.
         if !map.contains_key("settle_dt") {
             let dt = map.get("dt").cloned().unwrap_or_else(|| serde_json::json!(crate::sim::SimConfig::default().dt));
             map.insert("settle_dt".into(), dt);
@@ -79,10 +79,12 @@ mod tests {
         assert_eq!(Config::from_json(&serde_json::to_value(&cfg).unwrap()).unwrap(), cfg);
     }
 
-    /// A manifest written before `settle_dt` and `relax_iterations` existed re-simulates as it was
-    /// made: one substep length, no relaxation. Recorded values are kept.
+    /// A manifest written before `settle_dt`, `relax_iterations` and `layer_grid_interval` existed
+    /// loads with the solver settings of its time: one substep length, no relaxation, the grid
+    /// rebuilt on every layer pass. (Not the same bits as then: the hash cells and the effector
+    /// contact have changed since.) Recorded values are kept.
     #[test]
-    fn configs_recorded_before_the_settle_keys_keep_the_old_solver() {
+    fn configs_recorded_before_the_newer_keys_load_with_the_settings_of_their_time() {
         let cfg = Config::default();
         assert!(cfg.sim.settle_dt != cfg.sim.dt && cfg.sim.relax_iterations != 0 && cfg.sim.layer_grid_interval != 1);
         let mut old = serde_json::to_value(&cfg).unwrap();

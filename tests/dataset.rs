@@ -215,6 +215,15 @@ fn the_union_of_shards_equals_the_whole_run() {
     assert!(dataset::merge(&ctx, std::slice::from_ref(&s0), &merged).is_err(), "one shard of two is not a dataset");
     dataset::merge(&ctx, &[s1.clone(), s0.clone()], &merged).unwrap();
     assert!(files(&whole) == files(&merged), "merged shards differ from the whole run");
+    // A shard whose labels have other columns (another version's) is refused, not misread.
+    let labels = std::fs::read_to_string(s1.join("labels.csv")).unwrap();
+    let old = labels.replacen(",max_strain_off_grip", "", 1);
+    std::fs::write(s1.join("labels.csv"), old).unwrap();
+    let refused = tmp("refused");
+    let err = dataset::merge(&ctx, &[s0.clone(), s1.clone()], &refused).unwrap_err().to_string();
+    assert!(err.contains("columns") && err.contains("labels.csv"), "{err}");
+    assert!(!refused.join("labels.csv").exists(), "nothing written");
+    std::fs::remove_dir_all(&refused).ok();
     for d in [whole, s0, s1, merged] {
         std::fs::remove_dir_all(d).unwrap();
     }

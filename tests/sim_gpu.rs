@@ -33,6 +33,14 @@ fn gpu_matches_cpu_reference_after_hundreds_of_substeps() {
     let diff = max_abs_diff(&gpu, &cpu.positions);
     eprintln!("max |GPU − CPU| after {COMPARE_STEPS} substeps: {diff:e} m (cloth moved up to {moved:e} m)");
     assert!(diff < TOLERANCE_M, "GPU and CPU differ by {diff} m");
+    // The checks saw the same cloth: strain with and without the grip, penetrations.
+    let states = chunk.read_states(&ctx).unwrap();
+    for (g, c) in states.iter().zip(&cpu.states) {
+        let near = |a: f32, b: f32| (a - b).abs() <= 1e-3 * a.abs().max(1e-6);
+        assert!(near(g.max_strain, c.max_strain) && near(g.max_strain_off_grip, c.max_strain_off_grip), "GPU {g:?}\nCPU {c:?}");
+        assert!(near(g.max_effector_penetration, c.max_effector_penetration) && near(g.max_ground_penetration, c.max_ground_penetration), "GPU {g:?}\nCPU {c:?}");
+        assert!(g.max_strain_off_grip < g.max_strain, "the effector pushed: the grip's edges stretch most ({g:?})");
+    }
 }
 
 /// Runs `steps` substeps from `start` on the GPU and on the CPU reference, asserts that they agree
@@ -300,20 +308,27 @@ fn health_flags_fire_on_deliberately_broken_instances() {
     nan.gravity = f32::NAN;
     let mut torn = good;
     torn.stretch_compliance = 1e3;
-    let params = vec![good, nan, torn];
+    let params = vec![good, nan, torn, good];
     let mut start: Vec<[f32; 4]> = params.iter().flat_map(initial_positions).collect();
     // Tear instance 2: one particle 3 cm above its place; a near-rubber cloth cannot close it fast.
     start[2 * PARTICLES as usize + 300][2] += 0.03;
+    // Instance 3 starts crushed into a 2.6 mm square, far more particles than a hash cell holds.
+    for p in 0..PARTICLES as usize {
+        let (i, j) = (p % N as usize, p / N as usize);
+        start[3 * PARTICLES as usize + p] = [1e-4 * i as f32, 1e-4 * j as f32, 0.0005 + 1e-4 * (p % 7) as f32, 1.0];
+    }
     let sim = Simulator::new(&ctx);
     let chunk = sim.run_chunk(&ctx, &cfg, &params, Some(&start), Some(64), &mut |_| {}).unwrap();
     let x = chunk.read_positions(&ctx).unwrap();
     let states = chunk.read_states(&ctx).unwrap();
     let np = PARTICLES as usize;
-    let h: Vec<_> = (0..3).map(|k| assess(&cfg, &HealthLimits::default(), &states[k], &x[k * np..(k + 1) * np])).collect();
+    let h: Vec<_> = (0..4).map(|k| assess(&cfg, &HealthLimits::default(), &states[k], &x[k * np..(k + 1) * np])).collect();
     assert!(h[0].ok(), "healthy instance flagged: {:?}", h[0].flags);
     assert!(h[1].non_finite && h[1].flags.iter().any(|f| f.contains("non-finite")), "{:?}", h[1].flags);
     assert_eq!(states[1].done, 1, "a non-finite instance stops stepping");
     assert!(h[2].flags.iter().any(|f| f.contains("strain")), "{:?}", h[2].flags);
+    assert!(h[3].hash_overflow && h[3].flags.iter().any(|f| f.contains("overflow")), "{:?}", h[3].flags);
+    assert!(!h[0].hash_overflow && !h[2].hash_overflow);
 }
 
 #[test]

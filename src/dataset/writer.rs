@@ -373,7 +373,13 @@ pub fn merge(ctx: &GpuContext, inputs: &[PathBuf], out: &Path) -> Result<Generat
             return Err(Error::InvalidParameter(format!("shard {}/{} given twice", shard.k, shard.n)));
         }
         let sums = &manifest["files_sha256"];
-        for line in read("labels.csv")?.lines().skip(1) {
+        let labels = read("labels.csv")?;
+        // Rows are joined under this version's header: a shard with other columns (made by
+        // another version) would be misread, so it is refused.
+        if labels.lines().next() != Some(LabelRow::header().as_str()) {
+            return Err(Error::InvalidParameter(format!("{}: its columns are not the ones this version of cloth-gpu writes", dir.join("labels.csv").display())));
+        }
+        for line in labels.lines().skip(1) {
             let rid = line_id(line).ok_or_else(|| Error::InvalidParameter(format!("{}: bad row {line:?}", dir.join("labels.csv").display())))?;
             let name = LabelRow::image_name(rid);
             let bytes = std::fs::read(dir.join(&name)).map_err(|e| Error::io(dir.join(&name), e))?;

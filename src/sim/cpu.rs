@@ -293,7 +293,9 @@ pub fn settling(prm: &InstanceParams, step: u32, dt: f32) -> bool {
 
 /// Steps 4–7: everything after the constraint passes, for one particle: the effector tether, layer
 /// separation, table and effector contact, velocity. `x` holds the instance's positions at the
-/// start of the substep, `q` its positions after the constraint passes; `step` substeps are done.
+/// start of the substep, `q` its positions after the constraint passes, `cells` each particle's
+/// hash cell at the latest grid rebuild (layers are looked for around them); `step` substeps are
+/// done.
 pub fn collide_particle(prm: &InstanceParams, x: &[[f32; 4]], q: &[[f32; 4]], cells: &[(i32, i32)], p: u32, step: u32, dt: f32, collide: bool) -> ([f32; 4], [f32; 4]) {
     let s0 = settle_step(prm, dt);
     let qv = |k: u32| v3(q[k as usize]);
@@ -674,5 +676,32 @@ mod tests {
         let mut st = InstanceState::default();
         apply_check(prm, &mut st, &s, step, dt);
         assert_eq!((st.done, st.settled, st.last_check_step), (0, 0, step));
+    }
+
+    /// Edges with an end within GRIP_ZONE of the effector count in `max_strain` only; edges
+    /// elsewhere in both, and once the effector has lifted every edge is off the grip.
+    #[test]
+    fn strain_at_the_grip_is_told_apart() {
+        let cfg = SimConfig::default();
+        let (_, params) = cfg.reference_batch(1, 0..1);
+        let prm = &params[0];
+        let dt = cfg.dt;
+        let x = super::super::initial_positions(prm);
+        // Halfway through the push.
+        let step = ((prm.t_descend + 0.5 * prm.t_push) / dt) as u32;
+        let (c, active) = effector_at(prm, step_time(prm, settle_step(prm, dt), step, dt));
+        assert!(active);
+        let nearest = (0..PARTICLES).min_by(|&a, &b| (v3(x[a as usize]) - c).length().total_cmp(&(v3(x[b as usize]) - c).length())).unwrap();
+        let mut at_grip = x.clone();
+        at_grip[nearest as usize][0] += 0.002;
+        let s = check_stats(prm, &at_grip, &x, &x, 8.0 * dt, step, dt);
+        assert!(s.max_strain > 0.4 && s.max_strain_off_grip < 1e-3, "{s:?}");
+        let mut far = at_grip.clone();
+        far[PARTICLES as usize - 1][0] += 0.001;
+        let s = check_stats(prm, &far, &x, &x, 8.0 * dt, step, dt);
+        assert!(s.max_strain > 0.4 && (s.max_strain_off_grip - 0.25).abs() < 1e-3, "{s:?}");
+        let lifted = (super::super::scenario::settle_start(prm) / dt) as u32 + 16;
+        let s = check_stats(prm, &at_grip, &x, &x, 8.0 * dt, lifted, dt);
+        assert_eq!(s.max_strain, s.max_strain_off_grip);
     }
 }

@@ -116,7 +116,7 @@ impl GridPipeline {
     pub fn new(device: &wgpu::Device) -> Self {
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("grid layout"),
-            entries: &[dynamic_uniform(0), storage(1, true), storage(2, true), storage(3, false), storage(4, false), storage(5, false), storage(6, true), storage(7, false)],
+            entries: &[dynamic_uniform(0), storage(1, true), storage(2, true), storage(3, false), storage(4, false), storage(5, false), storage(6, true), storage(7, false), storage(8, false)],
         });
         let m = module(device, "sim_grid.wgsl", include_str!("../../shaders/sim_grid.wgsl"));
         Self {
@@ -224,8 +224,9 @@ impl SolvePipeline {
 /// indirect dispatch size, `gather` runs over the queue (sim_layers.wgsl).
 pub struct LayerPipeline {
     layout: wgpu::BindGroupLayout,
-    /// `schedule`'s second group: the indirect dispatch size it writes (for the gather, and later
-    /// in the substep for the solve pipeline's `effector`).
+    /// The schedules' second group: the indirect dispatch sizes they write (the gather's at byte
+    /// 0, written by `schedule`, and the solve pipeline's `effector`'s at byte 12, by
+    /// `schedule_effector`).
     size_layout: wgpu::BindGroupLayout,
     mark: wgpu::ComputePipeline,
     schedule: wgpu::ComputePipeline,
@@ -303,6 +304,7 @@ pub struct SimChunk {
     _grid_slot: wgpu::Buffer,
     _grid_span: wgpu::Buffer,
     _grid_home: wgpu::Buffer,
+    _grid_overflow: wgpu::Buffer,
     _layers: [wgpu::Buffer; 4],
     _motion: wgpu::Buffer,
     _slack: wgpu::Buffer,
@@ -432,6 +434,8 @@ impl Simulator {
         let slack = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("edge slack"), size: n as u64 * cloth::EDGES as u64 * 4, usage: store, mapped_at_creation: false });
         let motion = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("step motion"), size: (n * std::mem::size_of::<StepMotion>()) as u64, usage: store, mapped_at_creation: false });
         let layer_out = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("layer separations"), size: particles * VEC4, usage: store, mapped_at_creation: false });
+        // Per cloth, whether a hash cell ever overflowed.
+        let grid_overflow = init("grid overflow flags", bytemuck::cast_slice(&vec![0u32; n]), store);
         // Each particle's hash cell when the grid was last built.
         let grid_home = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("grid home cells"), size: particles * 4, usage: store, mapped_at_creation: false });
         // The layer gather's queue, then the effector's: each particle at most once in each.
@@ -456,7 +460,7 @@ impl Simulator {
             mapped_at_creation: false,
         });
         // Ping-pong: parity k reads positions k and writes positions 1 − k.
-        let grid_bg: Vec<wgpu::BindGroup> = (0..2).map(|k| bind(dev, "grid bind group", &self.grid.layout, &[&uniform], &[&state, &pos[k], &grid_count, &grid_slot, &grid_span, &running_buf, &grid_home])).collect();
+        let grid_bg: Vec<wgpu::BindGroup> = (0..2).map(|k| bind(dev, "grid bind group", &self.grid.layout, &[&uniform], &[&state, &pos[k], &grid_count, &grid_slot, &grid_span, &running_buf, &grid_home, &grid_overflow])).collect();
         let solve_u = init(
             "solve uniform",
             bytemuck::bytes_of(&SolveUniform { passes: self.pass_count, iterations: cfg.iterations, relax_iterations: cfg.relax_iterations, _pad1: 0 }),
@@ -475,7 +479,7 @@ impl Simulator {
             })
             .collect();
         let check_bg: Vec<wgpu::BindGroup> =
-            (0..2).map(|k| bind(dev, "check bind group", &self.check.layout, &[&uniform], &[&params_buf, &state, &pos[k], &vel, &grid_count, &anchor, &running_buf])).collect();
+            (0..2).map(|k| bind(dev, "check bind group", &self.check.layout, &[&uniform], &[&params_buf, &state, &pos[k], &vel, &grid_overflow, &anchor, &running_buf])).collect();
 
         let max_steps = cfg.max_substeps(params).min(limit.unwrap_or(u32::MAX));
         let state_bytes = (n * std::mem::size_of::<InstanceState>()) as u64;
@@ -500,7 +504,8 @@ impl Simulator {
             let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("substeps") });
             {
                 let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("substeps"), timestamp_writes: None });
-                // Group 1 is read by `schedule` alone; the other pipelines leave it unused.
+                // Group 1 is written by `schedule` and `schedule_effector` alone; the other
+                // pipelines leave it unused.
                 pass.set_bind_group(1, &gather_size_bg, &[]);
                 if step == 0 {
                     // Every edge's compression slack, from the start positions, once (the first
@@ -590,6 +595,6 @@ impl Simulator {
                 break;
             }
         }
-        Ok(SimChunk { instances: n, substeps: step, pos, vel, state, _pred: pred, _anchor: anchor, _params: params_buf, _grid_count: grid_count, _grid_slot: grid_slot, _grid_span: grid_span, _grid_home: grid_home, _layers: [layer_out, layer_queue, layer_info, gather_size], _motion: motion, _slack: slack })
+        Ok(SimChunk { instances: n, substeps: step, pos, vel, state, _pred: pred, _anchor: anchor, _params: params_buf, _grid_count: grid_count, _grid_slot: grid_slot, _grid_span: grid_span, _grid_home: grid_home, _grid_overflow: grid_overflow, _layers: [layer_out, layer_queue, layer_info, gather_size], _motion: motion, _slack: slack })
     }
 }

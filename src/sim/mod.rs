@@ -11,6 +11,11 @@ use crate::cloth::{self, Material, GRID_N, PARTICLES};
 use layout::InstanceParams;
 use serde::{Deserialize, Serialize};
 
+/// Most substeps one self-collision hash grid may serve, from the substep that builds it to the
+/// last layer pass that uses it (`SimConfig::grid_substeps`): the push moves the cloth 0.15 mm a
+/// substep, and the cells leave room for [`cloth::GRID_DRIFT`] = 0.5 mm.
+pub const MAX_GRID_SUBSTEPS: u32 = 3;
+
 /// Solver and scenario settings shared by a whole batch.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -35,7 +40,8 @@ pub struct SimConfig {
     /// Layer passes between rebuilds of the self-collision hash grid (and of the list of
     /// particles whose neighbourhood holds another layer). In between, each particle looks around
     /// the cell it was in at the rebuild: [`cloth::HASH_CELL`] leaves room for layers to drift
-    /// [`cloth::GRID_DRIFT`] between rebuilds. 1 rebuilds on every layer pass.
+    /// [`cloth::GRID_DRIFT`] between rebuilds. 1 rebuilds on every layer pass; a grid may serve at
+    /// most [`MAX_GRID_SUBSTEPS`] substeps (`grid_substeps`).
     pub layer_grid_interval: u32,
     /// A cloth has settled when no particle moved faster than this, on average, since the
     /// previous check, m/s.
@@ -89,8 +95,10 @@ impl SimConfig {
         if self.self_collision_interval == 0 || self.self_collision_interval > 100 {
             return bad("self_collision_interval must be within 1..100 substeps");
         }
-        if self.layer_grid_interval == 0 || self.layer_grid_interval > 16 {
-            return bad("layer_grid_interval must be within 1..16 layer passes");
+        // A grid built at a layer pass serves until its last one, `grid_substeps()` later: its
+        // cells leave room for `cloth::GRID_DRIFT` of drift, which the push covers in three.
+        if !(1..=MAX_GRID_SUBSTEPS).contains(&self.layer_grid_interval) || self.grid_substeps() > MAX_GRID_SUBSTEPS {
+            return bad("layer_grid_interval must be at least 1, and a hash grid may serve at most 3 substeps: (layer_grid_interval − 1) × self_collision_interval + 1");
         }
         if !(self.settle_speed.is_finite() && self.settle_speed > 0.0) {
             return bad("settle_speed must be > 0 m/s");
@@ -120,6 +128,11 @@ impl SimConfig {
     /// Whether substep `step` (0-based) resolves self-collisions.
     pub fn collides(&self, step: u32) -> bool {
         step.is_multiple_of(self.self_collision_interval)
+    }
+
+    /// Substeps from a grid rebuild to the end of the last layer pass that uses that grid.
+    pub fn grid_substeps(&self) -> u32 {
+        (self.layer_grid_interval - 1) * self.self_collision_interval + 1
     }
 
     /// Whether substep `step` rebuilds the self-collision hash grid before its layer pass.
@@ -181,9 +194,17 @@ mod tests {
     /// `layer_grid_interval`-th layer pass, never on a substep without one.
     #[test]
     fn grid_rebuilds_follow_the_layer_passes() {
-        let cfg = SimConfig { self_collision_interval: 2, layer_grid_interval: 3, ..SimConfig::default() };
+        let cfg = SimConfig { self_collision_interval: 3, layer_grid_interval: 1, ..SimConfig::default() };
+        assert!(cfg.validate().is_ok());
         let rebuilds: Vec<u32> = (0..20).filter(|&s| cfg.rebuilds_grid(s)).collect();
-        assert_eq!(rebuilds, [0, 6, 12, 18]);
+        assert_eq!(rebuilds, [0, 3, 6, 9, 12, 15, 18]);
+        // Kept longer than the cells' margin allows: refused.
+        assert!(SimConfig { self_collision_interval: 2, layer_grid_interval: 2, ..SimConfig::default() }.validate().is_ok());
+        assert!(SimConfig { self_collision_interval: 2, layer_grid_interval: 3, ..SimConfig::default() }.validate().is_err());
+        assert!(SimConfig { layer_grid_interval: 4, ..SimConfig::default() }.validate().is_err());
+        let cfg = SimConfig::default();
+        let rebuilds: Vec<u32> = (0..10).filter(|&s| cfg.rebuilds_grid(s)).collect();
+        assert_eq!(rebuilds, [0, 3, 6, 9]);
         assert!(rebuilds.iter().all(|&s| cfg.collides(s)));
         let every = SimConfig { layer_grid_interval: 1, ..SimConfig::default() };
         assert!((0..20).all(|s| every.rebuilds_grid(s) == every.collides(s)));
