@@ -308,7 +308,7 @@ fn collide(@builtin(global_invocation_id) gid: vec3<u32>) {
     let separation = layer.w;
     let layered = dot(nrm, nrm) > 0.5;
     if layered {
-        dx += nrm * (prm.relaxation * separation);
+        dx += nrm * (select(prm.relaxation, prm.settle_relaxation, m.settling != 0u) * separation);
     }
 
     var pn = qi + dx;

@@ -37,6 +37,11 @@ impl Config {
             map.insert("settle_dt".into(), dt);
         }
         map.entry("relax_iterations").or_insert(serde_json::json!(0));
+        // Recorded when the layers were pushed apart alike throughout.
+        if !map.contains_key("settle_relaxation") {
+            let r = map.get("relaxation").cloned().unwrap_or_else(|| serde_json::json!(crate::sim::SimConfig::default().relaxation));
+            map.insert("settle_relaxation".into(), r);
+        }
         // Recorded when the hash grid was rebuilt on every layer pass (its cells were narrower then,
         // 4.5 mm against 5.25: this is the closest the solver comes to what it was).
         map.entry("layer_grid_interval").or_insert(serde_json::json!(1));
@@ -79,21 +84,23 @@ mod tests {
         assert_eq!(Config::from_json(&serde_json::to_value(&cfg).unwrap()).unwrap(), cfg);
     }
 
-    /// A manifest written before `settle_dt`, `relax_iterations` and `layer_grid_interval` existed
-    /// loads with the solver settings of its time: one substep length, no relaxation, the grid
-    /// rebuilt on every layer pass. (Not the same bits as then: the hash cells and the effector
+    /// A manifest written before `settle_dt`, `relax_iterations`, `layer_grid_interval` and
+    /// `settle_relaxation` existed loads with the solver settings of its time: one substep length,
+    /// no relaxation, the grid rebuilt on every layer pass, one layer relaxation throughout. (Not the same bits as then: the hash cells and the effector
     /// contact have changed since.) Recorded values are kept.
     #[test]
     fn configs_recorded_before_the_newer_keys_load_with_the_settings_of_their_time() {
         let cfg = Config::default();
-        assert!(cfg.sim.settle_dt != cfg.sim.dt && cfg.sim.relax_iterations != 0 && cfg.sim.layer_grid_interval != 1);
+        assert!(cfg.sim.settle_dt != cfg.sim.dt && cfg.sim.relax_iterations != 0 && cfg.sim.layer_grid_interval != 1 && cfg.sim.settle_relaxation != cfg.sim.relaxation);
         let mut old = serde_json::to_value(&cfg).unwrap();
         let map = old.as_object_mut().unwrap();
         map.remove("settle_dt");
         map.remove("relax_iterations");
         map.remove("layer_grid_interval");
+        map.remove("settle_relaxation");
         let back = Config::from_json(&old).unwrap();
         assert_eq!((back.sim.settle_dt, back.sim.relax_iterations, back.sim.layer_grid_interval), (cfg.sim.dt, 0, 1));
+        assert_eq!(back.sim.settle_relaxation, cfg.sim.relaxation);
     }
 
     #[test]

@@ -385,9 +385,11 @@ fn settled_cloth_has_rest_strain_under_one_percent() {
     }
 }
 
-/// After settling, the layers of a fold do not cross.
+/// After settling, the layers of a fold do not cross: none of these 16 pushes (seed 4). Not a
+/// guarantee for every push: over 1280 pushes of seeds 1–3, 52 still end with crossing layers
+/// (README, known limitations); before the gentler layer push while settling 90 did, and one of
+/// these 16.
 #[test]
-#[ignore = "open: about 7 % of settled pushes have crossing layers (README, known limitations)"]
 fn settled_folds_do_not_interpenetrate() {
     for (k, x) in settled_pushes(&SimConfig::default()).iter().enumerate() {
         assert_eq!(mesh::self_intersections(x), 0, "instance {k} interpenetrates");

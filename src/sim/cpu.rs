@@ -329,7 +329,8 @@ pub fn collide_particle(prm: &InstanceParams, x: &[[f32; 4]], q: &[[f32; 4]], ce
     }
     let separation = lift[0] - lift[1];
     if let Some(nrm) = nrm {
-        dx += nrm * (prm.relaxation * separation);
+        let relaxation = if settling(prm, step, dt) { prm.settle_relaxation } else { prm.relaxation };
+        dx += nrm * (relaxation * separation);
     }
 
     let mut pn = qi + dx;

@@ -86,7 +86,9 @@ gpu_struct! {
         pub grip_y: f32,
         /// Substep length once the effector has lifted (the motion's is `StepUniform::dt`), s.
         pub settle_dt: f32,
-        pub _pad1: f32,
+        /// Relaxation of the layer-separation push once the effector has lifted (layer friction
+        /// keeps `relaxation`).
+        pub settle_relaxation: f32,
         pub _pad2: f32,
     }
 }

@@ -30,6 +30,12 @@ pub struct SimConfig {
     /// Relaxation of the layer-separation gather (several particles of another layer may push one
     /// particle at once); stable below ~0.5.
     pub relaxation: f32,
+    /// The same for the separation push once the effector has lifted and the layers settle onto
+    /// each other (layer friction keeps `relaxation`): pushing them apart by 35 % of their overlap
+    /// a substep kept them bouncing, crossing and unsettled (over 1280 pushes of seeds 1–3, 0.35
+    /// → 0.1: 90 → 52 cloths with crossing layers, 1007 → 1098 settled, 1233 → 1249 corners
+    /// within 5 mm; 0.03: 123 crossing, 0: 655).
+    pub settle_relaxation: f32,
     /// Substeps between speed/health checks (the settle test).
     pub check_interval: u32,
     /// Layers are kept apart on every this many substeps (the costliest part of a substep). Every
@@ -62,6 +68,7 @@ impl Default for SimConfig {
             settle_dt: 0.002,
             iterations: 1,
             relaxation: 0.35,
+            settle_relaxation: 0.1,
             check_interval: 8,
             self_collision_interval: 1,
             layer_grid_interval: 3,
@@ -85,6 +92,9 @@ impl SimConfig {
         }
         if !(self.relaxation.is_finite() && self.relaxation > 0.0 && self.relaxation <= 1.0) {
             return bad("relaxation must be within (0, 1]");
+        }
+        if !(self.settle_relaxation.is_finite() && self.settle_relaxation > 0.0 && self.settle_relaxation <= 1.0) {
+            return bad("settle_relaxation must be within (0, 1]");
         }
         if self.iterations == 0 || self.iterations > 32 {
             return bad("iterations must be within 1..32");

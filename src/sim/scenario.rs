@@ -185,7 +185,7 @@ impl Push {
             grip_x: self.start[0],
             grip_y: self.start[1],
             settle_dt: sim.settle_dt,
-            _pad1: 0.0,
+            settle_relaxation: sim.settle_relaxation,
             _pad2: 0.0,
         }
     }
