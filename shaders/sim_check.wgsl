@@ -46,22 +46,16 @@ fn check(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index)
         let xi = x4.xyz;
         m.x = max(m.x, length(xi - anchor[base + p].xyz) / elapsed);
         anchor[base + p] = x4;
-        let grip_i = c.w > 0.5 && length(xi - c.xyz) < GRIP_ZONE;
-        for (var e = 0u; e < 2u; e++) {
-            var more = p % GRID_N + 1u < GRID_N;
-            var o = p + 1u;
-            if e == 1u {
-                more = p / GRID_N + 1u < GRID_N;
-                o = p + GRID_N;
-            }
-            if more {
-                let y = pos[base + o].xyz;
-                let strain = length(xi - y) / CELL - 1.0;
-                m.y = max(m.y, strain);
-                if !(grip_i || (c.w > 0.5 && length(y - c.xyz) < GRIP_ZONE)) {
-                    off_grip = max(off_grip, strain);
-                }
-            }
+        let grip_i = at_grip(xi, c);
+        if p % GRID_N + 1u < GRID_N {
+            let e = edge_strains(xi, pos[base + p + 1u].xyz, grip_i, c);
+            m.y = max(m.y, e.x);
+            off_grip = max(off_grip, e.y);
+        }
+        if p / GRID_N + 1u < GRID_N {
+            let e = edge_strains(xi, pos[base + p + GRID_N].xyz, grip_i, c);
+            m.y = max(m.y, e.x);
+            off_grip = max(off_grip, e.y);
         }
         m.z = max(m.z, rest_height(prm, p) - xi.z);
         if c.w > 0.5 {
@@ -115,4 +109,17 @@ fn check(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index)
         st.done_step = step_u.step;
     }
     state[inst] = st;
+}
+
+// Whether `x` is at the grip: within GRIP_ZONE of the effector's centre while it is in play
+// (`c.w`).
+fn at_grip(x: vec3<f32>, c: vec4<f32>) -> bool {
+    return c.w > 0.5 && length(x - c.xyz) < GRIP_ZONE;
+}
+
+// The strain of the structural edge from `xi` to `y`, and the same where neither end is at the
+// grip, else 0 (`grip_i`: whether `xi` is).
+fn edge_strains(xi: vec3<f32>, y: vec3<f32>, grip_i: bool, c: vec4<f32>) -> vec2<f32> {
+    let strain = length(xi - y) / CELL - 1.0;
+    return vec2<f32>(strain, select(strain, 0.0, grip_i || at_grip(y, c)));
 }

@@ -355,7 +355,9 @@ pub fn collide_particle(prm: &InstanceParams, x: &[[f32; 4]], q: &[[f32; 4]], ce
     // 7. Effector, against the (up to six) triangles that contain this particle.
     let (c0, _) = effector_at(prm, step_time(prm, s0, step, dt));
     let (c1, active) = effector_at(prm, step_time(prm, s0, step + 1, dt));
-    if active && (qi - c1).length() < EFFECTOR_REACH {
+    // The particles the GPU's `collide` queues for its `effector` kernel.
+    let near_effector = active && (qi - c1).length() < EFFECTOR_REACH;
+    if near_effector {
         let mut push = Vec3::ZERO;
         let mut count = 0u32;
         let mut grip = 0.0f32;
@@ -421,7 +423,7 @@ pub fn collide_particle(prm: &InstanceParams, x: &[[f32; 4]], q: &[[f32; 4]], ce
     // Near the effector: never deeper in the sphere than the pressed particle under it, whatever
     // the triangles and the layers did (where a crumple wraps the sphere the triangles' pushes
     // cancel, and layer friction holds the particle where it was).
-    if active && (qi - c1).length() < EFFECTOR_REACH {
+    if near_effector {
         let out = pn - c1;
         let ol = out.length();
         let floor_dist = EFFECTOR_RADIUS + prm.thickness - prm.press_depth;

@@ -242,7 +242,7 @@ impl LayerPipeline {
         entries.extend((9..=11).map(|b| storage(b, false)));
         entries.push(storage(12, true));
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("layer layout"), entries: &entries });
-        let size_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("layer gather size layout"), entries: &[storage(0, false)] });
+        let size_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("dispatch sizes layout"), entries: &[storage(0, false)] });
         let m = module(device, "sim_layers.wgsl", include_str!("../../shaders/sim_layers.wgsl"));
         Self {
             mark: pipeline(device, "layer mark", &layout, &m, "mark"),
@@ -434,8 +434,8 @@ impl Simulator {
         let slack = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("edge slack"), size: n as u64 * cloth::EDGES as u64 * 4, usage: store, mapped_at_creation: false });
         let motion = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("step motion"), size: (n * std::mem::size_of::<StepMotion>()) as u64, usage: store, mapped_at_creation: false });
         let layer_out = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("layer separations"), size: particles * VEC4, usage: store, mapped_at_creation: false });
-        // Per cloth, whether a hash cell ever overflowed.
-        let grid_overflow = init("grid overflow flags", bytemuck::cast_slice(&vec![0u32; n]), store);
+        // Per cloth, whether a hash cell ever overflowed (wgpu zero-initialises it).
+        let grid_overflow = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("grid overflow flags"), size: n as u64 * 4, usage: store, mapped_at_creation: false });
         // Each particle's hash cell when the grid was last built.
         let grid_home = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("grid home cells"), size: particles * 4, usage: store, mapped_at_creation: false });
         // The layer gather's queue, then the effector's: each particle at most once in each.
@@ -445,7 +445,7 @@ impl Simulator {
         let layer_info = init("queue info", bytemuck::cast_slice(&[0u32; 4]), store);
         let gather_size = init("gather and effector sizes", bytemuck::cast_slice(&[0u32; 6]), store | wgpu::BufferUsages::INDIRECT);
         let gather_size_bg = dev.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("layer gather size bind group"),
+            label: Some("dispatch sizes bind group"),
             layout: &self.layers.size_layout,
             entries: &[wgpu::BindGroupEntry { binding: 0, resource: gather_size.as_entire_binding() }],
         });
