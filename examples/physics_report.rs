@@ -35,6 +35,10 @@ fn main() {
     let mean = |v: &Vec<f32>| v.iter().sum::<f32>() / v.len() as f32;
     let median = |v: &Vec<f32>| { let mut s = v.clone(); s.sort_by(f32::total_cmp); s[s.len() / 2] };
     let within = |v: &Vec<f32>, mm: f32| v.iter().filter(|&&e| e <= mm).count();
+    let settle: Vec<u32> = pushes.iter().zip(&params).zip(&out.states).map(|((_, p), s)| s.done_step - cloth_gpu::sim::scenario::settle_step(p, cfg.dt)).collect();
+    let mut hist = [0u32; 11];
+    for &s in &settle { hist[(s as usize / 20).min(10)] += 1; }
+    eprintln!("settle substeps mean {:.1}, histogram per 20: {hist:?}", settle.iter().sum::<u32>() as f64 / count as f64);
     let active = out.states.iter().map(|s| s.done_step as f64).sum::<f64>() / count as f64;
     println!("MEAN corner err {:.1} mm (within 5 mm: {}, 1 cm: {}), far drift {:.1} mm, rest strain {:.2}% (median {:.2}, max {:.2}, under 1%: {}), compression median {:.2}% max {:.2}%, intersecting {si}/{count}, settled {st}/{count}, substeps {} (mean active {active:.0}), wall {wall:.1} s",
         mean(&ce), within(&ce, 5.0), within(&ce, 10.0), mean(&fe), mean(&rs), median(&rs), rs.iter().cloned().fold(0.0, f32::max), rs.iter().filter(|&&r| r < 1.0).count(), median(&cs), cs.iter().cloned().fold(0.0, f32::max), out.substeps);

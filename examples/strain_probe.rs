@@ -62,9 +62,14 @@ fn main() {
         println!("after pass {k} (kind {}) {:.2}%", pass.kind, strain(&q) * 100.0);
     }
     let mut nx = x.clone();
-    // The hash cells the layer pass looks around: rebuilt on this substep or kept from the last.
-    let cells: Vec<(i32, i32)> = if cfg.rebuilds_grid(b.step) { x.iter().map(|&p| cpu::hash_cell(v3(p))).collect() } else { b.grid_cells.clone() };
-    for p in 0..PARTICLES { nx[p as usize] = cpu::collide_particle(prm, x, &q, &cells, p, b.step, dt, cfg.collides(b.step)).0; }
+    // The layer candidates: listed on this substep or kept from the last rebuild.
+    let lists: Vec<Vec<u16>> = if cfg.rebuilds_grid(b.step) {
+        let cells: Vec<(i32, i32)> = x.iter().map(|&p| cpu::hash_cell(v3(p))).collect();
+        (0..PARTICLES).map(|p| cpu::layer_candidates(x, &cells, p).0).collect()
+    } else {
+        b.layer_lists[..PARTICLES as usize].to_vec()
+    };
+    for p in 0..PARTICLES { nx[p as usize] = cpu::collide_particle(prm, x, &q, &lists[p as usize], p, b.step, dt, cfg.collides(b.step)).0; }
     println!("after contacts {:.2}%", strain(&nx) * 100.0);
     for p in [ea, eb] {
         let d = v3(nx[p as usize]) - v3(q[p as usize]);

@@ -1,8 +1,9 @@
 // Layer separation for one substep, between the constraint passes and `collide` (sim_solve.wgsl):
 // `mark` queues the particles whose neighbourhood holds another layer, `schedule` sizes an indirect
-// dispatch to the queue, and `gather` runs the layer gather on the queued particles only. `mark`
-// and `schedule` run when the hash grid is rebuilt (sim_grid.wgsl); the queue and its dispatch
-// size are kept until the next rebuild, as the grid is, and `gather` runs on every layer pass.
+// dispatch to the queue, and the layer gather runs on the queued particles only. `mark`,
+// `schedule` and `gather_build` (which lists each queued particle's candidates) run when the hash
+// grid is rebuilt (sim_grid.wgsl); the queue, its dispatch size and the lists are kept until the
+// next rebuild, as the grid is, and `gather` runs on the other layer passes.
 // Queued particles are packed, so the SIMD lanes of a CPU adapter (and the warps of a GPU) are not
 // spent waiting on the ~85 % of particles a flat or single-layer neighbourhood lets skip it. Each
 // particle's result depends only on its own gather, so the queue's order (set by atomics) changes
@@ -20,6 +21,11 @@
 @group(0) @binding(8) var<storage, read> running: array<u32>;
 // Each particle's cell when the grid was built (sim_grid.wgsl).
 @group(0) @binding(12) var<storage, read> grid_home: array<u32>;
+// Per gather queue slot, the layer candidates `gather_build` listed (LAYER_LIST_WORDS words: the
+// count, then the particle indices, two to a word).
+@group(0) @binding(13) var<storage, read_write> layer_list: array<u32>;
+// Per cloth, 1 once a hash cell or a layer list had more particles than room (sim_grid.wgsl).
+@group(0) @binding(14) var<storage, read_write> grid_overflow: array<u32>;
 // Per particle: the surface normal in xyz and the separation along it in w, m; all zero where no
 // gather ran (read by sim_solve.wgsl's `collide` and `effector`).
 @group(0) @binding(9) var<storage, read_write> layer_out: array<vec4<f32>>;
@@ -76,12 +82,14 @@ fn home_cell(g: u32) -> vec2<i32> {
     return vec2<i32>(i32(c % HASH_DIM), i32(c / HASH_DIM));
 }
 
-// Keep other layers `self_distance` away along this particle's normal, looking in the 3×3 hash
-// cells around the one it was in when the grid was built, on the side where they were at the start of the substep (so a layer cannot be
-// pushed through); the deepest intrusion from each side counts (a max, so the grid's order
-// cannot change the result).
+// At a grid rebuild: lists the particles of other layers in the 3×3 hash cells around the one this
+// particle is in that lie within a cell sideways (at the start of the substep), then gathers over
+// that list as `gather` does. Until the next rebuild `gather` tests these only: a layer within
+// reach then is one of them as long as neither particle of a pair drifted more than GRID_DRIFT
+// (the argument that sizes the cells), and the list is a few particles where the cells hold ~40,
+// most of them this particle's own grid neighbours. Mirrors cpu.rs::layer_candidates.
 @compute @workgroup_size(PARTICLE_THREADS)
-fn gather(@builtin(global_invocation_id) gid: vec3<u32>) {
+fn gather_build(@builtin(global_invocation_id) gid: vec3<u32>) {
     if gid.x >= atomicLoad(&queue_info[1]) {
         return;
     }
@@ -89,21 +97,12 @@ fn gather(@builtin(global_invocation_id) gid: vec3<u32>) {
     let inst = g / PARTICLES;
     let p = g % PARTICLES;
     let base = inst * PARTICLES;
-    let prm = params[inst];
-    let xi = pos_in[g].xyz;
-    let qi = pred[g].xyz;
+    let xi = pos_in[g].xy;
     let i = i32(p % GRID_N);
     let j = i32(p / GRID_N);
-    let nrm4 = surface_normal(base, i, j);
-    if nrm4.w < 0.5 {
-        // The queue outlives this substep: clear what an earlier one left.
-        layer_out[g] = vec4<f32>(0.0);
-        return;
-    }
-    let nrm = nrm4.xyz;
     let home = home_cell(g);
-    var lift_up = 0.0;
-    var lift_down = 0.0;
+    let list = gid.x * LAYER_LIST_WORDS;
+    var n = 0u;
     for (var oy = -1; oy <= 1; oy++) {
         for (var ox = -1; ox <= 1; ox++) {
             let cell = cell_index(inst, wrap_cell(home + vec2<i32>(ox, oy)));
@@ -115,25 +114,77 @@ fn gather(@builtin(global_invocation_id) gid: vec3<u32>) {
                 if abs(oi - i) <= SELF_EXCLUDE && abs(oj - j) <= SELF_EXCLUDE {
                     continue;
                 }
-                let d = qi - pred[base + o].xyz;
-                let h = dot(d, nrm);
-                if length(d - nrm * h) >= LAYER_REACH {
+                let d = xi - pos_in[base + o].xy;
+                if d.x * d.x + d.y * d.y >= HASH_CELL * HASH_CELL {
                     continue;
                 }
-                let h0 = dot(xi - pos_in[base + o].xyz, nrm);
-                var above = h >= 0.0;
-                if h0 != 0.0 {
-                    above = h0 > 0.0;
+                if n < LAYER_LIST_CAPACITY {
+                    let w = list + 1u + n / 2u;
+                    if n % 2u == 0u {
+                        layer_list[w] = o;
+                    } else {
+                        layer_list[w] |= o << 16u;
+                    }
                 }
-                if above {
-                    lift_up = max(lift_up, prm.self_distance - h);
-                } else {
-                    lift_down = max(lift_down, prm.self_distance + h);
-                }
+                n++;
             }
         }
     }
-    layer_out[g] = vec4<f32>(nrm, lift_up - lift_down);
+    if n > LAYER_LIST_CAPACITY {
+        grid_overflow[inst] = 1u;
+    }
+    layer_list[list] = min(n, LAYER_LIST_CAPACITY);
+    gather_listed(gid.x, g);
+}
+
+@compute @workgroup_size(PARTICLE_THREADS)
+fn gather(@builtin(global_invocation_id) gid: vec3<u32>) {
+    if gid.x >= atomicLoad(&queue_info[1]) {
+        return;
+    }
+    gather_listed(gid.x, queue[gid.x]);
+}
+
+// Keep other layers `self_distance` away along this particle's normal: the candidates listed for
+// queue slot k at the last rebuild, on the side where they were at the start of the substep (so a
+// layer cannot be pushed through); the deepest intrusion from each side counts (a max, so the
+// list's order cannot change the result).
+fn gather_listed(k: u32, g: u32) {
+    let inst = g / PARTICLES;
+    let p = g % PARTICLES;
+    let base = inst * PARTICLES;
+    let nrm4 = surface_normal(base, i32(p % GRID_N), i32(p / GRID_N));
+    if nrm4.w < 0.5 {
+        // The queue outlives this substep: clear what an earlier one left.
+        layer_out[g] = vec4<f32>(0.0);
+        return;
+    }
+    let nrm = nrm4.xyz;
+    let self_distance = params[inst].self_distance;
+    let xi = pos_in[g].xyz;
+    let qi = pred[g].xyz;
+    let list = k * LAYER_LIST_WORDS;
+    let n = layer_list[list];
+    var lift = vec2<f32>(0.0); // deepest intrusion from the +normal and the −normal side
+    for (var s = 0u; s < n; s++) {
+        let o = base + ((layer_list[list + 1u + s / 2u] >> (16u * (s % 2u))) & 0xffffu);
+        let d = qi - pred[o].xyz;
+        let h = dot(d, nrm);
+        if length(d - nrm * h) >= LAYER_REACH {
+            continue;
+        }
+        let h0 = dot(xi - pos_in[o].xyz, nrm);
+        var above = h >= 0.0;
+        if h0 != 0.0 {
+            above = h0 > 0.0;
+        }
+        if above {
+            lift.x = max(lift.x, self_distance - h);
+        } else {
+            lift.y = max(lift.y, self_distance + h);
+        }
+    }
+    layer_out[g] = vec4<f32>(nrm, lift.x - lift.y);
 }
 
 // Whether every particle in the 3×3 hash cells around `home` is within SELF_EXCLUDE grid steps of

@@ -419,3 +419,24 @@ fn bench_sim_rows_carry_the_documented_keys() {
     assert!(gpu.mean_substeps <= gpu.substeps as f64 && gpu.mean_substeps > gpu.substeps as f64 - submit, "{} of {}", gpu.mean_substeps, gpu.substeps);
     assert!((gpu.particle_substeps_per_s - gpu.particles as f64 * gpu.mean_substeps / gpu.wall_s).abs() < 1e-6 * gpu.particle_substeps_per_s);
 }
+
+/// A long push folds the corner over the cloth: through the push, the fold and the settle the GPU
+/// must follow the CPU reference's layer tests (the candidates listed at each grid rebuild and kept
+/// between them), not only over the first 200 substeps.
+#[test]
+fn gpu_matches_cpu_reference_through_a_fold_and_the_settle() {
+    let ctx = ctx();
+    let cfg = SimConfig::default();
+    let (pushes, all) = cfg.reference_batch(1, 0..64);
+    let k = (0..64).max_by(|&a, &b| pushes[a].distance.total_cmp(&pushes[b].distance)).unwrap();
+    let params = vec![all[k]];
+    let gpu = Simulator::new(&ctx).run(&ctx, &cfg, &params, &mut |_| {}).unwrap();
+    let mut cpu = cpu::CpuBatch::new(params.clone());
+    let mut layered = 0;
+    cpu.run_to_end_watching(&cfg, cfg.max_substeps(&params), &mut |b| layered = layered.max(b.layer_lists.iter().filter(|l| !l.is_empty()).count()));
+    assert!(layered > 50, "the push must fold the cloth onto itself ({layered} particles with layer candidates at most)");
+    assert_eq!(gpu.states[0].done_step, cpu.states[0].done_step, "GPU {:?}\nCPU {:?}", gpu.states[0], cpu.states[0]);
+    let diff = max_abs_diff(&gpu.positions, &cpu.positions);
+    eprintln!("push of {:.1} mm: max |GPU − CPU| at the end {diff:e} m, {layered} particles with layer candidates", pushes[k].distance * 1e3);
+    assert!(diff < TOLERANCE_M, "GPU and CPU differ by {diff} m");
+}

@@ -40,6 +40,15 @@ pub const HASH_DIM: u32 = 24;
 /// particles left out are then chosen by the GPU's atomic order, and the run is no longer
 /// guaranteed to be bit-reproducible.
 pub const HASH_CAPACITY: u32 = 24;
+/// Layer candidates one particle keeps between grid rebuilds: the particles of other layers
+/// within one hash cell sideways when the grid was built (typically 1–8; at most 32 over every
+/// rebuild of 100 pushes of seed 1, more than 30 three times). The layer passes until the next
+/// rebuild test these only, instead of scanning the 3×3 cells (about 40 particles, most of them
+/// its own grid neighbours). More than this is reported as overflow, as for a hash cell.
+pub const LAYER_LIST_CAPACITY: u32 = 38;
+/// 32-bit words per layer list: its length, then its particle indices two to a word (16 bits
+/// each: a cloth's index fits).
+pub const LAYER_LIST_WORDS: u32 = 1 + LAYER_LIST_CAPACITY.div_ceil(2);
 
 /// Distance-constraint families as (di, dj, kind): an edge joins particle (i, j) to
 /// (i + di, j + dj). Kind 0 = stretch (structural edges), 1 = shear (both cell diagonals),
@@ -295,6 +304,8 @@ pub fn wgsl_constants() -> String {
     c("HASH_DIM", format!("{HASH_DIM}u"));
     c("HASH_CELLS", format!("{}u", HASH_DIM * HASH_DIM));
     c("HASH_CAPACITY", format!("{HASH_CAPACITY}u"));
+    c("LAYER_LIST_CAPACITY", format!("{LAYER_LIST_CAPACITY}u"));
+    c("LAYER_LIST_WORDS", format!("{LAYER_LIST_WORDS}u"));
     c("EDGES", format!("{EDGES}u"));
     // A function with a switch rather than a const array: a dynamically indexed const array
     // becomes a per-invocation scratch copy on some drivers (llvmpipe among them), which is slow.

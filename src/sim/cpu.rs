@@ -291,12 +291,40 @@ pub fn settling(prm: &InstanceParams, step: u32, dt: f32) -> bool {
     step >= super::scenario::settle_step(prm, dt)
 }
 
+/// The particles whose layers particle `p` tests until the next grid rebuild
+/// (sim_layers.wgsl's `gather_build`): those in the 3×3 hash cells around its own (`cells`, each
+/// particle's at the rebuild) that are not within SELF_EXCLUDE grid steps and lie less than one
+/// hash cell from it sideways at the start of the rebuilding substep (`x`), at most
+/// LAYER_LIST_CAPACITY of them; and whether there were more. In index order (the GPU's order is
+/// its atomics', which the gather's max makes irrelevant).
+pub fn layer_candidates(x: &[[f32; 4]], cells: &[(i32, i32)], p: u32) -> (Vec<u16>, bool) {
+    let (i, j) = ((p % GRID_N) as i32, (p / GRID_N) as i32);
+    let xi = x[p as usize];
+    let mut list = Vec::new();
+    for o in 0..PARTICLES {
+        let (oi, oj) = ((o % GRID_N) as i32, (o / GRID_N) as i32);
+        if (oi - i).abs() <= SELF_EXCLUDE && (oj - j).abs() <= SELF_EXCLUDE {
+            continue;
+        }
+        if !cells_adjacent(cells[p as usize], cells[o as usize]) {
+            continue;
+        }
+        let (dx, dy) = (xi[0] - x[o as usize][0], xi[1] - x[o as usize][1]);
+        if dx * dx + dy * dy < HASH_CELL * HASH_CELL {
+            list.push(o as u16);
+        }
+    }
+    let overflow = list.len() > cloth::LAYER_LIST_CAPACITY as usize;
+    list.truncate(cloth::LAYER_LIST_CAPACITY as usize);
+    (list, overflow)
+}
+
 /// Steps 4–7: everything after the constraint passes, for one particle: the effector tether, layer
 /// separation, table and effector contact, velocity. `x` holds the instance's positions at the
-/// start of the substep, `q` its positions after the constraint passes, `cells` each particle's
-/// hash cell at the latest grid rebuild (layers are looked for around them); `step` substeps are
-/// done.
-pub fn collide_particle(prm: &InstanceParams, x: &[[f32; 4]], q: &[[f32; 4]], cells: &[(i32, i32)], p: u32, step: u32, dt: f32, collide: bool) -> ([f32; 4], [f32; 4]) {
+/// start of the substep, `q` its positions after the constraint passes, `candidates` the
+/// particles whose layers it tests (its [`layer_candidates`] at the latest grid rebuild); `step`
+/// substeps are done.
+pub fn collide_particle(prm: &InstanceParams, x: &[[f32; 4]], q: &[[f32; 4]], candidates: &[u16], p: u32, step: u32, dt: f32, collide: bool) -> ([f32; 4], [f32; 4]) {
     let s0 = settle_step(prm, dt);
     let qv = |k: u32| v3(q[k as usize]);
     let xi = v3(x[p as usize]);
@@ -313,15 +341,8 @@ pub fn collide_particle(prm: &InstanceParams, x: &[[f32; 4]], q: &[[f32; 4]], ce
     let nrm = if collide { surface_normal(&qv, i, j) } else { None };
     let mut lift = [0.0f32; 2]; // deepest intrusion from the +normal and the −normal side
     if let Some(nrm) = nrm {
-        let home = cells[p as usize];
-        for o in 0..PARTICLES {
-            let (oi, oj) = ((o % GRID_N) as i32, (o / GRID_N) as i32);
-            if (oi - i).abs() <= SELF_EXCLUDE && (oj - j).abs() <= SELF_EXCLUDE {
-                continue;
-            }
-            if !cells_adjacent(home, cells[o as usize]) {
-                continue;
-            }
+        for &o in candidates {
+            let o = o as u32;
             if let Some((side, depth)) = layer_intrusion(prm, nrm, qi, xi, qv(o), v3(x[o as usize])) {
                 lift[side] = lift[side].max(depth);
             }
@@ -523,9 +544,12 @@ pub struct CpuBatch {
     /// Positions at the start of the motion (compression is measured against them).
     pub start: Vec<[f32; 4]>,
     pub states: Vec<InstanceState>,
-    /// Each particle's self-collision hash cell at the latest grid rebuild
-    /// (`SimConfig::rebuilds_grid`): layers are looked for around it until the next.
-    pub grid_cells: Vec<(i32, i32)>,
+    /// Each particle's [`layer_candidates`] at the latest grid rebuild
+    /// (`SimConfig::rebuilds_grid`): its layer tests until the next.
+    pub layer_lists: Vec<Vec<u16>>,
+    /// Per instance, whether a layer list ever had more candidates than room (reported at the
+    /// next check as `hash_overflow`, as the GPU does).
+    pub list_overflow: Vec<bool>,
     pub step: u32,
 }
 
@@ -539,8 +563,10 @@ impl CpuBatch {
     pub fn with_positions(params: Vec<InstanceParams>, positions: Vec<[f32; 4]>) -> Self {
         let velocities = vec![[0.0; 4]; params.len() * PARTICLES as usize];
         let states = vec![InstanceState::default(); params.len()];
-        let grid_cells = positions.iter().map(|&x| hash_cell(v3(x))).collect();
-        Self { params, anchors: positions.clone(), start: positions.clone(), positions, velocities, states, grid_cells, step: 0 }
+        // Substep 0 rebuilds them (as the GPU, whose lists start empty).
+        let layer_lists = vec![Vec::new(); positions.len()];
+        let list_overflow = vec![false; params.len()];
+        Self { params, anchors: positions.clone(), start: positions.clone(), positions, velocities, states, layer_lists, list_overflow, step: 0 }
     }
 
     /// Advances every unfinished instance by one substep (`cfg.iterations` sweeps over the
@@ -559,8 +585,12 @@ impl CpuBatch {
             }
             let range = k * np..(k + 1) * np;
             if rebuild {
-                for (c, &x) in self.grid_cells[range.clone()].iter_mut().zip(&self.positions[range.clone()]) {
-                    *c = hash_cell(v3(x));
+                let x = &self.positions[range.clone()];
+                let cells: Vec<(i32, i32)> = x.iter().map(|&p| hash_cell(v3(p))).collect();
+                for p in 0..PARTICLES {
+                    let (list, overflow) = layer_candidates(x, &cells, p);
+                    self.layer_lists[k * np + p as usize] = list;
+                    self.list_overflow[k] |= overflow;
                 }
             }
             let (x, v, x0) = (&self.positions[range.clone()], &self.velocities[range.clone()], &self.start[range.clone()]);
@@ -588,7 +618,7 @@ impl CpuBatch {
             }
             // 4–7. Contacts.
             for p in 0..PARTICLES {
-                let (a, b) = collide_particle(prm, x, &q, &self.grid_cells[range.clone()], p, self.step, dt, collide);
+                let (a, b) = collide_particle(prm, x, &q, &self.layer_lists[k * np + p as usize], p, self.step, dt, collide);
                 nx[k * np + p as usize] = a;
                 nv[k * np + p as usize] = b;
             }
@@ -606,6 +636,9 @@ impl CpuBatch {
                 let elapsed = step_time(prm, s0, self.step, dt) - step_time(prm, s0, self.states[k].last_check_step, dt);
                 let s = check_stats(prm, &self.positions[range.clone()], &self.velocities[range.clone()], &self.anchors[range.clone()], elapsed, self.step, dt);
                 apply_check(prm, &mut self.states[k], &s, self.step, dt);
+                if self.list_overflow[k] {
+                    self.states[k].hash_overflow = 1;
+                }
                 if self.states[k].done != 0 {
                     relax_stretch(prm, &mut self.positions[range.clone()], cfg.relax_iterations);
                 }

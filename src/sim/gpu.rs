@@ -5,7 +5,7 @@
 
 use super::layout::{InstanceParams, InstanceState, PassUniform, SolveUniform, StepMotion, StepUniform};
 use super::{initial_positions, SimConfig, SimOutput};
-use crate::cloth::{self, HASH_CAPACITY, HASH_DIM, PARTICLES};
+use crate::cloth::{self, HASH_CAPACITY, HASH_DIM, LAYER_LIST_WORDS, PARTICLES};
 use crate::gpu::GpuContext;
 use crate::{Error, Result};
 use wgpu::util::DeviceExt;
@@ -221,7 +221,9 @@ impl SolvePipeline {
 }
 
 /// The layer gather on the particles that need it: `mark` queues them, `schedule` writes the
-/// indirect dispatch size, `gather` runs over the queue (sim_layers.wgsl).
+/// indirect dispatch size, `gather_build` lists each queued particle's layer candidates and gathers
+/// over them at a grid rebuild, `gather` over the kept lists on the other layer passes
+/// (sim_layers.wgsl).
 pub struct LayerPipeline {
     layout: wgpu::BindGroupLayout,
     /// The schedules' second group: the indirect dispatch sizes they write (the gather's at byte
@@ -232,6 +234,7 @@ pub struct LayerPipeline {
     schedule: wgpu::ComputePipeline,
     /// Sizes `effector`'s dispatch to the particles `collide` queued.
     schedule_effector: wgpu::ComputePipeline,
+    gather_build: wgpu::ComputePipeline,
     gather: wgpu::ComputePipeline,
 }
 
@@ -241,6 +244,7 @@ impl LayerPipeline {
         entries.extend((1..=8).map(|b| storage(b, true)));
         entries.extend((9..=11).map(|b| storage(b, false)));
         entries.push(storage(12, true));
+        entries.extend((13..=14).map(|b| storage(b, false)));
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("layer layout"), entries: &entries });
         let size_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("dispatch sizes layout"), entries: &[storage(0, false)] });
         let m = module(device, "sim_layers.wgsl", include_str!("../../shaders/sim_layers.wgsl"));
@@ -248,6 +252,7 @@ impl LayerPipeline {
             mark: pipeline(device, "layer mark", &layout, &m, "mark"),
             schedule: pipeline_groups(device, "layer schedule", &[&layout, &size_layout], &m, "schedule"),
             schedule_effector: pipeline_groups(device, "effector schedule", &[&layout, &size_layout], &m, "schedule_effector"),
+            gather_build: pipeline(device, "layer gather and lists", &layout, &m, "gather_build"),
             gather: pipeline(device, "layer gather", &layout, &m, "gather"),
             layout,
             size_layout,
@@ -305,7 +310,7 @@ pub struct SimChunk {
     _grid_span: wgpu::Buffer,
     _grid_home: wgpu::Buffer,
     _grid_overflow: wgpu::Buffer,
-    _layers: [wgpu::Buffer; 4],
+    _layers: [wgpu::Buffer; 5],
     _motion: wgpu::Buffer,
     _slack: wgpu::Buffer,
 }
@@ -342,7 +347,13 @@ impl Simulator {
         let l = &ctx.limits;
         let binding = l.max_storage_buffer_binding_size.min(l.max_buffer_size);
         // The biggest per-instance buffers decide how many instances fit in one binding.
-        let per_instance = [PARTICLES as u64 * VEC4, HASH_CELLS * HASH_CAPACITY as u64 * 4, cloth::EDGES as u64 * 4, std::mem::size_of::<InstanceParams>() as u64];
+        let per_instance = [
+            PARTICLES as u64 * VEC4,
+            HASH_CELLS * HASH_CAPACITY as u64 * 4,
+            PARTICLES as u64 * LAYER_LIST_WORDS as u64 * 4,
+            cloth::EDGES as u64 * 4,
+            std::mem::size_of::<InstanceParams>() as u64,
+        ];
         let by_memory = per_instance.iter().map(|b| binding / b).min().unwrap_or(1);
         let by_dispatch = l.max_compute_workgroups_per_dimension as u64 * WORKGROUP as u64 / PARTICLES as u64;
         let max_chunk = by_memory.min(by_dispatch).min(l.max_compute_workgroups_per_dimension as u64).max(1) as usize;
@@ -442,6 +453,8 @@ impl Simulator {
         let layer_queue = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("layer and effector queues"), size: 2 * particles * 4, usage: store, mapped_at_creation: false });
         // Per queue, particles queued and the queue's length; the dispatch sizes of the gather
         // and of `effector` (sim_layers.wgsl).
+        // Per gather queue slot, the layer candidates listed at the last rebuild.
+        let layer_list = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("layer lists"), size: particles * LAYER_LIST_WORDS as u64 * 4, usage: store, mapped_at_creation: false });
         let layer_info = init("queue info", bytemuck::cast_slice(&[0u32; 4]), store);
         let gather_size = init("gather and effector sizes", bytemuck::cast_slice(&[0u32; 6]), store | wgpu::BufferUsages::INDIRECT);
         let gather_size_bg = dev.create_bind_group(&wgpu::BindGroupDescriptor {
@@ -474,7 +487,7 @@ impl Simulator {
             .collect();
         let layer_bg: Vec<wgpu::BindGroup> = (0..2)
             .map(|k| {
-                let storage = [&params_buf, &state, &pos[k], &pred, &grid_count, &grid_slot, &grid_span, &running_buf, &layer_out, &layer_queue, &layer_info, &grid_home];
+                let storage = [&params_buf, &state, &pos[k], &pred, &grid_count, &grid_slot, &grid_span, &running_buf, &layer_out, &layer_queue, &layer_info, &grid_home, &layer_list, &grid_overflow];
                 bind(dev, "layer bind group", &self.layers.layout, &[&uniform], &storage)
             })
             .collect();
@@ -488,6 +501,7 @@ impl Simulator {
         let mut step = 0u32;
         let mut running = all;
         while step < max_steps {
+            let t_record = std::time::Instant::now();
             let count = SUBMIT_STEPS.min(max_steps - step);
             let na = running.len() as u32;
             for j in 0..=count {
@@ -540,7 +554,8 @@ impl Simulator {
                             pass.set_pipeline(&self.layers.schedule);
                             pass.dispatch_workgroups(1, 1, 1);
                         }
-                        pass.set_pipeline(&self.layers.gather);
+                        // A rebuild also lists each queued particle's layer candidates.
+                        pass.set_pipeline(if rebuild { &self.layers.gather_build } else { &self.layers.gather });
                         pass.dispatch_workgroups_indirect(&gather_size, 0);
                         pass.set_bind_group(0, &solve_bg[parity], &off);
                     }
@@ -561,10 +576,12 @@ impl Simulator {
                     }
                 }
             }
+            let recorded = t_record.elapsed();
             ctx.queue.submit([enc.finish()]);
             step += count;
             progress(step);
             let bytes = ctx.read_buffer_via(&state, &state_staging, state_bytes)?;
+            log::debug!("substeps {}..{step}: {na} running, recorded in {:.1} ms, ran in {:.1} ms", step - count, recorded.as_secs_f64() * 1e3, (t_record.elapsed() - recorded).as_secs_f64() * 1e3);
             let states: &[InstanceState] = bytemuck::cast_slice(&bytes);
             // Retire the cloths that finished: after this they are never dispatched, so both
             // position buffers must hold their final positions (the ping-pong stops for them).
@@ -595,6 +612,6 @@ impl Simulator {
                 break;
             }
         }
-        Ok(SimChunk { instances: n, substeps: step, pos, vel, state, _pred: pred, _anchor: anchor, _params: params_buf, _grid_count: grid_count, _grid_slot: grid_slot, _grid_span: grid_span, _grid_home: grid_home, _grid_overflow: grid_overflow, _layers: [layer_out, layer_queue, layer_info, gather_size], _motion: motion, _slack: slack })
+        Ok(SimChunk { instances: n, substeps: step, pos, vel, state, _pred: pred, _anchor: anchor, _params: params_buf, _grid_count: grid_count, _grid_slot: grid_slot, _grid_span: grid_span, _grid_home: grid_home, _grid_overflow: grid_overflow, _layers: [layer_out, layer_queue, layer_info, gather_size, layer_list], _motion: motion, _slack: slack })
     }
 }

@@ -74,7 +74,7 @@ pub fn assess(cfg: &SimConfig, limits: &HealthLimits, st: &InstanceState, positi
         flags.push(format!("{:.2} mm into the effector (limit {:.2} mm)", 1e3 * st.max_effector_penetration, 1e3 * effector_limit));
     }
     if st.hash_overflow != 0 {
-        flags.push("self-collision hash cell overflowed".to_string());
+        flags.push("self-collision hash cell or layer list overflowed".to_string());
     }
     if self_intersections > 0 {
         flags.push(format!("{self_intersections} self-intersecting edge/triangle pairs"));

@@ -113,7 +113,8 @@ gpu_struct! {
         pub max_ground_penetration: f32,
         /// Deepest particle inside the effector (beyond contact distance) seen at any check, m.
         pub max_effector_penetration: f32,
-        /// 1 if a self-collision hash cell ever held more particles than it has slots.
+        /// 1 if a self-collision hash cell ever held more particles than it has slots, or a
+        /// particle more layer candidates than its list holds (cloth::LAYER_LIST_CAPACITY).
         pub hash_overflow: u32,
         /// Substep count at the latest check (where `max_speed`'s interval starts).
         pub last_check_step: u32,
