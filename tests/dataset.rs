@@ -196,6 +196,13 @@ fn same_seed_gives_identical_files_and_an_interrupted_run_resumes_to_them() {
     let err = dataset::generate(&ctx, &other, &b, &mut |_, _| {}).unwrap_err().to_string();
     assert!(err.contains("--force"), "{err}");
     assert!(fa == files(&b));
+    // So is a rerun into a dataset that another revision of the simulator began.
+    let run = std::fs::read_to_string(b.join("run.json")).unwrap();
+    let here = format!("\"data_revision\": {}", dataset::DATA_REVISION);
+    assert!(run.contains(&here), "{run}");
+    std::fs::write(b.join("run.json"), run.replace(&here, &format!("\"data_revision\": {}", dataset::DATA_REVISION - 1))).unwrap();
+    let err = dataset::generate(&ctx, &spec(10, None), &b, &mut |_, _| {}).unwrap_err().to_string();
+    assert!(err.contains("revision"), "{err}");
     std::fs::remove_dir_all(a).unwrap();
     std::fs::remove_dir_all(b).unwrap();
 }
@@ -222,6 +229,16 @@ fn the_union_of_shards_equals_the_whole_run() {
     let refused = tmp("refused");
     let err = dataset::merge(&ctx, &[s0.clone(), s1.clone()], &refused).unwrap_err().to_string();
     assert!(err.contains("columns") && err.contains("labels.csv"), "{err}");
+    assert!(!refused.join("labels.csv").exists(), "nothing written");
+    std::fs::remove_dir_all(&refused).ok();
+    // So is a shard that another revision of the simulator made (its run.json says which).
+    std::fs::write(s1.join("labels.csv"), labels).unwrap();
+    let run = std::fs::read_to_string(s0.join("run.json")).unwrap();
+    let here = format!("\"data_revision\": {}", dataset::DATA_REVISION);
+    assert!(run.contains(&here), "{run}");
+    std::fs::write(s0.join("run.json"), run.replace(&here, "\"data_revision\": 0")).unwrap();
+    let err = dataset::merge(&ctx, &[s0.clone(), s1.clone()], &refused).unwrap_err().to_string();
+    assert!(err.contains("revision") && err.contains("regenerate"), "{err}");
     assert!(!refused.join("labels.csv").exists(), "nothing written");
     std::fs::remove_dir_all(&refused).ok();
     for d in [whole, s0, s1, merged] {

@@ -56,6 +56,9 @@ pub struct GenerateSpec {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 struct Identity {
     tool: String,
+    /// [`super::DATA_REVISION`]; 0 in datasets from before it existed.
+    #[serde(default)]
+    data_revision: u32,
     config: serde_json::Value,
     seed: u64,
     instances: u64,
@@ -72,6 +75,7 @@ impl GenerateSpec {
     fn identity(&self) -> Identity {
         Identity {
             tool: env!("CARGO_PKG_VERSION").to_string(),
+            data_revision: super::DATA_REVISION,
             config: serde_json::to_value(&self.config).expect("config serialises"),
             seed: self.seed,
             instances: self.instances,
@@ -130,7 +134,7 @@ fn preflight(spec: &GenerateSpec, out: &Path) -> Result<()> {
         let text = std::fs::read_to_string(&run).map_err(|e| Error::io(&run, e))?;
         if text != spec.identity().to_json() {
             return Err(Error::InvalidParameter(format!(
-                "{} holds a dataset made with other settings (seed, count, shard or config); choose another --out or pass --force to replace it",
+                "{} holds a dataset made with other settings (seed, count, shard or config) or by another revision of the simulator; choose another --out or pass --force to replace it",
                 out.display()
             )));
         }
@@ -328,6 +332,7 @@ fn manifest(adapter: &str, spec: &GenerateSpec, out: &Path, ids: impl Iterator<I
         "tool": "cloth-gpu",
         "version": env!("CARGO_PKG_VERSION"),
         "git_commit": option_env!("CLOTH_GPU_GIT_COMMIT").unwrap_or("unknown"),
+        "data_revision": super::DATA_REVISION,
         "adapter": adapter,
         "seed": spec.seed,
         "instances": spec.instances,
@@ -362,11 +367,20 @@ pub fn merge(ctx: &GpuContext, inputs: &[PathBuf], out: &Path) -> Result<Generat
         let id: Identity = serde_json::from_str(&read(RUN)?).map_err(|e| Error::InvalidParameter(format!("{}: {e}", dir.join(RUN).display())))?;
         let manifest: serde_json::Value = serde_json::from_str(&read("manifest.json")?).map_err(|e| Error::InvalidParameter(format!("{}: unfinished or corrupt shard ({e})", dir.display())))?;
         let shard = id.shard.ok_or_else(|| Error::InvalidParameter(format!("{} is not a shard", dir.display())))?;
+        if id.data_revision != super::DATA_REVISION {
+            // The merged dataset is labelled with this revision; its samples would not be.
+            return Err(Error::InvalidParameter(format!(
+                "{} was made by another revision of the simulator ({}, this one is {}): regenerate it",
+                dir.display(),
+                id.data_revision,
+                super::DATA_REVISION
+            )));
+        }
         let mut whole = id.clone();
         whole.shard = None;
         match &base {
             None => base = Some(whole),
-            Some(b) if b.to_json() != whole.to_json() => return Err(Error::InvalidParameter(format!("{} was made with other settings than {}", dir.display(), inputs[0].display()))),
+            Some(b) if b.to_json() != whole.to_json() => return Err(Error::InvalidParameter(format!("{} was made with other settings, or by another revision of the simulator, than {}", dir.display(), inputs[0].display()))),
             _ => {}
         }
         if !seen.insert(shard.k) || shard.n != id.shard.map(|s| s.n).unwrap_or(0) {
