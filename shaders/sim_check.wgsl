@@ -7,7 +7,8 @@
 @group(0) @binding(2) var<storage, read_write> state: array<InstanceState>;
 @group(0) @binding(3) var<storage, read> pos: array<vec4<f32>>;
 @group(0) @binding(4) var<storage, read> vel: array<vec4<f32>>;
-// Per cloth, 1 once a hash cell overflowed (sim_grid.wgsl's `insert`).
+// Per cloth, 1 once a hash cell or a layer list overflowed (sim_grid.wgsl's `insert`,
+// sim_layers.wgsl's `gather_build`).
 @group(0) @binding(5) var<storage, read> grid_overflow: array<u32>;
 // Positions at the previous check: the settle test measures displacement since then.
 @group(0) @binding(6) var<storage, read_write> anchor: array<vec4<f32>>;

@@ -14,7 +14,7 @@
 // The cloths still running, packed: done cloths cost no invocations.
 @group(0) @binding(6) var<storage, read> running: array<u32>;
 // Per particle, its cell (y * HASH_DIM + x) when the grid was built: the layer pass looks around
-// that cell until the next rebuild, as cpu.rs does with CpuBatch::grid_cells.
+// that cell at the rebuild for its layer candidates (sim_layers.wgsl's `gather_build`).
 @group(0) @binding(7) var<storage, read_write> grid_home: array<u32>;
 // Per cloth, 1 once a cell of one of its grids had more particles than slots (read by
 // sim_check.wgsl: every grid is checked, not only those a check happens to see).

@@ -7,7 +7,8 @@
 // Queued particles are packed, so the SIMD lanes of a CPU adapter (and the warps of a GPU) are not
 // spent waiting on the ~85 % of particles a flat or single-layer neighbourhood lets skip it. Each
 // particle's result depends only on its own gather, so the queue's order (set by atomics) changes
-// nothing: results are bit-identical to gathering inline. Mirrors cpu.rs::layer_intrusion.
+// nothing: results are bit-identical to gathering inline, unless a layer list overflowed
+// (cloth::LAYER_LIST_CAPACITY). Mirrors cpu.rs::layer_candidates and cpu.rs::layer_intrusion.
 
 @group(0) @binding(0) var<uniform> step_u: StepUniform;
 @group(0) @binding(1) var<storage, read> params: array<InstanceParams>;
@@ -115,7 +116,7 @@ fn gather_build(@builtin(global_invocation_id) gid: vec3<u32>) {
                     continue;
                 }
                 let d = xi - pos_in[base + o].xy;
-                if d.x * d.x + d.y * d.y >= HASH_CELL * HASH_CELL {
+                if !(d.x * d.x + d.y * d.y < LAYER_LIST_REACH_SQ) {
                     continue;
                 }
                 if n < LAYER_LIST_CAPACITY {

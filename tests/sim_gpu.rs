@@ -435,6 +435,7 @@ fn gpu_matches_cpu_reference_through_a_fold_and_the_settle() {
     let mut layered = 0;
     cpu.run_to_end_watching(&cfg, cfg.max_substeps(&params), &mut |b| layered = layered.max(b.layer_lists.iter().filter(|l| !l.is_empty()).count()));
     assert!(layered > 50, "the push must fold the cloth onto itself ({layered} particles with layer candidates at most)");
+    assert_eq!((gpu.states[0].hash_overflow, cpu.states[0].hash_overflow), (0, 0), "an overflowing list would differ between the two");
     assert_eq!(gpu.states[0].done_step, cpu.states[0].done_step, "GPU {:?}\nCPU {:?}", gpu.states[0], cpu.states[0]);
     let diff = max_abs_diff(&gpu.positions, &cpu.positions);
     eprintln!("push of {:.1} mm: max |GPU − CPU| at the end {diff:e} m, {layered} particles with layer candidates", pushes[k].distance * 1e3);

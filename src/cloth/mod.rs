@@ -44,8 +44,13 @@ pub const HASH_CAPACITY: u32 = 24;
 /// within one hash cell sideways when the grid was built (typically 1–8; at most 32 over every
 /// rebuild of 100 pushes of seed 1, more than 30 three times). The layer passes until the next
 /// rebuild test these only, instead of scanning the 3×3 cells (about 40 particles, most of them
-/// its own grid neighbours). More than this is reported as overflow, as for a hash cell.
+/// its own grid neighbours). More than this is reported as overflow, as for a hash cell: the
+/// GPU then keeps the first in its atomic order and the CPU reference the lowest indices, so the
+/// run is no longer bit-reproducible nor equal to the reference.
 pub const LAYER_LIST_CAPACITY: u32 = 38;
+/// A layer candidate lies less than one hash cell sideways from the particle: that cell squared,
+/// m² (in f32, as both the shader and the CPU reference compare against it).
+pub const LAYER_LIST_REACH_SQ: f32 = HASH_CELL * HASH_CELL;
 /// 32-bit words per layer list: its length, then its particle indices two to a word (16 bits
 /// each: a cloth's index fits).
 pub const LAYER_LIST_WORDS: u32 = 1 + LAYER_LIST_CAPACITY.div_ceil(2);
@@ -306,6 +311,8 @@ pub fn wgsl_constants() -> String {
     c("HASH_CAPACITY", format!("{HASH_CAPACITY}u"));
     c("LAYER_LIST_CAPACITY", format!("{LAYER_LIST_CAPACITY}u"));
     c("LAYER_LIST_WORDS", format!("{LAYER_LIST_WORDS}u"));
+    // Squared in f32 here: the untyped HASH_CELL squared in WGSL would be rounded from f64.
+    c("LAYER_LIST_REACH_SQ: f32", format!("{LAYER_LIST_REACH_SQ:e}"));
     c("EDGES", format!("{EDGES}u"));
     // A function with a switch rather than a const array: a dynamically indexed const array
     // becomes a per-invocation scratch copy on some drivers (llvmpipe among them), which is slow.
@@ -320,6 +327,16 @@ pub fn wgsl_constants() -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The shaders compare against the very f32 the CPU reference does: the emitted literal,
+    /// read as WGSL reads one (as a wider float, then rounded to f32), gives back its bits.
+    #[test]
+    fn the_layer_reach_reaches_the_shaders_to_the_bit() {
+        let src = wgsl_constants();
+        let line = src.lines().find(|l| l.starts_with("const LAYER_LIST_REACH_SQ: f32 = ")).expect("emitted");
+        let literal = line.trim_start_matches("const LAYER_LIST_REACH_SQ: f32 = ").trim_end_matches(';');
+        assert_eq!((literal.parse::<f64>().unwrap() as f32).to_bits(), LAYER_LIST_REACH_SQ.to_bits(), "{line}");
+    }
 
     #[test]
     fn edge_count_is_that_of_the_passes() {

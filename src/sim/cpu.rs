@@ -19,7 +19,7 @@
 use super::layout::{InstanceParams, InstanceState};
 use super::scenario::{settle_step, step_dt, step_time};
 use super::SimConfig;
-use crate::cloth::{self, EFFECTOR_RADIUS, GRID_N, HASH_CELL, HASH_DIM, PARTICLES};
+use crate::cloth::{self, EFFECTOR_RADIUS, GRID_N, HASH_CELL, HASH_DIM, LAYER_LIST_REACH_SQ, PARTICLES};
 use glam::{Vec2, Vec3};
 
 /// Particles at a check farther than this from a finite number are flagged non-finite, m.
@@ -295,8 +295,9 @@ pub fn settling(prm: &InstanceParams, step: u32, dt: f32) -> bool {
 /// (sim_layers.wgsl's `gather_build`): those in the 3×3 hash cells around its own (`cells`, each
 /// particle's at the rebuild) that are not within SELF_EXCLUDE grid steps and lie less than one
 /// hash cell from it sideways at the start of the rebuilding substep (`x`), at most
-/// LAYER_LIST_CAPACITY of them; and whether there were more. In index order (the GPU's order is
-/// its atomics', which the gather's max makes irrelevant).
+/// LAYER_LIST_CAPACITY of them; and whether there were more. In index order: the GPU's order is
+/// its atomics', which the gather's max makes irrelevant unless the list overflowed (then the
+/// two keep different candidates; the run is flagged).
 pub fn layer_candidates(x: &[[f32; 4]], cells: &[(i32, i32)], p: u32) -> (Vec<u16>, bool) {
     let (i, j) = ((p % GRID_N) as i32, (p / GRID_N) as i32);
     let xi = x[p as usize];
@@ -310,7 +311,7 @@ pub fn layer_candidates(x: &[[f32; 4]], cells: &[(i32, i32)], p: u32) -> (Vec<u1
             continue;
         }
         let (dx, dy) = (xi[0] - x[o as usize][0], xi[1] - x[o as usize][1]);
-        if dx * dx + dy * dy < HASH_CELL * HASH_CELL {
+        if dx * dx + dy * dy < LAYER_LIST_REACH_SQ {
             list.push(o as u16);
         }
     }

@@ -185,7 +185,8 @@ pub struct SolvePipeline {
 /// queue info, edge slack.
 const SOLVE_STORAGE: [bool; 15] = [true, true, true, false, false, false, true, true, true, true, true, false, false, false, false];
 
-/// The most storage buffers one simulation kernel binds (the solve layout's; the others bind
+/// The most storage buffers one simulation kernel binds (the solve layout's; the layer
+/// schedules bind as many, 14 in the layer group and 1 in the dispatch-size group, the others
 /// fewer): a device must allow this many per shader stage ([`GpuContext::new`] checks).
 pub const STORAGE_BUFFERS_PER_STAGE: u32 = SOLVE_STORAGE.len() as u32;
 
@@ -445,16 +446,16 @@ impl Simulator {
         let slack = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("edge slack"), size: n as u64 * cloth::EDGES as u64 * 4, usage: store, mapped_at_creation: false });
         let motion = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("step motion"), size: (n * std::mem::size_of::<StepMotion>()) as u64, usage: store, mapped_at_creation: false });
         let layer_out = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("layer separations"), size: particles * VEC4, usage: store, mapped_at_creation: false });
-        // Per cloth, whether a hash cell ever overflowed (wgpu zero-initialises it).
+        // Per cloth, whether a hash cell or a layer list ever overflowed (wgpu zero-initialises it).
         let grid_overflow = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("grid overflow flags"), size: n as u64 * 4, usage: store, mapped_at_creation: false });
         // Each particle's hash cell when the grid was last built.
         let grid_home = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("grid home cells"), size: particles * 4, usage: store, mapped_at_creation: false });
         // The layer gather's queue, then the effector's: each particle at most once in each.
         let layer_queue = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("layer and effector queues"), size: 2 * particles * 4, usage: store, mapped_at_creation: false });
-        // Per queue, particles queued and the queue's length; the dispatch sizes of the gather
-        // and of `effector` (sim_layers.wgsl).
         // Per gather queue slot, the layer candidates listed at the last rebuild.
         let layer_list = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("layer lists"), size: particles * LAYER_LIST_WORDS as u64 * 4, usage: store, mapped_at_creation: false });
+        // Per queue, particles queued and the queue's length; the dispatch sizes of the gather
+        // and of `effector` (sim_layers.wgsl).
         let layer_info = init("queue info", bytemuck::cast_slice(&[0u32; 4]), store);
         let gather_size = init("gather and effector sizes", bytemuck::cast_slice(&[0u32; 6]), store | wgpu::BufferUsages::INDIRECT);
         let gather_size_bg = dev.create_bind_group(&wgpu::BindGroupDescriptor {

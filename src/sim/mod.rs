@@ -44,9 +44,11 @@ pub struct SimConfig {
     /// 0.95 against 0.98 over 40 cloths).
     pub self_collision_interval: u32,
     /// Layer passes between rebuilds of the self-collision hash grid (and of the list of
-    /// particles whose neighbourhood holds another layer). In between, each particle looks around
-    /// the cell it was in at the rebuild: [`cloth::HASH_CELL`] leaves room for layers to drift
-    /// [`cloth::GRID_DRIFT`] between rebuilds. 1 rebuilds on every layer pass; a grid may serve at
+    /// particles whose neighbourhood holds another layer, and of each one's layer candidates). In
+    /// between, each particle tests the candidates it listed at the rebuild, those within
+    /// [`cloth::HASH_CELL`] sideways: that leaves room for layers to drift
+    /// [`cloth::GRID_DRIFT`] between rebuilds (a bound checked for the push's speed; a flap
+    /// falling fast while the cloth settles can exceed it). 1 rebuilds on every layer pass; a grid may serve at
     /// most [`MAX_GRID_SUBSTEPS`] substeps (`grid_substeps`).
     pub layer_grid_interval: u32,
     /// A cloth has settled when no particle moved faster than this, on average, since the
