@@ -1,11 +1,10 @@
 //! How many layer candidates a particle lists at a grid rebuild (cpu.rs::layer_candidates, before
 //! the capacity cut), over every rebuild of the first COUNT pushes of seed 1 on the CPU reference:
 //! what sizes cloth::LAYER_LIST_CAPACITY. `cargo run --release --example layer_list_probe -- [COUNT]`.
-use cloth_gpu::cloth::{GRID_N, PARTICLES, HASH_CELL};
+use cloth_gpu::cloth::PARTICLES;
 use cloth_gpu::sim::{cpu, SimConfig};
 fn main() {
     let n: u64 = std::env::args().nth(1).map(|s| s.parse().unwrap()).unwrap_or(20);
-    let r = HASH_CELL;
     let cfg = SimConfig::default();
     let mut hist = vec![0u64; 80];
     let mut worst = 0;
@@ -14,19 +13,16 @@ fn main() {
         let mut b = cpu::CpuBatch::new(params.clone());
         let mut inst_max = 0;
         b.run_to_end_watching(&cfg, 2000, &mut |b| {
-            if !cfg.rebuilds_grid(b.step) { return; }
+            if !cfg.rebuilds_grid(b.step) {
+                return;
+            }
             let x = &b.positions;
+            let cells: Vec<(i32, i32)> = x.iter().map(|p| cpu::hash_cell(glam::Vec3::new(p[0], p[1], p[2]))).collect();
             for p in 0..PARTICLES {
-                let (i, j) = ((p % GRID_N) as i32, (p / GRID_N) as i32);
-                let mut c = 0;
-                for o in 0..PARTICLES {
-                    let (oi, oj) = ((o % GRID_N) as i32, (o / GRID_N) as i32);
-                    if (oi - i).abs() <= cpu::SELF_EXCLUDE && (oj - j).abs() <= cpu::SELF_EXCLUDE { continue; }
-                    let (a, bb) = (x[p as usize], x[o as usize]);
-                    let d2 = (a[0]-bb[0]).powi(2) + (a[1]-bb[1]).powi(2);
-                    if d2 < r * r { c += 1; }
+                let c = cpu::layer_candidates(x, &cells, p).len();
+                if c > 0 {
+                    hist[c.min(79)] += 1;
                 }
-                if c > 0 { hist[c.min(79)] += 1; }
                 inst_max = inst_max.max(c);
             }
         });
@@ -34,5 +30,5 @@ fn main() {
         println!("#{idx}: max {inst_max}");
     }
     let tot: u64 = hist.iter().sum();
-    println!("worst {worst}; nonzero lists {tot}; histogram {:?}", hist);
+    println!("worst {worst}; nonzero lists {tot}; histogram {hist:?}");
 }

@@ -35,7 +35,7 @@ fn main() {
     let mean = |v: &Vec<f32>| v.iter().sum::<f32>() / v.len() as f32;
     let median = |v: &Vec<f32>| { let mut s = v.clone(); s.sort_by(f32::total_cmp); s[s.len() / 2] };
     let within = |v: &Vec<f32>, mm: f32| v.iter().filter(|&&e| e <= mm).count();
-    let settle: Vec<u32> = pushes.iter().zip(&params).zip(&out.states).map(|((_, p), s)| s.done_step.saturating_sub(cloth_gpu::sim::scenario::settle_step(p, cfg.dt))).collect();
+    let settle: Vec<u32> = params.iter().zip(&out.states).map(|(p, s)| s.done_step.saturating_sub(cloth_gpu::sim::scenario::settle_step(p, cfg.dt))).collect();
     let mut hist = [0u32; 11];
     for &s in &settle { hist[(s as usize / 20).min(10)] += 1; }
     eprintln!("settle substeps mean {:.1}, histogram per 20: {hist:?}", settle.iter().sum::<u32>() as f64 / count as f64);

@@ -64,8 +64,7 @@ fn main() {
     let mut nx = x.clone();
     // The layer candidates: listed on this substep or kept from the last rebuild.
     let lists: Vec<Vec<u16>> = if cfg.rebuilds_grid(b.step) {
-        let cells: Vec<(i32, i32)> = x.iter().map(|&p| cpu::hash_cell(v3(p))).collect();
-        (0..PARTICLES).map(|p| cpu::layer_candidates(x, &cells, p).0).collect()
+        cpu::layer_lists(x).0
     } else {
         b.layer_lists[..PARTICLES as usize].to_vec()
     };

@@ -13,12 +13,9 @@
 @group(0) @binding(5) var<storage, read_write> grid_span: array<atomic<u32>>;
 // The cloths still running, packed: done cloths cost no invocations.
 @group(0) @binding(6) var<storage, read> running: array<u32>;
-// Per particle, its cell (y * HASH_DIM + x) when the grid was built: the layer pass looks around
-// that cell at the rebuild for its layer candidates (sim_layers.wgsl's `gather_build`).
-@group(0) @binding(7) var<storage, read_write> grid_home: array<u32>;
 // Per cloth, 1 once a cell of one of its grids had more particles than slots (read by
 // sim_check.wgsl: every grid is checked, not only those a check happens to see).
-@group(0) @binding(8) var<storage, read_write> grid_overflow: array<u32>;
+@group(0) @binding(7) var<storage, read_write> grid_overflow: array<u32>;
 
 @compute @workgroup_size(PARTICLE_THREADS)
 fn clear(@builtin(global_invocation_id) gid: vec3<u32>) {
@@ -38,9 +35,7 @@ fn insert(@builtin(global_invocation_id) gid: vec3<u32>) {
         return;
     }
     let p = g % PARTICLES;
-    let home = hash_cell(pos[g].xyz);
-    grid_home[g] = u32(home.y) * HASH_DIM + u32(home.x);
-    let cell = cell_index(g / PARTICLES, home);
+    let cell = cell_index(g / PARTICLES, hash_cell(pos[g].xyz));
     atomicOr(&grid_span[2u * cell], 1u << (p / GRID_N));
     atomicOr(&grid_span[2u * cell + 1u], 1u << (p % GRID_N));
     let slot = atomicAdd(&grid_count[cell], 1u);

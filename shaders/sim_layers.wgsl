@@ -20,13 +20,11 @@
 @group(0) @binding(7) var<storage, read> grid_span: array<u32>;
 // The cloths still running, packed (sim_grid.wgsl).
 @group(0) @binding(8) var<storage, read> running: array<u32>;
-// Each particle's cell when the grid was built (sim_grid.wgsl).
-@group(0) @binding(12) var<storage, read> grid_home: array<u32>;
 // Per gather queue slot, the layer candidates `gather_build` listed (LAYER_LIST_WORDS words: the
 // count, then the particle indices, two to a word).
-@group(0) @binding(13) var<storage, read_write> layer_list: array<u32>;
+@group(0) @binding(12) var<storage, read_write> layer_list: array<u32>;
 // Per cloth, 1 once a hash cell or a layer list had more particles than room (sim_grid.wgsl).
-@group(0) @binding(14) var<storage, read_write> grid_overflow: array<u32>;
+@group(0) @binding(13) var<storage, read_write> grid_overflow: array<u32>;
 // Per particle: the surface normal in xyz and the separation along it in w, m; all zero where no
 // gather ran (read by sim_solve.wgsl's `collide` and `effector`).
 @group(0) @binding(9) var<storage, read_write> layer_out: array<vec4<f32>>;
@@ -77,10 +75,10 @@ fn size_dispatch(q: u32) {
     gather_size[3u * q + 2u] = 1u;
 }
 
-// The particle's cell when the grid was built.
+// The particle's cell in the grid: `mark` and `gather_build` run on the substep that builds it,
+// from these same start-of-substep positions (sim_grid.wgsl's `insert`).
 fn home_cell(g: u32) -> vec2<i32> {
-    let c = grid_home[g];
-    return vec2<i32>(i32(c % HASH_DIM), i32(c / HASH_DIM));
+    return hash_cell(pos_in[g].xyz);
 }
 
 // At a grid rebuild: lists the particles of other layers in the 3×3 hash cells around the one this

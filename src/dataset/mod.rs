@@ -14,14 +14,14 @@ pub use reader::{DatasetDir, Sample};
 pub use writer::{generate, merge, GenerateSpec, GenerateSummary, Shard, StageTimes};
 
 pub use crate::io::write_atomic;
+use crate::{Error, Result};
+use std::path::Path;
 
 /// Revision of what `generate` writes for given settings: bump it in every change that alters the
 /// bytes of a sample (simulation, rendering, labels). A dataset resumes, and shards merge, only
 /// under the revision that began them, so one dataset never mixes two simulators. 1: the layer
 /// candidates kept between grid rebuilds (datasets from before carry none, and are refused).
 pub const DATA_REVISION: u32 = 1;
-use crate::{Error, Result};
-use std::path::Path;
 
 /// SHA-256 of a byte string, hex.
 pub fn sha256_hex(bytes: &[u8]) -> String {

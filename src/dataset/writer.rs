@@ -380,7 +380,7 @@ pub fn merge(ctx: &GpuContext, inputs: &[PathBuf], out: &Path) -> Result<Generat
         whole.shard = None;
         match &base {
             None => base = Some(whole),
-            Some(b) if b.to_json() != whole.to_json() => return Err(Error::InvalidParameter(format!("{} was made with other settings, or by another revision of the simulator, than {}", dir.display(), inputs[0].display()))),
+            Some(b) if b.to_json() != whole.to_json() => return Err(Error::InvalidParameter(format!("{} was made with other settings than {}", dir.display(), inputs[0].display()))),
             _ => {}
         }
         if !seen.insert(shard.k) || shard.n != id.shard.map(|s| s.n).unwrap_or(0) {

@@ -292,13 +292,13 @@ pub fn settling(prm: &InstanceParams, step: u32, dt: f32) -> bool {
 }
 
 /// The particles whose layers particle `p` tests until the next grid rebuild
-/// (sim_layers.wgsl's `gather_build`): those in the 3×3 hash cells around its own (`cells`, each
-/// particle's at the rebuild) that are not within SELF_EXCLUDE grid steps and lie less than one
-/// hash cell from it sideways at the start of the rebuilding substep (`x`), at most
-/// LAYER_LIST_CAPACITY of them; and whether there were more. In index order: the GPU's order is
-/// its atomics', which the gather's max makes irrelevant unless the list overflowed (then the
-/// two keep different candidates; the run is flagged).
-pub fn layer_candidates(x: &[[f32; 4]], cells: &[(i32, i32)], p: u32) -> (Vec<u16>, bool) {
+/// (sim_layers.wgsl's `gather_build`), before the capacity cut of [`layer_lists`]: those in the
+/// 3×3 hash cells around its own (`cells`, each particle's at the rebuild) that are not within
+/// SELF_EXCLUDE grid steps and lie less than one hash cell from it sideways at the start of the
+/// rebuilding substep (`x`). In index order: the GPU's order is its atomics', which the gather's
+/// max makes irrelevant unless a list overflows (then the two keep different candidates; the run
+/// is flagged).
+pub fn layer_candidates(x: &[[f32; 4]], cells: &[(i32, i32)], p: u32) -> Vec<u16> {
     let (i, j) = ((p % GRID_N) as i32, (p / GRID_N) as i32);
     let xi = x[p as usize];
     let mut list = Vec::new();
@@ -315,15 +315,29 @@ pub fn layer_candidates(x: &[[f32; 4]], cells: &[(i32, i32)], p: u32) -> (Vec<u1
             list.push(o as u16);
         }
     }
-    let overflow = list.len() > cloth::LAYER_LIST_CAPACITY as usize;
-    list.truncate(cloth::LAYER_LIST_CAPACITY as usize);
-    (list, overflow)
+    list
+}
+
+/// Every particle's layer list for one instance at a grid rebuild (its positions `x`): its
+/// [`layer_candidates`], at most LAYER_LIST_CAPACITY of them; and whether any had more.
+pub fn layer_lists(x: &[[f32; 4]]) -> (Vec<Vec<u16>>, bool) {
+    let cells: Vec<(i32, i32)> = x.iter().map(|&p| hash_cell(v3(p))).collect();
+    let mut overflow = false;
+    let lists = (0..PARTICLES)
+        .map(|p| {
+            let mut list = layer_candidates(x, &cells, p);
+            overflow |= list.len() > cloth::LAYER_LIST_CAPACITY as usize;
+            list.truncate(cloth::LAYER_LIST_CAPACITY as usize);
+            list
+        })
+        .collect();
+    (lists, overflow)
 }
 
 /// Steps 4–7: everything after the constraint passes, for one particle: the effector tether, layer
 /// separation, table and effector contact, velocity. `x` holds the instance's positions at the
 /// start of the substep, `q` its positions after the constraint passes, `candidates` the
-/// particles whose layers it tests (its [`layer_candidates`] at the latest grid rebuild); `step`
+/// particles whose layers it tests (its list from [`layer_lists`] at the latest grid rebuild); `step`
 /// substeps are done.
 pub fn collide_particle(prm: &InstanceParams, x: &[[f32; 4]], q: &[[f32; 4]], candidates: &[u16], p: u32, step: u32, dt: f32, collide: bool) -> ([f32; 4], [f32; 4]) {
     let s0 = settle_step(prm, dt);
@@ -545,7 +559,7 @@ pub struct CpuBatch {
     /// Positions at the start of the motion (compression is measured against them).
     pub start: Vec<[f32; 4]>,
     pub states: Vec<InstanceState>,
-    /// Each particle's [`layer_candidates`] at the latest grid rebuild
+    /// Each particle's layer list ([`layer_lists`]) at the latest grid rebuild
     /// (`SimConfig::rebuilds_grid`): its layer tests until the next.
     pub layer_lists: Vec<Vec<u16>>,
     /// Per instance, whether a layer list ever had more candidates than room (reported at the
@@ -586,13 +600,11 @@ impl CpuBatch {
             }
             let range = k * np..(k + 1) * np;
             if rebuild {
-                let x = &self.positions[range.clone()];
-                let cells: Vec<(i32, i32)> = x.iter().map(|&p| hash_cell(v3(p))).collect();
-                for p in 0..PARTICLES {
-                    let (list, overflow) = layer_candidates(x, &cells, p);
-                    self.layer_lists[k * np + p as usize] = list;
-                    self.list_overflow[k] |= overflow;
+                let (lists, overflow) = layer_lists(&self.positions[range.clone()]);
+                for (slot, list) in self.layer_lists[range.clone()].iter_mut().zip(lists) {
+                    *slot = list;
                 }
+                self.list_overflow[k] |= overflow;
             }
             let (x, v, x0) = (&self.positions[range.clone()], &self.velocities[range.clone()], &self.start[range.clone()]);
             let s0 = settle_step(prm, dt);

@@ -116,7 +116,7 @@ impl GridPipeline {
     pub fn new(device: &wgpu::Device) -> Self {
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("grid layout"),
-            entries: &[dynamic_uniform(0), storage(1, true), storage(2, true), storage(3, false), storage(4, false), storage(5, false), storage(6, true), storage(7, false), storage(8, false)],
+            entries: &[dynamic_uniform(0), storage(1, true), storage(2, true), storage(3, false), storage(4, false), storage(5, false), storage(6, true), storage(7, false)],
         });
         let m = module(device, "sim_grid.wgsl", include_str!("../../shaders/sim_grid.wgsl"));
         Self {
@@ -185,8 +185,7 @@ pub struct SolvePipeline {
 /// queue info, edge slack.
 const SOLVE_STORAGE: [bool; 15] = [true, true, true, false, false, false, true, true, true, true, true, false, false, false, false];
 
-/// The most storage buffers one simulation kernel binds (the solve layout's; the layer
-/// schedules bind as many, 14 in the layer group and 1 in the dispatch-size group, the others
+/// The most storage buffers one simulation kernel binds (the solve layout's; the others bind
 /// fewer): a device must allow this many per shader stage ([`GpuContext::new`] checks).
 pub const STORAGE_BUFFERS_PER_STAGE: u32 = SOLVE_STORAGE.len() as u32;
 
@@ -244,8 +243,7 @@ impl LayerPipeline {
         let mut entries = vec![dynamic_uniform(0)];
         entries.extend((1..=8).map(|b| storage(b, true)));
         entries.extend((9..=11).map(|b| storage(b, false)));
-        entries.push(storage(12, true));
-        entries.extend((13..=14).map(|b| storage(b, false)));
+        entries.extend((12..=13).map(|b| storage(b, false)));
         let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("layer layout"), entries: &entries });
         let size_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("dispatch sizes layout"), entries: &[storage(0, false)] });
         let m = module(device, "sim_layers.wgsl", include_str!("../../shaders/sim_layers.wgsl"));
@@ -309,7 +307,6 @@ pub struct SimChunk {
     _grid_count: wgpu::Buffer,
     _grid_slot: wgpu::Buffer,
     _grid_span: wgpu::Buffer,
-    _grid_home: wgpu::Buffer,
     _grid_overflow: wgpu::Buffer,
     _layers: [wgpu::Buffer; 5],
     _motion: wgpu::Buffer,
@@ -448,8 +445,6 @@ impl Simulator {
         let layer_out = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("layer separations"), size: particles * VEC4, usage: store, mapped_at_creation: false });
         // Per cloth, whether a hash cell or a layer list ever overflowed (wgpu zero-initialises it).
         let grid_overflow = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("grid overflow flags"), size: n as u64 * 4, usage: store, mapped_at_creation: false });
-        // Each particle's hash cell when the grid was last built.
-        let grid_home = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("grid home cells"), size: particles * 4, usage: store, mapped_at_creation: false });
         // The layer gather's queue, then the effector's: each particle at most once in each.
         let layer_queue = dev.create_buffer(&wgpu::BufferDescriptor { label: Some("layer and effector queues"), size: 2 * particles * 4, usage: store, mapped_at_creation: false });
         // Per gather queue slot, the layer candidates listed at the last rebuild.
@@ -474,7 +469,7 @@ impl Simulator {
             mapped_at_creation: false,
         });
         // Ping-pong: parity k reads positions k and writes positions 1 − k.
-        let grid_bg: Vec<wgpu::BindGroup> = (0..2).map(|k| bind(dev, "grid bind group", &self.grid.layout, &[&uniform], &[&state, &pos[k], &grid_count, &grid_slot, &grid_span, &running_buf, &grid_home, &grid_overflow])).collect();
+        let grid_bg: Vec<wgpu::BindGroup> = (0..2).map(|k| bind(dev, "grid bind group", &self.grid.layout, &[&uniform], &[&state, &pos[k], &grid_count, &grid_slot, &grid_span, &running_buf, &grid_overflow])).collect();
         let solve_u = init(
             "solve uniform",
             bytemuck::bytes_of(&SolveUniform { passes: self.pass_count, iterations: cfg.iterations, relax_iterations: cfg.relax_iterations, _pad1: 0 }),
@@ -488,7 +483,7 @@ impl Simulator {
             .collect();
         let layer_bg: Vec<wgpu::BindGroup> = (0..2)
             .map(|k| {
-                let storage = [&params_buf, &state, &pos[k], &pred, &grid_count, &grid_slot, &grid_span, &running_buf, &layer_out, &layer_queue, &layer_info, &grid_home, &layer_list, &grid_overflow];
+                let storage = [&params_buf, &state, &pos[k], &pred, &grid_count, &grid_slot, &grid_span, &running_buf, &layer_out, &layer_queue, &layer_info, &layer_list, &grid_overflow];
                 bind(dev, "layer bind group", &self.layers.layout, &[&uniform], &storage)
             })
             .collect();
@@ -613,6 +608,6 @@ impl Simulator {
                 break;
             }
         }
-        Ok(SimChunk { instances: n, substeps: step, pos, vel, state, _pred: pred, _anchor: anchor, _params: params_buf, _grid_count: grid_count, _grid_slot: grid_slot, _grid_span: grid_span, _grid_home: grid_home, _grid_overflow: grid_overflow, _layers: [layer_out, layer_queue, layer_info, gather_size, layer_list], _motion: motion, _slack: slack })
+        Ok(SimChunk { instances: n, substeps: step, pos, vel, state, _pred: pred, _anchor: anchor, _params: params_buf, _grid_count: grid_count, _grid_slot: grid_slot, _grid_span: grid_span, _grid_overflow: grid_overflow, _layers: [layer_out, layer_queue, layer_info, gather_size, layer_list], _motion: motion, _slack: slack })
     }
 }
