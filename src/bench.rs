@@ -1,17 +1,24 @@
 //! `cloth-gpu bench`: throughput figures as JSON lines (one object per measurement).
 
 use crate::cloth::PARTICLES;
+use crate::config::Config;
+use crate::dataset::{self, GenerateSpec};
+use crate::episode::Stepper;
 use crate::gpu::GpuContext;
 use crate::learn::model::ModelKind;
+use crate::machine::Machine;
+use crate::reference;
 use crate::sim::layout::InstanceState;
 use crate::sim::{cpu, gpu::Simulator, SimConfig, SimOutput};
 use serde::Serialize;
+use std::fmt;
 use std::time::Instant;
 
 /// One `bench sim` measurement.
 #[derive(Clone, Debug, Serialize)]
 pub struct SimBenchRow {
-    /// "gpu" (the wgpu simulator) or "cpu-reference" (the serial Rust reference).
+    /// "gpu" (the WGSL kernels on the adapter), "cpu" (the Rust reference on every core, what
+    /// `--stepper cpu` runs) or "cpu-serial" (the same on one thread).
     pub solver: String,
     pub instances: u64,
     pub particles: u64,
@@ -29,12 +36,38 @@ pub struct SimBenchRow {
     /// Instances that came to rest before the settle cap.
     pub settled: u64,
     pub adapter: String,
+    /// The CPU (lavapipe's speed depends on it) and its cores.
+    pub machine: String,
     /// For the GPU: how its constraint passes ran, "Workgroup" or "PerCloth" (`ConstraintKernel`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub constraint_kernel: Option<String>,
-    /// For the CPU reference: GPU samples/s at the same count divided by CPU samples/s.
+    /// For the CPU rows: GPU samples/s at the same count, in the same run, divided by theirs.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub gpu_cpu_ratio: Option<f64>,
+}
+
+impl SimBenchRow {
+    pub fn header() -> String {
+        format!("{:>11} {:>9} {:>9} {:>7} {:>9} {:>10} {:>14} {:>10} {:>8}", "solver", "instances", "substeps", "mean", "wall_s", "samples/s", "part·substep/s", "ms/sample", "gpu/this")
+    }
+}
+
+impl fmt::Display for SimBenchRow {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{:>11} {:>9} {:>9} {:>7.0} {:>9.3} {:>10.2} {:>14.3e} {:>10.2} {:>8}",
+            self.solver,
+            self.instances,
+            self.substeps,
+            self.mean_substeps,
+            self.wall_s,
+            self.samples_per_s,
+            self.particle_substeps_per_s,
+            self.ms_per_sample,
+            self.gpu_cpu_ratio.map(|x| format!("{x:.2}×")).unwrap_or_default()
+        )
+    }
 }
 
 fn row(solver: &str, adapter: &str, n: u64, out: &SimOutput, wall: f64) -> SimBenchRow {
@@ -54,14 +87,16 @@ fn row(solver: &str, adapter: &str, n: u64, out: &SimOutput, wall: f64) -> SimBe
         ms_per_sample: 1e3 * wall / n as f64,
         settled: out.states.iter().filter(|s| s.settled != 0).count() as u64,
         adapter: adapter.to_string(),
+        machine: Machine::this().describe(),
         constraint_kernel: None,
         gpu_cpu_ratio: None,
     }
 }
 
-/// Runs the reference scenario at each count on the GPU, and on the CPU reference for counts up to
-/// `cpu_max`. `emit` receives each row as soon as it is measured.
-pub fn bench_sim(ctx: &GpuContext, cfg: &SimConfig, counts: &[u64], seed: u64, cpu_max: u64, emit: &mut dyn FnMut(&SimBenchRow)) -> crate::Result<Vec<SimBenchRow>> {
+/// Runs the reference scenario at each count on the GPU, with the Rust reference on every core for
+/// counts up to `parallel_max`, and on one thread for counts up to `cpu_max`. `emit` receives each
+/// row as soon as it is measured.
+pub fn bench_sim(ctx: &GpuContext, cfg: &SimConfig, counts: &[u64], seed: u64, cpu_max: u64, parallel_max: u64, emit: &mut dyn FnMut(&SimBenchRow)) -> crate::Result<Vec<SimBenchRow>> {
     let sim = Simulator::new(ctx);
     // Warm up: pipeline compilation and first-dispatch costs are not simulation.
     let (_, warm) = cfg.reference_batch(seed, 0..1);
@@ -76,16 +111,78 @@ pub fn bench_sim(ctx: &GpuContext, cfg: &SimConfig, counts: &[u64], seed: u64, c
         emit(&g);
         let gpu_rate = g.samples_per_s;
         rows.push(g);
+        let threads = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+        if n <= parallel_max {
+            let t = Instant::now();
+            let out = cpu::run_parallel(cfg, &params, None, None, threads, &mut |_| {})?;
+            let mut c = row("cpu", &format!("Rust, {threads} threads"), n, &out, t.elapsed().as_secs_f64());
+            c.gpu_cpu_ratio = Some(gpu_rate / c.samples_per_s);
+            emit(&c);
+            rows.push(c);
+        }
         if n <= cpu_max {
             let t = Instant::now();
             let out = cpu::run(cfg, &params, None)?;
-            let mut c = row("cpu-reference", "serial Rust, 1 thread", n, &out, t.elapsed().as_secs_f64());
+            let mut c = row("cpu-serial", "Rust, 1 thread", n, &out, t.elapsed().as_secs_f64());
             c.gpu_cpu_ratio = Some(gpu_rate / c.samples_per_s);
             emit(&c);
             rows.push(c);
         }
     }
     Ok(rows)
+}
+
+/// One `bench generate` measurement.
+#[derive(Clone, Debug, Serialize)]
+pub struct GenerateBenchRow {
+    pub instances: u64,
+    /// Who stepped the simulation ("Gpu" or "Cpu").
+    pub stepper: Stepper,
+    pub wall_s: f64,
+    pub samples_per_s: f64,
+    pub simulate_s: f64,
+    pub render_s: f64,
+    pub health_s: f64,
+    /// PNG encoding and writing, summed over the worker threads (it overlaps the simulation).
+    pub encode_write_s_thread_sum: f64,
+    pub finish_s: f64,
+    pub flagged: u64,
+    pub settled: u64,
+    pub adapter: String,
+    pub machine: String,
+    /// samples/s over the PyBullet reproduction's ([`reference::PYBULLET_S_PER_SAMPLE`], measured
+    /// on [`reference::PEER_MACHINE`], not in this run).
+    pub vs_reference_pybullet: f64,
+}
+
+/// `generate` of `instances` samples into a temporary folder (removed afterwards) with each of
+/// `steppers`, in turn.
+pub fn bench_generate(ctx: &GpuContext, config: &Config, instances: u64, seed: u64, steppers: &[Stepper], emit: &mut dyn FnMut(&GenerateBenchRow)) -> crate::Result<()> {
+    for &stepper in steppers {
+        let dir = std::env::temp_dir().join(format!("cloth-gpu-bench-{}-{stepper:?}", std::process::id()));
+        let spec = GenerateSpec { config: config.clone(), seed, instances, shard: None, batch: None, force: true, stepper };
+        let summary = dataset::generate(ctx, &spec, &dir, &mut |_| {});
+        let _ = std::fs::remove_dir_all(&dir);
+        let summary = summary?;
+        let t = &summary.times;
+        emit(&GenerateBenchRow {
+            instances,
+            stepper: summary.stepper,
+            wall_s: t.total_s,
+            samples_per_s: instances as f64 / t.total_s,
+            simulate_s: t.simulate_s,
+            render_s: t.render_s,
+            health_s: t.health_s,
+            encode_write_s_thread_sum: t.encode_write_s,
+            finish_s: t.finish_s,
+            flagged: summary.flagged,
+            settled: summary.settled,
+            adapter: ctx.describe(),
+            machine: Machine::this().describe(),
+            vs_reference_pybullet: (instances as f64 / t.total_s) * reference::PYBULLET_S_PER_SAMPLE,
+        });
+    }
+    Ok(())
 }
 
 /// One `bench train` measurement.
@@ -103,9 +200,28 @@ pub struct TrainBenchRow {
     pub img_per_s: f64,
     pub steps: usize,
     pub device: String,
-    /// img/s divided by PyTorch 2.15's on a 2-core CPU (29.9 training at batch 10, 34.1 at 64,
-    /// 62.8 inference at 64; `shared/reference/figures.md`).
+    pub machine: String,
+    /// img/s divided by PyTorch 2.15's on a 2-core CPU ([`reference::PYTORCH_CPU`], measured on
+    /// [`reference::PEER_MACHINE`], not in this run).
     pub vs_pytorch_cpu: Option<f64>,
+}
+
+impl fmt::Display for TrainBenchRow {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{:>5} {:>8} {:>5} batch {:>4} ({:>3}/pass): {:>8.2} img/s{}  [{}; {}]",
+            self.backend,
+            format!("{:?}", self.model).to_lowercase(),
+            self.task,
+            self.batch,
+            self.images_per_pass,
+            self.img_per_s,
+            self.vs_pytorch_cpu.map(|x| format!(" = {x:.2}× PyTorch CPU (peer machine)")).unwrap_or_default(),
+            self.device,
+            self.machine
+        )
+    }
 }
 
 /// Each network of `models` on random 256² images: training img/s at each training batch and
@@ -113,12 +229,8 @@ pub struct TrainBenchRow {
 pub fn bench_train(dev: &crate::learn::LearnDevice, device_name: &str, models: &[ModelKind], train_batches: &[usize], infer_batches: &[usize], steps: usize, emit: &mut dyn FnMut(&TrainBenchRow)) -> crate::Result<()> {
     use crate::learn::{inference::predict_normalised, model::Net, training};
     // PyTorch's figures are for the paper's CNN only.
-    let pytorch = |model: ModelKind, task: &str, b: usize| match (model, task, b) {
-        (ModelKind::Paper, "train", 10) => Some(29.9),
-        (ModelKind::Paper, "train", 64) => Some(34.1),
-        (ModelKind::Paper, "infer", 64) => Some(62.8),
-        _ => None,
-    };
+    let pytorch = |model: ModelKind, task: &str, b: usize| if model == ModelKind::Paper { reference::pytorch_cpu(task, b) } else { None };
+    let machine = Machine::this().describe();
     let max_b = train_batches.iter().chain(infer_batches).copied().max().unwrap_or(1);
     let mut rng = crate::rng::SplitMix64::new(7);
     let images: Vec<Vec<u8>> = (0..max_b).map(|_| (0..256 * 256 * 3).map(|_| (rng.next_u64() & 0xff) as u8).collect()).collect();
@@ -136,6 +248,7 @@ pub fn bench_train(dev: &crate::learn::LearnDevice, device_name: &str, models: &
             img_per_s: rate,
             steps,
             device: device_name.into(),
+            machine: machine.clone(),
             vs_pytorch_cpu: pytorch(kind, task, batch).map(|p| rate / p),
         };
         for &b in train_batches {

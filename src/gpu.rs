@@ -4,6 +4,10 @@
 use crate::{Error, Result};
 use std::fmt;
 
+/// Storage buffers per shader stage the simulator binds at most (its solve layout; a compile-time
+/// assertion there keeps the two equal): a device allowing fewer is refused when the context opens.
+pub const STORAGE_BUFFERS_PER_STAGE: u32 = 15;
+
 /// Which kind of adapter to use.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Default)]
 pub enum AdapterChoice {
@@ -107,7 +111,7 @@ impl GpuContext {
         // The adapter's own limits and features: wgpu's defaults are far lower (e.g. 256
         // invocations per workgroup, 128 MiB buffers), and Burn wants the same device later.
         let limits = adapter.limits();
-        let needed = crate::sim::gpu::STORAGE_BUFFERS_PER_STAGE;
+        let needed = STORAGE_BUFFERS_PER_STAGE;
         if limits.max_storage_buffers_per_shader_stage < needed {
             return Err(Error::Device(format!(
                 "{} allows {} storage buffers per shader stage; the simulator needs {needed}",

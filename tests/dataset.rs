@@ -4,6 +4,7 @@ mod common;
 use cloth_gpu::cloth::{self, PARTICLES};
 use cloth_gpu::config::Config;
 use cloth_gpu::dataset::{self, GenerateSpec, Shard};
+use cloth_gpu::episode::Stepper;
 use cloth_gpu::render::{ClothRenderer, RenderSettings};
 use cloth_gpu::sim::{gpu::Simulator, initial_positions};
 use common::*;
@@ -26,11 +27,13 @@ fn is_table(rgb: &[u8], size: u32, u: f32, v: f32, table: [f32; 3]) -> bool {
     (0..3).all(|c| (rgb[at + c] as f32 - table[c] * 255.0).abs() < 3.0)
 }
 
+/// The dataset's files by name; the manifest without `made_on` (which adapter, machine and stepper
+/// made it), which differs between a merged and a whole run.
 fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
-    let mut out = Vec::new();
-    for name in ["labels.csv", "manifest.json"] {
-        out.push((name.to_string(), std::fs::read(dir.join(name)).unwrap()));
-    }
+    let mut out = vec![("labels.csv".to_string(), std::fs::read(dir.join("labels.csv")).unwrap())];
+    let mut manifest: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("manifest.json")).unwrap()).unwrap();
+    assert!(manifest.as_object_mut().unwrap().remove("made_on").is_some(), "the manifest says where it was made");
+    out.push(("manifest.json".to_string(), manifest.to_string().into_bytes()));
     let mut images: Vec<_> = std::fs::read_dir(dir.join("images")).unwrap().map(|e| e.unwrap().path()).collect();
     images.sort();
     for p in images {
@@ -119,8 +122,8 @@ fn cloth_shows_where_it_projects_and_the_pushed_corner_changes() {
 fn the_grab_label_is_where_the_pressed_material_ended_up() {
     let ctx = ctx();
     let dir = tmp("grab");
-    let spec = GenerateSpec { config: small_config(), seed: 3, instances: 12, shard: None, batch: None, force: false };
-    dataset::generate(&ctx, &spec, &dir, &mut |_, _| {}).unwrap();
+    let spec = GenerateSpec { config: small_config(), seed: 3, instances: 12, shard: None, batch: None, force: false, stepper: Stepper::Gpu };
+    dataset::generate(&ctx, &spec, &dir, &mut |_| {}).unwrap();
     let ds = dataset::DatasetDir::open(&dir).unwrap();
     let (pushes, params) = spec.config.sim.reference_batch(3, 0..12);
     let out = Simulator::new(&ctx).run(&ctx, &spec.config.sim, &params, &mut |_| {}).unwrap();
@@ -159,15 +162,15 @@ fn the_grab_label_is_where_the_pressed_material_ended_up() {
 }
 
 fn spec(instances: u64, shard: Option<Shard>) -> GenerateSpec {
-    GenerateSpec { config: small_config(), seed: 9, instances, shard, batch: Some(4), force: false }
+    GenerateSpec { config: small_config(), seed: 9, instances, shard, batch: Some(4), force: false, stepper: Stepper::Gpu }
 }
 
 #[test]
 fn same_seed_gives_identical_files_and_an_interrupted_run_resumes_to_them() {
     let ctx = ctx();
     let (a, b) = (tmp("a"), tmp("b"));
-    dataset::generate(&ctx, &spec(10, None), &a, &mut |_, _| {}).unwrap();
-    dataset::generate(&ctx, &spec(10, None), &b, &mut |_, _| {}).unwrap();
+    dataset::generate(&ctx, &spec(10, None), &a, &mut |_| {}).unwrap();
+    dataset::generate(&ctx, &spec(10, None), &b, &mut |_| {}).unwrap();
     let fa = files(&a);
     assert_eq!(fa.len(), 12);
     assert!(fa == files(&b), "two runs with one seed differ");
@@ -186,14 +189,14 @@ fn same_seed_gives_identical_files_and_an_interrupted_run_resumes_to_them() {
     partial.push('\n');
     partial.push_str(&rows[6][..20]);
     std::fs::write(b.join("labels.partial.csv"), partial).unwrap();
-    let summary = dataset::generate(&ctx, &spec(10, None), &b, &mut |_, _| {}).unwrap();
+    let summary = dataset::generate(&ctx, &spec(10, None), &b, &mut |_| {}).unwrap();
     assert_eq!(summary.resumed, 5, "rows 0-5 minus the deleted image 3");
     assert!(fa == files(&b), "the resumed run differs from the uninterrupted one");
     assert!(!b.join("labels.partial.csv").exists());
     // A rerun with other settings is refused and writes nothing.
     let mut other = spec(10, None);
     other.seed = 10;
-    let err = dataset::generate(&ctx, &other, &b, &mut |_, _| {}).unwrap_err().to_string();
+    let err = dataset::generate(&ctx, &other, &b, &mut |_| {}).unwrap_err().to_string();
     assert!(err.contains("--force"), "{err}");
     assert!(fa == files(&b));
     // So is a rerun into a dataset that another revision of the simulator began.
@@ -201,33 +204,51 @@ fn same_seed_gives_identical_files_and_an_interrupted_run_resumes_to_them() {
     let here = format!("\"data_revision\": {}", dataset::DATA_REVISION);
     assert!(run.contains(&here), "{run}");
     std::fs::write(b.join("run.json"), run.replace(&here, &format!("\"data_revision\": {}", dataset::DATA_REVISION - 1))).unwrap();
-    let err = dataset::generate(&ctx, &spec(10, None), &b, &mut |_, _| {}).unwrap_err().to_string();
+    let err = dataset::generate(&ctx, &spec(10, None), &b, &mut |_| {}).unwrap_err().to_string();
     assert!(err.contains("revision"), "{err}");
     std::fs::remove_dir_all(a).unwrap();
     std::fs::remove_dir_all(b).unwrap();
+}
+
+/// Stepping with the Rust reference on every core writes the same bytes as the WGSL kernels.
+#[test]
+fn the_cpu_stepper_writes_the_same_dataset() {
+    let ctx = ctx();
+    let (gpu, cpu) = (tmp("gpu-stepped"), tmp("cpu-stepped"));
+    let s = dataset::generate(&ctx, &spec(6, None), &gpu, &mut |_| {}).unwrap();
+    assert_eq!(s.stepper, Stepper::Gpu);
+    let s = dataset::generate(&ctx, &GenerateSpec { stepper: Stepper::Cpu, ..spec(6, None) }, &cpu, &mut |_| {}).unwrap();
+    assert_eq!(s.stepper, Stepper::Cpu);
+    assert!(files(&gpu) == files(&cpu), "the CPU-stepped dataset differs");
+    std::fs::remove_dir_all(gpu).unwrap();
+    std::fs::remove_dir_all(cpu).unwrap();
 }
 
 #[test]
 fn the_union_of_shards_equals_the_whole_run() {
     let ctx = ctx();
     let (whole, s0, s1, merged) = (tmp("whole"), tmp("s0"), tmp("s1"), tmp("merged"));
-    dataset::generate(&ctx, &spec(7, None), &whole, &mut |_, _| {}).unwrap();
-    dataset::generate(&ctx, &spec(7, Some(Shard { k: 0, n: 2 })), &s0, &mut |_, _| {}).unwrap();
-    dataset::generate(&ctx, &spec(7, Some(Shard { k: 1, n: 2 })), &s1, &mut |_, _| {}).unwrap();
+    dataset::generate(&ctx, &spec(7, None), &whole, &mut |_| {}).unwrap();
+    dataset::generate(&ctx, &spec(7, Some(Shard { k: 0, n: 2 })), &s0, &mut |_| {}).unwrap();
+    dataset::generate(&ctx, &spec(7, Some(Shard { k: 1, n: 2 })), &s1, &mut |_| {}).unwrap();
     assert_eq!(std::fs::read_dir(s0.join("images")).unwrap().count(), 4);
     // Each shard's images are byte-identical to the whole run's.
     for (name, bytes) in files(&s0).into_iter().skip(2) {
         assert_eq!(bytes, std::fs::read(whole.join("images").join(&name)).unwrap(), "{name}");
     }
-    assert!(dataset::merge(&ctx, std::slice::from_ref(&s0), &merged).is_err(), "one shard of two is not a dataset");
-    dataset::merge(&ctx, &[s1.clone(), s0.clone()], &merged).unwrap();
+    assert!(dataset::merge(std::slice::from_ref(&s0), &merged).is_err(), "one shard of two is not a dataset");
+    dataset::merge(&[s1.clone(), s0.clone()], &merged).unwrap();
     assert!(files(&whole) == files(&merged), "merged shards differ from the whole run");
+    // The merged manifest keeps where each shard was made, not where it was merged.
+    let m: serde_json::Value = serde_json::from_slice(&std::fs::read(merged.join("manifest.json")).unwrap()).unwrap();
+    let made: Vec<&str> = m["made_on"].as_array().unwrap().iter().map(|s| s["made_on"]["adapter"].as_str().unwrap()).collect();
+    assert_eq!(made, [ctx.describe(), ctx.describe()]);
     // A shard whose labels have other columns (another version's) is refused, not misread.
     let labels = std::fs::read_to_string(s1.join("labels.csv")).unwrap();
     let old = labels.replacen(",max_strain_off_grip", "", 1);
     std::fs::write(s1.join("labels.csv"), old).unwrap();
     let refused = tmp("refused");
-    let err = dataset::merge(&ctx, &[s0.clone(), s1.clone()], &refused).unwrap_err().to_string();
+    let err = dataset::merge(&[s0.clone(), s1.clone()], &refused).unwrap_err().to_string();
     assert!(err.contains("columns") && err.contains("labels.csv"), "{err}");
     assert!(!refused.join("labels.csv").exists(), "nothing written");
     std::fs::remove_dir_all(&refused).ok();
@@ -237,7 +258,7 @@ fn the_union_of_shards_equals_the_whole_run() {
     let here = format!("\"data_revision\": {}", dataset::DATA_REVISION);
     assert!(run.contains(&here), "{run}");
     std::fs::write(s0.join("run.json"), run.replace(&here, "\"data_revision\": 0")).unwrap();
-    let err = dataset::merge(&ctx, &[s0.clone(), s1.clone()], &refused).unwrap_err().to_string();
+    let err = dataset::merge(&[s0.clone(), s1.clone()], &refused).unwrap_err().to_string();
     assert!(err.contains("revision") && err.contains("regenerate"), "{err}");
     assert!(!refused.join("labels.csv").exists(), "nothing written");
     std::fs::remove_dir_all(&refused).ok();

@@ -5,6 +5,7 @@ mod common;
 use common::tmp;
 use cloth_gpu::config::Config;
 use cloth_gpu::dataset::{self, GenerateSpec};
+use cloth_gpu::episode::Stepper;
 use cloth_gpu::eval::{self, coverage::coverage};
 
 #[test]
@@ -14,10 +15,10 @@ fn the_oracle_smooths_and_doing_nothing_does_not() {
     let mut config = Config::default();
     config.render.size = 64;
     config.render.supersample = 1;
-    let spec = GenerateSpec { config, seed: 5, instances: 8, shard: None, batch: None, force: false };
-    dataset::generate(&ctx, &spec, &data, &mut |_, _| {}).unwrap();
+    let spec = GenerateSpec { config, seed: 5, instances: 8, shard: None, batch: None, force: false, stepper: Stepper::Gpu };
+    dataset::generate(&ctx, &spec, &data, &mut |_| {}).unwrap();
     let out = tmp("out");
-    let r = eval::smooth(&ctx, None, &data, &out, 2, None, &mut |_| {}).unwrap();
+    let r = eval::smooth(&ctx, None, &data, &out, 2, None, Stepper::Gpu, &mut |_| {}).unwrap();
     assert_eq!(r.policies[0].mean_coverage.len(), 3, "before, after step 1, after step 2");
     assert_eq!(r.replay_identical, 8, "every re-simulated cloth renders to its dataset image");
     let oracle = &r.policies[0];

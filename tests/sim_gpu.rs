@@ -3,7 +3,7 @@
 
 mod common;
 use cloth_gpu::cloth::{self, mesh, PARTICLES};
-use cloth_gpu::sim::health::{assess, HealthLimits};
+use cloth_gpu::sim::health::{assess, HealthFlag, HealthLimits};
 use cloth_gpu::sim::gpu::{ConstraintKernel, Simulator};
 use cloth_gpu::gpu::GpuContext;
 use cloth_gpu::sim::layout::InstanceParams;
@@ -324,10 +324,10 @@ fn health_flags_fire_on_deliberately_broken_instances() {
     let np = PARTICLES as usize;
     let h: Vec<_> = (0..4).map(|k| assess(&cfg, &HealthLimits::default(), &states[k], &x[k * np..(k + 1) * np])).collect();
     assert!(h[0].ok(), "healthy instance flagged: {:?}", h[0].flags);
-    assert!(h[1].non_finite && h[1].flags.iter().any(|f| f.contains("non-finite")), "{:?}", h[1].flags);
+    assert!(h[1].non_finite && h[1].flags.contains(&HealthFlag::NonFinite), "{:?}", h[1].flags);
     assert_eq!(states[1].done, 1, "a non-finite instance stops stepping");
-    assert!(h[2].flags.iter().any(|f| f.contains("strain")), "{:?}", h[2].flags);
-    assert!(h[3].hash_overflow && h[3].flags.iter().any(|f| f.contains("overflow")), "{:?}", h[3].flags);
+    assert!(h[2].flags.iter().any(|f| matches!(f, HealthFlag::Strain { .. })), "{:?}", h[2].flags);
+    assert!(h[3].hash_overflow && h[3].flags.contains(&HealthFlag::Overflow), "{:?}", h[3].flags);
     assert!(!h[0].hash_overflow && !h[2].hash_overflow);
 }
 
@@ -401,16 +401,19 @@ fn bench_sim_rows_carry_the_documented_keys() {
     let ctx = ctx();
     let cfg = SimConfig::default();
     let mut emitted = 0;
-    let rows = cloth_gpu::bench::bench_sim(&ctx, &cfg, &[1], 1, 1, &mut |_| emitted += 1).unwrap();
-    assert_eq!((rows.len(), emitted), (2, 2), "one GPU and one CPU-reference row");
-    let (gpu, cpu) = (&rows[0], &rows[1]);
-    assert_eq!((gpu.solver.as_str(), cpu.solver.as_str()), ("gpu", "cpu-reference"));
+    let rows = cloth_gpu::bench::bench_sim(&ctx, &cfg, &[1], 1, 1, 1, &mut |_| emitted += 1).unwrap();
+    assert_eq!((rows.len(), emitted), (3, 3), "a GPU row, one for the Rust reference on every core, one for it on one thread");
+    let (gpu, parallel, cpu) = (&rows[0], &rows[1], &rows[2]);
+    assert_eq!((gpu.solver.as_str(), parallel.solver.as_str(), cpu.solver.as_str()), ("gpu", "cpu", "cpu-serial"));
+    // The same scenario stepped three ways: the same work, reported alike.
+    assert_eq!((parallel.substeps, parallel.mean_substeps, parallel.settled), (gpu.substeps, gpu.mean_substeps, gpu.settled));
+    assert!(!gpu.machine.is_empty() && gpu.machine == cpu.machine);
     assert_eq!(gpu.constraint_kernel.as_deref(), Some(format!("{:?}", Simulator::new(&ctx).kernel).as_str()));
     assert_eq!(cpu.constraint_kernel, None);
     let ratio = cpu.gpu_cpu_ratio.unwrap();
     assert!((ratio - gpu.samples_per_s / cpu.samples_per_s).abs() < 1e-9 * ratio);
     let json = serde_json::to_value(gpu).unwrap();
-    for key in ["solver", "instances", "particles", "substeps", "mean_substeps", "wall_s", "particle_substeps_per_s", "samples_per_s", "ms_per_sample", "settled", "adapter", "constraint_kernel"] {
+    for key in ["solver", "instances", "particles", "substeps", "mean_substeps", "wall_s", "particle_substeps_per_s", "samples_per_s", "ms_per_sample", "settled", "adapter", "machine", "constraint_kernel"] {
         assert!(json.get(key).is_some(), "missing {key}");
     }
     assert_eq!(gpu.particles, PARTICLES as u64);
@@ -418,6 +421,43 @@ fn bench_sim_rows_carry_the_documented_keys() {
     let submit = cloth_gpu::sim::gpu::SUBMIT_STEPS as f64;
     assert!(gpu.mean_substeps <= gpu.substeps as f64 && gpu.mean_substeps > gpu.substeps as f64 - submit, "{} of {}", gpu.mean_substeps, gpu.substeps);
     assert!((gpu.particle_substeps_per_s - gpu.particles as f64 * gpu.mean_substeps / gpu.wall_s).abs() < 1e-6 * gpu.particle_substeps_per_s);
+}
+
+/// The Rust reference on every core (`--stepper cpu`) gives the GPU's run to the bit: positions,
+/// states and the substep count it reports, from flat and from a crumpled start.
+#[test]
+fn the_parallel_cpu_run_equals_the_gpu_run() {
+    let ctx = ctx();
+    let cfg = SimConfig::default();
+    let (_, params) = cfg.reference_batch(3, 0..3);
+    let sim = Simulator::new(&ctx);
+    let gpu = sim.run_chunk(&ctx, &cfg, &params, None, None, &mut |_| {}).unwrap();
+    let mut heard = 0;
+    let cpu = cpu::run_parallel(&cfg, &params, None, None, 2, &mut |p| heard = p.done).unwrap();
+    assert_eq!(heard, 3, "progress hears every cloth");
+    let gx = gpu.read_positions(&ctx).unwrap();
+    assert!(gx.iter().flatten().zip(cpu.positions.iter().flatten()).all(|(a, b)| a.to_bits() == b.to_bits()), "positions differ: {:e} m", max_abs_diff(&gx, &cpu.positions));
+    assert_eq!(gpu.read_states(&ctx).unwrap(), cpu.states);
+    assert_eq!(gpu.substeps, cpu.substeps);
+    // From the crumpled cloths, for a limited number of substeps (not all done by then): the same
+    // as the serial reference, and as the GPU for every cloth whose layer lists kept all their
+    // candidates (an overflow keeps different ones on each side; it is flagged).
+    let limit = Some(100);
+    let g2 = sim.run_chunk(&ctx, &cfg, &params, Some(&gx), limit, &mut |_| {}).unwrap();
+    let c2 = cpu::run_parallel(&cfg, &params, Some(&gx), limit, 3, &mut |_| {}).unwrap();
+    let mut serial = cpu::CpuBatch::with_positions(params.to_vec(), gx.clone());
+    serial.run_to_end(&cfg, 100);
+    assert_eq!(serial.positions, c2.positions);
+    assert_eq!(serial.states, c2.states);
+    assert_eq!((g2.substeps, c2.substeps), (100, 100));
+    let (g2x, g2s) = (g2.read_positions(&ctx).unwrap(), g2.read_states(&ctx).unwrap());
+    let exact: Vec<usize> = (0..params.len()).filter(|&k| c2.states[k].hash_overflow == 0).collect();
+    assert!(!exact.is_empty());
+    for k in exact {
+        let r = k * PARTICLES as usize..(k + 1) * PARTICLES as usize;
+        assert_eq!(g2x[r.clone()], c2.positions[r], "cloth {k}");
+        assert_eq!(g2s[k], c2.states[k], "cloth {k}");
+    }
 }
 
 /// A long push folds the corner over the cloth: through the push, the fold and the settle the GPU

@@ -153,7 +153,7 @@ pub fn triangles() -> Vec<[u32; 3]> {
 }
 
 /// A deterministic per-particle value in [0, 1): the cloth's weave "texture". Mirrored bit for bit
-/// by `texture01` in `shaders/sim_common.wgsl`.
+/// by `texture01` in `src/sim/gpu/common.wgsl`.
 pub fn texture01(p: u32) -> f32 {
     let mut x = p.wrapping_mul(747_796_405).wrapping_add(2_891_336_453);
     x = ((x >> ((x >> 28) + 4)) ^ x).wrapping_mul(277_803_737);
@@ -185,12 +185,10 @@ pub struct Material {
     /// Compliance of compressed edges once the effector has lifted clear, m/N. Cotton's yarns
     /// rub and stay put: compression a push leaves in the weave does not push back. With the
     /// push's stiff compression instead, the crushed material expands once the effector lets go
-    /// and drives the corner back (1 m/N: 241 of 256 corners end within 5 mm of where the push
-    /// left them, against 206 with 1e-6).
+    /// and drives the corner back (docs/experiments.md: 241 of 256 corners within 5 mm at 1 m/N).
     pub settle_compression_compliance: f32,
     /// Linear velocity damping rate, 1/s: air drag and the weave's internal friction. 20/s keeps a
-    /// released fold from springing back and flapping (over 256 pushes it brought 176 corners to
-    /// within 5 mm of the effector's end point where 2/s brought 145).
+    /// released fold from springing back and flapping (docs/experiments.md).
     pub damping: f32,
     /// Damping of the distance constraints (XPBD stiffness-proportional damping), s. Compliant
     /// constraints are springs: undamped, bending and compression ring at ~50 Hz for ever.

@@ -2,40 +2,94 @@
 //! sample, what re-simulates it, and its health.
 
 use crate::render::Camera;
-use crate::sim::health::Health;
+use crate::sim::health::{flags_text, Health, HealthFlag};
 use crate::sim::scenario::Push;
 use glam::Vec3;
 
+/// The columns of `labels.csv`, in file order: the one declaration the writer ([`LabelRow::to_csv`])
+/// and the readers (`reader`, `merge`, resume) share.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Column {
+    Id,
+    Image,
+    Seed,
+    Index,
+    GrabU,
+    GrabV,
+    DropU,
+    DropV,
+    GrabX,
+    GrabY,
+    DropX,
+    DropY,
+    PushAngleDeg,
+    PushDistanceM,
+    PressDxM,
+    PressDyM,
+    Settled,
+    Substeps,
+    CornerErrorM,
+    MaxStrain,
+    MaxStrainOffGrip,
+    RestStrain,
+    GroundPenetrationM,
+    EffectorPenetrationM,
+    SelfIntersections,
+    Healthy,
+    HealthFlags,
+}
+
+impl Column {
+    pub const ALL: [Column; 27] = [Column::Id, Column::Image, Column::Seed, Column::Index, Column::GrabU, Column::GrabV, Column::DropU, Column::DropV, Column::GrabX, Column::GrabY, Column::DropX, Column::DropY, Column::PushAngleDeg, Column::PushDistanceM, Column::PressDxM, Column::PressDyM, Column::Settled, Column::Substeps, Column::CornerErrorM, Column::MaxStrain, Column::MaxStrainOffGrip, Column::RestStrain, Column::GroundPenetrationM, Column::EffectorPenetrationM, Column::SelfIntersections, Column::Healthy, Column::HealthFlags];
+
+    pub const fn name(self) -> &'static str {
+        match self {
+            Column::Id => "id",
+            Column::Image => "image",
+            Column::Seed => "seed",
+            Column::Index => "index",
+            Column::GrabU => "grab_u",
+            Column::GrabV => "grab_v",
+            Column::DropU => "drop_u",
+            Column::DropV => "drop_v",
+            Column::GrabX => "grab_x",
+            Column::GrabY => "grab_y",
+            Column::DropX => "drop_x",
+            Column::DropY => "drop_y",
+            Column::PushAngleDeg => "push_angle_deg",
+            Column::PushDistanceM => "push_distance_m",
+            Column::PressDxM => "press_dx_m",
+            Column::PressDyM => "press_dy_m",
+            Column::Settled => "settled",
+            Column::Substeps => "substeps",
+            Column::CornerErrorM => "corner_error_m",
+            Column::MaxStrain => "max_strain",
+            Column::MaxStrainOffGrip => "max_strain_off_grip",
+            Column::RestStrain => "rest_strain",
+            Column::GroundPenetrationM => "ground_penetration_m",
+            Column::EffectorPenetrationM => "effector_penetration_m",
+            Column::SelfIntersections => "self_intersections",
+            Column::Healthy => "healthy",
+            Column::HealthFlags => "health_flags",
+        }
+    }
+
+    /// Position in the row.
+    pub const fn index(self) -> usize {
+        self as usize
+    }
+}
+
 /// Column names of `labels.csv`, in order.
-pub const COLUMNS: [&str; 27] = [
-    "id",
-    "image",
-    "seed",
-    "index",
-    "grab_u",
-    "grab_v",
-    "drop_u",
-    "drop_v",
-    "grab_x",
-    "grab_y",
-    "drop_x",
-    "drop_y",
-    "push_angle_deg",
-    "push_distance_m",
-    "press_dx_m",
-    "press_dy_m",
-    "settled",
-    "substeps",
-    "corner_error_m",
-    "max_strain",
-    "max_strain_off_grip",
-    "rest_strain",
-    "ground_penetration_m",
-    "effector_penetration_m",
-    "self_intersections",
-    "healthy",
-    "health_flags",
-];
+pub const COLUMNS: [&str; 27] = {
+    let mut names = [""; 27];
+    let mut k = 0;
+    while k < 27 {
+        names[k] = Column::ALL[k].name();
+        k += 1;
+    }
+    names
+};
 
 #[derive(Clone, Debug, PartialEq)]
 pub struct LabelRow {
@@ -62,7 +116,7 @@ pub struct LabelRow {
     pub ground_penetration: f32,
     pub effector_penetration: f32,
     pub self_intersections: u32,
-    pub flags: Vec<String>,
+    pub flags: Vec<HealthFlag>,
 }
 
 /// A corner that ended farther than this from where the push left it is flagged: the push sprang
@@ -84,7 +138,7 @@ impl LabelRow {
         let corner_error = ((corner[0] - expect[0]).powi(2) + (corner[1] - expect[1]).powi(2)).sqrt();
         let mut flags = health.flags.clone();
         if !corner_error.is_finite() || corner_error > CORNER_ERROR_LIMIT {
-            flags.push(format!("corner ended {:.1} mm from where the push left it", 1e3 * corner_error));
+            flags.push(HealthFlag::Corner { error: corner_error });
         }
         Self {
             id,
@@ -111,39 +165,45 @@ impl LabelRow {
         format!("images/{id:06}.png")
     }
 
-    /// The CSV line (no newline). Fixed formatting, so the same sample always writes the same bytes.
+    /// One field of the row, as `labels.csv` writes it. Fixed formatting, so the same sample always
+    /// writes the same bytes.
+    pub fn field(&self, c: Column) -> String {
+        use Column::*;
+        match c {
+            Id => self.id.to_string(),
+            Image => Self::image_name(self.id),
+            Seed => self.seed.to_string(),
+            Index => self.push.index.to_string(),
+            GrabU => format!("{:.3}", self.grab_px[0]),
+            GrabV => format!("{:.3}", self.grab_px[1]),
+            DropU => format!("{:.3}", self.drop_px[0]),
+            DropV => format!("{:.3}", self.drop_px[1]),
+            GrabX => format!("{:.6}", self.grab_m[0]),
+            GrabY => format!("{:.6}", self.grab_m[1]),
+            DropX => format!("{:.6}", self.drop_m[0]),
+            DropY => format!("{:.6}", self.drop_m[1]),
+            PushAngleDeg => format!("{:.4}", self.push.angle_deg),
+            PushDistanceM => format!("{:.6}", self.push.distance),
+            PressDxM => format!("{:.6}", self.push.press_offset[0]),
+            PressDyM => format!("{:.6}", self.push.press_offset[1]),
+            Settled => (self.settled as u8).to_string(),
+            Substeps => self.substeps.to_string(),
+            CornerErrorM => format!("{:.6}", self.corner_error),
+            MaxStrain => format!("{:.4}", self.max_strain),
+            MaxStrainOffGrip => format!("{:.4}", self.max_strain_off_grip),
+            RestStrain => format!("{:.4}", self.rest_strain),
+            GroundPenetrationM => format!("{:.6}", self.ground_penetration),
+            EffectorPenetrationM => format!("{:.6}", self.effector_penetration),
+            SelfIntersections => self.self_intersections.to_string(),
+            Healthy => (self.flags.is_empty() as u8).to_string(),
+            // Last and quoted, so every field before it splits on commas.
+            HealthFlags => format!("\"{}\"", flags_text(&self.flags).replace('"', "'")),
+        }
+    }
+
+    /// The CSV line (no newline).
     pub fn to_csv(&self) -> String {
-        let flags = self.flags.join("; ").replace('"', "'");
-        format!(
-            "{},{},{},{},{:.3},{:.3},{:.3},{:.3},{:.6},{:.6},{:.6},{:.6},{:.4},{:.6},{:.6},{:.6},{},{},{:.6},{:.4},{:.4},{:.4},{:.6},{:.6},{},{},\"{}\"",
-            self.id,
-            Self::image_name(self.id),
-            self.seed,
-            self.push.index,
-            self.grab_px[0],
-            self.grab_px[1],
-            self.drop_px[0],
-            self.drop_px[1],
-            self.grab_m[0],
-            self.grab_m[1],
-            self.drop_m[0],
-            self.drop_m[1],
-            self.push.angle_deg,
-            self.push.distance,
-            self.push.press_offset[0],
-            self.push.press_offset[1],
-            self.settled as u8,
-            self.substeps,
-            self.corner_error,
-            self.max_strain,
-            self.max_strain_off_grip,
-            self.rest_strain,
-            self.ground_penetration,
-            self.effector_penetration,
-            self.self_intersections,
-            self.flags.is_empty() as u8,
-            flags
-        )
+        Column::ALL.iter().map(|&c| self.field(c)).collect::<Vec<_>>().join(",")
     }
 
     pub fn header() -> String {
@@ -153,10 +213,9 @@ impl LabelRow {
 
 /// Whether a `labels.csv` data line says the sample settled and is healthy.
 pub fn line_settled_healthy(line: &str) -> (bool, bool) {
-    let col = |name: &str| COLUMNS.iter().position(|c| *c == name).expect("known column");
     let fields: Vec<&str> = line.split(',').collect();
-    let flag = |name: &str| fields.get(col(name)) == Some(&"1");
-    (flag("settled"), flag("healthy"))
+    let flag = |c: Column| fields.get(c.index()) == Some(&"1");
+    (flag(Column::Settled), flag(Column::Healthy))
 }
 
 /// The id of a `labels.csv` line (its first field), if it is a complete data line.

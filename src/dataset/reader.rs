@@ -1,6 +1,8 @@
 //! Reading a finished dataset folder back: its manifest (settings, image size) and its label rows.
 //! Every error names the file, and for labels the row (1-based, the header is row 1).
 
+use super::labels::Column;
+#[cfg(test)]
 use super::COLUMNS;
 use crate::config::Config;
 use crate::{Error, Result};
@@ -91,8 +93,8 @@ fn parse_labels(path: &Path, text: &str) -> Result<Vec<Sample>> {
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
     let col = |name: &str| header.iter().position(|h| *h == name).ok_or_else(|| Error::InvalidParameter(format!("{}: no column {name:?}", path.display())));
-    let want = ["id", "image", "seed", "index", "grab_u", "grab_v", "drop_u", "drop_v", "grab_x", "grab_y", "drop_x", "drop_y", "healthy", "corner_error_m"];
-    debug_assert!(want.iter().all(|w| COLUMNS.contains(w)));
+    use Column::*;
+    let want = [Id, Image, Seed, Index, GrabU, GrabV, DropU, DropV, GrabX, GrabY, DropX, DropY, Healthy, CornerErrorM].map(Column::name);
     let cols: Vec<usize> = want.iter().map(|w| col(w)).collect::<Result<_>>()?;
     let mut out = Vec::new();
     for (k, line) in lines.enumerate() {

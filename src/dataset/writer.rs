@@ -4,9 +4,10 @@ use super::labels::{line_id, line_settled_healthy, LabelRow};
 use super::{encode_png, sha256_hex, write_atomic};
 use crate::cloth::PARTICLES;
 use crate::config::Config;
+use crate::episode::{Stage, Stepper};
 use crate::gpu::GpuContext;
-use crate::render::ClothRenderer;
-use crate::sim::gpu::Simulator;
+use crate::machine::Machine;
+use crate::progress::{Progress, ProgressFn};
 use crate::sim::health::{assess, HealthLimits};
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
@@ -50,6 +51,8 @@ pub struct GenerateSpec {
     pub batch: Option<usize>,
     /// Replace a dataset made with other settings instead of refusing.
     pub force: bool,
+    /// Who steps the simulation (the bytes written are the same either way).
+    pub stepper: Stepper,
 }
 
 /// The settings a dataset's bytes depend on; a rerun must match them to resume.
@@ -107,6 +110,8 @@ pub struct GenerateSummary {
     pub flagged: u64,
     pub settled: u64,
     pub times: StageTimes,
+    /// Who stepped the simulation (`Auto` decided; `Auto` itself when nothing was simulated).
+    pub stepper: Stepper,
 }
 
 fn check_writable(out: &Path) -> Result<()> {
@@ -142,9 +147,18 @@ fn preflight(spec: &GenerateSpec, out: &Path) -> Result<()> {
     Ok(())
 }
 
-/// Generates (or completes) the dataset `spec` describes in `out`. `progress(done, total)` is
-/// called as samples become durable.
-pub fn generate(ctx: &GpuContext, spec: &GenerateSpec, out: &Path, progress: &mut dyn FnMut(u64, u64)) -> Result<GenerateSummary> {
+/// Where a dataset's samples were made, for its manifest. Not who stepped them: both steppers write
+/// the same bytes, and `auto` decides by a timing, so recording it would make two identical runs'
+/// manifests differ.
+#[derive(Clone, Debug, Serialize)]
+struct MadeOn {
+    adapter: String,
+    machine: Machine,
+}
+
+/// Generates (or completes) the dataset `spec` describes in `out`. `progress` hears as batches
+/// are simulated and as samples become durable.
+pub fn generate(ctx: &GpuContext, spec: &GenerateSpec, out: &Path, progress: &mut ProgressFn) -> Result<GenerateSummary> {
     let t0 = Instant::now();
     preflight(spec, out)?;
     if spec.force && out.join(RUN).exists() {
@@ -181,7 +195,9 @@ pub fn generate(ctx: &GpuContext, spec: &GenerateSpec, out: &Path, progress: &mu
         .collect();
     let resumed = rows.len() as u64;
     let todo: Vec<u64> = ids.iter().copied().filter(|i| !rows.contains_key(i)).collect();
-    progress(resumed, total);
+    progress(&Progress { done: resumed as f64, total, detail: if resumed > 0 { format!("{resumed} resumed") } else { "starting".into() } });
+    let made_on = MadeOn { adapter: ctx.describe(), machine: Machine::this() };
+    let mut stepper = spec.stepper;
 
     let mut times = StageTimes::default();
     if !todo.is_empty() {
@@ -189,9 +205,9 @@ pub fn generate(ctx: &GpuContext, spec: &GenerateSpec, out: &Path, progress: &mu
         let known: String = rows.values().map(|line| format!("{line}\n")).collect();
         write_atomic(&partial_path, known.as_bytes())?;
         let mut partial = std::fs::OpenOptions::new().append(true).open(&partial_path).map_err(|e| Error::io(&partial_path, e))?;
-        let sim = Simulator::new(ctx);
-        let renderer = ClothRenderer::new(ctx, &spec.config.render)?;
-        let batch = spec.batch.unwrap_or(1024).min(sim.max_chunk).max(1);
+        let stage = Stage::new(ctx, &spec.config, true, spec.stepper)?;
+        stepper = stage.stepper().stepper;
+        let batch = spec.batch.unwrap_or(1024).min(stage.max_chunk()).max(1);
         let size = spec.config.render.size;
         let surface_z = spec.config.sim.material.thickness;
 
@@ -216,31 +232,32 @@ pub fn generate(ctx: &GpuContext, spec: &GenerateSpec, out: &Path, progress: &mu
             }));
         }
         drop(done_tx);
+        // Samples durable, and samples of the batch in the simulator (fractional: the share of
+        // its work behind it, counted at `SIM_SHARE` of a sample until it is written).
+        const SIM_SHARE: f64 = 0.85;
         let mut done = resumed;
         let mut pending = 0usize;
-        let mut record = |r: Result<(u64, String, f64)>, partial: &mut std::fs::File, times: &mut StageTimes| -> Result<()> {
+        let record = |r: Result<(u64, String, f64)>, rows: &mut BTreeMap<u64, String>, done: &mut u64, partial: &mut std::fs::File, times: &mut StageTimes, progress: &mut ProgressFn| -> Result<()> {
             let (id, row, secs) = r?;
             writeln!(partial, "{row}").map_err(|e| Error::io(&partial_path, e))?;
             rows.insert(id, row);
             times.encode_write_s += secs;
-            done += 1;
-            progress(done, total);
+            *done += 1;
+            progress(&Progress { done: *done as f64, total, detail: "writing".into() });
             Ok(())
         };
         let limits = HealthLimits::default();
         let mut failure = None;
         'batches: for chunk in todo.chunks(batch) {
-            let t = Instant::now();
             let (pushes, params) = spec.config.sim.reference_batch(spec.seed, chunk.iter().copied());
-            let simulated = sim.run_chunk(ctx, &spec.config.sim, &params, None, None, &mut |_| {})?;
-            times.simulate_s += t.elapsed().as_secs_f64();
+            let before = done as f64 + SIM_SHARE * pending as f64;
+            let episode = stage.run(&spec.config.sim, &params, None, chunk, None, &mut |_, p| {
+                progress(&Progress { done: before + SIM_SHARE * p.fraction() * chunk.len() as f64, total, detail: format!("simulating {}", p.detail()) })
+            })?;
+            times.simulate_s += episode.simulate_s;
+            times.render_s += episode.render_s;
             let t = Instant::now();
-            let items: Vec<(usize, u64)> = chunk.iter().enumerate().map(|(k, &id)| (k, id)).collect();
-            let images = renderer.render_ids(ctx, simulated.positions(), &items)?;
-            times.render_s += t.elapsed().as_secs_f64();
-            let t = Instant::now();
-            let x = simulated.read_positions(ctx)?;
-            let states = simulated.read_states(ctx)?;
+            let (x, states, images) = (episode.positions, episode.states, episode.images);
             let np = PARTICLES as usize;
             let labels: Vec<LabelRow> = (0..chunk.len())
                 .map(|k| {
@@ -256,7 +273,7 @@ pub fn generate(ctx: &GpuContext, spec: &GenerateSpec, out: &Path, progress: &mu
                 pending += 1;
                 while let Ok(r) = done_rx.try_recv() {
                     pending -= 1;
-                    if let Err(e) = record(r, &mut partial, &mut times) {
+                    if let Err(e) = record(r, &mut rows, &mut done, &mut partial, &mut times, progress) {
                         failure = Some(e);
                         break 'batches;
                     }
@@ -269,7 +286,7 @@ pub fn generate(ctx: &GpuContext, spec: &GenerateSpec, out: &Path, progress: &mu
             match done_rx.recv() {
                 Ok(r) => {
                     pending -= 1;
-                    if let Err(e) = record(r, &mut partial, &mut times) {
+                    if let Err(e) = record(r, &mut rows, &mut done, &mut partial, &mut times, progress) {
                         failure = Some(e);
                     }
                 }
@@ -286,11 +303,11 @@ pub fn generate(ctx: &GpuContext, spec: &GenerateSpec, out: &Path, progress: &mu
     }
 
     let t = Instant::now();
-    finish(ctx, spec, out, &rows, &ids)?;
+    finish(&serde_json::to_value(&made_on).expect("serialises"), spec, out, &rows, &ids)?;
     times.finish_s = t.elapsed().as_secs_f64();
     times.total_s = t0.elapsed().as_secs_f64();
     let (settled, flagged) = tally(&rows);
-    Ok(GenerateSummary { samples: total, written: total - resumed, resumed, flagged, settled, times })
+    Ok(GenerateSummary { samples: total, written: total - resumed, resumed, flagged, settled, times, stepper })
 }
 
 /// (settled, flagged) counts of the label rows.
@@ -299,7 +316,8 @@ fn tally(rows: &BTreeMap<u64, String>) -> (u64, u64) {
 }
 
 /// Writes `labels.csv` (sorted) and `manifest.json`, then drops the partial file.
-fn finish(ctx: &GpuContext, spec: &GenerateSpec, out: &Path, rows: &BTreeMap<u64, String>, ids: &[u64]) -> Result<()> {
+/// `made_on` is where the samples were made ([`MadeOn`], or a list of them for merged shards).
+fn finish(made_on: &serde_json::Value, spec: &GenerateSpec, out: &Path, rows: &BTreeMap<u64, String>, ids: &[u64]) -> Result<()> {
     if rows.len() != ids.len() || ids.iter().any(|i| !rows.contains_key(i)) {
         return Err(Error::InvalidParameter(format!("{}: {} of {} samples present; rerun the same command to complete it", out.display(), rows.len(), ids.len())));
     }
@@ -310,14 +328,14 @@ fn finish(ctx: &GpuContext, spec: &GenerateSpec, out: &Path, rows: &BTreeMap<u64
         csv.push('\n');
     }
     write_atomic(&out.join("labels.csv"), csv.as_bytes())?;
-    let manifest = manifest(&ctx.describe(), spec, out, rows.keys().copied())?;
+    let manifest = manifest(made_on, spec, out, rows.keys().copied())?;
     write_atomic(&out.join("manifest.json"), manifest.as_bytes())?;
     let _ = std::fs::remove_file(out.join(PARTIAL));
     Ok(())
 }
 
-/// The manifest: settings, adapter, camera, counts and a SHA-256 of every file.
-fn manifest(adapter: &str, spec: &GenerateSpec, out: &Path, ids: impl Iterator<Item = u64>) -> Result<String> {
+/// The manifest: settings, where the samples were made, camera, counts and a SHA-256 of every file.
+fn manifest(made_on: &serde_json::Value, spec: &GenerateSpec, out: &Path, ids: impl Iterator<Item = u64>) -> Result<String> {
     let mut files = BTreeMap::new();
     for id in ids {
         let name = LabelRow::image_name(id);
@@ -333,7 +351,7 @@ fn manifest(adapter: &str, spec: &GenerateSpec, out: &Path, ids: impl Iterator<I
         "version": env!("CARGO_PKG_VERSION"),
         "git_commit": option_env!("CLOTH_GPU_GIT_COMMIT").unwrap_or("unknown"),
         "data_revision": super::DATA_REVISION,
-        "adapter": adapter,
+        "made_on": made_on,
         "seed": spec.seed,
         "instances": spec.instances,
         "shard": spec.shard,
@@ -353,7 +371,8 @@ fn manifest(adapter: &str, spec: &GenerateSpec, out: &Path, ids: impl Iterator<I
 
 /// Joins the shards in `inputs` (each a finished `generate --shard K/N` folder of one run) into `out`,
 /// checking every file against its shard's manifest.
-pub fn merge(ctx: &GpuContext, inputs: &[PathBuf], out: &Path) -> Result<GenerateSummary> {
+/// Needs no adapter: the merged manifest keeps where each shard was made.
+pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<GenerateSummary> {
     let t0 = Instant::now();
     if inputs.is_empty() {
         return Err(Error::InvalidParameter("merge needs at least one shard folder".into()));
@@ -362,11 +381,17 @@ pub fn merge(ctx: &GpuContext, inputs: &[PathBuf], out: &Path) -> Result<Generat
     let mut seen = std::collections::BTreeSet::new();
     let mut rows = BTreeMap::new();
     let mut sources = Vec::new();
+    let mut made_on = Vec::new();
     for dir in inputs {
         let read = |name: &str| std::fs::read_to_string(dir.join(name)).map_err(|e| Error::io(dir.join(name), e));
         let id: Identity = serde_json::from_str(&read(RUN)?).map_err(|e| Error::InvalidParameter(format!("{}: {e}", dir.join(RUN).display())))?;
         let manifest: serde_json::Value = serde_json::from_str(&read("manifest.json")?).map_err(|e| Error::InvalidParameter(format!("{}: unfinished or corrupt shard ({e})", dir.display())))?;
         let shard = id.shard.ok_or_else(|| Error::InvalidParameter(format!("{} is not a shard", dir.display())))?;
+        let shard_made_on = match &manifest["made_on"] {
+            serde_json::Value::Null => serde_json::json!({ "adapter": manifest["adapter"] }),
+            m => m.clone(),
+        };
+        made_on.push(serde_json::json!({ "shard": format!("{}/{}", shard.k, shard.n), "made_on": shard_made_on }));
         if id.data_revision != super::DATA_REVISION {
             // The merged dataset is labelled with this revision; its samples would not be.
             return Err(Error::InvalidParameter(format!(
@@ -410,7 +435,7 @@ pub fn merge(ctx: &GpuContext, inputs: &[PathBuf], out: &Path) -> Result<Generat
     let identity = base.expect("at least one input");
     let n = inputs.len() as u64;
     let config = Config::from_json(&identity.config)?;
-    let spec = GenerateSpec { config, seed: identity.seed, instances: identity.instances, shard: None, batch: None, force: false };
+    let spec = GenerateSpec { config, seed: identity.seed, instances: identity.instances, shard: None, batch: None, force: false, stepper: Stepper::Auto };
     let ids = spec.ids();
     if rows.len() != ids.len() {
         return Err(Error::InvalidParameter(format!("the shards hold {} of {} samples (all {n} shards are needed)", rows.len(), ids.len())));
@@ -420,7 +445,7 @@ pub fn merge(ctx: &GpuContext, inputs: &[PathBuf], out: &Path) -> Result<Generat
         write_atomic(&out.join(LabelRow::image_name(*rid)), bytes)?;
     }
     write_atomic(&out.join(RUN), spec.identity().to_json().as_bytes())?;
-    finish(ctx, &spec, out, &rows, &ids)?;
+    finish(&serde_json::Value::Array(made_on), &spec, out, &rows, &ids)?;
     let (settled, flagged) = tally(&rows);
     Ok(GenerateSummary {
         samples: ids.len() as u64,
@@ -429,5 +454,6 @@ pub fn merge(ctx: &GpuContext, inputs: &[PathBuf], out: &Path) -> Result<Generat
         flagged,
         settled,
         times: StageTimes { total_s: t0.elapsed().as_secs_f64(), ..Default::default() },
+        stepper: Stepper::Auto,
     })
 }

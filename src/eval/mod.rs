@@ -7,7 +7,9 @@ pub mod report;
 pub mod smooth;
 
 use crate::dataset::DatasetDir;
+use crate::episode::Stepper;
 use crate::gpu::GpuContext;
+use crate::progress::{Progress, ProgressFn};
 use crate::io::write_atomic;
 use crate::learn::inference::Predictor;
 use crate::plot::Canvas;
@@ -40,7 +42,10 @@ pub struct SmoothReport {
 
 /// `cloth-gpu smooth`: every policy on the first `count` test cloths (all when `None`), `steps`
 /// predict-and-act rounds each; report, before/after sheet and `smooth.md` into `out`.
-pub fn smooth(ctx: &GpuContext, predictor: Option<&Predictor>, test_dir: &Path, out: &Path, steps: usize, count: Option<usize>, progress: &mut dyn FnMut(&str)) -> Result<SmoothReport> {
+/// `progress` counts cloth episodes: every test cloth re-simulated, then once per acting policy
+/// and step.
+#[allow(clippy::too_many_arguments)]
+pub fn smooth(ctx: &GpuContext, predictor: Option<&Predictor>, test_dir: &Path, out: &Path, steps: usize, count: Option<usize>, stepper: Stepper, progress: &mut ProgressFn) -> Result<SmoothReport> {
     if steps == 0 {
         return Err(Error::InvalidParameter("--steps must be at least 1".into()));
     }
@@ -49,9 +54,15 @@ pub fn smooth(ctx: &GpuContext, predictor: Option<&Predictor>, test_dir: &Path, 
         test.samples.truncate(c.max(1));
     }
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
-    let smoother = Smoother::new(ctx, &test)?;
-    progress("re-simulating the test cloths");
-    let start = smoother.replay()?;
+    let smoother = Smoother::new(ctx, &test, stepper)?;
+    let n = test.samples.len() as u64;
+    let order: Vec<Policy> = if predictor.is_some() { vec![Policy::Model, Policy::Oracle, Policy::Nothing] } else { vec![Policy::Oracle, Policy::Nothing] };
+    let episodes = 1 + (order.len() as u64 - 1) * steps as u64;
+    let total = n * episodes;
+    let mut episodes_done = 0u64;
+    let report = |done: u64, f: f64, what: &str, progress: &mut ProgressFn| progress(&Progress { done: (done as f64 + f) * n as f64, total, detail: what.to_string() });
+    let start = smoother.replay(&mut |f| report(0, f, "re-simulating the test cloths", progress))?;
+    episodes_done += 1;
     let mut identical = 0;
     for (s, img) in test.samples.iter().zip(&start.images) {
         if test.load_image(s)? == *img {
@@ -71,7 +82,6 @@ pub fn smooth(ctx: &GpuContext, predictor: Option<&Predictor>, test_dir: &Path, 
     let push_held: Vec<bool> = test.samples.iter().map(|s| s.corner_error <= crate::dataset::labels::CORNER_ERROR_LIMIT).collect();
     let mut policies = Vec::new();
     let mut finals: Vec<(Policy, Batch)> = Vec::new();
-    let order: Vec<Policy> = if predictor.is_some() { vec![Policy::Model, Policy::Oracle, Policy::Nothing] } else { vec![Policy::Oracle, Policy::Nothing] };
     for policy in order {
         let mut states = vec![start.clone()];
         for step in 0..steps {
@@ -79,10 +89,11 @@ pub fn smooth(ctx: &GpuContext, predictor: Option<&Predictor>, test_dir: &Path, 
                 states.push(start.clone());
                 continue;
             }
-            progress(&format!("{policy:?}: step {}/{steps}", step + 1));
+            let what = format!("{policy:?}: step {}/{steps}", step + 1);
             let now = states.last().expect("a state");
             let motions = smoother.motions(policy, step, now, &mut model)?;
-            let next = smoother.act(now, &motions)?;
+            let next = smoother.act(now, &motions, &mut |f| report(episodes_done, f, &what, progress))?;
+            episodes_done += 1;
             states.push(next);
         }
         policies.push(PolicyReport::from_states(policy, &ids, &push_held, &states));

@@ -7,9 +7,8 @@
 use super::coverage::{corner_error, coverage, normalised_improvement};
 use crate::cloth::{self, GRID_N, PARTICLES};
 use crate::dataset::DatasetDir;
+use crate::episode::{Stage, Stepper};
 use crate::gpu::GpuContext;
-use crate::render::ClothRenderer;
-use crate::sim::gpu::Simulator;
 use crate::sim::layout::InstanceParams;
 use crate::sim::scenario::Push;
 use crate::Result;
@@ -47,47 +46,40 @@ impl Batch {
     }
 }
 
-/// The simulator and renderer a smoothing run uses, with the test set's settings.
+/// The episode stage a smoothing run uses, with the test set's settings.
 pub struct Smoother<'a> {
-    ctx: &'a GpuContext,
     test: DatasetDir,
-    sim: Simulator,
-    renderer: ClothRenderer,
+    stage: Stage<'a>,
 }
 
 impl<'a> Smoother<'a> {
-    pub fn new(ctx: &'a GpuContext, test: &DatasetDir) -> Result<Self> {
-        Ok(Self { ctx, test: test.clone(), sim: Simulator::new(ctx), renderer: ClothRenderer::new(ctx, &test.config.render)? })
+    pub fn new(ctx: &'a GpuContext, test: &DatasetDir, stepper: Stepper) -> Result<Self> {
+        Ok(Self { test: test.clone(), stage: Stage::new(ctx, &test.config, true, stepper)? })
     }
 
-    /// Simulates `params` from `start` (flat when `None`) in chunks and renders each sample in its
-    /// own atlas slot (by id), as `generate` did.
-    fn run(&self, params: &[InstanceParams], start: Option<&Batch>) -> Result<Batch> {
-        let np = PARTICLES as usize;
-        let mut out = Batch { positions: Vec::with_capacity(params.len() * np), images: Vec::with_capacity(params.len()) };
-        let mut at = 0;
-        for chunk in params.chunks(self.sim.max_chunk) {
-            let x0 = start.map(|b| &b.positions[at * np..(at + chunk.len()) * np]);
-            let run = self.sim.run_chunk(self.ctx, &self.test.config.sim, chunk, x0, None, &mut |_| {})?;
-            let items: Vec<(usize, u64)> = (0..chunk.len()).map(|k| (k, self.test.samples[at + k].id)).collect();
-            out.images.extend(self.renderer.render_ids(self.ctx, run.positions(), &items)?);
-            out.positions.extend(run.read_positions(self.ctx)?);
-            at += chunk.len();
-        }
-        Ok(out)
+    /// Simulates `params` from `start` (flat when `None`) and renders each sample in its own atlas
+    /// slot (by id), as `generate` did.
+    /// `progress` hears the share of the batch simulated (0..=1).
+    fn run(&self, params: &[InstanceParams], start: Option<&Batch>, progress: &mut dyn FnMut(f64)) -> Result<Batch> {
+        let ids: Vec<u64> = self.test.samples.iter().map(|s| s.id).collect();
+        let n = params.len().max(1) as f64;
+        let e = self.stage.run(&self.test.config.sim, params, start.map(|b| b.positions.as_slice()), &ids[..params.len()], None, &mut |at, p| {
+            progress((at as f64 + p.fraction() * p.instances as f64) / n)
+        })?;
+        Ok(Batch { positions: e.positions, images: e.images })
     }
 
     /// Every sample re-simulated from (seed, index) with the dataset's settings.
-    pub fn replay(&self) -> Result<Batch> {
+    pub fn replay(&self, progress: &mut dyn FnMut(f64)) -> Result<Batch> {
         let sim = &self.test.config.sim;
         let params: Vec<InstanceParams> = self.test.samples.iter().map(|s| Push::draw(&sim.scenario, &sim.material, s.seed, s.index).instance_params(sim)).collect();
-        self.run(&params, None)
+        self.run(&params, None, progress)
     }
 
     /// Executes one motion per cloth (`[grab_x, grab_y, drop_x, drop_y]`, m) from `state`.
-    pub fn act(&self, state: &Batch, motions: &[[f32; 4]]) -> Result<Batch> {
+    pub fn act(&self, state: &Batch, motions: &[[f32; 4]], progress: &mut dyn FnMut(f64)) -> Result<Batch> {
         let params: Vec<InstanceParams> = motions.iter().enumerate().map(|(k, m)| self.motion_params(state.cloth(k), *m)).collect();
-        self.run(&params, Some(state))
+        self.run(&params, Some(state), progress)
     }
 
     /// A push from the grab to the drop point. The tether grips the material point of the cloth
@@ -181,6 +173,18 @@ pub struct PolicyReport {
     pub success_rate: f32,
     /// Per sample: (id, coverage before, coverage after the last step).
     pub per_sample: Vec<(u64, f32, f32)>,
+}
+
+impl std::fmt::Display for PolicyReport {
+    /// One line: coverage and corner error before and after, improvement, success.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let last = self.mean_coverage.len() - 1;
+        write!(
+            f,
+            "{:>8?}: coverage {:.3} -> {:.3}, corner error {:.1} -> {:.1} mm, improvement {:.2}, success {:.0}%",
+            self.policy, self.mean_coverage[0], self.mean_coverage[last], self.mean_corner_error_mm[0], self.mean_corner_error_mm[last], self.mean_improvement, 100.0 * self.success_rate
+        )
+    }
 }
 
 impl PolicyReport {

@@ -169,8 +169,8 @@ impl ClothRenderer {
             entries: &[wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() }],
         });
         let module = dev.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("render_cloth.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(include_str!("../../shaders/render_cloth.wgsl").into()),
+            label: Some("cloth.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(include_str!("cloth.wgsl").into()),
         });
         let pl = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("render"), bind_group_layouts: &[Some(&layout)], immediate_size: 0 });
         let vertex_layout = wgpu::VertexBufferLayout {

@@ -27,6 +27,49 @@ impl Default for HealthLimits {
     }
 }
 
+/// Why an instance is flagged. Its text (`Display`) is what `labels.csv`'s `health_flags` column
+/// holds, joined by "; ".
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum HealthFlag {
+    /// A position or velocity became NaN or infinite.
+    NonFinite,
+    /// An edge away from the grip stretched past the limit during the run (fractions).
+    Strain { strain: f32, limit: f32 },
+    /// An edge of the final cloth is stretched past the limit (fractions).
+    RestStrain { strain: f32, limit: f32 },
+    /// A particle went below its rest height, m.
+    Table { depth: f32 },
+    /// The cloth went into the effector beyond the press, m.
+    Effector { depth: f32, limit: f32 },
+    /// A hash cell or a layer list had more entries than room: the run is no longer reproducible.
+    Overflow,
+    /// Edge/triangle pairs of the final mesh that cross.
+    SelfIntersection { pairs: u32 },
+    /// The corner ended this far from where the push left it, m (the push sprang back).
+    Corner { error: f32 },
+}
+
+impl std::fmt::Display for HealthFlag {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match *self {
+            Self::NonFinite => write!(f, "non-finite position or velocity"),
+            Self::Strain { strain, limit } => write!(f, "edge strain {:.1}% away from the grip during the run (limit {:.0}%)", 100.0 * strain, 100.0 * limit),
+            Self::RestStrain { strain, limit } => write!(f, "rest strain {:.1}% (limit {:.0}%)", 100.0 * strain, 100.0 * limit),
+            Self::Table { depth } => write!(f, "{:.2} mm into the table", 1e3 * depth),
+            Self::Effector { depth, limit } => write!(f, "{:.2} mm into the effector (limit {:.2} mm)", 1e3 * depth, 1e3 * limit),
+            Self::Overflow => write!(f, "self-collision hash cell or layer list overflowed"),
+            Self::SelfIntersection { pairs } => write!(f, "{pairs} self-intersecting edge/triangle pairs"),
+            Self::Corner { error } => write!(f, "corner ended {:.1} mm from where the push left it", 1e3 * error),
+        }
+    }
+}
+
+/// The `health_flags` text of a list of flags.
+pub fn flags_text(flags: &[HealthFlag]) -> String {
+    flags.iter().map(|f| f.to_string()).collect::<Vec<_>>().join("; ")
+}
+
 #[derive(Clone, Debug, Serialize)]
 pub struct Health {
     pub non_finite: bool,
@@ -42,7 +85,7 @@ pub struct Health {
     pub hash_overflow: bool,
     pub self_intersections: u32,
     /// Why the instance is flagged; empty when healthy.
-    pub flags: Vec<String>,
+    pub flags: Vec<HealthFlag>,
 }
 
 impl Health {
@@ -58,26 +101,26 @@ pub fn assess(cfg: &SimConfig, limits: &HealthLimits, st: &InstanceState, positi
         if non_finite { (f32::NAN, 0) } else { (mesh::max_structural_strain(positions), mesh::self_intersections(positions)) };
     let mut flags = Vec::new();
     if non_finite {
-        flags.push("non-finite position or velocity".to_string());
+        flags.push(HealthFlag::NonFinite);
     }
     if st.max_strain_off_grip > limits.max_strain {
-        flags.push(format!("edge strain {:.1}% away from the grip during the run (limit {:.0}%)", 100.0 * st.max_strain_off_grip, 100.0 * limits.max_strain));
+        flags.push(HealthFlag::Strain { strain: st.max_strain_off_grip, limit: limits.max_strain });
     }
     if rest_strain > limits.max_rest_strain {
-        flags.push(format!("rest strain {:.1}% (limit {:.0}%)", 100.0 * rest_strain, 100.0 * limits.max_rest_strain));
+        flags.push(HealthFlag::RestStrain { strain: rest_strain, limit: limits.max_rest_strain });
     }
     if st.max_ground_penetration > limits.max_ground_penetration {
-        flags.push(format!("{:.2} mm into the table", 1e3 * st.max_ground_penetration));
+        flags.push(HealthFlag::Table { depth: st.max_ground_penetration });
     }
     let effector_limit = cfg.scenario.press_depth + limits.effector_slack;
     if st.max_effector_penetration > effector_limit {
-        flags.push(format!("{:.2} mm into the effector (limit {:.2} mm)", 1e3 * st.max_effector_penetration, 1e3 * effector_limit));
+        flags.push(HealthFlag::Effector { depth: st.max_effector_penetration, limit: effector_limit });
     }
     if st.hash_overflow != 0 {
-        flags.push("self-collision hash cell or layer list overflowed".to_string());
+        flags.push(HealthFlag::Overflow);
     }
     if self_intersections > 0 {
-        flags.push(format!("{self_intersections} self-intersecting edge/triangle pairs"));
+        flags.push(HealthFlag::SelfIntersection { pairs: self_intersections });
     }
     Health {
         non_finite,
@@ -91,5 +134,31 @@ pub fn assess(cfg: &SimConfig, limits: &HealthLimits, st: &InstanceState, positi
         hash_overflow: st.hash_overflow != 0,
         self_intersections,
         flags,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// These texts are what `labels.csv` holds: a change here changes every flagged row's bytes.
+    #[test]
+    fn flag_texts_are_the_labels_csv_ones() {
+        let flags = [
+            HealthFlag::NonFinite,
+            HealthFlag::Strain { strain: 0.3124, limit: 0.25 },
+            HealthFlag::RestStrain { strain: 0.031, limit: 0.02 },
+            HealthFlag::Table { depth: 2.5e-4 },
+            HealthFlag::Effector { depth: 0.00213, limit: 0.0016 },
+            HealthFlag::Overflow,
+            HealthFlag::SelfIntersection { pairs: 3 },
+            HealthFlag::Corner { error: 0.0186 },
+        ];
+        assert_eq!(
+            flags_text(&flags),
+            "non-finite position or velocity; edge strain 31.2% away from the grip during the run (limit 25%); rest strain 3.1% (limit 2%); \
+             0.25 mm into the table; 2.13 mm into the effector (limit 1.60 mm); self-collision hash cell or layer list overflowed; \
+             3 self-intersecting edge/triangle pairs; corner ended 18.6 mm from where the push left it"
+        );
     }
 }

@@ -129,7 +129,7 @@ gpu_struct! {
 gpu_struct! {
     /// Per-instance values of the current substep that every particle would otherwise recompute
     /// (the effector's path has four phases): written once per cloth by the `step_motion`
-    /// kernel, read by the constraint kernels, `collide` and `effector` (sim_solve.wgsl).
+    /// kernel, read by the constraint kernels, `collide` and `effector` (solve.wgsl).
     pub struct StepMotion {
         /// Effector centre at the start of the substep, m.
         pub c0_x: f32,

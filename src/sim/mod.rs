@@ -5,7 +5,9 @@ pub mod cpu;
 pub mod gpu;
 pub mod health;
 pub mod layout;
+pub mod model;
 pub mod scenario;
+pub mod summary;
 
 use crate::cloth::{self, Material, GRID_N, PARTICLES};
 use layout::InstanceParams;
@@ -32,16 +34,14 @@ pub struct SimConfig {
     pub relaxation: f32,
     /// The same for the separation push once the effector has lifted and the layers settle onto
     /// each other (layer friction keeps `relaxation`): pushing them apart by 35 % of their overlap
-    /// a substep kept them bouncing, crossing and unsettled (over 1280 pushes of seeds 1–3, 0.35
-    /// → 0.1: 90 → 52 cloths with crossing layers, 1007 → 1098 settled, 1233 → 1249 corners
-    /// within 5 mm; 0.03: 123 crossing, 0: 655).
+    /// a substep kept them bouncing, crossing and unsettled (0.1 crossed 52 of 1280 pushes where
+    /// 0.35 crossed 90; the sweep is in docs/experiments.md).
     pub settle_relaxation: f32,
     /// Substeps between speed/health checks (the settle test).
     pub check_interval: u32,
     /// Layers are kept apart on every this many substeps (the costliest part of a substep). Every
-    /// second substep is about 12 % faster and folds as well, but layers slip past each other
-    /// while a fold is pulled open, and the oracle's smoothing restores less (coverage over the pushes that held,
-    /// 0.95 against 0.98 over 40 cloths).
+    /// second substep is faster and folds as well, but layers slip past each other while a fold
+    /// is pulled open, and the oracle's smoothing restores less (docs/experiments.md).
     pub self_collision_interval: u32,
     /// Layer passes between rebuilds of the self-collision hash grid (and of the list of
     /// particles whose neighbourhood holds another layer, and of each one's layer candidates). In

@@ -203,7 +203,7 @@ pub fn settle_start(p: &InstanceParams) -> f32 {
 
 /// The first substep of settling when the motion's substeps are `dt` long (s): the first whose
 /// start, step × dt, is past [`settle_start`]. From it on substeps are `settle_dt` long.
-/// (`sim_common.wgsl::settle_step`; a search rather than a division, which WGSL does not round
+/// (`common.wgsl::settle_step`; a search rather than a division, which WGSL does not round
 /// exactly.)
 pub fn settle_step(p: &InstanceParams, dt: f32) -> u32 {
     let t = settle_start(p);

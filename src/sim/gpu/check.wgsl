@@ -1,19 +1,6 @@
 // Every few substeps: one workgroup per cloth measures speed and health, and decides whether the
-// cloth is done (settled, past the settle cap, or non-finite). Mirrors src/sim/cpu.rs::check_stats
+// cloth is done (settled, past the settle cap, or non-finite). Mirrors cpu::check_stats
 // and apply_check.
-
-@group(0) @binding(0) var<uniform> step_u: StepUniform;
-@group(0) @binding(1) var<storage, read> params: array<InstanceParams>;
-@group(0) @binding(2) var<storage, read_write> state: array<InstanceState>;
-@group(0) @binding(3) var<storage, read> pos: array<vec4<f32>>;
-@group(0) @binding(4) var<storage, read> vel: array<vec4<f32>>;
-// Per cloth, 1 once a hash cell or a layer list overflowed (sim_grid.wgsl's `insert`,
-// sim_layers.wgsl's `gather_build`).
-@group(0) @binding(5) var<storage, read> grid_overflow: array<u32>;
-// Positions at the previous check: the settle test measures displacement since then.
-@group(0) @binding(6) var<storage, read_write> anchor: array<vec4<f32>>;
-// The cloths still running, packed (sim_grid.wgsl).
-@group(0) @binding(7) var<storage, read> running: array<u32>;
 
 const CHECK_THREADS: u32 = 64u;
 var<workgroup> red: array<vec4<f32>, CHECK_THREADS>;
@@ -34,7 +21,7 @@ fn check(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index)
     let elapsed = t - step_time(prm, s0, state[inst].last_check_step, step_u.dt);
     // x: speed, y: strain, z: ground penetration, w: effector penetration.
     var m = vec4<f32>(0.0);
-    // Strain of the edges away from the grip (cpu.rs::check_stats).
+    // Strain of the edges away from the grip (cpu::check_stats).
     var off_grip = 0.0;
     var flags = 0u;
     for (var p = lid; p < PARTICLES; p += CHECK_THREADS) {

@@ -3,20 +3,6 @@
 // and kept in between: a cell is wide enough that layers moving less than GRID_DRIFT between
 // rebuilds are still found (cloth::HASH_CELL).
 
-@group(0) @binding(0) var<uniform> step_u: StepUniform;
-@group(0) @binding(1) var<storage, read> state: array<InstanceState>;
-@group(0) @binding(2) var<storage, read> pos: array<vec4<f32>>;
-@group(0) @binding(3) var<storage, read_write> grid_count: array<atomic<u32>>;
-@group(0) @binding(4) var<storage, read_write> grid_slot: array<u32>;
-// Per cell, the rows (bit j) and the columns (bit i) of the grid particles in it: lets a particle
-// whose neighbourhood holds only its own grid neighbours skip the layer gather (sim_solve.wgsl).
-@group(0) @binding(5) var<storage, read_write> grid_span: array<atomic<u32>>;
-// The cloths still running, packed: done cloths cost no invocations.
-@group(0) @binding(6) var<storage, read> running: array<u32>;
-// Per cloth, 1 once a cell of one of its grids had more particles than slots (read by
-// sim_check.wgsl: every grid is checked, not only those a check happens to see).
-@group(0) @binding(7) var<storage, read_write> grid_overflow: array<u32>;
-
 @compute @workgroup_size(PARTICLE_THREADS)
 fn clear(@builtin(global_invocation_id) gid: vec3<u32>) {
     if gid.x >= step_u.running * HASH_CELLS {

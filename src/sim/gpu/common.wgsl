@@ -1,7 +1,6 @@
 // Shared by the simulation shaders. The Rust side prepends the constants
 // (cloth::wgsl_constants, sim::cpu::wgsl_constants) and the struct declarations (sim::layout);
-// src/sim/cpu.rs is the CPU twin of every function here.
-
+// src/sim/cpu/ is the CPU twin of every function here.
 
 fn texture01(p: u32) -> f32 {
     var x = p * 747796405u + 2891336453u;

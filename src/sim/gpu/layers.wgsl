@@ -1,43 +1,14 @@
-// Layer separation for one substep, between the constraint passes and `collide` (sim_solve.wgsl):
+// Layer separation for one substep, between the constraint passes and `collide` (solve.wgsl):
 // `mark` queues the particles whose neighbourhood holds another layer, `schedule` sizes an indirect
 // dispatch to the queue, and the layer gather runs on the queued particles only. `mark`,
 // `schedule` and `gather_build` (which lists each queued particle's candidates) run when the hash
-// grid is rebuilt (sim_grid.wgsl); the queue, its dispatch size and the lists are kept until the
+// grid is rebuilt (grid.wgsl); the queue, its dispatch size and the lists are kept until the
 // next rebuild, as the grid is, and `gather` runs on the other layer passes.
 // Queued particles are packed, so the SIMD lanes of a CPU adapter (and the warps of a GPU) are not
 // spent waiting on the ~85 % of particles a flat or single-layer neighbourhood lets skip it. Each
 // particle's result depends only on its own gather, so the queue's order (set by atomics) changes
 // nothing: results are bit-identical to gathering inline, unless a layer list overflowed
-// (cloth::LAYER_LIST_CAPACITY). Mirrors cpu.rs::layer_candidates and cpu.rs::layer_intrusion.
-
-@group(0) @binding(0) var<uniform> step_u: StepUniform;
-@group(0) @binding(1) var<storage, read> params: array<InstanceParams>;
-@group(0) @binding(2) var<storage, read> state: array<InstanceState>;
-@group(0) @binding(3) var<storage, read> pos_in: array<vec4<f32>>;
-@group(0) @binding(4) var<storage, read> pred: array<vec4<f32>>;
-@group(0) @binding(5) var<storage, read> grid_count: array<u32>;
-@group(0) @binding(6) var<storage, read> grid_slot: array<u32>;
-@group(0) @binding(7) var<storage, read> grid_span: array<u32>;
-// The cloths still running, packed (sim_grid.wgsl).
-@group(0) @binding(8) var<storage, read> running: array<u32>;
-// Per gather queue slot, the layer candidates `gather_build` listed (LAYER_LIST_WORDS words: the
-// count, then the particle indices, two to a word).
-@group(0) @binding(12) var<storage, read_write> layer_list: array<u32>;
-// Per cloth, 1 once a hash cell or a layer list had more particles than room (sim_grid.wgsl).
-@group(0) @binding(13) var<storage, read_write> grid_overflow: array<u32>;
-// Per particle: the surface normal in xyz and the separation along it in w, m; all zero where no
-// gather ran (read by sim_solve.wgsl's `collide` and `effector`).
-@group(0) @binding(9) var<storage, read_write> layer_out: array<vec4<f32>>;
-// Two queues of global particle indices: the gather's in the first half, and in the second the
-// particles sim_solve.wgsl's `collide` queues near the effector for `effector` (its
-// `effector_queue()`).
-@group(0) @binding(10) var<storage, read_write> queue: array<u32>;
-// [0]: particles queued for the gather so far; [1]: the gather queue's length for the dispatch
-// `schedule` sized; [2] and [3]: the same for the effector queue (`schedule_effector`).
-@group(0) @binding(11) var<storage, read_write> queue_info: array<atomic<u32>>;
-// The indirect dispatch sizes in workgroups x, y, z: the gather's in 0..3, `effector`'s in 3..6.
-// Bound for the schedules only, as a buffer cannot be storage and indirect in one dispatch.
-@group(1) @binding(0) var<storage, read_write> gather_size: array<u32, 6>;
+// (cloth::LAYER_LIST_CAPACITY). Mirrors cpu::layer_candidates and cpu::layer_intrusion.
 
 @compute @workgroup_size(PARTICLE_THREADS)
 fn mark(@builtin(global_invocation_id) gid: vec3<u32>) {
@@ -76,7 +47,7 @@ fn size_dispatch(q: u32) {
 }
 
 // The particle's cell in the grid: `mark` and `gather_build` run on the substep that builds it,
-// from these same start-of-substep positions (sim_grid.wgsl's `insert`).
+// from these same start-of-substep positions (grid.wgsl's `insert`).
 fn home_cell(g: u32) -> vec2<i32> {
     return hash_cell(pos_in[g].xyz);
 }
@@ -86,7 +57,7 @@ fn home_cell(g: u32) -> vec2<i32> {
 // that list as `gather` does. Until the next rebuild `gather` tests these only: a layer within
 // reach then is one of them as long as neither particle of a pair drifted more than GRID_DRIFT
 // (the argument that sizes the cells), and the list is a few particles where the cells hold ~40,
-// most of them this particle's own grid neighbours. Mirrors cpu.rs::layer_candidates.
+// most of them this particle's own grid neighbours. Mirrors cpu::layer_candidates.
 @compute @workgroup_size(PARTICLE_THREADS)
 fn gather_build(@builtin(global_invocation_id) gid: vec3<u32>) {
     if gid.x >= atomicLoad(&queue_info[1]) {
@@ -209,7 +180,7 @@ fn grid_window(k: i32) -> u32 {
     return ((2u << hi) - 1u) & ~((1u << lo) - 1u);
 }
 
-// Unit normal of the cloth at particle (i, j) in xyz, w = 1 when defined (cpu.rs::surface_normal).
+// Unit normal of the cloth at particle (i, j) in xyz, w = 1 when defined (cpu::surface_normal).
 fn surface_normal(base: u32, i: i32, j: i32) -> vec4<f32> {
     let n = i32(GRID_N);
     let r = u32(j * n + min(i + 1, n - 1));

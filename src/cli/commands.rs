@@ -1,0 +1,281 @@
+//! What each subcommand calls and prints.
+
+use super::*;
+
+impl GpuArgs {
+    fn open(&self) -> anyhow::Result<(Config, GpuContext)> {
+        let config = Config::load(self.config.as_deref())?;
+        let ctx = GpuContext::new(self.adapter)?;
+        eprintln!("adapter: {}", ctx.describe());
+        Ok((config, ctx))
+    }
+}
+
+impl LearnArgs {
+    /// The GPU context (when the backend or the task needs one) and the Burn device.
+    fn open(&self, need_gpu: bool) -> anyhow::Result<(Option<GpuContext>, LearnDevice)> {
+        let ctx = if need_gpu || self.backend != BackendChoice::Flex { Some(GpuContext::new(self.adapter)?) } else { None };
+        if let Some(c) = &ctx {
+            eprintln!("adapter: {}", c.describe());
+        }
+        let dev = LearnDevice::new(ctx.as_ref(), self.backend)?;
+        eprintln!("learning on Burn {}", dev.name);
+        Ok((ctx, dev))
+    }
+}
+
+
+pub fn run(command: Command) -> anyhow::Result<()> {
+    match command {
+        Command::Simulate { instances, seed, first, export_mesh, json, gpu } => simulate(instances, seed, first, export_mesh, json, gpu),
+        Command::Generate { instances, out, seed, size, supersample, batch, shard, force, gpu } => {
+            let (mut config, ctx) = gpu.open()?;
+            config.render.size = size.unwrap_or(config.render.size);
+            config.render.supersample = supersample.unwrap_or(config.render.supersample);
+            config.validate()?;
+            let spec = GenerateSpec { config, seed, instances, shard, batch: batch.map(|b| b as usize), force, stepper: gpu.stepper };
+            let mut bar = Reporter::new("generating");
+            let summary = dataset::generate(&ctx, &spec, &out, &mut |p| bar.update(p));
+            bar.finish();
+            let s = summary?;
+            let t = &s.times;
+            println!(
+                "{} samples in {} ({} new, {} resumed); {} flagged by health checks (see labels.csv: healthy, health_flags); {:.1} s",
+                s.samples,
+                out.display(),
+                s.written,
+                s.resumed,
+                s.flagged,
+                t.total_s
+            );
+            let threads = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+            println!(
+                "time: simulate {:.1} s (stepped on {:?}), render {:.1} s, health {:.1} s, encode+write {:.1} s (on {threads} threads), finish {:.1} s",
+                t.simulate_s, s.stepper, t.render_s, t.health_s, t.encode_write_s, t.finish_s
+            );
+            Ok(())
+        }
+        Command::Merge { out, shards } => {
+            let s = dataset::merge(&shards, &out)?;
+            println!("merged {} shards: {} samples in {}", shards.len(), s.samples, out.display());
+            Ok(())
+        }
+        Command::Preview { data, out, count } => {
+            let n = dataset::preview::contact_sheet(&data, &out, count as usize)?;
+            println!("{} samples on {}", n, out.display());
+            Ok(())
+        }
+        Command::Train { data, out, epochs, lr, batch, seed, patience, val_fraction, max_train_samples, time_limit, no_center, model, force, learn } => {
+            let cfg = TrainConfig {
+                lr: lr.unwrap_or(model.default_lr()),
+                batch: batch as usize,
+                max_epochs: epochs as usize,
+                patience: patience as usize,
+                val_fraction,
+                seed,
+                max_train_samples: max_train_samples as usize,
+                time_limit_s: time_limit,
+                center_targets: !no_center,
+                model,
+                ..TrainConfig::default()
+            };
+            train(data, out, cfg, force, learn)
+        }
+        Command::Predict { model, image, learn } => {
+            let (rgb, size) = dataset::decode_png(&image)?;
+            let (_ctx, dev) = learn.open(false)?;
+            let y = Predictor::load(&model, &dev)?.predict_px(&[rgb.as_slice()], size)?[0];
+            println!("grab {:.2} {:.2}", y[0], y[1]);
+            println!("drop {:.2} {:.2}", y[2], y[3]);
+            Ok(())
+        }
+        Command::Evaluate { model, data, out, overlays, learn } => {
+            let (_ctx, dev) = learn.open(false)?;
+            let r = eval::evaluate(&Predictor::load(&model, &dev)?, &data, &out, overlays)?;
+            println!(
+                "{} test images; mean error grab {:.2} px ({:.2} mm), drop {:.2} px ({:.2} mm); mean baseline grab {:.2} px, drop {:.2} px",
+                r.samples, r.grab.px.mean, r.grab.mm.mean, r.drop.px.mean, r.drop.mm.mean, r.grab.baseline_px.mean, r.drop.baseline_px.mean
+            );
+            println!("report: {}", out.join("report.md").display());
+            Ok(())
+        }
+        Command::Smooth { model, data, out, steps, count, stepper, learn } => {
+            let (ctx, dev) = learn.open(true)?;
+            let ctx = ctx.expect("smoothing opens the GPU context");
+            let p = model.as_deref().map(|m| Predictor::load(m, &dev)).transpose()?;
+            let mut bar = Reporter::new("smoothing");
+            let r = eval::smooth(&ctx, p.as_ref(), &data, &out, steps as usize, count, stepper, &mut |x| bar.update(x));
+            bar.finish();
+            let r = r?;
+            println!("{} cloths, {} step(s); {} of them re-rendered identical to the dataset", r.samples, r.steps, r.replay_identical);
+            for p in &r.policies {
+                println!("{p}");
+            }
+            println!("report: {}", out.join("smooth.md").display());
+            Ok(())
+        }
+        Command::Bench { what } => bench_cmd(what),
+        Command::Dev { what } => dev(what),
+    }
+}
+
+fn simulate(instances: u64, seed: u64, first: u64, export: Option<PathBuf>, json: bool, gpu: GpuArgs) -> anyhow::Result<()> {
+    let (config, ctx) = gpu.open()?;
+    if let Some(dir) = &export {
+        // Refuse an unwritable folder before simulating, not after.
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+        let probe = dir.join(".cloth-gpu-write-test");
+        std::fs::write(&probe, b"").map_err(|e| Error::io(dir, e))?;
+        let _ = std::fs::remove_file(probe);
+    }
+    let cfg = &config.sim;
+    let stage = Stage::new(&ctx, &config, false, gpu.stepper)?;
+    let (pushes, params) = cfg.reference_batch(seed, first..first + instances);
+    let ids: Vec<u64> = pushes.iter().map(|p| p.index).collect();
+    let mut bar = Reporter::new("simulating");
+    let t = Instant::now();
+    let out = stage.run(cfg, &params, None, &ids, None, &mut |at, p| {
+        bar.update(&cloth_gpu::progress::Progress { done: at as f64 + p.fraction() * p.instances as f64, total: instances, detail: p.detail() })
+    });
+    bar.finish();
+    let out = out?;
+    let wall = t.elapsed().as_secs_f64();
+    let summary = SimSummary::new(cfg, seed, first, pushes, &out.states, &out.positions, out.substeps, wall, ctx.describe(), format!("{:?}", stage.stepper().stepper));
+    if let Some(dir) = &export {
+        summary.export_meshes(dir, &out.positions)?;
+    }
+    if json {
+        println!("{}", summary.to_json());
+    } else {
+        print!("{summary}");
+        if let Some(dir) = &export {
+            println!("meshes           {instances} OBJ files in {}", dir.display());
+        }
+    }
+    Ok(())
+}
+
+fn train(data: PathBuf, out: PathBuf, cfg: TrainConfig, force: bool, learn: LearnArgs) -> anyhow::Result<()> {
+    cfg.validate()?;
+    let (_ctx, dev) = learn.open(false)?;
+    // The bar shows the batches of the epoch under way; finished epochs print above it.
+    let bar = std::cell::RefCell::new(Reporter::terminal_only("epoch"));
+    println!("{:>6} {:>11} {:>11} {:>9} {:>9} {:>8} {:>7}", "epoch", "train_loss", "val_loss", "grab_px", "drop_px", "img/s", "time_s");
+    let mut report = |m: &cloth_gpu::learn::training::EpochMetrics, best: bool| {
+        let line = format!("{:>6} {:>11.4e} {:>11.4e} {:>9.2} {:>9.2} {:>8.2} {:>7.0}{}", m.epoch, m.train_loss, m.val_loss, m.val_grab_px, m.val_drop_px, m.img_per_s, m.seconds, if best { "  *best" } else { "" });
+        bar.borrow_mut().restart();
+        bar.borrow().println(&line);
+    };
+    let mut batches = |done: u64, total: u64| bar.borrow_mut().update(&cloth_gpu::progress::Progress { done: done as f64, total, detail: "batches of this epoch".into() });
+    let s = cloth_gpu::learn::training::train(&dev, &data, &out, &cfg, force, &mut report, &mut batches)?;
+    bar.borrow().finish();
+    if s.resumed_from > 0 {
+        println!("resumed after epoch {}", s.resumed_from);
+    }
+    println!("stopped after {} epochs: {} ({:.0} s of training, {} train / {} validation samples)", s.epochs, s.stopped, s.seconds, s.train_samples, s.val_samples);
+    if let Some(b) = &s.best {
+        println!(
+            "best epoch {}: validation grab {:.2} px, drop {:.2} px (always predicting the training mean: {:.2} / {:.2} px); model in {}",
+            b.epoch,
+            b.val_grab_px,
+            b.val_drop_px,
+            s.baseline_grab_px,
+            s.baseline_drop_px,
+            out.join("model.bpk").display()
+        );
+    }
+    Ok(())
+}
+
+fn bench_cmd(what: BenchWhat) -> anyhow::Result<()> {
+    let machine = cloth_gpu::machine::Machine::this().describe();
+    match what {
+        BenchWhat::Sim { instances, seed, parallel_max, cpu_max, json, gpu } => {
+            if instances.is_empty() || instances.contains(&0) {
+                return Err(Error::InvalidParameter("--instances takes positive counts, e.g. 1,100,1000".into()).into());
+            }
+            let (config, ctx) = gpu.open()?;
+            if !json {
+                eprintln!("machine: {machine}");
+                println!("{}", bench::SimBenchRow::header());
+            }
+            bench::bench_sim(&ctx, &config.sim, &instances, seed, cpu_max, parallel_max, &mut |r| {
+                if json {
+                    println!("{}", serde_json::to_string(r).expect("row serialises"));
+                } else {
+                    println!("{r}");
+                }
+            })?;
+        }
+        BenchWhat::Generate { instances, seed, steppers, json, gpu } => {
+            let (config, ctx) = gpu.open()?;
+            eprintln!("machine: {machine}");
+            bench::bench_generate(&ctx, &config, instances, seed, &steppers, &mut |r| {
+                let text = if json { serde_json::to_string(r) } else { serde_json::to_string_pretty(r) };
+                println!("{}", text.expect("row serialises"));
+            })?;
+        }
+        BenchWhat::Train { models, backends, train_batches, infer_batches, steps, json, adapter } => {
+            if steps == 0 || train_batches.contains(&0) || infer_batches.contains(&0) {
+                return Err(Error::InvalidParameter("--steps and batch sizes must be at least 1".into()).into());
+            }
+            let mut ctx = None;
+            for b in backends {
+                let dev = match b {
+                    BackendChoice::Flex => LearnDevice::new(None, b)?,
+                    _ => {
+                        if ctx.is_none() {
+                            ctx = Some(GpuContext::new(adapter)?);
+                        }
+                        LearnDevice::new(ctx.as_ref(), b)?
+                    }
+                };
+                let name = match (&ctx, dev.name) {
+                    (Some(c), n) if n != "flex" => c.describe(),
+                    _ => format!("CPU, {} threads", std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)),
+                };
+                bench::bench_train(&dev, &name, &models, &train_batches, &infer_batches, steps, &mut |r| {
+                    if json {
+                        println!("{}", serde_json::to_string(r).expect("row serialises"));
+                    } else {
+                        println!("{r}");
+                    }
+                })?;
+            }
+        }
+    }
+    Ok(())
+}
+
+fn dev(what: DevWhat) -> anyhow::Result<()> {
+    match what {
+        DevWhat::Drift { seed, instances, substeps, gpu } => {
+            let (config, ctx) = gpu.open()?;
+            devtools::drift(&ctx, &config.sim, seed, instances, &substeps, &mut |r| {
+                println!("{:>5} substeps: {:e} m at particle {} (gpu {:?}, cpu {:?})", r.substeps, r.max_abs_diff_m, r.particle, r.gpu, r.cpu)
+            })?;
+        }
+        DevWhat::PhysicsReport { seed, instances, json, gpu } => {
+            let (config, ctx) = gpu.open()?;
+            let t = Instant::now();
+            let (rows, substeps) = devtools::physics_report(&ctx, &config.sim, seed, instances)?;
+            for r in &rows {
+                if json {
+                    println!("{}", serde_json::to_string(r).expect("row serialises"));
+                } else {
+                    println!(
+                        "#{:2} dist {:4.1} mm angle {:4.1}: corner err {:5.1} mm, far drift {:4.1} mm, rest strain {:4.1}%, zmax {:4.1} mm, intersect {}, settled {}",
+                        r.index, r.distance_mm, r.angle_deg, r.corner_error_mm, r.far_drift_mm, r.rest_strain_pct, r.zmax_mm, r.self_intersections, r.settled as u8
+                    );
+                }
+            }
+            println!("{}, wall {:.1} s", devtools::physics_summary(&rows, substeps), t.elapsed().as_secs_f64());
+        }
+        DevWhat::SubstepCost { instances, substeps, repeats, gpu } => {
+            let (config, ctx) = gpu.open()?;
+            let ms = devtools::substep_cost(&ctx, &config.sim, instances, substeps, repeats)?;
+            println!("{instances} instances, {substeps} substeps: {ms:.1} ms/substep (best of {repeats}; {})", cloth_gpu::machine::Machine::this().describe());
+        }
+    }
+    Ok(())
+}

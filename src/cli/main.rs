@@ -1,0 +1,347 @@
+//! The `cloth-gpu` command line: parses, calls the library, prints, maps errors to exit codes.
+
+/// mimalloc keeps freed pages for reuse: with the system allocator every large tensor Burn's CPU
+/// backend makes is a fresh mmap, and page faults took a fifth of training time.
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
+use clap::{Args, Parser, Subcommand};
+use cloth_gpu::config::Config;
+use cloth_gpu::dataset::{self, GenerateSpec, Shard};
+use cloth_gpu::episode::{Stage, Stepper};
+use cloth_gpu::gpu::{AdapterChoice, GpuContext};
+use cloth_gpu::learn::inference::Predictor;
+use cloth_gpu::learn::model::ModelKind;
+use cloth_gpu::learn::{training::TrainConfig, BackendChoice, LearnDevice};
+use cloth_gpu::progress::Reporter;
+use cloth_gpu::sim::summary::SimSummary;
+use cloth_gpu::{bench, devtools, eval, Error};
+use std::path::PathBuf;
+use std::time::Instant;
+
+#[derive(Parser)]
+#[command(name = "cloth-gpu", version, about = "Batched cloth-smoothing data on one GPU: simulate thousands of cloths at once in WGSL (XPBD), render, label, learn and smooth.")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Args, Clone)]
+struct GpuArgs {
+    /// Which adapter to use: a hardware GPU when there is one (auto), only a GPU, or the software one.
+    #[arg(long, value_enum, default_value_t = AdapterChoice::Auto)]
+    adapter: AdapterChoice,
+    /// Who steps the simulation: the WGSL kernels (gpu), the Rust reference on every core (cpu),
+    /// or auto (gpu on a hardware GPU; on a software adapter the faster of the two, measured at
+    /// start-up). The output is the same bytes either way.
+    #[arg(long, value_enum, default_value_t = Stepper::Auto)]
+    stepper: Stepper,
+    /// Solver, material and scenario settings (TOML; keys as in `assets/default.toml`).
+    #[arg(long)]
+    config: Option<PathBuf>,
+}
+
+#[derive(Args, Clone)]
+struct LearnArgs {
+    /// Burn backend: auto (wgpu on a hardware GPU, flex on a software adapter), wgpu or flex.
+    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
+    backend: BackendChoice,
+    /// Which wgpu adapter (for the wgpu backend and for simulating).
+    #[arg(long, value_enum, default_value_t = AdapterChoice::Auto)]
+    adapter: AdapterChoice,
+}
+
+/// A count from 1 to `max`.
+fn count(max: u64) -> clap::builder::RangedU64ValueParser {
+    clap::value_parser!(u64).range(1..=max)
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run the reference scenario (press near the corner, push, lift, settle) on a batch of cloths.
+    Simulate {
+        /// Number of cloth instances.
+        #[arg(long, default_value_t = 100, value_parser = count(1_000_000))]
+        instances: u64,
+        /// Seed of the batch: instance i of seed S is the same in every batch.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Index of the first instance (to re-simulate instance i alone: --first i --instances 1).
+        #[arg(long, default_value_t = 0)]
+        first: u64,
+        /// Write each final cloth as an OBJ mesh into this folder.
+        #[arg(long)]
+        export_mesh: Option<PathBuf>,
+        /// Print the summary as JSON.
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        gpu: GpuArgs,
+    },
+    /// Make a training dataset: simulate, render, label and write N samples (resumable).
+    Generate {
+        /// Number of samples.
+        #[arg(long, default_value_t = 100, value_parser = count(10_000_000))]
+        instances: u64,
+        /// Output folder (images/, labels.csv, manifest.json).
+        #[arg(long, default_value = "data/train")]
+        out: PathBuf,
+        /// Seed of the dataset: sample i of seed S is the same in every run, batch and shard.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Image side in pixels (overrides the config's render.size).
+        #[arg(long, value_parser = clap::value_parser!(u32).range(16..=4096))]
+        size: Option<u32>,
+        /// Draw at size × this and downsample (overrides render.supersample; the reference: 4).
+        #[arg(long, value_parser = clap::value_parser!(u32).range(1..=8))]
+        supersample: Option<u32>,
+        /// Samples simulated and rendered together (default: what the device fits, at most 1024).
+        #[arg(long, value_parser = count(100_000))]
+        batch: Option<u64>,
+        /// Make only slice K of N (ids i with i mod N = K); join slices with `merge`.
+        #[arg(long)]
+        shard: Option<Shard>,
+        /// Replace a dataset in --out that was made with other settings.
+        #[arg(long)]
+        force: bool,
+        #[command(flatten)]
+        gpu: GpuArgs,
+    },
+    /// Join `generate --shard K/N` folders into one dataset, checking every file (needs no adapter).
+    Merge {
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// The shard folders.
+        #[arg(required = true)]
+        shards: Vec<PathBuf>,
+    },
+    /// A contact sheet of samples: target grab point as an orange cross, drop point as a yellow one.
+    Preview {
+        /// Dataset folder.
+        data: PathBuf,
+        #[arg(long, default_value = "sheet.png")]
+        out: PathBuf,
+        #[arg(long, default_value_t = 16, value_parser = count(1024))]
+        count: u64,
+    },
+    /// Train a network on a dataset (resumes from the run's checkpoint after a kill).
+    Train {
+        /// Dataset folder (labels.csv, images/, manifest.json).
+        #[arg(long, default_value = "data/train")]
+        data: PathBuf,
+        /// Run folder: checkpoint, best model, metrics.csv, loss curves.
+        #[arg(long, default_value = "runs/default")]
+        out: PathBuf,
+        /// Most epochs (the reference: 1500).
+        #[arg(long, default_value_t = TrainConfig::default().max_epochs as u64, value_parser = count(1_000_000))]
+        epochs: u64,
+        /// Adam's learning rate [default: the network's, 3e-4 for paper, 1e-3 for keypoint] (the
+        /// reference: 1e-7, which barely moves).
+        #[arg(long)]
+        lr: Option<f64>,
+        /// Images per optimiser step (split into smaller passes where the device needs it).
+        #[arg(long, default_value_t = TrainConfig::default().batch as u64, value_parser = count(4096))]
+        batch: u64,
+        /// Seed of the train/validation split, the initial weights and the epochs' order.
+        #[arg(long, default_value_t = TrainConfig::default().seed)]
+        seed: u64,
+        /// Early stopping: epochs without a better validation loss.
+        #[arg(long, default_value_t = TrainConfig::default().patience as u64, value_parser = count(1_000_000))]
+        patience: u64,
+        /// Share of the dataset held out for validation.
+        #[arg(long, default_value_t = TrainConfig::default().val_fraction)]
+        val_fraction: f64,
+        /// Train on at most this many of the training samples (0: all).
+        #[arg(long, default_value_t = TrainConfig::default().max_train_samples as u64)]
+        max_train_samples: u64,
+        /// Stop after the epoch that passes this many seconds of training (0: no cap).
+        #[arg(long, default_value_t = TrainConfig::default().time_limit_s)]
+        time_limit: f64,
+        /// Learn the targets themselves, not their offset from the training mean.
+        #[arg(long)]
+        no_center: bool,
+        /// Network: `paper`, the reference's CNN; `keypoint`, ours (heatmaps and soft-argmax).
+        #[arg(long, value_enum, default_value_t = TrainConfig::default().model)]
+        model: ModelKind,
+        /// Start afresh in a run folder that holds another run.
+        #[arg(long)]
+        force: bool,
+        #[command(flatten)]
+        learn: LearnArgs,
+    },
+    /// Predict grab and drop pixels for one image with a trained run.
+    Predict {
+        /// Run folder made by `train`.
+        #[arg(long)]
+        model: PathBuf,
+        /// RGB PNG at the size the model was trained on.
+        #[arg(long)]
+        image: PathBuf,
+        #[command(flatten)]
+        learn: LearnArgs,
+    },
+    /// The reference's error table, a violin plot and overlays for a test set (report.md).
+    Evaluate {
+        #[arg(long)]
+        model: PathBuf,
+        /// Test dataset folder (generated separately from the training set).
+        #[arg(long, default_value = "data/test")]
+        data: PathBuf,
+        #[arg(long, default_value = "report")]
+        out: PathBuf,
+        /// Test images drawn with targets and predictions on overlays.png.
+        #[arg(long, default_value_t = 16)]
+        overlays: usize,
+        #[command(flatten)]
+        learn: LearnArgs,
+    },
+    /// Execute predicted smoothing motions in the simulator; coverage for model, oracle and no-op.
+    Smooth {
+        /// Run folder made by `train` (without it only the oracle and no-op policies run).
+        #[arg(long)]
+        model: Option<PathBuf>,
+        #[arg(long, default_value = "data/test")]
+        data: PathBuf,
+        #[arg(long, default_value = "report")]
+        out: PathBuf,
+        /// Predict-and-act rounds per cloth.
+        #[arg(long, default_value_t = 1, value_parser = count(20))]
+        steps: u64,
+        /// Only the first N test cloths.
+        #[arg(long)]
+        count: Option<usize>,
+        /// Who steps the simulation (as for `generate`).
+        #[arg(long, value_enum, default_value_t = Stepper::Auto)]
+        stepper: Stepper,
+        #[command(flatten)]
+        learn: LearnArgs,
+    },
+    /// Measure throughput, with the CPU model and adapter; one JSON object per row with --json.
+    Bench {
+        #[command(subcommand)]
+        what: BenchWhat,
+    },
+    /// Maintainer tools: GPU/CPU drift, the physics report, substep cost.
+    #[command(hide = true)]
+    Dev {
+        #[command(subcommand)]
+        what: DevWhat,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchWhat {
+    /// End-to-end dataset generation into a temporary folder, per stepper, with the split between stages.
+    Generate {
+        /// Samples to generate (into a temporary folder that is removed afterwards).
+        #[arg(long, default_value_t = 3000, value_parser = count(1_000_000))]
+        instances: u64,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Steppers to measure in turn (comma-separated: gpu, cpu, auto).
+        #[arg(long, value_delimiter = ',', default_value = "gpu,cpu")]
+        steppers: Vec<Stepper>,
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        gpu: GpuArgs,
+    },
+    /// The networks on random images: training img/s (batch 10, 64) and inference img/s (64).
+    Train {
+        /// Networks to measure (comma-separated).
+        #[arg(long, value_delimiter = ',', default_value = "paper,keypoint")]
+        models: Vec<ModelKind>,
+        /// Backends to measure (comma-separated; wgpu needs an adapter).
+        #[arg(long, value_delimiter = ',', default_value = "flex,wgpu")]
+        backends: Vec<BackendChoice>,
+        #[arg(long, value_delimiter = ',', default_value = "10,64")]
+        train_batches: Vec<usize>,
+        #[arg(long, value_delimiter = ',', default_value = "64")]
+        infer_batches: Vec<usize>,
+        /// Timed steps per measurement (after one warm-up step).
+        #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(usize))]
+        steps: usize,
+        #[arg(long)]
+        json: bool,
+        #[arg(long, value_enum, default_value_t = AdapterChoice::Auto)]
+        adapter: AdapterChoice,
+    },
+    /// Whole scenarios per second at several batch sizes: the WGSL kernels, the Rust reference on
+    /// every core, and on one thread.
+    Sim {
+        /// Comma-separated instance counts.
+        #[arg(long, value_delimiter = ',', default_value = "1,100,1000,3000,10000")]
+        instances: Vec<u64>,
+        /// Seed of the reference pushes.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Also run the Rust reference on every core for counts up to this.
+        #[arg(long, default_value_t = 1000)]
+        parallel_max: u64,
+        /// Also run it on one thread for counts up to this.
+        #[arg(long, default_value_t = 1)]
+        cpu_max: u64,
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        gpu: GpuArgs,
+    },
+}
+
+#[derive(Subcommand)]
+enum DevWhat {
+    /// Largest GPU − CPU reference difference after each substep count (should stay 0).
+    Drift {
+        #[arg(long, default_value_t = 7)]
+        seed: u64,
+        #[arg(long, default_value_t = 2, value_parser = count(1024))]
+        instances: u64,
+        #[arg(long, value_delimiter = ',', default_value = "1,2,4,8,16,32,64,100,200,300")]
+        substeps: Vec<u32>,
+        #[command(flatten)]
+        gpu: GpuArgs,
+    },
+    /// Per-push outcome of the reference scenario: corner error, drift, stretch, crossings, settling.
+    PhysicsReport {
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long, default_value_t = 16, value_parser = count(100_000))]
+        instances: u64,
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        gpu: GpuArgs,
+    },
+    /// Wall time per substep over a batch partway through the scenario (best of --repeats).
+    SubstepCost {
+        #[arg(long, default_value_t = 400, value_parser = count(100_000))]
+        instances: u64,
+        #[arg(long, default_value_t = 300, value_parser = clap::value_parser!(u32).range(1..))]
+        substeps: u32,
+        #[arg(long, default_value_t = 3)]
+        repeats: u32,
+        #[command(flatten)]
+        gpu: GpuArgs,
+    },
+}
+
+fn main() {
+    // Headless machines: without XDG_RUNTIME_DIR the Vulkan loader's Wayland probe prints a
+    // spurious "error:" line before every run.
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+        std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
+    }
+    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn")).init();
+    if let Err(e) = run(Cli::parse().command) {
+        eprintln!("error: {e:#}");
+        let code = match e.downcast_ref::<Error>() {
+            Some(Error::InvalidParameter(_)) | Some(Error::Io { .. }) => 2,
+            _ => 1,
+        };
+        std::process::exit(code);
+    }
+}
+
+mod commands;
+use commands::run;

@@ -1,0 +1,182 @@
+//! The episode stage every command shares: simulate a batch of cloths (from flat, or from given
+//! positions) and render each one, in chunks the device holds. `generate`, `smooth` and the
+//! maintainer tools all go through [`Stage::run`].
+//!
+//! The simulation steps either on the wgpu device (the WGSL kernels) or with the plain-Rust
+//! reference on every core ([`Stepper`]); both give the same bits (the test suite holds them
+//! there), and the renderer draws from a GPU buffer either way.
+
+use crate::cloth::PARTICLES;
+use crate::config::Config;
+use crate::gpu::GpuContext;
+use crate::progress::ChunkProgress;
+use crate::render::ClothRenderer;
+use crate::sim::gpu::{Simulator, SUBMIT_STEPS};
+use crate::sim::layout::{InstanceParams, InstanceState};
+use crate::sim::{cpu, SimConfig};
+use crate::{Error, Result};
+use serde::Serialize;
+use std::time::Instant;
+use wgpu::util::DeviceExt;
+
+/// Which processor steps the simulation.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Stepper {
+    /// The WGSL kernels on a hardware GPU. On a software adapter, whichever of the two a short
+    /// measurement at start-up finds faster (lavapipe's speed swings ~4× with the CPU; plain Rust's
+    /// does not).
+    #[default]
+    Auto,
+    /// The WGSL kernels on the wgpu adapter.
+    Gpu,
+    /// The plain-Rust reference, one cloth per core at a time.
+    Cpu,
+}
+
+/// The stepper a run uses once `Auto` is decided, and why.
+#[derive(Clone, Debug, Serialize)]
+pub struct StepperChoice {
+    pub stepper: Stepper,
+    pub reason: String,
+}
+
+/// A simulated and rendered batch, on the CPU.
+#[derive(Clone, Debug)]
+pub struct Episode {
+    /// `PARTICLES` positions per instance, instance-major, m (w = 1).
+    pub positions: Vec<[f32; 4]>,
+    pub states: Vec<InstanceState>,
+    /// RGB8 images, `size × size`, one per instance (empty without a renderer).
+    pub images: Vec<Vec<u8>>,
+    /// Substeps the longest-running chunk executed.
+    pub substeps: u32,
+    /// Wall time simulating and rendering, s.
+    pub simulate_s: f64,
+    pub render_s: f64,
+}
+
+impl Episode {
+    pub fn cloth(&self, k: usize) -> &[[f32; 4]] {
+        &self.positions[k * PARTICLES as usize..(k + 1) * PARTICLES as usize]
+    }
+}
+
+/// The simulator, the renderer (when images are wanted) and the chosen stepper.
+pub struct Stage<'a> {
+    ctx: &'a GpuContext,
+    sim: Simulator,
+    renderer: Option<ClothRenderer>,
+    choice: StepperChoice,
+    threads: usize,
+}
+
+impl<'a> Stage<'a> {
+    /// A stage with `config`'s renderer, or none when `render` is false; `stepper` decides who steps.
+    pub fn new(ctx: &'a GpuContext, config: &Config, render: bool, stepper: Stepper) -> Result<Self> {
+        let sim = Simulator::new(ctx);
+        let renderer = if render { Some(ClothRenderer::new(ctx, &config.render)?) } else { None };
+        let threads = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+        let choice = match stepper {
+            Stepper::Auto if ctx.is_software() => measure(ctx, &sim, &config.sim, threads)?,
+            Stepper::Auto => StepperChoice { stepper: Stepper::Gpu, reason: "hardware GPU".into() },
+            s => StepperChoice { stepper: s, reason: "chosen with --stepper".into() },
+        };
+        log::info!("stepping on {:?}: {}", choice.stepper, choice.reason);
+        Ok(Self { ctx, sim, renderer, choice, threads })
+    }
+
+    pub fn stepper(&self) -> &StepperChoice {
+        &self.choice
+    }
+
+    /// Most instances one chunk holds (the simulator's and the renderer's buffers).
+    pub fn max_chunk(&self) -> usize {
+        self.sim.max_chunk
+    }
+
+    /// Simulates `params` from `start` (flat when `None`) to the end, or for at most `limit`
+    /// substeps, and renders instance `k` in the atlas slot of `ids[k]` (an image does not depend
+    /// on the rest of its batch). `progress(instances in finished chunks, chunk)` is called as the
+    /// simulation goes.
+    pub fn run(
+        &self,
+        cfg: &SimConfig,
+        params: &[InstanceParams],
+        start: Option<&[[f32; 4]]>,
+        ids: &[u64],
+        limit: Option<u32>,
+        progress: &mut dyn FnMut(usize, ChunkProgress),
+    ) -> Result<Episode> {
+        let np = PARTICLES as usize;
+        if ids.len() != params.len() || start.is_some_and(|x| x.len() != params.len() * np) {
+            return Err(Error::InvalidParameter(format!("{} instances, {} ids, {} start positions", params.len(), ids.len(), start.map_or(0, |x| x.len()))));
+        }
+        let mut out = Episode { positions: Vec::with_capacity(params.len() * np), states: Vec::new(), images: Vec::new(), substeps: 0, simulate_s: 0.0, render_s: 0.0 };
+        let mut at = 0;
+        for chunk in params.chunks(self.sim.max_chunk) {
+            let x0 = start.map(|x| &x[at * np..(at + chunk.len()) * np]);
+            let t = Instant::now();
+            let mut report = |p: ChunkProgress| progress(at, p);
+            let (positions, states, substeps, buffer) = match self.choice.stepper {
+                Stepper::Cpu => {
+                    let out = cpu::run_parallel(cfg, chunk, x0, limit, self.threads, &mut report)?;
+                    (out.positions, out.states, out.substeps, None)
+                }
+                _ => {
+                    let run = self.sim.run_chunk(self.ctx, cfg, chunk, x0, limit, &mut report)?;
+                    (run.read_positions(self.ctx)?, run.read_states(self.ctx)?, run.substeps, Some(run))
+                }
+            };
+            out.simulate_s += t.elapsed().as_secs_f64();
+            if let Some(renderer) = &self.renderer {
+                let t = Instant::now();
+                let items: Vec<(usize, u64)> = (0..chunk.len()).map(|k| (k, ids[at + k])).collect();
+                let images = match &buffer {
+                    // Zero-copy: the simulator's own position buffer is the vertex buffer.
+                    Some(run) => renderer.render_ids(self.ctx, run.positions(), &items)?,
+                    None => renderer.render_ids(self.ctx, &self.upload(&positions), &items)?,
+                };
+                out.images.extend(images);
+                out.render_s += t.elapsed().as_secs_f64();
+            }
+            out.positions.extend(positions);
+            out.states.extend(states);
+            out.substeps = out.substeps.max(substeps);
+            at += chunk.len();
+        }
+        Ok(out)
+    }
+
+    /// Positions stepped on the CPU, as a vertex buffer for the renderer.
+    fn upload(&self, positions: &[[f32; 4]]) -> wgpu::Buffer {
+        self.ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("CPU-stepped positions"),
+            contents: bytemuck::cast_slice(positions),
+            usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::STORAGE,
+        })
+    }
+}
+
+/// Cloths and substeps of the start-up measurement: one submission of the GPU schedule.
+const PROBE_CLOTHS: usize = 32;
+
+/// Times the same short run on both steppers (after the GPU's pipelines have compiled) and picks
+/// the faster. Both give the same bits, so the choice changes only the speed.
+fn measure(ctx: &GpuContext, sim: &Simulator, cfg: &SimConfig, threads: usize) -> Result<StepperChoice> {
+    let (_, params) = cfg.reference_batch(0, 0..PROBE_CLOTHS as u64);
+    let limit = Some(SUBMIT_STEPS);
+    // Warm-up: first dispatches compile on lavapipe.
+    sim.run_chunk(ctx, cfg, &params[..1], None, Some(1), &mut |_| {})?;
+    let t = Instant::now();
+    sim.run_chunk(ctx, cfg, &params, None, limit, &mut |_| {})?.read_states(ctx)?;
+    let gpu = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    cpu::run_parallel(cfg, &params, None, limit, threads, &mut |_| {})?;
+    let cpu = t.elapsed().as_secs_f64();
+    let (stepper, faster) = if cpu < gpu { (Stepper::Cpu, gpu / cpu) } else { (Stepper::Gpu, cpu / gpu) };
+    Ok(StepperChoice {
+        stepper,
+        reason: format!("software adapter; {PROBE_CLOTHS} cloths × {SUBMIT_STEPS} substeps took {:.0} ms on it and {:.0} ms in Rust on {threads} threads ({faster:.1}× faster)", 1e3 * gpu, 1e3 * cpu),
+    })
+}

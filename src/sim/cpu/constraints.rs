@@ -1,0 +1,87 @@
+//! Step 2 of a substep on the CPU: one edge's XPBD projection, and the stretch relaxation of a
+//! cloth that is done.
+
+use super::{rest_height, v3};
+use crate::cloth;
+use crate::sim::layout::InstanceParams;
+use crate::sim::model::*;
+use crate::sim::scenario;
+use glam::Vec3;
+
+
+/// Step 2: one edge's XPBD projection (a single iteration, so the multiplier starts at zero), with
+/// stiffness-proportional damping (Macklin et al. 2016, eq. 26) against the motion since the start
+/// of the substep. `q` holds the edge's ends now, `x` at the start of the substep and `x0` at the
+/// start of the motion; `settling` is whether the effector has lifted clear. Returns the new ends.
+pub fn project_edge(prm: &InstanceParams, kind: u32, q: [Vec3; 2], x: [Vec3; 2], x0: [Vec3; 2], settling: bool, dt: f32) -> [Vec3; 2] {
+    let [pa, pb] = q;
+    let d = pa - pb;
+    let l = d.length();
+    if l < 1e-9 {
+        return q;
+    }
+    let rest = cloth::rest_length(kind);
+    let mut c = l - rest;
+    let mut compliance = match kind {
+        0 => prm.stretch_compliance,
+        1 => prm.shear_compliance,
+        _ => prm.bend_compliance,
+    };
+    if kind < 2 && c < 0.0 {
+        // Compressed stretch or shear edge: resisted only below the length it had when the motion
+        // started, so a cloth crumpled before it is slack until pulled out to its rest length.
+        // (Bending stays elastic: a fold left by an earlier motion still tends to open.)
+        let slack = (x0[0] - x0[1]).length().min(rest);
+        if l >= slack {
+            return q;
+        }
+        c = l - slack;
+        compliance = if settling { prm.settle_compression_compliance } else { prm.compression_compliance };
+    }
+    let alpha = compliance / (dt * dt);
+    let w = prm.inv_mass;
+    let n = d / l;
+    let mut gamma = compliance * prm.constraint_damping / dt;
+    let mut closing = 0.0;
+    if gamma >= DAMPING_MIN {
+        closing = n.dot((pa - x[0]) - (pb - x[1]));
+    } else {
+        gamma = 0.0;
+    }
+    let dlambda = (-c - gamma * closing) / ((1.0 + gamma) * (w + w) + alpha);
+    let corr = n * (w * dlambda);
+    [pa + corr, pb - corr]
+}
+
+/// Stretch relaxation of one finished cloth `x` (strain limiting at rest, after Provot 1995):
+/// `iterations` Gauss–Seidel sweeps over the stretch passes, each structural edge longer than
+/// its rest length projected back to it (over-relaxed by [`RELAX_OMEGA`]), shorter ones left
+/// alone, never below the table. Why: one solver iteration a substep leaves stiff cotton a few
+/// percent stretched where static friction holds the solver's small corrections (README, known
+/// limitations); a cloth at rest would have let it go. Moves particles by well under a millimetre.
+pub fn relax_stretch(prm: &InstanceParams, x: &mut [[f32; 4]], iterations: u32) {
+    let passes = cloth::constraint_passes();
+    let rest = cloth::rest_length(0);
+    for _ in 0..iterations {
+        for pass in passes.iter().filter(|p| p.kind == 0) {
+            for &[a, b] in &pass.edges {
+                let (pa, pb) = (v3(x[a as usize]), v3(x[b as usize]));
+                let d = pa - pb;
+                let l = d.length();
+                let c = l - rest;
+                if c > 0.0 {
+                    let corr = d * (RELAX_OMEGA * 0.5 * c / l);
+                    let (na, nb) = (pa - corr, pb + corr);
+                    x[a as usize] = [na.x, na.y, na.z.max(rest_height(prm, a)), 1.0];
+                    x[b as usize] = [nb.x, nb.y, nb.z.max(rest_height(prm, b)), 1.0];
+                }
+            }
+        }
+    }
+}
+
+/// Whether the effector has lifted clear of instance `prm` by the start of substep `step`: its
+/// compression then turns soft (`settle_compression_compliance`).
+pub fn settling(prm: &InstanceParams, step: u32, dt: f32) -> bool {
+    step >= scenario::settle_step(prm, dt)
+}

@@ -1,0 +1,303 @@
+//! Steps 4–7 of a substep on the CPU: the effector tether, layer separation (with the hash cells
+//! and layer lists it reads), table and effector contact.
+
+use super::{effector_at, rest_height, settling, v3};
+use crate::cloth::{self, EFFECTOR_RADIUS, GRID_N, HASH_CELL, HASH_DIM, LAYER_LIST_REACH_SQ, PARTICLES};
+use crate::sim::layout::InstanceParams;
+use crate::sim::model::*;
+use crate::sim::scenario::{settle_step, step_dt, step_time};
+use glam::{Vec2, Vec3};
+
+/// Barycentric coordinates of the point of triangle (a, b, c) closest to `p` (Ericson, RTCD 5.1.5).
+pub fn closest_barycentric(p: Vec3, a: Vec3, b: Vec3, c: Vec3) -> Vec3 {
+    let ab = b - a;
+    let ac = c - a;
+    let ap = p - a;
+    let d1 = ab.dot(ap);
+    let d2 = ac.dot(ap);
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return Vec3::new(1.0, 0.0, 0.0);
+    }
+    let bp = p - b;
+    let d3 = ab.dot(bp);
+    let d4 = ac.dot(bp);
+    if d3 >= 0.0 && d4 <= d3 {
+        return Vec3::new(0.0, 1.0, 0.0);
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        let v = d1 / (d1 - d3);
+        return Vec3::new(1.0 - v, v, 0.0);
+    }
+    let cp = p - c;
+    let d5 = ab.dot(cp);
+    let d6 = ac.dot(cp);
+    if d6 >= 0.0 && d5 <= d6 {
+        return Vec3::new(0.0, 0.0, 1.0);
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        let w = d2 / (d2 - d6);
+        return Vec3::new(1.0 - w, 0.0, w);
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+        return Vec3::new(0.0, 1.0 - w, w);
+    }
+    let denom = 1.0 / (va + vb + vc);
+    let v = vb * denom;
+    let w = vc * denom;
+    Vec3::new(1.0 - v - w, v, w)
+}
+
+/// Unit normal of the cloth at particle (i, j) from its row and column neighbours (one-sided at
+/// the border), or `None` where the cloth is folded flat onto itself there.
+pub fn surface_normal(q: &dyn Fn(u32) -> Vec3, i: i32, j: i32) -> Option<Vec3> {
+    let n = GRID_N as i32;
+    let at = |a: i32, b: i32| q((b.clamp(0, n - 1) * n + a.clamp(0, n - 1)) as u32);
+    let u = at(i + 1, j) - at(i - 1, j);
+    let v = at(i, j + 1) - at(i, j - 1);
+    let c = u.cross(v);
+    let l = c.length();
+    (l > 1e-12).then(|| c / l)
+}
+
+/// How far particle `q` (start of substep `x`) intrudes into the layer of width `self_distance`
+/// around particle `qo` (`xo`), measured along the normal `nrm`, and from which side (0: +normal,
+/// 1: −normal). The side is the one the particle was on at the start of the substep, so a layer
+/// cannot be pushed through. Only particles within [`LAYER_REACH`] sideways count: every point of
+/// a layer has one of its particles that close, so layers keep an even distance instead of resting
+/// on particle-sized bumps.
+pub fn layer_intrusion(prm: &InstanceParams, nrm: Vec3, q: Vec3, x: Vec3, qo: Vec3, xo: Vec3) -> Option<(usize, f32)> {
+    let d = q - qo;
+    let h = d.dot(nrm);
+    if (d - nrm * h).length() >= LAYER_REACH {
+        return None;
+    }
+    let h0 = (x - xo).dot(nrm);
+    let above = if h0 != 0.0 { h0 > 0.0 } else { h >= 0.0 };
+    let depth = if above { prm.self_distance - h } else { prm.self_distance + h };
+    (depth > 0.0).then_some((if above { 0 } else { 1 }, depth))
+}
+
+/// Long-range attachment to the pressed point (Kim et al. 2012): while the effector pushes (and
+/// holds at the end), no
+/// particle may be farther from the grip than it is from the gripped material point in the flat cloth (plus
+/// [`TETHER_SLACK`]). A pinched cloth is inextensible, but one Gauss–Seidel sweep per substep
+/// passes the pull on only a few cells a substep, and the cloth behind the effector would stretch. Returns the correction
+/// for a particle (index `p`) currently at `q`.
+pub fn tether(prm: &InstanceParams, p: u32, q: Vec3, t: f32) -> Vec3 {
+    let t1 = prm.t_descend;
+    if t <= t1 || t > t1 + prm.t_push + prm.t_dwell {
+        return Vec3::ZERO;
+    }
+    let (c, _) = effector_at(prm, t);
+    let anchor = Vec3::new(c.x, c.y, prm.thickness);
+    let [rx, ry] = cloth::rest_xy(p % GRID_N, p / GRID_N);
+    let reach = Vec2::new(rx - prm.grip_x, ry - prm.grip_y).length() + TETHER_SLACK;
+    let d = q - anchor;
+    let l = d.length();
+    if l <= reach {
+        return Vec3::ZERO;
+    }
+    d * ((reach - l) / l)
+}
+
+/// Wrapped self-collision hash cell of a position (as the GPU grid computes it).
+pub fn hash_cell(x: Vec3) -> (i32, i32) {
+    let cx = (x.x / HASH_CELL).floor() as i32;
+    let cy = (x.y / HASH_CELL).floor() as i32;
+    (cx.rem_euclid(HASH_DIM as i32), cy.rem_euclid(HASH_DIM as i32))
+}
+
+fn cells_adjacent(a: (i32, i32), b: (i32, i32)) -> bool {
+    let near = |u: i32, v: i32| {
+        let d = (u - v).rem_euclid(HASH_DIM as i32);
+        d <= 1 || d == HASH_DIM as i32 - 1
+    };
+    near(a.0, b.0) && near(a.1, b.1)
+}
+
+/// The particles whose layers particle `p` tests until the next grid rebuild
+/// (layers.wgsl's `gather_build`), before the capacity cut of [`layer_lists`]: those in the
+/// 3×3 hash cells around its own (`cells`, each particle's at the rebuild) that are not within
+/// SELF_EXCLUDE grid steps and lie less than one hash cell from it sideways at the start of the
+/// rebuilding substep (`x`). In index order: the GPU's order is its atomics', which the gather's
+/// max makes irrelevant unless a list overflows (then the two keep different candidates; the run
+/// is flagged).
+pub fn layer_candidates(x: &[[f32; 4]], cells: &[(i32, i32)], p: u32) -> Vec<u16> {
+    let (i, j) = ((p % GRID_N) as i32, (p / GRID_N) as i32);
+    let xi = x[p as usize];
+    let mut list = Vec::new();
+    for o in 0..PARTICLES {
+        let (oi, oj) = ((o % GRID_N) as i32, (o / GRID_N) as i32);
+        if (oi - i).abs() <= SELF_EXCLUDE && (oj - j).abs() <= SELF_EXCLUDE {
+            continue;
+        }
+        if !cells_adjacent(cells[p as usize], cells[o as usize]) {
+            continue;
+        }
+        let (dx, dy) = (xi[0] - x[o as usize][0], xi[1] - x[o as usize][1]);
+        if dx * dx + dy * dy < LAYER_LIST_REACH_SQ {
+            list.push(o as u16);
+        }
+    }
+    list
+}
+
+/// Every particle's layer list for one instance at a grid rebuild (its positions `x`): its
+/// [`layer_candidates`], at most LAYER_LIST_CAPACITY of them; and whether any had more.
+pub fn layer_lists(x: &[[f32; 4]]) -> (Vec<Vec<u16>>, bool) {
+    let cells: Vec<(i32, i32)> = x.iter().map(|&p| hash_cell(v3(p))).collect();
+    let mut overflow = false;
+    let lists = (0..PARTICLES)
+        .map(|p| {
+            let mut list = layer_candidates(x, &cells, p);
+            overflow |= list.len() > cloth::LAYER_LIST_CAPACITY as usize;
+            list.truncate(cloth::LAYER_LIST_CAPACITY as usize);
+            list
+        })
+        .collect();
+    (lists, overflow)
+}
+
+/// Steps 4–7: everything after the constraint passes, for one particle: the effector tether, layer
+/// separation, table and effector contact, velocity. `x` holds the instance's positions at the
+/// start of the substep, `q` its positions after the constraint passes, `candidates` the
+/// particles whose layers it tests (its list from [`layer_lists`] at the latest grid rebuild); `step`
+/// substeps are done.
+pub fn collide_particle(prm: &InstanceParams, x: &[[f32; 4]], q: &[[f32; 4]], candidates: &[u16], p: u32, step: u32, dt: f32, collide: bool) -> ([f32; 4], [f32; 4]) {
+    let s0 = settle_step(prm, dt);
+    let qv = |k: u32| v3(q[k as usize]);
+    let xi = v3(x[p as usize]);
+    let qi = qv(p);
+    let (i, j) = ((p % GRID_N) as i32, (p / GRID_N) as i32);
+    let n = GRID_N as i32;
+    let mut dx = Vec3::ZERO;
+
+    // 4. Tether to the effector's grip while it pushes.
+    dx += tether(prm, p, qi + dx, step_time(prm, s0, step + 1, dt));
+
+    // 5. Layers: keep other layers of the cloth `self_distance` away along this particle's normal.
+    // The normal serves only this pass and its friction: skipped on substeps without one.
+    let nrm = if collide { surface_normal(&qv, i, j) } else { None };
+    let mut lift = [0.0f32; 2]; // deepest intrusion from the +normal and the −normal side
+    if let Some(nrm) = nrm {
+        for &o in candidates {
+            let o = o as u32;
+            if let Some((side, depth)) = layer_intrusion(prm, nrm, qi, xi, qv(o), v3(x[o as usize])) {
+                lift[side] = lift[side].max(depth);
+            }
+        }
+    }
+    let separation = lift[0] - lift[1];
+    if let Some(nrm) = nrm {
+        let relaxation = if settling(prm, step, dt) { prm.settle_relaxation } else { prm.relaxation };
+        dx += nrm * (relaxation * separation);
+    }
+
+    let mut pn = qi + dx;
+
+    // 6. Table.
+    let r = rest_height(prm, p);
+    if pn.z < r {
+        let depth = r - pn.z;
+        pn.z = r;
+        let slip = Vec2::new(pn.x - xi.x, pn.y - xi.y);
+        let sl = slip.length();
+        if sl < prm.table_mu_s * depth {
+            pn.x = xi.x;
+            pn.y = xi.y;
+        } else if sl > 0.0 {
+            let k = (prm.table_mu_k * depth / sl).min(1.0);
+            pn.x -= slip.x * k;
+            pn.y -= slip.y * k;
+        }
+    }
+
+    // 7. Effector, against the (up to six) triangles that contain this particle.
+    let (c0, _) = effector_at(prm, step_time(prm, s0, step, dt));
+    let (c1, active) = effector_at(prm, step_time(prm, s0, step + 1, dt));
+    // The particles the GPU's `collide` queues for its `effector` kernel.
+    let near_effector = active && (qi - c1).length() < EFFECTOR_REACH;
+    if near_effector {
+        let mut push = Vec3::ZERO;
+        let mut count = 0u32;
+        let mut grip = 0.0f32;
+        for cj in (j - 1)..=j {
+            for ci in (i - 1)..=i {
+                if ci < 0 || cj < 0 || ci >= n - 1 || cj >= n - 1 {
+                    continue;
+                }
+                let a = (cj * n + ci) as u32;
+                let b = a + 1;
+                let c = a + GRID_N + 1;
+                let d = a + GRID_N;
+                for tri in [[a, b, c], [a, c, d]] {
+                    let Some(slot) = tri.iter().position(|&t| t == p) else { continue };
+                    let (pa, pb, pc) = (qv(tri[0]), qv(tri[1]), qv(tri[2]));
+                    let bary = closest_barycentric(c1, pa, pb, pc);
+                    let near = pa * bary.x + pb * bary.y + pc * bary.z;
+                    let diff = near - c1;
+                    let dist = diff.length();
+                    // Touching: within the effector's radius plus the cloth's half thickness. Pushed
+                    // aside only past the squeezed thickness, so a pressed cloth is not squirted out
+                    // sideways; the squeeze is what the friction grips with.
+                    let touch = EFFECTOR_RADIUS + prm.thickness - dist;
+                    if touch > 0.0 && dist > 1e-9 {
+                        grip = grip.max(touch);
+                        count += 1;
+                        let pen = touch - prm.press_depth;
+                        if pen > 0.0 {
+                            push += diff * (pen * bary[slot] / (dist * bary.dot(bary)));
+                        }
+                    }
+                }
+            }
+        }
+        if count > 0 {
+            pn += push / count as f32;
+            // Friction in the table's plane (the effector presses the cloth onto the table), with
+            // the contact's depth as its budget: every vertex of a pressed triangle is held.
+            let mut rel = (pn - xi) - (c1 - c0);
+            rel.z = 0.0;
+            let rl = rel.length();
+            if rl < prm.effector_mu_s * grip {
+                pn -= rel;
+            } else if rl > 0.0 {
+                pn -= rel * (prm.effector_mu_k * grip / rl).min(1.0);
+            }
+        }
+    }
+
+    // Friction against the layer this particle rests on (taken as still), as on the table.
+    if let (Some(nrm), true) = (nrm, separation != 0.0) {
+        let mut slip = pn - xi;
+        slip -= nrm * slip.dot(nrm);
+        let sl = slip.length();
+        let budget = prm.self_friction * prm.relaxation * separation.abs();
+        if sl < budget {
+            pn -= slip;
+        } else if sl > 0.0 {
+            pn -= slip * (budget / sl);
+        }
+    }
+
+    // Near the effector: never deeper in the sphere than the pressed particle under it, whatever
+    // the triangles and the layers did (where a crumple wraps the sphere the triangles' pushes
+    // cancel, and layer friction holds the particle where it was).
+    if near_effector {
+        let out = pn - c1;
+        let ol = out.length();
+        let floor_dist = EFFECTOR_RADIUS + prm.thickness - prm.press_depth;
+        if ol < floor_dist && ol > 1e-9 {
+            pn += out * ((floor_dist - ol) / ol);
+        }
+    }
+
+    // Never below the table (the effector may have pressed it there).
+    pn.z = pn.z.max(r);
+    let vn = (pn - xi) / step_dt(prm, s0, step, dt);
+    ([pn.x, pn.y, pn.z, 1.0], [vn.x, vn.y, vn.z, 0.0])
+}

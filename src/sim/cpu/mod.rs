@@ -1,0 +1,281 @@
+//! The CPU reference: a plain, serial implementation of exactly the step the shaders run
+//! (`src/sim/gpu/solve.wgsl`, `src/sim/gpu/check.wgsl`). The tests hold the GPU to it.
+//!
+//! One substep:
+//! 1. predict every particle: damp the velocity, add gravity, move;
+//! 2. project the distance constraints (bending, shear, stretch) in twelve passes of edges that
+//!    share no particle (graph colouring: Gauss–Seidel from pass to pass, parallel and order-free
+//!    within one), XPBD with compliances in m/N and stiffness-proportional damping;
+//!
+//! Then (steps 4–7), per particle, reading only the result of 2 (a gather, so the particles can run
+//! in any order): the effector tether, layer separation against other parts of the same cloth,
+//! table contact with Coulomb friction, effector contact with friction; never below the table;
+//! velocity from the motion.
+//!
+//! A substep is `dt` long while the effector is in play and `settle_dt` once it has lifted
+//! (`scenario::step_time`). When a check finds an instance done, its stretch is relaxed
+//! ([`relax_stretch`]).
+
+mod check;
+mod constraints;
+mod contacts;
+
+pub use check::*;
+pub use constraints::*;
+pub use contacts::*;
+
+use super::layout::{InstanceParams, InstanceState};
+use super::scenario::{settle_step, step_dt, step_time};
+use super::SimConfig;
+use crate::cloth::{self, PARTICLES};
+use glam::{Vec2, Vec3};
+
+fn v3(p: [f32; 4]) -> Vec3 {
+    Vec3::new(p[0], p[1], p[2])
+}
+
+/// Rest height of particle `p` above the table, m.
+pub fn rest_height(prm: &InstanceParams, p: u32) -> f32 {
+    prm.thickness + prm.roughness * cloth::texture01(p)
+}
+
+/// Damped, gravity-driven prediction of where a particle goes this substep.
+pub fn predict(x: Vec3, v: Vec3, prm: &InstanceParams, dt: f32) -> Vec3 {
+    let vd = v * (1.0 - prm.damping * dt) - Vec3::new(0.0, 0.0, prm.gravity * dt);
+    x + vd * dt
+}
+
+/// Effector centre at time `t` (s) and whether it is still in play.
+pub fn effector_at(prm: &InstanceParams, t: f32) -> (Vec3, bool) {
+    let start = Vec2::new(prm.start_x, prm.start_y);
+    let end = Vec2::new(prm.end_x, prm.end_y);
+    let t1 = prm.t_descend;
+    let t2 = t1 + prm.t_push;
+    let t2d = t2 + prm.t_dwell;
+    let t3 = t2d + prm.t_lift;
+    if t <= t1 {
+        let s = t / prm.t_descend;
+        (start.extend(prm.hover_z + (prm.press_z - prm.hover_z) * s), true)
+    } else if t <= t2 {
+        let s = (t - t1) / prm.t_push;
+        ((start + (end - start) * s).extend(prm.press_z), true)
+    } else if t <= t2d {
+        (end.extend(prm.press_z), true)
+    } else if t <= t3 {
+        let s = (t - t2d) / prm.t_lift;
+        (end.extend(prm.press_z + (prm.hover_z - prm.press_z) * s), true)
+    } else {
+        (end.extend(prm.hover_z), false)
+    }
+}
+
+/// A batch simulated serially on the CPU.
+pub struct CpuBatch {
+    pub params: Vec<InstanceParams>,
+    pub positions: Vec<[f32; 4]>,
+    pub velocities: Vec<[f32; 4]>,
+    /// Positions at each instance's latest check (the settle test's reference).
+    pub anchors: Vec<[f32; 4]>,
+    /// Positions at the start of the motion (compression is measured against them).
+    pub start: Vec<[f32; 4]>,
+    pub states: Vec<InstanceState>,
+    /// Each particle's layer list ([`layer_lists`]) at the latest grid rebuild
+    /// (`SimConfig::rebuilds_grid`): its layer tests until the next.
+    pub layer_lists: Vec<Vec<u16>>,
+    /// Per instance, whether a layer list ever had more candidates than room (reported at the
+    /// next check as `hash_overflow`, as the GPU does).
+    pub list_overflow: Vec<bool>,
+    pub step: u32,
+}
+
+impl CpuBatch {
+    pub fn new(params: Vec<InstanceParams>) -> Self {
+        let positions = params.iter().flat_map(super::initial_positions).collect();
+        Self::with_positions(params, positions)
+    }
+
+    /// A batch starting from given positions (`PARTICLES` per instance) at rest.
+    pub fn with_positions(params: Vec<InstanceParams>, positions: Vec<[f32; 4]>) -> Self {
+        let velocities = vec![[0.0; 4]; params.len() * PARTICLES as usize];
+        let states = vec![InstanceState::default(); params.len()];
+        // Substep 0 rebuilds them (as the GPU, whose lists start empty).
+        let layer_lists = vec![Vec::new(); positions.len()];
+        let list_overflow = vec![false; params.len()];
+        Self { params, anchors: positions.clone(), start: positions.clone(), positions, velocities, states, layer_lists, list_overflow, step: 0 }
+    }
+
+    /// Advances every unfinished instance by one substep (`cfg.iterations` sweeps over the
+    /// constraint passes; layers if `collide`), then checks if `check` is true, relaxing the
+    /// stretch of the instances the check finds done (`cfg.relax_iterations` sweeps).
+    pub fn substep(&mut self, cfg: &SimConfig, check: bool, collide: bool) {
+        let (dt, iterations) = (cfg.dt, cfg.iterations);
+        let np = PARTICLES as usize;
+        let passes = cloth::constraint_passes();
+        let mut nx = self.positions.clone();
+        let mut nv = self.velocities.clone();
+        let rebuild = collide && cfg.rebuilds_grid(self.step);
+        for (k, prm) in self.params.iter().enumerate() {
+            if self.states[k].done != 0 {
+                continue;
+            }
+            let range = k * np..(k + 1) * np;
+            if rebuild {
+                let (lists, overflow) = layer_lists(&self.positions[range.clone()]);
+                for (slot, list) in self.layer_lists[range.clone()].iter_mut().zip(lists) {
+                    *slot = list;
+                }
+                self.list_overflow[k] |= overflow;
+            }
+            let (x, v, x0) = (&self.positions[range.clone()], &self.velocities[range.clone()], &self.start[range.clone()]);
+            let s0 = settle_step(prm, dt);
+            let settling = self.step >= s0;
+            // This substep's length, s (`dt` is the motion's).
+            let h = step_dt(prm, s0, self.step, dt);
+            // 1. Predict.
+            let mut q: Vec<[f32; 4]> = x
+                .iter()
+                .zip(v)
+                .map(|(a, b)| {
+                    let p = predict(v3(*a), v3(*b), prm, h);
+                    [p.x, p.y, p.z, 1.0]
+                })
+                .collect();
+            // 2. Constraint passes, Gauss–Seidel from pass to pass.
+            for pass in (0..iterations).flat_map(|_| passes.iter()) {
+                for &[a, b] in &pass.edges {
+                    let (a, b) = (a as usize, b as usize);
+                    let [pa, pb] = project_edge(prm, pass.kind, [v3(q[a]), v3(q[b])], [v3(x[a]), v3(x[b])], [v3(x0[a]), v3(x0[b])], settling, h);
+                    q[a] = [pa.x, pa.y, pa.z, 1.0];
+                    q[b] = [pb.x, pb.y, pb.z, 1.0];
+                }
+            }
+            // 4–7. Contacts.
+            for p in 0..PARTICLES {
+                let (a, b) = collide_particle(prm, x, &q, &self.layer_lists[k * np + p as usize], p, self.step, dt, collide);
+                nx[k * np + p as usize] = a;
+                nv[k * np + p as usize] = b;
+            }
+        }
+        self.positions = nx;
+        self.velocities = nv;
+        self.step += 1;
+        if check {
+            for (k, prm) in self.params.iter().enumerate() {
+                if self.states[k].done != 0 {
+                    continue;
+                }
+                let range = k * np..(k + 1) * np;
+                let s0 = settle_step(prm, dt);
+                let elapsed = step_time(prm, s0, self.step, dt) - step_time(prm, s0, self.states[k].last_check_step, dt);
+                let s = check_stats(prm, &self.positions[range.clone()], &self.velocities[range.clone()], &self.anchors[range.clone()], elapsed, self.step, dt);
+                apply_check(prm, &mut self.states[k], &s, self.step, dt);
+                if self.list_overflow[k] {
+                    self.states[k].hash_overflow = 1;
+                }
+                if self.states[k].done != 0 {
+                    relax_stretch(prm, &mut self.positions[range.clone()], cfg.relax_iterations);
+                }
+                self.anchors[range.clone()].copy_from_slice(&self.positions[range]);
+            }
+        }
+    }
+
+    pub fn all_done(&self) -> bool {
+        self.states.iter().all(|s| s.done != 0)
+    }
+
+    /// Steps on the GPU's schedule (checks every `check_interval`, layers as `cfg.collides` says)
+    /// until every instance is done or `max_steps` substeps have run.
+    pub fn run_to_end(&mut self, cfg: &SimConfig, max_steps: u32) {
+        self.run_to_end_watching(cfg, max_steps, &mut |_| {});
+    }
+
+    /// [`Self::run_to_end`], calling `watch` after every substep (diagnostics, frames).
+    pub fn run_to_end_watching(&mut self, cfg: &SimConfig, max_steps: u32, watch: &mut dyn FnMut(&Self)) {
+        while self.step < max_steps {
+            let check = (self.step + 1).is_multiple_of(cfg.check_interval);
+            self.substep(cfg, check, cfg.collides(self.step));
+            watch(self);
+            // The GPU looks at the done flags once per submission; stopping in between changes
+            // nothing because done instances no longer move.
+            if check && self.all_done() {
+                break;
+            }
+        }
+    }
+}
+
+/// Simulates `params` from `start` (flat when `None`) exactly as
+/// [`super::gpu::Simulator::run_chunk`] does on the GPU, one cloth per thread at a time on
+/// `threads` threads: the cloths of a batch never interact, and a done cloth no longer moves, so
+/// each runs alone to its end. `substeps` is what the GPU would report: its submissions of
+/// [`super::gpu::SUBMIT_STEPS`] end when every cloth is done. `progress` hears after each cloth.
+pub fn run_parallel(
+    cfg: &SimConfig,
+    params: &[InstanceParams],
+    start: Option<&[[f32; 4]]>,
+    limit: Option<u32>,
+    threads: usize,
+    progress: &mut dyn FnMut(crate::progress::ChunkProgress),
+) -> crate::Result<super::SimOutput> {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    cfg.validate()?;
+    let np = PARTICLES as usize;
+    let n = params.len();
+    if let Some(x) = start {
+        if x.len() != n * np {
+            return Err(crate::Error::InvalidParameter(format!("{} start positions for {n} instances", x.len())));
+        }
+    }
+    let max_steps = cfg.max_substeps(params).min(limit.unwrap_or(u32::MAX));
+    let next = AtomicUsize::new(0);
+    let (tx, rx) = std::sync::mpsc::channel::<(usize, CpuBatch)>();
+    let mut positions = vec![[0f32; 4]; n * np];
+    let mut states = vec![InstanceState::default(); n];
+    std::thread::scope(|scope| {
+        for _ in 0..threads.clamp(1, n.max(1)) {
+            let tx = tx.clone();
+            let next = &next;
+            scope.spawn(move || loop {
+                let k = next.fetch_add(1, Ordering::Relaxed);
+                if k >= n {
+                    break;
+                }
+                let mut one = match start {
+                    Some(x) => CpuBatch::with_positions(vec![params[k]], x[k * np..(k + 1) * np].to_vec()),
+                    None => CpuBatch::new(vec![params[k]]),
+                };
+                one.run_to_end(cfg, max_steps);
+                if tx.send((k, one)).is_err() {
+                    break;
+                }
+            });
+        }
+        drop(tx);
+        let mut done = 0u32;
+        let mut last_step = 0u32;
+        for (k, one) in rx {
+            positions[k * np..(k + 1) * np].copy_from_slice(&one.positions);
+            states[k] = one.states[0];
+            done += 1;
+            last_step = last_step.max(one.step);
+            progress(crate::progress::ChunkProgress { substeps: last_step, max_substeps: max_steps, done, instances: n as u32 });
+        }
+    });
+    let steps = super::gpu::SUBMIT_STEPS;
+    let substeps = match states.iter().all(|s| s.done != 0) {
+        true => states.iter().map(|s| s.done_step.div_ceil(steps) * steps).max().unwrap_or(0).min(max_steps),
+        false => max_steps,
+    };
+    Ok(super::SimOutput { positions, states, substeps })
+}
+
+/// Simulates a batch on the CPU exactly as [`super::gpu::Simulator::run`] does on the GPU.
+/// With `limit`, stops after that many substeps.
+pub fn run(cfg: &SimConfig, params: &[InstanceParams], limit: Option<u32>) -> crate::Result<super::SimOutput> {
+    cfg.validate()?;
+    let max_steps = cfg.max_substeps(params).min(limit.unwrap_or(u32::MAX));
+    let mut batch = CpuBatch::new(params.to_vec());
+    batch.run_to_end(cfg, max_steps);
+    Ok(super::SimOutput { positions: batch.positions, states: batch.states, substeps: batch.step })
+}
