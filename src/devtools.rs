@@ -4,7 +4,8 @@
 
 use crate::cloth::{mesh, rest_xy, GRID_N, PARTICLES};
 use crate::gpu::GpuContext;
-use crate::sim::{cpu, gpu::Simulator, scenario, SimConfig};
+use crate::sim::gpu::{ConstraintKernel, Kernel, Simulator};
+use crate::sim::{cpu, scenario, SimConfig};
 use crate::Result;
 
 /// Largest coordinate difference between the GPU and the CPU reference after `steps` substeps of
@@ -129,10 +130,36 @@ pub fn physics_summary(rows: &[PushOutcome], substeps: u32) -> String {
 }
 
 /// Wall time of one substep, ms, over `instances` cloths of seed 1 for their first `substeps`
-/// substeps (best of `repeats`: runs on a shared 2-core machine are noisy).
-pub fn substep_cost(ctx: &GpuContext, cfg: &SimConfig, instances: u64, substeps: u32, repeats: u32) -> Result<f64> {
+/// substeps (best of `repeats`: runs on a shared 2-core machine are noisy), with the constraint
+/// kernel `kernel` (the adapter's own when `None`).
+pub fn substep_cost(ctx: &GpuContext, cfg: &SimConfig, instances: u64, substeps: u32, repeats: u32, kernel: Option<ConstraintKernel>) -> Result<f64> {
+    let sim = Simulator::with_kernel(ctx, kernel.unwrap_or_else(|| ConstraintKernel::for_adapter(ctx)));
+    timed_substep(ctx, &sim, cfg, instances, substeps, repeats)
+}
+
+/// What one kernel costs per substep, ms: the substep with it dispatched twice, less the plain one.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct KernelCost {
+    pub kernel: Kernel,
+    pub ms_per_substep: f64,
+}
+
+/// [`substep_cost`] of the plain schedule, then each kernel's cost as the difference it makes
+/// dispatched twice (alternating runs; best of `repeats` each).
+pub fn kernel_cost(ctx: &GpuContext, cfg: &SimConfig, instances: u64, substeps: u32, repeats: u32, emit: &mut dyn FnMut(Option<&KernelCost>, f64)) -> Result<()> {
+    let mut sim = Simulator::new(ctx);
+    let base = timed_substep(ctx, &sim, cfg, instances, substeps, repeats)?;
+    emit(None, base);
+    for k in [Kernel::Grid, Kernel::Motion, Kernel::Constraints, Kernel::Gather, Kernel::Collide, Kernel::Effector] {
+        sim.repeat = Some(k);
+        let twice = timed_substep(ctx, &sim, cfg, instances, substeps, repeats)?;
+        emit(Some(&KernelCost { kernel: k, ms_per_substep: twice - base }), twice);
+    }
+    Ok(())
+}
+
+fn timed_substep(ctx: &GpuContext, sim: &Simulator, cfg: &SimConfig, instances: u64, substeps: u32, repeats: u32) -> Result<f64> {
     let (_, params) = cfg.reference_batch(1, 0..instances);
-    let sim = Simulator::new(ctx);
     let mut best = f64::INFINITY;
     for _ in 0..repeats.max(1) {
         let t = std::time::Instant::now();

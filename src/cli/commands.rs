@@ -271,10 +271,18 @@ fn dev(what: DevWhat) -> anyhow::Result<()> {
             }
             println!("{}, wall {:.1} s", devtools::physics_summary(&rows, substeps), t.elapsed().as_secs_f64());
         }
-        DevWhat::SubstepCost { instances, substeps, repeats, gpu } => {
+        DevWhat::SubstepCost { instances, substeps, repeats, constraint_kernel, per_kernel, gpu } => {
             let (config, ctx) = gpu.open()?;
-            let ms = devtools::substep_cost(&ctx, &config.sim, instances, substeps, repeats)?;
-            println!("{instances} instances, {substeps} substeps: {ms:.1} ms/substep (best of {repeats}; {})", cloth_gpu::machine::Machine::this().describe());
+            let machine = cloth_gpu::machine::Machine::this().describe();
+            if per_kernel {
+                devtools::kernel_cost(&ctx, &config.sim, instances, substeps, repeats, &mut |k, ms| match k {
+                    None => println!("{instances} instances, {substeps} substeps: {ms:.1} ms/substep (best of {repeats}; {machine})"),
+                    Some(k) => println!("  {:<12} {:>6.1} ms/substep (substep with it twice: {ms:.1} ms)", format!("{:?}", k.kernel).to_lowercase(), k.ms_per_substep),
+                })?;
+            } else {
+                let ms = devtools::substep_cost(&ctx, &config.sim, instances, substeps, repeats, constraint_kernel)?;
+                println!("{instances} instances, {substeps} substeps: {ms:.1} ms/substep (best of {repeats}; {machine})");
+            }
         }
     }
     Ok(())

@@ -1,7 +1,6 @@
 //! The `cloth-gpu` command line: parses, calls the library, prints, maps errors to exit codes.
 
-/// mimalloc keeps freed pages for reuse: with the system allocator every large tensor Burn's CPU
-/// backend makes is a fresh mmap, and page faults took a fifth of training time.
+/// mimalloc keeps freed pages for reuse: with the system allocator every large tensor of Burn's CPU backend was a fresh mmap.
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
@@ -31,9 +30,8 @@ struct GpuArgs {
     /// Which adapter to use: a hardware GPU when there is one (auto), only a GPU, or the software one.
     #[arg(long, value_enum, default_value_t = AdapterChoice::Auto)]
     adapter: AdapterChoice,
-    /// Who steps the simulation: the WGSL kernels (gpu), the Rust reference on every core (cpu),
-    /// or auto (gpu on a hardware GPU; on a software adapter the faster of the two, measured at
-    /// start-up). The output is the same bytes either way.
+    /// Who steps the simulation: the WGSL kernels (gpu), the Rust reference on every core (cpu), or
+    /// auto (gpu on a hardware GPU, else the faster, timed at start-up). The same bytes either way.
     #[arg(long, value_enum, default_value_t = Stepper::Auto)]
     stepper: Stepper,
     /// Solver, material and scenario settings (TOML; keys as in `assets/default.toml`).
@@ -273,7 +271,6 @@ enum BenchWhat {
         /// Comma-separated instance counts.
         #[arg(long, value_delimiter = ',', default_value = "1,100,1000,3000,10000")]
         instances: Vec<u64>,
-        /// Seed of the reference pushes.
         #[arg(long, default_value_t = 1)]
         seed: u64,
         /// Also run the Rust reference on every core for counts up to this.
@@ -321,6 +318,12 @@ enum DevWhat {
         substeps: u32,
         #[arg(long, default_value_t = 3)]
         repeats: u32,
+        /// Constraint kernel (default: the adapter's).
+        #[arg(long, value_enum)]
+        constraint_kernel: Option<cloth_gpu::sim::gpu::ConstraintKernel>,
+        /// Also each kernel's cost per substep (dispatched twice, less the plain substep).
+        #[arg(long)]
+        per_kernel: bool,
         #[command(flatten)]
         gpu: GpuArgs,
     },

@@ -111,6 +111,12 @@ pub fn constraint_passes() -> Vec<ConstraintPass> {
     passes
 }
 
+/// [`constraint_passes`], built once per process (the CPU reference reads them every substep).
+pub fn passes() -> &'static [ConstraintPass] {
+    static PASSES: std::sync::OnceLock<Vec<ConstraintPass>> = std::sync::OnceLock::new();
+    PASSES.get_or_init(constraint_passes)
+}
+
 /// Rest length of a constraint of the given kind, m.
 pub fn rest_length(kind: u32) -> f32 {
     match kind {

@@ -60,7 +60,7 @@ pub fn project_edge(prm: &InstanceParams, kind: u32, q: [Vec3; 2], x: [Vec3; 2],
 /// percent stretched where static friction holds the solver's small corrections (README, known
 /// limitations); a cloth at rest would have let it go. Moves particles by well under a millimetre.
 pub fn relax_stretch(prm: &InstanceParams, x: &mut [[f32; 4]], iterations: u32) {
-    let passes = cloth::constraint_passes();
+    let passes = cloth::passes();
     let rest = cloth::rest_length(0);
     for _ in 0..iterations {
         for pass in passes.iter().filter(|p| p.kind == 0) {

@@ -147,19 +147,66 @@ pub fn layer_candidates(x: &[[f32; 4]], cells: &[(i32, i32)], p: u32) -> Vec<u16
 }
 
 /// Every particle's layer list for one instance at a grid rebuild (its positions `x`): its
-/// [`layer_candidates`], at most LAYER_LIST_CAPACITY of them; and whether any had more.
+/// [`layer_candidates`], at most LAYER_LIST_CAPACITY of them; and whether any had more. Found
+/// through the hash cells, as the GPU does, rather than by testing every pair: the same lists, in
+/// the same (index) order, at a fraction of the cost (`layer_lists_equal_the_pairwise_filter`).
 pub fn layer_lists(x: &[[f32; 4]]) -> (Vec<Vec<u16>>, bool) {
+    let dim = HASH_DIM as i32;
     let cells: Vec<(i32, i32)> = x.iter().map(|&p| hash_cell(v3(p))).collect();
+    let mut by_cell: Vec<Vec<u16>> = vec![Vec::new(); (dim * dim) as usize];
+    for (o, c) in cells.iter().enumerate() {
+        by_cell[(c.1 * dim + c.0) as usize].push(o as u16);
+    }
     let mut overflow = false;
     let lists = (0..PARTICLES)
         .map(|p| {
-            let mut list = layer_candidates(x, &cells, p);
+            let (i, j) = ((p % GRID_N) as i32, (p / GRID_N) as i32);
+            let (cx, cy) = cells[p as usize];
+            let xi = x[p as usize];
+            let mut list = Vec::new();
+            // HASH_DIM ≥ 3: the nine wrapped cells are distinct.
+            for oy in -1..=1 {
+                for ox in -1..=1 {
+                    let cell = ((cy + oy).rem_euclid(dim) * dim + (cx + ox).rem_euclid(dim)) as usize;
+                    for &o in &by_cell[cell] {
+                        let (oi, oj) = ((o as u32 % GRID_N) as i32, (o as u32 / GRID_N) as i32);
+                        if (oi - i).abs() <= SELF_EXCLUDE && (oj - j).abs() <= SELF_EXCLUDE {
+                            continue;
+                        }
+                        let (dx, dy) = (xi[0] - x[o as usize][0], xi[1] - x[o as usize][1]);
+                        if dx * dx + dy * dy < LAYER_LIST_REACH_SQ {
+                            list.push(o);
+                        }
+                    }
+                }
+            }
+            list.sort_unstable();
             overflow |= list.len() > cloth::LAYER_LIST_CAPACITY as usize;
             list.truncate(cloth::LAYER_LIST_CAPACITY as usize);
             list
         })
         .collect();
     (lists, overflow)
+}
+
+/// Step 5's gather for one particle (what the GPU's layer gather writes to `layer_out`): its
+/// surface normal from the positions after the constraint passes `q`, and how far to move along it
+/// (the deepest intrusion from the +normal side less the deepest from the −normal side) against
+/// `candidates`. `None` on a substep without layers (`collide` false) or where the normal is
+/// undefined: the normal serves only this pass and its friction.
+pub fn layer_separation(prm: &InstanceParams, x: &[[f32; 4]], q: &[[f32; 4]], candidates: &[u16], p: u32, collide: bool) -> Option<(Vec3, f32)> {
+    let qv = |k: u32| v3(q[k as usize]);
+    let (i, j) = ((p % GRID_N) as i32, (p / GRID_N) as i32);
+    let nrm = if collide { surface_normal(&qv, i, j) } else { None }?;
+    let (qi, xi) = (qv(p), v3(x[p as usize]));
+    let mut lift = [0.0f32; 2];
+    for &o in candidates {
+        let o = o as u32;
+        if let Some((side, depth)) = layer_intrusion(prm, nrm, qi, xi, qv(o), v3(x[o as usize])) {
+            lift[side] = lift[side].max(depth);
+        }
+    }
+    Some((nrm, lift[0] - lift[1]))
 }
 
 /// Steps 4–7: everything after the constraint passes, for one particle: the effector tether, layer
@@ -180,18 +227,10 @@ pub fn collide_particle(prm: &InstanceParams, x: &[[f32; 4]], q: &[[f32; 4]], ca
     dx += tether(prm, p, qi + dx, step_time(prm, s0, step + 1, dt));
 
     // 5. Layers: keep other layers of the cloth `self_distance` away along this particle's normal.
-    // The normal serves only this pass and its friction: skipped on substeps without one.
-    let nrm = if collide { surface_normal(&qv, i, j) } else { None };
-    let mut lift = [0.0f32; 2]; // deepest intrusion from the +normal and the −normal side
-    if let Some(nrm) = nrm {
-        for &o in candidates {
-            let o = o as u32;
-            if let Some((side, depth)) = layer_intrusion(prm, nrm, qi, xi, qv(o), v3(x[o as usize])) {
-                lift[side] = lift[side].max(depth);
-            }
-        }
-    }
-    let separation = lift[0] - lift[1];
+    let (nrm, separation) = match layer_separation(prm, x, q, candidates, p, collide) {
+        Some((nrm, separation)) => (Some(nrm), separation),
+        None => (None, 0.0),
+    };
     if let Some(nrm) = nrm {
         let relaxation = if settling(prm, step, dt) { prm.settle_relaxation } else { prm.relaxation };
         dx += nrm * (relaxation * separation);
@@ -300,4 +339,39 @@ pub fn collide_particle(prm: &InstanceParams, x: &[[f32; 4]], q: &[[f32; 4]], ca
     pn.z = pn.z.max(r);
     let vn = (pn - xi) / step_dt(prm, s0, step, dt);
     ([pn.x, pn.y, pn.z, 1.0], [vn.x, vn.y, vn.z, 0.0])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The lists found through the hash cells are the pairwise filter's, cut to capacity, on a
+    /// cloth crumpled so that layers lie over each other (and across the grid's wrap).
+    #[test]
+    fn layer_lists_equal_the_pairwise_filter() {
+        let mut x: Vec<[f32; 4]> = (0..PARTICLES)
+            .map(|p| {
+                let [a, b] = cloth::rest_xy(p % GRID_N, p / GRID_N);
+                [a, b, 0.0005, 1.0]
+            })
+            .collect();
+        // Fold the left third of the cloth over the middle, and scatter a few particles.
+        for p in 0..PARTICLES as usize {
+            let (i, j) = (p as u32 % GRID_N, p as u32 / GRID_N);
+            if i < GRID_N / 3 {
+                let [a, b] = cloth::rest_xy(2 * (GRID_N / 3) - i, j);
+                x[p] = [a + 0.0007 * (j % 3) as f32, b, 0.0025, 1.0];
+            }
+        }
+        let cells: Vec<(i32, i32)> = x.iter().map(|&p| hash_cell(v3(p))).collect();
+        let (lists, _) = layer_lists(&x);
+        let mut layered = 0;
+        for p in 0..PARTICLES {
+            let mut want = layer_candidates(&x, &cells, p);
+            want.truncate(cloth::LAYER_LIST_CAPACITY as usize);
+            layered += !want.is_empty() as usize;
+            assert_eq!(lists[p as usize], want, "particle {p}");
+        }
+        assert!(layered > 100, "{layered} particles with candidates");
+    }
 }

@@ -110,7 +110,7 @@ impl CpuBatch {
     pub fn substep(&mut self, cfg: &SimConfig, check: bool, collide: bool) {
         let (dt, iterations) = (cfg.dt, cfg.iterations);
         let np = PARTICLES as usize;
-        let passes = cloth::constraint_passes();
+        let passes = cloth::passes();
         let mut nx = self.positions.clone();
         let mut nv = self.velocities.clone();
         let rebuild = collide && cfg.rebuilds_grid(self.step);

@@ -44,6 +44,19 @@ impl SimChunk {
         Ok(bytemuck::cast_slice(&bytes).to_vec())
     }
 
+    /// Reads back the whole buffer bound as `name` (a binding name of the kernels' tables, e.g.
+    /// "pred" or "layer_out"): what the kernels of the last substep left there, for tests and
+    /// diagnostics.
+    pub fn read_named(&self, ctx: &GpuContext, name: &str) -> Result<Vec<u8>> {
+        let b = match name {
+            "pos" | "pos_in" => self.positions(),
+            "vel" => &self.vel,
+            "state" => &self.state,
+            other => self.others.iter().find(|(n, _)| *n == other).map(|(_, b)| b).ok_or_else(|| Error::InvalidParameter(format!("no chunk buffer {other:?}")))?,
+        };
+        ctx.read_buffer(b, b.size())
+    }
+
     pub(super) fn buffer(&self, name: &str) -> &wgpu::Buffer {
         self.others.iter().find(|(n, _)| *n == name).map(|(_, b)| b).unwrap_or_else(|| panic!("no chunk buffer {name:?}"))
     }

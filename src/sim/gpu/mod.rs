@@ -33,8 +33,30 @@ const WORKGROUP: u32 = 128;
 const CLOTHS_PER_GROUP: u32 = 16;
 const VEC4: u64 = 16;
 
+/// A kernel (family) of the substep schedule, for measuring what each costs (`cloth-gpu dev
+/// kernel-cost`): [`Simulator::repeat`] dispatches it twice where it runs once.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+pub enum Kernel {
+    /// `clear` and `insert` of the hash grid (on rebuilding substeps).
+    Grid,
+    /// `step_motion`.
+    Motion,
+    /// The constraint passes.
+    Constraints,
+    /// The layer gather (`gather_build` or `gather`).
+    Gather,
+    /// `collide`.
+    Collide,
+    /// `effector`.
+    Effector,
+}
+
 /// All simulation pipelines, built once per process.
 pub struct Simulator {
+    /// Dispatch this kernel twice in every substep: its cost is the difference in wall time. For
+    /// measurements only: repeated, `collide` queues particles twice for `effector`, so the
+    /// results differ.
+    pub repeat: Option<Kernel>,
     grid: grid::GridPipeline,
     solve: solve::SolvePipeline,
     layers: layers::LayerPipeline,
@@ -83,6 +105,7 @@ impl Simulator {
         let edges = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("constraint edges"), contents: bytemuck::cast_slice(&edges), usage: wgpu::BufferUsages::STORAGE });
         let passes = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("constraint passes"), contents: bytemuck::cast_slice(&pass_data), usage: wgpu::BufferUsages::STORAGE });
         Self {
+            repeat: None,
             grid: grid::GridPipeline::new(dev),
             solve: solve::SolvePipeline::new(dev, kernel),
             layers: layers::LayerPipeline::new(dev),
@@ -190,6 +213,7 @@ impl Simulator {
                 pass.set_pipeline(&self.solve.slack);
                 pass.dispatch_workgroups(cloth_groups, 1, 1);
             }
+            let times = |k: Kernel| if self.repeat == Some(k) { 2 } else { 1 };
             for j in 0..count {
                 let s = step + j;
                 let parity = (s % 2) as usize;
@@ -198,16 +222,22 @@ impl Simulator {
                 let rebuild = cfg.rebuilds_grid(s);
                 if rebuild {
                     pass.set_bind_group(0, &b.grid[parity], &off);
-                    pass.set_pipeline(&self.grid.clear);
-                    pass.dispatch_workgroups(cell_groups, 1, 1);
-                    pass.set_pipeline(&self.grid.insert);
-                    pass.dispatch_workgroups(particle_groups, 1, 1);
+                    for _ in 0..times(Kernel::Grid) {
+                        pass.set_pipeline(&self.grid.clear);
+                        pass.dispatch_workgroups(cell_groups, 1, 1);
+                        pass.set_pipeline(&self.grid.insert);
+                        pass.dispatch_workgroups(particle_groups, 1, 1);
+                    }
                 }
                 pass.set_bind_group(0, &b.solve[parity], &off);
                 pass.set_pipeline(&self.solve.motion);
-                pass.dispatch_workgroups(cloth_groups, 1, 1);
+                for _ in 0..times(Kernel::Motion) {
+                    pass.dispatch_workgroups(cloth_groups, 1, 1);
+                }
                 pass.set_pipeline(&self.solve.constraints);
-                pass.dispatch_workgroups(constraint_groups, 1, 1);
+                for _ in 0..times(Kernel::Constraints) {
+                    pass.dispatch_workgroups(constraint_groups, 1, 1);
+                }
                 if cfg.collides(s) {
                     pass.set_bind_group(0, &b.layers[parity], &off);
                     if rebuild {
@@ -218,18 +248,25 @@ impl Simulator {
                     }
                     // A rebuild also lists each queued particle's layer candidates.
                     pass.set_pipeline(if rebuild { &self.layers.gather_build } else { &self.layers.gather });
-                    pass.dispatch_workgroups_indirect(gather_size, layers::GATHER_SIZE_OFFSET);
+                    for _ in 0..times(Kernel::Gather) {
+                        pass.dispatch_workgroups_indirect(gather_size, layers::GATHER_SIZE_OFFSET);
+                    }
                     pass.set_bind_group(0, &b.solve[parity], &off);
                 }
                 pass.set_pipeline(&self.solve.collide);
-                pass.dispatch_workgroups(particle_groups, 1, 1);
-                // The particles `collide` queued near the effector.
+                for _ in 0..times(Kernel::Collide) {
+                    pass.dispatch_workgroups(particle_groups, 1, 1);
+                }
+                // The particles `collide` queued near the effector (the schedule takes the queue's
+                // count and resets it, so it runs once).
                 pass.set_bind_group(0, &b.layers[parity], &off);
                 pass.set_pipeline(&self.layers.schedule_effector);
                 pass.dispatch_workgroups(1, 1, 1);
                 pass.set_bind_group(0, &b.solve[parity], &off);
                 pass.set_pipeline(&self.solve.effector);
-                pass.dispatch_workgroups_indirect(gather_size, layers::EFFECTOR_SIZE_OFFSET);
+                for _ in 0..times(Kernel::Effector) {
+                    pass.dispatch_workgroups_indirect(gather_size, layers::EFFECTOR_SIZE_OFFSET);
+                }
                 if (s + 1).is_multiple_of(cfg.check_interval) {
                     let off_after = [((j + 1) as u64 * self.uniform_stride) as u32];
                     pass.set_pipeline(&self.check.pipeline);

@@ -46,7 +46,7 @@ const _: () = assert!(bindings::storage_count(&BINDINGS) == crate::gpu::STORAGE_
 
 /// How the constraint passes are parallelised. Both give bit-identical results (the edges of a
 /// pass share no particle, so their order within a pass changes nothing).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum ConstraintKernel {
     /// One workgroup per cloth, a pass's edges across its threads, a barrier between passes: for
     /// GPUs.
