@@ -153,30 +153,63 @@ pub fn layer_candidates(x: &[[f32; 4]], cells: &[(i32, i32)], p: u32) -> Vec<u16
 pub fn layer_lists(x: &[[f32; 4]]) -> (Vec<Vec<u16>>, bool) {
     let dim = HASH_DIM as i32;
     let cells: Vec<(i32, i32)> = x.iter().map(|&p| hash_cell(v3(p))).collect();
-    let mut by_cell: Vec<Vec<u16>> = vec![Vec::new(); (dim * dim) as usize];
-    for (o, c) in cells.iter().enumerate() {
-        by_cell[(c.1 * dim + c.0) as usize].push(o as u16);
+    // The particles of each cell, in index order: cell c holds sorted[start[c]..start[c + 1]].
+    let cell_of = |c: (i32, i32)| (c.1 * dim + c.0) as usize;
+    let mut start = vec![0usize; (dim * dim) as usize + 1];
+    for &c in &cells {
+        start[cell_of(c) + 1] += 1;
     }
+    for k in 1..start.len() {
+        start[k] += start[k - 1];
+    }
+    let mut fill = start.clone();
+    let mut sorted = vec![0u16; cells.len()];
+    // Per cell, the smallest and largest grid column and row of its particles: a particle whose
+    // nine cells hold only particles within SELF_EXCLUDE of it has no candidates (the GPU's `mark`
+    // skips it the same way, through its grid spans).
+    let mut span = vec![[i32::MAX, i32::MIN, i32::MAX, i32::MIN]; (dim * dim) as usize];
+    for (o, &c) in cells.iter().enumerate() {
+        sorted[fill[cell_of(c)]] = o as u16;
+        fill[cell_of(c)] += 1;
+        let (oi, oj) = ((o as u32 % GRID_N) as i32, (o as u32 / GRID_N) as i32);
+        let s = &mut span[cell_of(c)];
+        *s = [s[0].min(oi), s[1].max(oi), s[2].min(oj), s[3].max(oj)];
+    }
+    // Each cell's nine wrapped cells (distinct: HASH_DIM ≥ 3), and the union of their spans.
+    let nine: Vec<[usize; 9]> = (0..dim * dim)
+        .map(|c| {
+            let (cx, cy) = (c % dim, c / dim);
+            let mut n = [0; 9];
+            for (k, (ox, oy)) in (-1..=1).flat_map(|oy| (-1..=1).map(move |ox| (ox, oy))).enumerate() {
+                n[k] = cell_of(((cx + ox).rem_euclid(dim), (cy + oy).rem_euclid(dim)));
+            }
+            n
+        })
+        .collect();
+    let reach: Vec<[i32; 4]> = nine
+        .iter()
+        .map(|n| n.iter().map(|&c| span[c]).fold([i32::MAX, i32::MIN, i32::MAX, i32::MIN], |a, s| [a[0].min(s[0]), a[1].max(s[1]), a[2].min(s[2]), a[3].max(s[3])]))
+        .collect();
     let mut overflow = false;
     let lists = (0..PARTICLES)
         .map(|p| {
             let (i, j) = ((p % GRID_N) as i32, (p / GRID_N) as i32);
-            let (cx, cy) = cells[p as usize];
+            let c = cell_of(cells[p as usize]);
             let xi = x[p as usize];
             let mut list = Vec::new();
-            // HASH_DIM ≥ 3: the nine wrapped cells are distinct.
-            for oy in -1..=1 {
-                for ox in -1..=1 {
-                    let cell = ((cy + oy).rem_euclid(dim) * dim + (cx + ox).rem_euclid(dim)) as usize;
-                    for &o in &by_cell[cell] {
-                        let (oi, oj) = ((o as u32 % GRID_N) as i32, (o as u32 / GRID_N) as i32);
-                        if (oi - i).abs() <= SELF_EXCLUDE && (oj - j).abs() <= SELF_EXCLUDE {
-                            continue;
-                        }
-                        let (dx, dy) = (xi[0] - x[o as usize][0], xi[1] - x[o as usize][1]);
-                        if dx * dx + dy * dy < LAYER_LIST_REACH_SQ {
-                            list.push(o);
-                        }
+            let [i0, i1, j0, j1] = reach[c];
+            if (i0 - i).abs().max((i1 - i).abs()) <= SELF_EXCLUDE && (j0 - j).abs().max((j1 - j).abs()) <= SELF_EXCLUDE {
+                return list;
+            }
+            for &cell in &nine[c] {
+                for &o in &sorted[start[cell]..start[cell + 1]] {
+                    let (oi, oj) = ((o as u32 % GRID_N) as i32, (o as u32 / GRID_N) as i32);
+                    if (oi - i).abs() <= SELF_EXCLUDE && (oj - j).abs() <= SELF_EXCLUDE {
+                        continue;
+                    }
+                    let (dx, dy) = (xi[0] - x[o as usize][0], xi[1] - x[o as usize][1]);
+                    if dx * dx + dy * dy < LAYER_LIST_REACH_SQ {
+                        list.push(o);
                     }
                 }
             }
@@ -192,9 +225,14 @@ pub fn layer_lists(x: &[[f32; 4]]) -> (Vec<Vec<u16>>, bool) {
 /// Step 5's gather for one particle (what the GPU's layer gather writes to `layer_out`): its
 /// surface normal from the positions after the constraint passes `q`, and how far to move along it
 /// (the deepest intrusion from the +normal side less the deepest from the −normal side) against
-/// `candidates`. `None` on a substep without layers (`collide` false) or where the normal is
-/// undefined: the normal serves only this pass and its friction.
+/// `candidates`. `None` on a substep without layers (`collide` false), without candidates, or
+/// where the normal is undefined: the normal serves only this pass and its friction.
 pub fn layer_separation(prm: &InstanceParams, x: &[[f32; 4]], q: &[[f32; 4]], candidates: &[u16], p: u32, collide: bool) -> Option<(Vec3, f32)> {
+    // Nothing to separate from: skipped, as the GPU skips the particles it does not queue (its
+    // `collide` then adds nothing either).
+    if candidates.is_empty() {
+        return None;
+    }
     let qv = |k: u32| v3(q[k as usize]);
     let (i, j) = ((p % GRID_N) as i32, (p / GRID_N) as i32);
     let nrm = if collide { surface_normal(&qv, i, j) } else { None }?;
