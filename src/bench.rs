@@ -111,7 +111,7 @@ pub fn bench_sim(ctx: &GpuContext, cfg: &SimConfig, counts: &[u64], seed: u64, c
         emit(&g);
         let gpu_rate = g.samples_per_s;
         rows.push(g);
-        let threads = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+        let threads = crate::machine::threads();
         if n <= parallel_max {
             let t = Instant::now();
             let out = cpu::run_parallel(cfg, &params, None, None, threads, &mut |_| {})?;
@@ -136,7 +136,7 @@ pub fn bench_sim(ctx: &GpuContext, cfg: &SimConfig, counts: &[u64], seed: u64, c
 #[derive(Clone, Debug, Serialize)]
 pub struct GenerateBenchRow {
     pub instances: u64,
-    /// Who stepped the simulation ("Gpu" or "Cpu").
+    /// Who stepped the simulation ("gpu" or "cpu").
     pub stepper: Stepper,
     pub wall_s: f64,
     pub samples_per_s: f64,

@@ -145,9 +145,10 @@ pub struct KernelCost {
 }
 
 /// [`substep_cost`] of the plain schedule, then each kernel's cost as the difference it makes
-/// dispatched twice (alternating runs; best of `repeats` each).
-pub fn kernel_cost(ctx: &GpuContext, cfg: &SimConfig, instances: u64, substeps: u32, repeats: u32, emit: &mut dyn FnMut(Option<&KernelCost>, f64)) -> Result<()> {
-    let mut sim = Simulator::new(ctx);
+/// dispatched twice (one after the other; best of `repeats` each).
+#[allow(clippy::too_many_arguments)]
+pub fn kernel_cost(ctx: &GpuContext, cfg: &SimConfig, instances: u64, substeps: u32, repeats: u32, kernel: Option<ConstraintKernel>, emit: &mut dyn FnMut(Option<&KernelCost>, f64)) -> Result<()> {
+    let mut sim = Simulator::with_kernel(ctx, kernel.unwrap_or_else(|| ConstraintKernel::for_adapter(ctx)));
     let base = timed_substep(ctx, &sim, cfg, instances, substeps, repeats)?;
     emit(None, base);
     for k in [Kernel::Grid, Kernel::Motion, Kernel::Constraints, Kernel::Gather, Kernel::Collide, Kernel::Effector] {

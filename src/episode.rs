@@ -34,6 +34,17 @@ pub enum Stepper {
     Cpu,
 }
 
+impl Stepper {
+    /// Its name as `--stepper` and the JSON outputs spell it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Auto => "auto",
+            Self::Gpu => "gpu",
+            Self::Cpu => "cpu",
+        }
+    }
+}
+
 /// The stepper a run uses once `Auto` is decided, and why.
 #[derive(Clone, Debug, Serialize)]
 pub struct StepperChoice {
@@ -76,7 +87,7 @@ impl<'a> Stage<'a> {
     pub fn new(ctx: &'a GpuContext, config: &Config, render: bool, stepper: Stepper) -> Result<Self> {
         let sim = Simulator::new(ctx);
         let renderer = if render { Some(ClothRenderer::new(ctx, &config.render)?) } else { None };
-        let threads = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+        let threads = crate::machine::threads();
         let choice = match stepper {
             Stepper::Auto if ctx.is_software() => measure(ctx, &sim, &config.sim, threads)?,
             Stepper::Auto => StepperChoice { stepper: Stepper::Gpu, reason: "hardware GPU".into() },
@@ -164,7 +175,8 @@ const PROBE_CLOTHS: usize = 32;
 /// Times the same short run on both steppers (after the GPU's pipelines have compiled) and picks
 /// the faster. Both give the same bits, so the choice changes only the speed.
 fn measure(ctx: &GpuContext, sim: &Simulator, cfg: &SimConfig, threads: usize) -> Result<StepperChoice> {
-    let (_, params) = cfg.reference_batch(0, 0..PROBE_CLOTHS as u64);
+    let cloths = PROBE_CLOTHS.min(sim.max_chunk);
+    let (_, params) = cfg.reference_batch(0, 0..cloths as u64);
     let limit = Some(SUBMIT_STEPS);
     // Warm-up: first dispatches compile on lavapipe.
     sim.run_chunk(ctx, cfg, &params[..1], None, Some(1), &mut |_| {})?;
@@ -177,6 +189,6 @@ fn measure(ctx: &GpuContext, sim: &Simulator, cfg: &SimConfig, threads: usize) -
     let (stepper, faster) = if cpu < gpu { (Stepper::Cpu, gpu / cpu) } else { (Stepper::Gpu, cpu / gpu) };
     Ok(StepperChoice {
         stepper,
-        reason: format!("software adapter; {PROBE_CLOTHS} cloths × {SUBMIT_STEPS} substeps took {:.0} ms on it and {:.0} ms in Rust on {threads} threads ({faster:.1}× faster)", 1e3 * gpu, 1e3 * cpu),
+        reason: format!("software adapter; {cloths} cloths × {SUBMIT_STEPS} substeps took {:.0} ms on it and {:.0} ms in Rust on {threads} threads ({faster:.1}× faster)", 1e3 * gpu, 1e3 * cpu),
     })
 }

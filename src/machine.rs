@@ -16,10 +16,15 @@ pub struct Machine {
     pub cores: usize,
 }
 
+/// Threads this process may run at once (at least 1).
+pub fn threads() -> usize {
+    std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
+}
+
 impl Machine {
     pub fn this() -> Self {
         let info = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
-        Self::from_cpuinfo(&info, std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1))
+        Self::from_cpuinfo(&info, threads())
     }
 
     /// Reads the first processor's entries of a /proc/cpuinfo text.

@@ -73,6 +73,28 @@ fn generate_refuses_bad_input_with_exit_code_2_and_writes_nothing() {
     assert_eq!(err.lines().filter(|l| l.starts_with("error")).count(), 1, "{err}");
 }
 
+/// Shards made here merge where no adapter can be opened, and the merged manifest says where each
+/// shard was made (its adapter and CPU), not where it was merged.
+#[test]
+fn merge_needs_no_adapter_and_keeps_where_the_shards_were_made() {
+    let base = common::tmp("merge-cli");
+    for k in 0..2 {
+        let shard = format!("{k}/2");
+        let out = cloth_gpu().args(["generate", "--instances", "3", "--size", "32", "--supersample", "1", "--stepper", "cpu", "--shard", &shard, "--out"]).arg(base.join(format!("s{k}"))).output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    }
+    let out = cloth_gpu().args(["merge", "--out"]).arg(base.join("all")).arg(base.join("s0")).arg(base.join("s1")).env("WGPU_ADAPTER_NAME", "no-such-adapter-anywhere").output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(base.join("all/manifest.json")).unwrap()).unwrap();
+    assert_eq!(m["samples"], 3);
+    let made = m["made_on"].as_array().unwrap();
+    assert_eq!(made.len(), 2);
+    for s in made {
+        assert!(s["made_on"]["adapter"].as_str().is_some_and(|a| !a.is_empty()) && s["made_on"]["machine"]["cores"].as_u64() > Some(0), "{s}");
+    }
+    std::fs::remove_dir_all(base).unwrap();
+}
+
 #[test]
 fn generate_then_preview_make_a_dataset_and_a_contact_sheet() {
     let dir = common::tmp("gen");

@@ -27,8 +27,8 @@ fn is_table(rgb: &[u8], size: u32, u: f32, v: f32, table: [f32; 3]) -> bool {
     (0..3).all(|c| (rgb[at + c] as f32 - table[c] * 255.0).abs() < 3.0)
 }
 
-/// The dataset's files by name; the manifest without `made_on` (which adapter, machine and stepper
-/// made it), which differs between a merged and a whole run.
+/// The dataset's files by name; the manifest without `made_on` (the adapter and machine that made
+/// it), which differs between a merged and a whole run.
 fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
     let mut out = vec![("labels.csv".to_string(), std::fs::read(dir.join("labels.csv")).unwrap())];
     let mut manifest: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("manifest.json")).unwrap()).unwrap();

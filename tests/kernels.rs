@@ -24,6 +24,11 @@ fn floats(bytes: &[u8]) -> Vec<f32> {
     bytemuck::cast_slice(bytes).to_vec()
 }
 
+/// The bits of some floats: the kernels must agree to the bit, signed zeros included.
+fn bits(v: &[f32]) -> Vec<u32> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
+
 fn v3(p: [f32; 4]) -> Vec3 {
     Vec3::new(p[0], p[1], p[2])
 }
@@ -65,15 +70,16 @@ fn each_kernel_matches_its_cpu_twin() {
         let t1 = step_time(prm, s0, s + 1, dt);
         let (c1, active) = cpu::effector_at(prm, t1);
         let m = motion[k];
-        assert_eq!([m.c0_x, m.c0_y, m.c0_z, m.c1_x, m.c1_y, m.c1_z], [c0.x, c0.y, c0.z, c1.x, c1.y, c1.z], "step_motion: effector of cloth {k}");
-        assert_eq!((m.c1_active, m.t_next, m.dt, m.settling), (active as u32 as f32, t1, h, (s >= s0) as u32), "step_motion: clock of cloth {k}");
+        assert_eq!(bits(&[m.c0_x, m.c0_y, m.c0_z, m.c1_x, m.c1_y, m.c1_z]), bits(&[c0.x, c0.y, c0.z, c1.x, c1.y, c1.z]), "step_motion: effector of cloth {k}");
+        assert_eq!(bits(&[m.c1_active, m.t_next, m.dt]), bits(&[active as u32 as f32, t1, h]), "step_motion: clock of cloth {k}");
+        assert_eq!(m.settling, (s >= s0) as u32, "step_motion: settling flag of cloth {k}");
 
         // edge_slack, from the start positions, in the passes' edge order.
         let mut e = 0;
         for pass in &passes {
             for &[a, b] in &pass.edges {
                 let want = (v3(x0[a as usize]) - v3(x0[b as usize])).length().min(cloth::rest_length(pass.kind));
-                assert_eq!(slack[k * cloth::EDGES as usize + e], want, "edge_slack: cloth {k}, edge {e}");
+                assert_eq!(slack[k * cloth::EDGES as usize + e].to_bits(), want.to_bits(), "edge_slack: cloth {k}, edge {e}");
                 e += 1;
             }
         }
@@ -95,7 +101,7 @@ fn each_kernel_matches_its_cpu_twin() {
             }
         }
         for p in 0..np {
-            assert_eq!(&pred[4 * (k * np + p)..4 * (k * np + p) + 3], &q[p][..3], "constraints: cloth {k}, particle {p}");
+            assert_eq!(bits(&pred[4 * (k * np + p)..4 * (k * np + p) + 3]), bits(&q[p][..3]), "constraints: cloth {k}, particle {p}");
         }
 
         // Grid insert: each wrapped cell's particle count, from the start-of-substep positions.
@@ -116,7 +122,7 @@ fn each_kernel_matches_its_cpu_twin() {
             match c {
                 Some((nrm, sep)) if sep != 0.0 => {
                     layered += 1;
-                    assert_eq!(g, &[nrm.x, nrm.y, nrm.z, sep], "layer gather: cloth {k}, particle {p}");
+                    assert_eq!(bits(g), bits(&[nrm.x, nrm.y, nrm.z, sep]), "layer gather: cloth {k}, particle {p}");
                 }
                 _ => assert_eq!(g[3], 0.0, "layer gather: cloth {k}, particle {p} (the CPU finds no separation)"),
             }
@@ -125,7 +131,7 @@ fn each_kernel_matches_its_cpu_twin() {
         // collide and effector: the substep's end.
         for p in 0..np {
             let (xn, vn) = cpu::collide_particle(prm, x, &q, &lists[p], p as u32, s, dt, true);
-            assert_eq!((gx[k * np + p], gv[k * np + p]), (xn, vn), "collide/effector: cloth {k}, particle {p}");
+            assert_eq!((bits(&gx[k * np + p]), bits(&gv[k * np + p])), (bits(&xn), bits(&vn)), "collide/effector: cloth {k}, particle {p}");
         }
     }
     assert!(layered > 0, "no particle was separated from another layer: the test would not see the gather");

@@ -407,6 +407,7 @@ fn bench_sim_rows_carry_the_documented_keys() {
     assert_eq!((gpu.solver.as_str(), parallel.solver.as_str(), cpu.solver.as_str()), ("gpu", "cpu", "cpu-serial"));
     // The same scenario stepped three ways: the same work, reported alike.
     assert_eq!((parallel.substeps, parallel.mean_substeps, parallel.settled), (gpu.substeps, gpu.mean_substeps, gpu.settled));
+    assert_eq!(cpu.substeps, gpu.substeps, "the serial reference reports the GPU's submissions too");
     assert!(!gpu.machine.is_empty() && gpu.machine == cpu.machine);
     assert_eq!(gpu.constraint_kernel.as_deref(), Some(format!("{:?}", Simulator::new(&ctx).kernel).as_str()));
     assert_eq!(cpu.constraint_kernel, None);
@@ -437,7 +438,7 @@ fn the_parallel_cpu_run_equals_the_gpu_run() {
     assert_eq!(heard, 3, "progress hears every cloth");
     let gx = gpu.read_positions(&ctx).unwrap();
     assert!(gx.iter().flatten().zip(cpu.positions.iter().flatten()).all(|(a, b)| a.to_bits() == b.to_bits()), "positions differ: {:e} m", max_abs_diff(&gx, &cpu.positions));
-    assert_eq!(gpu.read_states(&ctx).unwrap(), cpu.states);
+    assert_eq!(bytemuck::cast_slice::<_, u8>(&gpu.read_states(&ctx).unwrap()), bytemuck::cast_slice::<_, u8>(&cpu.states));
     assert_eq!(gpu.substeps, cpu.substeps);
     // From the crumpled cloths, for a limited number of substeps (not all done by then): the same
     // as the serial reference, and as the GPU for every cloth whose layer lists kept all their
@@ -447,16 +448,17 @@ fn the_parallel_cpu_run_equals_the_gpu_run() {
     let c2 = cpu::run_parallel(&cfg, &params, Some(&gx), limit, 3, &mut |_| {}).unwrap();
     let mut serial = cpu::CpuBatch::with_positions(params.to_vec(), gx.clone());
     serial.run_to_end(&cfg, 100);
-    assert_eq!(serial.positions, c2.positions);
-    assert_eq!(serial.states, c2.states);
+    let bytes = |x: &[[f32; 4]]| bytemuck::cast_slice::<[f32; 4], u8>(x).to_vec();
+    assert!(bytes(&serial.positions) == bytes(&c2.positions));
+    assert_eq!(bytemuck::cast_slice::<_, u8>(&serial.states), bytemuck::cast_slice::<_, u8>(&c2.states));
     assert_eq!((g2.substeps, c2.substeps), (100, 100));
     let (g2x, g2s) = (g2.read_positions(&ctx).unwrap(), g2.read_states(&ctx).unwrap());
     let exact: Vec<usize> = (0..params.len()).filter(|&k| c2.states[k].hash_overflow == 0).collect();
     assert!(!exact.is_empty());
     for k in exact {
         let r = k * PARTICLES as usize..(k + 1) * PARTICLES as usize;
-        assert_eq!(g2x[r.clone()], c2.positions[r], "cloth {k}");
-        assert_eq!(g2s[k], c2.states[k], "cloth {k}");
+        assert!(bytes(&g2x[r.clone()]) == bytes(&c2.positions[r]), "cloth {k}");
+        assert_eq!(bytemuck::bytes_of(&g2s[k]), bytemuck::bytes_of(&c2.states[k]), "cloth {k}");
     }
 }
 

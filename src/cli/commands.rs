@@ -2,15 +2,6 @@
 
 use super::*;
 
-impl GpuArgs {
-    fn open(&self) -> anyhow::Result<(Config, GpuContext)> {
-        let config = Config::load(self.config.as_deref())?;
-        let ctx = GpuContext::new(self.adapter)?;
-        eprintln!("adapter: {}", ctx.describe());
-        Ok((config, ctx))
-    }
-}
-
 impl LearnArgs {
     /// The GPU context (when the backend or the task needs one) and the Burn device.
     fn open(&self, need_gpu: bool) -> anyhow::Result<(Option<GpuContext>, LearnDevice)> {
@@ -27,13 +18,13 @@ impl LearnArgs {
 
 pub fn run(command: Command) -> anyhow::Result<()> {
     match command {
-        Command::Simulate { instances, seed, first, export_mesh, json, gpu } => simulate(instances, seed, first, export_mesh, json, gpu),
-        Command::Generate { instances, out, seed, size, supersample, batch, shard, force, gpu } => {
-            let (mut config, ctx) = gpu.open()?;
+        Command::Simulate { instances, seed, first, export_mesh, json, sim } => simulate(instances, seed, first, export_mesh, json, sim),
+        Command::Generate { instances, out, seed, size, supersample, batch, shard, force, sim } => {
+            let (mut config, ctx) = sim.gpu.open()?;
             config.render.size = size.unwrap_or(config.render.size);
             config.render.supersample = supersample.unwrap_or(config.render.supersample);
             config.validate()?;
-            let spec = GenerateSpec { config, seed, instances, shard, batch: batch.map(|b| b as usize), force, stepper: gpu.stepper };
+            let spec = GenerateSpec { config, seed, instances, shard, batch: batch.map(|b| b as usize), force, stepper: sim.stepper };
             let mut bar = Reporter::new("generating");
             let summary = dataset::generate(&ctx, &spec, &out, &mut |p| bar.update(p));
             bar.finish();
@@ -48,10 +39,10 @@ pub fn run(command: Command) -> anyhow::Result<()> {
                 s.flagged,
                 t.total_s
             );
-            let threads = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+            let threads = cloth_gpu::machine::threads();
             println!(
-                "time: simulate {:.1} s (stepped on {:?}), render {:.1} s, health {:.1} s, encode+write {:.1} s (on {threads} threads), finish {:.1} s",
-                t.simulate_s, s.stepper, t.render_s, t.health_s, t.encode_write_s, t.finish_s
+                "time: simulate {:.1} s (stepped on {}), render {:.1} s, health {:.1} s, encode+write {:.1} s (on {threads} threads), finish {:.1} s",
+                t.simulate_s, s.stepper.name(), t.render_s, t.health_s, t.encode_write_s, t.finish_s
             );
             Ok(())
         }
@@ -115,12 +106,12 @@ pub fn run(command: Command) -> anyhow::Result<()> {
             Ok(())
         }
         Command::Bench { what } => bench_cmd(what),
-        Command::Dev { what } => dev(what),
+        Command::Dev { what } => super::dev::run(what),
     }
 }
 
-fn simulate(instances: u64, seed: u64, first: u64, export: Option<PathBuf>, json: bool, gpu: GpuArgs) -> anyhow::Result<()> {
-    let (config, ctx) = gpu.open()?;
+fn simulate(instances: u64, seed: u64, first: u64, export: Option<PathBuf>, json: bool, sim: SimArgs) -> anyhow::Result<()> {
+    let (config, ctx) = sim.gpu.open()?;
     if let Some(dir) = &export {
         // Refuse an unwritable folder before simulating, not after.
         std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
@@ -129,8 +120,9 @@ fn simulate(instances: u64, seed: u64, first: u64, export: Option<PathBuf>, json
         let _ = std::fs::remove_file(probe);
     }
     let cfg = &config.sim;
-    let stage = Stage::new(&ctx, &config, false, gpu.stepper)?;
-    let (pushes, params) = cfg.reference_batch(seed, first..first + instances);
+    let stage = Stage::new(&ctx, &config, false, sim.stepper)?;
+    let end = first.checked_add(instances).ok_or_else(|| Error::InvalidParameter(format!("--first {first} plus --instances {instances} is past the last index")))?;
+    let (pushes, params) = cfg.reference_batch(seed, first..end);
     let ids: Vec<u64> = pushes.iter().map(|p| p.index).collect();
     let mut bar = Reporter::new("simulating");
     let t = Instant::now();
@@ -140,7 +132,7 @@ fn simulate(instances: u64, seed: u64, first: u64, export: Option<PathBuf>, json
     bar.finish();
     let out = out?;
     let wall = t.elapsed().as_secs_f64();
-    let summary = SimSummary::new(cfg, seed, first, pushes, &out.states, &out.positions, out.substeps, wall, ctx.describe(), format!("{:?}", stage.stepper().stepper));
+    let summary = SimSummary::new(cfg, seed, first, pushes, &out.states, &out.positions, out.substeps, wall, ctx.describe(), stage.stepper().stepper.name().to_string());
     if let Some(dir) = &export {
         summary.export_meshes(dir, &out.positions)?;
     }
@@ -232,7 +224,7 @@ fn bench_cmd(what: BenchWhat) -> anyhow::Result<()> {
                 };
                 let name = match (&ctx, dev.name) {
                     (Some(c), n) if n != "flex" => c.describe(),
-                    _ => format!("CPU, {} threads", std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)),
+                    _ => format!("CPU, {} threads", cloth_gpu::machine::threads()),
                 };
                 bench::bench_train(&dev, &name, &models, &train_batches, &infer_batches, steps, &mut |r| {
                     if json {
@@ -241,47 +233,6 @@ fn bench_cmd(what: BenchWhat) -> anyhow::Result<()> {
                         println!("{r}");
                     }
                 })?;
-            }
-        }
-    }
-    Ok(())
-}
-
-fn dev(what: DevWhat) -> anyhow::Result<()> {
-    match what {
-        DevWhat::Drift { seed, instances, substeps, gpu } => {
-            let (config, ctx) = gpu.open()?;
-            devtools::drift(&ctx, &config.sim, seed, instances, &substeps, &mut |r| {
-                println!("{:>5} substeps: {:e} m at particle {} (gpu {:?}, cpu {:?})", r.substeps, r.max_abs_diff_m, r.particle, r.gpu, r.cpu)
-            })?;
-        }
-        DevWhat::PhysicsReport { seed, instances, json, gpu } => {
-            let (config, ctx) = gpu.open()?;
-            let t = Instant::now();
-            let (rows, substeps) = devtools::physics_report(&ctx, &config.sim, seed, instances)?;
-            for r in &rows {
-                if json {
-                    println!("{}", serde_json::to_string(r).expect("row serialises"));
-                } else {
-                    println!(
-                        "#{:2} dist {:4.1} mm angle {:4.1}: corner err {:5.1} mm, far drift {:4.1} mm, rest strain {:4.1}%, zmax {:4.1} mm, intersect {}, settled {}",
-                        r.index, r.distance_mm, r.angle_deg, r.corner_error_mm, r.far_drift_mm, r.rest_strain_pct, r.zmax_mm, r.self_intersections, r.settled as u8
-                    );
-                }
-            }
-            println!("{}, wall {:.1} s", devtools::physics_summary(&rows, substeps), t.elapsed().as_secs_f64());
-        }
-        DevWhat::SubstepCost { instances, substeps, repeats, constraint_kernel, per_kernel, gpu } => {
-            let (config, ctx) = gpu.open()?;
-            let machine = cloth_gpu::machine::Machine::this().describe();
-            if per_kernel {
-                devtools::kernel_cost(&ctx, &config.sim, instances, substeps, repeats, &mut |k, ms| match k {
-                    None => println!("{instances} instances, {substeps} substeps: {ms:.1} ms/substep (best of {repeats}; {machine})"),
-                    Some(k) => println!("  {:<12} {:>6.1} ms/substep (substep with it twice: {ms:.1} ms)", format!("{:?}", k.kernel).to_lowercase(), k.ms_per_substep),
-                })?;
-            } else {
-                let ms = devtools::substep_cost(&ctx, &config.sim, instances, substeps, repeats, constraint_kernel)?;
-                println!("{instances} instances, {substeps} substeps: {ms:.1} ms/substep (best of {repeats}; {machine})");
             }
         }
     }

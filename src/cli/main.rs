@@ -14,7 +14,7 @@ use cloth_gpu::learn::model::ModelKind;
 use cloth_gpu::learn::{training::TrainConfig, BackendChoice, LearnDevice};
 use cloth_gpu::progress::Reporter;
 use cloth_gpu::sim::summary::SimSummary;
-use cloth_gpu::{bench, devtools, eval, Error};
+use cloth_gpu::{bench, eval, Error};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -30,13 +30,28 @@ struct GpuArgs {
     /// Which adapter to use: a hardware GPU when there is one (auto), only a GPU, or the software one.
     #[arg(long, value_enum, default_value_t = AdapterChoice::Auto)]
     adapter: AdapterChoice,
+    /// Solver, material and scenario settings (TOML; keys as in `assets/default.toml`).
+    #[arg(long)]
+    config: Option<PathBuf>,
+}
+
+impl GpuArgs {
+    fn open(&self) -> anyhow::Result<(Config, GpuContext)> {
+        let config = Config::load(self.config.as_deref())?;
+        let ctx = GpuContext::new(self.adapter)?;
+        eprintln!("adapter: {}", ctx.describe());
+        Ok((config, ctx))
+    }
+}
+
+#[derive(Args, Clone)]
+struct SimArgs {
+    #[command(flatten)]
+    gpu: GpuArgs,
     /// Who steps the simulation: the WGSL kernels (gpu), the Rust reference on every core (cpu), or
     /// auto (gpu on a hardware GPU, else the faster, timed at start-up). The same bytes either way.
     #[arg(long, value_enum, default_value_t = Stepper::Auto)]
     stepper: Stepper,
-    /// Solver, material and scenario settings (TOML; keys as in `assets/default.toml`).
-    #[arg(long)]
-    config: Option<PathBuf>,
 }
 
 #[derive(Args, Clone)]
@@ -74,7 +89,7 @@ enum Command {
         #[arg(long)]
         json: bool,
         #[command(flatten)]
-        gpu: GpuArgs,
+        sim: SimArgs,
     },
     /// Make a training dataset: simulate, render, label and write N samples (resumable).
     Generate {
@@ -103,7 +118,7 @@ enum Command {
         #[arg(long)]
         force: bool,
         #[command(flatten)]
-        gpu: GpuArgs,
+        sim: SimArgs,
     },
     /// Join `generate --shard K/N` folders into one dataset, checking every file (needs no adapter).
     Merge {
@@ -235,11 +250,13 @@ enum BenchWhat {
         /// Samples to generate (into a temporary folder that is removed afterwards).
         #[arg(long, default_value_t = 3000, value_parser = count(1_000_000))]
         instances: u64,
+        /// Seed of the dataset.
         #[arg(long, default_value_t = 1)]
         seed: u64,
         /// Steppers to measure in turn (comma-separated: gpu, cpu, auto).
         #[arg(long, value_delimiter = ',', default_value = "gpu,cpu")]
         steppers: Vec<Stepper>,
+        /// One JSON object per stepper (else pretty-printed).
         #[arg(long)]
         json: bool,
         #[command(flatten)]
@@ -271,6 +288,7 @@ enum BenchWhat {
         /// Comma-separated instance counts.
         #[arg(long, value_delimiter = ',', default_value = "1,100,1000,3000,10000")]
         instances: Vec<u64>,
+        /// Seed of the reference pushes.
         #[arg(long, default_value_t = 1)]
         seed: u64,
         /// Also run the Rust reference on every core for counts up to this.
@@ -279,51 +297,9 @@ enum BenchWhat {
         /// Also run it on one thread for counts up to this.
         #[arg(long, default_value_t = 1)]
         cpu_max: u64,
+        /// One JSON object per line (else a table).
         #[arg(long)]
         json: bool,
-        #[command(flatten)]
-        gpu: GpuArgs,
-    },
-}
-
-#[derive(Subcommand)]
-enum DevWhat {
-    /// Largest GPU − CPU reference difference after each substep count (should stay 0).
-    Drift {
-        #[arg(long, default_value_t = 7)]
-        seed: u64,
-        #[arg(long, default_value_t = 2, value_parser = count(1024))]
-        instances: u64,
-        #[arg(long, value_delimiter = ',', default_value = "1,2,4,8,16,32,64,100,200,300")]
-        substeps: Vec<u32>,
-        #[command(flatten)]
-        gpu: GpuArgs,
-    },
-    /// Per-push outcome of the reference scenario: corner error, drift, stretch, crossings, settling.
-    PhysicsReport {
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        #[arg(long, default_value_t = 16, value_parser = count(100_000))]
-        instances: u64,
-        #[arg(long)]
-        json: bool,
-        #[command(flatten)]
-        gpu: GpuArgs,
-    },
-    /// Wall time per substep over a batch partway through the scenario (best of --repeats).
-    SubstepCost {
-        #[arg(long, default_value_t = 400, value_parser = count(100_000))]
-        instances: u64,
-        #[arg(long, default_value_t = 300, value_parser = clap::value_parser!(u32).range(1..))]
-        substeps: u32,
-        #[arg(long, default_value_t = 3)]
-        repeats: u32,
-        /// Constraint kernel (default: the adapter's).
-        #[arg(long, value_enum)]
-        constraint_kernel: Option<cloth_gpu::sim::gpu::ConstraintKernel>,
-        /// Also each kernel's cost per substep (dispatched twice, less the plain substep).
-        #[arg(long)]
-        per_kernel: bool,
         #[command(flatten)]
         gpu: GpuArgs,
     },
@@ -347,4 +323,6 @@ fn main() {
 }
 
 mod commands;
+mod dev;
 use commands::run;
+use dev::DevWhat;

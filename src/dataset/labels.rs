@@ -85,6 +85,8 @@ pub const COLUMNS: [&str; 27] = {
     let mut names = [""; 27];
     let mut k = 0;
     while k < 27 {
+        // `Column::index` is the declaration order: ALL must list the columns in it.
+        assert!(Column::ALL[k] as usize == k);
         names[k] = Column::ALL[k].name();
         k += 1;
     }

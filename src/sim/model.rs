@@ -33,7 +33,7 @@ pub const LAYER_REACH: f32 = 0.75 * cloth::CELL;
 /// needs: a fifth of the constraint kernel's time on lavapipe.
 pub const DAMPING_MIN: f32 = 1e-3;
 
-/// Over-relaxation of the stretch relaxation at rest ([`relax_stretch`]). Over 256 pushes the
+/// Over-relaxation of the stretch relaxation at rest (`cpu::relax_stretch`). Over 256 pushes the
 /// worst stretch left after 40 sweeps is 0.00 % at 1.8 and 1.6 % at 1.0 (which needs ~150 sweeps);
 /// an overshoot only shortens an edge, which the tension-only projection leaves, as cloth buckles.
 pub const RELAX_OMEGA: f32 = 1.8;

@@ -23,7 +23,7 @@ pub struct SimSummary {
     pub settle_time_max: f32,
     pub wall_s: f64,
     pub adapter: String,
-    /// Who stepped it, e.g. "Gpu" or "Cpu".
+    /// Who stepped it: "gpu" or "cpu" (`Stepper::name`).
     pub stepper: String,
     /// Per instance, its push (index) and health.
     pub pushes: Vec<Push>,
@@ -97,7 +97,7 @@ impl fmt::Display for SimSummary {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let n = self.instances;
         let flagged = self.flagged();
-        writeln!(f, "instances        {n} (seed {}, indices {}..{})", self.seed, self.first, self.first + n)?;
+        writeln!(f, "instances        {n} (seed {}, indices {}..{})", self.seed, self.first, self.first.saturating_add(n))?;
         writeln!(f, "substeps         {} ({:.1} ms while the effector is in play, {:.1} ms settling)", self.substeps, 1e3 * self.dt, 1e3 * self.settle_dt)?;
         writeln!(f, "wall time        {:.2} s ({:.1} samples/s, stepped on {})", self.wall_s, n as f64 / self.wall_s, self.stepper)?;
         writeln!(f, "settled          {}/{n} (the rest hit the {:.1} s settle cap)", self.settled(), self.settle_time_max)?;

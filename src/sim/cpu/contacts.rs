@@ -2,7 +2,7 @@
 //! and layer lists it reads), table and effector contact.
 
 use super::{effector_at, rest_height, settling, v3};
-use crate::cloth::{self, EFFECTOR_RADIUS, GRID_N, HASH_CELL, HASH_DIM, LAYER_LIST_REACH_SQ, PARTICLES};
+use crate::cloth::{self, EFFECTOR_RADIUS, GRID_N, HASH_CAPACITY, HASH_CELL, HASH_DIM, LAYER_LIST_REACH_SQ, PARTICLES};
 use crate::sim::layout::InstanceParams;
 use crate::sim::model::*;
 use crate::sim::scenario::{settle_step, step_dt, step_time};
@@ -146,8 +146,28 @@ pub fn layer_candidates(x: &[[f32; 4]], cells: &[(i32, i32)], p: u32) -> Vec<u16
     list
 }
 
+/// Each hash cell's nine wrapped cells (itself and its neighbours; distinct, as HASH_DIM ≥ 3), by
+/// cell index `y × HASH_DIM + x`.
+fn nine_cells() -> &'static [[usize; 9]] {
+    static NINE: std::sync::OnceLock<Vec<[usize; 9]>> = std::sync::OnceLock::new();
+    NINE.get_or_init(|| {
+        let dim = HASH_DIM as i32;
+        (0..dim * dim)
+            .map(|c| {
+                let (cx, cy) = (c % dim, c / dim);
+                let mut n = [0; 9];
+                for (k, (ox, oy)) in (-1..=1).flat_map(|oy| (-1..=1).map(move |ox| (ox, oy))).enumerate() {
+                    n[k] = ((cy + oy).rem_euclid(dim) * dim + (cx + ox).rem_euclid(dim)) as usize;
+                }
+                n
+            })
+            .collect()
+    })
+}
+
 /// Every particle's layer list for one instance at a grid rebuild (its positions `x`): its
-/// [`layer_candidates`], at most LAYER_LIST_CAPACITY of them; and whether any had more. Found
+/// [`layer_candidates`], at most LAYER_LIST_CAPACITY of them; and whether any had more, or a hash
+/// cell held more than HASH_CAPACITY particles. Found
 /// through the hash cells, as the GPU does, rather than by testing every pair: the same lists, in
 /// the same (index) order, at a fraction of the cost (`layer_lists_equal_the_pairwise_filter`).
 pub fn layer_lists(x: &[[f32; 4]]) -> (Vec<Vec<u16>>, bool) {
@@ -175,22 +195,15 @@ pub fn layer_lists(x: &[[f32; 4]]) -> (Vec<Vec<u16>>, bool) {
         let s = &mut span[cell_of(c)];
         *s = [s[0].min(oi), s[1].max(oi), s[2].min(oj), s[3].max(oj)];
     }
-    // Each cell's nine wrapped cells (distinct: HASH_DIM ≥ 3), and the union of their spans.
-    let nine: Vec<[usize; 9]> = (0..dim * dim)
-        .map(|c| {
-            let (cx, cy) = (c % dim, c / dim);
-            let mut n = [0; 9];
-            for (k, (ox, oy)) in (-1..=1).flat_map(|oy| (-1..=1).map(move |ox| (ox, oy))).enumerate() {
-                n[k] = cell_of(((cx + ox).rem_euclid(dim), (cy + oy).rem_euclid(dim)));
-            }
-            n
-        })
-        .collect();
+    // The union of the spans of each cell's nine.
+    let nine = nine_cells();
     let reach: Vec<[i32; 4]> = nine
         .iter()
         .map(|n| n.iter().map(|&c| span[c]).fold([i32::MAX, i32::MIN, i32::MAX, i32::MIN], |a, s| [a[0].min(s[0]), a[1].max(s[1]), a[2].min(s[2]), a[3].max(s[3])]))
         .collect();
-    let mut overflow = false;
+    // A cell with more particles than the GPU's grid has slots: the GPU flags the cloth (grid
+    // `insert`) and, missing some candidates, follows another path; the reference flags it too.
+    let mut overflow = start.windows(2).any(|w| w[1] - w[0] > HASH_CAPACITY as usize);
     let lists = (0..PARTICLES)
         .map(|p| {
             let (i, j) = ((p % GRID_N) as i32, (p / GRID_N) as i32);

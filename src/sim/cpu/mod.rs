@@ -262,12 +262,18 @@ pub fn run_parallel(
             progress(crate::progress::ChunkProgress { substeps: last_step, max_substeps: max_steps, done, instances: n as u32 });
         }
     });
+    let substeps = reported_substeps(&states, max_steps);
+    Ok(super::SimOutput { positions, states, substeps })
+}
+
+/// The substeps the GPU reports for a chunk that ends in `states` after at most `max_steps`: it
+/// runs whole submissions of [`super::gpu::SUBMIT_STEPS`] until every cloth is done.
+pub fn reported_substeps(states: &[InstanceState], max_steps: u32) -> u32 {
     let steps = super::gpu::SUBMIT_STEPS;
-    let substeps = match states.iter().all(|s| s.done != 0) {
+    match states.iter().all(|s| s.done != 0) {
         true => states.iter().map(|s| s.done_step.div_ceil(steps) * steps).max().unwrap_or(0).min(max_steps),
         false => max_steps,
-    };
-    Ok(super::SimOutput { positions, states, substeps })
+    }
 }
 
 /// Simulates a batch on the CPU exactly as [`super::gpu::Simulator::run`] does on the GPU.
@@ -277,5 +283,6 @@ pub fn run(cfg: &SimConfig, params: &[InstanceParams], limit: Option<u32>) -> cr
     let max_steps = cfg.max_substeps(params).min(limit.unwrap_or(u32::MAX));
     let mut batch = CpuBatch::new(params.to_vec());
     batch.run_to_end(cfg, max_steps);
-    Ok(super::SimOutput { positions: batch.positions, states: batch.states, substeps: batch.step })
+    let substeps = reported_substeps(&batch.states, max_steps);
+    Ok(super::SimOutput { positions: batch.positions, states: batch.states, substeps })
 }

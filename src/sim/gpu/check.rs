@@ -20,6 +20,9 @@ pub const BINDINGS: [Binding; 8] = [
     binding("running", "array<u32>", Read),
 ];
 
+// Within what `GpuContext::new` asks of a device.
+const _: () = assert!(bindings::storage_count(&BINDINGS) <= crate::gpu::STORAGE_BUFFERS_PER_STAGE);
+
 pub struct CheckPipeline {
     pub layout: wgpu::BindGroupLayout,
     pub pipeline: wgpu::ComputePipeline,

@@ -45,16 +45,20 @@ impl SimChunk {
     }
 
     /// Reads back the whole buffer bound as `name` (a binding name of the kernels' tables, e.g.
-    /// "pred" or "layer_out"): what the kernels of the last substep left there, for tests and
-    /// diagnostics.
+    /// "pred" or "layer_out"; "pos" is the latest positions): what the kernels of the last
+    /// substep left there, for tests and diagnostics. Buffers the host only writes (the uniforms,
+    /// the running list, the start positions) cannot be read.
     pub fn read_named(&self, ctx: &GpuContext, name: &str) -> Result<Vec<u8>> {
         let b = match name {
-            "pos" | "pos_in" => self.positions(),
-            "vel" => &self.vel,
-            "state" => &self.state,
-            other => self.others.iter().find(|(n, _)| *n == other).map(|(_, b)| b).ok_or_else(|| Error::InvalidParameter(format!("no chunk buffer {other:?}")))?,
+            "pos" => Some(self.positions()),
+            "vel" => Some(&self.vel),
+            "state" => Some(&self.state),
+            other => self.others.iter().find(|(n, _)| *n == other).map(|(_, b)| b),
         };
-        ctx.read_buffer(b, b.size())
+        match b {
+            Some(b) if b.usage().contains(wgpu::BufferUsages::COPY_SRC) => ctx.read_buffer(b, b.size()),
+            _ => Err(Error::InvalidParameter(format!("no readable chunk buffer {name:?}"))),
+        }
     }
 
     pub(super) fn buffer(&self, name: &str) -> &wgpu::Buffer {

@@ -21,6 +21,9 @@ pub const BINDINGS: [Binding; 8] = [
     binding("grid_overflow", "array<u32>", ReadWrite),
 ];
 
+// Within what `GpuContext::new` asks of a device.
+const _: () = assert!(bindings::storage_count(&BINDINGS) <= crate::gpu::STORAGE_BUFFERS_PER_STAGE);
+
 pub struct GridPipeline {
     pub layout: wgpu::BindGroupLayout,
     pub clear: wgpu::ComputePipeline,

@@ -44,6 +44,9 @@ pub const SIZE_BINDINGS: [Binding; 1] = [binding("gather_size", "array<u32, 6>",
 pub const GATHER_SIZE_OFFSET: u64 = 0;
 pub const EFFECTOR_SIZE_OFFSET: u64 = 12;
 
+// Within what `GpuContext::new` asks of a device.
+const _: () = assert!(bindings::storage_count(&BINDINGS) + bindings::storage_count(&SIZE_BINDINGS) <= crate::gpu::STORAGE_BUFFERS_PER_STAGE);
+
 pub struct LayerPipeline {
     pub layout: wgpu::BindGroupLayout,
     pub size_layout: wgpu::BindGroupLayout,

@@ -34,8 +34,8 @@ const CLOTHS_PER_GROUP: u32 = 16;
 const VEC4: u64 = 16;
 
 /// A kernel (family) of the substep schedule, for measuring what each costs (`cloth-gpu dev
-/// kernel-cost`): [`Simulator::repeat`] dispatches it twice where it runs once.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+/// substep-cost --per-kernel`): [`Simulator::repeat`] dispatches it twice where it runs once.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 pub enum Kernel {
     /// `clear` and `insert` of the hash grid (on rebuilding substeps).
     Grid,
