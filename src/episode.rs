@@ -89,7 +89,7 @@ impl<'a> Stage<'a> {
         let renderer = if render { Some(ClothRenderer::new(ctx, &config.render)?) } else { None };
         let threads = crate::machine::threads();
         let choice = match stepper {
-            Stepper::Auto if ctx.is_software() => measure(ctx, &sim, &config.sim, threads)?,
+            Stepper::Auto if ctx.is_software() => remembered_or_measured(ctx, &sim, &config.sim, threads)?,
             Stepper::Auto => StepperChoice { stepper: Stepper::Gpu, reason: "hardware GPU".into() },
             s => StepperChoice { stepper: s, reason: "chosen with --stepper".into() },
         };
@@ -167,6 +167,39 @@ impl<'a> Stage<'a> {
             usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::STORAGE,
         })
     }
+}
+
+/// The choice made on this machine before (same build, adapter, CPU and cores), or a new
+/// measurement, remembered in `$XDG_CACHE_HOME/cloth-gpu/stepper.json` (else `~/.cache/…`):
+/// every run then takes the same stepper and skips the measurement. Delete the file to measure
+/// again; a cache that cannot be read or written only costs the measurement.
+fn remembered_or_measured(ctx: &GpuContext, sim: &Simulator, cfg: &SimConfig, threads: usize) -> Result<StepperChoice> {
+    let key = format!("{} {} | {} | {}", env!("CARGO_PKG_VERSION"), option_env!("CLOTH_GPU_GIT_COMMIT").unwrap_or("unknown"), ctx.describe(), crate::machine::Machine::this().describe());
+    let path = std::env::var_os("XDG_CACHE_HOME")
+        .map(std::path::PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").map(|h| std::path::Path::new(&h).join(".cache")))
+        .map(|d| d.join("cloth-gpu").join("stepper.json"));
+    let mut known: serde_json::Map<String, serde_json::Value> =
+        path.as_ref().and_then(|p| std::fs::read(p).ok()).and_then(|b| serde_json::from_slice(&b).ok()).unwrap_or_default();
+    let stepper = match known.get(&key).and_then(|v| v["stepper"].as_str()) {
+        Some("gpu") => Some(Stepper::Gpu),
+        Some("cpu") => Some(Stepper::Cpu),
+        _ => None,
+    };
+    if let (Some(stepper), Some(p)) = (stepper, &path) {
+        let why = known[&key]["reason"].as_str().unwrap_or("").to_string();
+        return Ok(StepperChoice { stepper, reason: format!("measured before on this machine ({}): {why}", p.display()) });
+    }
+    let choice = measure(ctx, sim, cfg, threads)?;
+    if let Some(p) = &path {
+        known.insert(key, serde_json::json!({ "stepper": choice.stepper.name(), "reason": choice.reason }));
+        let written = std::fs::create_dir_all(p.parent().expect("a file in a folder")).is_ok()
+            && crate::io::write_atomic(p, serde_json::to_string_pretty(&known).expect("serialises").as_bytes()).is_ok();
+        if !written {
+            log::info!("could not remember the stepper in {}", p.display());
+        }
+    }
+    Ok(choice)
 }
 
 /// Cloths and substeps of the start-up measurement: one submission of the GPU schedule.

@@ -73,6 +73,26 @@ fn generate_refuses_bad_input_with_exit_code_2_and_writes_nothing() {
     assert_eq!(err.lines().filter(|l| l.starts_with("error")).count(), 1, "{err}");
 }
 
+/// `--stepper auto` on a software adapter measures once per machine and build, then reuses the
+/// choice (from `$XDG_CACHE_HOME/cloth-gpu/stepper.json`).
+#[test]
+fn the_auto_stepper_is_measured_once_and_remembered() {
+    let cache = common::tmp("stepper-cache");
+    let run = || cloth_gpu().args(["simulate", "--instances", "2", "--json"]).env("XDG_CACHE_HOME", &cache).env("RUST_LOG", "cloth_gpu=info").output().unwrap();
+    let first = run();
+    assert!(first.status.success(), "{}", String::from_utf8_lossy(&first.stderr));
+    let remembered: serde_json::Value = serde_json::from_slice(&std::fs::read(cache.join("cloth-gpu/stepper.json")).unwrap()).unwrap();
+    let entry = remembered.as_object().unwrap().values().next().unwrap().clone();
+    let stepper = entry["stepper"].as_str().unwrap().to_string();
+    assert!(stepper == "cpu" || stepper == "gpu", "{entry}");
+    let second = run();
+    let log = String::from_utf8_lossy(&second.stderr);
+    assert!(log.contains("measured before on this machine"), "{log}");
+    let summary: serde_json::Value = serde_json::from_slice(&second.stdout).unwrap();
+    assert_eq!(summary["stepper"], stepper.as_str());
+    std::fs::remove_dir_all(cache).unwrap();
+}
+
 /// Shards made here merge where no adapter can be opened, and the merged manifest says where each
 /// shard was made (its adapter and CPU), not where it was merged.
 #[test]
