@@ -102,6 +102,7 @@ pub fn bench_sim(ctx: &GpuContext, cfg: &SimConfig, counts: &[u64], seed: u64, c
     let (_, warm) = cfg.reference_batch(seed, 0..1);
     sim.run(ctx, cfg, &warm, &mut |_| {})?;
     let mut rows = Vec::new();
+    let threads = crate::machine::threads();
     for &n in counts {
         let (_, params) = cfg.reference_batch(seed, 0..n);
         let t = Instant::now();
@@ -111,7 +112,6 @@ pub fn bench_sim(ctx: &GpuContext, cfg: &SimConfig, counts: &[u64], seed: u64, c
         emit(&g);
         let gpu_rate = g.samples_per_s;
         rows.push(g);
-        let threads = crate::machine::threads();
         if n <= parallel_max {
             let t = Instant::now();
             let out = cpu::run_parallel(cfg, &params, None, None, threads, &mut |_| {})?;

@@ -6,74 +6,60 @@ use crate::sim::health::{flags_text, Health, HealthFlag};
 use crate::sim::scenario::Push;
 use glam::Vec3;
 
-/// The columns of `labels.csv`, in file order: the one declaration the writer ([`LabelRow::to_csv`])
-/// and the readers (`reader`, `merge`, resume) share.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Column {
-    Id,
-    Image,
-    Seed,
-    Index,
-    GrabU,
-    GrabV,
-    DropU,
-    DropV,
-    GrabX,
-    GrabY,
-    DropX,
-    DropY,
-    PushAngleDeg,
-    PushDistanceM,
-    PressDxM,
-    PressDyM,
-    Settled,
-    Substeps,
-    CornerErrorM,
-    MaxStrain,
-    MaxStrainOffGrip,
-    RestStrain,
-    GroundPenetrationM,
-    EffectorPenetrationM,
-    SelfIntersections,
-    Healthy,
-    HealthFlags,
+/// Declares [`Column`] from one list of `Variant => "name"` pairs, in file order: the enum, its
+/// `ALL` and its names come from the same lines, so they cannot disagree.
+macro_rules! columns {
+    ($($variant:ident => $name:literal,)*) => {
+        /// The columns of `labels.csv`, in file order: the one declaration the writer
+        /// ([`LabelRow::to_csv`]) and the readers (`reader`, `merge`, resume) share.
+        #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+        pub enum Column {
+            $($variant,)*
+        }
+
+        impl Column {
+            pub const ALL: [Column; 27] = [$(Column::$variant,)*];
+
+            pub const fn name(self) -> &'static str {
+                match self {
+                    $(Column::$variant => $name,)*
+                }
+            }
+        }
+    };
+}
+
+columns! {
+    Id => "id",
+    Image => "image",
+    Seed => "seed",
+    Index => "index",
+    GrabU => "grab_u",
+    GrabV => "grab_v",
+    DropU => "drop_u",
+    DropV => "drop_v",
+    GrabX => "grab_x",
+    GrabY => "grab_y",
+    DropX => "drop_x",
+    DropY => "drop_y",
+    PushAngleDeg => "push_angle_deg",
+    PushDistanceM => "push_distance_m",
+    PressDxM => "press_dx_m",
+    PressDyM => "press_dy_m",
+    Settled => "settled",
+    Substeps => "substeps",
+    CornerErrorM => "corner_error_m",
+    MaxStrain => "max_strain",
+    MaxStrainOffGrip => "max_strain_off_grip",
+    RestStrain => "rest_strain",
+    GroundPenetrationM => "ground_penetration_m",
+    EffectorPenetrationM => "effector_penetration_m",
+    SelfIntersections => "self_intersections",
+    Healthy => "healthy",
+    HealthFlags => "health_flags",
 }
 
 impl Column {
-    pub const ALL: [Column; 27] = [Column::Id, Column::Image, Column::Seed, Column::Index, Column::GrabU, Column::GrabV, Column::DropU, Column::DropV, Column::GrabX, Column::GrabY, Column::DropX, Column::DropY, Column::PushAngleDeg, Column::PushDistanceM, Column::PressDxM, Column::PressDyM, Column::Settled, Column::Substeps, Column::CornerErrorM, Column::MaxStrain, Column::MaxStrainOffGrip, Column::RestStrain, Column::GroundPenetrationM, Column::EffectorPenetrationM, Column::SelfIntersections, Column::Healthy, Column::HealthFlags];
-
-    pub const fn name(self) -> &'static str {
-        match self {
-            Column::Id => "id",
-            Column::Image => "image",
-            Column::Seed => "seed",
-            Column::Index => "index",
-            Column::GrabU => "grab_u",
-            Column::GrabV => "grab_v",
-            Column::DropU => "drop_u",
-            Column::DropV => "drop_v",
-            Column::GrabX => "grab_x",
-            Column::GrabY => "grab_y",
-            Column::DropX => "drop_x",
-            Column::DropY => "drop_y",
-            Column::PushAngleDeg => "push_angle_deg",
-            Column::PushDistanceM => "push_distance_m",
-            Column::PressDxM => "press_dx_m",
-            Column::PressDyM => "press_dy_m",
-            Column::Settled => "settled",
-            Column::Substeps => "substeps",
-            Column::CornerErrorM => "corner_error_m",
-            Column::MaxStrain => "max_strain",
-            Column::MaxStrainOffGrip => "max_strain_off_grip",
-            Column::RestStrain => "rest_strain",
-            Column::GroundPenetrationM => "ground_penetration_m",
-            Column::EffectorPenetrationM => "effector_penetration_m",
-            Column::SelfIntersections => "self_intersections",
-            Column::Healthy => "healthy",
-            Column::HealthFlags => "health_flags",
-        }
-    }
-
     /// Position in the row.
     pub const fn index(self) -> usize {
         self as usize
@@ -85,8 +71,6 @@ pub const COLUMNS: [&str; 27] = {
     let mut names = [""; 27];
     let mut k = 0;
     while k < 27 {
-        // `Column::index` is the declaration order: ALL must list the columns in it.
-        assert!(Column::ALL[k] as usize == k);
         names[k] = Column::ALL[k].name();
         k += 1;
     }

@@ -15,7 +15,8 @@ use crate::learn::inference::Predictor;
 use crate::plot::Canvas;
 use crate::{Error, Result};
 use serde::Serialize;
-use smooth::{Batch, Policy, PolicyReport, Smoother};
+use crate::episode::Episode;
+use smooth::{Policy, PolicyReport, Smoother};
 use std::path::Path;
 
 /// `cloth-gpu evaluate`: predicts every test image, writes the report into `out`.
@@ -81,7 +82,7 @@ pub fn smooth(ctx: &GpuContext, predictor: Option<&Predictor>, test_dir: &Path, 
     let ids: Vec<u64> = test.samples.iter().map(|s| s.id).collect();
     let push_held: Vec<bool> = test.samples.iter().map(|s| s.corner_error <= crate::dataset::labels::CORNER_ERROR_LIMIT).collect();
     let mut policies = Vec::new();
-    let mut finals: Vec<(Policy, Batch)> = Vec::new();
+    let mut finals: Vec<(Policy, Episode)> = Vec::new();
     for policy in order {
         let mut states = vec![start.clone()];
         for step in 0..steps {
@@ -114,7 +115,7 @@ pub fn smooth(ctx: &GpuContext, predictor: Option<&Predictor>, test_dir: &Path, 
     Ok(report)
 }
 
-fn smooth_markdown(r: &SmoothReport, finals: &[(Policy, Batch)]) -> String {
+fn smooth_markdown(r: &SmoothReport, finals: &[(Policy, Episode)]) -> String {
     let mut md = format!(
         "# Closed-loop smoothing: {} test cloths, {} step(s)\n\n{} of {} re-simulated cloths rendered to exactly their dataset image.\n\n",
         r.samples, r.steps, r.replay_identical, r.samples

@@ -5,9 +5,9 @@
 //! normalised improvement and success rate (coverage ≥ [`SUCCESS_COVERAGE`]).
 
 use super::coverage::{corner_error, coverage, normalised_improvement};
-use crate::cloth::{self, GRID_N, PARTICLES};
+use crate::cloth::{self, GRID_N};
 use crate::dataset::DatasetDir;
-use crate::episode::{Stage, Stepper};
+use crate::episode::{Episode, Stage, Stepper};
 use crate::gpu::GpuContext;
 use crate::sim::layout::InstanceParams;
 use crate::sim::scenario::Push;
@@ -33,19 +33,6 @@ pub enum Policy {
     Nothing,
 }
 
-/// Cloth states of a batch on the CPU (positions, `PARTICLES` per instance) and their images.
-#[derive(Clone)]
-pub struct Batch {
-    pub positions: Vec<[f32; 4]>,
-    pub images: Vec<Vec<u8>>,
-}
-
-impl Batch {
-    pub fn cloth(&self, k: usize) -> &[[f32; 4]] {
-        &self.positions[k * PARTICLES as usize..(k + 1) * PARTICLES as usize]
-    }
-}
-
 /// The episode stage a smoothing run uses, with the test set's settings.
 pub struct Smoother<'a> {
     test: DatasetDir,
@@ -60,24 +47,23 @@ impl<'a> Smoother<'a> {
     /// Simulates `params` from `start` (flat when `None`) and renders each sample in its own atlas
     /// slot (by id), as `generate` did.
     /// `progress` hears the share of the batch simulated (0..=1).
-    fn run(&self, params: &[InstanceParams], start: Option<&Batch>, progress: &mut dyn FnMut(f64)) -> Result<Batch> {
+    fn run(&self, params: &[InstanceParams], start: Option<&Episode>, progress: &mut dyn FnMut(f64)) -> Result<Episode> {
         let ids: Vec<u64> = self.test.samples.iter().map(|s| s.id).collect();
         let n = params.len().max(1) as f64;
-        let e = self.stage.run(&self.test.config.sim, params, start.map(|b| b.positions.as_slice()), &ids[..params.len()], None, &mut |at, p| {
+        self.stage.run(&self.test.config.sim, params, start.map(|b| b.positions.as_slice()), &ids[..params.len()], None, &mut |at, p| {
             progress((at as f64 + p.fraction() * p.instances as f64) / n)
-        })?;
-        Ok(Batch { positions: e.positions, images: e.images })
+        })
     }
 
     /// Every sample re-simulated from (seed, index) with the dataset's settings.
-    pub fn replay(&self, progress: &mut dyn FnMut(f64)) -> Result<Batch> {
+    pub fn replay(&self, progress: &mut dyn FnMut(f64)) -> Result<Episode> {
         let sim = &self.test.config.sim;
         let params: Vec<InstanceParams> = self.test.samples.iter().map(|s| Push::draw(&sim.scenario, &sim.material, s.seed, s.index).instance_params(sim)).collect();
         self.run(&params, None, progress)
     }
 
     /// Executes one motion per cloth (`[grab_x, grab_y, drop_x, drop_y]`, m) from `state`.
-    pub fn act(&self, state: &Batch, motions: &[[f32; 4]], progress: &mut dyn FnMut(f64)) -> Result<Batch> {
+    pub fn act(&self, state: &Episode, motions: &[[f32; 4]], progress: &mut dyn FnMut(f64)) -> Result<Episode> {
         let params: Vec<InstanceParams> = motions.iter().enumerate().map(|(k, m)| self.motion_params(state.cloth(k), *m)).collect();
         self.run(&params, Some(state), progress)
     }
@@ -102,7 +88,7 @@ impl<'a> Smoother<'a> {
     }
 
     /// The motion a policy chooses for every cloth of `state`, m; `model` maps images to px.
-    pub fn motions(&self, policy: Policy, step: usize, state: &Batch, model: &mut ImagePolicy) -> Result<Vec<[f32; 4]>> {
+    pub fn motions(&self, policy: Policy, step: usize, state: &Episode, model: &mut ImagePolicy) -> Result<Vec<[f32; 4]>> {
         Ok(match policy {
             Policy::Model => model(&state.images)?
                 .into_iter()
@@ -189,7 +175,7 @@ impl std::fmt::Display for PolicyReport {
 
 impl PolicyReport {
     /// `push_held[k]`: whether cloth k's corner stayed within 1 cm of where the push left it.
-    pub fn from_states(policy: Policy, ids: &[u64], push_held: &[bool], states: &[Batch]) -> Self {
+    pub fn from_states(policy: Policy, ids: &[u64], push_held: &[bool], states: &[Episode]) -> Self {
         let n = ids.len();
         let cov: Vec<Vec<f32>> = states.iter().map(|b| (0..n).map(|k| coverage(b.cloth(k))).collect()).collect();
         let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len().max(1) as f32;
@@ -219,6 +205,7 @@ impl PolicyReport {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::cloth::PARTICLES;
 
     #[test]
     fn grip_prefers_the_top_layer() {

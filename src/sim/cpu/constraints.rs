@@ -13,6 +13,9 @@ use glam::Vec3;
 /// stiffness-proportional damping (Macklin et al. 2016, eq. 26) against the motion since the start
 /// of the substep. `q` holds the edge's ends now, `x` at the start of the substep and `x0` at the
 /// start of the motion; `settling` is whether the effector has lifted clear. Returns the new ends.
+// Inlined into the substep loop whatever codegen unit it lands in: out of line it took twice the
+// time (perf, 2026-12-18). Inlining changes no result: rustc does not contract floating point.
+#[inline]
 pub fn project_edge(prm: &InstanceParams, kind: u32, q: [Vec3; 2], x: [Vec3; 2], x0: [Vec3; 2], settling: bool, dt: f32) -> [Vec3; 2] {
     let [pa, pb] = q;
     let d = pa - pb;
@@ -82,6 +85,7 @@ pub fn relax_stretch(prm: &InstanceParams, x: &mut [[f32; 4]], iterations: u32) 
 
 /// Whether the effector has lifted clear of instance `prm` by the start of substep `step`: its
 /// compression then turns soft (`settle_compression_compliance`).
+#[inline]
 pub fn settling(prm: &InstanceParams, step: u32, dt: f32) -> bool {
     step >= scenario::settle_step(prm, dt)
 }

@@ -9,6 +9,7 @@ use crate::sim::scenario::{settle_step, step_dt, step_time};
 use glam::{Vec2, Vec3};
 
 /// Barycentric coordinates of the point of triangle (a, b, c) closest to `p` (Ericson, RTCD 5.1.5).
+#[inline]
 pub fn closest_barycentric(p: Vec3, a: Vec3, b: Vec3, c: Vec3) -> Vec3 {
     let ab = b - a;
     let ac = c - a;
@@ -53,6 +54,7 @@ pub fn closest_barycentric(p: Vec3, a: Vec3, b: Vec3, c: Vec3) -> Vec3 {
 
 /// Unit normal of the cloth at particle (i, j) from its row and column neighbours (one-sided at
 /// the border), or `None` where the cloth is folded flat onto itself there.
+#[inline]
 pub fn surface_normal(q: &dyn Fn(u32) -> Vec3, i: i32, j: i32) -> Option<Vec3> {
     let n = GRID_N as i32;
     let at = |a: i32, b: i32| q((b.clamp(0, n - 1) * n + a.clamp(0, n - 1)) as u32);
@@ -69,6 +71,7 @@ pub fn surface_normal(q: &dyn Fn(u32) -> Vec3, i: i32, j: i32) -> Option<Vec3> {
 /// cannot be pushed through. Only particles within [`LAYER_REACH`] sideways count: every point of
 /// a layer has one of its particles that close, so layers keep an even distance instead of resting
 /// on particle-sized bumps.
+#[inline]
 pub fn layer_intrusion(prm: &InstanceParams, nrm: Vec3, q: Vec3, x: Vec3, qo: Vec3, xo: Vec3) -> Option<(usize, f32)> {
     let d = q - qo;
     let h = d.dot(nrm);
@@ -87,6 +90,7 @@ pub fn layer_intrusion(prm: &InstanceParams, nrm: Vec3, q: Vec3, x: Vec3, qo: Ve
 /// [`TETHER_SLACK`]). A pinched cloth is inextensible, but one Gauss–Seidel sweep per substep
 /// passes the pull on only a few cells a substep, and the cloth behind the effector would stretch. Returns the correction
 /// for a particle (index `p`) currently at `q`.
+#[inline]
 pub fn tether(prm: &InstanceParams, p: u32, q: Vec3, t: f32) -> Vec3 {
     let t1 = prm.t_descend;
     if t <= t1 || t > t1 + prm.t_push + prm.t_dwell {
@@ -105,6 +109,7 @@ pub fn tether(prm: &InstanceParams, p: u32, q: Vec3, t: f32) -> Vec3 {
 }
 
 /// Wrapped self-collision hash cell of a position (as the GPU grid computes it).
+#[inline]
 pub fn hash_cell(x: Vec3) -> (i32, i32) {
     let cx = (x.x / HASH_CELL).floor() as i32;
     let cy = (x.y / HASH_CELL).floor() as i32;
@@ -240,6 +245,7 @@ pub fn layer_lists(x: &[[f32; 4]]) -> (Vec<Vec<u16>>, bool) {
 /// (the deepest intrusion from the +normal side less the deepest from the −normal side) against
 /// `candidates`. `None` on a substep without layers (`collide` false), without candidates, or
 /// where the normal is undefined: the normal serves only this pass and its friction.
+#[inline]
 pub fn layer_separation(prm: &InstanceParams, x: &[[f32; 4]], q: &[[f32; 4]], candidates: &[u16], p: u32, collide: bool) -> Option<(Vec3, f32)> {
     // Nothing to separate from: skipped, as the GPU skips the particles it does not queue (its
     // `collide` then adds nothing either).
@@ -265,6 +271,7 @@ pub fn layer_separation(prm: &InstanceParams, x: &[[f32; 4]], q: &[[f32; 4]], ca
 /// start of the substep, `q` its positions after the constraint passes, `candidates` the
 /// particles whose layers it tests (its list from [`layer_lists`] at the latest grid rebuild); `step`
 /// substeps are done.
+#[inline]
 pub fn collide_particle(prm: &InstanceParams, x: &[[f32; 4]], q: &[[f32; 4]], candidates: &[u16], p: u32, step: u32, dt: f32, collide: bool) -> ([f32; 4], [f32; 4]) {
     let s0 = settle_step(prm, dt);
     let qv = |k: u32| v3(q[k as usize]);

@@ -30,22 +30,26 @@ use super::SimConfig;
 use crate::cloth::{self, PARTICLES};
 use glam::{Vec2, Vec3};
 
+#[inline]
 fn v3(p: [f32; 4]) -> Vec3 {
     Vec3::new(p[0], p[1], p[2])
 }
 
 /// Rest height of particle `p` above the table, m.
+#[inline]
 pub fn rest_height(prm: &InstanceParams, p: u32) -> f32 {
     prm.thickness + prm.roughness * cloth::texture01(p)
 }
 
 /// Damped, gravity-driven prediction of where a particle goes this substep.
+#[inline]
 pub fn predict(x: Vec3, v: Vec3, prm: &InstanceParams, dt: f32) -> Vec3 {
     let vd = v * (1.0 - prm.damping * dt) - Vec3::new(0.0, 0.0, prm.gravity * dt);
     x + vd * dt
 }
 
 /// Effector centre at time `t` (s) and whether it is still in play.
+#[inline]
 pub fn effector_at(prm: &InstanceParams, t: f32) -> (Vec3, bool) {
     let start = Vec2::new(prm.start_x, prm.start_y);
     let end = Vec2::new(prm.end_x, prm.end_y);
@@ -252,14 +256,12 @@ pub fn run_parallel(
             });
         }
         drop(tx);
-        let mut done = 0u32;
         let mut last_step = 0u32;
-        for (k, one) in rx {
+        for (done, (k, one)) in rx.into_iter().enumerate() {
             positions[k * np..(k + 1) * np].copy_from_slice(&one.positions);
             states[k] = one.states[0];
-            done += 1;
             last_step = last_step.max(one.step);
-            progress(crate::progress::ChunkProgress { substeps: last_step, max_substeps: max_steps, done, instances: n as u32 });
+            progress(crate::progress::ChunkProgress { substeps: last_step, max_substeps: max_steps, done: done as u32 + 1, instances: n as u32 });
         }
     });
     let substeps = reported_substeps(&states, max_steps);

@@ -53,7 +53,7 @@ impl SimChunk {
             "pos" => Some(self.positions()),
             "vel" => Some(&self.vel),
             "state" => Some(&self.state),
-            other => self.others.iter().find(|(n, _)| *n == other).map(|(_, b)| b),
+            other => self.find(other),
         };
         match b {
             Some(b) if b.usage().contains(wgpu::BufferUsages::COPY_SRC) => ctx.read_buffer(b, b.size()),
@@ -61,8 +61,13 @@ impl SimChunk {
         }
     }
 
+    fn find(&self, name: &str) -> Option<&wgpu::Buffer> {
+        self.others.iter().find(|(n, _)| *n == name).map(|(_, b)| b)
+    }
+
+    /// The buffer bound as `name`, which the kernels' tables guarantee exists.
     pub(super) fn buffer(&self, name: &str) -> &wgpu::Buffer {
-        self.others.iter().find(|(n, _)| *n == name).map(|(_, b)| b).unwrap_or_else(|| panic!("no chunk buffer {name:?}"))
+        self.find(name).unwrap_or_else(|| panic!("no chunk buffer {name:?}"))
     }
 }
 

@@ -156,11 +156,13 @@ impl Simulator {
         let state_bytes = (n * std::mem::size_of::<InstanceState>()) as u64;
         let state_staging = ctx.staging_buffer(state_bytes);
         let mut running: Vec<u32> = (0..n as u32).collect();
+        // The step uniforms of one submission, written in place each time.
+        let mut uniforms = vec![0u8; c.buffer("step_u").size() as usize];
         let mut step = 0u32;
         while step < max_steps {
             let t_record = std::time::Instant::now();
             let count = SUBMIT_STEPS.min(max_steps - step);
-            let enc = self.record(ctx, cfg, &c, &b, step, count, &running);
+            let enc = self.record(ctx, cfg, &c, &b, step, count, &running, &mut uniforms);
             let recorded = t_record.elapsed();
             ctx.queue.submit([enc.finish()]);
             step += count;
@@ -182,18 +184,17 @@ impl Simulator {
     }
 
     /// Records substeps `step..step + count` over the `running` cloths (their list and the step
-    /// uniforms are written here) into one command encoder.
+    /// uniforms, staged in `data`, are written here) into one command encoder.
     #[allow(clippy::too_many_arguments)]
-    fn record(&self, ctx: &GpuContext, cfg: &SimConfig, c: &SimChunk, b: &ChunkBindings, step: u32, count: u32, running: &[u32]) -> wgpu::CommandEncoder {
+    fn record(&self, ctx: &GpuContext, cfg: &SimConfig, c: &SimChunk, b: &ChunkBindings, step: u32, count: u32, running: &[u32], data: &mut [u8]) -> wgpu::CommandEncoder {
         let na = running.len() as u32;
         let uniform = c.buffer("step_u");
-        let mut data = vec![0u8; uniform.size() as usize];
         for j in 0..=count {
             let u = StepUniform { step: step + j, dt: cfg.dt, running: na, collide: cfg.collides(step + j) as u32 };
             let at = (j as u64 * self.uniform_stride) as usize;
             data[at..at + 16].copy_from_slice(bytemuck::bytes_of(&u));
         }
-        ctx.queue.write_buffer(uniform, 0, &data);
+        ctx.queue.write_buffer(uniform, 0, data);
         ctx.queue.write_buffer(c.buffer("running"), 0, bytemuck::cast_slice(running));
         let gather_size = c.buffer("gather_size");
         let particle_groups = (na * PARTICLES).div_ceil(WORKGROUP);
