@@ -160,7 +160,7 @@ pub struct GenerateBenchRow {
 pub fn bench_generate(ctx: &GpuContext, config: &Config, instances: u64, seed: u64, steppers: &[Stepper], emit: &mut dyn FnMut(&GenerateBenchRow)) -> crate::Result<()> {
     for &stepper in steppers {
         let dir = std::env::temp_dir().join(format!("cloth-gpu-bench-{}-{stepper:?}", std::process::id()));
-        let spec = GenerateSpec { config: config.clone(), seed, instances, shard: None, batch: None, force: true, stepper };
+        let spec = GenerateSpec { config: config.clone(), seed, instances, shard: None, batch: None, force: true, stepper, outputs: vec![crate::dataset::Output::Rgb] };
         let summary = dataset::generate(ctx, &spec, &dir, &mut |_| {});
         let _ = std::fs::remove_dir_all(&dir);
         let summary = summary?;

@@ -1,7 +1,10 @@
 //! The settings file (`--config`, TOML): solver, material and scenario keys as in [`SimConfig`],
-//! plus a `[render]` table ([`RenderSettings`], with `[render.camera]`). Unknown keys are refused.
+//! a `[render]` table ([`RenderSettings`], with `[render.camera]`), the scene `preset` and the
+//! `[randomize]` ranges it draws from when random ([`RandomizeConfig`]). Unknown keys are refused.
 
 use crate::render::RenderSettings;
+use crate::scene::randomize::RandomizeConfig;
+use crate::scene::Preset;
 use crate::sim::SimConfig;
 use crate::{Error, Result};
 use serde::Serialize;
@@ -11,17 +14,28 @@ pub struct Config {
     #[serde(flatten)]
     pub sim: SimConfig,
     pub render: RenderSettings,
+    /// Which scenes: the paper's, or randomised from `randomize`.
+    pub preset: Preset,
+    pub randomize: RandomizeConfig,
 }
 
 impl Config {
     pub fn from_toml(text: &str, origin: &str) -> Result<Self> {
         let mut table: toml::Table = toml::from_str(text).map_err(|e| Error::InvalidParameter(format!("{origin}: {}", e.message())))?;
-        let render = match table.remove("render") {
-            Some(v) => v.try_into().map_err(|e: toml::de::Error| Error::InvalidParameter(format!("{origin}: [render]: {}", e.message())))?,
-            None => RenderSettings::default(),
+        fn section<T: serde::de::DeserializeOwned + Default>(table: &mut toml::Table, key: &str, origin: &str) -> Result<T> {
+            match table.remove(key) {
+                Some(v) => v.try_into().map_err(|e: toml::de::Error| Error::InvalidParameter(format!("{origin}: [{key}]: {}", e.message()))),
+                None => Ok(T::default()),
+            }
+        }
+        let render = section(&mut table, "render", origin)?;
+        let randomize = section(&mut table, "randomize", origin)?;
+        let preset = match table.remove("preset") {
+            Some(v) => v.try_into().map_err(|e: toml::de::Error| Error::InvalidParameter(format!("{origin}: preset: {} (paper or random)", e.message())))?,
+            None => Preset::default(),
         };
         let sim: SimConfig = table.try_into().map_err(|e: toml::de::Error| Error::InvalidParameter(format!("{origin}: {}", e.message())))?;
-        let cfg = Self { sim, render };
+        let cfg = Self { sim, render, preset, randomize };
         cfg.validate()?;
         Ok(cfg)
     }
@@ -46,8 +60,11 @@ impl Config {
         // 4.5 mm against 5.25: this is the closest the solver comes to what it was).
         map.entry("layer_grid_interval").or_insert(serde_json::json!(1));
         let render = map.remove("render").map(serde_json::from_value).transpose().map_err(bad)?.unwrap_or_default();
+        // Recorded before presets: every sample was the paper's.
+        let preset = map.remove("preset").map(serde_json::from_value).transpose().map_err(bad)?.unwrap_or_default();
+        let randomize = map.remove("randomize").map(serde_json::from_value).transpose().map_err(bad)?.unwrap_or_default();
         let sim = serde_json::from_value(serde_json::Value::Object(map)).map_err(bad)?;
-        let cfg = Self { sim, render };
+        let cfg = Self { sim, render, preset, randomize };
         cfg.validate()?;
         Ok(cfg)
     }
@@ -64,7 +81,17 @@ impl Config {
 
     pub fn validate(&self) -> Result<()> {
         self.sim.validate()?;
-        self.render.validate()
+        self.render.validate()?;
+        self.randomize.validate()?;
+        let side = crate::scene::randomize::VIEW_MARGIN * crate::cloth::SIZE;
+        if self.preset == Preset::Paper && self.render.camera.view_width < side {
+            return Err(Error::InvalidParameter(format!(
+                "render.camera.view_width: {} m is narrower than the cloth ({} m side) with its margin ({side:.3} m): the camera would not see the whole cloth",
+                self.render.camera.view_width,
+                crate::cloth::SIZE
+            )));
+        }
+        Ok(())
     }
 }
 
@@ -105,10 +132,14 @@ mod tests {
 
     #[test]
     fn unknown_keys_are_refused_in_every_table() {
-        for bad in ["stifness = 1.0", "[material]\nstifness = 1.0", "[render]\nsise = 3", "[render.camera]\nzoom = 2.0"] {
+        for bad in ["stifness = 1.0", "[material]\nstifness = 1.0", "[render]\nsise = 3", "[render.camera]\nzoom = 2.0", "[randomize]\ntilt = 3"] {
             let err = Config::from_toml(bad, "t").unwrap_err().to_string();
             assert!(err.contains("unknown field"), "{bad}: {err}");
         }
         assert!(Config::from_toml("[render]\nsize = 3", "t").is_err(), "out of range");
+        let e = Config::from_toml("preset = \"fancy\"", "t").unwrap_err().to_string();
+        assert!(e.contains("preset") && e.contains("fancy"), "{e}");
+        let e = Config::from_toml("preset = \"random\"\n[randomize]\ncamera_height = [0.6, 0.4]", "t").unwrap_err().to_string();
+        assert!(e.contains("randomize.camera_height"), "{e}");
     }
 }

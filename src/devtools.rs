@@ -72,7 +72,7 @@ pub fn physics_report(ctx: &GpuContext, cfg: &SimConfig, seed: u64, count: u64) 
         .enumerate()
         .map(|(k, p)| {
             let x = out.instance_positions(k);
-            let e = p.corner_end();
+            let e = p.anchor_end();
             let f = x[(PARTICLES - 1) as usize];
             PushOutcome {
                 index: p.index,

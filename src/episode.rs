@@ -10,7 +10,7 @@ use crate::cloth::PARTICLES;
 use crate::config::Config;
 use crate::gpu::GpuContext;
 use crate::progress::ChunkProgress;
-use crate::render::ClothRenderer;
+use crate::render::{ClothRenderer, Item, Look};
 use crate::sim::gpu::{Simulator, SUBMIT_STEPS};
 use crate::sim::layout::{InstanceParams, InstanceState};
 use crate::sim::{cpu, SimConfig};
@@ -60,6 +60,9 @@ pub struct Episode {
     pub states: Vec<InstanceState>,
     /// RGB8 images, `size × size`, one per instance (empty without a renderer).
     pub images: Vec<Vec<u8>>,
+    /// Per pixel: depth along the optical axis (m), flat-cloth u and v (0..1), 1 on the cloth
+    /// (0 on the table); one per image when the stage renders them (`Render::WithAux`).
+    pub aux: Vec<Vec<[f32; 4]>>,
     /// Substeps the longest-running chunk executed.
     pub substeps: u32,
     /// Wall time simulating and rendering, s.
@@ -73,6 +76,15 @@ impl Episode {
     }
 }
 
+/// What a stage renders.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Render {
+    Off,
+    Rgb,
+    /// RGB, and each pixel's depth, flat-cloth coordinates and cloth mask.
+    WithAux,
+}
+
 /// The simulator, the renderer (when images are wanted) and the chosen stepper.
 pub struct Stage<'a> {
     ctx: &'a GpuContext,
@@ -83,10 +95,13 @@ pub struct Stage<'a> {
 }
 
 impl<'a> Stage<'a> {
-    /// A stage with `config`'s renderer, or none when `render` is false; `stepper` decides who steps.
-    pub fn new(ctx: &'a GpuContext, config: &Config, render: bool, stepper: Stepper) -> Result<Self> {
+    /// A stage with `config`'s renderer (none with `Render::Off`); `stepper` decides who steps.
+    pub fn new(ctx: &'a GpuContext, config: &Config, render: Render, stepper: Stepper) -> Result<Self> {
         let sim = Simulator::new(ctx);
-        let renderer = if render { Some(ClothRenderer::new(ctx, &config.render)?) } else { None };
+        let renderer = match render {
+            Render::Off => None,
+            r => Some(ClothRenderer::new(ctx, &config.render, r == Render::WithAux)?),
+        };
         let threads = crate::machine::threads();
         let choice = match stepper {
             Stepper::Auto if ctx.is_software() => remembered_or_measured(ctx, &sim, &config.sim, threads)?,
@@ -107,23 +122,25 @@ impl<'a> Stage<'a> {
     }
 
     /// Simulates `params` from `start` (flat when `None`) to the end, or for at most `limit`
-    /// substeps, and renders instance `k` in the atlas slot of `ids[k]` (an image does not depend
-    /// on the rest of its batch). `progress(instances in finished chunks, chunk)` is called as the
-    /// simulation goes.
+    /// substeps, and renders instance `k` with `looks[k]` (the settings' look when `None`) in the
+    /// atlas slot of `ids[k]` (an image does not depend on the rest of its batch).
+    /// `progress(instances in finished chunks, chunk)` is called as the simulation goes.
+    #[allow(clippy::too_many_arguments)]
     pub fn run(
         &self,
         cfg: &SimConfig,
         params: &[InstanceParams],
         start: Option<&[[f32; 4]]>,
         ids: &[u64],
+        looks: Option<&[Look]>,
         limit: Option<u32>,
         progress: &mut dyn FnMut(usize, ChunkProgress),
     ) -> Result<Episode> {
         let np = PARTICLES as usize;
-        if ids.len() != params.len() || start.is_some_and(|x| x.len() != params.len() * np) {
+        if ids.len() != params.len() || start.is_some_and(|x| x.len() != params.len() * np) || looks.is_some_and(|l| l.len() != params.len()) {
             return Err(Error::InvalidParameter(format!("{} instances, {} ids, {} start positions", params.len(), ids.len(), start.map_or(0, |x| x.len()))));
         }
-        let mut out = Episode { positions: Vec::with_capacity(params.len() * np), states: Vec::new(), images: Vec::new(), substeps: 0, simulate_s: 0.0, render_s: 0.0 };
+        let mut out = Episode { positions: Vec::with_capacity(params.len() * np), states: Vec::new(), images: Vec::new(), aux: Vec::new(), substeps: 0, simulate_s: 0.0, render_s: 0.0 };
         let mut at = 0;
         for chunk in params.chunks(self.sim.max_chunk) {
             let x0 = start.map(|x| &x[at * np..(at + chunk.len()) * np]);
@@ -142,13 +159,17 @@ impl<'a> Stage<'a> {
             out.simulate_s += t.elapsed().as_secs_f64();
             if let Some(renderer) = &self.renderer {
                 let t = Instant::now();
-                let items: Vec<(usize, u64)> = (0..chunk.len()).map(|k| (k, ids[at + k])).collect();
-                let images = match &buffer {
-                    // Zero-copy: the simulator's own position buffer is the vertex buffer.
-                    Some(run) => renderer.render_ids(self.ctx, run.positions(), &items)?,
-                    None => renderer.render_ids(self.ctx, &self.upload(&positions), &items)?,
+                let look = |k: usize| looks.map_or(renderer.default_look(), |l| &l[at + k]);
+                let items: Vec<Item> = (0..chunk.len()).map(|k| Item { instance: k, id: ids[at + k], look: look(k) }).collect();
+                let drawn = match &buffer {
+                    // Zero-copy: the simulator's own position buffer is what the renderer reads.
+                    Some(run) => renderer.render_items(self.ctx, run.positions(), &items)?,
+                    None => renderer.render_items(self.ctx, &self.upload(&positions), &items)?,
                 };
-                out.images.extend(images);
+                for d in drawn {
+                    out.images.push(d.rgb);
+                    out.aux.extend(d.aux);
+                }
                 out.render_s += t.elapsed().as_secs_f64();
             }
             out.positions.extend(positions);

@@ -22,6 +22,7 @@ pub mod progress;
 pub mod reference;
 pub mod render;
 pub mod rng;
+pub mod scene;
 pub mod sim;
 
 pub use error::{Error, Result};

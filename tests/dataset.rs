@@ -3,7 +3,7 @@
 mod common;
 use cloth_gpu::cloth::{self, PARTICLES};
 use cloth_gpu::config::Config;
-use cloth_gpu::dataset::{self, GenerateSpec, Shard};
+use cloth_gpu::dataset::{self, GenerateSpec, Output, Shard};
 use cloth_gpu::episode::Stepper;
 use cloth_gpu::render::{ClothRenderer, RenderSettings};
 use cloth_gpu::sim::{gpu::Simulator, initial_positions};
@@ -19,7 +19,7 @@ fn small_config() -> Config {
 }
 
 fn positions_buffer(ctx: &cloth_gpu::gpu::GpuContext, x: &[[f32; 4]]) -> wgpu::Buffer {
-    ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("test positions"), contents: bytemuck::cast_slice(x), usage: wgpu::BufferUsages::VERTEX })
+    ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("test positions"), contents: bytemuck::cast_slice(x), usage: wgpu::BufferUsages::STORAGE })
 }
 
 fn is_table(rgb: &[u8], size: u32, u: f32, v: f32, table: [f32; 3]) -> bool {
@@ -46,7 +46,7 @@ fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
 fn a_marker_at_a_known_world_point_is_found_at_its_projected_pixel() {
     let ctx = ctx();
     let settings = RenderSettings { size: 128, supersample: 4, ..RenderSettings::default() };
-    let renderer = ClothRenderer::new(&ctx, &settings).unwrap();
+    let renderer = ClothRenderer::new(&ctx, &settings, false).unwrap();
     // Every particle of a "cloth" squeezed into a 1.6 mm square around the marker.
     let targets = [glam::Vec3::new(0.021, -0.033, 0.0005), glam::Vec3::new(-0.045, 0.04, 0.004)];
     let mut x = Vec::new();
@@ -81,7 +81,7 @@ fn a_marker_at_a_known_world_point_is_found_at_its_projected_pixel() {
 fn cloth_shows_where_it_projects_and_the_pushed_corner_changes() {
     let ctx = ctx();
     let cfg = small_config();
-    let renderer = ClothRenderer::new(&ctx, &cfg.render).unwrap();
+    let renderer = ClothRenderer::new(&ctx, &cfg.render, false).unwrap();
     let (pushes, params) = cfg.sim.reference_batch(3, 0..4);
     let flat: Vec<[f32; 4]> = params.iter().flat_map(initial_positions).collect();
     let flat_images = renderer.render(&ctx, &positions_buffer(&ctx, &flat), 0..4).unwrap();
@@ -122,7 +122,7 @@ fn cloth_shows_where_it_projects_and_the_pushed_corner_changes() {
 fn the_grab_label_is_where_the_pressed_material_ended_up() {
     let ctx = ctx();
     let dir = tmp("grab");
-    let spec = GenerateSpec { config: small_config(), seed: 3, instances: 12, shard: None, batch: None, force: false, stepper: Stepper::Gpu };
+    let spec = GenerateSpec { config: small_config(), seed: 3, instances: 12, shard: None, batch: None, force: false, stepper: Stepper::Gpu, outputs: vec![Output::Rgb] };
     dataset::generate(&ctx, &spec, &dir, &mut |_| {}).unwrap();
     let ds = dataset::DatasetDir::open(&dir).unwrap();
     let (pushes, params) = spec.config.sim.reference_batch(3, 0..12);
@@ -162,7 +162,7 @@ fn the_grab_label_is_where_the_pressed_material_ended_up() {
 }
 
 fn spec(instances: u64, shard: Option<Shard>) -> GenerateSpec {
-    GenerateSpec { config: small_config(), seed: 9, instances, shard, batch: Some(4), force: false, stepper: Stepper::Gpu }
+    GenerateSpec { config: small_config(), seed: 9, instances, shard, batch: Some(4), force: false, stepper: Stepper::Gpu, outputs: vec![Output::Rgb] }
 }
 
 #[test]

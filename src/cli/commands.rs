@@ -19,12 +19,13 @@ impl LearnArgs {
 pub fn run(command: Command) -> anyhow::Result<()> {
     match command {
         Command::Simulate { instances, seed, first, export_mesh, json, sim } => simulate(instances, seed, first, export_mesh, json, sim),
-        Command::Generate { instances, out, seed, size, supersample, batch, shard, force, sim } => {
-            let (mut config, ctx) = sim.gpu.open()?;
+        Command::Generate { instances, out, seed, size, supersample, batch, shard, force, outputs, sim } => {
+            let (mut config, ctx) = sim.open()?;
             config.render.size = size.unwrap_or(config.render.size);
             config.render.supersample = supersample.unwrap_or(config.render.supersample);
             config.validate()?;
-            let spec = GenerateSpec { config, seed, instances, shard, batch: batch.map(|b| b as usize), force, stepper: sim.stepper };
+            let outputs = dataset::outputs::normalise(&outputs)?;
+            let spec = GenerateSpec { config, seed, instances, shard, batch: batch.map(|b| b as usize), force, stepper: sim.stepper, outputs };
             let mut bar = Reporter::new("generating");
             let summary = dataset::generate(&ctx, &spec, &out, &mut |p| bar.update(p));
             bar.finish();
@@ -51,8 +52,8 @@ pub fn run(command: Command) -> anyhow::Result<()> {
             println!("merged {} shards: {} samples in {}", shards.len(), s.samples, out.display());
             Ok(())
         }
-        Command::Preview { data, out, count } => {
-            let n = dataset::preview::contact_sheet(&data, &out, count as usize)?;
+        Command::Preview { data, out, count, output } => {
+            let n = dataset::preview::contact_sheet(&data, &out, count as usize, output)?;
             println!("{} samples on {}", n, out.display());
             Ok(())
         }
@@ -111,7 +112,7 @@ pub fn run(command: Command) -> anyhow::Result<()> {
 }
 
 fn simulate(instances: u64, seed: u64, first: u64, export: Option<PathBuf>, json: bool, sim: SimArgs) -> anyhow::Result<()> {
-    let (config, ctx) = sim.gpu.open()?;
+    let (config, ctx) = sim.open()?;
     if let Some(dir) = &export {
         // Refuse an unwritable folder before simulating, not after.
         std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
@@ -120,13 +121,14 @@ fn simulate(instances: u64, seed: u64, first: u64, export: Option<PathBuf>, json
         let _ = std::fs::remove_file(probe);
     }
     let cfg = &config.sim;
-    let stage = Stage::new(&ctx, &config, false, sim.stepper)?;
+    let stage = Stage::new(&ctx, &config, Render::Off, sim.stepper)?;
     let end = first.checked_add(instances).ok_or_else(|| Error::InvalidParameter(format!("--first {first} plus --instances {instances} is past the last index")))?;
-    let (pushes, params) = cfg.reference_batch(seed, first..end);
-    let ids: Vec<u64> = pushes.iter().map(|p| p.index).collect();
+    let ids: Vec<u64> = (first..end).collect();
+    let (scenes, params) = cloth_gpu::scene::draw_batch(&config, seed, &ids);
+    let pushes = scenes.into_iter().map(|s| s.push).collect();
     let mut bar = Reporter::new("simulating");
     let t = Instant::now();
-    let out = stage.run(cfg, &params, None, &ids, None, &mut |at, p| {
+    let out = stage.run(cfg, &params, None, &ids, None, None, &mut |at, p| {
         bar.update(&cloth_gpu::progress::Progress { done: at as f64 + p.fraction() * p.instances as f64, total: instances, detail: p.detail() })
     });
     bar.finish();

@@ -6,13 +6,15 @@ static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 use clap::{Args, Parser, Subcommand};
 use cloth_gpu::config::Config;
-use cloth_gpu::dataset::{self, GenerateSpec, Shard};
-use cloth_gpu::episode::{Stage, Stepper};
+use cloth_gpu::dataset::{self, GenerateSpec, Output, Shard};
+use cloth_gpu::episode::{Render, Stage, Stepper};
 use cloth_gpu::gpu::{AdapterChoice, GpuContext};
 use cloth_gpu::learn::inference::Predictor;
 use cloth_gpu::learn::model::ModelKind;
 use cloth_gpu::learn::{training::TrainConfig, BackendChoice, LearnDevice};
 use cloth_gpu::progress::Reporter;
+use cloth_gpu::render::Shading;
+use cloth_gpu::scene::Preset;
 use cloth_gpu::sim::summary::SimSummary;
 use cloth_gpu::{bench, eval, Error};
 use std::path::PathBuf;
@@ -52,6 +54,26 @@ struct SimArgs {
     /// auto (gpu on a hardware GPU, else the faster, timed at start-up). The same bytes either way.
     #[arg(long, value_enum, default_value_t = Stepper::Auto)]
     stepper: Stepper,
+    /// Scenes: paper (the reference's one cloth, corner and camera) or random (drawn from the
+    /// config's [randomize] ranges). Overrides the config's `preset`.
+    #[arg(long, value_enum)]
+    preset: Option<Preset>,
+    /// Shading: flat (the paper preset's default) or smooth (random's default).
+    #[arg(long, value_enum)]
+    shading: Option<Shading>,
+}
+
+impl SimArgs {
+    /// The config with this command line's scene choices, and the adapter.
+    fn open(&self) -> anyhow::Result<(Config, GpuContext)> {
+        let (mut config, ctx) = self.gpu.open()?;
+        if let Some(p) = self.preset {
+            config.preset = p;
+        }
+        config.render.shading = self.shading.unwrap_or(if config.preset == Preset::Random { Shading::Smooth } else { config.render.shading });
+        config.validate()?;
+        Ok((config, ctx))
+    }
 }
 
 #[derive(Args, Clone)]
@@ -117,6 +139,9 @@ enum Command {
         /// Replace a dataset in --out that was made with other settings.
         #[arg(long)]
         force: bool,
+        /// What each sample writes: rgb (images/), depth (16-bit, 0.1 mm), mask, uv (flat-cloth coordinates).
+        #[arg(long, value_enum, value_delimiter = ',', default_value = "rgb")]
+        outputs: Vec<Output>,
         #[command(flatten)]
         sim: SimArgs,
     },
@@ -137,6 +162,9 @@ enum Command {
         out: PathBuf,
         #[arg(long, default_value_t = 16, value_parser = count(1024))]
         count: u64,
+        /// Which output to show (the dataset must hold it).
+        #[arg(long, value_enum, default_value_t = Output::Rgb)]
+        output: Output,
     },
     /// Train a network on a dataset (resumes from the run's checkpoint after a kill).
     Train {

@@ -1,7 +1,9 @@
 //! One row of `labels.csv`: the smoothing motion in pixels and metres, the push that made the
 //! sample, what re-simulates it, and its health.
 
-use crate::render::Camera;
+use crate::cloth::Material;
+use crate::render::Look;
+use crate::scene::Scene;
 use crate::sim::health::{flags_text, Health, HealthFlag};
 use crate::sim::scenario::Push;
 use glam::Vec3;
@@ -18,7 +20,9 @@ macro_rules! columns {
         }
 
         impl Column {
-            pub const ALL: [Column; 27] = [$(Column::$variant,)*];
+            /// How many columns a row has.
+            pub const COUNT: usize = [$($name,)*].len();
+            pub const ALL: [Column; Column::COUNT] = [$(Column::$variant,)*];
 
             pub const fn name(self) -> &'static str {
                 match self {
@@ -46,6 +50,24 @@ columns! {
     PushDistanceM => "push_distance_m",
     PressDxM => "press_dx_m",
     PressDyM => "press_dy_m",
+    PushOrigin => "push_origin",
+    PushStartU => "push_start_u",
+    PushStartV => "push_start_v",
+    PushEndU => "push_end_u",
+    PushEndV => "push_end_v",
+    CameraHeightM => "camera_height_m",
+    CameraTiltDeg => "camera_tilt_deg",
+    CameraYawDeg => "camera_yaw_deg",
+    CameraViewWidthM => "camera_view_width_m",
+    CameraTargetXM => "camera_target_x_m",
+    CameraTargetYM => "camera_target_y_m",
+    Pattern => "pattern",
+    ClothRgb => "cloth_rgb",
+    TableRgb => "table_rgb",
+    ArealDensity => "areal_density_kg_m2",
+    BendCompliance => "bend_compliance",
+    StretchCompliance => "stretch_compliance",
+    TableFriction => "table_friction",
     Settled => "settled",
     Substeps => "substeps",
     CornerErrorM => "corner_error_m",
@@ -67,10 +89,10 @@ impl Column {
 }
 
 /// Column names of `labels.csv`, in order.
-pub const COLUMNS: [&str; 27] = {
-    let mut names = [""; 27];
+pub const COLUMNS: [&str; Column::COUNT] = {
+    let mut names = [""; Column::COUNT];
     let mut k = 0;
-    while k < 27 {
+    while k < Column::COUNT {
         names[k] = Column::ALL[k].name();
         k += 1;
     }
@@ -82,6 +104,9 @@ pub struct LabelRow {
     pub id: u64,
     pub seed: u64,
     pub push: Push,
+    /// The sample's material and look (camera included).
+    pub material: Material,
+    pub look: Look,
     /// Smoothing motion: grab where the material the effector pressed ended up (on the displaced
     /// corner), drop where the push started (where that material was); pixels (origin top-left,
     /// y down, pixel centres at +0.5) and world metres.
@@ -110,17 +135,21 @@ pub struct LabelRow {
 pub const CORNER_ERROR_LIMIT: f32 = 0.01;
 
 impl LabelRow {
-    /// Labels of one simulated sample from its final `positions`, through the same camera as the
-    /// image. Grab is the final position of the material point that lay under the press point
+    /// Labels of one simulated sample from its final `positions`, through its scene's camera (the
+    /// image's). Grab is the final position of the material point that lay under the press point
     /// (projected at its height: it is what the image shows); drop, the press point on the flat
     /// cloth, is projected at the height of the cloth's particles on the table (`surface_z`).
     /// Where a push springs back, the grab point follows the material, not the effector's end.
-    #[allow(clippy::too_many_arguments)]
-    pub fn new(id: u64, seed: u64, push: &Push, health: &Health, positions: &[[f32; 4]], camera: &Camera, size: u32, surface_z: f32) -> Self {
+    pub fn new(id: u64, seed: u64, scene: &Scene, health: &Health, positions: &[[f32; 4]], size: u32, surface_z: f32) -> Self {
+        let (push, camera) = (&scene.push, &scene.look.camera);
         let grab = crate::cloth::mesh::material_point(positions, [push.start[0], push.start[1]]);
         let drop = Vec3::new(push.start[0], push.start[1], surface_z);
-        let corner = positions[0];
-        let expect = push.corner_end();
+        // The anchor: the pressed corner's particle, or the material of the press point.
+        let corner = match push.origin.corner_particle() {
+            Some(p) => positions[p as usize],
+            None => crate::cloth::mesh::material_point(positions, push.anchor).extend(1.0).to_array(),
+        };
+        let expect = push.anchor_end();
         let corner_error = ((corner[0] - expect[0]).powi(2) + (corner[1] - expect[1]).powi(2)).sqrt();
         let mut flags = health.flags.clone();
         if !corner_error.is_finite() || corner_error > CORNER_ERROR_LIMIT {
@@ -130,6 +159,8 @@ impl LabelRow {
             id,
             seed,
             push: push.clone(),
+            material: scene.material.clone(),
+            look: scene.look.clone(),
             grab_px: camera.project(grab, size),
             drop_px: camera.project(drop, size),
             grab_m: [grab.x, grab.y],
@@ -172,6 +203,24 @@ impl LabelRow {
             PushDistanceM => format!("{:.6}", self.push.distance),
             PressDxM => format!("{:.6}", self.push.press_offset[0]),
             PressDyM => format!("{:.6}", self.push.press_offset[1]),
+            PushOrigin => self.push.origin.name().to_string(),
+            PushStartU => format!("{:.5}", Push::cloth_uv([self.push.start[0], self.push.start[1]])[0]),
+            PushStartV => format!("{:.5}", Push::cloth_uv([self.push.start[0], self.push.start[1]])[1]),
+            PushEndU => format!("{:.5}", Push::cloth_uv([self.push.end[0], self.push.end[1]])[0]),
+            PushEndV => format!("{:.5}", Push::cloth_uv([self.push.end[0], self.push.end[1]])[1]),
+            CameraHeightM => format!("{:.5}", self.look.camera.height),
+            CameraTiltDeg => format!("{:.4}", self.look.camera.tilt_deg),
+            CameraYawDeg => format!("{:.4}", self.look.camera.yaw_deg),
+            CameraViewWidthM => format!("{:.6}", self.look.camera.view_width),
+            CameraTargetXM => format!("{:.6}", self.look.camera.target[0]),
+            CameraTargetYM => format!("{:.6}", self.look.camera.target[1]),
+            Pattern => self.look.pattern.name().to_string(),
+            ClothRgb => hex(self.look.cloth_colour),
+            TableRgb => hex(self.look.table_colour),
+            ArealDensity => format!("{:.5}", self.material.areal_density),
+            BendCompliance => format!("{:.5}", self.material.bend_compliance),
+            StretchCompliance => format!("{:.4e}", self.material.stretch_compliance),
+            TableFriction => format!("{:.4}", self.material.table_static_friction),
             Settled => (self.settled as u8).to_string(),
             Substeps => self.substeps.to_string(),
             CornerErrorM => format!("{:.6}", self.corner_error),
@@ -195,6 +244,12 @@ impl LabelRow {
     pub fn header() -> String {
         COLUMNS.join(",")
     }
+}
+
+/// A colour as `#rrggbb` (0..1 per channel, rounded).
+fn hex(c: [f32; 3]) -> String {
+    let b = |v: f32| (v.clamp(0.0, 1.0) * 255.0).round() as u8;
+    format!("#{:02x}{:02x}{:02x}", b(c[0]), b(c[1]), b(c[2]))
 }
 
 /// Whether a `labels.csv` data line says the sample settled and is healthy.

@@ -5,13 +5,17 @@
 //! the same command completes to the same bytes.
 
 pub mod labels;
+mod merge;
+pub mod outputs;
 pub mod preview;
 pub mod reader;
 mod writer;
 
 pub use labels::{LabelRow, COLUMNS};
 pub use reader::{DatasetDir, Sample};
-pub use writer::{generate, merge, GenerateSpec, GenerateSummary, Shard, StageTimes};
+pub use merge::merge;
+pub use outputs::Output;
+pub use writer::{generate, GenerateSpec, GenerateSummary, Shard, StageTimes};
 
 pub use crate::io::write_atomic;
 use crate::{Error, Result};

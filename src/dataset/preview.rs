@@ -30,7 +30,7 @@ pub fn mark_targets(rgb: &mut [u8], size: u32, grab: [f32; 2], drop: [f32; 2]) {
 }
 
 /// Writes a contact sheet of the first `count` samples of `data` to `out` (PNG).
-pub fn contact_sheet(data: &Path, out: &Path, count: usize) -> Result<usize> {
+pub fn contact_sheet(data: &Path, out: &Path, count: usize, kind: super::Output) -> Result<usize> {
     if count == 0 {
         return Err(Error::InvalidParameter("--count must be at least 1".into()));
     }
@@ -40,7 +40,10 @@ pub fn contact_sheet(data: &Path, out: &Path, count: usize) -> Result<usize> {
     }
     let mut tiles = Vec::new();
     for (image, grab, drop) in &targets {
-        let (mut rgb, size) = decode_png(&data.join(image))?;
+        let (mut rgb, size) = match kind {
+            super::Output::Rgb => decode_png(&data.join(image))?,
+            k => super::outputs::view(k, &data.join(image.replacen(super::Output::Rgb.dir(), k.dir(), 1)))?,
+        };
         mark_targets(&mut rgb, size, *grab, *drop);
         tiles.push(Canvas::from_rgb(rgb, size, size));
     }

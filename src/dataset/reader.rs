@@ -5,6 +5,7 @@ use super::labels::Column;
 #[cfg(test)]
 use super::COLUMNS;
 use crate::config::Config;
+use crate::render::Camera;
 use crate::{Error, Result};
 use std::path::{Path, PathBuf};
 
@@ -27,6 +28,8 @@ pub struct Sample {
     /// How far the corner ended from where the push should have left it, m (beyond
     /// [`super::labels::CORNER_ERROR_LIMIT`] the push sprang back).
     pub corner_error: f32,
+    /// The camera that took it (the manifest's, in datasets made before per-sample cameras).
+    pub camera: Camera,
 }
 
 /// A dataset folder: where it is, the config it was made with, and its samples in id order.
@@ -52,17 +55,17 @@ impl DatasetDir {
         let size = m["image"]["width"].as_u64().ok_or_else(|| bad("no image.width".into()))? as u32;
         let lpath = dir.join("labels.csv");
         let text = std::fs::read_to_string(&lpath).map_err(|e| Error::io(&lpath, e))?;
-        let samples = parse_labels(&lpath, &text)?;
+        let samples = parse_labels(&lpath, &text, &config.render.camera)?;
         if samples.is_empty() {
             return Err(Error::InvalidParameter(format!("{}: no samples", lpath.display())));
         }
         Ok(Self { dir: dir.to_path_buf(), config, size, samples, labels_sha256: super::sha256_hex(text.as_bytes()) })
     }
 
-    /// The table point (world xy, m) under pixel `uv`, at the height the labels are projected
-    /// from (the cloth's resting particle height), through the dataset's camera.
-    pub fn table_point(&self, uv: [f32; 2]) -> [f32; 2] {
-        let p = self.config.render.camera.unproject_to_plane(uv, self.size, self.config.sim.material.thickness);
+    /// The table point (world xy, m) under pixel `uv` of sample `s`, at the height the labels are
+    /// projected from (the cloth's resting particle height), through that sample's camera.
+    pub fn table_point(&self, s: &Sample, uv: [f32; 2]) -> [f32; 2] {
+        let p = s.camera.unproject_to_plane(uv, self.size, self.config.sim.material.thickness);
         [p.x, p.y]
     }
 
@@ -85,17 +88,19 @@ impl DatasetDir {
 /// every column before it.
 pub fn read_labels(path: &Path) -> Result<Vec<Sample>> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-    parse_labels(path, &text)
+    parse_labels(path, &text, &Camera::default())
 }
 
-/// Parses the text of `labels.csv` (`path` names it in errors).
-fn parse_labels(path: &Path, text: &str) -> Result<Vec<Sample>> {
+/// Parses the text of `labels.csv` (`path` names it in errors); rows without camera columns
+/// (made before per-sample cameras) were taken by `camera`.
+fn parse_labels(path: &Path, text: &str, camera: &Camera) -> Result<Vec<Sample>> {
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
     let col = |name: &str| header.iter().position(|h| *h == name).ok_or_else(|| Error::InvalidParameter(format!("{}: no column {name:?}", path.display())));
     use Column::*;
     let want = [Id, Image, Seed, Index, GrabU, GrabV, DropU, DropV, GrabX, GrabY, DropX, DropY, Healthy, CornerErrorM].map(Column::name);
     let cols: Vec<usize> = want.iter().map(|w| col(w)).collect::<Result<_>>()?;
+    let camera_cols: Option<Vec<usize>> = [CameraHeightM, CameraTiltDeg, CameraYawDeg, CameraViewWidthM, CameraTargetXM, CameraTargetYM].iter().map(|c| col(c.name()).ok()).collect();
     let mut out = Vec::new();
     for (k, line) in lines.enumerate() {
         let row = k + 2;
@@ -125,6 +130,16 @@ fn parse_labels(path: &Path, text: &str) -> Result<Vec<Sample>> {
             drop_m: [num(10)?, num(11)?],
             healthy: field(12)? == "1",
             corner_error: num(13)?,
+            camera: match &camera_cols {
+                None => camera.clone(),
+                Some(c) => {
+                    let v = |j: usize| -> Result<f32> {
+                        let s = f.get(c[j]).copied().unwrap_or("");
+                        s.parse::<f32>().ok().filter(|v| v.is_finite()).ok_or_else(|| Error::InvalidParameter(format!("{}: row {row}: camera column {} = {s:?} is not a number", path.display(), c[j] + 1)))
+                    };
+                    Camera { height: v(0)?, tilt_deg: v(1)?, yaw_deg: v(2)?, view_width: v(3)?, target: [v(4)?, v(5)?] }
+                }
+            },
         });
     }
     Ok(out)
@@ -139,17 +154,21 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("cloth-gpu-reader-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("labels.csv");
+        // A dataset from before presets: 27 columns, no camera columns.
+        let old = "id,image,seed,index,grab_u,grab_v,drop_u,drop_v,grab_x,grab_y,drop_x,drop_y,push_angle_deg,push_distance_m,press_dx_m,press_dy_m,settled,substeps,corner_error_m,max_strain,max_strain_off_grip,rest_strain,ground_penetration_m,effector_penetration_m,self_intersections,healthy,health_flags";
+        assert!(old.split(',').all(|c| COLUMNS.contains(&c)));
         let good = "0,images/000000.png,1,0,10.0,20.0,30.0,40.0,0.01,0.02,0.03,0.04,45.0,0.05,0.001,0.001,1,100,0.001,0.1,0.08,0.05,0.0001,0.0009,0,1,\"\"";
-        std::fs::write(&path, format!("{}\n{good}\n", COLUMNS.join(","))).unwrap();
+        std::fs::write(&path, format!("{old}\n{good}\n")).unwrap();
         let rows = read_labels(&path).unwrap();
         assert_eq!(rows.len(), 1);
         assert_eq!(rows[0].grab_px, [10.0, 20.0]);
         assert_eq!(rows[0].drop_m, [0.03, 0.04]);
         assert!(rows[0].healthy);
-        std::fs::write(&path, format!("{}\n{good}\n0,images/000001.png,1,1,abc", COLUMNS.join(","))).unwrap();
+        assert_eq!(rows[0].camera, Camera::default());
+        std::fs::write(&path, format!("{old}\n{good}\n0,images/000001.png,1,1,abc")).unwrap();
         let e = read_labels(&path).unwrap_err().to_string();
         assert!(e.contains("row 3") && e.contains("grab_u") && e.contains("labels.csv"), "{e}");
-        std::fs::write(&path, format!("{}\n0,images/000001.png,1,1,1.0,2.0", COLUMNS.join(","))).unwrap();
+        std::fs::write(&path, format!("{old}\n0,images/000001.png,1,1,1.0,2.0")).unwrap();
         let e = read_labels(&path).unwrap_err().to_string();
         assert!(e.contains("row 2") && e.contains("truncated"), "{e}");
         std::fs::remove_dir_all(&dir).ok();

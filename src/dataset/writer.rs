@@ -1,10 +1,11 @@
-//! `generate` and `merge`: simulate, render, encode and write a dataset, resumably.
+//! `generate`: simulate, render, encode and write a dataset, resumably.
 
 use super::labels::{line_id, line_settled_healthy, LabelRow};
-use super::{encode_png, sha256_hex, write_atomic};
+use super::outputs::{self, Output};
+use super::{sha256_hex, write_atomic};
 use crate::cloth::PARTICLES;
 use crate::config::Config;
-use crate::episode::{Stage, Stepper};
+use crate::episode::{Render, Stage, Stepper};
 use crate::gpu::GpuContext;
 use crate::machine::Machine;
 use crate::progress::{Progress, ProgressFn};
@@ -13,12 +14,12 @@ use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::mpsc;
 use std::time::Instant;
 
 const PARTIAL: &str = "labels.partial.csv";
-const RUN: &str = "run.json";
+pub(super) const RUN: &str = "run.json";
 
 /// Slice `k` of `n` of a dataset: the ids `i` with `i % n == k`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -53,29 +54,38 @@ pub struct GenerateSpec {
     pub force: bool,
     /// Who steps the simulation (the bytes written are the same either way).
     pub stepper: Stepper,
+    /// What each sample writes besides its row (sorted, `rgb` first: [`super::outputs::normalise`]).
+    pub outputs: Vec<Output>,
 }
 
 /// The settings a dataset's bytes depend on; a rerun must match them to resume.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-struct Identity {
-    tool: String,
+pub(super) struct Identity {
+    pub tool: String,
     /// [`super::DATA_REVISION`]; 0 in datasets from before it existed.
     #[serde(default)]
-    data_revision: u32,
-    config: serde_json::Value,
-    seed: u64,
-    instances: u64,
-    shard: Option<Shard>,
+    pub data_revision: u32,
+    pub config: serde_json::Value,
+    pub seed: u64,
+    pub instances: u64,
+    pub shard: Option<Shard>,
+    /// What each sample writes (rgb only in datasets from before `--outputs`).
+    #[serde(default = "rgb_only")]
+    pub outputs: Vec<Output>,
+}
+
+fn rgb_only() -> Vec<Output> {
+    vec![Output::Rgb]
 }
 
 impl Identity {
-    fn to_json(&self) -> String {
+    pub(super) fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).expect("identity serialises")
     }
 }
 
 impl GenerateSpec {
-    fn identity(&self) -> Identity {
+    pub(super) fn identity(&self) -> Identity {
         Identity {
             tool: env!("CARGO_PKG_VERSION").to_string(),
             data_revision: super::DATA_REVISION,
@@ -83,10 +93,11 @@ impl GenerateSpec {
             seed: self.seed,
             instances: self.instances,
             shard: self.shard,
+            outputs: self.outputs.clone(),
         }
     }
 
-    fn ids(&self) -> Vec<u64> {
+    pub(super) fn ids(&self) -> Vec<u64> {
         (0..self.instances).filter(|i| self.shard.is_none_or(|s| i % s.n == s.k)).collect()
     }
 }
@@ -114,8 +125,8 @@ pub struct GenerateSummary {
     pub stepper: Stepper,
 }
 
-fn check_writable(out: &Path) -> Result<()> {
-    std::fs::create_dir_all(out.join("images")).map_err(|e| Error::io(out, e))?;
+pub(super) fn check_writable(out: &Path) -> Result<()> {
+    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
     let probe = out.join(".write-test");
     std::fs::write(&probe, b"").map_err(|e| Error::io(out, e))?;
     std::fs::remove_file(&probe).map_err(|e| Error::io(&probe, e))
@@ -165,11 +176,16 @@ pub fn generate(ctx: &GpuContext, spec: &GenerateSpec, out: &Path, progress: &mu
         for name in [RUN, PARTIAL, "labels.csv", "manifest.json"] {
             let _ = std::fs::remove_file(out.join(name));
         }
-        let _ = std::fs::remove_dir_all(out.join("images"));
+        for kind in [Output::Rgb, Output::Depth, Output::Mask, Output::Uv] {
+            let _ = std::fs::remove_dir_all(out.join(kind.dir()));
+        }
     }
     check_writable(out)?;
+    for kind in &spec.outputs {
+        std::fs::create_dir_all(out.join(kind.dir())).map_err(|e| Error::io(out.join(kind.dir()), e))?;
+    }
     // Temporary files of a killed run (write_atomic's `.NAME.tmp`) are never valid: drop them.
-    for dir in [out.to_path_buf(), out.join("images")] {
+    for dir in std::iter::once(out.to_path_buf()).chain(spec.outputs.iter().map(|k| out.join(k.dir()))) {
         if let Ok(entries) = std::fs::read_dir(&dir) {
             for e in entries.flatten() {
                 let name = e.file_name().to_string_lossy().to_string();
@@ -184,14 +200,14 @@ pub fn generate(ctx: &GpuContext, spec: &GenerateSpec, out: &Path, progress: &mu
 
     let ids = spec.ids();
     let total = ids.len() as u64;
-    // Resume: rows already durable whose image is there.
+    // Resume: rows already durable whose files are all there (a row is written after its files).
     let partial_path = out.join(PARTIAL);
     // A partial file is newer than any labels.csv; a header line has no id and is skipped.
     let known = std::fs::read_to_string(&partial_path).or_else(|_| std::fs::read_to_string(out.join("labels.csv"))).unwrap_or_default();
     let mut rows: BTreeMap<u64, String> = known
         .lines()
         .filter_map(|line| line_id(line).map(|id| (id, line.to_string())))
-        .filter(|(id, _)| out.join(LabelRow::image_name(*id)).exists())
+        .filter(|(id, _)| spec.outputs.iter().all(|k| out.join(k.file(*id)).exists()))
         .collect();
     let resumed = rows.len() as u64;
     let todo: Vec<u64> = ids.iter().copied().filter(|i| !rows.contains_key(i)).collect();
@@ -205,15 +221,16 @@ pub fn generate(ctx: &GpuContext, spec: &GenerateSpec, out: &Path, progress: &mu
         let known: String = rows.values().map(|line| format!("{line}\n")).collect();
         write_atomic(&partial_path, known.as_bytes())?;
         let mut partial = std::fs::OpenOptions::new().append(true).open(&partial_path).map_err(|e| Error::io(&partial_path, e))?;
-        let stage = Stage::new(ctx, &spec.config, true, spec.stepper)?;
+        let aux = spec.outputs.iter().any(|&k| k != Output::Rgb);
+        let stage = Stage::new(ctx, &spec.config, if aux { Render::WithAux } else { Render::Rgb }, spec.stepper)?;
         stepper = stage.stepper().stepper;
         let batch = spec.batch.unwrap_or(1024).min(stage.max_chunk()).max(1);
         let size = spec.config.render.size;
         let surface_z = spec.config.sim.material.thickness;
 
         // Encoders: as many threads as cores, fed while the GPU works on the next batch.
-        let workers = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2);
-        let (job_tx, job_rx) = mpsc::sync_channel::<(u64, Vec<u8>, String)>(2 * batch);
+        let workers = crate::machine::threads();
+        let (job_tx, job_rx) = mpsc::sync_channel::<(u64, Vec<u8>, Option<Vec<[f32; 4]>>, String)>(2 * batch);
         let job_rx = std::sync::Arc::new(std::sync::Mutex::new(job_rx));
         let (done_tx, done_rx) = mpsc::channel::<Result<(u64, String, f64)>>();
         let mut handles = Vec::new();
@@ -221,11 +238,15 @@ pub fn generate(ctx: &GpuContext, spec: &GenerateSpec, out: &Path, progress: &mu
             let rx = job_rx.clone();
             let tx = done_tx.clone();
             let dir = out.to_path_buf();
+            let kinds = spec.outputs.clone();
             handles.push(std::thread::spawn(move || loop {
                 let job = rx.lock().expect("job queue").recv();
-                let Ok((id, rgb, row)) = job else { break };
+                let Ok((id, rgb, aux, row)) = job else { break };
                 let t = Instant::now();
-                let r = encode_png(&rgb, size, size).and_then(|png| write_atomic(&dir.join(LabelRow::image_name(id)), &png)).map(|_| (id, row, t.elapsed().as_secs_f64()));
+                let r = kinds
+                    .iter()
+                    .try_for_each(|&k| outputs::encode(k, size, &rgb, aux.as_deref()).and_then(|png| write_atomic(&dir.join(k.file(id)), &png)))
+                    .map(|_| (id, row, t.elapsed().as_secs_f64()));
                 if tx.send(r).is_err() {
                     break;
                 }
@@ -249,25 +270,27 @@ pub fn generate(ctx: &GpuContext, spec: &GenerateSpec, out: &Path, progress: &mu
         let limits = HealthLimits::default();
         let mut failure = None;
         'batches: for chunk in todo.chunks(batch) {
-            let (pushes, params) = spec.config.sim.reference_batch(spec.seed, chunk.iter().copied());
+            let (scenes, params) = crate::scene::draw_batch(&spec.config, spec.seed, chunk);
+            let looks: Vec<_> = scenes.iter().map(|s| s.look.clone()).collect();
             let before = done as f64 + SIM_SHARE * pending as f64;
-            let episode = stage.run(&spec.config.sim, &params, None, chunk, None, &mut |_, p| {
+            let episode = stage.run(&spec.config.sim, &params, None, chunk, Some(&looks), None, &mut |_, p| {
                 progress(&Progress { done: before + SIM_SHARE * p.fraction() * chunk.len() as f64, total, detail: format!("simulating {}", p.detail()) })
             })?;
             times.simulate_s += episode.simulate_s;
             times.render_s += episode.render_s;
             let t = Instant::now();
             let (x, states, images) = (episode.positions, episode.states, episode.images);
+            let mut aux = episode.aux.into_iter();
             let np = PARTICLES as usize;
             let labels: Vec<LabelRow> = (0..chunk.len())
                 .map(|k| {
                     let h = assess(&spec.config.sim, &limits, &states[k], &x[k * np..(k + 1) * np]);
-                    LabelRow::new(chunk[k], spec.seed, &pushes[k], &h, &x[k * np..(k + 1) * np], &spec.config.render.camera, size, surface_z)
+                    LabelRow::new(chunk[k], spec.seed, &scenes[k], &h, &x[k * np..(k + 1) * np], size, surface_z)
                 })
                 .collect();
             times.health_s += t.elapsed().as_secs_f64();
             for (k, (rgb, label)) in images.into_iter().zip(labels).enumerate() {
-                if job_tx.send((chunk[k], rgb, label.to_csv())).is_err() {
+                if job_tx.send((chunk[k], rgb, aux.next(), label.to_csv())).is_err() {
                     break 'batches;
                 }
                 pending += 1;
@@ -311,13 +334,13 @@ pub fn generate(ctx: &GpuContext, spec: &GenerateSpec, out: &Path, progress: &mu
 }
 
 /// (settled, flagged) counts of the label rows.
-fn tally(rows: &BTreeMap<u64, String>) -> (u64, u64) {
+pub(super) fn tally(rows: &BTreeMap<u64, String>) -> (u64, u64) {
     rows.values().map(|l| line_settled_healthy(l)).fold((0, 0), |(s, f), (settled, healthy)| (s + settled as u64, f + !healthy as u64))
 }
 
 /// Writes `labels.csv` (sorted) and `manifest.json`, then drops the partial file.
 /// `made_on` is where the samples were made ([`MadeOn`], or a list of them for merged shards).
-fn finish(made_on: &serde_json::Value, spec: &GenerateSpec, out: &Path, rows: &BTreeMap<u64, String>, ids: &[u64]) -> Result<()> {
+pub(super) fn finish(made_on: &serde_json::Value, spec: &GenerateSpec, out: &Path, rows: &BTreeMap<u64, String>, ids: &[u64]) -> Result<()> {
     if rows.len() != ids.len() || ids.iter().any(|i| !rows.contains_key(i)) {
         return Err(Error::InvalidParameter(format!("{}: {} of {} samples present; rerun the same command to complete it", out.display(), rows.len(), ids.len())));
     }
@@ -337,15 +360,49 @@ fn finish(made_on: &serde_json::Value, spec: &GenerateSpec, out: &Path, rows: &B
 /// The manifest: settings, where the samples were made, camera, counts and a SHA-256 of every file.
 fn manifest(made_on: &serde_json::Value, spec: &GenerateSpec, out: &Path, ids: impl Iterator<Item = u64>) -> Result<String> {
     let mut files = BTreeMap::new();
-    for id in ids {
-        let name = LabelRow::image_name(id);
-        let bytes = std::fs::read(out.join(&name)).map_err(|e| Error::io(out.join(&name), e))?;
-        files.insert(name, sha256_hex(&bytes));
+    let ids: Vec<u64> = ids.collect();
+    for &id in &ids {
+        for kind in &spec.outputs {
+            let name = kind.file(id);
+            let bytes = std::fs::read(out.join(&name)).map_err(|e| Error::io(out.join(&name), e))?;
+            files.insert(name, sha256_hex(&bytes));
+        }
     }
     let labels = std::fs::read(out.join("labels.csv")).map_err(|e| Error::io(out.join("labels.csv"), e))?;
     files.insert("labels.csv".to_string(), sha256_hex(&labels));
-    let cam = &spec.config.render.camera;
     let size = spec.config.render.size;
+    let camera = |cam: &crate::render::Camera| {
+        serde_json::json!({
+            "intrinsics": {"fx": cam.focal_px(size), "fy": cam.focal_px(size), "cx": size as f32 * 0.5, "cy": size as f32 * 0.5, "width": size, "height": size},
+            "extrinsics": {"position_m": cam.position().to_array(), "looks_at_m": [0.0, 0.0, 0.0], "tilt_deg": cam.tilt_deg, "yaw_deg": cam.yaw_deg, "view_matrix_col_major": cam.view().to_cols_array()},
+            "view_proj_col_major": cam.view_proj().to_cols_array(),
+        })
+    };
+    // The paper preset has one camera; a random one, a camera per sample (also in its row).
+    let (cam, cameras) = match spec.config.preset {
+        crate::scene::Preset::Paper => (camera(&spec.config.render.camera), serde_json::Value::Null),
+        crate::scene::Preset::Random => (
+            serde_json::json!("one per sample: see cameras, and the camera_* columns of labels.csv"),
+            ids.iter().map(|&id| {
+                let mut c = camera(&crate::scene::Scene::draw(&spec.config, spec.seed, id).look.camera);
+                c["id"] = id.into();
+                c
+            }).collect(),
+        ),
+    };
+    let outputs: serde_json::Map<String, serde_json::Value> = spec
+        .outputs
+        .iter()
+        .map(|k| {
+            let what = match k {
+                Output::Rgb => "RGB8: what the camera sees".to_string(),
+                Output::Depth => format!("16-bit grey: distance along the optical axis, in units of {} m", outputs::DEPTH_UNIT_M),
+                Output::Mask => "8-bit grey: 255 on the cloth, 0 on the table".to_string(),
+                Output::Uv => "16-bit RGB: R, G = flat-cloth u, v (0..65535 from the bottom-left corner, u along +x, v along +y); B = 65535 on the cloth, all 0 on the table".to_string(),
+            };
+            (k.dir().to_string(), serde_json::json!(what))
+        })
+        .collect();
     let m = serde_json::json!({
         "tool": "cloth-gpu",
         "version": env!("CARGO_PKG_VERSION"),
@@ -355,105 +412,16 @@ fn manifest(made_on: &serde_json::Value, spec: &GenerateSpec, out: &Path, ids: i
         "seed": spec.seed,
         "instances": spec.instances,
         "shard": spec.shard,
-        "samples": files.len() - 1,
+        "samples": ids.len(),
+        "preset": spec.config.preset.name(),
         "image": {"width": size, "height": size, "channels": 3, "format": "png", "pixel_convention": "origin top-left, x right, y down, pixel centres at +0.5"},
-        "camera": {
-            "intrinsics": {"fx": cam.focal_px(size), "fy": cam.focal_px(size), "cx": size as f32 * 0.5, "cy": size as f32 * 0.5, "width": size, "height": size},
-            "extrinsics": {"position_m": [0.0, 0.0, cam.height], "looks_at_m": [0.0, 0.0, 0.0], "image_up_is": "+y", "view_matrix_col_major": cam.view().to_cols_array()},
-            "view_proj_col_major": cam.view_proj().to_cols_array(),
-        },
+        "outputs": outputs,
+        "camera": cam,
+        "cameras": cameras,
         "config": spec.config,
-        "labels": {"columns": super::COLUMNS, "grab": "where the material under the press point ended up (on the displaced corner)", "drop": "where the push started (that material's place on the flat cloth)", "label_height_m": spec.config.sim.material.thickness},
+        "labels": {"columns": &super::COLUMNS[..], "grab": "where the material under the press point ended up (on the displaced corner)", "drop": "where the push started (that material's place on the flat cloth)", "label_height_m": spec.config.sim.material.thickness},
         "files_sha256": files,
     });
     Ok(serde_json::to_string_pretty(&m).expect("manifest serialises"))
 }
 
-/// Joins the shards in `inputs` (each a finished `generate --shard K/N` folder of one run) into `out`,
-/// checking every file against its shard's manifest.
-/// Needs no adapter: the merged manifest keeps where each shard was made.
-pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<GenerateSummary> {
-    let t0 = Instant::now();
-    if inputs.is_empty() {
-        return Err(Error::InvalidParameter("merge needs at least one shard folder".into()));
-    }
-    let mut base: Option<Identity> = None;
-    let mut seen = std::collections::BTreeSet::new();
-    let mut rows = BTreeMap::new();
-    let mut sources = Vec::new();
-    let mut made_on = Vec::new();
-    for dir in inputs {
-        let read = |name: &str| std::fs::read_to_string(dir.join(name)).map_err(|e| Error::io(dir.join(name), e));
-        let id: Identity = serde_json::from_str(&read(RUN)?).map_err(|e| Error::InvalidParameter(format!("{}: {e}", dir.join(RUN).display())))?;
-        let manifest: serde_json::Value = serde_json::from_str(&read("manifest.json")?).map_err(|e| Error::InvalidParameter(format!("{}: unfinished or corrupt shard ({e})", dir.display())))?;
-        let shard = id.shard.ok_or_else(|| Error::InvalidParameter(format!("{} is not a shard", dir.display())))?;
-        let shard_made_on = match &manifest["made_on"] {
-            serde_json::Value::Null => serde_json::json!({ "adapter": manifest["adapter"] }),
-            m => m.clone(),
-        };
-        made_on.push(serde_json::json!({ "shard": format!("{}/{}", shard.k, shard.n), "made_on": shard_made_on }));
-        if id.data_revision != super::DATA_REVISION {
-            // The merged dataset is labelled with this revision; its samples would not be.
-            return Err(Error::InvalidParameter(format!(
-                "{} was made by another revision of the simulator ({}, this one is {}): regenerate it",
-                dir.display(),
-                id.data_revision,
-                super::DATA_REVISION
-            )));
-        }
-        let mut whole = id.clone();
-        whole.shard = None;
-        match &base {
-            None => base = Some(whole),
-            Some(b) if b.to_json() != whole.to_json() => return Err(Error::InvalidParameter(format!("{} was made with other settings than {}", dir.display(), inputs[0].display()))),
-            _ => {}
-        }
-        if !seen.insert(shard.k) || shard.n != id.shard.map(|s| s.n).unwrap_or(0) {
-            return Err(Error::InvalidParameter(format!("shard {}/{} given twice", shard.k, shard.n)));
-        }
-        let sums = &manifest["files_sha256"];
-        let labels = read("labels.csv")?;
-        // Rows are joined under this version's header: a shard with other columns (made by
-        // another version) would be misread, so it is refused.
-        if labels.lines().next() != Some(LabelRow::header().as_str()) {
-            return Err(Error::InvalidParameter(format!("{}: its columns are not the ones this version of cloth-gpu writes", dir.join("labels.csv").display())));
-        }
-        for line in labels.lines().skip(1) {
-            let rid = line_id(line).ok_or_else(|| Error::InvalidParameter(format!("{}: bad row {line:?}", dir.join("labels.csv").display())))?;
-            let name = LabelRow::image_name(rid);
-            let bytes = std::fs::read(dir.join(&name)).map_err(|e| Error::io(dir.join(&name), e))?;
-            if sums[&name].as_str() != Some(sha256_hex(&bytes).as_str()) {
-                return Err(Error::InvalidParameter(format!("{}: checksum does not match its manifest", dir.join(&name).display())));
-            }
-            rows.insert(rid, line.to_string());
-            sources.push((rid, bytes));
-        }
-        if seen.len() as u64 > shard.n {
-            return Err(Error::InvalidParameter("more shards than the run has".into()));
-        }
-    }
-    let identity = base.expect("at least one input");
-    let n = inputs.len() as u64;
-    let config = Config::from_json(&identity.config)?;
-    let spec = GenerateSpec { config, seed: identity.seed, instances: identity.instances, shard: None, batch: None, force: false, stepper: Stepper::Auto };
-    let ids = spec.ids();
-    if rows.len() != ids.len() {
-        return Err(Error::InvalidParameter(format!("the shards hold {} of {} samples (all {n} shards are needed)", rows.len(), ids.len())));
-    }
-    check_writable(out)?;
-    for (rid, bytes) in &sources {
-        write_atomic(&out.join(LabelRow::image_name(*rid)), bytes)?;
-    }
-    write_atomic(&out.join(RUN), spec.identity().to_json().as_bytes())?;
-    finish(&serde_json::Value::Array(made_on), &spec, out, &rows, &ids)?;
-    let (settled, flagged) = tally(&rows);
-    Ok(GenerateSummary {
-        samples: ids.len() as u64,
-        written: ids.len() as u64,
-        resumed: 0,
-        flagged,
-        settled,
-        times: StageTimes { total_s: t0.elapsed().as_secs_f64(), ..Default::default() },
-        stepper: Stepper::Auto,
-    })
-}

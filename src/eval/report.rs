@@ -71,7 +71,7 @@ pub fn build(test: &DatasetDir, pred_px: &[[f32; 4]], baseline_px: [f32; 4], mod
                 .enumerate()
                 .map(|(k, s)| {
                     let (px, m) = target(s, at);
-                    (dist(p(k), px), 1e3 * dist(test.table_point(p(k)), m))
+                    (dist(p(k), px), 1e3 * dist(test.table_point(s, p(k)), m))
                 })
                 .unzip()
         };

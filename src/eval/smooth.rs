@@ -7,7 +7,9 @@
 use super::coverage::{corner_error, coverage, normalised_improvement};
 use crate::cloth::{self, GRID_N};
 use crate::dataset::DatasetDir;
-use crate::episode::{Episode, Stage, Stepper};
+use crate::episode::{Episode, Render, Stage, Stepper};
+use crate::render::Look;
+use crate::scene::Scene;
 use crate::gpu::GpuContext;
 use crate::sim::layout::InstanceParams;
 use crate::sim::scenario::Push;
@@ -36,12 +38,17 @@ pub enum Policy {
 /// The episode stage a smoothing run uses, with the test set's settings.
 pub struct Smoother<'a> {
     test: DatasetDir,
+    /// Each test sample's scene, re-drawn from its seed and index.
+    scenes: Vec<Scene>,
+    looks: Vec<Look>,
     stage: Stage<'a>,
 }
 
 impl<'a> Smoother<'a> {
     pub fn new(ctx: &'a GpuContext, test: &DatasetDir, stepper: Stepper) -> Result<Self> {
-        Ok(Self { test: test.clone(), stage: Stage::new(ctx, &test.config, true, stepper)? })
+        let scenes: Vec<Scene> = test.samples.iter().map(|s| Scene::draw(&test.config, s.seed, s.index)).collect();
+        let looks = scenes.iter().map(|s| s.look.clone()).collect();
+        Ok(Self { test: test.clone(), scenes, looks, stage: Stage::new(ctx, &test.config, Render::Rgb, stepper)? })
     }
 
     /// Simulates `params` from `start` (flat when `None`) and renders each sample in its own atlas
@@ -50,38 +57,39 @@ impl<'a> Smoother<'a> {
     fn run(&self, params: &[InstanceParams], start: Option<&Episode>, progress: &mut dyn FnMut(f64)) -> Result<Episode> {
         let ids: Vec<u64> = self.test.samples.iter().map(|s| s.id).collect();
         let n = params.len().max(1) as f64;
-        self.stage.run(&self.test.config.sim, params, start.map(|b| b.positions.as_slice()), &ids[..params.len()], None, &mut |at, p| {
+        self.stage.run(&self.test.config.sim, params, start.map(|b| b.positions.as_slice()), &ids[..params.len()], Some(&self.looks[..params.len()]), None, &mut |at, p| {
             progress((at as f64 + p.fraction() * p.instances as f64) / n)
         })
     }
 
     /// Every sample re-simulated from (seed, index) with the dataset's settings.
     pub fn replay(&self, progress: &mut dyn FnMut(f64)) -> Result<Episode> {
-        let sim = &self.test.config.sim;
-        let params: Vec<InstanceParams> = self.test.samples.iter().map(|s| Push::draw(&sim.scenario, &sim.material, s.seed, s.index).instance_params(sim)).collect();
+        let params: Vec<InstanceParams> = self.scenes.iter().map(|s| s.params(&self.test.config.sim)).collect();
         self.run(&params, None, progress)
     }
 
     /// Executes one motion per cloth (`[grab_x, grab_y, drop_x, drop_y]`, m) from `state`.
     pub fn act(&self, state: &Episode, motions: &[[f32; 4]], progress: &mut dyn FnMut(f64)) -> Result<Episode> {
-        let params: Vec<InstanceParams> = motions.iter().enumerate().map(|(k, m)| self.motion_params(state.cloth(k), *m)).collect();
+        let params: Vec<InstanceParams> = motions.iter().enumerate().map(|(k, m)| self.motion_params(k, state.cloth(k), *m)).collect();
         self.run(&params, Some(state), progress)
     }
 
     /// A push from the grab to the drop point. The tether grips the material point of the cloth
     /// nearest the grab point (the top layer where layers overlap), in its flat-cloth coordinates.
-    pub fn motion_params(&self, cloth_now: &[[f32; 4]], m: [f32; 4]) -> InstanceParams {
+    /// Cloth `k` keeps its own material.
+    pub fn motion_params(&self, k: usize, cloth_now: &[[f32; 4]], m: [f32; 4]) -> InstanceParams {
         let s = &self.test.config.sim;
+        let material = &self.scenes[k].material;
         let [cx, cy] = cloth::corner_xy();
         let (dx, dy) = (m[2] - m[0], m[3] - m[1]);
         let distance = (dx * dx + dy * dy).sqrt().max(1e-4);
-        let push = Push::new(&s.scenario, &s.material, 0, 0, [m[0] - cx, m[1] - cy], dy.atan2(dx).to_degrees(), distance);
-        let mut prm = push.instance_params(s);
+        let push = Push::new(&s.scenario, material, 0, 0, [m[0] - cx, m[1] - cy], dy.atan2(dx).to_degrees(), distance);
+        let mut prm = push.instance_params_with(s, material);
         let p = grip_particle(cloth_now, [m[0], m[1]]);
         [prm.grip_x, prm.grip_y] = cloth::rest_xy(p as u32 % GRID_N, p as u32 / GRID_N);
         // Press into the top layer only: on a fold, pressing to the single layer's height would
         // pinch both layers and drag the cloth underneath along.
-        let lift = (cloth_now[p][2] - s.material.thickness).max(0.0);
+        let lift = (cloth_now[p][2] - material.thickness).max(0.0);
         prm.press_z += lift;
         prm.hover_z += lift;
         prm
@@ -92,17 +100,22 @@ impl<'a> Smoother<'a> {
         Ok(match policy {
             Policy::Model => model(&state.images)?
                 .into_iter()
-                .map(|p| {
-                    let (g, d) = (self.test.table_point([p[0], p[1]]), self.test.table_point([p[2], p[3]]));
+                .zip(&self.test.samples)
+                .map(|(p, s)| {
+                    let (g, d) = (self.test.table_point(s, [p[0], p[1]]), self.test.table_point(s, [p[2], p[3]]));
                     [g[0], g[1], d[0], d[1]]
                 })
                 .collect(),
             Policy::Oracle if step == 0 => self.test.samples.iter().map(|s| [s.grab_m[0], s.grab_m[1], s.drop_m[0], s.drop_m[1]]).collect(),
+            // The pushed anchor (corner particle, or the press point's material) back to its place.
             Policy::Oracle => (0..self.test.samples.len())
                 .map(|k| {
-                    let q = state.cloth(k)[0];
-                    let [cx, cy] = cloth::corner_xy();
-                    [q[0], q[1], cx, cy]
+                    let push = &self.scenes[k].push;
+                    let q = match push.origin.corner_particle() {
+                        Some(p) => glam::Vec4::from(state.cloth(k)[p as usize]).truncate(),
+                        None => cloth::mesh::material_point(state.cloth(k), push.anchor),
+                    };
+                    [q.x, q.y, push.anchor[0], push.anchor[1]]
                 })
                 .collect(),
             Policy::Nothing => Vec::new(),

@@ -1,35 +1,154 @@
-// Draws cloths straight from the simulator's position buffer (one vertex per particle), lit from
-// a fixed direction with normals from screen-space derivatives, both sides alike.
+// Draws cloths straight from the simulator's position buffer (one vertex per particle, fetched by
+// index), each with its own look (`looks[instance_index]`: camera, colours, pattern, light), and
+// the table under them. `LookGpu` and the grid constants are prepended from Rust.
+//
+// Entry points: vs_cloth with fs_flat (normals from screen-space derivatives: the paper's
+// faceted look, kept bit for bit) or fs_smooth (per-vertex normals from the particle grid);
+// vs_table/fs_table for a lit, textured table; fs_aux_cloth/fs_aux_table for the depth, mask and
+// flat-cloth coordinate images.
 
-struct Frame {
-    view_proj: mat4x4<f32>,
-    // xyz: direction towards the light; w: ambient share.
-    light: vec4<f32>,
-    // rgb: cloth colour; w: brightening per metre of height, so a flap lying on the cloth stands
-    // out from the layer below even where both face the light alike.
-    cloth_colour: vec4<f32>,
-};
+@group(0) @binding(0) var<storage, read> looks: array<LookGpu>;
+@group(0) @binding(1) var<storage, read> positions: array<vec4<f32>>;
 
-@group(0) @binding(0) var<uniform> frame: Frame;
-
-struct VertexOut {
+struct ClothOut {
     @builtin(position) clip: vec4<f32>,
     @location(0) world: vec3<f32>,
+    // Flat-cloth coordinates, m from the bottom-left corner.
+    @location(1) rest: vec2<f32>,
+    @location(2) normal: vec3<f32>,
+    // Distance along the optical axis, m (clip w of the perspective).
+    @location(3) depth: f32,
+    @location(4) @interpolate(flat) look: u32,
 };
 
+fn particle(base: u32, i: u32, j: u32) -> vec3<f32> {
+    return positions[base + j * GRID_N + i].xyz;
+}
+
 @vertex
-fn vs_main(@location(0) position: vec4<f32>) -> VertexOut {
-    var out: VertexOut;
-    out.clip = frame.view_proj * vec4<f32>(position.xyz, 1.0);
-    out.world = position.xyz;
+fn vs_cloth(@builtin(vertex_index) local: u32, @builtin(instance_index) look: u32) -> ClothOut {
+    let base = looks[look].ids.x;
+    let p = positions[base + local].xyz;
+    let i = local % GRID_N;
+    let j = local / GRID_N;
+    // Central differences along the grid (one-sided at the edges): the surface normal there.
+    let last = GRID_N - 1u;
+    let du = particle(base, min(i + 1u, last), j) - particle(base, max(i, 1u) - 1u, j);
+    let dv = particle(base, i, min(j + 1u, last)) - particle(base, i, max(j, 1u) - 1u);
+    var out: ClothOut;
+    out.clip = looks[look].view_proj * vec4<f32>(p, 1.0);
+    out.world = p;
+    out.rest = vec2<f32>(f32(i), f32(j)) * CELL;
+    out.normal = cross(du, dv);
+    out.depth = out.clip.w;
+    out.look = look;
+    return out;
+}
+
+fn hash2(c: vec2<i32>) -> f32 {
+    var x = bitcast<u32>(c.x) * 747796405u + bitcast<u32>(c.y) * 2891336453u;
+    x = ((x >> ((x >> 28u) + 4u)) ^ x) * 277803737u;
+    x = (x >> 22u) ^ x;
+    return f32(x >> 8u) * (1.0 / 16777216.0);
+}
+
+// Smooth value noise in 0..1 with unit lattice.
+fn value_noise(q: vec2<f32>) -> f32 {
+    let c = vec2<i32>(floor(q));
+    let f = fract(q);
+    let s = f * f * (3.0 - 2.0 * f);
+    let a = mix(hash2(c), hash2(c + vec2<i32>(1, 0)), s.x);
+    let b = mix(hash2(c + vec2<i32>(0, 1)), hash2(c + vec2<i32>(1, 1)), s.x);
+    return mix(a, b, s.y);
+}
+
+// A band of `width` (share of the period) around each integer of `t`, softened over `w`.
+fn band(t: f32, width: f32, w: f32) -> f32 {
+    let d = abs(fract(t + 0.5) - 0.5);
+    return 1.0 - smoothstep(0.5 * width - w, 0.5 * width + w, d);
+}
+
+// How much of the pattern colour shows at flat-cloth point `rest` (m).
+fn pattern_weight(look: LookGpu, rest: vec2<f32>) -> f32 {
+    let period = look.pattern_colour.w;
+    let cs = look.pattern.xy;
+    let q = vec2<f32>(cs.x * rest.x + cs.y * rest.y, -cs.y * rest.x + cs.x * rest.y) / period;
+    let w = 0.06;
+    switch look.ids.y {
+        case 1u: { return band(q.x, 0.5, w); }
+        case 2u: { return abs(band(q.x, 0.5, w) - band(q.y, 0.5, w)); }
+        case 3u: { return 1.0 - smoothstep(0.28 - w, 0.28 + w, length(fract(q) - 0.5)); }
+        case 4u: { return clamp(0.6 * band(q.x, 0.3, w) + 0.6 * band(q.y, 0.3, w) + 0.4 * band(4.0 * q.x, 0.2, w), 0.0, 1.0); }
+        case 5u: { return smoothstep(0.3, 0.7, value_noise(4.0 * q)); }
+        default: { return 0.0; }
+    }
+}
+
+fn albedo(in: ClothOut) -> vec3<f32> {
+    let look = looks[in.look];
+    if look.ids.y == 0u {
+        return look.cloth.rgb;
+    }
+    return mix(look.cloth.rgb, look.pattern_colour.rgb, pattern_weight(look, in.rest));
+}
+
+@fragment
+fn fs_flat(in: ClothOut) -> @location(0) vec4<f32> {
+    let look = looks[in.look];
+    let n = normalize(cross(dpdx(in.world), dpdy(in.world)));
+    // Both sides of the cloth: a folded-over flap shows its back, lit the same way.
+    let lambert = abs(dot(n, look.light.xyz));
+    let shade = (look.light.w + (1.0 - look.light.w) * lambert) * (1.0 + look.cloth.w * in.world.z);
+    return vec4<f32>(albedo(in) * shade, 1.0);
+}
+
+@fragment
+fn fs_smooth(in: ClothOut) -> @location(0) vec4<f32> {
+    let look = looks[in.look];
+    let n = normalize(in.normal);
+    let lambert = abs(dot(n, look.light.xyz));
+    // A little wrap-around: woven fabric scatters light past the terminator.
+    let lit = (lambert + 0.15) / 1.15;
+    let shade = (look.light.w + (1.0 - look.light.w) * lit) * (1.0 + look.cloth.w * in.world.z);
+    return vec4<f32>(albedo(in) * shade, 1.0);
+}
+
+@fragment
+fn fs_aux_cloth(in: ClothOut) -> @location(0) vec4<f32> {
+    return vec4<f32>(in.depth, in.rest / (CELL * f32(GRID_N - 1u)), 1.0);
+}
+
+struct TableOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) world: vec2<f32>,
+    @location(1) depth: f32,
+    @location(2) @interpolate(flat) look: u32,
+};
+
+// A 1.2 m square at z = 0, two triangles: wider than any camera sees.
+@vertex
+fn vs_table(@builtin(vertex_index) v: u32, @builtin(instance_index) look: u32) -> TableOut {
+    var corners = array<vec2<f32>, 6>(vec2(-1.0, -1.0), vec2(1.0, -1.0), vec2(1.0, 1.0), vec2(-1.0, -1.0), vec2(1.0, 1.0), vec2(-1.0, 1.0));
+    let xy = 0.6 * corners[v];
+    var out: TableOut;
+    out.clip = looks[look].view_proj * vec4<f32>(xy, 0.0, 1.0);
+    out.world = xy;
+    out.depth = out.clip.w;
+    out.look = look;
     return out;
 }
 
 @fragment
-fn fs_main(in: VertexOut) -> @location(0) vec4<f32> {
-    let n = normalize(cross(dpdx(in.world), dpdy(in.world)));
-    // Both sides of the cloth: a folded-over flap shows its back, lit the same way.
-    let lambert = abs(dot(n, frame.light.xyz));
-    let shade = (frame.light.w + (1.0 - frame.light.w) * lambert) * (1.0 + frame.cloth_colour.w * in.world.z);
-    return vec4<f32>(frame.cloth_colour.rgb * shade, 1.0);
+fn fs_table(in: TableOut) -> @location(0) vec4<f32> {
+    let look = looks[in.look];
+    // Grain at 4 mm and blotches at 3 cm.
+    let grain = 0.6 * value_noise(in.world / 0.004) + 0.4 * value_noise(in.world / 0.03);
+    let tex = 1.0 + look.table.w * (grain - 0.5) * 2.0;
+    let lit = look.light.w + (1.0 - look.light.w) * max(look.light.z, 0.0);
+    return vec4<f32>(look.table.rgb * tex * lit, 1.0);
+}
+
+@fragment
+fn fs_aux_table(in: TableOut) -> @location(0) vec4<f32> {
+    return vec4<f32>(in.depth, 0.0, 0.0, 0.0);
 }

@@ -1,9 +1,12 @@
-//! Headless rendering of simulated cloths: the camera ([`camera`]) and the batched renderer
+//! Headless rendering of simulated cloths: the camera ([`camera`]), each sample's look ([`look`])
+//! and the batched renderer
 //! ([`pipeline`]), which draws many cloths per pass into an atlas straight from the simulator's
 //! position buffer and reads each atlas back once.
 
 pub mod camera;
+pub mod look;
 pub mod pipeline;
 
 pub use camera::Camera;
-pub use pipeline::{ClothRenderer, RenderSettings};
+pub use look::{Look, Pattern};
+pub use pipeline::{ClothRenderer, Drawn, Item, RenderSettings, Shading};

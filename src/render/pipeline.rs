@@ -1,7 +1,9 @@
-//! The cloth render pipeline: an MSAA atlas of tiles, one cloth per tile, drawn from a vertex
-//! buffer that is the simulator's position buffer; one read-back per atlas; supersampled tiles are
-//! box-filtered down on the CPU.
+//! The cloth render pipeline: an MSAA atlas of tiles, one cloth per tile, each with its own look,
+//! drawn straight from the simulator's position buffer; one read-back per atlas; supersampled
+//! tiles are box-filtered down on the CPU. With `aux`, a second atlas at the saved size holds
+//! each pixel's depth and flat-cloth coordinates (the depth, mask and uv outputs).
 
+use super::look::{add_sensor_noise, Look, LookGpu};
 use super::Camera;
 use crate::cloth::{self, PARTICLES};
 use crate::gpu::GpuContext;
@@ -11,7 +13,19 @@ use wgpu::util::DeviceExt;
 
 const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+const AUX_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Float;
 const MSAA: u32 = 4;
+
+/// How the cloth's surface is lit.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Shading {
+    /// One normal per triangle (screen-space derivatives): the paper preset's images, bit for bit.
+    #[default]
+    Flat,
+    /// Normals from the particle grid, interpolated across each triangle: folds read as curves.
+    Smooth,
+}
 
 /// How images are made.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -32,6 +46,8 @@ pub struct RenderSettings {
     pub ambient: f32,
     /// Brightening per metre above the table (a flap on the cloth is a little brighter).
     pub height_tint: f32,
+    /// Flat (the paper preset's default) or smooth.
+    pub shading: Shading,
     pub camera: Camera,
 }
 
@@ -45,6 +61,7 @@ impl Default for RenderSettings {
             light_direction: [-0.45, 0.35, 1.0],
             ambient: 0.25,
             height_tint: 40.0,
+            shading: Shading::Flat,
             camera: Camera::default(),
         }
     }
@@ -75,33 +92,100 @@ impl RenderSettings {
     }
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct FrameUniform {
-    view_proj: [[f32; 4]; 4],
-    light: [f32; 4],
-    cloth_colour: [f32; 4],
+/// One cloth to draw: its instance in the position buffer, its sample id (which fixes its atlas
+/// slot) and its look.
+#[derive(Clone, Copy, Debug)]
+pub struct Item<'a> {
+    pub instance: usize,
+    pub id: u64,
+    pub look: &'a Look,
 }
 
-/// Renders cloths into RGB8 images.
+/// One drawn cloth: RGB8 `size²·3` bytes, and with `aux` per pixel (depth along the optical axis
+/// in m, flat-cloth u, v in 0..1, 1 on the cloth and 0 on the table).
+#[derive(Clone, Debug)]
+pub struct Drawn {
+    pub rgb: Vec<u8>,
+    pub aux: Option<Vec<[f32; 4]>>,
+}
+
+/// An atlas of tiles: its texture(s) and read-back buffer.
+struct Atlas {
+    target: wgpu::TextureView,
+    resolve: Option<wgpu::TextureView>,
+    depth: wgpu::TextureView,
+    texture: wgpu::Texture,
+    readback: wgpu::Buffer,
+    padded_row: u32,
+    side: u32,
+}
+
+impl Atlas {
+    fn new(dev: &wgpu::Device, label: &str, side: u32, samples: u32, format: wgpu::TextureFormat, texel: u32) -> Self {
+        let extent = wgpu::Extent3d { width: side, height: side, depth_or_array_layers: 1 };
+        let texture = |label: String, samples: u32, format: wgpu::TextureFormat, usage: wgpu::TextureUsages| {
+            dev.create_texture(&wgpu::TextureDescriptor {
+                label: Some(&label),
+                size: extent,
+                mip_level_count: 1,
+                sample_count: samples,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
+        };
+        let copy = wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC;
+        let resolved = texture(label.to_string(), 1, format, copy);
+        let target = if samples > 1 { texture(format!("{label} (MSAA)"), samples, format, wgpu::TextureUsages::RENDER_ATTACHMENT).create_view(&Default::default()) } else { resolved.create_view(&Default::default()) };
+        let resolve = (samples > 1).then(|| resolved.create_view(&Default::default()));
+        let depth = texture(format!("{label} depth"), samples, DEPTH_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT).create_view(&Default::default());
+        let padded_row = (side * texel).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+        let readback = dev.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(&format!("{label} read-back")),
+            size: padded_row as u64 * side as u64,
+            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+            mapped_at_creation: false,
+        });
+        Self { target, resolve, depth, texture: resolved, readback, padded_row, side }
+    }
+
+    fn copy_out(&self, enc: &mut wgpu::CommandEncoder) {
+        enc.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo { texture: &self.texture, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
+            wgpu::TexelCopyBufferInfo { buffer: &self.readback, layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(self.padded_row), rows_per_image: None } },
+            wgpu::Extent3d { width: self.side, height: self.side, depth_or_array_layers: 1 },
+        );
+    }
+}
+
+/// The aux pass: its pipelines and atlas.
+struct Aux {
+    cloth: wgpu::RenderPipeline,
+    table: wgpu::RenderPipeline,
+    atlas: Atlas,
+}
+
+/// Renders cloths into RGB8 images (and, with `aux`, depth and flat-cloth coordinates).
 pub struct ClothRenderer {
-    pipeline: wgpu::RenderPipeline,
-    bind_group: wgpu::BindGroup,
+    cloth: wgpu::RenderPipeline,
+    table: wgpu::RenderPipeline,
+    layout: wgpu::BindGroupLayout,
+    looks: wgpu::Buffer,
     indices: wgpu::Buffer,
     index_count: u32,
     settings: RenderSettings,
+    /// The settings' own look, for callers that give none.
+    default_look: Look,
     /// Tiles per atlas row; an atlas holds `per_row²` cloths.
     pub per_row: u32,
-    atlas_msaa: wgpu::TextureView,
-    atlas_resolve: wgpu::TextureView,
-    depth: wgpu::TextureView,
-    atlas: wgpu::Texture,
-    readback: wgpu::Buffer,
-    padded_row: u32,
+    atlas: Atlas,
+    aux: Option<Aux>,
 }
 
 impl ClothRenderer {
-    pub fn new(ctx: &GpuContext, settings: &RenderSettings) -> Result<Self> {
+    /// A renderer of `settings`' images; `aux` adds the depth/uv/mask pass.
+    pub fn new(ctx: &GpuContext, settings: &RenderSettings, aux: bool) -> Result<Self> {
         settings.validate()?;
         let dev = &ctx.device;
         let tile = settings.tile();
@@ -117,104 +201,76 @@ impl ClothRenderer {
         while per_row > 1 && (per_row * tile) as u64 * (per_row * tile) as u64 * 4 * MSAA as u64 > 256 << 20 {
             per_row -= 1;
         }
-        let side = per_row * tile;
-        let extent = wgpu::Extent3d { width: side, height: side, depth_or_array_layers: 1 };
-        let texture = |label: &str, samples: u32, format: wgpu::TextureFormat, usage: wgpu::TextureUsages| {
-            dev.create_texture(&wgpu::TextureDescriptor {
-                label: Some(label),
-                size: extent,
-                mip_level_count: 1,
-                sample_count: samples,
-                dimension: wgpu::TextureDimension::D2,
-                format,
-                usage,
-                view_formats: &[],
-            })
-        };
-        let atlas_msaa = texture("atlas (MSAA)", MSAA, COLOR_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT);
-        let atlas = texture("atlas", 1, COLOR_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC);
-        let depth = texture("atlas depth", MSAA, DEPTH_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT);
-        let padded_row = (side * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
-        let readback = dev.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("atlas read-back"),
-            size: padded_row as u64 * side as u64,
-            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+        let atlas = Atlas::new(dev, "atlas", per_row * tile, MSAA, COLOR_FORMAT, 4);
+        let per_atlas = (per_row * per_row) as u64;
+        let looks = dev.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("render looks"),
+            size: per_atlas * std::mem::size_of::<LookGpu>() as u64,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-
-        let l = glam::Vec3::from(settings.light_direction).normalize();
-        let c = settings.cloth_colour;
-        let frame = FrameUniform {
-            view_proj: settings.camera.view_proj().to_cols_array_2d(),
-            light: [l.x, l.y, l.z, settings.ambient],
-            cloth_colour: [c[0], c[1], c[2], settings.height_tint],
+        let storage = |binding: u32, visibility: wgpu::ShaderStages| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility,
+            ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only: true }, has_dynamic_offset: false, min_binding_size: None },
+            count: None,
         };
-        let uniform = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("render frame"),
-            contents: bytemuck::bytes_of(&frame),
-            usage: wgpu::BufferUsages::UNIFORM,
-        });
         let layout = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("render layout"),
-            entries: &[wgpu::BindGroupLayoutEntry {
-                binding: 0,
-                visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
-                ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: false, min_binding_size: None },
-                count: None,
-            }],
+            entries: &[storage(0, wgpu::ShaderStages::VERTEX_FRAGMENT), storage(1, wgpu::ShaderStages::VERTEX)],
         });
-        let bind_group = dev.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("render bind group"),
-            layout: &layout,
-            entries: &[wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() }],
-        });
-        let module = dev.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("cloth.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(include_str!("cloth.wgsl").into()),
-        });
+        let source = format!("{}{}{}", cloth::wgsl_constants(), LookGpu::wgsl(), include_str!("cloth.wgsl"));
+        let module = dev.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("cloth.wgsl"), source: wgpu::ShaderSource::Wgsl(source.into()) });
         let pl = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("render"), bind_group_layouts: &[Some(&layout)], immediate_size: 0 });
-        let vertex_layout = wgpu::VertexBufferLayout {
-            array_stride: 16,
-            step_mode: wgpu::VertexStepMode::Vertex,
-            attributes: &[wgpu::VertexAttribute { format: wgpu::VertexFormat::Float32x4, offset: 0, shader_location: 0 }],
+        let pipeline = |label: &str, vs: &str, fs: &str, samples: u32, format: wgpu::TextureFormat| {
+            dev.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some(label),
+                layout: Some(&pl),
+                vertex: wgpu::VertexState { module: &module, entry_point: Some(vs), compilation_options: Default::default(), buffers: &[] },
+                primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
+                depth_stencil: Some(wgpu::DepthStencilState {
+                    format: DEPTH_FORMAT,
+                    depth_write_enabled: Some(true),
+                    depth_compare: Some(wgpu::CompareFunction::Less),
+                    stencil: Default::default(),
+                    bias: Default::default(),
+                }),
+                multisample: wgpu::MultisampleState { count: samples, ..Default::default() },
+                fragment: Some(wgpu::FragmentState {
+                    module: &module,
+                    entry_point: Some(fs),
+                    compilation_options: Default::default(),
+                    targets: &[Some(wgpu::ColorTargetState { format, blend: None, write_mask: wgpu::ColorWrites::ALL })],
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
         };
-        let pipeline = dev.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("cloth render"),
-            layout: Some(&pl),
-            vertex: wgpu::VertexState { module: &module, entry_point: Some("vs_main"), compilation_options: Default::default(), buffers: &[Some(vertex_layout)] },
-            primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: DEPTH_FORMAT,
-                depth_write_enabled: Some(true),
-                depth_compare: Some(wgpu::CompareFunction::Less),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
-            multisample: wgpu::MultisampleState { count: MSAA, ..Default::default() },
-            fragment: Some(wgpu::FragmentState {
-                module: &module,
-                entry_point: Some("fs_main"),
-                compilation_options: Default::default(),
-                targets: &[Some(wgpu::ColorTargetState { format: COLOR_FORMAT, blend: None, write_mask: wgpu::ColorWrites::ALL })],
-            }),
-            multiview_mask: None,
-            cache: None,
+        let fs = match settings.shading {
+            Shading::Flat => "fs_flat",
+            Shading::Smooth => "fs_smooth",
+        };
+        let cloth_pipeline = pipeline("cloth render", "vs_cloth", fs, MSAA, COLOR_FORMAT);
+        let table = pipeline("table render", "vs_table", "fs_table", MSAA, COLOR_FORMAT);
+        let aux = aux.then(|| Aux {
+            cloth: pipeline("cloth aux render", "vs_cloth", "fs_aux_cloth", 1, AUX_FORMAT),
+            table: pipeline("table aux render", "vs_table", "fs_aux_table", 1, AUX_FORMAT),
+            atlas: Atlas::new(dev, "aux atlas", per_row * settings.size, 1, AUX_FORMAT, 16),
         });
         let tris: Vec<u32> = cloth::triangles().into_iter().flatten().collect();
         let indices = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("cloth triangles"), contents: bytemuck::cast_slice(&tris), usage: wgpu::BufferUsages::INDEX });
         Ok(Self {
-            pipeline,
-            bind_group,
+            cloth: cloth_pipeline,
+            table,
+            layout,
+            looks,
             indices,
             index_count: tris.len() as u32,
+            default_look: Look::from_settings(settings),
             settings: settings.clone(),
             per_row,
-            atlas_msaa: atlas_msaa.create_view(&Default::default()),
-            atlas_resolve: atlas.create_view(&Default::default()),
-            depth: depth.create_view(&Default::default()),
             atlas,
-            readback,
-            padded_row,
+            aux,
         })
     }
 
@@ -228,31 +284,36 @@ impl ClothRenderer {
     }
 
     /// Renders instances `range` of `positions` (a simulator position buffer, `PARTICLES` vertices
-    /// per instance) and returns one RGB8 image (`size²·3` bytes) per instance, in order. Instance
-    /// `k` goes to atlas slot `k mod per_atlas`.
+    /// per instance) with the settings' look and returns one RGB8 image (`size²·3` bytes) per
+    /// instance, in order. Instance `k` goes to atlas slot `k mod per_atlas`.
     pub fn render(&self, ctx: &GpuContext, positions: &wgpu::Buffer, range: std::ops::Range<usize>) -> Result<Vec<Vec<u8>>> {
-        let items: Vec<(usize, u64)> = range.map(|k| (k, k as u64)).collect();
-        self.render_ids(ctx, positions, &items)
+        let items: Vec<Item> = range.map(|k| Item { instance: k, id: k as u64, look: &self.default_look }).collect();
+        Ok(self.render_items(ctx, positions, &items)?.into_iter().map(|d| d.rgb).collect())
     }
 
-    /// Renders `(instance, id)` pairs: instance `instance` of `positions` is drawn in the atlas slot
-    /// `id mod per_atlas`. A cloth's pixels depend on its slot (the viewport offset changes the
-    /// rasteriser's rounding), so fixing the slot by sample id makes a sample's image the same
+    /// The settings' look.
+    pub fn default_look(&self) -> &Look {
+        &self.default_look
+    }
+
+    /// Renders `items`: each item's instance of `positions` is drawn with its look in the atlas
+    /// slot `id mod per_atlas`. A cloth's pixels depend on its slot (the viewport offset changes
+    /// the rasteriser's rounding), so fixing the slot by sample id makes a sample's image the same
     /// whatever else is in its batch: a resumed run or a shard writes the bytes a whole run would.
-    pub fn render_ids(&self, ctx: &GpuContext, positions: &wgpu::Buffer, items: &[(usize, u64)]) -> Result<Vec<Vec<u8>>> {
+    pub fn render_items(&self, ctx: &GpuContext, positions: &wgpu::Buffer, items: &[Item]) -> Result<Vec<Drawn>> {
         let per = self.per_atlas() as u64;
         let mut out = Vec::with_capacity(items.len());
-        let mut page: Vec<(usize, u32)> = Vec::new();
+        let mut page: Vec<(Item, u32)> = Vec::new();
         let mut used = std::collections::HashSet::new();
-        for &(inst, id) in items {
-            let slot = (id % per) as u32;
+        for &item in items {
+            let slot = (item.id % per) as u32;
             if !used.insert(slot) {
                 out.extend(self.render_atlas(ctx, positions, &page)?);
                 page.clear();
                 used.clear();
                 used.insert(slot);
             }
-            page.push((inst, slot));
+            page.push((item, slot));
         }
         if !page.is_empty() {
             out.extend(self.render_atlas(ctx, positions, &page)?);
@@ -260,56 +321,93 @@ impl ClothRenderer {
         Ok(out)
     }
 
-    fn render_atlas(&self, ctx: &GpuContext, positions: &wgpu::Buffer, page: &[(usize, u32)]) -> Result<Vec<Vec<u8>>> {
-        let tile = self.settings.tile();
-        let side = self.per_row * tile;
+    fn render_atlas(&self, ctx: &GpuContext, positions: &wgpu::Buffer, page: &[(Item, u32)]) -> Result<Vec<Drawn>> {
+        let records: Vec<LookGpu> = page.iter().map(|(it, _)| it.look.gpu(it.instance as u32 * PARTICLES, self.settings.height_tint)).collect();
+        ctx.queue.write_buffer(&self.looks, 0, bytemuck::cast_slice(&records));
+        let bind_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("render bind group"),
+            layout: &self.layout,
+            entries: &[wgpu::BindGroupEntry { binding: 0, resource: self.looks.as_entire_binding() }, wgpu::BindGroupEntry { binding: 1, resource: positions.as_entire_binding() }],
+        });
+        // The paper's plain table is the clear colour; any other table is drawn in every tile.
         let t = self.settings.table_colour;
+        let draw_table = page.iter().any(|(it, _)| !it.look.plain_table() || it.look.table_colour != t);
         let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("render atlas") });
-        {
-            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("cloth atlas"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &self.atlas_msaa,
-                    depth_slice: None,
-                    resolve_target: Some(&self.atlas_resolve),
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color { r: t[0] as f64, g: t[1] as f64, b: t[2] as f64, a: 1.0 }),
-                        store: wgpu::StoreOp::Discard,
-                    },
-                })],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &self.depth,
-                    depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Discard }),
-                    stencil_ops: None,
-                }),
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_pipeline(&self.pipeline);
-            pass.set_bind_group(0, &self.bind_group, &[]);
-            pass.set_vertex_buffer(0, positions.slice(..));
-            pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
-            for &(inst, slot) in page {
-                let (tx, ty) = (slot % self.per_row, slot / self.per_row);
-                pass.set_viewport((tx * tile) as f32, (ty * tile) as f32, tile as f32, tile as f32, 0.0, 1.0);
-                pass.draw_indexed(0..self.index_count, (inst as u32 * PARTICLES) as i32, 0..1);
-            }
+        self.pass(&mut enc, &bind_group, &self.atlas, wgpu::Color { r: t[0] as f64, g: t[1] as f64, b: t[2] as f64, a: 1.0 }, (&self.cloth, draw_table.then_some(&self.table)), page, self.settings.tile());
+        self.atlas.copy_out(&mut enc);
+        if let Some(aux) = &self.aux {
+            self.pass(&mut enc, &bind_group, &aux.atlas, wgpu::Color::TRANSPARENT, (&aux.cloth, Some(&aux.table)), page, self.settings.size);
+            aux.atlas.copy_out(&mut enc);
         }
-        enc.copy_texture_to_buffer(
-            wgpu::TexelCopyTextureInfo { texture: &self.atlas, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
-            wgpu::TexelCopyBufferInfo { buffer: &self.readback, layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(self.padded_row), rows_per_image: None } },
-            wgpu::Extent3d { width: side, height: side, depth_or_array_layers: 1 },
-        );
         ctx.queue.submit([enc.finish()]);
-        let slice = self.readback.slice(..);
-        ctx.map_read_blocking(slice)?;
-        let images = {
-            let data = slice.get_mapped_range().map_err(|e| Error::ReadBack(e.to_string()))?;
-            page.iter().map(|&(_, slot)| self.extract_tile(&data, slot)).collect()
+        let mut rgb: Vec<Vec<u8>> = self.read(ctx, &self.atlas, |data| page.iter().map(|&(_, slot)| self.extract_tile(data, slot)).collect())?;
+        for ((it, _), img) in page.iter().zip(&mut rgb) {
+            add_sensor_noise(img, it.look.sensor_noise, it.look.noise_seed);
+        }
+        let aux = match &self.aux {
+            Some(aux) => self.read(ctx, &aux.atlas, |data| page.iter().map(|&(_, slot)| Some(self.extract_aux(&aux.atlas, data, slot))).collect())?,
+            None => vec![None; page.len()],
         };
-        self.readback.unmap();
-        Ok(images)
+        Ok(rgb.into_iter().zip(aux).map(|(rgb, aux)| Drawn { rgb, aux }).collect())
+    }
+
+    /// Records one pass over the page into `atlas`: the table (when given), then each cloth.
+    #[allow(clippy::too_many_arguments)]
+    fn pass(&self, enc: &mut wgpu::CommandEncoder, bind_group: &wgpu::BindGroup, atlas: &Atlas, clear: wgpu::Color, (cloth, table): (&wgpu::RenderPipeline, Option<&wgpu::RenderPipeline>), page: &[(Item, u32)], tile: u32) {
+        let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("cloth atlas"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: &atlas.target,
+                depth_slice: None,
+                resolve_target: atlas.resolve.as_ref(),
+                ops: wgpu::Operations { load: wgpu::LoadOp::Clear(clear), store: if atlas.resolve.is_some() { wgpu::StoreOp::Discard } else { wgpu::StoreOp::Store } },
+            })],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: &atlas.depth,
+                depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Discard }),
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_bind_group(0, bind_group, &[]);
+        pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
+        for (k, &(_, slot)) in page.iter().enumerate() {
+            let (tx, ty) = (slot % self.per_row, slot / self.per_row);
+            pass.set_viewport((tx * tile) as f32, (ty * tile) as f32, tile as f32, tile as f32, 0.0, 1.0);
+            let look = k as u32..k as u32 + 1;
+            if let Some(table) = table {
+                pass.set_pipeline(table);
+                pass.draw(0..6, look.clone());
+            }
+            pass.set_pipeline(cloth);
+            pass.draw_indexed(0..self.index_count, 0, look);
+        }
+    }
+
+    /// Maps `atlas`'s read-back, hands its bytes to `f`, unmaps.
+    fn read<T>(&self, ctx: &GpuContext, atlas: &Atlas, f: impl FnOnce(&[u8]) -> T) -> Result<T> {
+        let slice = atlas.readback.slice(..);
+        ctx.map_read_blocking(slice)?;
+        let out = {
+            let data = slice.get_mapped_range().map_err(|e| Error::ReadBack(e.to_string()))?;
+            f(&data)
+        };
+        atlas.readback.unmap();
+        Ok(out)
+    }
+
+    /// Cuts one tile out of the mapped aux atlas.
+    fn extract_aux(&self, atlas: &Atlas, data: &[u8], slot: u32) -> Vec<[f32; 4]> {
+        let s = self.settings.size;
+        let (x0, y0) = ((slot % self.per_row) * s, (slot / self.per_row) * s);
+        let mut out = Vec::with_capacity((s * s) as usize);
+        for y in 0..s {
+            let row = ((y0 + y) * atlas.padded_row) as usize + (x0 * 16) as usize;
+            out.extend(bytemuck::cast_slice::<u8, [f32; 4]>(&data[row..row + (s * 16) as usize]).iter().copied());
+        }
+        out
     }
 
     /// Cuts one tile out of the mapped atlas and box-filters it to `size²` RGB8.
@@ -317,13 +415,14 @@ impl ClothRenderer {
         let (s, k) = (self.settings.size, self.settings.supersample);
         let tile = s * k;
         let (x0, y0) = ((slot % self.per_row) * tile, (slot / self.per_row) * tile);
+        let padded_row = self.atlas.padded_row;
         let mut img = vec![0u8; (s * s * 3) as usize];
         let norm = k * k;
         for y in 0..s {
             for x in 0..s {
                 let mut acc = [0u32; 3];
                 for dy in 0..k {
-                    let row = ((y0 + y * k + dy) * self.padded_row) as usize;
+                    let row = ((y0 + y * k + dy) * padded_row) as usize;
                     for dx in 0..k {
                         let at = row + ((x0 + x * k + dx) * 4) as usize;
                         for c in 0..3 {

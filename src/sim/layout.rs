@@ -12,6 +12,18 @@ impl WgslScalar for u32 {
     const WGSL: &'static str = "u32";
 }
 
+impl WgslScalar for [f32; 4] {
+    const WGSL: &'static str = "vec4<f32>";
+}
+impl WgslScalar for [u32; 4] {
+    const WGSL: &'static str = "vec4<u32>";
+}
+impl WgslScalar for [[f32; 4]; 4] {
+    const WGSL: &'static str = "mat4x4<f32>";
+}
+
+/// Vector and matrix fields must each be 16-byte aligned in both layouts: put them in structs
+/// made only of whole vec4s (the renderer's `LookGpu`), never beside scalars.
 macro_rules! gpu_struct {
     ($(#[$m:meta])* pub struct $name:ident { $( $(#[$fm:meta])* pub $field:ident : $ty:ty ),* $(,)? }) => {
         $(#[$m])*
@@ -30,6 +42,8 @@ macro_rules! gpu_struct {
         }
     };
 }
+
+pub(crate) use gpu_struct;
 
 gpu_struct! {
     /// Everything one instance needs: its effector trajectory and its material. Lengths in m, times

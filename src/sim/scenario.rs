@@ -93,12 +93,50 @@ impl ScenarioConfig {
     }
 }
 
+/// Where on the flat cloth a push presses: a corner, a point on an edge, or an interior point.
+/// Corners and edges are numbered counter-clockwise from the bottom-left corner (−x, −y) and the
+/// bottom edge (−y).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PushOrigin {
+    Corner(u8),
+    Edge(u8),
+    Interior,
+}
+
+impl PushOrigin {
+    /// How `labels.csv` names it.
+    pub fn name(self) -> &'static str {
+        const CORNERS: [&str; 4] = ["corner-bl", "corner-br", "corner-tr", "corner-tl"];
+        const EDGES: [&str; 4] = ["edge-bottom", "edge-right", "edge-top", "edge-left"];
+        match self {
+            Self::Corner(k) => CORNERS[k as usize & 3],
+            Self::Edge(k) => EDGES[k as usize & 3],
+            Self::Interior => "interior",
+        }
+    }
+
+    /// The particle at this corner, if it is one.
+    pub fn corner_particle(self) -> Option<u32> {
+        let n = cloth::GRID_N - 1;
+        match self {
+            Self::Corner(k) => Some([cloth::particle_index(0, 0), cloth::particle_index(n, 0), cloth::particle_index(n, n), cloth::particle_index(0, n)][k as usize & 3]),
+            _ => None,
+        }
+    }
+}
+
 /// One drawn push, in world coordinates (m) and its draw parameters.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Push {
     pub seed: u64,
     pub index: u64,
-    /// Press point minus the corner, m.
+    /// What is pressed.
+    pub origin: PushOrigin,
+    /// Rest position on the flat cloth of the point the push is measured from: the corner for a
+    /// corner push, else the press point itself, world xy, m.
+    pub anchor: [f32; 2],
+    /// Press point minus the anchor, m.
     pub press_offset: [f32; 2],
     /// Push direction, degrees from +x.
     pub angle_deg: f32,
@@ -121,7 +159,8 @@ impl Push {
         Self::new(cfg, material, seed, index, [(r * phi.cos()) as f32, (r * phi.sin()) as f32], angle as f32, distance)
     }
 
-    /// A push with given parameters (used to replay or to script a motion).
+    /// A push from the bottom-left corner with given parameters (used to replay or to script a
+    /// motion).
     pub fn new(
         cfg: &ScenarioConfig,
         material: &cloth::Material,
@@ -131,23 +170,50 @@ impl Push {
         angle_deg: f32,
         distance: f32,
     ) -> Self {
-        let [cx, cy] = cloth::corner_xy();
-        let press_z = press_height(cfg, material);
-        let (s, c) = angle_deg.to_radians().sin_cos();
-        let start = [cx + press_offset[0], cy + press_offset[1], press_z];
-        let end = [start[0] + distance * c, start[1] + distance * s, press_z];
-        Self { seed, index, press_offset, angle_deg, distance, start, end }
+        Self::from_origin(cfg, material, (seed, index), PushOrigin::Corner(0), cloth::corner_xy(), press_offset, angle_deg, distance)
     }
 
-    /// Where the cloth's corner ends if it follows the effector: the end point minus the corner's
-    /// offset from the press point, world xy (m).
-    pub fn corner_end(&self) -> [f32; 2] {
+    /// A push from any origin: `anchor` is its rest point (world xy, m), `press_offset` the press
+    /// point minus it, `angle_deg` the direction from +x and `distance` the length (m).
+    #[allow(clippy::too_many_arguments)]
+    pub fn from_origin(
+        cfg: &ScenarioConfig,
+        material: &cloth::Material,
+        (seed, index): (u64, u64),
+        origin: PushOrigin,
+        anchor: [f32; 2],
+        press_offset: [f32; 2],
+        angle_deg: f32,
+        distance: f32,
+    ) -> Self {
+        let press_z = press_height(cfg, material);
+        let (s, c) = angle_deg.to_radians().sin_cos();
+        let start = [anchor[0] + press_offset[0], anchor[1] + press_offset[1], press_z];
+        let end = [start[0] + distance * c, start[1] + distance * s, press_z];
+        Self { seed, index, origin, anchor, press_offset, angle_deg, distance, start, end }
+    }
+
+    /// Where the anchor (the corner, or the press point) ends if it follows the effector: the end
+    /// point minus the anchor's offset from the press point, world xy (m).
+    pub fn anchor_end(&self) -> [f32; 2] {
         [self.end[0] - self.press_offset[0], self.end[1] - self.press_offset[1]]
     }
 
-    /// Packs this push, the material and the solver settings into the GPU's per-instance record.
+    /// A point of the flat cloth (world xy, m) in flat-cloth coordinates: 0..1 across the cloth
+    /// from the bottom-left corner, u along +x and v along +y (as the `uv` images hold them).
+    pub fn cloth_uv(xy: [f32; 2]) -> [f32; 2] {
+        let [cx, cy] = cloth::corner_xy();
+        [(xy[0] - cx) / cloth::SIZE, (xy[1] - cy) / cloth::SIZE]
+    }
+
+    /// Packs this push, the batch's material and the solver settings into the GPU's per-instance
+    /// record.
     pub fn instance_params(&self, sim: &SimConfig) -> InstanceParams {
-        let m = &sim.material;
+        self.instance_params_with(sim, &sim.material)
+    }
+
+    /// The same with this instance's own material.
+    pub fn instance_params_with(&self, sim: &SimConfig, m: &cloth::Material) -> InstanceParams {
         let s = &sim.scenario;
         InstanceParams {
             start_x: self.start[0],

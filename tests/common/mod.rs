@@ -73,9 +73,25 @@ pub fn synthetic_dataset(dir: &Path, n: usize, seed: u64) {
             }
         }
         std::fs::write(dir.join(format!("images/{id:06}.png")), cloth_gpu::dataset::encode_png(&rgb, size, size).unwrap()).unwrap();
-        let row = format!("{id},images/{id:06}.png,1,{id},{gu:.3},{gv:.3},{du:.3},{dv:.3},0,0,0,0,45,0.05,0,0,1,100,0,0,0,0,0,0,0,1,\"\"\n");
-        assert_eq!(row.split(',').count(), cloth_gpu::dataset::COLUMNS.len(), "a synthetic row per column");
-        csv.push_str(&row);
+        let fields: Vec<String> = cloth_gpu::dataset::COLUMNS
+            .iter()
+            .map(|c| match *c {
+                "id" | "index" => id.to_string(),
+                "image" => format!("images/{id:06}.png"),
+                "seed" | "settled" | "healthy" => "1".into(),
+                "grab_u" => format!("{gu:.3}"),
+                "grab_v" => format!("{gv:.3}"),
+                "drop_u" => format!("{du:.3}"),
+                "drop_v" => format!("{dv:.3}"),
+                "push_origin" => "corner-bl".into(),
+                "pattern" => "plain".into(),
+                "camera_height_m" => "0.5".into(),
+                "camera_view_width_m" => "0.133333".into(),
+                "health_flags" => "\"\"".into(),
+                _ => "0".into(),
+            })
+            .collect();
+        csv.push_str(&(fields.join(",") + "\n"));
     }
     std::fs::write(dir.join("labels.csv"), csv).unwrap();
     let manifest = serde_json::json!({"config": cloth_gpu::config::Config::default(), "image": {"width": size, "height": size}});

@@ -1,0 +1,105 @@
+//! `merge`: joins the shards of one `generate --shard K/N` run into one dataset.
+
+use super::labels::{line_id, LabelRow};
+use super::writer::{finish, tally, check_writable, GenerateSpec, GenerateSummary, Identity, StageTimes, RUN};
+use super::{sha256_hex, write_atomic};
+use crate::config::Config;
+use crate::episode::Stepper;
+use crate::{Error, Result};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Joins the shards in `inputs` (each a finished `generate --shard K/N` folder of one run) into `out`,
+/// checking every file against its shard's manifest.
+/// Needs no adapter: the merged manifest keeps where each shard was made.
+pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<GenerateSummary> {
+    let t0 = Instant::now();
+    if inputs.is_empty() {
+        return Err(Error::InvalidParameter("merge needs at least one shard folder".into()));
+    }
+    let mut base: Option<Identity> = None;
+    let mut seen = std::collections::BTreeSet::new();
+    let mut rows = BTreeMap::new();
+    let mut sources = Vec::new();
+    let mut made_on = Vec::new();
+    for dir in inputs {
+        let read = |name: &str| std::fs::read_to_string(dir.join(name)).map_err(|e| Error::io(dir.join(name), e));
+        let id: Identity = serde_json::from_str(&read(RUN)?).map_err(|e| Error::InvalidParameter(format!("{}: {e}", dir.join(RUN).display())))?;
+        let manifest: serde_json::Value = serde_json::from_str(&read("manifest.json")?).map_err(|e| Error::InvalidParameter(format!("{}: unfinished or corrupt shard ({e})", dir.display())))?;
+        let shard = id.shard.ok_or_else(|| Error::InvalidParameter(format!("{} is not a shard", dir.display())))?;
+        let shard_made_on = match &manifest["made_on"] {
+            serde_json::Value::Null => serde_json::json!({ "adapter": manifest["adapter"] }),
+            m => m.clone(),
+        };
+        made_on.push(serde_json::json!({ "shard": format!("{}/{}", shard.k, shard.n), "made_on": shard_made_on }));
+        if id.data_revision != super::DATA_REVISION {
+            // The merged dataset is labelled with this revision; its samples would not be.
+            return Err(Error::InvalidParameter(format!(
+                "{} was made by another revision of the simulator ({}, this one is {}): regenerate it",
+                dir.display(),
+                id.data_revision,
+                super::DATA_REVISION
+            )));
+        }
+        let mut whole = id.clone();
+        whole.shard = None;
+        match &base {
+            None => base = Some(whole),
+            Some(b) if b.to_json() != whole.to_json() => return Err(Error::InvalidParameter(format!("{} was made with other settings than {}", dir.display(), inputs[0].display()))),
+            _ => {}
+        }
+        if !seen.insert(shard.k) || shard.n != id.shard.map(|s| s.n).unwrap_or(0) {
+            return Err(Error::InvalidParameter(format!("shard {}/{} given twice", shard.k, shard.n)));
+        }
+        let sums = &manifest["files_sha256"];
+        let labels = read("labels.csv")?;
+        // Rows are joined under this version's header: a shard with other columns (made by
+        // another version) would be misread, so it is refused.
+        if labels.lines().next() != Some(LabelRow::header().as_str()) {
+            return Err(Error::InvalidParameter(format!("{}: its columns are not the ones this version of cloth-gpu writes", dir.join("labels.csv").display())));
+        }
+        for line in labels.lines().skip(1) {
+            let rid = line_id(line).ok_or_else(|| Error::InvalidParameter(format!("{}: bad row {line:?}", dir.join("labels.csv").display())))?;
+            for kind in &id.outputs {
+                let name = kind.file(rid);
+                let bytes = std::fs::read(dir.join(&name)).map_err(|e| Error::io(dir.join(&name), e))?;
+                if sums[&name].as_str() != Some(sha256_hex(&bytes).as_str()) {
+                    return Err(Error::InvalidParameter(format!("{}: checksum does not match its manifest", dir.join(&name).display())));
+                }
+                sources.push((name, bytes));
+            }
+            rows.insert(rid, line.to_string());
+        }
+        if seen.len() as u64 > shard.n {
+            return Err(Error::InvalidParameter("more shards than the run has".into()));
+        }
+    }
+    let identity = base.expect("at least one input");
+    let n = inputs.len() as u64;
+    let config = Config::from_json(&identity.config)?;
+    let spec = GenerateSpec { config, seed: identity.seed, instances: identity.instances, shard: None, batch: None, force: false, stepper: Stepper::Auto, outputs: identity.outputs.clone() };
+    let ids = spec.ids();
+    if rows.len() != ids.len() {
+        return Err(Error::InvalidParameter(format!("the shards hold {} of {} samples (all {n} shards are needed)", rows.len(), ids.len())));
+    }
+    check_writable(out)?;
+    for kind in &spec.outputs {
+        std::fs::create_dir_all(out.join(kind.dir())).map_err(|e| Error::io(out.join(kind.dir()), e))?;
+    }
+    for (name, bytes) in &sources {
+        write_atomic(&out.join(name), bytes)?;
+    }
+    write_atomic(&out.join(RUN), spec.identity().to_json().as_bytes())?;
+    finish(&serde_json::Value::Array(made_on), &spec, out, &rows, &ids)?;
+    let (settled, flagged) = tally(&rows);
+    Ok(GenerateSummary {
+        samples: ids.len() as u64,
+        written: ids.len() as u64,
+        resumed: 0,
+        flagged,
+        settled,
+        times: StageTimes { total_s: t0.elapsed().as_secs_f64(), ..Default::default() },
+        stepper: Stepper::Auto,
+    })
+}

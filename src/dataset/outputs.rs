@@ -1,0 +1,155 @@
+//! What a sample writes besides its label row (`--outputs rgb,depth,mask,uv`): one PNG per kind in
+//! a folder of its own, named by sample id.
+//!
+//! - `images/` (rgb): RGB8, what the camera sees.
+//! - `depth/`: 16-bit grey, distance along the camera's optical axis in units of
+//!   [`DEPTH_UNIT_M`] (0.1 mm); the table is in it too.
+//! - `mask/`: 8-bit grey, 255 where the cloth is, 0 on the table.
+//! - `uv/`: 16-bit RGB, each cloth pixel's place on the flat cloth: R = u and G = v, 0..65535
+//!   across the cloth from its bottom-left corner (u along +x, v along +y of the flat cloth), B =
+//!   65535 on the cloth; 0 0 0 on the table.
+//!
+//! The depth, mask and uv images come from one unsupersampled pass at the saved size, so their
+//! edges are hard and fall on pixel centres.
+
+use crate::{Error, Result};
+use serde::{Deserialize, Serialize};
+
+/// Metres per unit of the depth images.
+pub const DEPTH_UNIT_M: f64 = 1e-4;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Output {
+    Rgb,
+    Depth,
+    Mask,
+    Uv,
+}
+
+impl Output {
+    /// Its folder in the dataset.
+    pub fn dir(self) -> &'static str {
+        match self {
+            Self::Rgb => "images",
+            Self::Depth => "depth",
+            Self::Mask => "mask",
+            Self::Uv => "uv",
+        }
+    }
+
+    /// The file of sample `id`, relative to the dataset folder.
+    pub fn file(self, id: u64) -> String {
+        format!("{}/{id:06}.png", self.dir())
+    }
+}
+
+/// The outputs a dataset holds, sorted, `rgb` first; refuses a list without it.
+pub fn normalise(list: &[Output]) -> Result<Vec<Output>> {
+    let mut v = list.to_vec();
+    v.sort();
+    v.dedup();
+    if v.first() != Some(&Output::Rgb) {
+        return Err(Error::InvalidParameter("--outputs: include rgb (the images the labels refer to), e.g. rgb,depth,mask,uv".into()));
+    }
+    Ok(v)
+}
+
+fn png(data: &[u8], side: u32, color: png::ColorType, depth: png::BitDepth) -> Result<Vec<u8>> {
+    let mut out = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut out, side, side);
+        enc.set_color(color);
+        enc.set_depth(depth);
+        let mut w = enc.write_header().map_err(|e| Error::InvalidParameter(format!("PNG: {e}")))?;
+        w.write_image_data(data).map_err(|e| Error::InvalidParameter(format!("PNG: {e}")))?;
+    }
+    Ok(out)
+}
+
+/// Encodes one output of one sample: `rgb` is its RGB8 image, `aux` its per-pixel depth (m),
+/// u, v and cloth coverage (required for every kind but rgb).
+pub fn encode(kind: Output, side: u32, rgb: &[u8], aux: Option<&[[f32; 4]]>) -> Result<Vec<u8>> {
+    use png::{BitDepth, ColorType};
+    let aux = || aux.ok_or_else(|| Error::InvalidParameter(format!("the {kind:?} output needs the renderer's aux pass")));
+    let u16s = |v: f64| (v.round().clamp(0.0, 65535.0) as u16).to_be_bytes();
+    match kind {
+        Output::Rgb => png(rgb, side, ColorType::Rgb, BitDepth::Eight),
+        Output::Depth => {
+            let data: Vec<u8> = aux()?.iter().flat_map(|p| u16s(p[0] as f64 / DEPTH_UNIT_M)).collect();
+            png(&data, side, ColorType::Grayscale, BitDepth::Sixteen)
+        }
+        Output::Mask => {
+            let data: Vec<u8> = aux()?.iter().map(|p| if p[3] >= 0.5 { 255 } else { 0 }).collect();
+            png(&data, side, ColorType::Grayscale, BitDepth::Eight)
+        }
+        Output::Uv => {
+            let data: Vec<u8> = aux()?
+                .iter()
+                .flat_map(|p| {
+                    let on = p[3] >= 0.5;
+                    let c = |v: f32| u16s(if on { v as f64 * 65535.0 } else { 0.0 });
+                    [c(p[1]), c(p[2]), u16s(if on { 65535.0 } else { 0.0 })].concat()
+                })
+                .collect();
+            png(&data, side, ColorType::Rgb, BitDepth::Sixteen)
+        }
+    }
+}
+
+/// Reads one output PNG back as its raw samples (16-bit ones as u16), with its side and channels.
+pub fn decode(path: &std::path::Path) -> Result<(Vec<u16>, u32, usize)> {
+    let bad = |what: String| Error::InvalidParameter(format!("{}: {what}", path.display()));
+    let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let mut reader = png::Decoder::new(std::io::BufReader::new(file)).read_info().map_err(|e| bad(e.to_string()))?;
+    let mut buf = vec![0; reader.output_buffer_size().ok_or_else(|| bad("image too large".into()))?];
+    let info = reader.next_frame(&mut buf).map_err(|e| bad(e.to_string()))?;
+    buf.truncate(info.buffer_size());
+    let channels = info.color_type.samples();
+    let samples = match info.bit_depth {
+        png::BitDepth::Sixteen => buf.chunks_exact(2).map(|b| u16::from_be_bytes([b[0], b[1]])).collect(),
+        png::BitDepth::Eight => buf.iter().map(|&b| b as u16).collect(),
+        d => return Err(bad(format!("unexpected bit depth {d:?}"))),
+    };
+    Ok((samples, info.width, channels))
+}
+
+/// One output of a sample as RGB8 for a person to look at: depth with the nearest bright and the
+/// farthest dark, the mask in grey, uv as red = u and green = v.
+pub fn view(kind: Output, path: &std::path::Path) -> Result<(Vec<u8>, u32)> {
+    let (v, side, channels) = decode(path)?;
+    let rgb = match kind {
+        Output::Depth => {
+            let (lo, hi) = (v.iter().copied().min().unwrap_or(0) as f32, v.iter().copied().max().unwrap_or(1) as f32);
+            v.iter().flat_map(|&d| [(255.0 * (hi - d as f32) / (hi - lo).max(1.0)) as u8; 3]).collect()
+        }
+        Output::Mask => v.iter().flat_map(|&m| [m as u8; 3]).collect(),
+        Output::Uv => v.chunks_exact(channels).flat_map(|p| [(p[0] >> 8) as u8, (p[1] >> 8) as u8, (p[2] >> 10) as u8]).collect(),
+        Output::Rgb => v.iter().map(|&c| c as u8).collect(),
+    };
+    Ok((rgb, side))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn outputs_need_rgb_and_encode_their_units() {
+        assert_eq!(normalise(&[Output::Uv, Output::Rgb, Output::Uv]).unwrap(), vec![Output::Rgb, Output::Uv]);
+        assert!(normalise(&[Output::Depth]).unwrap_err().to_string().contains("include rgb"));
+        let aux = [[0.5f32, 0.25, 0.75, 1.0], [0.51, 0.0, 0.0, 0.0], [0.5, 1.0, 0.0, 1.0], [0.5, 0.0, 1.0, 1.0]];
+        let depth = encode(Output::Depth, 2, &[], Some(&aux)).unwrap();
+        let mut r = png::Decoder::new(std::io::Cursor::new(depth)).read_info().unwrap();
+        let mut buf = vec![0; r.output_buffer_size().unwrap()];
+        r.next_frame(&mut buf).unwrap();
+        assert_eq!(u16::from_be_bytes([buf[0], buf[1]]), 5000, "0.5 m in 0.1 mm");
+        assert_eq!(u16::from_be_bytes([buf[2], buf[3]]), 5100);
+        let mask = encode(Output::Mask, 2, &[], Some(&aux)).unwrap();
+        let mut r = png::Decoder::new(std::io::Cursor::new(mask)).read_info().unwrap();
+        let mut buf = vec![0; r.output_buffer_size().unwrap()];
+        r.next_frame(&mut buf).unwrap();
+        assert_eq!(&buf[..4], &[255, 0, 255, 255]);
+        assert!(encode(Output::Uv, 2, &[], None).is_err());
+    }
+}

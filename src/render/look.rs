@@ -1,0 +1,169 @@
+//! What one sample looks like: cloth colour and pattern, table, light, sensor noise and camera.
+//! The paper preset has one look for every sample ([`Look::from_settings`]); `--preset random`
+//! draws one per sample (`scene`). [`LookGpu`] is its record in the renderer's storage buffer.
+
+use super::{Camera, RenderSettings};
+use crate::sim::layout::{gpu_struct, WgslScalar};
+use serde::{Deserialize, Serialize};
+
+/// A procedural pattern in the cloth's own coordinates (it deforms with the cloth).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Pattern {
+    #[default]
+    Plain,
+    Stripes,
+    Checks,
+    Dots,
+    Plaid,
+    Noise,
+}
+
+impl Pattern {
+    /// By its name in `randomize.patterns` (`scene::randomize::PATTERNS`, same order).
+    pub fn from_name(name: &str) -> Option<Self> {
+        use Pattern::*;
+        [Plain, Stripes, Checks, Dots, Plaid, Noise].into_iter().find(|p| p.name() == name)
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Plain => "plain",
+            Self::Stripes => "stripes",
+            Self::Checks => "checks",
+            Self::Dots => "dots",
+            Self::Plaid => "plaid",
+            Self::Noise => "noise",
+        }
+    }
+}
+
+/// One sample's appearance and camera. Colours are linear RGB 0..1.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Look {
+    pub cloth_colour: [f32; 3],
+    pub pattern: Pattern,
+    pub pattern_colour: [f32; 3],
+    /// Period of the pattern on the flat cloth, m, and its direction, degrees from the cloth's +u.
+    pub pattern_period: f32,
+    pub pattern_angle_deg: f32,
+    pub table_colour: [f32; 3],
+    /// Strength of the table's texture, 0 (plain) to 1.
+    pub table_texture: f32,
+    /// Direction towards the key light (normalised on use), its intensity (1 = the paper's) and
+    /// the share of ambient light.
+    pub light_direction: [f32; 3],
+    pub light_intensity: f32,
+    pub ambient: f32,
+    /// Standard deviation of the Gaussian noise added to each channel, 0..1 of full scale, and the
+    /// seed of that noise.
+    pub sensor_noise: f32,
+    pub noise_seed: u64,
+    pub camera: Camera,
+}
+
+impl Look {
+    /// The one look of the settings (the paper preset): plain cloth on a plain table.
+    pub fn from_settings(s: &RenderSettings) -> Self {
+        Self {
+            cloth_colour: s.cloth_colour,
+            pattern: Pattern::Plain,
+            pattern_colour: s.cloth_colour,
+            pattern_period: 0.01,
+            pattern_angle_deg: 0.0,
+            table_colour: s.table_colour,
+            table_texture: 0.0,
+            light_direction: s.light_direction,
+            light_intensity: 1.0,
+            ambient: s.ambient,
+            sensor_noise: 0.0,
+            noise_seed: 0,
+            camera: s.camera.clone(),
+        }
+    }
+
+    /// Whether the table is drawn as a surface (textured or lit) rather than cleared to its colour.
+    pub fn plain_table(&self) -> bool {
+        self.table_texture == 0.0 && self.light_intensity == 1.0
+    }
+
+    /// Its record for the shaders; `base` is the cloth's first particle in the position buffer.
+    pub fn gpu(&self, base: u32, height_tint: f32) -> LookGpu {
+        let l = glam::Vec3::from(self.light_direction).normalize();
+        let k = self.light_intensity;
+        let scaled = |c: [f32; 3]| [c[0] * k, c[1] * k, c[2] * k];
+        let (c, p, t) = (scaled(self.cloth_colour), scaled(self.pattern_colour), scaled(self.table_colour));
+        let (sa, ca) = self.pattern_angle_deg.to_radians().sin_cos();
+        LookGpu {
+            view_proj: self.camera.view_proj().to_cols_array_2d(),
+            light: [l.x, l.y, l.z, self.ambient],
+            cloth: [c[0], c[1], c[2], height_tint],
+            pattern_colour: [p[0], p[1], p[2], self.pattern_period],
+            pattern: [ca, sa, 0.0, 0.0],
+            table: [t[0], t[1], t[2], self.table_texture],
+            ids: [base, self.pattern as u32, 0, 0],
+        }
+    }
+}
+
+gpu_struct! {
+    /// One drawn cloth's look, as `cloth.wgsl` reads it (`looks[instance_index]`).
+    pub struct LookGpu {
+        pub view_proj: [[f32; 4]; 4],
+        /// xyz: direction towards the light; w: ambient share.
+        pub light: [f32; 4],
+        /// rgb: cloth colour × intensity; w: brightening per metre above the table.
+        pub cloth: [f32; 4],
+        /// rgb: pattern colour × intensity; w: pattern period, m.
+        pub pattern_colour: [f32; 4],
+        /// xy: cos and sin of the pattern's direction.
+        pub pattern: [f32; 4],
+        /// rgb: table colour × intensity; w: texture strength.
+        pub table: [f32; 4],
+        /// x: first particle of the cloth; y: pattern (`Pattern as u32`).
+        pub ids: [u32; 4],
+    }
+}
+
+/// Adds the look's sensor noise to an RGB8 image, deterministically from its seed.
+pub fn add_sensor_noise(rgb: &mut [u8], sigma: f32, seed: u64) {
+    if sigma <= 0.0 {
+        return;
+    }
+    let mut rng = crate::rng::SplitMix64::new(seed);
+    for v in rgb.iter_mut() {
+        // Box–Muller, one normal per channel.
+        let (u1, u2) = (rng.next_f64().max(1e-12), rng.next_f64());
+        let n = (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
+        *v = (*v as f64 + 255.0 * sigma as f64 * n).round().clamp(0.0, 255.0) as u8;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_look_record_is_whole_vec4s_and_its_wgsl_twin_lists_them() {
+        assert_eq!(std::mem::size_of::<LookGpu>(), 16 * 4 + 6 * 16);
+        let w = LookGpu::wgsl();
+        assert!(w.contains("view_proj: mat4x4<f32>") && w.contains("ids: vec4<u32>"), "{w}");
+        for name in crate::scene::randomize::PATTERNS {
+            assert_eq!(Pattern::from_name(name).map(Pattern::name), Some(name));
+        }
+    }
+
+    #[test]
+    fn sensor_noise_is_seeded_and_zero_noise_changes_nothing() {
+        let img = vec![128u8; 300];
+        let (mut a, mut b, mut c) = (img.clone(), img.clone(), img.clone());
+        add_sensor_noise(&mut a, 0.02, 7);
+        add_sensor_noise(&mut b, 0.02, 7);
+        add_sensor_noise(&mut c, 0.0, 7);
+        assert_eq!(a, b);
+        assert_eq!(c, img);
+        assert_ne!(a, img);
+        let sd = (a.iter().map(|&v| (v as f64 - 128.0).powi(2)).sum::<f64>() / 300.0).sqrt();
+        assert!((sd - 0.02 * 255.0).abs() < 1.5, "{sd}");
+    }
+}

@@ -1,0 +1,188 @@
+//! The `[randomize]` section: the ranges `--preset random` draws each sample's scene from. Every
+//! range is `[min, max]`, drawn uniformly; its unit is in its doc comment and in
+//! `assets/default.toml`.
+
+use crate::{Error, Result};
+use serde::{Deserialize, Serialize};
+
+/// Procedural cloth patterns, drawn in the cloth's own (flat) coordinates so they deform with it.
+pub const PATTERNS: [&str; 6] = ["plain", "stripes", "checks", "dots", "plaid", "noise"];
+
+/// The ranges of `--preset random`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RandomizeConfig {
+    /// Chances of a push from a corner, from a point on an edge and from an interior point
+    /// (normalised on use).
+    pub push_weights: [f32; 3],
+    /// Push direction from a corner, degrees from the first edge leaving that corner
+    /// counter-clockwise (0..90 points onto the cloth).
+    pub corner_angle_deg: [f32; 2],
+    /// Press point along an edge, as a share of its length from its first corner.
+    pub edge_position: [f32; 2],
+    /// Push direction from an edge point, degrees from the inward normal (−90..90 points onto the
+    /// cloth).
+    pub edge_angle_deg: [f32; 2],
+    /// Interior press point, as a share of the side from the bottom-left corner (both axes).
+    pub interior_position: [f32; 2],
+    /// Push length from a corner, m.
+    pub push_distance: [f32; 2],
+    /// Push length from an edge or interior point, m: such a push mostly slides the whole cloth,
+    /// so it is shorter (and the camera aims half-way along it). It ends over the flat square.
+    pub slide_distance: [f32; 2],
+    /// Areal density, kg/m².
+    pub areal_density: [f32; 2],
+    /// Compliance of the bending constraints, m/N (drawn log-uniformly).
+    pub bend_compliance: [f32; 2],
+    /// Compliance of the structural edges, m/N (drawn log-uniformly).
+    pub stretch_compliance: [f32; 2],
+    /// Static friction of the cloth on the table (kinetic keeps the config's kinetic/static ratio).
+    pub table_friction: [f32; 2],
+    /// Cloth colour saturation and value (HSV, 0..1; hue is uniform over the circle).
+    pub cloth_saturation: [f32; 2],
+    pub cloth_value: [f32; 2],
+    /// Patterns to draw from, uniformly (names from [`PATTERNS`]).
+    pub patterns: Vec<String>,
+    /// Period of a pattern on the flat cloth, m.
+    pub pattern_period: [f32; 2],
+    /// Table colour saturation and value (HSV, 0..1), and the strength of its texture (0..1).
+    pub table_saturation: [f32; 2],
+    pub table_value: [f32; 2],
+    pub table_texture: [f32; 2],
+    /// Light elevation above the table, degrees (azimuth is uniform over the circle).
+    pub light_elevation_deg: [f32; 2],
+    /// Light intensity (1 = the paper preset's) and share of ambient light (0..1).
+    pub light_intensity: [f32; 2],
+    pub ambient: [f32; 2],
+    /// Standard deviation of Gaussian sensor noise added to each channel, 0..1 of full scale.
+    pub sensor_noise: [f32; 2],
+    /// Camera height above the table, m.
+    pub camera_height: [f32; 2],
+    /// Camera tilt from looking straight down, degrees (it then leans back from the image's
+    /// bottom edge, still aimed at the cloth's centre).
+    pub camera_tilt_deg: [f32; 2],
+    /// Camera yaw about the vertical, degrees.
+    pub camera_yaw_deg: [f32; 2],
+    /// Width of the table seen across the image at the cloth's centre, m (with the height this
+    /// sets the field of view). At least the cloth's side and a margin, so the cloth is in view.
+    pub view_width: [f32; 2],
+}
+
+impl Default for RandomizeConfig {
+    fn default() -> Self {
+        Self {
+            push_weights: [0.5, 0.3, 0.2],
+            corner_angle_deg: [10.0, 80.0],
+            edge_position: [0.15, 0.85],
+            edge_angle_deg: [-60.0, 60.0],
+            interior_position: [0.25, 0.75],
+            push_distance: [0.01, 0.07],
+            slide_distance: [0.01, 0.04],
+            areal_density: [0.08, 0.2],
+            bend_compliance: [1.0, 4.0],
+            stretch_compliance: [5e-7, 2e-6],
+            table_friction: [0.9, 1.3],
+            cloth_saturation: [0.0, 0.75],
+            cloth_value: [0.35, 0.95],
+            patterns: PATTERNS.iter().map(|p| p.to_string()).collect(),
+            pattern_period: [0.008, 0.03],
+            table_saturation: [0.0, 0.4],
+            table_value: [0.08, 0.55],
+            table_texture: [0.0, 0.3],
+            light_elevation_deg: [40.0, 85.0],
+            light_intensity: [0.75, 1.15],
+            ambient: [0.15, 0.4],
+            sensor_noise: [0.0, 0.015],
+            camera_height: [0.4, 0.6],
+            camera_tilt_deg: [0.0, 25.0],
+            camera_yaw_deg: [0.0, 360.0],
+            view_width: [0.145, 0.175],
+        }
+    }
+}
+
+/// The least view width the camera may have, as a multiple of the cloth's side: a pushed cloth
+/// reaches a little past its flat square, and a tilted camera sees less on its far side.
+pub const VIEW_MARGIN: f32 = 1.2;
+
+impl RandomizeConfig {
+    /// Checks every range; an error names the key (`randomize.KEY`).
+    pub fn validate(&self) -> Result<()> {
+        let ranges: [(&str, [f32; 2], f32, f32); 24] = [
+            ("corner_angle_deg", self.corner_angle_deg, 0.0, 90.0),
+            ("edge_position", self.edge_position, 0.0, 1.0),
+            ("edge_angle_deg", self.edge_angle_deg, -90.0, 90.0),
+            ("interior_position", self.interior_position, 0.0, 1.0),
+            ("push_distance", self.push_distance, 0.001, 0.1),
+            ("slide_distance", self.slide_distance, 0.001, 0.1),
+            ("areal_density", self.areal_density, 0.01, 2.0),
+            ("bend_compliance", self.bend_compliance, 1e-4, 100.0),
+            ("stretch_compliance", self.stretch_compliance, 1e-9, 1e-4),
+            ("table_friction", self.table_friction, 0.0, 3.0),
+            ("cloth_saturation", self.cloth_saturation, 0.0, 1.0),
+            ("cloth_value", self.cloth_value, 0.0, 1.0),
+            ("pattern_period", self.pattern_period, 0.002, 0.2),
+            ("table_saturation", self.table_saturation, 0.0, 1.0),
+            ("table_value", self.table_value, 0.0, 1.0),
+            ("table_texture", self.table_texture, 0.0, 1.0),
+            ("light_elevation_deg", self.light_elevation_deg, 5.0, 90.0),
+            ("light_intensity", self.light_intensity, 0.0, 4.0),
+            ("ambient", self.ambient, 0.0, 1.0),
+            ("sensor_noise", self.sensor_noise, 0.0, 0.5),
+            ("camera_height", self.camera_height, 0.1, 5.0),
+            ("camera_tilt_deg", self.camera_tilt_deg, 0.0, 45.0),
+            ("camera_yaw_deg", self.camera_yaw_deg, -360.0, 720.0),
+            ("view_width", self.view_width, 0.0, 1.0),
+        ];
+        for (key, [lo, hi], min, max) in ranges {
+            let bad = |why: String| Err(Error::InvalidParameter(format!("randomize.{key}: {why}")));
+            if !(lo.is_finite() && hi.is_finite()) {
+                return bad("must be finite numbers".into());
+            }
+            if lo > hi {
+                return bad(format!("min {lo} is above max {hi}"));
+            }
+            if lo < min || hi > max {
+                return bad(format!("[{lo}, {hi}] is outside {min}..{max}"));
+            }
+        }
+        let side = VIEW_MARGIN * crate::cloth::SIZE;
+        if self.view_width[0] < side {
+            return Err(Error::InvalidParameter(format!(
+                "randomize.view_width: {} m is narrower than the cloth ({} m side) with its margin ({side:.3} m): the camera would not see the whole cloth",
+                self.view_width[0],
+                crate::cloth::SIZE
+            )));
+        }
+        let w = self.push_weights;
+        if w.iter().any(|x| !x.is_finite() || *x < 0.0) || w.iter().sum::<f32>() <= 0.0 {
+            return Err(Error::InvalidParameter("randomize.push_weights: three chances ≥ 0 (corner, edge, interior), not all 0".into()));
+        }
+        if self.patterns.is_empty() {
+            return Err(Error::InvalidParameter(format!("randomize.patterns: name at least one of {}", PATTERNS.join(", "))));
+        }
+        if let Some(p) = self.patterns.iter().find(|p| !PATTERNS.contains(&p.as_str())) {
+            return Err(Error::InvalidParameter(format!("randomize.patterns: unknown pattern {p:?} (known: {})", PATTERNS.join(", "))));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_defaults_are_valid_and_bad_ranges_name_their_key() {
+        RandomizeConfig::default().validate().unwrap();
+        let mut c = RandomizeConfig { camera_tilt_deg: [30.0, 20.0], ..Default::default() };
+        let e = c.validate().unwrap_err().to_string();
+        assert!(e.contains("randomize.camera_tilt_deg") && e.contains("above"), "{e}");
+        c = RandomizeConfig { push_distance: [-0.01, 0.05], ..Default::default() };
+        assert!(c.validate().unwrap_err().to_string().contains("randomize.push_distance"));
+        c = RandomizeConfig { view_width: [0.09, 0.15], ..Default::default() };
+        assert!(c.validate().unwrap_err().to_string().contains("would not see the whole cloth"));
+        c = RandomizeConfig { patterns: vec!["zigzag".into()], ..Default::default() };
+        assert!(c.validate().unwrap_err().to_string().contains("unknown pattern \"zigzag\""));
+    }
+}
