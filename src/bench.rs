@@ -8,6 +8,8 @@ use crate::gpu::GpuContext;
 use crate::learn::model::ModelKind;
 use crate::machine::Machine;
 use crate::reference;
+use crate::render::Shading;
+use crate::scene::Preset;
 use crate::sim::layout::InstanceState;
 use crate::sim::{cpu, gpu::Simulator, SimConfig, SimOutput};
 use serde::Serialize;
@@ -138,6 +140,11 @@ pub struct GenerateBenchRow {
     pub instances: u64,
     /// Who stepped the simulation ("gpu" or "cpu").
     pub stepper: Stepper,
+    /// The scene preset and shading of this row.
+    pub preset: String,
+    pub shading: Shading,
+    /// Wall time over the first variant's, same stepper, same run.
+    pub vs_first_variant: f64,
     pub wall_s: f64,
     pub samples_per_s: f64,
     pub simulate_s: f64,
@@ -157,17 +164,45 @@ pub struct GenerateBenchRow {
 
 /// `generate` of `instances` samples into a temporary folder (removed afterwards) with each of
 /// `steppers`, in turn.
-pub fn bench_generate(ctx: &GpuContext, config: &Config, instances: u64, seed: u64, steppers: &[Stepper], emit: &mut dyn FnMut(&GenerateBenchRow)) -> crate::Result<()> {
+/// `generate` of `instances` samples per stepper and per scene variant (preset × shading), in
+/// turn; each row's `vs_first_variant` divides its time per sample by the first variant's on the
+/// same stepper in this run.
+#[allow(clippy::too_many_arguments)]
+pub fn bench_generate(
+    ctx: &GpuContext,
+    config: &Config,
+    instances: u64,
+    seed: u64,
+    steppers: &[Stepper],
+    variants: &[(Preset, Shading)],
+    emit: &mut dyn FnMut(&GenerateBenchRow),
+) -> crate::Result<()> {
     for &stepper in steppers {
-        let dir = std::env::temp_dir().join(format!("cloth-gpu-bench-{}-{stepper:?}", std::process::id()));
-        let spec = GenerateSpec { config: config.clone(), seed, instances, shard: None, batch: None, force: true, stepper, outputs: vec![crate::dataset::Output::Rgb] };
-        let summary = dataset::generate(ctx, &spec, &dir, &mut |_| {});
-        let _ = std::fs::remove_dir_all(&dir);
-        let summary = summary?;
+        let mut first = None;
+        for &(preset, shading) in variants {
+            let dir = std::env::temp_dir().join(format!("cloth-gpu-bench-{}-{stepper:?}", std::process::id()));
+            let mut config = config.clone();
+            config.preset = preset;
+            config.render.shading = shading;
+            let spec = GenerateSpec { config, seed, instances, shard: None, batch: None, force: true, stepper, outputs: vec![crate::dataset::Output::Rgb] };
+            let summary = dataset::generate(ctx, &spec, &dir, &mut |_| {});
+            let _ = std::fs::remove_dir_all(&dir);
+            emit(&GenerateBenchRow::new(instances, preset, shading, &summary?, &mut first, ctx));
+        }
+    }
+    Ok(())
+}
+
+impl GenerateBenchRow {
+    fn new(instances: u64, preset: Preset, shading: Shading, summary: &dataset::GenerateSummary, first: &mut Option<f64>, ctx: &GpuContext) -> Self {
         let t = &summary.times;
-        emit(&GenerateBenchRow {
+        let first_s = *first.get_or_insert(t.total_s);
+        Self {
             instances,
             stepper: summary.stepper,
+            preset: preset.name().to_string(),
+            shading,
+            vs_first_variant: t.total_s / first_s,
             wall_s: t.total_s,
             samples_per_s: instances as f64 / t.total_s,
             simulate_s: t.simulate_s,
@@ -180,9 +215,8 @@ pub fn bench_generate(ctx: &GpuContext, config: &Config, instances: u64, seed: u
             adapter: ctx.describe(),
             machine: Machine::this().describe(),
             vs_reference_pybullet: (instances as f64 / t.total_s) * reference::PYBULLET_S_PER_SAMPLE,
-        });
+        }
     }
-    Ok(())
 }
 
 /// One `bench train` measurement.

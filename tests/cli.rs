@@ -73,6 +73,41 @@ fn generate_refuses_bad_input_with_exit_code_2_and_writes_nothing() {
     assert_eq!(err.lines().filter(|l| l.starts_with("error")).count(), 1, "{err}");
 }
 
+/// A bad `[randomize]` range, a camera narrower than the cloth, an unknown pattern or preset: one
+/// `error:` line naming the key, exit code 2, nothing written.
+#[test]
+fn bad_scene_settings_name_their_key_and_write_nothing() {
+    let dir = common::tmp("badscene");
+    let cfg = common::tmp("badscene-config");
+    std::fs::create_dir_all(&cfg).unwrap();
+    let cases = [
+        ("[randomize]\ncamera_tilt_deg = [30.0, 20.0]", "randomize.camera_tilt_deg"),
+        ("[randomize]\npush_distance = [-0.02, 0.05]", "randomize.push_distance"),
+        ("[randomize]\nview_width = [0.08, 0.2]", "randomize.view_width"),
+        ("[randomize]\npatterns = [\"stripes\", \"zigzag\"]", "randomize.patterns"),
+        ("[render.camera]\nview_width = 0.09", "render.camera.view_width"),
+        ("preset = \"glossy\"", "preset"),
+    ];
+    for (text, key) in cases {
+        let path = cfg.join("c.toml");
+        std::fs::write(&path, text).unwrap();
+        let out = cloth_gpu().args(["generate", "--instances", "2", "--preset", "random"]).arg("--config").arg(&path).arg("--out").arg(&dir).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{text}: {err}");
+        let errors: Vec<&str> = err.lines().filter(|l| l.starts_with("error")).collect();
+        assert!(errors.len() == 1 && errors[0].contains(key), "{text}: {err}");
+        assert!(!dir.exists(), "{text} wrote {}", dir.display());
+    }
+    let out = cloth_gpu().args(["generate", "--instances", "2", "--preset", "fancy"]).arg("--out").arg(&dir).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--preset"));
+    let out = cloth_gpu().args(["generate", "--instances", "2", "--outputs", "depth,mask"]).arg("--out").arg(&dir).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("include rgb"));
+    assert!(!dir.exists());
+    std::fs::remove_dir_all(cfg).unwrap();
+}
+
 /// `--stepper auto` on a software adapter measures once per machine and build, then reuses the
 /// choice (from `$XDG_CACHE_HOME/cloth-gpu/stepper.json`).
 #[test]

@@ -15,6 +15,18 @@ impl LearnArgs {
     }
 }
 
+impl SimArgs {
+    /// The config with this command line's scene choices, and the adapter.
+    fn open(&self) -> anyhow::Result<(Config, GpuContext)> {
+        let (mut config, ctx) = self.gpu.open()?;
+        if let Some(p) = self.preset {
+            config.preset = p;
+        }
+        config.render.shading = self.shading.unwrap_or(if config.preset == Preset::Random { Shading::Smooth } else { config.render.shading });
+        config.validate()?;
+        Ok((config, ctx))
+    }
+}
 
 pub fn run(command: Command) -> anyhow::Result<()> {
     match command {
@@ -201,10 +213,11 @@ fn bench_cmd(what: BenchWhat) -> anyhow::Result<()> {
                 }
             })?;
         }
-        BenchWhat::Generate { instances, seed, steppers, json, gpu } => {
+        BenchWhat::Generate { instances, seed, steppers, presets, shadings, json, gpu } => {
             let (config, ctx) = gpu.open()?;
             eprintln!("machine: {machine}");
-            bench::bench_generate(&ctx, &config, instances, seed, &steppers, &mut |r| {
+            let variants: Vec<_> = presets.iter().flat_map(|&p| shadings.iter().map(move |&s| (p, s))).collect();
+            bench::bench_generate(&ctx, &config, instances, seed, &steppers, &variants, &mut |r| {
                 let text = if json { serde_json::to_string(r) } else { serde_json::to_string_pretty(r) };
                 println!("{}", text.expect("row serialises"));
             })?;

@@ -63,18 +63,6 @@ struct SimArgs {
     shading: Option<Shading>,
 }
 
-impl SimArgs {
-    /// The config with this command line's scene choices, and the adapter.
-    fn open(&self) -> anyhow::Result<(Config, GpuContext)> {
-        let (mut config, ctx) = self.gpu.open()?;
-        if let Some(p) = self.preset {
-            config.preset = p;
-        }
-        config.render.shading = self.shading.unwrap_or(if config.preset == Preset::Random { Shading::Smooth } else { config.render.shading });
-        config.validate()?;
-        Ok((config, ctx))
-    }
-}
 
 #[derive(Args, Clone)]
 struct LearnArgs {
@@ -284,6 +272,11 @@ enum BenchWhat {
         /// Steppers to measure in turn (comma-separated: gpu, cpu, auto).
         #[arg(long, value_delimiter = ',', default_value = "gpu,cpu")]
         steppers: Vec<Stepper>,
+        /// Scene presets, each with each shading, in turn.
+        #[arg(long, value_enum, value_delimiter = ',', default_value = "paper")]
+        presets: Vec<Preset>,
+        #[arg(long, value_enum, value_delimiter = ',', default_value = "flat")]
+        shadings: Vec<Shading>,
         /// One JSON object per stepper (else pretty-printed).
         #[arg(long)]
         json: bool,

@@ -158,6 +158,22 @@ pub fn triangles() -> Vec<[u32; 3]> {
     t
 }
 
+/// Triangles of the refined surface the smooth renderer draws: the particle grid with `sub` vertices
+/// a cell along each side (`(GRID_N − 1)·sub + 1` a row), split along the same diagonals as
+/// [`triangles`]. `sub` = 1 is [`triangles`] itself.
+pub fn refined_triangles(sub: u32) -> Vec<[u32; 3]> {
+    let n = (GRID_N - 1) * sub + 1;
+    let mut t = Vec::with_capacity((2 * (n - 1) * (n - 1)) as usize);
+    for j in 0..n - 1 {
+        for i in 0..n - 1 {
+            let (a, b, c, d) = (j * n + i, j * n + i + 1, (j + 1) * n + i + 1, (j + 1) * n + i);
+            t.push([a, b, c]);
+            t.push([a, c, d]);
+        }
+    }
+    t
+}
+
 /// A deterministic per-particle value in [0, 1): the cloth's weave "texture". Mirrored bit for bit
 /// by `texture01` in `src/sim/gpu/common.wgsl`.
 pub fn texture01(p: u32) -> f32 {
@@ -330,6 +346,14 @@ pub fn wgsl_constants() -> String {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn the_refined_grid_at_one_vertex_a_cell_is_the_particle_grid() {
+        assert_eq!(refined_triangles(1), triangles());
+        let t = refined_triangles(3);
+        assert_eq!(t.len(), 9 * triangles().len());
+        assert_eq!(t.iter().flatten().max(), Some(&(76 * 76 - 1)));
+    }
+
     use super::*;
 
     /// The shaders compare against the very f32 the CPU reference does: the emitted literal,

@@ -25,7 +25,9 @@ use std::path::Path;
 /// bytes of a sample (simulation, rendering, labels). A dataset resumes, and shards merge, only
 /// under the revision that began them, so one dataset never mixes two simulators. 1: the layer
 /// candidates kept between grid rebuilds (datasets from before carry none, and are refused).
-pub const DATA_REVISION: u32 = 1;
+/// 2: scene presets; labels.csv gains the push origin, camera, look and material columns (the
+/// paper preset's images and its earlier columns are unchanged).
+pub const DATA_REVISION: u32 = 2;
 
 /// SHA-256 of a byte string, hex.
 pub fn sha256_hex(bytes: &[u8]) -> String {

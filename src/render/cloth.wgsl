@@ -2,13 +2,18 @@
 // index), each with its own look (`looks[instance_index]`: camera, colours, pattern, light), and
 // the table under them. `LookGpu` and the grid constants are prepended from Rust.
 //
-// Entry points: vs_cloth with fs_flat (normals from screen-space derivatives: the paper's
-// faceted look, kept bit for bit) or fs_smooth (per-vertex normals from the particle grid);
-// vs_table/fs_table for a lit, textured table; fs_aux_cloth/fs_aux_table for the depth, mask and
-// flat-cloth coordinate images.
+// Entry points: vs_cloth (the particle grid's own triangles) with fs_flat (normals from
+// screen-space derivatives: the paper's faceted look, kept bit for bit), or vs_surface (a
+// Catmull–Rom patch through the particles, SUBDIVISION vertices a cell, with its own normals) with
+// fs_smooth (lit, shadowed by the key light); vs_shadow draws that surface from the light into
+// the shadow atlas; vs_table/fs_table for a lit, textured table; fs_aux_cloth/fs_aux_table for
+// the depth, mask and flat-cloth coordinate images. SUBDIVISION and SHADOW_BIAS are prepended.
 
 @group(0) @binding(0) var<storage, read> looks: array<LookGpu>;
 @group(0) @binding(1) var<storage, read> positions: array<vec4<f32>>;
+// Bound in the colour and aux passes only (the shadow pass writes it).
+@group(0) @binding(2) var shadow_map: texture_depth_2d;
+@group(0) @binding(3) var shadow_sampler: sampler_comparison;
 
 struct ClothOut {
     @builtin(position) clip: vec4<f32>,
@@ -43,6 +48,105 @@ fn vs_cloth(@builtin(vertex_index) local: u32, @builtin(instance_index) look: u3
     out.depth = out.clip.w;
     out.look = look;
     return out;
+}
+
+// Catmull–Rom weights at t (0..1) for the points before, at, after and two after, and their
+// derivatives: the spline passes through every particle.
+fn cr_weights(t: f32) -> vec4<f32> {
+    let t2 = t * t;
+    let t3 = t2 * t;
+    return vec4<f32>(-0.5 * t3 + t2 - 0.5 * t, 1.5 * t3 - 2.5 * t2 + 1.0, -1.5 * t3 + 2.0 * t2 + 0.5 * t, 0.5 * t3 - 0.5 * t2);
+}
+
+fn cr_slopes(t: f32) -> vec4<f32> {
+    let t2 = t * t;
+    return vec4<f32>(-1.5 * t2 + 2.0 * t - 0.5, 4.5 * t2 - 5.0 * t, -4.5 * t2 + 4.0 * t + 0.5, 1.5 * t2 - t);
+}
+
+struct SurfacePoint {
+    p: vec3<f32>,
+    n: vec3<f32>,
+    // Grid coordinates (cells from the bottom-left corner).
+    g: vec2<f32>,
+};
+
+// Vertex `v` of the refined grid of the cloth starting at particle `base`.
+fn surface_point(base: u32, v: u32) -> SurfacePoint {
+    let fine_n = (GRID_N - 1u) * SUBDIVISION + 1u;
+    let fi = v % fine_n;
+    let fj = v / fine_n;
+    let i = min(fi / SUBDIVISION, GRID_N - 2u);
+    let j = min(fj / SUBDIVISION, GRID_N - 2u);
+    let tx = f32(fi - i * SUBDIVISION) / f32(SUBDIVISION);
+    let ty = f32(fj - j * SUBDIVISION) / f32(SUBDIVISION);
+    let wx = cr_weights(tx);
+    let dx = cr_slopes(tx);
+    let wy = cr_weights(ty);
+    let dy = cr_slopes(ty);
+    var p = vec3<f32>(0.0);
+    var du = vec3<f32>(0.0);
+    var dv = vec3<f32>(0.0);
+    for (var b = 0u; b < 4u; b++) {
+        let row = u32(clamp(i32(j + b) - 1, 0, i32(GRID_N) - 1));
+        var across = vec3<f32>(0.0);
+        var slope = vec3<f32>(0.0);
+        for (var a = 0u; a < 4u; a++) {
+            let col = u32(clamp(i32(i + a) - 1, 0, i32(GRID_N) - 1));
+            let q = positions[base + row * GRID_N + col].xyz;
+            across += wx[a] * q;
+            slope += dx[a] * q;
+        }
+        p += wy[b] * across;
+        du += wy[b] * slope;
+        dv += dy[b] * across;
+    }
+    var out: SurfacePoint;
+    out.p = p;
+    out.n = cross(du, dv);
+    out.g = vec2<f32>(f32(i) + tx, f32(j) + ty);
+    return out;
+}
+
+@vertex
+fn vs_surface(@builtin(vertex_index) v: u32, @builtin(instance_index) look: u32) -> ClothOut {
+    let s = surface_point(looks[look].ids.x, v);
+    var out: ClothOut;
+    out.clip = looks[look].view_proj * vec4<f32>(s.p, 1.0);
+    out.world = s.p;
+    out.rest = s.g * CELL;
+    out.normal = s.n;
+    out.depth = out.clip.w;
+    out.look = look;
+    return out;
+}
+
+@vertex
+fn vs_shadow(@builtin(vertex_index) v: u32, @builtin(instance_index) look: u32) -> @builtin(position) vec4<f32> {
+    return looks[look].light_view_proj * vec4<f32>(surface_point(looks[look].ids.x, v).p, 1.0);
+}
+
+// How much of the key light reaches `world` (0..1): 3×3 filtered taps of this cloth's tile of the
+// shadow atlas (tile `ids.z` of `ids.w` a row; no shadows when `ids.w` is 0).
+fn light_visibility(look: LookGpu, world: vec3<f32>) -> f32 {
+    if look.ids.w == 0u {
+        return 1.0;
+    }
+    let lp = look.light_view_proj * vec4<f32>(world, 1.0);
+    let uv = vec2<f32>(0.5 + 0.5 * lp.x, 0.5 - 0.5 * lp.y);
+    if any(uv < vec2<f32>(0.0)) || any(uv > vec2<f32>(1.0)) {
+        return 1.0;
+    }
+    let per = f32(look.ids.w);
+    let side = f32(textureDimensions(shadow_map).x) / per;
+    let tile = vec2<f32>(f32(look.ids.z % look.ids.w), f32(look.ids.z / look.ids.w));
+    var lit = 0.0;
+    for (var dy = -1; dy <= 1; dy++) {
+        for (var dx = -1; dx <= 1; dx++) {
+            let q = clamp(uv * side + vec2<f32>(f32(dx), f32(dy)), vec2<f32>(0.5), vec2<f32>(side - 0.5));
+            lit += textureSampleCompareLevel(shadow_map, shadow_sampler, (tile * side + q) / (per * side), lp.z - SHADOW_BIAS);
+        }
+    }
+    return lit / 9.0;
 }
 
 fn hash2(c: vec2<i32>) -> f32 {
@@ -108,7 +212,7 @@ fn fs_smooth(in: ClothOut) -> @location(0) vec4<f32> {
     let n = normalize(in.normal);
     let lambert = abs(dot(n, look.light.xyz));
     // A little wrap-around: woven fabric scatters light past the terminator.
-    let lit = (lambert + 0.15) / 1.15;
+    let lit = (lambert + 0.15) / 1.15 * light_visibility(look, in.world);
     let shade = (look.light.w + (1.0 - look.light.w) * lit) * (1.0 + look.cloth.w * in.world.z);
     return vec4<f32>(albedo(in) * shade, 1.0);
 }
@@ -144,7 +248,8 @@ fn fs_table(in: TableOut) -> @location(0) vec4<f32> {
     // Grain at 4 mm and blotches at 3 cm.
     let grain = 0.6 * value_noise(in.world / 0.004) + 0.4 * value_noise(in.world / 0.03);
     let tex = 1.0 + look.table.w * (grain - 0.5) * 2.0;
-    let lit = look.light.w + (1.0 - look.light.w) * max(look.light.z, 0.0);
+    let key = max(look.light.z, 0.0) * light_visibility(look, vec3<f32>(in.world, 0.0));
+    let lit = look.light.w + (1.0 - look.light.w) * key;
     return vec4<f32>(look.table.rgb * tex * lit, 1.0);
 }
 

@@ -87,8 +87,19 @@ impl Look {
         self.table_texture == 0.0 && self.light_intensity == 1.0
     }
 
-    /// Its record for the shaders; `base` is the cloth's first particle in the position buffer.
-    pub fn gpu(&self, base: u32, height_tint: f32) -> LookGpu {
+    /// The key light's orthographic view of the cloth's surroundings: the shadow map's clip space.
+    pub fn light_view_proj(&self) -> glam::Mat4 {
+        use glam::{Mat4, Vec3};
+        let l = Vec3::from(self.light_direction).normalize();
+        let t = Vec3::new(self.camera.target[0], self.camera.target[1], 0.0);
+        let up = if l.y.abs() < 0.99 { Vec3::Y } else { Vec3::X };
+        let r = SHADOW_REACH;
+        Mat4::orthographic_rh(-r, r, -r, r, 0.0, 2.0 * SHADOW_DISTANCE) * Mat4::look_at_rh(t + l * SHADOW_DISTANCE, t, up)
+    }
+
+    /// Its record for the shaders; `base` is the cloth's first particle in the position buffer,
+    /// `slot` its atlas tile, `shadow_per_row` the shadow atlas's tiles a row (0: no shadows).
+    pub fn gpu(&self, base: u32, height_tint: f32, slot: u32, shadow_per_row: u32) -> LookGpu {
         let l = glam::Vec3::from(self.light_direction).normalize();
         let k = self.light_intensity;
         let scaled = |c: [f32; 3]| [c[0] * k, c[1] * k, c[2] * k];
@@ -96,20 +107,29 @@ impl Look {
         let (sa, ca) = self.pattern_angle_deg.to_radians().sin_cos();
         LookGpu {
             view_proj: self.camera.view_proj().to_cols_array_2d(),
+            light_view_proj: self.light_view_proj().to_cols_array_2d(),
             light: [l.x, l.y, l.z, self.ambient],
             cloth: [c[0], c[1], c[2], height_tint],
             pattern_colour: [p[0], p[1], p[2], self.pattern_period],
             pattern: [ca, sa, 0.0, 0.0],
             table: [t[0], t[1], t[2], self.table_texture],
-            ids: [base, self.pattern as u32, 0, 0],
+            ids: [base, self.pattern as u32, slot, shadow_per_row],
         }
     }
 }
+
+/// Half the side of the square the shadow map covers around the camera's target, m.
+pub const SHADOW_REACH: f32 = 0.11;
+/// How far the shadow map's eye is from the target, towards the light, m (its depth range is twice
+/// this).
+pub const SHADOW_DISTANCE: f32 = 0.2;
 
 gpu_struct! {
     /// One drawn cloth's look, as `cloth.wgsl` reads it (`looks[instance_index]`).
     pub struct LookGpu {
         pub view_proj: [[f32; 4]; 4],
+        /// The shadow map's clip space ([`Look::light_view_proj`]).
+        pub light_view_proj: [[f32; 4]; 4],
         /// xyz: direction towards the light; w: ambient share.
         pub light: [f32; 4],
         /// rgb: cloth colour × intensity; w: brightening per metre above the table.
@@ -120,7 +140,8 @@ gpu_struct! {
         pub pattern: [f32; 4],
         /// rgb: table colour × intensity; w: texture strength.
         pub table: [f32; 4],
-        /// x: first particle of the cloth; y: pattern (`Pattern as u32`).
+        /// x: first particle of the cloth; y: pattern (`Pattern as u32`); z: atlas tile; w: shadow
+        /// atlas tiles a row (0: no shadows).
         pub ids: [u32; 4],
     }
 }
@@ -145,7 +166,7 @@ mod tests {
 
     #[test]
     fn the_look_record_is_whole_vec4s_and_its_wgsl_twin_lists_them() {
-        assert_eq!(std::mem::size_of::<LookGpu>(), 16 * 4 + 6 * 16);
+        assert_eq!(std::mem::size_of::<LookGpu>(), 2 * 16 * 4 + 6 * 16);
         let w = LookGpu::wgsl();
         assert!(w.contains("view_proj: mat4x4<f32>") && w.contains("ids: vec4<u32>"), "{w}");
         for name in crate::scene::randomize::PATTERNS {

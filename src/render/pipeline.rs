@@ -15,6 +15,11 @@ const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 const AUX_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Float;
 const MSAA: u32 = 4;
+/// Side of one cloth's tile of the shadow atlas, px (0.86 mm a texel over the light's 22 cm).
+const SHADOW_TILE: u32 = 256;
+/// Depth offset of the shadow test, in the shadow map's 0..1 depth (2 mm of its 0.4 m): more than a
+/// filtered texel's slope on a table lit from 40°, less than a fold's layers (3 mm) apart.
+const SHADOW_BIAS: f32 = 0.005;
 
 /// How the cloth's surface is lit.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -48,6 +53,10 @@ pub struct RenderSettings {
     pub height_tint: f32,
     /// Flat (the paper preset's default) or smooth.
     pub shading: Shading,
+    /// Smooth shading only: vertices a grid cell of the refined surface along each side (1: the
+    /// particle grid itself), and whether the key light casts shadows.
+    pub subdivision: u32,
+    pub shadows: bool,
     pub camera: Camera,
 }
 
@@ -62,6 +71,8 @@ impl Default for RenderSettings {
             ambient: 0.25,
             height_tint: 40.0,
             shading: Shading::Flat,
+            subdivision: 3,
+            shadows: true,
             camera: Camera::default(),
         }
     }
@@ -82,6 +93,9 @@ impl RenderSettings {
         }
         if self.light_direction.iter().all(|c| *c == 0.0) {
             return bad("light_direction must not be zero");
+        }
+        if !(1..=8).contains(&self.subdivision) {
+            return bad("render.subdivision must be within 1..8");
         }
         self.camera.validate()
     }
@@ -159,6 +173,12 @@ impl Atlas {
     }
 }
 
+/// The shadow pass: its pipeline and the atlas's side in tiles.
+struct Shadow {
+    pipeline: wgpu::RenderPipeline,
+    per_row: u32,
+}
+
 /// The aux pass: its pipelines and atlas.
 struct Aux {
     cloth: wgpu::RenderPipeline,
@@ -170,10 +190,18 @@ struct Aux {
 pub struct ClothRenderer {
     cloth: wgpu::RenderPipeline,
     table: wgpu::RenderPipeline,
+    /// Bindings of the colour and aux passes (looks, positions, shadow map), and of the shadow
+    /// pass (looks, positions).
     layout: wgpu::BindGroupLayout,
+    shadow_layout: wgpu::BindGroupLayout,
     looks: wgpu::Buffer,
+    /// The triangles drawn: the particle grid's (flat), or the refined grid's (smooth).
     indices: wgpu::Buffer,
     index_count: u32,
+    shadow: Option<Shadow>,
+    /// The shadow atlas (1×1 and unused without shadows) and its comparison sampler.
+    shadow_view: wgpu::TextureView,
+    shadow_sampler: wgpu::Sampler,
     settings: RenderSettings,
     /// The settings' own look, for callers that give none.
     default_look: Look,
@@ -209,23 +237,32 @@ impl ClothRenderer {
             usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let storage = |binding: u32, visibility: wgpu::ShaderStages| wgpu::BindGroupLayoutEntry {
-            binding,
-            visibility,
-            ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only: true }, has_dynamic_offset: false, min_binding_size: None },
-            count: None,
-        };
+        let entry = |binding: u32, visibility: wgpu::ShaderStages, ty: wgpu::BindingType| wgpu::BindGroupLayoutEntry { binding, visibility, ty, count: None };
+        let storage = wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only: true }, has_dynamic_offset: false, min_binding_size: None };
+        let geometry = [entry(0, wgpu::ShaderStages::VERTEX_FRAGMENT, storage), entry(1, wgpu::ShaderStages::VERTEX, storage)];
+        let shadow_layout = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("shadow layout"), entries: &geometry });
         let layout = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("render layout"),
-            entries: &[storage(0, wgpu::ShaderStages::VERTEX_FRAGMENT), storage(1, wgpu::ShaderStages::VERTEX)],
+            entries: &[
+                geometry[0],
+                geometry[1],
+                entry(2, wgpu::ShaderStages::FRAGMENT, wgpu::BindingType::Texture { sample_type: wgpu::TextureSampleType::Depth, view_dimension: wgpu::TextureViewDimension::D2, multisampled: false }),
+                entry(3, wgpu::ShaderStages::FRAGMENT, wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Comparison)),
+            ],
         });
-        let source = format!("{}{}{}", cloth::wgsl_constants(), LookGpu::wgsl(), include_str!("cloth.wgsl"));
+        let smooth = settings.shading == Shading::Smooth;
+        let sub = if smooth { settings.subdivision } else { 1 };
+        let constants = format!("const SUBDIVISION = {sub}u;\nconst SHADOW_BIAS = {SHADOW_BIAS:e};\n");
+        let source = format!("{}{constants}{}{}", cloth::wgsl_constants(), LookGpu::wgsl(), include_str!("cloth.wgsl"));
         let module = dev.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("cloth.wgsl"), source: wgpu::ShaderSource::Wgsl(source.into()) });
-        let pl = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("render"), bind_group_layouts: &[Some(&layout)], immediate_size: 0 });
-        let pipeline = |label: &str, vs: &str, fs: &str, samples: u32, format: wgpu::TextureFormat| {
+        let colour_pl = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("render"), bind_group_layouts: &[Some(&layout)], immediate_size: 0 });
+        let shadow_pl = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("shadow"), bind_group_layouts: &[Some(&shadow_layout)], immediate_size: 0 });
+        // A pipeline drawing `vs` with `fs` into `target` (`None`: depth only, for the shadow map).
+        let pipeline = |label: &str, vs: &str, fs: &str, samples: u32, target: Option<wgpu::TextureFormat>| {
+            let targets = [target.map(|format| wgpu::ColorTargetState { format, blend: None, write_mask: wgpu::ColorWrites::ALL })];
             dev.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some(label),
-                layout: Some(&pl),
+                layout: Some(if target.is_some() { &colour_pl } else { &shadow_pl }),
                 vertex: wgpu::VertexState { module: &module, entry_point: Some(vs), compilation_options: Default::default(), buffers: &[] },
                 primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
                 depth_stencil: Some(wgpu::DepthStencilState {
@@ -236,36 +273,53 @@ impl ClothRenderer {
                     bias: Default::default(),
                 }),
                 multisample: wgpu::MultisampleState { count: samples, ..Default::default() },
-                fragment: Some(wgpu::FragmentState {
-                    module: &module,
-                    entry_point: Some(fs),
-                    compilation_options: Default::default(),
-                    targets: &[Some(wgpu::ColorTargetState { format, blend: None, write_mask: wgpu::ColorWrites::ALL })],
-                }),
+                fragment: target.map(|_| wgpu::FragmentState { module: &module, entry_point: Some(fs), compilation_options: Default::default(), targets: &targets }),
                 multiview_mask: None,
                 cache: None,
             })
         };
-        let fs = match settings.shading {
-            Shading::Flat => "fs_flat",
-            Shading::Smooth => "fs_smooth",
-        };
-        let cloth_pipeline = pipeline("cloth render", "vs_cloth", fs, MSAA, COLOR_FORMAT);
-        let table = pipeline("table render", "vs_table", "fs_table", MSAA, COLOR_FORMAT);
+        let (vs, fs) = if smooth { ("vs_surface", "fs_smooth") } else { ("vs_cloth", "fs_flat") };
+        let cloth_pipeline = pipeline("cloth render", vs, fs, MSAA, Some(COLOR_FORMAT));
+        let table = pipeline("table render", "vs_table", "fs_table", MSAA, Some(COLOR_FORMAT));
         let aux = aux.then(|| Aux {
-            cloth: pipeline("cloth aux render", "vs_cloth", "fs_aux_cloth", 1, AUX_FORMAT),
-            table: pipeline("table aux render", "vs_table", "fs_aux_table", 1, AUX_FORMAT),
+            cloth: pipeline("cloth aux render", vs, "fs_aux_cloth", 1, Some(AUX_FORMAT)),
+            table: pipeline("table aux render", "vs_table", "fs_aux_table", 1, Some(AUX_FORMAT)),
             atlas: Atlas::new(dev, "aux atlas", per_row * settings.size, 1, AUX_FORMAT, 16),
         });
-        let tris: Vec<u32> = cloth::triangles().into_iter().flatten().collect();
+        let shadow = (smooth && settings.shadows).then(|| Shadow { pipeline: pipeline("shadow render", "vs_shadow", "", 1, None), per_row });
+        let shadow_side = shadow.as_ref().map_or(1, |s| s.per_row * SHADOW_TILE);
+        let shadow_view = dev
+            .create_texture(&wgpu::TextureDescriptor {
+                label: Some("shadow atlas"),
+                size: wgpu::Extent3d { width: shadow_side, height: shadow_side, depth_or_array_layers: 1 },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format: DEPTH_FORMAT,
+                usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
+                view_formats: &[],
+            })
+            .create_view(&Default::default());
+        let shadow_sampler = dev.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("shadow sampler"),
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            compare: Some(wgpu::CompareFunction::LessEqual),
+            ..Default::default()
+        });
+        let tris: Vec<u32> = if smooth { cloth::refined_triangles(sub) } else { cloth::triangles() }.into_iter().flatten().collect();
         let indices = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("cloth triangles"), contents: bytemuck::cast_slice(&tris), usage: wgpu::BufferUsages::INDEX });
         Ok(Self {
             cloth: cloth_pipeline,
             table,
             layout,
+            shadow_layout,
             looks,
             indices,
             index_count: tris.len() as u32,
+            shadow,
+            shadow_view,
+            shadow_sampler,
             default_look: Look::from_settings(settings),
             settings: settings.clone(),
             per_row,
@@ -322,17 +376,28 @@ impl ClothRenderer {
     }
 
     fn render_atlas(&self, ctx: &GpuContext, positions: &wgpu::Buffer, page: &[(Item, u32)]) -> Result<Vec<Drawn>> {
-        let records: Vec<LookGpu> = page.iter().map(|(it, _)| it.look.gpu(it.instance as u32 * PARTICLES, self.settings.height_tint)).collect();
+        let shadow_per_row = self.shadow.as_ref().map_or(0, |s| s.per_row);
+        let records: Vec<LookGpu> = page.iter().map(|(it, slot)| it.look.gpu(it.instance as u32 * PARTICLES, self.settings.height_tint, *slot, shadow_per_row)).collect();
         ctx.queue.write_buffer(&self.looks, 0, bytemuck::cast_slice(&records));
+        let geometry = [wgpu::BindGroupEntry { binding: 0, resource: self.looks.as_entire_binding() }, wgpu::BindGroupEntry { binding: 1, resource: positions.as_entire_binding() }];
         let bind_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("render bind group"),
             layout: &self.layout,
-            entries: &[wgpu::BindGroupEntry { binding: 0, resource: self.looks.as_entire_binding() }, wgpu::BindGroupEntry { binding: 1, resource: positions.as_entire_binding() }],
+            entries: &[
+                geometry[0].clone(),
+                geometry[1].clone(),
+                wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::TextureView(&self.shadow_view) },
+                wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::Sampler(&self.shadow_sampler) },
+            ],
         });
         // The paper's plain table is the clear colour; any other table is drawn in every tile.
         let t = self.settings.table_colour;
         let draw_table = page.iter().any(|(it, _)| !it.look.plain_table() || it.look.table_colour != t);
         let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("render atlas") });
+        if let Some(shadow) = &self.shadow {
+            let group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("shadow bind group"), layout: &self.shadow_layout, entries: &geometry });
+            self.shadow_pass(&mut enc, &group, shadow, page);
+        }
         self.pass(&mut enc, &bind_group, &self.atlas, wgpu::Color { r: t[0] as f64, g: t[1] as f64, b: t[2] as f64, a: 1.0 }, (&self.cloth, draw_table.then_some(&self.table)), page, self.settings.tile());
         self.atlas.copy_out(&mut enc);
         if let Some(aux) = &self.aux {
@@ -383,6 +448,30 @@ impl ClothRenderer {
             }
             pass.set_pipeline(cloth);
             pass.draw_indexed(0..self.index_count, 0, look);
+        }
+    }
+
+    /// Draws each cloth of the page from its key light into its tile of the shadow atlas.
+    fn shadow_pass(&self, enc: &mut wgpu::CommandEncoder, bind_group: &wgpu::BindGroup, shadow: &Shadow, page: &[(Item, u32)]) {
+        let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("shadow atlas"),
+            color_attachments: &[],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: &self.shadow_view,
+                depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Store }),
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_pipeline(&shadow.pipeline);
+        pass.set_bind_group(0, bind_group, &[]);
+        pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
+        for (k, &(_, slot)) in page.iter().enumerate() {
+            let (tx, ty) = (slot % shadow.per_row, slot / shadow.per_row);
+            pass.set_viewport((tx * SHADOW_TILE) as f32, (ty * SHADOW_TILE) as f32, SHADOW_TILE as f32, SHADOW_TILE as f32, 0.0, 1.0);
+            pass.draw_indexed(0..self.index_count, 0, k as u32..k as u32 + 1);
         }
     }
 

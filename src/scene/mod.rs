@@ -177,7 +177,7 @@ fn hsv(h: f32, s: f32, v: f32) -> [f32; 3] {
 
 fn draw_look(r: &RandomizeConfig, rng: &mut SplitMix64) -> Look {
     let value = uniform(rng, r.cloth_value);
-    let cloth_colour = hsv(uniform(rng, [0.0, 360.0]), uniform(rng, r.cloth_saturation), value);
+    let cloth_colour = hsv(uniform(rng, r.cloth_hue_deg), uniform(rng, r.cloth_saturation), value);
     let pattern = Pattern::from_name(&r.patterns[below(rng, r.patterns.len())]).expect("validated pattern names");
     // The pattern contrasts with the ground: darker on a light cloth, lighter on a dark one.
     let pattern_value = if value > 0.6 { value * 0.45 } else { (value + 0.4).min(1.0) };

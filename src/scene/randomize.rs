@@ -38,7 +38,8 @@ pub struct RandomizeConfig {
     pub stretch_compliance: [f32; 2],
     /// Static friction of the cloth on the table (kinetic keeps the config's kinetic/static ratio).
     pub table_friction: [f32; 2],
-    /// Cloth colour saturation and value (HSV, 0..1; hue is uniform over the circle).
+    /// Cloth colour hue (HSV, degrees), saturation and value (0..1).
+    pub cloth_hue_deg: [f32; 2],
     pub cloth_saturation: [f32; 2],
     pub cloth_value: [f32; 2],
     /// Patterns to draw from, uniformly (names from [`PATTERNS`]).
@@ -82,6 +83,7 @@ impl Default for RandomizeConfig {
             bend_compliance: [1.0, 4.0],
             stretch_compliance: [5e-7, 2e-6],
             table_friction: [0.9, 1.3],
+            cloth_hue_deg: [0.0, 360.0],
             cloth_saturation: [0.0, 0.75],
             cloth_value: [0.35, 0.95],
             patterns: PATTERNS.iter().map(|p| p.to_string()).collect(),
@@ -108,7 +110,7 @@ pub const VIEW_MARGIN: f32 = 1.2;
 impl RandomizeConfig {
     /// Checks every range; an error names the key (`randomize.KEY`).
     pub fn validate(&self) -> Result<()> {
-        let ranges: [(&str, [f32; 2], f32, f32); 24] = [
+        let ranges: [(&str, [f32; 2], f32, f32); 25] = [
             ("corner_angle_deg", self.corner_angle_deg, 0.0, 90.0),
             ("edge_position", self.edge_position, 0.0, 1.0),
             ("edge_angle_deg", self.edge_angle_deg, -90.0, 90.0),
@@ -119,6 +121,7 @@ impl RandomizeConfig {
             ("bend_compliance", self.bend_compliance, 1e-4, 100.0),
             ("stretch_compliance", self.stretch_compliance, 1e-9, 1e-4),
             ("table_friction", self.table_friction, 0.0, 3.0),
+            ("cloth_hue_deg", self.cloth_hue_deg, 0.0, 360.0),
             ("cloth_saturation", self.cloth_saturation, 0.0, 1.0),
             ("cloth_value", self.cloth_value, 0.0, 1.0),
             ("pattern_period", self.pattern_period, 0.002, 0.2),
