@@ -95,7 +95,15 @@ pub fn run(command: Command) -> anyhow::Result<()> {
         }
         Command::Evaluate { model, data, out, overlays, learn } => {
             let (_ctx, dev) = learn.open(false)?;
-            let r = eval::evaluate(&Predictor::load(&model, &dev)?, &data, &out, overlays)?;
+            if model.len() > 1 || data.len() > 1 {
+                let models = model.iter().map(|m| eval::table::named(m)).map(|(n, p)| Ok((n, Predictor::load(&p, &dev)?))).collect::<anyhow::Result<Vec<_>>>()?;
+                let sets: Vec<_> = data.iter().map(|d| eval::table::named(d)).collect();
+                let rows = eval::table::evaluate_table(&models, &sets, &out, overlays)?;
+                print!("{}", eval::table::markdown(&rows));
+                println!("table: {}", out.join("table.md").display());
+                return Ok(());
+            }
+            let r = eval::evaluate(&Predictor::load(&eval::table::named(&model[0]).1, &dev)?, &eval::table::named(&data[0]).1, &out, overlays)?;
             println!(
                 "{} test images; mean error grab {:.2} px ({:.2} mm), drop {:.2} px ({:.2} mm); mean baseline grab {:.2} px, drop {:.2} px",
                 r.samples, r.grab.px.mean, r.grab.mm.mean, r.drop.px.mean, r.drop.mm.mean, r.grab.baseline_px.mean, r.drop.baseline_px.mean

@@ -212,11 +212,12 @@ enum Command {
     },
     /// The reference's error table, a violin plot and overlays for a test set (report.md).
     Evaluate {
-        #[arg(long)]
-        model: PathBuf,
-        /// Test dataset folder (generated separately from the training set).
+        /// Run folder made by `train`; repeat for a table of several (NAME=DIR names a row).
+        #[arg(long, required = true)]
+        model: Vec<String>,
+        /// Test dataset folder; repeat (NAME=DIR) for a table in OUT, each report in OUT/MODEL/SET.
         #[arg(long, default_value = "data/test")]
-        data: PathBuf,
+        data: Vec<String>,
         #[arg(long, default_value = "report")]
         out: PathBuf,
         /// Test images drawn with targets and predictions on overlays.png.

@@ -53,6 +53,16 @@ pub fn corner_error(positions: &[[f32; 4]]) -> f32 {
     ((q[0] - cx).powi(2) + (q[1] - cy).powi(2)).sqrt()
 }
 
+/// Distance of what `push` moved (its corner, or the material of its press point) from where it
+/// lies in the flat cloth, m. For the paper preset's pushes this is [`corner_error`].
+pub fn anchor_error(positions: &[[f32; 4]], push: &crate::sim::scenario::Push) -> f32 {
+    let q = match push.origin.corner_particle() {
+        Some(p) => glam::Vec4::from(positions[p as usize]).truncate(),
+        None => cloth::mesh::material_point(positions, push.anchor),
+    };
+    ((q.x - push.anchor[0]).powi(2) + (q.y - push.anchor[1]).powi(2)).sqrt()
+}
+
 /// Normalised improvement (cov − cov₀)/(1 − cov₀); 0 when the cloth was already flat.
 pub fn normalised_improvement(before: f32, after: f32) -> f32 {
     if before >= 1.0 - 1e-6 {

@@ -5,6 +5,7 @@
 pub mod coverage;
 pub mod report;
 pub mod smooth;
+pub mod table;
 
 use crate::dataset::DatasetDir;
 use crate::episode::Stepper;
@@ -97,7 +98,7 @@ pub fn smooth(ctx: &GpuContext, predictor: Option<&Predictor>, test_dir: &Path, 
             episodes_done += 1;
             states.push(next);
         }
-        policies.push(PolicyReport::from_states(policy, &ids, &push_held, &states));
+        policies.push(PolicyReport::from_states(policy, &ids, &push_held, &smoother.pushes(), &states));
         finals.push((policy, states.pop().expect("a state")));
     }
     let report = SmoothReport { samples: ids.len(), steps, replay_identical: identical, policies };

@@ -4,7 +4,7 @@
 //! the table, drag to the drop point, lift, settle. Reported per policy: coverage, corner error,
 //! normalised improvement and success rate (coverage ≥ [`SUCCESS_COVERAGE`]).
 
-use super::coverage::{corner_error, coverage, normalised_improvement};
+use super::coverage::{anchor_error, coverage, normalised_improvement};
 use crate::cloth::{self, GRID_N};
 use crate::dataset::DatasetDir;
 use crate::episode::{Episode, Render, Stage, Stepper};
@@ -68,6 +68,11 @@ impl<'a> Smoother<'a> {
         self.run(&params, None, progress)
     }
 
+    /// Each test cloth's push.
+    pub fn pushes(&self) -> Vec<Push> {
+        self.scenes.iter().map(|s| s.push.clone()).collect()
+    }
+
     /// Executes one motion per cloth (`[grab_x, grab_y, drop_x, drop_y]`, m) from `state`.
     pub fn act(&self, state: &Episode, motions: &[[f32; 4]], progress: &mut dyn FnMut(f64)) -> Result<Episode> {
         let params: Vec<InstanceParams> = motions.iter().enumerate().map(|(k, m)| self.motion_params(k, state.cloth(k), *m)).collect();
@@ -127,15 +132,15 @@ impl<'a> Smoother<'a> {
 /// free corner would; farther away it takes the material under the effector.
 pub const CORNER_SNAP: f32 = 0.010;
 
-/// The particle a grasp at `at` holds: the corner (particle 0) when it lies within
-/// [`CORNER_SNAP`], else the one nearest in xy, preferring the top layer (among particles within
-/// one cell of the nearest, the highest).
+/// The particle a grasp at `at` holds: the nearest corner when one lies within [`CORNER_SNAP`],
+/// else the particle nearest in xy, preferring the top layer (among particles within one cell of
+/// the nearest, the highest).
 pub fn grip_particle(cloth_now: &[[f32; 4]], at: [f32; 2]) -> usize {
-    let c = cloth_now[0];
-    if (c[0] - at[0]).powi(2) + (c[1] - at[1]).powi(2) <= CORNER_SNAP * CORNER_SNAP {
-        return 0;
-    }
     let d2 = |q: &[f32; 4]| (q[0] - at[0]).powi(2) + (q[1] - at[1]).powi(2);
+    let corner = (0..4u8).filter_map(|k| crate::sim::scenario::PushOrigin::Corner(k).corner_particle()).map(|p| p as usize).min_by(|&a, &b| d2(&cloth_now[a]).total_cmp(&d2(&cloth_now[b])));
+    if let Some(c) = corner.filter(|&c| d2(&cloth_now[c]) <= CORNER_SNAP * CORNER_SNAP) {
+        return c;
+    }
     let nearest = cloth_now.iter().map(d2).fold(f32::MAX, f32::min);
     let reach = (nearest.sqrt() + cloth::CELL).powi(2);
     (0..cloth_now.len()).filter(|&p| d2(&cloth_now[p]) <= reach).max_by(|&a, &b| cloth_now[a][2].total_cmp(&cloth_now[b][2])).unwrap_or(0)
@@ -187,12 +192,13 @@ impl std::fmt::Display for PolicyReport {
 }
 
 impl PolicyReport {
-    /// `push_held[k]`: whether cloth k's corner stayed within 1 cm of where the push left it.
-    pub fn from_states(policy: Policy, ids: &[u64], push_held: &[bool], states: &[Episode]) -> Self {
+    /// `push_held[k]`: whether cloth k's corner stayed within 1 cm of where the push left it;
+    /// `pushes[k]`: the push that crumpled it (its corner error is that push's anchor's).
+    pub fn from_states(policy: Policy, ids: &[u64], push_held: &[bool], pushes: &[Push], states: &[Episode]) -> Self {
         let n = ids.len();
         let cov: Vec<Vec<f32>> = states.iter().map(|b| (0..n).map(|k| coverage(b.cloth(k))).collect()).collect();
         let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len().max(1) as f32;
-        let corner: Vec<f32> = states.iter().map(|b| mean(&(0..n).map(|k| 1e3 * corner_error(b.cloth(k))).collect::<Vec<_>>())).collect();
+        let corner: Vec<f32> = states.iter().map(|b| mean(&(0..n).map(|k| 1e3 * anchor_error(b.cloth(k), &pushes[k])).collect::<Vec<_>>())).collect();
         let (first, last) = (&cov[0], &cov[cov.len() - 1]);
         let improvement: Vec<f32> = first.iter().zip(last).filter(|(a, _)| **a <= 1.0 - CRUMPLED).map(|(a, b)| normalised_improvement(*a, *b)).collect();
         let ok: Vec<usize> = (0..n).filter(|&k| push_held[k]).collect();
@@ -233,5 +239,9 @@ mod tests {
         x[0] = [under[0] + 0.0002, under[1], 0.0015, 1.0];
         assert_eq!(grip_particle(&x, under), 0);
         assert_eq!(grip_particle(&x, cloth::rest_xy(10, 12)), cloth::particle_index(10, 12) as usize);
+        // Any corner snaps, not only the paper's: the top-right one, 3 mm off.
+        let n = GRID_N - 1;
+        let tr = cloth::rest_xy(n, n);
+        assert_eq!(grip_particle(&x, [tr[0] - 0.003, tr[1]]), cloth::particle_index(n, n) as usize);
     }
 }

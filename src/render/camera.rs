@@ -106,6 +106,21 @@ impl Camera {
         size as f32 * self.distance() / self.view_width
     }
 
+    /// For pixel (x, y) of an image of `size` pixels: the table point (world xy, m) its centre
+    /// sees and that point's distance along the optical axis (m). The matrices are set up once.
+    pub fn table_points(&self, size: u32) -> impl Fn(u32, u32) -> ([f32; 2], f32) {
+        let inv = self.view_proj().inverse();
+        let view = self.view();
+        let s = size as f32;
+        move |x, y| {
+            let (nx, ny) = (2.0 * (x as f32 + 0.5) / s - 1.0, 1.0 - 2.0 * (y as f32 + 0.5) / s);
+            let a = inv.project_point3(Vec3::new(nx, ny, 0.0));
+            let b = inv.project_point3(Vec3::new(nx, ny, 1.0));
+            let p = a + (b - a) * (-a.z / (b.z - a.z));
+            ([p.x, p.y], -(view * p.extend(1.0)).z)
+        }
+    }
+
     /// Where the pixel (u, v) of an image of `size` pixels sees the plane z = `z` (world metres).
     pub fn unproject_to_plane(&self, uv: [f32; 2], size: u32, z: f32) -> Vec3 {
         if !self.top_down() {

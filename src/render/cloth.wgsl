@@ -1,15 +1,23 @@
 // Draws cloths straight from the simulator's position buffer (one vertex per particle, fetched by
-// index), each with its own look (`looks[instance_index]`: camera, colours, pattern, light), and
-// the table under them. `LookGpu` and the grid constants are prepended from Rust.
+// index), each with its own look (camera, colours, pattern, light).
+// `LookGpu` and the grid constants are prepended from Rust.
 //
-// Entry points: vs_cloth (the particle grid's own triangles) with fs_flat (normals from
+// Entry points (each draw one cloth, its look at the draw's uniform offset): vs_cloth (the particle grid's own triangles) with fs_flat (normals from
 // screen-space derivatives: the paper's faceted look, kept bit for bit), or vs_surface (a
 // Catmull–Rom patch through the particles, SUBDIVISION vertices a cell, with its own normals) with
-// fs_smooth (lit, shadowed by the key light); vs_shadow draws that surface from the light into
-// the shadow atlas; vs_table/fs_table for a lit, textured table; fs_aux_cloth/fs_aux_table for
-// the depth, mask and flat-cloth coordinate images. SUBDIVISION and SHADOW_BIAS are prepended.
+// fs_smooth (lit, shadowed by the key light); vs_shadow draws the particle grid from the light
+// into the shadow atlas; fs_aux_cloth for the depth, mask and flat-cloth coordinate images. The table
+// is the clear colour, or laid under the cloth on the CPU (`Look::table_at`). SUBDIVISION and
+// SHADOW_BIAS are prepended.
 
-@group(0) @binding(0) var<storage, read> looks: array<LookGpu>;
+// Pipeline constants: each pattern and the shadow switch get their own pipeline, so a pixel runs
+// only its pattern's code (llvmpipe executes every branch of a shader, taken or not).
+override PATTERN: u32 = 0u;
+override SHADOWS: bool = false;
+
+// This cloth's look: one record per cloth, picked by the draw's dynamic offset (a uniform, so
+// every stage reads it once for all its lanes).
+@group(0) @binding(0) var<uniform> look: LookGpu;
 @group(0) @binding(1) var<storage, read> positions: array<vec4<f32>>;
 // Bound in the colour and aux passes only (the shadow pass writes it).
 @group(0) @binding(2) var shadow_map: texture_depth_2d;
@@ -23,7 +31,9 @@ struct ClothOut {
     @location(2) normal: vec3<f32>,
     // Distance along the optical axis, m (clip w of the perspective).
     @location(3) depth: f32,
-    @location(4) @interpolate(flat) look: u32,
+    // Where the key light's shadow map sees this point (its clip space: orthographic, so exact
+    // when interpolated).
+    @location(4) shadow: vec3<f32>,
 };
 
 fn particle(base: u32, i: u32, j: u32) -> vec3<f32> {
@@ -31,8 +41,8 @@ fn particle(base: u32, i: u32, j: u32) -> vec3<f32> {
 }
 
 @vertex
-fn vs_cloth(@builtin(vertex_index) local: u32, @builtin(instance_index) look: u32) -> ClothOut {
-    let base = looks[look].ids.x;
+fn vs_cloth(@builtin(vertex_index) local: u32) -> ClothOut {
+    let base = look.ids.x;
     let p = positions[base + local].xyz;
     let i = local % GRID_N;
     let j = local / GRID_N;
@@ -41,12 +51,12 @@ fn vs_cloth(@builtin(vertex_index) local: u32, @builtin(instance_index) look: u3
     let du = particle(base, min(i + 1u, last), j) - particle(base, max(i, 1u) - 1u, j);
     let dv = particle(base, i, min(j + 1u, last)) - particle(base, i, max(j, 1u) - 1u);
     var out: ClothOut;
-    out.clip = looks[look].view_proj * vec4<f32>(p, 1.0);
+    out.clip = look.view_proj * vec4<f32>(p, 1.0);
     out.world = p;
     out.rest = vec2<f32>(f32(i), f32(j)) * CELL;
     out.normal = cross(du, dv);
     out.depth = out.clip.w;
-    out.look = look;
+    out.shadow = (look.light_view_proj * vec4<f32>(p, 1.0)).xyz;
     return out;
 }
 
@@ -108,45 +118,48 @@ fn surface_point(base: u32, v: u32) -> SurfacePoint {
 }
 
 @vertex
-fn vs_surface(@builtin(vertex_index) v: u32, @builtin(instance_index) look: u32) -> ClothOut {
-    let s = surface_point(looks[look].ids.x, v);
+fn vs_surface(@builtin(vertex_index) v: u32) -> ClothOut {
+    let s = surface_point(look.ids.x, v);
     var out: ClothOut;
-    out.clip = looks[look].view_proj * vec4<f32>(s.p, 1.0);
+    out.clip = look.view_proj * vec4<f32>(s.p, 1.0);
     out.world = s.p;
     out.rest = s.g * CELL;
     out.normal = s.n;
     out.depth = out.clip.w;
-    out.look = look;
+    out.shadow = (look.light_view_proj * vec4<f32>(s.p, 1.0)).xyz;
     return out;
 }
 
 @vertex
-fn vs_shadow(@builtin(vertex_index) v: u32, @builtin(instance_index) look: u32) -> @builtin(position) vec4<f32> {
-    return looks[look].light_view_proj * vec4<f32>(surface_point(looks[look].ids.x, v).p, 1.0);
+fn vs_shadow(@builtin(vertex_index) local: u32) -> @builtin(position) vec4<f32> {
+    return look.light_view_proj * vec4<f32>(positions[look.ids.x + local].xyz, 1.0);
 }
 
-// How much of the key light reaches `world` (0..1): 3×3 filtered taps of this cloth's tile of the
-// shadow atlas (tile `ids.z` of `ids.w` a row; no shadows when `ids.w` is 0).
-fn light_visibility(look: LookGpu, world: vec3<f32>) -> f32 {
-    if look.ids.w == 0u {
+// How much of the key light reaches `world` (0..1): the four texels of this cloth's tile of the
+// shadow atlas around it, each compared and bilinearly blended (tile `ids.z` of `ids.w` a row).
+// Texel loads rather than a comparison sampler: llvmpipe samples far slower than it loads.
+fn light_visibility(in: ClothOut) -> f32 {
+    if !SHADOWS || look.ids.w == 0u {
         return 1.0;
     }
-    let lp = look.light_view_proj * vec4<f32>(world, 1.0);
+    let lp = in.shadow;
     let uv = vec2<f32>(0.5 + 0.5 * lp.x, 0.5 - 0.5 * lp.y);
     if any(uv < vec2<f32>(0.0)) || any(uv > vec2<f32>(1.0)) {
         return 1.0;
     }
-    let per = f32(look.ids.w);
-    let side = f32(textureDimensions(shadow_map).x) / per;
-    let tile = vec2<f32>(f32(look.ids.z % look.ids.w), f32(look.ids.z / look.ids.w));
-    var lit = 0.0;
-    for (var dy = -1; dy <= 1; dy++) {
-        for (var dx = -1; dx <= 1; dx++) {
-            let q = clamp(uv * side + vec2<f32>(f32(dx), f32(dy)), vec2<f32>(0.5), vec2<f32>(side - 0.5));
-            lit += textureSampleCompareLevel(shadow_map, shadow_sampler, (tile * side + q) / (per * side), lp.z - SHADOW_BIAS);
-        }
-    }
-    return lit / 9.0;
+    let side = i32(textureDimensions(shadow_map).x / look.ids.w);
+    let origin = vec2<i32>(i32(look.ids.z % look.ids.w), i32(look.ids.z / look.ids.w)) * side;
+    let q = clamp(uv * f32(side) - 0.5, vec2<f32>(0.0), vec2<f32>(f32(side) - 1.001));
+    let t = vec2<i32>(floor(q));
+    let f = q - floor(q);
+    let z = lp.z - SHADOW_BIAS;
+    let lit = vec4<f32>(
+        select(0.0, 1.0, z <= textureLoad(shadow_map, origin + t, 0)),
+        select(0.0, 1.0, z <= textureLoad(shadow_map, origin + t + vec2<i32>(1, 0), 0)),
+        select(0.0, 1.0, z <= textureLoad(shadow_map, origin + t + vec2<i32>(0, 1), 0)),
+        select(0.0, 1.0, z <= textureLoad(shadow_map, origin + t + vec2<i32>(1, 1), 0)),
+    );
+    return mix(mix(lit.x, lit.y, f.x), mix(lit.z, lit.w, f.x), f.y);
 }
 
 fn hash2(c: vec2<i32>) -> f32 {
@@ -173,12 +186,13 @@ fn band(t: f32, width: f32, w: f32) -> f32 {
 }
 
 // How much of the pattern colour shows at flat-cloth point `rest` (m).
-fn pattern_weight(look: LookGpu, rest: vec2<f32>) -> f32 {
+fn pattern_weight(in: ClothOut) -> f32 {
+    let rest = in.rest;
     let period = look.pattern_colour.w;
     let cs = look.pattern.xy;
     let q = vec2<f32>(cs.x * rest.x + cs.y * rest.y, -cs.y * rest.x + cs.x * rest.y) / period;
     let w = 0.06;
-    switch look.ids.y {
+    switch PATTERN {
         case 1u: { return band(q.x, 0.5, w); }
         case 2u: { return abs(band(q.x, 0.5, w) - band(q.y, 0.5, w)); }
         case 3u: { return 1.0 - smoothstep(0.28 - w, 0.28 + w, length(fract(q) - 0.5)); }
@@ -189,16 +203,14 @@ fn pattern_weight(look: LookGpu, rest: vec2<f32>) -> f32 {
 }
 
 fn albedo(in: ClothOut) -> vec3<f32> {
-    let look = looks[in.look];
-    if look.ids.y == 0u {
+    if PATTERN == 0u {
         return look.cloth.rgb;
     }
-    return mix(look.cloth.rgb, look.pattern_colour.rgb, pattern_weight(look, in.rest));
+    return mix(look.cloth.rgb, look.pattern_colour.rgb, pattern_weight(in));
 }
 
 @fragment
 fn fs_flat(in: ClothOut) -> @location(0) vec4<f32> {
-    let look = looks[in.look];
     let n = normalize(cross(dpdx(in.world), dpdy(in.world)));
     // Both sides of the cloth: a folded-over flap shows its back, lit the same way.
     let lambert = abs(dot(n, look.light.xyz));
@@ -208,11 +220,10 @@ fn fs_flat(in: ClothOut) -> @location(0) vec4<f32> {
 
 @fragment
 fn fs_smooth(in: ClothOut) -> @location(0) vec4<f32> {
-    let look = looks[in.look];
     let n = normalize(in.normal);
     let lambert = abs(dot(n, look.light.xyz));
     // A little wrap-around: woven fabric scatters light past the terminator.
-    let lit = (lambert + 0.15) / 1.15 * light_visibility(look, in.world);
+    let lit = (lambert + 0.15) / 1.15 * light_visibility(in);
     let shade = (look.light.w + (1.0 - look.light.w) * lit) * (1.0 + look.cloth.w * in.world.z);
     return vec4<f32>(albedo(in) * shade, 1.0);
 }
@@ -220,40 +231,4 @@ fn fs_smooth(in: ClothOut) -> @location(0) vec4<f32> {
 @fragment
 fn fs_aux_cloth(in: ClothOut) -> @location(0) vec4<f32> {
     return vec4<f32>(in.depth, in.rest / (CELL * f32(GRID_N - 1u)), 1.0);
-}
-
-struct TableOut {
-    @builtin(position) clip: vec4<f32>,
-    @location(0) world: vec2<f32>,
-    @location(1) depth: f32,
-    @location(2) @interpolate(flat) look: u32,
-};
-
-// A 1.2 m square at z = 0, two triangles: wider than any camera sees.
-@vertex
-fn vs_table(@builtin(vertex_index) v: u32, @builtin(instance_index) look: u32) -> TableOut {
-    var corners = array<vec2<f32>, 6>(vec2(-1.0, -1.0), vec2(1.0, -1.0), vec2(1.0, 1.0), vec2(-1.0, -1.0), vec2(1.0, 1.0), vec2(-1.0, 1.0));
-    let xy = 0.6 * corners[v];
-    var out: TableOut;
-    out.clip = looks[look].view_proj * vec4<f32>(xy, 0.0, 1.0);
-    out.world = xy;
-    out.depth = out.clip.w;
-    out.look = look;
-    return out;
-}
-
-@fragment
-fn fs_table(in: TableOut) -> @location(0) vec4<f32> {
-    let look = looks[in.look];
-    // Grain at 4 mm and blotches at 3 cm.
-    let grain = 0.6 * value_noise(in.world / 0.004) + 0.4 * value_noise(in.world / 0.03);
-    let tex = 1.0 + look.table.w * (grain - 0.5) * 2.0;
-    let key = max(look.light.z, 0.0) * light_visibility(look, vec3<f32>(in.world, 0.0));
-    let lit = look.light.w + (1.0 - look.light.w) * key;
-    return vec4<f32>(look.table.rgb * tex * lit, 1.0);
-}
-
-@fragment
-fn fs_aux_table(in: TableOut) -> @location(0) vec4<f32> {
-    return vec4<f32>(in.depth, 0.0, 0.0, 0.0);
 }

@@ -82,7 +82,8 @@ impl Look {
         }
     }
 
-    /// Whether the table is drawn as a surface (textured or lit) rather than cleared to its colour.
+    /// Whether the table is its plain colour (the clear colour), rather than textured or lit and
+    /// laid under the cloth ([`Look::table_at`]).
     pub fn plain_table(&self) -> bool {
         self.table_texture == 0.0 && self.light_intensity == 1.0
     }
@@ -95,6 +96,17 @@ impl Look {
         let up = if l.y.abs() < 0.99 { Vec3::Y } else { Vec3::X };
         let r = SHADOW_REACH;
         Mat4::orthographic_rh(-r, r, -r, r, 0.0, 2.0 * SHADOW_DISTANCE) * Mat4::look_at_rh(t + l * SHADOW_DISTANCE, t, up)
+    }
+
+    /// The lit table's colour (linear 0..1) at world point `xy` (m): its colour × intensity, its
+    /// texture (2 cm value noise), ambient plus the key light from above (the table takes no
+    /// shadows).
+    pub fn table_at(&self, xy: [f32; 2]) -> [f32; 3] {
+        let grain = value_noise([xy[0] / 0.02, xy[1] / 0.02]);
+        let tex = 1.0 + self.table_texture * (grain - 0.5) * 2.0;
+        let lz = glam::Vec3::from(self.light_direction).normalize().z.max(0.0);
+        let lit = (self.ambient + (1.0 - self.ambient) * lz) * self.light_intensity * tex;
+        self.table_colour.map(|c| c * lit)
     }
 
     /// Its record for the shaders; `base` is the cloth's first particle in the position buffer,
@@ -125,7 +137,7 @@ pub const SHADOW_REACH: f32 = 0.11;
 pub const SHADOW_DISTANCE: f32 = 0.2;
 
 gpu_struct! {
-    /// One drawn cloth's look, as `cloth.wgsl` reads it (`looks[instance_index]`).
+    /// One drawn cloth's look, as `cloth.wgsl` reads it (the uniform `look`, at its draw's offset).
     pub struct LookGpu {
         pub view_proj: [[f32; 4]; 4],
         /// The shadow map's clip space ([`Look::light_view_proj`]).
@@ -144,6 +156,22 @@ gpu_struct! {
         /// atlas tiles a row (0: no shadows).
         pub ids: [u32; 4],
     }
+}
+
+/// A hash of a lattice point to 0..1 (the weave hash of `cloth::texture01`'s family).
+fn hash2(i: i32, j: i32) -> f32 {
+    crate::cloth::texture01((i as u32).wrapping_mul(73_856_093) ^ (j as u32).wrapping_mul(19_349_663))
+}
+
+/// Smooth value noise in 0..1 on a unit lattice.
+fn value_noise(q: [f32; 2]) -> f32 {
+    let (cx, cy) = (q[0].floor(), q[1].floor());
+    let (fx, fy) = (q[0] - cx, q[1] - cy);
+    let (sx, sy) = (fx * fx * (3.0 - 2.0 * fx), fy * fy * (3.0 - 2.0 * fy));
+    let (i, j) = (cx as i32, cy as i32);
+    let a = hash2(i, j) + (hash2(i + 1, j) - hash2(i, j)) * sx;
+    let b = hash2(i, j + 1) + (hash2(i + 1, j + 1) - hash2(i, j + 1)) * sx;
+    a + (b - a) * sy
 }
 
 /// Adds the look's sensor noise to an RGB8 image, deterministically from its seed.

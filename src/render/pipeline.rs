@@ -71,7 +71,7 @@ impl Default for RenderSettings {
             ambient: 0.25,
             height_tint: 40.0,
             shading: Shading::Flat,
-            subdivision: 3,
+            subdivision: 2,
             shadows: true,
             camera: Camera::default(),
         }
@@ -173,28 +173,84 @@ impl Atlas {
     }
 }
 
-/// The shadow pass: its pipeline and the atlas's side in tiles.
+/// A pipeline drawing `vs` with `fs` into `target` (`None`: depth only, for the shadow map), with
+/// the shader's `override` constants set.
+fn build_pipeline(
+    dev: &wgpu::Device,
+    module: &wgpu::ShaderModule,
+    layout: &wgpu::PipelineLayout,
+    (label, vs, fs): (&str, &str, &str),
+    samples: u32,
+    target: Option<wgpu::TextureFormat>,
+    constants: &[(&str, f64)],
+) -> wgpu::RenderPipeline {
+    let targets = [target.map(|format| wgpu::ColorTargetState { format, blend: None, write_mask: wgpu::ColorWrites::ALL })];
+    let options = || wgpu::PipelineCompilationOptions { constants, ..Default::default() };
+    dev.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some(label),
+        layout: Some(layout),
+        vertex: wgpu::VertexState { module, entry_point: Some(vs), compilation_options: options(), buffers: &[] },
+        primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
+        depth_stencil: Some(wgpu::DepthStencilState {
+            format: DEPTH_FORMAT,
+            depth_write_enabled: Some(true),
+            depth_compare: Some(wgpu::CompareFunction::Less),
+            stencil: Default::default(),
+            bias: Default::default(),
+        }),
+        multisample: wgpu::MultisampleState { count: samples, ..Default::default() },
+        fragment: target.map(|_| wgpu::FragmentState { module, entry_point: Some(fs), compilation_options: options(), targets: &targets }),
+        multiview_mask: None,
+        cache: None,
+    })
+}
+
+/// The colour pass's pipelines, one per pattern, each built on first use: a pattern is an
+/// `override` constant, so each pipeline holds only its own pattern's code (llvmpipe runs every
+/// branch of a shader for every pixel, taken or not).
+struct ClothPipelines {
+    module: wgpu::ShaderModule,
+    layout: wgpu::PipelineLayout,
+    entry: (&'static str, &'static str),
+    shadows: bool,
+    by_pattern: [std::sync::OnceLock<wgpu::RenderPipeline>; 6],
+}
+
+impl ClothPipelines {
+    fn get(&self, dev: &wgpu::Device, pattern: super::Pattern) -> &wgpu::RenderPipeline {
+        self.by_pattern[pattern as usize].get_or_init(|| {
+            let constants = [("SHADOWS", self.shadows as u32 as f64), ("PATTERN", pattern as u32 as f64)];
+            build_pipeline(dev, &self.module, &self.layout, ("cloth render", self.entry.0, self.entry.1), MSAA, Some(COLOR_FORMAT), &constants)
+        })
+    }
+}
+
+/// The shadow pass: its pipeline, the atlas's side in tiles, and the particle grid's triangles
+/// (shadows are cast by the particle grid itself: the refined surface lies within the bias of it,
+/// and costs several times as much to draw).
 struct Shadow {
     pipeline: wgpu::RenderPipeline,
     per_row: u32,
+    indices: wgpu::Buffer,
+    index_count: u32,
 }
 
 /// The aux pass: its pipelines and atlas.
 struct Aux {
     cloth: wgpu::RenderPipeline,
-    table: wgpu::RenderPipeline,
     atlas: Atlas,
 }
 
 /// Renders cloths into RGB8 images (and, with `aux`, depth and flat-cloth coordinates).
 pub struct ClothRenderer {
-    cloth: wgpu::RenderPipeline,
-    table: wgpu::RenderPipeline,
+    cloth: ClothPipelines,
     /// Bindings of the colour and aux passes (looks, positions, shadow map), and of the shadow
     /// pass (looks, positions).
     layout: wgpu::BindGroupLayout,
     shadow_layout: wgpu::BindGroupLayout,
     looks: wgpu::Buffer,
+    /// Bytes from one cloth's look record to the next (the device's uniform offset alignment).
+    look_stride: u64,
     /// The triangles drawn: the particle grid's (flat), or the refined grid's (smooth).
     indices: wgpu::Buffer,
     index_count: u32,
@@ -231,15 +287,19 @@ impl ClothRenderer {
         }
         let atlas = Atlas::new(dev, "atlas", per_row * tile, MSAA, COLOR_FORMAT, 4);
         let per_atlas = (per_row * per_row) as u64;
+        // One look record per cloth, each at an offset the device can bind dynamically.
+        let look_size = std::mem::size_of::<LookGpu>() as u64;
+        let look_stride = look_size.next_multiple_of(ctx.limits.min_uniform_buffer_offset_alignment as u64);
         let looks = dev.create_buffer(&wgpu::BufferDescriptor {
             label: Some("render looks"),
-            size: per_atlas * std::mem::size_of::<LookGpu>() as u64,
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+            size: per_atlas * look_stride,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
         let entry = |binding: u32, visibility: wgpu::ShaderStages, ty: wgpu::BindingType| wgpu::BindGroupLayoutEntry { binding, visibility, ty, count: None };
         let storage = wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only: true }, has_dynamic_offset: false, min_binding_size: None };
-        let geometry = [entry(0, wgpu::ShaderStages::VERTEX_FRAGMENT, storage), entry(1, wgpu::ShaderStages::VERTEX, storage)];
+        let look = wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: true, min_binding_size: std::num::NonZeroU64::new(look_size) };
+        let geometry = [entry(0, wgpu::ShaderStages::VERTEX_FRAGMENT, look), entry(1, wgpu::ShaderStages::VERTEX, storage)];
         let shadow_layout = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("shadow layout"), entries: &geometry });
         let layout = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("render layout"),
@@ -257,36 +317,22 @@ impl ClothRenderer {
         let module = dev.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("cloth.wgsl"), source: wgpu::ShaderSource::Wgsl(source.into()) });
         let colour_pl = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("render"), bind_group_layouts: &[Some(&layout)], immediate_size: 0 });
         let shadow_pl = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("shadow"), bind_group_layouts: &[Some(&shadow_layout)], immediate_size: 0 });
-        // A pipeline drawing `vs` with `fs` into `target` (`None`: depth only, for the shadow map).
+        let shadows = smooth && settings.shadows;
         let pipeline = |label: &str, vs: &str, fs: &str, samples: u32, target: Option<wgpu::TextureFormat>| {
-            let targets = [target.map(|format| wgpu::ColorTargetState { format, blend: None, write_mask: wgpu::ColorWrites::ALL })];
-            dev.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some(label),
-                layout: Some(if target.is_some() { &colour_pl } else { &shadow_pl }),
-                vertex: wgpu::VertexState { module: &module, entry_point: Some(vs), compilation_options: Default::default(), buffers: &[] },
-                primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
-                depth_stencil: Some(wgpu::DepthStencilState {
-                    format: DEPTH_FORMAT,
-                    depth_write_enabled: Some(true),
-                    depth_compare: Some(wgpu::CompareFunction::Less),
-                    stencil: Default::default(),
-                    bias: Default::default(),
-                }),
-                multisample: wgpu::MultisampleState { count: samples, ..Default::default() },
-                fragment: target.map(|_| wgpu::FragmentState { module: &module, entry_point: Some(fs), compilation_options: Default::default(), targets: &targets }),
-                multiview_mask: None,
-                cache: None,
-            })
+            let layout = if target.is_some() { &colour_pl } else { &shadow_pl };
+            build_pipeline(dev, &module, layout, (label, vs, fs), samples, target, &[("SHADOWS", shadows as u32 as f64)])
         };
         let (vs, fs) = if smooth { ("vs_surface", "fs_smooth") } else { ("vs_cloth", "fs_flat") };
-        let cloth_pipeline = pipeline("cloth render", vs, fs, MSAA, Some(COLOR_FORMAT));
-        let table = pipeline("table render", "vs_table", "fs_table", MSAA, Some(COLOR_FORMAT));
+        let cloth_pipeline = ClothPipelines { module: module.clone(), layout: colour_pl.clone(), entry: (vs, fs), shadows, by_pattern: Default::default() };
         let aux = aux.then(|| Aux {
             cloth: pipeline("cloth aux render", vs, "fs_aux_cloth", 1, Some(AUX_FORMAT)),
-            table: pipeline("table aux render", "vs_table", "fs_aux_table", 1, Some(AUX_FORMAT)),
             atlas: Atlas::new(dev, "aux atlas", per_row * settings.size, 1, AUX_FORMAT, 16),
         });
-        let shadow = (smooth && settings.shadows).then(|| Shadow { pipeline: pipeline("shadow render", "vs_shadow", "", 1, None), per_row });
+        let shadow = shadows.then(|| {
+            let tris: Vec<u32> = cloth::triangles().into_iter().flatten().collect();
+            let indices = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("shadow triangles"), contents: bytemuck::cast_slice(&tris), usage: wgpu::BufferUsages::INDEX });
+            Shadow { pipeline: pipeline("shadow render", "vs_shadow", "", 1, None), per_row, indices, index_count: tris.len() as u32 }
+        });
         let shadow_side = shadow.as_ref().map_or(1, |s| s.per_row * SHADOW_TILE);
         let shadow_view = dev
             .create_texture(&wgpu::TextureDescriptor {
@@ -302,8 +348,8 @@ impl ClothRenderer {
             .create_view(&Default::default());
         let shadow_sampler = dev.create_sampler(&wgpu::SamplerDescriptor {
             label: Some("shadow sampler"),
-            mag_filter: wgpu::FilterMode::Linear,
-            min_filter: wgpu::FilterMode::Linear,
+            mag_filter: wgpu::FilterMode::Nearest,
+            min_filter: wgpu::FilterMode::Nearest,
             compare: Some(wgpu::CompareFunction::LessEqual),
             ..Default::default()
         });
@@ -311,10 +357,10 @@ impl ClothRenderer {
         let indices = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("cloth triangles"), contents: bytemuck::cast_slice(&tris), usage: wgpu::BufferUsages::INDEX });
         Ok(Self {
             cloth: cloth_pipeline,
-            table,
             layout,
             shadow_layout,
             looks,
+            look_stride,
             indices,
             index_count: tris.len() as u32,
             shadow,
@@ -377,9 +423,14 @@ impl ClothRenderer {
 
     fn render_atlas(&self, ctx: &GpuContext, positions: &wgpu::Buffer, page: &[(Item, u32)]) -> Result<Vec<Drawn>> {
         let shadow_per_row = self.shadow.as_ref().map_or(0, |s| s.per_row);
-        let records: Vec<LookGpu> = page.iter().map(|(it, slot)| it.look.gpu(it.instance as u32 * PARTICLES, self.settings.height_tint, *slot, shadow_per_row)).collect();
-        ctx.queue.write_buffer(&self.looks, 0, bytemuck::cast_slice(&records));
-        let geometry = [wgpu::BindGroupEntry { binding: 0, resource: self.looks.as_entire_binding() }, wgpu::BindGroupEntry { binding: 1, resource: positions.as_entire_binding() }];
+        let mut records = vec![0u8; page.len() * self.look_stride as usize];
+        for ((it, slot), at) in page.iter().zip(records.chunks_mut(self.look_stride as usize)) {
+            let r = it.look.gpu(it.instance as u32 * PARTICLES, self.settings.height_tint, *slot, shadow_per_row);
+            at[..std::mem::size_of::<LookGpu>()].copy_from_slice(bytemuck::bytes_of(&r));
+        }
+        ctx.queue.write_buffer(&self.looks, 0, &records);
+        let look = wgpu::BufferBinding { buffer: &self.looks, offset: 0, size: std::num::NonZeroU64::new(std::mem::size_of::<LookGpu>() as u64) };
+        let geometry = [wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::Buffer(look) }, wgpu::BindGroupEntry { binding: 1, resource: positions.as_entire_binding() }];
         let bind_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("render bind group"),
             layout: &self.layout,
@@ -390,35 +441,39 @@ impl ClothRenderer {
                 wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::Sampler(&self.shadow_sampler) },
             ],
         });
-        // The paper's plain table is the clear colour; any other table is drawn in every tile.
+        // The paper's plain table is the clear colour. Any other table is laid under the cloth on
+        // the CPU, at the saved size: the cloth is drawn over a transparent clear, so each resolved
+        // pixel's alpha is the cloth's coverage (a shaded table cost lavapipe more than the cloth).
         let t = self.settings.table_colour;
-        let draw_table = page.iter().any(|(it, _)| !it.look.plain_table() || it.look.table_colour != t);
+        let composite = page.iter().any(|(it, _)| !it.look.plain_table() || it.look.table_colour != t);
+        let clear = if composite { wgpu::Color::TRANSPARENT } else { wgpu::Color { r: t[0] as f64, g: t[1] as f64, b: t[2] as f64, a: 1.0 } };
         let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("render atlas") });
         if let Some(shadow) = &self.shadow {
             let group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("shadow bind group"), layout: &self.shadow_layout, entries: &geometry });
             self.shadow_pass(&mut enc, &group, shadow, page);
         }
-        self.pass(&mut enc, &bind_group, &self.atlas, wgpu::Color { r: t[0] as f64, g: t[1] as f64, b: t[2] as f64, a: 1.0 }, (&self.cloth, draw_table.then_some(&self.table)), page, self.settings.tile());
+        self.pass(&mut enc, &bind_group, &self.atlas, clear, &|it| self.cloth.get(&ctx.device, it.look.pattern), page, self.settings.tile());
         self.atlas.copy_out(&mut enc);
         if let Some(aux) = &self.aux {
-            self.pass(&mut enc, &bind_group, &aux.atlas, wgpu::Color::TRANSPARENT, (&aux.cloth, Some(&aux.table)), page, self.settings.size);
+            self.pass(&mut enc, &bind_group, &aux.atlas, wgpu::Color::TRANSPARENT, &|_| &aux.cloth, page, self.settings.size);
             aux.atlas.copy_out(&mut enc);
         }
         ctx.queue.submit([enc.finish()]);
-        let mut rgb: Vec<Vec<u8>> = self.read(ctx, &self.atlas, |data| page.iter().map(|&(_, slot)| self.extract_tile(data, slot)).collect())?;
+        let mut rgb: Vec<Vec<u8>> = self.read(ctx, &self.atlas, |data| page.iter().map(|(it, slot)| self.extract_tile(data, *slot, composite.then_some(it.look))).collect())?;
         for ((it, _), img) in page.iter().zip(&mut rgb) {
             add_sensor_noise(img, it.look.sensor_noise, it.look.noise_seed);
         }
         let aux = match &self.aux {
-            Some(aux) => self.read(ctx, &aux.atlas, |data| page.iter().map(|&(_, slot)| Some(self.extract_aux(&aux.atlas, data, slot))).collect())?,
+            Some(aux) => self.read(ctx, &aux.atlas, |data| page.iter().map(|(it, slot)| Some(self.extract_aux(&aux.atlas, data, *slot, &it.look.camera))).collect())?,
             None => vec![None; page.len()],
         };
         Ok(rgb.into_iter().zip(aux).map(|(rgb, aux)| Drawn { rgb, aux }).collect())
     }
 
-    /// Records one pass over the page into `atlas`: the table (when given), then each cloth.
+    /// Records one pass over the page into `atlas`: each cloth in its tile, with the pipeline
+    /// `cloth` gives for it.
     #[allow(clippy::too_many_arguments)]
-    fn pass(&self, enc: &mut wgpu::CommandEncoder, bind_group: &wgpu::BindGroup, atlas: &Atlas, clear: wgpu::Color, (cloth, table): (&wgpu::RenderPipeline, Option<&wgpu::RenderPipeline>), page: &[(Item, u32)], tile: u32) {
+    fn pass<'p>(&self, enc: &mut wgpu::CommandEncoder, bind_group: &wgpu::BindGroup, atlas: &Atlas, clear: wgpu::Color, cloth: &dyn Fn(&Item) -> &'p wgpu::RenderPipeline, page: &[(Item, u32)], tile: u32) {
         let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("cloth atlas"),
             color_attachments: &[Some(wgpu::RenderPassColorAttachment {
@@ -436,18 +491,13 @@ impl ClothRenderer {
             occlusion_query_set: None,
             multiview_mask: None,
         });
-        pass.set_bind_group(0, bind_group, &[]);
         pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
-        for (k, &(_, slot)) in page.iter().enumerate() {
+        for (k, (item, slot)) in page.iter().enumerate() {
             let (tx, ty) = (slot % self.per_row, slot / self.per_row);
             pass.set_viewport((tx * tile) as f32, (ty * tile) as f32, tile as f32, tile as f32, 0.0, 1.0);
-            let look = k as u32..k as u32 + 1;
-            if let Some(table) = table {
-                pass.set_pipeline(table);
-                pass.draw(0..6, look.clone());
-            }
-            pass.set_pipeline(cloth);
-            pass.draw_indexed(0..self.index_count, 0, look);
+            pass.set_pipeline(cloth(item));
+            pass.set_bind_group(0, bind_group, &[(k as u64 * self.look_stride) as u32]);
+            pass.draw_indexed(0..self.index_count, 0, 0..1);
         }
     }
 
@@ -466,12 +516,12 @@ impl ClothRenderer {
             multiview_mask: None,
         });
         pass.set_pipeline(&shadow.pipeline);
-        pass.set_bind_group(0, bind_group, &[]);
-        pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
+        pass.set_index_buffer(shadow.indices.slice(..), wgpu::IndexFormat::Uint32);
         for (k, &(_, slot)) in page.iter().enumerate() {
             let (tx, ty) = (slot % shadow.per_row, slot / shadow.per_row);
             pass.set_viewport((tx * SHADOW_TILE) as f32, (ty * SHADOW_TILE) as f32, SHADOW_TILE as f32, SHADOW_TILE as f32, 0.0, 1.0);
-            pass.draw_indexed(0..self.index_count, 0, k as u32..k as u32 + 1);
+            pass.set_bind_group(0, bind_group, &[(k as u64 * self.look_stride) as u32]);
+            pass.draw_indexed(0..shadow.index_count, 0, 0..1);
         }
     }
 
@@ -487,20 +537,28 @@ impl ClothRenderer {
         Ok(out)
     }
 
-    /// Cuts one tile out of the mapped aux atlas.
-    fn extract_aux(&self, atlas: &Atlas, data: &[u8], slot: u32) -> Vec<[f32; 4]> {
+    /// Cuts one tile out of the mapped aux atlas; where no cloth was drawn, the depth is the
+    /// table's along `camera`'s axis.
+    fn extract_aux(&self, atlas: &Atlas, data: &[u8], slot: u32, camera: &Camera) -> Vec<[f32; 4]> {
         let s = self.settings.size;
         let (x0, y0) = ((slot % self.per_row) * s, (slot / self.per_row) * s);
+        let table = camera.table_points(s);
         let mut out = Vec::with_capacity((s * s) as usize);
         for y in 0..s {
             let row = ((y0 + y) * atlas.padded_row) as usize + (x0 * 16) as usize;
-            out.extend(bytemuck::cast_slice::<u8, [f32; 4]>(&data[row..row + (s * 16) as usize]).iter().copied());
+            for (x, p) in bytemuck::cast_slice::<u8, [f32; 4]>(&data[row..row + (s * 16) as usize]).iter().enumerate() {
+                out.push(if p[3] > 0.0 { *p } else { [table(x as u32, y).1, 0.0, 0.0, 0.0] });
+            }
         }
         out
     }
 
-    /// Cuts one tile out of the mapped atlas and box-filters it to `size²` RGB8.
-    fn extract_tile(&self, data: &[u8], slot: u32) -> Vec<u8> {
+    /// Cuts one tile out of the mapped atlas and box-filters it to `size²` RGB8; with a `look`, the
+    /// tile's alpha is the cloth's coverage and its table goes under it.
+    fn extract_tile(&self, data: &[u8], slot: u32, look: Option<&Look>) -> Vec<u8> {
+        if let Some(look) = look {
+            return self.composite_tile(data, slot, look);
+        }
         let (s, k) = (self.settings.size, self.settings.supersample);
         let tile = s * k;
         let (x0, y0) = ((slot % self.per_row) * tile, (slot / self.per_row) * tile);
@@ -522,6 +580,38 @@ impl ClothRenderer {
                 let o = ((y * s + x) * 3) as usize;
                 for c in 0..3 {
                     img[o + c] = ((acc[c] + norm / 2) / norm) as u8;
+                }
+            }
+        }
+        img
+    }
+
+    /// [`Self::extract_tile`] over `look`'s table: premultiplied cloth plus (1 − coverage) × table.
+    fn composite_tile(&self, data: &[u8], slot: u32, look: &Look) -> Vec<u8> {
+        let (s, k) = (self.settings.size, self.settings.supersample);
+        let tile = s * k;
+        let (x0, y0) = ((slot % self.per_row) * tile, (slot / self.per_row) * tile);
+        let padded_row = self.atlas.padded_row;
+        let table = look.camera.table_points(s);
+        let norm = (k * k) as f32;
+        let mut img = vec![0u8; (s * s * 3) as usize];
+        for y in 0..s {
+            for x in 0..s {
+                let mut acc = [0u32; 4];
+                for dy in 0..k {
+                    let row = ((y0 + y * k + dy) * padded_row) as usize;
+                    for dx in 0..k {
+                        let at = row + ((x0 + x * k + dx) * 4) as usize;
+                        for c in 0..4 {
+                            acc[c] += data[at + c] as u32;
+                        }
+                    }
+                }
+                let uncovered = 1.0 - acc[3] as f32 / (255.0 * norm);
+                let under = if uncovered > 0.0 { look.table_at(table(x, y).0) } else { [0.0; 3] };
+                let o = ((y * s + x) * 3) as usize;
+                for c in 0..3 {
+                    img[o + c] = (acc[c] as f32 / norm + uncovered * 255.0 * under[c]).round().clamp(0.0, 255.0) as u8;
                 }
             }
         }

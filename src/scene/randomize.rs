@@ -55,7 +55,8 @@ pub struct RandomizeConfig {
     /// Light intensity (1 = the paper preset's) and share of ambient light (0..1).
     pub light_intensity: [f32; 2],
     pub ambient: [f32; 2],
-    /// Standard deviation of Gaussian sensor noise added to each channel, 0..1 of full scale.
+    /// Standard deviation of Gaussian sensor noise added to each channel, 0..1 of full scale (off
+    /// by default: noisy PNGs take three times as long to encode).
     pub sensor_noise: [f32; 2],
     /// Camera height above the table, m.
     pub camera_height: [f32; 2],
@@ -94,7 +95,7 @@ impl Default for RandomizeConfig {
             light_elevation_deg: [40.0, 85.0],
             light_intensity: [0.75, 1.15],
             ambient: [0.15, 0.4],
-            sensor_noise: [0.0, 0.015],
+            sensor_noise: [0.0, 0.0],
             camera_height: [0.4, 0.6],
             camera_tilt_deg: [0.0, 25.0],
             camera_yaw_deg: [0.0, 360.0],
