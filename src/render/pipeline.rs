@@ -3,16 +3,16 @@
 //! tiles are box-filtered down on the CPU. With `aux`, a second atlas at the saved size holds
 //! each pixel's depth and flat-cloth coordinates (the depth, mask and uv outputs).
 
+use super::atlas::Atlas;
 use super::look::{add_sensor_noise, Look, LookGpu};
-use super::Camera;
+use super::{Camera, RenderSettings, Shading};
 use crate::cloth::{self, PARTICLES};
 use crate::gpu::GpuContext;
 use crate::{Error, Result};
-use serde::{Deserialize, Serialize};
 use wgpu::util::DeviceExt;
 
 const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
-const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+pub(super) const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 const AUX_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Float;
 const MSAA: u32 = 4;
 /// Side of one cloth's tile of the shadow atlas, px (0.86 mm a texel over the light's 22 cm).
@@ -20,91 +20,6 @@ const SHADOW_TILE: u32 = 256;
 /// Depth offset of the shadow test, in the shadow map's 0..1 depth (2 mm of its 0.4 m): more than a
 /// filtered texel's slope on a table lit from 40°, less than a fold's layers (3 mm) apart.
 const SHADOW_BIAS: f32 = 0.005;
-
-/// How the cloth's surface is lit.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "lowercase")]
-pub enum Shading {
-    /// One normal per triangle (screen-space derivatives): the paper preset's images, bit for bit.
-    #[default]
-    Flat,
-    /// Normals from the particle grid, interpolated across each triangle: folds read as curves.
-    Smooth,
-}
-
-/// How images are made.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct RenderSettings {
-    /// Side of the saved image, px.
-    pub size: u32,
-    /// Each image is drawn at `size × supersample` and box-filtered down (the reference captured
-    /// 1000² and downsampled to 256²; on top of this every draw uses 4× MSAA).
-    pub supersample: u32,
-    /// Table colour, linear RGB 0..1.
-    pub table_colour: [f32; 3],
-    /// Cloth colour, linear RGB 0..1.
-    pub cloth_colour: [f32; 3],
-    /// Direction towards the light (normalised on use).
-    pub light_direction: [f32; 3],
-    /// Share of ambient light, 0..1.
-    pub ambient: f32,
-    /// Brightening per metre above the table (a flap on the cloth is a little brighter).
-    pub height_tint: f32,
-    /// Flat (the paper preset's default) or smooth.
-    pub shading: Shading,
-    /// Smooth shading only: vertices a grid cell of the refined surface along each side (1: the
-    /// particle grid itself), and whether the key light casts shadows.
-    pub subdivision: u32,
-    pub shadows: bool,
-    pub camera: Camera,
-}
-
-impl Default for RenderSettings {
-    fn default() -> Self {
-        Self {
-            size: 256,
-            supersample: 2,
-            table_colour: [0.30, 0.32, 0.36],
-            cloth_colour: [0.92, 0.88, 0.80],
-            light_direction: [-0.45, 0.35, 1.0],
-            ambient: 0.25,
-            height_tint: 40.0,
-            shading: Shading::Flat,
-            subdivision: 2,
-            shadows: true,
-            camera: Camera::default(),
-        }
-    }
-}
-
-impl RenderSettings {
-    pub fn validate(&self) -> Result<()> {
-        let bad = |w: &str| Err(Error::InvalidParameter(w.to_string()));
-        if !(16..=4096).contains(&self.size) {
-            return bad("image size must be within 16..4096 px");
-        }
-        if !(1..=8).contains(&self.supersample) || self.size * self.supersample > 8192 {
-            return bad("supersample must be within 1..8 and size × supersample at most 8192");
-        }
-        let all = self.table_colour.iter().chain(&self.cloth_colour).chain(&self.light_direction);
-        if all.clone().any(|c| !c.is_finite()) || !(0.0..=1.0).contains(&self.ambient) || !self.height_tint.is_finite() {
-            return bad("render colours, light and ambient must be finite (ambient within 0..1)");
-        }
-        if self.light_direction.iter().all(|c| *c == 0.0) {
-            return bad("light_direction must not be zero");
-        }
-        if !(1..=8).contains(&self.subdivision) {
-            return bad("render.subdivision must be within 1..8");
-        }
-        self.camera.validate()
-    }
-
-    /// Side of one rendered tile before downsampling, px.
-    pub fn tile(&self) -> u32 {
-        self.size * self.supersample
-    }
-}
 
 /// One cloth to draw: its instance in the position buffer, its sample id (which fixes its atlas
 /// slot) and its look.
@@ -121,56 +36,6 @@ pub struct Item<'a> {
 pub struct Drawn {
     pub rgb: Vec<u8>,
     pub aux: Option<Vec<[f32; 4]>>,
-}
-
-/// An atlas of tiles: its texture(s) and read-back buffer.
-struct Atlas {
-    target: wgpu::TextureView,
-    resolve: Option<wgpu::TextureView>,
-    depth: wgpu::TextureView,
-    texture: wgpu::Texture,
-    readback: wgpu::Buffer,
-    padded_row: u32,
-    side: u32,
-}
-
-impl Atlas {
-    fn new(dev: &wgpu::Device, label: &str, side: u32, samples: u32, format: wgpu::TextureFormat, texel: u32) -> Self {
-        let extent = wgpu::Extent3d { width: side, height: side, depth_or_array_layers: 1 };
-        let texture = |label: String, samples: u32, format: wgpu::TextureFormat, usage: wgpu::TextureUsages| {
-            dev.create_texture(&wgpu::TextureDescriptor {
-                label: Some(&label),
-                size: extent,
-                mip_level_count: 1,
-                sample_count: samples,
-                dimension: wgpu::TextureDimension::D2,
-                format,
-                usage,
-                view_formats: &[],
-            })
-        };
-        let copy = wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC;
-        let resolved = texture(label.to_string(), 1, format, copy);
-        let target = if samples > 1 { texture(format!("{label} (MSAA)"), samples, format, wgpu::TextureUsages::RENDER_ATTACHMENT).create_view(&Default::default()) } else { resolved.create_view(&Default::default()) };
-        let resolve = (samples > 1).then(|| resolved.create_view(&Default::default()));
-        let depth = texture(format!("{label} depth"), samples, DEPTH_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT).create_view(&Default::default());
-        let padded_row = (side * texel).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
-        let readback = dev.create_buffer(&wgpu::BufferDescriptor {
-            label: Some(&format!("{label} read-back")),
-            size: padded_row as u64 * side as u64,
-            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
-            mapped_at_creation: false,
-        });
-        Self { target, resolve, depth, texture: resolved, readback, padded_row, side }
-    }
-
-    fn copy_out(&self, enc: &mut wgpu::CommandEncoder) {
-        enc.copy_texture_to_buffer(
-            wgpu::TexelCopyTextureInfo { texture: &self.texture, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
-            wgpu::TexelCopyBufferInfo { buffer: &self.readback, layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(self.padded_row), rows_per_image: None } },
-            wgpu::Extent3d { width: self.side, height: self.side, depth_or_array_layers: 1 },
-        );
-    }
 }
 
 /// A pipeline drawing `vs` with `fs` into `target` (`None`: depth only, for the shadow map), with
@@ -554,49 +419,19 @@ impl ClothRenderer {
     }
 
     /// Cuts one tile out of the mapped atlas and box-filters it to `size²` RGB8; with a `look`, the
-    /// tile's alpha is the cloth's coverage and its table goes under it.
+    /// tile's alpha is the cloth's coverage and its table goes under it (premultiplied cloth plus
+    /// (1 − coverage) × table).
     fn extract_tile(&self, data: &[u8], slot: u32, look: Option<&Look>) -> Vec<u8> {
-        if let Some(look) = look {
-            return self.composite_tile(data, slot, look);
-        }
         let (s, k) = (self.settings.size, self.settings.supersample);
         let tile = s * k;
         let (x0, y0) = ((slot % self.per_row) * tile, (slot / self.per_row) * tile);
         let padded_row = self.atlas.padded_row;
-        let mut img = vec![0u8; (s * s * 3) as usize];
+        let table = look.map(|l| (l, l.camera.table_points(s)));
         let norm = k * k;
-        for y in 0..s {
-            for x in 0..s {
-                let mut acc = [0u32; 3];
-                for dy in 0..k {
-                    let row = ((y0 + y * k + dy) * padded_row) as usize;
-                    for dx in 0..k {
-                        let at = row + ((x0 + x * k + dx) * 4) as usize;
-                        for c in 0..3 {
-                            acc[c] += data[at + c] as u32;
-                        }
-                    }
-                }
-                let o = ((y * s + x) * 3) as usize;
-                for c in 0..3 {
-                    img[o + c] = ((acc[c] + norm / 2) / norm) as u8;
-                }
-            }
-        }
-        img
-    }
-
-    /// [`Self::extract_tile`] over `look`'s table: premultiplied cloth plus (1 − coverage) × table.
-    fn composite_tile(&self, data: &[u8], slot: u32, look: &Look) -> Vec<u8> {
-        let (s, k) = (self.settings.size, self.settings.supersample);
-        let tile = s * k;
-        let (x0, y0) = ((slot % self.per_row) * tile, (slot / self.per_row) * tile);
-        let padded_row = self.atlas.padded_row;
-        let table = look.camera.table_points(s);
-        let norm = (k * k) as f32;
         let mut img = vec![0u8; (s * s * 3) as usize];
         for y in 0..s {
             for x in 0..s {
+                // The k × k block's RGBA sums.
                 let mut acc = [0u32; 4];
                 for dy in 0..k {
                     let row = ((y0 + y * k + dy) * padded_row) as usize;
@@ -607,11 +442,20 @@ impl ClothRenderer {
                         }
                     }
                 }
-                let uncovered = 1.0 - acc[3] as f32 / (255.0 * norm);
-                let under = if uncovered > 0.0 { look.table_at(table(x, y).0) } else { [0.0; 3] };
                 let o = ((y * s + x) * 3) as usize;
-                for c in 0..3 {
-                    img[o + c] = (acc[c] as f32 / norm + uncovered * 255.0 * under[c]).round().clamp(0.0, 255.0) as u8;
+                match &table {
+                    None => {
+                        for c in 0..3 {
+                            img[o + c] = ((acc[c] + norm / 2) / norm) as u8;
+                        }
+                    }
+                    Some((look, points)) => {
+                        let uncovered = 1.0 - acc[3] as f32 / (255 * norm) as f32;
+                        let under = if uncovered > 0.0 { look.table_at(points(x, y).0) } else { [0.0; 3] };
+                        for c in 0..3 {
+                            img[o + c] = (acc[c] as f32 / norm as f32 + uncovered * 255.0 * under[c]).round().clamp(0.0, 255.0) as u8;
+                        }
+                    }
                 }
             }
         }
