@@ -21,9 +21,8 @@ fn the_oracle_smooths_and_doing_nothing_does_not() {
     let r = eval::smooth(&ctx, None, &data, &out, 2, None, Stepper::Gpu, &mut |_| {}).unwrap();
     assert_eq!(r.policies[0].mean_coverage.len(), 3, "before, after step 1, after step 2");
     assert_eq!(r.replay_identical, 8, "every re-simulated cloth renders to its dataset image");
-    let oracle = &r.policies[0];
-    let nothing = &r.policies[1];
-    assert_eq!(format!("{:?}", oracle.policy), "Oracle");
+    let by = |name: &str| r.policies.iter().find(|p| format!("{:?}", p.policy) == name).unwrap();
+    let (oracle, supervisor, nothing) = (by("Oracle"), by("Supervisor"), by("Nothing"));
     assert!(nothing.mean_coverage.iter().all(|c| *c == nothing.mean_coverage[0]), "doing nothing leaves coverage where it was");
     // Where the labels show the corner (the others sprang back flat after a short push), the
     // oracle's motion restores the cloth.
@@ -33,6 +32,10 @@ fn the_oracle_smooths_and_doing_nothing_does_not() {
     assert!(ok.mean_coverage_after > 0.95, "the oracle restores coverage close to 1: {ok:?} {:?}", oracle.per_sample);
     assert!(oracle.mean_corner_error_mm[2] < 0.5 * oracle.mean_corner_error_mm[0], "{:?}", oracle.mean_corner_error_mm);
     assert_eq!(nothing.push_held.mean_coverage_after, ok.mean_coverage_before);
+    // The supervisor, reading only the simulator's state, smooths too.
+    let last = supervisor.mean_coverage.len() - 1;
+    assert!(supervisor.mean_coverage[last] > supervisor.mean_coverage[0] + 0.25 * (1.0 - supervisor.mean_coverage[0]), "{:?}", supervisor.mean_coverage);
+    assert!(supervisor.mean_corner_error_mm[last] < 0.5 * supervisor.mean_corner_error_mm[0], "{:?}", supervisor.mean_corner_error_mm);
     // smooth.json says what the per-sample numbers say.
     let json: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("smooth.json")).unwrap()).unwrap();
     for p in json["policies"].as_array().unwrap() {
@@ -44,6 +47,8 @@ fn the_oracle_smooths_and_doing_nothing_does_not() {
         assert!((cov[cov.len() - 1].as_f64().unwrap() - mean_after).abs() < 1e-5);
         let success = per.iter().filter(|s| s[2].as_f64().unwrap() >= 0.95).count() as f64 / per.len() as f64;
         assert!((p["success_rate"].as_f64().unwrap() - success).abs() < 1e-6);
+        let gym = per.iter().filter(|s| s[2].as_f64().unwrap() >= 0.92).count() as f64 / per.len() as f64;
+        assert!((p["success_rate_092"].as_f64().unwrap() - gym).abs() < 1e-6);
     }
     assert!(out.join("smooth_sheet.png").exists() && out.join("smooth.md").exists());
     // The flat cloth's coverage is 1 (the definition's fixed point).

@@ -5,6 +5,7 @@
 pub mod coverage;
 pub mod report;
 pub mod smooth;
+pub mod supervisor;
 pub mod table;
 
 use crate::dataset::DatasetDir;
@@ -58,7 +59,7 @@ pub fn smooth(ctx: &GpuContext, predictor: Option<&Predictor>, test_dir: &Path, 
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
     let smoother = Smoother::new(ctx, &test, stepper)?;
     let n = test.samples.len() as u64;
-    let order: Vec<Policy> = if predictor.is_some() { vec![Policy::Model, Policy::Oracle, Policy::Nothing] } else { vec![Policy::Oracle, Policy::Nothing] };
+    let order: Vec<Policy> = if predictor.is_some() { vec![Policy::Model, Policy::Oracle, Policy::Supervisor, Policy::Nothing] } else { vec![Policy::Oracle, Policy::Supervisor, Policy::Nothing] };
     let episodes = 1 + (order.len() as u64 - 1) * steps as u64;
     let total = n * episodes;
     let mut episodes_done = 0u64;
@@ -94,8 +95,15 @@ pub fn smooth(ctx: &GpuContext, predictor: Option<&Predictor>, test_dir: &Path, 
             let what = format!("{policy:?}: step {}/{steps}", step + 1);
             let now = states.last().expect("a state");
             let motions = smoother.motions(policy, step, now, &mut model)?;
-            let next = smoother.act(now, &motions, &mut |f| report(episodes_done, f, &what, progress))?;
+            let mut next = smoother.act(now, &motions, &mut |f| report(episodes_done, f, &what, progress))?;
             episodes_done += 1;
+            // A cloth already smoothed is left as it was.
+            for k in (0..ids.len()).filter(|&k| coverage::coverage(now.cloth(k)) >= smooth::SUCCESS_COVERAGE) {
+                let np = crate::cloth::PARTICLES as usize;
+                next.positions[k * np..(k + 1) * np].copy_from_slice(now.cloth(k));
+                next.states[k] = now.states[k];
+                next.images[k] = now.images[k].clone();
+            }
             states.push(next);
         }
         policies.push(PolicyReport::from_states(policy, &ids, &push_held, &smoother.pushes(), &states));
@@ -121,11 +129,11 @@ fn smooth_markdown(r: &SmoothReport, finals: &[(Policy, Episode)]) -> String {
         "# Closed-loop smoothing: {} test cloths, {} step(s)\n\n{} of {} re-simulated cloths rendered to exactly their dataset image.\n\n",
         r.samples, r.steps, r.replay_identical, r.samples
     );
-    md.push_str("| policy | coverage before | coverage after | corner error before (mm) | after (mm) | normalised improvement | success (coverage ≥ 0.95) | pushes that held: coverage after | success |\n|---|---|---|---|---|---|---|---|---|\n");
+    md.push_str("| policy | coverage before | coverage after | corner error before (mm) | after (mm) | normalised improvement | success (coverage ≥ 0.95) | at ≥ 0.92 | pushes that held: coverage after | success |\n|---|---|---|---|---|---|---|---|---|---|\n");
     for p in &r.policies {
         let last = p.mean_coverage.len() - 1;
         md.push_str(&format!(
-            "| {:?} | {:.3} | {:.3} | {:.1} | {:.1} | {:.2} (over {}) | {:.0}% | {:.3} (of {}) | {:.0}% |\n",
+            "| {:?} | {:.3} | {:.3} | {:.1} | {:.1} | {:.2} (over {}) | {:.0}% | {:.0}% | {:.3} (of {}) | {:.0}% |\n",
             p.policy,
             p.mean_coverage[0],
             p.mean_coverage[last],
@@ -134,6 +142,7 @@ fn smooth_markdown(r: &SmoothReport, finals: &[(Policy, Episode)]) -> String {
             p.mean_improvement,
             p.crumpled,
             100.0 * p.success_rate,
+            100.0 * p.success_rate_092,
             p.push_held.mean_coverage_after,
             p.push_held.samples,
             100.0 * p.push_held.success_rate

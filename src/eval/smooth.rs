@@ -19,8 +19,10 @@ use serde::Serialize;
 /// Maps images (HWC RGB8) to predicted `[grab_u, grab_v, drop_u, drop_v]` in pixels.
 pub type ImagePolicy<'a> = dyn FnMut(&[Vec<u8>]) -> Result<Vec<[f32; 4]>> + 'a;
 
-/// A cloth counts as smoothed at this coverage or more.
+/// A cloth counts as smoothed at this coverage or more; it is not acted on again.
 pub const SUCCESS_COVERAGE: f32 = 0.95;
+/// gym-cloth's threshold, reported beside it.
+pub const SUCCESS_COVERAGE_GYM_CLOTH: f32 = 0.92;
 
 /// Who chooses the motion.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -31,6 +33,9 @@ pub enum Policy {
     /// The true labels at the first step; later, the corner particle's true position and its
     /// place in the flat cloth.
     Oracle,
+    /// The algorithmic supervisor ([`super::supervisor`]): from the simulator's state, the
+    /// visible material farthest from its place, dragged there.
+    Supervisor,
     /// No motion.
     Nothing,
 }
@@ -123,6 +128,7 @@ impl<'a> Smoother<'a> {
                     [q.x, q.y, push.anchor[0], push.anchor[1]]
                 })
                 .collect(),
+            Policy::Supervisor => (0..self.test.samples.len()).map(|k| super::supervisor::action(state.cloth(k))).collect(),
             Policy::Nothing => Vec::new(),
         })
     }
@@ -173,8 +179,9 @@ pub struct PolicyReport {
     pub mean_corner_error_mm: Vec<f32>,
     /// Mean normalised improvement after the last step.
     pub mean_improvement: f32,
-    /// Share of cloths at coverage ≥ 0.95 after the last step.
+    /// Share of cloths at coverage ≥ 0.95 after the last step, and at ≥ 0.92.
     pub success_rate: f32,
+    pub success_rate_092: f32,
     /// Per sample: (id, coverage before, coverage after the last step).
     pub per_sample: Vec<(u64, f32, f32)>,
 }
@@ -185,8 +192,15 @@ impl std::fmt::Display for PolicyReport {
         let last = self.mean_coverage.len() - 1;
         write!(
             f,
-            "{:>8?}: coverage {:.3} -> {:.3}, corner error {:.1} -> {:.1} mm, improvement {:.2}, success {:.0}%",
-            self.policy, self.mean_coverage[0], self.mean_coverage[last], self.mean_corner_error_mm[0], self.mean_corner_error_mm[last], self.mean_improvement, 100.0 * self.success_rate
+            "{:>10?}: coverage {:.3} -> {:.3}, corner error {:.1} -> {:.1} mm, improvement {:.2}, success {:.0}% (at 0.92: {:.0}%)",
+            self.policy,
+            self.mean_coverage[0],
+            self.mean_coverage[last],
+            self.mean_corner_error_mm[0],
+            self.mean_corner_error_mm[last],
+            self.mean_improvement,
+            100.0 * self.success_rate,
+            100.0 * self.success_rate_092
         )
     }
 }
@@ -216,6 +230,7 @@ impl PolicyReport {
             mean_corner_error_mm: corner,
             mean_improvement: mean(&improvement),
             success_rate: last.iter().filter(|c| **c >= SUCCESS_COVERAGE).count() as f32 / n.max(1) as f32,
+            success_rate_092: last.iter().filter(|c| **c >= SUCCESS_COVERAGE_GYM_CLOTH).count() as f32 / n.max(1) as f32,
             per_sample: ids.iter().zip(first.iter().zip(last)).map(|(id, (a, b))| (*id, *a, *b)).collect(),
         }
     }

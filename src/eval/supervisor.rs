@@ -1,0 +1,112 @@
+//! The algorithmic supervisor: a pick-and-place action for any cloth, read from the simulator's
+//! state. It fits where the flat cloth would lie given where the cloth now is (the rigid motion
+//! of the rest grid that best matches the particles), then drags the visible top-layer material
+//! farthest from its place in that fit to that place.
+
+use crate::cloth::{self, GRID_N};
+use glam::Vec2;
+
+/// Side of the height-map cells that decide which particles are on top, m.
+const TOP_CELL: f32 = 0.002;
+/// A particle this close below the highest one of its cell counts as on top (the same layer), m.
+const TOP_SLACK: f32 = 0.001;
+/// Below this distance from its place a cloth is left alone (grab = drop), m.
+pub const SETTLED_ENOUGH: f32 = 0.002;
+
+/// The rigid motion (rotation about the rest grid's centroid, then translation) that best maps the
+/// rest positions of `weights > 0` particles onto their current xy (2-D Kabsch), as a function
+/// from rest xy to fitted xy.
+fn rigid_fit(cloth_now: &[[f32; 4]], weights: &[f32]) -> impl Fn(Vec2) -> Vec2 {
+    let rest: Vec<Vec2> = (0..cloth_now.len() as u32).map(|p| Vec2::from(cloth::rest_xy(p % GRID_N, p / GRID_N))).collect();
+    let now: Vec<Vec2> = cloth_now.iter().map(|q| Vec2::new(q[0], q[1])).collect();
+    let total: f32 = weights.iter().sum::<f32>().max(1e-9);
+    let mean = |v: &[Vec2]| v.iter().zip(weights).map(|(p, w)| *p * *w).sum::<Vec2>() / total;
+    let (r0, c0) = (mean(&rest), mean(&now));
+    let (mut cos, mut sin) = (0.0, 0.0);
+    for ((r, c), w) in rest.iter().zip(&now).zip(weights) {
+        let (a, b) = (*r - r0, *c - c0);
+        cos += w * a.dot(b);
+        sin += w * a.perp_dot(b);
+    }
+    let angle = sin.atan2(cos);
+    let rot = Vec2::from_angle(angle);
+    move |r: Vec2| c0 + rot.rotate(r - r0)
+}
+
+/// Which particles are on top where they lie (no other layer above them in their 2 mm cell).
+pub fn on_top(cloth_now: &[[f32; 4]]) -> Vec<bool> {
+    let cell = |q: &[f32; 4]| ((q[0] / TOP_CELL).floor() as i64, (q[1] / TOP_CELL).floor() as i64);
+    let mut highest = std::collections::HashMap::new();
+    for q in cloth_now {
+        let h = highest.entry(cell(q)).or_insert(f32::MIN);
+        *h = f32::max(*h, q[2]);
+    }
+    cloth_now.iter().map(|q| q[2] >= highest[&cell(q)] - TOP_SLACK).collect()
+}
+
+/// The supervisor's action for one cloth: `[grab_x, grab_y, drop_x, drop_y]`, m (grab = drop when
+/// every visible particle lies within [`SETTLED_ENOUGH`] of its place).
+pub fn action(cloth_now: &[[f32; 4]]) -> [f32; 4] {
+    // Fit on every particle, then again on the 80 % that fit best, so a fold does not drag the fit.
+    let all = vec![1.0; cloth_now.len()];
+    let fit = rigid_fit(cloth_now, &all);
+    let residual = |fit: &dyn Fn(Vec2) -> Vec2, p: usize| (Vec2::new(cloth_now[p][0], cloth_now[p][1]) - fit(Vec2::from(cloth::rest_xy(p as u32 % GRID_N, p as u32 / GRID_N)))).length();
+    let mut r: Vec<f32> = (0..cloth_now.len()).map(|p| residual(&fit, p)).collect();
+    let mut sorted = r.clone();
+    sorted.sort_by(f32::total_cmp);
+    let cut = sorted[(sorted.len() * 8) / 10];
+    let weights: Vec<f32> = r.iter().map(|&x| if x <= cut { 1.0 } else { 0.0 }).collect();
+    let fit = rigid_fit(cloth_now, &weights);
+    r = (0..cloth_now.len()).map(|p| residual(&fit, p)).collect();
+    let top = on_top(cloth_now);
+    let far = (0..cloth_now.len()).filter(|&p| top[p]).max_by(|&a, &b| r[a].total_cmp(&r[b]));
+    match far {
+        Some(p) if r[p] > SETTLED_ENOUGH => {
+            let target = fit(Vec2::from(cloth::rest_xy(p as u32 % GRID_N, p as u32 / GRID_N)));
+            [cloth_now[p][0], cloth_now[p][1], target.x, target.y]
+        }
+        _ => {
+            let c = cloth_now[0];
+            [c[0], c[1], c[0], c[1]]
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn flat(moved: impl Fn(Vec2) -> Vec2) -> Vec<[f32; 4]> {
+        (0..cloth::PARTICLES).map(|p| moved(Vec2::from(cloth::rest_xy(p % GRID_N, p / GRID_N))).extend(0.0005).extend(1.0).to_array()).collect()
+    }
+
+    #[test]
+    fn a_flat_cloth_anywhere_is_left_alone() {
+        let rot = Vec2::from_angle(0.4);
+        let x = flat(|r| rot.rotate(r) + Vec2::new(0.01, -0.02));
+        let a = action(&x);
+        assert_eq!([a[0], a[1]], [a[2], a[3]], "{a:?}");
+    }
+
+    /// A corner folded over onto the cloth: the supervisor grabs the folded corner material (on
+    /// top) and drops it where that material lies in the flat cloth.
+    #[test]
+    fn a_folded_corner_is_dragged_back_to_its_place() {
+        let mut x = flat(|r| r);
+        let [cx, cy] = cloth::corner_xy();
+        // Fold the corner triangle i + j < 6 over the line i + j = 6 (3 mm up).
+        for j in 0..6 {
+            for i in 0..6 - j {
+                let p = cloth::particle_index(i, j) as usize;
+                let (fi, fj) = (6 - j, 6 - i);
+                let [fx, fy] = cloth::rest_xy(fi, fj);
+                x[p] = [fx, fy, 0.0035, 1.0];
+            }
+        }
+        let a = action(&x);
+        let corner = cloth::particle_index(0, 0) as usize;
+        assert!((a[0] - x[corner][0]).abs() < 0.0045 && (a[1] - x[corner][1]).abs() < 0.0045, "grabs the folded corner: {a:?}");
+        assert!((a[2] - cx).abs() < 0.003 && (a[3] - cy).abs() < 0.003, "drops it at its place: {a:?}");
+        assert!(on_top(&x)[corner] && !on_top(&x)[cloth::particle_index(6, 6) as usize], "the flap is on top");
+    }
+}
