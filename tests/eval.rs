@@ -50,7 +50,7 @@ fn the_oracle_smooths_and_doing_nothing_does_not() {
         let gym = per.iter().filter(|s| s[2].as_f64().unwrap() >= 0.92).count() as f64 / per.len() as f64;
         assert!((p["success_rate_092"].as_f64().unwrap() - gym).abs() < 1e-6);
     }
-    assert!(out.join("smooth_sheet.png").exists() && out.join("smooth.md").exists());
+    assert!(out.join("smooth_sheet.png").exists() && out.join("smooth.md").exists() && out.join("coverage.png").exists());
     // The flat cloth's coverage is 1 (the definition's fixed point).
     let flat = cloth_gpu::sim::initial_positions(&spec.config.sim.reference_batch(3, 0..1).1[0]);
     assert!((coverage(&flat) - 1.0).abs() < 1e-3);

@@ -120,6 +120,17 @@ pub fn smooth(ctx: &GpuContext, predictor: Option<&Predictor>, test_dir: &Path, 
         }
     }
     crate::plot::tile(&tiles, cols).save(&out.join("smooth_sheet.png"))?;
+    // Mean coverage after each step, a line per policy.
+    let colours = [crate::plot::BLUE, crate::plot::ORANGE, crate::plot::GREEN, crate::plot::GREY];
+    let names: Vec<String> = report.policies.iter().map(|p| format!("{:?}", p.policy)).collect();
+    let series: Vec<crate::plot::Series> = report
+        .policies
+        .iter()
+        .zip(&names)
+        .zip(colours.iter().cycle())
+        .map(|((p, name), c)| (name.as_str(), p.mean_coverage.iter().enumerate().map(|(k, v)| (k as f32, *v)).collect(), *c))
+        .collect();
+    crate::plot::line_chart("Mean coverage after each step", "step", "coverage", &series, false).save(&out.join("coverage.png"))?;
     write_atomic(&out.join("smooth.md"), smooth_markdown(&report, &finals).as_bytes())?;
     Ok(report)
 }
@@ -151,5 +162,6 @@ fn smooth_markdown(r: &SmoothReport, finals: &[(Policy, Episode)]) -> String {
     md.push_str("\nCoverage: area of the cloth seen from above over the flat cloth's area. Normalised improvement (cov − cov₀)/(1 − cov₀), averaged over the cloths with cov₀ ≤ 0.98. *Pushes that held*: cloths whose corner ended within 1 cm of where the push should have left it; the others (mostly short pushes) sprang back after the push. The labels follow the pressed material either way.\n");
     let rows: Vec<String> = finals.iter().filter(|f| f.0 != Policy::Nothing).map(|f| format!("{:?}", f.0)).collect();
     md.push_str(&format!("\n![before and after](smooth_sheet.png)\n\nRows: before, then after {}.\n", rows.join(", then after ")));
+    md.push_str("\n![mean coverage after each step](coverage.png)\n");
     md
 }
