@@ -83,13 +83,8 @@ impl Config {
         self.sim.validate()?;
         self.render.validate()?;
         self.randomize.validate()?;
-        let side = crate::scene::randomize::VIEW_MARGIN * crate::cloth::SIZE;
-        if self.preset == Preset::Paper && self.render.camera.view_width < side {
-            return Err(Error::InvalidParameter(format!(
-                "render.camera.view_width: {} m is narrower than the cloth ({} m side) with its margin ({side:.3} m): the camera would not see the whole cloth",
-                self.render.camera.view_width,
-                crate::cloth::SIZE
-            )));
+        if self.preset == Preset::Paper {
+            crate::scene::randomize::check_view_width("render.camera.view_width", self.render.camera.view_width)?;
         }
         Ok(())
     }

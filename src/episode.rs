@@ -132,13 +132,19 @@ impl<'a> Stage<'a> {
         params: &[InstanceParams],
         start: Option<&[[f32; 4]]>,
         ids: &[u64],
-        looks: Option<&[Look]>,
+        looks: Option<&[&Look]>,
         limit: Option<u32>,
         progress: &mut dyn FnMut(usize, ChunkProgress),
     ) -> Result<Episode> {
         let np = PARTICLES as usize;
         if ids.len() != params.len() || start.is_some_and(|x| x.len() != params.len() * np) || looks.is_some_and(|l| l.len() != params.len()) {
-            return Err(Error::InvalidParameter(format!("{} instances, {} ids, {} start positions", params.len(), ids.len(), start.map_or(0, |x| x.len()))));
+            return Err(Error::InvalidParameter(format!(
+                "{} instances, {} ids, {} start positions, {} looks",
+                params.len(),
+                ids.len(),
+                start.map_or(0, |x| x.len()),
+                looks.map_or(0, |l| l.len())
+            )));
         }
         let mut out = Episode { positions: Vec::with_capacity(params.len() * np), states: Vec::new(), images: Vec::new(), aux: Vec::new(), substeps: 0, simulate_s: 0.0, render_s: 0.0 };
         let mut at = 0;
@@ -159,7 +165,7 @@ impl<'a> Stage<'a> {
             out.simulate_s += t.elapsed().as_secs_f64();
             if let Some(renderer) = &self.renderer {
                 let t = Instant::now();
-                let look = |k: usize| looks.map_or(renderer.default_look(), |l| &l[at + k]);
+                let look = |k: usize| looks.map_or(renderer.default_look(), |l| l[at + k]);
                 let items: Vec<Item> = (0..chunk.len()).map(|k| Item { instance: k, id: ids[at + k], look: look(k) }).collect();
                 let drawn = match &buffer {
                     // Zero-copy: the simulator's own position buffer is what the renderer reads.
@@ -185,7 +191,7 @@ impl<'a> Stage<'a> {
         self.ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("CPU-stepped positions"),
             contents: bytemuck::cast_slice(positions),
-            usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::STORAGE,
+            usage: wgpu::BufferUsages::STORAGE,
         })
     }
 }

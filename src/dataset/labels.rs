@@ -144,13 +144,9 @@ impl LabelRow {
         let (push, camera) = (&scene.push, &scene.look.camera);
         let grab = crate::cloth::mesh::material_point(positions, [push.start[0], push.start[1]]);
         let drop = Vec3::new(push.start[0], push.start[1], surface_z);
-        // The anchor: the pressed corner's particle, or the material of the press point.
-        let corner = match push.origin.corner_particle() {
-            Some(p) => positions[p as usize],
-            None => crate::cloth::mesh::material_point(positions, push.anchor).extend(1.0).to_array(),
-        };
+        let corner = push.anchor_position(positions);
         let expect = push.anchor_end();
-        let corner_error = ((corner[0] - expect[0]).powi(2) + (corner[1] - expect[1]).powi(2)).sqrt();
+        let corner_error = ((corner.x - expect[0]).powi(2) + (corner.y - expect[1]).powi(2)).sqrt();
         let mut flags = health.flags.clone();
         if !corner_error.is_finite() || corner_error > CORNER_ERROR_LIMIT {
             flags.push(HealthFlag::Corner { error: corner_error });

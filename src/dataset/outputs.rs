@@ -56,15 +56,7 @@ pub fn normalise(list: &[Output]) -> Result<Vec<Output>> {
 }
 
 fn png(data: &[u8], side: u32, color: png::ColorType, depth: png::BitDepth) -> Result<Vec<u8>> {
-    let mut out = Vec::new();
-    {
-        let mut enc = png::Encoder::new(&mut out, side, side);
-        enc.set_color(color);
-        enc.set_depth(depth);
-        let mut w = enc.write_header().map_err(|e| Error::InvalidParameter(format!("PNG: {e}")))?;
-        w.write_image_data(data).map_err(|e| Error::InvalidParameter(format!("PNG: {e}")))?;
-    }
-    Ok(out)
+    super::encode_png_as(data, side, side, color, depth)
 }
 
 /// Encodes one output of one sample: `rgb` is its RGB8 image, `aux` its per-pixel depth (m),
@@ -74,7 +66,7 @@ pub fn encode(kind: Output, side: u32, rgb: &[u8], aux: Option<&[[f32; 4]]>) -> 
     let aux = || aux.ok_or_else(|| Error::InvalidParameter(format!("the {kind:?} output needs the renderer's aux pass")));
     let u16s = |v: f64| (v.round().clamp(0.0, 65535.0) as u16).to_be_bytes();
     match kind {
-        Output::Rgb => png(rgb, side, ColorType::Rgb, BitDepth::Eight),
+        Output::Rgb => super::encode_png(rgb, side, side),
         Output::Depth => {
             let data: Vec<u8> = aux()?.iter().flat_map(|p| u16s(p[0] as f64 / DEPTH_UNIT_M)).collect();
             png(&data, side, ColorType::Grayscale, BitDepth::Sixteen)
@@ -100,11 +92,7 @@ pub fn encode(kind: Output, side: u32, rgb: &[u8], aux: Option<&[[f32; 4]]>) -> 
 /// Reads one output PNG back as its raw samples (16-bit ones as u16), with its side and channels.
 pub fn decode(path: &std::path::Path) -> Result<(Vec<u16>, u32, usize)> {
     let bad = |what: String| Error::InvalidParameter(format!("{}: {what}", path.display()));
-    let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
-    let mut reader = png::Decoder::new(std::io::BufReader::new(file)).read_info().map_err(|e| bad(e.to_string()))?;
-    let mut buf = vec![0; reader.output_buffer_size().ok_or_else(|| bad("image too large".into()))?];
-    let info = reader.next_frame(&mut buf).map_err(|e| bad(e.to_string()))?;
-    buf.truncate(info.buffer_size());
+    let (buf, info) = super::read_png(path)?;
     let channels = info.color_type.samples();
     let samples = match info.bit_depth {
         png::BitDepth::Sixteen => buf.chunks_exact(2).map(|b| u16::from_be_bytes([b[0], b[1]])).collect(),

@@ -34,15 +34,15 @@ pub fn contact_sheet(data: &Path, out: &Path, count: usize, kind: super::Output)
     if count == 0 {
         return Err(Error::InvalidParameter("--count must be at least 1".into()));
     }
-    let targets: Vec<_> = read_labels(&data.join("labels.csv"))?.into_iter().take(count).map(|s| (s.image, s.grab_px, s.drop_px)).collect();
+    let targets: Vec<_> = read_labels(&data.join("labels.csv"))?.into_iter().take(count).map(|s| (s.id, s.image, s.grab_px, s.drop_px)).collect();
     if targets.is_empty() {
         return Err(Error::InvalidParameter(format!("{}: no samples", data.display())));
     }
     let mut tiles = Vec::new();
-    for (image, grab, drop) in &targets {
+    for (id, image, grab, drop) in &targets {
         let (mut rgb, size) = match kind {
             super::Output::Rgb => decode_png(&data.join(image))?,
-            k => super::outputs::view(k, &data.join(image.replacen(super::Output::Rgb.dir(), k.dir(), 1)))?,
+            k => super::outputs::view(k, &data.join(k.file(*id)))?,
         };
         mark_targets(&mut rgb, size, *grab, *drop);
         tiles.push(Canvas::from_rgb(rgb, size, size));

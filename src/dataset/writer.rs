@@ -271,7 +271,7 @@ pub fn generate(ctx: &GpuContext, spec: &GenerateSpec, out: &Path, progress: &mu
         let mut failure = None;
         'batches: for chunk in todo.chunks(batch) {
             let (scenes, params) = crate::scene::draw_batch(&spec.config, spec.seed, chunk);
-            let looks: Vec<_> = scenes.iter().map(|s| s.look.clone()).collect();
+            let looks: Vec<_> = scenes.iter().map(|s| &s.look).collect();
             let before = done as f64 + SIM_SHARE * pending as f64;
             let episode = stage.run(&spec.config.sim, &params, None, chunk, Some(&looks), None, &mut |_, p| {
                 progress(&Progress { done: before + SIM_SHARE * p.fraction() * chunk.len() as f64, total, detail: format!("simulating {}", p.detail()) })
@@ -374,7 +374,7 @@ fn manifest(made_on: &serde_json::Value, spec: &GenerateSpec, out: &Path, ids: i
     let camera = |cam: &crate::render::Camera| {
         serde_json::json!({
             "intrinsics": {"fx": cam.focal_px(size), "fy": cam.focal_px(size), "cx": size as f32 * 0.5, "cy": size as f32 * 0.5, "width": size, "height": size},
-            "extrinsics": {"position_m": cam.position().to_array(), "looks_at_m": [0.0, 0.0, 0.0], "tilt_deg": cam.tilt_deg, "yaw_deg": cam.yaw_deg, "view_matrix_col_major": cam.view().to_cols_array()},
+            "extrinsics": {"position_m": cam.position().to_array(), "looks_at_m": [cam.target[0], cam.target[1], 0.0], "tilt_deg": cam.tilt_deg, "yaw_deg": cam.yaw_deg, "view_matrix_col_major": cam.view().to_cols_array()},
             "view_proj_col_major": cam.view_proj().to_cols_array(),
         })
     };

@@ -56,10 +56,7 @@ pub fn corner_error(positions: &[[f32; 4]]) -> f32 {
 /// Distance of what `push` moved (its corner, or the material of its press point) from where it
 /// lies in the flat cloth, m. For the paper preset's pushes this is [`corner_error`].
 pub fn anchor_error(positions: &[[f32; 4]], push: &crate::sim::scenario::Push) -> f32 {
-    let q = match push.origin.corner_particle() {
-        Some(p) => glam::Vec4::from(positions[p as usize]).truncate(),
-        None => cloth::mesh::material_point(positions, push.anchor),
-    };
+    let q = push.anchor_position(positions);
     ((q.x - push.anchor[0]).powi(2) + (q.y - push.anchor[1]).powi(2)).sqrt()
 }
 

@@ -45,15 +45,13 @@ pub struct Smoother<'a> {
     test: DatasetDir,
     /// Each test sample's scene, re-drawn from its seed and index.
     scenes: Vec<Scene>,
-    looks: Vec<Look>,
     stage: Stage<'a>,
 }
 
 impl<'a> Smoother<'a> {
     pub fn new(ctx: &'a GpuContext, test: &DatasetDir, stepper: Stepper) -> Result<Self> {
         let scenes: Vec<Scene> = test.samples.iter().map(|s| Scene::draw(&test.config, s.seed, s.index)).collect();
-        let looks = scenes.iter().map(|s| s.look.clone()).collect();
-        Ok(Self { test: test.clone(), scenes, looks, stage: Stage::new(ctx, &test.config, Render::Rgb, stepper)? })
+        Ok(Self { test: test.clone(), scenes, stage: Stage::new(ctx, &test.config, Render::Rgb, stepper)? })
     }
 
     /// Simulates `params` from `start` (flat when `None`) and renders each sample in its own atlas
@@ -62,7 +60,8 @@ impl<'a> Smoother<'a> {
     fn run(&self, params: &[InstanceParams], start: Option<&Episode>, progress: &mut dyn FnMut(f64)) -> Result<Episode> {
         let ids: Vec<u64> = self.test.samples.iter().map(|s| s.id).collect();
         let n = params.len().max(1) as f64;
-        self.stage.run(&self.test.config.sim, params, start.map(|b| b.positions.as_slice()), &ids[..params.len()], Some(&self.looks[..params.len()]), None, &mut |at, p| {
+        let looks: Vec<&Look> = self.scenes[..params.len()].iter().map(|s| &s.look).collect();
+        self.stage.run(&self.test.config.sim, params, start.map(|b| b.positions.as_slice()), &ids[..params.len()], Some(&looks), None, &mut |at, p| {
             progress((at as f64 + p.fraction() * p.instances as f64) / n)
         })
     }
@@ -121,10 +120,7 @@ impl<'a> Smoother<'a> {
             Policy::Oracle => (0..self.test.samples.len())
                 .map(|k| {
                     let push = &self.scenes[k].push;
-                    let q = match push.origin.corner_particle() {
-                        Some(p) => glam::Vec4::from(state.cloth(k)[p as usize]).truncate(),
-                        None => cloth::mesh::material_point(state.cloth(k), push.anchor),
-                    };
+                    let q = push.anchor_position(state.cloth(k));
                     [q.x, q.y, push.anchor[0], push.anchor[1]]
                 })
                 .collect(),

@@ -230,5 +230,5 @@ fn fs_smooth(in: ClothOut) -> @location(0) vec4<f32> {
 
 @fragment
 fn fs_aux_cloth(in: ClothOut) -> @location(0) vec4<f32> {
-    return vec4<f32>(in.depth, in.rest / (CELL * f32(GRID_N - 1u)), 1.0);
+    return vec4<f32>(in.depth, in.rest / SIZE, 1.0);
 }

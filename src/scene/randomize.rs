@@ -108,6 +108,18 @@ impl Default for RandomizeConfig {
 /// reaches a little past its flat square, and a tilted camera sees less on its far side.
 pub const VIEW_MARGIN: f32 = 1.2;
 
+/// Refuses a camera view (the config key `key`) narrower than the cloth with its margin.
+pub fn check_view_width(key: &str, width: f32) -> Result<()> {
+    let side = VIEW_MARGIN * crate::cloth::SIZE;
+    if width < side {
+        return Err(Error::InvalidParameter(format!(
+            "{key}: {width} m is narrower than the cloth ({} m side) with its margin ({side:.3} m): the camera would not see the whole cloth",
+            crate::cloth::SIZE
+        )));
+    }
+    Ok(())
+}
+
 impl RandomizeConfig {
     /// Checks every range; an error names the key (`randomize.KEY`).
     pub fn validate(&self) -> Result<()> {
@@ -150,14 +162,7 @@ impl RandomizeConfig {
                 return bad(format!("[{lo}, {hi}] is outside {min}..{max}"));
             }
         }
-        let side = VIEW_MARGIN * crate::cloth::SIZE;
-        if self.view_width[0] < side {
-            return Err(Error::InvalidParameter(format!(
-                "randomize.view_width: {} m is narrower than the cloth ({} m side) with its margin ({side:.3} m): the camera would not see the whole cloth",
-                self.view_width[0],
-                crate::cloth::SIZE
-            )));
-        }
+        check_view_width("randomize.view_width", self.view_width[0])?;
         let w = self.push_weights;
         if w.iter().any(|x| !x.is_finite() || *x < 0.0) || w.iter().sum::<f32>() <= 0.0 {
             return Err(Error::InvalidParameter("randomize.push_weights: three chances ≥ 0 (corner, edge, interior), not all 0".into()));

@@ -199,6 +199,15 @@ impl Push {
         [self.end[0] - self.press_offset[0], self.end[1] - self.press_offset[1]]
     }
 
+    /// Where the anchor is in the cloth `positions`: the pressed corner's particle, or the material
+    /// that lay at the press point (world, m).
+    pub fn anchor_position(&self, positions: &[[f32; 4]]) -> glam::Vec3 {
+        match self.origin.corner_particle() {
+            Some(p) => glam::Vec4::from(positions[p as usize]).truncate(),
+            None => cloth::mesh::material_point(positions, self.anchor),
+        }
+    }
+
     /// A point of the flat cloth (world xy, m) in flat-cloth coordinates: 0..1 across the cloth
     /// from the bottom-left corner, u along +x and v along +y (as the `uv` images hold them).
     pub fn cloth_uv(xy: [f32; 2]) -> [f32; 2] {

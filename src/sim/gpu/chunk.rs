@@ -97,7 +97,7 @@ pub(super) fn allocate(sim: &Simulator, ctx: &GpuContext, cfg: &SimConfig, param
     let v0 = vec![[0f32; 4]; x0.len()];
     let particles = n as u64 * PARTICLES as u64;
     let x0b: &[u8] = bytemuck::cast_slice(&x0);
-    let pos = [init("positions A", x0b, store | wgpu::BufferUsages::VERTEX), init("positions B", x0b, store | wgpu::BufferUsages::VERTEX)];
+    let pos = [init("positions A", x0b, store), init("positions B", x0b, store)];
     let vel = init("velocities", bytemuck::cast_slice(&v0), store);
     let state = init("instance state", bytemuck::cast_slice(&vec![InstanceState::default(); n]), store);
     let all: Vec<u32> = (0..n as u32).collect();
