@@ -9,14 +9,27 @@ use crate::sim::SimConfig;
 use crate::{Error, Result};
 use serde::Serialize;
 
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Config {
     #[serde(flatten)]
     pub sim: SimConfig,
     pub render: RenderSettings,
     /// Which scenes: the paper's, or randomised from `randomize`.
     pub preset: Preset,
+    /// Pushes that crumple each cloth in turn, each settling before the next (1..=[`MAX_PUSHES`]).
+    /// The first is the preset's; the later ones are drawn from `randomize`'s push ranges (any
+    /// corner, an edge point or an interior point) and press the material where it now lies.
+    pub pushes: u32,
     pub randomize: RandomizeConfig,
+}
+
+/// Most pushes one cloth may be crumpled by.
+pub const MAX_PUSHES: u32 = 4;
+
+impl Default for Config {
+    fn default() -> Self {
+        Self { sim: SimConfig::default(), render: RenderSettings::default(), preset: Preset::default(), pushes: 1, randomize: RandomizeConfig::default() }
+    }
 }
 
 impl Config {
@@ -34,8 +47,12 @@ impl Config {
             Some(v) => v.try_into().map_err(|e: toml::de::Error| Error::InvalidParameter(format!("{origin}: preset: {} (paper or random)", e.message())))?,
             None => Preset::default(),
         };
+        let pushes = match table.remove("pushes") {
+            Some(v) => v.try_into().map_err(|e: toml::de::Error| Error::InvalidParameter(format!("{origin}: pushes: {} (a whole number, 1 to {MAX_PUSHES})", e.message())))?,
+            None => 1,
+        };
         let sim: SimConfig = table.try_into().map_err(|e: toml::de::Error| Error::InvalidParameter(format!("{origin}: {}", e.message())))?;
-        let cfg = Self { sim, render, preset, randomize };
+        let cfg = Self { sim, render, preset, pushes, randomize };
         cfg.validate()?;
         Ok(cfg)
     }
@@ -63,8 +80,10 @@ impl Config {
         // Recorded before presets: every sample was the paper's.
         let preset = map.remove("preset").map(serde_json::from_value).transpose().map_err(bad)?.unwrap_or_default();
         let randomize = map.remove("randomize").map(serde_json::from_value).transpose().map_err(bad)?.unwrap_or_default();
+        // Recorded before crumpling by several pushes: one push.
+        let pushes = map.remove("pushes").map(serde_json::from_value).transpose().map_err(bad)?.unwrap_or(1);
         let sim = serde_json::from_value(serde_json::Value::Object(map)).map_err(bad)?;
-        let cfg = Self { sim, render, preset, randomize };
+        let cfg = Self { sim, render, preset, pushes, randomize };
         cfg.validate()?;
         Ok(cfg)
     }
@@ -83,6 +102,9 @@ impl Config {
         self.sim.validate()?;
         self.render.validate()?;
         self.randomize.validate()?;
+        if !(1..=MAX_PUSHES).contains(&self.pushes) {
+            return Err(Error::InvalidParameter(format!("pushes = {}: a cloth is crumpled by 1 to {MAX_PUSHES} pushes", self.pushes)));
+        }
         if self.preset == Preset::Paper {
             crate::scene::randomize::check_view_width("render.camera.view_width", self.render.camera.view_width)?;
         }
@@ -134,6 +156,11 @@ mod tests {
         assert!(Config::from_toml("[render]\nsize = 3", "t").is_err(), "out of range");
         let e = Config::from_toml("preset = \"fancy\"", "t").unwrap_err().to_string();
         assert!(e.contains("preset") && e.contains("fancy"), "{e}");
+        for bad in ["pushes = 0", "pushes = 5", "pushes = -1", "pushes = 1.5"] {
+            let e = Config::from_toml(bad, "t").unwrap_err().to_string();
+            assert!(e.contains("pushes"), "{bad}: {e}");
+        }
+        assert_eq!(Config::from_toml("pushes = 3", "t").unwrap().pushes, 3);
         let e = Config::from_toml("preset = \"random\"\n[randomize]\ncamera_height = [0.6, 0.4]", "t").unwrap_err().to_string();
         assert!(e.contains("randomize.camera_height"), "{e}");
     }

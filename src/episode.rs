@@ -123,7 +123,8 @@ impl<'a> Stage<'a> {
 
     /// Simulates `params` from `start` (flat when `None`) to the end, or for at most `limit`
     /// substeps, and renders instance `k` with `looks[k]` (the settings' look when `None`) in the
-    /// atlas slot of `ids[k]` (an image does not depend on the rest of its batch).
+    /// atlas slot of `ids[k]` (an image does not depend on the rest of its batch); with `draw`
+    /// false nothing is rendered (a state on the way to the one wanted).
     /// `progress(instances in finished chunks, chunk)` is called as the simulation goes.
     #[allow(clippy::too_many_arguments)]
     pub fn run(
@@ -134,6 +135,7 @@ impl<'a> Stage<'a> {
         ids: &[u64],
         looks: Option<&[&Look]>,
         limit: Option<u32>,
+        draw: bool,
         progress: &mut dyn FnMut(usize, ChunkProgress),
     ) -> Result<Episode> {
         let np = PARTICLES as usize;
@@ -163,7 +165,7 @@ impl<'a> Stage<'a> {
                 }
             };
             out.simulate_s += t.elapsed().as_secs_f64();
-            if let Some(renderer) = &self.renderer {
+            if let Some(renderer) = self.renderer.as_ref().filter(|_| draw) {
                 let t = Instant::now();
                 let look = |k: usize| looks.map_or(renderer.default_look(), |l| l[at + k]);
                 let items: Vec<Item> = (0..chunk.len()).map(|k| Item { instance: k, id: ids[at + k], look: look(k) }).collect();

@@ -15,6 +15,7 @@ pub const BLUE: [u8; 3] = [31, 119, 180];
 pub const ORANGE: [u8; 3] = [255, 127, 14];
 pub const GREEN: [u8; 3] = [44, 160, 44];
 pub const GREY: [u8; 3] = [120, 120, 120];
+pub const RED: [u8; 3] = [214, 39, 40];
 const BLACK: [u8; 3] = [0, 0, 0];
 
 /// An RGB8 image that `embedded-graphics` can draw on.

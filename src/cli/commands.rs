@@ -31,8 +31,9 @@ impl SimArgs {
 pub fn run(command: Command) -> anyhow::Result<()> {
     match command {
         Command::Simulate { instances, seed, first, export_mesh, json, sim } => simulate(instances, seed, first, export_mesh, json, sim),
-        Command::Generate { instances, out, seed, size, supersample, batch, shard, force, outputs, sim } => {
+        Command::Generate { instances, out, seed, size, supersample, batch, shard, force, outputs, pushes, sim } => {
             let (mut config, ctx) = sim.open()?;
+            config.pushes = pushes.unwrap_or(config.pushes);
             config.render.size = size.unwrap_or(config.render.size);
             config.render.supersample = supersample.unwrap_or(config.render.supersample);
             config.validate()?;
@@ -44,12 +45,14 @@ pub fn run(command: Command) -> anyhow::Result<()> {
             let s = summary?;
             let t = &s.times;
             println!(
-                "{} samples in {} ({} new, {} resumed); {} flagged by health checks (see labels.csv: healthy, health_flags); {:.1} s",
+                "{} samples in {} ({} new, {} resumed); {} flagged by health checks (see labels.csv: healthy, health_flags), {} with layers crossing, {} settled; {:.1} s",
                 s.samples,
                 out.display(),
                 s.written,
                 s.resumed,
                 s.flagged,
+                s.crossing,
+                s.settled,
                 t.total_s
             );
             let threads = cloth_gpu::machine::threads();
@@ -140,6 +143,9 @@ fn simulate(instances: u64, seed: u64, first: u64, export: Option<PathBuf>, json
         std::fs::write(&probe, b"").map_err(|e| Error::io(dir, e))?;
         let _ = std::fs::remove_file(probe);
     }
+    if config.pushes > 1 {
+        return Err(Error::InvalidParameter(format!("pushes = {}: simulate runs one push per cloth; `generate --pushes K` crumples by several", config.pushes)).into());
+    }
     let cfg = &config.sim;
     let stage = Stage::new(&ctx, &config, Render::Off, sim.stepper)?;
     let end = first.checked_add(instances).ok_or_else(|| Error::InvalidParameter(format!("--first {first} plus --instances {instances} is past the last index")))?;
@@ -148,7 +154,7 @@ fn simulate(instances: u64, seed: u64, first: u64, export: Option<PathBuf>, json
     let pushes = scenes.into_iter().map(|s| s.push).collect();
     let mut bar = Reporter::new("simulating");
     let t = Instant::now();
-    let out = stage.run(cfg, &params, None, &ids, None, None, &mut |at, p| {
+    let out = stage.run(cfg, &params, None, &ids, None, None, true, &mut |at, p| {
         bar.update(&cloth_gpu::progress::Progress { done: at as f64 + p.fraction() * p.instances as f64, total: instances, detail: p.detail() })
     });
     bar.finish();

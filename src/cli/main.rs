@@ -63,7 +63,6 @@ struct SimArgs {
     shading: Option<Shading>,
 }
 
-
 #[derive(Args, Clone)]
 struct LearnArgs {
     /// Burn backend: auto (wgpu on a hardware GPU, flex on a software adapter), wgpu or flex.
@@ -130,6 +129,9 @@ enum Command {
         /// What each sample writes: rgb (images/), depth (16-bit, 0.1 mm), mask, uv (flat-cloth coordinates).
         #[arg(long, value_enum, value_delimiter = ',', default_value = "rgb")]
         outputs: Vec<Output>,
+        /// Crumple each cloth by this many pushes in turn, 1 to 4 (overrides the config's `pushes`).
+        #[arg(long, value_parser = clap::value_parser!(u32).range(1..=4))]
+        pushes: Option<u32>,
         #[command(flatten)]
         sim: SimArgs,
     },
@@ -336,11 +338,7 @@ fn main() {
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn")).init();
     if let Err(e) = run(Cli::parse().command) {
         eprintln!("error: {e:#}");
-        let code = match e.downcast_ref::<Error>() {
-            Some(Error::InvalidParameter(_)) | Some(Error::Io { .. }) => 2,
-            _ => 1,
-        };
-        std::process::exit(code);
+        std::process::exit(if matches!(e.downcast_ref::<Error>(), Some(Error::InvalidParameter(_) | Error::Io { .. })) { 2 } else { 1 });
     }
 }
 

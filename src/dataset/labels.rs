@@ -55,6 +55,8 @@ columns! {
     PushStartV => "push_start_v",
     PushEndU => "push_end_u",
     PushEndV => "push_end_v",
+    Pushes => "pushes",
+    PushSequence => "push_sequence",
     CameraHeightM => "camera_height_m",
     CameraTiltDeg => "camera_tilt_deg",
     CameraYawDeg => "camera_yaw_deg",
@@ -103,13 +105,17 @@ pub const COLUMNS: [&str; Column::COUNT] = {
 pub struct LabelRow {
     pub id: u64,
     pub seed: u64,
+    /// The last push, as drawn for the flat cloth (the one the labels undo).
     pub push: Push,
+    /// Every push in order, as drawn for the flat cloth (the last is `push`).
+    pub sequence: Vec<Push>,
     /// The sample's material and look (camera included).
     pub material: Material,
     pub look: Look,
-    /// Smoothing motion: grab where the material the effector pressed ended up (on the displaced
-    /// corner), drop where the push started (where that material was); pixels (origin top-left,
-    /// y down, pixel centres at +0.5) and world metres.
+    /// Smoothing motion, undoing the last push: grab where the material the effector pressed
+    /// ended up (on the displaced corner), drop where the push started (where that material was:
+    /// its place on the flat cloth after one push); pixels (origin top-left, y down, pixel
+    /// centres at +0.5) and world metres.
     pub grab_px: [f32; 2],
     pub drop_px: [f32; 2],
     pub grab_m: [f32; 2],
@@ -140,12 +146,16 @@ impl LabelRow {
     /// (projected at its height: it is what the image shows); drop, the press point on the flat
     /// cloth, is projected at the height of the cloth's particles on the table (`surface_z`).
     /// Where a push springs back, the grab point follows the material, not the effector's end.
-    pub fn new(id: u64, seed: u64, scene: &Scene, health: &Health, positions: &[[f32; 4]], size: u32, surface_z: f32) -> Self {
-        let (push, camera) = (&scene.push, &scene.look.camera);
-        let grab = crate::cloth::mesh::material_point(positions, [push.start[0], push.start[1]]);
-        let drop = Vec3::new(push.start[0], push.start[1], surface_z);
-        let corner = push.anchor_position(positions);
-        let expect = push.anchor_end();
+    /// `placed` is the last push as executed ([`Push::placed_on`]; the first push itself when
+    /// there is one): the drop is where it started.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(id: u64, seed: u64, scene: &Scene, placed: &Push, health: &Health, positions: &[[f32; 4]], size: u32, surface_z: f32) -> Self {
+        let camera = &scene.look.camera;
+        let push = scene.pushes().last().expect("a scene has a push");
+        let grab = crate::cloth::mesh::material_point(positions, push.press_rest());
+        let drop = Vec3::new(placed.start[0], placed.start[1], surface_z);
+        let corner = placed.anchor_position(positions);
+        let expect = placed.anchor_end();
         let corner_error = ((corner.x - expect[0]).powi(2) + (corner.y - expect[1]).powi(2)).sqrt();
         let mut flags = health.flags.clone();
         if !corner_error.is_finite() || corner_error > CORNER_ERROR_LIMIT {
@@ -155,6 +165,7 @@ impl LabelRow {
             id,
             seed,
             push: push.clone(),
+            sequence: scene.pushes().cloned().collect(),
             material: scene.material.clone(),
             look: scene.look.clone(),
             grab_px: camera.project(grab, size),
@@ -204,6 +215,8 @@ impl LabelRow {
             PushStartV => format!("{:.5}", Push::cloth_uv([self.push.start[0], self.push.start[1]])[1]),
             PushEndU => format!("{:.5}", Push::cloth_uv([self.push.end[0], self.push.end[1]])[0]),
             PushEndV => format!("{:.5}", Push::cloth_uv([self.push.end[0], self.push.end[1]])[1]),
+            Pushes => self.sequence.len().to_string(),
+            PushSequence => self.sequence.iter().map(sequence_entry).collect::<Vec<_>>().join(";"),
             CameraHeightM => format!("{:.5}", self.look.camera.height),
             CameraTiltDeg => format!("{:.4}", self.look.camera.tilt_deg),
             CameraYawDeg => format!("{:.4}", self.look.camera.yaw_deg),
@@ -242,17 +255,26 @@ impl LabelRow {
     }
 }
 
+/// One push of `push_sequence`: `origin:u:v:angle_deg:distance_m`, (u, v) the pressed
+/// material's flat-cloth coordinates (no commas, so the row still splits on them).
+fn sequence_entry(p: &Push) -> String {
+    let [u, v] = Push::cloth_uv(p.press_rest());
+    format!("{}:{u:.5}:{v:.5}:{:.4}:{:.6}", p.origin.name(), p.angle_deg, p.distance)
+}
+
 /// A colour as `#rrggbb` (0..1 per channel, rounded).
 fn hex(c: [f32; 3]) -> String {
     let b = |v: f32| (v.clamp(0.0, 1.0) * 255.0).round() as u8;
     format!("#{:02x}{:02x}{:02x}", b(c[0]), b(c[1]), b(c[2]))
 }
 
-/// Whether a `labels.csv` data line says the sample settled and is healthy.
-pub fn line_settled_healthy(line: &str) -> (bool, bool) {
+/// Whether a `labels.csv` data line says the sample settled, is healthy, and has layers
+/// crossing.
+pub fn line_tally(line: &str) -> (bool, bool, bool) {
     let fields: Vec<&str> = line.split(',').collect();
     let flag = |c: Column| fields.get(c.index()) == Some(&"1");
-    (flag(Column::Settled), flag(Column::Healthy))
+    let crossing = fields.get(Column::SelfIntersections.index()).is_some_and(|f| *f != "0");
+    (flag(Column::Settled), flag(Column::Healthy), crossing)
 }
 
 /// The id of a `labels.csv` line (its first field), if it is a complete data line.

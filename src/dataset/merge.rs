@@ -92,13 +92,14 @@ pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<GenerateSummary> {
     }
     write_atomic(&out.join(RUN), spec.identity().to_json().as_bytes())?;
     finish(&serde_json::Value::Array(made_on), &spec, out, &rows, &ids)?;
-    let (settled, flagged) = tally(&rows);
+    let (settled, flagged, crossing) = tally(&rows);
     Ok(GenerateSummary {
         samples: ids.len() as u64,
         written: ids.len() as u64,
         resumed: 0,
         flagged,
         settled,
+        crossing,
         times: StageTimes { total_s: t0.elapsed().as_secs_f64(), ..Default::default() },
         stepper: Stepper::Auto,
     })

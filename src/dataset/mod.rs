@@ -26,8 +26,9 @@ use std::path::Path;
 /// under the revision that began them, so one dataset never mixes two simulators. 1: the layer
 /// candidates kept between grid rebuilds (datasets from before carry none, and are refused).
 /// 2: scene presets; labels.csv gains the push origin, camera, look and material columns (the
-/// paper preset's images and its earlier columns are unchanged).
-pub const DATA_REVISION: u32 = 2;
+/// paper preset's images and its earlier columns are unchanged). 3: crumpling by several pushes;
+/// labels.csv gains `pushes` and `push_sequence` (one-push samples are otherwise unchanged).
+pub const DATA_REVISION: u32 = 3;
 
 /// SHA-256 of a byte string, hex.
 pub fn sha256_hex(bytes: &[u8]) -> String {

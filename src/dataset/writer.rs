@@ -1,6 +1,6 @@
 //! `generate`: simulate, render, encode and write a dataset, resumably.
 
-use super::labels::{line_id, line_settled_healthy, LabelRow};
+use super::labels::{line_id, line_tally, LabelRow};
 use super::outputs::{self, Output};
 use super::{sha256_hex, write_atomic};
 use crate::cloth::PARTICLES;
@@ -9,7 +9,8 @@ use crate::episode::{Render, Stage, Stepper};
 use crate::gpu::GpuContext;
 use crate::machine::Machine;
 use crate::progress::{Progress, ProgressFn};
-use crate::sim::health::{assess, HealthLimits};
+use crate::scene::{crumple, Scene};
+use crate::sim::health::HealthLimits;
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -120,6 +121,8 @@ pub struct GenerateSummary {
     pub resumed: u64,
     pub flagged: u64,
     pub settled: u64,
+    /// Samples whose final mesh has layers passing through each other (`self_intersections` > 0).
+    pub crossing: u64,
     pub times: StageTimes,
     /// Who stepped the simulation (`Auto` decided; `Auto` itself when nothing was simulated).
     pub stepper: Stepper,
@@ -270,25 +273,26 @@ pub fn generate(ctx: &GpuContext, spec: &GenerateSpec, out: &Path, progress: &mu
         let limits = HealthLimits::default();
         let mut failure = None;
         'batches: for chunk in todo.chunks(batch) {
-            let (scenes, params) = crate::scene::draw_batch(&spec.config, spec.seed, chunk);
-            let looks: Vec<_> = scenes.iter().map(|s| &s.look).collect();
+            let scenes: Vec<Scene> = chunk.iter().map(|&id| Scene::draw(&spec.config, spec.seed, id)).collect();
             let before = done as f64 + SIM_SHARE * pending as f64;
-            let episode = stage.run(&spec.config.sim, &params, None, chunk, Some(&looks), None, &mut |_, p| {
-                progress(&Progress { done: before + SIM_SHARE * p.fraction() * chunk.len() as f64, total, detail: format!("simulating {}", p.detail()) })
+            let t = Instant::now();
+            let crumpled = crumple(&stage, &spec.config, &scenes, chunk, true, &limits, &mut |share, what| {
+                progress(&Progress { done: before + SIM_SHARE * share * chunk.len() as f64, total, detail: format!("simulating {what}") })
             })?;
+            let episode = crumpled.episode;
             times.simulate_s += episode.simulate_s;
             times.render_s += episode.render_s;
-            let t = Instant::now();
-            let (x, states, images) = (episode.positions, episode.states, episode.images);
+            // Health is assessed after every push, inside the crumpling.
+            times.health_s += (t.elapsed().as_secs_f64() - episode.simulate_s - episode.render_s).max(0.0);
+            let (x, images) = (episode.positions, episode.images);
             let mut aux = episode.aux.into_iter();
             let np = PARTICLES as usize;
             let labels: Vec<LabelRow> = (0..chunk.len())
                 .map(|k| {
-                    let h = assess(&spec.config.sim, &limits, &states[k], &x[k * np..(k + 1) * np]);
-                    LabelRow::new(chunk[k], spec.seed, &scenes[k], &h, &x[k * np..(k + 1) * np], size, surface_z)
+                    let placed = crumpled.placed[k].last().expect("a push");
+                    LabelRow::new(chunk[k], spec.seed, &scenes[k], placed, &crumpled.health[k], &x[k * np..(k + 1) * np], size, surface_z)
                 })
                 .collect();
-            times.health_s += t.elapsed().as_secs_f64();
             for (k, (rgb, label)) in images.into_iter().zip(labels).enumerate() {
                 if job_tx.send((chunk[k], rgb, aux.next(), label.to_csv())).is_err() {
                     break 'batches;
@@ -329,13 +333,13 @@ pub fn generate(ctx: &GpuContext, spec: &GenerateSpec, out: &Path, progress: &mu
     finish(&serde_json::to_value(&made_on).expect("serialises"), spec, out, &rows, &ids)?;
     times.finish_s = t.elapsed().as_secs_f64();
     times.total_s = t0.elapsed().as_secs_f64();
-    let (settled, flagged) = tally(&rows);
-    Ok(GenerateSummary { samples: total, written: total - resumed, resumed, flagged, settled, times, stepper })
+    let (settled, flagged, crossing) = tally(&rows);
+    Ok(GenerateSummary { samples: total, written: total - resumed, resumed, flagged, settled, crossing, times, stepper })
 }
 
-/// (settled, flagged) counts of the label rows.
-pub(super) fn tally(rows: &BTreeMap<u64, String>) -> (u64, u64) {
-    rows.values().map(|l| line_settled_healthy(l)).fold((0, 0), |(s, f), (settled, healthy)| (s + settled as u64, f + !healthy as u64))
+/// (settled, flagged, crossing) counts of the label rows.
+pub(super) fn tally(rows: &BTreeMap<u64, String>) -> (u64, u64, u64) {
+    rows.values().map(|l| line_tally(l)).fold((0, 0, 0), |(s, f, x), (settled, healthy, crossing)| (s + settled as u64, f + !healthy as u64, x + crossing as u64))
 }
 
 /// Writes `labels.csv` (sorted) and `manifest.json`, then drops the partial file.
@@ -419,7 +423,7 @@ fn manifest(made_on: &serde_json::Value, spec: &GenerateSpec, out: &Path, ids: i
         "camera": cam,
         "cameras": cameras,
         "config": spec.config,
-        "labels": {"columns": &super::COLUMNS[..], "grab": "where the material under the press point ended up (on the displaced corner)", "drop": "where the push started (that material's place on the flat cloth)", "label_height_m": spec.config.sim.material.thickness},
+        "labels": {"columns": &super::COLUMNS[..], "grab": "where the material under the last push's press point ended up (on the displaced corner)", "drop": "where the last push started (that material's place on the flat cloth after one push): the labels undo the last push", "push_sequence": "every push in order, ';'-separated origin:u:v:angle_deg:distance_m, (u, v) the pressed material's flat-cloth coordinates", "label_height_m": spec.config.sim.material.thickness},
         "files_sha256": files,
     });
     Ok(serde_json::to_string_pretty(&m).expect("manifest serialises"))

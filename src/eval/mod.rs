@@ -57,9 +57,9 @@ pub fn smooth(ctx: &GpuContext, predictor: Option<&Predictor>, test_dir: &Path, 
         test.samples.truncate(c.max(1));
     }
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
-    let smoother = Smoother::new(ctx, &test, stepper)?;
+    let mut smoother = Smoother::new(ctx, &test, stepper)?;
     let n = test.samples.len() as u64;
-    let order: Vec<Policy> = if predictor.is_some() { vec![Policy::Model, Policy::Oracle, Policy::Supervisor, Policy::Nothing] } else { vec![Policy::Oracle, Policy::Supervisor, Policy::Nothing] };
+    let order: Vec<Policy> = if predictor.is_some() { vec![Policy::Model, Policy::Oracle, Policy::Supervisor, Policy::Random, Policy::Nothing] } else { vec![Policy::Oracle, Policy::Supervisor, Policy::Random, Policy::Nothing] };
     let episodes = 1 + (order.len() as u64 - 1) * steps as u64;
     let total = n * episodes;
     let mut episodes_done = 0u64;
@@ -94,11 +94,13 @@ pub fn smooth(ctx: &GpuContext, predictor: Option<&Predictor>, test_dir: &Path, 
             }
             let what = format!("{policy:?}: step {}/{steps}", step + 1);
             let now = states.last().expect("a state");
-            let motions = smoother.motions(policy, step, now, &mut model)?;
+            let weighing = format!("{what}, weighing its candidates");
+            let motions = smoother.motions(policy, step, now, &mut model, &mut |f| report(episodes_done, f, &weighing, progress))?;
             let mut next = smoother.act(now, &motions, &mut |f| report(episodes_done, f, &what, progress))?;
             episodes_done += 1;
-            // A cloth already smoothed is left as it was.
-            for k in (0..ids.len()).filter(|&k| coverage::coverage(now.cloth(k)) >= smooth::SUCCESS_COVERAGE) {
+            // A cloth already smoothed, or one its policy leaves alone (grab = drop), stays as it was.
+            let alone = |k: usize| coverage::coverage(now.cloth(k)) >= smooth::SUCCESS_COVERAGE || motions[k][..2] == motions[k][2..];
+            for k in (0..ids.len()).filter(|&k| alone(k)) {
                 let np = crate::cloth::PARTICLES as usize;
                 next.positions[k * np..(k + 1) * np].copy_from_slice(now.cloth(k));
                 next.states[k] = now.states[k];
@@ -121,7 +123,7 @@ pub fn smooth(ctx: &GpuContext, predictor: Option<&Predictor>, test_dir: &Path, 
     }
     crate::plot::tile(&tiles, cols).save(&out.join("smooth_sheet.png"))?;
     // Mean coverage after each step, a line per policy.
-    let colours = [crate::plot::BLUE, crate::plot::ORANGE, crate::plot::GREEN, crate::plot::GREY];
+    let colours = [crate::plot::BLUE, crate::plot::ORANGE, crate::plot::GREEN, crate::plot::RED, crate::plot::GREY];
     let names: Vec<String> = report.policies.iter().map(|p| format!("{:?}", p.policy)).collect();
     let series: Vec<crate::plot::Series> = report
         .policies
@@ -140,11 +142,11 @@ fn smooth_markdown(r: &SmoothReport, finals: &[(Policy, Episode)]) -> String {
         "# Closed-loop smoothing: {} test cloths, {} step(s)\n\n{} of {} re-simulated cloths rendered to exactly their dataset image.\n\n",
         r.samples, r.steps, r.replay_identical, r.samples
     );
-    md.push_str("| policy | coverage before | coverage after | corner error before (mm) | after (mm) | normalised improvement | success (coverage ≥ 0.95) | at ≥ 0.92 | pushes that held: coverage after | success |\n|---|---|---|---|---|---|---|---|---|---|\n");
+    md.push_str("| policy | coverage before | coverage after | corner error before (mm) | after (mm) | normalised improvement | success (coverage ≥ 0.95) | at ≥ 0.92 | steps to success | pushes that held: coverage after | success |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
     for p in &r.policies {
         let last = p.mean_coverage.len() - 1;
         md.push_str(&format!(
-            "| {:?} | {:.3} | {:.3} | {:.1} | {:.1} | {:.2} (over {}) | {:.0}% | {:.0}% | {:.3} (of {}) | {:.0}% |\n",
+            "| {:?} | {:.3} | {:.3} | {:.1} | {:.1} | {:.2} (over {}) | {:.0}% | {:.0}% | {} | {:.3} (of {}) | {:.0}% |\n",
             p.policy,
             p.mean_coverage[0],
             p.mean_coverage[last],
@@ -154,6 +156,7 @@ fn smooth_markdown(r: &SmoothReport, finals: &[(Policy, Episode)]) -> String {
             p.crumpled,
             100.0 * p.success_rate,
             100.0 * p.success_rate_092,
+            p.mean_steps_to_success.map_or("–".to_string(), |v| format!("{v:.2}")),
             p.push_held.mean_coverage_after,
             p.push_held.samples,
             100.0 * p.push_held.success_rate

@@ -33,9 +33,13 @@ pub enum Policy {
     /// The true labels at the first step; later, the corner particle's true position and its
     /// place in the flat cloth.
     Oracle,
-    /// The algorithmic supervisor ([`super::supervisor`]): from the simulator's state, the
-    /// visible material farthest from its place, dragged there.
+    /// The algorithmic supervisor ([`super::supervisor`]): from the simulator's state, a few
+    /// candidate drags of visible material to its place (the farthest from it, each corner),
+    /// each tried in the simulator; the one that covers most, or none where none helps.
     Supervisor,
+    /// Visible material dragged 1 to 5 cm in a random direction (seeded by the cloth's id and
+    /// the step).
+    Random,
     /// No motion.
     Nothing,
 }
@@ -45,31 +49,39 @@ pub struct Smoother<'a> {
     test: DatasetDir,
     /// Each test sample's scene, re-drawn from its seed and index.
     scenes: Vec<Scene>,
+    /// Each test cloth's pushes as they were executed ([`Self::replay`] fills them in).
+    placed: Vec<Vec<Push>>,
     stage: Stage<'a>,
 }
 
 impl<'a> Smoother<'a> {
     pub fn new(ctx: &'a GpuContext, test: &DatasetDir, stepper: Stepper) -> Result<Self> {
         let scenes: Vec<Scene> = test.samples.iter().map(|s| Scene::draw(&test.config, s.seed, s.index)).collect();
-        Ok(Self { test: test.clone(), scenes, stage: Stage::new(ctx, &test.config, Render::Rgb, stepper)? })
+        Ok(Self { test: test.clone(), scenes, placed: Vec::new(), stage: Stage::new(ctx, &test.config, Render::Rgb, stepper)? })
     }
 
-    /// Simulates `params` from `start` (flat when `None`) and renders each sample in its own atlas
-    /// slot (by id), as `generate` did.
-    /// `progress` hears the share of the batch simulated (0..=1).
-    fn run(&self, params: &[InstanceParams], start: Option<&Episode>, progress: &mut dyn FnMut(f64)) -> Result<Episode> {
-        let ids: Vec<u64> = self.test.samples.iter().map(|s| s.id).collect();
+    fn ids(&self) -> Vec<u64> {
+        self.test.samples.iter().map(|s| s.id).collect()
+    }
+
+    /// Simulates `params` from `start` and renders each sample in its own atlas slot (by id), as
+    /// `generate` did. `progress` hears the share of the batch simulated (0..=1).
+    fn run(&self, params: &[InstanceParams], start: &Episode, progress: &mut dyn FnMut(f64)) -> Result<Episode> {
+        let ids = self.ids();
         let n = params.len().max(1) as f64;
         let looks: Vec<&Look> = self.scenes[..params.len()].iter().map(|s| &s.look).collect();
-        self.stage.run(&self.test.config.sim, params, start.map(|b| b.positions.as_slice()), &ids[..params.len()], Some(&looks), None, &mut |at, p| {
+        self.stage.run(&self.test.config.sim, params, Some(&start.positions), &ids[..params.len()], Some(&looks), None, true, &mut |at, p| {
             progress((at as f64 + p.fraction() * p.instances as f64) / n)
         })
     }
 
-    /// Every sample re-simulated from (seed, index) with the dataset's settings.
-    pub fn replay(&self, progress: &mut dyn FnMut(f64)) -> Result<Episode> {
-        let params: Vec<InstanceParams> = self.scenes.iter().map(|s| s.params(&self.test.config.sim)).collect();
-        self.run(&params, None, progress)
+    /// Every sample re-simulated from (seed, index) with the dataset's settings, every push of it
+    /// in turn.
+    pub fn replay(&mut self, progress: &mut dyn FnMut(f64)) -> Result<Episode> {
+        let limits = crate::sim::health::HealthLimits::default();
+        let crumpled = crate::scene::crumple(&self.stage, &self.test.config, &self.scenes, &self.ids(), true, &limits, &mut |share, _| progress(share))?;
+        self.placed = crumpled.placed;
+        Ok(crumpled.episode)
     }
 
     /// Each test cloth's push.
@@ -80,7 +92,7 @@ impl<'a> Smoother<'a> {
     /// Executes one motion per cloth (`[grab_x, grab_y, drop_x, drop_y]`, m) from `state`.
     pub fn act(&self, state: &Episode, motions: &[[f32; 4]], progress: &mut dyn FnMut(f64)) -> Result<Episode> {
         let params: Vec<InstanceParams> = motions.iter().enumerate().map(|(k, m)| self.motion_params(k, state.cloth(k), *m)).collect();
-        self.run(&params, Some(state), progress)
+        self.run(&params, state, progress)
     }
 
     /// A push from the grab to the drop point. The tether grips the material point of the cloth
@@ -104,8 +116,35 @@ impl<'a> Smoother<'a> {
         prm
     }
 
+    /// The supervisor's motions: for every cloth, of its candidates ([`super::supervisor::candidates`])
+    /// the one whose outcome, simulated from `state`, covers most; grab = drop (left alone) where
+    /// none raises its coverage. `progress` hears the share of the candidates simulated.
+    fn supervise(&self, state: &Episode, progress: &mut dyn FnMut(f64)) -> Result<Vec<[f32; 4]>> {
+        use super::supervisor::{candidates, stay};
+        let n = self.test.samples.len();
+        let cands: Vec<Vec<[f32; 4]>> = (0..n).map(|k| candidates(state.cloth(k))).collect();
+        let mut best: Vec<(f32, [f32; 4])> = (0..n).map(|k| (coverage(state.cloth(k)), stay(state.cloth(k)))).collect();
+        let width = cands.iter().map(Vec::len).max().unwrap_or(0);
+        let ids = self.ids();
+        for c in 0..width {
+            let motions: Vec<[f32; 4]> = (0..n).map(|k| cands[k].get(c).copied().unwrap_or_else(|| stay(state.cloth(k)))).collect();
+            let params: Vec<InstanceParams> = motions.iter().enumerate().map(|(k, m)| self.motion_params(k, state.cloth(k), *m)).collect();
+            let out = self.stage.run(&self.test.config.sim, &params, Some(&state.positions), &ids, None, None, false, &mut |at, p| {
+                progress((c as f64 + (at as f64 + p.fraction() * p.instances as f64) / n as f64) / width as f64)
+            })?;
+            for k in (0..n).filter(|&k| c < cands[k].len()) {
+                let cov = coverage(out.cloth(k));
+                if cov > best[k].0 {
+                    best[k] = (cov, motions[k]);
+                }
+            }
+        }
+        Ok(best.into_iter().map(|b| b.1).collect())
+    }
+
     /// The motion a policy chooses for every cloth of `state`, m; `model` maps images to px.
-    pub fn motions(&self, policy: Policy, step: usize, state: &Episode, model: &mut ImagePolicy) -> Result<Vec<[f32; 4]>> {
+    /// `progress` hears the share of any simulating the choice takes (the supervisor's).
+    pub fn motions(&self, policy: Policy, step: usize, state: &Episode, model: &mut ImagePolicy, progress: &mut dyn FnMut(f64)) -> Result<Vec<[f32; 4]>> {
         Ok(match policy {
             Policy::Model => model(&state.images)?
                 .into_iter()
@@ -116,7 +155,16 @@ impl<'a> Smoother<'a> {
                 })
                 .collect(),
             Policy::Oracle if step == 0 => self.test.samples.iter().map(|s| [s.grab_m[0], s.grab_m[1], s.drop_m[0], s.drop_m[1]]).collect(),
-            // The pushed anchor (corner particle, or the press point's material) back to its place.
+            // The pushes undone in reverse: each one's material back to where its push started.
+            Policy::Oracle if step < self.placed.first().map_or(0, |p| p.len()) => (0..self.test.samples.len())
+                .map(|k| {
+                    let placed = &self.placed[k][self.placed[k].len() - 1 - step];
+                    let q = cloth::mesh::material_point(state.cloth(k), placed.press_rest());
+                    [q.x, q.y, placed.start[0], placed.start[1]]
+                })
+                .collect(),
+            // Then the first push's anchor (corner particle, or the press point's material) back
+            // to its place.
             Policy::Oracle => (0..self.test.samples.len())
                 .map(|k| {
                     let push = &self.scenes[k].push;
@@ -124,7 +172,8 @@ impl<'a> Smoother<'a> {
                     [q.x, q.y, push.anchor[0], push.anchor[1]]
                 })
                 .collect(),
-            Policy::Supervisor => (0..self.test.samples.len()).map(|k| super::supervisor::action(state.cloth(k))).collect(),
+            Policy::Supervisor => self.supervise(state, progress)?,
+            Policy::Random => (0..self.test.samples.len()).map(|k| super::supervisor::random_action(state.cloth(k), self.test.samples[k].id, step as u64)).collect(),
             Policy::Nothing => Vec::new(),
         })
     }
@@ -178,6 +227,9 @@ pub struct PolicyReport {
     /// Share of cloths at coverage ≥ 0.95 after the last step, and at ≥ 0.92.
     pub success_rate: f32,
     pub success_rate_092: f32,
+    /// Mean steps a cloth that ends at coverage ≥ 0.95 took to get there (0 when it started
+    /// there); `None` when none did.
+    pub mean_steps_to_success: Option<f32>,
     /// Per sample: (id, coverage before, coverage after the last step).
     pub per_sample: Vec<(u64, f32, f32)>,
 }
@@ -226,6 +278,10 @@ impl PolicyReport {
             mean_corner_error_mm: corner,
             mean_improvement: mean(&improvement),
             success_rate: last.iter().filter(|c| **c >= SUCCESS_COVERAGE).count() as f32 / n.max(1) as f32,
+            mean_steps_to_success: {
+                let steps: Vec<f32> = (0..n).filter(|&k| last[k] >= SUCCESS_COVERAGE).map(|k| cov.iter().position(|c| c[k] >= SUCCESS_COVERAGE).unwrap_or(0) as f32).collect();
+                (!steps.is_empty()).then(|| mean(&steps))
+            },
             success_rate_092: last.iter().filter(|c| **c >= SUCCESS_COVERAGE_GYM_CLOTH).count() as f32 / n.max(1) as f32,
             per_sample: ids.iter().zip(first.iter().zip(last)).map(|(id, (a, b))| (*id, *a, *b)).collect(),
         }

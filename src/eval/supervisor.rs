@@ -44,33 +44,69 @@ pub fn on_top(cloth_now: &[[f32; 4]]) -> Vec<bool> {
     cloth_now.iter().map(|q| q[2] >= highest[&cell(q)] - TOP_SLACK).collect()
 }
 
-/// The supervisor's action for one cloth: `[grab_x, grab_y, drop_x, drop_y]`, m (grab = drop when
-/// every visible particle lies within [`SETTLED_ENOUGH`] of its place).
-pub fn action(cloth_now: &[[f32; 4]]) -> [f32; 4] {
-    // Fit on every particle, then again on the 80 % that fit best, so a fold does not drag the fit.
-    let all = vec![1.0; cloth_now.len()];
-    let fit = rigid_fit(cloth_now, &all);
-    let residual = |fit: &dyn Fn(Vec2) -> Vec2, p: usize| (Vec2::new(cloth_now[p][0], cloth_now[p][1]) - fit(Vec2::from(cloth::rest_xy(p as u32 % GRID_N, p as u32 / GRID_N)))).length();
-    let mut r: Vec<f32> = (0..cloth_now.len()).map(|p| residual(&fit, p)).collect();
+/// Where each particle belongs given where the rest of the cloth lies: the rest grid under the
+/// rigid fit, fitted on every particle and then again on the 80 % that fit best (so a fold does
+/// not drag the fit); with each particle's distance (xy) from its place, m.
+fn places(cloth_now: &[[f32; 4]]) -> (Vec<Vec2>, Vec<f32>) {
+    let rest = |p: usize| Vec2::from(cloth::rest_xy(p as u32 % GRID_N, p as u32 / GRID_N));
+    let residuals = |place: &[Vec2]| -> Vec<f32> { place.iter().zip(cloth_now).map(|(t, q)| (Vec2::new(q[0], q[1]) - *t).length()).collect() };
+    let fit = rigid_fit(cloth_now, &vec![1.0; cloth_now.len()]);
+    let first: Vec<Vec2> = (0..cloth_now.len()).map(|p| fit(rest(p))).collect();
+    let r = residuals(&first);
     let mut sorted = r.clone();
     sorted.sort_by(f32::total_cmp);
     let cut = sorted[(sorted.len() * 8) / 10];
     let weights: Vec<f32> = r.iter().map(|&x| if x <= cut { 1.0 } else { 0.0 }).collect();
     let fit = rigid_fit(cloth_now, &weights);
-    r = (0..cloth_now.len()).map(|p| residual(&fit, p)).collect();
+    let place: Vec<Vec2> = (0..cloth_now.len()).map(|p| fit(rest(p))).collect();
+    let r = residuals(&place);
+    (place, r)
+}
+
+/// The heuristic action for one cloth: the visible particle farthest from its place, dragged
+/// there; `[grab_x, grab_y, drop_x, drop_y]`, m (grab = drop when every visible particle lies
+/// within [`SETTLED_ENOUGH`] of its place).
+pub fn action(cloth_now: &[[f32; 4]]) -> [f32; 4] {
+    candidates(cloth_now).into_iter().next().unwrap_or_else(|| stay(cloth_now))
+}
+
+/// A motion that leaves the cloth alone (grab = drop).
+pub fn stay(cloth_now: &[[f32; 4]]) -> [f32; 4] {
+    let c = cloth_now[0];
+    [c[0], c[1], c[0], c[1]]
+}
+
+/// The motions the supervisor weighs for one cloth, best guess first: the visible particle
+/// farthest from its place, then each visible corner, each dragged to its place; only those more
+/// than [`SETTLED_ENOUGH`] from it (none for a cloth that lies flat).
+pub fn candidates(cloth_now: &[[f32; 4]]) -> Vec<[f32; 4]> {
+    let (place, r) = places(cloth_now);
     let top = on_top(cloth_now);
+    let drag = |p: usize| [cloth_now[p][0], cloth_now[p][1], place[p].x, place[p].y];
     let far = (0..cloth_now.len()).filter(|&p| top[p]).max_by(|&a, &b| r[a].total_cmp(&r[b]));
-    match far {
-        Some(p) if r[p] > SETTLED_ENOUGH => {
-            let target = fit(Vec2::from(cloth::rest_xy(p as u32 % GRID_N, p as u32 / GRID_N)));
-            [cloth_now[p][0], cloth_now[p][1], target.x, target.y]
-        }
-        _ => {
-            let c = cloth_now[0];
-            [c[0], c[1], c[0], c[1]]
+    let corners = (0..4u8).filter_map(|k| crate::sim::scenario::PushOrigin::Corner(k).corner_particle()).map(|p| p as usize);
+    let mut out: Vec<[f32; 4]> = Vec::new();
+    for p in far.into_iter().chain(corners.filter(|&c| top[c])) {
+        if r[p] > SETTLED_ENOUGH && !out.contains(&drag(p)) {
+            out.push(drag(p));
         }
     }
+    out
 }
+
+/// The random policy's action: a visible particle, drawn uniformly, dragged 1 to 5 cm in a
+/// direction drawn uniformly; the same for the same (cloth `id`, `step`).
+pub fn random_action(cloth_now: &[[f32; 4]], id: u64, step: u64) -> [f32; 4] {
+    let mut rng = crate::rng::SplitMix64::for_instance(RANDOM_POLICY ^ step, id);
+    let top: Vec<usize> = on_top(cloth_now).iter().enumerate().filter(|(_, t)| **t).map(|(p, _)| p).collect();
+    let p = top[((rng.next_f64() * top.len() as f64) as usize).min(top.len() - 1)];
+    let (angle, distance) = (rng.uniform(0.0, std::f64::consts::TAU) as f32, rng.uniform(0.01, 0.05) as f32);
+    let q = cloth_now[p];
+    [q[0], q[1], q[0] + distance * angle.cos(), q[1] + distance * angle.sin()]
+}
+
+/// Seeds the random policy's stream.
+const RANDOM_POLICY: u64 = 0x7A2D_0000_AC71_0000;
 
 #[cfg(test)]
 mod tests {
@@ -108,5 +144,21 @@ mod tests {
         assert!((a[0] - x[corner][0]).abs() < 0.0045 && (a[1] - x[corner][1]).abs() < 0.0045, "grabs the folded corner: {a:?}");
         assert!((a[2] - cx).abs() < 0.003 && (a[3] - cy).abs() < 0.003, "drops it at its place: {a:?}");
         assert!(on_top(&x)[corner] && !on_top(&x)[cloth::particle_index(6, 6) as usize], "the flap is on top");
+    }
+
+    /// The random policy grabs the cloth, moves 1 to 5 cm, and repeats itself for the same draw.
+    #[test]
+    fn random_actions_grab_the_cloth_and_are_reproducible() {
+        let x = flat(|r| r);
+        let mut seen = std::collections::BTreeSet::new();
+        for id in 0..50 {
+            let a = random_action(&x, id, 1);
+            assert_eq!(a, random_action(&x, id, 1));
+            let grabbed = x.iter().any(|q| q[0] == a[0] && q[1] == a[1]);
+            let moved = ((a[2] - a[0]).powi(2) + (a[3] - a[1]).powi(2)).sqrt();
+            assert!(grabbed && (0.0099..=0.0501).contains(&moved), "{a:?}");
+            seen.insert((a[0].to_bits(), a[1].to_bits()));
+        }
+        assert!(seen.len() > 25, "varied grabs: {}", seen.len());
     }
 }

@@ -5,7 +5,10 @@
 //! its samples keep their bits. `--preset random` draws every part from the `[randomize]` ranges
 //! ([`randomize::RandomizeConfig`]), from a stream of its own per (seed, id).
 
+pub mod crumple;
 pub mod randomize;
+
+pub use crumple::{crumple, Crumpled};
 
 use crate::cloth::{self, Material};
 use crate::config::Config;
@@ -40,7 +43,11 @@ impl Preset {
 /// One sample's scene.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Scene {
+    /// The first push, on the flat cloth.
     pub push: Push,
+    /// The pushes after it, in order (`pushes` − 1 of them), drawn for the flat cloth; each is
+    /// executed where its material lies by then ([`Push::placed_on`], [`crumple`]).
+    pub later: Vec<Push>,
     pub material: Material,
     pub look: Look,
 }
@@ -49,8 +56,8 @@ impl Scene {
     /// Draws sample `id` of the dataset seeded by `seed`; independent of every other sample.
     pub fn draw(cfg: &Config, seed: u64, id: u64) -> Self {
         let sim = &cfg.sim;
-        match cfg.preset {
-            Preset::Paper => Self { push: Push::draw(&sim.scenario, &sim.material, seed, id), material: sim.material.clone(), look: Look::from_settings(&cfg.render) },
+        let mut scene = match cfg.preset {
+            Preset::Paper => Self { push: Push::draw(&sim.scenario, &sim.material, seed, id), later: Vec::new(), material: sim.material.clone(), look: Look::from_settings(&cfg.render) },
             Preset::Random => {
                 // A stream apart from the paper's push stream; the order of the draws below is part
                 // of the dataset's revision.
@@ -62,9 +69,29 @@ impl Scene {
                 if push.origin.corner_particle().is_none() {
                     look.camera.target = [0.5 * (push.end[0] - push.start[0]), 0.5 * (push.end[1] - push.start[1])];
                 }
-                Self { push, material, look }
+                Self { push, later: Vec::new(), material, look }
+            }
+        };
+        // Later pushes: a stream per push, apart from the first push's, so that adding a push
+        // leaves the earlier ones (and the one-push datasets) as they were.
+        for j in 1..cfg.pushes as u64 {
+            let mut rng = SplitMix64::for_instance(seed ^ LATER_PUSHES ^ j, id);
+            scene.later.push(draw_push(&cfg.randomize, sim, &scene.material, &mut rng, (seed, id)));
+        }
+        if cfg.preset == Preset::Random && !scene.later.is_empty() {
+            // Aim half-way along every slide, as for the first.
+            let slides = scene.later.iter().filter(|p| p.origin.corner_particle().is_none());
+            for p in slides {
+                scene.look.camera.target[0] += 0.5 * (p.end[0] - p.start[0]);
+                scene.look.camera.target[1] += 0.5 * (p.end[1] - p.start[1]);
             }
         }
+        scene
+    }
+
+    /// Every push in order, as drawn for the flat cloth.
+    pub fn pushes(&self) -> impl Iterator<Item = &Push> {
+        std::iter::once(&self.push).chain(&self.later)
     }
 
     /// The GPU's per-instance record of this scene.
@@ -72,6 +99,9 @@ impl Scene {
         self.push.instance_params_with(sim, &self.material)
     }
 }
+
+/// Mixed into the seed of the streams the pushes after the first are drawn from.
+const LATER_PUSHES: u64 = 0x1A7E_0F05_4E50_0000;
 
 /// The scenes of samples `ids` and their per-instance records.
 pub fn draw_batch(cfg: &Config, seed: u64, ids: &[u64]) -> (Vec<Scene>, Vec<InstanceParams>) {
@@ -249,6 +279,25 @@ mod tests {
         assert_eq!(origins.len(), 9, "{origins:?}");
         let patterns: std::collections::BTreeSet<_> = scenes.iter().map(|s| s.look.pattern.name()).collect();
         assert_eq!(patterns.len(), randomize::PATTERNS.len());
+    }
+
+    /// Later pushes come after the first without changing it (nor the material or look, bar the
+    /// random camera's aim along slides), each drawn for the flat cloth from the random ranges.
+    #[test]
+    fn later_pushes_leave_the_first_alone() {
+        for base in [Config::default(), random()] {
+            let three = Config { pushes: 3, ..base.clone() };
+            for id in 0..200 {
+                let (a, b) = (Scene::draw(&base, 8, id), Scene::draw(&three, 8, id));
+                assert!(a.later.is_empty() && b.later.len() == 2);
+                assert_eq!((&a.push, &a.material), (&b.push, &b.material));
+                assert_eq!(a.look.cloth_colour, b.look.cloth_colour);
+                let slid = b.later.iter().any(|p| p.origin.corner_particle().is_none());
+                assert_eq!(a.look.camera.target != b.look.camera.target, slid && base.preset == Preset::Random, "id {id}");
+                assert_ne!(b.later[0], b.later[1]);
+                assert_eq!(b.pushes().count(), 3);
+            }
+        }
     }
 
     #[test]

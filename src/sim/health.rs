@@ -92,6 +92,25 @@ impl Health {
     pub fn ok(&self) -> bool {
         self.flags.is_empty()
     }
+
+    /// The health of a cloth's last push after `earlier` pushes of it: the extremes over every
+    /// push, the final state's measures (rest strain, crossings, settled) from the last one.
+    /// A flag raised while an earlier push ran is kept unless the last push raised its kind too;
+    /// an earlier final state's flags (rest strain, crossings) are superseded.
+    pub fn after(mut self, earlier: &Health) -> Health {
+        let kind = std::mem::discriminant::<HealthFlag>;
+        let during = |f: &&HealthFlag| !matches!(f, HealthFlag::RestStrain { .. } | HealthFlag::SelfIntersection { .. });
+        let kept: Vec<HealthFlag> = earlier.flags.iter().filter(during).filter(|f| !self.flags.iter().any(|g| kind(g) == kind(f))).copied().collect();
+        self.flags.splice(0..0, kept);
+        self.non_finite |= earlier.non_finite;
+        self.hash_overflow |= earlier.hash_overflow;
+        self.substeps += earlier.substeps;
+        self.max_strain = self.max_strain.max(earlier.max_strain);
+        self.max_strain_off_grip = self.max_strain_off_grip.max(earlier.max_strain_off_grip);
+        self.max_ground_penetration = self.max_ground_penetration.max(earlier.max_ground_penetration);
+        self.max_effector_penetration = self.max_effector_penetration.max(earlier.max_effector_penetration);
+        self
+    }
 }
 
 /// Assesses one finished instance from its GPU state and final positions.
@@ -140,6 +159,23 @@ pub fn assess(cfg: &SimConfig, limits: &HealthLimits, st: &InstanceState, positi
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn health(flags: Vec<HealthFlag>, substeps: u32, max_strain: f32, self_intersections: u32) -> Health {
+        Health { non_finite: false, settled: true, substeps, max_strain, max_strain_off_grip: max_strain, rest_strain: 0.01, max_ground_penetration: 0.0, max_effector_penetration: 0.0, hash_overflow: false, self_intersections, flags }
+    }
+
+    /// Over several pushes: extremes and run-time flags of every push, the final state's own.
+    #[test]
+    fn health_after_earlier_pushes_keeps_their_run_but_not_their_final_state() {
+        let strain = HealthFlag::Strain { strain: 0.3, limit: 0.25 };
+        let crossed = HealthFlag::SelfIntersection { pairs: 2 };
+        let first = health(vec![strain, crossed], 100, 0.3, 2);
+        let second = health(vec![], 50, 0.1, 0).after(&first);
+        assert_eq!((second.substeps, second.max_strain, second.self_intersections), (150, 0.3, 0));
+        assert_eq!(second.flags, vec![strain], "the crossing was undone by the second push; the strain happened");
+        let again = health(vec![HealthFlag::Strain { strain: 0.4, limit: 0.25 }], 50, 0.4, 0).after(&first);
+        assert_eq!(again.flags.len(), 1, "one strain flag, the later one's: {:?}", again.flags);
+    }
 
     /// These texts are what `labels.csv` holds: a change here changes every flagged row's bytes.
     #[test]

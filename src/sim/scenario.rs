@@ -193,6 +193,23 @@ impl Push {
         Self { seed, index, origin, anchor, press_offset, angle_deg, distance, start, end }
     }
 
+    /// The pressed material's place on the flat cloth (world xy, m): the anchor plus the press
+    /// offset. On the flat cloth it is where the push starts.
+    pub fn press_rest(&self) -> [f32; 2] {
+        [self.anchor[0] + self.press_offset[0], self.anchor[1] + self.press_offset[1]]
+    }
+
+    /// This push (drawn for the flat cloth) executed on the cloth as it now lies: the effector
+    /// presses the material of [`Self::press_rest`] where `positions` hold it, at its height (the
+    /// top of that layer, so a push onto a fold presses the top layer only), and moves the push's
+    /// distance along its direction. The anchor and offset keep their flat-cloth values.
+    pub fn placed_on(&self, cfg: &ScenarioConfig, material: &cloth::Material, positions: &[[f32; 4]]) -> Self {
+        let at = cloth::mesh::material_point(positions, self.press_rest());
+        let z = press_height(cfg, material) + (at.z - material.thickness).max(0.0);
+        let (s, c) = self.angle_deg.to_radians().sin_cos();
+        Self { start: [at.x, at.y, z], end: [at.x + self.distance * c, at.y + self.distance * s, z], ..self.clone() }
+    }
+
     /// Where the anchor (the corner, or the press point) ends if it follows the effector: the end
     /// point minus the anchor's offset from the press point, world xy (m).
     pub fn anchor_end(&self) -> [f32; 2] {
@@ -224,13 +241,15 @@ impl Push {
     /// The same with this instance's own material.
     pub fn instance_params_with(&self, sim: &SimConfig, m: &cloth::Material) -> InstanceParams {
         let s = &sim.scenario;
+        // A push placed on a fold presses (and hovers) that much higher: 0 on the flat cloth.
+        let lift = self.start[2] - press_height(s, m);
         InstanceParams {
             start_x: self.start[0],
             start_y: self.start[1],
             end_x: self.end[0],
             end_y: self.end[1],
             press_z: self.start[2],
-            hover_z: 2.0 * m.thickness + m.roughness + EFFECTOR_RADIUS + s.hover_clearance,
+            hover_z: 2.0 * m.thickness + m.roughness + EFFECTOR_RADIUS + s.hover_clearance + lift,
             t_descend: s.descend_time,
             t_push: self.distance / s.push_speed,
             t_dwell: s.dwell_time,
@@ -256,9 +275,9 @@ impl Push {
             effector_mu_k: m.effector_kinetic_friction,
             relaxation: sim.relaxation,
             press_depth: s.press_depth,
-            // The flat cloth is pressed where it lies: the grip's rest point is the press point.
-            grip_x: self.start[0],
-            grip_y: self.start[1],
+            // The grip holds the pressed material, named by its place on the flat cloth.
+            grip_x: self.press_rest()[0],
+            grip_y: self.press_rest()[1],
             settle_dt: sim.settle_dt,
             settle_relaxation: sim.settle_relaxation,
             _pad2: 0.0,
@@ -321,6 +340,29 @@ mod tests {
             assert_eq!((step_dt(&p, s0, s0 - 1, dt), step_dt(&p, s0, s0, dt)), (dt, sim.settle_dt));
             let later = step_time(&p, s0, s0 + 10, dt) - step_time(&p, s0, s0, dt);
             assert!((later - 10.0 * sim.settle_dt).abs() < 1e-6, "{later}");
+        }
+    }
+
+    /// Placed on the flat cloth, a push is the push as drawn: it presses the same material at the
+    /// same height and grips it by the same rest point. On a fold it presses the top layer.
+    #[test]
+    fn a_push_placed_on_the_flat_cloth_is_the_drawn_push() {
+        let sim = SimConfig::default();
+        let m = &sim.material;
+        let flat: Vec<[f32; 4]> = (0..cloth::PARTICLES).map(|p| { let [x, y] = cloth::rest_xy(p % cloth::GRID_N, p / cloth::GRID_N); [x, y, m.thickness, 1.0] }).collect();
+        for i in 0..50 {
+            let p = Push::draw(&sim.scenario, m, 3, i);
+            let q = p.placed_on(&sim.scenario, m, &flat);
+            for k in 0..2 {
+                assert!((q.start[k] - p.start[k]).abs() < 1e-6 && (q.end[k] - p.end[k]).abs() < 1e-6, "{p:?} {q:?}");
+            }
+            assert_eq!(q.start[2], p.start[2]);
+            let (a, b) = (p.instance_params(&sim), q.instance_params(&sim));
+            assert_eq!((a.grip_x, a.grip_y, a.hover_z, a.press_z), (b.grip_x, b.grip_y, b.hover_z, b.press_z));
+            let mut folded = flat.clone();
+            folded.iter_mut().for_each(|x| x[2] += 0.003);
+            let r = p.placed_on(&sim.scenario, m, &folded);
+            assert!((r.start[2] - p.start[2] - 0.003).abs() < 1e-6 && (r.instance_params(&sim).hover_z - a.hover_z - 0.003).abs() < 1e-6);
         }
     }
 

@@ -1,0 +1,102 @@
+//! Cloths crumpled by several pushes (`pushes = K`): the same bytes on both steppers, every push
+//! kept in order, earlier pushes unchanged by later ones, and `smooth` re-simulating them exactly
+//! and undoing them.
+
+mod common;
+
+use cloth_gpu::config::Config;
+use cloth_gpu::dataset::{self, GenerateSpec, Output};
+use cloth_gpu::episode::Stepper;
+use cloth_gpu::eval;
+use common::*;
+use std::path::Path;
+
+fn spec(pushes: u32, instances: u64, stepper: Stepper) -> GenerateSpec {
+    let mut config = Config { pushes, ..Config::default() };
+    config.render.size = 64;
+    config.render.supersample = 1;
+    GenerateSpec { config, seed: 7, instances, shard: None, batch: None, force: false, stepper, outputs: vec![Output::Rgb] }
+}
+
+/// `labels.csv` as (header, rows of fields); the flags column is last and quoted.
+fn rows(dir: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let text = std::fs::read_to_string(dir.join("labels.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+    let n = header.len();
+    (header, lines.map(|l| l.splitn(n, ',').map(String::from).collect()).collect())
+}
+
+fn images(dir: &Path) -> Vec<Vec<u8>> {
+    let mut names: Vec<_> = std::fs::read_dir(dir.join("images")).unwrap().map(|e| e.unwrap().path()).collect();
+    names.sort();
+    names.iter().map(|p| std::fs::read(p).unwrap()).collect()
+}
+
+/// Two pushes write the same files from either stepper; each row holds both pushes, the first as
+/// a one-push dataset of the same seed draws it; the crumpled cloths differ from the one-push
+/// ones.
+#[test]
+fn crumpled_datasets_keep_every_push_and_match_on_both_steppers() {
+    let ctx = ctx();
+    let (gpu, cpu, one) = (tmp("crumple-gpu"), tmp("crumple-cpu"), tmp("crumple-one"));
+    let s = dataset::generate(&ctx, &spec(2, 4, Stepper::Gpu), &gpu, &mut |_| {}).unwrap();
+    assert_eq!(s.samples, 4);
+    dataset::generate(&ctx, &spec(2, 4, Stepper::Cpu), &cpu, &mut |_| {}).unwrap();
+    dataset::generate(&ctx, &spec(1, 4, Stepper::Cpu), &one, &mut |_| {}).unwrap();
+    assert_eq!(std::fs::read(gpu.join("labels.csv")).unwrap(), std::fs::read(cpu.join("labels.csv")).unwrap(), "labels differ between steppers");
+    assert!(images(&gpu) == images(&cpu), "images differ between steppers");
+    let (header, two) = rows(&gpu);
+    let (_, single) = rows(&one);
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+    let (count, seq) = (col("pushes"), col("push_sequence"));
+    for (a, b) in two.iter().zip(&single) {
+        assert_eq!((a[count].as_str(), b[count].as_str()), ("2", "1"));
+        let pushes: Vec<&str> = a[seq].split(';').collect();
+        assert_eq!(pushes.len(), 2, "{}", a[seq]);
+        assert_eq!(pushes[0], b[seq], "the first push is the one-push dataset's");
+        // The row's push columns are the last push's: its origin and its press point.
+        let last: Vec<&str> = pushes[1].split(':').collect();
+        assert_eq!(last[0], a[col("push_origin")]);
+        let u: f32 = last[1].parse().unwrap();
+        assert!((u - a[col("push_start_u")].parse::<f32>().unwrap()).abs() < 1e-4, "{} vs {}", pushes[1], a[col("push_start_u")]);
+    }
+    assert!(images(&gpu) != images(&one), "the second push changed the cloths");
+    for d in [gpu, cpu, one] {
+        std::fs::remove_dir_all(d).unwrap();
+    }
+}
+
+/// `smooth` re-simulates a two-push dataset to its images, and every report holds together:
+/// the oracle (undoing the pushes in reverse) smooths, random actions and doing nothing are
+/// reported beside it, and steps to success count from the curve.
+#[test]
+fn smooth_replays_crumpled_cloths_and_the_oracle_undoes_the_pushes() {
+    let ctx = ctx();
+    let (data, out) = (tmp("crumple-smooth-data"), tmp("crumple-smooth-out"));
+    dataset::generate(&ctx, &spec(2, 6, Stepper::Cpu), &data, &mut |_| {}).unwrap();
+    let r = eval::smooth(&ctx, None, &data, &out, 3, None, Stepper::Cpu, &mut |_| {}).unwrap();
+    assert_eq!(r.replay_identical, 6, "every crumpled cloth re-simulates to its image");
+    let by = |name: &str| r.policies.iter().find(|p| format!("{:?}", p.policy) == name).unwrap();
+    let (oracle, supervisor, random, nothing) = (by("Oracle"), by("Supervisor"), by("Random"), by("Nothing"));
+    assert_eq!(oracle.mean_coverage.len(), 4);
+    assert!(oracle.mean_coverage[0] < 0.95, "two pushes crumpled the cloths: {:?}", oracle.mean_coverage);
+    assert!(oracle.mean_coverage[3] > oracle.mean_coverage[0], "{:?}", oracle.mean_coverage);
+    // The supervisor takes a drag only where it raised coverage in the simulator, and acting
+    // re-simulates that drag exactly: no cloth ends less covered than it began.
+    for (id, before, after) in &supervisor.per_sample {
+        assert!(after >= before, "cloth {id}: {before} -> {after}");
+    }
+    assert!(supervisor.mean_coverage[3] > supervisor.mean_coverage[0] + 0.5 * (1.0 - supervisor.mean_coverage[0]), "{:?}", supervisor.mean_coverage);
+    assert!(nothing.mean_coverage.iter().all(|c| *c == nothing.mean_coverage[0]));
+    assert_eq!(random.mean_coverage[0], oracle.mean_coverage[0]);
+    for p in &r.policies {
+        let done: Vec<_> = p.per_sample.iter().filter(|s| s.2 >= 0.95).collect();
+        assert_eq!(p.mean_steps_to_success.is_some(), !done.is_empty(), "{:?}", p.policy);
+        if let Some(steps) = p.mean_steps_to_success {
+            assert!((0.0..=3.0).contains(&steps), "{:?}: {steps}", p.policy);
+        }
+    }
+    std::fs::remove_dir_all(data).unwrap();
+    std::fs::remove_dir_all(out).unwrap();
+}
