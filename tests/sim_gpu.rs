@@ -82,12 +82,14 @@ fn gpu_separates_folded_layers_like_the_cpu_reference() {
 }
 
 /// A cloth that starts a motion crumpled in its plane (every row squeezed to 80 % of its rest
-/// width) is slack up to its rest length: it must not spring back out while the effector is still
-/// descending (stiff compression, measured against the start) nor once it has lifted (soft
-/// compression), and the GPU must match the CPU reference through both phases. Bending is made
-/// negligible: its two-cell constraints are elastic and would unfold the crumple slowly.
+/// width) is slack while the effector is in play: it must not spring back out while the effector
+/// is still descending (stiff compression, measured against the start). Once it has lifted, the
+/// soft compression of settling holds below about the rest length whatever the start
+/// (`SETTLE_SLACK`), as it does for a cloth pushed from flat, so the squeezed cloth widens towards
+/// its rest width without passing it. The GPU must match the CPU reference through both phases.
+/// Bending is made negligible: its two-cell constraints are elastic and would unfold the crumple.
 #[test]
-fn a_cloth_crumpled_at_the_start_stays_crumpled_and_gpu_matches_cpu() {
+fn a_crumpled_cloth_is_slack_while_pushed_and_settles_as_from_flat_and_gpu_matches_cpu() {
     let ctx = ctx();
     let mut cfg = SimConfig::default();
     cfg.material.bend_compliance = 1e3;
@@ -101,10 +103,10 @@ fn a_cloth_crumpled_at_the_start_stays_crumpled_and_gpu_matches_cpu() {
     let start: Vec<[f32; 4]> = params.iter().flat_map(initial_positions).map(squeeze).collect();
     let gpu = gpu_matching_cpu_from(&ctx, &cfg, &params, &start, 20);
     let n = PARTICLES as usize;
-    for (k, x) in gpu.chunks(n).enumerate() {
-        let width = x.iter().map(|p| p[0]).fold(f32::MIN, f32::max) - x.iter().map(|p| p[0]).fold(f32::MAX, f32::min);
-        assert!((width - 0.8 * cloth::SIZE).abs() < 2e-4, "cloth {k}: width {width} m, started at {} m", 0.8 * cloth::SIZE);
-    }
+    let width = |x: &[[f32; 4]]| x.iter().map(|p| p[0]).fold(f32::MIN, f32::max) - x.iter().map(|p| p[0]).fold(f32::MAX, f32::min);
+    let (pushed, settling) = (width(&gpu[..n]), width(&gpu[n..]));
+    assert!((pushed - 0.8 * cloth::SIZE).abs() < 2e-4, "pushed cloth: width {pushed} m, started at {} m", 0.8 * cloth::SIZE);
+    assert!(settling > 0.8 * cloth::SIZE + 1e-3 && settling < cloth::SIZE + 1e-4, "settling cloth: width {settling} m, from {} m towards {} m", 0.8 * cloth::SIZE, cloth::SIZE);
 }
 
 /// Finished cloths are no longer dispatched while the rest of their chunk runs on; they must keep

@@ -1,5 +1,6 @@
 //! What each subcommand calls and prints.
 
+use cloth_gpu::scene::Scene;
 use super::*;
 
 impl LearnArgs {
@@ -143,24 +144,23 @@ fn simulate(instances: u64, seed: u64, first: u64, export: Option<PathBuf>, json
         std::fs::write(&probe, b"").map_err(|e| Error::io(dir, e))?;
         let _ = std::fs::remove_file(probe);
     }
-    if config.pushes > 1 {
-        return Err(Error::InvalidParameter(format!("pushes = {}: simulate runs one push per cloth; `generate --pushes K` crumples by several", config.pushes)).into());
-    }
     let cfg = &config.sim;
     let stage = Stage::new(&ctx, &config, Render::Off, sim.stepper)?;
     let end = first.checked_add(instances).ok_or_else(|| Error::InvalidParameter(format!("--first {first} plus --instances {instances} is past the last index")))?;
     let ids: Vec<u64> = (first..end).collect();
-    let (scenes, params) = cloth_gpu::scene::draw_batch(&config, seed, &ids);
-    let pushes = scenes.into_iter().map(|s| s.push).collect();
+    let scenes: Vec<Scene> = ids.iter().map(|&id| Scene::draw(&config, seed, id)).collect();
     let mut bar = Reporter::new("simulating");
     let t = Instant::now();
-    let out = stage.run(cfg, &params, None, &ids, None, None, true, &mut |at, p| {
-        bar.update(&cloth_gpu::progress::Progress { done: at as f64 + p.fraction() * p.instances as f64, total: instances, detail: p.detail() })
+    let limits = cloth_gpu::sim::health::HealthLimits::default();
+    let crumpled = cloth_gpu::scene::crumple(&stage, &config, &scenes, &ids, false, &limits, &mut |share, what| {
+        bar.update(&cloth_gpu::progress::Progress { done: share * instances as f64, total: instances, detail: what })
     });
     bar.finish();
-    let out = out?;
+    let crumpled = crumpled?;
     let wall = t.elapsed().as_secs_f64();
-    let summary = SimSummary::new(cfg, seed, first, pushes, &out.states, &out.positions, out.substeps, wall, ctx.describe(), stage.stepper().stepper.name().to_string());
+    let out = crumpled.episode;
+    let pushes = crumpled.placed.into_iter().map(|p| p.into_iter().last().expect("a push")).collect();
+    let summary = SimSummary::new(cfg, seed, first, pushes, crumpled.health, out.substeps, wall, ctx.describe(), stage.stepper().stepper.name().to_string());
     if let Some(dir) = &export {
         summary.export_meshes(dir, &out.positions)?;
     }

@@ -38,9 +38,17 @@ pub const DAMPING_MIN: f32 = 1e-3;
 /// an overshoot only shortens an edge, which the tension-only projection leaves, as cloth buckles.
 pub const RELAX_OMEGA: f32 = 1.8;
 
+/// While a cloth settles, its stretch and shear edges resist compression (softly) below this share
+/// of their rest length, whatever length they started the motion at. A cloth pushed from flat
+/// starts every edge at about its rest length, so this changes nothing there; a cloth crumpled by
+/// an earlier motion would otherwise lose that resistance wherever it was compressed, and each
+/// later motion would ratchet its creases tighter (restarting a settled two-push cloth with no
+/// contact at all crossed layers in 69 of 400 where one push crossed 20; docs/experiments.md).
+pub const SETTLE_SLACK: f32 = 0.999;
+
 /// The solver constants above as WGSL source.
 pub fn wgsl_constants() -> String {
     format!(
-        "const FINITE_LIMIT: f32 = {FINITE_LIMIT:e};\nconst LAYER_REACH: f32 = {LAYER_REACH:e};\nconst EFFECTOR_REACH: f32 = {EFFECTOR_REACH:e};\nconst TETHER_SLACK: f32 = {TETHER_SLACK:e};\nconst GRIP_ZONE: f32 = {GRIP_ZONE:e};\nconst SELF_EXCLUDE: i32 = {SELF_EXCLUDE};\nconst DAMPING_MIN: f32 = {DAMPING_MIN:e};\nconst RELAX_OMEGA: f32 = {RELAX_OMEGA:e};\n"
+        "const FINITE_LIMIT: f32 = {FINITE_LIMIT:e};\nconst LAYER_REACH: f32 = {LAYER_REACH:e};\nconst EFFECTOR_REACH: f32 = {EFFECTOR_REACH:e};\nconst TETHER_SLACK: f32 = {TETHER_SLACK:e};\nconst GRIP_ZONE: f32 = {GRIP_ZONE:e};\nconst SELF_EXCLUDE: i32 = {SELF_EXCLUDE};\nconst DAMPING_MIN: f32 = {DAMPING_MIN:e};\nconst RELAX_OMEGA: f32 = {RELAX_OMEGA:e};\nconst SETTLE_SLACK: f32 = {SETTLE_SLACK:e};\n"
     )
 }

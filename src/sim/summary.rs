@@ -1,8 +1,7 @@
 //! What `cloth-gpu simulate` reports about a batch: substeps, wall time, settled count and the
 //! health flags counted by kind, as text or JSON, and the final cloths as OBJ meshes.
 
-use super::health::{self, Health, HealthFlag, HealthLimits};
-use super::layout::InstanceState;
+use super::health::{self, Health, HealthFlag};
 use super::scenario::Push;
 use super::SimConfig;
 use crate::{Error, Result};
@@ -31,11 +30,10 @@ pub struct SimSummary {
 }
 
 impl SimSummary {
+    /// `pushes[k]` is instance k's last push and `healths[k]` its health over every push
+    /// (`scene::crumple` gives both).
     #[allow(clippy::too_many_arguments)]
-    pub fn new(cfg: &SimConfig, seed: u64, first: u64, pushes: Vec<Push>, states: &[InstanceState], positions: &[[f32; 4]], substeps: u32, wall_s: f64, adapter: String, stepper: String) -> Self {
-        let limits = HealthLimits::default();
-        let np = crate::cloth::PARTICLES as usize;
-        let healths = (0..pushes.len()).map(|k| health::assess(cfg, &limits, &states[k], &positions[k * np..(k + 1) * np])).collect();
+    pub fn new(cfg: &SimConfig, seed: u64, first: u64, pushes: Vec<Push>, healths: Vec<Health>, substeps: u32, wall_s: f64, adapter: String, stepper: String) -> Self {
         Self { instances: pushes.len() as u64, seed, first, substeps, dt: cfg.dt, settle_dt: cfg.settle_dt, settle_time_max: cfg.settle_time_max, wall_s, adapter, stepper, pushes, healths }
     }
 

@@ -34,7 +34,9 @@ pub fn project_edge(prm: &InstanceParams, kind: u32, q: [Vec3; 2], x: [Vec3; 2],
         // Compressed stretch or shear edge: resisted only below the length it had when the motion
         // started, so a cloth crumpled before it is slack until pulled out to its rest length.
         // (Bending stays elastic: a fold left by an earlier motion still tends to open.)
-        let slack = (x0[0] - x0[1]).length().min(rest);
+        // While settling, resisted (softly) below about the rest length too (`SETTLE_SLACK`).
+        let floor = if settling { crate::sim::model::SETTLE_SLACK * rest } else { 0.0 };
+        let slack = (x0[0] - x0[1]).length().min(rest).max(floor);
         if l >= slack {
             return q;
         }

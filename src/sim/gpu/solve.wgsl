@@ -46,10 +46,12 @@ fn edge_correction(prm: PassParams, kind: u32, pa: vec3<f32>, pb: vec3<f32>, ga:
     var c = l - rest_length(kind);
     var compliance = select(prm.shear, prm.stretch, kind == 0u);
     if c < 0.0 {
-        if l >= slack_len {
+        // While settling, resisted (softly) below about the rest length too (cpu::project_edge).
+        let slack = max(slack_len, prm.slack_floor * rest_length(kind));
+        if l >= slack {
             return vec3<f32>(0.0);
         }
-        c = l - slack_len;
+        c = l - slack;
         compliance = prm.compression;
     }
     return distance_correction(prm, d / l, c, compliance, pa, pb, ga, gb);
@@ -88,6 +90,9 @@ struct PassParams {
     shear: f32,
     bend: f32,
     compression: f32,
+    // Share of the rest length below which compression is resisted whatever the start (0 while
+    // the effector is in play, SETTLE_SLACK while settling).
+    slack_floor: f32,
     damping: f32,
     // This substep's length, s.
     dt: f32,
@@ -97,7 +102,8 @@ struct PassParams {
 // once the effector has lifted clear (cpu::settling; `m` is the cloth's `step_motion`).
 fn pass_params(prm: InstanceParams, m: StepMotion) -> PassParams {
     let compression = select(prm.compression_compliance, prm.settle_compression_compliance, m.settling != 0u);
-    return PassParams(prm.inv_mass, prm.stretch_compliance, prm.shear_compliance, prm.bend_compliance, compression, prm.constraint_damping, m.dt);
+    let slack_floor = select(0.0, SETTLE_SLACK, m.settling != 0u);
+    return PassParams(prm.inv_mass, prm.stretch_compliance, prm.shear_compliance, prm.bend_compliance, compression, slack_floor, prm.constraint_damping, m.dt);
 }
 
 @compute @workgroup_size(CONSTRAINT_THREADS)
