@@ -77,22 +77,37 @@ pub fn stay(cloth_now: &[[f32; 4]]) -> [f32; 4] {
 }
 
 /// The motions the supervisor weighs for one cloth, best guess first: the visible particle
-/// farthest from its place, then each visible corner, each dragged to its place; only those more
-/// than [`SETTLED_ENOUGH`] from it (none for a cloth that lies flat).
+/// farthest from its place dragged there, and [`OVERSHOOT`] past it (cloth springs back); the
+/// farthest visible boundary particle and the farthest visible one a few cells from the first,
+/// each dragged to its place; each visible corner dragged to its place. Only particles more than
+/// [`SETTLED_ENOUGH`] from their place (none for a cloth that lies flat).
 pub fn candidates(cloth_now: &[[f32; 4]]) -> Vec<[f32; 4]> {
     let (place, r) = places(cloth_now);
     let top = on_top(cloth_now);
-    let drag = |p: usize| [cloth_now[p][0], cloth_now[p][1], place[p].x, place[p].y];
-    let far = (0..cloth_now.len()).filter(|&p| top[p]).max_by(|&a, &b| r[a].total_cmp(&r[b]));
-    let corners = (0..4u8).filter_map(|k| crate::sim::scenario::PushOrigin::Corner(k).corner_particle()).map(|p| p as usize);
-    let mut out: Vec<[f32; 4]> = Vec::new();
-    for p in far.into_iter().chain(corners.filter(|&c| top[c])) {
-        if r[p] > SETTLED_ENOUGH && !out.contains(&drag(p)) {
-            out.push(drag(p));
+    let at = |p: usize| Vec2::new(cloth_now[p][0], cloth_now[p][1]);
+    let drag = |p: usize, reach: f32| {
+        let to = at(p) + (place[p] - at(p)) * reach;
+        [at(p).x, at(p).y, to.x, to.y]
+    };
+    let farthest = |keep: &dyn Fn(usize) -> bool| (0..cloth_now.len()).filter(|&p| top[p] && r[p] > SETTLED_ENOUGH && keep(p)).max_by(|&a, &b| r[a].total_cmp(&r[b]));
+    let Some(far) = farthest(&|_| true) else { return Vec::new() };
+    let n = GRID_N as usize;
+    let boundary = |p: usize| p % n == 0 || p / n == 0 || p % n == n - 1 || p / n == n - 1;
+    let apart = |p: usize| (at(p) - at(far)).length() > APART;
+    let corners = (0..4u8).filter_map(|k| crate::sim::scenario::PushOrigin::Corner(k).corner_particle()).map(|p| p as usize).filter(|&c| top[c] && r[c] > SETTLED_ENOUGH);
+    let mut out = vec![drag(far, 1.0), drag(far, OVERSHOOT)];
+    for p in farthest(&boundary).into_iter().chain(farthest(&apart)).chain(corners) {
+        if !out.contains(&drag(p, 1.0)) {
+            out.push(drag(p, 1.0));
         }
     }
     out
 }
+
+/// How far past its place the overshooting candidate drags, as a share of the way there.
+const OVERSHOOT: f32 = 1.25;
+/// The second interior candidate lies at least this far from the first, m.
+const APART: f32 = 0.015;
 
 /// The random policy's action: a visible particle, drawn uniformly, dragged 1 to 5 cm in a
 /// direction drawn uniformly; the same for the same (cloth `id`, `step`).
