@@ -92,7 +92,10 @@ pub fn candidates(cloth_now: &[[f32; 4]]) -> Vec<[f32; 4]> {
     let farthest = |keep: &dyn Fn(usize) -> bool| (0..cloth_now.len()).filter(|&p| top[p] && r[p] > SETTLED_ENOUGH && keep(p)).max_by(|&a, &b| r[a].total_cmp(&r[b]));
     let Some(far) = farthest(&|_| true) else { return Vec::new() };
     let n = GRID_N as usize;
-    let boundary = |p: usize| p % n == 0 || p / n == 0 || p % n == n - 1 || p / n == n - 1;
+    let boundary = |p: usize| {
+        let (i, j) = (p % n, p / n);
+        i == 0 || j == 0 || i == n - 1 || j == n - 1
+    };
     let apart = |p: usize| (at(p) - at(far)).length() > APART;
     let corners = (0..4u8).filter_map(|k| crate::sim::scenario::PushOrigin::Corner(k).corner_particle()).map(|p| p as usize).filter(|&c| top[c] && r[c] > SETTLED_ENOUGH);
     let mut out = vec![drag(far, 1.0), drag(far, OVERSHOOT)];
