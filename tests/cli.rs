@@ -73,8 +73,8 @@ fn generate_refuses_bad_input_with_exit_code_2_and_writes_nothing() {
     assert_eq!(err.lines().filter(|l| l.starts_with("error")).count(), 1, "{err}");
 }
 
-/// A bad `[randomize]` range, a camera narrower than the cloth, an unknown pattern or preset: one
-/// `error:` line naming the key, exit code 2, nothing written.
+/// A bad `[randomize]` range, a camera narrower than the cloth, an unknown pattern or preset, a
+/// push count outside 1..=4: one `error:` line naming the key, exit code 2, nothing written.
 #[test]
 fn bad_scene_settings_name_their_key_and_write_nothing() {
     let dir = common::tmp("badscene");
@@ -87,6 +87,8 @@ fn bad_scene_settings_name_their_key_and_write_nothing() {
         ("[randomize]\npatterns = [\"stripes\", \"zigzag\"]", "randomize.patterns"),
         ("[render.camera]\nview_width = 0.09", "render.camera.view_width"),
         ("preset = \"glossy\"", "preset"),
+        ("pushes = 0", "pushes"),
+        ("pushes = 9", "pushes"),
     ];
     for (text, key) in cases {
         let path = cfg.join("c.toml");
@@ -104,6 +106,9 @@ fn bad_scene_settings_name_their_key_and_write_nothing() {
     let out = cloth_gpu().args(["generate", "--instances", "2", "--outputs", "depth,mask"]).arg("--out").arg(&dir).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("include rgb"));
+    let out = cloth_gpu().args(["generate", "--instances", "2", "--pushes", "5"]).arg("--out").arg(&dir).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--pushes"));
     assert!(!dir.exists());
     std::fs::remove_dir_all(cfg).unwrap();
 }
