@@ -122,20 +122,26 @@ impl<'a> Smoother<'a> {
     fn supervise(&self, state: &Episode, progress: &mut dyn FnMut(f64)) -> Result<Vec<[f32; 4]>> {
         use super::supervisor::{candidates, stay};
         let n = self.test.samples.len();
-        let cands: Vec<Vec<[f32; 4]>> = (0..n).map(|k| candidates(state.cloth(k))).collect();
+        // A cloth already smoothed is not acted on: it needs no candidates.
+        let cands: Vec<Vec<[f32; 4]>> = (0..n).map(|k| if coverage(state.cloth(k)) >= SUCCESS_COVERAGE { Vec::new() } else { candidates(state.cloth(k)) }).collect();
         let mut best: Vec<(f32, [f32; 4])> = (0..n).map(|k| (coverage(state.cloth(k)), stay(state.cloth(k)))).collect();
         let width = cands.iter().map(Vec::len).max().unwrap_or(0);
         let ids = self.ids();
         for c in 0..width {
-            let motions: Vec<[f32; 4]> = (0..n).map(|k| cands[k].get(c).copied().unwrap_or_else(|| stay(state.cloth(k)))).collect();
-            let params: Vec<InstanceParams> = motions.iter().enumerate().map(|(k, m)| self.motion_params(k, state.cloth(k), *m)).collect();
-            let out = self.stage.run(&self.test.config.sim, &params, Some(&state.positions), &ids, None, None, false, &mut |at, p| {
-                progress((c as f64 + (at as f64 + p.fraction() * p.instances as f64) / n as f64) / width as f64)
+            // Only the cloths with a c-th candidate run: a cloth's outcome does not depend on its
+            // batch, so acting on the chosen one later gives exactly the outcome measured here.
+            let active: Vec<usize> = (0..n).filter(|&k| c < cands[k].len()).collect();
+            let params: Vec<InstanceParams> = active.iter().map(|&k| self.motion_params(k, state.cloth(k), cands[k][c])).collect();
+            let start: Vec<[f32; 4]> = active.iter().flat_map(|&k| state.cloth(k).iter().copied()).collect();
+            let active_ids: Vec<u64> = active.iter().map(|&k| ids[k]).collect();
+            let m = active.len() as f64;
+            let out = self.stage.run(&self.test.config.sim, &params, Some(&start), &active_ids, None, None, false, &mut |at, p| {
+                progress((c as f64 + (at as f64 + p.fraction() * p.instances as f64) / m) / width as f64)
             })?;
-            for k in (0..n).filter(|&k| c < cands[k].len()) {
-                let cov = coverage(out.cloth(k));
+            for (j, &k) in active.iter().enumerate() {
+                let cov = coverage(out.cloth(j));
                 if cov > best[k].0 {
-                    best[k] = (cov, motions[k]);
+                    best[k] = (cov, cands[k][c]);
                 }
             }
         }
