@@ -228,9 +228,9 @@ enum Command {
         #[command(flatten)]
         learn: LearnArgs,
     },
-    /// Execute predicted smoothing motions in the simulator; coverage for model, oracle and no-op.
+    /// Execute smoothing motions in the simulator: the model, oracle, supervisor, random and no-op policies.
     Smooth {
-        /// Run folder made by `train` (without it only the oracle and no-op policies run).
+        /// Run folder made by `train` (without it every policy but the model runs).
         #[arg(long)]
         model: Option<PathBuf>,
         #[arg(long, default_value = "data/test")]
