@@ -43,14 +43,12 @@ impl Config {
         }
         let render = section(&mut table, "render", origin)?;
         let randomize = section(&mut table, "randomize", origin)?;
-        let preset = match table.remove("preset") {
-            Some(v) => v.try_into().map_err(|e: toml::de::Error| Error::InvalidParameter(format!("{origin}: preset: {} (paper or random)", e.message())))?,
-            None => Preset::default(),
-        };
-        let pushes = match table.remove("pushes") {
-            Some(v) => v.try_into().map_err(|e: toml::de::Error| Error::InvalidParameter(format!("{origin}: pushes: {} (a whole number, 1 to {MAX_PUSHES})", e.message())))?,
-            None => 1,
-        };
+        // A top-level key of its own; `hint` says what it takes.
+        fn key<T: serde::de::DeserializeOwned>(table: &mut toml::Table, key: &str, origin: &str, hint: &str) -> Result<Option<T>> {
+            table.remove(key).map(|v| v.try_into().map_err(|e: toml::de::Error| Error::InvalidParameter(format!("{origin}: {key}: {} ({hint})", e.message())))).transpose()
+        }
+        let preset = key(&mut table, "preset", origin, "paper or random")?.unwrap_or_default();
+        let pushes = key(&mut table, "pushes", origin, &format!("a whole number, 1 to {MAX_PUSHES}"))?.unwrap_or(1);
         let sim: SimConfig = table.try_into().map_err(|e: toml::de::Error| Error::InvalidParameter(format!("{origin}: {}", e.message())))?;
         let cfg = Self { sim, render, preset, pushes, randomize };
         cfg.validate()?;

@@ -30,12 +30,13 @@ pub const SUCCESS_COVERAGE_GYM_CLOTH: f32 = 0.92;
 pub enum Policy {
     /// The trained model, from the current image.
     Model,
-    /// The true labels at the first step; later, the corner particle's true position and its
-    /// place in the flat cloth.
+    /// The true labels at the first step (undo the last push); then each earlier push undone in
+    /// reverse; then the first push's anchor dragged to its place in the flat cloth.
     Oracle,
-    /// The algorithmic supervisor ([`super::supervisor`]): from the simulator's state, a few
-    /// candidate drags of visible material to its place (the farthest from it, each corner),
-    /// each tried in the simulator; the one that covers most, or none where none helps.
+    /// The algorithmic supervisor ([`super::supervisor`]): from the simulator's state, up to
+    /// eight candidate drags of visible material to (or past) its place
+    /// ([`super::supervisor::candidates`]), each tried in the simulator; the one that covers most,
+    /// or none where none helps.
     Supervisor,
     /// Visible material dragged 1 to 5 cm in a random direction (seeded by the cloth's id and
     /// the step).

@@ -63,10 +63,11 @@ fn places(cloth_now: &[[f32; 4]]) -> (Vec<Vec2>, Vec<f32>) {
     (place, r)
 }
 
-/// The heuristic action for one cloth: the visible particle farthest from its place, dragged
-/// there; `[grab_x, grab_y, drop_x, drop_y]`, m (grab = drop when every visible particle lies
-/// within [`SETTLED_ENOUGH`] of its place).
-pub fn action(cloth_now: &[[f32; 4]]) -> [f32; 4] {
+/// The first candidate alone (what the supervisor would do without the simulator to judge):
+/// `[grab_x, grab_y, drop_x, drop_y]`, m (grab = drop when every visible particle lies within
+/// [`SETTLED_ENOUGH`] of its place). The tests read the candidates' geometry through it.
+#[cfg(test)]
+fn action(cloth_now: &[[f32; 4]]) -> [f32; 4] {
     candidates(cloth_now).into_iter().next().unwrap_or_else(|| stay(cloth_now))
 }
 

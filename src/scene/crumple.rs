@@ -37,7 +37,7 @@ pub fn crumple(stage: &Stage, cfg: &Config, scenes: &[Scene], ids: &[u64], rende
     let looks: Vec<&Look> = scenes.iter().map(|s| &s.look).collect();
     let mut placed: Vec<Vec<Push>> = scenes.iter().map(|s| vec![s.push.clone()]).collect();
     let mut params: Vec<InstanceParams> = scenes.iter().map(|s| s.params(sim)).collect();
-    let mut health: Vec<Option<Health>> = vec![None; n];
+    let mut health: Vec<Health> = Vec::with_capacity(n);
     let mut state: Option<Episode> = None;
     for j in 0..pushes {
         let last = j + 1 == pushes;
@@ -54,13 +54,15 @@ pub fn crumple(stage: &Stage, cfg: &Config, scenes: &[Scene], ids: &[u64], rende
             episode.render_s += earlier.render_s;
             episode.substeps += earlier.substeps;
         }
-        for (k, h) in health.iter_mut().enumerate() {
-            let now = assess(sim, limits, &episode.states[k], episode.cloth(k));
-            *h = Some(match h.take() {
-                Some(earlier) => now.after(&earlier),
-                None => now,
-            });
-        }
+        health = (0..n)
+            .map(|k| {
+                let now = assess(sim, limits, &episode.states[k], episode.cloth(k));
+                match health.get(k) {
+                    Some(earlier) => now.after(earlier),
+                    None => now,
+                }
+            })
+            .collect();
         if !last {
             // Place every cloth's next push where its material now lies.
             for (k, scene) in scenes.iter().enumerate() {
@@ -72,5 +74,5 @@ pub fn crumple(stage: &Stage, cfg: &Config, scenes: &[Scene], ids: &[u64], rende
         state = Some(episode);
     }
     debug_assert!(state.as_ref().is_some_and(|e| e.positions.len() == n * PARTICLES as usize));
-    Ok(Crumpled { episode: state.expect("at least one push"), placed, health: health.into_iter().map(|h| h.expect("assessed")).collect() })
+    Ok(Crumpled { episode: state.expect("at least one push"), placed, health })
 }

@@ -64,11 +64,7 @@ impl Scene {
                 let mut rng = SplitMix64::for_instance(seed ^ 0x5CE7_E5EE_D000_0001, id);
                 let material = draw_material(&cfg.randomize, &sim.material, &mut rng);
                 let push = draw_push(&cfg.randomize, sim, &material, &mut rng, (seed, id));
-                let mut look = draw_look(&cfg.randomize, &mut rng);
-                // A push from an edge or the interior slides the cloth along: aim half-way.
-                if push.origin.corner_particle().is_none() {
-                    look.camera.target = [0.5 * (push.end[0] - push.start[0]), 0.5 * (push.end[1] - push.start[1])];
-                }
+                let look = draw_look(&cfg.randomize, &mut rng);
                 Self { push, later: Vec::new(), material, look }
             }
         };
@@ -78,13 +74,15 @@ impl Scene {
             let mut rng = SplitMix64::for_instance(seed ^ LATER_PUSHES ^ j, id);
             scene.later.push(draw_push(&cfg.randomize, sim, &scene.material, &mut rng, (seed, id)));
         }
-        if cfg.preset == Preset::Random && !scene.later.is_empty() {
-            // Aim half-way along every slide, as for the first.
-            let slides = scene.later.iter().filter(|p| p.origin.corner_particle().is_none());
-            for p in slides {
-                scene.look.camera.target[0] += 0.5 * (p.end[0] - p.start[0]);
-                scene.look.camera.target[1] += 0.5 * (p.end[1] - p.start[1]);
+        if cfg.preset == Preset::Random {
+            // A push from an edge or the interior slides the cloth along: aim half-way along
+            // every slide.
+            let mut target = scene.look.camera.target;
+            for p in scene.pushes().filter(|p| p.origin.corner_particle().is_none()) {
+                target[0] += 0.5 * (p.end[0] - p.start[0]);
+                target[1] += 0.5 * (p.end[1] - p.start[1]);
             }
+            scene.look.camera.target = target;
         }
         scene
     }
@@ -102,17 +100,6 @@ impl Scene {
 
 /// Mixed into the seed of the streams the pushes after the first are drawn from.
 const LATER_PUSHES: u64 = 0x1A7E_0F05_4E50_0000;
-
-/// The scenes of samples `ids` and their per-instance records.
-pub fn draw_batch(cfg: &Config, seed: u64, ids: &[u64]) -> (Vec<Scene>, Vec<InstanceParams>) {
-    ids.iter()
-        .map(|&id| {
-            let s = Scene::draw(cfg, seed, id);
-            let p = s.params(&cfg.sim);
-            (s, p)
-        })
-        .unzip()
-}
 
 fn uniform(rng: &mut SplitMix64, [lo, hi]: [f32; 2]) -> f32 {
     rng.uniform(lo as f64, hi as f64) as f32
