@@ -8,6 +8,10 @@ use cloth_gpu::config::Config;
 use cloth_gpu::dataset::{self, GenerateSpec, Output};
 use cloth_gpu::episode::Stepper;
 use cloth_gpu::eval;
+use cloth_gpu::learn::inference::Predictor;
+use cloth_gpu::learn::model::ModelKind;
+use cloth_gpu::learn::training::{train, TrainConfig};
+use cloth_gpu::learn::{BackendChoice, LearnDevice};
 use common::*;
 use std::path::Path;
 
@@ -99,4 +103,60 @@ fn smooth_replays_crumpled_cloths_and_the_oracle_undoes_the_pushes() {
     }
     std::fs::remove_dir_all(data).unwrap();
     std::fs::remove_dir_all(out).unwrap();
+}
+
+/// `collect` labels every state the supervisor's rollout reaches below success with the
+/// supervisor's own motion from it, keeps the source cloth's columns, and writes a dataset
+/// `train` learns from beside the generated one; a model trained on both rolls out in turn
+/// (DAgger). A collected set does not re-simulate, and an earlier run is replaced only on --force.
+#[test]
+fn collect_labels_rollout_states_with_the_supervisor_and_trains_beside_generated_data() {
+    use cloth_gpu::dataset::DatasetDir;
+    use cloth_gpu::eval::smooth::{Policy, Smoother};
+    let ctx = ctx();
+    let (data, out, dagger, run) = (tmp("collect-data"), tmp("collect-out"), tmp("collect-dagger"), tmp("collect-run"));
+    dataset::generate(&ctx, &spec(2, 6, Stepper::Cpu), &data, &mut |_| {}).unwrap();
+    let s = eval::collect::collect(&ctx, None, &data, &out, 2, None, Stepper::Cpu, false, &mut |_| {}).unwrap();
+    assert_eq!((s.cloths, s.rolled_by, s.per_step.len()), (6, Policy::Supervisor, 2));
+    assert_eq!(s.states, s.per_step.iter().sum::<usize>());
+    assert!(s.per_step[0] > 0 && s.per_step[1] <= s.per_step[0], "{:?}", s.per_step);
+    let set = DatasetDir::open(&out).unwrap();
+    let source = DatasetDir::open(&data).unwrap();
+    assert!(set.collected && !source.collected);
+    assert_eq!(set.samples.len(), s.states);
+    // The first step's labels are the supervisor's motions from the crumpled cloths.
+    let mut smoother = Smoother::new(&ctx, &source, Stepper::Cpu).unwrap();
+    let start = smoother.replay(&mut |_| {}).unwrap();
+    let chosen = smoother.motions(Policy::Supervisor, 0, &start, &mut |_: &[Vec<u8>]| -> cloth_gpu::Result<Vec<[f32; 4]>> { unreachable!("the supervisor reads no images") }, &mut |_| {}).unwrap();
+    let manifest: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    let origins = manifest["collected"]["states"].as_array().unwrap();
+    let firsts: Vec<_> = origins.iter().filter(|o| o["step"] == 0).collect();
+    assert_eq!(firsts.len(), s.per_step[0]);
+    for o in firsts {
+        let (row, k) = (&set.samples[o["id"].as_u64().unwrap() as usize], o["source_id"].as_u64().unwrap() as usize);
+        let m = chosen[k];
+        assert!((row.grab_m[0] - m[0]).abs() < 1e-5 && (row.drop_m[1] - m[3]).abs() < 1e-5, "{row:?} vs {m:?}");
+        assert_eq!((row.seed, row.index), (source.samples[k].seed, source.samples[k].index), "the source cloth re-simulates its start");
+        // The grab pixel shows the grabbed point (seen at the held material's height).
+        let on_table = set.table_point(row, row.grab_px);
+        assert!((on_table[0] - m[0]).hypot(on_table[1] - m[1]) < 1.5e-3, "{on_table:?} vs {m:?}");
+        assert_eq!(set.load_image(row).unwrap(), start.images[k], "the image is the state's");
+    }
+    let e = eval::smooth(&ctx, None, &out, &tmp("collect-smooth"), 1, None, Stepper::Cpu, &mut |_| {}).unwrap_err().to_string();
+    assert!(e.contains("collect"), "{e}");
+    let again = |dir: &Path, force: bool| eval::collect::collect(&ctx, None, &data, dir, 1, Some(2), Stepper::Cpu, force, &mut |_| {});
+    assert!(again(&out, false).unwrap_err().to_string().contains("--force"));
+    assert!(again(&data, true).unwrap_err().to_string().contains("no collect run"), "a generated dataset is never replaced");
+    // A model trained on the generated and the collected set together rolls out in turn.
+    let dev = LearnDevice::new(None, BackendChoice::Flex).unwrap();
+    let cfg = TrainConfig { model: ModelKind::Keypoint, max_epochs: 1, batch: 4, val_fraction: 0.25, ..TrainConfig::default() };
+    let t = train(&dev, &[data.clone(), out.clone()], &run, &cfg, false, &mut |_, _| {}, &mut |_, _| {}).unwrap();
+    assert_eq!(t.train_samples + t.val_samples, 6 + s.states);
+    let p = Predictor::load(&run, &dev).unwrap();
+    let d = eval::collect::collect(&ctx, Some(&p), &data, &dagger, 1, None, Stepper::Cpu, false, &mut |_| {}).unwrap();
+    assert_eq!((d.rolled_by, d.per_step[0]), (Policy::Model, s.per_step[0]), "the first states are the crumpled cloths either way");
+    assert!(again(&out, true).is_ok(), "--force replaces an earlier collect run");
+    for d in [data, out, dagger, run] {
+        std::fs::remove_dir_all(d).ok();
+    }
 }

@@ -58,7 +58,7 @@ fn a_keypoint_run_saves_and_predicts_in_image_pixels() {
     synthetic_dataset(&data, 8, 11);
     let dev = flex();
     let cfg = TrainConfig { model: ModelKind::Keypoint, max_epochs: 2, batch: 4, val_fraction: 0.25, ..TrainConfig::default() };
-    train(&dev, &data, &run, &cfg, false, &mut |_, _| {}, &mut |_, _| {}).unwrap();
+    train(&dev, std::slice::from_ref(&data), &run, &cfg, false, &mut |_, _| {}, &mut |_, _| {}).unwrap();
     let p = Predictor::load(&run, &dev).unwrap();
     assert_eq!((p.card.model, p.card.target_offset), (ModelKind::Keypoint, [0.0; 4]));
     let set = ImageSet::load(&data).unwrap();
@@ -115,12 +115,12 @@ fn a_resumed_run_continues_where_it_stopped() {
     let dev = flex();
     let cfg = |epochs| TrainConfig { max_epochs: epochs, batch: 4, lr: 3e-4, val_fraction: 0.25, seed: 2, ..TrainConfig::default() };
     let whole = tmp("resume-whole");
-    train(&dev, &data, &whole, &cfg(3), false, &mut |_, _| {}, &mut |_, _| {}).unwrap();
+    train(&dev, std::slice::from_ref(&data), &whole, &cfg(3), false, &mut |_, _| {}, &mut |_, _| {}).unwrap();
     let parts = tmp("resume-parts");
-    let first = train(&dev, &data, &parts, &cfg(2), false, &mut |_, _| {}, &mut |_, _| {}).unwrap();
+    let first = train(&dev, std::slice::from_ref(&data), &parts, &cfg(2), false, &mut |_, _| {}, &mut |_, _| {}).unwrap();
     assert_eq!((first.epochs, first.resumed_from), (2, 0));
     let mut seen = Vec::new();
-    let second = train(&dev, &data, &parts, &cfg(3), false, &mut |m, _| seen.push(m.epoch), &mut |_, _| {}).unwrap();
+    let second = train(&dev, std::slice::from_ref(&data), &parts, &cfg(3), false, &mut |m, _| seen.push(m.epoch), &mut |_, _| {}).unwrap();
     assert_eq!(second.resumed_from, 2, "resumed from the saved epoch");
     assert_eq!(seen, vec![3], "only the missing epoch ran");
     // Same weights and optimiser state: the resumed run's last epoch matches the uninterrupted one.
@@ -134,7 +134,7 @@ fn a_resumed_run_continues_where_it_stopped() {
     assert!(ckpt(&parts) == ckpt(&whole), "the resumed run ends with other weights than the uninterrupted one");
     // Other settings in the same folder are refused; the best model loads and predicts.
     let other = TrainConfig { lr: 1e-2, ..cfg(3) };
-    assert!(train(&dev, &data, &parts, &other, false, &mut |_, _| {}, &mut |_, _| {}).unwrap_err().to_string().contains("--force"));
+    assert!(train(&dev, std::slice::from_ref(&data), &parts, &other, false, &mut |_, _| {}, &mut |_, _| {}).unwrap_err().to_string().contains("--force"));
     // So is the same run on other labels: one grab moved by a pixel.
     let labels = data.join("labels.csv");
     let text = std::fs::read_to_string(&labels).unwrap();
@@ -144,9 +144,9 @@ fn a_resumed_run_continues_where_it_stopped() {
     row[col] = format!("{}", row[col].parse::<f32>().unwrap() + 1.0);
     lines[1] = row.join(",");
     std::fs::write(&labels, lines.join("\n") + "\n").unwrap();
-    assert!(train(&dev, &data, &parts, &cfg(3), false, &mut |_, _| {}, &mut |_, _| {}).unwrap_err().to_string().contains("other settings or data"));
+    assert!(train(&dev, std::slice::from_ref(&data), &parts, &cfg(3), false, &mut |_, _| {}, &mut |_, _| {}).unwrap_err().to_string().contains("other settings or data"));
     std::fs::write(&labels, &text).unwrap();
-    assert_eq!(train(&dev, &data, &parts, &cfg(3), false, &mut |_, _| {}, &mut |_, _| {}).unwrap().resumed_from, 3, "the original labels resume");
+    assert_eq!(train(&dev, std::slice::from_ref(&data), &parts, &cfg(3), false, &mut |_, _| {}, &mut |_, _| {}).unwrap().resumed_from, 3, "the original labels resume");
     let p = Predictor::load(&parts, &dev).unwrap();
     let img = std::fs::read(data.join("images/000000.png")).unwrap();
     assert!(!img.is_empty());
@@ -180,7 +180,7 @@ fn evaluate_reports_what_the_predictions_show() {
     synthetic_dataset(&test_dir, 5, 8);
     let dev = flex();
     let cfg = TrainConfig { max_epochs: 1, batch: 4, val_fraction: 0.25, ..TrainConfig::default() };
-    train(&dev, &train_dir, &run, &cfg, false, &mut |_, _| {}, &mut |_, _| {}).unwrap();
+    train(&dev, std::slice::from_ref(&train_dir), &run, &cfg, false, &mut |_, _| {}, &mut |_, _| {}).unwrap();
     let p = Predictor::load(&run, &dev).unwrap();
     let r = cloth_gpu::eval::evaluate(&p, &test_dir, &out, 4).unwrap();
     let json: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();

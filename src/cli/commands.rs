@@ -130,6 +130,21 @@ pub fn run(command: Command) -> anyhow::Result<()> {
             println!("report: {}", out.join("smooth.md").display());
             Ok(())
         }
+        Command::Collect { data, model, out, steps, count, stepper, force, learn } => {
+            let (ctx, dev) = learn.open(true)?;
+            let ctx = ctx.expect("collecting opens the GPU context");
+            let p = model.as_deref().map(|m| Predictor::load(m, &dev)).transpose()?;
+            let mut bar = Reporter::new("collecting");
+            let r = eval::collect::collect(&ctx, p.as_ref(), &data, &out, steps as usize, count, stepper, force, &mut |x| bar.update(x));
+            bar.finish();
+            let r = r?;
+            let per_step: Vec<String> = r.per_step.iter().map(usize::to_string).collect();
+            println!(
+                "{} states of {} cloths rolled out by the {:?}, labelled by the supervisor, in {} (per step: {}); {} left alone (no candidate helped); {} cloths smoothed at the end; {:.0} s",
+                r.states, r.cloths, r.rolled_by, out.display(), per_step.join(", "), r.left_alone, r.smoothed, r.seconds
+            );
+            Ok(())
+        }
         Command::Bench { what } => bench_cmd(what),
         Command::Dev { what } => super::dev::run(what),
     }
@@ -175,7 +190,7 @@ fn simulate(instances: u64, seed: u64, first: u64, export: Option<PathBuf>, json
     Ok(())
 }
 
-fn train(data: PathBuf, out: PathBuf, cfg: TrainConfig, force: bool, learn: LearnArgs) -> anyhow::Result<()> {
+fn train(data: Vec<PathBuf>, out: PathBuf, cfg: TrainConfig, force: bool, learn: LearnArgs) -> anyhow::Result<()> {
     cfg.validate()?;
     let (_ctx, dev) = learn.open(false)?;
     // The bar shows the batches of the epoch under way; finished epochs print above it.

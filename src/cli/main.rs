@@ -158,9 +158,10 @@ enum Command {
     },
     /// Train a network on a dataset (resumes from the run's checkpoint after a kill).
     Train {
-        /// Dataset folder (labels.csv, images/, manifest.json).
+        /// Dataset folder (labels.csv, images/, manifest.json); repeat to learn from several at
+        /// once (a generated set and `collect`ed ones).
         #[arg(long, default_value = "data/train")]
-        data: PathBuf,
+        data: Vec<PathBuf>,
         /// Run folder: checkpoint, best model, metrics.csv, loss curves.
         #[arg(long, default_value = "runs/default")]
         out: PathBuf,
@@ -249,6 +250,32 @@ enum Command {
         #[command(flatten)]
         learn: LearnArgs,
     },
+    /// Imitation data: roll the supervisor (or, with --model, a trained run: DAgger) out on
+    /// crumpled cloths and label every state it reaches with the supervisor's motion.
+    Collect {
+        /// Dataset whose cloths are rolled out (made by `generate`, e.g. with --pushes 2).
+        #[arg(long, default_value = "data/train")]
+        data: PathBuf,
+        /// Roll out this run's policy instead of the supervisor's (the states it reaches).
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// Output folder: a dataset `train` reads (images/, labels.csv, manifest.json).
+        #[arg(long, default_value = "data/collected")]
+        out: PathBuf,
+        /// Steps rolled out per cloth.
+        #[arg(long, default_value_t = 3, value_parser = count(20))]
+        steps: u64,
+        /// Only the first N cloths.
+        #[arg(long)]
+        count: Option<usize>,
+        #[arg(long, value_enum, default_value_t = Stepper::Auto)]
+        stepper: Stepper,
+        /// Replace an earlier collect run in --out.
+        #[arg(long)]
+        force: bool,
+        #[command(flatten)]
+        learn: LearnArgs,
+    },
     /// Measure throughput, with the CPU model and adapter; one JSON object per row with --json.
     Bench {
         #[command(subcommand)]
@@ -259,73 +286,6 @@ enum Command {
     Dev {
         #[command(subcommand)]
         what: DevWhat,
-    },
-}
-
-#[derive(Subcommand)]
-enum BenchWhat {
-    /// End-to-end dataset generation into a temporary folder, per stepper, with the split between stages.
-    Generate {
-        /// Samples to generate (into a temporary folder that is removed afterwards).
-        #[arg(long, default_value_t = 3000, value_parser = count(1_000_000))]
-        instances: u64,
-        /// Seed of the dataset.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Steppers to measure in turn (comma-separated: gpu, cpu, auto).
-        #[arg(long, value_delimiter = ',', default_value = "gpu,cpu")]
-        steppers: Vec<Stepper>,
-        /// Scene presets, each with each shading, in turn.
-        #[arg(long, value_enum, value_delimiter = ',', default_value = "paper")]
-        presets: Vec<Preset>,
-        #[arg(long, value_enum, value_delimiter = ',', default_value = "flat")]
-        shadings: Vec<Shading>,
-        /// One JSON object per stepper (else pretty-printed).
-        #[arg(long)]
-        json: bool,
-        #[command(flatten)]
-        gpu: GpuArgs,
-    },
-    /// The networks on random images: training img/s (batch 10, 64) and inference img/s (64).
-    Train {
-        /// Networks to measure (comma-separated).
-        #[arg(long, value_delimiter = ',', default_value = "paper,keypoint")]
-        models: Vec<ModelKind>,
-        /// Backends to measure (comma-separated; wgpu needs an adapter).
-        #[arg(long, value_delimiter = ',', default_value = "flex,wgpu")]
-        backends: Vec<BackendChoice>,
-        #[arg(long, value_delimiter = ',', default_value = "10,64")]
-        train_batches: Vec<usize>,
-        #[arg(long, value_delimiter = ',', default_value = "64")]
-        infer_batches: Vec<usize>,
-        /// Timed steps per measurement (after one warm-up step).
-        #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(usize))]
-        steps: usize,
-        #[arg(long)]
-        json: bool,
-        #[arg(long, value_enum, default_value_t = AdapterChoice::Auto)]
-        adapter: AdapterChoice,
-    },
-    /// Whole scenarios per second at several batch sizes: the WGSL kernels, the Rust reference on
-    /// every core, and on one thread.
-    Sim {
-        /// Comma-separated instance counts.
-        #[arg(long, value_delimiter = ',', default_value = "1,100,1000,3000,10000")]
-        instances: Vec<u64>,
-        /// Seed of the reference pushes.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Also run the Rust reference on every core for counts up to this.
-        #[arg(long, default_value_t = 1000)]
-        parallel_max: u64,
-        /// Also run it on one thread for counts up to this.
-        #[arg(long, default_value_t = 1)]
-        cpu_max: u64,
-        /// One JSON object per line (else a table).
-        #[arg(long)]
-        json: bool,
-        #[command(flatten)]
-        gpu: GpuArgs,
     },
 }
 
@@ -342,7 +302,9 @@ fn main() {
     }
 }
 
+mod bench_args;
 mod commands;
 mod dev;
+use bench_args::BenchWhat;
 use commands::run;
 use dev::DevWhat;

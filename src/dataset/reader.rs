@@ -42,6 +42,9 @@ pub struct DatasetDir {
     pub samples: Vec<Sample>,
     /// SHA-256 of `labels.csv` as it was read (a training run records it to refuse other data).
     pub labels_sha256: String,
+    /// States gathered by `collect` (labelled by the supervisor), not cloths `generate` made: they
+    /// train and evaluate, but do not re-simulate from (seed, index).
+    pub collected: bool,
 }
 
 impl DatasetDir {
@@ -59,7 +62,8 @@ impl DatasetDir {
         if samples.is_empty() {
             return Err(Error::InvalidParameter(format!("{}: no samples", lpath.display())));
         }
-        Ok(Self { dir: dir.to_path_buf(), config, size, samples, labels_sha256: super::sha256_hex(text.as_bytes()) })
+        let collected = !m["collected"].is_null();
+        Ok(Self { dir: dir.to_path_buf(), config, size, samples, labels_sha256: super::sha256_hex(text.as_bytes()), collected })
     }
 
     /// The table point (world xy, m) under pixel `uv` of sample `s`, at the height the labels are

@@ -2,6 +2,7 @@
 //! against a trivial baseline); [`smooth`] executes its motions in the simulator and measures how
 //! flat the cloth gets ([`coverage`]).
 
+pub mod collect;
 pub mod coverage;
 pub mod report;
 pub mod smooth;
@@ -96,16 +97,8 @@ pub fn smooth(ctx: &GpuContext, predictor: Option<&Predictor>, test_dir: &Path, 
             let now = states.last().expect("a state");
             let weighing = format!("{what}, weighing its candidates");
             let motions = smoother.motions(policy, step, now, &mut model, &mut |f| report(episodes_done, f, &weighing, progress))?;
-            let mut next = smoother.act(now, &motions, &mut |f| report(episodes_done, f, &what, progress))?;
+            let next = smoother.step(now, &motions, &mut |f| report(episodes_done, f, &what, progress))?;
             episodes_done += 1;
-            // A cloth already smoothed, or one its policy leaves alone (grab = drop), stays as it was.
-            let alone = |k: usize| coverage::coverage(now.cloth(k)) >= smooth::SUCCESS_COVERAGE || motions[k][..2] == motions[k][2..];
-            for k in (0..ids.len()).filter(|&k| alone(k)) {
-                let np = crate::cloth::PARTICLES as usize;
-                next.positions[k * np..(k + 1) * np].copy_from_slice(now.cloth(k));
-                next.states[k] = now.states[k];
-                next.images[k] = now.images[k].clone();
-            }
             states.push(next);
         }
         policies.push(PolicyReport::from_states(policy, &ids, &push_held, &smoother.pushes(), &states));

@@ -52,13 +52,21 @@ pub struct Smoother<'a> {
     scenes: Vec<Scene>,
     /// Each test cloth's pushes as they were executed ([`Self::replay`] fills them in).
     placed: Vec<Vec<Push>>,
+    /// Each test cloth's health over its pushes ([`Self::replay`] fills them in).
+    health: Vec<crate::sim::health::Health>,
     stage: Stage<'a>,
 }
 
 impl<'a> Smoother<'a> {
     pub fn new(ctx: &'a GpuContext, test: &DatasetDir, stepper: Stepper) -> Result<Self> {
+        if test.collected {
+            return Err(crate::Error::InvalidParameter(format!(
+                "{} holds states gathered by `collect`, not cloths to re-simulate: give a dataset made by `generate`",
+                test.dir.display()
+            )));
+        }
         let scenes: Vec<Scene> = test.samples.iter().map(|s| Scene::draw(&test.config, s.seed, s.index)).collect();
-        Ok(Self { test: test.clone(), scenes, placed: Vec::new(), stage: Stage::new(ctx, &test.config, Render::Rgb, stepper)? })
+        Ok(Self { test: test.clone(), scenes, placed: Vec::new(), health: Vec::new(), stage: Stage::new(ctx, &test.config, Render::Rgb, stepper)? })
     }
 
     fn ids(&self) -> Vec<u64> {
@@ -82,7 +90,15 @@ impl<'a> Smoother<'a> {
         let limits = crate::sim::health::HealthLimits::default();
         let crumpled = crate::scene::crumple(&self.stage, &self.test.config, &self.scenes, &self.ids(), true, &limits, &mut |share, _| progress(share))?;
         self.placed = crumpled.placed;
+        self.health = crumpled.health;
         Ok(crumpled.episode)
+    }
+
+    /// Test cloth `k`'s label row as `generate` wrote it (under id `id`), from its crumpled
+    /// positions `start`; after [`Self::replay`].
+    pub fn label_row(&self, k: usize, id: u64, start: &[[f32; 4]]) -> crate::dataset::LabelRow {
+        let (s, placed) = (&self.test.samples[k], self.placed[k].last().expect("a replayed cloth has a push"));
+        crate::dataset::LabelRow::new(id, s.seed, &self.scenes[k], placed, &self.health[k], start, self.test.size, self.test.config.sim.material.thickness)
     }
 
     /// Each test cloth's push.
@@ -147,6 +163,24 @@ impl<'a> Smoother<'a> {
             }
         }
         Ok(best.into_iter().map(|b| b.1).collect())
+    }
+
+    /// Executes `motions` from `now` ([`Self::act`]); a cloth already smoothed (coverage ≥
+    /// [`SUCCESS_COVERAGE`]), or one its policy leaves alone (grab = drop), stays as it was.
+    pub fn step(&self, now: &Episode, motions: &[[f32; 4]], progress: &mut dyn FnMut(f64)) -> Result<Episode> {
+        let mut next = self.act(now, motions, progress)?;
+        let np = cloth::PARTICLES as usize;
+        for k in (0..motions.len()).filter(|&k| coverage(now.cloth(k)) >= SUCCESS_COVERAGE || motions[k][..2] == motions[k][2..]) {
+            next.positions[k * np..(k + 1) * np].copy_from_slice(now.cloth(k));
+            next.states[k] = now.states[k];
+            next.images[k] = now.images[k].clone();
+        }
+        Ok(next)
+    }
+
+    /// The test set whose cloths this smoother replays.
+    pub fn test(&self) -> &DatasetDir {
+        &self.test
     }
 
     /// The motion a policy chooses for every cloth of `state`, m; `model` maps images to px.

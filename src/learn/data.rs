@@ -31,6 +31,27 @@ impl ImageSet {
         Ok(Self { size: ds.size, images, targets, samples: ds.samples, labels_sha256: ds.labels_sha256 })
     }
 
+    /// The samples of every dataset in `dirs`, in that order (one image size for all). The labels'
+    /// hash is the one dataset's, or for several the hash of their hashes in order.
+    pub fn load_all(dirs: &[std::path::PathBuf]) -> Result<Self> {
+        let mut sets = dirs.iter().map(|d| Self::load(d)).collect::<Result<Vec<_>>>()?.into_iter();
+        let mut all = sets.next().ok_or_else(|| Error::InvalidParameter("no dataset to train on".into()))?;
+        let mut hashes = vec![all.labels_sha256.clone()];
+        for (set, dir) in sets.zip(&dirs[1..]) {
+            if set.size != all.size {
+                return Err(Error::InvalidParameter(format!("{}: {} px images, {} holds {} px ones", dir.display(), set.size, dirs[0].display(), all.size)));
+            }
+            hashes.push(set.labels_sha256);
+            all.images.extend(set.images);
+            all.targets.extend(set.targets);
+            all.samples.extend(set.samples);
+        }
+        if hashes.len() > 1 {
+            all.labels_sha256 = crate::dataset::sha256_hex(hashes.join(",").as_bytes());
+        }
+        Ok(all)
+    }
+
     /// A set from images already in memory (benchmarks, tests); no samples' metadata.
     pub fn from_memory(size: u32, images: Vec<Vec<u8>>, targets: Vec<[f32; 4]>) -> Self {
         Self { size, images, targets, samples: Vec::new(), labels_sha256: String::new() }

@@ -290,12 +290,12 @@ pub fn write_curves(out: &Path, rows: &[EpochMetrics], baseline: (f32, f32)) -> 
     .save(&out.join("errors.png"))
 }
 
-/// Trains on `data` into the run folder `out`, resuming from its checkpoint when one exists with
+/// Trains on the datasets in `data` (their samples together) into the run folder `out`, resuming from its checkpoint when one exists with
 /// the same settings (refused when they differ, unless `force`, which starts afresh).
 /// `report` receives each finished epoch; `batch_progress` (done, total) the batches within one.
 pub fn train(
     dev: &LearnDevice,
-    data: &Path,
+    data: &[std::path::PathBuf],
     out: &Path,
     cfg: &TrainConfig,
     force: bool,
@@ -303,13 +303,14 @@ pub fn train(
     batch_progress: &mut dyn FnMut(u64, u64),
 ) -> Result<TrainSummary> {
     cfg.validate()?;
-    let mut set = ImageSet::load(data)?;
-    cfg.model.check_input(set.size).map_err(|e| Error::InvalidParameter(format!("{}: {e}", data.display())))?;
+    let mut set = ImageSet::load_all(data)?;
+    let names = data.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(", ");
+    cfg.model.check_input(set.size).map_err(|e| Error::InvalidParameter(format!("{names}: {e}")))?;
     let (mut train_idx, val_idx) = split(set.len(), cfg.val_fraction, cfg.seed)?;
     if cfg.max_train_samples > 0 {
         train_idx.truncate(cfg.max_train_samples);
     }
-    let identity = RunIdentity { config: cfg.identity(), data: data.display().to_string(), labels_sha256: set.labels_sha256.clone() };
+    let identity = RunIdentity { config: cfg.identity(), data: names.clone(), labels_sha256: set.labels_sha256.clone() };
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
     let id_path = out.join("train.json");
     let ad = dev.autodiff();
@@ -405,7 +406,7 @@ pub fn train(
             state.best_epoch = state.epoch;
             valid.clone().save_weights(&out.join("model.tmp.bpk")).map_err(|e| bad_file(out, e))?;
             std::fs::rename(out.join("model.tmp.bpk"), weights_path(out)).map_err(|e| Error::io(out, e))?;
-            let card = ModelCard { model: cfg.model, input: set.size, epoch: state.epoch, val_loss: row.val_loss, val_grab_px: g, val_drop_px: d, train_mean, target_offset, data: data.display().to_string() };
+            let card = ModelCard { model: cfg.model, input: set.size, epoch: state.epoch, val_loss: row.val_loss, val_grab_px: g, val_drop_px: d, train_mean, target_offset, data: names.clone() };
             write_atomic(&card_path(out), serde_json::to_string_pretty(&card).expect("card serialises").as_bytes())?;
             best = Some(row.clone());
         }
