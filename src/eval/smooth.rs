@@ -34,7 +34,7 @@ pub enum Policy {
     /// reverse; then the first push's anchor dragged to its place in the flat cloth.
     Oracle,
     /// The algorithmic supervisor ([`super::supervisor`]): from the simulator's state, up to
-    /// eight candidate drags of visible material to (or past) its place
+    /// ten candidate drags of visible material to (or past) its place, or of the layer above hidden displaced material
     /// ([`super::supervisor::candidates`]), each tried in the simulator; the one that covers most,
     /// or none where none helps.
     Supervisor,

@@ -80,8 +80,10 @@ pub fn stay(cloth_now: &[[f32; 4]]) -> [f32; 4] {
 /// The motions the supervisor weighs for one cloth, best guess first: the visible particle
 /// farthest from its place dragged there, and [`OVERSHOOT`] past it (cloth springs back); the
 /// farthest visible boundary particle and the farthest visible one a few cells from the first,
-/// each dragged to its place; each visible corner dragged to its place. Only particles more than
-/// [`SETTLED_ENOUGH`] from their place (none for a cloth that lies flat).
+/// each dragged to its place; each visible corner dragged to its place; where displaced material
+/// is hidden, the layer above the farthest of it dragged the way that material must go
+/// ([`UNROLL`]). Only particles more than [`SETTLED_ENOUGH`] from their place (none for a cloth
+/// that lies flat).
 pub fn candidates(cloth_now: &[[f32; 4]]) -> Vec<[f32; 4]> {
     let (place, r) = places(cloth_now);
     let top = on_top(cloth_now);
@@ -91,22 +93,39 @@ pub fn candidates(cloth_now: &[[f32; 4]]) -> Vec<[f32; 4]> {
         [at(p).x, at(p).y, to.x, to.y]
     };
     let farthest = |keep: &dyn Fn(usize) -> bool| (0..cloth_now.len()).filter(|&p| top[p] && r[p] > SETTLED_ENOUGH && keep(p)).max_by(|&a, &b| r[a].total_cmp(&r[b]));
-    let Some(far) = farthest(&|_| true) else { return Vec::new() };
-    let n = GRID_N as usize;
-    let boundary = |p: usize| {
-        let (i, j) = (p % n, p / n);
-        i == 0 || j == 0 || i == n - 1 || j == n - 1
-    };
-    let apart = |p: usize| (at(p) - at(far)).length() > APART;
-    let corners = (0..4u8).filter_map(|k| crate::sim::scenario::PushOrigin::Corner(k).corner_particle()).map(|p| p as usize).filter(|&c| top[c] && r[c] > SETTLED_ENOUGH);
-    let mut out = vec![drag(far, 1.0), drag(far, OVERSHOOT)];
-    for p in farthest(&boundary).into_iter().chain(farthest(&apart)).chain(corners) {
-        if !out.contains(&drag(p, 1.0)) {
-            out.push(drag(p, 1.0));
+    let mut out = Vec::new();
+    if let Some(far) = farthest(&|_| true) {
+        let n = GRID_N as usize;
+        let boundary = |p: usize| {
+            let (i, j) = (p % n, p / n);
+            i == 0 || j == 0 || i == n - 1 || j == n - 1
+        };
+        let apart = |p: usize| (at(p) - at(far)).length() > APART;
+        let corners = (0..4u8).filter_map(|k| crate::sim::scenario::PushOrigin::Corner(k).corner_particle()).map(|p| p as usize).filter(|&c| top[c] && r[c] > SETTLED_ENOUGH);
+        out.extend([drag(far, 1.0), drag(far, OVERSHOOT)]);
+        for p in farthest(&boundary).into_iter().chain(farthest(&apart)).chain(corners) {
+            if !out.contains(&drag(p, 1.0)) {
+                out.push(drag(p, 1.0));
+            }
+        }
+    }
+    // A tuck: the material farthest from its place lies under another layer. Dragging the layer
+    // above it the way the hidden material must go rolls the fold out (the lower layer, held
+    // by the table, stays).
+    let hidden = (0..cloth_now.len()).filter(|&p| !top[p] && r[p] > SETTLED_ENOUGH).max_by(|&a, &b| r[a].total_cmp(&r[b]));
+    if let Some(h) = hidden {
+        let d2 = |p: usize| (at(p) - at(h)).length_squared();
+        let above = (0..cloth_now.len()).filter(|&p| top[p]).min_by(|&a, &b| d2(a).total_cmp(&d2(b))).expect("a cloth has a top layer");
+        for share in UNROLL {
+            let to = at(above) + (place[h] - at(h)) * share;
+            out.push([at(above).x, at(above).y, to.x, to.y]);
         }
     }
     out
 }
+
+/// How far the layer above a tuck is dragged, as shares of the hidden material's way to its place.
+const UNROLL: [f32; 2] = [0.5, 1.0];
 
 /// How far past its place the overshooting candidate drags, as a share of the way there.
 const OVERSHOOT: f32 = 1.25;
@@ -163,6 +182,32 @@ mod tests {
         assert!((a[0] - x[corner][0]).abs() < 0.0045 && (a[1] - x[corner][1]).abs() < 0.0045, "grabs the folded corner: {a:?}");
         assert!((a[2] - cx).abs() < 0.003 && (a[3] - cy).abs() < 0.003, "drops it at its place: {a:?}");
         assert!(on_top(&x)[corner] && !on_top(&x)[cloth::particle_index(6, 6) as usize], "the flap is on top");
+    }
+
+    /// The bottom edge tucked under the cloth (rows 0–2 folded under the line j = 3): the tucked
+    /// material is hidden, so only the unroll candidates reach it. They drag the top layer above
+    /// its farthest particle outwards (−y), half and all the way that particle must go.
+    #[test]
+    fn a_tucked_edge_is_rolled_out_by_dragging_the_layer_above() {
+        let mut x = flat(|r| r);
+        for q in x.iter_mut() {
+            q[2] = 0.0025;
+        }
+        for j in 0..3 {
+            for i in 0..GRID_N {
+                let [fx, fy] = cloth::rest_xy(i, 6 - j);
+                x[cloth::particle_index(i, j) as usize] = [fx, fy, 0.0005, 1.0];
+            }
+        }
+        let top = on_top(&x);
+        assert!(!top[cloth::particle_index(5, 0) as usize] && top[cloth::particle_index(5, 6) as usize], "the tuck is hidden");
+        // Every visible particle lies at its place: only the tuck is left to undo.
+        let unroll = candidates(&x);
+        assert_eq!(unroll.len(), UNROLL.len(), "{unroll:?}");
+        for (a, share) in unroll.iter().zip(UNROLL) {
+            assert!((a[1] - cloth::rest_xy(0, 6)[1]).abs() < 1e-6, "grabs the row above the tuck's edge: {a:?}");
+            assert!((a[2] - a[0]).abs() < 2e-4 && ((a[1] - a[3]) - share * 6.0 * cloth::CELL).abs() < 2e-4, "drags {share} of the way out: {a:?}");
+        }
     }
 
     /// The random policy grabs the cloth, moves 1 to 5 cm, and repeats itself for the same draw.
