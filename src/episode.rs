@@ -168,7 +168,8 @@ impl<'a> Stage<'a> {
             if let Some(renderer) = self.renderer.as_ref().filter(|_| draw) {
                 let t = Instant::now();
                 let look = |k: usize| looks.map_or(renderer.default_look(), |l| l[at + k]);
-                let items: Vec<Item> = (0..chunk.len()).map(|k| Item { instance: k, id: ids[at + k], look: look(k) }).collect();
+                let np = PARTICLES as usize;
+                let items: Vec<Item> = (0..chunk.len()).map(|k| Item { instance: k, id: ids[at + k], look: look(k), cloth: Some(&positions[k * np..(k + 1) * np]) }).collect();
                 let drawn = match &buffer {
                     // Zero-copy: the simulator's own position buffer is what the renderer reads.
                     Some(run) => renderer.render_items(self.ctx, run.positions(), &items)?,

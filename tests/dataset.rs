@@ -77,6 +77,35 @@ fn a_marker_at_a_known_world_point_is_found_at_its_projected_pixel() {
     }
 }
 
+/// A cloth raised 1 cm over a composited table under a key light 45° up along +x casts its
+/// shadow on the table: just past its −x edge the table is darker than when the renderer is given
+/// no positions to cast it from; past its lit +x edge the table is the same.
+#[test]
+fn a_raised_cloth_shadows_the_table_away_from_the_light() {
+    use cloth_gpu::render::{Item, Look, Shading};
+    let ctx = ctx();
+    let settings = RenderSettings { size: 64, supersample: 2, shading: Shading::Smooth, shadows: true, ..RenderSettings::default() };
+    let renderer = ClothRenderer::new(&ctx, &settings, false).unwrap();
+    // A textured table is laid under the cloth on the CPU, where the shadow falls.
+    let look = Look { table_texture: 0.2, light_direction: [1.0, 0.0, 1.0], ..Look::from_settings(&settings) };
+    let x: Vec<[f32; 4]> = (0..PARTICLES).map(|p| {
+        let [a, b] = cloth::rest_xy(p % cloth::GRID_N, p / cloth::GRID_N);
+        [a, b, 0.01, 1.0]
+    }).collect();
+    let buffer = positions_buffer(&ctx, &x);
+    let draw = |cloth: Option<&[[f32; 4]]>| renderer.render_items(&ctx, &buffer, &[Item { instance: 0, id: 0, look: &look, cloth }]).unwrap().remove(0).rgb;
+    let (with, without) = (draw(Some(&x)), draw(None));
+    let brightness = |img: &[u8], x: f32| {
+        let uv = look.camera.project(glam::Vec3::new(x, 0.0, 0.0), 64);
+        let at = ((uv[1] as u32 * 64 + uv[0] as u32) * 3) as usize;
+        img[at..at + 3].iter().map(|&c| c as f32).sum::<f32>()
+    };
+    let (x0, x1) = (cloth::rest_xy(0, 0)[0], cloth::rest_xy(cloth::GRID_N - 1, 0)[0]);
+    assert!(brightness(&with, x0 - 0.006) < 0.8 * brightness(&without, x0 - 0.006), "{} vs {}", brightness(&with, x0 - 0.006), brightness(&without, x0 - 0.006));
+    assert_eq!(brightness(&with, x1 + 0.006), brightness(&without, x1 + 0.006), "the lit side's table");
+    assert!(brightness(&without, x0 - 0.006) > 0.0);
+}
+
 #[test]
 fn cloth_shows_where_it_projects_and_the_pushed_corner_changes() {
     let ctx = ctx();

@@ -4,6 +4,7 @@
 //! World frame: metres, z up, the table is the plane z = 0, the flat cloth is centred on the origin
 //! and spans [-SIZE/2, SIZE/2]² with particle (0, 0) at the bottom-left corner (-x, -y).
 
+pub mod footprint;
 pub mod mesh;
 
 use serde::{Deserialize, Serialize};

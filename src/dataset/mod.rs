@@ -28,7 +28,9 @@ use std::path::Path;
 /// 2: scene presets; labels.csv gains the push origin, camera, look and material columns (the
 /// paper preset's images and its earlier columns are unchanged). 3: crumpling by several pushes;
 /// labels.csv gains `pushes` and `push_sequence` (one-push samples are otherwise unchanged).
-pub const DATA_REVISION: u32 = 3;
+/// 4: the cloth's shadow on a composited table (random scenes' images; the paper preset's bytes,
+/// flat or smooth, are unchanged).
+pub const DATA_REVISION: u32 = 4;
 
 /// SHA-256 of a byte string, hex.
 pub fn sha256_hex(bytes: &[u8]) -> String {

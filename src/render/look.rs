@@ -99,13 +99,13 @@ impl Look {
     }
 
     /// The lit table's colour (linear 0..1) at world point `xy` (m): its colour × intensity, its
-    /// texture (2 cm value noise), ambient plus the key light from above (the table takes no
-    /// shadows).
-    pub fn table_at(&self, xy: [f32; 2]) -> [f32; 3] {
+    /// texture (2 cm value noise), ambient plus the key light from above, `visible` (0..1) of
+    /// which reaches it past the cloth.
+    pub fn table_at(&self, xy: [f32; 2], visible: f32) -> [f32; 3] {
         let grain = value_noise([xy[0] / 0.02, xy[1] / 0.02]);
         let tex = 1.0 + self.table_texture * (grain - 0.5) * 2.0;
         let lz = glam::Vec3::from(self.light_direction).normalize().z.max(0.0);
-        let lit = (self.ambient + (1.0 - self.ambient) * lz) * self.light_intensity * tex;
+        let lit = (self.ambient + (1.0 - self.ambient) * lz * visible) * self.light_intensity * tex;
         self.table_colour.map(|c| c * lit)
     }
 

@@ -6,6 +6,7 @@
 use super::atlas::Atlas;
 use super::look::{add_sensor_noise, Look, LookGpu};
 use super::{Camera, RenderSettings, Shading};
+use crate::cloth::footprint::Footprint;
 use crate::cloth::{self, PARTICLES};
 use crate::gpu::GpuContext;
 use crate::{Error, Result};
@@ -28,6 +29,8 @@ pub struct Item<'a> {
     pub instance: usize,
     pub id: u64,
     pub look: &'a Look,
+    /// Its positions on the CPU (m), when the table under it takes its shadow.
+    pub cloth: Option<&'a [[f32; 4]]>,
 }
 
 /// One drawn cloth: RGB8 `size²·3` bytes, and with `aux` per pixel (depth along the optical axis
@@ -252,7 +255,7 @@ impl ClothRenderer {
     /// per instance) with the settings' look and returns one RGB8 image (`size²·3` bytes) per
     /// instance, in order. Instance `k` goes to atlas slot `k mod per_atlas`.
     pub fn render(&self, ctx: &GpuContext, positions: &wgpu::Buffer, range: std::ops::Range<usize>) -> Result<Vec<Vec<u8>>> {
-        let items: Vec<Item> = range.map(|k| Item { instance: k, id: k as u64, look: &self.default_look }).collect();
+        let items: Vec<Item> = range.map(|k| Item { instance: k, id: k as u64, look: &self.default_look, cloth: None }).collect();
         Ok(self.render_items(ctx, positions, &items)?.into_iter().map(|d| d.rgb).collect())
     }
 
@@ -324,7 +327,9 @@ impl ClothRenderer {
             aux.atlas.copy_out(&mut enc);
         }
         ctx.queue.submit([enc.finish()]);
-        let mut rgb: Vec<Vec<u8>> = self.read(ctx, &self.atlas, |data| page.iter().map(|(it, slot)| self.extract_tile(data, *slot, composite.then_some(it.look))).collect())?;
+        // The cloth's shadow on a composited table, while the GPU draws.
+        let shadows = self.table_shadows(page, composite);
+        let mut rgb: Vec<Vec<u8>> = self.read(ctx, &self.atlas, |data| page.iter().zip(&shadows).map(|((it, slot), sh)| self.extract_tile(data, *slot, composite.then_some((it.look, sh.as_ref())))).collect())?;
         for ((it, _), img) in page.iter().zip(&mut rgb) {
             add_sensor_noise(img, it.look.sensor_noise, it.look.noise_seed);
         }
@@ -418,15 +423,35 @@ impl ClothRenderer {
         out
     }
 
+    /// Each item's shadow on the table (the cloth laid onto it along the key light), where the
+    /// table is composited, the key light casts shadows and the item brings its positions; on
+    /// every core.
+    fn table_shadows(&self, page: &[(Item, u32)], composite: bool) -> Vec<Option<Footprint>> {
+        let cast = composite && self.cloth.shadows;
+        let mut out: Vec<Option<Footprint>> = page.iter().map(|_| None).collect();
+        let threads = std::thread::available_parallelism().map_or(1, |t| t.get()).min(page.len().max(1));
+        let per = page.len().div_ceil(threads).max(1);
+        std::thread::scope(|s| {
+            for (items, slots) in page.chunks(per).zip(out.chunks_mut(per)) {
+                s.spawn(move || {
+                    for ((it, _), slot) in items.iter().zip(slots) {
+                        *slot = it.cloth.filter(|_| cast).map(|c| Footprint::shadow(c, glam::Vec3::from(it.look.light_direction).normalize()));
+                    }
+                });
+            }
+        });
+        out
+    }
+
     /// Cuts one tile out of the mapped atlas and box-filters it to `size²` RGB8; with a `look`, the
     /// tile's alpha is the cloth's coverage and its table goes under it (premultiplied cloth plus
-    /// (1 − coverage) × table).
-    fn extract_tile(&self, data: &[u8], slot: u32, look: Option<&Look>) -> Vec<u8> {
+    /// (1 − coverage) × table), darkened where the cloth's `shadow` falls.
+    fn extract_tile(&self, data: &[u8], slot: u32, look: Option<(&Look, Option<&Footprint>)>) -> Vec<u8> {
         let (s, k) = (self.settings.size, self.settings.supersample);
         let tile = s * k;
         let (x0, y0) = ((slot % self.per_row) * tile, (slot / self.per_row) * tile);
         let padded_row = self.atlas.padded_row;
-        let table = look.map(|l| (l, l.camera.table_points(s)));
+        let table = look.map(|(l, shadow)| (l, shadow, l.camera.table_points(s)));
         let norm = k * k;
         let mut img = vec![0u8; (s * s * 3) as usize];
         for y in 0..s {
@@ -449,9 +474,14 @@ impl ClothRenderer {
                             img[o + c] = ((acc[c] + norm / 2) / norm) as u8;
                         }
                     }
-                    Some((look, points)) => {
+                    Some((look, shadow, points)) => {
                         let uncovered = 1.0 - acc[3] as f32 / (255 * norm) as f32;
-                        let under = if uncovered > 0.0 { look.table_at(points(x, y).0) } else { [0.0; 3] };
+                        let under = if uncovered > 0.0 {
+                            let at = points(x, y).0;
+                            look.table_at(at, 1.0 - shadow.map_or(0.0, |sh| sh.share_at(at)))
+                        } else {
+                            [0.0; 3]
+                        };
                         for c in 0..3 {
                             img[o + c] = (acc[c] as f32 / norm as f32 + uncovered * 255.0 * under[c]).round().clamp(0.0, 255.0) as u8;
                         }
