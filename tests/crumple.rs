@@ -156,6 +156,10 @@ fn collect_labels_rollout_states_with_the_supervisor_and_trains_beside_generated
     let d = eval::collect::collect(&ctx, Some(&p), &data, &dagger, 1, None, Stepper::Cpu, false, &mut |_| {}).unwrap();
     assert_eq!((d.rolled_by, d.per_step[0]), (Policy::Model, s.per_step[0]), "the first states are the crumpled cloths either way");
     assert!(again(&out, true).is_ok(), "--force replaces an earlier collect run");
+    let name = out.file_name().unwrap().to_string_lossy().to_string();
+    for left in ["partial", "old"] {
+        assert!(!out.with_file_name(format!(".{name}.{left}")).exists(), "no .{left} folder stays behind");
+    }
     for d in [data, out, dagger, run] {
         std::fs::remove_dir_all(d).ok();
     }

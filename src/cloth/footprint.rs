@@ -7,8 +7,9 @@ use super::triangles;
 /// Raster cell, m. 0.5 mm is an eighth of a cloth cell: the flat cloth's edges fall on cell borders,
 /// so it covers exactly its own area.
 pub const FOOTPRINT_CELL: f32 = 0.0005;
-/// Half-side of the square of table rasterised, centred on the world origin, m (the push moves the
-/// corner at most 7 cm).
+/// Half-side of the square of table rasterised, centred on the world origin, m (one push moves a
+/// corner at most 7 cm). Cloth beyond it is neither counted nor shadows the table: a cloth
+/// carried farther by several pushes, or a shadow past it under a low light, is cut off there.
 const HALF_EXTENT: f32 = 0.12;
 
 /// Which raster cells (by their centres) the triangles cover.

@@ -5,7 +5,7 @@
 //! dataset that `train` reads; `train --data A --data B` learns from several such sets at once.
 
 use super::coverage::coverage;
-use super::smooth::{grip_particle, Policy, Smoother, SUCCESS_COVERAGE};
+use super::smooth::{grip_particle, model_policy, replay_identical, Policy, Smoother, SUCCESS_COVERAGE};
 use crate::dataset::{encode_png, sha256_hex, write_atomic, DatasetDir, LabelRow, COLUMNS};
 use crate::episode::Stepper;
 use crate::gpu::GpuContext;
@@ -26,7 +26,8 @@ pub struct CollectSummary {
     /// Labelled states written (per step, index 0: the crumpled cloths).
     pub states: usize,
     pub per_step: Vec<usize>,
-    /// States below success coverage where no candidate helped: not written.
+    /// States below success coverage where no candidate helped: not written (a cloth left alone
+    /// stays as it is, so it counts again at every later step).
     pub left_alone: usize,
     /// Cloths at coverage ≥ 0.95 after the last step.
     pub smoothed: usize,
@@ -58,6 +59,7 @@ pub fn collect(ctx: &GpuContext, predictor: Option<&Predictor>, data: &Path, out
     if let Some(c) = count {
         test.samples.truncate(c.max(1));
     }
+    let mut model = model_policy(predictor, &test)?;
     let mut smoother = Smoother::new(ctx, &test, stepper)?;
     let rolled_by = if predictor.is_some() { Policy::Model } else { Policy::Supervisor };
     let n = test.samples.len() as u64;
@@ -65,106 +67,118 @@ pub fn collect(ctx: &GpuContext, predictor: Option<&Predictor>, data: &Path, out
     let total = n * (1 + 2 * steps as u64);
     let report = |done: u64, f: f64, what: &str, progress: &mut ProgressFn| progress(&Progress { done: (done as f64 + f) * n as f64, total, detail: what.to_string() });
     let start = smoother.replay(&mut |f| report(0, f, "re-simulating the cloths", progress))?;
+    replay_identical(&test, &start)?;
     let size = test.size;
-    let mut model = |images: &[Vec<u8>]| -> Result<Vec<[f32; 4]>> {
-        let p = predictor.ok_or_else(|| Error::InvalidParameter("no model".into()))?;
-        let refs: Vec<&[u8]> = images.iter().map(|i| i.as_slice()).collect();
-        p.predict_px(&refs, size)
-    };
-    let partial = partial_dir(out);
+    let partial = sibling(out, "partial");
     if partial.exists() {
         std::fs::remove_dir_all(&partial).map_err(|e| Error::io(&partial, e))?;
     }
-    let images = partial.join("images");
-    std::fs::create_dir_all(&images).map_err(|e| Error::io(&images, e))?;
-    let mut rows = Vec::new();
-    let mut origins = Vec::new();
-    let mut files = BTreeMap::new();
-    let (mut per_step, mut left_alone) = (Vec::new(), 0);
-    let mut now = start.clone();
-    for step in 0..steps {
-        let done = 1 + 2 * step as u64;
-        let what = format!("step {}/{steps}: the supervisor weighs its candidates", step + 1);
-        let label = smoother.motions(Policy::Supervisor, step, &now, &mut model, &mut |f| report(done, f, &what, progress))?;
-        let mut written = 0;
-        for (k, m) in label.iter().enumerate() {
-            let cov = coverage(now.cloth(k));
-            if cov >= SUCCESS_COVERAGE {
-                continue;
+    // Whatever stops the run before the rename, no partial folder stays behind.
+    let mut write = || -> Result<CollectSummary> {
+        let images = partial.join("images");
+        std::fs::create_dir_all(&images).map_err(|e| Error::io(&images, e))?;
+        let mut rows = Vec::new();
+        let mut origins = Vec::new();
+        let mut files = BTreeMap::new();
+        let (mut per_step, mut left_alone) = (Vec::new(), 0);
+        let mut now = start.clone();
+        for step in 0..steps {
+            let done = 1 + 2 * step as u64;
+            let what = format!("step {}/{steps}: the supervisor weighs its candidates", step + 1);
+            let label = smoother.motions(Policy::Supervisor, step, &now, &mut model, &mut |f| report(done, f, &what, progress))?;
+            let mut written = 0;
+            for (k, m) in label.iter().enumerate() {
+                let cov = coverage(now.cloth(k));
+                if cov >= SUCCESS_COVERAGE {
+                    continue;
+                }
+                if m[..2] == m[2..] {
+                    left_alone += 1;
+                    continue;
+                }
+                let id = rows.len() as u64;
+                let s = &test.samples[k];
+                let mut row = smoother.label_row(k, id, start.cloth(k));
+                // The grab is seen at the height of the material it holds; the drop lies on the table.
+                // Projected through the camera as the source's row records it, the one `smooth` and
+                // `evaluate` unproject through.
+                let held = now.cloth(k)[grip_particle(now.cloth(k), [m[0], m[1]])];
+                let surface = test.config.sim.material.thickness;
+                row.grab_m = [m[0], m[1]];
+                row.drop_m = [m[2], m[3]];
+                row.grab_px = s.camera.project(Vec3::new(m[0], m[1], held[2]), size);
+                row.drop_px = s.camera.project(Vec3::new(m[2], m[3], surface), size);
+                let name = LabelRow::image_name(id);
+                let png = encode_png(&now.images[k], size, size)?;
+                write_atomic(&partial.join(&name), &png)?;
+                files.insert(name, sha256_hex(&png));
+                rows.push(row.to_csv());
+                origins.push(StateOrigin { id, source_id: s.id, step, coverage: cov });
+                written += 1;
             }
-            if m[..2] == m[2..] {
-                left_alone += 1;
-                continue;
-            }
-            let id = rows.len() as u64;
-            let s = &test.samples[k];
-            let mut row = smoother.label_row(k, id, start.cloth(k));
-            // The grab is seen at the height of the material it holds; the drop lies on the table.
-            let held = now.cloth(k)[grip_particle(now.cloth(k), [m[0], m[1]])];
-            let surface = test.config.sim.material.thickness;
-            row.grab_m = [m[0], m[1]];
-            row.drop_m = [m[2], m[3]];
-            row.grab_px = s.camera.project(Vec3::new(m[0], m[1], held[2]), size);
-            row.drop_px = s.camera.project(Vec3::new(m[2], m[3], surface), size);
-            let name = LabelRow::image_name(id);
-            let png = encode_png(&now.images[k], size, size)?;
-            write_atomic(&partial.join(&name), &png)?;
-            files.insert(name, sha256_hex(&png));
-            rows.push(row.to_csv());
-            origins.push(StateOrigin { id, source_id: s.id, step, coverage: cov });
-            written += 1;
+            per_step.push(written);
+            let act = format!("step {}/{steps}: {rolled_by:?} acts", step + 1);
+            let motions = if rolled_by == Policy::Supervisor { label } else { smoother.motions(rolled_by, step, &now, &mut model, &mut |_| {})? };
+            now = smoother.step(&now, &motions, &mut |f| report(done + 1, f, &act, progress))?;
         }
-        per_step.push(written);
-        let act = format!("step {}/{steps}: {rolled_by:?} acts", step + 1);
-        let motions = if rolled_by == Policy::Supervisor { label } else { smoother.motions(rolled_by, step, &now, &mut model, &mut |_| {})? };
-        now = smoother.step(&now, &motions, &mut |f| report(done + 1, f, &act, progress))?;
-    }
-    if rows.is_empty() {
+        if rows.is_empty() {
+            return Err(Error::InvalidParameter(format!("{}: every cloth is already smoothed or beyond the supervisor's help; nothing to collect", data.display())));
+        }
+        let labels = format!("{}\n{}\n", COLUMNS.join(","), rows.join("\n"));
+        write_atomic(&partial.join("labels.csv"), labels.as_bytes())?;
+        files.insert("labels.csv".into(), sha256_hex(labels.as_bytes()));
+        let smoothed = (0..test.samples.len()).filter(|&k| coverage(now.cloth(k)) >= SUCCESS_COVERAGE).count();
+        let summary = CollectSummary { cloths: test.samples.len(), rolled_by, states: rows.len(), per_step, left_alone, smoothed, seconds: t0.elapsed().as_secs_f64() };
+        let manifest = serde_json::json!({
+            "tool": "cloth-gpu",
+            "version": env!("CARGO_PKG_VERSION"),
+            "git_commit": option_env!("CLOTH_GPU_GIT_COMMIT").unwrap_or("unknown"),
+            "data_revision": crate::dataset::DATA_REVISION,
+            "collected": {
+                "from": data.display().to_string(),
+                "from_labels_sha256": test.labels_sha256,
+                "rolled_by": rolled_by,
+                "model": predictor.map(|p| &p.card),
+                "steps": steps,
+                "states": origins,
+            },
+            "samples": rows.len(),
+            "image": {"width": size, "height": size, "channels": 3, "format": "png", "pixel_convention": "origin top-left, x right, y down, pixel centres at +0.5"},
+            "config": test.config,
+            "labels": {
+                "columns": &COLUMNS[..],
+                "grab": "the supervisor's grab from the state in the image: visible material it drags (seen at that material's height)",
+                "drop": "where the supervisor drops it, on the table",
+                "other columns": "those of the cloth the state was reached from, as generate wrote them (seed and index re-simulate its crumpled start); collected.states names that cloth's id, the step and the state's coverage",
+                "label_height_m": test.config.sim.material.thickness,
+            },
+            "files_sha256": files,
+        });
+        write_atomic(&partial.join("manifest.json"), serde_json::to_string_pretty(&manifest).expect("manifest serialises").as_bytes())?;
+        Ok(summary)
+    };
+    let summary = write();
+    if summary.is_err() {
         std::fs::remove_dir_all(&partial).ok();
-        return Err(Error::InvalidParameter(format!("{}: every cloth is already smoothed or beyond the supervisor's help; nothing to collect", data.display())));
     }
-    let labels = format!("{}\n{}\n", COLUMNS.join(","), rows.join("\n"));
-    write_atomic(&partial.join("labels.csv"), labels.as_bytes())?;
-    files.insert("labels.csv".into(), sha256_hex(labels.as_bytes()));
-    let smoothed = (0..test.samples.len()).filter(|&k| coverage(now.cloth(k)) >= SUCCESS_COVERAGE).count();
-    let summary = CollectSummary { cloths: test.samples.len(), rolled_by, states: rows.len(), per_step, left_alone, smoothed, seconds: t0.elapsed().as_secs_f64() };
-    let manifest = serde_json::json!({
-        "tool": "cloth-gpu",
-        "version": env!("CARGO_PKG_VERSION"),
-        "git_commit": option_env!("CLOTH_GPU_GIT_COMMIT").unwrap_or("unknown"),
-        "data_revision": crate::dataset::DATA_REVISION,
-        "collected": {
-            "from": data.display().to_string(),
-            "from_labels_sha256": test.labels_sha256,
-            "rolled_by": rolled_by,
-            "model": predictor.map(|p| &p.card),
-            "steps": steps,
-            "states": origins,
-        },
-        "samples": rows.len(),
-        "image": {"width": size, "height": size, "channels": 3, "format": "png", "pixel_convention": "origin top-left, x right, y down, pixel centres at +0.5"},
-        "config": test.config,
-        "labels": {
-            "columns": &COLUMNS[..],
-            "grab": "the supervisor's grab from the state in the image: visible material it drags (seen at that material's height)",
-            "drop": "where the supervisor drops it, on the table",
-            "other columns": "those of the cloth the state was reached from, as generate wrote them (seed and index re-simulate its crumpled start); collected.states names that cloth's id, the step and the state's coverage",
-            "label_height_m": test.config.sim.material.thickness,
-        },
-        "files_sha256": files,
-    });
-    write_atomic(&partial.join("manifest.json"), serde_json::to_string_pretty(&manifest).expect("manifest serialises").as_bytes())?;
+    let summary = summary?;
+    // An earlier run is set aside, not deleted, until the new one is in its place.
+    let old = sibling(out, "old");
     if out.exists() {
-        std::fs::remove_dir_all(out).map_err(|e| Error::io(out, e))?;
+        std::fs::rename(out, &old).map_err(|e| Error::io(out, e))?;
     }
     std::fs::rename(&partial, out).map_err(|e| Error::io(out, e))?;
+    if old.exists() {
+        std::fs::remove_dir_all(&old).map_err(|e| Error::io(&old, e))?;
+    }
     Ok(summary)
 }
 
-/// The folder a run writes into before it is renamed to `out`.
-fn partial_dir(out: &Path) -> std::path::PathBuf {
+/// A hidden folder beside `out`: `.NAME.partial`, where a run writes before it is renamed to
+/// `out`, or `.NAME.old`, where an earlier run waits while it is.
+fn sibling(out: &Path, what: &str) -> std::path::PathBuf {
     let name = out.file_name().map_or("collected".into(), |n| n.to_string_lossy().into_owned());
-    out.with_file_name(format!(".{name}.partial"))
+    out.with_file_name(format!(".{name}.{what}"))
 }
 
 /// `out` may be written when it does not exist or is empty; with `force`, also when it holds an

@@ -58,6 +58,7 @@ pub fn smooth(ctx: &GpuContext, predictor: Option<&Predictor>, test_dir: &Path, 
         test.samples.truncate(c.max(1));
     }
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    let mut model = smooth::model_policy(predictor, &test)?;
     let mut smoother = Smoother::new(ctx, &test, stepper)?;
     let n = test.samples.len() as u64;
     let order: Vec<Policy> = if predictor.is_some() { vec![Policy::Model, Policy::Oracle, Policy::Supervisor, Policy::Random, Policy::Nothing] } else { vec![Policy::Oracle, Policy::Supervisor, Policy::Random, Policy::Nothing] };
@@ -67,21 +68,8 @@ pub fn smooth(ctx: &GpuContext, predictor: Option<&Predictor>, test_dir: &Path, 
     let report = |done: u64, f: f64, what: &str, progress: &mut ProgressFn| progress(&Progress { done: (done as f64 + f) * n as f64, total, detail: what.to_string() });
     let start = smoother.replay(&mut |f| report(0, f, "re-simulating the test cloths", progress))?;
     episodes_done += 1;
-    let mut identical = 0;
-    for (s, img) in test.samples.iter().zip(&start.images) {
-        if test.load_image(s)? == *img {
-            identical += 1;
-        }
-    }
-    if identical < test.samples.len() {
-        log::warn!("{} of {} re-simulated cloths do not render to their dataset image", test.samples.len() - identical, test.samples.len());
-    }
+    let identical = smooth::replay_identical(&test, &start)?;
     let size = test.size;
-    let mut model = |images: &[Vec<u8>]| -> Result<Vec<[f32; 4]>> {
-        let p = predictor.ok_or_else(|| Error::InvalidParameter("no model".into()))?;
-        let refs: Vec<&[u8]> = images.iter().map(|i| i.as_slice()).collect();
-        p.predict_px(&refs, size)
-    };
     let ids: Vec<u64> = test.samples.iter().map(|s| s.id).collect();
     let push_held: Vec<bool> = test.samples.iter().map(|s| s.corner_error <= crate::dataset::labels::CORNER_ERROR_LIMIT).collect();
     let mut policies = Vec::new();

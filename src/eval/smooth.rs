@@ -178,11 +178,6 @@ impl<'a> Smoother<'a> {
         Ok(next)
     }
 
-    /// The test set whose cloths this smoother replays.
-    pub fn test(&self) -> &DatasetDir {
-        &self.test
-    }
-
     /// The motion a policy chooses for every cloth of `state`, m; `model` maps images to px.
     /// `progress` hears the share of any simulating the choice takes (the supervisor's).
     pub fn motions(&self, policy: Policy, step: usize, state: &Episode, model: &mut ImagePolicy, progress: &mut dyn FnMut(f64)) -> Result<Vec<[f32; 4]>> {
@@ -218,6 +213,35 @@ impl<'a> Smoother<'a> {
             Policy::Nothing => Vec::new(),
         })
     }
+}
+
+/// A trained run as an [`ImagePolicy`] for images of the test set's size; refused up front when
+/// the run takes another size, before any cloth is simulated.
+pub fn model_policy<'p>(predictor: Option<&'p crate::learn::inference::Predictor>, test: &DatasetDir) -> Result<impl FnMut(&[Vec<u8>]) -> Result<Vec<[f32; 4]>> + 'p> {
+    let size = test.size;
+    if let Some(p) = predictor.filter(|p| p.card.input != size) {
+        return Err(crate::Error::InvalidParameter(format!("the model takes {0}×{0} images; {1} holds {size}×{size} ones", p.card.input, test.dir.display())));
+    }
+    Ok(move |images: &[Vec<u8>]| {
+        let p = predictor.ok_or_else(|| crate::Error::InvalidParameter("no model".into()))?;
+        let refs: Vec<&[u8]> = images.iter().map(|i| i.as_slice()).collect();
+        p.predict_px(&refs, size)
+    })
+}
+
+/// How many re-simulated cloths of `start` render to exactly their dataset image; warns about the
+/// others (a dataset made by another revision of the simulator or renderer).
+pub fn replay_identical(test: &DatasetDir, start: &Episode) -> Result<usize> {
+    let mut identical = 0;
+    for (s, img) in test.samples.iter().zip(&start.images) {
+        if test.load_image(s)? == *img {
+            identical += 1;
+        }
+    }
+    if identical < test.samples.len() {
+        log::warn!("{} of {} re-simulated cloths do not render to their dataset image", test.samples.len() - identical, test.samples.len());
+    }
+    Ok(identical)
 }
 
 /// A grasp at most this far from the cloth's corner (xy, m) takes the corner, as a pinch at a
