@@ -8,6 +8,7 @@ use cloth_gpu::config::Config;
 use cloth_gpu::dataset::{self, GenerateSpec, Output};
 use cloth_gpu::episode::Stepper;
 use cloth_gpu::eval;
+use cloth_gpu::eval::collect::Label;
 use cloth_gpu::learn::inference::Predictor;
 use cloth_gpu::learn::model::ModelKind;
 use cloth_gpu::learn::training::{train, TrainConfig};
@@ -116,7 +117,7 @@ fn collect_labels_rollout_states_with_the_supervisor_and_trains_beside_generated
     let ctx = ctx();
     let (data, out, dagger, run) = (tmp("collect-data"), tmp("collect-out"), tmp("collect-dagger"), tmp("collect-run"));
     dataset::generate(&ctx, &spec(2, 6, Stepper::Cpu), &data, &mut |_| {}).unwrap();
-    let s = eval::collect::collect(&ctx, None, &data, &out, 2, None, Stepper::Cpu, false, &mut |_| {}).unwrap();
+    let s = eval::collect::collect(&ctx, None, &data, &out, 2, None, Label::Chosen, Stepper::Cpu, false, &mut |_| {}).unwrap();
     assert_eq!((s.cloths, s.rolled_by, s.per_step.len()), (6, Policy::Supervisor, 2));
     assert_eq!(s.states, s.per_step.iter().sum::<usize>());
     assert!(s.per_step[0] > 0 && s.per_step[1] <= s.per_step[0], "{:?}", s.per_step);
@@ -144,7 +145,7 @@ fn collect_labels_rollout_states_with_the_supervisor_and_trains_beside_generated
     }
     let e = eval::smooth(&ctx, None, &out, &tmp("collect-smooth"), 1, None, Stepper::Cpu, &mut |_| {}).unwrap_err().to_string();
     assert!(e.contains("collect"), "{e}");
-    let again = |dir: &Path, force: bool| eval::collect::collect(&ctx, None, &data, dir, 1, Some(2), Stepper::Cpu, force, &mut |_| {});
+    let again = |dir: &Path, force: bool| eval::collect::collect(&ctx, None, &data, dir, 1, Some(2), Label::Chosen, Stepper::Cpu, force, &mut |_| {});
     assert!(again(&out, false).unwrap_err().to_string().contains("--force"));
     assert!(again(&data, true).unwrap_err().to_string().contains("no collect run"), "a generated dataset is never replaced");
     // A model trained on the generated and the collected set together rolls out in turn.
@@ -153,8 +154,16 @@ fn collect_labels_rollout_states_with_the_supervisor_and_trains_beside_generated
     let t = train(&dev, &[data.clone(), out.clone()], &run, &cfg, false, &mut |_, _| {}, &mut |_, _| {}).unwrap();
     assert_eq!(t.train_samples + t.val_samples, 6 + s.states);
     let p = Predictor::load(&run, &dev).unwrap();
-    let d = eval::collect::collect(&ctx, Some(&p), &data, &dagger, 1, None, Stepper::Cpu, false, &mut |_| {}).unwrap();
+    let d = eval::collect::collect(&ctx, Some(&p), &data, &dagger, 1, None, Label::First, Stepper::Cpu, false, &mut |_| {}).unwrap();
     assert_eq!((d.rolled_by, d.per_step[0]), (Policy::Model, s.per_step[0]), "the first states are the crumpled cloths either way");
+    // Labelled by the supervisor's first candidate, not its choice.
+    let first = DatasetDir::open(&dagger).unwrap();
+    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dagger.join("manifest.json")).unwrap()).unwrap();
+    for o in m["collected"]["states"].as_array().unwrap().iter().filter(|o| o["step"] == 0) {
+        let (row, k) = (&first.samples[o["id"].as_u64().unwrap() as usize], o["source_id"].as_u64().unwrap() as usize);
+        let c = eval::supervisor::candidates(start.cloth(k))[0];
+        assert!((row.grab_m[0] - c[0]).abs() < 1e-5 && (row.drop_m[1] - c[3]).abs() < 1e-5, "{row:?} vs {c:?}");
+    }
     assert!(again(&out, true).is_ok(), "--force replaces an earlier collect run");
     let name = out.file_name().unwrap().to_string_lossy().to_string();
     for left in ["partial", "old"] {

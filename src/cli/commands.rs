@@ -130,12 +130,12 @@ pub fn run(command: Command) -> anyhow::Result<()> {
             println!("report: {}", out.join("smooth.md").display());
             Ok(())
         }
-        Command::Collect { data, model, out, steps, count, stepper, force, learn } => {
+        Command::Collect { data, model, out, steps, count, label, stepper, force, learn } => {
             let (ctx, dev) = learn.open(true)?;
             let ctx = ctx.expect("collecting opens the GPU context");
             let p = model.as_deref().map(|m| Predictor::load(m, &dev)).transpose()?;
             let mut bar = Reporter::new("collecting");
-            let r = eval::collect::collect(&ctx, p.as_ref(), &data, &out, steps as usize, count, stepper, force, &mut |x| bar.update(x));
+            let r = eval::collect::collect(&ctx, p.as_ref(), &data, &out, steps as usize, count, label, stepper, force, &mut |x| bar.update(x));
             bar.finish();
             let r = r?;
             let per_step: Vec<String> = r.per_step.iter().map(usize::to_string).collect();

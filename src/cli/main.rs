@@ -16,6 +16,7 @@ use cloth_gpu::progress::Reporter;
 use cloth_gpu::render::Shading;
 use cloth_gpu::scene::Preset;
 use cloth_gpu::sim::summary::SimSummary;
+use cloth_gpu::eval::collect::Label;
 use cloth_gpu::{bench, eval, Error};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -268,6 +269,9 @@ enum Command {
         /// Only the first N cloths.
         #[arg(long)]
         count: Option<usize>,
+        /// The label: the supervisor's chosen motion (best in the simulator) or its first candidate.
+        #[arg(long, value_enum, default_value_t = Label::Chosen)]
+        label: Label,
         #[arg(long, value_enum, default_value_t = Stepper::Auto)]
         stepper: Stepper,
         /// Replace an earlier collect run in --out.

@@ -17,6 +17,17 @@ use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::Path;
 
+/// Which of the supervisor's motions labels a state.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Label {
+    /// The one it executes: the best of its candidates, judged in the simulator.
+    Chosen,
+    /// Its first candidate (the visible material farthest from its place, dragged there), which
+    /// the state decides without the simulator's judgment.
+    First,
+}
+
 /// What a `collect` run gathered.
 #[derive(Clone, Debug, Serialize)]
 pub struct CollectSummary {
@@ -49,7 +60,7 @@ struct StateOrigin {
 /// Everything is written into a folder beside `out` and renamed at the end: an interrupted run
 /// leaves no dataset behind.
 #[allow(clippy::too_many_arguments)]
-pub fn collect(ctx: &GpuContext, predictor: Option<&Predictor>, data: &Path, out: &Path, steps: usize, count: Option<usize>, stepper: Stepper, force: bool, progress: &mut ProgressFn) -> Result<CollectSummary> {
+pub fn collect(ctx: &GpuContext, predictor: Option<&Predictor>, data: &Path, out: &Path, steps: usize, count: Option<usize>, label: Label, stepper: Stepper, force: bool, progress: &mut ProgressFn) -> Result<CollectSummary> {
     let t0 = std::time::Instant::now();
     if steps == 0 {
         return Err(Error::InvalidParameter("--steps must be at least 1".into()));
@@ -85,17 +96,21 @@ pub fn collect(ctx: &GpuContext, predictor: Option<&Predictor>, data: &Path, out
         for step in 0..steps {
             let done = 1 + 2 * step as u64;
             let what = format!("step {}/{steps}: the supervisor weighs its candidates", step + 1);
-            let label = smoother.motions(Policy::Supervisor, step, &now, &mut model, &mut |f| report(done, f, &what, progress))?;
+            let chosen = smoother.motions(Policy::Supervisor, step, &now, &mut model, &mut |f| report(done, f, &what, progress))?;
             let mut written = 0;
-            for (k, m) in label.iter().enumerate() {
+            for (k, c) in chosen.iter().enumerate() {
                 let cov = coverage(now.cloth(k));
                 if cov >= SUCCESS_COVERAGE {
                     continue;
                 }
-                if m[..2] == m[2..] {
+                if c[..2] == c[2..] {
                     left_alone += 1;
                     continue;
                 }
+                let m = &match label {
+                    Label::Chosen => *c,
+                    Label::First => super::supervisor::candidates(now.cloth(k))[0],
+                };
                 let id = rows.len() as u64;
                 let s = &test.samples[k];
                 let mut row = smoother.label_row(k, id, start.cloth(k));
@@ -118,7 +133,7 @@ pub fn collect(ctx: &GpuContext, predictor: Option<&Predictor>, data: &Path, out
             }
             per_step.push(written);
             let act = format!("step {}/{steps}: {rolled_by:?} acts", step + 1);
-            let motions = if rolled_by == Policy::Supervisor { label } else { smoother.motions(rolled_by, step, &now, &mut model, &mut |_| {})? };
+            let motions = if rolled_by == Policy::Supervisor { chosen } else { smoother.motions(rolled_by, step, &now, &mut model, &mut |_| {})? };
             now = smoother.step(&now, &motions, &mut |f| report(done + 1, f, &act, progress))?;
         }
         if rows.is_empty() {
@@ -138,6 +153,7 @@ pub fn collect(ctx: &GpuContext, predictor: Option<&Predictor>, data: &Path, out
                 "from": data.display().to_string(),
                 "from_labels_sha256": test.labels_sha256,
                 "rolled_by": rolled_by,
+            "label": label,
                 "model": predictor.map(|p| &p.card),
                 "steps": steps,
                 "states": origins,
