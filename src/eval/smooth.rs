@@ -217,16 +217,16 @@ impl<'a> Smoother<'a> {
 
 /// A trained run as an [`ImagePolicy`] for images of the test set's size; refused up front when
 /// the run takes another size, before any cloth is simulated.
-pub fn model_policy<'p>(predictor: Option<&'p crate::learn::inference::Predictor>, test: &DatasetDir) -> Result<impl FnMut(&[Vec<u8>]) -> Result<Vec<[f32; 4]>> + 'p> {
+pub fn model_policy<'p>(predictor: Option<&'p crate::learn::inference::Predictor>, test: &DatasetDir) -> Result<Box<ImagePolicy<'p>>> {
     let size = test.size;
     if let Some(p) = predictor.filter(|p| p.card.input != size) {
         return Err(crate::Error::InvalidParameter(format!("the model takes {0}×{0} images; {1} holds {size}×{size} ones", p.card.input, test.dir.display())));
     }
-    Ok(move |images: &[Vec<u8>]| {
+    Ok(Box::new(move |images: &[Vec<u8>]| {
         let p = predictor.ok_or_else(|| crate::Error::InvalidParameter("no model".into()))?;
         let refs: Vec<&[u8]> = images.iter().map(|i| i.as_slice()).collect();
         p.predict_px(&refs, size)
-    })
+    }))
 }
 
 /// How many re-simulated cloths of `start` render to exactly their dataset image; warns about the
