@@ -5,7 +5,7 @@
 //! dataset that `train` reads; `train --data A --data B` learns from several such sets at once.
 
 use super::coverage::coverage;
-use super::smooth::{grip_particle, model_policy, replay_identical, Policy, Smoother, SUCCESS_COVERAGE};
+use super::smooth::{grip_particle, model_policy, replay_identical, smoothed, Policy, Smoother, SUCCESS_COVERAGE};
 use crate::dataset::{encode_png, sha256_hex, write_atomic, DatasetDir, LabelRow, COLUMNS};
 use crate::episode::Stepper;
 use crate::gpu::GpuContext;
@@ -142,7 +142,7 @@ pub fn collect(ctx: &GpuContext, predictor: Option<&Predictor>, data: &Path, out
         let labels = format!("{}\n{}\n", COLUMNS.join(","), rows.join("\n"));
         write_atomic(&partial.join("labels.csv"), labels.as_bytes())?;
         files.insert("labels.csv".into(), sha256_hex(labels.as_bytes()));
-        let smoothed = (0..test.samples.len()).filter(|&k| coverage(now.cloth(k)) >= SUCCESS_COVERAGE).count();
+        let smoothed = (0..test.samples.len()).filter(|&k| smoothed(now.cloth(k))).count();
         let summary = CollectSummary { cloths: test.samples.len(), rolled_by, states: rows.len(), per_step, left_alone, smoothed, seconds: t0.elapsed().as_secs_f64() };
         let manifest = serde_json::json!({
             "tool": "cloth-gpu",
@@ -153,7 +153,7 @@ pub fn collect(ctx: &GpuContext, predictor: Option<&Predictor>, data: &Path, out
                 "from": data.display().to_string(),
                 "from_labels_sha256": test.labels_sha256,
                 "rolled_by": rolled_by,
-            "label": label,
+                "label": label,
                 "model": predictor.map(|p| &p.card),
                 "steps": steps,
                 "states": origins,
@@ -163,7 +163,7 @@ pub fn collect(ctx: &GpuContext, predictor: Option<&Predictor>, data: &Path, out
             "config": test.config,
             "labels": {
                 "columns": &COLUMNS[..],
-                "grab": "the supervisor's grab from the state in the image: visible material it drags (seen at that material's height)",
+                "grab": "the supervisor's grab from the state in the image: the material it drags (seen at that material's height)",
                 "drop": "where the supervisor drops it, on the table",
                 "other columns": "those of the cloth the state was reached from, as generate wrote them (seed and index re-simulate its crumpled start); collected.states names that cloth's id, the step and the state's coverage",
                 "label_height_m": test.config.sim.material.thickness,

@@ -107,7 +107,7 @@ impl<'a> Smoother<'a> {
     }
 
     /// Executes one motion per cloth (`[grab_x, grab_y, drop_x, drop_y]`, m) from `state`.
-    pub fn act(&self, state: &Episode, motions: &[[f32; 4]], progress: &mut dyn FnMut(f64)) -> Result<Episode> {
+    fn act(&self, state: &Episode, motions: &[[f32; 4]], progress: &mut dyn FnMut(f64)) -> Result<Episode> {
         let params: Vec<InstanceParams> = motions.iter().enumerate().map(|(k, m)| self.motion_params(k, state.cloth(k), *m)).collect();
         self.run(&params, state, progress)
     }
@@ -139,9 +139,10 @@ impl<'a> Smoother<'a> {
     fn supervise(&self, state: &Episode, progress: &mut dyn FnMut(f64)) -> Result<Vec<[f32; 4]>> {
         use super::supervisor::{candidates, stay};
         let n = self.test.samples.len();
+        let before: Vec<f32> = (0..n).map(|k| coverage(state.cloth(k))).collect();
         // A cloth already smoothed is not acted on: it needs no candidates.
-        let cands: Vec<Vec<[f32; 4]>> = (0..n).map(|k| if coverage(state.cloth(k)) >= SUCCESS_COVERAGE { Vec::new() } else { candidates(state.cloth(k)) }).collect();
-        let mut best: Vec<(f32, [f32; 4])> = (0..n).map(|k| (coverage(state.cloth(k)), stay(state.cloth(k)))).collect();
+        let cands: Vec<Vec<[f32; 4]>> = (0..n).map(|k| if before[k] >= SUCCESS_COVERAGE { Vec::new() } else { candidates(state.cloth(k)) }).collect();
+        let mut best: Vec<(f32, [f32; 4])> = (0..n).map(|k| (before[k], stay(state.cloth(k)))).collect();
         let width = cands.iter().map(Vec::len).max().unwrap_or(0);
         let ids = self.ids();
         for c in 0..width {
@@ -170,7 +171,7 @@ impl<'a> Smoother<'a> {
     pub fn step(&self, now: &Episode, motions: &[[f32; 4]], progress: &mut dyn FnMut(f64)) -> Result<Episode> {
         let mut next = self.act(now, motions, progress)?;
         let np = cloth::PARTICLES as usize;
-        for k in (0..motions.len()).filter(|&k| coverage(now.cloth(k)) >= SUCCESS_COVERAGE || motions[k][..2] == motions[k][2..]) {
+        for k in (0..motions.len()).filter(|&k| smoothed(now.cloth(k)) || motions[k][..2] == motions[k][2..]) {
             next.positions[k * np..(k + 1) * np].copy_from_slice(now.cloth(k));
             next.states[k] = now.states[k];
             next.images[k] = now.images[k].clone();
@@ -213,6 +214,11 @@ impl<'a> Smoother<'a> {
             Policy::Nothing => Vec::new(),
         })
     }
+}
+
+/// Whether a cloth counts as smoothed (coverage ≥ [`SUCCESS_COVERAGE`]): it is not acted on again.
+pub fn smoothed(cloth_now: &[[f32; 4]]) -> bool {
+    coverage(cloth_now) >= SUCCESS_COVERAGE
 }
 
 /// A trained run as an [`ImagePolicy`] for images of the test set's size; refused up front when

@@ -92,7 +92,9 @@ pub fn candidates(cloth_now: &[[f32; 4]]) -> Vec<[f32; 4]> {
         let to = at(p) + (place[p] - at(p)) * reach;
         [at(p).x, at(p).y, to.x, to.y]
     };
-    let farthest = |keep: &dyn Fn(usize) -> bool| (0..cloth_now.len()).filter(|&p| top[p] && r[p] > SETTLED_ENOUGH && keep(p)).max_by(|&a, &b| r[a].total_cmp(&r[b]));
+    // The particle farthest from its place among those off it that `keep` takes.
+    let farthest_of = |keep: &dyn Fn(usize) -> bool| (0..cloth_now.len()).filter(|&p| r[p] > SETTLED_ENOUGH && keep(p)).max_by(|&a, &b| r[a].total_cmp(&r[b]));
+    let farthest = |keep: &dyn Fn(usize) -> bool| farthest_of(&|p| top[p] && keep(p));
     let mut out = Vec::new();
     if let Some(far) = farthest(&|_| true) {
         let n = GRID_N as usize;
@@ -112,8 +114,7 @@ pub fn candidates(cloth_now: &[[f32; 4]]) -> Vec<[f32; 4]> {
     // A tuck: the material farthest from its place lies under another layer. Dragging the layer
     // above it the way the hidden material must go rolls the fold out (the lower layer, held
     // by the table, stays).
-    let hidden = (0..cloth_now.len()).filter(|&p| !top[p] && r[p] > SETTLED_ENOUGH).max_by(|&a, &b| r[a].total_cmp(&r[b]));
-    if let Some(h) = hidden {
+    if let Some(h) = farthest_of(&|p| !top[p]) {
         let d2 = |p: usize| (at(p) - at(h)).length_squared();
         let above = (0..cloth_now.len()).filter(|&p| top[p]).min_by(|&a, &b| d2(a).total_cmp(&d2(b))).expect("a cloth has a top layer");
         for share in UNROLL {

@@ -429,7 +429,7 @@ impl ClothRenderer {
     fn table_shadows(&self, page: &[(Item, u32)], composite: bool) -> Vec<Option<Footprint>> {
         let cast = composite && self.cloth.shadows;
         let mut out: Vec<Option<Footprint>> = page.iter().map(|_| None).collect();
-        let threads = std::thread::available_parallelism().map_or(1, |t| t.get()).min(page.len().max(1));
+        let threads = crate::machine::threads().min(page.len().max(1));
         let per = page.len().div_ceil(threads).max(1);
         std::thread::scope(|s| {
             for (items, slots) in page.chunks(per).zip(out.chunks_mut(per)) {
