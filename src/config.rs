@@ -104,7 +104,8 @@ impl Config {
             return Err(Error::InvalidParameter(format!("pushes = {}: a cloth is crumpled by 1 to {MAX_PUSHES} pushes", self.pushes)));
         }
         if self.preset == Preset::Paper {
-            crate::scene::randomize::check_view_width("render.camera.view_width", self.render.camera.view_width)?;
+            let side = self.sim.material.size[0].max(self.sim.material.size[1]);
+            crate::scene::randomize::check_view_width("render.camera.view_width", self.render.camera.view_width, side)?;
         }
         Ok(())
     }

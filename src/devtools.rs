@@ -2,7 +2,7 @@
 //! reference, a per-push physics report, and the wall time of a substep. Their output is for
 //! people tuning the solver; findings go to docs/experiments.md.
 
-use crate::cloth::{mesh, rest_xy, GRID_N, PARTICLES};
+use crate::cloth::{mesh, GRID_N, PARTICLES};
 use crate::gpu::GpuContext;
 use crate::sim::gpu::{ConstraintKernel, Kernel, Simulator};
 use crate::sim::{cpu, scenario, SimConfig};
@@ -66,7 +66,7 @@ pub struct PushOutcome {
 pub fn physics_report(ctx: &GpuContext, cfg: &SimConfig, seed: u64, count: u64) -> Result<(Vec<PushOutcome>, u32)> {
     let (pushes, params) = cfg.reference_batch(seed, 0..count);
     let out = Simulator::new(ctx).run(ctx, cfg, &params, &mut |_| {})?;
-    let [fx, fy] = rest_xy(GRID_N - 1, GRID_N - 1);
+    let [fx, fy] = cfg.material.rest_xy(GRID_N - 1, GRID_N - 1);
     let rows = pushes
         .iter()
         .enumerate()
@@ -80,8 +80,8 @@ pub fn physics_report(ctx: &GpuContext, cfg: &SimConfig, seed: u64, count: u64) 
                 angle_deg: p.angle_deg,
                 corner_error_mm: 1e3 * ((x[0][0] - e[0]).powi(2) + (x[0][1] - e[1]).powi(2)).sqrt(),
                 far_drift_mm: 1e3 * ((f[0] - fx).powi(2) + (f[1] - fy).powi(2)).sqrt(),
-                rest_strain_pct: 100.0 * mesh::max_structural_strain(x),
-                compression_pct: -100.0 * mesh::structural_strains(x).fold(0.0, f32::min),
+                rest_strain_pct: 100.0 * mesh::max_structural_strain(&cfg.material, x),
+                compression_pct: -100.0 * mesh::structural_strains(&cfg.material, x).fold(0.0, f32::min),
                 zmax_mm: 1e3 * x.iter().map(|p| p[2]).fold(0.0, f32::max),
                 self_intersections: mesh::self_intersections(x),
                 settled: out.states[k].settled != 0,

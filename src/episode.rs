@@ -169,7 +169,7 @@ impl<'a> Stage<'a> {
                 let t = Instant::now();
                 let look = |k: usize| looks.map_or(renderer.default_look(), |l| l[at + k]);
                 let np = PARTICLES as usize;
-                let items: Vec<Item> = (0..chunk.len()).map(|k| Item { instance: k, id: ids[at + k], look: look(k), cloth: Some(&positions[k * np..(k + 1) * np]) }).collect();
+                let items: Vec<Item> = (0..chunk.len()).map(|k| Item { instance: k, id: ids[at + k], look: look(k), size: chunk[k].cloth_size(), cloth: Some(&positions[k * np..(k + 1) * np]) }).collect();
                 let drawn = match &buffer {
                     // Zero-copy: the simulator's own position buffer is what the renderer reads.
                     Some(run) => renderer.render_items(self.ctx, run.positions(), &items)?,

@@ -73,8 +73,8 @@ fn generate_refuses_bad_input_with_exit_code_2_and_writes_nothing() {
     assert_eq!(err.lines().filter(|l| l.starts_with("error")).count(), 1, "{err}");
 }
 
-/// A bad `[randomize]` range, a camera narrower than the cloth, an unknown pattern or preset, a
-/// push count outside 1..=4: one `error:` line naming the key, exit code 2, nothing written.
+/// A bad `[randomize]` range, a cloth size out of range or wider than the camera sees, an unknown
+/// pattern or preset, a push count outside 1..=4: one `error:` line naming the key, exit code 2, nothing written.
 #[test]
 fn bad_scene_settings_name_their_key_and_write_nothing() {
     let dir = common::tmp("badscene");
@@ -86,6 +86,11 @@ fn bad_scene_settings_name_their_key_and_write_nothing() {
         ("[randomize]\nview_width = [0.08, 0.2]", "randomize.view_width"),
         ("[randomize]\npatterns = [\"stripes\", \"zigzag\"]", "randomize.patterns"),
         ("[render.camera]\nview_width = 0.09", "render.camera.view_width"),
+        ("[randomize]\ncloth_width = [0.12, 0.09]", "randomize.cloth_width"),
+        ("[randomize]\ncloth_height = [0.05, 0.1]", "randomize.cloth_height"),
+        ("[randomize]\ncloth_width = [0.1, 0.125]\nview_width = [0.145, 0.2]", "randomize.view_width"),
+        ("[material]\nsize = [-0.1, 0.1]", "material.size"),
+        ("[material]\nsize = [0.13, 0.1]", "material.size"),
         ("preset = \"glossy\"", "preset"),
         ("pushes = 0", "pushes"),
         ("pushes = 9", "pushes"),
@@ -100,6 +105,13 @@ fn bad_scene_settings_name_their_key_and_write_nothing() {
         assert!(errors.len() == 1 && errors[0].contains(key), "{text}: {err}");
         assert!(!dir.exists(), "{text} wrote {}", dir.display());
     }
+    // The paper preset's camera sees 13.3 cm: a 12 cm cloth with its margin does not fit.
+    let path = cfg.join("c.toml");
+    std::fs::write(&path, "[material]\nsize = [0.12, 0.12]").unwrap();
+    let out = cloth_gpu().args(["generate", "--instances", "2"]).arg("--config").arg(&path).arg("--out").arg(&dir).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.code() == Some(2) && err.contains("render.camera.view_width") && err.contains("would not see"), "{err}");
+    assert!(!dir.exists());
     let out = cloth_gpu().args(["generate", "--instances", "2", "--preset", "fancy"]).arg("--out").arg(&dir).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--preset"));

@@ -161,7 +161,7 @@ fn collect_labels_rollout_states_with_the_supervisor_and_trains_beside_generated
     let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dagger.join("manifest.json")).unwrap()).unwrap();
     for o in m["collected"]["states"].as_array().unwrap().iter().filter(|o| o["step"] == 0) {
         let (row, k) = (&first.samples[o["id"].as_u64().unwrap() as usize], o["source_id"].as_u64().unwrap() as usize);
-        let c = eval::supervisor::candidates(start.cloth(k))[0];
+        let c = eval::supervisor::candidates(&first.config.sim.material, start.cloth(k))[0];
         assert!((row.grab_m[0] - c[0]).abs() < 1e-5 && (row.drop_m[1] - c[3]).abs() < 1e-5, "{row:?} vs {c:?}");
     }
     assert!(again(&out, true).is_ok(), "--force replaces an earlier collect run");

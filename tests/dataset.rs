@@ -88,19 +88,17 @@ fn a_raised_cloth_shadows_the_table_away_from_the_light() {
     let renderer = ClothRenderer::new(&ctx, &settings, false).unwrap();
     // A textured table is laid under the cloth on the CPU, where the shadow falls.
     let look = Look { table_texture: 0.2, light_direction: [1.0, 0.0, 1.0], ..Look::from_settings(&settings) };
-    let x: Vec<[f32; 4]> = (0..PARTICLES).map(|p| {
-        let [a, b] = cloth::rest_xy(p % cloth::GRID_N, p / cloth::GRID_N);
-        [a, b, 0.01, 1.0]
-    }).collect();
+    let paper = cloth::Material::default();
+    let x: Vec<[f32; 4]> = paper.flat().iter().map(|q| [q[0], q[1], 0.01, 1.0]).collect();
     let buffer = positions_buffer(&ctx, &x);
-    let draw = |cloth: Option<&[[f32; 4]]>| renderer.render_items(&ctx, &buffer, &[Item { instance: 0, id: 0, look: &look, cloth }]).unwrap().remove(0).rgb;
+    let draw = |cloth: Option<&[[f32; 4]]>| renderer.render_items(&ctx, &buffer, &[Item { instance: 0, id: 0, look: &look, size: paper.size, cloth }]).unwrap().remove(0).rgb;
     let (with, without) = (draw(Some(&x)), draw(None));
     let brightness = |img: &[u8], x: f32| {
         let uv = look.camera.project(glam::Vec3::new(x, 0.0, 0.0), 64);
         let at = ((uv[1] as u32 * 64 + uv[0] as u32) * 3) as usize;
         img[at..at + 3].iter().map(|&c| c as f32).sum::<f32>()
     };
-    let (x0, x1) = (cloth::rest_xy(0, 0)[0], cloth::rest_xy(cloth::GRID_N - 1, 0)[0]);
+    let (x0, x1) = (paper.rest_xy(0, 0)[0], paper.rest_xy(cloth::GRID_N - 1, 0)[0]);
     assert!(brightness(&with, x0 - 0.006) < 0.8 * brightness(&without, x0 - 0.006), "{} vs {}", brightness(&with, x0 - 0.006), brightness(&without, x0 - 0.006));
     assert_eq!(brightness(&with, x1 + 0.006), brightness(&without, x1 + 0.006), "the lit side's table");
     assert!(brightness(&without, x0 - 0.006) > 0.0);
@@ -177,7 +175,7 @@ fn the_grab_label_is_where_the_pressed_material_ended_up() {
     let limits = cloth_gpu::sim::health::HealthLimits::default();
     for (k, line) in text.lines().skip(1).enumerate() {
         let f: Vec<&str> = line.split(',').collect();
-        let h = cloth_gpu::sim::health::assess(&spec.config.sim, &limits, &out.states[k], out.instance_positions(k));
+        let h = cloth_gpu::sim::health::assess(&spec.config.sim, &spec.config.sim.material, &limits, &out.states[k], out.instance_positions(k));
         assert_eq!(f[col("max_strain")], format!("{:.4}", h.max_strain), "sample {k}");
         assert_eq!(f[col("max_strain_off_grip")], format!("{:.4}", h.max_strain_off_grip), "sample {k}");
         assert!(h.max_strain_off_grip <= h.max_strain, "sample {k}");

@@ -53,7 +53,7 @@ fn the_oracle_smooths_and_doing_nothing_does_not() {
     assert!(out.join("smooth_sheet.png").exists() && out.join("smooth.md").exists() && out.join("coverage.png").exists());
     // The flat cloth's coverage is 1 (the definition's fixed point).
     let flat = cloth_gpu::sim::initial_positions(&spec.config.sim.reference_batch(3, 0..1).1[0]);
-    assert!((coverage(&flat) - 1.0).abs() < 1e-3);
+    assert!((coverage(&spec.config.sim.material, &flat) - 1.0).abs() < 1e-3);
     std::fs::remove_dir_all(&data).ok();
     std::fs::remove_dir_all(&out).ok();
 }

@@ -43,7 +43,11 @@ fn each_kernel_matches_its_cpu_twin() {
     let (pushes, all) = cfg.reference_batch(1, 0..16);
     let mut order: Vec<usize> = (0..16).collect();
     order.sort_by(|&a, &b| pushes[b].distance.total_cmp(&pushes[a].distance));
-    let params: Vec<_> = order[..3].iter().map(|&k| all[k]).collect();
+    let mut params: Vec<_> = order[..3].iter().map(|&k| all[k]).collect();
+    // And a rectangular cloth (cells of 4.6 × 3.2 mm), its longest push.
+    let rect = SimConfig { material: cloth::Material { size: [0.115, 0.08], ..Default::default() }, ..SimConfig::default() };
+    let (rp, rall) = rect.reference_batch(1, 0..16);
+    params.push(rall[(0..16).max_by(|&a, &b| rp[a].distance.total_cmp(&rp[b].distance)).unwrap()]);
     let chunk = Simulator::new(&ctx).run_chunk(&ctx, &cfg, &params, None, Some(S), &mut |_| {}).unwrap();
     assert_eq!(chunk.substeps, S);
     let mut cpu = CpuBatch::new(params.clone());
@@ -78,7 +82,7 @@ fn each_kernel_matches_its_cpu_twin() {
         let mut e = 0;
         for pass in &passes {
             for &[a, b] in &pass.edges {
-                let want = (v3(x0[a as usize]) - v3(x0[b as usize])).length().min(cloth::rest_length(pass.kind));
+                let want = (v3(x0[a as usize]) - v3(x0[b as usize])).length().min(cpu::pass_rest(prm, pass));
                 assert_eq!(slack[k * cloth::EDGES as usize + e].to_bits(), want.to_bits(), "edge_slack: cloth {k}, edge {e}");
                 e += 1;
             }
@@ -96,7 +100,7 @@ fn each_kernel_matches_its_cpu_twin() {
         for pass in (0..cfg.iterations).flat_map(|_| passes.iter()) {
             for &[a, b] in &pass.edges {
                 let (a, b) = (a as usize, b as usize);
-                let [pa, pb] = cpu::project_edge(prm, pass.kind, [v3(q[a]), v3(q[b])], [v3(x[a]), v3(x[b])], [v3(x0[a]), v3(x0[b])], s >= s0, h);
+                let [pa, pb] = cpu::project_edge(prm, pass.kind, cpu::pass_rest(prm, pass), [v3(q[a]), v3(q[b])], [v3(x[a]), v3(x[b])], [v3(x0[a]), v3(x0[b])], s >= s0, h);
                 (q[a], q[b]) = ([pa.x, pa.y, pa.z, 1.0], [pb.x, pb.y, pb.z, 1.0]);
             }
         }

@@ -158,9 +158,9 @@ fn done_cloths_are_relaxed_to_rest_length_like_the_cpu_reference() {
     let mut cpu = cpu::CpuBatch::with_positions(params.clone(), start.clone());
     cpu.run_to_end(&cfg, cfg.max_substeps(&params));
     assert!(cpu.all_done());
-    assert!(mesh::max_structural_strain(&unrelaxed) > 0.03, "unrelaxed stretch {}", mesh::max_structural_strain(&unrelaxed));
-    assert!(mesh::max_structural_strain(&gpu) < 1e-3, "GPU: stretch {} left", mesh::max_structural_strain(&gpu));
-    assert!(mesh::max_structural_strain(&cpu.positions) < 1e-3, "CPU: stretch {} left", mesh::max_structural_strain(&cpu.positions));
+    assert!(mesh::max_structural_strain(&cfg.material, &unrelaxed) > 0.03, "unrelaxed stretch {}", mesh::max_structural_strain(&cfg.material, &unrelaxed));
+    assert!(mesh::max_structural_strain(&cfg.material, &gpu) < 1e-3, "GPU: stretch {} left", mesh::max_structural_strain(&cfg.material, &gpu));
+    assert!(mesh::max_structural_strain(&cfg.material, &cpu.positions) < 1e-3, "CPU: stretch {} left", mesh::max_structural_strain(&cfg.material, &cpu.positions));
     let diff = max_abs_diff(&gpu, &cpu.positions);
     assert!(diff < TOLERANCE_M, "GPU and CPU differ by {diff} m");
     // Retired after an odd number of substeps (the other position buffer holds the latest): the
@@ -251,7 +251,7 @@ fn drop_test(tilt: f32) {
     assert!(zmax < 0.015, "did not come down onto the table: z = {zmax}");
     assert!(on_table > 0.6, "only {on_table} of the cloth lies on the table");
     assert!(speed < 0.02, "still moving at {speed} m/s");
-    assert!(mesh::max_structural_strain(&x) < 0.05, "exploded: strain {}", mesh::max_structural_strain(&x));
+    assert!(mesh::max_structural_strain(&cfg.material, &x) < 0.05, "exploded: strain {}", mesh::max_structural_strain(&cfg.material, &x));
 }
 
 #[test]
@@ -324,7 +324,7 @@ fn health_flags_fire_on_deliberately_broken_instances() {
     let x = chunk.read_positions(&ctx).unwrap();
     let states = chunk.read_states(&ctx).unwrap();
     let np = PARTICLES as usize;
-    let h: Vec<_> = (0..4).map(|k| assess(&cfg, &HealthLimits::default(), &states[k], &x[k * np..(k + 1) * np])).collect();
+    let h: Vec<_> = (0..4).map(|k| assess(&cfg, &cfg.material, &HealthLimits::default(), &states[k], &x[k * np..(k + 1) * np])).collect();
     assert!(h[0].ok(), "healthy instance flagged: {:?}", h[0].flags);
     assert!(h[1].non_finite && h[1].flags.contains(&HealthFlag::NonFinite), "{:?}", h[1].flags);
     assert_eq!(states[1].done, 1, "a non-finite instance stops stepping");
@@ -363,7 +363,7 @@ fn pushed_corner_ends_near_the_effector_end_point() {
         let dist = (glam::Vec2::new(c.x, c.y) - end).length();
         eprintln!("instance {k}: push {:.0} mm, corner {:.1} mm from the end point", 1e3 * push.distance, 1e3 * dist);
         errors.push(dist);
-        let [fx, fy] = cloth::rest_xy(N - 1, N - 1);
+        let [fx, fy] = cfg.material.rest_xy(N - 1, N - 1);
         let far = far_corner(x);
         assert!((glam::Vec2::new(far.x, far.y) - glam::Vec2::new(fx, fy)).length() < 0.003, "instance {k}: far corner moved");
     }
@@ -382,8 +382,9 @@ fn settled_pushes(cfg: &SimConfig) -> Vec<Vec<[f32; 4]>> {
 /// After settling (and the stretch relaxation), edges are back at rest length.
 #[test]
 fn settled_cloth_has_rest_strain_under_one_percent() {
-    for (k, x) in settled_pushes(&SimConfig::default()).iter().enumerate() {
-        assert!(mesh::max_structural_strain(x) < 0.01, "instance {k}: rest strain {}", mesh::max_structural_strain(x));
+    let cfg = SimConfig::default();
+    for (k, x) in settled_pushes(&cfg).iter().enumerate() {
+        assert!(mesh::max_structural_strain(&cfg.material, x) < 0.01, "instance {k}: rest strain {}", mesh::max_structural_strain(&cfg.material, x));
     }
 }
 
@@ -484,4 +485,45 @@ fn gpu_matches_cpu_reference_through_a_fold_and_the_settle() {
     let diff = max_abs_diff(&gpu.positions, &cpu.positions);
     eprintln!("push of {:.1} mm: max |GPU − CPU| at the end {diff:e} m, {layered} particles with layer candidates", pushes[k].distance * 1e3);
     assert!(diff < TOLERANCE_M, "GPU and CPU differ by {diff} m");
+}
+
+/// Rectangular cloths of other sizes (their own cells along x and y, down to 2.8 mm): the GPU
+/// gives the Rust reference's run to the bit, each starts flat over its own rectangle, settles at
+/// its rest lengths, and its pushed corner follows the push.
+#[test]
+fn rectangular_cloths_run_like_the_cpu_reference() {
+    let ctx = ctx();
+    let mut params = Vec::new();
+    let mut materials = Vec::new();
+    let mut pushes = Vec::new();
+    for (size, seed) in [([0.12, 0.075], 4), ([0.07, 0.11], 5)] {
+        let cfg = SimConfig { material: cloth::Material { size, ..Default::default() }, ..SimConfig::default() };
+        let (p, prm) = cfg.reference_batch(seed, 0..2);
+        pushes.extend(p);
+        params.extend(prm);
+        materials.extend([cfg.material.clone(), cfg.material]);
+    }
+    let cfg = SimConfig::default();
+    for (prm, m) in params.iter().zip(&materials) {
+        let x = initial_positions(prm);
+        let (xs, ys): (Vec<f32>, Vec<f32>) = x.iter().map(|q| (q[0], q[1])).unzip();
+        let span = |v: &[f32]| v.iter().fold(f32::MIN, |a, &b| a.max(b)) - v.iter().fold(f32::MAX, |a, &b| a.min(b));
+        assert!((span(&xs) - m.size[0]).abs() < 1e-6 && (span(&ys) - m.size[1]).abs() < 1e-6, "{:?}", m.size);
+    }
+    let gpu = Simulator::new(&ctx).run(&ctx, &cfg, &params, &mut |_| {}).unwrap();
+    let cpu = cpu::run_parallel(&cfg, &params, None, None, 2, &mut |_| {}).unwrap();
+    let np = PARTICLES as usize;
+    let mut held = 0;
+    for (k, m) in materials.iter().enumerate() {
+        let (g, c) = (&gpu.positions[k * np..(k + 1) * np], &cpu.positions[k * np..(k + 1) * np]);
+        if cpu.states[k].hash_overflow == 0 {
+            assert!(g.iter().flatten().zip(c.iter().flatten()).all(|(a, b)| a.to_bits() == b.to_bits()), "cloth {k} {:?}: {:e} m apart", m.size, max_abs_diff(g, c));
+        }
+        assert!(mesh::max_structural_strain(m, g) < 0.01, "cloth {k} {:?}: rest strain {}", m.size, mesh::max_structural_strain(m, g));
+        let e = pushes[k].anchor_end();
+        let off = ((g[0][0] - e[0]).powi(2) + (g[0][1] - e[1]).powi(2)).sqrt();
+        eprintln!("cloth {k} {:?}: push {:.1} mm, corner ends {:.1} mm from the push's end", m.size, 1e3 * pushes[k].distance, 1e3 * off);
+        held += (off < 0.01) as usize;
+    }
+    assert!(held >= 3, "only {held} of 4 pushed corners ended within 1 cm of the push's end");
 }

@@ -102,6 +102,8 @@ fn labels_masks_uv_and_depth_agree_under_every_camera() {
         }
     }
     assert!(tilted >= 8, "only {tilted} of 16 cameras tilted past 5°");
+    let sizes: std::collections::BTreeSet<String> = labels.lines().skip(1).map(|r| format!("{}x{}", col(r, "cloth_width_m"), col(r, "cloth_height_m"))).collect();
+    assert_eq!(sizes.len(), 16, "every cloth has its own size: {sizes:?}");
     assert!(visible >= 8, "the pressed material is in view in only {visible} of 16 images");
     std::fs::remove_dir_all(dir).unwrap();
 }

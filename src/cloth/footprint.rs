@@ -88,19 +88,17 @@ impl Footprint {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cloth::{rest_xy, GRID_N, PARTICLES};
+    use crate::cloth::{Material, GRID_N};
 
     /// A flat cloth lifted 1 cm under a light 45° up along +x casts its shadow 1 cm towards −x:
     /// the strip just past its −x edge is dark, the one inside its +x edge lit again.
     #[test]
     fn a_raised_cloth_shadows_the_table_away_from_the_light() {
-        let raised: Vec<[f32; 4]> = (0..PARTICLES).map(|p| {
-            let [x, y] = rest_xy(p % GRID_N, p / GRID_N);
-            [x, y, 0.01, 1.0]
-        }).collect();
+        let paper = Material::default();
+        let raised: Vec<[f32; 4]> = paper.flat().iter().map(|q| [q[0], q[1], 0.01, 1.0]).collect();
         let s = Footprint::shadow(&raised, glam::Vec3::new(1.0, 0.0, 1.0).normalize());
-        let [x0, _] = rest_xy(0, 0);
-        let [x1, _] = rest_xy(GRID_N - 1, 0);
+        let [x0, _] = paper.rest_xy(0, 0);
+        let [x1, _] = paper.rest_xy(GRID_N - 1, 0);
         assert_eq!(s.share_at([x0 - 0.005, 0.0]), 1.0, "1 cm beyond the edge away from the light");
         assert_eq!(s.share_at([x1 - 0.005, 0.0]), 0.0, "the table under the cloth's lit edge");
         assert_eq!(s.share_at([x0 - 0.015, 0.0]), 0.0);

@@ -1,7 +1,7 @@
 //! Mesh views of a simulated cloth: OBJ export, the self-intersection count, stretch, and where
 //! a point of the cloth's material ended up.
 
-use super::{particle_index, rest_xy, triangles, CELL, GRID_N};
+use super::{particle_index, triangles, Material, GRID_N};
 use glam::Vec3;
 
 fn v3(p: [f32; 4]) -> Vec3 {
@@ -139,28 +139,30 @@ pub fn self_intersections(positions: &[[f32; 4]]) -> u32 {
     count
 }
 
-/// Strain (length/rest − 1; negative when compressed) of every structural edge of one cloth.
-pub fn structural_strains(positions: &[[f32; 4]]) -> impl Iterator<Item = f32> + '_ {
+/// Strain (length/rest − 1; negative when compressed) of every structural edge of one cloth of
+/// material `m`.
+pub fn structural_strains<'a>(m: &Material, positions: &'a [[f32; 4]]) -> impl Iterator<Item = f32> + 'a {
+    let [cx, cy] = m.cell();
     edges()
         .into_iter()
         .filter(|[a, b]| b - a == 1 || b - a == GRID_N)
-        .map(|[a, b]| (v3(positions[a as usize]) - v3(positions[b as usize])).length() / super::CELL - 1.0)
+        .map(move |[a, b]| (v3(positions[a as usize]) - v3(positions[b as usize])).length() / if b - a == 1 { cx } else { cy } - 1.0)
 }
 
 /// Largest stretch (tension only) over the structural edges of one cloth. Compression is not
 /// strain here: cloth takes it up by buckling.
-pub fn max_structural_strain(positions: &[[f32; 4]]) -> f32 {
-    structural_strains(positions).fold(0.0, f32::max)
+pub fn max_structural_strain(m: &Material, positions: &[[f32; 4]]) -> f32 {
+    structural_strains(m, positions).fold(0.0, f32::max)
 }
 
 /// Where the material point that lies at `rest` (world xy on the flat cloth, m) is in the deformed
-/// cloth `positions`: the same barycentric weights in the same triangle of the grid (each cell is
+/// cloth `positions` of material `m`: the same barycentric weights in the same triangle of the grid (each cell is
 /// split along its (i, j)–(i+1, j+1) diagonal, as [`triangles`] splits it). Points off the cloth
 /// are clamped onto its edge.
-pub fn material_point(positions: &[[f32; 4]], rest: [f32; 2]) -> Vec3 {
-    let [x0, y0] = rest_xy(0, 0);
+pub fn material_point(m: &Material, positions: &[[f32; 4]], rest: [f32; 2]) -> Vec3 {
+    let ([x0, y0], [cx, cy]) = (m.corner_xy(), m.cell());
     let last = (GRID_N - 1) as f32;
-    let (gx, gy) = (((rest[0] - x0) / CELL).clamp(0.0, last), ((rest[1] - y0) / CELL).clamp(0.0, last));
+    let (gx, gy) = (((rest[0] - x0) / cx).clamp(0.0, last), ((rest[1] - y0) / cy).clamp(0.0, last));
     let (i, j) = ((gx as u32).min(GRID_N - 2), (gy as u32).min(GRID_N - 2));
     let (fx, fy) = (gx - i as f32, gy - j as f32);
     let p = |di: u32, dj: u32| v3(positions[particle_index(i + di, j + dj) as usize]);
@@ -176,11 +178,19 @@ pub fn material_point(positions: &[[f32; 4]], rest: [f32; 2]) -> Vec3 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cloth::{rest_xy, PARTICLES};
+    use crate::cloth::PARTICLES;
+
+    fn paper() -> Material {
+        Material::default()
+    }
+
+    fn rest_xy(i: u32, j: u32) -> [f32; 2] {
+        paper().rest_xy(i, j)
+    }
 
     fn flat(z: f32) -> Vec<[f32; 4]> {
         (0..PARTICLES).map(|p| {
-            let [x, y] = rest_xy(p % GRID_N, p / GRID_N);
+            let [x, y] = paper().rest_of(p);
             [x, y, z, 1.0]
         }).collect()
     }
@@ -189,7 +199,7 @@ mod tests {
     fn flat_cloth_has_no_intersections_and_no_strain() {
         let x = flat(0.0005);
         assert_eq!(self_intersections(&x), 0);
-        assert!(max_structural_strain(&x) < 1e-5);
+        assert!(max_structural_strain(&paper(), &x) < 1e-5);
     }
 
     #[test]
@@ -234,12 +244,12 @@ mod tests {
         let [x0, y0] = rest_xy(0, 0);
         for rest in [[x0 + 0.0031, y0 + 0.0007], [x0 + 0.0007, y0 + 0.0031], [0.0123, -0.0311], [x0, y0]] {
             let p = Vec3::new(rest[0], rest[1], 0.0005);
-            assert!((material_point(&x, rest) - p).length() < 1e-6, "{rest:?}");
-            assert!((material_point(&turned, rest) - moved(p)).length() < 1e-6, "{rest:?} turned");
+            assert!((material_point(&paper(), &x, rest) - p).length() < 1e-6, "{rest:?}");
+            assert!((material_point(&paper(), &turned, rest) - moved(p)).length() < 1e-6, "{rest:?} turned");
         }
         // A corner folded over: the point at the corner is where the corner particle went.
         let mut folded = x.clone();
         folded[0] = [0.01, 0.02, 0.004, 1.0];
-        assert!((material_point(&folded, [x0, y0]) - Vec3::new(0.01, 0.02, 0.004)).length() < 1e-6);
+        assert!((material_point(&paper(), &folded, [x0, y0]) - Vec3::new(0.01, 0.02, 0.004)).length() < 1e-6);
     }
 }

@@ -2,7 +2,8 @@
 //! constants the shaders share (see [`wgsl_constants`]).
 //!
 //! World frame: metres, z up, the table is the plane z = 0, the flat cloth is centred on the origin
-//! and spans [-SIZE/2, SIZE/2]² with particle (0, 0) at the bottom-left corner (-x, -y).
+//! with particle (0, 0) at its bottom-left corner (-x, -y). Every cloth has GRID_N × GRID_N
+//! particles; its size ([`Material::size`], 10 cm square by default) sets the cells between them.
 
 pub mod footprint;
 pub mod mesh;
@@ -13,10 +14,16 @@ use serde::{Deserialize, Serialize};
 pub const GRID_N: u32 = 26;
 /// Particles per cloth.
 pub const PARTICLES: u32 = GRID_N * GRID_N;
-/// Side of the square cloth, m (10 cm).
+/// Side of the paper's square cloth, m (10 cm): the default [`Material::size`].
 pub const SIZE: f32 = 0.10;
-/// Edge of one grid cell, m (4 mm).
+/// Edge of one grid cell of the paper's cloth, m (4 mm).
 pub const CELL: f32 = SIZE / (GRID_N - 1) as f32;
+/// Sides a cloth may have, m: below 7 cm the cells (2.8 mm) come near the 3 mm between layers, so
+/// a crease would fight its own grid neighbours; above 12.5 cm the cloth outgrows the hash grid
+/// ([`HASH_DIM`] × [`HASH_CELL`]) and the layer reach of its 5 mm cells ([`HASH_CELL`]). So a
+/// rectangle is at most 1.8 times as long as it is wide.
+pub const SIDE_RANGE: [f32; 2] = [0.07, 0.125];
+
 /// Radius of the spherical end effector, m (3 mm).
 pub const EFFECTOR_RADIUS: f32 = 0.003;
 /// Triangles per cloth (two right triangles per cell).
@@ -79,6 +86,8 @@ pub const EDGES: u32 = {
 #[derive(Clone, Debug, PartialEq)]
 pub struct ConstraintPass {
     pub kind: u32,
+    /// Stretch and bending edges: whether they run along y (else x). Unused by shear.
+    pub along_y: bool,
     /// Particle index pairs within one cloth.
     pub edges: Vec<[u32; 2]>,
 }
@@ -90,6 +99,7 @@ pub fn constraint_passes() -> Vec<ConstraintPass> {
     let n = GRID_N as i32;
     let mut passes = Vec::new();
     for &(di, dj, kind) in CONSTRAINT_FAMILIES.iter() {
+        let along_y = di == 0;
         for colour in 0..2 {
             let mut edges = Vec::new();
             for j in 0..n {
@@ -106,7 +116,7 @@ pub fn constraint_passes() -> Vec<ConstraintPass> {
                     edges.push([particle_index(i as u32, j as u32), particle_index(bi as u32, bj as u32)]);
                 }
             }
-            passes.push(ConstraintPass { kind, edges });
+            passes.push(ConstraintPass { kind, along_y, edges });
         }
     }
     passes
@@ -118,29 +128,11 @@ pub fn passes() -> &'static [ConstraintPass] {
     PASSES.get_or_init(constraint_passes)
 }
 
-/// Rest length of a constraint of the given kind, m.
-pub fn rest_length(kind: u32) -> f32 {
-    match kind {
-        0 => CELL,
-        1 => CELL * std::f32::consts::SQRT_2,
-        _ => 2.0 * CELL,
-    }
-}
-
 /// Index of particle (i, j): i along x (column), j along y (row).
 pub fn particle_index(i: u32, j: u32) -> u32 {
     j * GRID_N + i
 }
 
-/// Rest (flat) position of particle (i, j) in the xy plane, m.
-pub fn rest_xy(i: u32, j: u32) -> [f32; 2] {
-    [-0.5 * SIZE + i as f32 * CELL, -0.5 * SIZE + j as f32 * CELL]
-}
-
-/// World position of the bottom-left corner (particle (0, 0)) of the flat cloth, m.
-pub fn corner_xy() -> [f32; 2] {
-    rest_xy(0, 0)
-}
 
 /// Triangle list of one cloth, counter-clockwise seen from +z: each cell (i, j) is split along its
 /// (i, j)–(i+1, j+1) diagonal into two isosceles right triangles.
@@ -189,6 +181,8 @@ pub fn texture01(p: u32) -> f32 {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Material {
+    /// Width (along x) and height (along y) of the flat cloth, m, each within [`SIDE_RANGE`].
+    pub size: [f32; 2],
     /// Areal mass density, kg/m². Light cotton is 0.1–0.15.
     pub areal_density: f32,
     /// Gravitational acceleration, m/s² (acts along −z).
@@ -239,6 +233,7 @@ pub struct Material {
 impl Default for Material {
     fn default() -> Self {
         Self {
+            size: [SIZE, SIZE],
             areal_density: 0.12,
             gravity: 9.81,
             stretch_compliance: 1e-6,
@@ -263,13 +258,69 @@ impl Default for Material {
 impl Material {
     /// Mass of one particle, kg.
     pub fn particle_mass(&self) -> f32 {
-        self.areal_density * SIZE * SIZE / PARTICLES as f32
+        self.areal_density * self.size[0] * self.size[1] / PARTICLES as f32
+    }
+
+    /// Area of the flat cloth, m².
+    pub fn area(&self) -> f32 {
+        self.size[0] * self.size[1]
+    }
+
+    /// Edges of one grid cell along x and along y, m.
+    pub fn cell(&self) -> [f32; 2] {
+        [self.size[0] / (GRID_N - 1) as f32, self.size[1] / (GRID_N - 1) as f32]
+    }
+
+    /// Diagonal of one grid cell, m (in a square cell its edge times √2, as it always was).
+    pub fn cell_diagonal(&self) -> f32 {
+        let [x, y] = self.cell();
+        if x == y { x * std::f32::consts::SQRT_2 } else { x.hypot(y) }
+    }
+
+    /// Rest length of a constraint of the given kind (and direction, for stretch and bending), m.
+    pub fn rest_length(&self, kind: u32, along_y: bool) -> f32 {
+        let cell = self.cell()[along_y as usize];
+        match kind {
+            0 => cell,
+            1 => self.cell_diagonal(),
+            _ => 2.0 * cell,
+        }
+    }
+
+    /// Rest (flat) position of particle (i, j) in the xy plane, m.
+    pub fn rest_xy(&self, i: u32, j: u32) -> [f32; 2] {
+        let [cx, cy] = self.cell();
+        [-0.5 * self.size[0] + i as f32 * cx, -0.5 * self.size[1] + j as f32 * cy]
+    }
+
+    /// Rest position of particle `p`, m.
+    pub fn rest_of(&self, p: u32) -> [f32; 2] {
+        self.rest_xy(p % GRID_N, p / GRID_N)
+    }
+
+    /// World position of the bottom-left corner (particle (0, 0)) of the flat cloth, m.
+    pub fn corner_xy(&self) -> [f32; 2] {
+        self.rest_xy(0, 0)
+    }
+
+    /// The flat cloth, every particle at rest on the table (z = thickness).
+    pub fn flat(&self) -> Vec<[f32; 4]> {
+        (0..PARTICLES).map(|p| { let [x, y] = self.rest_of(p); [x, y, self.thickness, 1.0] }).collect()
+    }
+
+    /// A point of the flat cloth (world xy, m) in flat-cloth coordinates: 0..1 across the cloth
+    /// from the bottom-left corner, u along +x and v along +y (as the `uv` images hold them).
+    pub fn cloth_uv(&self, xy: [f32; 2]) -> [f32; 2] {
+        let [cx, cy] = self.corner_xy();
+        [(xy[0] - cx) / self.size[0], (xy[1] - cy) / self.size[1]]
     }
 
     /// Checks the ranges the solver is built for.
     pub fn validate(&self) -> crate::Result<()> {
         let bad = |what: &str| Err(crate::Error::InvalidParameter(what.to_string()));
         let finite = [
+            self.size[0],
+            self.size[1],
             self.areal_density,
             self.gravity,
             self.stretch_compliance,
@@ -290,6 +341,10 @@ impl Material {
         ];
         if finite.iter().any(|v| !v.is_finite()) {
             return bad("material parameters must be finite numbers");
+        }
+        let [lo, hi] = SIDE_RANGE;
+        if !self.size.iter().all(|s| (lo..=hi).contains(s)) {
+            return bad(&format!("material.size: {:?} m; each side must be within {}..{} cm", self.size, lo * 100.0, hi * 100.0));
         }
         if !(0.001..=10.0).contains(&self.areal_density) {
             return bad("areal_density must be within 0.001..10 kg/m²");
@@ -323,8 +378,6 @@ pub fn wgsl_constants() -> String {
     let mut c = |name: &str, value: String| s.push_str(&format!("const {name} = {value};\n"));
     c("GRID_N", format!("{GRID_N}u"));
     c("PARTICLES", format!("{PARTICLES}u"));
-    c("CELL", format!("{CELL:e}"));
-    c("SIZE", format!("{SIZE:e}"));
     c("EFFECTOR_RADIUS", format!("{EFFECTOR_RADIUS:e}"));
     c("HASH_CELL", format!("{HASH_CELL:e}"));
     c("HASH_DIM", format!("{HASH_DIM}u"));
@@ -335,13 +388,6 @@ pub fn wgsl_constants() -> String {
     // Squared in f32 here: the untyped HASH_CELL squared in WGSL would be rounded from f64.
     c("LAYER_LIST_REACH_SQ: f32", format!("{LAYER_LIST_REACH_SQ:e}"));
     c("EDGES", format!("{EDGES}u"));
-    // A function with a switch rather than a const array: a dynamically indexed const array
-    // becomes a per-invocation scratch copy on some drivers (llvmpipe among them), which is slow.
-    s.push_str("fn rest_length(kind: u32) -> f32 {\n    switch kind {\n");
-    for kind in 0..3 {
-        s.push_str(&format!("        case {kind}u: {{ return {:e}; }}\n", rest_length(kind)));
-    }
-    s.push_str("        default: { return 0.0; }\n    }\n}\n");
     s
 }
 
@@ -376,14 +422,21 @@ mod tests {
     fn grid_geometry() {
         assert!((CELL - 0.004).abs() < 1e-7);
         assert_eq!(triangles().len() as u32, TRIANGLES);
-        let [x, y] = rest_xy(GRID_N - 1, GRID_N - 1);
+        let paper = Material::default();
+        assert_eq!(paper.cell(), [CELL, CELL]);
+        let [x, y] = paper.rest_xy(GRID_N - 1, GRID_N - 1);
         assert!((x - 0.05).abs() < 1e-6 && (y - 0.05).abs() < 1e-6);
+        let wide = Material { size: [0.12, 0.07], ..Material::default() };
+        let [x, y] = wide.rest_xy(GRID_N - 1, GRID_N - 1);
+        assert!((x - 0.06).abs() < 1e-6 && (y - 0.035).abs() < 1e-6 && wide.corner_xy().iter().zip([x, y]).all(|(c, h)| (c + h).abs() < 1e-6));
+        assert!(wide.cloth_uv([x, y]).iter().all(|u| (u - 1.0).abs() < 1e-6));
         // Every triangle is counter-clockwise seen from +z.
-        for t in triangles() {
-            let p: Vec<[f32; 2]> =
-                t.iter().map(|&k| rest_xy(k % GRID_N, k / GRID_N)).collect();
-            let cross = (p[1][0] - p[0][0]) * (p[2][1] - p[0][1]) - (p[1][1] - p[0][1]) * (p[2][0] - p[0][0]);
-            assert!(cross > 0.0);
+        for m in [paper, wide] {
+            for t in triangles() {
+                let p: Vec<[f32; 2]> = t.iter().map(|&k| m.rest_of(k)).collect();
+                let cross = (p[1][0] - p[0][0]) * (p[2][1] - p[0][1]) - (p[1][1] - p[0][1]) * (p[2][0] - p[0][0]);
+                assert!(cross > 0.0);
+            }
         }
     }
 
@@ -392,16 +445,22 @@ mod tests {
         let passes = constraint_passes();
         assert_eq!(passes.len(), 12);
         let mut all = std::collections::HashSet::new();
+        let paper = Material::default();
+        let wide = Material { size: [0.12, 0.07], ..Material::default() };
         for pass in &passes {
             let mut seen = std::collections::HashSet::new();
             for &[a, b] in &pass.edges {
                 assert!(seen.insert(a) && seen.insert(b), "particle shared within a pass");
-                let (ai, aj, bi, bj) = (a % GRID_N, a / GRID_N, b % GRID_N, b / GRID_N);
-                let d = ((ai as f32 - bi as f32).powi(2) + (aj as f32 - bj as f32).powi(2)).sqrt() * CELL;
-                assert!((d - rest_length(pass.kind)).abs() < 1e-6);
+                for m in [&paper, &wide] {
+                    let ([ax, ay], [bx, by]) = (m.rest_of(a), m.rest_of(b));
+                    let d = (ax - bx).hypot(ay - by);
+                    assert!((d - m.rest_length(pass.kind, pass.along_y)).abs() < 1e-6, "{:?} {d}", m.size);
+                }
                 assert!(all.insert((a.min(b), a.max(b))), "edge twice");
             }
         }
+        // The paper's rest lengths are the values they always had, to the bit.
+        assert_eq!([paper.rest_length(0, true), paper.rest_length(1, false), paper.rest_length(2, false)], [CELL, CELL * std::f32::consts::SQRT_2, 2.0 * CELL]);
         // 12 constraints per interior particle, each shared by two particles.
         let expected = 2 * 25 * 26 + 2 * 25 * 25 + 2 * 24 * 26;
         assert_eq!(all.len(), expected);
@@ -409,10 +468,16 @@ mod tests {
 
     #[test]
     fn hash_grid_covers_the_cloth_and_a_layer_test() {
-        assert!(HASH_DIM as f32 * HASH_CELL > SIZE);
+        assert!(HASH_DIM as f32 * HASH_CELL > SIDE_RANGE[1]);
         assert!(HASH_CELL >= (0.003f32 * 0.003 + 0.003 * 0.003).sqrt() + 2.0 * GRID_DRIFT);
-        // Three cells never span a flat cloth's particle and the one three grid steps away.
+        // Three cells never span the paper's flat cloth particle and the one three grid steps away.
         assert!(2.0 * HASH_CELL < 3.0 * CELL);
+        // On any flat cloth, the particles within a layer list's reach are grid neighbours that
+        // never self-collide: its lists stay empty.
+        let smallest_cell = SIDE_RANGE[0] / (GRID_N - 1) as f32;
+        assert!((crate::sim::model::SELF_EXCLUDE + 1) as f32 * smallest_cell > HASH_CELL);
+        // The largest cell's layer shares still reach within the layer lists.
+        assert!(crate::sim::model::layer_reach(SIDE_RANGE[1] / (GRID_N - 1) as f32) < HASH_CELL);
     }
 
     #[test]
@@ -422,6 +487,11 @@ mod tests {
         assert!(m.validate().is_err());
         let m = Material { gravity: f32::NAN, ..Material::default() };
         assert!(m.validate().is_err());
+        for size in [[0.05, 0.1], [0.13, 0.1], [-0.1, 0.1], [0.12, 0.0599]] {
+            let e = Material { size, ..Material::default() }.validate().unwrap_err().to_string();
+            assert!(e.contains("size"), "{size:?}: {e}");
+        }
+        Material { size: [0.07, 0.125], ..Material::default() }.validate().unwrap();
     }
 
     #[test]

@@ -70,6 +70,8 @@ columns! {
     BendCompliance => "bend_compliance",
     StretchCompliance => "stretch_compliance",
     TableFriction => "table_friction",
+    ClothWidthM => "cloth_width_m",
+    ClothHeightM => "cloth_height_m",
     Settled => "settled",
     Substeps => "substeps",
     CornerErrorM => "corner_error_m",
@@ -152,9 +154,9 @@ impl LabelRow {
     pub fn new(id: u64, seed: u64, scene: &Scene, placed: &Push, health: &Health, positions: &[[f32; 4]], size: u32, surface_z: f32) -> Self {
         let camera = &scene.look.camera;
         let push = scene.pushes().last().expect("a scene has a push");
-        let grab = crate::cloth::mesh::material_point(positions, push.press_rest());
+        let grab = crate::cloth::mesh::material_point(&scene.material, positions, push.press_rest());
         let drop = Vec3::new(placed.start[0], placed.start[1], surface_z);
-        let corner = placed.anchor_position(positions);
+        let corner = placed.anchor_position(&scene.material, positions);
         let expect = placed.anchor_end();
         let corner_error = ((corner.x - expect[0]).powi(2) + (corner.y - expect[1]).powi(2)).sqrt();
         let mut flags = health.flags.clone();
@@ -211,12 +213,12 @@ impl LabelRow {
             PressDxM => format!("{:.6}", self.push.press_offset[0]),
             PressDyM => format!("{:.6}", self.push.press_offset[1]),
             PushOrigin => self.push.origin.name().to_string(),
-            PushStartU => format!("{:.5}", Push::cloth_uv([self.push.start[0], self.push.start[1]])[0]),
-            PushStartV => format!("{:.5}", Push::cloth_uv([self.push.start[0], self.push.start[1]])[1]),
-            PushEndU => format!("{:.5}", Push::cloth_uv([self.push.end[0], self.push.end[1]])[0]),
-            PushEndV => format!("{:.5}", Push::cloth_uv([self.push.end[0], self.push.end[1]])[1]),
+            PushStartU => format!("{:.5}", self.material.cloth_uv([self.push.start[0], self.push.start[1]])[0]),
+            PushStartV => format!("{:.5}", self.material.cloth_uv([self.push.start[0], self.push.start[1]])[1]),
+            PushEndU => format!("{:.5}", self.material.cloth_uv([self.push.end[0], self.push.end[1]])[0]),
+            PushEndV => format!("{:.5}", self.material.cloth_uv([self.push.end[0], self.push.end[1]])[1]),
             Pushes => self.sequence.len().to_string(),
-            PushSequence => self.sequence.iter().map(sequence_entry).collect::<Vec<_>>().join(";"),
+            PushSequence => self.sequence.iter().map(|p| sequence_entry(&self.material, p)).collect::<Vec<_>>().join(";"),
             CameraHeightM => format!("{:.5}", self.look.camera.height),
             CameraTiltDeg => format!("{:.4}", self.look.camera.tilt_deg),
             CameraYawDeg => format!("{:.4}", self.look.camera.yaw_deg),
@@ -230,6 +232,8 @@ impl LabelRow {
             BendCompliance => format!("{:.5}", self.material.bend_compliance),
             StretchCompliance => format!("{:.4e}", self.material.stretch_compliance),
             TableFriction => format!("{:.4}", self.material.table_static_friction),
+            ClothWidthM => format!("{:.5}", self.material.size[0]),
+            ClothHeightM => format!("{:.5}", self.material.size[1]),
             Settled => (self.settled as u8).to_string(),
             Substeps => self.substeps.to_string(),
             CornerErrorM => format!("{:.6}", self.corner_error),
@@ -257,8 +261,8 @@ impl LabelRow {
 
 /// One push of `push_sequence`: `origin:u:v:angle_deg:distance_m`, (u, v) the pressed
 /// material's flat-cloth coordinates (no commas, so the row still splits on them).
-fn sequence_entry(p: &Push) -> String {
-    let [u, v] = Push::cloth_uv(p.press_rest());
+fn sequence_entry(material: &Material, p: &Push) -> String {
+    let [u, v] = material.cloth_uv(p.press_rest());
     format!("{}:{u:.5}:{v:.5}:{:.4}:{:.6}", p.origin.name(), p.angle_deg, p.distance)
 }
 

@@ -29,8 +29,10 @@ use std::path::Path;
 /// paper preset's images and its earlier columns are unchanged). 3: crumpling by several pushes;
 /// labels.csv gains `pushes` and `push_sequence` (one-push samples are otherwise unchanged).
 /// 4: the cloth's shadow on a composited table (random scenes' images; the paper preset's bytes,
-/// flat or smooth, are unchanged).
-pub const DATA_REVISION: u32 = 4;
+/// flat or smooth, are unchanged). 5: cloths of their own width and height (random scenes draw
+/// them; labels.csv gains `cloth_width_m` and `cloth_height_m`; the paper preset's bytes and
+/// earlier columns are unchanged).
+pub const DATA_REVISION: u32 = 5;
 
 /// SHA-256 of a byte string, hex.
 pub fn sha256_hex(bytes: &[u8]) -> String {

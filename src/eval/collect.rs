@@ -99,7 +99,8 @@ pub fn collect(ctx: &GpuContext, predictor: Option<&Predictor>, data: &Path, out
             let chosen = smoother.motions(Policy::Supervisor, step, &now, &mut model, &mut |f| report(done, f, &what, progress))?;
             let mut written = 0;
             for (k, c) in chosen.iter().enumerate() {
-                let cov = coverage(now.cloth(k));
+                let material = smoother.material(k);
+                let cov = coverage(material, now.cloth(k));
                 if cov >= SUCCESS_COVERAGE {
                     continue;
                 }
@@ -109,7 +110,7 @@ pub fn collect(ctx: &GpuContext, predictor: Option<&Predictor>, data: &Path, out
                 }
                 let m = &match label {
                     Label::Chosen => *c,
-                    Label::First => super::supervisor::candidates(now.cloth(k))[0],
+                    Label::First => super::supervisor::candidates(material, now.cloth(k))[0],
                 };
                 let id = rows.len() as u64;
                 let s = &test.samples[k];
@@ -117,7 +118,7 @@ pub fn collect(ctx: &GpuContext, predictor: Option<&Predictor>, data: &Path, out
                 // The grab is seen at the height of the material it holds; the drop lies on the table.
                 // Projected through the camera as the source's row records it, the one `smooth` and
                 // `evaluate` unproject through.
-                let held = now.cloth(k)[grip_particle(now.cloth(k), [m[0], m[1]])];
+                let held = now.cloth(k)[grip_particle(material, now.cloth(k), [m[0], m[1]])];
                 let surface = test.config.sim.material.thickness;
                 row.grab_m = [m[0], m[1]];
                 row.drop_m = [m[2], m[3]];
@@ -142,7 +143,7 @@ pub fn collect(ctx: &GpuContext, predictor: Option<&Predictor>, data: &Path, out
         let labels = format!("{}\n{}\n", COLUMNS.join(","), rows.join("\n"));
         write_atomic(&partial.join("labels.csv"), labels.as_bytes())?;
         files.insert("labels.csv".into(), sha256_hex(labels.as_bytes()));
-        let smoothed = (0..test.samples.len()).filter(|&k| smoothed(now.cloth(k))).count();
+        let smoothed = (0..test.samples.len()).filter(|&k| smoothed(smoother.material(k), now.cloth(k))).count();
         let summary = CollectSummary { cloths: test.samples.len(), rolled_by, states: rows.len(), per_step, left_alone, smoothed, seconds: t0.elapsed().as_secs_f64() };
         let manifest = serde_json::json!({
             "tool": "cloth-gpu",

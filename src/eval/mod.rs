@@ -89,7 +89,7 @@ pub fn smooth(ctx: &GpuContext, predictor: Option<&Predictor>, test_dir: &Path, 
             episodes_done += 1;
             states.push(next);
         }
-        policies.push(PolicyReport::from_states(policy, &ids, &push_held, &smoother.pushes(), &states));
+        policies.push(PolicyReport::from_states(policy, &ids, &push_held, smoother.scenes(), &states));
         finals.push((policy, states.pop().expect("a state")));
     }
     let report = SmoothReport { samples: ids.len(), steps, replay_identical: identical, policies };

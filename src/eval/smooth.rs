@@ -5,7 +5,7 @@
 //! normalised improvement and success rate (coverage ≥ [`SUCCESS_COVERAGE`]).
 
 use super::coverage::{anchor_error, coverage, normalised_improvement};
-use crate::cloth::{self, GRID_N};
+use crate::cloth;
 use crate::dataset::DatasetDir;
 use crate::episode::{Episode, Render, Stage, Stepper};
 use crate::render::Look;
@@ -101,9 +101,14 @@ impl<'a> Smoother<'a> {
         crate::dataset::LabelRow::new(id, s.seed, &self.scenes[k], placed, &self.health[k], start, self.test.size, self.test.config.sim.material.thickness)
     }
 
-    /// Each test cloth's push.
-    pub fn pushes(&self) -> Vec<Push> {
-        self.scenes.iter().map(|s| s.push.clone()).collect()
+    /// Test cloth `k`'s material (its size among it).
+    pub fn material(&self, k: usize) -> &cloth::Material {
+        &self.scenes[k].material
+    }
+
+    /// Each test cloth's scene.
+    pub fn scenes(&self) -> &[Scene] {
+        &self.scenes
     }
 
     /// Executes one motion per cloth (`[grab_x, grab_y, drop_x, drop_y]`, m) from `state`.
@@ -118,13 +123,13 @@ impl<'a> Smoother<'a> {
     pub fn motion_params(&self, k: usize, cloth_now: &[[f32; 4]], m: [f32; 4]) -> InstanceParams {
         let s = &self.test.config.sim;
         let material = &self.scenes[k].material;
-        let [cx, cy] = cloth::corner_xy();
+        let [cx, cy] = material.corner_xy();
         let (dx, dy) = (m[2] - m[0], m[3] - m[1]);
         let distance = (dx * dx + dy * dy).sqrt().max(1e-4);
         let push = Push::new(&s.scenario, material, 0, 0, [m[0] - cx, m[1] - cy], dy.atan2(dx).to_degrees(), distance);
         let mut prm = push.instance_params_with(s, material);
-        let p = grip_particle(cloth_now, [m[0], m[1]]);
-        [prm.grip_x, prm.grip_y] = cloth::rest_xy(p as u32 % GRID_N, p as u32 / GRID_N);
+        let p = grip_particle(material, cloth_now, [m[0], m[1]]);
+        [prm.grip_x, prm.grip_y] = material.rest_of(p as u32);
         // Press into the top layer only: on a fold, pressing to the single layer's height would
         // pinch both layers and drag the cloth underneath along.
         let lift = (cloth_now[p][2] - material.thickness).max(0.0);
@@ -139,9 +144,9 @@ impl<'a> Smoother<'a> {
     fn supervise(&self, state: &Episode, progress: &mut dyn FnMut(f64)) -> Result<Vec<[f32; 4]>> {
         use super::supervisor::{candidates, stay};
         let n = self.test.samples.len();
-        let before: Vec<f32> = (0..n).map(|k| coverage(state.cloth(k))).collect();
+        let before: Vec<f32> = (0..n).map(|k| coverage(self.material(k), state.cloth(k))).collect();
         // A cloth already smoothed is not acted on: it needs no candidates.
-        let cands: Vec<Vec<[f32; 4]>> = (0..n).map(|k| if before[k] >= SUCCESS_COVERAGE { Vec::new() } else { candidates(state.cloth(k)) }).collect();
+        let cands: Vec<Vec<[f32; 4]>> = (0..n).map(|k| if before[k] >= SUCCESS_COVERAGE { Vec::new() } else { candidates(self.material(k), state.cloth(k)) }).collect();
         let mut best: Vec<(f32, [f32; 4])> = (0..n).map(|k| (before[k], stay(state.cloth(k)))).collect();
         let width = cands.iter().map(Vec::len).max().unwrap_or(0);
         let ids = self.ids();
@@ -157,7 +162,7 @@ impl<'a> Smoother<'a> {
                 progress((c as f64 + (at as f64 + p.fraction() * p.instances as f64) / m) / width as f64)
             })?;
             for (j, &k) in active.iter().enumerate() {
-                let cov = coverage(out.cloth(j));
+                let cov = coverage(self.material(k), out.cloth(j));
                 if cov > best[k].0 {
                     best[k] = (cov, cands[k][c]);
                 }
@@ -171,7 +176,7 @@ impl<'a> Smoother<'a> {
     pub fn step(&self, now: &Episode, motions: &[[f32; 4]], progress: &mut dyn FnMut(f64)) -> Result<Episode> {
         let mut next = self.act(now, motions, progress)?;
         let np = cloth::PARTICLES as usize;
-        for k in (0..motions.len()).filter(|&k| smoothed(now.cloth(k)) || motions[k][..2] == motions[k][2..]) {
+        for k in (0..motions.len()).filter(|&k| smoothed(self.material(k), now.cloth(k)) || motions[k][..2] == motions[k][2..]) {
             next.positions[k * np..(k + 1) * np].copy_from_slice(now.cloth(k));
             next.states[k] = now.states[k];
             next.images[k] = now.images[k].clone();
@@ -196,7 +201,7 @@ impl<'a> Smoother<'a> {
             Policy::Oracle if step < self.placed.first().map_or(0, |p| p.len()) => (0..self.test.samples.len())
                 .map(|k| {
                     let placed = &self.placed[k][self.placed[k].len() - 1 - step];
-                    let q = cloth::mesh::material_point(state.cloth(k), placed.press_rest());
+                    let q = cloth::mesh::material_point(self.material(k), state.cloth(k), placed.press_rest());
                     [q.x, q.y, placed.start[0], placed.start[1]]
                 })
                 .collect(),
@@ -205,7 +210,7 @@ impl<'a> Smoother<'a> {
             Policy::Oracle => (0..self.test.samples.len())
                 .map(|k| {
                     let push = &self.scenes[k].push;
-                    let q = push.anchor_position(state.cloth(k));
+                    let q = push.anchor_position(self.material(k), state.cloth(k));
                     [q.x, q.y, push.anchor[0], push.anchor[1]]
                 })
                 .collect(),
@@ -216,9 +221,10 @@ impl<'a> Smoother<'a> {
     }
 }
 
-/// Whether a cloth counts as smoothed (coverage ≥ [`SUCCESS_COVERAGE`]): it is not acted on again.
-pub fn smoothed(cloth_now: &[[f32; 4]]) -> bool {
-    coverage(cloth_now) >= SUCCESS_COVERAGE
+/// Whether a cloth of material `m` counts as smoothed (coverage ≥ [`SUCCESS_COVERAGE`]): it is
+/// not acted on again.
+pub fn smoothed(m: &cloth::Material, cloth_now: &[[f32; 4]]) -> bool {
+    coverage(m, cloth_now) >= SUCCESS_COVERAGE
 }
 
 /// A trained run as an [`ImagePolicy`] for images of the test set's size; refused up front when
@@ -256,15 +262,15 @@ pub const CORNER_SNAP: f32 = 0.010;
 
 /// The particle a grasp at `at` holds: the nearest corner when one lies within [`CORNER_SNAP`],
 /// else the particle nearest in xy, preferring the top layer (among particles within one cell of
-/// the nearest, the highest).
-pub fn grip_particle(cloth_now: &[[f32; 4]], at: [f32; 2]) -> usize {
+/// the nearest, the highest). `m` is the cloth's material (its cells).
+pub fn grip_particle(m: &cloth::Material, cloth_now: &[[f32; 4]], at: [f32; 2]) -> usize {
     let d2 = |q: &[f32; 4]| (q[0] - at[0]).powi(2) + (q[1] - at[1]).powi(2);
     let corner = (0..4u8).filter_map(|k| crate::sim::scenario::PushOrigin::Corner(k).corner_particle()).map(|p| p as usize).min_by(|&a, &b| d2(&cloth_now[a]).total_cmp(&d2(&cloth_now[b])));
     if let Some(c) = corner.filter(|&c| d2(&cloth_now[c]) <= CORNER_SNAP * CORNER_SNAP) {
         return c;
     }
     let nearest = cloth_now.iter().map(d2).fold(f32::MAX, f32::min);
-    let reach = (nearest.sqrt() + cloth::CELL).powi(2);
+    let reach = (nearest.sqrt() + m.cell()[0].max(m.cell()[1])).powi(2);
     (0..cloth_now.len()).filter(|&p| d2(&cloth_now[p]) <= reach).max_by(|&a, &b| cloth_now[a][2].total_cmp(&cloth_now[b][2])).unwrap_or(0)
 }
 
@@ -326,12 +332,12 @@ impl std::fmt::Display for PolicyReport {
 
 impl PolicyReport {
     /// `push_held[k]`: whether cloth k's corner stayed within 1 cm of where the push left it;
-    /// `pushes[k]`: the push that crumpled it (its corner error is that push's anchor's).
-    pub fn from_states(policy: Policy, ids: &[u64], push_held: &[bool], pushes: &[Push], states: &[Episode]) -> Self {
+    /// `scenes[k]`: its scene (its corner error is its first push's anchor's).
+    pub fn from_states(policy: Policy, ids: &[u64], push_held: &[bool], scenes: &[Scene], states: &[Episode]) -> Self {
         let n = ids.len();
-        let cov: Vec<Vec<f32>> = states.iter().map(|b| (0..n).map(|k| coverage(b.cloth(k))).collect()).collect();
+        let cov: Vec<Vec<f32>> = states.iter().map(|b| (0..n).map(|k| coverage(&scenes[k].material, b.cloth(k))).collect()).collect();
         let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len().max(1) as f32;
-        let corner: Vec<f32> = states.iter().map(|b| mean(&(0..n).map(|k| 1e3 * anchor_error(b.cloth(k), &pushes[k])).collect::<Vec<_>>())).collect();
+        let corner: Vec<f32> = states.iter().map(|b| mean(&(0..n).map(|k| 1e3 * anchor_error(&scenes[k].material, b.cloth(k), &scenes[k].push)).collect::<Vec<_>>())).collect();
         let (first, last) = (&cov[0], &cov[cov.len() - 1]);
         let improvement: Vec<f32> = first.iter().zip(last).filter(|(a, _)| **a <= 1.0 - CRUMPLED).map(|(a, b)| normalised_improvement(*a, *b)).collect();
         let ok: Vec<usize> = (0..n).filter(|&k| push_held[k]).collect();
@@ -362,24 +368,20 @@ impl PolicyReport {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cloth::PARTICLES;
 
     #[test]
     fn grip_prefers_the_top_layer() {
-        let mut x: Vec<[f32; 4]> = (0..PARTICLES)
-            .map(|p| {
-                let [a, b] = cloth::rest_xy(p % GRID_N, p / GRID_N);
-                [a, b, 0.0005, 1.0]
-            })
-            .collect();
+        let paper = cloth::Material::default();
+        let rest_xy = |i, j| paper.rest_xy(i, j);
+        let mut x = paper.flat();
         // Lay the corner particle on top of particle (3, 3).
-        let under = cloth::rest_xy(3, 3);
+        let under = rest_xy(3, 3);
         x[0] = [under[0] + 0.0002, under[1], 0.0015, 1.0];
-        assert_eq!(grip_particle(&x, under), 0);
-        assert_eq!(grip_particle(&x, cloth::rest_xy(10, 12)), cloth::particle_index(10, 12) as usize);
+        assert_eq!(grip_particle(&paper, &x, under), 0);
+        assert_eq!(grip_particle(&paper, &x, rest_xy(10, 12)), cloth::particle_index(10, 12) as usize);
         // Any corner snaps, not only the paper's: the top-right one, 3 mm off.
-        let n = GRID_N - 1;
-        let tr = cloth::rest_xy(n, n);
-        assert_eq!(grip_particle(&x, [tr[0] - 0.003, tr[1]]), cloth::particle_index(n, n) as usize);
+        let n = cloth::GRID_N - 1;
+        let tr = rest_xy(n, n);
+        assert_eq!(grip_particle(&paper, &x, [tr[0] - 0.003, tr[1]]), cloth::particle_index(n, n) as usize);
     }
 }

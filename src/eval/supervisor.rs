@@ -3,7 +3,7 @@
 //! of the rest grid that best matches the particles), then drags the visible top-layer material
 //! farthest from its place in that fit to that place.
 
-use crate::cloth::{self, GRID_N};
+use crate::cloth::{Material, GRID_N};
 use glam::Vec2;
 
 /// Side of the height-map cells that decide which particles are on top, m.
@@ -14,10 +14,10 @@ const TOP_SLACK: f32 = 0.001;
 pub const SETTLED_ENOUGH: f32 = 0.002;
 
 /// The rigid motion (rotation about the rest grid's centroid, then translation) that best maps the
-/// rest positions of `weights > 0` particles onto their current xy (2-D Kabsch), as a function
-/// from rest xy to fitted xy.
-fn rigid_fit(cloth_now: &[[f32; 4]], weights: &[f32]) -> impl Fn(Vec2) -> Vec2 {
-    let rest: Vec<Vec2> = (0..cloth_now.len() as u32).map(|p| Vec2::from(cloth::rest_xy(p % GRID_N, p / GRID_N))).collect();
+/// rest positions (of a cloth of material `m`) of `weights > 0` particles onto their current xy
+/// (2-D Kabsch), as a function from rest xy to fitted xy.
+fn rigid_fit(m: &Material, cloth_now: &[[f32; 4]], weights: &[f32]) -> impl Fn(Vec2) -> Vec2 {
+    let rest: Vec<Vec2> = (0..cloth_now.len() as u32).map(|p| Vec2::from(m.rest_of(p))).collect();
     let now: Vec<Vec2> = cloth_now.iter().map(|q| Vec2::new(q[0], q[1])).collect();
     let total: f32 = weights.iter().sum::<f32>().max(1e-9);
     let mean = |v: &[Vec2]| v.iter().zip(weights).map(|(p, w)| *p * *w).sum::<Vec2>() / total;
@@ -47,17 +47,17 @@ pub fn on_top(cloth_now: &[[f32; 4]]) -> Vec<bool> {
 /// Where each particle belongs given where the rest of the cloth lies: the rest grid under the
 /// rigid fit, fitted on every particle and then again on the 80 % that fit best (so a fold does
 /// not drag the fit); with each particle's distance (xy) from its place, m.
-fn places(cloth_now: &[[f32; 4]]) -> (Vec<Vec2>, Vec<f32>) {
-    let rest = |p: usize| Vec2::from(cloth::rest_xy(p as u32 % GRID_N, p as u32 / GRID_N));
+fn places(m: &Material, cloth_now: &[[f32; 4]]) -> (Vec<Vec2>, Vec<f32>) {
+    let rest = |p: usize| Vec2::from(m.rest_of(p as u32));
     let residuals = |place: &[Vec2]| -> Vec<f32> { place.iter().zip(cloth_now).map(|(t, q)| (Vec2::new(q[0], q[1]) - *t).length()).collect() };
-    let fit = rigid_fit(cloth_now, &vec![1.0; cloth_now.len()]);
+    let fit = rigid_fit(m, cloth_now, &vec![1.0; cloth_now.len()]);
     let first: Vec<Vec2> = (0..cloth_now.len()).map(|p| fit(rest(p))).collect();
     let r = residuals(&first);
     let mut sorted = r.clone();
     sorted.sort_by(f32::total_cmp);
     let cut = sorted[(sorted.len() * 8) / 10];
     let weights: Vec<f32> = r.iter().map(|&x| if x <= cut { 1.0 } else { 0.0 }).collect();
-    let fit = rigid_fit(cloth_now, &weights);
+    let fit = rigid_fit(m, cloth_now, &weights);
     let place: Vec<Vec2> = (0..cloth_now.len()).map(|p| fit(rest(p))).collect();
     let r = residuals(&place);
     (place, r)
@@ -68,7 +68,7 @@ fn places(cloth_now: &[[f32; 4]]) -> (Vec<Vec2>, Vec<f32>) {
 /// [`SETTLED_ENOUGH`] of its place). The tests read the candidates' geometry through it.
 #[cfg(test)]
 fn action(cloth_now: &[[f32; 4]]) -> [f32; 4] {
-    candidates(cloth_now).into_iter().next().unwrap_or_else(|| stay(cloth_now))
+    candidates(&Material::default(), cloth_now).into_iter().next().unwrap_or_else(|| stay(cloth_now))
 }
 
 /// A motion that leaves the cloth alone (grab = drop).
@@ -83,9 +83,9 @@ pub fn stay(cloth_now: &[[f32; 4]]) -> [f32; 4] {
 /// each dragged to its place; each visible corner dragged to its place; where displaced material
 /// is hidden, the layer above the farthest of it dragged the way that material must go
 /// ([`UNROLL`]). Only particles more than [`SETTLED_ENOUGH`] from their place (none for a cloth
-/// that lies flat).
-pub fn candidates(cloth_now: &[[f32; 4]]) -> Vec<[f32; 4]> {
-    let (place, r) = places(cloth_now);
+/// that lies flat). `m` is the cloth's material (its size).
+pub fn candidates(m: &Material, cloth_now: &[[f32; 4]]) -> Vec<[f32; 4]> {
+    let (place, r) = places(m, cloth_now);
     let top = on_top(cloth_now);
     let at = |p: usize| Vec2::new(cloth_now[p][0], cloth_now[p][1]);
     let drag = |p: usize, reach: f32| {
@@ -150,9 +150,14 @@ const RANDOM_POLICY: u64 = 0x7A2D_0000_AC71_0000;
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::cloth;
+
+    fn rest_xy(i: u32, j: u32) -> [f32; 2] {
+        Material::default().rest_xy(i, j)
+    }
 
     fn flat(moved: impl Fn(Vec2) -> Vec2) -> Vec<[f32; 4]> {
-        (0..cloth::PARTICLES).map(|p| moved(Vec2::from(cloth::rest_xy(p % GRID_N, p / GRID_N))).extend(0.0005).extend(1.0).to_array()).collect()
+        (0..cloth::PARTICLES).map(|p| moved(Vec2::from(rest_xy(p % GRID_N, p / GRID_N))).extend(0.0005).extend(1.0).to_array()).collect()
     }
 
     #[test]
@@ -163,18 +168,29 @@ mod tests {
         assert_eq!([a[0], a[1]], [a[2], a[3]], "{a:?}");
     }
 
+    /// A rectangle lying flat anywhere is left alone when the supervisor fits it by its own size;
+    /// fitted as the paper's square it would look crumpled.
+    #[test]
+    fn a_flat_rectangle_is_left_alone_by_its_own_size() {
+        let wide = Material { size: [0.12, 0.085], ..Material::default() };
+        let rot = Vec2::from_angle(-0.7);
+        let x: Vec<[f32; 4]> = (0..cloth::PARTICLES).map(|p| (rot.rotate(Vec2::from(wide.rest_of(p))) + Vec2::new(-0.01, 0.015)).extend(0.0005).extend(1.0).to_array()).collect();
+        assert!(candidates(&wide, &x).is_empty());
+        assert!(!candidates(&Material::default(), &x).is_empty());
+    }
+
     /// A corner folded over onto the cloth: the supervisor grabs the folded corner material (on
     /// top) and drops it where that material lies in the flat cloth.
     #[test]
     fn a_folded_corner_is_dragged_back_to_its_place() {
         let mut x = flat(|r| r);
-        let [cx, cy] = cloth::corner_xy();
+        let [cx, cy] = rest_xy(0, 0);
         // Fold the corner triangle i + j < 6 over the line i + j = 6 (3 mm up).
         for j in 0..6 {
             for i in 0..6 - j {
                 let p = cloth::particle_index(i, j) as usize;
                 let (fi, fj) = (6 - j, 6 - i);
-                let [fx, fy] = cloth::rest_xy(fi, fj);
+                let [fx, fy] = rest_xy(fi, fj);
                 x[p] = [fx, fy, 0.0035, 1.0];
             }
         }
@@ -196,17 +212,17 @@ mod tests {
         }
         for j in 0..3 {
             for i in 0..GRID_N {
-                let [fx, fy] = cloth::rest_xy(i, 6 - j);
+                let [fx, fy] = rest_xy(i, 6 - j);
                 x[cloth::particle_index(i, j) as usize] = [fx, fy, 0.0005, 1.0];
             }
         }
         let top = on_top(&x);
         assert!(!top[cloth::particle_index(5, 0) as usize] && top[cloth::particle_index(5, 6) as usize], "the tuck is hidden");
         // Every visible particle lies at its place: only the tuck is left to undo.
-        let unroll = candidates(&x);
+        let unroll = candidates(&Material::default(), &x);
         assert_eq!(unroll.len(), UNROLL.len(), "{unroll:?}");
         for (a, share) in unroll.iter().zip(UNROLL) {
-            assert!((a[1] - cloth::rest_xy(0, 6)[1]).abs() < 1e-6, "grabs the row above the tuck's edge: {a:?}");
+            assert!((a[1] - rest_xy(0, 6)[1]).abs() < 1e-6, "grabs the row above the tuck's edge: {a:?}");
             assert!((a[2] - a[0]).abs() < 2e-4 && ((a[1] - a[3]) - share * 6.0 * cloth::CELL).abs() < 2e-4, "drags {share} of the way out: {a:?}");
         }
     }

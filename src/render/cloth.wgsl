@@ -53,7 +53,7 @@ fn vs_cloth(@builtin(vertex_index) local: u32) -> ClothOut {
     var out: ClothOut;
     out.clip = look.view_proj * vec4<f32>(p, 1.0);
     out.world = p;
-    out.rest = vec2<f32>(f32(i), f32(j)) * CELL;
+    out.rest = vec2<f32>(f32(i), f32(j)) * look.cloth_size.xy;
     out.normal = cross(du, dv);
     out.depth = out.clip.w;
     out.shadow = (look.light_view_proj * vec4<f32>(p, 1.0)).xyz;
@@ -123,7 +123,7 @@ fn vs_surface(@builtin(vertex_index) v: u32) -> ClothOut {
     var out: ClothOut;
     out.clip = look.view_proj * vec4<f32>(s.p, 1.0);
     out.world = s.p;
-    out.rest = s.g * CELL;
+    out.rest = s.g * look.cloth_size.xy;
     out.normal = s.n;
     out.depth = out.clip.w;
     out.shadow = (look.light_view_proj * vec4<f32>(s.p, 1.0)).xyz;
@@ -230,5 +230,5 @@ fn fs_smooth(in: ClothOut) -> @location(0) vec4<f32> {
 
 @fragment
 fn fs_aux_cloth(in: ClothOut) -> @location(0) vec4<f32> {
-    return vec4<f32>(in.depth, in.rest / SIZE, 1.0);
+    return vec4<f32>(in.depth, in.rest / look.cloth_size.zw, 1.0);
 }

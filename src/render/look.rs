@@ -110,8 +110,10 @@ impl Look {
     }
 
     /// Its record for the shaders; `base` is the cloth's first particle in the position buffer,
-    /// `slot` its atlas tile, `shadow_per_row` the shadow atlas's tiles a row (0: no shadows).
-    pub fn gpu(&self, base: u32, height_tint: f32, slot: u32, shadow_per_row: u32) -> LookGpu {
+    /// `size` the flat cloth's width and height (m), `slot` its atlas tile, `shadow_per_row` the
+    /// shadow atlas's tiles a row (0: no shadows).
+    pub fn gpu(&self, base: u32, size: [f32; 2], height_tint: f32, slot: u32, shadow_per_row: u32) -> LookGpu {
+        let cell = |side: f32| side / (crate::cloth::GRID_N - 1) as f32;
         let l = glam::Vec3::from(self.light_direction).normalize();
         let k = self.light_intensity;
         let scaled = |c: [f32; 3]| [c[0] * k, c[1] * k, c[2] * k];
@@ -126,6 +128,7 @@ impl Look {
             pattern: [ca, sa, 0.0, 0.0],
             table: [t[0], t[1], t[2], self.table_texture],
             ids: [base, self.pattern as u32, slot, shadow_per_row],
+            cloth_size: [cell(size[0]), cell(size[1]), size[0], size[1]],
         }
     }
 }
@@ -155,6 +158,8 @@ gpu_struct! {
         /// x: first particle of the cloth; y: pattern (`Pattern as u32`); z: atlas tile; w: shadow
         /// atlas tiles a row (0: no shadows).
         pub ids: [u32; 4],
+        /// xy: the flat cloth's cell along x and y; zw: its width and height, m.
+        pub cloth_size: [f32; 4],
     }
 }
 
@@ -194,7 +199,7 @@ mod tests {
 
     #[test]
     fn the_look_record_is_whole_vec4s_and_its_wgsl_twin_lists_them() {
-        assert_eq!(std::mem::size_of::<LookGpu>(), 2 * 16 * 4 + 6 * 16);
+        assert_eq!(std::mem::size_of::<LookGpu>(), 2 * 16 * 4 + 7 * 16);
         let w = LookGpu::wgsl();
         assert!(w.contains("view_proj: mat4x4<f32>") && w.contains("ids: vec4<u32>"), "{w}");
         for name in crate::scene::randomize::PATTERNS {

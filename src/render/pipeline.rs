@@ -29,6 +29,8 @@ pub struct Item<'a> {
     pub instance: usize,
     pub id: u64,
     pub look: &'a Look,
+    /// The flat cloth's width and height, m (`Material::size`).
+    pub size: [f32; 2],
     /// Its positions on the CPU (m), when the table under it takes its shadow.
     pub cloth: Option<&'a [[f32; 4]]>,
 }
@@ -255,7 +257,7 @@ impl ClothRenderer {
     /// per instance) with the settings' look and returns one RGB8 image (`size²·3` bytes) per
     /// instance, in order. Instance `k` goes to atlas slot `k mod per_atlas`.
     pub fn render(&self, ctx: &GpuContext, positions: &wgpu::Buffer, range: std::ops::Range<usize>) -> Result<Vec<Vec<u8>>> {
-        let items: Vec<Item> = range.map(|k| Item { instance: k, id: k as u64, look: &self.default_look, cloth: None }).collect();
+        let items: Vec<Item> = range.map(|k| Item { instance: k, id: k as u64, look: &self.default_look, size: [crate::cloth::SIZE; 2], cloth: None }).collect();
         Ok(self.render_items(ctx, positions, &items)?.into_iter().map(|d| d.rgb).collect())
     }
 
@@ -293,7 +295,7 @@ impl ClothRenderer {
         let shadow_per_row = self.shadow.as_ref().map_or(0, |s| s.per_row);
         let mut records = vec![0u8; page.len() * self.look_stride as usize];
         for ((it, slot), at) in page.iter().zip(records.chunks_mut(self.look_stride as usize)) {
-            let r = it.look.gpu(it.instance as u32 * PARTICLES, self.settings.height_tint, *slot, shadow_per_row);
+            let r = it.look.gpu(it.instance as u32 * PARTICLES, it.size, self.settings.height_tint, *slot, shadow_per_row);
             at[..std::mem::size_of::<LookGpu>()].copy_from_slice(bytemuck::bytes_of(&r));
         }
         ctx.queue.write_buffer(&self.looks, 0, &records);

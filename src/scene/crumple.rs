@@ -56,7 +56,7 @@ pub fn crumple(stage: &Stage, cfg: &Config, scenes: &[Scene], ids: &[u64], rende
         }
         health = (0..n)
             .map(|k| {
-                let now = assess(sim, limits, &episode.states[k], episode.cloth(k));
+                let now = assess(sim, &scenes[k].material, limits, &episode.states[k], episode.cloth(k));
                 match health.get(k) {
                     Some(earlier) => now.after(earlier),
                     None => now,

@@ -10,7 +10,7 @@ pub mod randomize;
 
 pub use crumple::{crumple, Crumpled};
 
-use crate::cloth::{self, Material};
+use crate::cloth::Material;
 use crate::config::Config;
 use crate::render::{Camera, Look, Pattern};
 use crate::rng::SplitMix64;
@@ -98,6 +98,9 @@ impl Scene {
     }
 }
 
+/// The longest corner push, as a share of the cloth's shorter side.
+const CORNER_REACH: f32 = 0.7;
+
 /// Mixed into the seed of the streams the pushes after the first are drawn from.
 const LATER_PUSHES: u64 = 0x1A7E_0F05_4E50_0000;
 
@@ -115,7 +118,9 @@ fn below(rng: &mut SplitMix64, n: usize) -> usize {
 
 fn draw_material(r: &RandomizeConfig, base: &Material, rng: &mut SplitMix64) -> Material {
     let friction = uniform(rng, r.table_friction);
+    let size = [uniform(rng, r.cloth_width), uniform(rng, r.cloth_height)];
     Material {
+        size,
         areal_density: uniform(rng, r.areal_density),
         bend_compliance: log_uniform(rng, r.bend_compliance),
         stretch_compliance: log_uniform(rng, r.stretch_compliance),
@@ -125,33 +130,36 @@ fn draw_material(r: &RandomizeConfig, base: &Material, rng: &mut SplitMix64) -> 
     }
 }
 
-/// Corners of the flat cloth counter-clockwise from the bottom-left, world xy (m), and the
-/// direction (degrees) of the edge that leaves each one counter-clockwise.
-fn corner(k: usize) -> ([f32; 2], f32) {
-    let h = 0.5 * cloth::SIZE;
-    ([[-h, -h], [h, -h], [h, h], [-h, h]][k], 90.0 * k as f32)
+/// Corners of the flat cloth of material `m` counter-clockwise from the bottom-left, world xy
+/// (m), the direction (degrees) of the edge that leaves each one counter-clockwise, and that
+/// edge's length (m).
+fn corner(m: &Material, k: usize) -> ([f32; 2], f32, f32) {
+    let [w, h] = [0.5 * m.size[0], 0.5 * m.size[1]];
+    ([[-w, -h], [w, -h], [w, h], [-w, h]][k], 90.0 * k as f32, m.size[k % 2])
 }
 
-/// How far a ray from `p` along `angle_deg` runs inside the flat cloth's square, m.
-fn run_inside(p: [f32; 2], angle_deg: f32) -> f32 {
-    let h = 0.5 * cloth::SIZE;
+/// How far a ray from `p` along `angle_deg` runs inside the flat cloth's rectangle, m.
+fn run_inside(m: &Material, p: [f32; 2], angle_deg: f32) -> f32 {
+    let [w, h] = [0.5 * m.size[0], 0.5 * m.size[1]];
     let (s, c) = angle_deg.to_radians().sin_cos();
-    let exit = |x: f32, d: f32| if d > 1e-6 { (h - x) / d } else if d < -1e-6 { (-h - x) / d } else { f32::INFINITY };
-    exit(p[0], c).min(exit(p[1], s)).max(0.0)
+    let exit = |x: f32, d: f32, h: f32| if d > 1e-6 { (h - x) / d } else if d < -1e-6 { (-h - x) / d } else { f32::INFINITY };
+    exit(p[0], c, w).min(exit(p[1], s, h)).max(0.0)
 }
 
 fn draw_push(r: &RandomizeConfig, sim: &SimConfig, material: &Material, rng: &mut SplitMix64, key: (u64, u64)) -> Push {
     let w = r.push_weights;
     let pick = rng.next_f64() * w.iter().map(|&x| x as f64).sum::<f64>();
-    let distance = uniform(rng, r.push_distance);
+    // A corner push runs at most the paper's 7 cm of 10 cm of the cloth's shorter side: farther,
+    // a small cloth is folded over whole.
+    let distance = uniform(rng, r.push_distance).min(CORNER_REACH * material.size[0].min(material.size[1]));
     let slide = uniform(rng, r.slide_distance);
     let press_radius = sim.scenario.press_radius;
-    // The effector ends at least this far inside the flat square (edge and interior pushes).
+    // The effector ends at least this far inside the flat cloth (edge and interior pushes).
     const INSIDE: f32 = 0.005;
     let from = |origin, anchor, offset, angle, distance| Push::from_origin(&sim.scenario, material, key, origin, anchor, offset, angle, distance);
     if pick < w[0] as f64 {
         let k = below(rng, 4);
-        let (xy, base) = corner(k);
+        let (xy, base, _) = corner(material, k);
         // The press point lies in the quarter disc of the corner that is on the cloth.
         let rad = press_radius * rng.next_f64().sqrt() as f32;
         let phi = (base + uniform(rng, [0.0, 90.0])).to_radians();
@@ -159,19 +167,19 @@ fn draw_push(r: &RandomizeConfig, sim: &SimConfig, material: &Material, rng: &mu
         from(PushOrigin::Corner(k as u8), xy, [rad * phi.cos(), rad * phi.sin()], angle, distance)
     } else if pick < (w[0] + w[1]) as f64 {
         let k = below(rng, 4);
-        let (xy, base) = corner(k);
+        let (xy, base, length) = corner(material, k);
         let (s, c) = base.to_radians().sin_cos();
-        let along = uniform(rng, r.edge_position) * cloth::SIZE;
+        let along = uniform(rng, r.edge_position) * length;
         // Pressed just inside the edge, so the effector holds material under it.
         let inset = uniform(rng, [0.5 * press_radius, press_radius]);
         let p = [xy[0] + c * along - s * inset, xy[1] + s * along + c * inset];
         let angle = base + 90.0 + uniform(rng, r.edge_angle_deg);
-        from(PushOrigin::Edge(k as u8), p, [0.0, 0.0], angle, slide.min(run_inside(p, angle) - INSIDE).max(0.005))
+        from(PushOrigin::Edge(k as u8), p, [0.0, 0.0], angle, slide.min(run_inside(material, p, angle) - INSIDE).max(0.005))
     } else {
-        let h = 0.5 * cloth::SIZE;
-        let p = [uniform(rng, r.interior_position) * cloth::SIZE - h, uniform(rng, r.interior_position) * cloth::SIZE - h];
+        let [w, h] = material.size;
+        let p = [(uniform(rng, r.interior_position) - 0.5) * w, (uniform(rng, r.interior_position) - 0.5) * h];
         let angle = uniform(rng, [0.0, 360.0]);
-        from(PushOrigin::Interior, p, [0.0, 0.0], angle, slide.min(run_inside(p, angle) - INSIDE).max(0.005))
+        from(PushOrigin::Interior, p, [0.0, 0.0], angle, slide.min(run_inside(material, p, angle) - INSIDE).max(0.005))
     }
 }
 
@@ -248,9 +256,13 @@ mod tests {
         let scenes: Vec<Scene> = (0..2000).map(|i| Scene::draw(&cfg, 5, i)).collect();
         assert_eq!(Scene::draw(&cfg, 5, 1234), scenes[1234]);
         let mut origins = std::collections::BTreeSet::new();
-        let h = 0.5 * cloth::SIZE;
+        let mut sizes = Vec::new();
         for s in &scenes {
             origins.insert(s.push.origin.name());
+            let [w, h] = [0.5 * s.material.size[0], 0.5 * s.material.size[1]];
+            assert!((r.cloth_width[0]..=r.cloth_width[1]).contains(&s.material.size[0]) && (r.cloth_height[0]..=r.cloth_height[1]).contains(&s.material.size[1]));
+            s.material.validate().unwrap();
+            sizes.push(s.material.size[0] / s.material.size[1]);
             let c = &s.look.camera;
             assert!((r.camera_tilt_deg[0]..=r.camera_tilt_deg[1]).contains(&c.tilt_deg));
             assert!((r.view_width[0]..=r.view_width[1]).contains(&c.view_width));
@@ -258,11 +270,13 @@ mod tests {
             assert!(s.look.cloth_colour.iter().all(|v| (0.0..=1.0).contains(v)));
             // The press point is on the cloth; edge and interior pushes end over it.
             let [x, y, _] = s.push.start;
-            assert!(x.abs() <= h + 1e-6 && y.abs() <= h + 1e-6, "{:?}", s.push);
+            assert!(x.abs() <= w + 1e-6 && y.abs() <= h + 1e-6, "{:?}", s.push);
             if s.push.origin.corner_particle().is_none() {
-                assert!(s.push.end[0].abs() < h && s.push.end[1].abs() < h, "{:?}", s.push);
+                assert!(s.push.end[0].abs() < w && s.push.end[1].abs() < h, "{:?}", s.push);
             }
         }
+        // Wide and tall rectangles both occur.
+        assert!(sizes.iter().any(|&a| a > 1.3) && sizes.iter().any(|&a| a < 1.0 / 1.3), "aspects {:?}", &sizes[..8]);
         assert_eq!(origins.len(), 9, "{origins:?}");
         let patterns: std::collections::BTreeSet<_> = scenes.iter().map(|s| s.look.pattern.name()).collect();
         assert_eq!(patterns.len(), randomize::PATTERNS.len());

@@ -25,11 +25,16 @@ pub struct RandomizeConfig {
     pub edge_angle_deg: [f32; 2],
     /// Interior press point, as a share of the side from the bottom-left corner (both axes).
     pub interior_position: [f32; 2],
-    /// Push length from a corner, m.
+    /// Push length from a corner, m (at most 0.7 of the cloth's shorter side, as the paper's 7 cm
+    /// of 10 cm).
     pub push_distance: [f32; 2],
     /// Push length from an edge or interior point, m: such a push mostly slides the whole cloth,
     /// so it is shorter (and the camera aims half-way along it). It ends over the flat square.
     pub slide_distance: [f32; 2],
+    /// Width (along x) and height (along y) of the flat cloth, m, each drawn on its own, within
+    /// 7..12.5 cm (`cloth::SIDE_RANGE`: up to 1.8:1).
+    pub cloth_width: [f32; 2],
+    pub cloth_height: [f32; 2],
     /// Areal density, kg/m².
     pub areal_density: [f32; 2],
     /// Compliance of the bending constraints, m/N (drawn log-uniformly).
@@ -66,7 +71,7 @@ pub struct RandomizeConfig {
     /// Camera yaw about the vertical, degrees.
     pub camera_yaw_deg: [f32; 2],
     /// Width of the table seen across the image at the cloth's centre, m (with the height this
-    /// sets the field of view). At least the cloth's side and a margin, so the cloth is in view.
+    /// sets the field of view). At least the longest cloth side and a margin, so the cloth is in view.
     pub view_width: [f32; 2],
 }
 
@@ -80,6 +85,8 @@ impl Default for RandomizeConfig {
             interior_position: [0.25, 0.75],
             push_distance: [0.01, 0.07],
             slide_distance: [0.01, 0.04],
+            cloth_width: [0.085, 0.12],
+            cloth_height: [0.085, 0.12],
             areal_density: [0.08, 0.2],
             bend_compliance: [1.0, 4.0],
             stretch_compliance: [5e-7, 2e-6],
@@ -104,17 +111,17 @@ impl Default for RandomizeConfig {
     }
 }
 
-/// The least view width the camera may have, as a multiple of the cloth's side: a pushed cloth
-/// reaches a little past its flat square, and a tilted camera sees less on its far side.
+/// The least view width the camera may have, as a multiple of the cloth's longer side: a pushed
+/// cloth reaches a little past its flat rectangle, and a tilted camera sees less on its far side.
 pub const VIEW_MARGIN: f32 = 1.2;
 
-/// Refuses a camera view (the config key `key`) narrower than the cloth with its margin.
-pub fn check_view_width(key: &str, width: f32) -> Result<()> {
-    let side = VIEW_MARGIN * crate::cloth::SIZE;
-    if width < side {
+/// Refuses a camera view (the config key `key`) narrower than a cloth of longer side `side` (m)
+/// with its margin.
+pub fn check_view_width(key: &str, width: f32, side: f32) -> Result<()> {
+    let need = VIEW_MARGIN * side;
+    if width < need {
         return Err(Error::InvalidParameter(format!(
-            "{key}: {width} m is narrower than the cloth ({} m side) with its margin ({side:.3} m): the camera would not see the whole cloth",
-            crate::cloth::SIZE
+            "{key}: {width} m is narrower than the cloth ({side} m side) with its margin ({need:.3} m): the camera would not see the whole cloth"
         )));
     }
     Ok(())
@@ -123,7 +130,10 @@ pub fn check_view_width(key: &str, width: f32) -> Result<()> {
 impl RandomizeConfig {
     /// Checks every range; an error names the key (`randomize.KEY`).
     pub fn validate(&self) -> Result<()> {
-        let ranges: [(&str, [f32; 2], f32, f32); 25] = [
+        let [side_lo, side_hi] = crate::cloth::SIDE_RANGE;
+        let ranges: [(&str, [f32; 2], f32, f32); 27] = [
+            ("cloth_width", self.cloth_width, side_lo, side_hi),
+            ("cloth_height", self.cloth_height, side_lo, side_hi),
             ("corner_angle_deg", self.corner_angle_deg, 0.0, 90.0),
             ("edge_position", self.edge_position, 0.0, 1.0),
             ("edge_angle_deg", self.edge_angle_deg, -90.0, 90.0),
@@ -162,7 +172,7 @@ impl RandomizeConfig {
                 return bad(format!("[{lo}, {hi}] is outside {min}..{max}"));
             }
         }
-        check_view_width("randomize.view_width", self.view_width[0])?;
+        check_view_width("randomize.view_width", self.view_width[0], self.cloth_width[1].max(self.cloth_height[1]))?;
         let w = self.push_weights;
         if w.iter().any(|x| !x.is_finite() || *x < 0.0) || w.iter().sum::<f32>() <= 0.0 {
             return Err(Error::InvalidParameter("randomize.push_weights: three chances ≥ 0 (corner, edge, interior), not all 0".into()));
@@ -190,6 +200,12 @@ mod tests {
         c = RandomizeConfig { push_distance: [-0.01, 0.05], ..Default::default() };
         assert!(c.validate().unwrap_err().to_string().contains("randomize.push_distance"));
         c = RandomizeConfig { view_width: [0.09, 0.15], ..Default::default() };
+        assert!(c.validate().unwrap_err().to_string().contains("would not see the whole cloth"));
+        c = RandomizeConfig { cloth_width: [0.07, 0.15], ..Default::default() };
+        assert!(c.validate().unwrap_err().to_string().contains("randomize.cloth_width"));
+        c = RandomizeConfig { cloth_width: [0.12, 0.12], cloth_height: [0.07, 0.07], view_width: [0.15, 0.16], ..Default::default() };
+        c.validate().unwrap();
+        c = RandomizeConfig { cloth_width: [0.12, 0.125], cloth_height: [0.07, 0.07], view_width: [0.14, 0.16], ..Default::default() };
         assert!(c.validate().unwrap_err().to_string().contains("would not see the whole cloth"));
         c = RandomizeConfig { patterns: vec!["zigzag".into()], ..Default::default() };
         assert!(c.validate().unwrap_err().to_string().contains("unknown pattern \"zigzag\""));

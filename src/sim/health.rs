@@ -113,11 +113,11 @@ impl Health {
     }
 }
 
-/// Assesses one finished instance from its GPU state and final positions.
-pub fn assess(cfg: &SimConfig, limits: &HealthLimits, st: &InstanceState, positions: &[[f32; 4]]) -> Health {
+/// Assesses one finished instance of material `m` from its GPU state and final positions.
+pub fn assess(cfg: &SimConfig, m: &crate::cloth::Material, limits: &HealthLimits, st: &InstanceState, positions: &[[f32; 4]]) -> Health {
     let non_finite = st.non_finite != 0 || positions.iter().any(|p| p.iter().any(|c| !c.is_finite()));
     let (rest_strain, self_intersections) =
-        if non_finite { (f32::NAN, 0) } else { (mesh::max_structural_strain(positions), mesh::self_intersections(positions)) };
+        if non_finite { (f32::NAN, 0) } else { (mesh::max_structural_strain(m, positions), mesh::self_intersections(positions)) };
     let mut flags = Vec::new();
     if non_finite {
         flags.push(HealthFlag::NonFinite);

@@ -103,7 +103,27 @@ gpu_struct! {
         /// Relaxation of the layer-separation push once the effector has lifted (layer friction
         /// keeps `relaxation`).
         pub settle_relaxation: f32,
-        pub _pad2: f32,
+        /// The flat cloth's bottom-left corner (particle 0), world xy, m.
+        pub corner_x: f32,
+        pub corner_y: f32,
+        /// Rest lengths of the cloth's grid: a cell's edge along x and along y, and its diagonal,
+        /// m (`Material::cell`, `Material::cell_diagonal`).
+        pub cell_x: f32,
+        pub cell_y: f32,
+        pub cell_diagonal: f32,
+        /// `model::layer_reach`, `model::effector_reach` and `model::grip_zone` of this cloth's
+        /// cells, m.
+        pub layer_reach: f32,
+        pub effector_reach: f32,
+        pub grip_zone: f32,
+        pub _pad: f32,
+    }
+}
+
+impl InstanceParams {
+    /// The flat cloth's width and height, m (the corner lies at minus half of each, exactly).
+    pub fn cloth_size(&self) -> [f32; 2] {
+        [-2.0 * self.corner_x, -2.0 * self.corner_y]
     }
 }
 
@@ -192,12 +212,13 @@ gpu_struct! {
 }
 
 gpu_struct! {
-    /// One constraint pass: a slice of the edge buffer and its kind.
+    /// One constraint pass: a slice of the edge buffer, its kind, and (stretch and bending)
+    /// whether its edges run along y.
     pub struct PassUniform {
         pub offset: u32,
         pub count: u32,
         pub kind: u32,
-        pub _pad: u32,
+        pub along_y: u32,
     }
 }
 

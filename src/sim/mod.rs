@@ -9,7 +9,7 @@ pub mod model;
 pub mod scenario;
 pub mod summary;
 
-use crate::cloth::{self, Material, GRID_N, PARTICLES};
+use crate::cloth::{Material, PARTICLES};
 use layout::InstanceParams;
 use serde::{Deserialize, Serialize};
 
@@ -167,7 +167,7 @@ impl SimConfig {
 pub fn initial_positions(prm: &InstanceParams) -> Vec<[f32; 4]> {
     (0..PARTICLES)
         .map(|p| {
-            let [x, y] = cloth::rest_xy(p % GRID_N, p / GRID_N);
+            let [x, y] = cpu::rest_xy(prm, p);
             [x, y, cpu::rest_height(prm, p), 1.0]
         })
         .collect()

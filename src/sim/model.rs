@@ -1,14 +1,17 @@
 //! Solver constants that the WGSL kernels and the CPU reference share: one definition each, emitted
 //! into every simulation shader by [`wgsl_constants`].
 
-use crate::cloth::{self, EFFECTOR_RADIUS};
+use crate::cloth::EFFECTOR_RADIUS;
 
 /// Particles at a check farther than this from a finite number are flagged non-finite, m.
 pub const FINITE_LIMIT: f32 = 1.0e6;
 
 /// Particles farther than this from the effector's centre cannot belong to a triangle it touches:
-/// its radius, the contact thickness allowance (≤ 2 mm) and a cell diagonal, m.
-pub const EFFECTOR_REACH: f32 = EFFECTOR_RADIUS + 0.002 + 1.5 * cloth::CELL;
+/// its radius, the contact thickness allowance (≤ 2 mm) and a cell diagonal, m (`cell`: the
+/// cloth's longer cell edge, m; `InstanceParams::effector_reach`).
+pub fn effector_reach(cell: f32) -> f32 {
+    EFFECTOR_RADIUS + 0.002 + 1.5 * cell
+}
 
 /// Particles within this many grid steps of each other (in both i and j) never self-collide: a
 /// tight crease brings them closer than the self-collision distance, and pushing them apart would
@@ -17,15 +20,19 @@ pub const SELF_EXCLUDE: i32 = 2;
 
 /// Edges with an end this close to the effector's centre are "at the grip" for the health
 /// measurements (`InstanceState::max_strain_off_grip`): the sphere, its contact thickness and one
-/// cell, m.
-pub const GRIP_ZONE: f32 = EFFECTOR_RADIUS + 0.0005 + cloth::CELL;
+/// cell (the longer edge), m.
+pub fn grip_zone(cell: f32) -> f32 {
+    EFFECTOR_RADIUS + 0.0005 + cell
+}
 
 /// Slack of the effector tethers, m.
 pub const TETHER_SLACK: f32 = 0.0005;
 
-/// Sideways reach of a particle's share of its layer, m: a little over half a cell diagonal, so
-/// the shares of a flat layer cover it without gaps.
-pub const LAYER_REACH: f32 = 0.75 * cloth::CELL;
+/// Sideways reach of a particle's share of its layer, m: a little over half a cell diagonal (of
+/// the longer edge `cell`, m), so the shares of a flat layer cover it without gaps.
+pub fn layer_reach(cell: f32) -> f32 {
+    0.75 * cell
+}
 
 /// Smallest stiffness-proportional damping factor (compliance × damping / dt) applied. Below it
 /// (stretch, shear and the push's compression: 5e-6 to 5e-5 at the defaults) the term changes a
@@ -49,6 +56,6 @@ pub const SETTLE_SLACK: f32 = 0.999;
 /// The solver constants above as WGSL source.
 pub fn wgsl_constants() -> String {
     format!(
-        "const FINITE_LIMIT: f32 = {FINITE_LIMIT:e};\nconst LAYER_REACH: f32 = {LAYER_REACH:e};\nconst EFFECTOR_REACH: f32 = {EFFECTOR_REACH:e};\nconst TETHER_SLACK: f32 = {TETHER_SLACK:e};\nconst GRIP_ZONE: f32 = {GRIP_ZONE:e};\nconst SELF_EXCLUDE: i32 = {SELF_EXCLUDE};\nconst DAMPING_MIN: f32 = {DAMPING_MIN:e};\nconst RELAX_OMEGA: f32 = {RELAX_OMEGA:e};\nconst SETTLE_SLACK: f32 = {SETTLE_SLACK:e};\n"
+        "const FINITE_LIMIT: f32 = {FINITE_LIMIT:e};\nconst TETHER_SLACK: f32 = {TETHER_SLACK:e};\nconst SELF_EXCLUDE: i32 = {SELF_EXCLUDE};\nconst DAMPING_MIN: f32 = {DAMPING_MIN:e};\nconst RELAX_OMEGA: f32 = {RELAX_OMEGA:e};\nconst SETTLE_SLACK: f32 = {SETTLE_SLACK:e};\n"
     )
 }

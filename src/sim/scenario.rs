@@ -1,7 +1,7 @@
 //! The reference scenario: press near the bottom-left corner, push towards the centre, lift, settle.
 
 use super::layout::InstanceParams;
-use super::SimConfig;
+use super::{model, SimConfig};
 use crate::cloth::{self, EFFECTOR_RADIUS};
 use crate::rng::SplitMix64;
 use serde::{Deserialize, Serialize};
@@ -170,7 +170,7 @@ impl Push {
         angle_deg: f32,
         distance: f32,
     ) -> Self {
-        Self::from_origin(cfg, material, (seed, index), PushOrigin::Corner(0), cloth::corner_xy(), press_offset, angle_deg, distance)
+        Self::from_origin(cfg, material, (seed, index), PushOrigin::Corner(0), material.corner_xy(), press_offset, angle_deg, distance)
     }
 
     /// A push from any origin: `anchor` is its rest point (world xy, m), `press_offset` the press
@@ -204,7 +204,7 @@ impl Push {
     /// top of that layer, so a push onto a fold presses the top layer only), and moves the push's
     /// distance along its direction. The anchor and offset keep their flat-cloth values.
     pub fn placed_on(&self, cfg: &ScenarioConfig, material: &cloth::Material, positions: &[[f32; 4]]) -> Self {
-        let at = cloth::mesh::material_point(positions, self.press_rest());
+        let at = cloth::mesh::material_point(material, positions, self.press_rest());
         let z = press_height(cfg, material) + (at.z - material.thickness).max(0.0);
         let (s, c) = self.angle_deg.to_radians().sin_cos();
         Self { start: [at.x, at.y, z], end: [at.x + self.distance * c, at.y + self.distance * s, z], ..self.clone() }
@@ -217,19 +217,12 @@ impl Push {
     }
 
     /// Where the anchor is in the cloth `positions`: the pressed corner's particle, or the material
-    /// that lay at the press point (world, m).
-    pub fn anchor_position(&self, positions: &[[f32; 4]]) -> glam::Vec3 {
+    /// that lay at the press point (world, m), in a cloth of material `m`.
+    pub fn anchor_position(&self, m: &cloth::Material, positions: &[[f32; 4]]) -> glam::Vec3 {
         match self.origin.corner_particle() {
             Some(p) => glam::Vec4::from(positions[p as usize]).truncate(),
-            None => cloth::mesh::material_point(positions, self.anchor),
+            None => cloth::mesh::material_point(m, positions, self.anchor),
         }
-    }
-
-    /// A point of the flat cloth (world xy, m) in flat-cloth coordinates: 0..1 across the cloth
-    /// from the bottom-left corner, u along +x and v along +y (as the `uv` images hold them).
-    pub fn cloth_uv(xy: [f32; 2]) -> [f32; 2] {
-        let [cx, cy] = cloth::corner_xy();
-        [(xy[0] - cx) / cloth::SIZE, (xy[1] - cy) / cloth::SIZE]
     }
 
     /// Packs this push, the batch's material and the solver settings into the GPU's per-instance
@@ -243,6 +236,7 @@ impl Push {
         let s = &sim.scenario;
         // A push placed on a fold presses (and hovers) that much higher: 0 on the flat cloth.
         let lift = self.start[2] - press_height(s, m);
+        let longer = m.cell()[0].max(m.cell()[1]);
         InstanceParams {
             start_x: self.start[0],
             start_y: self.start[1],
@@ -280,7 +274,15 @@ impl Push {
             grip_y: self.press_rest()[1],
             settle_dt: sim.settle_dt,
             settle_relaxation: sim.settle_relaxation,
-            _pad2: 0.0,
+            corner_x: m.corner_xy()[0],
+            corner_y: m.corner_xy()[1],
+            cell_x: m.cell()[0],
+            cell_y: m.cell()[1],
+            cell_diagonal: m.cell_diagonal(),
+            layer_reach: model::layer_reach(longer),
+            effector_reach: model::effector_reach(longer),
+            grip_zone: model::grip_zone(longer),
+            _pad: 0.0,
         }
     }
 }
@@ -349,7 +351,7 @@ mod tests {
     fn a_push_placed_on_the_flat_cloth_is_the_drawn_push() {
         let sim = SimConfig::default();
         let m = &sim.material;
-        let flat: Vec<[f32; 4]> = (0..cloth::PARTICLES).map(|p| { let [x, y] = cloth::rest_xy(p % cloth::GRID_N, p / cloth::GRID_N); [x, y, m.thickness, 1.0] }).collect();
+        let flat = m.flat();
         for i in 0..50 {
             let p = Push::draw(&sim.scenario, m, 3, i);
             let q = p.placed_on(&sim.scenario, m, &flat);
@@ -370,7 +372,7 @@ mod tests {
     fn draws_cover_the_documented_ranges() {
         let cfg = ScenarioConfig::default();
         let m = cloth::Material::default();
-        let [cx, cy] = cloth::corner_xy();
+        let [cx, cy] = m.corner_xy();
         let pushes: Vec<Push> = (0..2000).map(|i| Push::draw(&cfg, &m, 42, i)).collect();
         for p in &pushes {
             let r = (p.press_offset[0].powi(2) + p.press_offset[1].powi(2)).sqrt();

@@ -2,7 +2,7 @@
 //! decision (`check.wgsl`).
 
 use super::{effector_at, rest_height, v3};
-use crate::cloth::{self, EFFECTOR_RADIUS, GRID_N, PARTICLES};
+use crate::cloth::{EFFECTOR_RADIUS, GRID_N, PARTICLES};
 use crate::sim::layout::{InstanceParams, InstanceState};
 use crate::sim::model::*;
 use crate::sim::scenario::{self, settle_step, step_time};
@@ -37,11 +37,11 @@ pub fn check_stats(prm: &InstanceParams, x: &[[f32; 4]], v: &[[f32; 4]], anchor:
         let xi = v3(xp);
         s.max_speed = s.max_speed.max((xi - v3(anchor[p as usize])).length() / elapsed);
         let (i, j) = (p % GRID_N, p / GRID_N);
-        let at_grip = |y: Vec3| active && ((xi - c).length() < GRIP_ZONE || (y - c).length() < GRIP_ZONE);
-        for (more, o) in [(i + 1 < GRID_N, p + 1), (j + 1 < GRID_N, p + GRID_N)] {
+        let at_grip = |y: Vec3| active && ((xi - c).length() < prm.grip_zone || (y - c).length() < prm.grip_zone);
+        for (more, o, rest) in [(i + 1 < GRID_N, p + 1, prm.cell_x), (j + 1 < GRID_N, p + GRID_N, prm.cell_y)] {
             if more {
                 let y = v3(x[o as usize]);
-                let strain = (xi - y).length() / cloth::CELL - 1.0;
+                let strain = (xi - y).length() / rest - 1.0;
                 s.max_strain = s.max_strain.max(strain);
                 if !at_grip(y) {
                     s.max_strain_off_grip = s.max_strain_off_grip.max(strain);

@@ -9,21 +9,32 @@ use crate::sim::scenario;
 use glam::Vec3;
 
 
+/// Rest length of the edges of `pass` in cloth `prm`, m (`solve.wgsl::pass_rest`; the
+/// material's `Material::rest_length`).
+#[inline]
+pub fn pass_rest(prm: &InstanceParams, pass: &cloth::ConstraintPass) -> f32 {
+    let cell = if pass.along_y { prm.cell_y } else { prm.cell_x };
+    match pass.kind {
+        0 => cell,
+        1 => prm.cell_diagonal,
+        _ => 2.0 * cell,
+    }
+}
+
 /// Step 2: one edge's XPBD projection (a single iteration, so the multiplier starts at zero), with
 /// stiffness-proportional damping (Macklin et al. 2016, eq. 26) against the motion since the start
-/// of the substep. `q` holds the edge's ends now, `x` at the start of the substep and `x0` at the
+/// of the substep. `rest` is the edge's rest length, m. `q` holds the edge's ends now, `x` at the start of the substep and `x0` at the
 /// start of the motion; `settling` is whether the effector has lifted clear. Returns the new ends.
 // Inlined into the substep loop whatever codegen unit it lands in: out of line it took twice the
 // time (perf, 2026-12-18). Inlining changes no result: rustc does not contract floating point.
 #[inline]
-pub fn project_edge(prm: &InstanceParams, kind: u32, q: [Vec3; 2], x: [Vec3; 2], x0: [Vec3; 2], settling: bool, dt: f32) -> [Vec3; 2] {
+pub fn project_edge(prm: &InstanceParams, kind: u32, rest: f32, q: [Vec3; 2], x: [Vec3; 2], x0: [Vec3; 2], settling: bool, dt: f32) -> [Vec3; 2] {
     let [pa, pb] = q;
     let d = pa - pb;
     let l = d.length();
     if l < 1e-9 {
         return q;
     }
-    let rest = cloth::rest_length(kind);
     let mut c = l - rest;
     let mut compliance = match kind {
         0 => prm.stretch_compliance,
@@ -66,9 +77,9 @@ pub fn project_edge(prm: &InstanceParams, kind: u32, q: [Vec3; 2], x: [Vec3; 2],
 /// limitations); a cloth at rest would have let it go. Moves particles by well under a millimetre.
 pub fn relax_stretch(prm: &InstanceParams, x: &mut [[f32; 4]], iterations: u32) {
     let passes = cloth::passes();
-    let rest = cloth::rest_length(0);
     for _ in 0..iterations {
         for pass in passes.iter().filter(|p| p.kind == 0) {
+            let rest = pass_rest(prm, pass);
             for &[a, b] in &pass.edges {
                 let (pa, pb) = (v3(x[a as usize]), v3(x[b as usize]));
                 let d = pa - pb;

@@ -68,14 +68,14 @@ pub fn surface_normal(q: &dyn Fn(u32) -> Vec3, i: i32, j: i32) -> Option<Vec3> {
 /// How far particle `q` (start of substep `x`) intrudes into the layer of width `self_distance`
 /// around particle `qo` (`xo`), measured along the normal `nrm`, and from which side (0: +normal,
 /// 1: −normal). The side is the one the particle was on at the start of the substep, so a layer
-/// cannot be pushed through. Only particles within [`LAYER_REACH`] sideways count: every point of
+/// cannot be pushed through. Only particles within the cloth's `layer_reach` sideways count: every point of
 /// a layer has one of its particles that close, so layers keep an even distance instead of resting
 /// on particle-sized bumps.
 #[inline]
 pub fn layer_intrusion(prm: &InstanceParams, nrm: Vec3, q: Vec3, x: Vec3, qo: Vec3, xo: Vec3) -> Option<(usize, f32)> {
     let d = q - qo;
     let h = d.dot(nrm);
-    if (d - nrm * h).length() >= LAYER_REACH {
+    if (d - nrm * h).length() >= prm.layer_reach {
         return None;
     }
     let h0 = (x - xo).dot(nrm);
@@ -98,7 +98,7 @@ pub fn tether(prm: &InstanceParams, p: u32, q: Vec3, t: f32) -> Vec3 {
     }
     let (c, _) = effector_at(prm, t);
     let anchor = Vec3::new(c.x, c.y, prm.thickness);
-    let [rx, ry] = cloth::rest_xy(p % GRID_N, p / GRID_N);
+    let [rx, ry] = super::rest_xy(prm, p);
     let reach = Vec2::new(rx - prm.grip_x, ry - prm.grip_y).length() + TETHER_SLACK;
     let d = q - anchor;
     let l = d.length();
@@ -317,7 +317,7 @@ pub fn collide_particle(prm: &InstanceParams, x: &[[f32; 4]], q: &[[f32; 4]], ca
     let (c0, _) = effector_at(prm, step_time(prm, s0, step, dt));
     let (c1, active) = effector_at(prm, step_time(prm, s0, step + 1, dt));
     // The particles the GPU's `collide` queues for its `effector` kernel.
-    let near_effector = active && (qi - c1).length() < EFFECTOR_REACH;
+    let near_effector = active && (qi - c1).length() < prm.effector_reach;
     if near_effector {
         let mut push = Vec3::ZERO;
         let mut count = 0u32;
@@ -407,9 +407,10 @@ mod tests {
     /// cloth crumpled so that layers lie over each other (and across the grid's wrap).
     #[test]
     fn layer_lists_equal_the_pairwise_filter() {
+        let paper = cloth::Material::default();
         let mut x: Vec<[f32; 4]> = (0..PARTICLES)
             .map(|p| {
-                let [a, b] = cloth::rest_xy(p % GRID_N, p / GRID_N);
+                let [a, b] = paper.rest_of(p);
                 [a, b, 0.0005, 1.0]
             })
             .collect();
@@ -417,7 +418,7 @@ mod tests {
         for p in 0..PARTICLES as usize {
             let (i, j) = (p as u32 % GRID_N, p as u32 / GRID_N);
             if i < GRID_N / 3 {
-                let [a, b] = cloth::rest_xy(2 * (GRID_N / 3) - i, j);
+                let [a, b] = paper.rest_xy(2 * (GRID_N / 3) - i, j);
                 x[p] = [a + 0.0007 * (j % 3) as f32, b, 0.0025, 1.0];
             }
         }

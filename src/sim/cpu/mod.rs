@@ -35,6 +35,12 @@ fn v3(p: [f32; 4]) -> Vec3 {
     Vec3::new(p[0], p[1], p[2])
 }
 
+/// Flat rest position of particle `p` of cloth `prm`, m (`common.wgsl::rest_xy`).
+#[inline]
+pub fn rest_xy(prm: &InstanceParams, p: u32) -> [f32; 2] {
+    [prm.corner_x + (p % cloth::GRID_N) as f32 * prm.cell_x, prm.corner_y + (p / cloth::GRID_N) as f32 * prm.cell_y]
+}
+
 /// Rest height of particle `p` above the table, m.
 #[inline]
 pub fn rest_height(prm: &InstanceParams, p: u32) -> f32 {
@@ -146,9 +152,10 @@ impl CpuBatch {
                 .collect();
             // 2. Constraint passes, Gauss–Seidel from pass to pass.
             for pass in (0..iterations).flat_map(|_| passes.iter()) {
+                let rest = pass_rest(prm, pass);
                 for &[a, b] in &pass.edges {
                     let (a, b) = (a as usize, b as usize);
-                    let [pa, pb] = project_edge(prm, pass.kind, [v3(q[a]), v3(q[b])], [v3(x[a]), v3(x[b])], [v3(x0[a]), v3(x0[b])], settling, h);
+                    let [pa, pb] = project_edge(prm, pass.kind, rest, [v3(q[a]), v3(q[b])], [v3(x[a]), v3(x[b])], [v3(x0[a]), v3(x0[b])], settling, h);
                     q[a] = [pa.x, pa.y, pa.z, 1.0];
                     q[b] = [pb.x, pb.y, pb.z, 1.0];
                 }

@@ -34,14 +34,14 @@ fn check(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index)
         let xi = x4.xyz;
         m.x = max(m.x, length(xi - anchor[base + p].xyz) / elapsed);
         anchor[base + p] = x4;
-        let grip_i = at_grip(xi, c);
+        let grip_i = at_grip(prm, xi, c);
         if p % GRID_N + 1u < GRID_N {
-            let e = edge_strains(xi, pos[base + p + 1u].xyz, grip_i, c);
+            let e = edge_strains(prm, xi, pos[base + p + 1u].xyz, prm.cell_x, grip_i, c);
             m.y = max(m.y, e.x);
             off_grip = max(off_grip, e.y);
         }
         if p / GRID_N + 1u < GRID_N {
-            let e = edge_strains(xi, pos[base + p + GRID_N].xyz, grip_i, c);
+            let e = edge_strains(prm, xi, pos[base + p + GRID_N].xyz, prm.cell_y, grip_i, c);
             m.y = max(m.y, e.x);
             off_grip = max(off_grip, e.y);
         }
@@ -99,15 +99,15 @@ fn check(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index)
     state[inst] = st;
 }
 
-// Whether `x` is at the grip: within GRIP_ZONE of the effector's centre while it is in play
-// (`c.w`).
-fn at_grip(x: vec3<f32>, c: vec4<f32>) -> bool {
-    return c.w > 0.5 && length(x - c.xyz) < GRIP_ZONE;
+// Whether `x` is at the grip: within the cloth's grip zone of the effector's centre while it is
+// in play (`c.w`).
+fn at_grip(prm: InstanceParams, x: vec3<f32>, c: vec4<f32>) -> bool {
+    return c.w > 0.5 && length(x - c.xyz) < prm.grip_zone;
 }
 
-// The strain of the structural edge from `xi` to `y`, and the same where neither end is at the
-// grip, else 0 (`grip_i`: whether `xi` is).
-fn edge_strains(xi: vec3<f32>, y: vec3<f32>, grip_i: bool, c: vec4<f32>) -> vec2<f32> {
-    let strain = length(xi - y) / CELL - 1.0;
-    return vec2<f32>(strain, select(strain, 0.0, grip_i || at_grip(y, c)));
+// The strain of the structural edge from `xi` to `y`, `rest` long at rest, and the same where
+// neither end is at the grip, else 0 (`grip_i`: whether `xi` is).
+fn edge_strains(prm: InstanceParams, xi: vec3<f32>, y: vec3<f32>, rest: f32, grip_i: bool, c: vec4<f32>) -> vec2<f32> {
+    let strain = length(xi - y) / rest - 1.0;
+    return vec2<f32>(strain, select(strain, 0.0, grip_i || at_grip(prm, y, c)));
 }

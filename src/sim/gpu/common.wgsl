@@ -9,9 +9,9 @@ fn texture01(p: u32) -> f32 {
     return f32(x >> 8u) * (1.0 / 16777216.0);
 }
 
-// Flat rest position of particle p (cloth::rest_xy).
-fn rest_xy(p: u32) -> vec2<f32> {
-    return vec2<f32>(-0.5 * SIZE + f32(p % GRID_N) * CELL, -0.5 * SIZE + f32(p / GRID_N) * CELL);
+// Flat rest position of particle p of cloth `prm` (cloth::Material::rest_xy).
+fn rest_xy(prm: InstanceParams, p: u32) -> vec2<f32> {
+    return vec2<f32>(prm.corner_x + f32(p % GRID_N) * prm.cell_x, prm.corner_y + f32(p / GRID_N) * prm.cell_y);
 }
 
 fn rest_height(prm: InstanceParams, p: u32) -> f32 {

@@ -55,7 +55,7 @@ fn collide(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
 
     // 7. The effector's neighbourhood is finished by `effector`.
-    if m.c1_active > 0.5 && length(qi - c1) < EFFECTOR_REACH {
+    if m.c1_active > 0.5 && length(qi - c1) < prm.effector_reach {
         pos_out[g] = vec4<f32>(pn, 1.0);
         queue[effector_queue() + atomicAdd(&queue_info[2], 1u)] = g;
         return;
@@ -197,7 +197,7 @@ fn tether(prm: InstanceParams, p: u32, q: vec3<f32>, t: f32, c: vec2<f32>) -> ve
         return vec3<f32>(0.0);
     }
     let anchor = vec3<f32>(c.x, c.y, prm.thickness);
-    let rest = rest_xy(p);
+    let rest = rest_xy(prm, p);
     let reach = length(vec2<f32>(rest.x - prm.grip_x, rest.y - prm.grip_y)) + TETHER_SLACK;
     let d = q - anchor;
     let l = length(d);

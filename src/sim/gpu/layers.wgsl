@@ -131,6 +131,7 @@ fn gather_listed(k: u32, g: u32) {
     }
     let nrm = nrm4.xyz;
     let self_distance = params[inst].self_distance;
+    let reach = params[inst].layer_reach;
     let xi = pos_in[g].xyz;
     let qi = pred[g].xyz;
     let list = k * LAYER_LIST_WORDS;
@@ -140,7 +141,7 @@ fn gather_listed(k: u32, g: u32) {
         let o = base + ((layer_list[list + 1u + s / 2u] >> (16u * (s % 2u))) & 0xffffu);
         let d = qi - pred[o].xyz;
         let h = dot(d, nrm);
-        if length(d - nrm * h) >= LAYER_REACH {
+        if length(d - nrm * h) >= reach {
             continue;
         }
         let h0 = dot(xi - pos_in[o].xyz, nrm);

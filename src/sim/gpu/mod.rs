@@ -98,7 +98,7 @@ impl Simulator {
         let mut edges: Vec<[u32; 2]> = Vec::new();
         let mut pass_data = Vec::new();
         for pass in &constraint_passes {
-            pass_data.push(PassUniform { offset: edges.len() as u32, count: pass.edges.len() as u32, kind: pass.kind, _pad: 0 });
+            pass_data.push(PassUniform { offset: edges.len() as u32, count: pass.edges.len() as u32, kind: pass.kind, along_y: pass.along_y as u32 });
             edges.extend(&pass.edges);
         }
         let dev = &ctx.device;

@@ -17,16 +17,17 @@ const CONSTRAINT_THREADS: u32 = 64u;
 var<workgroup> q: array<vec3<f32>, PARTICLES>;
 var<workgroup> skip: u32;
 
-// Projects edge e of pass `info` (a conflict-free pass: its edges share no particle).
-fn project_edge(prm: PassParams, info: PassUniform, e: u32, base: u32, inst: u32) {
+// Projects edge e of pass `info` (a conflict-free pass: its edges share no particle), whose
+// edges are `rest` long at rest.
+fn project_edge(prm: PassParams, info: PassUniform, rest: f32, e: u32, base: u32, inst: u32) {
     let edge = edges[info.offset + e];
     let pa = q[edge.x];
     let pb = q[edge.y];
     var corr: vec3<f32>;
     if info.kind == BEND {
-        corr = bend_correction(prm, pa, pb, base + edge.x, base + edge.y);
+        corr = bend_correction(prm, rest, pa, pb, base + edge.x, base + edge.y);
     } else {
-        corr = edge_correction(prm, info.kind, pa, pb, base + edge.x, base + edge.y, slack[inst * EDGES + info.offset + e]);
+        corr = edge_correction(prm, info.kind, rest, pa, pb, base + edge.x, base + edge.y, slack[inst * EDGES + info.offset + e]);
     }
     q[edge.x] = pa + corr;
     q[edge.y] = pb - corr;
@@ -34,20 +35,29 @@ fn project_edge(prm: PassParams, info: PassUniform, e: u32, base: u32, inst: u32
 
 const BEND: u32 = 2u;
 
-// The correction to add to a (and subtract from b) projecting one stretch or shear edge
-// (cpu::project_edge); ga, gb index the edge's ends in the position buffers (their
+// Rest length of pass `info`'s edges in cloth `prm`, m (cloth::Material::rest_length).
+fn pass_rest(prm: InstanceParams, info: PassUniform) -> f32 {
+    let cell = select(prm.cell_x, prm.cell_y, info.along_y != 0u);
+    if info.kind == 1u {
+        return prm.cell_diagonal;
+    }
+    return select(cell, 2.0 * cell, info.kind == BEND);
+}
+
+// The correction to add to a (and subtract from b) projecting one stretch or shear edge `rest`
+// long at rest (cpu::project_edge); ga, gb index the edge's ends in the position buffers (their
 // start-of-substep positions serve the damping term); below `slack_len` it resists compression.
-fn edge_correction(prm: PassParams, kind: u32, pa: vec3<f32>, pb: vec3<f32>, ga: u32, gb: u32, slack_len: f32) -> vec3<f32> {
+fn edge_correction(prm: PassParams, kind: u32, rest: f32, pa: vec3<f32>, pb: vec3<f32>, ga: u32, gb: u32, slack_len: f32) -> vec3<f32> {
     let d = pa - pb;
     let l = length(d);
     if l < 1e-9 {
         return vec3<f32>(0.0);
     }
-    var c = l - rest_length(kind);
+    var c = l - rest;
     var compliance = select(prm.shear, prm.stretch, kind == 0u);
     if c < 0.0 {
         // While settling, resisted (softly) below about the rest length too (cpu::project_edge).
-        let slack = max(slack_len, prm.slack_floor * rest_length(kind));
+        let slack = max(slack_len, prm.slack_floor * rest);
         if l >= slack {
             return vec3<f32>(0.0);
         }
@@ -58,13 +68,13 @@ fn edge_correction(prm: PassParams, kind: u32, pa: vec3<f32>, pb: vec3<f32>, ga:
 }
 
 // The same for a bending edge, which never resists compression.
-fn bend_correction(prm: PassParams, pa: vec3<f32>, pb: vec3<f32>, ga: u32, gb: u32) -> vec3<f32> {
+fn bend_correction(prm: PassParams, rest: f32, pa: vec3<f32>, pb: vec3<f32>, ga: u32, gb: u32) -> vec3<f32> {
     let d = pa - pb;
     let l = length(d);
     if l < 1e-9 {
         return vec3<f32>(0.0);
     }
-    return distance_correction(prm, d / l, l - rest_length(BEND), prm.bend, pa, pb, ga, gb);
+    return distance_correction(prm, d / l, l - rest, prm.bend, pa, pb, ga, gb);
 }
 
 // The XPBD step of a distance constraint with violation c along unit normal nrm, with
@@ -126,8 +136,9 @@ fn constraints(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_
     workgroupBarrier();
     for (var k = 0u; k < solve_u.passes * solve_u.iterations; k++) {
         let info = passes[k % solve_u.passes];
+        let rest = pass_rest(prm, info);
         for (var e = lid; e < info.count; e += CONSTRAINT_THREADS) {
-            project_edge(pp, info, e, base, inst);
+            project_edge(pp, info, rest, e, base, inst);
         }
         workgroupBarrier();
     }
@@ -156,6 +167,7 @@ fn constraints_per_cloth(@builtin(global_invocation_id) gid: vec3<u32>) {
     let sbase = inst * EDGES;
     for (var k = 0u; k < solve_u.passes * solve_u.iterations; k++) {
         let info = passes[k % solve_u.passes];
+        let rest = pass_rest(prm, info);
         // Two loops, one of them empty, so the bending loop's body holds no compression test.
         let bend = info.kind == BEND;
         for (var e = 0u; e < select(info.count, 0u, bend); e++) {
@@ -164,7 +176,7 @@ fn constraints_per_cloth(@builtin(global_invocation_id) gid: vec3<u32>) {
             let b = base + edge.y;
             let pa = pred[a].xyz;
             let pb = pred[b].xyz;
-            let corr = edge_correction(pp, info.kind, pa, pb, a, b, slack[sbase + info.offset + e]);
+            let corr = edge_correction(pp, info.kind, rest, pa, pb, a, b, slack[sbase + info.offset + e]);
             pred[a] = vec4<f32>(pa + corr, 1.0);
             pred[b] = vec4<f32>(pb - corr, 1.0);
         }
@@ -174,7 +186,7 @@ fn constraints_per_cloth(@builtin(global_invocation_id) gid: vec3<u32>) {
             let b = base + edge.y;
             let pa = pred[a].xyz;
             let pb = pred[b].xyz;
-            let corr = bend_correction(pp, pa, pb, a, b);
+            let corr = bend_correction(pp, rest, pa, pb, a, b);
             pred[a] = vec4<f32>(pa + corr, 1.0);
             pred[b] = vec4<f32>(pb - corr, 1.0);
         }
@@ -190,9 +202,10 @@ fn edge_slack(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
     let inst = running[gid.x];
     let base = inst * PARTICLES;
+    let prm = params[inst];
     for (var k = 0u; k < solve_u.passes; k++) {
         let info = passes[k];
-        let rest = rest_length(info.kind);
+        let rest = pass_rest(prm, info);
         for (var e = 0u; e < info.count; e++) {
             let edge = edges[info.offset + e];
             slack[inst * EDGES + info.offset + e] = min(length(start_pos[base + edge.x].xyz - start_pos[base + edge.y].xyz), rest);
@@ -210,13 +223,13 @@ fn relax(@builtin(global_invocation_id) gid: vec3<u32>) {
     let inst = running[gid.x];
     let prm = params[inst];
     let base = inst * PARTICLES;
-    let rest = rest_length(0u);
     for (var it = 0u; it < solve_u.relax_iterations; it++) {
         for (var k = 0u; k < solve_u.passes; k++) {
             let info = passes[k];
             if info.kind != 0u {
                 continue;
             }
+            let rest = pass_rest(prm, info);
             for (var e = 0u; e < info.count; e++) {
                 let edge = edges[info.offset + e];
                 let pa = pos_out[base + edge.x].xyz;
