@@ -111,14 +111,14 @@ fn each_kernel_matches_its_cpu_twin() {
         // Grid insert: each wrapped cell's particle count, from the start-of-substep positions.
         let mut want = vec![0u32; (HASH_DIM * HASH_DIM) as usize];
         for p in x {
-            let (cx, cy) = cpu::hash_cell(v3(*p));
+            let (cx, cy) = cpu::hash_cell(v3(*p), prm.hash_cell);
             want[cy as usize * HASH_DIM as usize + cx as usize] += 1;
         }
         let cells = (HASH_DIM * HASH_DIM) as usize;
         assert_eq!(&counts[k * cells..(k + 1) * cells], &want[..], "grid insert: cloth {k}");
 
         // The layer gather (with the lists `gather_build` made at this rebuild).
-        let (lists, overflow) = cpu::layer_lists(x);
+        let (lists, overflow) = cpu::layer_lists(prm, x);
         assert!(!overflow);
         for p in 0..np {
             let g = &layer_out[4 * (k * np + p)..4 * (k * np + p) + 4];

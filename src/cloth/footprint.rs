@@ -4,8 +4,9 @@
 
 use super::triangles;
 
-/// Raster cell, m. 0.5 mm is an eighth of a cloth cell: the flat cloth's edges fall on cell borders,
-/// so it covers exactly its own area.
+/// Raster cell, m. 0.5 mm is an eighth of the paper's 4 mm cell: the paper's flat cloth's edges
+/// fall on cell borders, so it covers exactly its own area (another size, to within a cell along
+/// its edges).
 pub const FOOTPRINT_CELL: f32 = 0.0005;
 /// Half-side of the square of table rasterised, centred on the world origin, m (one push moves a
 /// corner at most 7 cm). Cloth beyond it is neither counted nor shadows the table: a cloth

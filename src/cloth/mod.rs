@@ -20,8 +20,8 @@ pub const SIZE: f32 = 0.10;
 pub const CELL: f32 = SIZE / (GRID_N - 1) as f32;
 /// Sides a cloth may have, m: below 7 cm the cells (2.8 mm) come near the 3 mm between layers, so
 /// a crease would fight its own grid neighbours; above 12.5 cm the cloth outgrows the hash grid
-/// ([`HASH_DIM`] × [`HASH_CELL`]) and the layer reach of its 5 mm cells ([`HASH_CELL`]). So a
-/// rectangle is at most 1.8 times as long as it is wide.
+/// ([`HASH_DIM`] cells of `sim::model::hash_cell`). So a rectangle is at most 1.8 times as long
+/// as it is wide.
 pub const SIDE_RANGE: [f32; 2] = [0.07, 0.125];
 
 /// Radius of the spherical end effector, m (3 mm).
@@ -33,16 +33,18 @@ pub const TRIANGLES: u32 = 2 * (GRID_N - 1) * (GRID_N - 1);
 /// built and still find every layer within reach, m. The grid is rebuilt every
 /// `SimConfig::layer_grid_interval` layer passes; the push moves the cloth 0.15 mm a substep.
 pub const GRID_DRIFT: f32 = 0.0005;
-/// Side of one hash cell for layer separation, m: the farthest a layer test reaches (3 mm along
-/// the normal and 3 mm sideways: 4.24 mm) plus the drift of both particles of a pair since the
-/// rebuild, so a 3×3 cell query around the cell a particle was in finds every close pair. At most
-/// 6 mm, or a flat cloth's particles would see more than their grid neighbours and all queue for
-/// the layer gather.
+/// Side of one hash cell for layer separation in the paper's cloth, and the least any cloth has,
+/// m: the farthest a layer test reaches (3 mm along the normal and 3 mm sideways: 4.24 mm) plus the
+/// drift of both particles of a pair since the rebuild, so a 3×3 cell query around the cell a
+/// particle was in finds every close pair. A cloth with cells over 4 mm reaches farther sideways
+/// and has wider hash cells (`sim::model::hash_cell`, `InstanceParams::hash_cell`). At most 6 mm for
+/// 4 mm cells, or a flat cloth's particles would see more than their grid neighbours and all queue
+/// for the layer gather.
 pub const HASH_CELL: f32 = 0.00525;
 /// Hash cells along x and y. Positions wrap (modulo), so far particles only cost a distance test;
-/// 24 cells (126 mm) cover the cloth with room to spare, so the flat cloth's opposite edges do not
-/// meet across the wrap, and a small grid keeps the per-cloth memory, and with it the cache misses
-/// of large batches, down.
+/// 24 cells (126 mm at the paper's cell, 139 mm at the widest) cover the cloth, so the flat cloth's
+/// opposite edges do not meet across the wrap, and a small grid keeps the per-cloth memory, and
+/// with it the cache misses of large batches, down.
 pub const HASH_DIM: u32 = 24;
 /// Particle slots per hash cell. More particles than this in one cell is reported as overflow: the
 /// particles left out are then chosen by the GPU's atomic order, and the run is no longer
@@ -56,9 +58,6 @@ pub const HASH_CAPACITY: u32 = 24;
 /// GPU then keeps the first in its atomic order and the CPU reference the lowest indices, so the
 /// run is no longer bit-reproducible nor equal to the reference.
 pub const LAYER_LIST_CAPACITY: u32 = 38;
-/// A layer candidate lies less than one hash cell sideways from the particle: that cell squared,
-/// m² (in f32, as both the shader and the CPU reference compare against it).
-pub const LAYER_LIST_REACH_SQ: f32 = HASH_CELL * HASH_CELL;
 /// 32-bit words per layer list: its length, then its particle indices two to a word (16 bits
 /// each: a cloth's index fits).
 pub const LAYER_LIST_WORDS: u32 = 1 + LAYER_LIST_CAPACITY.div_ceil(2);
@@ -379,14 +378,11 @@ pub fn wgsl_constants() -> String {
     c("GRID_N", format!("{GRID_N}u"));
     c("PARTICLES", format!("{PARTICLES}u"));
     c("EFFECTOR_RADIUS", format!("{EFFECTOR_RADIUS:e}"));
-    c("HASH_CELL", format!("{HASH_CELL:e}"));
     c("HASH_DIM", format!("{HASH_DIM}u"));
     c("HASH_CELLS", format!("{}u", HASH_DIM * HASH_DIM));
     c("HASH_CAPACITY", format!("{HASH_CAPACITY}u"));
     c("LAYER_LIST_CAPACITY", format!("{LAYER_LIST_CAPACITY}u"));
     c("LAYER_LIST_WORDS", format!("{LAYER_LIST_WORDS}u"));
-    // Squared in f32 here: the untyped HASH_CELL squared in WGSL would be rounded from f64.
-    c("LAYER_LIST_REACH_SQ: f32", format!("{LAYER_LIST_REACH_SQ:e}"));
     c("EDGES", format!("{EDGES}u"));
     s
 }
@@ -403,14 +399,18 @@ mod tests {
 
     use super::*;
 
-    /// The shaders compare against the very f32 the CPU reference does: the emitted literal,
-    /// read as WGSL reads one (as a wider float, then rounded to f32), gives back its bits.
+    /// The paper's cloth keeps the hash cell and layer-list reach it always had, to the bit; a
+    /// cloth of 5 mm cells gets wider cells, within which its layer tests reach.
     #[test]
-    fn the_layer_reach_reaches_the_shaders_to_the_bit() {
-        let src = wgsl_constants();
-        let line = src.lines().find(|l| l.starts_with("const LAYER_LIST_REACH_SQ: f32 = ")).expect("emitted");
-        let literal = line.trim_start_matches("const LAYER_LIST_REACH_SQ: f32 = ").trim_end_matches(';');
-        assert_eq!((literal.parse::<f64>().unwrap() as f32).to_bits(), LAYER_LIST_REACH_SQ.to_bits(), "{line}");
+    fn the_hash_cell_follows_the_layer_reach() {
+        use crate::sim::model::{hash_cell, layer_reach};
+        let sim = crate::sim::SimConfig::default();
+        let p = crate::sim::scenario::Push::draw(&sim.scenario, &sim.material, 1, 0).instance_params(&sim);
+        assert_eq!((p.hash_cell.to_bits(), p.layer_list_reach_sq.to_bits()), (HASH_CELL.to_bits(), (0.00525f32 * 0.00525f32).to_bits()));
+        let widest = SIDE_RANGE[1] / (GRID_N - 1) as f32;
+        let h = hash_cell(layer_reach(widest));
+        assert!(h > HASH_CELL && h >= 0.003f32.hypot(layer_reach(widest)) + 2.0 * GRID_DRIFT);
+        assert!(HASH_DIM as f32 * h > SIDE_RANGE[1] && 2.0 * h < 3.0 * widest);
     }
 
     #[test]
@@ -468,7 +468,7 @@ mod tests {
 
     #[test]
     fn hash_grid_covers_the_cloth_and_a_layer_test() {
-        assert!(HASH_DIM as f32 * HASH_CELL > SIDE_RANGE[1]);
+        assert!(HASH_DIM as f32 * HASH_CELL > SIZE);
         assert!(HASH_CELL >= (0.003f32 * 0.003 + 0.003 * 0.003).sqrt() + 2.0 * GRID_DRIFT);
         // Three cells never span the paper's flat cloth particle and the one three grid steps away.
         assert!(2.0 * HASH_CELL < 3.0 * CELL);
@@ -476,8 +476,6 @@ mod tests {
         // never self-collide: its lists stay empty.
         let smallest_cell = SIDE_RANGE[0] / (GRID_N - 1) as f32;
         assert!((crate::sim::model::SELF_EXCLUDE + 1) as f32 * smallest_cell > HASH_CELL);
-        // The largest cell's layer shares still reach within the layer lists.
-        assert!(crate::sim::model::layer_reach(SIDE_RANGE[1] / (GRID_N - 1) as f32) < HASH_CELL);
     }
 
     #[test]

@@ -254,7 +254,7 @@ impl ClothRenderer {
     }
 
     /// Renders instances `range` of `positions` (a simulator position buffer, `PARTICLES` vertices
-    /// per instance) with the settings' look and returns one RGB8 image (`size²·3` bytes) per
+    /// per instance, each the paper's 10 cm square) with the settings' look and returns one RGB8 image (`size²·3` bytes) per
     /// instance, in order. Instance `k` goes to atlas slot `k mod per_atlas`.
     pub fn render(&self, ctx: &GpuContext, positions: &wgpu::Buffer, range: std::ops::Range<usize>) -> Result<Vec<Vec<u8>>> {
         let items: Vec<Item> = range.map(|k| Item { instance: k, id: k as u64, look: &self.default_look, size: [crate::cloth::SIZE; 2], cloth: None }).collect();

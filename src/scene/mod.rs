@@ -177,7 +177,9 @@ fn draw_push(r: &RandomizeConfig, sim: &SimConfig, material: &Material, rng: &mu
         from(PushOrigin::Edge(k as u8), p, [0.0, 0.0], angle, slide.min(run_inside(material, p, angle) - INSIDE).max(0.005))
     } else {
         let [w, h] = material.size;
-        let p = [(uniform(rng, r.interior_position) - 0.5) * w, (uniform(rng, r.interior_position) - 0.5) * h];
+        // In the order of operations the paper's square always had, so its later pushes keep
+        // their bits.
+        let p = [uniform(rng, r.interior_position) * w - 0.5 * w, uniform(rng, r.interior_position) * h - 0.5 * h];
         let angle = uniform(rng, [0.0, 360.0]);
         from(PushOrigin::Interior, p, [0.0, 0.0], angle, slide.min(run_inside(material, p, angle) - INSIDE).max(0.005))
     }

@@ -29,7 +29,7 @@ pub struct RandomizeConfig {
     /// of 10 cm).
     pub push_distance: [f32; 2],
     /// Push length from an edge or interior point, m: such a push mostly slides the whole cloth,
-    /// so it is shorter (and the camera aims half-way along it). It ends over the flat square.
+    /// so it is shorter (and the camera aims half-way along it). It ends over the flat cloth.
     pub slide_distance: [f32; 2],
     /// Width (along x) and height (along y) of the flat cloth, m, each drawn on its own, within
     /// 7..12.5 cm (`cloth::SIDE_RANGE`: up to 1.8:1).

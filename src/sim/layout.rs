@@ -116,7 +116,13 @@ gpu_struct! {
         pub layer_reach: f32,
         pub effector_reach: f32,
         pub grip_zone: f32,
-        pub _pad: f32,
+        /// Side of its self-collision hash cells (`model::hash_cell`), m, and that squared (in
+        /// f32): layer candidates lie closer than one cell sideways.
+        pub hash_cell: f32,
+        pub layer_list_reach_sq: f32,
+        pub _pad1: f32,
+        pub _pad2: f32,
+        pub _pad3: f32,
     }
 }
 
@@ -153,7 +159,7 @@ gpu_struct! {
         /// Substep count at the latest check (where `max_speed`'s interval starts).
         pub last_check_step: u32,
         /// `max_strain` leaving out the edges at the grip: those with an end within
-        /// `cpu::GRIP_ZONE` of the effector's centre while it is in play (a 4 mm grid cannot wrap
+        /// `InstanceParams::grip_zone` of the effector's centre while it is in play (a 4 mm grid cannot wrap
         /// the 3 mm sphere, so they stretch while it pushes, and relax once it lifts).
         pub max_strain_off_grip: f32,
         pub _pad2: u32,

@@ -1,7 +1,7 @@
 //! Solver constants that the WGSL kernels and the CPU reference share: one definition each, emitted
 //! into every simulation shader by [`wgsl_constants`].
 
-use crate::cloth::EFFECTOR_RADIUS;
+use crate::cloth::{self, EFFECTOR_RADIUS};
 
 /// Particles at a check farther than this from a finite number are flagged non-finite, m.
 pub const FINITE_LIMIT: f32 = 1.0e6;
@@ -32,6 +32,15 @@ pub const TETHER_SLACK: f32 = 0.0005;
 /// the longer edge `cell`, m), so the shares of a flat layer cover it without gaps.
 pub fn layer_reach(cell: f32) -> f32 {
     0.75 * cell
+}
+
+/// Side of one self-collision hash cell for a cloth whose layer shares reach `layer_reach`
+/// sideways, m: the farthest a layer test reaches (the most there may be between layers along
+/// the normal, 3 mm, and `layer_reach` sideways) plus the drift of both particles of a pair since
+/// the grid was built, so a 3×3 cell query finds every close pair; never below
+/// [`cloth::HASH_CELL`] (the paper's 4 mm cells give 5.24 mm, so it is that).
+pub fn hash_cell(layer_reach: f32) -> f32 {
+    cloth::HASH_CELL.max(0.003f32.hypot(layer_reach) + 2.0 * cloth::GRID_DRIFT)
 }
 
 /// Smallest stiffness-proportional damping factor (compliance × damping / dt) applied. Below it

@@ -237,6 +237,7 @@ impl Push {
         // A push placed on a fold presses (and hovers) that much higher: 0 on the flat cloth.
         let lift = self.start[2] - press_height(s, m);
         let longer = m.cell()[0].max(m.cell()[1]);
+        let hash_cell = model::hash_cell(model::layer_reach(longer));
         InstanceParams {
             start_x: self.start[0],
             start_y: self.start[1],
@@ -282,7 +283,11 @@ impl Push {
             layer_reach: model::layer_reach(longer),
             effector_reach: model::effector_reach(longer),
             grip_zone: model::grip_zone(longer),
-            _pad: 0.0,
+            hash_cell,
+            layer_list_reach_sq: hash_cell * hash_cell,
+            _pad1: 0.0,
+            _pad2: 0.0,
+            _pad3: 0.0,
         }
     }
 }

@@ -116,7 +116,7 @@ mod tests {
         assert_eq!((st.done, st.settled, st.last_check_step), (0, 0, step));
     }
 
-    /// Edges with an end within GRIP_ZONE of the effector count in `max_strain` only; edges
+    /// Edges with an end within the cloth's grip zone of the effector count in `max_strain` only; edges
     /// elsewhere in both, and once the effector has lifted every edge is off the grip.
     #[test]
     fn strain_at_the_grip_is_told_apart() {

@@ -2,7 +2,7 @@
 //! and layer lists it reads), table and effector contact.
 
 use super::{effector_at, rest_height, settling, v3};
-use crate::cloth::{self, EFFECTOR_RADIUS, GRID_N, HASH_CAPACITY, HASH_CELL, HASH_DIM, LAYER_LIST_REACH_SQ, PARTICLES};
+use crate::cloth::{self, EFFECTOR_RADIUS, GRID_N, HASH_CAPACITY, HASH_DIM, PARTICLES};
 use crate::sim::layout::InstanceParams;
 use crate::sim::model::*;
 use crate::sim::scenario::{settle_step, step_dt, step_time};
@@ -108,11 +108,12 @@ pub fn tether(prm: &InstanceParams, p: u32, q: Vec3, t: f32) -> Vec3 {
     d * ((reach - l) / l)
 }
 
-/// Wrapped self-collision hash cell of a position (as the GPU grid computes it).
+/// Wrapped self-collision hash cell of a position in a grid of `side`-wide cells (as the GPU grid
+/// computes it; `InstanceParams::hash_cell`).
 #[inline]
-pub fn hash_cell(x: Vec3) -> (i32, i32) {
-    let cx = (x.x / HASH_CELL).floor() as i32;
-    let cy = (x.y / HASH_CELL).floor() as i32;
+pub fn hash_cell(x: Vec3, side: f32) -> (i32, i32) {
+    let cx = (x.x / side).floor() as i32;
+    let cy = (x.y / side).floor() as i32;
     (cx.rem_euclid(HASH_DIM as i32), cy.rem_euclid(HASH_DIM as i32))
 }
 
@@ -131,7 +132,7 @@ fn cells_adjacent(a: (i32, i32), b: (i32, i32)) -> bool {
 /// rebuilding substep (`x`). In index order: the GPU's order is its atomics', which the gather's
 /// max makes irrelevant unless a list overflows (then the two keep different candidates; the run
 /// is flagged).
-pub fn layer_candidates(x: &[[f32; 4]], cells: &[(i32, i32)], p: u32) -> Vec<u16> {
+pub fn layer_candidates(prm: &InstanceParams, x: &[[f32; 4]], cells: &[(i32, i32)], p: u32) -> Vec<u16> {
     let (i, j) = ((p % GRID_N) as i32, (p / GRID_N) as i32);
     let xi = x[p as usize];
     let mut list = Vec::new();
@@ -144,7 +145,7 @@ pub fn layer_candidates(x: &[[f32; 4]], cells: &[(i32, i32)], p: u32) -> Vec<u16
             continue;
         }
         let (dx, dy) = (xi[0] - x[o as usize][0], xi[1] - x[o as usize][1]);
-        if dx * dx + dy * dy < LAYER_LIST_REACH_SQ {
+        if dx * dx + dy * dy < prm.layer_list_reach_sq {
             list.push(o as u16);
         }
     }
@@ -170,14 +171,14 @@ fn nine_cells() -> &'static [[usize; 9]] {
     })
 }
 
-/// Every particle's layer list for one instance at a grid rebuild (its positions `x`): its
+/// Every particle's layer list for one instance `prm` at a grid rebuild (its positions `x`): its
 /// [`layer_candidates`], at most LAYER_LIST_CAPACITY of them; and whether any had more, or a hash
 /// cell held more than HASH_CAPACITY particles. Found
 /// through the hash cells, as the GPU does, rather than by testing every pair: the same lists, in
 /// the same (index) order, at a fraction of the cost (`layer_lists_equal_the_pairwise_filter`).
-pub fn layer_lists(x: &[[f32; 4]]) -> (Vec<Vec<u16>>, bool) {
+pub fn layer_lists(prm: &InstanceParams, x: &[[f32; 4]]) -> (Vec<Vec<u16>>, bool) {
     let dim = HASH_DIM as i32;
-    let cells: Vec<(i32, i32)> = x.iter().map(|&p| hash_cell(v3(p))).collect();
+    let cells: Vec<(i32, i32)> = x.iter().map(|&p| hash_cell(v3(p), prm.hash_cell)).collect();
     // The particles of each cell, in index order: cell c holds sorted[start[c]..start[c + 1]].
     let cell_of = |c: (i32, i32)| (c.1 * dim + c.0) as usize;
     let mut start = vec![0usize; (dim * dim) as usize + 1];
@@ -226,7 +227,7 @@ pub fn layer_lists(x: &[[f32; 4]]) -> (Vec<Vec<u16>>, bool) {
                         continue;
                     }
                     let (dx, dy) = (xi[0] - x[o as usize][0], xi[1] - x[o as usize][1]);
-                    if dx * dx + dy * dy < LAYER_LIST_REACH_SQ {
+                    if dx * dx + dy * dy < prm.layer_list_reach_sq {
                         list.push(o);
                     }
                 }
@@ -404,33 +405,33 @@ mod tests {
     use super::*;
 
     /// The lists found through the hash cells are the pairwise filter's, cut to capacity, on a
-    /// cloth crumpled so that layers lie over each other (and across the grid's wrap).
+    /// cloth crumpled so that layers lie over each other (and across the grid's wrap): the paper's,
+    /// and a 12.5 × 9 cm one whose wider hash cells reach its 5 mm cells' layers.
     #[test]
     fn layer_lists_equal_the_pairwise_filter() {
-        let paper = cloth::Material::default();
-        let mut x: Vec<[f32; 4]> = (0..PARTICLES)
-            .map(|p| {
-                let [a, b] = paper.rest_of(p);
-                [a, b, 0.0005, 1.0]
-            })
-            .collect();
-        // Fold the left third of the cloth over the middle, and scatter a few particles.
-        for p in 0..PARTICLES as usize {
-            let (i, j) = (p as u32 % GRID_N, p as u32 / GRID_N);
-            if i < GRID_N / 3 {
-                let [a, b] = paper.rest_xy(2 * (GRID_N / 3) - i, j);
-                x[p] = [a + 0.0007 * (j % 3) as f32, b, 0.0025, 1.0];
+        let sim = crate::sim::SimConfig::default();
+        for size in [[cloth::SIZE; 2], [0.125, 0.09]] {
+            let m = cloth::Material { size, ..Default::default() };
+            let prm = crate::sim::scenario::Push::draw(&sim.scenario, &m, 1, 0).instance_params_with(&sim, &m);
+            let mut x = m.flat();
+            // Fold the left third of the cloth over the middle, and scatter a few particles.
+            for p in 0..PARTICLES as usize {
+                let (i, j) = (p as u32 % GRID_N, p as u32 / GRID_N);
+                if i < GRID_N / 3 {
+                    let [a, b] = m.rest_xy(2 * (GRID_N / 3) - i, j);
+                    x[p] = [a + 0.0007 * (j % 3) as f32, b, 0.0025, 1.0];
+                }
             }
+            let cells: Vec<(i32, i32)> = x.iter().map(|&p| hash_cell(v3(p), prm.hash_cell)).collect();
+            let (lists, _) = layer_lists(&prm, &x);
+            let mut layered = 0;
+            for p in 0..PARTICLES {
+                let mut want = layer_candidates(&prm, &x, &cells, p);
+                want.truncate(cloth::LAYER_LIST_CAPACITY as usize);
+                layered += !want.is_empty() as usize;
+                assert_eq!(lists[p as usize], want, "{size:?}: particle {p}");
+            }
+            assert!(layered > 100, "{size:?}: {layered} particles with candidates");
         }
-        let cells: Vec<(i32, i32)> = x.iter().map(|&p| hash_cell(v3(p))).collect();
-        let (lists, _) = layer_lists(&x);
-        let mut layered = 0;
-        for p in 0..PARTICLES {
-            let mut want = layer_candidates(&x, &cells, p);
-            want.truncate(cloth::LAYER_LIST_CAPACITY as usize);
-            layered += !want.is_empty() as usize;
-            assert_eq!(lists[p as usize], want, "particle {p}");
-        }
-        assert!(layered > 100, "{layered} particles with candidates");
     }
 }

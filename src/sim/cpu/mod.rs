@@ -130,7 +130,7 @@ impl CpuBatch {
             }
             let range = k * np..(k + 1) * np;
             if rebuild {
-                let (lists, overflow) = layer_lists(&self.positions[range.clone()]);
+                let (lists, overflow) = layer_lists(prm, &self.positions[range.clone()]);
                 for (slot, list) in self.layer_lists[range.clone()].iter_mut().zip(lists) {
                     *slot = list;
                 }

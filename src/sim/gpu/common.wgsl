@@ -106,8 +106,9 @@ fn wrap_cell(c: vec2<i32>) -> vec2<i32> {
     return ((c % d) + d) % d;
 }
 
-fn hash_cell(x: vec3<f32>) -> vec2<i32> {
-    let c = vec2<i32>(floor(x.xy / HASH_CELL));
+// The wrapped hash cell of `x` in a grid of `side`-wide cells (InstanceParams::hash_cell).
+fn hash_cell(x: vec3<f32>, side: f32) -> vec2<i32> {
+    let c = vec2<i32>(floor(x.xy / side));
     return wrap_cell(c);
 }
 

@@ -5,9 +5,11 @@ use super::bindings::{self, binding, Access::*, Binding};
 use super::kernel;
 
 /// The grid layout's bindings, in binding order.
-pub const BINDINGS: [Binding; 8] = [
+pub const BINDINGS: [Binding; 9] = [
     binding("step_u", "StepUniform", DynamicUniform),
     binding("state", "array<InstanceState>", Read),
+    // Each cloth's hash cell side.
+    binding("params", "array<InstanceParams>", Read),
     binding("pos", "array<vec4<f32>>", Read),
     binding("grid_count", "array<atomic<u32>>", ReadWrite),
     binding("grid_slot", "array<u32>", ReadWrite),

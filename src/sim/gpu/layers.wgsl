@@ -49,7 +49,7 @@ fn size_dispatch(q: u32) {
 // The particle's cell in the grid: `mark` and `gather_build` run on the substep that builds it,
 // from these same start-of-substep positions (grid.wgsl's `insert`).
 fn home_cell(g: u32) -> vec2<i32> {
-    return hash_cell(pos_in[g].xyz);
+    return hash_cell(pos_in[g].xyz, params[g / PARTICLES].hash_cell);
 }
 
 // At a grid rebuild: lists the particles of other layers in the 3×3 hash cells around the one this
@@ -71,6 +71,7 @@ fn gather_build(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = i32(p % GRID_N);
     let j = i32(p / GRID_N);
     let home = home_cell(g);
+    let reach_sq = params[inst].layer_list_reach_sq;
     let list = gid.x * LAYER_LIST_WORDS;
     var n = 0u;
     for (var oy = -1; oy <= 1; oy++) {
@@ -85,7 +86,7 @@ fn gather_build(@builtin(global_invocation_id) gid: vec3<u32>) {
                     continue;
                 }
                 let d = xi - pos_in[base + o].xy;
-                if !(d.x * d.x + d.y * d.y < LAYER_LIST_REACH_SQ) {
+                if !(d.x * d.x + d.y * d.y < reach_sq) {
                     continue;
                 }
                 if n < LAYER_LIST_CAPACITY {
