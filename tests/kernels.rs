@@ -100,7 +100,7 @@ fn each_kernel_matches_its_cpu_twin() {
         for pass in (0..cfg.iterations).flat_map(|_| passes.iter()) {
             for &[a, b] in &pass.edges {
                 let (a, b) = (a as usize, b as usize);
-                let [pa, pb] = cpu::project_edge(prm, pass.kind, cpu::pass_rest(prm, pass), [v3(q[a]), v3(q[b])], [v3(x[a]), v3(x[b])], [v3(x0[a]), v3(x0[b])], s >= s0, h);
+                let [pa, pb] = cpu::project_edge(prm, (pass.kind, cpu::pass_rest(prm, pass)), [v3(q[a]), v3(q[b])], [v3(x[a]), v3(x[b])], [v3(x0[a]), v3(x0[b])], s >= s0, h);
                 (q[a], q[b]) = ([pa.x, pa.y, pa.z, 1.0], [pb.x, pb.y, pb.z, 1.0]);
             }
         }

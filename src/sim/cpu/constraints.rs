@@ -23,12 +23,13 @@ pub fn pass_rest(prm: &InstanceParams, pass: &cloth::ConstraintPass) -> f32 {
 
 /// Step 2: one edge's XPBD projection (a single iteration, so the multiplier starts at zero), with
 /// stiffness-proportional damping (Macklin et al. 2016, eq. 26) against the motion since the start
-/// of the substep. `rest` is the edge's rest length, m. `q` holds the edge's ends now, `x` at the start of the substep and `x0` at the
-/// start of the motion; `settling` is whether the effector has lifted clear. Returns the new ends.
+/// of the substep. `(kind, rest)`: the edge's kind and rest length, m. `q` holds the edge's ends
+/// now, `x` at the start of the substep and `x0` at the start of the motion; `settling` is whether
+/// the effector has lifted clear. Returns the new ends.
 // Inlined into the substep loop whatever codegen unit it lands in: out of line it took twice the
 // time (perf, 2026-12-18). Inlining changes no result: rustc does not contract floating point.
 #[inline]
-pub fn project_edge(prm: &InstanceParams, kind: u32, rest: f32, q: [Vec3; 2], x: [Vec3; 2], x0: [Vec3; 2], settling: bool, dt: f32) -> [Vec3; 2] {
+pub fn project_edge(prm: &InstanceParams, (kind, rest): (u32, f32), q: [Vec3; 2], x: [Vec3; 2], x0: [Vec3; 2], settling: bool, dt: f32) -> [Vec3; 2] {
     let [pa, pb] = q;
     let d = pa - pb;
     let l = d.length();

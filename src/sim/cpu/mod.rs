@@ -155,7 +155,7 @@ impl CpuBatch {
                 let rest = pass_rest(prm, pass);
                 for &[a, b] in &pass.edges {
                     let (a, b) = (a as usize, b as usize);
-                    let [pa, pb] = project_edge(prm, pass.kind, rest, [v3(q[a]), v3(q[b])], [v3(x[a]), v3(x[b])], [v3(x0[a]), v3(x0[b])], settling, h);
+                    let [pa, pb] = project_edge(prm, (pass.kind, rest), [v3(q[a]), v3(q[b])], [v3(x[a]), v3(x[b])], [v3(x0[a]), v3(x0[b])], settling, h);
                     q[a] = [pa.x, pa.y, pa.z, 1.0];
                     q[b] = [pb.x, pb.y, pb.z, 1.0];
                 }
