@@ -24,6 +24,11 @@ pub const CELL: f32 = SIZE / (GRID_N - 1) as f32;
 /// as it is wide.
 pub const SIDE_RANGE: [f32; 2] = [0.07, 0.125];
 
+/// Edges of one grid cell along x and along y of a flat cloth `size` wide and high, m.
+pub fn cell_of(size: [f32; 2]) -> [f32; 2] {
+    [size[0] / (GRID_N - 1) as f32, size[1] / (GRID_N - 1) as f32]
+}
+
 /// Radius of the spherical end effector, m (3 mm).
 pub const EFFECTOR_RADIUS: f32 = 0.003;
 /// Triangles per cloth (two right triangles per cell).
@@ -267,23 +272,19 @@ impl Material {
 
     /// Edges of one grid cell along x and along y, m.
     pub fn cell(&self) -> [f32; 2] {
-        [self.size[0] / (GRID_N - 1) as f32, self.size[1] / (GRID_N - 1) as f32]
+        cell_of(self.size)
+    }
+
+    /// The longer of the two cell edges, m: what the cell-sized reaches are made of.
+    pub fn longer_cell(&self) -> f32 {
+        let [x, y] = self.cell();
+        x.max(y)
     }
 
     /// Diagonal of one grid cell, m (in a square cell its edge times √2, as it always was).
     pub fn cell_diagonal(&self) -> f32 {
         let [x, y] = self.cell();
         if x == y { x * std::f32::consts::SQRT_2 } else { x.hypot(y) }
-    }
-
-    /// Rest length of a constraint of the given kind (and direction, for stretch and bending), m.
-    pub fn rest_length(&self, kind: u32, along_y: bool) -> f32 {
-        let cell = self.cell()[along_y as usize];
-        match kind {
-            0 => cell,
-            1 => self.cell_diagonal(),
-            _ => 2.0 * cell,
-        }
     }
 
     /// Rest (flat) position of particle (i, j) in the xy plane, m.
@@ -447,20 +448,24 @@ mod tests {
         let mut all = std::collections::HashSet::new();
         let paper = Material::default();
         let wide = Material { size: [0.12, 0.07], ..Material::default() };
+        let sim = crate::sim::SimConfig::default();
+        let params = |m: &Material| crate::sim::scenario::Push::draw(&sim.scenario, m, 1, 0).instance_params_with(&sim, m);
+        let (pp, pw) = (params(&paper), params(&wide));
+        let rest_length = |prm, kind, along_y| crate::sim::cpu::pass_rest(prm, &ConstraintPass { kind, along_y, edges: Vec::new() });
         for pass in &passes {
             let mut seen = std::collections::HashSet::new();
             for &[a, b] in &pass.edges {
                 assert!(seen.insert(a) && seen.insert(b), "particle shared within a pass");
-                for m in [&paper, &wide] {
+                for (m, prm) in [(&paper, &pp), (&wide, &pw)] {
                     let ([ax, ay], [bx, by]) = (m.rest_of(a), m.rest_of(b));
                     let d = (ax - bx).hypot(ay - by);
-                    assert!((d - m.rest_length(pass.kind, pass.along_y)).abs() < 1e-6, "{:?} {d}", m.size);
+                    assert!((d - rest_length(prm, pass.kind, pass.along_y)).abs() < 1e-6, "{:?} {d}", m.size);
                 }
                 assert!(all.insert((a.min(b), a.max(b))), "edge twice");
             }
         }
         // The paper's rest lengths are the values they always had, to the bit.
-        assert_eq!([paper.rest_length(0, true), paper.rest_length(1, false), paper.rest_length(2, false)], [CELL, CELL * std::f32::consts::SQRT_2, 2.0 * CELL]);
+        assert_eq!([rest_length(&pp, 0, true), rest_length(&pp, 1, false), rest_length(&pp, 2, false)], [CELL, CELL * std::f32::consts::SQRT_2, 2.0 * CELL]);
         // 12 constraints per interior particle, each shared by two particles.
         let expected = 2 * 25 * 26 + 2 * 25 * 25 + 2 * 24 * 26;
         assert_eq!(all.len(), expected);

@@ -270,7 +270,7 @@ pub fn grip_particle(m: &cloth::Material, cloth_now: &[[f32; 4]], at: [f32; 2]) 
         return c;
     }
     let nearest = cloth_now.iter().map(d2).fold(f32::MAX, f32::min);
-    let reach = (nearest.sqrt() + m.cell()[0].max(m.cell()[1])).powi(2);
+    let reach = (nearest.sqrt() + m.longer_cell()).powi(2);
     (0..cloth_now.len()).filter(|&p| d2(&cloth_now[p]) <= reach).max_by(|&a, &b| cloth_now[a][2].total_cmp(&cloth_now[b][2])).unwrap_or(0)
 }
 

@@ -113,7 +113,6 @@ impl Look {
     /// `size` the flat cloth's width and height (m), `slot` its atlas tile, `shadow_per_row` the
     /// shadow atlas's tiles a row (0: no shadows).
     pub fn gpu(&self, base: u32, size: [f32; 2], height_tint: f32, slot: u32, shadow_per_row: u32) -> LookGpu {
-        let cell = |side: f32| side / (crate::cloth::GRID_N - 1) as f32;
         let l = glam::Vec3::from(self.light_direction).normalize();
         let k = self.light_intensity;
         let scaled = |c: [f32; 3]| [c[0] * k, c[1] * k, c[2] * k];
@@ -128,7 +127,7 @@ impl Look {
             pattern: [ca, sa, 0.0, 0.0],
             table: [t[0], t[1], t[2], self.table_texture],
             ids: [base, self.pattern as u32, slot, shadow_per_row],
-            cloth_size: [cell(size[0]), cell(size[1]), size[0], size[1]],
+            cloth_size: { let [cx, cy] = crate::cloth::cell_of(size); [cx, cy, size[0], size[1]] },
         }
     }
 }

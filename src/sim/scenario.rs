@@ -236,7 +236,7 @@ impl Push {
         let s = &sim.scenario;
         // A push placed on a fold presses (and hovers) that much higher: 0 on the flat cloth.
         let lift = self.start[2] - press_height(s, m);
-        let longer = m.cell()[0].max(m.cell()[1]);
+        let ([corner_x, corner_y], [cell_x, cell_y], longer) = (m.corner_xy(), m.cell(), m.longer_cell());
         let hash_cell = model::hash_cell(model::layer_reach(longer));
         InstanceParams {
             start_x: self.start[0],
@@ -275,10 +275,10 @@ impl Push {
             grip_y: self.press_rest()[1],
             settle_dt: sim.settle_dt,
             settle_relaxation: sim.settle_relaxation,
-            corner_x: m.corner_xy()[0],
-            corner_y: m.corner_xy()[1],
-            cell_x: m.cell()[0],
-            cell_y: m.cell()[1],
+            corner_x,
+            corner_y,
+            cell_x,
+            cell_y,
             cell_diagonal: m.cell_diagonal(),
             layer_reach: model::layer_reach(longer),
             effector_reach: model::effector_reach(longer),

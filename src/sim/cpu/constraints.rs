@@ -9,8 +9,8 @@ use crate::sim::scenario;
 use glam::Vec3;
 
 
-/// Rest length of the edges of `pass` in cloth `prm`, m (`solve.wgsl::pass_rest`; the
-/// material's `Material::rest_length`).
+/// Rest length of the edges of `pass` in cloth `prm`, m (`solve.wgsl::pass_rest`): a cell edge
+/// along the pass's direction (stretch), its diagonal (shear), or two edges (bending).
 #[inline]
 pub fn pass_rest(prm: &InstanceParams, pass: &cloth::ConstraintPass) -> f32 {
     let cell = if pass.along_y { prm.cell_y } else { prm.cell_x };
