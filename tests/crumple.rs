@@ -135,7 +135,7 @@ fn collect_labels_rollout_states_with_the_supervisor_and_trains_beside_generated
     assert_eq!(firsts.len(), s.per_step[0]);
     for o in firsts {
         let (row, k) = (&set.samples[o["id"].as_u64().unwrap() as usize], o["source_id"].as_u64().unwrap() as usize);
-        let m = chosen[k];
+        let m = chosen[k].motion;
         assert!((row.grab_m[0] - m[0]).abs() < 1e-5 && (row.drop_m[1] - m[3]).abs() < 1e-5, "{row:?} vs {m:?}");
         assert_eq!((row.seed, row.index), (source.samples[k].seed, source.samples[k].index), "the source cloth re-simulates its start");
         // The grab pixel shows the grabbed point (seen at the held material's height).

@@ -527,3 +527,44 @@ fn rectangular_cloths_run_like_the_cpu_reference() {
     }
     assert!(held >= 3, "only {held} of 4 pushed corners ended within 1 cm of the push's end");
 }
+
+/// A lifting grasp (`grip_lift`) raises the gripped material mid-drag and lays it down at the
+/// end, where the same push pressed keeps it on the table; the GPU follows the CPU reference
+/// there, and the paper's press is the same push with a lift of 0.
+#[test]
+fn a_lifting_grasp_raises_the_material_and_lays_it_down_like_the_cpu_reference() {
+    let ctx = ctx();
+    let cfg = SimConfig::default();
+    let (_, pressed) = cfg.reference_batch(7, 0..2);
+    let lift = cloth_gpu::eval::smooth::LIFT_HEIGHT;
+    let lifted: Vec<InstanceParams> = pressed.iter().map(|p| InstanceParams { grip_lift: lift, ..*p }).collect();
+    let top = |x: &[[f32; 4]]| x.iter().map(|q| q[2]).fold(f32::MIN, f32::max);
+    let start: Vec<[f32; 4]> = lifted.iter().flat_map(initial_positions).collect();
+    // Halfway along the drag: raised on both steppers (the material hangs below the grip by up
+    // to its tether reach, a few mm: the push grips a point between particles).
+    let halfway = lifted.iter().map(|p| ((p.t_descend + 0.5 * p.t_push) / cfg.dt) as u32).min().unwrap();
+    let mid = gpu_matching_cpu_from(&ctx, &cfg, &lifted, &start, halfway);
+    let np = PARTICLES as usize;
+    for k in 0..lifted.len() {
+        let z = top(&mid[k * np..(k + 1) * np]);
+        assert!(z > 0.6 * lift && z < lift + 0.005, "cloth {k}: top at {z} m mid-drag");
+    }
+    // Over the whole motion the gripped material (the particle nearest the grip on the flat
+    // cloth) stays pressed to the table, or is lifted; either way it ends laid down.
+    for (params, raised) in [(&pressed, false), (&lifted, true)] {
+        let grip = |prm: &InstanceParams| (0..PARTICLES).min_by(|&a, &b| dist2(prm, a).total_cmp(&dist2(prm, b))).unwrap() as usize;
+        let held: Vec<usize> = params.iter().enumerate().map(|(k, prm)| k * np + grip(prm)).collect();
+        let mut cpu = cpu::CpuBatch::new(params.clone());
+        let mut highest = 0.0f32;
+        cpu.run_to_end_watching(&cfg, cfg.max_substeps(params), &mut |b| highest = held.iter().map(|&g| b.positions[g][2]).fold(highest, f32::max));
+        assert!(cpu.all_done(), "settles");
+        assert_eq!(highest > 0.6 * lift, raised, "gripped material up to {highest} m (lifted: {raised})");
+        assert!(highest < lift + 0.005, "{highest}");
+        assert!(held.iter().all(|&g| cpu.positions[g][2] < 0.004), "laid down");
+    }
+}
+
+fn dist2(prm: &InstanceParams, p: u32) -> f32 {
+    let [x, y] = cpu::rest_xy(prm, p);
+    (x - prm.grip_x).powi(2) + (y - prm.grip_y).powi(2)
+}

@@ -5,7 +5,7 @@
 //! dataset that `train` reads; `train --data A --data B` learns from several such sets at once.
 
 use super::coverage::coverage;
-use super::smooth::{grip_particle, model_policy, replay_identical, smoothed, Policy, Smoother, SUCCESS_COVERAGE};
+use super::smooth::{grip_particle, model_policy, replay_identical, smoothed, Grasp, Policy, Smoother, SUCCESS_COVERAGE};
 use crate::dataset::{encode_png, sha256_hex, write_atomic, DatasetDir, LabelRow, COLUMNS};
 use crate::episode::Stepper;
 use crate::gpu::GpuContext;
@@ -52,6 +52,8 @@ struct StateOrigin {
     source_id: u64,
     step: usize,
     coverage: f32,
+    /// How the labelled motion holds: the supervisor's choice, or a press for `--label first`.
+    grasp: Grasp,
 }
 
 /// Rolls out the model (DAgger) or, without one, the supervisor on the first `count` cloths of
@@ -104,13 +106,13 @@ pub fn collect(ctx: &GpuContext, predictor: Option<&Predictor>, data: &Path, out
                 if cov >= SUCCESS_COVERAGE {
                     continue;
                 }
-                if c[..2] == c[2..] {
+                if c.stays() {
                     left_alone += 1;
                     continue;
                 }
-                let m = &match label {
-                    Label::Chosen => *c,
-                    Label::First => super::supervisor::candidates(material, now.cloth(k))[0],
+                let (m, grasp) = &match label {
+                    Label::Chosen => (c.motion, c.grasp),
+                    Label::First => (super::supervisor::candidates(material, now.cloth(k))[0], Grasp::Press),
                 };
                 let id = rows.len() as u64;
                 let s = &test.samples[k];
@@ -129,7 +131,7 @@ pub fn collect(ctx: &GpuContext, predictor: Option<&Predictor>, data: &Path, out
                 write_atomic(&partial.join(&name), &png)?;
                 files.insert(name, sha256_hex(&png));
                 rows.push(row.to_csv());
-                origins.push(StateOrigin { id, source_id: s.id, step, coverage: cov });
+                origins.push(StateOrigin { id, source_id: s.id, step, coverage: cov, grasp: *grasp });
                 written += 1;
             }
             per_step.push(written);

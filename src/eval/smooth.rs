@@ -24,6 +24,39 @@ pub const SUCCESS_COVERAGE: f32 = 0.95;
 /// gym-cloth's threshold, reported beside it.
 pub const SUCCESS_COVERAGE_GYM_CLOTH: f32 = 0.92;
 
+/// How the effector holds the material it drags.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Grasp {
+    /// Pressed onto whatever lies below and slid along it (the paper's push).
+    Press,
+    /// Gripped and raised [`LIFT_HEIGHT`] over the drag, then laid down at the drop point: a
+    /// flap comes off the layer it lies on instead of dragging it along.
+    Lift,
+}
+
+/// How high a lifting grasp raises the gripped material mid-drag, m.
+pub const LIFT_HEIGHT: f32 = 0.015;
+
+/// A pick-and-place motion: `[grab_x, grab_y, drop_x, drop_y]`, m, and how the grab holds.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Action {
+    pub motion: [f32; 4],
+    pub grasp: Grasp,
+}
+
+impl Action {
+    /// A pressing drag (every policy's but the supervisor's, which also weighs lifting ones).
+    pub fn press(motion: [f32; 4]) -> Self {
+        Self { motion, grasp: Grasp::Press }
+    }
+
+    /// Whether it leaves the cloth alone (grab = drop).
+    pub fn stays(&self) -> bool {
+        self.motion[..2] == self.motion[2..]
+    }
+}
+
 /// Who chooses the motion.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
@@ -35,8 +68,8 @@ pub enum Policy {
     Oracle,
     /// The algorithmic supervisor ([`super::supervisor`]): from the simulator's state, up to
     /// ten candidate drags of visible material to (or past) its place, or of the layer above hidden displaced material
-    /// ([`super::supervisor::candidates`]), each tried in the simulator; the one that covers most,
-    /// or none where none helps.
+    /// ([`super::supervisor::candidates`]), each tried in the simulator pressed and lifted
+    /// ([`Grasp`]); the one that covers most, or none where none helps.
     Supervisor,
     /// Visible material dragged 1 to 5 cm in a random direction (seeded by the cloth's id and
     /// the step).
@@ -111,16 +144,17 @@ impl<'a> Smoother<'a> {
         &self.scenes
     }
 
-    /// Executes one motion per cloth (`[grab_x, grab_y, drop_x, drop_y]`, m) from `state`.
-    fn act(&self, state: &Episode, motions: &[[f32; 4]], progress: &mut dyn FnMut(f64)) -> Result<Episode> {
+    /// Executes one action per cloth from `state`.
+    fn act(&self, state: &Episode, motions: &[Action], progress: &mut dyn FnMut(f64)) -> Result<Episode> {
         let params: Vec<InstanceParams> = motions.iter().enumerate().map(|(k, m)| self.motion_params(k, state.cloth(k), *m)).collect();
         self.run(&params, state, progress)
     }
 
     /// A push from the grab to the drop point. The tether grips the material point of the cloth
-    /// nearest the grab point (the top layer where layers overlap), in its flat-cloth coordinates.
-    /// Cloth `k` keeps its own material.
-    pub fn motion_params(&self, k: usize, cloth_now: &[[f32; 4]], m: [f32; 4]) -> InstanceParams {
+    /// nearest the grab point (the top layer where layers overlap), in its flat-cloth coordinates,
+    /// and a lifting grasp raises it over the drag. Cloth `k` keeps its own material.
+    pub fn motion_params(&self, k: usize, cloth_now: &[[f32; 4]], action: Action) -> InstanceParams {
+        let m = action.motion;
         let s = &self.test.config.sim;
         let material = &self.scenes[k].material;
         let [cx, cy] = material.corner_xy();
@@ -135,19 +169,29 @@ impl<'a> Smoother<'a> {
         let lift = (cloth_now[p][2] - material.thickness).max(0.0);
         prm.press_z += lift;
         prm.hover_z += lift;
+        prm.grip_lift = match action.grasp {
+            Grasp::Press => 0.0,
+            Grasp::Lift => LIFT_HEIGHT,
+        };
         prm
     }
 
-    /// The supervisor's motions: for every cloth, of its candidates ([`super::supervisor::candidates`])
-    /// the one whose outcome, simulated from `state`, covers most; grab = drop (left alone) where
-    /// none raises its coverage. `progress` hears the share of the candidates simulated.
-    fn supervise(&self, state: &Episode, progress: &mut dyn FnMut(f64)) -> Result<Vec<[f32; 4]>> {
+    /// The supervisor's actions: for every cloth, of its candidates ([`super::supervisor::candidates`]),
+    /// each pressed and lifted, the one whose outcome, simulated from `state`, covers most; grab =
+    /// drop (left alone) where none raises its coverage. `progress` hears the share of the
+    /// candidates simulated.
+    fn supervise(&self, state: &Episode, progress: &mut dyn FnMut(f64)) -> Result<Vec<Action>> {
         use super::supervisor::{candidates, stay};
         let n = self.test.samples.len();
         let before: Vec<f32> = (0..n).map(|k| coverage(self.material(k), state.cloth(k))).collect();
         // A cloth already smoothed is not acted on: it needs no candidates.
-        let cands: Vec<Vec<[f32; 4]>> = (0..n).map(|k| if before[k] >= SUCCESS_COVERAGE { Vec::new() } else { candidates(self.material(k), state.cloth(k)) }).collect();
-        let mut best: Vec<(f32, [f32; 4])> = (0..n).map(|k| (before[k], stay(state.cloth(k)))).collect();
+        let cands: Vec<Vec<Action>> = (0..n)
+            .map(|k| {
+                let motions = if before[k] >= SUCCESS_COVERAGE { Vec::new() } else { candidates(self.material(k), state.cloth(k)) };
+                motions.into_iter().flat_map(|motion| [Grasp::Press, Grasp::Lift].map(|grasp| Action { motion, grasp })).collect()
+            })
+            .collect();
+        let mut best: Vec<(f32, Action)> = (0..n).map(|k| (before[k], Action::press(stay(state.cloth(k))))).collect();
         let width = cands.iter().map(Vec::len).max().unwrap_or(0);
         let ids = self.ids();
         for c in 0..width {
@@ -173,10 +217,10 @@ impl<'a> Smoother<'a> {
 
     /// Executes `motions` from `now` ([`Self::act`]); a cloth already smoothed (coverage ≥
     /// [`SUCCESS_COVERAGE`]), or one its policy leaves alone (grab = drop), stays as it was.
-    pub fn step(&self, now: &Episode, motions: &[[f32; 4]], progress: &mut dyn FnMut(f64)) -> Result<Episode> {
+    pub fn step(&self, now: &Episode, motions: &[Action], progress: &mut dyn FnMut(f64)) -> Result<Episode> {
         let mut next = self.act(now, motions, progress)?;
         let np = cloth::PARTICLES as usize;
-        for k in (0..motions.len()).filter(|&k| smoothed(self.material(k), now.cloth(k)) || motions[k][..2] == motions[k][2..]) {
+        for k in (0..motions.len()).filter(|&k| smoothed(self.material(k), now.cloth(k)) || motions[k].stays()) {
             next.positions[k * np..(k + 1) * np].copy_from_slice(now.cloth(k));
             next.states[k] = now.states[k];
             next.images[k] = now.images[k].clone();
@@ -184,10 +228,14 @@ impl<'a> Smoother<'a> {
         Ok(next)
     }
 
-    /// The motion a policy chooses for every cloth of `state`, m; `model` maps images to px.
-    /// `progress` hears the share of any simulating the choice takes (the supervisor's).
-    pub fn motions(&self, policy: Policy, step: usize, state: &Episode, model: &mut ImagePolicy, progress: &mut dyn FnMut(f64)) -> Result<Vec<[f32; 4]>> {
-        Ok(match policy {
+    /// The action a policy chooses for every cloth of `state`; `model` maps images to px. Only
+    /// the supervisor lifts. `progress` hears the share of any simulating the choice takes (the
+    /// supervisor's).
+    pub fn motions(&self, policy: Policy, step: usize, state: &Episode, model: &mut ImagePolicy, progress: &mut dyn FnMut(f64)) -> Result<Vec<Action>> {
+        if policy == Policy::Supervisor {
+            return self.supervise(state, progress);
+        }
+        let motions: Vec<[f32; 4]> = match policy {
             Policy::Model => model(&state.images)?
                 .into_iter()
                 .zip(&self.test.samples)
@@ -214,10 +262,10 @@ impl<'a> Smoother<'a> {
                     [q.x, q.y, push.anchor[0], push.anchor[1]]
                 })
                 .collect(),
-            Policy::Supervisor => self.supervise(state, progress)?,
             Policy::Random => (0..self.test.samples.len()).map(|k| super::supervisor::random_action(state.cloth(k), self.test.samples[k].id, step as u64)).collect(),
-            Policy::Nothing => Vec::new(),
-        })
+            Policy::Supervisor | Policy::Nothing => Vec::new(),
+        };
+        Ok(motions.into_iter().map(Action::press).collect())
     }
 }
 

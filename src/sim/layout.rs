@@ -120,7 +120,12 @@ gpu_struct! {
         /// f32): layer candidates lie closer than one cell sideways.
         pub hash_cell: f32,
         pub layer_list_reach_sq: f32,
-        pub _pad1: f32,
+        /// How high the grip raises the gripped material mid-drag (a lifting grasp), m: it rises
+        /// over the first [`model::LIFT_RAMP`] of the drag and is laid down over the last; 0 for
+        /// a press (the paper's), whose material slides along at the press height.
+        ///
+        /// [`model::LIFT_RAMP`]: super::model::LIFT_RAMP
+        pub grip_lift: f32,
         pub _pad2: f32,
         pub _pad3: f32,
     }

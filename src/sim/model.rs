@@ -62,9 +62,13 @@ pub const RELAX_OMEGA: f32 = 1.8;
 /// contact at all crossed layers in 69 of 400 where one push crossed 20; docs/experiments.md).
 pub const SETTLE_SLACK: f32 = 0.999;
 
+/// Share of a lifting drag over which the grip rises to its height (`InstanceParams::grip_lift`),
+/// and at the end over which it lays the material down again.
+pub const LIFT_RAMP: f32 = 0.25;
+
 /// The solver constants above as WGSL source.
 pub fn wgsl_constants() -> String {
     format!(
-        "const FINITE_LIMIT: f32 = {FINITE_LIMIT:e};\nconst TETHER_SLACK: f32 = {TETHER_SLACK:e};\nconst SELF_EXCLUDE: i32 = {SELF_EXCLUDE};\nconst DAMPING_MIN: f32 = {DAMPING_MIN:e};\nconst RELAX_OMEGA: f32 = {RELAX_OMEGA:e};\nconst SETTLE_SLACK: f32 = {SETTLE_SLACK:e};\n"
+        "const FINITE_LIMIT: f32 = {FINITE_LIMIT:e};\nconst TETHER_SLACK: f32 = {TETHER_SLACK:e};\nconst SELF_EXCLUDE: i32 = {SELF_EXCLUDE};\nconst DAMPING_MIN: f32 = {DAMPING_MIN:e};\nconst RELAX_OMEGA: f32 = {RELAX_OMEGA:e};\nconst SETTLE_SLACK: f32 = {SETTLE_SLACK:e};\nconst LIFT_RAMP: f32 = {LIFT_RAMP:e};\n"
     )
 }

@@ -285,7 +285,7 @@ impl Push {
             grip_zone: model::grip_zone(longer),
             hash_cell,
             layer_list_reach_sq: hash_cell * hash_cell,
-            _pad1: 0.0,
+            grip_lift: 0.0,
             _pad2: 0.0,
             _pad3: 0.0,
         }

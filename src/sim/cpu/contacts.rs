@@ -97,7 +97,8 @@ pub fn tether(prm: &InstanceParams, p: u32, q: Vec3, t: f32) -> Vec3 {
         return Vec3::ZERO;
     }
     let (c, _) = effector_at(prm, t);
-    let anchor = Vec3::new(c.x, c.y, prm.thickness);
+    // Raised with the grip (c.z is press_z exactly while a press drags).
+    let anchor = Vec3::new(c.x, c.y, prm.thickness + (c.z - prm.press_z));
     let [rx, ry] = super::rest_xy(prm, p);
     let reach = Vec2::new(rx - prm.grip_x, ry - prm.grip_y).length() + TETHER_SLACK;
     let d = q - anchor;

@@ -54,6 +54,13 @@ pub fn predict(x: Vec3, v: Vec3, prm: &InstanceParams, dt: f32) -> Vec3 {
     x + vd * dt
 }
 
+/// Share of `grip_lift` the grip is raised to at share `s` of the drag: up over the first
+/// [`LIFT_RAMP`](crate::sim::model::LIFT_RAMP), down over the last.
+#[inline]
+pub fn lift_share(s: f32) -> f32 {
+    (s.min(1.0 - s) / crate::sim::model::LIFT_RAMP).min(1.0)
+}
+
 /// Effector centre at time `t` (s) and whether it is still in play.
 #[inline]
 pub fn effector_at(prm: &InstanceParams, t: f32) -> (Vec3, bool) {
@@ -68,7 +75,7 @@ pub fn effector_at(prm: &InstanceParams, t: f32) -> (Vec3, bool) {
         (start.extend(prm.hover_z + (prm.press_z - prm.hover_z) * s), true)
     } else if t <= t2 {
         let s = (t - t1) / prm.t_push;
-        ((start + (end - start) * s).extend(prm.press_z), true)
+        ((start + (end - start) * s).extend(prm.press_z + prm.grip_lift * lift_share(s)), true)
     } else if t <= t2d {
         (end.extend(prm.press_z), true)
     } else if t <= t3 {

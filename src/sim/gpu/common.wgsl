@@ -66,6 +66,11 @@ fn step_dt(prm: InstanceParams, s0: u32, step: u32, dt: f32) -> f32 {
     return select(dt, prm.settle_dt, step >= s0);
 }
 
+// Share of grip_lift the grip is raised to at share s of the drag (cpu::lift_share).
+fn lift_share(s: f32) -> f32 {
+    return min(min(s, 1.0 - s) / LIFT_RAMP, 1.0);
+}
+
 // Effector centre at time t in xyz, w = 1 while it is in play.
 fn effector_at(prm: InstanceParams, t: f32) -> vec4<f32> {
     let start = vec2<f32>(prm.start_x, prm.start_y);
@@ -79,7 +84,7 @@ fn effector_at(prm: InstanceParams, t: f32) -> vec4<f32> {
         return vec4<f32>(start, prm.hover_z + (prm.press_z - prm.hover_z) * s, 1.0);
     } else if t <= t2 {
         let s = (t - t1) / prm.t_push;
-        return vec4<f32>(start + (end - start) * s, prm.press_z, 1.0);
+        return vec4<f32>(start + (end - start) * s, prm.press_z + prm.grip_lift * lift_share(s), 1.0);
     } else if t <= t2d {
         return vec4<f32>(end, prm.press_z, 1.0);
     } else if t <= t3 {

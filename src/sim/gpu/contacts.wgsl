@@ -25,7 +25,7 @@ fn collide(@builtin(global_invocation_id) gid: vec3<u32>) {
     var dx = vec3<f32>(0.0);
 
     // 4. Tether to the effector's grip while it pushes.
-    dx += tether(prm, p, qi + dx, m.t_next, c1.xy);
+    dx += tether(prm, p, qi + dx, m.t_next, c1);
 
     // 5. Layers: the separation layers.wgsl gathered along this particle's normal (zero where
     // it did not gather: flat or single-layer neighbourhoods, substeps without a layer pass).
@@ -191,12 +191,13 @@ fn finish(prm: InstanceParams, g: u32, p: u32, xi: vec3<f32>, pn_in: vec3<f32>, 
 }
 
 // `c` is the effector's centre at time t (cpu::tether).
-fn tether(prm: InstanceParams, p: u32, q: vec3<f32>, t: f32, c: vec2<f32>) -> vec3<f32> {
+fn tether(prm: InstanceParams, p: u32, q: vec3<f32>, t: f32, c: vec3<f32>) -> vec3<f32> {
     let t1 = prm.t_descend;
     if t <= t1 || t > t1 + prm.t_push + prm.t_dwell {
         return vec3<f32>(0.0);
     }
-    let anchor = vec3<f32>(c.x, c.y, prm.thickness);
+    // Raised with the grip (c.z is press_z exactly while a press drags).
+    let anchor = vec3<f32>(c.x, c.y, prm.thickness + (c.z - prm.press_z));
     let rest = rest_xy(prm, p);
     let reach = length(vec2<f32>(rest.x - prm.grip_x, rest.y - prm.grip_y)) + TETHER_SLACK;
     let d = q - anchor;
