@@ -131,11 +131,13 @@ fn collect_labels_rollout_states_with_the_supervisor_and_trains_beside_generated
     let chosen = smoother.motions(Policy::Supervisor, 0, &start, &mut |_: &[Vec<u8>]| -> cloth_gpu::Result<Vec<[f32; 4]>> { unreachable!("the supervisor reads no images") }, &mut |_| {}).unwrap();
     let manifest: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
     let origins = manifest["collected"]["states"].as_array().unwrap();
+    assert!(origins.iter().all(|o| eval::smooth::SUPERVISOR_LIFTS.iter().any(|&l| o["lift_m"].as_f64().map(|v| v as f32) == Some(l))), "each state names its motion's lift");
     let firsts: Vec<_> = origins.iter().filter(|o| o["step"] == 0).collect();
     assert_eq!(firsts.len(), s.per_step[0]);
     for o in firsts {
         let (row, k) = (&set.samples[o["id"].as_u64().unwrap() as usize], o["source_id"].as_u64().unwrap() as usize);
         let m = chosen[k].motion;
+        assert_eq!(o["lift_m"].as_f64().map(|v| v as f32), Some(chosen[k].lift_m));
         assert!((row.grab_m[0] - m[0]).abs() < 1e-5 && (row.drop_m[1] - m[3]).abs() < 1e-5, "{row:?} vs {m:?}");
         assert_eq!((row.seed, row.index), (source.samples[k].seed, source.samples[k].index), "the source cloth re-simulates its start");
         // The grab pixel shows the grabbed point (seen at the held material's height).
@@ -162,6 +164,7 @@ fn collect_labels_rollout_states_with_the_supervisor_and_trains_beside_generated
     for o in m["collected"]["states"].as_array().unwrap().iter().filter(|o| o["step"] == 0) {
         let (row, k) = (&first.samples[o["id"].as_u64().unwrap() as usize], o["source_id"].as_u64().unwrap() as usize);
         let c = eval::supervisor::candidates(&first.config.sim.material, start.cloth(k))[0];
+        assert_eq!(o["lift_m"].as_f64(), Some(0.0), "the first candidate is labelled as a press");
         assert!((row.grab_m[0] - c[0]).abs() < 1e-5 && (row.drop_m[1] - c[3]).abs() < 1e-5, "{row:?} vs {c:?}");
     }
     assert!(again(&out, true).is_ok(), "--force replaces an earlier collect run");

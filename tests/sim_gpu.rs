@@ -536,7 +536,7 @@ fn a_lifting_grasp_raises_the_material_and_lays_it_down_like_the_cpu_reference()
     let ctx = ctx();
     let cfg = SimConfig::default();
     let (_, pressed) = cfg.reference_batch(7, 0..2);
-    let lift = cloth_gpu::eval::smooth::LIFT_HEIGHT;
+    let lift = 0.015;
     let lifted: Vec<InstanceParams> = pressed.iter().map(|p| InstanceParams { grip_lift: lift, ..*p }).collect();
     let top = |x: &[[f32; 4]]| x.iter().map(|q| q[2]).fold(f32::MIN, f32::max);
     let start: Vec<[f32; 4]> = lifted.iter().flat_map(initial_positions).collect();

@@ -5,7 +5,7 @@
 //! dataset that `train` reads; `train --data A --data B` learns from several such sets at once.
 
 use super::coverage::coverage;
-use super::smooth::{grip_particle, model_policy, replay_identical, smoothed, Grasp, Policy, Smoother, SUCCESS_COVERAGE};
+use super::smooth::{grip_particle, model_policy, replay_identical, smoothed, Policy, Smoother, SUCCESS_COVERAGE};
 use crate::dataset::{encode_png, sha256_hex, write_atomic, DatasetDir, LabelRow, COLUMNS};
 use crate::episode::Stepper;
 use crate::gpu::GpuContext;
@@ -52,8 +52,9 @@ struct StateOrigin {
     source_id: u64,
     step: usize,
     coverage: f32,
-    /// How the labelled motion holds: the supervisor's choice, or a press for `--label first`.
-    grasp: Grasp,
+    /// How high the labelled motion lifts, m (`Action::lift_m`): the supervisor's choice, or 0
+    /// (a press) for `--label first`.
+    lift_m: f32,
 }
 
 /// Rolls out the model (DAgger) or, without one, the supervisor on the first `count` cloths of
@@ -110,9 +111,9 @@ pub fn collect(ctx: &GpuContext, predictor: Option<&Predictor>, data: &Path, out
                     left_alone += 1;
                     continue;
                 }
-                let (m, grasp) = &match label {
-                    Label::Chosen => (c.motion, c.grasp),
-                    Label::First => (super::supervisor::candidates(material, now.cloth(k))[0], Grasp::Press),
+                let (m, lift_m) = &match label {
+                    Label::Chosen => (c.motion, c.lift_m),
+                    Label::First => (super::supervisor::candidates(material, now.cloth(k))[0], 0.0),
                 };
                 let id = rows.len() as u64;
                 let s = &test.samples[k];
@@ -131,7 +132,7 @@ pub fn collect(ctx: &GpuContext, predictor: Option<&Predictor>, data: &Path, out
                 write_atomic(&partial.join(&name), &png)?;
                 files.insert(name, sha256_hex(&png));
                 rows.push(row.to_csv());
-                origins.push(StateOrigin { id, source_id: s.id, step, coverage: cov, grasp: *grasp });
+                origins.push(StateOrigin { id, source_id: s.id, step, coverage: cov, lift_m: *lift_m });
                 written += 1;
             }
             per_step.push(written);

@@ -24,31 +24,24 @@ pub const SUCCESS_COVERAGE: f32 = 0.95;
 /// gym-cloth's threshold, reported beside it.
 pub const SUCCESS_COVERAGE_GYM_CLOTH: f32 = 0.92;
 
-/// How the effector holds the material it drags.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Grasp {
-    /// Pressed onto whatever lies below and slid along it (the paper's push).
-    Press,
-    /// Gripped and raised [`LIFT_HEIGHT`] over the drag, then laid down at the drop point: a
-    /// flap comes off the layer it lies on instead of dragging it along.
-    Lift,
-}
-
-/// How high a lifting grasp raises the gripped material mid-drag, m.
-pub const LIFT_HEIGHT: f32 = 0.015;
-
-/// A pick-and-place motion: `[grab_x, grab_y, drop_x, drop_y]`, m, and how the grab holds.
+/// A pick-and-place action: the motion `[grab_x, grab_y, drop_x, drop_y]`, m, and how high the
+/// grasp lifts the material it holds mid-drag, m (`InstanceParams::grip_lift`). A lift of 0 is a
+/// press (the paper's push): the material slides over whatever lies below it. A lifting grasp
+/// takes a flap off the layer it lies on instead of dragging that layer along, and lays it down
+/// at the drop point.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Action {
     pub motion: [f32; 4],
-    pub grasp: Grasp,
+    pub lift_m: f32,
 }
+
+/// The lifts the supervisor tries every candidate motion with, m: a press and lifting grasps.
+pub const SUPERVISOR_LIFTS: [f32; 3] = [0.0, 0.015, 0.025];
 
 impl Action {
     /// A pressing drag (every policy's but the supervisor's, which also weighs lifting ones).
     pub fn press(motion: [f32; 4]) -> Self {
-        Self { motion, grasp: Grasp::Press }
+        Self { motion, lift_m: 0.0 }
     }
 
     /// Whether it leaves the cloth alone (grab = drop).
@@ -69,7 +62,7 @@ pub enum Policy {
     /// The algorithmic supervisor ([`super::supervisor`]): from the simulator's state, up to
     /// ten candidate drags of visible material to (or past) its place, or of the layer above hidden displaced material
     /// ([`super::supervisor::candidates`]), each tried in the simulator pressed and lifted
-    /// ([`Grasp`]); the one that covers most, or none where none helps.
+    /// ([`SUPERVISOR_LIFTS`]); the one that covers most, or none where none helps.
     Supervisor,
     /// Visible material dragged 1 to 5 cm in a random direction (seeded by the cloth's id and
     /// the step).
@@ -169,10 +162,7 @@ impl<'a> Smoother<'a> {
         let lift = (cloth_now[p][2] - material.thickness).max(0.0);
         prm.press_z += lift;
         prm.hover_z += lift;
-        prm.grip_lift = match action.grasp {
-            Grasp::Press => 0.0,
-            Grasp::Lift => LIFT_HEIGHT,
-        };
+        prm.grip_lift = action.lift_m;
         prm
     }
 
@@ -188,7 +178,7 @@ impl<'a> Smoother<'a> {
         let cands: Vec<Vec<Action>> = (0..n)
             .map(|k| {
                 let motions = if before[k] >= SUCCESS_COVERAGE { Vec::new() } else { candidates(self.material(k), state.cloth(k)) };
-                motions.into_iter().flat_map(|motion| [Grasp::Press, Grasp::Lift].map(|grasp| Action { motion, grasp })).collect()
+                motions.into_iter().flat_map(|motion| SUPERVISOR_LIFTS.map(|lift_m| Action { motion, lift_m })).collect()
             })
             .collect();
         let mut best: Vec<(f32, Action)> = (0..n).map(|k| (before[k], Action::press(stay(state.cloth(k))))).collect();
