@@ -66,6 +66,13 @@ impl Config {
             map.insert("settle_dt".into(), dt);
         }
         map.entry("relax_iterations").or_insert(serde_json::json!(0));
+        // Recorded when every push ran at `dt` with `iterations` sweeps.
+        for (key, like) in [("later_push_dt", "dt"), ("later_push_iterations", "iterations")] {
+            if !map.contains_key(key) {
+                let v = map.get(like).cloned().unwrap_or_else(|| serde_json::to_value(crate::sim::SimConfig::default()).expect("serialises")[like].clone());
+                map.insert(key.into(), v);
+            }
+        }
         // Recorded when the layers were pushed apart alike throughout.
         if !map.contains_key("settle_relaxation") {
             let r = map.get("relaxation").cloned().unwrap_or_else(|| serde_json::json!(crate::sim::SimConfig::default().relaxation));
@@ -127,23 +134,27 @@ mod tests {
         assert_eq!(Config::from_json(&serde_json::to_value(&cfg).unwrap()).unwrap(), cfg);
     }
 
-    /// A manifest written before `settle_dt`, `relax_iterations`, `layer_grid_interval` and
-    /// `settle_relaxation` existed loads with the solver settings of its time: one substep length,
-    /// no relaxation, the grid rebuilt on every layer pass, one layer relaxation throughout. (Not the same bits as then: the hash cells and the effector
+    /// A manifest written before `settle_dt`, `relax_iterations`, `layer_grid_interval`,
+    /// `settle_relaxation` and the later pushes' keys existed loads with the solver settings of its time: one substep length,
+    /// no relaxation, the grid rebuilt on every layer pass, one layer relaxation throughout, every push alike. (Not the same bits as then: the hash cells and the effector
     /// contact have changed since.) Recorded values are kept.
     #[test]
     fn configs_recorded_before_the_newer_keys_load_with_the_settings_of_their_time() {
         let cfg = Config::default();
         assert!(cfg.sim.settle_dt != cfg.sim.dt && cfg.sim.relax_iterations != 0 && cfg.sim.layer_grid_interval != 1 && cfg.sim.settle_relaxation != cfg.sim.relaxation);
+        assert!(cfg.sim.later_push_dt != cfg.sim.dt && cfg.sim.later_push_iterations != cfg.sim.iterations);
         let mut old = serde_json::to_value(&cfg).unwrap();
         let map = old.as_object_mut().unwrap();
         map.remove("settle_dt");
         map.remove("relax_iterations");
         map.remove("layer_grid_interval");
         map.remove("settle_relaxation");
+        map.remove("later_push_dt");
+        map.remove("later_push_iterations");
         let back = Config::from_json(&old).unwrap();
         assert_eq!((back.sim.settle_dt, back.sim.relax_iterations, back.sim.layer_grid_interval), (cfg.sim.dt, 0, 1));
         assert_eq!(back.sim.settle_relaxation, cfg.sim.relaxation);
+        assert_eq!((back.sim.later_push_dt, back.sim.later_push_iterations), (cfg.sim.dt, cfg.sim.iterations), "every push ran alike");
     }
 
     #[test]

@@ -72,6 +72,32 @@ fn crumpled_datasets_keep_every_push_and_match_on_both_steppers() {
     }
 }
 
+/// Pushes after the first run at `later_push_dt` with `later_push_iterations` sweeps: the same
+/// pushes at the first's settings take fewer substeps and leave other cloths.
+#[test]
+fn later_pushes_run_at_their_own_substeps() {
+    let ctx = ctx();
+    let (fine, alike) = (tmp("later-fine"), tmp("later-alike"));
+    let mut same = spec(2, 3, Stepper::Cpu);
+    same.config.sim.later_push_dt = same.config.sim.dt;
+    same.config.sim.later_push_iterations = same.config.sim.iterations;
+    let d = &spec(2, 3, Stepper::Cpu).config.sim;
+    assert!(d.later_push_dt < d.dt && d.later_push_iterations > d.iterations, "the defaults refine the later pushes");
+    dataset::generate(&ctx, &spec(2, 3, Stepper::Cpu), &fine, &mut |_| {}).unwrap();
+    dataset::generate(&ctx, &same, &alike, &mut |_| {}).unwrap();
+    let ((header, a), (_, b)) = (rows(&fine), rows(&alike));
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(x[col("push_sequence")], y[col("push_sequence")], "the same pushes");
+        let steps = |r: &Vec<String>| r[col("substeps")].parse::<u32>().unwrap();
+        assert!(steps(x) > steps(y), "finer later pushes take more substeps: {} vs {}", steps(x), steps(y));
+    }
+    assert!(images(&fine) != images(&alike));
+    for d in [fine, alike] {
+        std::fs::remove_dir_all(d).unwrap();
+    }
+}
+
 /// `smooth` re-simulates a two-push dataset to its images, and every report holds together:
 /// the oracle (undoing the pushes in reverse) smooths, random actions and doing nothing are
 /// reported beside it, and steps to success count from the curve.

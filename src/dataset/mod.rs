@@ -31,8 +31,9 @@ use std::path::Path;
 /// 4: the cloth's shadow on a composited table (random scenes' images; the paper preset's bytes,
 /// flat or smooth, are unchanged). 5: cloths of their own width and height (random scenes draw
 /// them; labels.csv gains `cloth_width_m` and `cloth_height_m`; the paper preset's bytes and
-/// earlier columns are unchanged).
-pub const DATA_REVISION: u32 = 5;
+/// earlier columns are unchanged). 6: pushes after a cloth's first run at finer substeps with two
+/// sweeps (`later_push_dt`, `later_push_iterations`; one-push samples are unchanged).
+pub const DATA_REVISION: u32 = 6;
 
 /// SHA-256 of a byte string, hex.
 pub fn sha256_hex(bytes: &[u8]) -> String {

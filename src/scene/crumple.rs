@@ -29,6 +29,8 @@ pub struct Crumpled {
 /// behind, 0..=1, what is running)` hears as it goes.
 pub fn crumple(stage: &Stage, cfg: &Config, scenes: &[Scene], ids: &[u64], render: bool, limits: &HealthLimits, progress: &mut dyn FnMut(f64, String)) -> Result<Crumpled> {
     let sim = &cfg.sim;
+    // Pushes after the first press on folds: finer substeps (`SimConfig::later_push_dt`).
+    let later = sim.for_later_pushes();
     let n = scenes.len();
     let pushes = 1 + scenes.first().map_or(0, |s| s.later.len());
     if scenes.iter().any(|s| s.later.len() + 1 != pushes) {
@@ -47,7 +49,7 @@ pub fn crumple(stage: &Stage, cfg: &Config, scenes: &[Scene], ids: &[u64], rende
             progress(share, what)
         };
         let start = state.as_ref().map(|e| e.positions.as_slice());
-        let mut episode = stage.run(sim, &params, start, ids, Some(&looks), None, render && last, &mut report)?;
+        let mut episode = stage.run(if j == 0 { sim } else { &later }, &params, start, ids, Some(&looks), None, render && last, &mut report)?;
         if let Some(earlier) = &state {
             // Wall time and substeps count every push.
             episode.simulate_s += earlier.simulate_s;
@@ -67,7 +69,7 @@ pub fn crumple(stage: &Stage, cfg: &Config, scenes: &[Scene], ids: &[u64], rende
             // Place every cloth's next push where its material now lies.
             for (k, scene) in scenes.iter().enumerate() {
                 let next = scene.later[j].placed_on(&sim.scenario, &scene.material, episode.cloth(k));
-                params[k] = next.instance_params_with(sim, &scene.material);
+                params[k] = next.instance_params_with(&later, &scene.material);
                 placed[k].push(next);
             }
         }

@@ -29,6 +29,11 @@ pub struct SimConfig {
     pub settle_dt: f32,
     /// Gauss–Seidel sweeps over the constraint passes per substep.
     pub iterations: u32,
+    /// `dt` and `iterations` for every push after a cloth's first (`pushes` > 1), s and sweeps:
+    /// those press on folds, and at 1 ms and one sweep the second push crossed layers in 72 of
+    /// 400 cloths that the first left uncrossed; at 0.5 ms and two, in 33 (docs/experiments.md).
+    pub later_push_dt: f32,
+    pub later_push_iterations: u32,
     /// Relaxation of the layer-separation gather (several particles of another layer may push one
     /// particle at once); stable below ~0.5.
     pub relaxation: f32,
@@ -69,6 +74,8 @@ impl Default for SimConfig {
             dt: 0.001,
             settle_dt: 0.002,
             iterations: 1,
+            later_push_dt: 0.0005,
+            later_push_iterations: 2,
             relaxation: 0.35,
             settle_relaxation: 0.1,
             check_interval: 8,
@@ -98,8 +105,11 @@ impl SimConfig {
         if !(self.settle_relaxation.is_finite() && self.settle_relaxation > 0.0 && self.settle_relaxation <= 1.0) {
             return bad("settle_relaxation must be within (0, 1]");
         }
-        if self.iterations == 0 || self.iterations > 32 {
-            return bad("iterations must be within 1..32");
+        if self.iterations == 0 || self.iterations > 32 || self.later_push_iterations == 0 || self.later_push_iterations > 32 {
+            return bad("iterations and later_push_iterations must be within 1..32");
+        }
+        if !(self.later_push_dt.is_finite() && self.later_push_dt >= 1e-5 && self.later_push_dt <= self.settle_dt) {
+            return bad("later_push_dt must be within 0.01 ms..settle_dt");
         }
         if self.check_interval == 0 || self.check_interval > 1000 {
             return bad("check_interval must be within 1..1000 substeps");
@@ -123,6 +133,12 @@ impl SimConfig {
         }
         self.material.validate()?;
         self.scenario.validate()
+    }
+
+    /// These settings for a push after a cloth's first: its substeps `later_push_dt` long, with
+    /// `later_push_iterations` sweeps.
+    pub fn for_later_pushes(&self) -> SimConfig {
+        SimConfig { dt: self.later_push_dt, iterations: self.later_push_iterations, ..self.clone() }
     }
 
     /// The seeded reference pushes `indices` of batch `seed`, packed for the GPU.
