@@ -60,7 +60,7 @@ pub enum Policy {
     /// reverse; then the first push's anchor dragged to its place in the flat cloth.
     Oracle,
     /// The algorithmic supervisor ([`super::supervisor`]): from the simulator's state, up to
-    /// ten candidate drags of visible material to (or past) its place, or of the layer above hidden displaced material
+    /// fourteen candidate drags of visible material to (or past) its place, or of the layer above hidden displaced material
     /// ([`super::supervisor::candidates`]), each tried in the simulator pressed and lifted
     /// ([`SUPERVISOR_LIFTS`]); the one that covers most, or none where none helps.
     Supervisor,

@@ -80,7 +80,8 @@ pub fn stay(cloth_now: &[[f32; 4]]) -> [f32; 4] {
 /// The motions the supervisor weighs for one cloth, best guess first: the visible particle
 /// farthest from its place dragged there, and [`OVERSHOOT`] past it (cloth springs back); the
 /// farthest visible boundary particle and the farthest visible one a few cells from the first,
-/// each dragged to its place; each visible corner dragged to its place; where displaced material
+/// each dragged to its place; each visible corner dragged to its place, and [`STRETCH`] past it
+/// outwards; where displaced material
 /// is hidden, the layer above the farthest of it dragged the way that material must go
 /// ([`UNROLL`]). Only particles more than [`SETTLED_ENOUGH`] from their place (none for a cloth
 /// that lies flat). `m` is the cloth's material (its size).
@@ -103,12 +104,19 @@ pub fn candidates(m: &Material, cloth_now: &[[f32; 4]]) -> Vec<[f32; 4]> {
             i == 0 || j == 0 || i == n - 1 || j == n - 1
         };
         let apart = |p: usize| (at(p) - at(far)).length() > APART;
-        let corners = (0..4u8).filter_map(|k| crate::sim::scenario::PushOrigin::Corner(k).corner_particle()).map(|p| p as usize).filter(|&c| top[c] && r[c] > SETTLED_ENOUGH);
+        let corners: Vec<usize> = (0..4u8).filter_map(|k| crate::sim::scenario::PushOrigin::Corner(k).corner_particle()).map(|p| p as usize).filter(|&c| top[c]).collect();
         out.extend([drag(far, 1.0), drag(far, OVERSHOOT)]);
-        for p in farthest(&boundary).into_iter().chain(farthest(&apart)).chain(corners) {
+        for p in farthest(&boundary).into_iter().chain(farthest(&apart)).chain(corners.iter().copied().filter(|&c| r[c] > SETTLED_ENOUGH)) {
             if !out.contains(&drag(p, 1.0)) {
                 out.push(drag(p, 1.0));
             }
+        }
+        // Each visible corner pulled [`STRETCH`] past its place, away from the cloth's centre:
+        // a cloth nearly in place but compressed lies flatter stretched out.
+        let centre = place.iter().sum::<Vec2>() / place.len() as f32;
+        for c in corners {
+            let to = place[c] + (place[c] - centre).normalize_or_zero() * STRETCH;
+            out.push([at(c).x, at(c).y, to.x, to.y]);
         }
     }
     // A tuck: the material farthest from its place lies under another layer. Dragging the layer
@@ -127,6 +135,9 @@ pub fn candidates(m: &Material, cloth_now: &[[f32; 4]]) -> Vec<[f32; 4]> {
 
 /// How far the layer above a tuck is dragged, as shares of the hidden material's way to its place.
 const UNROLL: [f32; 2] = [0.5, 1.0];
+
+/// How far past its place a corner is pulled outward to stretch the cloth flat, m.
+const STRETCH: f32 = 0.004;
 
 /// How far past its place the overshooting candidate drags, as a share of the way there.
 const OVERSHOOT: f32 = 1.25;
@@ -224,6 +235,21 @@ mod tests {
         for (a, share) in unroll.iter().zip(UNROLL) {
             assert!((a[1] - rest_xy(0, 6)[1]).abs() < 1e-6, "grabs the row above the tuck's edge: {a:?}");
             assert!((a[2] - a[0]).abs() < 2e-4 && ((a[1] - a[3]) - share * 6.0 * cloth::CELL).abs() < 2e-4, "drags {share} of the way out: {a:?}");
+        }
+    }
+
+    /// A cloth shrunk in place (5 % about its centre, as compression leaves it): among the
+    /// candidates, each corner pulled outwards to [`STRETCH`] past its place.
+    #[test]
+    fn a_compressed_cloth_is_stretched_out_by_its_corners() {
+        let x = flat(|r| r * 0.95);
+        let c = candidates(&Material::default(), &x);
+        let n = GRID_N - 1;
+        for (i, j) in [(0, 0), (n, 0), (0, n), (n, n)] {
+            let q = x[cloth::particle_index(i, j) as usize];
+            let (at, place) = (Vec2::new(q[0], q[1]), Vec2::from(rest_xy(i, j)));
+            let to = place + place.normalize() * STRETCH;
+            assert!(c.iter().any(|m| Vec2::new(m[0], m[1]) == at && (Vec2::new(m[2], m[3]) - to).length() < 1e-4), "corner ({i}, {j}) to {to}: {c:?}");
         }
     }
 
