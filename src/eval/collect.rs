@@ -37,8 +37,9 @@ pub struct CollectSummary {
     /// Labelled states written (per step, index 0: the crumpled cloths).
     pub states: usize,
     pub per_step: Vec<usize>,
-    /// States below success coverage where no candidate helped: not written (a cloth left alone
-    /// stays as it is, so it counts again at every later step).
+    /// States below success coverage where no candidate helped (or, for a model's rollout labelled
+    /// `first`, the supervisor has no candidate): not written (a cloth left alone stays as it
+    /// is, so it counts again at every later step).
     pub left_alone: usize,
     /// Cloths at coverage ≥ 0.95 after the last step.
     pub smoothed: usize,
@@ -99,21 +100,30 @@ pub fn collect(ctx: &GpuContext, predictor: Option<&Predictor>, data: &Path, out
         for step in 0..steps {
             let done = 1 + 2 * step as u64;
             let what = format!("step {}/{steps}: the supervisor weighs its candidates", step + 1);
-            let chosen = smoother.motions(Policy::Supervisor, step, &now, &mut model, &mut |f| report(done, f, &what, progress))?;
+            // The supervisor's choice is simulated only where it is needed: to label the states
+            // (`--label chosen`) or to act (its own rollout). A model's rollout labelled with the
+            // first candidate needs no simulating beyond the model's own motions.
+            let chosen = if label == Label::Chosen || rolled_by == Policy::Supervisor {
+                Some(smoother.motions(Policy::Supervisor, step, &now, &mut model, &mut |f| report(done, f, &what, progress))?)
+            } else {
+                None
+            };
             let mut written = 0;
-            for (k, c) in chosen.iter().enumerate() {
+            for k in 0..test.samples.len() {
                 let material = smoother.material(k);
                 let cov = coverage(material, now.cloth(k));
                 if cov >= SUCCESS_COVERAGE {
                     continue;
                 }
-                if c.stays() {
+                let first = || super::supervisor::candidates(material, now.cloth(k)).first().map(|m| (*m, 0.0));
+                let labelled = match (&chosen, label) {
+                    (Some(c), _) if c[k].stays() => None,
+                    (Some(c), Label::Chosen) => Some((c[k].motion, c[k].lift_m)),
+                    _ => first(),
+                };
+                let Some((m, lift_m)) = &labelled else {
                     left_alone += 1;
                     continue;
-                }
-                let (m, lift_m) = &match label {
-                    Label::Chosen => (c.motion, c.lift_m),
-                    Label::First => (super::supervisor::candidates(material, now.cloth(k))[0], 0.0),
                 };
                 let id = rows.len() as u64;
                 let s = &test.samples[k];
@@ -137,7 +147,10 @@ pub fn collect(ctx: &GpuContext, predictor: Option<&Predictor>, data: &Path, out
             }
             per_step.push(written);
             let act = format!("step {}/{steps}: {rolled_by:?} acts", step + 1);
-            let motions = if rolled_by == Policy::Supervisor { chosen } else { smoother.motions(rolled_by, step, &now, &mut model, &mut |_| {})? };
+            let motions = match chosen {
+                Some(c) if rolled_by == Policy::Supervisor => c,
+                _ => smoother.motions(rolled_by, step, &now, &mut model, &mut |_| {})?,
+            };
             now = smoother.step(&now, &motions, &mut |f| report(done + 1, f, &act, progress))?;
         }
         if rows.is_empty() {
