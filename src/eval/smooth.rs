@@ -222,10 +222,9 @@ impl<'a> Smoother<'a> {
     /// the supervisor lifts. `progress` hears the share of any simulating the choice takes (the
     /// supervisor's).
     pub fn motions(&self, policy: Policy, step: usize, state: &Episode, model: &mut ImagePolicy, progress: &mut dyn FnMut(f64)) -> Result<Vec<Action>> {
-        if policy == Policy::Supervisor {
-            return self.supervise(state, progress);
-        }
         let motions: Vec<[f32; 4]> = match policy {
+            // The only policy that weighs lifting grasps.
+            Policy::Supervisor => return self.supervise(state, progress),
             Policy::Model => model(&state.images)?
                 .into_iter()
                 .zip(&self.test.samples)
@@ -253,7 +252,7 @@ impl<'a> Smoother<'a> {
                 })
                 .collect(),
             Policy::Random => (0..self.test.samples.len()).map(|k| super::supervisor::random_action(state.cloth(k), self.test.samples[k].id, step as u64)).collect(),
-            Policy::Supervisor | Policy::Nothing => Vec::new(),
+            Policy::Nothing => Vec::new(),
         };
         Ok(motions.into_iter().map(Action::press).collect())
     }
@@ -303,7 +302,7 @@ pub const CORNER_SNAP: f32 = 0.010;
 /// the nearest, the highest). `m` is the cloth's material (its cells).
 pub fn grip_particle(m: &cloth::Material, cloth_now: &[[f32; 4]], at: [f32; 2]) -> usize {
     let d2 = |q: &[f32; 4]| (q[0] - at[0]).powi(2) + (q[1] - at[1]).powi(2);
-    let corner = (0..4u8).filter_map(|k| crate::sim::scenario::PushOrigin::Corner(k).corner_particle()).map(|p| p as usize).min_by(|&a, &b| d2(&cloth_now[a]).total_cmp(&d2(&cloth_now[b])));
+    let corner = crate::sim::scenario::PushOrigin::corner_particles().min_by(|&a, &b| d2(&cloth_now[a]).total_cmp(&d2(&cloth_now[b])));
     if let Some(c) = corner.filter(|&c| d2(&cloth_now[c]) <= CORNER_SNAP * CORNER_SNAP) {
         return c;
     }

@@ -104,7 +104,7 @@ pub fn candidates(m: &Material, cloth_now: &[[f32; 4]]) -> Vec<[f32; 4]> {
             i == 0 || j == 0 || i == n - 1 || j == n - 1
         };
         let apart = |p: usize| (at(p) - at(far)).length() > APART;
-        let corners: Vec<usize> = (0..4u8).filter_map(|k| crate::sim::scenario::PushOrigin::Corner(k).corner_particle()).map(|p| p as usize).filter(|&c| top[c]).collect();
+        let corners: Vec<usize> = crate::sim::scenario::PushOrigin::corner_particles().filter(|&c| top[c]).collect();
         out.extend([drag(far, 1.0), drag(far, OVERSHOOT)]);
         for p in farthest(&boundary).into_iter().chain(farthest(&apart)).chain(corners.iter().copied().filter(|&c| r[c] > SETTLED_ENOUGH)) {
             if !out.contains(&drag(p, 1.0)) {

@@ -124,6 +124,11 @@ impl PushOrigin {
             _ => None,
         }
     }
+
+    /// The cloth's four corner particles, in corner order (`Corner(0)` to `Corner(3)`).
+    pub fn corner_particles() -> impl Iterator<Item = usize> {
+        (0..4u8).filter_map(|k| Self::Corner(k).corner_particle()).map(|p| p as usize)
+    }
 }
 
 /// One drawn push, in world coordinates (m) and its draw parameters.
