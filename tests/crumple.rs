@@ -106,7 +106,7 @@ fn smooth_replays_crumpled_cloths_and_the_oracle_undoes_the_pushes() {
     let ctx = ctx();
     let (data, out) = (tmp("crumple-smooth-data"), tmp("crumple-smooth-out"));
     dataset::generate(&ctx, &spec(2, 6, Stepper::Cpu), &data, &mut |_| {}).unwrap();
-    let r = eval::smooth(&ctx, None, &data, &out, 3, None, Stepper::Cpu, &mut |_| {}).unwrap();
+    let r = eval::smooth(&ctx, None, &data, &out, &eval::SmoothOptions { steps: 3, count: None, stepper: Stepper::Cpu, policies: vec![] }, &mut |_| {}).unwrap();
     assert_eq!(r.replay_identical, 6, "every crumpled cloth re-simulates to its image");
     let by = |name: &str| r.policies.iter().find(|p| format!("{:?}", p.policy) == name).unwrap();
     let (oracle, supervisor, random, nothing) = (by("Oracle"), by("Supervisor"), by("Random"), by("Nothing"));
@@ -154,7 +154,7 @@ fn collect_labels_rollout_states_with_the_supervisor_and_trains_beside_generated
     // The first step's labels are the supervisor's motions from the crumpled cloths.
     let mut smoother = Smoother::new(&ctx, &source, Stepper::Cpu).unwrap();
     let start = smoother.replay(&mut |_| {}).unwrap();
-    let chosen = smoother.motions(Policy::Supervisor, 0, &start, &mut |_: &[Vec<u8>]| -> cloth_gpu::Result<Vec<[f32; 4]>> { unreachable!("the supervisor reads no images") }, &mut |_| {}).unwrap();
+    let chosen = smoother.motions(Policy::Supervisor, 0, &start, &mut |_: &[Vec<u8>]| -> cloth_gpu::Result<Vec<cloth_gpu::learn::inference::Decision>> { unreachable!("the supervisor reads no images") }, &mut |_| {}).unwrap();
     let manifest: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
     let origins = manifest["collected"]["states"].as_array().unwrap();
     assert!(origins.iter().all(|o| eval::smooth::SUPERVISOR_LIFTS.iter().any(|&l| o["lift_m"].as_f64().map(|v| v as f32) == Some(l))), "each state names its motion's lift");
@@ -171,7 +171,7 @@ fn collect_labels_rollout_states_with_the_supervisor_and_trains_beside_generated
         assert!((on_table[0] - m[0]).hypot(on_table[1] - m[1]) < 1.5e-3, "{on_table:?} vs {m:?}");
         assert_eq!(set.load_image(row).unwrap(), start.images[k], "the image is the state's");
     }
-    let e = eval::smooth(&ctx, None, &out, &tmp("collect-smooth"), 1, None, Stepper::Cpu, &mut |_| {}).unwrap_err().to_string();
+    let e = eval::smooth(&ctx, None, &out, &tmp("collect-smooth"), &eval::SmoothOptions { steps: 1, count: None, stepper: Stepper::Cpu, policies: vec![] }, &mut |_| {}).unwrap_err().to_string();
     assert!(e.contains("collect"), "{e}");
     let again = |dir: &Path, force: bool| eval::collect::collect(&ctx, None, &data, dir, 1, Some(2), Label::Chosen, Stepper::Cpu, force, &mut |_| {});
     assert!(again(&out, false).unwrap_err().to_string().contains("--force"));

@@ -18,7 +18,7 @@ fn the_oracle_smooths_and_doing_nothing_does_not() {
     let spec = GenerateSpec { config, seed: 5, instances: 8, shard: None, batch: None, force: false, stepper: Stepper::Gpu, outputs: vec![Output::Rgb] };
     dataset::generate(&ctx, &spec, &data, &mut |_| {}).unwrap();
     let out = tmp("out");
-    let r = eval::smooth(&ctx, None, &data, &out, 2, None, Stepper::Gpu, &mut |_| {}).unwrap();
+    let r = eval::smooth(&ctx, None, &data, &out, &eval::SmoothOptions { steps: 2, count: None, stepper: Stepper::Gpu, policies: vec![] }, &mut |_| {}).unwrap();
     assert_eq!(r.policies[0].mean_coverage.len(), 3, "before, after step 1, after step 2");
     assert_eq!(r.replay_identical, 8, "every re-simulated cloth renders to its dataset image");
     let by = |name: &str| r.policies.iter().find(|p| format!("{:?}", p.policy) == name).unwrap();

@@ -63,14 +63,14 @@ fn a_keypoint_run_saves_and_predicts_in_image_pixels() {
     assert_eq!((p.card.model, p.card.target_offset), (ModelKind::Keypoint, [0.0; 4]));
     let set = ImageSet::load(&data).unwrap();
     let refs: Vec<&[u8]> = set.images.iter().map(|i| i.as_slice()).collect();
-    let net = Net::load_weights(ModelKind::Keypoint, &run.join("model.bpk"), &dev.device).unwrap();
+    let net = Net::load_weights(ModelKind::Keypoint, cloth_gpu::learn::policy::PolicyInputs::Rgb, &run.join("model.bpk"), &dev.device).unwrap();
     let raw = predict_normalised(&net, &refs, 256, &dev).unwrap();
     let px = p.predict_px(&refs, 256).unwrap();
     for (r, q) in raw.iter().zip(&px) {
         assert!((0..4).all(|k| (r[k] * 256.0 - q[k]).abs() < 1e-3), "{r:?} vs {q:?}");
     }
     // The paper's weights are not a keypoint network.
-    assert!(Net::load_weights(ModelKind::Paper, &run.join("model.bpk"), &dev.device).is_err());
+    assert!(Net::load_weights(ModelKind::Paper, cloth_gpu::learn::policy::PolicyInputs::Rgb, &run.join("model.bpk"), &dev.device).is_err());
     for d in [data, run] {
         std::fs::remove_dir_all(d).ok();
     }
@@ -102,7 +102,7 @@ fn split_passes_step_like_one_batch_and_save_load_predicts_the_same() {
     }
     let path = dir.join("m.bpk");
     out[0].0.clone().save_weights(&path).unwrap();
-    let loaded = Net::load_weights(ModelKind::Paper, &path, &dev.device).unwrap();
+    let loaded = Net::load_weights(ModelKind::Paper, cloth_gpu::learn::policy::PolicyInputs::Rgb, &path, &dev.device).unwrap();
     let refs: Vec<&[u8]> = set.images.iter().map(|i| i.as_slice()).collect();
     assert_eq!(predict_normalised(&loaded, &refs, 256, &dev).unwrap(), out[0].1, "loaded weights predict exactly the same");
     std::fs::remove_dir_all(&dir).ok();
@@ -130,7 +130,7 @@ fn a_resumed_run_continues_where_it_stopped() {
     // The checkpoints hold the same weights (their files differ only in parameter ids).
     let set = ImageSet::load(&data).unwrap();
     let refs: Vec<&[u8]> = set.images.iter().map(|i| i.as_slice()).collect();
-    let ckpt = |d: &Path| predict_normalised(&Net::load_weights(ModelKind::Paper, &d.join("checkpoint/model.bpk"), &dev.device).unwrap(), &refs, 256, &dev).unwrap();
+    let ckpt = |d: &Path| predict_normalised(&Net::load_weights(ModelKind::Paper, cloth_gpu::learn::policy::PolicyInputs::Rgb, &d.join("checkpoint/model.bpk"), &dev.device).unwrap(), &refs, 256, &dev).unwrap();
     assert!(ckpt(&parts) == ckpt(&whole), "the resumed run ends with other weights than the uninterrupted one");
     // Other settings in the same folder are refused; the best model loads and predicts.
     let other = TrainConfig { lr: 1e-2, ..cfg(3) };

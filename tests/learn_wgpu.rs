@@ -29,8 +29,8 @@ fn wgpu_on_the_shared_device_matches_flex() {
         cpu.device.seed(3);
         let path = dir.join(format!("{kind:?}.bpk"));
         Net::new(kind, &cpu.device).save_weights(&path).unwrap();
-        let on_cpu = Net::load_weights(kind, &path, &cpu.device).unwrap();
-        let on_gpu = Net::load_weights(kind, &path, &gpu.device).unwrap();
+        let on_cpu = Net::load_weights(kind, cloth_gpu::learn::policy::PolicyInputs::Rgb, &path, &cpu.device).unwrap();
+        let on_gpu = Net::load_weights(kind, cloth_gpu::learn::policy::PolicyInputs::Rgb, &path, &gpu.device).unwrap();
         let a = predict_normalised(&on_cpu, &refs, 256, &cpu).unwrap();
         let b = predict_normalised(&on_gpu, &refs, 256, &small).unwrap();
         gpu.sync().unwrap();

@@ -73,7 +73,7 @@ pub fn run(command: Command) -> anyhow::Result<()> {
             println!("{} samples on {}", n, out.display());
             Ok(())
         }
-        Command::Train { data, out, epochs, lr, batch, seed, patience, val_fraction, max_train_samples, time_limit, no_center, model, force, learn } => {
+        Command::Train { data, out, epochs, lr, batch, seed, patience, val_fraction, max_train_samples, time_limit, no_center, model, size, inputs, init, force, learn } => {
             let cfg = TrainConfig {
                 lr: lr.unwrap_or(model.default_lr()),
                 batch: batch as usize,
@@ -85,6 +85,9 @@ pub fn run(command: Command) -> anyhow::Result<()> {
                 time_limit_s: time_limit,
                 center_targets: !no_center,
                 model,
+                size: size.unwrap_or(if model == ModelKind::Policy { DEFAULT_POLICY_SIZE } else { 0 }),
+                inputs,
+                init: init.map(|p| p.display().to_string()),
                 ..TrainConfig::default()
             };
             train(data, out, cfg, force, learn)
@@ -115,12 +118,14 @@ pub fn run(command: Command) -> anyhow::Result<()> {
             println!("report: {}", out.join("report.md").display());
             Ok(())
         }
-        Command::Smooth { model, data, out, steps, count, stepper, learn } => {
+        Command::Smooth { model, data, out, steps, count, stepper, policies, learn } => {
+            let opts = eval::SmoothOptions { steps: steps as usize, count, stepper, policies };
+            opts.order(model.is_some())?;
             let (ctx, dev) = learn.open(true)?;
             let ctx = ctx.expect("smoothing opens the GPU context");
             let p = model.as_deref().map(|m| Predictor::load(m, &dev)).transpose()?;
             let mut bar = Reporter::new("smoothing");
-            let r = eval::smooth(&ctx, p.as_ref(), &data, &out, steps as usize, count, stepper, &mut |x| bar.update(x));
+            let r = eval::smooth(&ctx, p.as_ref(), &data, &out, &opts, &mut |x| bar.update(x));
             bar.finish();
             let r = r?;
             println!("{} cloths, {} step(s); {} of them re-rendered identical to the dataset", r.samples, r.steps, r.replay_identical);
@@ -140,8 +145,8 @@ pub fn run(command: Command) -> anyhow::Result<()> {
             let r = r?;
             let per_step: Vec<String> = r.per_step.iter().map(usize::to_string).collect();
             println!(
-                "{} states of {} cloths rolled out by the {:?}, labelled by the supervisor, in {} (per step: {}); {} left alone (no candidate helped); {} cloths smoothed at the end; {:.0} s",
-                r.states, r.cloths, r.rolled_by, out.display(), per_step.join(", "), r.left_alone, r.smoothed, r.seconds
+                "{} states of {} cloths rolled out by the {:?}, labelled by the supervisor, in {} (per step: {}); {} of them stops (no candidate helped); {} not written (a stop seen again, or no candidate); {} cloths smoothed at the end; {:.0} s",
+                r.states, r.cloths, r.rolled_by, out.display(), per_step.join(", "), r.stops, r.left_alone, r.smoothed, r.seconds
             );
             Ok(())
         }
@@ -189,6 +194,10 @@ fn simulate(instances: u64, seed: u64, first: u64, export: Option<PathBuf>, json
     }
     Ok(())
 }
+
+/// The side `train --model policy` trains at unless told: 128 px, a quarter of 256²'s pixels, so
+/// that training fits 2 cores (the maps are 32×32 cells of 8 px at 256²).
+const DEFAULT_POLICY_SIZE: u32 = 128;
 
 fn train(data: Vec<PathBuf>, out: PathBuf, cfg: TrainConfig, force: bool, learn: LearnArgs) -> anyhow::Result<()> {
     cfg.validate()?;

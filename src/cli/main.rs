@@ -194,9 +194,22 @@ enum Command {
         /// Learn the targets themselves, not their offset from the training mean.
         #[arg(long)]
         no_center: bool,
-        /// Network: `paper`, the reference's CNN; `keypoint`, ours (heatmaps and soft-argmax).
+        /// Network: `paper`, the reference's CNN; `keypoint`, ours (heatmaps and soft-argmax);
+        /// `policy`, the smoothing policy (pick map, place, grasp and stop; learns from `collect`ed
+        /// sets, their stops included).
         #[arg(long, value_enum, default_value_t = TrainConfig::default().model)]
         model: ModelKind,
+        /// Image side to train at, px, the dataset's images resampled to it [default: the
+        /// dataset's; 128 for the policy]. A policy runs on images of any side later.
+        #[arg(long)]
+        size: Option<u32>,
+        /// What the policy sees: rgb (or rgb+depth, refused until `collect` writes depth).
+        #[arg(long, default_value = "rgb")]
+        inputs: cloth_gpu::learn::policy::PolicyInputs,
+        /// Start from this run's best weights (same network, side and inputs), e.g. the last
+        /// DAgger round's.
+        #[arg(long)]
+        init: Option<PathBuf>,
         /// Start afresh in a run folder that holds another run.
         #[arg(long)]
         force: bool,
@@ -248,6 +261,10 @@ enum Command {
         /// Who steps the simulation (as for `generate`).
         #[arg(long, value_enum, default_value_t = Stepper::Auto)]
         stepper: Stepper,
+        /// Which policies run, comma-separated, of model, oracle, supervisor, random, nothing
+        /// [default: all, the model with --model] (the supervisor's simulations are the slowest).
+        #[arg(long, value_delimiter = ',')]
+        policies: Vec<cloth_gpu::eval::smooth::Policy>,
         #[command(flatten)]
         learn: LearnArgs,
     },

@@ -12,7 +12,7 @@ pub mod reader;
 mod writer;
 
 pub use labels::{LabelRow, COLUMNS};
-pub use reader::{DatasetDir, Sample};
+pub use reader::{CollectedState, DatasetDir, Sample};
 pub use merge::merge;
 pub use outputs::Output;
 pub use writer::{generate, GenerateSpec, GenerateSummary, Shard, StageTimes};

@@ -45,6 +45,28 @@ pub struct DatasetDir {
     /// States gathered by `collect` (labelled by the supervisor), not cloths `generate` made: they
     /// train and evaluate, but do not re-simulate from (seed, index).
     pub collected: bool,
+    /// For collected states, what the supervisor does from each, in id order (`collected.states`
+    /// of the manifest); empty for a generated dataset.
+    pub states: Vec<CollectedState>,
+}
+
+/// One state `collect` wrote (`collected.states` in its manifest): the cloth it was reached
+/// from, the step, its coverage, and the supervisor's action from it.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct CollectedState {
+    pub id: u64,
+    /// Id of the cloth in the rolled-out dataset.
+    pub source_id: u64,
+    /// Steps taken before the state (0: the crumpled cloth).
+    pub step: usize,
+    pub coverage: f32,
+    /// How high the labelled motion lifts, m (0: a press).
+    pub lift_m: f32,
+    /// The supervisor leaves the cloth alone here: no candidate raises its coverage, or it is
+    /// smoothed already. Its grab and drop are then one point. (Absent in sets made before
+    /// stops were recorded, which held no such states.)
+    #[serde(default)]
+    pub stop: bool,
 }
 
 impl DatasetDir {
@@ -63,7 +85,14 @@ impl DatasetDir {
             return Err(Error::InvalidParameter(format!("{}: no samples", lpath.display())));
         }
         let collected = !m["collected"].is_null();
-        Ok(Self { dir: dir.to_path_buf(), config, size, samples, labels_sha256: super::sha256_hex(text.as_bytes()), collected })
+        let states: Vec<CollectedState> = match m["collected"].get("states") {
+            Some(v) => serde_json::from_value(v.clone()).map_err(|e| bad(format!("collected.states: {e}")))?,
+            None => Vec::new(),
+        };
+        if collected && states.len() != samples.len() {
+            return Err(bad(format!("collected.states lists {} states, labels.csv {} rows", states.len(), samples.len())));
+        }
+        Ok(Self { dir: dir.to_path_buf(), config, size, samples, labels_sha256: super::sha256_hex(text.as_bytes()), collected, states })
     }
 
     /// The table point (world xy, m) under pixel `uv` of sample `s`, at the height the labels are

@@ -6,7 +6,7 @@
 
 use super::coverage::coverage;
 use super::smooth::{grip_particle, model_policy, replay_identical, smoothed, Policy, Smoother, SUCCESS_COVERAGE};
-use crate::dataset::{encode_png, sha256_hex, write_atomic, DatasetDir, LabelRow, COLUMNS};
+use crate::dataset::{encode_png, sha256_hex, write_atomic, CollectedState, DatasetDir, LabelRow, COLUMNS};
 use crate::episode::Stepper;
 use crate::gpu::GpuContext;
 use crate::learn::inference::Predictor;
@@ -37,25 +37,16 @@ pub struct CollectSummary {
     /// Labelled states written (per step, index 0: the crumpled cloths).
     pub states: usize,
     pub per_step: Vec<usize>,
-    /// States below success coverage where no candidate helped (or, for a model's rollout labelled
-    /// `first`, the supervisor has no candidate): not written (a cloth left alone stays as it
-    /// is, so it counts again at every later step).
+    /// Of the states written, those where the supervisor stops (no candidate raises coverage):
+    /// labelled as stops, each state once.
+    pub stops: usize,
+    /// States below success coverage not written: a stop state seen again unchanged (a cloth left
+    /// alone stays as it is), or, for a model's rollout labelled `first`, one where the
+    /// supervisor has no candidate.
     pub left_alone: usize,
     /// Cloths at coverage ≥ 0.95 after the last step.
     pub smoothed: usize,
     pub seconds: f64,
-}
-
-/// One labelled state: the cloth it came from, the step it was reached at, its coverage.
-#[derive(Clone, Debug, Serialize)]
-struct StateOrigin {
-    id: u64,
-    source_id: u64,
-    step: usize,
-    coverage: f32,
-    /// How high the labelled motion lifts, m (`Action::lift_m`): the supervisor's choice, or 0
-    /// (a press) for `--label first`.
-    lift_m: f32,
 }
 
 /// Rolls out the model (DAgger) or, without one, the supervisor on the first `count` cloths of
@@ -95,7 +86,9 @@ pub fn collect(ctx: &GpuContext, predictor: Option<&Predictor>, data: &Path, out
         let mut rows = Vec::new();
         let mut origins = Vec::new();
         let mut files = BTreeMap::new();
-        let (mut per_step, mut left_alone) = (Vec::new(), 0);
+        let (mut per_step, mut left_alone, mut stops) = (Vec::new(), 0, 0);
+        // Each cloth's last state written as a stop: seen again unchanged, it is not written twice.
+        let mut stopped_at: Vec<Option<Vec<[f32; 4]>>> = vec![None; test.samples.len()];
         let mut now = start.clone();
         for step in 0..steps {
             let done = 1 + 2 * step as u64;
@@ -115,16 +108,24 @@ pub fn collect(ctx: &GpuContext, predictor: Option<&Predictor>, data: &Path, out
                 if cov >= SUCCESS_COVERAGE {
                     continue;
                 }
-                let first = || super::supervisor::candidates(material, now.cloth(k)).first().map(|m| (*m, 0.0));
+                let first = || super::supervisor::candidates(material, now.cloth(k)).first().map(|m| (*m, 0.0, false));
                 let labelled = match (&chosen, label) {
+                    // No candidate helps: the supervisor stops, and so should a policy.
+                    (Some(c), Label::Chosen) if c[k].stays() => Some((c[k].motion, 0.0, true)),
                     (Some(c), _) if c[k].stays() => None,
-                    (Some(c), Label::Chosen) => Some((c[k].motion, c[k].lift_m)),
+                    (Some(c), Label::Chosen) => Some((c[k].motion, c[k].lift_m, false)),
                     _ => first(),
                 };
-                let Some((m, lift_m)) = &labelled else {
+                let Some((m, lift_m, stop)) = labelled else {
                     left_alone += 1;
                     continue;
                 };
+                if stop && stopped_at[k].as_deref() == Some(now.cloth(k)) {
+                    left_alone += 1;
+                    continue;
+                }
+                stopped_at[k] = stop.then(|| now.cloth(k).to_vec());
+                stops += stop as usize;
                 let id = rows.len() as u64;
                 let s = &test.samples[k];
                 let mut row = smoother.label_row(k, id, start.cloth(k));
@@ -142,7 +143,7 @@ pub fn collect(ctx: &GpuContext, predictor: Option<&Predictor>, data: &Path, out
                 write_atomic(&partial.join(&name), &png)?;
                 files.insert(name, sha256_hex(&png));
                 rows.push(row.to_csv());
-                origins.push(StateOrigin { id, source_id: s.id, step, coverage: cov, lift_m: *lift_m });
+                origins.push(CollectedState { id, source_id: s.id, step, coverage: cov, lift_m, stop });
                 written += 1;
             }
             per_step.push(written);
@@ -160,7 +161,7 @@ pub fn collect(ctx: &GpuContext, predictor: Option<&Predictor>, data: &Path, out
         write_atomic(&partial.join("labels.csv"), labels.as_bytes())?;
         files.insert("labels.csv".into(), sha256_hex(labels.as_bytes()));
         let smoothed = (0..test.samples.len()).filter(|&k| smoothed(smoother.material(k), now.cloth(k))).count();
-        let summary = CollectSummary { cloths: test.samples.len(), rolled_by, states: rows.len(), per_step, left_alone, smoothed, seconds: t0.elapsed().as_secs_f64() };
+        let summary = CollectSummary { cloths: test.samples.len(), rolled_by, states: rows.len(), per_step, stops, left_alone, smoothed, seconds: t0.elapsed().as_secs_f64() };
         let manifest = serde_json::json!({
             "tool": "cloth-gpu",
             "version": env!("CARGO_PKG_VERSION"),
@@ -182,7 +183,7 @@ pub fn collect(ctx: &GpuContext, predictor: Option<&Predictor>, data: &Path, out
                 "columns": &COLUMNS[..],
                 "grab": "the supervisor's grab from the state in the image: the material it drags (seen at that material's height)",
                 "drop": "where the supervisor drops it, on the table",
-                "other columns": "those of the cloth the state was reached from, as generate wrote them (seed and index re-simulate its crumpled start); collected.states names that cloth's id, the step and the state's coverage",
+                "other columns": "those of the cloth the state was reached from, as generate wrote them (seed and index re-simulate its crumpled start); collected.states names that cloth's id, the step, the state's coverage, the motion's lift and whether the supervisor stops there (then grab = drop)",
                 "label_height_m": test.config.sim.material.thickness,
             },
             "files_sha256": files,

@@ -48,11 +48,32 @@ pub struct SmoothReport {
 /// predict-and-act rounds each; report, before/after sheet and `smooth.md` into `out`.
 /// `progress` counts cloth episodes: every test cloth re-simulated, then once per acting policy
 /// and step.
-#[allow(clippy::too_many_arguments)]
-pub fn smooth(ctx: &GpuContext, predictor: Option<&Predictor>, test_dir: &Path, out: &Path, steps: usize, count: Option<usize>, stepper: Stepper, progress: &mut ProgressFn) -> Result<SmoothReport> {
+/// How `smooth` runs: steps per cloth, how many test cloths (all when `None`), the stepper, and
+/// which policies (empty: every one it can, the model's when there is one).
+#[derive(Clone, Debug)]
+pub struct SmoothOptions {
+    pub steps: usize,
+    pub count: Option<usize>,
+    pub stepper: Stepper,
+    pub policies: Vec<Policy>,
+}
+
+impl SmoothOptions {
+    /// The policies to run, in [`Policy::ALL`]'s order, each once; the model only with one.
+    pub fn order(&self, has_model: bool) -> Result<Vec<Policy>> {
+        if self.policies.contains(&Policy::Model) && !has_model {
+            return Err(Error::InvalidParameter("--policies names the model but no --model was given".into()));
+        }
+        Ok(Policy::ALL.into_iter().filter(|p| if self.policies.is_empty() { *p != Policy::Model || has_model } else { self.policies.contains(p) }).collect())
+    }
+}
+
+pub fn smooth(ctx: &GpuContext, predictor: Option<&Predictor>, test_dir: &Path, out: &Path, opts: &SmoothOptions, progress: &mut ProgressFn) -> Result<SmoothReport> {
+    let (steps, count, stepper) = (opts.steps, opts.count, opts.stepper);
     if steps == 0 {
         return Err(Error::InvalidParameter("--steps must be at least 1".into()));
     }
+    let order = opts.order(predictor.is_some())?;
     let mut test = DatasetDir::open(test_dir)?;
     if let Some(c) = count {
         test.samples.truncate(c.max(1));
@@ -61,8 +82,8 @@ pub fn smooth(ctx: &GpuContext, predictor: Option<&Predictor>, test_dir: &Path, 
     let mut model = smooth::model_policy(predictor, &test)?;
     let mut smoother = Smoother::new(ctx, &test, stepper)?;
     let n = test.samples.len() as u64;
-    let order: Vec<Policy> = if predictor.is_some() { vec![Policy::Model, Policy::Oracle, Policy::Supervisor, Policy::Random, Policy::Nothing] } else { vec![Policy::Oracle, Policy::Supervisor, Policy::Random, Policy::Nothing] };
-    let episodes = 1 + (order.len() as u64 - 1) * steps as u64;
+    let acting = order.iter().filter(|p| **p != Policy::Nothing).count() as u64;
+    let episodes = 1 + acting * steps as u64;
     let total = n * episodes;
     let mut episodes_done = 0u64;
     let report = |done: u64, f: f64, what: &str, progress: &mut ProgressFn| progress(&Progress { done: (done as f64 + f) * n as f64, total, detail: what.to_string() });

@@ -16,8 +16,8 @@ use crate::sim::scenario::Push;
 use crate::Result;
 use serde::Serialize;
 
-/// Maps images (HWC RGB8) to predicted `[grab_u, grab_v, drop_u, drop_v]` in pixels.
-pub type ImagePolicy<'a> = dyn FnMut(&[Vec<u8>]) -> Result<Vec<[f32; 4]>> + 'a;
+/// Maps images (HWC RGB8) to a trained run's decisions, in their pixels.
+pub type ImagePolicy<'a> = dyn FnMut(&[Vec<u8>]) -> Result<Vec<crate::learn::inference::Decision>> + 'a;
 
 /// A cloth counts as smoothed at this coverage or more; it is not acted on again.
 pub const SUCCESS_COVERAGE: f32 = 0.95;
@@ -69,6 +69,28 @@ pub enum Policy {
     Random,
     /// No motion.
     Nothing,
+}
+
+impl Policy {
+    /// Every policy, in the order `smooth` runs them.
+    pub const ALL: [Policy; 5] = [Policy::Model, Policy::Oracle, Policy::Supervisor, Policy::Random, Policy::Nothing];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Model => "model",
+            Self::Oracle => "oracle",
+            Self::Supervisor => "supervisor",
+            Self::Random => "random",
+            Self::Nothing => "nothing",
+        }
+    }
+}
+
+impl std::str::FromStr for Policy {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        Self::ALL.into_iter().find(|p| p.name() == s).ok_or_else(|| format!("policies are {}, not {s:?}", Self::ALL.map(Policy::name).join(", ")))
+    }
 }
 
 /// The episode stage a smoothing run uses, with the test set's settings.
@@ -218,21 +240,26 @@ impl<'a> Smoother<'a> {
         Ok(next)
     }
 
-    /// The action a policy chooses for every cloth of `state`; `model` maps images to px. Only
-    /// the supervisor lifts. `progress` hears the share of any simulating the choice takes (the
+    /// The action a policy chooses for every cloth of `state`; `model` maps images to decisions.
+    /// Only the supervisor and a trained policy lift. `progress` hears the share of any simulating the choice takes (the
     /// supervisor's).
     pub fn motions(&self, policy: Policy, step: usize, state: &Episode, model: &mut ImagePolicy, progress: &mut dyn FnMut(f64)) -> Result<Vec<Action>> {
         let motions: Vec<[f32; 4]> = match policy {
             // The only policy that weighs lifting grasps.
             Policy::Supervisor => return self.supervise(state, progress),
-            Policy::Model => model(&state.images)?
-                .into_iter()
-                .zip(&self.test.samples)
-                .map(|(p, s)| {
-                    let (g, d) = (self.test.table_point(s, [p[0], p[1]]), self.test.table_point(s, [p[2], p[3]]));
-                    [g[0], g[1], d[0], d[1]]
-                })
-                .collect(),
+            // A policy's own grasp and stop: a stop is a motion that stays (grab = drop).
+            Policy::Model => {
+                return Ok(model(&state.images)?
+                    .into_iter()
+                    .zip(&self.test.samples)
+                    .map(|(d, s)| {
+                        let p = d.motion_px;
+                        let (g, to) = (self.test.table_point(s, [p[0], p[1]]), self.test.table_point(s, [p[2], p[3]]));
+                        let motion = if d.stop { [g[0], g[1], g[0], g[1]] } else { [g[0], g[1], to[0], to[1]] };
+                        Action { motion, lift_m: d.lift_m }
+                    })
+                    .collect())
+            }
             Policy::Oracle if step == 0 => self.test.samples.iter().map(|s| [s.grab_m[0], s.grab_m[1], s.drop_m[0], s.drop_m[1]]).collect(),
             // The pushes undone in reverse: each one's material back to where its push started.
             Policy::Oracle if step < self.placed.first().map_or(0, |p| p.len()) => (0..self.test.samples.len())
@@ -268,13 +295,13 @@ pub fn smoothed(m: &cloth::Material, cloth_now: &[[f32; 4]]) -> bool {
 /// the run takes another size, before any cloth is simulated.
 pub fn model_policy<'p>(predictor: Option<&'p crate::learn::inference::Predictor>, test: &DatasetDir) -> Result<Box<ImagePolicy<'p>>> {
     let size = test.size;
-    if let Some(p) = predictor.filter(|p| p.card.input != size) {
-        return Err(crate::Error::InvalidParameter(format!("the model takes {0}×{0} images; {1} holds {size}×{size} ones", p.card.input, test.dir.display())));
+    if let Some(p) = predictor {
+        p.check_size(size).map_err(|e| crate::Error::InvalidParameter(format!("{e}; {} holds {size}×{size} ones", test.dir.display())))?;
     }
     Ok(Box::new(move |images: &[Vec<u8>]| {
         let p = predictor.ok_or_else(|| crate::Error::InvalidParameter("no model".into()))?;
         let refs: Vec<&[u8]> = images.iter().map(|i| i.as_slice()).collect();
-        p.predict_px(&refs, size)
+        p.decide(&refs, size)
     }))
 }
 

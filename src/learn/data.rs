@@ -19,6 +19,10 @@ pub struct ImageSet {
     pub samples: Vec<Sample>,
     /// SHA-256 of the dataset's `labels.csv` (empty for a set built in memory).
     pub labels_sha256: String,
+    /// Per image: the supervisor's grasp (an index into `SUPERVISOR_LIFTS`; 0, a press, for a
+    /// generated set) and whether it stops there (collected sets only).
+    pub grasps: Vec<usize>,
+    pub stops: Vec<bool>,
 }
 
 impl ImageSet {
@@ -28,7 +32,49 @@ impl ImageSet {
         let images = load_images(&ds)?;
         let s = ds.size as f32;
         let targets = ds.samples.iter().map(|r| [r.grab_px[0] / s, r.grab_px[1] / s, r.drop_px[0] / s, r.drop_px[1] / s]).collect();
-        Ok(Self { size: ds.size, images, targets, samples: ds.samples, labels_sha256: ds.labels_sha256 })
+        let n = ds.samples.len();
+        let grasps = if ds.states.is_empty() { vec![0; n] } else { ds.states.iter().map(|st| grasp_class(st.lift_m)).collect() };
+        let stops = if ds.states.is_empty() { vec![false; n] } else { ds.states.iter().map(|st| st.stop).collect() };
+        Ok(Self { size: ds.size, images, targets, samples: ds.samples, labels_sha256: ds.labels_sha256, grasps, stops })
+    }
+
+    /// The same set with its images resampled to `side` (targets are fractions of the side, so
+    /// they stay).
+    pub fn resampled(mut self, side: u32) -> Self {
+        if side != self.size {
+            let from = self.size;
+            self.images = self.images.iter().map(|i| resample_rgb(i, from, side)).collect();
+            self.size = side;
+        }
+        self
+    }
+
+    /// The set less the states where the supervisor stops (for the networks that only point).
+    pub fn without_stops(mut self) -> Self {
+        fn keep<T>(v: &mut Vec<T>, stops: &[bool]) {
+            let mut k = stops.iter();
+            v.retain(|_| !*k.next().expect("one flag a row"));
+        }
+        let stops = std::mem::take(&mut self.stops);
+        keep(&mut self.images, &stops);
+        keep(&mut self.targets, &stops);
+        if !self.samples.is_empty() {
+            keep(&mut self.samples, &stops);
+        }
+        keep(&mut self.grasps, &stops);
+        self.stops = vec![false; self.images.len()];
+        self
+    }
+
+    /// Each image's cloth: a hash of the (seed, index) it was crumpled from. States a rollout
+    /// reaches from one cloth share it, in every round of DAgger.
+    pub fn groups(&self) -> Vec<u64> {
+        self.samples.iter().map(|s| SplitMix64::for_instance(s.seed, s.index).next_u64()).collect()
+    }
+
+    /// The policy's targets of the given samples.
+    pub fn policy_targets(&self, indices: &[usize]) -> Vec<crate::learn::policy::PolicyTarget> {
+        indices.iter().map(|&i| crate::learn::policy::PolicyTarget { motion: self.targets[i], grasp: self.grasps[i], stop: self.stops[i] }).collect()
     }
 
     /// The samples of every dataset in `dirs`, in that order (one image size for all). The labels'
@@ -42,6 +88,8 @@ impl ImageSet {
                 return Err(Error::InvalidParameter(format!("{}: {} px images, {} holds {} px ones", dir.display(), set.size, dirs[0].display(), all.size)));
             }
             hashes.push(set.labels_sha256);
+            all.grasps.extend(set.grasps);
+            all.stops.extend(set.stops);
             all.images.extend(set.images);
             all.targets.extend(set.targets);
             all.samples.extend(set.samples);
@@ -54,7 +102,8 @@ impl ImageSet {
 
     /// A set from images already in memory (benchmarks, tests); no samples' metadata.
     pub fn from_memory(size: u32, images: Vec<Vec<u8>>, targets: Vec<[f32; 4]>) -> Self {
-        Self { size, images, targets, samples: Vec::new(), labels_sha256: String::new() }
+        let n = images.len();
+        Self { size, images, targets, samples: Vec::new(), labels_sha256: String::new(), grasps: vec![0; n], stops: vec![false; n] }
     }
 
     pub fn len(&self) -> usize {
@@ -117,6 +166,73 @@ pub fn images_tensor<'a>(images: impl ExactSizeIterator<Item = &'a [u8]>, size: 
     Tensor::from_data(TensorData::new(x, [n, 3, size as usize, size as usize]), device)
 }
 
+/// The grasp class of a lift (the nearest of `SUPERVISOR_LIFTS`).
+pub fn grasp_class(lift_m: f32) -> usize {
+    let lifts = crate::eval::smooth::SUPERVISOR_LIFTS;
+    (0..lifts.len()).min_by(|&a, &b| (lifts[a] - lift_m).abs().total_cmp(&(lifts[b] - lift_m).abs())).unwrap_or(0)
+}
+
+/// An RGB8 image of side `from` at side `to`: the mean of each `from/to`-square block when the
+/// sides divide, else bilinear at the new pixel centres.
+pub fn resample_rgb(img: &[u8], from: u32, to: u32) -> Vec<u8> {
+    let (f, t) = (from as usize, to as usize);
+    if f == t {
+        return img.to_vec();
+    }
+    let mut out = vec![0u8; t * t * 3];
+    if f % t == 0 {
+        let k = f / t;
+        for (y, row) in out.chunks_exact_mut(t * 3).enumerate() {
+            for (x, px) in row.chunks_exact_mut(3).enumerate() {
+                for (c, v) in px.iter_mut().enumerate() {
+                    let sum: u32 = (0..k).flat_map(|j| (0..k).map(move |i| (j, i))).map(|(j, i)| img[((y * k + j) * f + x * k + i) * 3 + c] as u32).sum();
+                    *v = ((sum + (k * k) as u32 / 2) / (k * k) as u32) as u8;
+                }
+            }
+        }
+        return out;
+    }
+    let scale = f as f32 / t as f32;
+    let at = |x: usize, y: usize, c: usize| img[(y.min(f - 1) * f + x.min(f - 1)) * 3 + c] as f32;
+    for y in 0..t {
+        let sy = ((y as f32 + 0.5) * scale - 0.5).max(0.0);
+        let (y0, fy) = (sy.floor() as usize, sy.fract());
+        for x in 0..t {
+            let sx = ((x as f32 + 0.5) * scale - 0.5).max(0.0);
+            let (x0, fx) = (sx.floor() as usize, sx.fract());
+            for c in 0..3 {
+                let top = at(x0, y0, c) * (1.0 - fx) + at(x0 + 1, y0, c) * fx;
+                let bottom = at(x0, y0 + 1, c) * (1.0 - fx) + at(x0 + 1, y0 + 1, c) * fx;
+                out[(y * t + x) * 3 + c] = (top * (1.0 - fy) + bottom * fy).round().clamp(0.0, 255.0) as u8;
+            }
+        }
+    }
+    out
+}
+
+/// A seeded split by cloth: every image whose `groups` key is held out goes to validation, so no
+/// cloth has states on both sides, however many sets (DAgger rounds) are joined. A key's side
+/// depends only on the key and the seed, not on the other images.
+pub fn split_by_group(groups: &[u64], val_fraction: f64, seed: u64) -> Result<(Vec<usize>, Vec<usize>)> {
+    if !(0.0..1.0).contains(&val_fraction) {
+        return Err(Error::InvalidParameter(format!("validation fraction {val_fraction} is outside 0..1")));
+    }
+    let score = |g: u64| SplitMix64::for_instance(seed, g).next_u64() as f64 / u64::MAX as f64;
+    let distinct: std::collections::BTreeSet<u64> = groups.iter().copied().collect();
+    if distinct.len() < 2 {
+        return Err(Error::InvalidParameter(format!("{} samples of {} cloth are too few to hold a cloth out for validation", groups.len(), distinct.len())));
+    }
+    // A small set whose draws all fall on one side gives up its lowest (or highest) cloth.
+    let by_score = |a: &&u64, b: &&u64| score(**a).total_cmp(&score(**b));
+    let lowest = *distinct.iter().min_by(by_score).expect("two cloths");
+    let highest = *distinct.iter().max_by(by_score).expect("two cloths");
+    let any_held = distinct.iter().any(|&g| score(g) < val_fraction);
+    let all_held = distinct.iter().all(|&g| score(g) < val_fraction);
+    let held = |g: u64| if !any_held { g == lowest } else if all_held { g != highest } else { score(g) < val_fraction };
+    let (val, train): (Vec<usize>, Vec<usize>) = (0..groups.len()).partition(|&i| held(groups[i]));
+    Ok((train, val))
+}
+
 /// A seeded split of `0..n` into (train, validation), `val_fraction` of them (at least one) held out.
 pub fn split(n: usize, val_fraction: f64, seed: u64) -> Result<(Vec<usize>, Vec<usize>)> {
     if !(0.0..1.0).contains(&val_fraction) {
@@ -157,5 +273,37 @@ mod tests {
         assert_ne!(split(100, 0.1, 8).unwrap().1, b);
         assert!(split(1, 0.1, 7).is_err());
         assert!(split(10, 1.5, 7).is_err());
+    }
+
+    #[test]
+    fn a_split_by_cloth_keeps_every_cloth_on_one_side_as_sets_are_joined() {
+        // Round one: 40 cloths, three states each; round two adds states of the same cloths and
+        // of 20 new ones, in another order.
+        let one: Vec<u64> = (0..120).map(|i| i / 3).collect();
+        let mut two = one.clone();
+        two.extend((0..60).map(|i| 100 - i % 60));
+        let (t1, v1) = split_by_group(&one, 0.2, 5).unwrap();
+        let (t2, v2) = split_by_group(&two, 0.2, 5).unwrap();
+        let side = |g: &[u64], val: &[usize]| -> std::collections::BTreeMap<u64, bool> { (0..g.len()).map(|i| (g[i], val.contains(&i))).collect() };
+        for (groups, val, train) in [(&one, &v1, &t1), (&two, &v2, &t2)] {
+            for i in train {
+                assert!(!val.iter().any(|&j| groups[j] == groups[*i]), "cloth {} on both sides", groups[*i]);
+            }
+        }
+        let (s1, s2) = (side(&one, &v1), side(&two, &v2));
+        assert!(s1.iter().all(|(g, v)| s2[g] == *v), "a cloth changed sides when a round was added");
+        assert!(!v1.is_empty() && v1.len() < 60);
+        assert!(split_by_group(&[7, 7, 7], 0.1, 1).is_err(), "one cloth cannot be split");
+    }
+
+    #[test]
+    fn resampling_averages_blocks_and_keeps_a_flat_image() {
+        let img: Vec<u8> = (0..4 * 4).flat_map(|p| [if p % 2 == 0 { 0 } else { 200 }, 50, 255]).collect();
+        assert_eq!(resample_rgb(&img, 4, 2), [100, 50, 255].repeat(4));
+        let flat = [10u8, 20, 30].repeat(9 * 9);
+        assert_eq!(resample_rgb(&flat, 9, 6), [10u8, 20, 30].repeat(36));
+        assert_eq!(resample_rgb(&flat, 9, 9), flat);
+        assert_eq!(grasp_class(0.0), 0);
+        assert_eq!(grasp_class(0.026), 2);
     }
 }

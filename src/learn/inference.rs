@@ -3,6 +3,7 @@
 
 use super::data::images_tensor;
 use super::model::{ModelKind, Net};
+use super::policy::{PolicyDecision, PolicyInputs};
 use super::LearnDevice;
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
@@ -25,7 +26,31 @@ pub struct ModelCard {
     #[serde(default)]
     pub target_offset: [f32; 4],
     pub data: String,
+    /// What the network sees (a policy may see depth too; cards before it: rgb).
+    #[serde(default)]
+    pub inputs: PolicyInputs,
 }
+
+/// A run folder's `model.json`.
+pub fn read_card(run: &Path) -> Result<ModelCard> {
+    let cpath = card_path(run);
+    let text = std::fs::read_to_string(&cpath).map_err(|e| Error::io(&cpath, e))?;
+    serde_json::from_str(&text).map_err(|e| Error::InvalidParameter(format!("{}: {e}", cpath.display())))
+}
+
+/// What a trained run does with one image, in that image's pixels.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Decision {
+    /// Grab u, v and drop u, v, px.
+    pub motion_px: [f32; 4],
+    /// How high the grasp lifts, m (0: a press; only a policy lifts).
+    pub lift_m: f32,
+    /// It would leave the cloth alone (only a policy stops).
+    pub stop: bool,
+}
+
+/// A policy stops where it judges stopping likelier than not.
+pub const STOP_THRESHOLD: f32 = 0.5;
 
 pub fn card_path(run: &Path) -> PathBuf {
     run.join("model.json")
@@ -44,36 +69,61 @@ pub struct Predictor {
 
 impl Predictor {
     pub fn load(run: &Path, dev: &LearnDevice) -> Result<Self> {
-        let cpath = card_path(run);
-        let text = std::fs::read_to_string(&cpath).map_err(|e| Error::io(&cpath, e))?;
-        let card: ModelCard = serde_json::from_str(&text).map_err(|e| Error::InvalidParameter(format!("{}: {e}", cpath.display())))?;
+        let card = read_card(run)?;
         let wpath = weights_path(run);
-        let model = Net::load_weights(card.model, &wpath, &dev.device).map_err(|e| Error::InvalidParameter(format!("{}: {e:?}", wpath.display())))?;
+        let model = Net::load_weights(card.model, card.inputs, &wpath, &dev.device).map_err(|e| Error::InvalidParameter(format!("{}: {e:?}", wpath.display())))?;
         Ok(Self { card, model, dev: dev.clone() })
+    }
+
+    /// Refuses images of `size` the run cannot take: a policy takes any side (resampled to its
+    /// own), the pointing networks only the side they were trained at.
+    pub fn check_size(&self, size: u32) -> Result<()> {
+        if self.card.model != ModelKind::Policy && size != self.card.input {
+            return Err(Error::InvalidParameter(format!("the model takes {0}×{0} images, not {size}×{size}", self.card.input)));
+        }
+        Ok(())
     }
 
     /// Grab u, v and drop u, v in pixels of `size`-pixel images (HWC RGB8).
     pub fn predict_px(&self, images: &[&[u8]], size: u32) -> Result<Vec<[f32; 4]>> {
-        if size != self.card.input {
-            return Err(Error::InvalidParameter(format!("the model takes {0}×{0} images, not {size}×{size}", self.card.input)));
+        Ok(self.decide(images, size)?.into_iter().map(|d| d.motion_px).collect())
+    }
+
+    /// The run's decision for each of `size`-pixel images (HWC RGB8), in their pixels; a policy
+    /// sees them resampled to its side.
+    pub fn decide(&self, images: &[&[u8]], size: u32) -> Result<Vec<Decision>> {
+        self.check_size(size)?;
+        if self.card.inputs != PolicyInputs::Rgb {
+            return Err(Error::InvalidParameter(format!("the model sees {}; this command gives it rgb images only", self.card.inputs.name())));
         }
         if let Some(bad) = images.iter().find(|i| i.len() != (size * size * 3) as usize) {
             return Err(Error::InvalidParameter(format!("an image of {} bytes is not {size}×{size} RGB", bad.len())));
         }
-        let out = predict_normalised(&self.model, images, size, &self.dev)?;
+        let side = self.card.input;
+        let resampled: Vec<Vec<u8>> = if side == size { Vec::new() } else { images.iter().map(|i| super::data::resample_rgb(i, size, side)).collect() };
+        let refs: Vec<&[u8]> = if side == size { images.to_vec() } else { resampled.iter().map(|i| i.as_slice()).collect() };
+        let out = decide_normalised(&self.model, &refs, side, &self.dev)?;
         let o = self.card.target_offset;
-        Ok(out.into_iter().map(|t| [0, 1, 2, 3].map(|k| (t[k] + o[k]) * size as f32)).collect())
+        let lifts = crate::eval::smooth::SUPERVISOR_LIFTS;
+        Ok(out
+            .into_iter()
+            .map(|d| Decision { motion_px: [0, 1, 2, 3].map(|k| (d.motion[k] + o[k]) * size as f32), lift_m: lifts[d.grasp.min(lifts.len() - 1)], stop: d.stop_p > STOP_THRESHOLD })
+            .collect())
     }
 }
 
 /// Normalised predictions of `model` (plain, not autodiff) for `images`, in passes of at most
 /// [`LearnDevice::images_per_pass`] images.
 pub fn predict_normalised(model: &Net, images: &[&[u8]], size: u32, dev: &LearnDevice) -> Result<Vec<[f32; 4]>> {
+    Ok(decide_normalised(model, images, size, dev)?.into_iter().map(|d| d.motion).collect())
+}
+
+/// Every network's full decision ([`Net::decide`]) for `images`, in passes as above.
+pub fn decide_normalised(model: &Net, images: &[&[u8]], size: u32, dev: &LearnDevice) -> Result<Vec<PolicyDecision>> {
     let mut out = Vec::with_capacity(images.len());
     for part in images.chunks(dev.images_per_pass(model.kind(), size).min(64)) {
         let x = images_tensor(part.iter().copied(), size, &dev.device);
-        let y = model.forward(x).into_data().try_to_vec::<f32>().map_err(|e| Error::ReadBack(format!("{e:?}")))?;
-        out.extend(y.chunks_exact(4).map(|c| [c[0], c[1], c[2], c[3]]));
+        out.extend(model.decide(x).map_err(Error::ReadBack)?);
     }
     Ok(out)
 }

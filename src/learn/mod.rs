@@ -8,6 +8,7 @@
 pub mod data;
 pub mod inference;
 pub mod model;
+pub mod policy;
 pub mod training;
 
 use crate::gpu::GpuContext;

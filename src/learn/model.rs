@@ -16,6 +16,7 @@ use burn::prelude::*;
 use burn::tensor::activation::{log_softmax, softmax};
 use burn::tensor::TensorData;
 use serde::{Deserialize, Serialize};
+use super::policy::{PolicyDecision, PolicyInputs, PolicyNet, PolicyTarget};
 
 /// Which network to build.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum, Default)]
@@ -27,6 +28,9 @@ pub enum ModelKind {
     /// Ours: heatmaps and soft-argmax, 44,194 parameters (352 of them batch-norm running
     /// statistics), any image side divisible by 4.
     Keypoint,
+    /// The smoothing policy ([`super::policy`]): pick map, place offsets, grasp and stop, from
+    /// rgb or rgb+depth at a side of its own (images of another side are resampled to it).
+    Policy,
 }
 
 impl ModelKind {
@@ -34,7 +38,7 @@ impl ModelKind {
     pub fn check_input(self, size: u32) -> Result<(), String> {
         match self {
             Self::Paper if size as usize != PAPER_INPUT => Err(format!("the paper model takes {PAPER_INPUT}×{PAPER_INPUT} images, not {size}×{size}")),
-            Self::Keypoint if size < 32 || !size.is_multiple_of(4) => Err(format!("the keypoint model takes image sides divisible by 4 from 32 px, not {size}")),
+            Self::Keypoint | Self::Policy if size < 32 || !size.is_multiple_of(4) => Err(format!("the {self:?} model takes image sides divisible by 4 from 32 px, not {size}").to_lowercase()),
             _ => Ok(()),
         }
     }
@@ -45,7 +49,7 @@ impl ModelKind {
         match self {
             Self::Paper => PAPER_LARGEST_ACTIVATION_BYTES,
             // The stem's 16 channels at half resolution, or the context layers' 34 at a quarter.
-            Self::Keypoint => {
+            Self::Keypoint | Self::Policy => {
                 let (half, quarter) = ((size as u64 / 2).pow(2), (size as u64 / 4).pow(2));
                 4 * (16 * half).max((KEYPOINT_WIDTH as u64 + 2) * quarter)
             }
@@ -58,7 +62,7 @@ impl ModelKind {
     pub fn default_lr(self) -> f64 {
         match self {
             Self::Paper => 3e-4,
-            Self::Keypoint => 1e-3,
+            Self::Keypoint | Self::Policy => 1e-3,
         }
     }
 
@@ -74,13 +78,21 @@ impl ModelKind {
 pub enum Net {
     Paper(PaperCnn),
     Keypoint(KeypointNet),
+    Policy(PolicyNet),
 }
 
 impl Net {
+    /// A fresh network of `kind` (a policy on rgb).
     pub fn new(kind: ModelKind, device: &Device) -> Self {
+        Self::build(kind, PolicyInputs::Rgb, device)
+    }
+
+    /// A fresh network of `kind`; `inputs` sets a policy's channels (the others take rgb).
+    pub fn build(kind: ModelKind, inputs: PolicyInputs, device: &Device) -> Self {
         match kind {
             ModelKind::Paper => Self::Paper(PaperCnn::new(device)),
             ModelKind::Keypoint => Self::Keypoint(KeypointNet::new(device)),
+            ModelKind::Policy => Self::Policy(PolicyNet::new(inputs, device)),
         }
     }
 
@@ -90,15 +102,17 @@ impl Net {
         match self {
             Self::Paper(m) => m.save_file(path),
             Self::Keypoint(m) => m.save_file(path),
+            Self::Policy(m) => m.save_file(path),
         }
     }
 
     /// Loads weights [`Net::save_weights`] wrote for a network of `kind`; another network's
     /// weights are refused (their tensor names differ).
-    pub fn load_weights(kind: ModelKind, path: &std::path::Path, device: &Device) -> Result<Self, burn::store::RecordError> {
+    pub fn load_weights(kind: ModelKind, inputs: PolicyInputs, path: &std::path::Path, device: &Device) -> Result<Self, burn::store::RecordError> {
         Ok(match kind {
             ModelKind::Paper => Self::Paper(PaperCnn::new(device).try_load_file(path)?),
             ModelKind::Keypoint => Self::Keypoint(KeypointNet::new(device).try_load_file(path)?),
+            ModelKind::Policy => Self::Policy(PolicyNet::new(inputs, device).try_load_file(path)?),
         })
     }
 
@@ -106,22 +120,42 @@ impl Net {
         match self {
             Self::Paper(_) => ModelKind::Paper,
             Self::Keypoint(_) => ModelKind::Keypoint,
+            Self::Policy(_) => ModelKind::Policy,
         }
     }
 
-    pub fn forward(&self, x: Tensor<4>) -> Tensor<2> {
+    /// Input channels (3 but for a policy on rgb+depth).
+    pub fn channels(&self) -> usize {
         match self {
+            Self::Policy(m) => m.channels(),
+            _ => 3,
+        }
+    }
+
+    /// Every network's decision for a batch: grab and drop (normalised; for a regressing network
+    /// before its card's offset is added), and for a policy its grasp and stop.
+    pub fn decide(&self, x: Tensor<4>) -> Result<Vec<PolicyDecision>, String> {
+        let motions = match self {
+            Self::Policy(m) => return m.decide(x),
             Self::Paper(m) => m.forward(x),
             Self::Keypoint(m) => m.forward(x),
-        }
+        };
+        let y = motions.into_data().try_into_vec::<f32>().map_err(|e| format!("{e:?}"))?;
+        Ok(y.chunks_exact(4).map(|c| PolicyDecision { motion: [c[0], c[1], c[2], c[3]], grasp: 0, stop_p: 0.0 }).collect())
     }
 
     /// The training objective on a batch and, separately, the MSE of the predicted targets (what
     /// is reported, so that every network's curves compare). `targets` as the network answers
     /// them: `[n, 4]`, normalised.
-    pub fn loss(&self, x: Tensor<4>, targets: Tensor<2>) -> (Tensor<1>, Tensor<1>) {
+    /// A policy learns from `actions` (the supervisor's grasps and stops beside the targets) and
+    /// reports its objective.
+    pub fn loss(&self, x: Tensor<4>, targets: Tensor<2>, actions: &[PolicyTarget]) -> (Tensor<1>, Tensor<1>) {
         let mse = |pred: Tensor<2>, t: Tensor<2>| (pred - t).powi_scalar(2).mean();
         match self {
+            Self::Policy(m) => {
+                let l = m.loss(x, actions);
+                (l.clone(), l)
+            }
             Self::Paper(m) => {
                 let l = mse(m.forward(x), targets);
                 (l.clone(), l)
@@ -299,7 +333,7 @@ pub fn soft_argmax(logits: Tensor<4>) -> Tensor<2> {
 }
 
 /// Normalised image coordinates (u, v in 0..1) of the centres of an `h × w` grid of cells, row by row.
-fn cell_centres(h: usize, w: usize) -> (Vec<f32>, Vec<f32>) {
+pub(crate) fn cell_centres(h: usize, w: usize) -> (Vec<f32>, Vec<f32>) {
     let u = (0..h * w).map(|i| ((i % w) as f32 + 0.5) / w as f32).collect();
     let v = (0..h * w).map(|i| ((i / w) as f32 + 0.5) / h as f32).collect();
     (u, v)

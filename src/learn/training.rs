@@ -12,6 +12,7 @@
 use super::data::{shuffle, split, ImageSet};
 use super::inference::{card_path, predict_normalised, weights_path, ModelCard};
 use super::model::{ModelKind, Net};
+use super::policy::PolicyInputs;
 use super::LearnDevice;
 use crate::io::write_atomic;
 use crate::plot::{line_chart, BLUE, GREEN, ORANGE};
@@ -54,6 +55,13 @@ pub struct TrainConfig {
     /// the network starts at the trivial baseline instead of at zero (same architecture). Only
     /// for the paper's regression head; the keypoint model answers in image coordinates.
     pub center_targets: bool,
+    /// Image side the network trains at, px (0: the dataset's); the images are resampled to it.
+    pub size: u32,
+    /// What a policy sees.
+    pub inputs: PolicyInputs,
+    /// Start from the weights of this run folder's best model (same network, side and inputs)
+    /// instead of a seeded initialisation: a DAgger round goes on from the last one.
+    pub init: Option<String>,
 }
 
 impl Default for TrainConfig {
@@ -70,6 +78,9 @@ impl Default for TrainConfig {
             max_train_samples: 0,
             time_limit_s: 0.0,
             center_targets: true,
+            size: 0,
+            inputs: PolicyInputs::Rgb,
+            init: None,
         }
     }
 }
@@ -82,6 +93,9 @@ impl TrainConfig {
         }
         if self.batch == 0 || self.max_epochs == 0 || self.patience == 0 {
             return bad("--batch, --epochs and --patience must be at least 1".into());
+        }
+        if self.inputs != PolicyInputs::Rgb && self.model != ModelKind::Policy {
+            return bad(format!("--inputs {} is for the policy network; the {:?} network takes rgb", self.inputs.name(), self.model).to_lowercase());
         }
         if self.weight_decay.is_nan() || self.weight_decay < 0.0 || self.time_limit_s.is_nan() || self.time_limit_s < 0.0 {
             return bad("weight decay and the time limit must not be negative".into());
@@ -194,13 +208,24 @@ pub fn step(model: Net, optim: &mut ModuleOptimizer, set: &ImageSet, indices: &[
     let mut loss_sum = 0.0;
     for part in indices.chunks(per_pass) {
         let (x, t) = set.batch(part, ad);
-        let (objective, mse) = model.loss(x, t);
+        let (objective, mse) = model.loss(x, t, &set.policy_targets(part));
         let share = part.len() as f32 / indices.len() as f32;
         let grads = GradientsParams::from_grads((objective * share).backward(), &model);
         loss_sum += mse.into_scalar::<f32>() * share;
         acc.accumulate(&model, grads);
     }
     (optim.step(lr, model, acc.grads()), loss_sum)
+}
+
+/// The mean training objective of `model` (not autodiff) over `indices`, in passes of at most
+/// `per_pass` images.
+fn objective(model: &Net, set: &ImageSet, indices: &[usize], per_pass: usize, device: &Device) -> f32 {
+    let mut sum = 0.0;
+    for part in indices.chunks(per_pass.max(1)) {
+        let (x, t) = set.batch(part, device);
+        sum += model.loss(x, t, &set.policy_targets(part)).0.into_scalar::<f32>() * part.len() as f32;
+    }
+    sum / indices.len().max(1) as f32
 }
 
 pub fn new_optimizer(cfg: &TrainConfig) -> ModuleOptimizer {
@@ -244,7 +269,7 @@ fn load_checkpoint(dir: &Path, cfg: &TrainConfig, ad: &Device) -> Result<(Net, M
     let text = std::fs::read_to_string(&sp).map_err(|e| Error::io(&sp, e))?;
     let state: TrainState = serde_json::from_str(&text).map_err(|e| bad_file(&sp, e))?;
     let mp = dir.join("model.bpk");
-    let model = Net::load_weights(cfg.model, &mp, ad).map_err(|e| bad_file(&mp, e))?;
+    let model = Net::load_weights(cfg.model, cfg.inputs, &mp, ad).map_err(|e| bad_file(&mp, e))?;
     let op = dir.join("optim.bpk");
     // The optimiser's state is put on Burn's default device when loaded and moves to each
     // parameter's device at the next step; the CPU default avoids opening a second GPU runtime.
@@ -303,10 +328,21 @@ pub fn train(
     batch_progress: &mut dyn FnMut(u64, u64),
 ) -> Result<TrainSummary> {
     cfg.validate()?;
+    if cfg.inputs == PolicyInputs::RgbDepth {
+        return Err(Error::InvalidParameter("training on rgb+depth needs depth images of every state, which `collect` does not write yet; train the policy on rgb".into()));
+    }
     let mut set = ImageSet::load_all(data)?;
     let names = data.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(", ");
-    cfg.model.check_input(set.size).map_err(|e| Error::InvalidParameter(format!("{names}: {e}")))?;
-    let (mut train_idx, val_idx) = split(set.len(), cfg.val_fraction, cfg.seed)?;
+    let side = if cfg.size > 0 { cfg.size } else { set.size };
+    cfg.model.check_input(side).map_err(|e| Error::InvalidParameter(format!("{names}: {e}")))?;
+    set = set.resampled(side);
+    let policy = cfg.model == ModelKind::Policy;
+    // Only the policy learns when to stop; the pointing networks learn from the motions.
+    if !policy {
+        set = set.without_stops();
+    }
+    // A policy learns from rollouts, several states a cloth: they are split by cloth.
+    let (mut train_idx, val_idx) = if policy { super::data::split_by_group(&set.groups(), cfg.val_fraction, cfg.seed)? } else { split(set.len(), cfg.val_fraction, cfg.seed)? };
     if cfg.max_train_samples > 0 {
         train_idx.truncate(cfg.max_train_samples);
     }
@@ -341,7 +377,27 @@ pub fn train(
         Some(dir) => load_checkpoint(dir, cfg, &ad)?,
         None => {
             ad.seed(cfg.seed);
-            (Net::new(cfg.model, &ad), new_optimizer(cfg), TrainState { epoch: 0, best_epoch: 0, best_val_loss: f32::INFINITY, seconds: 0.0 })
+            let net = match &cfg.init {
+                None => Net::build(cfg.model, cfg.inputs, &ad),
+                Some(run) => {
+                    let run = Path::new(run);
+                    let card = super::inference::read_card(run)?;
+                    if (card.model, card.input, card.inputs) != (cfg.model, side, cfg.inputs) {
+                        return Err(Error::InvalidParameter(format!(
+                            "--init {}: a {:?} network at {} px on {}, not {:?} at {side} px on {}",
+                            run.display(),
+                            card.model,
+                            card.input,
+                            card.inputs.name(),
+                            cfg.model,
+                            cfg.inputs.name()
+                        )));
+                    }
+                    let wp = weights_path(run);
+                    Net::load_weights(cfg.model, cfg.inputs, &wp, &ad).map_err(|e| bad_file(&wp, e))?
+                }
+            };
+            (net, new_optimizer(cfg), TrainState { epoch: 0, best_epoch: 0, best_val_loss: f32::INFINITY, seconds: 0.0 })
         }
     };
     let resumed_from = state.epoch;
@@ -357,6 +413,8 @@ pub fn train(
         }
     }
     let val_targets: Vec<[f32; 4]> = val_idx.iter().map(|&i| set.targets[i]).collect();
+    // A policy's pointing errors are measured where the supervisor acts.
+    let val_acting: Vec<usize> = (0..val_idx.len()).filter(|&j| !set.stops[val_idx[j]]).collect();
     let per_pass = dev.images_per_pass(cfg.model, set.size).min(cfg.batch);
     let mut best = rows.iter().find(|r| r.epoch == state.best_epoch).cloned();
     let mut stopped = format!("reached --epochs {}", cfg.max_epochs);
@@ -385,13 +443,19 @@ pub fn train(
         let train_secs = t0.elapsed().as_secs_f64();
         let valid = model.valid();
         let pred = predict_normalised(&valid, &val_images, set.size, dev)?;
-        let (g, d) = pixel_errors(&pred, &val_targets, set.size);
+        let (g, d) = if policy {
+            let pick = |v: &[[f32; 4]]| val_acting.iter().map(|&j| v[j]).collect::<Vec<_>>();
+            pixel_errors(&pick(&pred), &pick(&val_targets), set.size)
+        } else {
+            pixel_errors(&pred, &val_targets, set.size)
+        };
+        let val_loss = if policy { objective(&valid, &set, &val_idx, per_pass, &dev.device) } else { mse(&pred, &val_targets) };
         state.epoch += 1;
         state.seconds += t0.elapsed().as_secs_f64();
         let row = EpochMetrics {
             epoch: state.epoch,
             train_loss: (loss_sum / order.len() as f64) as f32,
-            val_loss: mse(&pred, &val_targets),
+            val_loss,
             val_grab_px: g,
             val_drop_px: d,
             seconds: state.seconds,
@@ -406,7 +470,7 @@ pub fn train(
             state.best_epoch = state.epoch;
             valid.clone().save_weights(&out.join("model.tmp.bpk")).map_err(|e| bad_file(out, e))?;
             std::fs::rename(out.join("model.tmp.bpk"), weights_path(out)).map_err(|e| Error::io(out, e))?;
-            let card = ModelCard { model: cfg.model, input: set.size, epoch: state.epoch, val_loss: row.val_loss, val_grab_px: g, val_drop_px: d, train_mean, target_offset, data: names.clone() };
+            let card = ModelCard { model: cfg.model, input: set.size, inputs: cfg.inputs, epoch: state.epoch, val_loss: row.val_loss, val_grab_px: g, val_drop_px: d, train_mean, target_offset, data: names.clone() };
             write_atomic(&card_path(out), serde_json::to_string_pretty(&card).expect("card serialises").as_bytes())?;
             best = Some(row.clone());
         }

@@ -1,0 +1,99 @@
+#!/usr/bin/env bash
+# Iterated DAgger for the smoothing policy, into one folder:
+#   1. crumple training cloths (--pushes, seed 1) and roll the supervisor out on them (`collect`:
+#      every state labelled with the supervisor's action, its stops and grasps included);
+#   2. train the policy network on those states;
+#   3. each round: crumple new cloths (seed 100 + round), roll the current policy out on them and
+#      relabel every state it visits with the supervisor, train on everything so far (starting
+#      from the last round's weights), and print the round's table: the policy and doing nothing
+#      on held-out validation cloths (seed 3, two pushes).
+# The last round's run is DIR/policy; DIR/protocol.log has every command's output with times.
+#
+#   scripts/policy-protocol.sh [--out DIR] [--preset paper|random] [--config FILE] [--train N]
+#       [--pushes "2 3"] [--rounds R] [--dagger N] [--val N] [--steps S] [--epochs E]
+#       [--round-epochs E] [--size PX]
+#
+# Defaults fit 2 CPU cores in under 2 hours. CLOTH_GPU_BIN=PATH uses that binary.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+out=policy-protocol
+preset=paper
+config=
+train_n=300
+pushes="2 3"
+rounds=2
+dagger_n=200
+val_n=100
+steps=3
+epochs=12
+round_epochs=6
+size=128
+while [ $# -gt 0 ]; do
+    case "$1" in
+        --out) out="$2"; shift ;;
+        --preset) preset="$2"; shift ;;
+        --config) config="$2"; shift ;;
+        --train) train_n="$2"; shift ;;
+        --pushes) pushes="$2"; shift ;;
+        --rounds) rounds="$2"; shift ;;
+        --dagger) dagger_n="$2"; shift ;;
+        --val) val_n="$2"; shift ;;
+        --steps) steps="$2"; shift ;;
+        --epochs) epochs="$2"; shift ;;
+        --round-epochs) round_epochs="$2"; shift ;;
+        --size) size="$2"; shift ;;
+        -h|--help) sed -n 2,17p "$0"; exit 0 ;;
+        *) echo "error: unknown argument $1 (see --help)" >&2; exit 2 ;;
+    esac
+    shift
+done
+
+bin="${CLOTH_GPU_BIN:-}"
+if [ -z "$bin" ]; then
+    cargo build --release --quiet
+    bin="${CARGO_TARGET_DIR:-target}/release/cloth-gpu"
+fi
+mkdir -p "$out/data"
+log="$out/protocol.log"
+start=$(date +%s)
+stamp() { echo "[$(( $(date +%s) - start )) s] $*" | tee -a "$log"; }
+run() { "$bin" "$@" 2>>"$log" | tee -a "$log"; }
+scene=(--preset "$preset")
+[ -n "$config" ] && scene+=(--config "$config")
+grep -m1 'model name' /proc/cpuinfo | tee -a "$log" || true
+
+stamp "generate: $train_n training cloths per K in {$pushes} (seed 1), $val_n validation cloths (seed 3, 2 pushes)"
+sets=()
+for k in $pushes; do
+    run generate "${scene[@]}" --instances "$train_n" --seed 1 --pushes "$k" --out "$out/data/train-k$k" --stepper cpu --force
+    stamp "collect: the supervisor's rollouts on train-k$k ($steps steps)"
+    run collect --data "$out/data/train-k$k" --out "$out/data/sup-k$k" --steps "$steps" --stepper cpu --force
+    sets+=(--data "$out/data/sup-k$k")
+done
+run generate "${scene[@]}" --instances "$val_n" --seed 3 --pushes 2 --out "$out/data/val" --stepper cpu --force
+
+table() {
+    run smooth --model "$1" --data "$out/data/val" --out "$out/val-$2" --steps 5 --policies model,nothing --stepper cpu
+}
+
+stamp "train the policy on the supervisor's states ($epochs epochs at $size px)"
+run train --model policy --size "$size" "${sets[@]}" --out "$out/run-0" --epochs "$epochs" --patience "$epochs" --force
+table "$out/run-0" 0
+last="$out/run-0"
+for r in $(seq 1 "$rounds"); do
+    seed=$((100 + r))
+    stamp "round $r: $dagger_n new cloths (seed $seed, K in {$pushes}), the policy rolls out, the supervisor relabels"
+    for k in $pushes; do
+        run generate "${scene[@]}" --instances "$dagger_n" --seed "$seed" --pushes "$k" --out "$out/data/round$r-k$k" --stepper cpu --force
+        run collect --data "$out/data/round$r-k$k" --model "$last" --out "$out/data/dagger$r-k$k" --steps "$steps" --stepper cpu --force
+        sets+=(--data "$out/data/dagger$r-k$k")
+    done
+    stamp "round $r: train on every state so far, from $last ($round_epochs epochs)"
+    run train --model policy --size "$size" "${sets[@]}" --out "$out/run-$r" --init "$last" --epochs "$round_epochs" --patience "$round_epochs" --force
+    table "$out/run-$r" "$r"
+    last="$out/run-$r"
+done
+rm -rf "$out/policy"
+cp -r "$last" "$out/policy"
+stamp "done: $out/policy (tables: $out/val-*/smooth.md)"

@@ -1,0 +1,334 @@
+//! The smoothing policy network (`train --model policy`): fully convolutional, it answers every
+//! question a smoothing step asks from one image, as dense maps where the answer is a place:
+//!
+//! - **pick**: one logit per cell at a quarter of the input's resolution; its softmax over the
+//!   cells is a distribution over where to grab (the cell's centre, refined by the 3×3
+//!   neighbourhood's soft-argmax);
+//! - **place**: per cell, the offset from the grab to the drop point (normalised by the image
+//!   side), read at the chosen cell;
+//! - **grasp**: per cell, logits over the lifts the supervisor weighs
+//!   ([`crate::eval::smooth::SUPERVISOR_LIFTS`]: a press and two lifting grasps);
+//! - **stop**: one logit per image (mean and max of the last features): whether no action helps.
+//!
+//! Trained on the supervisor's choices ([`crate::eval::collect`]): the pick on a Gaussian at its
+//! grab, the place and grasp where that Gaussian is, the stop on every state.
+
+use super::model::cell_centres;
+use crate::eval::smooth::SUPERVISOR_LIFTS;
+use burn::nn::conv::{Conv2d, Conv2dConfig};
+use burn::nn::{BatchNorm, BatchNormConfig, Linear, LinearConfig, PaddingConfig2d, Relu};
+use burn::prelude::*;
+use burn::tensor::activation::{log_sigmoid, log_softmax, softmax};
+use burn::tensor::TensorData;
+use serde::{Deserialize, Serialize};
+
+/// Grasp classes: index `k` lifts [`SUPERVISOR_LIFTS`]`[k]`.
+pub const GRASPS: usize = SUPERVISOR_LIFTS.len();
+
+/// What the policy sees.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum PolicyInputs {
+    /// The colour image.
+    #[default]
+    #[serde(rename = "rgb")]
+    Rgb,
+    /// The colour image and the depth image (height above the farthest point seen).
+    #[serde(rename = "rgb+depth")]
+    RgbDepth,
+}
+
+impl PolicyInputs {
+    pub fn channels(self) -> usize {
+        match self {
+            Self::Rgb => 3,
+            Self::RgbDepth => 4,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Rgb => "rgb",
+            Self::RgbDepth => "rgb+depth",
+        }
+    }
+}
+
+impl std::str::FromStr for PolicyInputs {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "rgb" => Ok(Self::Rgb),
+            "rgb+depth" | "rgbd" => Ok(Self::RgbDepth),
+            _ => Err(format!("inputs are rgb or rgb+depth, not {s:?}")),
+        }
+    }
+}
+
+/// Channels of the quarter-resolution layers.
+const WIDTH: usize = 32;
+/// Dilations of the context layers (they see 131 px around a cell), then a 3×3 refinement.
+const DILATIONS: [usize; 5] = [1, 2, 4, 8, 1];
+/// Standard deviation of the Gaussian the pick map is taught, in cells.
+const PICK_SIGMA_CELLS: f32 = 1.0;
+/// Weights of the place (squared offset error, normalised units), grasp and stop terms beside
+/// the pick's cross-entropy: an offset 0.1 of the side off costs as much as a wrong grasp.
+const PLACE_WEIGHT: f32 = 100.0;
+const GRASP_WEIGHT: f32 = 1.0;
+const STOP_WEIGHT: f32 = 1.0;
+
+#[derive(Module, Debug)]
+pub struct PolicyNet {
+    /// C → 16 channels, 5×5, stride 2.
+    stem: Conv2d,
+    /// 16 → 32, 3×3, stride 2: the maps' quarter resolution.
+    down: Conv2d,
+    /// 3×3 at [`DILATIONS`]; the first also takes two channels of image coordinates (a place is
+    /// where the flat cloth lies, not a feature).
+    context: Vec<Conv2d>,
+    norms: Vec<BatchNorm>,
+    /// 1×1 to 1 pick logit, 2 place offsets and [`GRASPS`] grasp logits per cell.
+    head: Conv2d,
+    /// Mean and max of the last features → the stop logit.
+    stop: Linear,
+    relu: Relu,
+}
+
+/// The network's answer for a batch, as maps (`h × w` cells at a quarter of the input side).
+pub struct PolicyMaps {
+    /// `[n, h, w]` pick logits.
+    pub pick: Tensor<3>,
+    /// `[n, 2, h, w]` drop minus grab, normalised by the image side.
+    pub place: Tensor<4>,
+    /// `[n, GRASPS, h, w]` grasp logits.
+    pub grasp: Tensor<4>,
+    /// `[n]` stop logits.
+    pub stop: Tensor<1>,
+}
+
+/// The supervisor's action on one state, as the network is taught it (image-normalised).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PolicyTarget {
+    /// Grab u, v and drop u, v over the image side.
+    pub motion: [f32; 4],
+    /// Index into [`SUPERVISOR_LIFTS`].
+    pub grasp: usize,
+    /// No action helps (the supervisor leaves the cloth alone).
+    pub stop: bool,
+}
+
+/// One decoded answer: the motion (normalised), the grasp class and the stop probability.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PolicyDecision {
+    pub motion: [f32; 4],
+    pub grasp: usize,
+    pub stop_p: f32,
+}
+
+impl PolicyNet {
+    pub fn new(inputs: PolicyInputs, device: &Device) -> Self {
+        let w = WIDTH;
+        let pad = |p| PaddingConfig2d::Explicit(p, p, p, p);
+        let norms = std::iter::once(16).chain(std::iter::repeat_n(w, 1 + DILATIONS.len())).map(|c| BatchNormConfig::new(c).init(device)).collect();
+        let context = DILATIONS
+            .iter()
+            .enumerate()
+            .map(|(k, &d)| Conv2dConfig::new([if k == 0 { w + 2 } else { w }, w], [3, 3]).with_dilation([d, d]).with_padding(pad(d)).init(device))
+            .collect();
+        Self {
+            stem: Conv2dConfig::new([inputs.channels(), 16], [5, 5]).with_stride([2, 2]).with_padding(pad(2)).init(device),
+            down: Conv2dConfig::new([16, w], [3, 3]).with_stride([2, 2]).with_padding(pad(1)).init(device),
+            context,
+            norms,
+            head: Conv2dConfig::new([w, 3 + GRASPS], [1, 1]).init(device),
+            stop: LinearConfig::new(2 * w, 1).init(device),
+            relu: Relu::new(),
+        }
+    }
+
+    /// Input channels the stem takes (3: rgb, 4: rgb+depth).
+    pub fn channels(&self) -> usize {
+        self.stem.weight.dims()[1]
+    }
+
+    pub fn maps(&self, x: Tensor<4>) -> PolicyMaps {
+        let x = self.relu.forward(self.norms[0].forward(self.stem.forward(x)));
+        let mut x = self.relu.forward(self.norms[1].forward(self.down.forward(x)));
+        let [n, _, h, w] = x.dims();
+        let device = x.device();
+        for (k, conv) in self.context.iter().enumerate() {
+            if k == 0 {
+                let (u, v) = cell_centres(h, w);
+                let grid: Vec<f32> = u.iter().chain(&v).map(|c| 2.0 * c - 1.0).collect();
+                let coords = Tensor::<4>::from_data(TensorData::new(grid, [1, 2, h, w]), &device).expand([n, 2, h, w]);
+                x = Tensor::cat(vec![x, coords], 1);
+            }
+            x = self.relu.forward(self.norms[2 + k].forward(conv.forward(x)));
+        }
+        let pooled = Tensor::cat(vec![x.clone().mean_dim(3).mean_dim(2), x.clone().max_dim(3).max_dim(2)], 1).reshape([n, 2 * WIDTH]);
+        let stop = self.stop.forward(pooled).reshape([n]);
+        let y = self.head.forward(x);
+        PolicyMaps { pick: y.clone().narrow(1, 0, 1).reshape([n, h, w]), place: y.clone().narrow(1, 1, 2), grasp: y.narrow(1, 3, GRASPS), stop }
+    }
+
+    /// The training objective: the pick's cross-entropy against a Gaussian at the grab, the place
+    /// offset's squared error and the grasp's cross-entropy weighted by that Gaussian (only on
+    /// states the supervisor acts on), and the stop's binary cross-entropy on every state.
+    pub fn loss(&self, x: Tensor<4>, targets: &[PolicyTarget]) -> Tensor<1> {
+        let m = self.maps(x);
+        let [n, h, w] = m.pick.dims();
+        let device = m.pick.device();
+        let cells = h * w;
+        let t = |v: Vec<f32>, shape: [usize; 2]| Tensor::<2>::from_data(TensorData::new(v, shape), &device);
+        let motion = t(targets.iter().flat_map(|p| p.motion).collect(), [n, 4]);
+        let acts = t(targets.iter().map(|p| if p.stop { 0.0 } else { 1.0 }).collect(), [n, 1]);
+        let stops = t(targets.iter().map(|p| if p.stop { 1.0 } else { 0.0 }).collect(), [n, 1]).reshape([n]);
+        let onehot: Vec<f32> = targets.iter().flat_map(|p| (0..GRASPS).map(move |k| if k == p.grasp { 1.0 } else { 0.0 })).collect();
+        let onehot = Tensor::<3>::from_data(TensorData::new(onehot, [n, GRASPS, 1]), &device);
+        let g = gaussian_at(motion.clone().narrow(1, 0, 2), h, w, PICK_SIGMA_CELLS);
+        let pick = (g.clone() * log_softmax(m.pick.reshape([n, cells]), 1)).sum_dim(1).neg();
+        let offset = (motion.clone().narrow(1, 2, 2) - motion.narrow(1, 0, 2)).reshape([n, 2, 1]);
+        let place_err = (m.place.reshape([n, 2, cells]) - offset).powi_scalar(2).sum_dim(1).reshape([n, cells]);
+        let place = (place_err * g.clone()).sum_dim(1);
+        let grasp_ce = (log_softmax(m.grasp.reshape([n, GRASPS, cells]), 1) * onehot).sum_dim(1).reshape([n, cells]).neg();
+        let grasp = (grasp_ce * g).sum_dim(1);
+        let acting = acts.clone().sum().clamp_min(1.0);
+        let per_state = pick + place * PLACE_WEIGHT + grasp * GRASP_WEIGHT;
+        let act_loss = (per_state * acts).sum() / acting;
+        let stop = (stops.clone() * log_sigmoid(m.stop.clone()) + (stops.neg() + 1.0) * log_sigmoid(m.stop.neg())).mean().neg();
+        act_loss + stop * STOP_WEIGHT
+    }
+
+    /// Decodes the maps of a batch on the CPU: the most likely cell, refined to the soft-argmax of
+    /// its 3×3 neighbourhood, its place offset and grasp, and the stop probability.
+    pub fn decide(&self, x: Tensor<4>) -> Result<Vec<PolicyDecision>, String> {
+        let m = self.maps(x);
+        let [n, h, w] = m.pick.dims();
+        let read = |t: TensorData| t.convert::<f32>().try_into_vec::<f32>().map_err(|e| format!("{e:?}"));
+        let pick = read(m.pick.into_data())?;
+        let place = read(m.place.into_data())?;
+        let grasp = read(m.grasp.into_data())?;
+        let stop = read(m.stop.into_data())?;
+        Ok((0..n).map(|b| decode_one(&pick[b * h * w..(b + 1) * h * w], &place[b * 2 * h * w..(b + 1) * 2 * h * w], &grasp[b * GRASPS * h * w..(b + 1) * GRASPS * h * w], stop[b], h, w)).collect())
+    }
+}
+
+/// One image's decision from its maps (row-major `h × w` cells; channel-major offsets and grasps).
+pub fn decode_one(pick: &[f32], place: &[f32], grasp: &[f32], stop_logit: f32, h: usize, w: usize) -> PolicyDecision {
+    let cells = h * w;
+    let best = (0..cells).max_by(|&a, &b| pick[a].total_cmp(&pick[b])).unwrap_or(0);
+    let (bi, bj) = (best % w, best / w);
+    // Soft-argmax over the 3×3 neighbourhood: a pick between two cells lands between them.
+    let (mut su, mut sv, mut sp) = (0.0f32, 0.0f32, 0.0f32);
+    for j in bj.saturating_sub(1)..(bj + 2).min(h) {
+        for i in bi.saturating_sub(1)..(bi + 2).min(w) {
+            let p = (pick[j * w + i] - pick[best]).exp();
+            su += p * (i as f32 + 0.5);
+            sv += p * (j as f32 + 0.5);
+            sp += p;
+        }
+    }
+    let (u, v) = (su / sp / w as f32, sv / sp / h as f32);
+    let (du, dv) = (place[best], place[cells + best]);
+    let g = (0..GRASPS).max_by(|&a, &b| grasp[a * cells + best].total_cmp(&grasp[b * cells + best])).unwrap_or(0);
+    PolicyDecision { motion: [u, v, u + du, v + dv], grasp: g, stop_p: 1.0 / (1.0 + (-stop_logit).exp()) }
+}
+
+/// `[n, h·w]`: per image, a Gaussian of `sigma` cells at the normalised `[n, 2]` point, summing
+/// to 1 over the cells.
+fn gaussian_at(points: Tensor<2>, h: usize, w: usize, sigma: f32) -> Tensor<2> {
+    let device = points.device();
+    let (u, v) = cell_centres(h, w);
+    let grid = |c: Vec<f32>, scale: f32| Tensor::<2>::from_data(TensorData::new(c, [1, h * w]), &device) * scale;
+    let pu = points.clone().narrow(1, 0, 1) * w as f32;
+    let pv = points.narrow(1, 1, 1) * h as f32;
+    let d2 = (grid(u, w as f32) - pu).powi_scalar(2) + (grid(v, h as f32) - pv).powi_scalar(2);
+    softmax(d2 * (-0.5 / (sigma * sigma)), 1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::tensor::Distribution;
+
+    #[test]
+    fn maps_have_the_documented_shapes_for_both_inputs() {
+        let device = Device::flex();
+        for (inputs, size) in [(PolicyInputs::Rgb, 64usize), (PolicyInputs::RgbDepth, 96)] {
+            let net = PolicyNet::new(inputs, &device);
+            assert_eq!(net.channels(), inputs.channels());
+            let x = Tensor::<4>::random([2, inputs.channels(), size, size], Distribution::Uniform(0.0, 1.0), &device);
+            let m = net.maps(x.clone());
+            let q = size / 4;
+            assert_eq!(m.pick.dims(), [2, q, q]);
+            assert_eq!(m.place.dims(), [2, 2, q, q]);
+            assert_eq!(m.grasp.dims(), [2, GRASPS, q, q]);
+            assert_eq!(m.stop.dims(), [2]);
+            let d = net.decide(x).unwrap();
+            assert_eq!(d.len(), 2);
+            assert!(d.iter().all(|d| d.motion[..2].iter().all(|c| (0.0..1.0).contains(c)) && d.grasp < GRASPS && (0.0..=1.0).contains(&d.stop_p)), "{d:?}");
+        }
+    }
+
+    #[test]
+    fn the_pick_map_is_a_distribution_over_pixels_and_the_target_too() {
+        let device = Device::flex();
+        let net = PolicyNet::new(PolicyInputs::Rgb, &device);
+        let x = Tensor::<4>::random([3, 3, 64, 64], Distribution::Uniform(0.0, 1.0), &device);
+        let [n, h, w] = net.maps(x.clone()).pick.dims();
+        let p = softmax(net.maps(x).pick.reshape([n, h * w]), 1).into_data().try_into_vec::<f32>().unwrap();
+        for b in 0..n {
+            let s: f32 = p[b * h * w..(b + 1) * h * w].iter().sum();
+            assert!((s - 1.0).abs() < 1e-4 && p.iter().all(|v| *v >= 0.0), "image {b} sums to {s}");
+        }
+        let pts = Tensor::<2>::from_data(TensorData::new(vec![0.3f32, 0.7], [1, 2]), &device);
+        let g = gaussian_at(pts, 16, 16, 1.0).into_data().try_into_vec::<f32>().unwrap();
+        let peak = (0..256).max_by(|&a, &b| g[a].total_cmp(&g[b])).unwrap();
+        assert_eq!((peak % 16, peak / 16), (4, 11), "0.3·16 = 4.8 → cell 4; 0.7·16 = 11.2 → cell 11");
+        assert!((g.iter().sum::<f32>() - 1.0).abs() < 1e-4);
+    }
+
+    #[test]
+    fn decoding_reads_the_peak_its_offset_and_grasp() {
+        let (h, w) = (8usize, 8usize);
+        let mut pick = vec![0f32; h * w];
+        pick[5 * w + 2] = 40.0;
+        let mut place = vec![0f32; 2 * h * w];
+        place[5 * w + 2] = 0.25;
+        place[h * w + 5 * w + 2] = -0.125;
+        let mut grasp = vec![0f32; GRASPS * h * w];
+        grasp[2 * h * w + 5 * w + 2] = 3.0;
+        let d = decode_one(&pick, &place, &grasp, 2.0, h, w);
+        let (u, v) = (2.5 / 8.0, 5.5 / 8.0);
+        assert!((d.motion[0] - u).abs() < 1e-4 && (d.motion[1] - v).abs() < 1e-4, "{d:?}");
+        assert!((d.motion[2] - (u + 0.25)).abs() < 1e-4 && (d.motion[3] - (v - 0.125)).abs() < 1e-4);
+        assert_eq!(d.grasp, 2);
+        assert!((d.stop_p - 1.0 / (1.0 + (-2f32).exp())).abs() < 1e-6);
+        // Two equal neighbours: the pick lands between them.
+        pick[5 * w + 3] = 40.0;
+        let d = decode_one(&pick, &place, &grasp, 0.0, h, w);
+        assert!((d.motion[0] - 3.0 / 8.0).abs() < 1e-3, "{d:?}");
+    }
+
+    #[test]
+    fn the_loss_falls_when_the_maps_learn_the_target_and_stops_train_only_the_stop() {
+        use burn::optim::{AdamConfig, GradientsParams};
+        let device = Device::flex().autodiff();
+        device.seed(3);
+        let mut net = PolicyNet::new(PolicyInputs::Rgb, &device);
+        let x = Tensor::<4>::random([2, 3, 32, 32], Distribution::Uniform(0.0, 1.0), &device);
+        let targets = [PolicyTarget { motion: [0.2, 0.3, 0.6, 0.5], grasp: 1, stop: false }, PolicyTarget { motion: [0.5, 0.5, 0.5, 0.5], grasp: 0, stop: true }];
+        let mut optim: burn::optim::ModuleOptimizer = AdamConfig::new().init();
+        let first = net.loss(x.clone(), &targets).into_scalar::<f32>();
+        for _ in 0..60 {
+            let l = net.loss(x.clone(), &targets);
+            let grads = GradientsParams::from_grads(l.backward(), &net);
+            net = optim.step(3e-3, net, grads);
+        }
+        let last = net.loss(x.clone(), &targets).into_scalar::<f32>();
+        assert!(last < 0.5 * first, "loss {first} → {last}");
+        let d = net.decide(x).unwrap();
+        assert!(d[1].stop_p > 0.5 && d[0].stop_p < 0.5, "{d:?}");
+        assert_eq!(d[0].grasp, 1);
+        assert!((d[0].motion[0] - 0.2).abs() < 0.1 && (d[0].motion[1] - 0.3).abs() < 0.1, "{d:?}");
+    }
+}
