@@ -8,6 +8,8 @@
 #      from the last round's weights), and print the round's table: the policy and doing nothing
 #      on held-out validation cloths (seed 3, two pushes).
 # The last round's run is DIR/policy; DIR/protocol.log has every command's output with times.
+# Rerun with the same arguments after an interruption, it goes on where it stopped: finished
+# datasets and collections are kept, training resumes from its checkpoint.
 #
 #   scripts/policy-protocol.sh [--out DIR] [--preset paper|random] [--config FILE] [--train N]
 #       [--pushes "2 3"] [--rounds R] [--dagger N] [--val N] [--steps S] [--epochs E]
@@ -59,6 +61,8 @@ log="$out/protocol.log"
 start=$(date +%s)
 stamp() { echo "[$(( $(date +%s) - start )) s] $*" | tee -a "$log"; }
 run() { "$bin" "$@" 2>>"$log" | tee -a "$log"; }
+# collect, unless an earlier run of this protocol finished that set.
+collect() { local dest="${*: -1}"; [ -f "$dest/manifest.json" ] && { stamp "kept $dest"; return; }; run collect --stepper cpu --steps "$steps" "$@"; }
 scene=(--preset "$preset")
 [ -n "$config" ] && scene+=(--config "$config")
 grep -m1 'model name' /proc/cpuinfo | tee -a "$log" || true
@@ -66,31 +70,31 @@ grep -m1 'model name' /proc/cpuinfo | tee -a "$log" || true
 stamp "generate: $train_n training cloths per K in {$pushes} (seed 1), $val_n validation cloths (seed 3, 2 pushes)"
 sets=()
 for k in $pushes; do
-    run generate "${scene[@]}" --instances "$train_n" --seed 1 --pushes "$k" --out "$out/data/train-k$k" --stepper cpu --force
+    run generate "${scene[@]}" --instances "$train_n" --seed 1 --pushes "$k" --out "$out/data/train-k$k" --stepper cpu
     stamp "collect: the supervisor's rollouts on train-k$k ($steps steps)"
-    run collect --data "$out/data/train-k$k" --out "$out/data/sup-k$k" --steps "$steps" --stepper cpu --force
+    collect --data "$out/data/train-k$k" --out "$out/data/sup-k$k"
     sets+=(--data "$out/data/sup-k$k")
 done
-run generate "${scene[@]}" --instances "$val_n" --seed 3 --pushes 2 --out "$out/data/val" --stepper cpu --force
+run generate "${scene[@]}" --instances "$val_n" --seed 3 --pushes 2 --out "$out/data/val" --stepper cpu
 
 table() {
     run smooth --model "$1" --data "$out/data/val" --out "$out/val-$2" --steps 5 --policies model,nothing --stepper cpu
 }
 
 stamp "train the policy on the supervisor's states ($epochs epochs at $size px)"
-run train --model policy --size "$size" "${sets[@]}" --out "$out/run-0" --epochs "$epochs" --patience "$epochs" --force
+run train --model policy --size "$size" "${sets[@]}" --out "$out/run-0" --epochs "$epochs" --patience "$epochs"
 table "$out/run-0" 0
 last="$out/run-0"
 for r in $(seq 1 "$rounds"); do
     seed=$((100 + r))
     stamp "round $r: $dagger_n new cloths (seed $seed, K in {$pushes}), the policy rolls out, the supervisor relabels"
     for k in $pushes; do
-        run generate "${scene[@]}" --instances "$dagger_n" --seed "$seed" --pushes "$k" --out "$out/data/round$r-k$k" --stepper cpu --force
-        run collect --data "$out/data/round$r-k$k" --model "$last" --out "$out/data/dagger$r-k$k" --steps "$steps" --stepper cpu --force
+        run generate "${scene[@]}" --instances "$dagger_n" --seed "$seed" --pushes "$k" --out "$out/data/round$r-k$k" --stepper cpu
+        collect --data "$out/data/round$r-k$k" --model "$last" --out "$out/data/dagger$r-k$k"
         sets+=(--data "$out/data/dagger$r-k$k")
     done
     stamp "round $r: train on every state so far, from $last ($round_epochs epochs)"
-    run train --model policy --size "$size" "${sets[@]}" --out "$out/run-$r" --init "$last" --epochs "$round_epochs" --patience "$round_epochs" --force
+    run train --model policy --size "$size" "${sets[@]}" --out "$out/run-$r" --init "$last" --epochs "$round_epochs" --patience "$round_epochs"
     table "$out/run-$r" "$r"
     last="$out/run-$r"
 done

@@ -50,7 +50,10 @@ pub struct SimBenchRow {
 
 impl SimBenchRow {
     pub fn header() -> String {
-        format!("{:>11} {:>9} {:>9} {:>7} {:>9} {:>10} {:>14} {:>10} {:>8}", "solver", "instances", "substeps", "mean", "wall_s", "samples/s", "part·substep/s", "ms/sample", "gpu/this")
+        format!(
+            "{:>11} {:>9} {:>9} {:>7} {:>9} {:>10} {:>14} {:>10} {:>8}",
+            "solver", "instances", "substeps", "mean", "wall_s", "samples/s", "part·substep/s", "ms/sample", "gpu/this"
+        )
     }
 }
 
@@ -98,7 +101,15 @@ fn row(solver: &str, adapter: &str, n: u64, out: &SimOutput, wall: f64) -> SimBe
 /// Runs the reference scenario at each count on the GPU, with the Rust reference on every core for
 /// counts up to `parallel_max`, and on one thread for counts up to `cpu_max`. `emit` receives each
 /// row as soon as it is measured.
-pub fn bench_sim(ctx: &GpuContext, cfg: &SimConfig, counts: &[u64], seed: u64, cpu_max: u64, parallel_max: u64, emit: &mut dyn FnMut(&SimBenchRow)) -> crate::Result<Vec<SimBenchRow>> {
+pub fn bench_sim(
+    ctx: &GpuContext,
+    cfg: &SimConfig,
+    counts: &[u64],
+    seed: u64,
+    cpu_max: u64,
+    parallel_max: u64,
+    emit: &mut dyn FnMut(&SimBenchRow),
+) -> crate::Result<Vec<SimBenchRow>> {
     let sim = Simulator::new(ctx);
     // Warm up: pipeline compilation and first-dispatch costs are not simulation.
     let (_, warm) = cfg.reference_batch(seed, 0..1);
@@ -184,7 +195,16 @@ pub fn bench_generate(
             let mut config = config.clone();
             config.preset = preset;
             config.render.shading = shading;
-            let spec = GenerateSpec { config, seed, instances, shard: None, batch: None, force: true, stepper, outputs: vec![crate::dataset::Output::Rgb] };
+            let spec = GenerateSpec {
+                config,
+                seed,
+                instances,
+                shard: None,
+                batch: None,
+                force: true,
+                stepper,
+                outputs: vec![crate::dataset::Output::Rgb],
+            };
             let summary = dataset::generate(ctx, &spec, &dir, &mut |_| {});
             let _ = std::fs::remove_dir_all(&dir);
             emit(&GenerateBenchRow::new(instances, preset, shading, &summary?, &mut first, ctx));
@@ -194,7 +214,14 @@ pub fn bench_generate(
 }
 
 impl GenerateBenchRow {
-    fn new(instances: u64, preset: Preset, shading: Shading, summary: &dataset::GenerateSummary, first: &mut Option<f64>, ctx: &GpuContext) -> Self {
+    fn new(
+        instances: u64,
+        preset: Preset,
+        shading: Shading,
+        summary: &dataset::GenerateSummary,
+        first: &mut Option<f64>,
+        ctx: &GpuContext,
+    ) -> Self {
         let t = &summary.times;
         let first_s = *first.get_or_insert(t.total_s);
         Self {
@@ -260,14 +287,29 @@ impl fmt::Display for TrainBenchRow {
 
 /// Each network of `models` on random 256² images: training img/s at each training batch and
 /// inference img/s at each inference batch, `steps` timed steps after one warm-up.
-pub fn bench_train(dev: &crate::learn::LearnDevice, device_name: &str, models: &[ModelKind], train_batches: &[usize], infer_batches: &[usize], steps: usize, emit: &mut dyn FnMut(&TrainBenchRow)) -> crate::Result<()> {
+pub fn bench_train(
+    dev: &crate::learn::LearnDevice,
+    device_name: &str,
+    models: &[ModelKind],
+    train_batches: &[usize],
+    infer_batches: &[usize],
+    steps: usize,
+    emit: &mut dyn FnMut(&TrainBenchRow),
+) -> crate::Result<()> {
     use crate::learn::{inference::predict_normalised, model::Net, training};
     // PyTorch's figures are for the paper's CNN only.
-    let pytorch = |model: ModelKind, task: &str, b: usize| if model == ModelKind::Paper { reference::pytorch_cpu(task, b) } else { None };
+    let pytorch = |model: ModelKind, task: &str, b: usize| {
+        if model == ModelKind::Paper {
+            reference::pytorch_cpu(task, b)
+        } else {
+            None
+        }
+    };
     let machine = Machine::this().describe();
     let max_b = train_batches.iter().chain(infer_batches).copied().max().unwrap_or(1);
     let mut rng = crate::rng::SplitMix64::new(7);
-    let images: Vec<Vec<u8>> = (0..max_b).map(|_| (0..256 * 256 * 3).map(|_| (rng.next_u64() & 0xff) as u8).collect()).collect();
+    let images: Vec<Vec<u8>> =
+        (0..max_b).map(|_| (0..256 * 256 * 3).map(|_| (rng.next_u64() & 0xff) as u8).collect()).collect();
     let targets: Vec<[f32; 4]> = (0..max_b).map(|_| [0.3, 0.4, 0.5, 0.6]).collect();
     let set = crate::learn::data::ImageSet::from_memory(256, images, targets);
     let ad = dev.autodiff();

@@ -28,28 +28,55 @@ pub const MAX_PUSHES: u32 = 4;
 
 impl Default for Config {
     fn default() -> Self {
-        Self { sim: SimConfig::default(), render: RenderSettings::default(), preset: Preset::default(), pushes: 1, randomize: RandomizeConfig::default() }
+        Self {
+            sim: SimConfig::default(),
+            render: RenderSettings::default(),
+            preset: Preset::default(),
+            pushes: 1,
+            randomize: RandomizeConfig::default(),
+        }
     }
 }
 
 impl Config {
     pub fn from_toml(text: &str, origin: &str) -> Result<Self> {
-        let mut table: toml::Table = toml::from_str(text).map_err(|e| Error::InvalidParameter(format!("{origin}: {}", e.message())))?;
-        fn section<T: serde::de::DeserializeOwned + Default>(table: &mut toml::Table, key: &str, origin: &str) -> Result<T> {
+        let mut table: toml::Table =
+            toml::from_str(text).map_err(|e| Error::InvalidParameter(format!("{origin}: {}", e.message())))?;
+        fn section<T: serde::de::DeserializeOwned + Default>(
+            table: &mut toml::Table,
+            key: &str,
+            origin: &str,
+        ) -> Result<T> {
             match table.remove(key) {
-                Some(v) => v.try_into().map_err(|e: toml::de::Error| Error::InvalidParameter(format!("{origin}: [{key}]: {}", e.message()))),
+                Some(v) => v.try_into().map_err(|e: toml::de::Error| {
+                    Error::InvalidParameter(format!("{origin}: [{key}]: {}", e.message()))
+                }),
                 None => Ok(T::default()),
             }
         }
         let render = section(&mut table, "render", origin)?;
         let randomize = section(&mut table, "randomize", origin)?;
         // A top-level key of its own; `hint` says what it takes.
-        fn key<T: serde::de::DeserializeOwned>(table: &mut toml::Table, key: &str, origin: &str, hint: &str) -> Result<Option<T>> {
-            table.remove(key).map(|v| v.try_into().map_err(|e: toml::de::Error| Error::InvalidParameter(format!("{origin}: {key}: {} ({hint})", e.message())))).transpose()
+        fn key<T: serde::de::DeserializeOwned>(
+            table: &mut toml::Table,
+            key: &str,
+            origin: &str,
+            hint: &str,
+        ) -> Result<Option<T>> {
+            table
+                .remove(key)
+                .map(|v| {
+                    v.try_into().map_err(|e: toml::de::Error| {
+                        Error::InvalidParameter(format!("{origin}: {key}: {} ({hint})", e.message()))
+                    })
+                })
+                .transpose()
         }
         let preset = key(&mut table, "preset", origin, "paper or random")?.unwrap_or_default();
         let pushes = key(&mut table, "pushes", origin, &format!("a whole number, 1 to {MAX_PUSHES}"))?.unwrap_or(1);
-        let sim: SimConfig = table.try_into().map_err(|e: toml::de::Error| Error::InvalidParameter(format!("{origin}: {}", e.message())))?;
+        let sim: SimConfig = table
+            .try_into()
+            .map_err(|e: toml::de::Error| Error::InvalidParameter(format!("{origin}: {}", e.message())))?;
         let cfg = Self { sim, render, preset, pushes, randomize };
         cfg.validate()?;
         Ok(cfg)
@@ -58,7 +85,10 @@ impl Config {
     /// The inverse of serialising a `Config` to JSON (as a manifest records it).
     pub fn from_json(value: &serde_json::Value) -> Result<Self> {
         let bad = |e: serde_json::Error| Error::InvalidParameter(format!("recorded config: {e}"));
-        let mut map = value.as_object().cloned().ok_or_else(|| Error::InvalidParameter("recorded config is not an object".into()))?;
+        let mut map = value
+            .as_object()
+            .cloned()
+            .ok_or_else(|| Error::InvalidParameter("recorded config is not an object".into()))?;
         // Recorded before these keys existed: the simulator then kept one substep length and did
         // not relax, so the samples re-simulate with the settings they were made with.
         if !map.contains_key("settle_dt") {
@@ -69,13 +99,18 @@ impl Config {
         // Recorded when every push ran at `dt` with `iterations` sweeps.
         for (key, like) in [("later_push_dt", "dt"), ("later_push_iterations", "iterations")] {
             if !map.contains_key(key) {
-                let v = map.get(like).cloned().unwrap_or_else(|| serde_json::to_value(crate::sim::SimConfig::default()).expect("serialises")[like].clone());
+                let v = map.get(like).cloned().unwrap_or_else(|| {
+                    serde_json::to_value(crate::sim::SimConfig::default()).expect("serialises")[like].clone()
+                });
                 map.insert(key.into(), v);
             }
         }
         // Recorded when the layers were pushed apart alike throughout.
         if !map.contains_key("settle_relaxation") {
-            let r = map.get("relaxation").cloned().unwrap_or_else(|| serde_json::json!(crate::sim::SimConfig::default().relaxation));
+            let r = map
+                .get("relaxation")
+                .cloned()
+                .unwrap_or_else(|| serde_json::json!(crate::sim::SimConfig::default().relaxation));
             map.insert("settle_relaxation".into(), r);
         }
         // Recorded when the hash grid was rebuilt on every layer pass (its cells were narrower then,
@@ -84,7 +119,8 @@ impl Config {
         let render = map.remove("render").map(serde_json::from_value).transpose().map_err(bad)?.unwrap_or_default();
         // Recorded before presets: every sample was the paper's.
         let preset = map.remove("preset").map(serde_json::from_value).transpose().map_err(bad)?.unwrap_or_default();
-        let randomize = map.remove("randomize").map(serde_json::from_value).transpose().map_err(bad)?.unwrap_or_default();
+        let randomize =
+            map.remove("randomize").map(serde_json::from_value).transpose().map_err(bad)?.unwrap_or_default();
         // Recorded before crumpling by several pushes: one push.
         let pushes = map.remove("pushes").map(serde_json::from_value).transpose().map_err(bad)?.unwrap_or(1);
         let sim = serde_json::from_value(serde_json::Value::Object(map)).map_err(bad)?;
@@ -108,7 +144,10 @@ impl Config {
         self.render.validate()?;
         self.randomize.validate()?;
         if !(1..=MAX_PUSHES).contains(&self.pushes) {
-            return Err(Error::InvalidParameter(format!("pushes = {}: a cloth is crumpled by 1 to {MAX_PUSHES} pushes", self.pushes)));
+            return Err(Error::InvalidParameter(format!(
+                "pushes = {}: a cloth is crumpled by 1 to {MAX_PUSHES} pushes",
+                self.pushes
+            )));
         }
         if self.preset == Preset::Paper {
             let side = self.sim.material.size[0].max(self.sim.material.size[1]);
@@ -141,7 +180,12 @@ mod tests {
     #[test]
     fn configs_recorded_before_the_newer_keys_load_with_the_settings_of_their_time() {
         let cfg = Config::default();
-        assert!(cfg.sim.settle_dt != cfg.sim.dt && cfg.sim.relax_iterations != 0 && cfg.sim.layer_grid_interval != 1 && cfg.sim.settle_relaxation != cfg.sim.relaxation);
+        assert!(
+            cfg.sim.settle_dt != cfg.sim.dt
+                && cfg.sim.relax_iterations != 0
+                && cfg.sim.layer_grid_interval != 1
+                && cfg.sim.settle_relaxation != cfg.sim.relaxation
+        );
         assert!(cfg.sim.later_push_dt != cfg.sim.dt && cfg.sim.later_push_iterations != cfg.sim.iterations);
         let mut old = serde_json::to_value(&cfg).unwrap();
         let map = old.as_object_mut().unwrap();
@@ -154,12 +198,22 @@ mod tests {
         let back = Config::from_json(&old).unwrap();
         assert_eq!((back.sim.settle_dt, back.sim.relax_iterations, back.sim.layer_grid_interval), (cfg.sim.dt, 0, 1));
         assert_eq!(back.sim.settle_relaxation, cfg.sim.relaxation);
-        assert_eq!((back.sim.later_push_dt, back.sim.later_push_iterations), (cfg.sim.dt, cfg.sim.iterations), "every push ran alike");
+        assert_eq!(
+            (back.sim.later_push_dt, back.sim.later_push_iterations),
+            (cfg.sim.dt, cfg.sim.iterations),
+            "every push ran alike"
+        );
     }
 
     #[test]
     fn unknown_keys_are_refused_in_every_table() {
-        for bad in ["stifness = 1.0", "[material]\nstifness = 1.0", "[render]\nsise = 3", "[render.camera]\nzoom = 2.0", "[randomize]\ntilt = 3"] {
+        for bad in [
+            "stifness = 1.0",
+            "[material]\nstifness = 1.0",
+            "[render]\nsise = 3",
+            "[render.camera]\nzoom = 2.0",
+            "[randomize]\ntilt = 3",
+        ] {
             let err = Config::from_toml(bad, "t").unwrap_err().to_string();
             assert!(err.contains("unknown field"), "{bad}: {err}");
         }
@@ -171,7 +225,9 @@ mod tests {
             assert!(e.contains("pushes"), "{bad}: {e}");
         }
         assert_eq!(Config::from_toml("pushes = 3", "t").unwrap().pushes, 3);
-        let e = Config::from_toml("preset = \"random\"\n[randomize]\ncamera_height = [0.6, 0.4]", "t").unwrap_err().to_string();
+        let e = Config::from_toml("preset = \"random\"\n[randomize]\ncamera_height = [0.6, 0.4]", "t")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("randomize.camera_height"), "{e}");
     }
 }

@@ -19,7 +19,14 @@ pub struct DriftRow {
     pub cpu: [f32; 4],
 }
 
-pub fn drift(ctx: &GpuContext, cfg: &SimConfig, seed: u64, count: u64, steps: &[u32], emit: &mut dyn FnMut(&DriftRow)) -> Result<()> {
+pub fn drift(
+    ctx: &GpuContext,
+    cfg: &SimConfig,
+    seed: u64,
+    count: u64,
+    steps: &[u32],
+    emit: &mut dyn FnMut(&DriftRow),
+) -> Result<()> {
     let (_, params) = cfg.reference_batch(seed, 0..count);
     let sim = Simulator::new(ctx);
     for &n in steps {
@@ -132,7 +139,14 @@ pub fn physics_summary(rows: &[PushOutcome], substeps: u32) -> String {
 /// Wall time of one substep, ms, over `instances` cloths of seed 1 for their first `substeps`
 /// substeps (best of `repeats`: runs on a shared 2-core machine are noisy), with the constraint
 /// kernel `kernel` (the adapter's own when `None`).
-pub fn substep_cost(ctx: &GpuContext, cfg: &SimConfig, instances: u64, substeps: u32, repeats: u32, kernel: Option<ConstraintKernel>) -> Result<f64> {
+pub fn substep_cost(
+    ctx: &GpuContext,
+    cfg: &SimConfig,
+    instances: u64,
+    substeps: u32,
+    repeats: u32,
+    kernel: Option<ConstraintKernel>,
+) -> Result<f64> {
     let sim = Simulator::with_kernel(ctx, kernel.unwrap_or_else(|| ConstraintKernel::for_adapter(ctx)));
     timed_substep(ctx, &sim, cfg, instances, substeps, repeats)
 }
@@ -147,7 +161,15 @@ pub struct KernelCost {
 /// [`substep_cost`] of the plain schedule, then each kernel's cost as the difference it makes
 /// dispatched twice (one after the other; best of `repeats` each).
 #[allow(clippy::too_many_arguments)]
-pub fn kernel_cost(ctx: &GpuContext, cfg: &SimConfig, instances: u64, substeps: u32, repeats: u32, kernel: Option<ConstraintKernel>, emit: &mut dyn FnMut(Option<&KernelCost>, f64)) -> Result<()> {
+pub fn kernel_cost(
+    ctx: &GpuContext,
+    cfg: &SimConfig,
+    instances: u64,
+    substeps: u32,
+    repeats: u32,
+    kernel: Option<ConstraintKernel>,
+    emit: &mut dyn FnMut(Option<&KernelCost>, f64),
+) -> Result<()> {
     let mut sim = Simulator::with_kernel(ctx, kernel.unwrap_or_else(|| ConstraintKernel::for_adapter(ctx)));
     let base = timed_substep(ctx, &sim, cfg, instances, substeps, repeats)?;
     emit(None, base);
@@ -159,7 +181,14 @@ pub fn kernel_cost(ctx: &GpuContext, cfg: &SimConfig, instances: u64, substeps: 
     Ok(())
 }
 
-fn timed_substep(ctx: &GpuContext, sim: &Simulator, cfg: &SimConfig, instances: u64, substeps: u32, repeats: u32) -> Result<f64> {
+fn timed_substep(
+    ctx: &GpuContext,
+    sim: &Simulator,
+    cfg: &SimConfig,
+    instances: u64,
+    substeps: u32,
+    repeats: u32,
+) -> Result<f64> {
     let (_, params) = cfg.reference_batch(1, 0..instances);
     let mut best = f64::INFINITY;
     for _ in 0..repeats.max(1) {

@@ -139,7 +139,10 @@ impl<'a> Stage<'a> {
         progress: &mut dyn FnMut(usize, ChunkProgress),
     ) -> Result<Episode> {
         let np = PARTICLES as usize;
-        if ids.len() != params.len() || start.is_some_and(|x| x.len() != params.len() * np) || looks.is_some_and(|l| l.len() != params.len()) {
+        if ids.len() != params.len()
+            || start.is_some_and(|x| x.len() != params.len() * np)
+            || looks.is_some_and(|l| l.len() != params.len())
+        {
             return Err(Error::InvalidParameter(format!(
                 "{} instances, {} ids, {} start positions, {} looks",
                 params.len(),
@@ -148,7 +151,15 @@ impl<'a> Stage<'a> {
                 looks.map_or(0, |l| l.len())
             )));
         }
-        let mut out = Episode { positions: Vec::with_capacity(params.len() * np), states: Vec::new(), images: Vec::new(), aux: Vec::new(), substeps: 0, simulate_s: 0.0, render_s: 0.0 };
+        let mut out = Episode {
+            positions: Vec::with_capacity(params.len() * np),
+            states: Vec::new(),
+            images: Vec::new(),
+            aux: Vec::new(),
+            substeps: 0,
+            simulate_s: 0.0,
+            render_s: 0.0,
+        };
         let mut at = 0;
         for chunk in params.chunks(self.sim.max_chunk) {
             let x0 = start.map(|x| &x[at * np..(at + chunk.len()) * np]);
@@ -169,7 +180,15 @@ impl<'a> Stage<'a> {
                 let t = Instant::now();
                 let look = |k: usize| looks.map_or(renderer.default_look(), |l| l[at + k]);
                 let np = PARTICLES as usize;
-                let items: Vec<Item> = (0..chunk.len()).map(|k| Item { instance: k, id: ids[at + k], look: look(k), size: chunk[k].cloth_size(), cloth: Some(&positions[k * np..(k + 1) * np]) }).collect();
+                let items: Vec<Item> = (0..chunk.len())
+                    .map(|k| Item {
+                        instance: k,
+                        id: ids[at + k],
+                        look: look(k),
+                        size: chunk[k].cloth_size(),
+                        cloth: Some(&positions[k * np..(k + 1) * np]),
+                    })
+                    .collect();
                 let drawn = match &buffer {
                     // Zero-copy: the simulator's own position buffer is what the renderer reads.
                     Some(run) => renderer.render_items(self.ctx, run.positions(), &items)?,
@@ -204,13 +223,22 @@ impl<'a> Stage<'a> {
 /// every run then takes the same stepper and skips the measurement. Delete the file to measure
 /// again; a cache that cannot be read or written only costs the measurement.
 fn remembered_or_measured(ctx: &GpuContext, sim: &Simulator, cfg: &SimConfig, threads: usize) -> Result<StepperChoice> {
-    let key = format!("{} {} | {} | {}", env!("CARGO_PKG_VERSION"), option_env!("CLOTH_GPU_GIT_COMMIT").unwrap_or("unknown"), ctx.describe(), crate::machine::Machine::this().describe());
+    let key = format!(
+        "{} {} | {} | {}",
+        env!("CARGO_PKG_VERSION"),
+        option_env!("CLOTH_GPU_GIT_COMMIT").unwrap_or("unknown"),
+        ctx.describe(),
+        crate::machine::Machine::this().describe()
+    );
     let path = std::env::var_os("XDG_CACHE_HOME")
         .map(std::path::PathBuf::from)
         .or_else(|| std::env::var_os("HOME").map(|h| std::path::Path::new(&h).join(".cache")))
         .map(|d| d.join("cloth-gpu").join("stepper.json"));
-    let mut known: serde_json::Map<String, serde_json::Value> =
-        path.as_ref().and_then(|p| std::fs::read(p).ok()).and_then(|b| serde_json::from_slice(&b).ok()).unwrap_or_default();
+    let mut known: serde_json::Map<String, serde_json::Value> = path
+        .as_ref()
+        .and_then(|p| std::fs::read(p).ok())
+        .and_then(|b| serde_json::from_slice(&b).ok())
+        .unwrap_or_default();
     let stepper = match known.get(&key).and_then(|v| v["stepper"].as_str()) {
         Some("gpu") => Some(Stepper::Gpu),
         Some("cpu") => Some(Stepper::Cpu),
@@ -218,7 +246,10 @@ fn remembered_or_measured(ctx: &GpuContext, sim: &Simulator, cfg: &SimConfig, th
     };
     if let (Some(stepper), Some(p)) = (stepper, &path) {
         let why = known[&key]["reason"].as_str().unwrap_or("").to_string();
-        return Ok(StepperChoice { stepper, reason: format!("measured before on this machine ({}): {why}", p.display()) });
+        return Ok(StepperChoice {
+            stepper,
+            reason: format!("measured before on this machine ({}): {why}", p.display()),
+        });
     }
     let choice = measure(ctx, sim, cfg, threads)?;
     if let Some(p) = &path {

@@ -41,7 +41,8 @@ impl fmt::Debug for GpuContext {
     }
 }
 
-const INSTALL_HINT: &str = "install a Vulkan driver: on Debian/Ubuntu `apt-get install mesa-vulkan-drivers libvulkan1` \
+const INSTALL_HINT: &str =
+    "install a Vulkan driver: on Debian/Ubuntu `apt-get install mesa-vulkan-drivers libvulkan1` \
      provides the lavapipe software adapter";
 
 fn is_software(info: &wgpu::AdapterInfo) -> bool {
@@ -158,7 +159,10 @@ impl GpuContext {
             queue: self.queue.clone(),
             backend: self.info.backend,
         };
-        let device = burn::tensor::Device::wgpu_options().setup(setup).init().map_err(|e| Error::Device(format!("handing the device to Burn: {e}")))?;
+        let device = burn::tensor::Device::wgpu_options()
+            .setup(setup)
+            .init()
+            .map_err(|e| Error::Device(format!("handing the device to Burn: {e}")))?;
         Ok(self.burn.get_or_init(|| device).clone())
     }
 

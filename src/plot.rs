@@ -48,12 +48,16 @@ impl Canvas {
     }
 
     pub fn dot(&mut self, at: (f32, f32), diameter: u32, c: [u8; 3]) {
-        let top_left = Point::new((at.0 - diameter as f32 / 2.0).round() as i32, (at.1 - diameter as f32 / 2.0).round() as i32);
+        let top_left =
+            Point::new((at.0 - diameter as f32 / 2.0).round() as i32, (at.1 - diameter as f32 / 2.0).round() as i32);
         Circle::new(top_left, diameter).into_styled(PrimitiveStyle::with_fill(colour(c))).draw(self).ok();
     }
 
     pub fn rect(&mut self, x0: f32, y0: f32, x1: f32, y1: f32, fill: Option<[u8; 3]>, stroke: Option<[u8; 3]>) {
-        let r = Rectangle::with_corners(Point::new(x0.round() as i32, y0.round() as i32), Point::new(x1.round() as i32, y1.round() as i32));
+        let r = Rectangle::with_corners(
+            Point::new(x0.round() as i32, y0.round() as i32),
+            Point::new(x1.round() as i32, y1.round() as i32),
+        );
         let mut style = PrimitiveStyle::new();
         style.fill_color = fill.map(colour);
         if let Some(s) = stroke {
@@ -91,7 +95,10 @@ impl DrawTarget for Canvas {
     type Color = Rgb888;
     type Error = core::convert::Infallible;
 
-    fn draw_iter<I: IntoIterator<Item = Pixel<Self::Color>>>(&mut self, pixels: I) -> std::result::Result<(), Self::Error> {
+    fn draw_iter<I: IntoIterator<Item = Pixel<Self::Color>>>(
+        &mut self,
+        pixels: I,
+    ) -> std::result::Result<(), Self::Error> {
         for Pixel(p, c) in pixels {
             if p.x >= 0 && p.y >= 0 && (p.x as u32) < self.width && (p.y as u32) < self.height {
                 let at = ((p.y as u32 * self.width + p.x as u32) * 3) as usize;
@@ -200,7 +207,8 @@ pub type Series<'a> = (&'a str, Vec<(f32, f32)>, [u8; 3]);
 
 pub fn line_chart(title: &str, xlabel: &str, ylabel: &str, series: &[Series], log_y: bool) -> Canvas {
     let mut c = Canvas::new(720, 440);
-    let pts = series.iter().flat_map(|s| s.1.iter()).filter(|p| p.0.is_finite() && p.1.is_finite() && (!log_y || p.1 > 0.0));
+    let pts =
+        series.iter().flat_map(|s| s.1.iter()).filter(|p| p.0.is_finite() && p.1.is_finite() && (!log_y || p.1 > 0.0));
     let (mut xr, mut yr) = ((f32::MAX, f32::MIN), (f32::MAX, f32::MIN));
     for p in pts {
         xr = (xr.0.min(p.0), xr.1.max(p.0));
@@ -222,7 +230,8 @@ pub fn line_chart(title: &str, xlabel: &str, ylabel: &str, series: &[Series], lo
     let f = Frame { x0: 70.0, y0: 50.0, x1: 700.0, y1: 390.0, xr, yr, log_y };
     axes(&mut c, &f, title, xlabel, ylabel, true);
     for (k, (name, pts, col)) in series.iter().enumerate() {
-        let visible: Vec<(f32, f32)> = pts.iter().copied().filter(|p| p.1.is_finite() && (!log_y || p.1 > 0.0)).collect();
+        let visible: Vec<(f32, f32)> =
+            pts.iter().copied().filter(|p| p.1.is_finite() && (!log_y || p.1 > 0.0)).collect();
         for w in visible.windows(2) {
             c.line((f.fx(w[0].0), f.fy(w[0].1)), (f.fx(w[1].0), f.fy(w[1].1)), *col, 2);
         }
@@ -261,11 +270,24 @@ fn bandwidth(values: &[f32]) -> f32 {
 /// `marks` draws a dashed reference line per group (e.g. the trivial baseline's mean).
 pub fn violin(title: &str, ylabel: &str, groups: &[(&str, Vec<f32>, [u8; 3])], marks: &[(usize, f32, &str)]) -> Canvas {
     let mut c = Canvas::new(240 * groups.len().max(1) as u32 + 80, 480);
-    let all: Vec<f32> = groups.iter().flat_map(|g| g.1.iter().copied()).chain(marks.iter().map(|m| m.1)).filter(|v| v.is_finite()).collect();
+    let all: Vec<f32> = groups
+        .iter()
+        .flat_map(|g| g.1.iter().copied())
+        .chain(marks.iter().map(|m| m.1))
+        .filter(|v| v.is_finite())
+        .collect();
     // Room above the largest value for the violin's tail (two bandwidths).
     let tail = groups.iter().map(|g| 2.0 * bandwidth(&g.1)).fold(0.0f32, f32::max);
     let hi = (all.iter().copied().fold(0.0f32, f32::max) + tail).max(1e-3) * 1.05;
-    let f = Frame { x0: 70.0, y0: 50.0, x1: c.width as f32 - 10.0, y1: 430.0, xr: (0.0, groups.len() as f32), yr: (0.0, hi), log_y: false };
+    let f = Frame {
+        x0: 70.0,
+        y0: 50.0,
+        x1: c.width as f32 - 10.0,
+        y1: 430.0,
+        xr: (0.0, groups.len() as f32),
+        yr: (0.0, hi),
+        log_y: false,
+    };
     axes(&mut c, &f, title, "", ylabel, false);
     for (k, (name, values, col)) in groups.iter().enumerate() {
         let mut v: Vec<f32> = values.iter().copied().filter(|x| x.is_finite()).collect();
@@ -279,7 +301,9 @@ pub fn violin(title: &str, ylabel: &str, groups: &[(&str, Vec<f32>, [u8; 3])], m
         let bw = bandwidth(&v).max(hi * 1e-3);
         let density = |y: f32| v.iter().map(|x| (-0.5 * ((y - x) / bw).powi(2)).exp()).sum::<f32>();
         let (ylo, yhi) = (f.fy(v[0] - 2.0 * bw).min(f.y1), f.fy(v[v.len() - 1] + 2.0 * bw).max(f.y0));
-        let rows: Vec<(i32, f32)> = (yhi as i32..=ylo as i32).map(|py| (py, density(f.yr.0 + (f.y1 - py as f32) / (f.y1 - f.y0) * (f.yr.1 - f.yr.0)))).collect();
+        let rows: Vec<(i32, f32)> = (yhi as i32..=ylo as i32)
+            .map(|py| (py, density(f.yr.0 + (f.y1 - py as f32) / (f.y1 - f.y0) * (f.yr.1 - f.yr.0))))
+            .collect();
         let peak = rows.iter().map(|r| r.1).fold(0.0f32, f32::max).max(1e-12);
         let half = 0.30 * (f.fx(1.0) - f.fx(0.0));
         for (py, d) in rows {
@@ -305,7 +329,12 @@ pub fn violin(title: &str, ylabel: &str, groups: &[(&str, Vec<f32>, [u8; 3])], m
             let jitter = ((i as u64).wrapping_mul(2654435761) % 1000) as f32 / 1000.0 - 0.5;
             c.dot((dots_x + jitter * 0.12 * (f.fx(1.0) - f.fx(0.0)), f.fy(*x)), 4, [40, 40, 40]);
         }
-        c.text(&format!("mean {mean:.2}  median {med:.2}"), (f.fx(k as f32 + 0.5), f.y0 + 14.0), Alignment::Center, BLACK);
+        c.text(
+            &format!("mean {mean:.2}  median {med:.2}"),
+            (f.fx(k as f32 + 0.5), f.y0 + 14.0),
+            Alignment::Center,
+            BLACK,
+        );
     }
     for (k, value, label) in marks {
         let y = f.fy(*value);

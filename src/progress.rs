@@ -66,7 +66,11 @@ impl Reporter {
     pub fn new(what: &'static str) -> Self {
         let bar = std::io::stderr().is_terminal().then(|| {
             let pb = ProgressBar::new(0);
-            pb.set_style(ProgressStyle::with_template("{prefix} [{bar:40}] {msg} ({elapsed}, ETA {eta})").expect("valid template").progress_chars("=> "));
+            pb.set_style(
+                ProgressStyle::with_template("{prefix} [{bar:40}] {msg} ({elapsed}, ETA {eta})")
+                    .expect("valid template")
+                    .progress_chars("=> "),
+            );
             pb.set_prefix(what);
             pb
         });

@@ -17,7 +17,11 @@ fn zero_instances_is_a_usage_error() {
 
 #[test]
 fn missing_adapter_is_one_clear_error_line() {
-    let out = cloth_gpu().args(["simulate", "--instances", "1"]).env("WGPU_ADAPTER_NAME", "no-such-adapter-anywhere").output().unwrap();
+    let out = cloth_gpu()
+        .args(["simulate", "--instances", "1"])
+        .env("WGPU_ADAPTER_NAME", "no-such-adapter-anywhere")
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(1));
     let err = String::from_utf8_lossy(&out.stderr);
     let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("error")).collect();
@@ -41,11 +45,19 @@ fn unknown_config_key_is_refused() {
 #[test]
 fn simulate_exports_one_mesh_per_instance() {
     let dir = common::tmp("mesh");
-    let out = cloth_gpu().args(["simulate", "--instances", "3", "--seed", "9", "--json", "--export-mesh"]).arg(&dir).output().unwrap();
+    let out = cloth_gpu()
+        .args(["simulate", "--instances", "3", "--seed", "9", "--json", "--export-mesh"])
+        .arg(&dir)
+        .output()
+        .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(summary["instances"], 3);
-    let objs: Vec<_> = std::fs::read_dir(&dir).unwrap().filter_map(|e| e.ok()).filter(|e| e.path().extension().is_some_and(|x| x == "obj")).collect();
+    let objs: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.path().extension().is_some_and(|x| x == "obj"))
+        .collect();
     assert_eq!(objs.len(), 3);
     let text = std::fs::read_to_string(objs[0].path()).unwrap();
     assert_eq!(text.lines().filter(|l| l.starts_with("v ")).count(), 676);
@@ -67,7 +79,10 @@ fn generate_refuses_bad_input_with_exit_code_2_and_writes_nothing() {
         assert_eq!(out.status.code(), Some(2), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
         assert!(!dir.exists(), "{args:?} wrote {}", dir.display());
     }
-    let out = cloth_gpu().args(["generate", "--instances", "2", "--out", "/proc/cloth-gpu-cannot-write-here"]).output().unwrap();
+    let out = cloth_gpu()
+        .args(["generate", "--instances", "2", "--out", "/proc/cloth-gpu-cannot-write-here"])
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(err.lines().filter(|l| l.starts_with("error")).count(), 1, "{err}");
@@ -98,7 +113,14 @@ fn bad_scene_settings_name_their_key_and_write_nothing() {
     for (text, key) in cases {
         let path = cfg.join("c.toml");
         std::fs::write(&path, text).unwrap();
-        let out = cloth_gpu().args(["generate", "--instances", "2", "--preset", "random"]).arg("--config").arg(&path).arg("--out").arg(&dir).output().unwrap();
+        let out = cloth_gpu()
+            .args(["generate", "--instances", "2", "--preset", "random"])
+            .arg("--config")
+            .arg(&path)
+            .arg("--out")
+            .arg(&dir)
+            .output()
+            .unwrap();
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{text}: {err}");
         let errors: Vec<&str> = err.lines().filter(|l| l.starts_with("error")).collect();
@@ -108,17 +130,38 @@ fn bad_scene_settings_name_their_key_and_write_nothing() {
     // The paper preset's camera sees 13.3 cm: a 12 cm cloth with its margin does not fit.
     let path = cfg.join("c.toml");
     std::fs::write(&path, "[material]\nsize = [0.12, 0.12]").unwrap();
-    let out = cloth_gpu().args(["generate", "--instances", "2"]).arg("--config").arg(&path).arg("--out").arg(&dir).output().unwrap();
+    let out = cloth_gpu()
+        .args(["generate", "--instances", "2"])
+        .arg("--config")
+        .arg(&path)
+        .arg("--out")
+        .arg(&dir)
+        .output()
+        .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.code() == Some(2) && err.contains("render.camera.view_width") && err.contains("would not see"), "{err}");
+    assert!(
+        out.status.code() == Some(2) && err.contains("render.camera.view_width") && err.contains("would not see"),
+        "{err}"
+    );
     assert!(!dir.exists());
-    let out = cloth_gpu().args(["generate", "--instances", "2", "--preset", "fancy"]).arg("--out").arg(&dir).output().unwrap();
+    let out = cloth_gpu()
+        .args(["generate", "--instances", "2", "--preset", "fancy"])
+        .arg("--out")
+        .arg(&dir)
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--preset"));
-    let out = cloth_gpu().args(["generate", "--instances", "2", "--outputs", "depth,mask"]).arg("--out").arg(&dir).output().unwrap();
+    let out = cloth_gpu()
+        .args(["generate", "--instances", "2", "--outputs", "depth,mask"])
+        .arg("--out")
+        .arg(&dir)
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("include rgb"));
-    let out = cloth_gpu().args(["generate", "--instances", "2", "--pushes", "5"]).arg("--out").arg(&dir).output().unwrap();
+    let out =
+        cloth_gpu().args(["generate", "--instances", "2", "--pushes", "5"]).arg("--out").arg(&dir).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--pushes"));
     assert!(!dir.exists());
@@ -130,10 +173,18 @@ fn bad_scene_settings_name_their_key_and_write_nothing() {
 #[test]
 fn the_auto_stepper_is_measured_once_and_remembered() {
     let cache = common::tmp("stepper-cache");
-    let run = || cloth_gpu().args(["simulate", "--instances", "2", "--json"]).env("XDG_CACHE_HOME", &cache).env("RUST_LOG", "cloth_gpu=info").output().unwrap();
+    let run = || {
+        cloth_gpu()
+            .args(["simulate", "--instances", "2", "--json"])
+            .env("XDG_CACHE_HOME", &cache)
+            .env("RUST_LOG", "cloth_gpu=info")
+            .output()
+            .unwrap()
+    };
     let first = run();
     assert!(first.status.success(), "{}", String::from_utf8_lossy(&first.stderr));
-    let remembered: serde_json::Value = serde_json::from_slice(&std::fs::read(cache.join("cloth-gpu/stepper.json")).unwrap()).unwrap();
+    let remembered: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(cache.join("cloth-gpu/stepper.json")).unwrap()).unwrap();
     let entry = remembered.as_object().unwrap().values().next().unwrap().clone();
     let stepper = entry["stepper"].as_str().unwrap().to_string();
     assert!(stepper == "cpu" || stepper == "gpu", "{entry}");
@@ -152,17 +203,46 @@ fn merge_needs_no_adapter_and_keeps_where_the_shards_were_made() {
     let base = common::tmp("merge-cli");
     for k in 0..2 {
         let shard = format!("{k}/2");
-        let out = cloth_gpu().args(["generate", "--instances", "3", "--size", "32", "--supersample", "1", "--stepper", "cpu", "--shard", &shard, "--out"]).arg(base.join(format!("s{k}"))).output().unwrap();
+        let out = cloth_gpu()
+            .args([
+                "generate",
+                "--instances",
+                "3",
+                "--size",
+                "32",
+                "--supersample",
+                "1",
+                "--stepper",
+                "cpu",
+                "--shard",
+                &shard,
+                "--out",
+            ])
+            .arg(base.join(format!("s{k}")))
+            .output()
+            .unwrap();
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     }
-    let out = cloth_gpu().args(["merge", "--out"]).arg(base.join("all")).arg(base.join("s0")).arg(base.join("s1")).env("WGPU_ADAPTER_NAME", "no-such-adapter-anywhere").output().unwrap();
+    let out = cloth_gpu()
+        .args(["merge", "--out"])
+        .arg(base.join("all"))
+        .arg(base.join("s0"))
+        .arg(base.join("s1"))
+        .env("WGPU_ADAPTER_NAME", "no-such-adapter-anywhere")
+        .output()
+        .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(base.join("all/manifest.json")).unwrap()).unwrap();
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(base.join("all/manifest.json")).unwrap()).unwrap();
     assert_eq!(m["samples"], 3);
     let made = m["made_on"].as_array().unwrap();
     assert_eq!(made.len(), 2);
     for s in made {
-        assert!(s["made_on"]["adapter"].as_str().is_some_and(|a| !a.is_empty()) && s["made_on"]["machine"]["cores"].as_u64() > Some(0), "{s}");
+        assert!(
+            s["made_on"]["adapter"].as_str().is_some_and(|a| !a.is_empty())
+                && s["made_on"]["machine"]["cores"].as_u64() > Some(0),
+            "{s}"
+        );
     }
     std::fs::remove_dir_all(base).unwrap();
 }
@@ -170,11 +250,16 @@ fn merge_needs_no_adapter_and_keeps_where_the_shards_were_made() {
 #[test]
 fn generate_then_preview_make_a_dataset_and_a_contact_sheet() {
     let dir = common::tmp("gen");
-    let out = cloth_gpu().args(["generate", "--instances", "4", "--size", "64", "--seed", "5", "--out"]).arg(&dir).output().unwrap();
+    let out = cloth_gpu()
+        .args(["generate", "--instances", "4", "--size", "64", "--seed", "5", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let labels = std::fs::read_to_string(dir.join("labels.csv")).unwrap();
     assert_eq!(labels.lines().count(), 5);
-    let manifest: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap()).unwrap();
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap()).unwrap();
     assert_eq!(manifest["samples"], 4);
     assert_eq!(manifest["files_sha256"].as_object().unwrap().len(), 5);
     let sheet = dir.join("sheet.png");
@@ -189,20 +274,34 @@ fn generate_then_preview_make_a_dataset_and_a_contact_sheet() {
 fn a_killed_generate_rerun_with_the_same_command_gives_the_uninterrupted_files() {
     let base = common::tmp("kill");
     let (whole, killed) = (base.join("whole"), base.join("killed"));
-    let args = ["generate", "--instances", "24", "--size", "48", "--supersample", "1", "--batch", "4", "--seed", "3", "--out"];
+    let args =
+        ["generate", "--instances", "24", "--size", "48", "--supersample", "1", "--batch", "4", "--seed", "3", "--out"];
     let ok = cloth_gpu().args(args).arg(&whole).output().unwrap();
     assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
     // Kill it part-way (where exactly does not matter: any moment must be recoverable).
-    let mut child = cloth_gpu().args(args).arg(&killed).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
+    let mut child = cloth_gpu()
+        .args(args)
+        .arg(&killed)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
     std::thread::sleep(std::time::Duration::from_millis(1500));
     let _ = child.kill();
     let _ = child.wait();
     let rerun = cloth_gpu().args(args).arg(&killed).output().unwrap();
     assert!(rerun.status.success(), "{}", String::from_utf8_lossy(&rerun.stderr));
     for name in ["labels.csv", "manifest.json"] {
-        assert_eq!(std::fs::read(whole.join(name)).unwrap(), std::fs::read(killed.join(name)).unwrap(), "{name} differs");
+        assert_eq!(
+            std::fs::read(whole.join(name)).unwrap(),
+            std::fs::read(killed.join(name)).unwrap(),
+            "{name} differs"
+        );
     }
-    let count = std::fs::read_dir(killed.join("images")).unwrap().filter(|e| e.as_ref().unwrap().path().extension().is_some_and(|x| x == "png")).count();
+    let count = std::fs::read_dir(killed.join("images"))
+        .unwrap()
+        .filter(|e| e.as_ref().unwrap().path().extension().is_some_and(|x| x == "png"))
+        .count();
     assert_eq!(count, 24, "stray or missing images");
     std::fs::remove_dir_all(base).unwrap();
 }
@@ -212,14 +311,26 @@ fn learning_commands_explain_bad_input() {
     let dir = common::tmp("cli-learn");
     let run = dir.join("run");
     // No dataset: the missing file is named, exit 2, no run folder content beyond nothing.
-    let out = cloth_gpu().args(["train", "--backend", "flex", "--data"]).arg(dir.join("nowhere")).arg("--out").arg(&run).output().unwrap();
+    let out = cloth_gpu()
+        .args(["train", "--backend", "flex", "--data"])
+        .arg(dir.join("nowhere"))
+        .arg("--out")
+        .arg(&run)
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("manifest.json") && !err.contains("panicked"), "{err}");
     assert!(!run.join("train.json").exists(), "nothing written for a failed start");
     let out = cloth_gpu().args(["train", "--backend", "flex", "--lr", "-1"]).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
-    let out = cloth_gpu().args(["predict", "--backend", "flex", "--model"]).arg(&run).arg("--image").arg(dir.join("x.png")).output().unwrap();
+    let out = cloth_gpu()
+        .args(["predict", "--backend", "flex", "--model"])
+        .arg(&run)
+        .arg("--image")
+        .arg(dir.join("x.png"))
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("x.png"));
     std::fs::remove_dir_all(dir).ok();
@@ -232,14 +343,18 @@ fn a_killed_training_rerun_with_the_same_command_continues_to_the_same_run() {
     common::synthetic_dataset(&data, 12, 11);
     let train = |out: &std::path::Path| {
         let mut c = cloth_gpu();
-        c.args(["train", "--backend", "flex", "--epochs", "4", "--batch", "4", "--val-fraction", "0.25", "--data"]).arg(&data).arg("--out").arg(out);
+        c.args(["train", "--backend", "flex", "--epochs", "4", "--batch", "4", "--val-fraction", "0.25", "--data"])
+            .arg(&data)
+            .arg("--out")
+            .arg(out);
         c
     };
     let whole = base.join("whole");
     assert!(train(&whole).output().unwrap().status.success());
     // Kill as soon as the first epoch's checkpoint is in place, mid-way through the next epoch.
     let killed = base.join("killed");
-    let mut child = train(&killed).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
+    let mut child =
+        train(&killed).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
     let t = std::time::Instant::now();
     while !killed.join("checkpoint/state.json").exists() && t.elapsed().as_secs() < 120 {
         std::thread::sleep(std::time::Duration::from_millis(20));
@@ -250,10 +365,20 @@ fn a_killed_training_rerun_with_the_same_command_continues_to_the_same_run() {
     let out = train(&killed).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let stdout = String::from_utf8_lossy(&out.stdout);
-    let resumed: usize = stdout.lines().find_map(|l| l.strip_prefix("resumed after epoch ")).and_then(|n| n.trim().parse().ok()).expect("the rerun resumed");
+    let resumed: usize = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("resumed after epoch "))
+        .and_then(|n| n.trim().parse().ok())
+        .expect("the rerun resumed");
     assert!((1..4).contains(&resumed), "killed mid-run, not after it: resumed after epoch {resumed}");
     // The same epochs with the same losses and errors (timings differ).
-    let rows = |d: &std::path::Path| std::fs::read_to_string(d.join("metrics.csv")).unwrap().lines().map(|l| l.split(',').take(5).collect::<Vec<_>>().join(",")).collect::<Vec<_>>();
+    let rows = |d: &std::path::Path| {
+        std::fs::read_to_string(d.join("metrics.csv"))
+            .unwrap()
+            .lines()
+            .map(|l| l.split(',').take(5).collect::<Vec<_>>().join(","))
+            .collect::<Vec<_>>()
+    };
     assert_eq!(rows(&killed), rows(&whole));
     assert_eq!(rows(&whole).len(), 5);
     assert!(std::fs::read(killed.join("model.json")).is_ok_and(|b| !b.is_empty()), "the best model is saved");

@@ -20,7 +20,16 @@ fn spec(pushes: u32, instances: u64, stepper: Stepper) -> GenerateSpec {
     let mut config = Config { pushes, ..Config::default() };
     config.render.size = 64;
     config.render.supersample = 1;
-    GenerateSpec { config, seed: 7, instances, shard: None, batch: None, force: false, stepper, outputs: vec![Output::Rgb] }
+    GenerateSpec {
+        config,
+        seed: 7,
+        instances,
+        shard: None,
+        batch: None,
+        force: false,
+        stepper,
+        outputs: vec![Output::Rgb],
+    }
 }
 
 /// `labels.csv` as (header, rows of fields); the flags column is last and quoted.
@@ -49,7 +58,11 @@ fn crumpled_datasets_keep_every_push_and_match_on_both_steppers() {
     assert_eq!(s.samples, 4);
     dataset::generate(&ctx, &spec(2, 4, Stepper::Cpu), &cpu, &mut |_| {}).unwrap();
     dataset::generate(&ctx, &spec(1, 4, Stepper::Cpu), &one, &mut |_| {}).unwrap();
-    assert_eq!(std::fs::read(gpu.join("labels.csv")).unwrap(), std::fs::read(cpu.join("labels.csv")).unwrap(), "labels differ between steppers");
+    assert_eq!(
+        std::fs::read(gpu.join("labels.csv")).unwrap(),
+        std::fs::read(cpu.join("labels.csv")).unwrap(),
+        "labels differ between steppers"
+    );
     assert!(images(&gpu) == images(&cpu), "images differ between steppers");
     let (header, two) = rows(&gpu);
     let (_, single) = rows(&one);
@@ -64,7 +77,12 @@ fn crumpled_datasets_keep_every_push_and_match_on_both_steppers() {
         let last: Vec<&str> = pushes[1].split(':').collect();
         assert_eq!(last[0], a[col("push_origin")]);
         let u: f32 = last[1].parse().unwrap();
-        assert!((u - a[col("push_start_u")].parse::<f32>().unwrap()).abs() < 1e-4, "{} vs {}", pushes[1], a[col("push_start_u")]);
+        assert!(
+            (u - a[col("push_start_u")].parse::<f32>().unwrap()).abs() < 1e-4,
+            "{} vs {}",
+            pushes[1],
+            a[col("push_start_u")]
+        );
     }
     assert!(images(&gpu) != images(&one), "the second push changed the cloths");
     for d in [gpu, cpu, one] {
@@ -106,7 +124,15 @@ fn smooth_replays_crumpled_cloths_and_the_oracle_undoes_the_pushes() {
     let ctx = ctx();
     let (data, out) = (tmp("crumple-smooth-data"), tmp("crumple-smooth-out"));
     dataset::generate(&ctx, &spec(2, 6, Stepper::Cpu), &data, &mut |_| {}).unwrap();
-    let r = eval::smooth(&ctx, None, &data, &out, &eval::SmoothOptions { steps: 3, count: None, stepper: Stepper::Cpu, policies: vec![] }, &mut |_| {}).unwrap();
+    let r = eval::smooth(
+        &ctx,
+        None,
+        &data,
+        &out,
+        &eval::SmoothOptions { steps: 3, count: None, stepper: Stepper::Cpu, policies: vec![] },
+        &mut |_| {},
+    )
+    .unwrap();
     assert_eq!(r.replay_identical, 6, "every crumpled cloth re-simulates to its image");
     let by = |name: &str| r.policies.iter().find(|p| format!("{:?}", p.policy) == name).unwrap();
     let (oracle, supervisor, random, nothing) = (by("Oracle"), by("Supervisor"), by("Random"), by("Nothing"));
@@ -118,7 +144,11 @@ fn smooth_replays_crumpled_cloths_and_the_oracle_undoes_the_pushes() {
     for (id, before, after) in &supervisor.per_sample {
         assert!(after >= before, "cloth {id}: {before} -> {after}");
     }
-    assert!(supervisor.mean_coverage[3] > supervisor.mean_coverage[0] + 0.5 * (1.0 - supervisor.mean_coverage[0]), "{:?}", supervisor.mean_coverage);
+    assert!(
+        supervisor.mean_coverage[3] > supervisor.mean_coverage[0] + 0.5 * (1.0 - supervisor.mean_coverage[0]),
+        "{:?}",
+        supervisor.mean_coverage
+    );
     assert!(nothing.mean_coverage.iter().all(|c| *c == nothing.mean_coverage[0]));
     assert_eq!(random.mean_coverage[0], oracle.mean_coverage[0]);
     for p in &r.policies {
@@ -143,7 +173,8 @@ fn collect_labels_rollout_states_with_the_supervisor_and_trains_beside_generated
     let ctx = ctx();
     let (data, out, dagger, run) = (tmp("collect-data"), tmp("collect-out"), tmp("collect-dagger"), tmp("collect-run"));
     dataset::generate(&ctx, &spec(2, 6, Stepper::Cpu), &data, &mut |_| {}).unwrap();
-    let s = eval::collect::collect(&ctx, None, &data, &out, 2, None, Label::Chosen, Stepper::Cpu, false, &mut |_| {}).unwrap();
+    let s = eval::collect::collect(&ctx, None, &data, &out, 2, None, Label::Chosen, Stepper::Cpu, false, &mut |_| {})
+        .unwrap();
     assert_eq!((s.cloths, s.rolled_by, s.per_step.len()), (6, Policy::Supervisor, 2));
     assert_eq!(s.states, s.per_step.iter().sum::<usize>());
     assert!(s.per_step[0] > 0 && s.per_step[1] <= s.per_step[0], "{:?}", s.per_step);
@@ -154,10 +185,26 @@ fn collect_labels_rollout_states_with_the_supervisor_and_trains_beside_generated
     // The first step's labels are the supervisor's motions from the crumpled cloths.
     let mut smoother = Smoother::new(&ctx, &source, Stepper::Cpu).unwrap();
     let start = smoother.replay(&mut |_| {}).unwrap();
-    let chosen = smoother.motions(Policy::Supervisor, 0, &start, &mut |_: &[Vec<u8>]| -> cloth_gpu::Result<Vec<cloth_gpu::learn::inference::Decision>> { unreachable!("the supervisor reads no images") }, &mut |_| {}).unwrap();
-    let manifest: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    let chosen = smoother
+        .motions(
+            Policy::Supervisor,
+            0,
+            &start,
+            &mut |_: &[Vec<u8>]| -> cloth_gpu::Result<Vec<cloth_gpu::learn::inference::Decision>> {
+                unreachable!("the supervisor reads no images")
+            },
+            &mut |_| {},
+        )
+        .unwrap();
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
     let origins = manifest["collected"]["states"].as_array().unwrap();
-    assert!(origins.iter().all(|o| eval::smooth::SUPERVISOR_LIFTS.iter().any(|&l| o["lift_m"].as_f64().map(|v| v as f32) == Some(l))), "each state names its motion's lift");
+    assert!(
+        origins
+            .iter()
+            .all(|o| eval::smooth::SUPERVISOR_LIFTS.iter().any(|&l| o["lift_m"].as_f64().map(|v| v as f32) == Some(l))),
+        "each state names its motion's lift"
+    );
     let firsts: Vec<_> = origins.iter().filter(|o| o["step"] == 0).collect();
     assert_eq!(firsts.len(), s.per_step[0]);
     for o in firsts {
@@ -165,28 +212,59 @@ fn collect_labels_rollout_states_with_the_supervisor_and_trains_beside_generated
         let m = chosen[k].motion;
         assert_eq!(o["lift_m"].as_f64().map(|v| v as f32), Some(chosen[k].lift_m));
         assert!((row.grab_m[0] - m[0]).abs() < 1e-5 && (row.drop_m[1] - m[3]).abs() < 1e-5, "{row:?} vs {m:?}");
-        assert_eq!((row.seed, row.index), (source.samples[k].seed, source.samples[k].index), "the source cloth re-simulates its start");
+        assert_eq!(
+            (row.seed, row.index),
+            (source.samples[k].seed, source.samples[k].index),
+            "the source cloth re-simulates its start"
+        );
         // The grab pixel shows the grabbed point (seen at the held material's height).
         let on_table = set.table_point(row, row.grab_px);
         assert!((on_table[0] - m[0]).hypot(on_table[1] - m[1]) < 1.5e-3, "{on_table:?} vs {m:?}");
         assert_eq!(set.load_image(row).unwrap(), start.images[k], "the image is the state's");
     }
-    let e = eval::smooth(&ctx, None, &out, &tmp("collect-smooth"), &eval::SmoothOptions { steps: 1, count: None, stepper: Stepper::Cpu, policies: vec![] }, &mut |_| {}).unwrap_err().to_string();
+    let e = eval::smooth(
+        &ctx,
+        None,
+        &out,
+        &tmp("collect-smooth"),
+        &eval::SmoothOptions { steps: 1, count: None, stepper: Stepper::Cpu, policies: vec![] },
+        &mut |_| {},
+    )
+    .unwrap_err()
+    .to_string();
     assert!(e.contains("collect"), "{e}");
-    let again = |dir: &Path, force: bool| eval::collect::collect(&ctx, None, &data, dir, 1, Some(2), Label::Chosen, Stepper::Cpu, force, &mut |_| {});
+    let again = |dir: &Path, force: bool| {
+        eval::collect::collect(&ctx, None, &data, dir, 1, Some(2), Label::Chosen, Stepper::Cpu, force, &mut |_| {})
+    };
     assert!(again(&out, false).unwrap_err().to_string().contains("--force"));
-    assert!(again(&data, true).unwrap_err().to_string().contains("no collect run"), "a generated dataset is never replaced");
+    assert!(
+        again(&data, true).unwrap_err().to_string().contains("no collect run"),
+        "a generated dataset is never replaced"
+    );
     // A model trained on the generated and the collected set together rolls out in turn.
     let dev = LearnDevice::new(None, BackendChoice::Flex).unwrap();
-    let cfg = TrainConfig { model: ModelKind::Keypoint, max_epochs: 1, batch: 4, val_fraction: 0.25, ..TrainConfig::default() };
+    let cfg = TrainConfig {
+        model: ModelKind::Keypoint,
+        max_epochs: 1,
+        batch: 4,
+        val_fraction: 0.25,
+        ..TrainConfig::default()
+    };
     let t = train(&dev, &[data.clone(), out.clone()], &run, &cfg, false, &mut |_, _| {}, &mut |_, _| {}).unwrap();
     assert_eq!(t.train_samples + t.val_samples, 6 + s.states);
     let p = Predictor::load(&run, &dev).unwrap();
-    let d = eval::collect::collect(&ctx, Some(&p), &data, &dagger, 1, None, Label::First, Stepper::Cpu, false, &mut |_| {}).unwrap();
-    assert_eq!((d.rolled_by, d.per_step[0]), (Policy::Model, s.per_step[0]), "the first states are the crumpled cloths either way");
+    let d =
+        eval::collect::collect(&ctx, Some(&p), &data, &dagger, 1, None, Label::First, Stepper::Cpu, false, &mut |_| {})
+            .unwrap();
+    assert_eq!(
+        (d.rolled_by, d.per_step[0]),
+        (Policy::Model, s.per_step[0]),
+        "the first states are the crumpled cloths either way"
+    );
     // Labelled by the supervisor's first candidate, not its choice.
     let first = DatasetDir::open(&dagger).unwrap();
-    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dagger.join("manifest.json")).unwrap()).unwrap();
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dagger.join("manifest.json")).unwrap()).unwrap();
     for o in m["collected"]["states"].as_array().unwrap().iter().filter(|o| o["step"] == 0) {
         let (row, k) = (&first.samples[o["id"].as_u64().unwrap() as usize], o["source_id"].as_u64().unwrap() as usize);
         let c = eval::supervisor::candidates(&first.config.sim.material, start.cloth(k))[0];

@@ -19,7 +19,11 @@ fn small_config() -> Config {
 }
 
 fn positions_buffer(ctx: &cloth_gpu::gpu::GpuContext, x: &[[f32; 4]]) -> wgpu::Buffer {
-    ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("test positions"), contents: bytemuck::cast_slice(x), usage: wgpu::BufferUsages::STORAGE })
+    ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: Some("test positions"),
+        contents: bytemuck::cast_slice(x),
+        usage: wgpu::BufferUsages::STORAGE,
+    })
 }
 
 fn is_table(rgb: &[u8], size: u32, u: f32, v: f32, table: [f32; 3]) -> bool {
@@ -31,7 +35,8 @@ fn is_table(rgb: &[u8], size: u32, u: f32, v: f32, table: [f32; 3]) -> bool {
 /// it), which differs between a merged and a whole run.
 fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
     let mut out = vec![("labels.csv".to_string(), std::fs::read(dir.join("labels.csv")).unwrap())];
-    let mut manifest: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("manifest.json")).unwrap()).unwrap();
+    let mut manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("manifest.json")).unwrap()).unwrap();
     assert!(manifest.as_object_mut().unwrap().remove("made_on").is_some(), "the manifest says where it was made");
     out.push(("manifest.json".to_string(), manifest.to_string().into_bytes()));
     let mut images: Vec<_> = std::fs::read_dir(dir.join("images")).unwrap().map(|e| e.unwrap().path()).collect();
@@ -84,14 +89,26 @@ fn a_marker_at_a_known_world_point_is_found_at_its_projected_pixel() {
 fn a_raised_cloth_shadows_the_table_away_from_the_light() {
     use cloth_gpu::render::{Item, Look, Shading};
     let ctx = ctx();
-    let settings = RenderSettings { size: 64, supersample: 2, shading: Shading::Smooth, shadows: true, ..RenderSettings::default() };
+    let settings = RenderSettings {
+        size: 64,
+        supersample: 2,
+        shading: Shading::Smooth,
+        shadows: true,
+        ..RenderSettings::default()
+    };
     let renderer = ClothRenderer::new(&ctx, &settings, false).unwrap();
     // A textured table is laid under the cloth on the CPU, where the shadow falls.
     let look = Look { table_texture: 0.2, light_direction: [1.0, 0.0, 1.0], ..Look::from_settings(&settings) };
     let paper = cloth::Material::default();
     let x: Vec<[f32; 4]> = paper.flat().iter().map(|q| [q[0], q[1], 0.01, 1.0]).collect();
     let buffer = positions_buffer(&ctx, &x);
-    let draw = |cloth: Option<&[[f32; 4]]>| renderer.render_items(&ctx, &buffer, &[Item { instance: 0, id: 0, look: &look, size: paper.size, cloth }]).unwrap().remove(0).rgb;
+    let draw = |cloth: Option<&[[f32; 4]]>| {
+        renderer
+            .render_items(&ctx, &buffer, &[Item { instance: 0, id: 0, look: &look, size: paper.size, cloth }])
+            .unwrap()
+            .remove(0)
+            .rgb
+    };
     let (with, without) = (draw(Some(&x)), draw(None));
     let brightness = |img: &[u8], x: f32| {
         let uv = look.camera.project(glam::Vec3::new(x, 0.0, 0.0), 64);
@@ -99,7 +116,12 @@ fn a_raised_cloth_shadows_the_table_away_from_the_light() {
         img[at..at + 3].iter().map(|&c| c as f32).sum::<f32>()
     };
     let (x0, x1) = (paper.rest_xy(0, 0)[0], paper.rest_xy(cloth::GRID_N - 1, 0)[0]);
-    assert!(brightness(&with, x0 - 0.006) < 0.8 * brightness(&without, x0 - 0.006), "{} vs {}", brightness(&with, x0 - 0.006), brightness(&without, x0 - 0.006));
+    assert!(
+        brightness(&with, x0 - 0.006) < 0.8 * brightness(&without, x0 - 0.006),
+        "{} vs {}",
+        brightness(&with, x0 - 0.006),
+        brightness(&without, x0 - 0.006)
+    );
     assert_eq!(brightness(&with, x1 + 0.006), brightness(&without, x1 + 0.006), "the lit side's table");
     assert!(brightness(&without, x0 - 0.006) > 0.0);
 }
@@ -130,11 +152,21 @@ fn cloth_shows_where_it_projects_and_the_pushed_corner_changes() {
         }
         // The bottom-left quarter changes after the push; the top-right quarter barely does.
         let region = |img: &Vec<u8>, u0: u32, v0: u32| -> Vec<u8> {
-            (v0..v0 + size / 4).flat_map(|v| (u0..u0 + size / 4).flat_map(move |u| ((v * size + u) * 3) as usize..((v * size + u) * 3 + 3) as usize)).map(|i| img[i]).collect()
+            (v0..v0 + size / 4)
+                .flat_map(|v| {
+                    (u0..u0 + size / 4)
+                        .flat_map(move |u| ((v * size + u) * 3) as usize..((v * size + u) * 3 + 3) as usize)
+                })
+                .map(|i| img[i])
+                .collect()
         };
         let c0 = cam.project(glam::Vec3::new(-0.05, -0.05, 0.0), size);
         let (u0, v0) = (c0[0] as u32, c0[1] as u32 - size / 4);
-        let changed = region(&flat_images[k], u0, v0).iter().zip(region(&pushed_images[k], u0, v0)).filter(|(a, b)| (**a as i32 - *b as i32).abs() > 10).count();
+        let changed = region(&flat_images[k], u0, v0)
+            .iter()
+            .zip(region(&pushed_images[k], u0, v0))
+            .filter(|(a, b)| (**a as i32 - *b as i32).abs() > 10)
+            .count();
         assert!(changed > 30, "instance {k} (push {:.0} mm): corner region unchanged", 1e3 * pushes[k].distance);
         // And the grab pixel lies on cloth.
         let grab = cam.project(glam::Vec3::new(pushes[k].end[0], pushes[k].end[1], 0.0), size);
@@ -149,7 +181,16 @@ fn cloth_shows_where_it_projects_and_the_pushed_corner_changes() {
 fn the_grab_label_is_where_the_pressed_material_ended_up() {
     let ctx = ctx();
     let dir = tmp("grab");
-    let spec = GenerateSpec { config: small_config(), seed: 3, instances: 12, shard: None, batch: None, force: false, stepper: Stepper::Gpu, outputs: vec![Output::Rgb] };
+    let spec = GenerateSpec {
+        config: small_config(),
+        seed: 3,
+        instances: 12,
+        shard: None,
+        batch: None,
+        force: false,
+        stepper: Stepper::Gpu,
+        outputs: vec![Output::Rgb],
+    };
     dataset::generate(&ctx, &spec, &dir, &mut |_| {}).unwrap();
     let ds = dataset::DatasetDir::open(&dir).unwrap();
     let (pushes, params) = spec.config.sim.reference_batch(3, 0..12);
@@ -158,12 +199,27 @@ fn the_grab_label_is_where_the_pressed_material_ended_up() {
     let mut sprang_back = 0;
     for (k, s) in ds.samples.iter().enumerate() {
         let img = ds.load_image(s).unwrap();
-        let on_cloth = (-1..=1).any(|dv| (-1..=1).any(|du| !is_table(&img, size, s.grab_px[0] + du as f32, s.grab_px[1] + dv as f32, spec.config.render.table_colour)));
+        let on_cloth = (-1..=1).any(|dv| {
+            (-1..=1).any(|du| {
+                !is_table(
+                    &img,
+                    size,
+                    s.grab_px[0] + du as f32,
+                    s.grab_px[1] + dv as f32,
+                    spec.config.render.table_colour,
+                )
+            })
+        });
         assert!(on_cloth, "sample {k}: grab pixel {:?} on the table", s.grab_px);
         let corner = out.instance_positions(k)[0];
         let from_corner = ((s.grab_m[0] - corner[0]).powi(2) + (s.grab_m[1] - corner[1]).powi(2)).sqrt();
         let press = (pushes[k].press_offset[0].powi(2) + pushes[k].press_offset[1].powi(2)).sqrt();
-        assert!(from_corner <= 1.3 * press + 5e-4, "sample {k}: grab {:.1} mm from the corner, pressed {:.1} mm from it", 1e3 * from_corner, 1e3 * press);
+        assert!(
+            from_corner <= 1.3 * press + 5e-4,
+            "sample {k}: grab {:.1} mm from the corner, pressed {:.1} mm from it",
+            1e3 * from_corner,
+            1e3 * press
+        );
         let effector_end = ((s.grab_m[0] - pushes[k].end[0]).powi(2) + (s.grab_m[1] - pushes[k].end[1]).powi(2)).sqrt();
         sprang_back += (effector_end > 0.005) as u32;
     }
@@ -175,21 +231,39 @@ fn the_grab_label_is_where_the_pressed_material_ended_up() {
     let limits = cloth_gpu::sim::health::HealthLimits::default();
     for (k, line) in text.lines().skip(1).enumerate() {
         let f: Vec<&str> = line.split(',').collect();
-        let h = cloth_gpu::sim::health::assess(&spec.config.sim, &spec.config.sim.material, &limits, &out.states[k], out.instance_positions(k));
+        let h = cloth_gpu::sim::health::assess(
+            &spec.config.sim,
+            &spec.config.sim.material,
+            &limits,
+            &out.states[k],
+            out.instance_positions(k),
+        );
         assert_eq!(f[col("max_strain")], format!("{:.4}", h.max_strain), "sample {k}");
         assert_eq!(f[col("max_strain_off_grip")], format!("{:.4}", h.max_strain_off_grip), "sample {k}");
         assert!(h.max_strain_off_grip <= h.max_strain, "sample {k}");
         assert_eq!(f[col("rest_strain")], format!("{:.4}", h.rest_strain), "sample {k}");
         assert_eq!(f[col("effector_penetration_m")], format!("{:.6}", h.max_effector_penetration), "sample {k}");
         assert_eq!(f[col("self_intersections")], h.self_intersections.to_string(), "sample {k}");
-        assert!(h.rest_strain > 0.0 && h.max_effector_penetration > 0.0, "sample {k}: the measurements are not all zero");
+        assert!(
+            h.rest_strain > 0.0 && h.max_effector_penetration > 0.0,
+            "sample {k}: the measurements are not all zero"
+        );
     }
     assert_eq!(text.lines().count(), 13);
     std::fs::remove_dir_all(dir).ok();
 }
 
 fn spec(instances: u64, shard: Option<Shard>) -> GenerateSpec {
-    GenerateSpec { config: small_config(), seed: 9, instances, shard, batch: Some(4), force: false, stepper: Stepper::Gpu, outputs: vec![Output::Rgb] }
+    GenerateSpec {
+        config: small_config(),
+        seed: 9,
+        instances,
+        shard,
+        batch: Some(4),
+        force: false,
+        stepper: Stepper::Gpu,
+        outputs: vec![Output::Rgb],
+    }
 }
 
 #[test]
@@ -206,7 +280,8 @@ fn same_seed_gives_identical_files_and_an_interrupted_run_resumes_to_them() {
     // A run killed mid-way: some images written, their rows partly durable, a torn last line, no
     // final labels.csv or manifest.
     std::fs::remove_file(b.join("manifest.json")).unwrap();
-    let rows: Vec<String> = std::fs::read_to_string(b.join("labels.csv")).unwrap().lines().skip(1).map(String::from).collect();
+    let rows: Vec<String> =
+        std::fs::read_to_string(b.join("labels.csv")).unwrap().lines().skip(1).map(String::from).collect();
     std::fs::remove_file(b.join("labels.csv")).unwrap();
     for id in [3, 7, 8] {
         std::fs::remove_file(b.join(format!("images/{id:06}.png"))).unwrap();
@@ -230,7 +305,11 @@ fn same_seed_gives_identical_files_and_an_interrupted_run_resumes_to_them() {
     let run = std::fs::read_to_string(b.join("run.json")).unwrap();
     let here = format!("\"data_revision\": {}", dataset::DATA_REVISION);
     assert!(run.contains(&here), "{run}");
-    std::fs::write(b.join("run.json"), run.replace(&here, &format!("\"data_revision\": {}", dataset::DATA_REVISION - 1))).unwrap();
+    std::fs::write(
+        b.join("run.json"),
+        run.replace(&here, &format!("\"data_revision\": {}", dataset::DATA_REVISION - 1)),
+    )
+    .unwrap();
     let err = dataset::generate(&ctx, &spec(10, None), &b, &mut |_| {}).unwrap_err().to_string();
     assert!(err.contains("revision"), "{err}");
     std::fs::remove_dir_all(a).unwrap();
@@ -244,7 +323,8 @@ fn the_cpu_stepper_writes_the_same_dataset() {
     let (gpu, cpu) = (tmp("gpu-stepped"), tmp("cpu-stepped"));
     let s = dataset::generate(&ctx, &spec(6, None), &gpu, &mut |_| {}).unwrap();
     assert_eq!(s.stepper, Stepper::Gpu);
-    let s = dataset::generate(&ctx, &GenerateSpec { stepper: Stepper::Cpu, ..spec(6, None) }, &cpu, &mut |_| {}).unwrap();
+    let s =
+        dataset::generate(&ctx, &GenerateSpec { stepper: Stepper::Cpu, ..spec(6, None) }, &cpu, &mut |_| {}).unwrap();
     assert_eq!(s.stepper, Stepper::Cpu);
     assert!(files(&gpu) == files(&cpu), "the CPU-stepped dataset differs");
     std::fs::remove_dir_all(gpu).unwrap();
@@ -268,7 +348,8 @@ fn the_union_of_shards_equals_the_whole_run() {
     assert!(files(&whole) == files(&merged), "merged shards differ from the whole run");
     // The merged manifest keeps where each shard was made, not where it was merged.
     let m: serde_json::Value = serde_json::from_slice(&std::fs::read(merged.join("manifest.json")).unwrap()).unwrap();
-    let made: Vec<&str> = m["made_on"].as_array().unwrap().iter().map(|s| s["made_on"]["adapter"].as_str().unwrap()).collect();
+    let made: Vec<&str> =
+        m["made_on"].as_array().unwrap().iter().map(|s| s["made_on"]["adapter"].as_str().unwrap()).collect();
     assert_eq!(made, [ctx.describe(), ctx.describe()]);
     // A shard whose labels have other columns (another version's) is refused, not misread.
     let labels = std::fs::read_to_string(s1.join("labels.csv")).unwrap();

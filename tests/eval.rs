@@ -2,11 +2,11 @@
 //! smooths them, doing nothing changes nothing, and every reported number matches the files.
 
 mod common;
-use common::tmp;
 use cloth_gpu::config::Config;
 use cloth_gpu::dataset::{self, GenerateSpec, Output};
 use cloth_gpu::episode::Stepper;
 use cloth_gpu::eval::{self, coverage::coverage};
+use common::tmp;
 
 #[test]
 fn the_oracle_smooths_and_doing_nothing_does_not() {
@@ -15,15 +15,35 @@ fn the_oracle_smooths_and_doing_nothing_does_not() {
     let mut config = Config::default();
     config.render.size = 64;
     config.render.supersample = 1;
-    let spec = GenerateSpec { config, seed: 5, instances: 8, shard: None, batch: None, force: false, stepper: Stepper::Gpu, outputs: vec![Output::Rgb] };
+    let spec = GenerateSpec {
+        config,
+        seed: 5,
+        instances: 8,
+        shard: None,
+        batch: None,
+        force: false,
+        stepper: Stepper::Gpu,
+        outputs: vec![Output::Rgb],
+    };
     dataset::generate(&ctx, &spec, &data, &mut |_| {}).unwrap();
     let out = tmp("out");
-    let r = eval::smooth(&ctx, None, &data, &out, &eval::SmoothOptions { steps: 2, count: None, stepper: Stepper::Gpu, policies: vec![] }, &mut |_| {}).unwrap();
+    let r = eval::smooth(
+        &ctx,
+        None,
+        &data,
+        &out,
+        &eval::SmoothOptions { steps: 2, count: None, stepper: Stepper::Gpu, policies: vec![] },
+        &mut |_| {},
+    )
+    .unwrap();
     assert_eq!(r.policies[0].mean_coverage.len(), 3, "before, after step 1, after step 2");
     assert_eq!(r.replay_identical, 8, "every re-simulated cloth renders to its dataset image");
     let by = |name: &str| r.policies.iter().find(|p| format!("{:?}", p.policy) == name).unwrap();
     let (oracle, supervisor, nothing) = (by("Oracle"), by("Supervisor"), by("Nothing"));
-    assert!(nothing.mean_coverage.iter().all(|c| *c == nothing.mean_coverage[0]), "doing nothing leaves coverage where it was");
+    assert!(
+        nothing.mean_coverage.iter().all(|c| *c == nothing.mean_coverage[0]),
+        "doing nothing leaves coverage where it was"
+    );
     // Where the labels show the corner (the others sprang back flat after a short push), the
     // oracle's motion restores the cloth.
     let ok = &oracle.push_held;
@@ -34,8 +54,16 @@ fn the_oracle_smooths_and_doing_nothing_does_not() {
     assert_eq!(nothing.push_held.mean_coverage_after, ok.mean_coverage_before);
     // The supervisor, reading only the simulator's state, smooths too.
     let last = supervisor.mean_coverage.len() - 1;
-    assert!(supervisor.mean_coverage[last] > supervisor.mean_coverage[0] + 0.25 * (1.0 - supervisor.mean_coverage[0]), "{:?}", supervisor.mean_coverage);
-    assert!(supervisor.mean_corner_error_mm[last] < 0.5 * supervisor.mean_corner_error_mm[0], "{:?}", supervisor.mean_corner_error_mm);
+    assert!(
+        supervisor.mean_coverage[last] > supervisor.mean_coverage[0] + 0.25 * (1.0 - supervisor.mean_coverage[0]),
+        "{:?}",
+        supervisor.mean_coverage
+    );
+    assert!(
+        supervisor.mean_corner_error_mm[last] < 0.5 * supervisor.mean_corner_error_mm[0],
+        "{:?}",
+        supervisor.mean_corner_error_mm
+    );
     // smooth.json says what the per-sample numbers say.
     let json: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("smooth.json")).unwrap()).unwrap();
     for p in json["policies"].as_array().unwrap() {
@@ -50,7 +78,9 @@ fn the_oracle_smooths_and_doing_nothing_does_not() {
         let gym = per.iter().filter(|s| s[2].as_f64().unwrap() >= 0.92).count() as f64 / per.len() as f64;
         assert!((p["success_rate_092"].as_f64().unwrap() - gym).abs() < 1e-6);
     }
-    assert!(out.join("smooth_sheet.png").exists() && out.join("smooth.md").exists() && out.join("coverage.png").exists());
+    assert!(
+        out.join("smooth_sheet.png").exists() && out.join("smooth.md").exists() && out.join("coverage.png").exists()
+    );
     // The flat cloth's coverage is 1 (the definition's fixed point).
     let flat = cloth_gpu::sim::initial_positions(&spec.config.sim.reference_batch(3, 0..1).1[0]);
     assert!((coverage(&spec.config.sim.material, &flat) - 1.0).abs() < 1e-3);

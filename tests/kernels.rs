@@ -45,7 +45,8 @@ fn each_kernel_matches_its_cpu_twin() {
     order.sort_by(|&a, &b| pushes[b].distance.total_cmp(&pushes[a].distance));
     let mut params: Vec<_> = order[..3].iter().map(|&k| all[k]).collect();
     // And a rectangular cloth (cells of 4.6 × 3.2 mm), its longest push.
-    let rect = SimConfig { material: cloth::Material { size: [0.115, 0.08], ..Default::default() }, ..SimConfig::default() };
+    let rect =
+        SimConfig { material: cloth::Material { size: [0.115, 0.08], ..Default::default() }, ..SimConfig::default() };
     let (rp, rall) = rect.reference_batch(1, 0..16);
     params.push(rall[(0..16).max_by(|&a, &b| rp[a].distance.total_cmp(&rp[b].distance)).unwrap()]);
     let chunk = Simulator::new(&ctx).run_chunk(&ctx, &cfg, &params, None, Some(S), &mut |_| {}).unwrap();
@@ -74,8 +75,16 @@ fn each_kernel_matches_its_cpu_twin() {
         let t1 = step_time(prm, s0, s + 1, dt);
         let (c1, active) = cpu::effector_at(prm, t1);
         let m = motion[k];
-        assert_eq!(bits(&[m.c0_x, m.c0_y, m.c0_z, m.c1_x, m.c1_y, m.c1_z]), bits(&[c0.x, c0.y, c0.z, c1.x, c1.y, c1.z]), "step_motion: effector of cloth {k}");
-        assert_eq!(bits(&[m.c1_active, m.t_next, m.dt]), bits(&[active as u32 as f32, t1, h]), "step_motion: clock of cloth {k}");
+        assert_eq!(
+            bits(&[m.c0_x, m.c0_y, m.c0_z, m.c1_x, m.c1_y, m.c1_z]),
+            bits(&[c0.x, c0.y, c0.z, c1.x, c1.y, c1.z]),
+            "step_motion: effector of cloth {k}"
+        );
+        assert_eq!(
+            bits(&[m.c1_active, m.t_next, m.dt]),
+            bits(&[active as u32 as f32, t1, h]),
+            "step_motion: clock of cloth {k}"
+        );
         assert_eq!(m.settling, (s >= s0) as u32, "step_motion: settling flag of cloth {k}");
 
         // edge_slack, from the start positions, in the passes' edge order.
@@ -83,7 +92,11 @@ fn each_kernel_matches_its_cpu_twin() {
         for pass in &passes {
             for &[a, b] in &pass.edges {
                 let want = (v3(x0[a as usize]) - v3(x0[b as usize])).length().min(cpu::pass_rest(prm, pass));
-                assert_eq!(slack[k * cloth::EDGES as usize + e].to_bits(), want.to_bits(), "edge_slack: cloth {k}, edge {e}");
+                assert_eq!(
+                    slack[k * cloth::EDGES as usize + e].to_bits(),
+                    want.to_bits(),
+                    "edge_slack: cloth {k}, edge {e}"
+                );
                 e += 1;
             }
         }
@@ -100,12 +113,24 @@ fn each_kernel_matches_its_cpu_twin() {
         for pass in (0..cfg.iterations).flat_map(|_| passes.iter()) {
             for &[a, b] in &pass.edges {
                 let (a, b) = (a as usize, b as usize);
-                let [pa, pb] = cpu::project_edge(prm, (pass.kind, cpu::pass_rest(prm, pass)), [v3(q[a]), v3(q[b])], [v3(x[a]), v3(x[b])], [v3(x0[a]), v3(x0[b])], s >= s0, h);
+                let [pa, pb] = cpu::project_edge(
+                    prm,
+                    (pass.kind, cpu::pass_rest(prm, pass)),
+                    [v3(q[a]), v3(q[b])],
+                    [v3(x[a]), v3(x[b])],
+                    [v3(x0[a]), v3(x0[b])],
+                    s >= s0,
+                    h,
+                );
                 (q[a], q[b]) = ([pa.x, pa.y, pa.z, 1.0], [pb.x, pb.y, pb.z, 1.0]);
             }
         }
         for p in 0..np {
-            assert_eq!(bits(&pred[4 * (k * np + p)..4 * (k * np + p) + 3]), bits(&q[p][..3]), "constraints: cloth {k}, particle {p}");
+            assert_eq!(
+                bits(&pred[4 * (k * np + p)..4 * (k * np + p) + 3]),
+                bits(&q[p][..3]),
+                "constraints: cloth {k}, particle {p}"
+            );
         }
 
         // Grid insert: each wrapped cell's particle count, from the start-of-substep positions.
@@ -135,7 +160,11 @@ fn each_kernel_matches_its_cpu_twin() {
         // collide and effector: the substep's end.
         for p in 0..np {
             let (xn, vn) = cpu::collide_particle(prm, x, &q, &lists[p], p as u32, s, dt, true);
-            assert_eq!((bits(&gx[k * np + p]), bits(&gv[k * np + p])), (bits(&xn), bits(&vn)), "collide/effector: cloth {k}, particle {p}");
+            assert_eq!(
+                (bits(&gx[k * np + p]), bits(&gv[k * np + p])),
+                (bits(&xn), bits(&vn)),
+                "collide/effector: cloth {k}, particle {p}"
+            );
         }
     }
     assert!(layered > 0, "no particle was separated from another layer: the test would not see the gather");

@@ -20,7 +20,8 @@ fn wgpu_on_the_shared_device_matches_flex() {
     let dir = common::tmp("wgpu");
     std::fs::create_dir_all(&dir).unwrap();
     let mut rng = SplitMix64::new(1);
-    let images: Vec<Vec<u8>> = (0..5).map(|_| (0..256 * 256 * 3).map(|_| (rng.next_u64() & 0xff) as u8).collect()).collect();
+    let images: Vec<Vec<u8>> =
+        (0..5).map(|_| (0..256 * 256 * 3).map(|_| (rng.next_u64() & 0xff) as u8).collect()).collect();
     let refs: Vec<&[u8]> = images.iter().map(|i| i.as_slice()).collect();
     for kind in [ModelKind::Paper, ModelKind::Keypoint] {
         // Pretend the device holds only 2 images per buffer, so 5 images take 3 passes.

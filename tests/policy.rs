@@ -23,22 +23,35 @@ use common::*;
 #[test]
 fn collected_actions_train_a_policy_that_smooths_at_another_size() {
     let ctx = ctx();
-    let (data, out, run, run_kp, report) = (tmp("policy-data"), tmp("policy-collected"), tmp("policy-run"), tmp("policy-kp"), tmp("policy-smooth"));
+    let (data, out, run, run_kp, report) =
+        (tmp("policy-data"), tmp("policy-collected"), tmp("policy-run"), tmp("policy-kp"), tmp("policy-smooth"));
     let mut config = Config { pushes: 2, ..Config::default() };
     config.render.size = 64;
     config.render.supersample = 1;
-    let spec = GenerateSpec { config, seed: 7, instances: 6, shard: None, batch: None, force: false, stepper: Stepper::Cpu, outputs: vec![Output::Rgb] };
+    let spec = GenerateSpec {
+        config,
+        seed: 7,
+        instances: 6,
+        shard: None,
+        batch: None,
+        force: false,
+        stepper: Stepper::Cpu,
+        outputs: vec![Output::Rgb],
+    };
     dataset::generate(&ctx, &spec, &data, &mut |_| {}).unwrap();
-    let s = eval::collect::collect(&ctx, None, &data, &out, 2, None, Label::Chosen, Stepper::Cpu, false, &mut |_| {}).unwrap();
+    let s = eval::collect::collect(&ctx, None, &data, &out, 2, None, Label::Chosen, Stepper::Cpu, false, &mut |_| {})
+        .unwrap();
 
     // What the supervisor does from every crumpled cloth below success is written: its motion,
     // grasp, or its stop.
     let source = DatasetDir::open(&data).unwrap();
     let mut smoother = Smoother::new(&ctx, &source, Stepper::Cpu).unwrap();
     let start = smoother.replay(&mut |_| {}).unwrap();
-    let no_model = &mut |_: &[Vec<u8>]| -> cloth_gpu::Result<Vec<Decision>> { unreachable!("the supervisor reads no images") };
+    let no_model =
+        &mut |_: &[Vec<u8>]| -> cloth_gpu::Result<Vec<Decision>> { unreachable!("the supervisor reads no images") };
     let chosen = smoother.motions(Policy::Supervisor, 0, &start, no_model, &mut |_| {}).unwrap();
-    let below: Vec<usize> = (0..6).filter(|&k| coverage(smoother.material(k), start.cloth(k)) < SUCCESS_COVERAGE).collect();
+    let below: Vec<usize> =
+        (0..6).filter(|&k| coverage(smoother.material(k), start.cloth(k)) < SUCCESS_COVERAGE).collect();
     let set = DatasetDir::open(&out).unwrap();
     assert_eq!(set.states.len(), set.samples.len());
     let firsts: Vec<_> = set.states.iter().filter(|o| o.step == 0).collect();
@@ -47,7 +60,9 @@ fn collected_actions_train_a_policy_that_smooths_at_another_size() {
         let (row, k) = (&set.samples[o.id as usize], o.source_id as usize);
         assert_eq!(o.stop, chosen[k].stays(), "state {}: stop label against the supervisor's choice", o.id);
         assert_eq!(o.lift_m, if o.stop { 0.0 } else { chosen[k].lift_m });
-        assert!((row.grab_m[0] - chosen[k].motion[0]).abs() < 1e-5 && (row.drop_m[1] - chosen[k].motion[3]).abs() < 1e-5);
+        assert!(
+            (row.grab_m[0] - chosen[k].motion[0]).abs() < 1e-5 && (row.drop_m[1] - chosen[k].motion[3]).abs() < 1e-5
+        );
     }
     for o in &set.states {
         assert!(SUPERVISOR_LIFTS.contains(&o.lift_m) && o.coverage < SUCCESS_COVERAGE, "{o:?}");
@@ -56,7 +71,10 @@ fn collected_actions_train_a_policy_that_smooths_at_another_size() {
     }
     // A supervisor's stop leaves its cloth as it is: it is written once, not at every later step.
     for k in 0..6u64 {
-        assert!(set.states.iter().filter(|o| o.source_id == k && o.stop).count() <= 1, "cloth {k} has its stop written twice");
+        assert!(
+            set.states.iter().filter(|o| o.source_id == k && o.stop).count() <= 1,
+            "cloth {k} has its stop written twice"
+        );
     }
     assert_eq!(set.states.iter().filter(|o| o.stop).count(), s.stops);
     // The learner reads the grasps and stops back, and every state of a cloth shares its group.
@@ -71,7 +89,15 @@ fn collected_actions_train_a_policy_that_smooths_at_another_size() {
 
     // A policy trained at 32 px on the 64-px states, split by cloth.
     let dev = LearnDevice::new(None, BackendChoice::Flex).unwrap();
-    let cfg = TrainConfig { model: ModelKind::Policy, size: 32, max_epochs: 1, batch: 4, val_fraction: 0.4, seed: 2, ..TrainConfig::default() };
+    let cfg = TrainConfig {
+        model: ModelKind::Policy,
+        size: 32,
+        max_epochs: 1,
+        batch: 4,
+        val_fraction: 0.4,
+        seed: 2,
+        ..TrainConfig::default()
+    };
     let t = train(&dev, &[out.clone()], &run, &cfg, false, &mut |_, _| {}, &mut |_, _| {}).unwrap();
     assert_eq!(t.train_samples + t.val_samples, s.states);
     let p = Predictor::load(&run, &dev).unwrap();
@@ -79,15 +105,27 @@ fn collected_actions_train_a_policy_that_smooths_at_another_size() {
     let refs: Vec<&[u8]> = start.images.iter().map(|i| i.as_slice()).collect();
     let d = p.decide(&refs, 64).unwrap();
     assert_eq!(d.len(), 6);
-    assert!(d.iter().all(|d| d.motion_px[..2].iter().all(|c| (0.0..64.0).contains(c)) && SUPERVISOR_LIFTS.contains(&d.lift_m)), "{d:?}");
+    assert!(
+        d.iter()
+            .all(|d| d.motion_px[..2].iter().all(|c| (0.0..64.0).contains(c)) && SUPERVISOR_LIFTS.contains(&d.lift_m)),
+        "{d:?}"
+    );
 
     // `smooth` runs only the policies asked for; the policy acts on 64-px renders.
-    let opts = eval::SmoothOptions { steps: 1, count: Some(3), stepper: Stepper::Cpu, policies: vec![Policy::Nothing, Policy::Model] };
+    let opts = eval::SmoothOptions {
+        steps: 1,
+        count: Some(3),
+        stepper: Stepper::Cpu,
+        policies: vec![Policy::Nothing, Policy::Model],
+    };
     let r = eval::smooth(&ctx, Some(&p), &data, &report, &opts, &mut |_| {}).unwrap();
     assert_eq!(r.policies.iter().map(|p| p.policy).collect::<Vec<_>>(), [Policy::Model, Policy::Nothing]);
     assert_eq!(r.samples, 3);
     let without = eval::SmoothOptions { policies: vec![Policy::Model], ..opts.clone() };
-    assert!(eval::smooth(&ctx, None, &data, &report, &without, &mut |_| {}).unwrap_err().to_string().contains("--model"));
+    assert!(eval::smooth(&ctx, None, &data, &report, &without, &mut |_| {})
+        .unwrap_err()
+        .to_string()
+        .contains("--model"));
 
     // Refused clearly: a pointing network of another side, depth the data does not hold, depth
     // for a network that takes rgb.
@@ -97,7 +135,9 @@ fn collected_actions_train_a_policy_that_smooths_at_another_size() {
     let e = eval::smooth(&ctx, Some(&k), &data, &report, &opts, &mut |_| {}).unwrap_err().to_string();
     assert!(e.contains("32×32") && e.contains("64×64"), "{e}");
     let depth = TrainConfig { inputs: PolicyInputs::RgbDepth, ..cfg.clone() };
-    let e = train(&dev, &[out.clone()], &tmp("policy-depth"), &depth, false, &mut |_, _| {}, &mut |_, _| {}).unwrap_err().to_string();
+    let e = train(&dev, &[out.clone()], &tmp("policy-depth"), &depth, false, &mut |_, _| {}, &mut |_, _| {})
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("depth"), "{e}");
     assert!(TrainConfig { model: ModelKind::Keypoint, ..depth }.validate().unwrap_err().to_string().contains("policy"));
     for d in [data, out, run, run_kp, report] {

@@ -3,9 +3,9 @@
 
 mod common;
 use cloth_gpu::cloth::{self, mesh, PARTICLES};
-use cloth_gpu::sim::health::{assess, HealthFlag, HealthLimits};
-use cloth_gpu::sim::gpu::{ConstraintKernel, Simulator};
 use cloth_gpu::gpu::GpuContext;
+use cloth_gpu::sim::gpu::{ConstraintKernel, Simulator};
+use cloth_gpu::sim::health::{assess, HealthFlag, HealthLimits};
 use cloth_gpu::sim::layout::InstanceParams;
 use cloth_gpu::sim::{cpu, initial_positions, SimConfig};
 use common::*;
@@ -37,16 +37,33 @@ fn gpu_matches_cpu_reference_after_hundreds_of_substeps() {
     let states = chunk.read_states(&ctx).unwrap();
     for (g, c) in states.iter().zip(&cpu.states) {
         let near = |a: f32, b: f32| (a - b).abs() <= 1e-3 * a.abs().max(1e-6);
-        assert!(near(g.max_strain, c.max_strain) && near(g.max_strain_off_grip, c.max_strain_off_grip), "GPU {g:?}\nCPU {c:?}");
-        assert!(near(g.max_effector_penetration, c.max_effector_penetration) && near(g.max_ground_penetration, c.max_ground_penetration), "GPU {g:?}\nCPU {c:?}");
+        assert!(
+            near(g.max_strain, c.max_strain) && near(g.max_strain_off_grip, c.max_strain_off_grip),
+            "GPU {g:?}\nCPU {c:?}"
+        );
+        assert!(
+            near(g.max_effector_penetration, c.max_effector_penetration)
+                && near(g.max_ground_penetration, c.max_ground_penetration),
+            "GPU {g:?}\nCPU {c:?}"
+        );
         assert!(g.max_strain_off_grip < g.max_strain, "the effector pushed: the grip's edges stretch most ({g:?})");
     }
 }
 
 /// Runs `steps` substeps from `start` on the GPU and on the CPU reference, asserts that they agree
 /// within the tolerance, and returns the GPU's positions.
-fn gpu_matching_cpu_from(ctx: &GpuContext, cfg: &SimConfig, params: &[InstanceParams], start: &[[f32; 4]], steps: u32) -> Vec<[f32; 4]> {
-    let gpu = Simulator::new(ctx).run_chunk(ctx, cfg, params, Some(start), Some(steps), &mut |_| {}).unwrap().read_positions(ctx).unwrap();
+fn gpu_matching_cpu_from(
+    ctx: &GpuContext,
+    cfg: &SimConfig,
+    params: &[InstanceParams],
+    start: &[[f32; 4]],
+    steps: u32,
+) -> Vec<[f32; 4]> {
+    let gpu = Simulator::new(ctx)
+        .run_chunk(ctx, cfg, params, Some(start), Some(steps), &mut |_| {})
+        .unwrap()
+        .read_positions(ctx)
+        .unwrap();
     let mut cpu = cpu::CpuBatch::with_positions(params.to_vec(), start.to_vec());
     for _ in 0..steps {
         cpu.substep(cfg, false, cfg.collides(cpu.step));
@@ -103,10 +120,21 @@ fn a_crumpled_cloth_is_slack_while_pushed_and_settles_as_from_flat_and_gpu_match
     let start: Vec<[f32; 4]> = params.iter().flat_map(initial_positions).map(squeeze).collect();
     let gpu = gpu_matching_cpu_from(&ctx, &cfg, &params, &start, 20);
     let n = PARTICLES as usize;
-    let width = |x: &[[f32; 4]]| x.iter().map(|p| p[0]).fold(f32::MIN, f32::max) - x.iter().map(|p| p[0]).fold(f32::MAX, f32::min);
+    let width = |x: &[[f32; 4]]| {
+        x.iter().map(|p| p[0]).fold(f32::MIN, f32::max) - x.iter().map(|p| p[0]).fold(f32::MAX, f32::min)
+    };
     let (pushed, settling) = (width(&gpu[..n]), width(&gpu[n..]));
-    assert!((pushed - 0.8 * cloth::SIZE).abs() < 2e-4, "pushed cloth: width {pushed} m, started at {} m", 0.8 * cloth::SIZE);
-    assert!(settling > 0.8 * cloth::SIZE + 1e-3 && settling < cloth::SIZE + 1e-4, "settling cloth: width {settling} m, from {} m towards {} m", 0.8 * cloth::SIZE, cloth::SIZE);
+    assert!(
+        (pushed - 0.8 * cloth::SIZE).abs() < 2e-4,
+        "pushed cloth: width {pushed} m, started at {} m",
+        0.8 * cloth::SIZE
+    );
+    assert!(
+        settling > 0.8 * cloth::SIZE + 1e-3 && settling < cloth::SIZE + 1e-4,
+        "settling cloth: width {settling} m, from {} m towards {} m",
+        0.8 * cloth::SIZE,
+        cloth::SIZE
+    );
 }
 
 /// Finished cloths are no longer dispatched while the rest of their chunk runs on; they must keep
@@ -125,7 +153,9 @@ fn a_cloth_finished_early_keeps_its_final_positions() {
     // Done at the check after substep SUBMIT_STEPS, not at the one before.
     a.t_settle_max = (SUBMIT_STEPS - cfg.check_interval / 2) as f32 * cfg.dt - 0.003;
     b.t_settle_max = 1.0;
-    let dropped = |prm: &InstanceParams| initial_positions(prm).into_iter().map(|p| [p[0], p[1], p[2] + 0.02, 1.0]).collect::<Vec<_>>();
+    let dropped = |prm: &InstanceParams| {
+        initial_positions(prm).into_iter().map(|p| [p[0], p[1], p[2] + 0.02, 1.0]).collect::<Vec<_>>()
+    };
     let sim = Simulator::new(&ctx);
     let alone = sim.run_chunk(&ctx, &cfg, &[a], Some(&dropped(&a)), None, &mut |_| {}).unwrap();
     assert_eq!(alone.substeps, SUBMIT_STEPS, "A must finish at the end of the first submission");
@@ -152,15 +182,29 @@ fn done_cloths_are_relaxed_to_rest_length_like_the_cpu_reference() {
     let params = vec![prm];
     let start: Vec<[f32; 4]> = initial_positions(&prm).into_iter().map(|p| [p[0] * 1.06, p[1], p[2], 1.0]).collect();
     let sim = Simulator::new(&ctx);
-    let run = |cfg: &SimConfig| sim.run_chunk(&ctx, cfg, &params, Some(&start), None, &mut |_| {}).unwrap().read_positions(&ctx).unwrap();
+    let run = |cfg: &SimConfig| {
+        sim.run_chunk(&ctx, cfg, &params, Some(&start), None, &mut |_| {}).unwrap().read_positions(&ctx).unwrap()
+    };
     let gpu = run(&cfg);
     let unrelaxed = run(&SimConfig { relax_iterations: 0, ..cfg.clone() });
     let mut cpu = cpu::CpuBatch::with_positions(params.clone(), start.clone());
     cpu.run_to_end(&cfg, cfg.max_substeps(&params));
     assert!(cpu.all_done());
-    assert!(mesh::max_structural_strain(&cfg.material, &unrelaxed) > 0.03, "unrelaxed stretch {}", mesh::max_structural_strain(&cfg.material, &unrelaxed));
-    assert!(mesh::max_structural_strain(&cfg.material, &gpu) < 1e-3, "GPU: stretch {} left", mesh::max_structural_strain(&cfg.material, &gpu));
-    assert!(mesh::max_structural_strain(&cfg.material, &cpu.positions) < 1e-3, "CPU: stretch {} left", mesh::max_structural_strain(&cfg.material, &cpu.positions));
+    assert!(
+        mesh::max_structural_strain(&cfg.material, &unrelaxed) > 0.03,
+        "unrelaxed stretch {}",
+        mesh::max_structural_strain(&cfg.material, &unrelaxed)
+    );
+    assert!(
+        mesh::max_structural_strain(&cfg.material, &gpu) < 1e-3,
+        "GPU: stretch {} left",
+        mesh::max_structural_strain(&cfg.material, &gpu)
+    );
+    assert!(
+        mesh::max_structural_strain(&cfg.material, &cpu.positions) < 1e-3,
+        "CPU: stretch {} left",
+        mesh::max_structural_strain(&cfg.material, &cpu.positions)
+    );
     let diff = max_abs_diff(&gpu, &cpu.positions);
     assert!(diff < TOLERANCE_M, "GPU and CPU differ by {diff} m");
     // Retired after an odd number of substeps (the other position buffer holds the latest): the
@@ -190,7 +234,8 @@ fn gpu_settle_decisions_match_the_cpu_reference() {
     let gpu = sim.run_chunk(&ctx, &cfg, &params, Some(&start), None, &mut |_| {}).unwrap().read_states(&ctx).unwrap();
     let mut cpu = cpu::CpuBatch::with_positions(params.clone(), start);
     cpu.run_to_end(&cfg, cfg.max_substeps(&params));
-    let first_check = (cloth_gpu::sim::scenario::settle_start(&params[0]) / cfg.dt) as u32 / cfg.check_interval * cfg.check_interval;
+    let first_check =
+        (cloth_gpu::sim::scenario::settle_start(&params[0]) / cfg.dt) as u32 / cfg.check_interval * cfg.check_interval;
     for (g, c) in gpu.iter().zip(&cpu.states) {
         assert_eq!((g.done, g.settled), (1, 1), "{g:?}");
         assert_eq!((c.done, c.settled), (1, 1), "{c:?}");
@@ -231,10 +276,8 @@ fn drop_test(tilt: f32) {
     let cfg = SimConfig::default();
     let prm = idle_params(&cfg, 1, 0);
     // 2 cm up, tilted by `tilt` (m per m across the cloth).
-    let start: Vec<[f32; 4]> = initial_positions(&prm)
-        .into_iter()
-        .map(|p| [p[0], p[1], p[2] + 0.02 + tilt * p[0], 1.0])
-        .collect();
+    let start: Vec<[f32; 4]> =
+        initial_positions(&prm).into_iter().map(|p| [p[0], p[1], p[2] + 0.02 + tilt * p[0], 1.0]).collect();
     let sim = Simulator::new(&ctx);
     let chunk = sim.run_chunk(&ctx, &cfg, &[prm], Some(&start), Some(800), &mut |_| {}).unwrap();
     let x = chunk.read_positions(&ctx).unwrap();
@@ -251,7 +294,11 @@ fn drop_test(tilt: f32) {
     assert!(zmax < 0.015, "did not come down onto the table: z = {zmax}");
     assert!(on_table > 0.6, "only {on_table} of the cloth lies on the table");
     assert!(speed < 0.02, "still moving at {speed} m/s");
-    assert!(mesh::max_structural_strain(&cfg.material, &x) < 0.05, "exploded: strain {}", mesh::max_structural_strain(&cfg.material, &x));
+    assert!(
+        mesh::max_structural_strain(&cfg.material, &x) < 0.05,
+        "exploded: strain {}",
+        mesh::max_structural_strain(&cfg.material, &x)
+    );
 }
 
 #[test]
@@ -324,7 +371,9 @@ fn health_flags_fire_on_deliberately_broken_instances() {
     let x = chunk.read_positions(&ctx).unwrap();
     let states = chunk.read_states(&ctx).unwrap();
     let np = PARTICLES as usize;
-    let h: Vec<_> = (0..4).map(|k| assess(&cfg, &cfg.material, &HealthLimits::default(), &states[k], &x[k * np..(k + 1) * np])).collect();
+    let h: Vec<_> = (0..4)
+        .map(|k| assess(&cfg, &cfg.material, &HealthLimits::default(), &states[k], &x[k * np..(k + 1) * np]))
+        .collect();
     assert!(h[0].ok(), "healthy instance flagged: {:?}", h[0].flags);
     assert!(h[1].non_finite && h[1].flags.contains(&HealthFlag::NonFinite), "{:?}", h[1].flags);
     assert_eq!(states[1].done, 1, "a non-finite instance stops stepping");
@@ -365,7 +414,10 @@ fn pushed_corner_ends_near_the_effector_end_point() {
         errors.push(dist);
         let [fx, fy] = cfg.material.rest_xy(N - 1, N - 1);
         let far = far_corner(x);
-        assert!((glam::Vec2::new(far.x, far.y) - glam::Vec2::new(fx, fy)).length() < 0.003, "instance {k}: far corner moved");
+        assert!(
+            (glam::Vec2::new(far.x, far.y) - glam::Vec2::new(fx, fy)).length() < 0.003,
+            "instance {k}: far corner moved"
+        );
     }
     let worst = errors.iter().cloned().fold(0.0, f32::max);
     assert!(worst < 0.008, "a corner ended {:.1} mm from the effector's end point", 1e3 * worst);
@@ -384,7 +436,11 @@ fn settled_pushes(cfg: &SimConfig) -> Vec<Vec<[f32; 4]>> {
 fn settled_cloth_has_rest_strain_under_one_percent() {
     let cfg = SimConfig::default();
     for (k, x) in settled_pushes(&cfg).iter().enumerate() {
-        assert!(mesh::max_structural_strain(&cfg.material, x) < 0.01, "instance {k}: rest strain {}", mesh::max_structural_strain(&cfg.material, x));
+        assert!(
+            mesh::max_structural_strain(&cfg.material, x) < 0.01,
+            "instance {k}: rest strain {}",
+            mesh::max_structural_strain(&cfg.material, x)
+        );
     }
 }
 
@@ -405,11 +461,18 @@ fn bench_sim_rows_carry_the_documented_keys() {
     let cfg = SimConfig::default();
     let mut emitted = 0;
     let rows = cloth_gpu::bench::bench_sim(&ctx, &cfg, &[1], 1, 1, 1, &mut |_| emitted += 1).unwrap();
-    assert_eq!((rows.len(), emitted), (3, 3), "a GPU row, one for the Rust reference on every core, one for it on one thread");
+    assert_eq!(
+        (rows.len(), emitted),
+        (3, 3),
+        "a GPU row, one for the Rust reference on every core, one for it on one thread"
+    );
     let (gpu, parallel, cpu) = (&rows[0], &rows[1], &rows[2]);
     assert_eq!((gpu.solver.as_str(), parallel.solver.as_str(), cpu.solver.as_str()), ("gpu", "cpu", "cpu-serial"));
     // The same scenario stepped three ways: the same work, reported alike.
-    assert_eq!((parallel.substeps, parallel.mean_substeps, parallel.settled), (gpu.substeps, gpu.mean_substeps, gpu.settled));
+    assert_eq!(
+        (parallel.substeps, parallel.mean_substeps, parallel.settled),
+        (gpu.substeps, gpu.mean_substeps, gpu.settled)
+    );
     assert_eq!(cpu.substeps, gpu.substeps, "the serial reference reports the GPU's submissions too");
     assert!(!gpu.machine.is_empty() && gpu.machine == cpu.machine);
     assert_eq!(gpu.constraint_kernel.as_deref(), Some(format!("{:?}", Simulator::new(&ctx).kernel).as_str()));
@@ -417,14 +480,36 @@ fn bench_sim_rows_carry_the_documented_keys() {
     let ratio = cpu.gpu_cpu_ratio.unwrap();
     assert!((ratio - gpu.samples_per_s / cpu.samples_per_s).abs() < 1e-9 * ratio);
     let json = serde_json::to_value(gpu).unwrap();
-    for key in ["solver", "instances", "particles", "substeps", "mean_substeps", "wall_s", "particle_substeps_per_s", "samples_per_s", "ms_per_sample", "settled", "adapter", "machine", "constraint_kernel"] {
+    for key in [
+        "solver",
+        "instances",
+        "particles",
+        "substeps",
+        "mean_substeps",
+        "wall_s",
+        "particle_substeps_per_s",
+        "samples_per_s",
+        "ms_per_sample",
+        "settled",
+        "adapter",
+        "machine",
+        "constraint_kernel",
+    ] {
         assert!(json.get(key).is_some(), "missing {key}");
     }
     assert_eq!(gpu.particles, PARTICLES as u64);
     // One instance: done at a check, within the last submission of the batch.
     let submit = cloth_gpu::sim::gpu::SUBMIT_STEPS as f64;
-    assert!(gpu.mean_substeps <= gpu.substeps as f64 && gpu.mean_substeps > gpu.substeps as f64 - submit, "{} of {}", gpu.mean_substeps, gpu.substeps);
-    assert!((gpu.particle_substeps_per_s - gpu.particles as f64 * gpu.mean_substeps / gpu.wall_s).abs() < 1e-6 * gpu.particle_substeps_per_s);
+    assert!(
+        gpu.mean_substeps <= gpu.substeps as f64 && gpu.mean_substeps > gpu.substeps as f64 - submit,
+        "{} of {}",
+        gpu.mean_substeps,
+        gpu.substeps
+    );
+    assert!(
+        (gpu.particle_substeps_per_s - gpu.particles as f64 * gpu.mean_substeps / gpu.wall_s).abs()
+            < 1e-6 * gpu.particle_substeps_per_s
+    );
 }
 
 /// The Rust reference on every core (`--stepper cpu`) gives the GPU's run to the bit: positions,
@@ -440,8 +525,15 @@ fn the_parallel_cpu_run_equals_the_gpu_run() {
     let cpu = cpu::run_parallel(&cfg, &params, None, None, 2, &mut |p| heard = p.done).unwrap();
     assert_eq!(heard, 3, "progress hears every cloth");
     let gx = gpu.read_positions(&ctx).unwrap();
-    assert!(gx.iter().flatten().zip(cpu.positions.iter().flatten()).all(|(a, b)| a.to_bits() == b.to_bits()), "positions differ: {:e} m", max_abs_diff(&gx, &cpu.positions));
-    assert_eq!(bytemuck::cast_slice::<_, u8>(&gpu.read_states(&ctx).unwrap()), bytemuck::cast_slice::<_, u8>(&cpu.states));
+    assert!(
+        gx.iter().flatten().zip(cpu.positions.iter().flatten()).all(|(a, b)| a.to_bits() == b.to_bits()),
+        "positions differ: {:e} m",
+        max_abs_diff(&gx, &cpu.positions)
+    );
+    assert_eq!(
+        bytemuck::cast_slice::<_, u8>(&gpu.read_states(&ctx).unwrap()),
+        bytemuck::cast_slice::<_, u8>(&cpu.states)
+    );
     assert_eq!(gpu.substeps, cpu.substeps);
     // From the crumpled cloths, for a limited number of substeps (not all done by then): the same
     // as the serial reference, and as the GPU for every cloth whose layer lists kept all their
@@ -478,12 +570,24 @@ fn gpu_matches_cpu_reference_through_a_fold_and_the_settle() {
     let gpu = Simulator::new(&ctx).run(&ctx, &cfg, &params, &mut |_| {}).unwrap();
     let mut cpu = cpu::CpuBatch::new(params.clone());
     let mut layered = 0;
-    cpu.run_to_end_watching(&cfg, cfg.max_substeps(&params), &mut |b| layered = layered.max(b.layer_lists.iter().filter(|l| !l.is_empty()).count()));
-    assert!(layered > 50, "the push must fold the cloth onto itself ({layered} particles with layer candidates at most)");
-    assert_eq!((gpu.states[0].hash_overflow, cpu.states[0].hash_overflow), (0, 0), "an overflowing list would differ between the two");
+    cpu.run_to_end_watching(&cfg, cfg.max_substeps(&params), &mut |b| {
+        layered = layered.max(b.layer_lists.iter().filter(|l| !l.is_empty()).count())
+    });
+    assert!(
+        layered > 50,
+        "the push must fold the cloth onto itself ({layered} particles with layer candidates at most)"
+    );
+    assert_eq!(
+        (gpu.states[0].hash_overflow, cpu.states[0].hash_overflow),
+        (0, 0),
+        "an overflowing list would differ between the two"
+    );
     assert_eq!(gpu.states[0].done_step, cpu.states[0].done_step, "GPU {:?}\nCPU {:?}", gpu.states[0], cpu.states[0]);
     let diff = max_abs_diff(&gpu.positions, &cpu.positions);
-    eprintln!("push of {:.1} mm: max |GPU − CPU| at the end {diff:e} m, {layered} particles with layer candidates", pushes[k].distance * 1e3);
+    eprintln!(
+        "push of {:.1} mm: max |GPU − CPU| at the end {diff:e} m, {layered} particles with layer candidates",
+        pushes[k].distance * 1e3
+    );
     assert!(diff < TOLERANCE_M, "GPU and CPU differ by {diff} m");
 }
 
@@ -517,12 +621,27 @@ fn rectangular_cloths_run_like_the_cpu_reference() {
     for (k, m) in materials.iter().enumerate() {
         let (g, c) = (&gpu.positions[k * np..(k + 1) * np], &cpu.positions[k * np..(k + 1) * np]);
         if cpu.states[k].hash_overflow == 0 {
-            assert!(g.iter().flatten().zip(c.iter().flatten()).all(|(a, b)| a.to_bits() == b.to_bits()), "cloth {k} {:?}: {:e} m apart", m.size, max_abs_diff(g, c));
+            assert!(
+                g.iter().flatten().zip(c.iter().flatten()).all(|(a, b)| a.to_bits() == b.to_bits()),
+                "cloth {k} {:?}: {:e} m apart",
+                m.size,
+                max_abs_diff(g, c)
+            );
         }
-        assert!(mesh::max_structural_strain(m, g) < 0.01, "cloth {k} {:?}: rest strain {}", m.size, mesh::max_structural_strain(m, g));
+        assert!(
+            mesh::max_structural_strain(m, g) < 0.01,
+            "cloth {k} {:?}: rest strain {}",
+            m.size,
+            mesh::max_structural_strain(m, g)
+        );
         let e = pushes[k].anchor_end();
         let off = ((g[0][0] - e[0]).powi(2) + (g[0][1] - e[1]).powi(2)).sqrt();
-        eprintln!("cloth {k} {:?}: push {:.1} mm, corner ends {:.1} mm from the push's end", m.size, 1e3 * pushes[k].distance, 1e3 * off);
+        eprintln!(
+            "cloth {k} {:?}: push {:.1} mm, corner ends {:.1} mm from the push's end",
+            m.size,
+            1e3 * pushes[k].distance,
+            1e3 * off
+        );
         held += (off < 0.01) as usize;
     }
     assert!(held >= 3, "only {held} of 4 pushed corners ended within 1 cm of the push's end");
@@ -552,11 +671,15 @@ fn a_lifting_grasp_raises_the_material_and_lays_it_down_like_the_cpu_reference()
     // Over the whole motion the gripped material (the particle nearest the grip on the flat
     // cloth) stays pressed to the table, or is lifted; either way it ends laid down.
     for (params, raised) in [(&pressed, false), (&lifted, true)] {
-        let grip = |prm: &InstanceParams| (0..PARTICLES).min_by(|&a, &b| dist2(prm, a).total_cmp(&dist2(prm, b))).unwrap() as usize;
+        let grip = |prm: &InstanceParams| {
+            (0..PARTICLES).min_by(|&a, &b| dist2(prm, a).total_cmp(&dist2(prm, b))).unwrap() as usize
+        };
         let held: Vec<usize> = params.iter().enumerate().map(|(k, prm)| k * np + grip(prm)).collect();
         let mut cpu = cpu::CpuBatch::new(params.clone());
         let mut highest = 0.0f32;
-        cpu.run_to_end_watching(&cfg, cfg.max_substeps(params), &mut |b| highest = held.iter().map(|&g| b.positions[g][2]).fold(highest, f32::max));
+        cpu.run_to_end_watching(&cfg, cfg.max_substeps(params), &mut |b| {
+            highest = held.iter().map(|&g| b.positions[g][2]).fold(highest, f32::max)
+        });
         assert!(cpu.all_done(), "settles");
         assert_eq!(highest > 0.6 * lift, raised, "gripped material up to {highest} m (lifted: {raised})");
         assert!(highest < lift + 0.005, "{highest}");

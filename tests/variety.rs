@@ -27,7 +27,9 @@ fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
     for kind in ALL {
         let mut names: Vec<_> = std::fs::read_dir(dir.join(kind.dir())).unwrap().map(|e| e.unwrap().path()).collect();
         names.sort();
-        out.extend(names.into_iter().map(|p| (format!("{}/{}", kind.dir(), p.file_name().unwrap().to_string_lossy()), std::fs::read(&p).unwrap())));
+        out.extend(names.into_iter().map(|p| {
+            (format!("{}/{}", kind.dir(), p.file_name().unwrap().to_string_lossy()), std::fs::read(&p).unwrap())
+        }));
     }
     out.push(("labels.csv".into(), std::fs::read(dir.join("labels.csv")).unwrap()));
     out
@@ -48,7 +50,8 @@ fn random_scenes_write_the_same_files_on_both_steppers_and_in_shards() {
     for (name, bytes) in files(&half).into_iter().filter(|(n, _)| n.ends_with(".png")) {
         assert_eq!(Some(&bytes), a.iter().find(|(n, _)| *n == name).map(|(_, b)| b), "{name}");
     }
-    let manifest: serde_json::Value = serde_json::from_slice(&std::fs::read(gpu.join("manifest.json")).unwrap()).unwrap();
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(gpu.join("manifest.json")).unwrap()).unwrap();
     assert_eq!(manifest["cameras"].as_array().map(|c| c.len()), Some(6), "a camera per sample");
     for d in [gpu, cpu, half] {
         std::fs::remove_dir_all(d).unwrap();
@@ -66,7 +69,9 @@ fn labels_masks_uv_and_depth_agree_under_every_camera() {
     let data = DatasetDir::open(&dir).unwrap();
     let labels = std::fs::read_to_string(dir.join("labels.csv")).unwrap();
     let header: Vec<&str> = labels.lines().next().unwrap().split(',').collect();
-    let col = |row: &str, name: &str| -> f32 { row.split(',').nth(header.iter().position(|h| *h == name).unwrap()).unwrap().parse().unwrap() };
+    let col = |row: &str, name: &str| -> f32 {
+        row.split(',').nth(header.iter().position(|h| *h == name).unwrap()).unwrap().parse().unwrap()
+    };
     let size = data.size as usize;
     let (mut tilted, mut visible) = (0, 0);
     for (s, row) in data.samples.iter().zip(labels.lines().skip(1)) {
@@ -77,14 +82,20 @@ fn labels_masks_uv_and_depth_agree_under_every_camera() {
         let [gu, gv] = s.grab_px;
         // The grab point is on the cloth: at its pixel or a neighbour (the mask's edge falls on
         // pixel centres).
-        let near = (-1..=1).flat_map(|dy| (-1..=1).map(move |dx| (dx as f32, dy as f32))).any(|(dx, dy)| mask[at(gu + dx, gv + dy)] == 255);
+        let near = (-1..=1)
+            .flat_map(|dy| (-1..=1).map(move |dx| (dx as f32, dy as f32)))
+            .any(|(dx, dy)| mask[at(gu + dx, gv + dy)] == 255);
         assert!(near, "sample {}: grab ({gu}, {gv}) is off the cloth", s.id);
         // Where the pressed material is in view (a pixel whose uv is its flat-cloth place), the
         // grab label is on it; a flap folded over it can hide it.
         let (uv, ..) = decode(&file(Output::Uv)).unwrap();
         let start = [col(row, "push_start_u"), col(row, "push_start_v")];
         let nearest = (0..size * size)
-            .filter(|&k| mask[k] == 255 && (uv[3 * k] as f32 / 65535.0 - start[0]).abs() < 0.012 && (uv[3 * k + 1] as f32 / 65535.0 - start[1]).abs() < 0.012)
+            .filter(|&k| {
+                mask[k] == 255
+                    && (uv[3 * k] as f32 / 65535.0 - start[0]).abs() < 0.012
+                    && (uv[3 * k + 1] as f32 / 65535.0 - start[1]).abs() < 0.012
+            })
             .map(|k| (((k % size) as f32 + 0.5 - gu).powi(2) + ((k / size) as f32 + 0.5 - gv).powi(2)).sqrt())
             .reduce(f32::min);
         if let Some(d) = nearest {
@@ -102,7 +113,8 @@ fn labels_masks_uv_and_depth_agree_under_every_camera() {
         }
     }
     assert!(tilted >= 8, "only {tilted} of 16 cameras tilted past 5°");
-    let sizes: std::collections::BTreeSet<String> = labels.lines().skip(1).map(|r| format!("{}x{}", col(r, "cloth_width_m"), col(r, "cloth_height_m"))).collect();
+    let sizes: std::collections::BTreeSet<String> =
+        labels.lines().skip(1).map(|r| format!("{}x{}", col(r, "cloth_width_m"), col(r, "cloth_height_m"))).collect();
     assert_eq!(sizes.len(), 16, "every cloth has its own size: {sizes:?}");
     assert!(visible >= 8, "the pressed material is in view in only {visible} of 16 images");
     std::fs::remove_dir_all(dir).unwrap();

@@ -1,12 +1,13 @@
 //! What each subcommand calls and prints.
 
-use cloth_gpu::scene::Scene;
 use super::*;
+use cloth_gpu::scene::Scene;
 
 impl LearnArgs {
     /// The GPU context (when the backend or the task needs one) and the Burn device.
     fn open(&self, need_gpu: bool) -> anyhow::Result<(Option<GpuContext>, LearnDevice)> {
-        let ctx = if need_gpu || self.backend != BackendChoice::Flex { Some(GpuContext::new(self.adapter)?) } else { None };
+        let ctx =
+            if need_gpu || self.backend != BackendChoice::Flex { Some(GpuContext::new(self.adapter)?) } else { None };
         if let Some(c) = &ctx {
             eprintln!("adapter: {}", c.describe());
         }
@@ -23,7 +24,11 @@ impl SimArgs {
         if let Some(p) = self.preset {
             config.preset = p;
         }
-        config.render.shading = self.shading.unwrap_or(if config.preset == Preset::Random { Shading::Smooth } else { config.render.shading });
+        config.render.shading = self.shading.unwrap_or(if config.preset == Preset::Random {
+            Shading::Smooth
+        } else {
+            config.render.shading
+        });
         config.validate()?;
         Ok((config, ctx))
     }
@@ -31,7 +36,9 @@ impl SimArgs {
 
 pub fn run(command: Command) -> anyhow::Result<()> {
     match command {
-        Command::Simulate { instances, seed, first, export_mesh, json, sim } => simulate(instances, seed, first, export_mesh, json, sim),
+        Command::Simulate { instances, seed, first, export_mesh, json, sim } => {
+            simulate(instances, seed, first, export_mesh, json, sim)
+        }
         Command::Generate { instances, out, seed, size, supersample, batch, shard, force, outputs, pushes, sim } => {
             let (mut config, ctx) = sim.open()?;
             config.pushes = pushes.unwrap_or(config.pushes);
@@ -39,7 +46,16 @@ pub fn run(command: Command) -> anyhow::Result<()> {
             config.render.supersample = supersample.unwrap_or(config.render.supersample);
             config.validate()?;
             let outputs = dataset::outputs::normalise(&outputs)?;
-            let spec = GenerateSpec { config, seed, instances, shard, batch: batch.map(|b| b as usize), force, stepper: sim.stepper, outputs };
+            let spec = GenerateSpec {
+                config,
+                seed,
+                instances,
+                shard,
+                batch: batch.map(|b| b as usize),
+                force,
+                stepper: sim.stepper,
+                outputs,
+            };
             let mut bar = Reporter::new("generating");
             let summary = dataset::generate(&ctx, &spec, &out, &mut |p| bar.update(p));
             bar.finish();
@@ -73,7 +89,25 @@ pub fn run(command: Command) -> anyhow::Result<()> {
             println!("{} samples on {}", n, out.display());
             Ok(())
         }
-        Command::Train { data, out, epochs, lr, batch, seed, patience, val_fraction, max_train_samples, time_limit, no_center, model, size, inputs, init, force, learn } => {
+        Command::Train {
+            data,
+            out,
+            epochs,
+            lr,
+            batch,
+            seed,
+            patience,
+            val_fraction,
+            max_train_samples,
+            time_limit,
+            no_center,
+            model,
+            size,
+            inputs,
+            init,
+            force,
+            learn,
+        } => {
             let cfg = TrainConfig {
                 lr: lr.unwrap_or(model.default_lr()),
                 batch: batch as usize,
@@ -103,14 +137,23 @@ pub fn run(command: Command) -> anyhow::Result<()> {
         Command::Evaluate { model, data, out, overlays, learn } => {
             let (_ctx, dev) = learn.open(false)?;
             if model.len() > 1 || data.len() > 1 {
-                let models = model.iter().map(|m| eval::table::named(m)).map(|(n, p)| Ok((n, Predictor::load(&p, &dev)?))).collect::<anyhow::Result<Vec<_>>>()?;
+                let models = model
+                    .iter()
+                    .map(|m| eval::table::named(m))
+                    .map(|(n, p)| Ok((n, Predictor::load(&p, &dev)?)))
+                    .collect::<anyhow::Result<Vec<_>>>()?;
                 let sets: Vec<_> = data.iter().map(|d| eval::table::named(d)).collect();
                 let rows = eval::table::evaluate_table(&models, &sets, &out, overlays)?;
                 print!("{}", eval::table::markdown(&rows));
                 println!("table: {}", out.join("table.md").display());
                 return Ok(());
             }
-            let r = eval::evaluate(&Predictor::load(&eval::table::named(&model[0]).1, &dev)?, &eval::table::named(&data[0]).1, &out, overlays)?;
+            let r = eval::evaluate(
+                &Predictor::load(&eval::table::named(&model[0]).1, &dev)?,
+                &eval::table::named(&data[0]).1,
+                &out,
+                overlays,
+            )?;
             println!(
                 "{} test images; mean error grab {:.2} px ({:.2} mm), drop {:.2} px ({:.2} mm); mean baseline grab {:.2} px, drop {:.2} px",
                 r.samples, r.grab.px.mean, r.grab.mm.mean, r.drop.px.mean, r.drop.mm.mean, r.grab.baseline_px.mean, r.drop.baseline_px.mean
@@ -128,7 +171,10 @@ pub fn run(command: Command) -> anyhow::Result<()> {
             let r = eval::smooth(&ctx, p.as_ref(), &data, &out, &opts, &mut |x| bar.update(x));
             bar.finish();
             let r = r?;
-            println!("{} cloths, {} step(s); {} of them re-rendered identical to the dataset", r.samples, r.steps, r.replay_identical);
+            println!(
+                "{} cloths, {} step(s); {} of them re-rendered identical to the dataset",
+                r.samples, r.steps, r.replay_identical
+            );
             for p in &r.policies {
                 println!("{p}");
             }
@@ -140,7 +186,18 @@ pub fn run(command: Command) -> anyhow::Result<()> {
             let ctx = ctx.expect("collecting opens the GPU context");
             let p = model.as_deref().map(|m| Predictor::load(m, &dev)).transpose()?;
             let mut bar = Reporter::new("collecting");
-            let r = eval::collect::collect(&ctx, p.as_ref(), &data, &out, steps as usize, count, label, stepper, force, &mut |x| bar.update(x));
+            let r = eval::collect::collect(
+                &ctx,
+                p.as_ref(),
+                &data,
+                &out,
+                steps as usize,
+                count,
+                label,
+                stepper,
+                force,
+                &mut |x| bar.update(x),
+            );
             bar.finish();
             let r = r?;
             let per_step: Vec<String> = r.per_step.iter().map(usize::to_string).collect();
@@ -155,7 +212,14 @@ pub fn run(command: Command) -> anyhow::Result<()> {
     }
 }
 
-fn simulate(instances: u64, seed: u64, first: u64, export: Option<PathBuf>, json: bool, sim: SimArgs) -> anyhow::Result<()> {
+fn simulate(
+    instances: u64,
+    seed: u64,
+    first: u64,
+    export: Option<PathBuf>,
+    json: bool,
+    sim: SimArgs,
+) -> anyhow::Result<()> {
     let (config, ctx) = sim.open()?;
     if let Some(dir) = &export {
         // Refuse an unwritable folder before simulating, not after.
@@ -166,7 +230,9 @@ fn simulate(instances: u64, seed: u64, first: u64, export: Option<PathBuf>, json
     }
     let cfg = &config.sim;
     let stage = Stage::new(&ctx, &config, Render::Off, sim.stepper)?;
-    let end = first.checked_add(instances).ok_or_else(|| Error::InvalidParameter(format!("--first {first} plus --instances {instances} is past the last index")))?;
+    let end = first.checked_add(instances).ok_or_else(|| {
+        Error::InvalidParameter(format!("--first {first} plus --instances {instances} is past the last index"))
+    })?;
     let ids: Vec<u64> = (first..end).collect();
     let scenes: Vec<Scene> = ids.iter().map(|&id| Scene::draw(&config, seed, id)).collect();
     let mut bar = Reporter::new("simulating");
@@ -180,7 +246,17 @@ fn simulate(instances: u64, seed: u64, first: u64, export: Option<PathBuf>, json
     let wall = t.elapsed().as_secs_f64();
     let out = crumpled.episode;
     let pushes = crumpled.placed.into_iter().map(|p| p.into_iter().last().expect("a push")).collect();
-    let summary = SimSummary::new(cfg, seed, first, pushes, crumpled.health, out.substeps, wall, ctx.describe(), stage.stepper().stepper.name().to_string());
+    let summary = SimSummary::new(
+        cfg,
+        seed,
+        first,
+        pushes,
+        crumpled.health,
+        out.substeps,
+        wall,
+        ctx.describe(),
+        stage.stepper().stepper.name().to_string(),
+    );
     if let Some(dir) = &export {
         summary.export_meshes(dir, &out.positions)?;
     }
@@ -204,19 +280,41 @@ fn train(data: Vec<PathBuf>, out: PathBuf, cfg: TrainConfig, force: bool, learn:
     let (_ctx, dev) = learn.open(false)?;
     // The bar shows the batches of the epoch under way; finished epochs print above it.
     let bar = std::cell::RefCell::new(Reporter::terminal_only("epoch"));
-    println!("{:>6} {:>11} {:>11} {:>9} {:>9} {:>8} {:>7}", "epoch", "train_loss", "val_loss", "grab_px", "drop_px", "img/s", "time_s");
+    println!(
+        "{:>6} {:>11} {:>11} {:>9} {:>9} {:>8} {:>7}",
+        "epoch", "train_loss", "val_loss", "grab_px", "drop_px", "img/s", "time_s"
+    );
     let mut report = |m: &cloth_gpu::learn::training::EpochMetrics, best: bool| {
-        let line = format!("{:>6} {:>11.4e} {:>11.4e} {:>9.2} {:>9.2} {:>8.2} {:>7.0}{}", m.epoch, m.train_loss, m.val_loss, m.val_grab_px, m.val_drop_px, m.img_per_s, m.seconds, if best { "  *best" } else { "" });
+        let line = format!(
+            "{:>6} {:>11.4e} {:>11.4e} {:>9.2} {:>9.2} {:>8.2} {:>7.0}{}",
+            m.epoch,
+            m.train_loss,
+            m.val_loss,
+            m.val_grab_px,
+            m.val_drop_px,
+            m.img_per_s,
+            m.seconds,
+            if best { "  *best" } else { "" }
+        );
         bar.borrow_mut().restart();
         bar.borrow().println(&line);
     };
-    let mut batches = |done: u64, total: u64| bar.borrow_mut().update(&cloth_gpu::progress::Progress { done: done as f64, total, detail: "batches of this epoch".into() });
+    let mut batches = |done: u64, total: u64| {
+        bar.borrow_mut().update(&cloth_gpu::progress::Progress {
+            done: done as f64,
+            total,
+            detail: "batches of this epoch".into(),
+        })
+    };
     let s = cloth_gpu::learn::training::train(&dev, &data, &out, &cfg, force, &mut report, &mut batches)?;
     bar.borrow().finish();
     if s.resumed_from > 0 {
         println!("resumed after epoch {}", s.resumed_from);
     }
-    println!("stopped after {} epochs: {} ({:.0} s of training, {} train / {} validation samples)", s.epochs, s.stopped, s.seconds, s.train_samples, s.val_samples);
+    println!(
+        "stopped after {} epochs: {} ({:.0} s of training, {} train / {} validation samples)",
+        s.epochs, s.stopped, s.seconds, s.train_samples, s.val_samples
+    );
     if let Some(b) = &s.best {
         println!(
             "best epoch {}: validation grab {:.2} px, drop {:.2} px (always predicting the training mean: {:.2} / {:.2} px); model in {}",

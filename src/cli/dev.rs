@@ -54,7 +54,10 @@ pub fn run(what: DevWhat) -> anyhow::Result<()> {
         DevWhat::Drift { seed, instances, substeps, gpu } => {
             let (config, ctx) = gpu.open()?;
             devtools::drift(&ctx, &config.sim, seed, instances, &substeps, &mut |r| {
-                println!("{:>5} substeps: {:e} m at particle {} (gpu {:?}, cpu {:?})", r.substeps, r.max_abs_diff_m, r.particle, r.gpu, r.cpu)
+                println!(
+                    "{:>5} substeps: {:e} m at particle {} (gpu {:?}, cpu {:?})",
+                    r.substeps, r.max_abs_diff_m, r.particle, r.gpu, r.cpu
+                )
             })?;
         }
         DevWhat::PhysicsReport { seed, instances, json, gpu } => {
@@ -77,13 +80,25 @@ pub fn run(what: DevWhat) -> anyhow::Result<()> {
             let (config, ctx) = gpu.open()?;
             let machine = cloth_gpu::machine::Machine::this().describe();
             if per_kernel {
-                devtools::kernel_cost(&ctx, &config.sim, instances, substeps, repeats, constraint_kernel, &mut |k, ms| match k {
+                devtools::kernel_cost(
+                    &ctx,
+                    &config.sim,
+                    instances,
+                    substeps,
+                    repeats,
+                    constraint_kernel,
+                    &mut |k, ms| {
+                        match k {
                     None => println!("{instances} instances, {substeps} substeps: {ms:.1} ms/substep (best of {repeats}; {machine})"),
                     Some(k) => println!("  {:<12} {:>6.1} ms/substep (substep with it twice: {ms:.1} ms)", format!("{:?}", k.kernel).to_lowercase(), k.ms_per_substep),
-                })?;
+                }
+                    },
+                )?;
             } else {
                 let ms = devtools::substep_cost(&ctx, &config.sim, instances, substeps, repeats, constraint_kernel)?;
-                println!("{instances} instances, {substeps} substeps: {ms:.1} ms/substep (best of {repeats}; {machine})");
+                println!(
+                    "{instances} instances, {substeps} substeps: {ms:.1} ms/substep (best of {repeats}; {machine})"
+                );
             }
         }
     }

@@ -8,6 +8,7 @@ use clap::{Args, Parser, Subcommand};
 use cloth_gpu::config::Config;
 use cloth_gpu::dataset::{self, GenerateSpec, Output, Shard};
 use cloth_gpu::episode::{Render, Stage, Stepper};
+use cloth_gpu::eval::collect::Label;
 use cloth_gpu::gpu::{AdapterChoice, GpuContext};
 use cloth_gpu::learn::inference::Predictor;
 use cloth_gpu::learn::model::ModelKind;
@@ -16,13 +17,16 @@ use cloth_gpu::progress::Reporter;
 use cloth_gpu::render::Shading;
 use cloth_gpu::scene::Preset;
 use cloth_gpu::sim::summary::SimSummary;
-use cloth_gpu::eval::collect::Label;
 use cloth_gpu::{bench, eval, Error};
 use std::path::PathBuf;
 use std::time::Instant;
 
 #[derive(Parser)]
-#[command(name = "cloth-gpu", version, about = "Batched cloth-smoothing data on one GPU: simulate thousands of cloths at once in WGSL (XPBD), render, label, learn and smooth.")]
+#[command(
+    name = "cloth-gpu",
+    version,
+    about = "Batched cloth-smoothing data on one GPU: simulate thousands of cloths at once in WGSL (XPBD), render, label, learn and smooth."
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -319,7 +323,13 @@ fn main() {
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn")).init();
     if let Err(e) = run(Cli::parse().command) {
         eprintln!("error: {e:#}");
-        std::process::exit(if matches!(e.downcast_ref::<Error>(), Some(Error::InvalidParameter(_) | Error::Io { .. })) { 2 } else { 1 });
+        std::process::exit(
+            if matches!(e.downcast_ref::<Error>(), Some(Error::InvalidParameter(_) | Error::Io { .. })) {
+                2
+            } else {
+                1
+            },
+        );
     }
 }
 

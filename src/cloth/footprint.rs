@@ -35,8 +35,10 @@ impl Footprint {
             if area2.abs() < 1e-12 || !area2.is_finite() {
                 continue;
             }
-            let (x0, x1) = (p.iter().map(|q| q.0).fold(f32::MAX, f32::min), p.iter().map(|q| q.0).fold(f32::MIN, f32::max));
-            let (y0, y1) = (p.iter().map(|q| q.1).fold(f32::MAX, f32::min), p.iter().map(|q| q.1).fold(f32::MIN, f32::max));
+            let (x0, x1) =
+                (p.iter().map(|q| q.0).fold(f32::MAX, f32::min), p.iter().map(|q| q.0).fold(f32::MIN, f32::max));
+            let (y0, y1) =
+                (p.iter().map(|q| q.1).fold(f32::MAX, f32::min), p.iter().map(|q| q.1).fold(f32::MIN, f32::max));
             let (i0, i1) = ((x0 - 0.5).ceil().max(0.0) as usize, ((x1 - 0.5).floor() as isize).min(n as isize - 1));
             let (j0, j1) = ((y0 - 0.5).ceil().max(0.0) as usize, ((y1 - 0.5).floor() as isize).min(n as isize - 1));
             for j in j0 as isize..=j1 {
@@ -45,7 +47,11 @@ impl Footprint {
                     let (x, y) = (i as f32 + 0.5, j as f32 + 0.5);
                     let e = |a: (f32, f32), b: (f32, f32)| (b.0 - a.0) * (y - a.1) - (x - a.0) * (b.1 - a.1);
                     let (e0, e1, e2) = (e(p[0], p[1]), e(p[1], p[2]), e(p[2], p[0]));
-                    let inside = if area2 > 0.0 { e0 >= 0.0 && e1 >= 0.0 && e2 >= 0.0 } else { e0 <= 0.0 && e1 <= 0.0 && e2 <= 0.0 };
+                    let inside = if area2 > 0.0 {
+                        e0 >= 0.0 && e1 >= 0.0 && e2 >= 0.0
+                    } else {
+                        e0 <= 0.0 && e1 <= 0.0 && e2 <= 0.0
+                    };
                     if inside {
                         hit[j as usize * n + i as usize] = true;
                     }
@@ -78,7 +84,11 @@ impl Footprint {
         let at = |di: f32, dj: f32| {
             let (a, b) = (i + di, j + dj);
             let inside = a >= 0.0 && b >= 0.0 && (a as usize) < self.n && (b as usize) < self.n;
-            if inside && self.hit[b as usize * self.n + a as usize] { 1.0 } else { 0.0 }
+            if inside && self.hit[b as usize * self.n + a as usize] {
+                1.0
+            } else {
+                0.0
+            }
         };
         let lo = at(0.0, 0.0) * (1.0 - fx) + at(1.0, 0.0) * fx;
         let hi = at(0.0, 1.0) * (1.0 - fx) + at(1.0, 1.0) * fx;

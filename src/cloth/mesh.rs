@@ -143,10 +143,9 @@ pub fn self_intersections(positions: &[[f32; 4]]) -> u32 {
 /// material `m`.
 pub fn structural_strains<'a>(m: &Material, positions: &'a [[f32; 4]]) -> impl Iterator<Item = f32> + 'a {
     let [cx, cy] = m.cell();
-    edges()
-        .into_iter()
-        .filter(|[a, b]| b - a == 1 || b - a == GRID_N)
-        .map(move |[a, b]| (v3(positions[a as usize]) - v3(positions[b as usize])).length() / if b - a == 1 { cx } else { cy } - 1.0)
+    edges().into_iter().filter(|[a, b]| b - a == 1 || b - a == GRID_N).map(move |[a, b]| {
+        (v3(positions[a as usize]) - v3(positions[b as usize])).length() / if b - a == 1 { cx } else { cy } - 1.0
+    })
 }
 
 /// Largest stretch (tension only) over the structural edges of one cloth. Compression is not
@@ -189,10 +188,12 @@ mod tests {
     }
 
     fn flat(z: f32) -> Vec<[f32; 4]> {
-        (0..PARTICLES).map(|p| {
-            let [x, y] = paper().rest_of(p);
-            [x, y, z, 1.0]
-        }).collect()
+        (0..PARTICLES)
+            .map(|p| {
+                let [x, y] = paper().rest_of(p);
+                [x, y, z, 1.0]
+            })
+            .collect()
     }
 
     #[test]
@@ -240,7 +241,13 @@ mod tests {
         let x = flat(0.0005);
         let (s, c) = 30f32.to_radians().sin_cos();
         let moved = |p: Vec3| Vec3::new(c * p.x - s * p.y + 0.01, s * p.x + c * p.y - 0.02, p.z + 0.003);
-        let turned: Vec<[f32; 4]> = x.iter().map(|p| { let q = moved(v3(*p)); [q.x, q.y, q.z, 1.0] }).collect();
+        let turned: Vec<[f32; 4]> = x
+            .iter()
+            .map(|p| {
+                let q = moved(v3(*p));
+                [q.x, q.y, q.z, 1.0]
+            })
+            .collect();
         let [x0, y0] = rest_xy(0, 0);
         for rest in [[x0 + 0.0031, y0 + 0.0007], [x0 + 0.0007, y0 + 0.0031], [0.0123, -0.0311], [x0, y0]] {
             let p = Vec3::new(rest[0], rest[1], 0.0005);

@@ -70,7 +70,8 @@ pub const LAYER_LIST_WORDS: u32 = 1 + LAYER_LIST_CAPACITY.div_ceil(2);
 /// Distance-constraint families as (di, dj, kind): an edge joins particle (i, j) to
 /// (i + di, j + dj). Kind 0 = stretch (structural edges), 1 = shear (both cell diagonals),
 /// 2 = bending (distance across two cells). Each particle meets 12 of these edges.
-pub const CONSTRAINT_FAMILIES: [(i32, i32, u32); 6] = [(2, 0, 2), (0, 2, 2), (1, 1, 1), (1, -1, 1), (1, 0, 0), (0, 1, 0)];
+pub const CONSTRAINT_FAMILIES: [(i32, i32, u32); 6] =
+    [(2, 0, 2), (0, 2, 2), (1, 1, 1), (1, -1, 1), (1, 0, 0), (0, 1, 0)];
 
 /// Edges of all the families together (each family has (N − |di|)(N − |dj|) of them).
 pub const EDGES: u32 = {
@@ -136,7 +137,6 @@ pub fn passes() -> &'static [ConstraintPass] {
 pub fn particle_index(i: u32, j: u32) -> u32 {
     j * GRID_N + i
 }
-
 
 /// Triangle list of one cloth, counter-clockwise seen from +z: each cell (i, j) is split along its
 /// (i, j)–(i+1, j+1) diagonal into two isosceles right triangles.
@@ -284,7 +284,11 @@ impl Material {
     /// Diagonal of one grid cell, m (in a square cell its edge times √2, as it always was).
     pub fn cell_diagonal(&self) -> f32 {
         let [x, y] = self.cell();
-        if x == y { x * std::f32::consts::SQRT_2 } else { x.hypot(y) }
+        if x == y {
+            x * std::f32::consts::SQRT_2
+        } else {
+            x.hypot(y)
+        }
     }
 
     /// Rest (flat) position of particle (i, j) in the xy plane, m.
@@ -305,7 +309,12 @@ impl Material {
 
     /// The flat cloth, every particle at rest on the table (z = thickness).
     pub fn flat(&self) -> Vec<[f32; 4]> {
-        (0..PARTICLES).map(|p| { let [x, y] = self.rest_of(p); [x, y, self.thickness, 1.0] }).collect()
+        (0..PARTICLES)
+            .map(|p| {
+                let [x, y] = self.rest_of(p);
+                [x, y, self.thickness, 1.0]
+            })
+            .collect()
     }
 
     /// A point of the flat cloth (world xy, m) in flat-cloth coordinates: 0..1 across the cloth
@@ -344,12 +353,22 @@ impl Material {
         }
         let [lo, hi] = SIDE_RANGE;
         if !self.size.iter().all(|s| (lo..=hi).contains(s)) {
-            return bad(&format!("material.size: {:?} m; each side must be within {}..{} cm", self.size, lo * 100.0, hi * 100.0));
+            return bad(&format!(
+                "material.size: {:?} m; each side must be within {}..{} cm",
+                self.size,
+                lo * 100.0,
+                hi * 100.0
+            ));
         }
         if !(0.001..=10.0).contains(&self.areal_density) {
             return bad("areal_density must be within 0.001..10 kg/m²");
         }
-        if self.stretch_compliance < 0.0 || self.shear_compliance < 0.0 || self.bend_compliance < 0.0 || self.compression_compliance < 0.0 || self.settle_compression_compliance < 0.0 {
+        if self.stretch_compliance < 0.0
+            || self.shear_compliance < 0.0
+            || self.bend_compliance < 0.0
+            || self.compression_compliance < 0.0
+            || self.settle_compression_compliance < 0.0
+        {
             return bad("compliances must be ≥ 0 m/N");
         }
         if !(0.00005..=0.002).contains(&self.thickness) {
@@ -407,7 +426,10 @@ mod tests {
         use crate::sim::model::{hash_cell, layer_reach};
         let sim = crate::sim::SimConfig::default();
         let p = crate::sim::scenario::Push::draw(&sim.scenario, &sim.material, 1, 0).instance_params(&sim);
-        assert_eq!((p.hash_cell.to_bits(), p.layer_list_reach_sq.to_bits()), (HASH_CELL.to_bits(), (0.00525f32 * 0.00525f32).to_bits()));
+        assert_eq!(
+            (p.hash_cell.to_bits(), p.layer_list_reach_sq.to_bits()),
+            (HASH_CELL.to_bits(), (0.00525f32 * 0.00525f32).to_bits())
+        );
         let widest = SIDE_RANGE[1] / (GRID_N - 1) as f32;
         let h = hash_cell(layer_reach(widest));
         assert!(h > HASH_CELL && h >= 0.003f32.hypot(layer_reach(widest)) + 2.0 * GRID_DRIFT);
@@ -429,7 +451,11 @@ mod tests {
         assert!((x - 0.05).abs() < 1e-6 && (y - 0.05).abs() < 1e-6);
         let wide = Material { size: [0.12, 0.07], ..Material::default() };
         let [x, y] = wide.rest_xy(GRID_N - 1, GRID_N - 1);
-        assert!((x - 0.06).abs() < 1e-6 && (y - 0.035).abs() < 1e-6 && wide.corner_xy().iter().zip([x, y]).all(|(c, h)| (c + h).abs() < 1e-6));
+        assert!(
+            (x - 0.06).abs() < 1e-6
+                && (y - 0.035).abs() < 1e-6
+                && wide.corner_xy().iter().zip([x, y]).all(|(c, h)| (c + h).abs() < 1e-6)
+        );
         assert!(wide.cloth_uv([x, y]).iter().all(|u| (u - 1.0).abs() < 1e-6));
         // Every triangle is counter-clockwise seen from +z.
         for m in [paper, wide] {
@@ -449,9 +475,11 @@ mod tests {
         let paper = Material::default();
         let wide = Material { size: [0.12, 0.07], ..Material::default() };
         let sim = crate::sim::SimConfig::default();
-        let params = |m: &Material| crate::sim::scenario::Push::draw(&sim.scenario, m, 1, 0).instance_params_with(&sim, m);
+        let params =
+            |m: &Material| crate::sim::scenario::Push::draw(&sim.scenario, m, 1, 0).instance_params_with(&sim, m);
         let (pp, pw) = (params(&paper), params(&wide));
-        let rest_length = |prm, kind, along_y| crate::sim::cpu::pass_rest(prm, &ConstraintPass { kind, along_y, edges: Vec::new() });
+        let rest_length =
+            |prm, kind, along_y| crate::sim::cpu::pass_rest(prm, &ConstraintPass { kind, along_y, edges: Vec::new() });
         for pass in &passes {
             let mut seen = std::collections::HashSet::new();
             for &[a, b] in &pass.edges {
@@ -465,7 +493,10 @@ mod tests {
             }
         }
         // The paper's rest lengths are the values they always had, to the bit.
-        assert_eq!([rest_length(&pp, 0, true), rest_length(&pp, 1, false), rest_length(&pp, 2, false)], [CELL, CELL * std::f32::consts::SQRT_2, 2.0 * CELL]);
+        assert_eq!(
+            [rest_length(&pp, 0, true), rest_length(&pp, 1, false), rest_length(&pp, 2, false)],
+            [CELL, CELL * std::f32::consts::SQRT_2, 2.0 * CELL]
+        );
         // 12 constraints per interior particle, each shared by two particles.
         let expected = 2 * 25 * 26 + 2 * 25 * 25 + 2 * 24 * 26;
         assert_eq!(all.len(), expected);

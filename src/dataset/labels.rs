@@ -151,7 +151,16 @@ impl LabelRow {
     /// `placed` is the last push as executed ([`Push::placed_on`]; the first push itself when
     /// there is one): the drop is where it started.
     #[allow(clippy::too_many_arguments)]
-    pub fn new(id: u64, seed: u64, scene: &Scene, placed: &Push, health: &Health, positions: &[[f32; 4]], size: u32, surface_z: f32) -> Self {
+    pub fn new(
+        id: u64,
+        seed: u64,
+        scene: &Scene,
+        placed: &Push,
+        health: &Health,
+        positions: &[[f32; 4]],
+        size: u32,
+        surface_z: f32,
+    ) -> Self {
         let camera = &scene.look.camera;
         let push = scene.pushes().last().expect("a scene has a push");
         let grab = crate::cloth::mesh::material_point(&scene.material, positions, push.press_rest());
@@ -218,7 +227,9 @@ impl LabelRow {
             PushEndU => format!("{:.5}", self.material.cloth_uv([self.push.end[0], self.push.end[1]])[0]),
             PushEndV => format!("{:.5}", self.material.cloth_uv([self.push.end[0], self.push.end[1]])[1]),
             Pushes => self.sequence.len().to_string(),
-            PushSequence => self.sequence.iter().map(|p| sequence_entry(&self.material, p)).collect::<Vec<_>>().join(";"),
+            PushSequence => {
+                self.sequence.iter().map(|p| sequence_entry(&self.material, p)).collect::<Vec<_>>().join(";")
+            }
             CameraHeightM => format!("{:.5}", self.look.camera.height),
             CameraTiltDeg => format!("{:.4}", self.look.camera.tilt_deg),
             CameraYawDeg => format!("{:.4}", self.look.camera.yaw_deg),

@@ -1,7 +1,7 @@
 //! `merge`: joins the shards of one `generate --shard K/N` run into one dataset.
 
 use super::labels::{line_id, LabelRow};
-use super::writer::{finish, tally, check_writable, GenerateSpec, GenerateSummary, Identity, StageTimes, RUN};
+use super::writer::{check_writable, finish, tally, GenerateSpec, GenerateSummary, Identity, StageTimes, RUN};
 use super::{sha256_hex, write_atomic};
 use crate::config::Config;
 use crate::episode::Stepper;
@@ -25,8 +25,10 @@ pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<GenerateSummary> {
     let mut made_on = Vec::new();
     for dir in inputs {
         let read = |name: &str| std::fs::read_to_string(dir.join(name)).map_err(|e| Error::io(dir.join(name), e));
-        let id: Identity = serde_json::from_str(&read(RUN)?).map_err(|e| Error::InvalidParameter(format!("{}: {e}", dir.join(RUN).display())))?;
-        let manifest: serde_json::Value = serde_json::from_str(&read("manifest.json")?).map_err(|e| Error::InvalidParameter(format!("{}: unfinished or corrupt shard ({e})", dir.display())))?;
+        let id: Identity = serde_json::from_str(&read(RUN)?)
+            .map_err(|e| Error::InvalidParameter(format!("{}: {e}", dir.join(RUN).display())))?;
+        let manifest: serde_json::Value = serde_json::from_str(&read("manifest.json")?)
+            .map_err(|e| Error::InvalidParameter(format!("{}: unfinished or corrupt shard ({e})", dir.display())))?;
         let shard = id.shard.ok_or_else(|| Error::InvalidParameter(format!("{} is not a shard", dir.display())))?;
         let shard_made_on = match &manifest["made_on"] {
             serde_json::Value::Null => serde_json::json!({ "adapter": manifest["adapter"] }),
@@ -46,7 +48,13 @@ pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<GenerateSummary> {
         whole.shard = None;
         match &base {
             None => base = Some(whole),
-            Some(b) if b.to_json() != whole.to_json() => return Err(Error::InvalidParameter(format!("{} was made with other settings than {}", dir.display(), inputs[0].display()))),
+            Some(b) if b.to_json() != whole.to_json() => {
+                return Err(Error::InvalidParameter(format!(
+                    "{} was made with other settings than {}",
+                    dir.display(),
+                    inputs[0].display()
+                )))
+            }
             _ => {}
         }
         if !seen.insert(shard.k) || shard.n != id.shard.map(|s| s.n).unwrap_or(0) {
@@ -57,15 +65,23 @@ pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<GenerateSummary> {
         // Rows are joined under this version's header: a shard with other columns (made by
         // another version) would be misread, so it is refused.
         if labels.lines().next() != Some(LabelRow::header().as_str()) {
-            return Err(Error::InvalidParameter(format!("{}: its columns are not the ones this version of cloth-gpu writes", dir.join("labels.csv").display())));
+            return Err(Error::InvalidParameter(format!(
+                "{}: its columns are not the ones this version of cloth-gpu writes",
+                dir.join("labels.csv").display()
+            )));
         }
         for line in labels.lines().skip(1) {
-            let rid = line_id(line).ok_or_else(|| Error::InvalidParameter(format!("{}: bad row {line:?}", dir.join("labels.csv").display())))?;
+            let rid = line_id(line).ok_or_else(|| {
+                Error::InvalidParameter(format!("{}: bad row {line:?}", dir.join("labels.csv").display()))
+            })?;
             for kind in &id.outputs {
                 let name = kind.file(rid);
                 let bytes = std::fs::read(dir.join(&name)).map_err(|e| Error::io(dir.join(&name), e))?;
                 if sums[&name].as_str() != Some(sha256_hex(&bytes).as_str()) {
-                    return Err(Error::InvalidParameter(format!("{}: checksum does not match its manifest", dir.join(&name).display())));
+                    return Err(Error::InvalidParameter(format!(
+                        "{}: checksum does not match its manifest",
+                        dir.join(&name).display()
+                    )));
                 }
                 sources.push((name, bytes));
             }
@@ -78,10 +94,23 @@ pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<GenerateSummary> {
     let identity = base.expect("at least one input");
     let n = inputs.len() as u64;
     let config = Config::from_json(&identity.config)?;
-    let spec = GenerateSpec { config, seed: identity.seed, instances: identity.instances, shard: None, batch: None, force: false, stepper: Stepper::Auto, outputs: identity.outputs.clone() };
+    let spec = GenerateSpec {
+        config,
+        seed: identity.seed,
+        instances: identity.instances,
+        shard: None,
+        batch: None,
+        force: false,
+        stepper: Stepper::Auto,
+        outputs: identity.outputs.clone(),
+    };
     let ids = spec.ids();
     if rows.len() != ids.len() {
-        return Err(Error::InvalidParameter(format!("the shards hold {} of {} samples (all {n} shards are needed)", rows.len(), ids.len())));
+        return Err(Error::InvalidParameter(format!(
+            "the shards hold {} of {} samples (all {n} shards are needed)",
+            rows.len(),
+            ids.len()
+        )));
     }
     check_writable(out)?;
     for kind in &spec.outputs {

@@ -12,9 +12,9 @@ pub mod reader;
 mod writer;
 
 pub use labels::{LabelRow, COLUMNS};
-pub use reader::{CollectedState, DatasetDir, Sample};
 pub use merge::merge;
 pub use outputs::Output;
+pub use reader::{CollectedState, DatasetDir, Sample};
 pub use writer::{generate, GenerateSpec, GenerateSummary, Shard, StageTimes};
 
 pub use crate::io::write_atomic;
@@ -48,7 +48,13 @@ pub fn encode_png(rgb: &[u8], width: u32, height: u32) -> Result<Vec<u8>> {
 }
 
 /// Encodes raw samples (16-bit ones big-endian) as a PNG of the given colour type and depth.
-pub(crate) fn encode_png_as(data: &[u8], width: u32, height: u32, color: png::ColorType, depth: png::BitDepth) -> Result<Vec<u8>> {
+pub(crate) fn encode_png_as(
+    data: &[u8],
+    width: u32,
+    height: u32,
+    color: png::ColorType,
+    depth: png::BitDepth,
+) -> Result<Vec<u8>> {
     let mut out = Vec::new();
     {
         let mut enc = png::Encoder::new(&mut out, width, height);
@@ -76,7 +82,10 @@ pub fn decode_png(path: &Path) -> Result<(Vec<u8>, u32)> {
     let bad = |what: String| Error::InvalidParameter(format!("{}: {what}", path.display()));
     let (buf, info) = read_png(path)?;
     if info.color_type != png::ColorType::Rgb || info.bit_depth != png::BitDepth::Eight || info.width != info.height {
-        return Err(bad(format!("expected a square RGB8 image, found {:?} {:?} {}×{}", info.color_type, info.bit_depth, info.width, info.height)));
+        return Err(bad(format!(
+            "expected a square RGB8 image, found {:?} {:?} {}×{}",
+            info.color_type, info.bit_depth, info.width, info.height
+        )));
     }
     Ok((buf, info.width))
 }

@@ -50,7 +50,9 @@ pub fn normalise(list: &[Output]) -> Result<Vec<Output>> {
     v.sort();
     v.dedup();
     if v.first() != Some(&Output::Rgb) {
-        return Err(Error::InvalidParameter("--outputs: include rgb (the images the labels refer to), e.g. rgb,depth,mask,uv".into()));
+        return Err(Error::InvalidParameter(
+            "--outputs: include rgb (the images the labels refer to), e.g. rgb,depth,mask,uv".into(),
+        ));
     }
     Ok(v)
 }
@@ -63,7 +65,8 @@ fn png(data: &[u8], side: u32, color: png::ColorType, depth: png::BitDepth) -> R
 /// u, v and cloth coverage (required for every kind but rgb).
 pub fn encode(kind: Output, side: u32, rgb: &[u8], aux: Option<&[[f32; 4]]>) -> Result<Vec<u8>> {
     use png::{BitDepth, ColorType};
-    let aux = || aux.ok_or_else(|| Error::InvalidParameter(format!("the {kind:?} output needs the renderer's aux pass")));
+    let aux =
+        || aux.ok_or_else(|| Error::InvalidParameter(format!("the {kind:?} output needs the renderer's aux pass")));
     let u16s = |v: f64| (v.round().clamp(0.0, 65535.0) as u16).to_be_bytes();
     match kind {
         Output::Rgb => super::encode_png(rgb, side, side),
@@ -112,7 +115,9 @@ pub fn view(kind: Output, path: &std::path::Path) -> Result<(Vec<u8>, u32)> {
             v.iter().flat_map(|&d| [(255.0 * (hi - d as f32) / (hi - lo).max(1.0)) as u8; 3]).collect()
         }
         Output::Mask => v.iter().flat_map(|&m| [m as u8; 3]).collect(),
-        Output::Uv => v.chunks_exact(channels).flat_map(|p| [(p[0] >> 8) as u8, (p[1] >> 8) as u8, (p[2] >> 10) as u8]).collect(),
+        Output::Uv => {
+            v.chunks_exact(channels).flat_map(|p| [(p[0] >> 8) as u8, (p[1] >> 8) as u8, (p[2] >> 10) as u8]).collect()
+        }
         Output::Rgb => v.iter().map(|&c| c as u8).collect(),
     };
     Ok((rgb, side))

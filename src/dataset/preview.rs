@@ -34,7 +34,11 @@ pub fn contact_sheet(data: &Path, out: &Path, count: usize, kind: super::Output)
     if count == 0 {
         return Err(Error::InvalidParameter("--count must be at least 1".into()));
     }
-    let targets: Vec<_> = read_labels(&data.join("labels.csv"))?.into_iter().take(count).map(|s| (s.id, s.image, s.grab_px, s.drop_px)).collect();
+    let targets: Vec<_> = read_labels(&data.join("labels.csv"))?
+        .into_iter()
+        .take(count)
+        .map(|s| (s.id, s.image, s.grab_px, s.drop_px))
+        .collect();
     if targets.is_empty() {
         return Err(Error::InvalidParameter(format!("{}: no samples", data.display())));
     }

@@ -75,7 +75,8 @@ impl DatasetDir {
         let mpath = dir.join("manifest.json");
         let text = std::fs::read_to_string(&mpath).map_err(|e| Error::io(&mpath, e))?;
         let bad = |what: String| Error::InvalidParameter(format!("{}: {what}", mpath.display()));
-        let m: serde_json::Value = serde_json::from_str(&text).map_err(|e| bad(format!("not valid JSON ({e}); is the dataset finished?")))?;
+        let m: serde_json::Value =
+            serde_json::from_str(&text).map_err(|e| bad(format!("not valid JSON ({e}); is the dataset finished?")))?;
         let config = Config::from_json(&m["config"]).map_err(|e| bad(e.to_string()))?;
         let size = m["image"]["width"].as_u64().ok_or_else(|| bad("no image.width".into()))? as u32;
         let lpath = dir.join("labels.csv");
@@ -90,9 +91,21 @@ impl DatasetDir {
             None => Vec::new(),
         };
         if collected && states.len() != samples.len() {
-            return Err(bad(format!("collected.states lists {} states, labels.csv {} rows", states.len(), samples.len())));
+            return Err(bad(format!(
+                "collected.states lists {} states, labels.csv {} rows",
+                states.len(),
+                samples.len()
+            )));
         }
-        Ok(Self { dir: dir.to_path_buf(), config, size, samples, labels_sha256: super::sha256_hex(text.as_bytes()), collected, states })
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            config,
+            size,
+            samples,
+            labels_sha256: super::sha256_hex(text.as_bytes()),
+            collected,
+            states,
+        })
     }
 
     /// The table point (world xy, m) under pixel `uv` of sample `s`, at the height the labels are
@@ -111,7 +124,11 @@ impl DatasetDir {
         let path = self.image_path(s);
         let (rgb, side) = super::decode_png(&path)?;
         if side != self.size {
-            return Err(Error::InvalidParameter(format!("{}: {side}×{side} px, the manifest says {}", path.display(), self.size)));
+            return Err(Error::InvalidParameter(format!(
+                "{}: {side}×{side} px, the manifest says {}",
+                path.display(),
+                self.size
+            )));
         }
         Ok(rgb)
     }
@@ -129,11 +146,21 @@ pub fn read_labels(path: &Path) -> Result<Vec<Sample>> {
 fn parse_labels(path: &Path, text: &str, camera: &Camera) -> Result<Vec<Sample>> {
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
-    let col = |name: &str| header.iter().position(|h| *h == name).ok_or_else(|| Error::InvalidParameter(format!("{}: no column {name:?}", path.display())));
+    let col = |name: &str| {
+        header
+            .iter()
+            .position(|h| *h == name)
+            .ok_or_else(|| Error::InvalidParameter(format!("{}: no column {name:?}", path.display())))
+    };
     use Column::*;
-    let want = [Id, Image, Seed, Index, GrabU, GrabV, DropU, DropV, GrabX, GrabY, DropX, DropY, Healthy, CornerErrorM].map(Column::name);
+    let want = [Id, Image, Seed, Index, GrabU, GrabV, DropU, DropV, GrabX, GrabY, DropX, DropY, Healthy, CornerErrorM]
+        .map(Column::name);
     let cols: Vec<usize> = want.iter().map(|w| col(w)).collect::<Result<_>>()?;
-    let camera_cols: Option<Vec<usize>> = [CameraHeightM, CameraTiltDeg, CameraYawDeg, CameraViewWidthM, CameraTargetXM, CameraTargetYM].iter().map(|c| col(c.name()).ok()).collect();
+    let camera_cols: Option<Vec<usize>> =
+        [CameraHeightM, CameraTiltDeg, CameraYawDeg, CameraViewWidthM, CameraTargetXM, CameraTargetYM]
+            .iter()
+            .map(|c| col(c.name()).ok())
+            .collect();
     let mut out = Vec::new();
     for (k, line) in lines.enumerate() {
         let row = k + 2;
@@ -142,15 +169,29 @@ fn parse_labels(path: &Path, text: &str, camera: &Camera) -> Result<Vec<Sample>>
         }
         let f: Vec<&str> = line.split(',').collect();
         let field = |j: usize| -> Result<&str> {
-            f.get(cols[j]).copied().ok_or_else(|| Error::InvalidParameter(format!("{}: row {row}: missing field {} (truncated row?)", path.display(), want[j])))
+            f.get(cols[j]).copied().ok_or_else(|| {
+                Error::InvalidParameter(format!(
+                    "{}: row {row}: missing field {} (truncated row?)",
+                    path.display(),
+                    want[j]
+                ))
+            })
         };
         let num = |j: usize| -> Result<f32> {
             let s = field(j)?;
-            s.parse::<f32>().ok().filter(|v| v.is_finite()).ok_or_else(|| Error::InvalidParameter(format!("{}: row {row}: {} = {s:?} is not a number", path.display(), want[j])))
+            s.parse::<f32>().ok().filter(|v| v.is_finite()).ok_or_else(|| {
+                Error::InvalidParameter(format!("{}: row {row}: {} = {s:?} is not a number", path.display(), want[j]))
+            })
         };
         let int = |j: usize| -> Result<u64> {
             let s = field(j)?;
-            s.parse().map_err(|_| Error::InvalidParameter(format!("{}: row {row}: {} = {s:?} is not a whole number", path.display(), want[j])))
+            s.parse().map_err(|_| {
+                Error::InvalidParameter(format!(
+                    "{}: row {row}: {} = {s:?} is not a whole number",
+                    path.display(),
+                    want[j]
+                ))
+            })
         };
         out.push(Sample {
             id: int(0)?,
@@ -168,7 +209,13 @@ fn parse_labels(path: &Path, text: &str, camera: &Camera) -> Result<Vec<Sample>>
                 Some(c) => {
                     let v = |j: usize| -> Result<f32> {
                         let s = f.get(c[j]).copied().unwrap_or("");
-                        s.parse::<f32>().ok().filter(|v| v.is_finite()).ok_or_else(|| Error::InvalidParameter(format!("{}: row {row}: camera column {} = {s:?} is not a number", path.display(), c[j] + 1)))
+                        s.parse::<f32>().ok().filter(|v| v.is_finite()).ok_or_else(|| {
+                            Error::InvalidParameter(format!(
+                                "{}: row {row}: camera column {} = {s:?} is not a number",
+                                path.display(),
+                                c[j] + 1
+                            ))
+                        })
                     };
                     Camera { height: v(0)?, tilt_deg: v(1)?, yaw_deg: v(2)?, view_width: v(3)?, target: [v(4)?, v(5)?] }
                 }

@@ -172,7 +172,12 @@ struct MadeOn {
 
 /// Generates (or completes) the dataset `spec` describes in `out`. `progress` hears as batches
 /// are simulated and as samples become durable.
-pub fn generate(ctx: &GpuContext, spec: &GenerateSpec, out: &Path, progress: &mut ProgressFn) -> Result<GenerateSummary> {
+pub fn generate(
+    ctx: &GpuContext,
+    spec: &GenerateSpec,
+    out: &Path,
+    progress: &mut ProgressFn,
+) -> Result<GenerateSummary> {
     let t0 = Instant::now();
     preflight(spec, out)?;
     if spec.force && out.join(RUN).exists() {
@@ -206,7 +211,9 @@ pub fn generate(ctx: &GpuContext, spec: &GenerateSpec, out: &Path, progress: &mu
     // Resume: rows already durable whose files are all there (a row is written after its files).
     let partial_path = out.join(PARTIAL);
     // A partial file is newer than any labels.csv; a header line has no id and is skipped.
-    let known = std::fs::read_to_string(&partial_path).or_else(|_| std::fs::read_to_string(out.join("labels.csv"))).unwrap_or_default();
+    let known = std::fs::read_to_string(&partial_path)
+        .or_else(|_| std::fs::read_to_string(out.join("labels.csv")))
+        .unwrap_or_default();
     let mut rows: BTreeMap<u64, String> = known
         .lines()
         .filter_map(|line| line_id(line).map(|id| (id, line.to_string())))
@@ -214,7 +221,11 @@ pub fn generate(ctx: &GpuContext, spec: &GenerateSpec, out: &Path, progress: &mu
         .collect();
     let resumed = rows.len() as u64;
     let todo: Vec<u64> = ids.iter().copied().filter(|i| !rows.contains_key(i)).collect();
-    progress(&Progress { done: resumed as f64, total, detail: if resumed > 0 { format!("{resumed} resumed") } else { "starting".into() } });
+    progress(&Progress {
+        done: resumed as f64,
+        total,
+        detail: if resumed > 0 { format!("{resumed} resumed") } else { "starting".into() },
+    });
     let made_on = MadeOn { adapter: ctx.describe(), machine: Machine::this() };
     let mut stepper = spec.stepper;
 
@@ -223,7 +234,8 @@ pub fn generate(ctx: &GpuContext, spec: &GenerateSpec, out: &Path, progress: &mu
         // Restart the partial file from what is known good (drops a torn last line), then append.
         let known: String = rows.values().map(|line| format!("{line}\n")).collect();
         write_atomic(&partial_path, known.as_bytes())?;
-        let mut partial = std::fs::OpenOptions::new().append(true).open(&partial_path).map_err(|e| Error::io(&partial_path, e))?;
+        let mut partial =
+            std::fs::OpenOptions::new().append(true).open(&partial_path).map_err(|e| Error::io(&partial_path, e))?;
         let aux = spec.outputs.iter().any(|&k| k != Output::Rgb);
         let stage = Stage::new(ctx, &spec.config, if aux { Render::WithAux } else { Render::Rgb }, spec.stepper)?;
         stepper = stage.stepper().stepper;
@@ -248,7 +260,10 @@ pub fn generate(ctx: &GpuContext, spec: &GenerateSpec, out: &Path, progress: &mu
                 let t = Instant::now();
                 let r = kinds
                     .iter()
-                    .try_for_each(|&k| outputs::encode(k, size, &rgb, aux.as_deref()).and_then(|png| write_atomic(&dir.join(k.file(id)), &png)))
+                    .try_for_each(|&k| {
+                        outputs::encode(k, size, &rgb, aux.as_deref())
+                            .and_then(|png| write_atomic(&dir.join(k.file(id)), &png))
+                    })
                     .map(|_| (id, row, t.elapsed().as_secs_f64()));
                 if tx.send(r).is_err() {
                     break;
@@ -261,7 +276,13 @@ pub fn generate(ctx: &GpuContext, spec: &GenerateSpec, out: &Path, progress: &mu
         const SIM_SHARE: f64 = 0.85;
         let mut done = resumed;
         let mut pending = 0usize;
-        let record = |r: Result<(u64, String, f64)>, rows: &mut BTreeMap<u64, String>, done: &mut u64, partial: &mut std::fs::File, times: &mut StageTimes, progress: &mut ProgressFn| -> Result<()> {
+        let record = |r: Result<(u64, String, f64)>,
+                      rows: &mut BTreeMap<u64, String>,
+                      done: &mut u64,
+                      partial: &mut std::fs::File,
+                      times: &mut StageTimes,
+                      progress: &mut ProgressFn|
+         -> Result<()> {
             let (id, row, secs) = r?;
             writeln!(partial, "{row}").map_err(|e| Error::io(&partial_path, e))?;
             rows.insert(id, row);
@@ -277,7 +298,11 @@ pub fn generate(ctx: &GpuContext, spec: &GenerateSpec, out: &Path, progress: &mu
             let before = done as f64 + SIM_SHARE * pending as f64;
             let t = Instant::now();
             let crumpled = crumple(&stage, &spec.config, &scenes, chunk, true, &limits, &mut |share, what| {
-                progress(&Progress { done: before + SIM_SHARE * share * chunk.len() as f64, total, detail: format!("simulating {what}") })
+                progress(&Progress {
+                    done: before + SIM_SHARE * share * chunk.len() as f64,
+                    total,
+                    detail: format!("simulating {what}"),
+                })
             })?;
             let episode = crumpled.episode;
             times.simulate_s += episode.simulate_s;
@@ -290,7 +315,16 @@ pub fn generate(ctx: &GpuContext, spec: &GenerateSpec, out: &Path, progress: &mu
             let labels: Vec<LabelRow> = (0..chunk.len())
                 .map(|k| {
                     let placed = crumpled.placed[k].last().expect("a push");
-                    LabelRow::new(chunk[k], spec.seed, &scenes[k], placed, &crumpled.health[k], &x[k * np..(k + 1) * np], size, surface_z)
+                    LabelRow::new(
+                        chunk[k],
+                        spec.seed,
+                        &scenes[k],
+                        placed,
+                        &crumpled.health[k],
+                        &x[k * np..(k + 1) * np],
+                        size,
+                        surface_z,
+                    )
                 })
                 .collect();
             for (k, (rgb, label)) in images.into_iter().zip(labels).enumerate() {
@@ -334,19 +368,41 @@ pub fn generate(ctx: &GpuContext, spec: &GenerateSpec, out: &Path, progress: &mu
     times.finish_s = t.elapsed().as_secs_f64();
     times.total_s = t0.elapsed().as_secs_f64();
     let (settled, flagged, crossing) = tally(&rows);
-    Ok(GenerateSummary { samples: total, written: total - resumed, resumed, flagged, settled, crossing, times, stepper })
+    Ok(GenerateSummary {
+        samples: total,
+        written: total - resumed,
+        resumed,
+        flagged,
+        settled,
+        crossing,
+        times,
+        stepper,
+    })
 }
 
 /// (settled, flagged, crossing) counts of the label rows.
 pub(super) fn tally(rows: &BTreeMap<u64, String>) -> (u64, u64, u64) {
-    rows.values().map(|l| line_tally(l)).fold((0, 0, 0), |(s, f, x), (settled, healthy, crossing)| (s + settled as u64, f + !healthy as u64, x + crossing as u64))
+    rows.values().map(|l| line_tally(l)).fold((0, 0, 0), |(s, f, x), (settled, healthy, crossing)| {
+        (s + settled as u64, f + !healthy as u64, x + crossing as u64)
+    })
 }
 
 /// Writes `labels.csv` (sorted) and `manifest.json`, then drops the partial file.
 /// `made_on` is where the samples were made ([`MadeOn`], or a list of them for merged shards).
-pub(super) fn finish(made_on: &serde_json::Value, spec: &GenerateSpec, out: &Path, rows: &BTreeMap<u64, String>, ids: &[u64]) -> Result<()> {
+pub(super) fn finish(
+    made_on: &serde_json::Value,
+    spec: &GenerateSpec,
+    out: &Path,
+    rows: &BTreeMap<u64, String>,
+    ids: &[u64],
+) -> Result<()> {
     if rows.len() != ids.len() || ids.iter().any(|i| !rows.contains_key(i)) {
-        return Err(Error::InvalidParameter(format!("{}: {} of {} samples present; rerun the same command to complete it", out.display(), rows.len(), ids.len())));
+        return Err(Error::InvalidParameter(format!(
+            "{}: {} of {} samples present; rerun the same command to complete it",
+            out.display(),
+            rows.len(),
+            ids.len()
+        )));
     }
     let mut csv = LabelRow::header();
     csv.push('\n');
@@ -362,7 +418,12 @@ pub(super) fn finish(made_on: &serde_json::Value, spec: &GenerateSpec, out: &Pat
 }
 
 /// The manifest: settings, where the samples were made, camera, counts and a SHA-256 of every file.
-fn manifest(made_on: &serde_json::Value, spec: &GenerateSpec, out: &Path, ids: impl Iterator<Item = u64>) -> Result<String> {
+fn manifest(
+    made_on: &serde_json::Value,
+    spec: &GenerateSpec,
+    out: &Path,
+    ids: impl Iterator<Item = u64>,
+) -> Result<String> {
     let mut files = BTreeMap::new();
     let ids: Vec<u64> = ids.collect();
     for &id in &ids {
@@ -387,11 +448,13 @@ fn manifest(made_on: &serde_json::Value, spec: &GenerateSpec, out: &Path, ids: i
         crate::scene::Preset::Paper => (camera(&spec.config.render.camera), serde_json::Value::Null),
         crate::scene::Preset::Random => (
             serde_json::json!("one per sample: see cameras, and the camera_* columns of labels.csv"),
-            ids.iter().map(|&id| {
-                let mut c = camera(&crate::scene::Scene::draw(&spec.config, spec.seed, id).look.camera);
-                c["id"] = id.into();
-                c
-            }).collect(),
+            ids.iter()
+                .map(|&id| {
+                    let mut c = camera(&crate::scene::Scene::draw(&spec.config, spec.seed, id).look.camera);
+                    c["id"] = id.into();
+                    c
+                })
+                .collect(),
         ),
     };
     let outputs: serde_json::Map<String, serde_json::Value> = spec
@@ -428,4 +491,3 @@ fn manifest(made_on: &serde_json::Value, spec: &GenerateSpec, out: &Path, ids: i
     });
     Ok(serde_json::to_string_pretty(&m).expect("manifest serialises"))
 }
-

@@ -55,7 +55,18 @@ pub struct CollectSummary {
 /// Everything is written into a folder beside `out` and renamed at the end: an interrupted run
 /// leaves no dataset behind.
 #[allow(clippy::too_many_arguments)]
-pub fn collect(ctx: &GpuContext, predictor: Option<&Predictor>, data: &Path, out: &Path, steps: usize, count: Option<usize>, label: Label, stepper: Stepper, force: bool, progress: &mut ProgressFn) -> Result<CollectSummary> {
+pub fn collect(
+    ctx: &GpuContext,
+    predictor: Option<&Predictor>,
+    data: &Path,
+    out: &Path,
+    steps: usize,
+    count: Option<usize>,
+    label: Label,
+    stepper: Stepper,
+    force: bool,
+    progress: &mut ProgressFn,
+) -> Result<CollectSummary> {
     let t0 = std::time::Instant::now();
     if steps == 0 {
         return Err(Error::InvalidParameter("--steps must be at least 1".into()));
@@ -71,7 +82,9 @@ pub fn collect(ctx: &GpuContext, predictor: Option<&Predictor>, data: &Path, out
     let n = test.samples.len() as u64;
     // Episodes of n cloths: the replay, then per step the supervisor's candidates and the act.
     let total = n * (1 + 2 * steps as u64);
-    let report = |done: u64, f: f64, what: &str, progress: &mut ProgressFn| progress(&Progress { done: (done as f64 + f) * n as f64, total, detail: what.to_string() });
+    let report = |done: u64, f: f64, what: &str, progress: &mut ProgressFn| {
+        progress(&Progress { done: (done as f64 + f) * n as f64, total, detail: what.to_string() })
+    };
     let start = smoother.replay(&mut |f| report(0, f, "re-simulating the cloths", progress))?;
     replay_identical(&test, &start)?;
     let size = test.size;
@@ -96,11 +109,14 @@ pub fn collect(ctx: &GpuContext, predictor: Option<&Predictor>, data: &Path, out
             // The supervisor's choice is simulated only where it is needed: to label the states
             // (`--label chosen`) or to act (its own rollout). A model's rollout labelled with the
             // first candidate needs no simulating beyond the model's own motions.
-            let chosen = if label == Label::Chosen || rolled_by == Policy::Supervisor {
-                Some(smoother.motions(Policy::Supervisor, step, &now, &mut model, &mut |f| report(done, f, &what, progress))?)
-            } else {
-                None
-            };
+            let chosen =
+                if label == Label::Chosen || rolled_by == Policy::Supervisor {
+                    Some(smoother.motions(Policy::Supervisor, step, &now, &mut model, &mut |f| {
+                        report(done, f, &what, progress)
+                    })?)
+                } else {
+                    None
+                };
             let mut written = 0;
             for k in 0..test.samples.len() {
                 let material = smoother.material(k);
@@ -155,13 +171,25 @@ pub fn collect(ctx: &GpuContext, predictor: Option<&Predictor>, data: &Path, out
             now = smoother.step(&now, &motions, &mut |f| report(done + 1, f, &act, progress))?;
         }
         if rows.is_empty() {
-            return Err(Error::InvalidParameter(format!("{}: every cloth is already smoothed or beyond the supervisor's help; nothing to collect", data.display())));
+            return Err(Error::InvalidParameter(format!(
+                "{}: every cloth is already smoothed or beyond the supervisor's help; nothing to collect",
+                data.display()
+            )));
         }
         let labels = format!("{}\n{}\n", COLUMNS.join(","), rows.join("\n"));
         write_atomic(&partial.join("labels.csv"), labels.as_bytes())?;
         files.insert("labels.csv".into(), sha256_hex(labels.as_bytes()));
         let smoothed = (0..test.samples.len()).filter(|&k| smoothed(smoother.material(k), now.cloth(k))).count();
-        let summary = CollectSummary { cloths: test.samples.len(), rolled_by, states: rows.len(), per_step, stops, left_alone, smoothed, seconds: t0.elapsed().as_secs_f64() };
+        let summary = CollectSummary {
+            cloths: test.samples.len(),
+            rolled_by,
+            states: rows.len(),
+            per_step,
+            stops,
+            left_alone,
+            smoothed,
+            seconds: t0.elapsed().as_secs_f64(),
+        };
         let manifest = serde_json::json!({
             "tool": "cloth-gpu",
             "version": env!("CARGO_PKG_VERSION"),
@@ -188,7 +216,10 @@ pub fn collect(ctx: &GpuContext, predictor: Option<&Predictor>, data: &Path, out
             },
             "files_sha256": files,
         });
-        write_atomic(&partial.join("manifest.json"), serde_json::to_string_pretty(&manifest).expect("manifest serialises").as_bytes())?;
+        write_atomic(
+            &partial.join("manifest.json"),
+            serde_json::to_string_pretty(&manifest).expect("manifest serialises").as_bytes(),
+        )?;
         Ok(summary)
     };
     let summary = write();
@@ -231,7 +262,13 @@ fn check_replaceable(out: &Path, force: bool) -> Result<()> {
     let collected = DatasetDir::open(out).map(|d| d.collected).unwrap_or(false);
     match (collected, force) {
         (true, true) => Ok(()),
-        (true, false) => Err(Error::InvalidParameter(format!("{} holds an earlier collect run; choose another --out or pass --force to replace it", out.display()))),
-        (false, _) => Err(Error::InvalidParameter(format!("{} is not empty and holds no collect run; choose another --out", out.display()))),
+        (true, false) => Err(Error::InvalidParameter(format!(
+            "{} holds an earlier collect run; choose another --out or pass --force to replace it",
+            out.display()
+        ))),
+        (false, _) => Err(Error::InvalidParameter(format!(
+            "{} is not empty and holds no collect run; choose another --out",
+            out.display()
+        ))),
     }
 }

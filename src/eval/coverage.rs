@@ -49,7 +49,8 @@ mod tests {
             assert!(corner_error(&m, &f) < 1e-6);
             // Fold the left half (columns 0..=12) over the right along x = x of column 12.5-ish.
             let mid = m.rest_xy(13, 0)[0];
-            let folded: Vec<[f32; 4]> = f.iter().map(|q| if q[0] < mid { [2.0 * mid - q[0], q[1], 0.001, 1.0] } else { *q }).collect();
+            let folded: Vec<[f32; 4]> =
+                f.iter().map(|q| if q[0] < mid { [2.0 * mid - q[0], q[1], 0.001, 1.0] } else { *q }).collect();
             let c = coverage(&m, &folded);
             assert!((c - 0.52).abs() < 0.03, "half folded: {c}");
             assert!((normalised_improvement(c, 1.0) - 1.0).abs() < 1e-6);

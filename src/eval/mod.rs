@@ -10,15 +10,15 @@ pub mod supervisor;
 pub mod table;
 
 use crate::dataset::DatasetDir;
+use crate::episode::Episode;
 use crate::episode::Stepper;
 use crate::gpu::GpuContext;
-use crate::progress::{Progress, ProgressFn};
 use crate::io::write_atomic;
 use crate::learn::inference::Predictor;
 use crate::plot::Canvas;
+use crate::progress::{Progress, ProgressFn};
 use crate::{Error, Result};
 use serde::Serialize;
-use crate::episode::Episode;
 use smooth::{Policy, PolicyReport, Smoother};
 use std::path::Path;
 
@@ -64,11 +64,23 @@ impl SmoothOptions {
         if self.policies.contains(&Policy::Model) && !has_model {
             return Err(Error::InvalidParameter("--policies names the model but no --model was given".into()));
         }
-        Ok(Policy::ALL.into_iter().filter(|p| if self.policies.is_empty() { *p != Policy::Model || has_model } else { self.policies.contains(p) }).collect())
+        Ok(Policy::ALL
+            .into_iter()
+            .filter(
+                |p| if self.policies.is_empty() { *p != Policy::Model || has_model } else { self.policies.contains(p) },
+            )
+            .collect())
     }
 }
 
-pub fn smooth(ctx: &GpuContext, predictor: Option<&Predictor>, test_dir: &Path, out: &Path, opts: &SmoothOptions, progress: &mut ProgressFn) -> Result<SmoothReport> {
+pub fn smooth(
+    ctx: &GpuContext,
+    predictor: Option<&Predictor>,
+    test_dir: &Path,
+    out: &Path,
+    opts: &SmoothOptions,
+    progress: &mut ProgressFn,
+) -> Result<SmoothReport> {
     let (steps, count, stepper) = (opts.steps, opts.count, opts.stepper);
     if steps == 0 {
         return Err(Error::InvalidParameter("--steps must be at least 1".into()));
@@ -86,13 +98,16 @@ pub fn smooth(ctx: &GpuContext, predictor: Option<&Predictor>, test_dir: &Path, 
     let episodes = 1 + acting * steps as u64;
     let total = n * episodes;
     let mut episodes_done = 0u64;
-    let report = |done: u64, f: f64, what: &str, progress: &mut ProgressFn| progress(&Progress { done: (done as f64 + f) * n as f64, total, detail: what.to_string() });
+    let report = |done: u64, f: f64, what: &str, progress: &mut ProgressFn| {
+        progress(&Progress { done: (done as f64 + f) * n as f64, total, detail: what.to_string() })
+    };
     let start = smoother.replay(&mut |f| report(0, f, "re-simulating the test cloths", progress))?;
     episodes_done += 1;
     let identical = smooth::replay_identical(&test, &start)?;
     let size = test.size;
     let ids: Vec<u64> = test.samples.iter().map(|s| s.id).collect();
-    let push_held: Vec<bool> = test.samples.iter().map(|s| s.corner_error <= crate::dataset::labels::CORNER_ERROR_LIMIT).collect();
+    let push_held: Vec<bool> =
+        test.samples.iter().map(|s| s.corner_error <= crate::dataset::labels::CORNER_ERROR_LIMIT).collect();
     let mut policies = Vec::new();
     let mut finals: Vec<(Policy, Episode)> = Vec::new();
     for policy in order {
@@ -105,7 +120,8 @@ pub fn smooth(ctx: &GpuContext, predictor: Option<&Predictor>, test_dir: &Path, 
             let what = format!("{policy:?}: step {}/{steps}", step + 1);
             let now = states.last().expect("a state");
             let weighing = format!("{what}, weighing its candidates");
-            let motions = smoother.motions(policy, step, now, &mut model, &mut |f| report(episodes_done, f, &weighing, progress))?;
+            let motions = smoother
+                .motions(policy, step, now, &mut model, &mut |f| report(episodes_done, f, &weighing, progress))?;
             let next = smoother.step(now, &motions, &mut |f| report(episodes_done, f, &what, progress))?;
             episodes_done += 1;
             states.push(next);
@@ -114,10 +130,14 @@ pub fn smooth(ctx: &GpuContext, predictor: Option<&Predictor>, test_dir: &Path, 
         finals.push((policy, states.pop().expect("a state")));
     }
     let report = SmoothReport { samples: ids.len(), steps, replay_identical: identical, policies };
-    write_atomic(&out.join("smooth.json"), serde_json::to_string_pretty(&report).expect("report serialises").as_bytes())?;
+    write_atomic(
+        &out.join("smooth.json"),
+        serde_json::to_string_pretty(&report).expect("report serialises").as_bytes(),
+    )?;
     // Before/after sheet: first row before, then one row per acting policy, 8 cloths wide.
     let cols = ids.len().min(8);
-    let mut tiles: Vec<Canvas> = start.images.iter().take(cols).map(|i| Canvas::from_rgb(i.clone(), size, size)).collect();
+    let mut tiles: Vec<Canvas> =
+        start.images.iter().take(cols).map(|i| Canvas::from_rgb(i.clone(), size, size)).collect();
     for (policy, b) in &finals {
         if *policy != Policy::Nothing {
             tiles.extend(b.images.iter().take(cols).map(|i| Canvas::from_rgb(i.clone(), size, size)));
@@ -132,9 +152,12 @@ pub fn smooth(ctx: &GpuContext, predictor: Option<&Predictor>, test_dir: &Path, 
         .iter()
         .zip(&names)
         .zip(colours.iter().cycle())
-        .map(|((p, name), c)| (name.as_str(), p.mean_coverage.iter().enumerate().map(|(k, v)| (k as f32, *v)).collect(), *c))
+        .map(|((p, name), c)| {
+            (name.as_str(), p.mean_coverage.iter().enumerate().map(|(k, v)| (k as f32, *v)).collect(), *c)
+        })
         .collect();
-    crate::plot::line_chart("Mean coverage after each step", "step", "coverage", &series, false).save(&out.join("coverage.png"))?;
+    crate::plot::line_chart("Mean coverage after each step", "step", "coverage", &series, false)
+        .save(&out.join("coverage.png"))?;
     write_atomic(&out.join("smooth.md"), smooth_markdown(&report, &finals).as_bytes())?;
     Ok(report)
 }
@@ -166,7 +189,10 @@ fn smooth_markdown(r: &SmoothReport, finals: &[(Policy, Episode)]) -> String {
     }
     md.push_str("\nCoverage: area of the cloth seen from above over the flat cloth's area. Normalised improvement (cov − cov₀)/(1 − cov₀), averaged over the cloths with cov₀ ≤ 0.98. *Pushes that held*: cloths whose corner ended within 1 cm of where the push should have left it; the others (mostly short pushes) sprang back after the push. The labels follow the pressed material either way.\n");
     let rows: Vec<String> = finals.iter().filter(|f| f.0 != Policy::Nothing).map(|f| format!("{:?}", f.0)).collect();
-    md.push_str(&format!("\n![before and after](smooth_sheet.png)\n\nRows: before, then after {}.\n", rows.join(", then after ")));
+    md.push_str(&format!(
+        "\n![before and after](smooth_sheet.png)\n\nRows: before, then after {}.\n",
+        rows.join(", then after ")
+    ));
     md.push_str("\n![mean coverage after each step](coverage.png)\n");
     md
 }

@@ -29,7 +29,12 @@ impl Stats {
         let mut v = values.to_vec();
         v.sort_by(f32::total_cmp);
         let mean = v.iter().sum::<f32>() / v.len().max(1) as f32;
-        Self { mean, median: quantile(&v, 0.5), min: v.first().copied().unwrap_or(f32::NAN), max: v.last().copied().unwrap_or(f32::NAN) }
+        Self {
+            mean,
+            median: quantile(&v, 0.5),
+            min: v.first().copied().unwrap_or(f32::NAN),
+            max: v.last().copied().unwrap_or(f32::NAN),
+        }
     }
 }
 
@@ -77,11 +82,20 @@ pub fn build(test: &DatasetDir, pred_px: &[[f32; 4]], baseline_px: [f32; 4], mod
         };
         let (px, mm) = errors(&|k| [pred_px[k][at], pred_px[k][at + 1]]);
         let (bpx, bmm) = errors(&|_| [baseline_px[at], baseline_px[at + 1]]);
-        (PointReport { px: Stats::of(&px), mm: Stats::of(&mm), baseline_px: Stats::of(&bpx), baseline_mm: Stats::of(&bmm) }, px)
+        (
+            PointReport {
+                px: Stats::of(&px),
+                mm: Stats::of(&mm),
+                baseline_px: Stats::of(&bpx),
+                baseline_mm: Stats::of(&bmm),
+            },
+            px,
+        )
     };
     let (grab, grab_px) = point(0);
     let (drop, drop_px) = point(2);
-    let per: Vec<(u64, f32, f32)> = test.samples.iter().zip(grab_px.into_iter().zip(drop_px)).map(|(s, (g, d))| (s.id, g, d)).collect();
+    let per: Vec<(u64, f32, f32)> =
+        test.samples.iter().zip(grab_px.into_iter().zip(drop_px)).map(|(s, (g, d))| (s.id, g, d)).collect();
     EvalReport {
         samples: per.len(),
         image_size: test.size,
@@ -105,25 +119,52 @@ pub fn overlay(rgb: &[u8], size: u32, s: &Sample, pred: [f32; 4]) -> Canvas {
 }
 
 fn row(name: &str, s: &Stats, b: &Stats) -> String {
-    format!("| {name} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} |\n", s.mean, s.median, s.min, s.max, b.mean, b.median)
+    format!(
+        "| {name} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} |\n",
+        s.mean, s.median, s.min, s.max, b.mean, b.median
+    )
 }
 
 /// Writes `report.json`, `errors_violin.png`, `overlays.png` and `report.md` into `out`.
-pub fn write(out: &Path, test: &DatasetDir, images: &[Vec<u8>], pred_px: &[[f32; 4]], report: &EvalReport, overlays: usize) -> Result<()> {
+pub fn write(
+    out: &Path,
+    test: &DatasetDir,
+    images: &[Vec<u8>],
+    pred_px: &[[f32; 4]],
+    report: &EvalReport,
+    overlays: usize,
+) -> Result<()> {
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
-    write_atomic(&out.join("report.json"), serde_json::to_string_pretty(report).expect("report serialises").as_bytes())?;
+    write_atomic(
+        &out.join("report.json"),
+        serde_json::to_string_pretty(report).expect("report serialises").as_bytes(),
+    )?;
     let g: Vec<f32> = report.per_sample_px.iter().map(|r| r.1).collect();
     let d: Vec<f32> = report.per_sample_px.iter().map(|r| r.2).collect();
-    let marks = [(0, report.drop.baseline_px.mean, "mean baseline"), (1, report.grab.baseline_px.mean, "mean baseline")];
-    violin("Prediction error (px) on the test set", "error, px", &[("drop", d, BLUE), ("grab", g, ORANGE)], &marks).save(&out.join("errors_violin.png"))?;
-    let tiles: Vec<Canvas> = test.samples.iter().zip(images).zip(pred_px).take(overlays).map(|((s, img), p)| overlay(img, test.size, s, *p)).collect();
+    let marks =
+        [(0, report.drop.baseline_px.mean, "mean baseline"), (1, report.grab.baseline_px.mean, "mean baseline")];
+    violin("Prediction error (px) on the test set", "error, px", &[("drop", d, BLUE), ("grab", g, ORANGE)], &marks)
+        .save(&out.join("errors_violin.png"))?;
+    let tiles: Vec<Canvas> = test
+        .samples
+        .iter()
+        .zip(images)
+        .zip(pred_px)
+        .take(overlays)
+        .map(|((s, img), p)| overlay(img, test.size, s, *p))
+        .collect();
     if !tiles.is_empty() {
         tile(&tiles, 4).save(&out.join("overlays.png"))?;
     }
     let mut md = String::new();
-    md.push_str(&format!("# Evaluation: {} test images at {}×{} px (model from epoch {})\n\n", report.samples, report.image_size, report.image_size, report.model_epoch));
+    md.push_str(&format!(
+        "# Evaluation: {} test images at {}×{} px (model from epoch {})\n\n",
+        report.samples, report.image_size, report.image_size, report.model_epoch
+    ));
     md.push_str("Euclidean error between predicted and target points. *Baseline*: always predicting the training set's mean point.\n\n");
-    md.push_str("| point | mean | median | min | max | baseline mean | baseline median |\n|---|---|---|---|---|---|---|\n");
+    md.push_str(
+        "| point | mean | median | min | max | baseline mean | baseline median |\n|---|---|---|---|---|---|---|\n",
+    );
     md.push_str(&row("grab, px", &report.grab.px, &report.grab.baseline_px));
     md.push_str(&row("drop, px", &report.drop.px, &report.drop.baseline_px));
     md.push_str(&row("grab, mm", &report.grab.mm, &report.grab.baseline_mm));

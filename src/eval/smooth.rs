@@ -8,9 +8,9 @@ use super::coverage::{anchor_error, coverage, normalised_improvement};
 use crate::cloth;
 use crate::dataset::DatasetDir;
 use crate::episode::{Episode, Render, Stage, Stepper};
+use crate::gpu::GpuContext;
 use crate::render::Look;
 use crate::scene::Scene;
-use crate::gpu::GpuContext;
 use crate::sim::layout::InstanceParams;
 use crate::sim::scenario::Push;
 use crate::Result;
@@ -89,7 +89,10 @@ impl Policy {
 impl std::str::FromStr for Policy {
     type Err = String;
     fn from_str(s: &str) -> std::result::Result<Self, String> {
-        Self::ALL.into_iter().find(|p| p.name() == s).ok_or_else(|| format!("policies are {}, not {s:?}", Self::ALL.map(Policy::name).join(", ")))
+        Self::ALL
+            .into_iter()
+            .find(|p| p.name() == s)
+            .ok_or_else(|| format!("policies are {}, not {s:?}", Self::ALL.map(Policy::name).join(", ")))
     }
 }
 
@@ -114,7 +117,13 @@ impl<'a> Smoother<'a> {
             )));
         }
         let scenes: Vec<Scene> = test.samples.iter().map(|s| Scene::draw(&test.config, s.seed, s.index)).collect();
-        Ok(Self { test: test.clone(), scenes, placed: Vec::new(), health: Vec::new(), stage: Stage::new(ctx, &test.config, Render::Rgb, stepper)? })
+        Ok(Self {
+            test: test.clone(),
+            scenes,
+            placed: Vec::new(),
+            health: Vec::new(),
+            stage: Stage::new(ctx, &test.config, Render::Rgb, stepper)?,
+        })
     }
 
     fn ids(&self) -> Vec<u64> {
@@ -127,16 +136,31 @@ impl<'a> Smoother<'a> {
         let ids = self.ids();
         let n = params.len().max(1) as f64;
         let looks: Vec<&Look> = self.scenes[..params.len()].iter().map(|s| &s.look).collect();
-        self.stage.run(&self.test.config.sim, params, Some(&start.positions), &ids[..params.len()], Some(&looks), None, true, &mut |at, p| {
-            progress((at as f64 + p.fraction() * p.instances as f64) / n)
-        })
+        self.stage.run(
+            &self.test.config.sim,
+            params,
+            Some(&start.positions),
+            &ids[..params.len()],
+            Some(&looks),
+            None,
+            true,
+            &mut |at, p| progress((at as f64 + p.fraction() * p.instances as f64) / n),
+        )
     }
 
     /// Every sample re-simulated from (seed, index) with the dataset's settings, every push of it
     /// in turn.
     pub fn replay(&mut self, progress: &mut dyn FnMut(f64)) -> Result<Episode> {
         let limits = crate::sim::health::HealthLimits::default();
-        let crumpled = crate::scene::crumple(&self.stage, &self.test.config, &self.scenes, &self.ids(), true, &limits, &mut |share, _| progress(share))?;
+        let crumpled = crate::scene::crumple(
+            &self.stage,
+            &self.test.config,
+            &self.scenes,
+            &self.ids(),
+            true,
+            &limits,
+            &mut |share, _| progress(share),
+        )?;
         self.placed = crumpled.placed;
         self.health = crumpled.health;
         Ok(crumpled.episode)
@@ -146,7 +170,16 @@ impl<'a> Smoother<'a> {
     /// positions `start`; after [`Self::replay`].
     pub fn label_row(&self, k: usize, id: u64, start: &[[f32; 4]]) -> crate::dataset::LabelRow {
         let (s, placed) = (&self.test.samples[k], self.placed[k].last().expect("a replayed cloth has a push"));
-        crate::dataset::LabelRow::new(id, s.seed, &self.scenes[k], placed, &self.health[k], start, self.test.size, self.test.config.sim.material.thickness)
+        crate::dataset::LabelRow::new(
+            id,
+            s.seed,
+            &self.scenes[k],
+            placed,
+            &self.health[k],
+            start,
+            self.test.size,
+            self.test.config.sim.material.thickness,
+        )
     }
 
     /// Test cloth `k`'s material (its size among it).
@@ -161,7 +194,8 @@ impl<'a> Smoother<'a> {
 
     /// Executes one action per cloth from `state`.
     fn act(&self, state: &Episode, motions: &[Action], progress: &mut dyn FnMut(f64)) -> Result<Episode> {
-        let params: Vec<InstanceParams> = motions.iter().enumerate().map(|(k, m)| self.motion_params(k, state.cloth(k), *m)).collect();
+        let params: Vec<InstanceParams> =
+            motions.iter().enumerate().map(|(k, m)| self.motion_params(k, state.cloth(k), *m)).collect();
         self.run(&params, state, progress)
     }
 
@@ -199,8 +233,15 @@ impl<'a> Smoother<'a> {
         // A cloth already smoothed is not acted on: it needs no candidates.
         let cands: Vec<Vec<Action>> = (0..n)
             .map(|k| {
-                let motions = if before[k] >= SUCCESS_COVERAGE { Vec::new() } else { candidates(self.material(k), state.cloth(k)) };
-                motions.into_iter().flat_map(|motion| SUPERVISOR_LIFTS.map(|lift_m| Action { motion, lift_m })).collect()
+                let motions = if before[k] >= SUCCESS_COVERAGE {
+                    Vec::new()
+                } else {
+                    candidates(self.material(k), state.cloth(k))
+                };
+                motions
+                    .into_iter()
+                    .flat_map(|motion| SUPERVISOR_LIFTS.map(|lift_m| Action { motion, lift_m }))
+                    .collect()
             })
             .collect();
         let mut best: Vec<(f32, Action)> = (0..n).map(|k| (before[k], Action::press(stay(state.cloth(k))))).collect();
@@ -210,13 +251,21 @@ impl<'a> Smoother<'a> {
             // Only the cloths with a c-th candidate run: a cloth's outcome does not depend on its
             // batch, so acting on the chosen one later gives exactly the outcome measured here.
             let active: Vec<usize> = (0..n).filter(|&k| c < cands[k].len()).collect();
-            let params: Vec<InstanceParams> = active.iter().map(|&k| self.motion_params(k, state.cloth(k), cands[k][c])).collect();
+            let params: Vec<InstanceParams> =
+                active.iter().map(|&k| self.motion_params(k, state.cloth(k), cands[k][c])).collect();
             let start: Vec<[f32; 4]> = active.iter().flat_map(|&k| state.cloth(k).iter().copied()).collect();
             let active_ids: Vec<u64> = active.iter().map(|&k| ids[k]).collect();
             let m = active.len() as f64;
-            let out = self.stage.run(&self.test.config.sim, &params, Some(&start), &active_ids, None, None, false, &mut |at, p| {
-                progress((c as f64 + (at as f64 + p.fraction() * p.instances as f64) / m) / width as f64)
-            })?;
+            let out = self.stage.run(
+                &self.test.config.sim,
+                &params,
+                Some(&start),
+                &active_ids,
+                None,
+                None,
+                false,
+                &mut |at, p| progress((c as f64 + (at as f64 + p.fraction() * p.instances as f64) / m) / width as f64),
+            )?;
             for (j, &k) in active.iter().enumerate() {
                 let cov = coverage(self.material(k), out.cloth(j));
                 if cov > best[k].0 {
@@ -243,7 +292,14 @@ impl<'a> Smoother<'a> {
     /// The action a policy chooses for every cloth of `state`; `model` maps images to decisions.
     /// Only the supervisor and a trained policy lift. `progress` hears the share of any simulating the choice takes (the
     /// supervisor's).
-    pub fn motions(&self, policy: Policy, step: usize, state: &Episode, model: &mut ImagePolicy, progress: &mut dyn FnMut(f64)) -> Result<Vec<Action>> {
+    pub fn motions(
+        &self,
+        policy: Policy,
+        step: usize,
+        state: &Episode,
+        model: &mut ImagePolicy,
+        progress: &mut dyn FnMut(f64),
+    ) -> Result<Vec<Action>> {
         let motions: Vec<[f32; 4]> = match policy {
             // The only policy that weighs lifting grasps.
             Policy::Supervisor => return self.supervise(state, progress),
@@ -260,7 +316,9 @@ impl<'a> Smoother<'a> {
                     })
                     .collect())
             }
-            Policy::Oracle if step == 0 => self.test.samples.iter().map(|s| [s.grab_m[0], s.grab_m[1], s.drop_m[0], s.drop_m[1]]).collect(),
+            Policy::Oracle if step == 0 => {
+                self.test.samples.iter().map(|s| [s.grab_m[0], s.grab_m[1], s.drop_m[0], s.drop_m[1]]).collect()
+            }
             // The pushes undone in reverse: each one's material back to where its push started.
             Policy::Oracle if step < self.placed.first().map_or(0, |p| p.len()) => (0..self.test.samples.len())
                 .map(|k| {
@@ -278,7 +336,9 @@ impl<'a> Smoother<'a> {
                     [q.x, q.y, push.anchor[0], push.anchor[1]]
                 })
                 .collect(),
-            Policy::Random => (0..self.test.samples.len()).map(|k| super::supervisor::random_action(state.cloth(k), self.test.samples[k].id, step as u64)).collect(),
+            Policy::Random => (0..self.test.samples.len())
+                .map(|k| super::supervisor::random_action(state.cloth(k), self.test.samples[k].id, step as u64))
+                .collect(),
             Policy::Nothing => Vec::new(),
         };
         Ok(motions.into_iter().map(Action::press).collect())
@@ -293,10 +353,15 @@ pub fn smoothed(m: &cloth::Material, cloth_now: &[[f32; 4]]) -> bool {
 
 /// A trained run as an [`ImagePolicy`] for images of the test set's size; refused up front when
 /// the run takes another size, before any cloth is simulated.
-pub fn model_policy<'p>(predictor: Option<&'p crate::learn::inference::Predictor>, test: &DatasetDir) -> Result<Box<ImagePolicy<'p>>> {
+pub fn model_policy<'p>(
+    predictor: Option<&'p crate::learn::inference::Predictor>,
+    test: &DatasetDir,
+) -> Result<Box<ImagePolicy<'p>>> {
     let size = test.size;
     if let Some(p) = predictor {
-        p.check_size(size).map_err(|e| crate::Error::InvalidParameter(format!("{e}; {} holds {size}×{size} ones", test.dir.display())))?;
+        p.check_size(size).map_err(|e| {
+            crate::Error::InvalidParameter(format!("{e}; {} holds {size}×{size} ones", test.dir.display()))
+        })?;
     }
     Ok(Box::new(move |images: &[Vec<u8>]| {
         let p = predictor.ok_or_else(|| crate::Error::InvalidParameter("no model".into()))?;
@@ -315,7 +380,11 @@ pub fn replay_identical(test: &DatasetDir, start: &Episode) -> Result<usize> {
         }
     }
     if identical < test.samples.len() {
-        log::warn!("{} of {} re-simulated cloths do not render to their dataset image", test.samples.len() - identical, test.samples.len());
+        log::warn!(
+            "{} of {} re-simulated cloths do not render to their dataset image",
+            test.samples.len() - identical,
+            test.samples.len()
+        );
     }
     Ok(identical)
 }
@@ -329,13 +398,17 @@ pub const CORNER_SNAP: f32 = 0.010;
 /// the nearest, the highest). `m` is the cloth's material (its cells).
 pub fn grip_particle(m: &cloth::Material, cloth_now: &[[f32; 4]], at: [f32; 2]) -> usize {
     let d2 = |q: &[f32; 4]| (q[0] - at[0]).powi(2) + (q[1] - at[1]).powi(2);
-    let corner = crate::sim::scenario::PushOrigin::corner_particles().min_by(|&a, &b| d2(&cloth_now[a]).total_cmp(&d2(&cloth_now[b])));
+    let corner = crate::sim::scenario::PushOrigin::corner_particles()
+        .min_by(|&a, &b| d2(&cloth_now[a]).total_cmp(&d2(&cloth_now[b])));
     if let Some(c) = corner.filter(|&c| d2(&cloth_now[c]) <= CORNER_SNAP * CORNER_SNAP) {
         return c;
     }
     let nearest = cloth_now.iter().map(d2).fold(f32::MAX, f32::min);
     let reach = (nearest.sqrt() + m.longer_cell()).powi(2);
-    (0..cloth_now.len()).filter(|&p| d2(&cloth_now[p]) <= reach).max_by(|&a, &b| cloth_now[a][2].total_cmp(&cloth_now[b][2])).unwrap_or(0)
+    (0..cloth_now.len())
+        .filter(|&p| d2(&cloth_now[p]) <= reach)
+        .max_by(|&a, &b| cloth_now[a][2].total_cmp(&cloth_now[b][2]))
+        .unwrap_or(0)
 }
 
 /// Normalised improvement is averaged over cloths at least this far from flat (1 − coverage):
@@ -399,11 +472,26 @@ impl PolicyReport {
     /// `scenes[k]`: its scene (its corner error is its first push's anchor's).
     pub fn from_states(policy: Policy, ids: &[u64], push_held: &[bool], scenes: &[Scene], states: &[Episode]) -> Self {
         let n = ids.len();
-        let cov: Vec<Vec<f32>> = states.iter().map(|b| (0..n).map(|k| coverage(&scenes[k].material, b.cloth(k))).collect()).collect();
+        let cov: Vec<Vec<f32>> =
+            states.iter().map(|b| (0..n).map(|k| coverage(&scenes[k].material, b.cloth(k))).collect()).collect();
         let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len().max(1) as f32;
-        let corner: Vec<f32> = states.iter().map(|b| mean(&(0..n).map(|k| 1e3 * anchor_error(&scenes[k].material, b.cloth(k), &scenes[k].push)).collect::<Vec<_>>())).collect();
+        let corner: Vec<f32> = states
+            .iter()
+            .map(|b| {
+                mean(
+                    &(0..n)
+                        .map(|k| 1e3 * anchor_error(&scenes[k].material, b.cloth(k), &scenes[k].push))
+                        .collect::<Vec<_>>(),
+                )
+            })
+            .collect();
         let (first, last) = (&cov[0], &cov[cov.len() - 1]);
-        let improvement: Vec<f32> = first.iter().zip(last).filter(|(a, _)| **a <= 1.0 - CRUMPLED).map(|(a, b)| normalised_improvement(*a, *b)).collect();
+        let improvement: Vec<f32> = first
+            .iter()
+            .zip(last)
+            .filter(|(a, _)| **a <= 1.0 - CRUMPLED)
+            .map(|(a, b)| normalised_improvement(*a, *b))
+            .collect();
         let ok: Vec<usize> = (0..n).filter(|&k| push_held[k]).collect();
         let push_held = Subset {
             samples: ok.len(),
@@ -420,10 +508,14 @@ impl PolicyReport {
             mean_improvement: mean(&improvement),
             success_rate: last.iter().filter(|c| **c >= SUCCESS_COVERAGE).count() as f32 / n.max(1) as f32,
             mean_steps_to_success: {
-                let steps: Vec<f32> = (0..n).filter(|&k| last[k] >= SUCCESS_COVERAGE).map(|k| cov.iter().position(|c| c[k] >= SUCCESS_COVERAGE).unwrap_or(0) as f32).collect();
+                let steps: Vec<f32> = (0..n)
+                    .filter(|&k| last[k] >= SUCCESS_COVERAGE)
+                    .map(|k| cov.iter().position(|c| c[k] >= SUCCESS_COVERAGE).unwrap_or(0) as f32)
+                    .collect();
                 (!steps.is_empty()).then(|| mean(&steps))
             },
-            success_rate_092: last.iter().filter(|c| **c >= SUCCESS_COVERAGE_GYM_CLOTH).count() as f32 / n.max(1) as f32,
+            success_rate_092: last.iter().filter(|c| **c >= SUCCESS_COVERAGE_GYM_CLOTH).count() as f32
+                / n.max(1) as f32,
             per_sample: ids.iter().zip(first.iter().zip(last)).map(|(id, (a, b))| (*id, *a, *b)).collect(),
         }
     }

@@ -49,7 +49,9 @@ pub fn on_top(cloth_now: &[[f32; 4]]) -> Vec<bool> {
 /// not drag the fit); with each particle's distance (xy) from its place, m.
 fn places(m: &Material, cloth_now: &[[f32; 4]]) -> (Vec<Vec2>, Vec<f32>) {
     let rest = |p: usize| Vec2::from(m.rest_of(p as u32));
-    let residuals = |place: &[Vec2]| -> Vec<f32> { place.iter().zip(cloth_now).map(|(t, q)| (Vec2::new(q[0], q[1]) - *t).length()).collect() };
+    let residuals = |place: &[Vec2]| -> Vec<f32> {
+        place.iter().zip(cloth_now).map(|(t, q)| (Vec2::new(q[0], q[1]) - *t).length()).collect()
+    };
     let fit = rigid_fit(m, cloth_now, &vec![1.0; cloth_now.len()]);
     let first: Vec<Vec2> = (0..cloth_now.len()).map(|p| fit(rest(p))).collect();
     let r = residuals(&first);
@@ -94,7 +96,9 @@ pub fn candidates(m: &Material, cloth_now: &[[f32; 4]]) -> Vec<[f32; 4]> {
         [at(p).x, at(p).y, to.x, to.y]
     };
     // The particle farthest from its place among those off it that `keep` takes.
-    let farthest_of = |keep: &dyn Fn(usize) -> bool| (0..cloth_now.len()).filter(|&p| r[p] > SETTLED_ENOUGH && keep(p)).max_by(|&a, &b| r[a].total_cmp(&r[b]));
+    let farthest_of = |keep: &dyn Fn(usize) -> bool| {
+        (0..cloth_now.len()).filter(|&p| r[p] > SETTLED_ENOUGH && keep(p)).max_by(|&a, &b| r[a].total_cmp(&r[b]))
+    };
     let farthest = |keep: &dyn Fn(usize) -> bool| farthest_of(&|p| top[p] && keep(p));
     let mut out = Vec::new();
     if let Some(far) = farthest(&|_| true) {
@@ -106,7 +110,11 @@ pub fn candidates(m: &Material, cloth_now: &[[f32; 4]]) -> Vec<[f32; 4]> {
         let apart = |p: usize| (at(p) - at(far)).length() > APART;
         let corners: Vec<usize> = crate::sim::scenario::PushOrigin::corner_particles().filter(|&c| top[c]).collect();
         out.extend([drag(far, 1.0), drag(far, OVERSHOOT)]);
-        for p in farthest(&boundary).into_iter().chain(farthest(&apart)).chain(corners.iter().copied().filter(|&c| r[c] > SETTLED_ENOUGH)) {
+        for p in farthest(&boundary)
+            .into_iter()
+            .chain(farthest(&apart))
+            .chain(corners.iter().copied().filter(|&c| r[c] > SETTLED_ENOUGH))
+        {
             if !out.contains(&drag(p, 1.0)) {
                 out.push(drag(p, 1.0));
             }
@@ -124,7 +132,10 @@ pub fn candidates(m: &Material, cloth_now: &[[f32; 4]]) -> Vec<[f32; 4]> {
     // by the table, stays).
     if let Some(h) = farthest_of(&|p| !top[p]) {
         let d2 = |p: usize| (at(p) - at(h)).length_squared();
-        let above = (0..cloth_now.len()).filter(|&p| top[p]).min_by(|&a, &b| d2(a).total_cmp(&d2(b))).expect("a cloth has a top layer");
+        let above = (0..cloth_now.len())
+            .filter(|&p| top[p])
+            .min_by(|&a, &b| d2(a).total_cmp(&d2(b)))
+            .expect("a cloth has a top layer");
         for share in UNROLL {
             let to = at(above) + (place[h] - at(h)) * share;
             out.push([at(above).x, at(above).y, to.x, to.y]);
@@ -168,7 +179,9 @@ mod tests {
     }
 
     fn flat(moved: impl Fn(Vec2) -> Vec2) -> Vec<[f32; 4]> {
-        (0..cloth::PARTICLES).map(|p| moved(Vec2::from(rest_xy(p % GRID_N, p / GRID_N))).extend(0.0005).extend(1.0).to_array()).collect()
+        (0..cloth::PARTICLES)
+            .map(|p| moved(Vec2::from(rest_xy(p % GRID_N, p / GRID_N))).extend(0.0005).extend(1.0).to_array())
+            .collect()
     }
 
     #[test]
@@ -185,7 +198,14 @@ mod tests {
     fn a_flat_rectangle_is_left_alone_by_its_own_size() {
         let wide = Material { size: [0.12, 0.085], ..Material::default() };
         let rot = Vec2::from_angle(-0.7);
-        let x: Vec<[f32; 4]> = (0..cloth::PARTICLES).map(|p| (rot.rotate(Vec2::from(wide.rest_of(p))) + Vec2::new(-0.01, 0.015)).extend(0.0005).extend(1.0).to_array()).collect();
+        let x: Vec<[f32; 4]> = (0..cloth::PARTICLES)
+            .map(|p| {
+                (rot.rotate(Vec2::from(wide.rest_of(p))) + Vec2::new(-0.01, 0.015))
+                    .extend(0.0005)
+                    .extend(1.0)
+                    .to_array()
+            })
+            .collect();
         assert!(candidates(&wide, &x).is_empty());
         assert!(!candidates(&Material::default(), &x).is_empty());
     }
@@ -207,7 +227,10 @@ mod tests {
         }
         let a = action(&x);
         let corner = cloth::particle_index(0, 0) as usize;
-        assert!((a[0] - x[corner][0]).abs() < 0.0045 && (a[1] - x[corner][1]).abs() < 0.0045, "grabs the folded corner: {a:?}");
+        assert!(
+            (a[0] - x[corner][0]).abs() < 0.0045 && (a[1] - x[corner][1]).abs() < 0.0045,
+            "grabs the folded corner: {a:?}"
+        );
         assert!((a[2] - cx).abs() < 0.003 && (a[3] - cy).abs() < 0.003, "drops it at its place: {a:?}");
         assert!(on_top(&x)[corner] && !on_top(&x)[cloth::particle_index(6, 6) as usize], "the flap is on top");
     }
@@ -228,13 +251,19 @@ mod tests {
             }
         }
         let top = on_top(&x);
-        assert!(!top[cloth::particle_index(5, 0) as usize] && top[cloth::particle_index(5, 6) as usize], "the tuck is hidden");
+        assert!(
+            !top[cloth::particle_index(5, 0) as usize] && top[cloth::particle_index(5, 6) as usize],
+            "the tuck is hidden"
+        );
         // Every visible particle lies at its place: only the tuck is left to undo.
         let unroll = candidates(&Material::default(), &x);
         assert_eq!(unroll.len(), UNROLL.len(), "{unroll:?}");
         for (a, share) in unroll.iter().zip(UNROLL) {
             assert!((a[1] - rest_xy(0, 6)[1]).abs() < 1e-6, "grabs the row above the tuck's edge: {a:?}");
-            assert!((a[2] - a[0]).abs() < 2e-4 && ((a[1] - a[3]) - share * 6.0 * cloth::CELL).abs() < 2e-4, "drags {share} of the way out: {a:?}");
+            assert!(
+                (a[2] - a[0]).abs() < 2e-4 && ((a[1] - a[3]) - share * 6.0 * cloth::CELL).abs() < 2e-4,
+                "drags {share} of the way out: {a:?}"
+            );
         }
     }
 
@@ -249,7 +278,10 @@ mod tests {
             let q = x[cloth::particle_index(i, j) as usize];
             let (at, place) = (Vec2::new(q[0], q[1]), Vec2::from(rest_xy(i, j)));
             let to = place + place.normalize() * STRETCH;
-            assert!(c.iter().any(|m| Vec2::new(m[0], m[1]) == at && (Vec2::new(m[2], m[3]) - to).length() < 1e-4), "corner ({i}, {j}) to {to}: {c:?}");
+            assert!(
+                c.iter().any(|m| Vec2::new(m[0], m[1]) == at && (Vec2::new(m[2], m[3]) - to).length() < 1e-4),
+                "corner ({i}, {j}) to {to}: {c:?}"
+            );
         }
     }
 

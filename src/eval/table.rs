@@ -38,7 +38,12 @@ pub struct TableRow {
 }
 
 /// Every model on every test set, reports under `out/MODEL/SET/`, the table in `out`.
-pub fn evaluate_table(models: &[(String, Predictor)], sets: &[(String, PathBuf)], out: &Path, overlays: usize) -> Result<Vec<TableRow>> {
+pub fn evaluate_table(
+    models: &[(String, Predictor)],
+    sets: &[(String, PathBuf)],
+    out: &Path,
+    overlays: usize,
+) -> Result<Vec<TableRow>> {
     let mut rows = Vec::new();
     for (model, predictor) in models {
         for (set, dir) in sets {
@@ -69,7 +74,17 @@ pub fn markdown(rows: &[TableRow]) -> String {
     for r in rows {
         s.push_str(&format!(
             "| {} | {} | {} | {:.2} ({:.2}) | {:.2} ({:.2}) | {:.2} ({:.2}) | {:.2} ({:.2}) |\n",
-            r.model, r.test_set, r.samples, r.grab_px, r.grab_mm, r.drop_px, r.drop_mm, r.baseline_grab_px, r.baseline_grab_mm, r.baseline_drop_px, r.baseline_drop_mm
+            r.model,
+            r.test_set,
+            r.samples,
+            r.grab_px,
+            r.grab_mm,
+            r.drop_px,
+            r.drop_mm,
+            r.baseline_grab_px,
+            r.baseline_grab_mm,
+            r.baseline_drop_px,
+            r.baseline_drop_mm
         ));
     }
     s

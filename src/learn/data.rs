@@ -31,9 +31,14 @@ impl ImageSet {
         let ds = DatasetDir::open(dir)?;
         let images = load_images(&ds)?;
         let s = ds.size as f32;
-        let targets = ds.samples.iter().map(|r| [r.grab_px[0] / s, r.grab_px[1] / s, r.drop_px[0] / s, r.drop_px[1] / s]).collect();
+        let targets = ds
+            .samples
+            .iter()
+            .map(|r| [r.grab_px[0] / s, r.grab_px[1] / s, r.drop_px[0] / s, r.drop_px[1] / s])
+            .collect();
         let n = ds.samples.len();
-        let grasps = if ds.states.is_empty() { vec![0; n] } else { ds.states.iter().map(|st| grasp_class(st.lift_m)).collect() };
+        let grasps =
+            if ds.states.is_empty() { vec![0; n] } else { ds.states.iter().map(|st| grasp_class(st.lift_m)).collect() };
         let stops = if ds.states.is_empty() { vec![false; n] } else { ds.states.iter().map(|st| st.stop).collect() };
         Ok(Self { size: ds.size, images, targets, samples: ds.samples, labels_sha256: ds.labels_sha256, grasps, stops })
     }
@@ -74,7 +79,14 @@ impl ImageSet {
 
     /// The policy's targets of the given samples.
     pub fn policy_targets(&self, indices: &[usize]) -> Vec<crate::learn::policy::PolicyTarget> {
-        indices.iter().map(|&i| crate::learn::policy::PolicyTarget { motion: self.targets[i], grasp: self.grasps[i], stop: self.stops[i] }).collect()
+        indices
+            .iter()
+            .map(|&i| crate::learn::policy::PolicyTarget {
+                motion: self.targets[i],
+                grasp: self.grasps[i],
+                stop: self.stops[i],
+            })
+            .collect()
     }
 
     /// The samples of every dataset in `dirs`, in that order (one image size for all). The labels'
@@ -85,7 +97,13 @@ impl ImageSet {
         let mut hashes = vec![all.labels_sha256.clone()];
         for (set, dir) in sets.zip(&dirs[1..]) {
             if set.size != all.size {
-                return Err(Error::InvalidParameter(format!("{}: {} px images, {} holds {} px ones", dir.display(), set.size, dirs[0].display(), all.size)));
+                return Err(Error::InvalidParameter(format!(
+                    "{}: {} px images, {} holds {} px ones",
+                    dir.display(),
+                    set.size,
+                    dirs[0].display(),
+                    all.size
+                )));
             }
             hashes.push(set.labels_sha256);
             all.grasps.extend(set.grasps);
@@ -103,7 +121,15 @@ impl ImageSet {
     /// A set from images already in memory (benchmarks, tests); no samples' metadata.
     pub fn from_memory(size: u32, images: Vec<Vec<u8>>, targets: Vec<[f32; 4]>) -> Self {
         let n = images.len();
-        Self { size, images, targets, samples: Vec::new(), labels_sha256: String::new(), grasps: vec![0; n], stops: vec![false; n] }
+        Self {
+            size,
+            images,
+            targets,
+            samples: Vec::new(),
+            labels_sha256: String::new(),
+            grasps: vec![0; n],
+            stops: vec![false; n],
+        }
     }
 
     pub fn len(&self) -> usize {
@@ -185,7 +211,10 @@ pub fn resample_rgb(img: &[u8], from: u32, to: u32) -> Vec<u8> {
         for (y, row) in out.chunks_exact_mut(t * 3).enumerate() {
             for (x, px) in row.chunks_exact_mut(3).enumerate() {
                 for (c, v) in px.iter_mut().enumerate() {
-                    let sum: u32 = (0..k).flat_map(|j| (0..k).map(move |i| (j, i))).map(|(j, i)| img[((y * k + j) * f + x * k + i) * 3 + c] as u32).sum();
+                    let sum: u32 = (0..k)
+                        .flat_map(|j| (0..k).map(move |i| (j, i)))
+                        .map(|(j, i)| img[((y * k + j) * f + x * k + i) * 3 + c] as u32)
+                        .sum();
                     *v = ((sum + (k * k) as u32 / 2) / (k * k) as u32) as u8;
                 }
             }
@@ -220,7 +249,11 @@ pub fn split_by_group(groups: &[u64], val_fraction: f64, seed: u64) -> Result<(V
     let score = |g: u64| SplitMix64::for_instance(seed, g).next_u64() as f64 / u64::MAX as f64;
     let distinct: std::collections::BTreeSet<u64> = groups.iter().copied().collect();
     if distinct.len() < 2 {
-        return Err(Error::InvalidParameter(format!("{} samples of {} cloth are too few to hold a cloth out for validation", groups.len(), distinct.len())));
+        return Err(Error::InvalidParameter(format!(
+            "{} samples of {} cloth are too few to hold a cloth out for validation",
+            groups.len(),
+            distinct.len()
+        )));
     }
     // A small set whose draws all fall on one side gives up its lowest (or highest) cloth.
     let by_score = |a: &&u64, b: &&u64| score(**a).total_cmp(&score(**b));
@@ -228,7 +261,15 @@ pub fn split_by_group(groups: &[u64], val_fraction: f64, seed: u64) -> Result<(V
     let highest = *distinct.iter().max_by(by_score).expect("two cloths");
     let any_held = distinct.iter().any(|&g| score(g) < val_fraction);
     let all_held = distinct.iter().all(|&g| score(g) < val_fraction);
-    let held = |g: u64| if !any_held { g == lowest } else if all_held { g != highest } else { score(g) < val_fraction };
+    let held = |g: u64| {
+        if !any_held {
+            g == lowest
+        } else if all_held {
+            g != highest
+        } else {
+            score(g) < val_fraction
+        }
+    };
     let (val, train): (Vec<usize>, Vec<usize>) = (0..groups.len()).partition(|&i| held(groups[i]));
     Ok((train, val))
 }
@@ -284,7 +325,9 @@ mod tests {
         two.extend((0..60).map(|i| 100 - i % 60));
         let (t1, v1) = split_by_group(&one, 0.2, 5).unwrap();
         let (t2, v2) = split_by_group(&two, 0.2, 5).unwrap();
-        let side = |g: &[u64], val: &[usize]| -> std::collections::BTreeMap<u64, bool> { (0..g.len()).map(|i| (g[i], val.contains(&i))).collect() };
+        let side = |g: &[u64], val: &[usize]| -> std::collections::BTreeMap<u64, bool> {
+            (0..g.len()).map(|i| (g[i], val.contains(&i))).collect()
+        };
         for (groups, val, train) in [(&one, &v1, &t1), (&two, &v2, &t2)] {
             for i in train {
                 assert!(!val.iter().any(|&j| groups[j] == groups[*i]), "cloth {} on both sides", groups[*i]);

@@ -71,7 +71,8 @@ impl Predictor {
     pub fn load(run: &Path, dev: &LearnDevice) -> Result<Self> {
         let card = read_card(run)?;
         let wpath = weights_path(run);
-        let model = Net::load_weights(card.model, card.inputs, &wpath, &dev.device).map_err(|e| Error::InvalidParameter(format!("{}: {e:?}", wpath.display())))?;
+        let model = Net::load_weights(card.model, card.inputs, &wpath, &dev.device)
+            .map_err(|e| Error::InvalidParameter(format!("{}: {e:?}", wpath.display())))?;
         Ok(Self { card, model, dev: dev.clone() })
     }
 
@@ -79,7 +80,10 @@ impl Predictor {
     /// own), the pointing networks only the side they were trained at.
     pub fn check_size(&self, size: u32) -> Result<()> {
         if self.card.model != ModelKind::Policy && size != self.card.input {
-            return Err(Error::InvalidParameter(format!("the model takes {0}×{0} images, not {size}×{size}", self.card.input)));
+            return Err(Error::InvalidParameter(format!(
+                "the model takes {0}×{0} images, not {size}×{size}",
+                self.card.input
+            )));
         }
         Ok(())
     }
@@ -94,20 +98,32 @@ impl Predictor {
     pub fn decide(&self, images: &[&[u8]], size: u32) -> Result<Vec<Decision>> {
         self.check_size(size)?;
         if self.card.inputs != PolicyInputs::Rgb {
-            return Err(Error::InvalidParameter(format!("the model sees {}; this command gives it rgb images only", self.card.inputs.name())));
+            return Err(Error::InvalidParameter(format!(
+                "the model sees {}; this command gives it rgb images only",
+                self.card.inputs.name()
+            )));
         }
         if let Some(bad) = images.iter().find(|i| i.len() != (size * size * 3) as usize) {
             return Err(Error::InvalidParameter(format!("an image of {} bytes is not {size}×{size} RGB", bad.len())));
         }
         let side = self.card.input;
-        let resampled: Vec<Vec<u8>> = if side == size { Vec::new() } else { images.iter().map(|i| super::data::resample_rgb(i, size, side)).collect() };
-        let refs: Vec<&[u8]> = if side == size { images.to_vec() } else { resampled.iter().map(|i| i.as_slice()).collect() };
+        let resampled: Vec<Vec<u8>> = if side == size {
+            Vec::new()
+        } else {
+            images.iter().map(|i| super::data::resample_rgb(i, size, side)).collect()
+        };
+        let refs: Vec<&[u8]> =
+            if side == size { images.to_vec() } else { resampled.iter().map(|i| i.as_slice()).collect() };
         let out = decide_normalised(&self.model, &refs, side, &self.dev)?;
         let o = self.card.target_offset;
         let lifts = crate::eval::smooth::SUPERVISOR_LIFTS;
         Ok(out
             .into_iter()
-            .map(|d| Decision { motion_px: [0, 1, 2, 3].map(|k| (d.motion[k] + o[k]) * size as f32), lift_m: lifts[d.grasp.min(lifts.len() - 1)], stop: d.stop_p > STOP_THRESHOLD })
+            .map(|d| Decision {
+                motion_px: [0, 1, 2, 3].map(|k| (d.motion[k] + o[k]) * size as f32),
+                lift_m: lifts[d.grasp.min(lifts.len() - 1)],
+                stop: d.stop_p > STOP_THRESHOLD,
+            })
             .collect())
     }
 }

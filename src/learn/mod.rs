@@ -53,7 +53,11 @@ impl LearnDevice {
         if use_wgpu {
             let ctx = ctx.ok_or_else(|| crate::Error::Device("the wgpu backend needs a GPU context".into()))?;
             let l = &ctx.limits;
-            Ok(Self { device: ctx.burn_device()?, name: "wgpu", max_buffer: l.max_storage_buffer_binding_size.min(l.max_buffer_size) })
+            Ok(Self {
+                device: ctx.burn_device()?,
+                name: "wgpu",
+                max_buffer: l.max_storage_buffer_binding_size.min(l.max_buffer_size),
+            })
         } else {
             Ok(Self { device: Device::flex(), name: "flex", max_buffer: u64::MAX })
         }

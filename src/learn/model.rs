@@ -9,6 +9,7 @@
 //!   is then the same job everywhere in the image, which 400 training images teach far better
 //!   than a dense layer that must learn each position on its own.
 
+use super::policy::{PolicyDecision, PolicyInputs, PolicyNet, PolicyTarget};
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
 use burn::nn::{BatchNorm, BatchNormConfig, Linear, LinearConfig, PaddingConfig2d, Relu};
@@ -16,7 +17,6 @@ use burn::prelude::*;
 use burn::tensor::activation::{log_softmax, softmax};
 use burn::tensor::TensorData;
 use serde::{Deserialize, Serialize};
-use super::policy::{PolicyDecision, PolicyInputs, PolicyNet, PolicyTarget};
 
 /// Which network to build.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum, Default)]
@@ -37,8 +37,13 @@ impl ModelKind {
     /// Refuses an image side the network cannot take.
     pub fn check_input(self, size: u32) -> Result<(), String> {
         match self {
-            Self::Paper if size as usize != PAPER_INPUT => Err(format!("the paper model takes {PAPER_INPUT}×{PAPER_INPUT} images, not {size}×{size}")),
-            Self::Keypoint | Self::Policy if size < 32 || !size.is_multiple_of(4) => Err(format!("the {self:?} model takes image sides divisible by 4 from 32 px, not {size}").to_lowercase()),
+            Self::Paper if size as usize != PAPER_INPUT => {
+                Err(format!("the paper model takes {PAPER_INPUT}×{PAPER_INPUT} images, not {size}×{size}"))
+            }
+            Self::Keypoint | Self::Policy if size < 32 || !size.is_multiple_of(4) => {
+                Err(format!("the {self:?} model takes image sides divisible by 4 from 32 px, not {size}")
+                    .to_lowercase())
+            }
             _ => Ok(()),
         }
     }
@@ -108,7 +113,12 @@ impl Net {
 
     /// Loads weights [`Net::save_weights`] wrote for a network of `kind`; another network's
     /// weights are refused (their tensor names differ).
-    pub fn load_weights(kind: ModelKind, inputs: PolicyInputs, path: &std::path::Path, device: &Device) -> Result<Self, burn::store::RecordError> {
+    pub fn load_weights(
+        kind: ModelKind,
+        inputs: PolicyInputs,
+        path: &std::path::Path,
+        device: &Device,
+    ) -> Result<Self, burn::store::RecordError> {
         Ok(match kind {
             ModelKind::Paper => Self::Paper(PaperCnn::new(device).try_load_file(path)?),
             ModelKind::Keypoint => Self::Keypoint(KeypointNet::new(device).try_load_file(path)?),
@@ -141,7 +151,9 @@ impl Net {
             Self::Keypoint(m) => m.forward(x),
         };
         let y = motions.into_data().try_into_vec::<f32>().map_err(|e| format!("{e:?}"))?;
-        Ok(y.chunks_exact(4).map(|c| PolicyDecision { motion: [c[0], c[1], c[2], c[3]], grasp: 0, stop_p: 0.0 }).collect())
+        Ok(y.chunks_exact(4)
+            .map(|c| PolicyDecision { motion: [c[0], c[1], c[2], c[3]], grasp: 0, stop_p: 0.0 })
+            .collect())
     }
 
     /// The training objective on a batch and, separately, the MSE of the predicted targets (what
@@ -274,17 +286,23 @@ pub struct KeypointNet {
     relu: Relu,
 }
 
-
-
 impl KeypointNet {
     pub fn new(device: &Device) -> Self {
         let w = KEYPOINT_WIDTH;
         let pad = |p| PaddingConfig2d::Explicit(p, p, p, p);
-        let norms = std::iter::once(16).chain(std::iter::repeat_n(w, 1 + KEYPOINT_DILATIONS.len())).map(|c| BatchNormConfig::new(c).init(device)).collect();
+        let norms = std::iter::once(16)
+            .chain(std::iter::repeat_n(w, 1 + KEYPOINT_DILATIONS.len()))
+            .map(|c| BatchNormConfig::new(c).init(device))
+            .collect();
         let context = KEYPOINT_DILATIONS
             .iter()
             .enumerate()
-            .map(|(k, &d)| Conv2dConfig::new([if k == 0 { w + 2 } else { w }, w], [3, 3]).with_dilation([d, d]).with_padding(pad(d)).init(device))
+            .map(|(k, &d)| {
+                Conv2dConfig::new([if k == 0 { w + 2 } else { w }, w], [3, 3])
+                    .with_dilation([d, d])
+                    .with_padding(pad(d))
+                    .init(device)
+            })
             .collect();
         Self {
             stem: Conv2dConfig::new([3, 16], [5, 5]).with_stride([2, 2]).with_padding(pad(2)).init(device),
@@ -376,7 +394,10 @@ mod tests {
         // Channel 0 peaks at column 5, row 11; channel 1 is flat.
         let mut logits = vec![0f32; 2 * h * w];
         logits[11 * w + 5] = 50.0;
-        let y = soft_argmax(Tensor::<4>::from_data(TensorData::new(logits, [1, 2, h, w]), &device)).into_data().try_to_vec::<f32>().unwrap();
+        let y = soft_argmax(Tensor::<4>::from_data(TensorData::new(logits, [1, 2, h, w]), &device))
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
         let want = [5.5 / 8.0, 11.5 / 16.0, 0.5, 0.5];
         assert!(y.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-5), "{y:?} against {want:?}");
     }
@@ -386,13 +407,23 @@ mod tests {
         let device = Device::flex();
         let (h, w) = (8usize, 8usize);
         let target = Tensor::<2>::from_data(TensorData::new(vec![0.3f32, 0.6, 0.7, 0.2], [1, 4]), &device);
-        let ce = |logits: Vec<f32>| heatmap_cross_entropy(Tensor::<4>::from_data(TensorData::new(logits, [1, 2, h, w]), &device), target.clone(), 1.0).into_scalar::<f32>();
+        let ce = |logits: Vec<f32>| {
+            heatmap_cross_entropy(
+                Tensor::<4>::from_data(TensorData::new(logits, [1, 2, h, w]), &device),
+                target.clone(),
+                1.0,
+            )
+            .into_scalar::<f32>()
+        };
         // Logits shaped like Gaussians (σ = 1 cell) at given centres, built by hand.
         let (u, v) = cell_centres(h, w);
         let gauss = |centres: [(f32, f32); 2]| {
             let mut l = Vec::new();
             for (tu, tv) in centres {
-                l.extend((0..h * w).map(|i| -0.5 * ((u[i] - tu) * w as f32).powi(2) - 0.5 * ((v[i] - tv) * h as f32).powi(2)));
+                l.extend(
+                    (0..h * w)
+                        .map(|i| -0.5 * ((u[i] - tu) * w as f32).powi(2) - 0.5 * ((v[i] - tv) * h as f32).powi(2)),
+                );
             }
             l
         };

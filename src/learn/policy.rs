@@ -128,14 +128,25 @@ impl PolicyNet {
     pub fn new(inputs: PolicyInputs, device: &Device) -> Self {
         let w = WIDTH;
         let pad = |p| PaddingConfig2d::Explicit(p, p, p, p);
-        let norms = std::iter::once(16).chain(std::iter::repeat_n(w, 1 + DILATIONS.len())).map(|c| BatchNormConfig::new(c).init(device)).collect();
+        let norms = std::iter::once(16)
+            .chain(std::iter::repeat_n(w, 1 + DILATIONS.len()))
+            .map(|c| BatchNormConfig::new(c).init(device))
+            .collect();
         let context = DILATIONS
             .iter()
             .enumerate()
-            .map(|(k, &d)| Conv2dConfig::new([if k == 0 { w + 2 } else { w }, w], [3, 3]).with_dilation([d, d]).with_padding(pad(d)).init(device))
+            .map(|(k, &d)| {
+                Conv2dConfig::new([if k == 0 { w + 2 } else { w }, w], [3, 3])
+                    .with_dilation([d, d])
+                    .with_padding(pad(d))
+                    .init(device)
+            })
             .collect();
         Self {
-            stem: Conv2dConfig::new([inputs.channels(), 16], [5, 5]).with_stride([2, 2]).with_padding(pad(2)).init(device),
+            stem: Conv2dConfig::new([inputs.channels(), 16], [5, 5])
+                .with_stride([2, 2])
+                .with_padding(pad(2))
+                .init(device),
             down: Conv2dConfig::new([16, w], [3, 3]).with_stride([2, 2]).with_padding(pad(1)).init(device),
             context,
             norms,
@@ -164,10 +175,16 @@ impl PolicyNet {
             }
             x = self.relu.forward(self.norms[2 + k].forward(conv.forward(x)));
         }
-        let pooled = Tensor::cat(vec![x.clone().mean_dim(3).mean_dim(2), x.clone().max_dim(3).max_dim(2)], 1).reshape([n, 2 * WIDTH]);
+        let pooled = Tensor::cat(vec![x.clone().mean_dim(3).mean_dim(2), x.clone().max_dim(3).max_dim(2)], 1)
+            .reshape([n, 2 * WIDTH]);
         let stop = self.stop.forward(pooled).reshape([n]);
         let y = self.head.forward(x);
-        PolicyMaps { pick: y.clone().narrow(1, 0, 1).reshape([n, h, w]), place: y.clone().narrow(1, 1, 2), grasp: y.narrow(1, 3, GRASPS), stop }
+        PolicyMaps {
+            pick: y.clone().narrow(1, 0, 1).reshape([n, h, w]),
+            place: y.clone().narrow(1, 1, 2),
+            grasp: y.narrow(1, 3, GRASPS),
+            stop,
+        }
     }
 
     /// The training objective: the pick's cross-entropy against a Gaussian at the grab, the place
@@ -182,19 +199,23 @@ impl PolicyNet {
         let motion = t(targets.iter().flat_map(|p| p.motion).collect(), [n, 4]);
         let acts = t(targets.iter().map(|p| if p.stop { 0.0 } else { 1.0 }).collect(), [n, 1]);
         let stops = t(targets.iter().map(|p| if p.stop { 1.0 } else { 0.0 }).collect(), [n, 1]).reshape([n]);
-        let onehot: Vec<f32> = targets.iter().flat_map(|p| (0..GRASPS).map(move |k| if k == p.grasp { 1.0 } else { 0.0 })).collect();
+        let onehot: Vec<f32> =
+            targets.iter().flat_map(|p| (0..GRASPS).map(move |k| if k == p.grasp { 1.0 } else { 0.0 })).collect();
         let onehot = Tensor::<3>::from_data(TensorData::new(onehot, [n, GRASPS, 1]), &device);
         let g = gaussian_at(motion.clone().narrow(1, 0, 2), h, w, PICK_SIGMA_CELLS);
         let pick = (g.clone() * log_softmax(m.pick.reshape([n, cells]), 1)).sum_dim(1).neg();
         let offset = (motion.clone().narrow(1, 2, 2) - motion.narrow(1, 0, 2)).reshape([n, 2, 1]);
         let place_err = (m.place.reshape([n, 2, cells]) - offset).powi_scalar(2).sum_dim(1).reshape([n, cells]);
         let place = (place_err * g.clone()).sum_dim(1);
-        let grasp_ce = (log_softmax(m.grasp.reshape([n, GRASPS, cells]), 1) * onehot).sum_dim(1).reshape([n, cells]).neg();
+        let grasp_ce =
+            (log_softmax(m.grasp.reshape([n, GRASPS, cells]), 1) * onehot).sum_dim(1).reshape([n, cells]).neg();
         let grasp = (grasp_ce * g).sum_dim(1);
         let acting = acts.clone().sum().clamp_min(1.0);
         let per_state = pick + place * PLACE_WEIGHT + grasp * GRASP_WEIGHT;
         let act_loss = (per_state * acts).sum() / acting;
-        let stop = (stops.clone() * log_sigmoid(m.stop.clone()) + (stops.neg() + 1.0) * log_sigmoid(m.stop.neg())).mean().neg();
+        let stop = (stops.clone() * log_sigmoid(m.stop.clone()) + (stops.neg() + 1.0) * log_sigmoid(m.stop.neg()))
+            .mean()
+            .neg();
         act_loss + stop * STOP_WEIGHT
     }
 
@@ -208,7 +229,18 @@ impl PolicyNet {
         let place = read(m.place.into_data())?;
         let grasp = read(m.grasp.into_data())?;
         let stop = read(m.stop.into_data())?;
-        Ok((0..n).map(|b| decode_one(&pick[b * h * w..(b + 1) * h * w], &place[b * 2 * h * w..(b + 1) * 2 * h * w], &grasp[b * GRASPS * h * w..(b + 1) * GRASPS * h * w], stop[b], h, w)).collect())
+        Ok((0..n)
+            .map(|b| {
+                decode_one(
+                    &pick[b * h * w..(b + 1) * h * w],
+                    &place[b * 2 * h * w..(b + 1) * 2 * h * w],
+                    &grasp[b * GRASPS * h * w..(b + 1) * GRASPS * h * w],
+                    stop[b],
+                    h,
+                    w,
+                )
+            })
+            .collect())
     }
 }
 
@@ -265,7 +297,12 @@ mod tests {
             assert_eq!(m.stop.dims(), [2]);
             let d = net.decide(x).unwrap();
             assert_eq!(d.len(), 2);
-            assert!(d.iter().all(|d| d.motion[..2].iter().all(|c| (0.0..1.0).contains(c)) && d.grasp < GRASPS && (0.0..=1.0).contains(&d.stop_p)), "{d:?}");
+            assert!(
+                d.iter().all(|d| d.motion[..2].iter().all(|c| (0.0..1.0).contains(c))
+                    && d.grasp < GRASPS
+                    && (0.0..=1.0).contains(&d.stop_p)),
+                "{d:?}"
+            );
         }
     }
 
@@ -316,7 +353,10 @@ mod tests {
         device.seed(3);
         let mut net = PolicyNet::new(PolicyInputs::Rgb, &device);
         let x = Tensor::<4>::random([2, 3, 32, 32], Distribution::Uniform(0.0, 1.0), &device);
-        let targets = [PolicyTarget { motion: [0.2, 0.3, 0.6, 0.5], grasp: 1, stop: false }, PolicyTarget { motion: [0.5, 0.5, 0.5, 0.5], grasp: 0, stop: true }];
+        let targets = [
+            PolicyTarget { motion: [0.2, 0.3, 0.6, 0.5], grasp: 1, stop: false },
+            PolicyTarget { motion: [0.5, 0.5, 0.5, 0.5], grasp: 0, stop: true },
+        ];
         let mut optim: burn::optim::ModuleOptimizer = AdamConfig::new().init();
         let first = net.loss(x.clone(), &targets).into_scalar::<f32>();
         for _ in 0..60 {

@@ -95,9 +95,18 @@ impl TrainConfig {
             return bad("--batch, --epochs and --patience must be at least 1".into());
         }
         if self.inputs != PolicyInputs::Rgb && self.model != ModelKind::Policy {
-            return bad(format!("--inputs {} is for the policy network; the {:?} network takes rgb", self.inputs.name(), self.model).to_lowercase());
+            return bad(format!(
+                "--inputs {} is for the policy network; the {:?} network takes rgb",
+                self.inputs.name(),
+                self.model
+            )
+            .to_lowercase());
         }
-        if self.weight_decay.is_nan() || self.weight_decay < 0.0 || self.time_limit_s.is_nan() || self.time_limit_s < 0.0 {
+        if self.weight_decay.is_nan()
+            || self.weight_decay < 0.0
+            || self.time_limit_s.is_nan()
+            || self.time_limit_s < 0.0
+        {
             return bad("weight decay and the time limit must not be negative".into());
         }
         Ok(())
@@ -145,7 +154,16 @@ const METRICS_HEADER: &str = "epoch,train_loss,val_loss,val_grab_px,val_drop_px,
 
 impl EpochMetrics {
     fn to_csv(&self) -> String {
-        format!("{},{:.6e},{:.6e},{:.4},{:.4},{:.1},{:.2}", self.epoch, self.train_loss, self.val_loss, self.val_grab_px, self.val_drop_px, self.seconds, self.img_per_s)
+        format!(
+            "{},{:.6e},{:.6e},{:.4},{:.4},{:.1},{:.2}",
+            self.epoch,
+            self.train_loss,
+            self.val_loss,
+            self.val_grab_px,
+            self.val_drop_px,
+            self.seconds,
+            self.img_per_s
+        )
     }
 
     fn parse(line: &str) -> Option<Self> {
@@ -203,7 +221,15 @@ fn bad_file(path: &Path, e: impl std::fmt::Debug) -> Error {
 /// accumulated (each pass's loss weighted by its share), so a split batch steps as a whole one.
 /// Returns the model and the batch's mean squared error of the targets (for the paper's network
 /// that is its objective; the keypoint network adds a heatmap term, see [`Net::loss`]).
-pub fn step(model: Net, optim: &mut ModuleOptimizer, set: &ImageSet, indices: &[usize], per_pass: usize, lr: f64, ad: &Device) -> (Net, f32) {
+pub fn step(
+    model: Net,
+    optim: &mut ModuleOptimizer,
+    set: &ImageSet,
+    indices: &[usize],
+    per_pass: usize,
+    lr: f64,
+    ad: &Device,
+) -> (Net, f32) {
     let mut acc = GradientsAccumulator::<Net>::new();
     let mut loss_sum = 0.0;
     for part in indices.chunks(per_pass) {
@@ -298,7 +324,14 @@ fn write_metrics(path: &Path, rows: &[EpochMetrics]) -> Result<()> {
 /// Loss and error curves from the metrics so far.
 pub fn write_curves(out: &Path, rows: &[EpochMetrics], baseline: (f32, f32)) -> Result<()> {
     let pts = |f: &dyn Fn(&EpochMetrics) -> f32| rows.iter().map(|r| (r.epoch as f32, f(r))).collect::<Vec<_>>();
-    line_chart("Loss (MSE of targets / image side)", "epoch", "loss", &[("train", pts(&|r| r.train_loss), BLUE), ("validation", pts(&|r| r.val_loss), ORANGE)], true).save(&out.join("loss.png"))?;
+    line_chart(
+        "Loss (MSE of targets / image side)",
+        "epoch",
+        "loss",
+        &[("train", pts(&|r| r.train_loss), BLUE), ("validation", pts(&|r| r.val_loss), ORANGE)],
+        true,
+    )
+    .save(&out.join("loss.png"))?;
     let flat = |v: f32| rows.iter().map(|r| (r.epoch as f32, v)).collect::<Vec<_>>();
     line_chart(
         "Validation mean error (px)",
@@ -342,19 +375,29 @@ pub fn train(
         set = set.without_stops();
     }
     // A policy learns from rollouts, several states a cloth: they are split by cloth.
-    let (mut train_idx, val_idx) = if policy { super::data::split_by_group(&set.groups(), cfg.val_fraction, cfg.seed)? } else { split(set.len(), cfg.val_fraction, cfg.seed)? };
+    let (mut train_idx, val_idx) = if policy {
+        super::data::split_by_group(&set.groups(), cfg.val_fraction, cfg.seed)?
+    } else {
+        split(set.len(), cfg.val_fraction, cfg.seed)?
+    };
     if cfg.max_train_samples > 0 {
         train_idx.truncate(cfg.max_train_samples);
     }
-    let identity = RunIdentity { config: cfg.identity(), data: names.clone(), labels_sha256: set.labels_sha256.clone() };
+    let identity =
+        RunIdentity { config: cfg.identity(), data: names.clone(), labels_sha256: set.labels_sha256.clone() };
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
     let id_path = out.join("train.json");
     let ad = dev.autodiff();
     let mut resume = None;
     if let Ok(text) = std::fs::read_to_string(&id_path) {
-        let same = serde_json::from_str::<RunIdentity>(&text).map(|r| RunIdentity { data: identity.data.clone(), ..r } == identity).unwrap_or(false);
+        let same = serde_json::from_str::<RunIdentity>(&text)
+            .map(|r| RunIdentity { data: identity.data.clone(), ..r } == identity)
+            .unwrap_or(false);
         if !same && !force {
-            return Err(Error::InvalidParameter(format!("{} holds a run with other settings or data; use another --out or --force to start afresh", out.display())));
+            return Err(Error::InvalidParameter(format!(
+                "{} holds a run with other settings or data; use another --out or --force to start afresh",
+                out.display()
+            )));
         }
         if same && !force {
             resume = find_checkpoint(out);
@@ -397,7 +440,11 @@ pub fn train(
                     Net::load_weights(cfg.model, cfg.inputs, &wp, &ad).map_err(|e| bad_file(&wp, e))?
                 }
             };
-            (net, new_optimizer(cfg), TrainState { epoch: 0, best_epoch: 0, best_val_loss: f32::INFINITY, seconds: 0.0 })
+            (
+                net,
+                new_optimizer(cfg),
+                TrainState { epoch: 0, best_epoch: 0, best_val_loss: f32::INFINITY, seconds: 0.0 },
+            )
         }
     };
     let resumed_from = state.epoch;
@@ -449,7 +496,8 @@ pub fn train(
         } else {
             pixel_errors(&pred, &val_targets, set.size)
         };
-        let val_loss = if policy { objective(&valid, &set, &val_idx, per_pass, &dev.device) } else { mse(&pred, &val_targets) };
+        let val_loss =
+            if policy { objective(&valid, &set, &val_idx, per_pass, &dev.device) } else { mse(&pred, &val_targets) };
         state.epoch += 1;
         state.seconds += t0.elapsed().as_secs_f64();
         let row = EpochMetrics {
@@ -462,7 +510,10 @@ pub fn train(
             img_per_s: order.len() as f64 / train_secs,
         };
         if !row.train_loss.is_finite() || !row.val_loss.is_finite() {
-            return Err(Error::InvalidParameter(format!("training diverged at epoch {} (loss not finite); try a smaller --lr", state.epoch)));
+            return Err(Error::InvalidParameter(format!(
+                "training diverged at epoch {} (loss not finite); try a smaller --lr",
+                state.epoch
+            )));
         }
         let improved = row.val_loss < state.best_val_loss;
         if improved {
@@ -470,7 +521,18 @@ pub fn train(
             state.best_epoch = state.epoch;
             valid.clone().save_weights(&out.join("model.tmp.bpk")).map_err(|e| bad_file(out, e))?;
             std::fs::rename(out.join("model.tmp.bpk"), weights_path(out)).map_err(|e| Error::io(out, e))?;
-            let card = ModelCard { model: cfg.model, input: set.size, inputs: cfg.inputs, epoch: state.epoch, val_loss: row.val_loss, val_grab_px: g, val_drop_px: d, train_mean, target_offset, data: names.clone() };
+            let card = ModelCard {
+                model: cfg.model,
+                input: set.size,
+                inputs: cfg.inputs,
+                epoch: state.epoch,
+                val_loss: row.val_loss,
+                val_grab_px: g,
+                val_drop_px: d,
+                train_mean,
+                target_offset,
+                data: names.clone(),
+            };
             write_atomic(&card_path(out), serde_json::to_string_pretty(&card).expect("card serialises").as_bytes())?;
             best = Some(row.clone());
         }
@@ -505,7 +567,15 @@ mod tests {
 
     #[test]
     fn metrics_rows_round_trip() {
-        let m = EpochMetrics { epoch: 3, train_loss: 0.0125, val_loss: 0.02, val_grab_px: 4.5, val_drop_px: 6.25, seconds: 12.5, img_per_s: 7.25 };
+        let m = EpochMetrics {
+            epoch: 3,
+            train_loss: 0.0125,
+            val_loss: 0.02,
+            val_grab_px: 4.5,
+            val_drop_px: 6.25,
+            seconds: 12.5,
+            img_per_s: 7.25,
+        };
         let back = EpochMetrics::parse(&m.to_csv()).unwrap();
         assert_eq!(back, m);
         assert_eq!(METRICS_HEADER.split(',').count(), m.to_csv().split(',').count());

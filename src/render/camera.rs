@@ -42,10 +42,14 @@ impl Camera {
             return Err(crate::Error::InvalidParameter("camera.view_width must be within 0.05..1 m".into()));
         }
         if !(self.tilt_deg.is_finite() && (0.0..=60.0).contains(&self.tilt_deg) && self.yaw_deg.is_finite()) {
-            return Err(crate::Error::InvalidParameter("camera.tilt_deg must be within 0..60 degrees and camera.yaw_deg finite".into()));
+            return Err(crate::Error::InvalidParameter(
+                "camera.tilt_deg must be within 0..60 degrees and camera.yaw_deg finite".into(),
+            ));
         }
         if !self.target.iter().all(|t| t.is_finite() && t.abs() <= 0.5) {
-            return Err(crate::Error::InvalidParameter("camera.target must be within 0.5 m of the cloth's centre".into()));
+            return Err(crate::Error::InvalidParameter(
+                "camera.target must be within 0.5 m of the cloth's centre".into(),
+            ));
         }
         Ok(())
     }
@@ -58,7 +62,11 @@ impl Camera {
 
     /// Distance from the camera to the cloth's centre, m.
     pub fn distance(&self) -> f32 {
-        if self.top_down() { self.height } else { self.height / self.tilt_deg.to_radians().cos() }
+        if self.top_down() {
+            self.height
+        } else {
+            self.height / self.tilt_deg.to_radians().cos()
+        }
     }
 
     /// Where the camera is, world m.
@@ -74,7 +82,11 @@ impl Camera {
     /// The world direction that is up in the image at the cloth's centre.
     fn up(&self) -> Vec3 {
         let (s, c) = self.yaw_deg.to_radians().sin_cos();
-        if self.top_down() { Vec3::Y } else { Vec3::new(-s, c, 0.0) }
+        if self.top_down() {
+            Vec3::Y
+        } else {
+            Vec3::new(-s, c, 0.0)
+        }
     }
 
     /// Vertical (= horizontal) field of view, radians.
@@ -175,7 +187,8 @@ mod tests {
         assert!((c[0] - 128.0).abs() < 1e-3 && (c[1] - 128.0).abs() < 1e-3, "{c:?}");
         assert!((cam.position().z - cam.height).abs() < 1e-6);
         // Seen from its tilt, the near side of the table (towards the camera) is below centre.
-        let towards = Vec3::new(0.01, -0.02, 0.0) + (Vec3::new(cam.position().x - 0.01, cam.position().y + 0.02, 0.0)).normalize() * 0.03;
+        let towards = Vec3::new(0.01, -0.02, 0.0)
+            + (Vec3::new(cam.position().x - 0.01, cam.position().y + 0.02, 0.0)).normalize() * 0.03;
         assert!(cam.project(towards, size)[1] > 128.0);
         for p in [Vec3::new(0.031, -0.042, 0.0), Vec3::new(-0.02, 0.017, 0.004)] {
             let back = cam.unproject_to_plane(cam.project(p, size), size, p.z);

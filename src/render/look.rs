@@ -95,7 +95,8 @@ impl Look {
         let t = Vec3::new(self.camera.target[0], self.camera.target[1], 0.0);
         let up = if l.y.abs() < 0.99 { Vec3::Y } else { Vec3::X };
         let r = SHADOW_REACH;
-        Mat4::orthographic_rh(-r, r, -r, r, 0.0, 2.0 * SHADOW_DISTANCE) * Mat4::look_at_rh(t + l * SHADOW_DISTANCE, t, up)
+        Mat4::orthographic_rh(-r, r, -r, r, 0.0, 2.0 * SHADOW_DISTANCE)
+            * Mat4::look_at_rh(t + l * SHADOW_DISTANCE, t, up)
     }
 
     /// The lit table's colour (linear 0..1) at world point `xy` (m): its colour × intensity, its
@@ -127,7 +128,10 @@ impl Look {
             pattern: [ca, sa, 0.0, 0.0],
             table: [t[0], t[1], t[2], self.table_texture],
             ids: [base, self.pattern as u32, slot, shadow_per_row],
-            cloth_size: { let [cx, cy] = crate::cloth::cell_of(size); [cx, cy, size[0], size[1]] },
+            cloth_size: {
+                let [cx, cy] = crate::cloth::cell_of(size);
+                [cx, cy, size[0], size[1]]
+            },
         }
     }
 }

@@ -54,7 +54,8 @@ fn build_pipeline(
     target: Option<wgpu::TextureFormat>,
     constants: &[(&str, f64)],
 ) -> wgpu::RenderPipeline {
-    let targets = [target.map(|format| wgpu::ColorTargetState { format, blend: None, write_mask: wgpu::ColorWrites::ALL })];
+    let targets =
+        [target.map(|format| wgpu::ColorTargetState { format, blend: None, write_mask: wgpu::ColorWrites::ALL })];
     let options = || wgpu::PipelineCompilationOptions { constants, ..Default::default() };
     dev.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
         label: Some(label),
@@ -69,7 +70,12 @@ fn build_pipeline(
             bias: Default::default(),
         }),
         multisample: wgpu::MultisampleState { count: samples, ..Default::default() },
-        fragment: target.map(|_| wgpu::FragmentState { module, entry_point: Some(fs), compilation_options: options(), targets: &targets }),
+        fragment: target.map(|_| wgpu::FragmentState {
+            module,
+            entry_point: Some(fs),
+            compilation_options: options(),
+            targets: &targets,
+        }),
         multiview_mask: None,
         cache: None,
     })
@@ -90,7 +96,15 @@ impl ClothPipelines {
     fn get(&self, dev: &wgpu::Device, pattern: super::Pattern) -> &wgpu::RenderPipeline {
         self.by_pattern[pattern as usize].get_or_init(|| {
             let constants = [("SHADOWS", self.shadows as u32 as f64), ("PATTERN", pattern as u32 as f64)];
-            build_pipeline(dev, &self.module, &self.layout, ("cloth render", self.entry.0, self.entry.1), MSAA, Some(COLOR_FORMAT), &constants)
+            build_pipeline(
+                dev,
+                &self.module,
+                &self.layout,
+                ("cloth render", self.entry.0, self.entry.1),
+                MSAA,
+                Some(COLOR_FORMAT),
+                &constants,
+            )
         })
     }
 }
@@ -166,42 +180,105 @@ impl ClothRenderer {
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let entry = |binding: u32, visibility: wgpu::ShaderStages, ty: wgpu::BindingType| wgpu::BindGroupLayoutEntry { binding, visibility, ty, count: None };
-        let storage = wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only: true }, has_dynamic_offset: false, min_binding_size: None };
-        let look = wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: true, min_binding_size: std::num::NonZeroU64::new(look_size) };
-        let geometry = [entry(0, wgpu::ShaderStages::VERTEX_FRAGMENT, look), entry(1, wgpu::ShaderStages::VERTEX, storage)];
-        let shadow_layout = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("shadow layout"), entries: &geometry });
+        let entry = |binding: u32, visibility: wgpu::ShaderStages, ty: wgpu::BindingType| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility,
+            ty,
+            count: None,
+        };
+        let storage = wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Storage { read_only: true },
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        };
+        let look = wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Uniform,
+            has_dynamic_offset: true,
+            min_binding_size: std::num::NonZeroU64::new(look_size),
+        };
+        let geometry =
+            [entry(0, wgpu::ShaderStages::VERTEX_FRAGMENT, look), entry(1, wgpu::ShaderStages::VERTEX, storage)];
+        let shadow_layout = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("shadow layout"),
+            entries: &geometry,
+        });
         let layout = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("render layout"),
             entries: &[
                 geometry[0],
                 geometry[1],
-                entry(2, wgpu::ShaderStages::FRAGMENT, wgpu::BindingType::Texture { sample_type: wgpu::TextureSampleType::Depth, view_dimension: wgpu::TextureViewDimension::D2, multisampled: false }),
-                entry(3, wgpu::ShaderStages::FRAGMENT, wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Comparison)),
+                entry(
+                    2,
+                    wgpu::ShaderStages::FRAGMENT,
+                    wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Depth,
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
+                ),
+                entry(
+                    3,
+                    wgpu::ShaderStages::FRAGMENT,
+                    wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Comparison),
+                ),
             ],
         });
         let smooth = settings.shading == Shading::Smooth;
         let sub = if smooth { settings.subdivision } else { 1 };
         let constants = format!("const SUBDIVISION = {sub}u;\nconst SHADOW_BIAS = {SHADOW_BIAS:e};\n");
         let source = format!("{}{constants}{}{}", cloth::wgsl_constants(), LookGpu::wgsl(), include_str!("cloth.wgsl"));
-        let module = dev.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("cloth.wgsl"), source: wgpu::ShaderSource::Wgsl(source.into()) });
-        let colour_pl = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("render"), bind_group_layouts: &[Some(&layout)], immediate_size: 0 });
-        let shadow_pl = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("shadow"), bind_group_layouts: &[Some(&shadow_layout)], immediate_size: 0 });
+        let module = dev.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("cloth.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(source.into()),
+        });
+        let colour_pl = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("render"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let shadow_pl = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("shadow"),
+            bind_group_layouts: &[Some(&shadow_layout)],
+            immediate_size: 0,
+        });
         let shadows = smooth && settings.shadows;
         let pipeline = |label: &str, vs: &str, fs: &str, samples: u32, target: Option<wgpu::TextureFormat>| {
             let layout = if target.is_some() { &colour_pl } else { &shadow_pl };
-            build_pipeline(dev, &module, layout, (label, vs, fs), samples, target, &[("SHADOWS", shadows as u32 as f64)])
+            build_pipeline(
+                dev,
+                &module,
+                layout,
+                (label, vs, fs),
+                samples,
+                target,
+                &[("SHADOWS", shadows as u32 as f64)],
+            )
         };
         let (vs, fs) = if smooth { ("vs_surface", "fs_smooth") } else { ("vs_cloth", "fs_flat") };
-        let cloth_pipeline = ClothPipelines { module: module.clone(), layout: colour_pl.clone(), entry: (vs, fs), shadows, by_pattern: Default::default() };
+        let cloth_pipeline = ClothPipelines {
+            module: module.clone(),
+            layout: colour_pl.clone(),
+            entry: (vs, fs),
+            shadows,
+            by_pattern: Default::default(),
+        };
         let aux = aux.then(|| Aux {
             cloth: pipeline("cloth aux render", vs, "fs_aux_cloth", 1, Some(AUX_FORMAT)),
             atlas: Atlas::new(dev, "aux atlas", per_row * settings.size, 1, AUX_FORMAT, 16),
         });
         let shadow = shadows.then(|| {
             let tris: Vec<u32> = cloth::triangles().into_iter().flatten().collect();
-            let indices = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("shadow triangles"), contents: bytemuck::cast_slice(&tris), usage: wgpu::BufferUsages::INDEX });
-            Shadow { pipeline: pipeline("shadow render", "vs_shadow", "", 1, None), per_row, indices, index_count: tris.len() as u32 }
+            let indices = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("shadow triangles"),
+                contents: bytemuck::cast_slice(&tris),
+                usage: wgpu::BufferUsages::INDEX,
+            });
+            Shadow {
+                pipeline: pipeline("shadow render", "vs_shadow", "", 1, None),
+                per_row,
+                indices,
+                index_count: tris.len() as u32,
+            }
         });
         let shadow_side = shadow.as_ref().map_or(1, |s| s.per_row * SHADOW_TILE);
         let shadow_view = dev
@@ -223,8 +300,13 @@ impl ClothRenderer {
             compare: Some(wgpu::CompareFunction::LessEqual),
             ..Default::default()
         });
-        let tris: Vec<u32> = if smooth { cloth::refined_triangles(sub) } else { cloth::triangles() }.into_iter().flatten().collect();
-        let indices = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("cloth triangles"), contents: bytemuck::cast_slice(&tris), usage: wgpu::BufferUsages::INDEX });
+        let tris: Vec<u32> =
+            if smooth { cloth::refined_triangles(sub) } else { cloth::triangles() }.into_iter().flatten().collect();
+        let indices = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("cloth triangles"),
+            contents: bytemuck::cast_slice(&tris),
+            usage: wgpu::BufferUsages::INDEX,
+        });
         Ok(Self {
             cloth: cloth_pipeline,
             layout,
@@ -256,8 +338,21 @@ impl ClothRenderer {
     /// Renders instances `range` of `positions` (a simulator position buffer, `PARTICLES` vertices
     /// per instance, each the paper's 10 cm square) with the settings' look and returns one RGB8 image (`size²·3` bytes) per
     /// instance, in order. Instance `k` goes to atlas slot `k mod per_atlas`.
-    pub fn render(&self, ctx: &GpuContext, positions: &wgpu::Buffer, range: std::ops::Range<usize>) -> Result<Vec<Vec<u8>>> {
-        let items: Vec<Item> = range.map(|k| Item { instance: k, id: k as u64, look: &self.default_look, size: [crate::cloth::SIZE; 2], cloth: None }).collect();
+    pub fn render(
+        &self,
+        ctx: &GpuContext,
+        positions: &wgpu::Buffer,
+        range: std::ops::Range<usize>,
+    ) -> Result<Vec<Vec<u8>>> {
+        let items: Vec<Item> = range
+            .map(|k| Item {
+                instance: k,
+                id: k as u64,
+                look: &self.default_look,
+                size: [crate::cloth::SIZE; 2],
+                cloth: None,
+            })
+            .collect();
         Ok(self.render_items(ctx, positions, &items)?.into_iter().map(|d| d.rgb).collect())
     }
 
@@ -295,12 +390,20 @@ impl ClothRenderer {
         let shadow_per_row = self.shadow.as_ref().map_or(0, |s| s.per_row);
         let mut records = vec![0u8; page.len() * self.look_stride as usize];
         for ((it, slot), at) in page.iter().zip(records.chunks_mut(self.look_stride as usize)) {
-            let r = it.look.gpu(it.instance as u32 * PARTICLES, it.size, self.settings.height_tint, *slot, shadow_per_row);
+            let r =
+                it.look.gpu(it.instance as u32 * PARTICLES, it.size, self.settings.height_tint, *slot, shadow_per_row);
             at[..std::mem::size_of::<LookGpu>()].copy_from_slice(bytemuck::bytes_of(&r));
         }
         ctx.queue.write_buffer(&self.looks, 0, &records);
-        let look = wgpu::BufferBinding { buffer: &self.looks, offset: 0, size: std::num::NonZeroU64::new(std::mem::size_of::<LookGpu>() as u64) };
-        let geometry = [wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::Buffer(look) }, wgpu::BindGroupEntry { binding: 1, resource: positions.as_entire_binding() }];
+        let look = wgpu::BufferBinding {
+            buffer: &self.looks,
+            offset: 0,
+            size: std::num::NonZeroU64::new(std::mem::size_of::<LookGpu>() as u64),
+        };
+        let geometry = [
+            wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::Buffer(look) },
+            wgpu::BindGroupEntry { binding: 1, resource: positions.as_entire_binding() },
+        ];
         let bind_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("render bind group"),
             layout: &self.layout,
@@ -316,27 +419,59 @@ impl ClothRenderer {
         // pixel's alpha is the cloth's coverage (a shaded table cost lavapipe more than the cloth).
         let t = self.settings.table_colour;
         let composite = page.iter().any(|(it, _)| !it.look.plain_table() || it.look.table_colour != t);
-        let clear = if composite { wgpu::Color::TRANSPARENT } else { wgpu::Color { r: t[0] as f64, g: t[1] as f64, b: t[2] as f64, a: 1.0 } };
-        let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("render atlas") });
+        let clear = if composite {
+            wgpu::Color::TRANSPARENT
+        } else {
+            wgpu::Color { r: t[0] as f64, g: t[1] as f64, b: t[2] as f64, a: 1.0 }
+        };
+        let mut enc =
+            ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("render atlas") });
         if let Some(shadow) = &self.shadow {
-            let group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("shadow bind group"), layout: &self.shadow_layout, entries: &geometry });
+            let group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("shadow bind group"),
+                layout: &self.shadow_layout,
+                entries: &geometry,
+            });
             self.shadow_pass(&mut enc, &group, shadow, page);
         }
-        self.pass(&mut enc, &bind_group, &self.atlas, clear, &|it| self.cloth.get(&ctx.device, it.look.pattern), page, self.settings.tile());
+        self.pass(
+            &mut enc,
+            &bind_group,
+            &self.atlas,
+            clear,
+            &|it| self.cloth.get(&ctx.device, it.look.pattern),
+            page,
+            self.settings.tile(),
+        );
         self.atlas.copy_out(&mut enc);
         if let Some(aux) = &self.aux {
-            self.pass(&mut enc, &bind_group, &aux.atlas, wgpu::Color::TRANSPARENT, &|_| &aux.cloth, page, self.settings.size);
+            self.pass(
+                &mut enc,
+                &bind_group,
+                &aux.atlas,
+                wgpu::Color::TRANSPARENT,
+                &|_| &aux.cloth,
+                page,
+                self.settings.size,
+            );
             aux.atlas.copy_out(&mut enc);
         }
         ctx.queue.submit([enc.finish()]);
         // The cloth's shadow on a composited table, while the GPU draws.
         let shadows = self.table_shadows(page, composite);
-        let mut rgb: Vec<Vec<u8>> = self.read(ctx, &self.atlas, |data| page.iter().zip(&shadows).map(|((it, slot), sh)| self.extract_tile(data, *slot, composite.then_some((it.look, sh.as_ref())))).collect())?;
+        let mut rgb: Vec<Vec<u8>> = self.read(ctx, &self.atlas, |data| {
+            page.iter()
+                .zip(&shadows)
+                .map(|((it, slot), sh)| self.extract_tile(data, *slot, composite.then_some((it.look, sh.as_ref()))))
+                .collect()
+        })?;
         for ((it, _), img) in page.iter().zip(&mut rgb) {
             add_sensor_noise(img, it.look.sensor_noise, it.look.noise_seed);
         }
         let aux = match &self.aux {
-            Some(aux) => self.read(ctx, &aux.atlas, |data| page.iter().map(|(it, slot)| Some(self.extract_aux(&aux.atlas, data, *slot, &it.look.camera))).collect())?,
+            Some(aux) => self.read(ctx, &aux.atlas, |data| {
+                page.iter().map(|(it, slot)| Some(self.extract_aux(&aux.atlas, data, *slot, &it.look.camera))).collect()
+            })?,
             None => vec![None; page.len()],
         };
         Ok(rgb.into_iter().zip(aux).map(|(rgb, aux)| Drawn { rgb, aux }).collect())
@@ -345,14 +480,26 @@ impl ClothRenderer {
     /// Records one pass over the page into `atlas`: each cloth in its tile, with the pipeline
     /// `cloth` gives for it.
     #[allow(clippy::too_many_arguments)]
-    fn pass<'p>(&self, enc: &mut wgpu::CommandEncoder, bind_group: &wgpu::BindGroup, atlas: &Atlas, clear: wgpu::Color, cloth: &dyn Fn(&Item) -> &'p wgpu::RenderPipeline, page: &[(Item, u32)], tile: u32) {
+    fn pass<'p>(
+        &self,
+        enc: &mut wgpu::CommandEncoder,
+        bind_group: &wgpu::BindGroup,
+        atlas: &Atlas,
+        clear: wgpu::Color,
+        cloth: &dyn Fn(&Item) -> &'p wgpu::RenderPipeline,
+        page: &[(Item, u32)],
+        tile: u32,
+    ) {
         let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("cloth atlas"),
             color_attachments: &[Some(wgpu::RenderPassColorAttachment {
                 view: &atlas.target,
                 depth_slice: None,
                 resolve_target: atlas.resolve.as_ref(),
-                ops: wgpu::Operations { load: wgpu::LoadOp::Clear(clear), store: if atlas.resolve.is_some() { wgpu::StoreOp::Discard } else { wgpu::StoreOp::Store } },
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(clear),
+                    store: if atlas.resolve.is_some() { wgpu::StoreOp::Discard } else { wgpu::StoreOp::Store },
+                },
             })],
             depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                 view: &atlas.depth,
@@ -374,7 +521,13 @@ impl ClothRenderer {
     }
 
     /// Draws each cloth of the page from its key light into its tile of the shadow atlas.
-    fn shadow_pass(&self, enc: &mut wgpu::CommandEncoder, bind_group: &wgpu::BindGroup, shadow: &Shadow, page: &[(Item, u32)]) {
+    fn shadow_pass(
+        &self,
+        enc: &mut wgpu::CommandEncoder,
+        bind_group: &wgpu::BindGroup,
+        shadow: &Shadow,
+        page: &[(Item, u32)],
+    ) {
         let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("shadow atlas"),
             color_attachments: &[],
@@ -391,7 +544,14 @@ impl ClothRenderer {
         pass.set_index_buffer(shadow.indices.slice(..), wgpu::IndexFormat::Uint32);
         for (k, &(_, slot)) in page.iter().enumerate() {
             let (tx, ty) = (slot % shadow.per_row, slot / shadow.per_row);
-            pass.set_viewport((tx * SHADOW_TILE) as f32, (ty * SHADOW_TILE) as f32, SHADOW_TILE as f32, SHADOW_TILE as f32, 0.0, 1.0);
+            pass.set_viewport(
+                (tx * SHADOW_TILE) as f32,
+                (ty * SHADOW_TILE) as f32,
+                SHADOW_TILE as f32,
+                SHADOW_TILE as f32,
+                0.0,
+                1.0,
+            );
             pass.set_bind_group(0, bind_group, &[(k as u64 * self.look_stride) as u32]);
             pass.draw_indexed(0..shadow.index_count, 0, 0..1);
         }
@@ -437,7 +597,10 @@ impl ClothRenderer {
             for (items, slots) in page.chunks(per).zip(out.chunks_mut(per)) {
                 s.spawn(move || {
                     for ((it, _), slot) in items.iter().zip(slots) {
-                        *slot = it.cloth.filter(|_| cast).map(|c| Footprint::shadow(c, glam::Vec3::from(it.look.light_direction).normalize()));
+                        *slot = it
+                            .cloth
+                            .filter(|_| cast)
+                            .map(|c| Footprint::shadow(c, glam::Vec3::from(it.look.light_direction).normalize()));
                     }
                 });
             }
@@ -485,7 +648,9 @@ impl ClothRenderer {
                             [0.0; 3]
                         };
                         for c in 0..3 {
-                            img[o + c] = (acc[c] as f32 / norm as f32 + uncovered * 255.0 * under[c]).round().clamp(0.0, 255.0) as u8;
+                            img[o + c] = (acc[c] as f32 / norm as f32 + uncovered * 255.0 * under[c])
+                                .round()
+                                .clamp(0.0, 255.0) as u8;
                         }
                     }
                 }

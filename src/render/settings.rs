@@ -71,7 +71,8 @@ impl RenderSettings {
             return bad("supersample must be within 1..8 and size × supersample at most 8192");
         }
         let all = self.table_colour.iter().chain(&self.cloth_colour).chain(&self.light_direction);
-        if all.clone().any(|c| !c.is_finite()) || !(0.0..=1.0).contains(&self.ambient) || !self.height_tint.is_finite() {
+        if all.clone().any(|c| !c.is_finite()) || !(0.0..=1.0).contains(&self.ambient) || !self.height_tint.is_finite()
+        {
             return bad("render colours, light and ambient must be finite (ambient within 0..1)");
         }
         if self.light_direction.iter().all(|c| *c == 0.0) {

@@ -27,7 +27,15 @@ pub struct Crumpled {
 /// Crumples the cloths of `scenes` (sample ids `ids`) by every push of each, all cloths together
 /// push by push; only the last state is rendered (when `render`). `progress(share of the work
 /// behind, 0..=1, what is running)` hears as it goes.
-pub fn crumple(stage: &Stage, cfg: &Config, scenes: &[Scene], ids: &[u64], render: bool, limits: &HealthLimits, progress: &mut dyn FnMut(f64, String)) -> Result<Crumpled> {
+pub fn crumple(
+    stage: &Stage,
+    cfg: &Config,
+    scenes: &[Scene],
+    ids: &[u64],
+    render: bool,
+    limits: &HealthLimits,
+    progress: &mut dyn FnMut(f64, String),
+) -> Result<Crumpled> {
     let sim = &cfg.sim;
     // Pushes after the first press on folds: finer substeps (`SimConfig::later_push_dt`).
     let later = sim.for_later_pushes();
@@ -49,7 +57,16 @@ pub fn crumple(stage: &Stage, cfg: &Config, scenes: &[Scene], ids: &[u64], rende
             progress(share, what)
         };
         let start = state.as_ref().map(|e| e.positions.as_slice());
-        let mut episode = stage.run(if j == 0 { sim } else { &later }, &params, start, ids, Some(&looks), None, render && last, &mut report)?;
+        let mut episode = stage.run(
+            if j == 0 { sim } else { &later },
+            &params,
+            start,
+            ids,
+            Some(&looks),
+            None,
+            render && last,
+            &mut report,
+        )?;
         if let Some(earlier) = &state {
             // Wall time and substeps count every push.
             episode.simulate_s += earlier.simulate_s;

@@ -57,7 +57,12 @@ impl Scene {
     pub fn draw(cfg: &Config, seed: u64, id: u64) -> Self {
         let sim = &cfg.sim;
         let mut scene = match cfg.preset {
-            Preset::Paper => Self { push: Push::draw(&sim.scenario, &sim.material, seed, id), later: Vec::new(), material: sim.material.clone(), look: Look::from_settings(&cfg.render) },
+            Preset::Paper => Self {
+                push: Push::draw(&sim.scenario, &sim.material, seed, id),
+                later: Vec::new(),
+                material: sim.material.clone(),
+                look: Look::from_settings(&cfg.render),
+            },
             Preset::Random => {
                 // A stream apart from the paper's push stream; the order of the draws below is part
                 // of the dataset's revision.
@@ -142,7 +147,15 @@ fn corner(m: &Material, k: usize) -> ([f32; 2], f32, f32) {
 fn run_inside(m: &Material, p: [f32; 2], angle_deg: f32) -> f32 {
     let [w, h] = [0.5 * m.size[0], 0.5 * m.size[1]];
     let (s, c) = angle_deg.to_radians().sin_cos();
-    let exit = |x: f32, d: f32, h: f32| if d > 1e-6 { (h - x) / d } else if d < -1e-6 { (-h - x) / d } else { f32::INFINITY };
+    let exit = |x: f32, d: f32, h: f32| {
+        if d > 1e-6 {
+            (h - x) / d
+        } else if d < -1e-6 {
+            (-h - x) / d
+        } else {
+            f32::INFINITY
+        }
+    };
     exit(p[0], c, w).min(exit(p[1], s, h)).max(0.0)
 }
 
@@ -156,7 +169,9 @@ fn draw_push(r: &RandomizeConfig, sim: &SimConfig, material: &Material, rng: &mu
     let press_radius = sim.scenario.press_radius;
     // The effector ends at least this far inside the flat cloth (edge and interior pushes).
     const INSIDE: f32 = 0.005;
-    let from = |origin, anchor, offset, angle, distance| Push::from_origin(&sim.scenario, material, key, origin, anchor, offset, angle, distance);
+    let from = |origin, anchor, offset, angle, distance| {
+        Push::from_origin(&sim.scenario, material, key, origin, anchor, offset, angle, distance)
+    };
     if pick < w[0] as f64 {
         let k = below(rng, 4);
         let (xy, base, _) = corner(material, k);
@@ -174,7 +189,13 @@ fn draw_push(r: &RandomizeConfig, sim: &SimConfig, material: &Material, rng: &mu
         let inset = uniform(rng, [0.5 * press_radius, press_radius]);
         let p = [xy[0] + c * along - s * inset, xy[1] + s * along + c * inset];
         let angle = base + 90.0 + uniform(rng, r.edge_angle_deg);
-        from(PushOrigin::Edge(k as u8), p, [0.0, 0.0], angle, slide.min(run_inside(material, p, angle) - INSIDE).max(0.005))
+        from(
+            PushOrigin::Edge(k as u8),
+            p,
+            [0.0, 0.0],
+            angle,
+            slide.min(run_inside(material, p, angle) - INSIDE).max(0.005),
+        )
     } else {
         let [w, h] = material.size;
         // In the order of operations the paper's square always had, so its later pushes keep
@@ -219,7 +240,13 @@ fn draw_look(r: &RandomizeConfig, rng: &mut SplitMix64) -> Look {
     let ambient = uniform(rng, r.ambient);
     let sensor_noise = uniform(rng, r.sensor_noise);
     let noise_seed = rng.next_u64();
-    let camera = Camera { height: uniform(rng, r.camera_height), tilt_deg: uniform(rng, r.camera_tilt_deg), yaw_deg: uniform(rng, r.camera_yaw_deg), view_width: uniform(rng, r.view_width), target: [0.0, 0.0] };
+    let camera = Camera {
+        height: uniform(rng, r.camera_height),
+        tilt_deg: uniform(rng, r.camera_tilt_deg),
+        yaw_deg: uniform(rng, r.camera_yaw_deg),
+        view_width: uniform(rng, r.view_width),
+        target: [0.0, 0.0],
+    };
     Look {
         cloth_colour,
         pattern,
@@ -262,7 +289,10 @@ mod tests {
         for s in &scenes {
             origins.insert(s.push.origin.name());
             let [w, h] = [0.5 * s.material.size[0], 0.5 * s.material.size[1]];
-            assert!((r.cloth_width[0]..=r.cloth_width[1]).contains(&s.material.size[0]) && (r.cloth_height[0]..=r.cloth_height[1]).contains(&s.material.size[1]));
+            assert!(
+                (r.cloth_width[0]..=r.cloth_width[1]).contains(&s.material.size[0])
+                    && (r.cloth_height[0]..=r.cloth_height[1]).contains(&s.material.size[1])
+            );
             s.material.validate().unwrap();
             sizes.push(s.material.size[0] / s.material.size[1]);
             let c = &s.look.camera;
@@ -296,7 +326,11 @@ mod tests {
                 assert_eq!((&a.push, &a.material), (&b.push, &b.material));
                 assert_eq!(a.look.cloth_colour, b.look.cloth_colour);
                 let slid = b.later.iter().any(|p| p.origin.corner_particle().is_none());
-                assert_eq!(a.look.camera.target != b.look.camera.target, slid && base.preset == Preset::Random, "id {id}");
+                assert_eq!(
+                    a.look.camera.target != b.look.camera.target,
+                    slid && base.preset == Preset::Random,
+                    "id {id}"
+                );
                 assert_ne!(b.later[0], b.later[1]);
                 assert_eq!(b.pushes().count(), 3);
             }

@@ -175,13 +175,21 @@ impl RandomizeConfig {
         check_view_width("randomize.view_width", self.view_width[0], self.cloth_width[1].max(self.cloth_height[1]))?;
         let w = self.push_weights;
         if w.iter().any(|x| !x.is_finite() || *x < 0.0) || w.iter().sum::<f32>() <= 0.0 {
-            return Err(Error::InvalidParameter("randomize.push_weights: three chances ≥ 0 (corner, edge, interior), not all 0".into()));
+            return Err(Error::InvalidParameter(
+                "randomize.push_weights: three chances ≥ 0 (corner, edge, interior), not all 0".into(),
+            ));
         }
         if self.patterns.is_empty() {
-            return Err(Error::InvalidParameter(format!("randomize.patterns: name at least one of {}", PATTERNS.join(", "))));
+            return Err(Error::InvalidParameter(format!(
+                "randomize.patterns: name at least one of {}",
+                PATTERNS.join(", ")
+            )));
         }
         if let Some(p) = self.patterns.iter().find(|p| !PATTERNS.contains(&p.as_str())) {
-            return Err(Error::InvalidParameter(format!("randomize.patterns: unknown pattern {p:?} (known: {})", PATTERNS.join(", "))));
+            return Err(Error::InvalidParameter(format!(
+                "randomize.patterns: unknown pattern {p:?} (known: {})",
+                PATTERNS.join(", ")
+            )));
         }
         Ok(())
     }
@@ -203,9 +211,19 @@ mod tests {
         assert!(c.validate().unwrap_err().to_string().contains("would not see the whole cloth"));
         c = RandomizeConfig { cloth_width: [0.07, 0.15], ..Default::default() };
         assert!(c.validate().unwrap_err().to_string().contains("randomize.cloth_width"));
-        c = RandomizeConfig { cloth_width: [0.12, 0.12], cloth_height: [0.07, 0.07], view_width: [0.15, 0.16], ..Default::default() };
+        c = RandomizeConfig {
+            cloth_width: [0.12, 0.12],
+            cloth_height: [0.07, 0.07],
+            view_width: [0.15, 0.16],
+            ..Default::default()
+        };
         c.validate().unwrap();
-        c = RandomizeConfig { cloth_width: [0.12, 0.125], cloth_height: [0.07, 0.07], view_width: [0.14, 0.16], ..Default::default() };
+        c = RandomizeConfig {
+            cloth_width: [0.12, 0.125],
+            cloth_height: [0.07, 0.07],
+            view_width: [0.14, 0.16],
+            ..Default::default()
+        };
         assert!(c.validate().unwrap_err().to_string().contains("would not see the whole cloth"));
         c = RandomizeConfig { patterns: vec!["zigzag".into()], ..Default::default() };
         assert!(c.validate().unwrap_err().to_string().contains("unknown pattern \"zigzag\""));

@@ -54,10 +54,19 @@ impl std::fmt::Display for HealthFlag {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match *self {
             Self::NonFinite => write!(f, "non-finite position or velocity"),
-            Self::Strain { strain, limit } => write!(f, "edge strain {:.1}% away from the grip during the run (limit {:.0}%)", 100.0 * strain, 100.0 * limit),
-            Self::RestStrain { strain, limit } => write!(f, "rest strain {:.1}% (limit {:.0}%)", 100.0 * strain, 100.0 * limit),
+            Self::Strain { strain, limit } => write!(
+                f,
+                "edge strain {:.1}% away from the grip during the run (limit {:.0}%)",
+                100.0 * strain,
+                100.0 * limit
+            ),
+            Self::RestStrain { strain, limit } => {
+                write!(f, "rest strain {:.1}% (limit {:.0}%)", 100.0 * strain, 100.0 * limit)
+            }
             Self::Table { depth } => write!(f, "{:.2} mm into the table", 1e3 * depth),
-            Self::Effector { depth, limit } => write!(f, "{:.2} mm into the effector (limit {:.2} mm)", 1e3 * depth, 1e3 * limit),
+            Self::Effector { depth, limit } => {
+                write!(f, "{:.2} mm into the effector (limit {:.2} mm)", 1e3 * depth, 1e3 * limit)
+            }
             Self::Overflow => write!(f, "self-collision hash cell or layer list overflowed"),
             Self::SelfIntersection { pairs } => write!(f, "{pairs} self-intersecting edge/triangle pairs"),
             Self::Corner { error } => write!(f, "corner ended {:.1} mm from where the push left it", 1e3 * error),
@@ -99,8 +108,15 @@ impl Health {
     /// an earlier final state's flags (rest strain, crossings) are superseded.
     pub fn after(mut self, earlier: &Health) -> Health {
         let kind = std::mem::discriminant::<HealthFlag>;
-        let during = |f: &&HealthFlag| !matches!(f, HealthFlag::RestStrain { .. } | HealthFlag::SelfIntersection { .. });
-        let kept: Vec<HealthFlag> = earlier.flags.iter().filter(during).filter(|f| !self.flags.iter().any(|g| kind(g) == kind(f))).copied().collect();
+        let during =
+            |f: &&HealthFlag| !matches!(f, HealthFlag::RestStrain { .. } | HealthFlag::SelfIntersection { .. });
+        let kept: Vec<HealthFlag> = earlier
+            .flags
+            .iter()
+            .filter(during)
+            .filter(|f| !self.flags.iter().any(|g| kind(g) == kind(f)))
+            .copied()
+            .collect();
         self.flags.splice(0..0, kept);
         self.non_finite |= earlier.non_finite;
         self.hash_overflow |= earlier.hash_overflow;
@@ -114,10 +130,19 @@ impl Health {
 }
 
 /// Assesses one finished instance of material `m` from its GPU state and final positions.
-pub fn assess(cfg: &SimConfig, m: &crate::cloth::Material, limits: &HealthLimits, st: &InstanceState, positions: &[[f32; 4]]) -> Health {
+pub fn assess(
+    cfg: &SimConfig,
+    m: &crate::cloth::Material,
+    limits: &HealthLimits,
+    st: &InstanceState,
+    positions: &[[f32; 4]],
+) -> Health {
     let non_finite = st.non_finite != 0 || positions.iter().any(|p| p.iter().any(|c| !c.is_finite()));
-    let (rest_strain, self_intersections) =
-        if non_finite { (f32::NAN, 0) } else { (mesh::max_structural_strain(m, positions), mesh::self_intersections(positions)) };
+    let (rest_strain, self_intersections) = if non_finite {
+        (f32::NAN, 0)
+    } else {
+        (mesh::max_structural_strain(m, positions), mesh::self_intersections(positions))
+    };
     let mut flags = Vec::new();
     if non_finite {
         flags.push(HealthFlag::NonFinite);
@@ -161,7 +186,19 @@ mod tests {
     use super::*;
 
     fn health(flags: Vec<HealthFlag>, substeps: u32, max_strain: f32, self_intersections: u32) -> Health {
-        Health { non_finite: false, settled: true, substeps, max_strain, max_strain_off_grip: max_strain, rest_strain: 0.01, max_ground_penetration: 0.0, max_effector_penetration: 0.0, hash_overflow: false, self_intersections, flags }
+        Health {
+            non_finite: false,
+            settled: true,
+            substeps,
+            max_strain,
+            max_strain_off_grip: max_strain,
+            rest_strain: 0.01,
+            max_ground_penetration: 0.0,
+            max_effector_penetration: 0.0,
+            hash_overflow: false,
+            self_intersections,
+            flags,
+        }
     }
 
     /// Over several pushes: extremes and run-time flags of every push, the final state's own.

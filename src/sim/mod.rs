@@ -105,7 +105,11 @@ impl SimConfig {
         if !(self.settle_relaxation.is_finite() && self.settle_relaxation > 0.0 && self.settle_relaxation <= 1.0) {
             return bad("settle_relaxation must be within (0, 1]");
         }
-        if self.iterations == 0 || self.iterations > 32 || self.later_push_iterations == 0 || self.later_push_iterations > 32 {
+        if self.iterations == 0
+            || self.iterations > 32
+            || self.later_push_iterations == 0
+            || self.later_push_iterations > 32
+        {
             return bad("iterations and later_push_iterations must be within 1..32");
         }
         if !(self.later_push_dt.is_finite() && self.later_push_dt >= 1e-5 && self.later_push_dt <= self.settle_dt) {
@@ -142,7 +146,11 @@ impl SimConfig {
     }
 
     /// The seeded reference pushes `indices` of batch `seed`, packed for the GPU.
-    pub fn reference_batch(&self, seed: u64, indices: impl IntoIterator<Item = u64>) -> (Vec<scenario::Push>, Vec<InstanceParams>) {
+    pub fn reference_batch(
+        &self,
+        seed: u64,
+        indices: impl IntoIterator<Item = u64>,
+    ) -> (Vec<scenario::Push>, Vec<InstanceParams>) {
         indices
             .into_iter()
             .map(|i| {
@@ -227,8 +235,12 @@ mod tests {
         let rebuilds: Vec<u32> = (0..20).filter(|&s| cfg.rebuilds_grid(s)).collect();
         assert_eq!(rebuilds, [0, 3, 6, 9, 12, 15, 18]);
         // Kept longer than the cells' margin allows: refused.
-        assert!(SimConfig { self_collision_interval: 2, layer_grid_interval: 2, ..SimConfig::default() }.validate().is_ok());
-        assert!(SimConfig { self_collision_interval: 2, layer_grid_interval: 3, ..SimConfig::default() }.validate().is_err());
+        assert!(SimConfig { self_collision_interval: 2, layer_grid_interval: 2, ..SimConfig::default() }
+            .validate()
+            .is_ok());
+        assert!(SimConfig { self_collision_interval: 2, layer_grid_interval: 3, ..SimConfig::default() }
+            .validate()
+            .is_err());
         assert!(SimConfig { layer_grid_interval: 4, ..SimConfig::default() }.validate().is_err());
         let cfg = SimConfig::default();
         let rebuilds: Vec<u32> = (0..10).filter(|&s| cfg.rebuilds_grid(s)).collect();

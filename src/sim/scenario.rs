@@ -120,7 +120,14 @@ impl PushOrigin {
     pub fn corner_particle(self) -> Option<u32> {
         let n = cloth::GRID_N - 1;
         match self {
-            Self::Corner(k) => Some([cloth::particle_index(0, 0), cloth::particle_index(n, 0), cloth::particle_index(n, n), cloth::particle_index(0, n)][k as usize & 3]),
+            Self::Corner(k) => Some(
+                [
+                    cloth::particle_index(0, 0),
+                    cloth::particle_index(n, 0),
+                    cloth::particle_index(n, n),
+                    cloth::particle_index(0, n),
+                ][k as usize & 3],
+            ),
             _ => None,
         }
     }
@@ -175,7 +182,16 @@ impl Push {
         angle_deg: f32,
         distance: f32,
     ) -> Self {
-        Self::from_origin(cfg, material, (seed, index), PushOrigin::Corner(0), material.corner_xy(), press_offset, angle_deg, distance)
+        Self::from_origin(
+            cfg,
+            material,
+            (seed, index),
+            PushOrigin::Corner(0),
+            material.corner_xy(),
+            press_offset,
+            angle_deg,
+            distance,
+        )
     }
 
     /// A push from any origin: `anchor` is its rest point (world xy, m), `press_offset` the press
@@ -331,7 +347,11 @@ pub fn step_time(p: &InstanceParams, s0: u32, step: u32, dt: f32) -> f32 {
 
 /// Length of substep `step` of an instance whose settling begins at substep `s0`, s.
 pub fn step_dt(p: &InstanceParams, s0: u32, step: u32, dt: f32) -> f32 {
-    if step >= s0 { p.settle_dt } else { dt }
+    if step >= s0 {
+        p.settle_dt
+    } else {
+        dt
+    }
 }
 
 #[cfg(test)]
@@ -374,7 +394,10 @@ mod tests {
             let mut folded = flat.clone();
             folded.iter_mut().for_each(|x| x[2] += 0.003);
             let r = p.placed_on(&sim.scenario, m, &folded);
-            assert!((r.start[2] - p.start[2] - 0.003).abs() < 1e-6 && (r.instance_params(&sim).hover_z - a.hover_z - 0.003).abs() < 1e-6);
+            assert!(
+                (r.start[2] - p.start[2] - 0.003).abs() < 1e-6
+                    && (r.instance_params(&sim).hover_z - a.hover_z - 0.003).abs() < 1e-6
+            );
         }
     }
 
@@ -390,7 +413,10 @@ mod tests {
             assert!(p.press_offset[0] >= 0.0 && p.press_offset[1] >= 0.0, "press point on the cloth");
             assert!((15.0..=75.0).contains(&p.angle_deg));
             assert!((0.01..=0.07).contains(&p.distance));
-            assert!((p.start[0] - cx - p.press_offset[0]).abs() < 1e-6 && (p.start[1] - cy - p.press_offset[1]).abs() < 1e-6);
+            assert!(
+                (p.start[0] - cx - p.press_offset[0]).abs() < 1e-6
+                    && (p.start[1] - cy - p.press_offset[1]).abs() < 1e-6
+            );
             let moved = ((p.end[0] - p.start[0]).powi(2) + (p.end[1] - p.start[1]).powi(2)).sqrt();
             assert!((moved - p.distance).abs() < 1e-5);
         }

@@ -33,8 +33,31 @@ impl SimSummary {
     /// `pushes[k]` is instance k's last push and `healths[k]` its health over every push
     /// (`scene::crumple` gives both).
     #[allow(clippy::too_many_arguments)]
-    pub fn new(cfg: &SimConfig, seed: u64, first: u64, pushes: Vec<Push>, healths: Vec<Health>, substeps: u32, wall_s: f64, adapter: String, stepper: String) -> Self {
-        Self { instances: pushes.len() as u64, seed, first, substeps, dt: cfg.dt, settle_dt: cfg.settle_dt, settle_time_max: cfg.settle_time_max, wall_s, adapter, stepper, pushes, healths }
+    pub fn new(
+        cfg: &SimConfig,
+        seed: u64,
+        first: u64,
+        pushes: Vec<Push>,
+        healths: Vec<Health>,
+        substeps: u32,
+        wall_s: f64,
+        adapter: String,
+        stepper: String,
+    ) -> Self {
+        Self {
+            instances: pushes.len() as u64,
+            seed,
+            first,
+            substeps,
+            dt: cfg.dt,
+            settle_dt: cfg.settle_dt,
+            settle_time_max: cfg.settle_time_max,
+            wall_s,
+            adapter,
+            stepper,
+            pushes,
+            healths,
+        }
     }
 
     pub fn settled(&self) -> usize {
@@ -43,7 +66,12 @@ impl SimSummary {
 
     /// (push index, flags) of the flagged instances.
     pub fn flagged(&self) -> Vec<(u64, &[HealthFlag])> {
-        self.healths.iter().zip(&self.pushes).filter(|(h, _)| !h.ok()).map(|(h, p)| (p.index, h.flags.as_slice())).collect()
+        self.healths
+            .iter()
+            .zip(&self.pushes)
+            .filter(|(h, _)| !h.ok())
+            .map(|(h, p)| (p.index, h.flags.as_slice()))
+            .collect()
     }
 
     /// Instances with at least one flag `is` accepts.
@@ -95,10 +123,33 @@ impl fmt::Display for SimSummary {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let n = self.instances;
         let flagged = self.flagged();
-        writeln!(f, "instances        {n} (seed {}, indices {}..{})", self.seed, self.first, self.first.saturating_add(n))?;
-        writeln!(f, "substeps         {} ({:.1} ms while the effector is in play, {:.1} ms settling)", self.substeps, 1e3 * self.dt, 1e3 * self.settle_dt)?;
-        writeln!(f, "wall time        {:.2} s ({:.1} samples/s, stepped on {})", self.wall_s, n as f64 / self.wall_s, self.stepper)?;
-        writeln!(f, "settled          {}/{n} (the rest hit the {:.1} s settle cap)", self.settled(), self.settle_time_max)?;
+        writeln!(
+            f,
+            "instances        {n} (seed {}, indices {}..{})",
+            self.seed,
+            self.first,
+            self.first.saturating_add(n)
+        )?;
+        writeln!(
+            f,
+            "substeps         {} ({:.1} ms while the effector is in play, {:.1} ms settling)",
+            self.substeps,
+            1e3 * self.dt,
+            1e3 * self.settle_dt
+        )?;
+        writeln!(
+            f,
+            "wall time        {:.2} s ({:.1} samples/s, stepped on {})",
+            self.wall_s,
+            n as f64 / self.wall_s,
+            self.stepper
+        )?;
+        writeln!(
+            f,
+            "settled          {}/{n} (the rest hit the {:.1} s settle cap)",
+            self.settled(),
+            self.settle_time_max
+        )?;
         writeln!(f, "health           {} ok, {} flagged", self.healths.len() - flagged.len(), flagged.len())?;
         writeln!(f, "  non-finite     {}", self.count_flag(|x| matches!(x, HealthFlag::NonFinite)))?;
         writeln!(

@@ -72,7 +72,11 @@ pub fn synthetic_dataset(dir: &Path, n: usize, seed: u64) {
                 }
             }
         }
-        std::fs::write(dir.join(format!("images/{id:06}.png")), cloth_gpu::dataset::encode_png(&rgb, size, size).unwrap()).unwrap();
+        std::fs::write(
+            dir.join(format!("images/{id:06}.png")),
+            cloth_gpu::dataset::encode_png(&rgb, size, size).unwrap(),
+        )
+        .unwrap();
         let fields: Vec<String> = cloth_gpu::dataset::COLUMNS
             .iter()
             .map(|c| match *c {
@@ -94,7 +98,7 @@ pub fn synthetic_dataset(dir: &Path, n: usize, seed: u64) {
         csv.push_str(&(fields.join(",") + "\n"));
     }
     std::fs::write(dir.join("labels.csv"), csv).unwrap();
-    let manifest = serde_json::json!({"config": cloth_gpu::config::Config::default(), "image": {"width": size, "height": size}});
+    let manifest =
+        serde_json::json!({"config": cloth_gpu::config::Config::default(), "image": {"width": size, "height": size}});
     std::fs::write(dir.join("manifest.json"), serde_json::to_string(&manifest).unwrap()).unwrap();
 }
-

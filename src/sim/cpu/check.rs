@@ -25,7 +25,15 @@ fn is_finite_vec(p: [f32; 4]) -> bool {
 
 /// Measures one instance after `step` substeps (mirrors `check` in `src/sim/gpu/check.wgsl`).
 /// `anchor` holds its positions at the previous check, `elapsed` the time since then, s.
-pub fn check_stats(prm: &InstanceParams, x: &[[f32; 4]], v: &[[f32; 4]], anchor: &[[f32; 4]], elapsed: f32, step: u32, dt: f32) -> CheckStats {
+pub fn check_stats(
+    prm: &InstanceParams,
+    x: &[[f32; 4]],
+    v: &[[f32; 4]],
+    anchor: &[[f32; 4]],
+    elapsed: f32,
+    step: u32,
+    dt: f32,
+) -> CheckStats {
     let mut s = CheckStats::default();
     let (c, active) = effector_at(prm, step_time(prm, settle_step(prm, dt), step, dt));
     for p in 0..PARTICLES {
@@ -50,7 +58,8 @@ pub fn check_stats(prm: &InstanceParams, x: &[[f32; 4]], v: &[[f32; 4]], anchor:
         }
         s.max_ground_penetration = s.max_ground_penetration.max(rest_height(prm, p) - xi.z);
         if active {
-            s.max_effector_penetration = s.max_effector_penetration.max(EFFECTOR_RADIUS + prm.thickness - (xi - c).length());
+            s.max_effector_penetration =
+                s.max_effector_penetration.max(EFFECTOR_RADIUS + prm.thickness - (xi - c).length());
         }
     }
     s
@@ -129,7 +138,9 @@ mod tests {
         let step = ((prm.t_descend + 0.5 * prm.t_push) / dt) as u32;
         let (c, active) = effector_at(prm, step_time(prm, settle_step(prm, dt), step, dt));
         assert!(active);
-        let nearest = (0..PARTICLES).min_by(|&a, &b| (v3(x[a as usize]) - c).length().total_cmp(&(v3(x[b as usize]) - c).length())).unwrap();
+        let nearest = (0..PARTICLES)
+            .min_by(|&a, &b| (v3(x[a as usize]) - c).length().total_cmp(&(v3(x[b as usize]) - c).length()))
+            .unwrap();
         let mut at_grip = x.clone();
         at_grip[nearest as usize][0] += 0.002;
         let s = check_stats(prm, &at_grip, &x, &x, 8.0 * dt, step, dt);
@@ -143,4 +154,3 @@ mod tests {
         assert_eq!(s.max_strain, s.max_strain_off_grip);
     }
 }
-

@@ -8,7 +8,6 @@ use crate::sim::model::*;
 use crate::sim::scenario;
 use glam::Vec3;
 
-
 /// Rest length of the edges of `pass` in cloth `prm`, m (`solve.wgsl::pass_rest`): a cell edge
 /// along the pass's direction (stretch), its diagonal (shear), or two edges (bending).
 #[inline]
@@ -29,7 +28,15 @@ pub fn pass_rest(prm: &InstanceParams, pass: &cloth::ConstraintPass) -> f32 {
 // Inlined into the substep loop whatever codegen unit it lands in: out of line it took twice the
 // time (perf, 2026-12-18). Inlining changes no result: rustc does not contract floating point.
 #[inline]
-pub fn project_edge(prm: &InstanceParams, (kind, rest): (u32, f32), q: [Vec3; 2], x: [Vec3; 2], x0: [Vec3; 2], settling: bool, dt: f32) -> [Vec3; 2] {
+pub fn project_edge(
+    prm: &InstanceParams,
+    (kind, rest): (u32, f32),
+    q: [Vec3; 2],
+    x: [Vec3; 2],
+    x0: [Vec3; 2],
+    settling: bool,
+    dt: f32,
+) -> [Vec3; 2] {
     let [pa, pb] = q;
     let d = pa - pb;
     let l = d.length();

@@ -206,7 +206,11 @@ pub fn layer_lists(prm: &InstanceParams, x: &[[f32; 4]]) -> (Vec<Vec<u16>>, bool
     let nine = nine_cells();
     let reach: Vec<[i32; 4]> = nine
         .iter()
-        .map(|n| n.iter().map(|&c| span[c]).fold([i32::MAX, i32::MIN, i32::MAX, i32::MIN], |a, s| [a[0].min(s[0]), a[1].max(s[1]), a[2].min(s[2]), a[3].max(s[3])]))
+        .map(|n| {
+            n.iter().map(|&c| span[c]).fold([i32::MAX, i32::MIN, i32::MAX, i32::MIN], |a, s| {
+                [a[0].min(s[0]), a[1].max(s[1]), a[2].min(s[2]), a[3].max(s[3])]
+            })
+        })
         .collect();
     // A cell with more particles than the GPU's grid has slots: the GPU flags the cloth (grid
     // `insert`) and, missing some candidates, follows another path; the reference flags it too.
@@ -218,7 +222,8 @@ pub fn layer_lists(prm: &InstanceParams, x: &[[f32; 4]]) -> (Vec<Vec<u16>>, bool
             let xi = x[p as usize];
             let mut list = Vec::new();
             let [i0, i1, j0, j1] = reach[c];
-            if (i0 - i).abs().max((i1 - i).abs()) <= SELF_EXCLUDE && (j0 - j).abs().max((j1 - j).abs()) <= SELF_EXCLUDE {
+            if (i0 - i).abs().max((i1 - i).abs()) <= SELF_EXCLUDE && (j0 - j).abs().max((j1 - j).abs()) <= SELF_EXCLUDE
+            {
                 return list;
             }
             for &cell in &nine[c] {
@@ -248,7 +253,14 @@ pub fn layer_lists(prm: &InstanceParams, x: &[[f32; 4]]) -> (Vec<Vec<u16>>, bool
 /// `candidates`. `None` on a substep without layers (`collide` false), without candidates, or
 /// where the normal is undefined: the normal serves only this pass and its friction.
 #[inline]
-pub fn layer_separation(prm: &InstanceParams, x: &[[f32; 4]], q: &[[f32; 4]], candidates: &[u16], p: u32, collide: bool) -> Option<(Vec3, f32)> {
+pub fn layer_separation(
+    prm: &InstanceParams,
+    x: &[[f32; 4]],
+    q: &[[f32; 4]],
+    candidates: &[u16],
+    p: u32,
+    collide: bool,
+) -> Option<(Vec3, f32)> {
     // Nothing to separate from: skipped, as the GPU skips the particles it does not queue (its
     // `collide` then adds nothing either).
     if candidates.is_empty() {
@@ -274,7 +286,16 @@ pub fn layer_separation(prm: &InstanceParams, x: &[[f32; 4]], q: &[[f32; 4]], ca
 /// particles whose layers it tests (its list from [`layer_lists`] at the latest grid rebuild); `step`
 /// substeps are done.
 #[inline]
-pub fn collide_particle(prm: &InstanceParams, x: &[[f32; 4]], q: &[[f32; 4]], candidates: &[u16], p: u32, step: u32, dt: f32, collide: bool) -> ([f32; 4], [f32; 4]) {
+pub fn collide_particle(
+    prm: &InstanceParams,
+    x: &[[f32; 4]],
+    q: &[[f32; 4]],
+    candidates: &[u16],
+    p: u32,
+    step: u32,
+    dt: f32,
+    collide: bool,
+) -> ([f32; 4], [f32; 4]) {
     let s0 = settle_step(prm, dt);
     let qv = |k: u32| v3(q[k as usize]);
     let xi = v3(x[p as usize]);

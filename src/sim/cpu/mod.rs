@@ -118,7 +118,17 @@ impl CpuBatch {
         // Substep 0 rebuilds them (as the GPU, whose lists start empty).
         let layer_lists = vec![Vec::new(); positions.len()];
         let list_overflow = vec![false; params.len()];
-        Self { params, anchors: positions.clone(), start: positions.clone(), positions, velocities, states, layer_lists, list_overflow, step: 0 }
+        Self {
+            params,
+            anchors: positions.clone(),
+            start: positions.clone(),
+            positions,
+            velocities,
+            states,
+            layer_lists,
+            list_overflow,
+            step: 0,
+        }
     }
 
     /// Advances every unfinished instance by one substep (`cfg.iterations` sweeps over the
@@ -143,7 +153,8 @@ impl CpuBatch {
                 }
                 self.list_overflow[k] |= overflow;
             }
-            let (x, v, x0) = (&self.positions[range.clone()], &self.velocities[range.clone()], &self.start[range.clone()]);
+            let (x, v, x0) =
+                (&self.positions[range.clone()], &self.velocities[range.clone()], &self.start[range.clone()]);
             let s0 = settle_step(prm, dt);
             let settling = self.step >= s0;
             // This substep's length, s (`dt` is the motion's).
@@ -162,14 +173,23 @@ impl CpuBatch {
                 let rest = pass_rest(prm, pass);
                 for &[a, b] in &pass.edges {
                     let (a, b) = (a as usize, b as usize);
-                    let [pa, pb] = project_edge(prm, (pass.kind, rest), [v3(q[a]), v3(q[b])], [v3(x[a]), v3(x[b])], [v3(x0[a]), v3(x0[b])], settling, h);
+                    let [pa, pb] = project_edge(
+                        prm,
+                        (pass.kind, rest),
+                        [v3(q[a]), v3(q[b])],
+                        [v3(x[a]), v3(x[b])],
+                        [v3(x0[a]), v3(x0[b])],
+                        settling,
+                        h,
+                    );
                     q[a] = [pa.x, pa.y, pa.z, 1.0];
                     q[b] = [pb.x, pb.y, pb.z, 1.0];
                 }
             }
             // 4–7. Contacts.
             for p in 0..PARTICLES {
-                let (a, b) = collide_particle(prm, x, &q, &self.layer_lists[k * np + p as usize], p, self.step, dt, collide);
+                let (a, b) =
+                    collide_particle(prm, x, &q, &self.layer_lists[k * np + p as usize], p, self.step, dt, collide);
                 nx[k * np + p as usize] = a;
                 nv[k * np + p as usize] = b;
             }
@@ -184,8 +204,17 @@ impl CpuBatch {
                 }
                 let range = k * np..(k + 1) * np;
                 let s0 = settle_step(prm, dt);
-                let elapsed = step_time(prm, s0, self.step, dt) - step_time(prm, s0, self.states[k].last_check_step, dt);
-                let s = check_stats(prm, &self.positions[range.clone()], &self.velocities[range.clone()], &self.anchors[range.clone()], elapsed, self.step, dt);
+                let elapsed =
+                    step_time(prm, s0, self.step, dt) - step_time(prm, s0, self.states[k].last_check_step, dt);
+                let s = check_stats(
+                    prm,
+                    &self.positions[range.clone()],
+                    &self.velocities[range.clone()],
+                    &self.anchors[range.clone()],
+                    elapsed,
+                    self.step,
+                    dt,
+                );
                 apply_check(prm, &mut self.states[k], &s, self.step, dt);
                 if self.list_overflow[k] {
                     self.states[k].hash_overflow = 1;
@@ -275,7 +304,12 @@ pub fn run_parallel(
             positions[k * np..(k + 1) * np].copy_from_slice(&one.positions);
             states[k] = one.states[0];
             last_step = last_step.max(one.step);
-            progress(crate::progress::ChunkProgress { substeps: last_step, max_substeps: max_steps, done: done as u32 + 1, instances: n as u32 });
+            progress(crate::progress::ChunkProgress {
+                substeps: last_step,
+                max_substeps: max_steps,
+                done: done as u32 + 1,
+                instances: n as u32,
+            });
         }
     });
     let substeps = reported_substeps(&states, max_steps);

@@ -90,14 +90,24 @@ pub fn layout(device: &wgpu::Device, label: &str, table: &[Binding]) -> wgpu::Bi
 }
 
 /// A bind group of `table`, each binding filled with the buffer `buffer(name)` gives.
-pub fn bind<'b>(device: &wgpu::Device, label: &str, layout: &wgpu::BindGroupLayout, table: &[Binding], buffer: impl Fn(&str) -> &'b wgpu::Buffer) -> wgpu::BindGroup {
+pub fn bind<'b>(
+    device: &wgpu::Device,
+    label: &str,
+    layout: &wgpu::BindGroupLayout,
+    table: &[Binding],
+    buffer: impl Fn(&str) -> &'b wgpu::Buffer,
+) -> wgpu::BindGroup {
     let entries: Vec<wgpu::BindGroupEntry> = table
         .iter()
         .enumerate()
         .map(|(k, b)| {
             let buf = buffer(b.name);
             let resource = match b.access {
-                Access::Uniform | Access::DynamicUniform => wgpu::BindingResource::Buffer(wgpu::BufferBinding { buffer: buf, offset: 0, size: wgpu::BufferSize::new(UNIFORM_SIZE) }),
+                Access::Uniform | Access::DynamicUniform => wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                    buffer: buf,
+                    offset: 0,
+                    size: wgpu::BufferSize::new(UNIFORM_SIZE),
+                }),
                 Access::Read | Access::ReadWrite => buf.as_entire_binding(),
             };
             wgpu::BindGroupEntry { binding: k as u32, resource }
@@ -112,7 +122,11 @@ mod tests {
 
     #[test]
     fn declarations_follow_the_table() {
-        let t = [binding("step_u", "StepUniform", Access::DynamicUniform), binding("pos", "array<vec4<f32>>", Access::Read), binding("out", "array<u32>", Access::ReadWrite)];
+        let t = [
+            binding("step_u", "StepUniform", Access::DynamicUniform),
+            binding("pos", "array<vec4<f32>>", Access::Read),
+            binding("out", "array<u32>", Access::ReadWrite),
+        ];
         assert_eq!(
             wgsl(1, &t),
             "@group(1) @binding(0) var<uniform> step_u: StepUniform;\n@group(1) @binding(1) var<storage, read> pos: array<vec4<f32>>;\n@group(1) @binding(2) var<storage, read_write> out: array<u32>;\n"

@@ -82,13 +82,23 @@ pub(super) struct ChunkBindings {
 }
 
 /// Allocates a chunk's buffers for `params`, starting flat unless `start` gives the positions.
-pub(super) fn allocate(sim: &Simulator, ctx: &GpuContext, cfg: &SimConfig, params: &[InstanceParams], start: Option<&[[f32; 4]]>) -> Result<SimChunk> {
+pub(super) fn allocate(
+    sim: &Simulator,
+    ctx: &GpuContext,
+    cfg: &SimConfig,
+    params: &[InstanceParams],
+    start: Option<&[[f32; 4]]>,
+) -> Result<SimChunk> {
     let n = params.len();
     let dev = &ctx.device;
-    let init = |label: &str, contents: &[u8], usage: wgpu::BufferUsages| dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage });
+    let init = |label: &str, contents: &[u8], usage: wgpu::BufferUsages| {
+        dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage })
+    };
     let store = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST;
     // wgpu zero-initialises every buffer made without contents.
-    let zeroed = |label: &str, size: u64| dev.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size, usage: store, mapped_at_creation: false });
+    let zeroed = |label: &str, size: u64| {
+        dev.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size, usage: store, mapped_at_creation: false })
+    };
     let x0: Vec<[f32; 4]> = match start {
         Some(x) if x.len() == n * PARTICLES as usize => x.to_vec(),
         Some(x) => return Err(Error::InvalidParameter(format!("{} start positions for {n} instances", x.len()))),
@@ -122,12 +132,42 @@ pub(super) fn allocate(sim: &Simulator, ctx: &GpuContext, cfg: &SimConfig, param
         // Per queue, particles queued and the queue's length (layers.wgsl).
         ("queue_info", init("queue info", bytemuck::cast_slice(&[0u32; 4]), store)),
         // The dispatch sizes of the gather and of `effector`.
-        ("gather_size", init("gather and effector sizes", bytemuck::cast_slice(&[0u32; 6]), store | wgpu::BufferUsages::INDIRECT)),
+        (
+            "gather_size",
+            init("gather and effector sizes", bytemuck::cast_slice(&[0u32; 6]), store | wgpu::BufferUsages::INDIRECT),
+        ),
         // The cloths not yet done, packed, rewritten before each submission: every kernel runs
         // over these only, so finished cloths cost nothing while the slowest settle.
-        ("running", init("running cloths", bytemuck::cast_slice(&all), wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST)),
-        ("step_u", dev.create_buffer(&wgpu::BufferDescriptor { label: Some("step uniforms"), size: sim.uniform_stride * (super::SUBMIT_STEPS as u64 + 1), usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST, mapped_at_creation: false })),
-        ("solve_u", init("solve uniform", bytemuck::bytes_of(&SolveUniform { passes: sim.pass_count, iterations: cfg.iterations, relax_iterations: cfg.relax_iterations, _pad1: 0 }), wgpu::BufferUsages::UNIFORM)),
+        (
+            "running",
+            init(
+                "running cloths",
+                bytemuck::cast_slice(&all),
+                wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+            ),
+        ),
+        (
+            "step_u",
+            dev.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("step uniforms"),
+                size: sim.uniform_stride * (super::SUBMIT_STEPS as u64 + 1),
+                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            }),
+        ),
+        (
+            "solve_u",
+            init(
+                "solve uniform",
+                bytemuck::bytes_of(&SolveUniform {
+                    passes: sim.pass_count,
+                    iterations: cfg.iterations,
+                    relax_iterations: cfg.relax_iterations,
+                    _pad1: 0,
+                }),
+                wgpu::BufferUsages::UNIFORM,
+            ),
+        ),
     ];
     Ok(SimChunk { instances: n, substeps: 0, pos, vel, state, others })
 }
@@ -146,7 +186,9 @@ pub(super) fn bind(sim: &Simulator, ctx: &GpuContext, c: &SimChunk) -> ChunkBind
             other => c.buffer(other),
         })
     };
-    let both = |label: &str, layout: &wgpu::BindGroupLayout, table: &[super::bindings::Binding]| [group(label, layout, table, 0), group(label, layout, table, 1)];
+    let both = |label: &str, layout: &wgpu::BindGroupLayout, table: &[super::bindings::Binding]| {
+        [group(label, layout, table, 0), group(label, layout, table, 1)]
+    };
     ChunkBindings {
         grid: both("grid bind group", &sim.grid.layout, &grid::BINDINGS),
         solve: both("solve bind group", &sim.solve.layout, &solve::BINDINGS),

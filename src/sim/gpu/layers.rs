@@ -45,7 +45,10 @@ pub const GATHER_SIZE_OFFSET: u64 = 0;
 pub const EFFECTOR_SIZE_OFFSET: u64 = 12;
 
 // Within what `GpuContext::new` asks of a device.
-const _: () = assert!(bindings::storage_count(&BINDINGS) + bindings::storage_count(&SIZE_BINDINGS) <= crate::gpu::STORAGE_BUFFERS_PER_STAGE);
+const _: () = assert!(
+    bindings::storage_count(&BINDINGS) + bindings::storage_count(&SIZE_BINDINGS)
+        <= crate::gpu::STORAGE_BUFFERS_PER_STAGE
+);
 
 pub struct LayerPipeline {
     pub layout: wgpu::BindGroupLayout,
@@ -61,11 +64,18 @@ impl LayerPipeline {
     pub fn new(device: &wgpu::Device) -> Self {
         let layout = bindings::layout(device, "layer layout", &BINDINGS);
         let size_layout = bindings::layout(device, "dispatch sizes layout", &SIZE_BINDINGS);
-        let m = kernel::module(device, "layers.wgsl", &[(0, &BINDINGS), (1, &SIZE_BINDINGS)], include_str!("layers.wgsl"));
+        let m =
+            kernel::module(device, "layers.wgsl", &[(0, &BINDINGS), (1, &SIZE_BINDINGS)], include_str!("layers.wgsl"));
         Self {
             mark: kernel::pipeline(device, "layer mark", &[&layout], &m, "mark"),
             schedule: kernel::pipeline(device, "layer schedule", &[&layout, &size_layout], &m, "schedule"),
-            schedule_effector: kernel::pipeline(device, "effector schedule", &[&layout, &size_layout], &m, "schedule_effector"),
+            schedule_effector: kernel::pipeline(
+                device,
+                "effector schedule",
+                &[&layout, &size_layout],
+                &m,
+                "schedule_effector",
+            ),
             gather_build: kernel::pipeline(device, "layer gather and lists", &[&layout], &m, "gather_build"),
             gather: kernel::pipeline(device, "layer gather", &[&layout], &m, "gather"),
             layout,

@@ -98,12 +98,25 @@ impl Simulator {
         let mut edges: Vec<[u32; 2]> = Vec::new();
         let mut pass_data = Vec::new();
         for pass in &constraint_passes {
-            pass_data.push(PassUniform { offset: edges.len() as u32, count: pass.edges.len() as u32, kind: pass.kind, along_y: pass.along_y as u32 });
+            pass_data.push(PassUniform {
+                offset: edges.len() as u32,
+                count: pass.edges.len() as u32,
+                kind: pass.kind,
+                along_y: pass.along_y as u32,
+            });
             edges.extend(&pass.edges);
         }
         let dev = &ctx.device;
-        let edges = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("constraint edges"), contents: bytemuck::cast_slice(&edges), usage: wgpu::BufferUsages::STORAGE });
-        let passes = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("constraint passes"), contents: bytemuck::cast_slice(&pass_data), usage: wgpu::BufferUsages::STORAGE });
+        let edges = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("constraint edges"),
+            contents: bytemuck::cast_slice(&edges),
+            usage: wgpu::BufferUsages::STORAGE,
+        });
+        let passes = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("constraint passes"),
+            contents: bytemuck::cast_slice(&pass_data),
+            usage: wgpu::BufferUsages::STORAGE,
+        });
         Self {
             repeat: None,
             grid: grid::GridPipeline::new(dev),
@@ -121,8 +134,18 @@ impl Simulator {
 
     /// Simulates any number of instances, chunked to the device's limits, and reads them back.
     /// `progress` receives each chunk's instance count when it is done.
-    pub fn run(&self, ctx: &GpuContext, cfg: &SimConfig, params: &[InstanceParams], progress: &mut dyn FnMut(u64)) -> Result<SimOutput> {
-        let mut out = SimOutput { positions: Vec::with_capacity(params.len() * PARTICLES as usize), states: Vec::new(), substeps: 0 };
+    pub fn run(
+        &self,
+        ctx: &GpuContext,
+        cfg: &SimConfig,
+        params: &[InstanceParams],
+        progress: &mut dyn FnMut(u64),
+    ) -> Result<SimOutput> {
+        let mut out = SimOutput {
+            positions: Vec::with_capacity(params.len() * PARTICLES as usize),
+            states: Vec::new(),
+            substeps: 0,
+        };
         for chunk in params.chunks(self.max_chunk) {
             let sim = self.run_chunk(ctx, cfg, chunk, None, None, &mut |_| {})?;
             out.positions.extend(sim.read_positions(ctx)?);
@@ -167,14 +190,25 @@ impl Simulator {
             ctx.queue.submit([enc.finish()]);
             step += count;
             let bytes = ctx.read_buffer_via(&c.state, &state_staging, state_bytes)?;
-            log::debug!("substeps {}..{step}: {} running, recorded in {:.1} ms, ran in {:.1} ms", step - count, running.len(), recorded.as_secs_f64() * 1e3, (t_record.elapsed() - recorded).as_secs_f64() * 1e3);
+            log::debug!(
+                "substeps {}..{step}: {} running, recorded in {:.1} ms, ran in {:.1} ms",
+                step - count,
+                running.len(),
+                recorded.as_secs_f64() * 1e3,
+                (t_record.elapsed() - recorded).as_secs_f64() * 1e3
+            );
             let states: &[InstanceState] = bytemuck::cast_slice(&bytes);
             let (finished, still): (Vec<u32>, Vec<u32>) = running.iter().partition(|&&k| states[k as usize].done != 0);
             if !finished.is_empty() {
                 self.retire(ctx, cfg, &c, &b, step, &finished);
             }
             running = still;
-            progress(ChunkProgress { substeps: step, max_substeps: max_steps, done: (n - running.len()) as u32, instances: n as u32 });
+            progress(ChunkProgress {
+                substeps: step,
+                max_substeps: max_steps,
+                done: (n - running.len()) as u32,
+                instances: n as u32,
+            });
             if running.is_empty() {
                 break;
             }
@@ -186,7 +220,17 @@ impl Simulator {
     /// Records substeps `step..step + count` over the `running` cloths (their list and the step
     /// uniforms, staged in `data`, are written here) into one command encoder.
     #[allow(clippy::too_many_arguments)]
-    fn record(&self, ctx: &GpuContext, cfg: &SimConfig, c: &SimChunk, b: &ChunkBindings, step: u32, count: u32, running: &[u32], data: &mut [u8]) -> wgpu::CommandEncoder {
+    fn record(
+        &self,
+        ctx: &GpuContext,
+        cfg: &SimConfig,
+        c: &SimChunk,
+        b: &ChunkBindings,
+        step: u32,
+        count: u32,
+        running: &[u32],
+        data: &mut [u8],
+    ) -> wgpu::CommandEncoder {
         let na = running.len() as u32;
         let uniform = c.buffer("step_u");
         for j in 0..=count {
@@ -203,7 +247,8 @@ impl Simulator {
         let cell_groups = (na * HASH_CELLS as u32).div_ceil(WORKGROUP);
         let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("substeps") });
         {
-            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("substeps"), timestamp_writes: None });
+            let mut pass = enc
+                .begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("substeps"), timestamp_writes: None });
             // Group 1 is written by `schedule` and `schedule_effector` alone; the other pipelines
             // leave it unused.
             pass.set_bind_group(1, &b.sizes, &[]);
@@ -285,7 +330,8 @@ impl Simulator {
     fn retire(&self, ctx: &GpuContext, cfg: &SimConfig, c: &SimChunk, b: &ChunkBindings, step: u32, finished: &[u32]) {
         let (latest, other) = (&c.pos[(step % 2) as usize], &c.pos[1 - (step % 2) as usize]);
         let cloth_bytes = PARTICLES as u64 * VEC4;
-        let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("retire cloths") });
+        let mut enc =
+            ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("retire cloths") });
         if cfg.relax_iterations > 0 {
             // Relax the stretch they were left with, in their latest positions (the bind group of
             // the other parity writes those), over the finished ones only: the list and the
@@ -293,7 +339,10 @@ impl Simulator {
             let u = StepUniform { step, dt: cfg.dt, running: finished.len() as u32, collide: 0 };
             ctx.queue.write_buffer(c.buffer("step_u"), 0, bytemuck::bytes_of(&u));
             ctx.queue.write_buffer(c.buffer("running"), 0, bytemuck::cast_slice(finished));
-            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("stretch relaxation"), timestamp_writes: None });
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("stretch relaxation"),
+                timestamp_writes: None,
+            });
             pass.set_pipeline(&self.solve.relax);
             pass.set_bind_group(0, &b.solve[1 - (step % 2) as usize], &[0]);
             pass.dispatch_workgroups((finished.len() as u32).div_ceil(CLOTHS_PER_GROUP), 1, 1);
