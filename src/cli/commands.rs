@@ -105,6 +105,7 @@ pub fn run(command: Command) -> anyhow::Result<()> {
             size,
             inputs,
             init,
+            no_augment,
             force,
             learn,
         } => {
@@ -122,6 +123,7 @@ pub fn run(command: Command) -> anyhow::Result<()> {
                 size: size.unwrap_or(if model == ModelKind::Policy { DEFAULT_POLICY_SIZE } else { 0 }),
                 inputs,
                 init: init.map(|p| p.display().to_string()),
+                augment: model == ModelKind::Policy && !no_augment,
                 ..TrainConfig::default()
             };
             train(data, out, cfg, force, learn)
@@ -129,9 +131,16 @@ pub fn run(command: Command) -> anyhow::Result<()> {
         Command::Predict { model, image, learn } => {
             let (rgb, size) = dataset::decode_png(&image)?;
             let (_ctx, dev) = learn.open(false)?;
-            let y = Predictor::load(&model, &dev)?.predict_px(&[rgb.as_slice()], size)?[0];
+            let p = Predictor::load(&model, &dev)?;
+            let d = p.decide(&[rgb.as_slice()], size)?[0];
+            let y = d.motion_px;
             println!("grab {:.2} {:.2}", y[0], y[1]);
             println!("drop {:.2} {:.2}", y[2], y[3]);
+            // Only a policy chooses its grasp and when to stop.
+            if p.card.model == ModelKind::Policy {
+                println!("lift_m {}", d.lift_m);
+                println!("stop {}", d.stop);
+            }
             Ok(())
         }
         Command::Evaluate { model, data, out, overlays, learn } => {

@@ -214,13 +214,17 @@ enum Command {
         /// DAgger round's.
         #[arg(long)]
         init: Option<PathBuf>,
+        /// Train the policy on the images as they are, not each under a random mirror or turn.
+        #[arg(long)]
+        no_augment: bool,
         /// Start afresh in a run folder that holds another run.
         #[arg(long)]
         force: bool,
         #[command(flatten)]
         learn: LearnArgs,
     },
-    /// Predict grab and drop pixels for one image with a trained run.
+    /// Predict grab and drop pixels for one image with a trained run (a policy also prints its
+    /// grasp lift and whether it stops).
     Predict {
         /// Run folder made by `train`.
         #[arg(long)]

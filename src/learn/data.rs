@@ -157,6 +157,56 @@ impl ImageSet {
         let t: Vec<f32> = indices.iter().flat_map(|&i| self.targets[i]).collect();
         (x, Tensor::from_data(TensorData::new(t, [indices.len(), 4]), device))
     }
+
+    /// Like [`Self::batch`], each image and its targets mirrored and transposed by `codes[k]`
+    /// ([`dihedral`]), and the policy's targets to match.
+    pub fn augmented_batch(&self, indices: &[usize], codes: &[u8], device: &Device) -> (Tensor<4>, Tensor<2>, Vec<crate::learn::policy::PolicyTarget>) {
+        let images: Vec<Vec<u8>> = indices.iter().zip(codes).map(|(&i, &c)| dihedral_image(&self.images[i], self.size, c)).collect();
+        let x = images_tensor(images.iter().map(|i| i.as_slice()), self.size, device);
+        let mut targets = self.policy_targets(indices);
+        for (t, &c) in targets.iter_mut().zip(codes) {
+            let ([gu, gv], [du, dv]) = (dihedral([t.motion[0], t.motion[1]], c), dihedral([t.motion[2], t.motion[3]], c));
+            t.motion = [gu, gv, du, dv];
+        }
+        let flat: Vec<f32> = targets.iter().flat_map(|t| t.motion).collect();
+        (x, Tensor::from_data(TensorData::new(flat, [indices.len(), 4]), device), targets)
+    }
+}
+
+/// One of the square's eight symmetries applied to a normalised image point: transposed when bit
+/// 2 of `code` is set, then u mirrored (bit 0) and v mirrored (bit 1). Smoothing is the same job
+/// in a mirrored or turned image, so a policy learns from every state eight ways.
+pub fn dihedral(p: [f32; 2], code: u8) -> [f32; 2] {
+    let [mut u, mut v] = if code & 4 != 0 { [p[1], p[0]] } else { p };
+    if code & 1 != 0 {
+        u = 1.0 - u;
+    }
+    if code & 2 != 0 {
+        v = 1.0 - v;
+    }
+    [u, v]
+}
+
+/// An RGB8 image of side `size` under [`dihedral`]`(code)`: pixel centres map as points do.
+pub fn dihedral_image(img: &[u8], size: u32, code: u8) -> Vec<u8> {
+    if code == 0 {
+        return img.to_vec();
+    }
+    let s = size as usize;
+    let mut out = vec![0u8; img.len()];
+    for y in 0..s {
+        for x in 0..s {
+            let (mut tx, mut ty) = if code & 4 != 0 { (y, x) } else { (x, y) };
+            if code & 1 != 0 {
+                tx = s - 1 - tx;
+            }
+            if code & 2 != 0 {
+                ty = s - 1 - ty;
+            }
+            out[(ty * s + tx) * 3..(ty * s + tx) * 3 + 3].copy_from_slice(&img[(y * s + x) * 3..(y * s + x) * 3 + 3]);
+        }
+    }
+    out
 }
 
 fn load_images(ds: &DatasetDir) -> Result<Vec<Vec<u8>>> {
@@ -337,6 +387,26 @@ mod tests {
         assert!(s1.iter().all(|(g, v)| s2[g] == *v), "a cloth changed sides when a round was added");
         assert!(!v1.is_empty() && v1.len() < 60);
         assert!(split_by_group(&[7, 7, 7], 0.1, 1).is_err(), "one cloth cannot be split");
+    }
+
+    #[test]
+    fn a_symmetry_moves_the_image_and_its_targets_alike() {
+        let size = 8u32;
+        let mut img = vec![0u8; 8 * 8 * 3];
+        // One lit pixel at column 1, row 6: its centre is (1.5, 6.5) / 8.
+        img[(6 * 8 + 1) * 3] = 255;
+        for code in 0..8u8 {
+            let out = dihedral_image(&img, size, code);
+            let lit = out.chunks_exact(3).position(|p| p[0] == 255).unwrap();
+            let centre = [(lit % 8) as f32 + 0.5, (lit / 8) as f32 + 0.5].map(|c| c / 8.0);
+            let want = dihedral([1.5 / 8.0, 6.5 / 8.0], code);
+            assert!((centre[0] - want[0]).abs() < 1e-6 && (centre[1] - want[1]).abs() < 1e-6, "code {code}: pixel at {centre:?}, point at {want:?}");
+        }
+        let set = ImageSet::from_memory(size, vec![img.clone()], vec![[1.5 / 8.0, 6.5 / 8.0, 0.5, 0.25]]);
+        let (_, t, p) = set.augmented_batch(&[0], &[5], &Device::flex());
+        let t = t.into_data().try_into_vec::<f32>().unwrap();
+        assert_eq!(p[0].motion.to_vec(), t);
+        assert!((t[0] - (1.0 - 6.5 / 8.0)).abs() < 1e-6 && (t[1] - 1.5 / 8.0).abs() < 1e-6 && (t[2] - 0.75).abs() < 1e-6 && (t[3] - 0.5).abs() < 1e-6, "{t:?}");
     }
 
     #[test]

@@ -62,7 +62,13 @@ pub struct TrainConfig {
     /// Start from the weights of this run folder's best model (same network, side and inputs)
     /// instead of a seeded initialisation: a DAgger round goes on from the last one.
     pub init: Option<String>,
+    /// Train on each image under a random one of the square's eight symmetries (mirrored,
+    /// transposed), its targets moved alike; `train` sets it for the policy.
+    pub augment: bool,
 }
+
+/// Seeds the symmetries' draws apart from the epochs' order.
+const AUGMENT_STREAM: u64 = 0xD1E_D2A1;
 
 impl Default for TrainConfig {
     fn default() -> Self {
@@ -81,6 +87,7 @@ impl Default for TrainConfig {
             size: 0,
             inputs: PolicyInputs::Rgb,
             init: None,
+            augment: false,
         }
     }
 }
@@ -230,11 +237,32 @@ pub fn step(
     lr: f64,
     ad: &Device,
 ) -> (Net, f32) {
+    step_augmented(model, optim, set, indices, &[], per_pass, lr, ad)
+}
+
+/// [`step`] with each image under the square symmetry `codes[k]` ([`super::data::dihedral`]);
+/// no codes: the images as they are.
+#[allow(clippy::too_many_arguments)]
+pub fn step_augmented(
+    model: Net,
+    optim: &mut ModuleOptimizer,
+    set: &ImageSet,
+    indices: &[usize],
+    codes: &[u8],
+    per_pass: usize,
+    lr: f64,
+    ad: &Device,
+) -> (Net, f32) {
     let mut acc = GradientsAccumulator::<Net>::new();
     let mut loss_sum = 0.0;
-    for part in indices.chunks(per_pass) {
-        let (x, t) = set.batch(part, ad);
-        let (objective, mse) = model.loss(x, t, &set.policy_targets(part));
+    for (k, part) in indices.chunks(per_pass).enumerate() {
+        let (x, t, actions) = if codes.is_empty() {
+            let (x, t) = set.batch(part, ad);
+            (x, t, set.policy_targets(part))
+        } else {
+            set.augmented_batch(part, &codes[k * per_pass..k * per_pass + part.len()], ad)
+        };
+        let (objective, mse) = model.loss(x, t, &actions);
         let share = part.len() as f32 / indices.len() as f32;
         let grads = GradientsParams::from_grads((objective * share).backward(), &model);
         loss_sum += mse.into_scalar::<f32>() * share;
@@ -481,8 +509,13 @@ pub fn train(
         shuffle(&mut order, &mut SplitMix64::for_instance(cfg.seed, state.epoch as u64));
         let batches = order.len().div_ceil(cfg.batch) as u64;
         let mut loss_sum = 0.0f64;
+        // Each epoch's symmetries are drawn from the seed and the epoch, so a resumed run draws
+        // the same ones.
+        let mut sym = SplitMix64::for_instance(cfg.seed ^ AUGMENT_STREAM, state.epoch as u64);
+        let codes: Vec<u8> = if cfg.augment { order.iter().map(|_| (sym.next_u64() % 8) as u8).collect() } else { Vec::new() };
         for (b, batch) in order.chunks(cfg.batch).enumerate() {
-            let (m, loss) = step(model, &mut optim, &set, batch, per_pass, cfg.lr, &ad);
+            let c = if codes.is_empty() { &[][..] } else { &codes[b * cfg.batch..b * cfg.batch + batch.len()] };
+            let (m, loss) = step_augmented(model, &mut optim, &set, batch, c, per_pass, cfg.lr, &ad);
             model = m;
             loss_sum += loss as f64 * batch.len() as f64;
             batch_progress(b as u64 + 1, batches);
