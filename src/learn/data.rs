@@ -160,12 +160,19 @@ impl ImageSet {
 
     /// Like [`Self::batch`], each image and its targets mirrored and transposed by `codes[k]`
     /// ([`dihedral`]), and the policy's targets to match.
-    pub fn augmented_batch(&self, indices: &[usize], codes: &[u8], device: &Device) -> (Tensor<4>, Tensor<2>, Vec<crate::learn::policy::PolicyTarget>) {
-        let images: Vec<Vec<u8>> = indices.iter().zip(codes).map(|(&i, &c)| dihedral_image(&self.images[i], self.size, c)).collect();
+    pub fn augmented_batch(
+        &self,
+        indices: &[usize],
+        codes: &[u8],
+        device: &Device,
+    ) -> (Tensor<4>, Tensor<2>, Vec<crate::learn::policy::PolicyTarget>) {
+        let images: Vec<Vec<u8>> =
+            indices.iter().zip(codes).map(|(&i, &c)| dihedral_image(&self.images[i], self.size, c)).collect();
         let x = images_tensor(images.iter().map(|i| i.as_slice()), self.size, device);
         let mut targets = self.policy_targets(indices);
         for (t, &c) in targets.iter_mut().zip(codes) {
-            let ([gu, gv], [du, dv]) = (dihedral([t.motion[0], t.motion[1]], c), dihedral([t.motion[2], t.motion[3]], c));
+            let ([gu, gv], [du, dv]) =
+                (dihedral([t.motion[0], t.motion[1]], c), dihedral([t.motion[2], t.motion[3]], c));
             t.motion = [gu, gv, du, dv];
         }
         let flat: Vec<f32> = targets.iter().flat_map(|t| t.motion).collect();
@@ -400,13 +407,22 @@ mod tests {
             let lit = out.chunks_exact(3).position(|p| p[0] == 255).unwrap();
             let centre = [(lit % 8) as f32 + 0.5, (lit / 8) as f32 + 0.5].map(|c| c / 8.0);
             let want = dihedral([1.5 / 8.0, 6.5 / 8.0], code);
-            assert!((centre[0] - want[0]).abs() < 1e-6 && (centre[1] - want[1]).abs() < 1e-6, "code {code}: pixel at {centre:?}, point at {want:?}");
+            assert!(
+                (centre[0] - want[0]).abs() < 1e-6 && (centre[1] - want[1]).abs() < 1e-6,
+                "code {code}: pixel at {centre:?}, point at {want:?}"
+            );
         }
         let set = ImageSet::from_memory(size, vec![img.clone()], vec![[1.5 / 8.0, 6.5 / 8.0, 0.5, 0.25]]);
         let (_, t, p) = set.augmented_batch(&[0], &[5], &Device::flex());
         let t = t.into_data().try_into_vec::<f32>().unwrap();
         assert_eq!(p[0].motion.to_vec(), t);
-        assert!((t[0] - (1.0 - 6.5 / 8.0)).abs() < 1e-6 && (t[1] - 1.5 / 8.0).abs() < 1e-6 && (t[2] - 0.75).abs() < 1e-6 && (t[3] - 0.5).abs() < 1e-6, "{t:?}");
+        assert!(
+            (t[0] - (1.0 - 6.5 / 8.0)).abs() < 1e-6
+                && (t[1] - 1.5 / 8.0).abs() < 1e-6
+                && (t[2] - 0.75).abs() < 1e-6
+                && (t[3] - 0.5).abs() < 1e-6,
+            "{t:?}"
+        );
     }
 
     #[test]

@@ -219,29 +219,71 @@ impl PolicyNet {
         act_loss + stop * STOP_WEIGHT
     }
 
-    /// Decodes the maps of a batch on the CPU: the most likely cell, refined to the soft-argmax of
-    /// its 3×3 neighbourhood, its place offset and grasp, and the stop probability.
-    pub fn decide(&self, x: Tensor<4>) -> Result<Vec<PolicyDecision>, String> {
-        let m = self.maps(x);
-        let [n, h, w] = m.pick.dims();
-        let read = |t: TensorData| t.convert::<f32>().try_into_vec::<f32>().map_err(|e| format!("{e:?}"));
-        let pick = read(m.pick.into_data())?;
-        let place = read(m.place.into_data())?;
-        let grasp = read(m.grasp.into_data())?;
-        let stop = read(m.stop.into_data())?;
-        Ok((0..n)
-            .map(|b| {
-                decode_one(
-                    &pick[b * h * w..(b + 1) * h * w],
-                    &place[b * 2 * h * w..(b + 1) * 2 * h * w],
-                    &grasp[b * GRASPS * h * w..(b + 1) * GRASPS * h * w],
-                    stop[b],
-                    h,
-                    w,
-                )
-            })
-            .collect())
+    /// The maps averaged over the square's eight symmetries (test-time augmentation): each
+    /// turned or mirrored image's maps turned back, their pick log-probabilities, place offsets
+    /// (as vectors, turned back too), grasp and stop logits averaged. A network trained on every
+    /// symmetry ([`crate::learn::data::dihedral`]) then answers the same for a turned image.
+    pub fn maps_symmetric(&self, x: Tensor<4>) -> PolicyMaps {
+        let [n, _, _, _] = x.dims();
+        let mut sum: Option<PolicyMaps> = None;
+        for code in 0..8u8 {
+            let m = self.maps(to_symmetry(x.clone(), code));
+            let [_, h, w] = m.pick.dims();
+            let pick = from_symmetry(log_softmax(m.pick.reshape([n, h * w]), 1).reshape([n, 1, h, w]), code);
+            let mut place = from_symmetry(m.place, code);
+            // An offset is a vector: a mirror turns its component back, a transpose swaps them.
+            let (mut du, mut dv) = (place.clone().narrow(1, 0, 1), place.narrow(1, 1, 1));
+            if code & 1 != 0 {
+                du = du.neg();
+            }
+            if code & 2 != 0 {
+                dv = dv.neg();
+            }
+            place = if code & 4 != 0 { Tensor::cat(vec![dv, du], 1) } else { Tensor::cat(vec![du, dv], 1) };
+            let m =
+                PolicyMaps { pick: pick.reshape([n, h, w]), place, grasp: from_symmetry(m.grasp, code), stop: m.stop };
+            sum = Some(match sum {
+                None => m,
+                Some(s) => PolicyMaps {
+                    pick: s.pick + m.pick,
+                    place: s.place + m.place,
+                    grasp: s.grasp + m.grasp,
+                    stop: s.stop + m.stop,
+                },
+            });
+        }
+        let s = sum.expect("eight symmetries");
+        PolicyMaps { pick: s.pick / 8.0, place: s.place / 8.0, grasp: s.grasp / 8.0, stop: s.stop / 8.0 }
     }
+
+    /// Decodes the symmetry-averaged maps of a batch on the CPU: the most likely cell, refined to
+    /// the soft-argmax of its 3×3 neighbourhood, its place offset and grasp, and the stop
+    /// probability.
+    pub fn decide(&self, x: Tensor<4>) -> Result<Vec<PolicyDecision>, String> {
+        decode(self.maps_symmetric(x))
+    }
+}
+
+/// Each image's decision from a batch's maps ([`decode_one`]).
+pub fn decode(m: PolicyMaps) -> Result<Vec<PolicyDecision>, String> {
+    let [n, h, w] = m.pick.dims();
+    let read = |t: TensorData| t.convert::<f32>().try_into_vec::<f32>().map_err(|e| format!("{e:?}"));
+    let pick = read(m.pick.into_data())?;
+    let place = read(m.place.into_data())?;
+    let grasp = read(m.grasp.into_data())?;
+    let stop = read(m.stop.into_data())?;
+    Ok((0..n)
+        .map(|b| {
+            decode_one(
+                &pick[b * h * w..(b + 1) * h * w],
+                &place[b * 2 * h * w..(b + 1) * 2 * h * w],
+                &grasp[b * GRASPS * h * w..(b + 1) * GRASPS * h * w],
+                stop[b],
+                h,
+                w,
+            )
+        })
+        .collect())
 }
 
 /// One image's decision from its maps (row-major `h × w` cells; channel-major offsets and grasps).
@@ -263,6 +305,35 @@ pub fn decode_one(pick: &[f32], place: &[f32], grasp: &[f32], stop_logit: f32, h
     let (du, dv) = (place[best], place[cells + best]);
     let g = (0..GRASPS).max_by(|&a, &b| grasp[a * cells + best].total_cmp(&grasp[b * cells + best])).unwrap_or(0);
     PolicyDecision { motion: [u, v, u + du, v + dv], grasp: g, stop_p: 1.0 / (1.0 + (-stop_logit).exp()) }
+}
+
+/// `[n, c, h, w]` images under [`crate::learn::data::dihedral`]`(code)`: transposed, then
+/// mirrored in u (width) and v (height).
+fn to_symmetry(x: Tensor<4>, code: u8) -> Tensor<4> {
+    let mut x = if code & 4 != 0 { x.swap_dims(2, 3) } else { x };
+    if code & 1 != 0 {
+        x = x.flip([3]);
+    }
+    if code & 2 != 0 {
+        x = x.flip([2]);
+    }
+    x
+}
+
+/// The inverse of [`to_symmetry`]: mirrors undone, then the transpose.
+fn from_symmetry(x: Tensor<4>, code: u8) -> Tensor<4> {
+    let mut x = x;
+    if code & 1 != 0 {
+        x = x.flip([3]);
+    }
+    if code & 2 != 0 {
+        x = x.flip([2]);
+    }
+    if code & 4 != 0 {
+        x.swap_dims(2, 3)
+    } else {
+        x
+    }
 }
 
 /// `[n, h·w]`: per image, a Gaussian of `sigma` cells at the normalised `[n, 2]` point, summing
@@ -347,6 +418,28 @@ mod tests {
     }
 
     #[test]
+    fn the_symmetric_maps_answer_a_turned_image_with_the_turned_decision() {
+        let device = Device::flex();
+        let net = PolicyNet::new(PolicyInputs::Rgb, &device);
+        let x = Tensor::<4>::random([1, 3, 64, 64], Distribution::Uniform(0.0, 1.0), &device);
+        let a = net.decide(x.clone()).unwrap()[0];
+        for code in [1u8, 4, 6] {
+            let b = net.decide(to_symmetry(x.clone(), code)).unwrap()[0];
+            let (g, d) = (
+                crate::learn::data::dihedral([a.motion[0], a.motion[1]], code),
+                crate::learn::data::dihedral([a.motion[2], a.motion[3]], code),
+            );
+            let want = [g[0], g[1], d[0], d[1]];
+            assert!(
+                want.iter().zip(b.motion).all(|(w, m)| (w - m).abs() < 2e-3),
+                "code {code}: {:?} against {want:?}",
+                b.motion
+            );
+            assert!((a.stop_p - b.stop_p).abs() < 1e-4 && a.grasp == b.grasp);
+        }
+    }
+
+    #[test]
     fn the_loss_falls_when_the_maps_learn_the_target_and_stops_train_only_the_stop() {
         use burn::optim::{AdamConfig, GradientsParams};
         let device = Device::flex().autodiff();
@@ -366,7 +459,7 @@ mod tests {
         }
         let last = net.loss(x.clone(), &targets).into_scalar::<f32>();
         assert!(last < 0.5 * first, "loss {first} → {last}");
-        let d = net.decide(x).unwrap();
+        let d = decode(net.maps(x)).unwrap();
         assert!(d[1].stop_p > 0.5 && d[0].stop_p < 0.5, "{d:?}");
         assert_eq!(d[0].grasp, 1);
         assert!((d[0].motion[0] - 0.2).abs() < 0.1 && (d[0].motion[1] - 0.3).abs() < 0.1, "{d:?}");

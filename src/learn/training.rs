@@ -512,7 +512,8 @@ pub fn train(
         // Each epoch's symmetries are drawn from the seed and the epoch, so a resumed run draws
         // the same ones.
         let mut sym = SplitMix64::for_instance(cfg.seed ^ AUGMENT_STREAM, state.epoch as u64);
-        let codes: Vec<u8> = if cfg.augment { order.iter().map(|_| (sym.next_u64() % 8) as u8).collect() } else { Vec::new() };
+        let codes: Vec<u8> =
+            if cfg.augment { order.iter().map(|_| (sym.next_u64() % 8) as u8).collect() } else { Vec::new() };
         for (b, batch) in order.chunks(cfg.batch).enumerate() {
             let c = if codes.is_empty() { &[][..] } else { &codes[b * cfg.batch..b * cfg.batch + batch.len()] };
             let (m, loss) = step_augmented(model, &mut optim, &set, batch, c, per_pass, cfg.lr, &ad);
