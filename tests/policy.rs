@@ -144,3 +144,36 @@ fn collected_actions_train_a_policy_that_smooths_at_another_size() {
         std::fs::remove_dir_all(d).ok();
     }
 }
+
+/// The policies shipped in `assets/models/` load as policies (with their card), stay under 4 MB,
+/// and decide for images of any side: each one's motions land inside the image and its grasps
+/// are the supervisor's lifts.
+#[test]
+fn the_shipped_policies_load_and_decide_at_any_side() {
+    let dev = LearnDevice::new(None, BackendChoice::Flex).unwrap();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models");
+    for name in ["policy-paper", "policy-random"] {
+        let run = root.join(name);
+        let bytes: u64 = std::fs::read_dir(&run).unwrap().map(|e| e.unwrap().metadata().unwrap().len()).sum();
+        assert!(bytes <= 4 << 20, "{name}: {bytes} bytes");
+        let p = Predictor::load(&run, &dev).unwrap();
+        assert_eq!((p.card.model, p.card.inputs), (ModelKind::Policy, PolicyInputs::Rgb), "{name}");
+        for side in [64u32, 256] {
+            // A grey table with a lighter square on it, as a cloth would lie.
+            let img: Vec<u8> = (0..side * side)
+                .flat_map(|i| {
+                    let (x, y) = (i % side, i / side);
+                    let on = (side / 4..3 * side / 4).contains(&x) && (side / 4..3 * side / 4).contains(&y);
+                    if on {
+                        [220u8, 210, 190]
+                    } else {
+                        [70, 75, 85]
+                    }
+                })
+                .collect();
+            let d = p.decide(&[img.as_slice()], side).unwrap()[0];
+            assert!(d.motion_px[..2].iter().all(|c| (0.0..side as f32).contains(c)), "{name} at {side}: {d:?}");
+            assert!(SUPERVISOR_LIFTS.contains(&d.lift_m));
+        }
+    }
+}

@@ -264,7 +264,7 @@ impl PaperCnn {
 pub const PAPER_LARGEST_ACTIVATION_BYTES: u64 = 32 * 251 * 251 * 4;
 
 /// Channels of the keypoint network's quarter-resolution layers.
-const KEYPOINT_WIDTH: usize = 32;
+pub(crate) const KEYPOINT_WIDTH: usize = 32;
 /// Dilations of its context layers: together they see 129 px of the image around each heatmap
 /// cell, enough to tell the pushed corner from a fold's edge.
 const KEYPOINT_DILATIONS: [usize; 4] = [1, 2, 4, 8];
@@ -288,13 +288,49 @@ pub struct KeypointNet {
 
 impl KeypointNet {
     pub fn new(device: &Device) -> Self {
+        let Trunk { stem, down, context, norms } = Trunk::new(3, &KEYPOINT_DILATIONS, device);
+        Self {
+            stem,
+            down,
+            context,
+            head: Conv2dConfig::new([KEYPOINT_WIDTH, 2], [1, 1]).init(device),
+            norms,
+            relu: Relu::new(),
+        }
+    }
+
+    /// Heatmap logits `[n, 2, size/4, size/4]`: channel 0 the grab point, 1 the drop point.
+    pub fn heatmaps(&self, x: Tensor<4>) -> Tensor<4> {
+        self.head.forward(trunk_forward(&self.stem, &self.down, &self.context, &self.norms, &self.relu, x))
+    }
+
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<2> {
+        soft_argmax(self.heatmaps(x))
+    }
+}
+
+/// The layers of the fully convolutional trunk the keypoint network and the policy share: a 5×5
+/// stride-2 stem to 16 channels, a 3×3 stride-2 layer to [`KEYPOINT_WIDTH`] (a quarter of the
+/// input's resolution), and 3×3 context layers at the given dilations, the first also taking two
+/// channels of image coordinates (a place such as where the corner was is a position, not a
+/// feature); a batch norm after each, before its ReLU. Each network holds them as fields of its
+/// own, so their weights keep their names.
+pub(crate) struct Trunk {
+    pub stem: Conv2d,
+    pub down: Conv2d,
+    pub context: Vec<Conv2d>,
+    pub norms: Vec<BatchNorm>,
+}
+
+impl Trunk {
+    pub fn new(channels: usize, dilations: &[usize], device: &Device) -> Self {
         let w = KEYPOINT_WIDTH;
         let pad = |p| PaddingConfig2d::Explicit(p, p, p, p);
         let norms = std::iter::once(16)
-            .chain(std::iter::repeat_n(w, 1 + KEYPOINT_DILATIONS.len()))
+            .chain(std::iter::repeat_n(w, 1 + dilations.len()))
             .map(|c| BatchNormConfig::new(c).init(device))
             .collect();
-        let context = KEYPOINT_DILATIONS
+        let context = dilations
             .iter()
             .enumerate()
             .map(|(k, &d)| {
@@ -305,36 +341,37 @@ impl KeypointNet {
             })
             .collect();
         Self {
-            stem: Conv2dConfig::new([3, 16], [5, 5]).with_stride([2, 2]).with_padding(pad(2)).init(device),
+            stem: Conv2dConfig::new([channels, 16], [5, 5]).with_stride([2, 2]).with_padding(pad(2)).init(device),
             down: Conv2dConfig::new([16, w], [3, 3]).with_stride([2, 2]).with_padding(pad(1)).init(device),
             context,
-            head: Conv2dConfig::new([w, 2], [1, 1]).init(device),
             norms,
-            relu: Relu::new(),
         }
     }
+}
 
-    /// Heatmap logits `[n, 2, size/4, size/4]`: channel 0 the grab point, 1 the drop point.
-    pub fn heatmaps(&self, x: Tensor<4>) -> Tensor<4> {
-        let x = self.relu.forward(self.norms[0].forward(self.stem.forward(x)));
-        let mut x = self.relu.forward(self.norms[1].forward(self.down.forward(x)));
-        let [n, _, h, w] = x.dims();
-        let device = x.device();
-        for (k, conv) in self.context.iter().enumerate() {
-            if k == 0 {
-                let (u, v) = cell_centres(h, w);
-                let grid: Vec<f32> = u.iter().chain(&v).map(|c| 2.0 * c - 1.0).collect();
-                let coords = Tensor::<4>::from_data(TensorData::new(grid, [1, 2, h, w]), &device).expand([n, 2, h, w]);
-                x = Tensor::cat(vec![x, coords], 1);
-            }
-            x = self.relu.forward(self.norms[2 + k].forward(conv.forward(x)));
+/// The trunk's features `[n, KEYPOINT_WIDTH, size/4, size/4]` (see [`Trunk`]).
+pub(crate) fn trunk_forward(
+    stem: &Conv2d,
+    down: &Conv2d,
+    context: &[Conv2d],
+    norms: &[BatchNorm],
+    relu: &Relu,
+    x: Tensor<4>,
+) -> Tensor<4> {
+    let x = relu.forward(norms[0].forward(stem.forward(x)));
+    let mut x = relu.forward(norms[1].forward(down.forward(x)));
+    let [n, _, h, w] = x.dims();
+    let device = x.device();
+    for (k, conv) in context.iter().enumerate() {
+        if k == 0 {
+            let (u, v) = cell_centres(h, w);
+            let grid: Vec<f32> = u.iter().chain(&v).map(|c| 2.0 * c - 1.0).collect();
+            let coords = Tensor::<4>::from_data(TensorData::new(grid, [1, 2, h, w]), &device).expand([n, 2, h, w]);
+            x = Tensor::cat(vec![x, coords], 1);
         }
-        self.head.forward(x)
+        x = relu.forward(norms[2 + k].forward(conv.forward(x)));
     }
-
-    pub fn forward(&self, x: Tensor<4>) -> Tensor<2> {
-        soft_argmax(self.heatmaps(x))
-    }
+    x
 }
 
 /// Each heatmap's softmax-weighted mean cell centre, normalised to the image side:

@@ -13,10 +13,10 @@
 //! Trained on the supervisor's choices ([`crate::eval::collect`]): the pick on a Gaussian at its
 //! grab, the place and grasp where that Gaussian is, the stop on every state.
 
-use super::model::cell_centres;
+use super::model::{cell_centres, trunk_forward, Trunk, KEYPOINT_WIDTH as WIDTH};
 use crate::eval::smooth::SUPERVISOR_LIFTS;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
-use burn::nn::{BatchNorm, BatchNormConfig, Linear, LinearConfig, PaddingConfig2d, Relu};
+use burn::nn::{BatchNorm, Linear, LinearConfig, Relu};
 use burn::prelude::*;
 use burn::tensor::activation::{log_sigmoid, log_softmax, softmax};
 use burn::tensor::TensorData;
@@ -64,8 +64,6 @@ impl std::str::FromStr for PolicyInputs {
     }
 }
 
-/// Channels of the quarter-resolution layers.
-const WIDTH: usize = 32;
 /// Dilations of the context layers (they see 131 px around a cell), then a 3×3 refinement.
 const DILATIONS: [usize; 5] = [1, 2, 4, 8, 1];
 /// Standard deviation of the Gaussian the pick map is taught, in cells.
@@ -126,32 +124,14 @@ pub struct PolicyDecision {
 
 impl PolicyNet {
     pub fn new(inputs: PolicyInputs, device: &Device) -> Self {
-        let w = WIDTH;
-        let pad = |p| PaddingConfig2d::Explicit(p, p, p, p);
-        let norms = std::iter::once(16)
-            .chain(std::iter::repeat_n(w, 1 + DILATIONS.len()))
-            .map(|c| BatchNormConfig::new(c).init(device))
-            .collect();
-        let context = DILATIONS
-            .iter()
-            .enumerate()
-            .map(|(k, &d)| {
-                Conv2dConfig::new([if k == 0 { w + 2 } else { w }, w], [3, 3])
-                    .with_dilation([d, d])
-                    .with_padding(pad(d))
-                    .init(device)
-            })
-            .collect();
+        let Trunk { stem, down, context, norms } = Trunk::new(inputs.channels(), &DILATIONS, device);
         Self {
-            stem: Conv2dConfig::new([inputs.channels(), 16], [5, 5])
-                .with_stride([2, 2])
-                .with_padding(pad(2))
-                .init(device),
-            down: Conv2dConfig::new([16, w], [3, 3]).with_stride([2, 2]).with_padding(pad(1)).init(device),
+            stem,
+            down,
             context,
             norms,
-            head: Conv2dConfig::new([w, 3 + GRASPS], [1, 1]).init(device),
-            stop: LinearConfig::new(2 * w, 1).init(device),
+            head: Conv2dConfig::new([WIDTH, 3 + GRASPS], [1, 1]).init(device),
+            stop: LinearConfig::new(2 * WIDTH, 1).init(device),
             relu: Relu::new(),
         }
     }
@@ -162,19 +142,8 @@ impl PolicyNet {
     }
 
     pub fn maps(&self, x: Tensor<4>) -> PolicyMaps {
-        let x = self.relu.forward(self.norms[0].forward(self.stem.forward(x)));
-        let mut x = self.relu.forward(self.norms[1].forward(self.down.forward(x)));
+        let x = trunk_forward(&self.stem, &self.down, &self.context, &self.norms, &self.relu, x);
         let [n, _, h, w] = x.dims();
-        let device = x.device();
-        for (k, conv) in self.context.iter().enumerate() {
-            if k == 0 {
-                let (u, v) = cell_centres(h, w);
-                let grid: Vec<f32> = u.iter().chain(&v).map(|c| 2.0 * c - 1.0).collect();
-                let coords = Tensor::<4>::from_data(TensorData::new(grid, [1, 2, h, w]), &device).expand([n, 2, h, w]);
-                x = Tensor::cat(vec![x, coords], 1);
-            }
-            x = self.relu.forward(self.norms[2 + k].forward(conv.forward(x)));
-        }
         let pooled = Tensor::cat(vec![x.clone().mean_dim(3).mean_dim(2), x.clone().max_dim(3).max_dim(2)], 1)
             .reshape([n, 2 * WIDTH]);
         let stop = self.stop.forward(pooled).reshape([n]);
