@@ -7,7 +7,8 @@
 #      relabel every state it visits with the supervisor, train on everything so far (starting
 #      from the last round's weights), and print the round's table: the policy and doing nothing
 #      on held-out validation cloths (seed 3, two pushes).
-# The last round's run is DIR/policy; DIR/protocol.log has every command's output with times.
+# The round whose policy leaves the validation cloths with the highest mean coverage is copied to
+# DIR/policy; DIR/protocol.log has every command's output with times.
 # Rerun with the same arguments after an interruption, it goes on where it stopped: finished
 # datasets and collections are kept, training resumes from its checkpoint.
 #
@@ -77,8 +78,16 @@ for k in $pushes; do
 done
 run generate "${scene[@]}" --instances "$val_n" --seed 3 --pushes 2 --out "$out/data/val" --stepper cpu
 
+# The round table; the run whose policy leaves the validation cloths with the highest mean
+# coverage is the one kept (the share at 0.95 of 100 cloths moves by a few cloths between rounds).
+best_cov=-1
+best=
 table() {
-    run smooth --model "$1" --data "$out/data/val" --out "$out/val-$2" --steps 5 --policies model,nothing --stepper cpu
+    local cov
+    cov=$(run smooth --model "$1" --data "$out/data/val" --out "$out/val-$2" --steps 5 --policies model,nothing --stepper cpu |
+        awk '/^Model:/ {print $5 + 0}')
+    stamp "round $2: the policy's mean coverage on the validation cloths $cov"
+    if awk -v a="$cov" -v b="$best_cov" 'BEGIN { exit !(a > b) }'; then best_cov=$cov; best=$1; fi
 }
 
 stamp "train the policy on the supervisor's states ($epochs epochs at $size px)"
@@ -99,5 +108,5 @@ for r in $(seq 1 "$rounds"); do
     last="$out/run-$r"
 done
 rm -rf "$out/policy"
-cp -r "$last" "$out/policy"
-stamp "done: $out/policy (tables: $out/val-*/smooth.md)"
+cp -r "$best" "$out/policy"
+stamp "done: $out/policy is $best (mean coverage $best_cov on the validation cloths; tables: $out/val-*/smooth.md)"

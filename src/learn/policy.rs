@@ -328,6 +328,8 @@ mod tests {
         for (inputs, size) in [(PolicyInputs::Rgb, 64usize), (PolicyInputs::RgbDepth, 96)] {
             let net = PolicyNet::new(inputs, &device);
             assert_eq!(net.channels(), inputs.channels());
+            // The keypoint network's trunk (one more context layer), the 1×1 head, the stop.
+            assert_eq!(net.num_params(), if inputs == PolicyInputs::Rgb { 53_767 } else { 54_167 });
             let x = Tensor::<4>::random([2, inputs.channels(), size, size], Distribution::Uniform(0.0, 1.0), &device);
             let m = net.maps(x.clone());
             let q = size / 4;
