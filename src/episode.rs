@@ -8,19 +8,20 @@
 
 use crate::cloth::PARTICLES;
 use crate::config::Config;
-use crate::gpu::GpuContext;
-use crate::progress::ChunkProgress;
+use crate::infra::gpu_context::GpuContext;
+use crate::infra::progress::ChunkProgress;
 use crate::render::{ClothRenderer, Item, Look};
 use crate::sim::gpu::{Simulator, SUBMIT_STEPS};
 use crate::sim::layout::{InstanceParams, InstanceState};
 use crate::sim::{cpu, SimConfig};
 use crate::{Error, Result};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::time::Instant;
 use wgpu::util::DeviceExt;
 
 /// Which processor steps the simulation.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum Stepper {
     /// The WGSL kernels on a hardware GPU. On a software adapter, whichever of the two a short
@@ -45,8 +46,8 @@ impl Stepper {
     }
 }
 
-/// The stepper a run uses once `Auto` is decided, and why.
-#[derive(Clone, Debug, Serialize)]
+/// The stepper a run uses once `Auto` is decided, and why (also one entry of the stepper cache).
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct StepperChoice {
     pub stepper: Stepper,
     pub reason: String,
@@ -94,6 +95,17 @@ pub struct Stage<'a> {
     threads: usize,
 }
 
+/// The cloths one [`Stage::run`] simulates: instance `k` has `params[k]`, starts from its
+/// particles in `start` (flat when `None`), takes the atlas slot of `ids[k]` and the look
+/// `looks[k]`.
+#[derive(Clone, Copy)]
+pub struct Batch<'b> {
+    pub params: &'b [InstanceParams],
+    pub start: Option<&'b [[f32; 4]]>,
+    pub ids: &'b [u64],
+    pub looks: Option<&'b [&'b Look]>,
+}
+
 impl<'a> Stage<'a> {
     /// A stage with `config`'s renderer (none with `Render::Off`); `stepper` decides who steps.
     pub fn new(ctx: &'a GpuContext, config: &Config, render: Render, stepper: Stepper) -> Result<Self> {
@@ -102,7 +114,7 @@ impl<'a> Stage<'a> {
             Render::Off => None,
             r => Some(ClothRenderer::new(ctx, &config.render, r == Render::WithAux)?),
         };
-        let threads = crate::machine::threads();
+        let threads = crate::infra::machine::threads();
         let choice = match stepper {
             Stepper::Auto if ctx.is_software() => remembered_or_measured(ctx, &sim, &config.sim, threads)?,
             Stepper::Auto => StepperChoice { stepper: Stepper::Gpu, reason: "hardware GPU".into() },
@@ -121,29 +133,26 @@ impl<'a> Stage<'a> {
         self.sim.max_chunk
     }
 
-    /// Simulates `params` from `start` (flat when `None`) to the end, or for at most `limit`
-    /// substeps, and renders instance `k` with `looks[k]` (the settings' look when `None`) in the
-    /// atlas slot of `ids[k]` (an image does not depend on the rest of its batch); with `draw`
-    /// false nothing is rendered (a state on the way to the one wanted).
+    /// Simulates the batch's `params` from `start` (flat when `None`) to the end, or for at most
+    /// `limit` substeps, and renders instance `k` with `looks[k]` (the settings' look when `None`)
+    /// in the atlas slot of `ids[k]` (an image does not depend on the rest of its batch); with
+    /// `draw` false nothing is rendered (a state on the way to the one wanted).
     /// `progress(instances in finished chunks, chunk)` is called as the simulation goes.
-    #[allow(clippy::too_many_arguments)]
     pub fn run(
         &self,
         cfg: &SimConfig,
-        params: &[InstanceParams],
-        start: Option<&[[f32; 4]]>,
-        ids: &[u64],
-        looks: Option<&[&Look]>,
+        batch: Batch<'_>,
         limit: Option<u32>,
         draw: bool,
         progress: &mut dyn FnMut(usize, ChunkProgress),
     ) -> Result<Episode> {
+        let Batch { params, start, ids, looks } = batch;
         let np = PARTICLES as usize;
         if ids.len() != params.len()
             || start.is_some_and(|x| x.len() != params.len() * np)
             || looks.is_some_and(|l| l.len() != params.len())
         {
-            return Err(Error::InvalidParameter(format!(
+            return Err(Error::InvalidArgument(format!(
                 "{} instances, {} ids, {} start positions, {} looks",
                 params.len(),
                 ids.len(),
@@ -228,34 +237,30 @@ fn remembered_or_measured(ctx: &GpuContext, sim: &Simulator, cfg: &SimConfig, th
         env!("CARGO_PKG_VERSION"),
         option_env!("CLOTH_GPU_GIT_COMMIT").unwrap_or("unknown"),
         ctx.describe(),
-        crate::machine::Machine::this().describe()
+        crate::infra::machine::Machine::this().describe()
     );
     let path = std::env::var_os("XDG_CACHE_HOME")
         .map(std::path::PathBuf::from)
         .or_else(|| std::env::var_os("HOME").map(|h| std::path::Path::new(&h).join(".cache")))
         .map(|d| d.join("cloth-gpu").join("stepper.json"));
-    let mut known: serde_json::Map<String, serde_json::Value> = path
+    // The cache: the choice by build, adapter and machine.
+    let mut known: std::collections::BTreeMap<String, StepperChoice> = path
         .as_ref()
         .and_then(|p| std::fs::read(p).ok())
         .and_then(|b| serde_json::from_slice(&b).ok())
         .unwrap_or_default();
-    let stepper = match known.get(&key).and_then(|v| v["stepper"].as_str()) {
-        Some("gpu") => Some(Stepper::Gpu),
-        Some("cpu") => Some(Stepper::Cpu),
-        _ => None,
-    };
-    if let (Some(stepper), Some(p)) = (stepper, &path) {
-        let why = known[&key]["reason"].as_str().unwrap_or("").to_string();
+    if let (Some(known), Some(p)) = (known.get(&key).filter(|c| c.stepper != Stepper::Auto), &path) {
         return Ok(StepperChoice {
-            stepper,
-            reason: format!("measured before on this machine ({}): {why}", p.display()),
+            stepper: known.stepper,
+            reason: format!("measured before on this machine ({}): {}", p.display(), known.reason),
         });
     }
     let choice = measure(ctx, sim, cfg, threads)?;
     if let Some(p) = &path {
-        known.insert(key, serde_json::json!({ "stepper": choice.stepper.name(), "reason": choice.reason }));
+        known.insert(key, choice.clone());
         let written = std::fs::create_dir_all(p.parent().expect("a file in a folder")).is_ok()
-            && crate::io::write_atomic(p, serde_json::to_string_pretty(&known).expect("serialises").as_bytes()).is_ok();
+            && crate::infra::io::write_atomic(p, serde_json::to_string_pretty(&known).expect("serialises").as_bytes())
+                .is_ok();
         if !written {
             log::info!("could not remember the stepper in {}", p.display());
         }

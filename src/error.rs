@@ -9,9 +9,25 @@ pub enum Error {
     NoAdapter(String),
     #[error("could not open the GPU device: {0}")]
     Device(String),
-    /// A parameter is outside the range the simulator supports.
-    #[error("invalid parameter: {0}")]
-    InvalidParameter(String),
+    /// Settings (a config file, a flag) outside what the simulator, renderer or trainer take.
+    #[error("invalid settings: {0}")]
+    Config(String),
+    /// A dataset, run or output folder that cannot serve the request: another run's, unfinished,
+    /// of the wrong kind or size.
+    #[error("{0}")]
+    Dataset(String),
+    /// Training cannot start on the data given, or it diverged.
+    #[error("training: {0}")]
+    Training(String),
+    /// The adapter cannot do what is asked.
+    #[error("GPU: {0}")]
+    Gpu(String),
+    /// Worker threads could not be started.
+    #[error("could not start threads: {0}")]
+    Threads(String),
+    /// A caller's arguments that do not fit together (a misuse of the library, not a setting).
+    #[error("invalid argument: {0}")]
+    InvalidArgument(String),
     #[error("GPU read-back failed: {0}")]
     ReadBack(String),
     #[error("{path}: {source}")]
@@ -20,12 +36,27 @@ pub enum Error {
         #[source]
         source: std::io::Error,
     },
+    /// A file is not what its format says: a manifest, labels, an image, a model card, a run.
+    #[error("{path}: {what}")]
+    Format { path: String, what: String },
 }
 
 pub type Result<T> = std::result::Result<T, Error>;
 
 impl Error {
+    /// The user's input is at fault (settings, data, files), not the machine or the program: the
+    /// CLI exits with 2 for these.
+    pub fn is_input(&self) -> bool {
+        matches!(self, Error::Config(_) | Error::Dataset(_) | Error::Format { .. } | Error::Io { .. })
+    }
+}
+
+impl Error {
     pub fn io(path: impl AsRef<std::path::Path>, source: std::io::Error) -> Self {
         Error::Io { path: path.as_ref().display().to_string(), source }
+    }
+
+    pub fn format(path: impl AsRef<std::path::Path>, what: impl Into<String>) -> Self {
+        Error::Format { path: path.as_ref().display().to_string(), what: what.into() }
     }
 }

@@ -3,25 +3,21 @@
 //!
 //! Stages, each reading what the one before left on the GPU:
 //! [`cloth`] (geometry, material, constants) → [`sim`] (XPBD pipelines and their CPU reference)
-//! → [`render`] (images from the simulator's buffers) → [`dataset`] (PNG, labels, manifest).
+//! → [`render`] (images from the simulator's buffers) → [`dataset`] (PNG, labels, manifest);
+//! [`scene`] draws what each sample simulates, [`episode`] steps and renders a batch, [`eval`]
+//! and [`learn`] smooth and train, [`bench`] measures. [`infra`]: what they all stand on (the
+//! wgpu context, atomic files, PNG, plots, progress, the seeded RNG, the machine).
 
 pub mod bench;
 pub mod cloth;
 pub mod config;
 pub mod dataset;
-pub mod devtools;
 pub mod episode;
 pub mod error;
 pub mod eval;
-pub mod gpu;
-pub mod io;
+pub mod infra;
 pub mod learn;
-pub mod machine;
-pub mod plot;
-pub mod progress;
-pub mod reference;
 pub mod render;
-pub mod rng;
 pub mod scene;
 pub mod sim;
 

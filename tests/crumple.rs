@@ -5,7 +5,7 @@
 mod common;
 
 use cloth_gpu::config::Config;
-use cloth_gpu::dataset::{self, GenerateSpec, Output};
+use cloth_gpu::dataset::{self, GenerateSpec};
 use cloth_gpu::episode::Stepper;
 use cloth_gpu::eval;
 use cloth_gpu::eval::collect::Label;
@@ -20,16 +20,7 @@ fn spec(pushes: u32, instances: u64, stepper: Stepper) -> GenerateSpec {
     let mut config = Config { pushes, ..Config::default() };
     config.render.size = 64;
     config.render.supersample = 1;
-    GenerateSpec {
-        config,
-        seed: 7,
-        instances,
-        shard: None,
-        batch: None,
-        force: false,
-        stepper,
-        outputs: vec![Output::Rgb],
-    }
+    GenerateSpec { stepper, ..GenerateSpec::new(config, 7, instances) }
 }
 
 /// `labels.csv` as (header, rows of fields); the flags column is last and quoted.
@@ -173,7 +164,7 @@ fn collect_labels_rollout_states_with_the_supervisor_and_trains_beside_generated
     let ctx = ctx();
     let (data, out, dagger, run) = (tmp("collect-data"), tmp("collect-out"), tmp("collect-dagger"), tmp("collect-run"));
     dataset::generate(&ctx, &spec(2, 6, Stepper::Cpu), &data, &mut |_| {}).unwrap();
-    let s = eval::collect::collect(&ctx, None, &data, &out, 2, None, Label::Chosen, Stepper::Cpu, false, &mut |_| {})
+    let s = eval::collect::collect(&ctx, None, &data, &out, &collect_opts(2, None, Label::Chosen, false), &mut |_| {})
         .unwrap();
     assert_eq!((s.cloths, s.rolled_by, s.per_step.len()), (6, Policy::Supervisor, 2));
     assert_eq!(s.states, s.per_step.iter().sum::<usize>());
@@ -234,7 +225,7 @@ fn collect_labels_rollout_states_with_the_supervisor_and_trains_beside_generated
     .to_string();
     assert!(e.contains("collect"), "{e}");
     let again = |dir: &Path, force: bool| {
-        eval::collect::collect(&ctx, None, &data, dir, 1, Some(2), Label::Chosen, Stepper::Cpu, force, &mut |_| {})
+        eval::collect::collect(&ctx, None, &data, dir, &collect_opts(1, Some(2), Label::Chosen, force), &mut |_| {})
     };
     assert!(again(&out, false).unwrap_err().to_string().contains("--force"));
     assert!(
@@ -253,9 +244,15 @@ fn collect_labels_rollout_states_with_the_supervisor_and_trains_beside_generated
     let t = train(&dev, &[data.clone(), out.clone()], &run, &cfg, false, &mut |_, _| {}, &mut |_, _| {}).unwrap();
     assert_eq!(t.train_samples + t.val_samples, 6 + s.states);
     let p = Predictor::load(&run, &dev).unwrap();
-    let d =
-        eval::collect::collect(&ctx, Some(&p), &data, &dagger, 1, None, Label::First, Stepper::Cpu, false, &mut |_| {})
-            .unwrap();
+    let d = eval::collect::collect(
+        &ctx,
+        Some(&p),
+        &data,
+        &dagger,
+        &collect_opts(1, None, Label::First, false),
+        &mut |_| {},
+    )
+    .unwrap();
     assert_eq!(
         (d.rolled_by, d.per_step[0]),
         (Policy::Model, s.per_step[0]),

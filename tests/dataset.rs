@@ -3,7 +3,7 @@
 mod common;
 use cloth_gpu::cloth::{self, PARTICLES};
 use cloth_gpu::config::Config;
-use cloth_gpu::dataset::{self, GenerateSpec, Output, Shard};
+use cloth_gpu::dataset::{self, GenerateSpec, Shard};
 use cloth_gpu::episode::Stepper;
 use cloth_gpu::render::{ClothRenderer, RenderSettings};
 use cloth_gpu::sim::{gpu::Simulator, initial_positions};
@@ -18,7 +18,7 @@ fn small_config() -> Config {
     c
 }
 
-fn positions_buffer(ctx: &cloth_gpu::gpu::GpuContext, x: &[[f32; 4]]) -> wgpu::Buffer {
+fn positions_buffer(ctx: &cloth_gpu::infra::gpu_context::GpuContext, x: &[[f32; 4]]) -> wgpu::Buffer {
     ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
         label: Some("test positions"),
         contents: bytemuck::cast_slice(x),
@@ -181,16 +181,7 @@ fn cloth_shows_where_it_projects_and_the_pushed_corner_changes() {
 fn the_grab_label_is_where_the_pressed_material_ended_up() {
     let ctx = ctx();
     let dir = tmp("grab");
-    let spec = GenerateSpec {
-        config: small_config(),
-        seed: 3,
-        instances: 12,
-        shard: None,
-        batch: None,
-        force: false,
-        stepper: Stepper::Gpu,
-        outputs: vec![Output::Rgb],
-    };
+    let spec = GenerateSpec { stepper: Stepper::Gpu, ..GenerateSpec::new(small_config(), 3, 12) };
     dataset::generate(&ctx, &spec, &dir, &mut |_| {}).unwrap();
     let ds = dataset::DatasetDir::open(&dir).unwrap();
     let (pushes, params) = spec.config.sim.reference_batch(3, 0..12);
@@ -254,16 +245,7 @@ fn the_grab_label_is_where_the_pressed_material_ended_up() {
 }
 
 fn spec(instances: u64, shard: Option<Shard>) -> GenerateSpec {
-    GenerateSpec {
-        config: small_config(),
-        seed: 9,
-        instances,
-        shard,
-        batch: Some(4),
-        force: false,
-        stepper: Stepper::Gpu,
-        outputs: vec![Output::Rgb],
-    }
+    GenerateSpec { shard, batch: Some(4), stepper: Stepper::Gpu, ..GenerateSpec::new(small_config(), 9, instances) }
 }
 
 #[test]

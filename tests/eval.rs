@@ -3,7 +3,7 @@
 
 mod common;
 use cloth_gpu::config::Config;
-use cloth_gpu::dataset::{self, GenerateSpec, Output};
+use cloth_gpu::dataset::{self, GenerateSpec};
 use cloth_gpu::episode::Stepper;
 use cloth_gpu::eval::{self, coverage::coverage};
 use common::tmp;
@@ -15,16 +15,7 @@ fn the_oracle_smooths_and_doing_nothing_does_not() {
     let mut config = Config::default();
     config.render.size = 64;
     config.render.supersample = 1;
-    let spec = GenerateSpec {
-        config,
-        seed: 5,
-        instances: 8,
-        shard: None,
-        batch: None,
-        force: false,
-        stepper: Stepper::Gpu,
-        outputs: vec![Output::Rgb],
-    };
+    let spec = GenerateSpec { stepper: Stepper::Gpu, ..GenerateSpec::new(config, 5, 8) };
     dataset::generate(&ctx, &spec, &data, &mut |_| {}).unwrap();
     let out = tmp("out");
     let r = eval::smooth(

@@ -133,6 +133,8 @@ fn split_passes_step_like_one_batch_and_save_load_predicts_the_same() {
 
 #[test]
 fn a_resumed_run_continues_where_it_stopped() {
+    // As the CLI does: Burn loads the optimiser's state onto its default device.
+    std::env::set_var("BURN_DEVICE", "flex");
     let data = tmp("resume-data");
     synthetic_dataset(&data, 12, 5);
     let dev = flex();

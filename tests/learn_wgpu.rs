@@ -3,10 +3,10 @@
 //! with the same weights, for both networks.
 
 mod common;
+use cloth_gpu::infra::rng::SplitMix64;
 use cloth_gpu::learn::inference::predict_normalised;
 use cloth_gpu::learn::model::{ModelKind, Net};
 use cloth_gpu::learn::{BackendChoice, LearnDevice};
-use cloth_gpu::rng::SplitMix64;
 
 #[test]
 fn wgpu_on_the_shared_device_matches_flex() {

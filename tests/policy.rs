@@ -6,7 +6,7 @@
 mod common;
 
 use cloth_gpu::config::Config;
-use cloth_gpu::dataset::{self, DatasetDir, GenerateSpec, Output};
+use cloth_gpu::dataset::{self, DatasetDir, GenerateSpec};
 use cloth_gpu::episode::Stepper;
 use cloth_gpu::eval;
 use cloth_gpu::eval::collect::Label;
@@ -28,18 +28,9 @@ fn collected_actions_train_a_policy_that_smooths_at_another_size() {
     let mut config = Config { pushes: 2, ..Config::default() };
     config.render.size = 64;
     config.render.supersample = 1;
-    let spec = GenerateSpec {
-        config,
-        seed: 7,
-        instances: 6,
-        shard: None,
-        batch: None,
-        force: false,
-        stepper: Stepper::Cpu,
-        outputs: vec![Output::Rgb],
-    };
+    let spec = GenerateSpec { stepper: Stepper::Cpu, ..GenerateSpec::new(config, 7, 6) };
     dataset::generate(&ctx, &spec, &data, &mut |_| {}).unwrap();
-    let s = eval::collect::collect(&ctx, None, &data, &out, 2, None, Label::Chosen, Stepper::Cpu, false, &mut |_| {})
+    let s = eval::collect::collect(&ctx, None, &data, &out, &collect_opts(2, None, Label::Chosen, false), &mut |_| {})
         .unwrap();
 
     // What the supervisor does from every crumpled cloth below success is written: its motion,
@@ -98,7 +89,7 @@ fn collected_actions_train_a_policy_that_smooths_at_another_size() {
         seed: 2,
         ..TrainConfig::default()
     };
-    let t = train(&dev, &[out.clone()], &run, &cfg, false, &mut |_, _| {}, &mut |_, _| {}).unwrap();
+    let t = train(&dev, std::slice::from_ref(&out), &run, &cfg, false, &mut |_, _| {}, &mut |_, _| {}).unwrap();
     assert_eq!(t.train_samples + t.val_samples, s.states);
     let p = Predictor::load(&run, &dev).unwrap();
     assert_eq!((p.card.model, p.card.input, p.card.inputs), (ModelKind::Policy, 32, PolicyInputs::Rgb));
@@ -130,14 +121,15 @@ fn collected_actions_train_a_policy_that_smooths_at_another_size() {
     // Refused clearly: a pointing network of another side, depth the data does not hold, depth
     // for a network that takes rgb.
     let kp = TrainConfig { model: ModelKind::Keypoint, size: 32, ..cfg.clone() };
-    train(&dev, &[out.clone()], &run_kp, &kp, false, &mut |_, _| {}, &mut |_, _| {}).unwrap();
+    train(&dev, std::slice::from_ref(&out), &run_kp, &kp, false, &mut |_, _| {}, &mut |_, _| {}).unwrap();
     let k = Predictor::load(&run_kp, &dev).unwrap();
     let e = eval::smooth(&ctx, Some(&k), &data, &report, &opts, &mut |_| {}).unwrap_err().to_string();
     assert!(e.contains("32×32") && e.contains("64×64"), "{e}");
     let depth = TrainConfig { inputs: PolicyInputs::RgbDepth, ..cfg.clone() };
-    let e = train(&dev, &[out.clone()], &tmp("policy-depth"), &depth, false, &mut |_, _| {}, &mut |_, _| {})
-        .unwrap_err()
-        .to_string();
+    let e =
+        train(&dev, std::slice::from_ref(&out), &tmp("policy-depth"), &depth, false, &mut |_, _| {}, &mut |_, _| {})
+            .unwrap_err()
+            .to_string();
     assert!(e.contains("depth"), "{e}");
     assert!(TrainConfig { model: ModelKind::Keypoint, ..depth }.validate().unwrap_err().to_string().contains("policy"));
     for d in [data, out, run, run_kp, report] {

@@ -3,7 +3,7 @@
 
 mod common;
 use cloth_gpu::cloth::{self, mesh, PARTICLES};
-use cloth_gpu::gpu::GpuContext;
+use cloth_gpu::infra::gpu_context::GpuContext;
 use cloth_gpu::sim::gpu::{ConstraintKernel, Simulator};
 use cloth_gpu::sim::health::{assess, HealthFlag, HealthLimits};
 use cloth_gpu::sim::layout::InstanceParams;

@@ -4,11 +4,11 @@
 mod common;
 
 use cloth_gpu::config::Config;
+use cloth_gpu::config::Preset;
 use cloth_gpu::dataset::outputs::{decode, DEPTH_UNIT_M};
 use cloth_gpu::dataset::{self, DatasetDir, GenerateSpec, Output, Shard};
 use cloth_gpu::episode::Stepper;
 use cloth_gpu::render::Shading;
-use cloth_gpu::scene::Preset;
 use common::*;
 use std::path::Path;
 

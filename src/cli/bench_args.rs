@@ -2,12 +2,12 @@
 
 use super::{count, GpuArgs};
 use clap::Subcommand;
+use cloth_gpu::config::Preset;
 use cloth_gpu::episode::Stepper;
-use cloth_gpu::gpu::AdapterChoice;
+use cloth_gpu::infra::gpu_context::AdapterChoice;
 use cloth_gpu::learn::model::ModelKind;
 use cloth_gpu::learn::BackendChoice;
 use cloth_gpu::render::Shading;
-use cloth_gpu::scene::Preset;
 
 #[derive(Subcommand)]
 pub enum BenchWhat {

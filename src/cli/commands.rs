@@ -72,7 +72,7 @@ pub fn run(command: Command) -> anyhow::Result<()> {
                 s.settled,
                 t.total_s
             );
-            let threads = cloth_gpu::machine::threads();
+            let threads = cloth_gpu::infra::machine::threads();
             println!(
                 "time: simulate {:.1} s (stepped on {}), render {:.1} s, health {:.1} s, encode+write {:.1} s (on {threads} threads), finish {:.1} s",
                 t.simulate_s, s.stepper.name(), t.render_s, t.health_s, t.encode_write_s, t.finish_s
@@ -200,11 +200,7 @@ pub fn run(command: Command) -> anyhow::Result<()> {
                 p.as_ref(),
                 &data,
                 &out,
-                steps as usize,
-                count,
-                label,
-                stepper,
-                force,
+                &eval::collect::CollectOptions { steps: steps as usize, count, label, stepper, force },
                 &mut |x| bar.update(x),
             );
             bar.finish();
@@ -239,33 +235,40 @@ fn simulate(
     }
     let cfg = &config.sim;
     let stage = Stage::new(&ctx, &config, Render::Off, sim.stepper)?;
-    let end = first.checked_add(instances).ok_or_else(|| {
-        Error::InvalidParameter(format!("--first {first} plus --instances {instances} is past the last index"))
-    })?;
+    let end = first
+        .checked_add(instances)
+        .ok_or_else(|| Error::Config(format!("--first {first} plus --instances {instances} is past the last index")))?;
     let ids: Vec<u64> = (first..end).collect();
     let scenes: Vec<Scene> = ids.iter().map(|&id| Scene::draw(&config, seed, id)).collect();
     let mut bar = Reporter::new("simulating");
     let t = Instant::now();
     let limits = cloth_gpu::sim::health::HealthLimits::default();
     let crumpled = cloth_gpu::scene::crumple(&stage, &config, &scenes, &ids, false, &limits, &mut |share, what| {
-        bar.update(&cloth_gpu::progress::Progress { done: share * instances as f64, total: instances, detail: what })
+        bar.update(&cloth_gpu::infra::progress::Progress {
+            done: share * instances as f64,
+            total: instances,
+            detail: what,
+        })
     });
     bar.finish();
     let crumpled = crumpled?;
     let wall = t.elapsed().as_secs_f64();
     let out = crumpled.episode;
     let pushes = crumpled.placed.into_iter().map(|p| p.into_iter().last().expect("a push")).collect();
-    let summary = SimSummary::new(
-        cfg,
+    let summary = SimSummary {
+        instances,
         seed,
         first,
+        substeps: out.substeps,
+        dt: cfg.dt,
+        settle_dt: cfg.settle_dt,
+        settle_time_max: cfg.settle_time_max,
+        wall_s: wall,
+        adapter: ctx.describe(),
+        stepper: stage.stepper().stepper.name().to_string(),
         pushes,
-        crumpled.health,
-        out.substeps,
-        wall,
-        ctx.describe(),
-        stage.stepper().stepper.name().to_string(),
-    );
+        healths: crumpled.health,
+    };
     if let Some(dir) = &export {
         summary.export_meshes(dir, &out.positions)?;
     }
@@ -309,7 +312,7 @@ fn train(data: Vec<PathBuf>, out: PathBuf, cfg: TrainConfig, force: bool, learn:
         bar.borrow().println(&line);
     };
     let mut batches = |done: u64, total: u64| {
-        bar.borrow_mut().update(&cloth_gpu::progress::Progress {
+        bar.borrow_mut().update(&cloth_gpu::infra::progress::Progress {
             done: done as f64,
             total,
             detail: "batches of this epoch".into(),
@@ -339,11 +342,11 @@ fn train(data: Vec<PathBuf>, out: PathBuf, cfg: TrainConfig, force: bool, learn:
 }
 
 fn bench_cmd(what: BenchWhat) -> anyhow::Result<()> {
-    let machine = cloth_gpu::machine::Machine::this().describe();
+    let machine = cloth_gpu::infra::machine::Machine::this().describe();
     match what {
         BenchWhat::Sim { instances, seed, parallel_max, cpu_max, json, gpu } => {
             if instances.is_empty() || instances.contains(&0) {
-                return Err(Error::InvalidParameter("--instances takes positive counts, e.g. 1,100,1000".into()).into());
+                return Err(Error::Config("--instances takes positive counts, e.g. 1,100,1000".into()).into());
             }
             let (config, ctx) = gpu.open()?;
             if !json {
@@ -362,14 +365,15 @@ fn bench_cmd(what: BenchWhat) -> anyhow::Result<()> {
             let (config, ctx) = gpu.open()?;
             eprintln!("machine: {machine}");
             let variants: Vec<_> = presets.iter().flat_map(|&p| shadings.iter().map(move |&s| (p, s))).collect();
-            bench::bench_generate(&ctx, &config, instances, seed, &steppers, &variants, &mut |r| {
+            let runs = bench::GenerateBench { instances, seed, steppers, variants };
+            bench::bench_generate(&ctx, &config, &runs, &mut |r| {
                 let text = if json { serde_json::to_string(r) } else { serde_json::to_string_pretty(r) };
                 println!("{}", text.expect("row serialises"));
             })?;
         }
         BenchWhat::Train { models, backends, train_batches, infer_batches, steps, json, adapter } => {
             if steps == 0 || train_batches.contains(&0) || infer_batches.contains(&0) {
-                return Err(Error::InvalidParameter("--steps and batch sizes must be at least 1".into()).into());
+                return Err(Error::Config("--steps and batch sizes must be at least 1".into()).into());
             }
             let mut ctx = None;
             for b in backends {
@@ -384,7 +388,7 @@ fn bench_cmd(what: BenchWhat) -> anyhow::Result<()> {
                 };
                 let name = match (&ctx, dev.name) {
                     (Some(c), n) if n != "flex" => c.describe(),
-                    _ => format!("CPU, {} threads", cloth_gpu::machine::threads()),
+                    _ => format!("CPU, {} threads", cloth_gpu::infra::machine::threads()),
                 };
                 bench::bench_train(&dev, &name, &models, &train_batches, &infer_batches, steps, &mut |r| {
                     if json {

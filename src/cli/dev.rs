@@ -3,7 +3,7 @@
 
 use super::{count, GpuArgs};
 use clap::Subcommand;
-use cloth_gpu::devtools;
+use cloth_gpu::bench::devtools;
 use std::time::Instant;
 
 #[derive(Subcommand)]
@@ -78,24 +78,21 @@ pub fn run(what: DevWhat) -> anyhow::Result<()> {
         }
         DevWhat::SubstepCost { instances, substeps, repeats, constraint_kernel, per_kernel, gpu } => {
             let (config, ctx) = gpu.open()?;
-            let machine = cloth_gpu::machine::Machine::this().describe();
+            let machine = cloth_gpu::infra::machine::Machine::this().describe();
+            let timing = devtools::SubstepTiming { instances, substeps, repeats };
             if per_kernel {
-                devtools::kernel_cost(
-                    &ctx,
-                    &config.sim,
-                    instances,
-                    substeps,
-                    repeats,
-                    constraint_kernel,
-                    &mut |k, ms| {
-                        match k {
-                    None => println!("{instances} instances, {substeps} substeps: {ms:.1} ms/substep (best of {repeats}; {machine})"),
-                    Some(k) => println!("  {:<12} {:>6.1} ms/substep (substep with it twice: {ms:.1} ms)", format!("{:?}", k.kernel).to_lowercase(), k.ms_per_substep),
-                }
-                    },
-                )?;
+                devtools::kernel_cost(&ctx, &config.sim, timing, constraint_kernel, &mut |k, ms| match k {
+                    None => println!(
+                        "{instances} instances, {substeps} substeps: {ms:.1} ms/substep (best of {repeats}; {machine})"
+                    ),
+                    Some(k) => println!(
+                        "  {:<12} {:>6.1} ms/substep (substep with it twice: {ms:.1} ms)",
+                        format!("{:?}", k.kernel).to_lowercase(),
+                        k.ms_per_substep
+                    ),
+                })?;
             } else {
-                let ms = devtools::substep_cost(&ctx, &config.sim, instances, substeps, repeats, constraint_kernel)?;
+                let ms = devtools::substep_cost(&ctx, &config.sim, timing, constraint_kernel)?;
                 println!(
                     "{instances} instances, {substeps} substeps: {ms:.1} ms/substep (best of {repeats}; {machine})"
                 );

@@ -6,16 +6,16 @@ static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 use clap::{Args, Parser, Subcommand};
 use cloth_gpu::config::Config;
+use cloth_gpu::config::Preset;
 use cloth_gpu::dataset::{self, GenerateSpec, Output, Shard};
 use cloth_gpu::episode::{Render, Stage, Stepper};
 use cloth_gpu::eval::collect::Label;
-use cloth_gpu::gpu::{AdapterChoice, GpuContext};
+use cloth_gpu::infra::gpu_context::{AdapterChoice, GpuContext};
+use cloth_gpu::infra::progress::Reporter;
 use cloth_gpu::learn::inference::Predictor;
 use cloth_gpu::learn::model::ModelKind;
 use cloth_gpu::learn::{training::TrainConfig, BackendChoice, LearnDevice};
-use cloth_gpu::progress::Reporter;
 use cloth_gpu::render::Shading;
-use cloth_gpu::scene::Preset;
 use cloth_gpu::sim::summary::SimSummary;
 use cloth_gpu::{bench, eval, Error};
 use std::path::PathBuf;
@@ -324,16 +324,15 @@ fn main() {
     if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
         std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
     }
+    // Burn 0.22 loads an optimiser's state (a resumed `train`) onto its default device, which
+    // takes no argument: the CPU one, unless the user chose, so resuming opens no second GPU runtime.
+    if std::env::var_os("BURN_DEVICE").is_none() {
+        std::env::set_var("BURN_DEVICE", "flex");
+    }
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn")).init();
     if let Err(e) = run(Cli::parse().command) {
         eprintln!("error: {e:#}");
-        std::process::exit(
-            if matches!(e.downcast_ref::<Error>(), Some(Error::InvalidParameter(_) | Error::Io { .. })) {
-                2
-            } else {
-                1
-            },
-        );
+        std::process::exit(if e.downcast_ref::<Error>().is_some_and(Error::is_input) { 2 } else { 1 });
     }
 }
 

@@ -35,7 +35,7 @@ pub fn write_obj(path: &std::path::Path, positions: &[[f32; 4]], comment: &str) 
         let [a, b, c] = t.map(|k| k + 1);
         s.push_str(&format!("f {a}//{a} {b}//{b} {c}//{c}\n"));
     }
-    crate::io::write_atomic(path, s.as_bytes())
+    crate::infra::io::write_atomic(path, s.as_bytes())
 }
 
 /// The mesh edges: structural edges and the triangles' diagonals.

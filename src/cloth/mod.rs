@@ -326,7 +326,7 @@ impl Material {
 
     /// Checks the ranges the solver is built for.
     pub fn validate(&self) -> crate::Result<()> {
-        let bad = |what: &str| Err(crate::Error::InvalidParameter(what.to_string()));
+        let bad = |what: &str| Err(crate::Error::Config(what.to_string()));
         let finite = [
             self.size[0],
             self.size[1],
@@ -507,7 +507,7 @@ mod tests {
         assert!(HASH_DIM as f32 * HASH_CELL > SIZE);
         assert!(HASH_CELL >= (0.003f32 * 0.003 + 0.003 * 0.003).sqrt() + 2.0 * GRID_DRIFT);
         // Three cells never span the paper's flat cloth particle and the one three grid steps away.
-        assert!(2.0 * HASH_CELL < 3.0 * CELL);
+        const { assert!(2.0 * HASH_CELL < 3.0 * CELL) };
         // On any flat cloth, the particles within a layer list's reach are grid neighbours that
         // never self-collide: its lists stay empty.
         let smallest_cell = SIDE_RANGE[0] / (GRID_N - 1) as f32;

@@ -142,6 +142,16 @@ pub struct LabelRow {
 /// back (the labels still follow the material, so they match the image).
 pub const CORNER_ERROR_LIMIT: f32 = 0.01;
 
+/// One simulated sample as [`LabelRow::new`] reads it: its scene, its last push as executed, its
+/// health over every push and its final particles.
+#[derive(Clone, Copy)]
+pub struct Simulated<'a> {
+    pub scene: &'a Scene,
+    pub placed: &'a Push,
+    pub health: &'a Health,
+    pub positions: &'a [[f32; 4]],
+}
+
 impl LabelRow {
     /// Labels of one simulated sample from its final `positions`, through its scene's camera (the
     /// image's). Grab is the final position of the material point that lay under the press point
@@ -150,17 +160,8 @@ impl LabelRow {
     /// Where a push springs back, the grab point follows the material, not the effector's end.
     /// `placed` is the last push as executed ([`Push::placed_on`]; the first push itself when
     /// there is one): the drop is where it started.
-    #[allow(clippy::too_many_arguments)]
-    pub fn new(
-        id: u64,
-        seed: u64,
-        scene: &Scene,
-        placed: &Push,
-        health: &Health,
-        positions: &[[f32; 4]],
-        size: u32,
-        surface_z: f32,
-    ) -> Self {
+    pub fn new(id: u64, seed: u64, sample: Simulated<'_>, size: u32, surface_z: f32) -> Self {
+        let Simulated { scene, placed, health, positions } = sample;
         let camera = &scene.look.camera;
         let push = scene.pushes().last().expect("a scene has a push");
         let grab = crate::cloth::mesh::material_point(&scene.material, positions, push.press_rest());
@@ -255,7 +256,8 @@ impl LabelRow {
             EffectorPenetrationM => format!("{:.6}", self.effector_penetration),
             SelfIntersections => self.self_intersections.to_string(),
             Healthy => (self.flags.is_empty() as u8).to_string(),
-            // Last and quoted, so every field before it splits on commas.
+            // Quoted (written so since the first datasets; the bytes are pinned by DATA_REVISION),
+            // and last: a line cut short by a kill lacks its closing quote.
             HealthFlags => format!("\"{}\"", flags_text(&self.flags).replace('"', "'")),
         }
     }
@@ -283,20 +285,27 @@ fn hex(c: [f32; 3]) -> String {
     format!("#{:02x}{:02x}{:02x}", b(c[0]), b(c[1]), b(c[2]))
 }
 
+/// The fields of one `labels.csv` line.
+fn line_fields(line: &str) -> Option<csv::StringRecord> {
+    let mut reader = csv::ReaderBuilder::new().has_headers(false).flexible(true).from_reader(line.as_bytes());
+    reader.records().next()?.ok()
+}
+
 /// Whether a `labels.csv` data line says the sample settled, is healthy, and has layers
 /// crossing.
 pub fn line_tally(line: &str) -> (bool, bool, bool) {
-    let fields: Vec<&str> = line.split(',').collect();
-    let flag = |c: Column| fields.get(c.index()) == Some(&"1");
-    let crossing = fields.get(Column::SelfIntersections.index()).is_some_and(|f| *f != "0");
+    let fields = line_fields(line).unwrap_or_default();
+    let flag = |c: Column| fields.get(c.index()) == Some("1");
+    let crossing = fields.get(Column::SelfIntersections.index()).is_some_and(|f| f != "0");
     (flag(Column::Settled), flag(Column::Healthy), crossing)
 }
 
-/// The id of a `labels.csv` line (its first field), if it is a complete data line.
+/// The id of a `labels.csv` line (its first field), if it is a complete data line: every column,
+/// and the closing quote of the last (a line cut short by a kill loses it).
 pub fn line_id(line: &str) -> Option<u64> {
-    let fields = line.matches(',').count() + 1;
-    if fields < COLUMNS.len() || !line.ends_with('"') {
+    let fields = line_fields(line)?;
+    if fields.len() != COLUMNS.len() || !line.ends_with('"') {
         return None;
     }
-    line.split(',').next()?.parse().ok()
+    fields.get(0)?.parse().ok()
 }

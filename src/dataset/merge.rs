@@ -1,6 +1,7 @@
 //! `merge`: joins the shards of one `generate --shard K/N` run into one dataset.
 
 use super::labels::{line_id, LabelRow};
+use super::manifest::{MadeOn, Manifest, ShardMadeOn};
 use super::writer::{check_writable, finish, tally, GenerateSpec, GenerateSummary, Identity, StageTimes, RUN};
 use super::{sha256_hex, write_atomic};
 use crate::config::Config;
@@ -16,7 +17,7 @@ use std::time::Instant;
 pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<GenerateSummary> {
     let t0 = Instant::now();
     if inputs.is_empty() {
-        return Err(Error::InvalidParameter("merge needs at least one shard folder".into()));
+        return Err(Error::Config("merge needs at least one shard folder".into()));
     }
     let mut base: Option<Identity> = None;
     let mut seen = std::collections::BTreeSet::new();
@@ -25,31 +26,34 @@ pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<GenerateSummary> {
     let mut made_on = Vec::new();
     for dir in inputs {
         let read = |name: &str| std::fs::read_to_string(dir.join(name)).map_err(|e| Error::io(dir.join(name), e));
-        let id: Identity = serde_json::from_str(&read(RUN)?)
-            .map_err(|e| Error::InvalidParameter(format!("{}: {e}", dir.join(RUN).display())))?;
-        let manifest: serde_json::Value = serde_json::from_str(&read("manifest.json")?)
-            .map_err(|e| Error::InvalidParameter(format!("{}: unfinished or corrupt shard ({e})", dir.display())))?;
-        let shard = id.shard.ok_or_else(|| Error::InvalidParameter(format!("{} is not a shard", dir.display())))?;
-        let shard_made_on = match &manifest["made_on"] {
-            serde_json::Value::Null => serde_json::json!({ "adapter": manifest["adapter"] }),
-            m => m.clone(),
-        };
-        made_on.push(serde_json::json!({ "shard": format!("{}/{}", shard.k, shard.n), "made_on": shard_made_on }));
+        let id: Identity =
+            serde_json::from_str(&read(RUN)?).map_err(|e| Error::format(dir.join(RUN), e.to_string()))?;
+        let shard = id.shard.ok_or_else(|| Error::Dataset(format!("{} is not a shard", dir.display())))?;
         if id.data_revision != super::DATA_REVISION {
             // The merged dataset is labelled with this revision; its samples would not be.
-            return Err(Error::InvalidParameter(format!(
+            return Err(Error::Dataset(format!(
                 "{} was made by another revision of the simulator ({}, this one is {}): regenerate it",
                 dir.display(),
                 id.data_revision,
                 super::DATA_REVISION
             )));
         }
+        let manifest = Manifest::read(&dir.join("manifest.json"))?;
+        match manifest.made_on {
+            Some(MadeOn::One(m)) => made_on.push(ShardMadeOn { shard: format!("{}/{}", shard.k, shard.n), made_on: m }),
+            other => {
+                return Err(Error::format(
+                    dir.join("manifest.json"),
+                    format!("a shard's manifest names the machine that made it, not {other:?}"),
+                ))
+            }
+        }
         let mut whole = id.clone();
         whole.shard = None;
         match &base {
             None => base = Some(whole),
             Some(b) if b.to_json() != whole.to_json() => {
-                return Err(Error::InvalidParameter(format!(
+                return Err(Error::Dataset(format!(
                     "{} was made with other settings than {}",
                     dir.display(),
                     inputs[0].display()
@@ -58,37 +62,33 @@ pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<GenerateSummary> {
             _ => {}
         }
         if !seen.insert(shard.k) || shard.n != id.shard.map(|s| s.n).unwrap_or(0) {
-            return Err(Error::InvalidParameter(format!("shard {}/{} given twice", shard.k, shard.n)));
+            return Err(Error::Dataset(format!("shard {}/{} given twice", shard.k, shard.n)));
         }
-        let sums = &manifest["files_sha256"];
+        let sums = &manifest.files_sha256;
         let labels = read("labels.csv")?;
         // Rows are joined under this version's header: a shard with other columns (made by
         // another version) would be misread, so it is refused.
         if labels.lines().next() != Some(LabelRow::header().as_str()) {
-            return Err(Error::InvalidParameter(format!(
-                "{}: its columns are not the ones this version of cloth-gpu writes",
-                dir.join("labels.csv").display()
-            )));
+            return Err(Error::format(
+                dir.join("labels.csv"),
+                "its columns are not the ones this version of cloth-gpu writes",
+            ));
         }
         for line in labels.lines().skip(1) {
-            let rid = line_id(line).ok_or_else(|| {
-                Error::InvalidParameter(format!("{}: bad row {line:?}", dir.join("labels.csv").display()))
-            })?;
+            let rid =
+                line_id(line).ok_or_else(|| Error::format(dir.join("labels.csv"), format!("bad row {line:?}")))?;
             for kind in &id.outputs {
                 let name = kind.file(rid);
                 let bytes = std::fs::read(dir.join(&name)).map_err(|e| Error::io(dir.join(&name), e))?;
-                if sums[&name].as_str() != Some(sha256_hex(&bytes).as_str()) {
-                    return Err(Error::InvalidParameter(format!(
-                        "{}: checksum does not match its manifest",
-                        dir.join(&name).display()
-                    )));
+                if sums.get(&name) != Some(&sha256_hex(&bytes)) {
+                    return Err(Error::format(dir.join(&name), "checksum does not match its manifest"));
                 }
                 sources.push((name, bytes));
             }
             rows.insert(rid, line.to_string());
         }
         if seen.len() as u64 > shard.n {
-            return Err(Error::InvalidParameter("more shards than the run has".into()));
+            return Err(Error::Dataset("more shards than the run has".into()));
         }
     }
     let identity = base.expect("at least one input");
@@ -106,7 +106,7 @@ pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<GenerateSummary> {
     };
     let ids = spec.ids();
     if rows.len() != ids.len() {
-        return Err(Error::InvalidParameter(format!(
+        return Err(Error::Dataset(format!(
             "the shards hold {} of {} samples (all {n} shards are needed)",
             rows.len(),
             ids.len()
@@ -120,7 +120,7 @@ pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<GenerateSummary> {
         write_atomic(&out.join(name), bytes)?;
     }
     write_atomic(&out.join(RUN), spec.identity().to_json().as_bytes())?;
-    finish(&serde_json::Value::Array(made_on), &spec, out, &rows, &ids)?;
+    finish(&MadeOn::Shards(made_on), &spec, out, &rows, &ids)?;
     let (settled, flagged, crossing) = tally(&rows);
     Ok(GenerateSummary {
         samples: ids.len() as u64,

@@ -5,21 +5,21 @@
 //! the same command completes to the same bytes.
 
 pub mod labels;
+pub mod manifest;
 mod merge;
 pub mod outputs;
 pub mod preview;
 pub mod reader;
 mod writer;
 
-pub use labels::{LabelRow, COLUMNS};
+pub use labels::{LabelRow, Simulated, COLUMNS};
+pub use manifest::Manifest;
 pub use merge::merge;
 pub use outputs::Output;
 pub use reader::{CollectedState, DatasetDir, Sample};
 pub use writer::{generate, GenerateSpec, GenerateSummary, Shard, StageTimes};
 
-pub use crate::io::write_atomic;
-use crate::{Error, Result};
-use std::path::Path;
+pub use crate::infra::io::write_atomic;
 
 /// Revision of what `generate` writes for given settings: bump it in every change that alters the
 /// bytes of a sample (simulation, rendering, labels). A dataset resumes, and shards merge, only
@@ -42,50 +42,5 @@ pub fn sha256_hex(bytes: &[u8]) -> String {
     d.iter().map(|b| format!("{b:02x}")).collect()
 }
 
-/// Encodes a `width × height` RGB8 image as PNG (deterministic for the same pixels).
-pub fn encode_png(rgb: &[u8], width: u32, height: u32) -> Result<Vec<u8>> {
-    encode_png_as(rgb, width, height, png::ColorType::Rgb, png::BitDepth::Eight)
-}
-
-/// Encodes raw samples (16-bit ones big-endian) as a PNG of the given colour type and depth.
-pub(crate) fn encode_png_as(
-    data: &[u8],
-    width: u32,
-    height: u32,
-    color: png::ColorType,
-    depth: png::BitDepth,
-) -> Result<Vec<u8>> {
-    let mut out = Vec::new();
-    {
-        let mut enc = png::Encoder::new(&mut out, width, height);
-        enc.set_color(color);
-        enc.set_depth(depth);
-        let mut w = enc.write_header().map_err(|e| Error::InvalidParameter(format!("PNG: {e}")))?;
-        w.write_image_data(data).map_err(|e| Error::InvalidParameter(format!("PNG: {e}")))?;
-    }
-    Ok(out)
-}
-
-/// Reads a PNG's raw samples and its frame info; errors name the file.
-pub(crate) fn read_png(path: &Path) -> Result<(Vec<u8>, png::OutputInfo)> {
-    let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
-    let bad = |what: String| Error::InvalidParameter(format!("{}: {what}", path.display()));
-    let mut reader = png::Decoder::new(std::io::BufReader::new(file)).read_info().map_err(|e| bad(e.to_string()))?;
-    let mut buf = vec![0; reader.output_buffer_size().ok_or_else(|| bad("image too large".into()))?];
-    let info = reader.next_frame(&mut buf).map_err(|e| bad(e.to_string()))?;
-    buf.truncate(info.buffer_size());
-    Ok((buf, info))
-}
-
-/// Decodes an RGB8 PNG into (pixels, side); errors name the file.
-pub fn decode_png(path: &Path) -> Result<(Vec<u8>, u32)> {
-    let bad = |what: String| Error::InvalidParameter(format!("{}: {what}", path.display()));
-    let (buf, info) = read_png(path)?;
-    if info.color_type != png::ColorType::Rgb || info.bit_depth != png::BitDepth::Eight || info.width != info.height {
-        return Err(bad(format!(
-            "expected a square RGB8 image, found {:?} {:?} {}×{}",
-            info.color_type, info.bit_depth, info.width, info.height
-        )));
-    }
-    Ok((buf, info.width))
-}
+pub use crate::infra::png::{decode_png, encode_png};
+pub(crate) use crate::infra::png::{encode_png_as, read_png};

@@ -18,7 +18,8 @@ use serde::{Deserialize, Serialize};
 /// Metres per unit of the depth images.
 pub const DEPTH_UNIT_M: f64 = 1e-4;
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum Output {
     Rgb,
@@ -50,7 +51,7 @@ pub fn normalise(list: &[Output]) -> Result<Vec<Output>> {
     v.sort();
     v.dedup();
     if v.first() != Some(&Output::Rgb) {
-        return Err(Error::InvalidParameter(
+        return Err(Error::Config(
             "--outputs: include rgb (the images the labels refer to), e.g. rgb,depth,mask,uv".into(),
         ));
     }
@@ -66,7 +67,7 @@ fn png(data: &[u8], side: u32, color: png::ColorType, depth: png::BitDepth) -> R
 pub fn encode(kind: Output, side: u32, rgb: &[u8], aux: Option<&[[f32; 4]]>) -> Result<Vec<u8>> {
     use png::{BitDepth, ColorType};
     let aux =
-        || aux.ok_or_else(|| Error::InvalidParameter(format!("the {kind:?} output needs the renderer's aux pass")));
+        || aux.ok_or_else(|| Error::InvalidArgument(format!("the {kind:?} output needs the renderer's aux pass")));
     let u16s = |v: f64| (v.round().clamp(0.0, 65535.0) as u16).to_be_bytes();
     match kind {
         Output::Rgb => super::encode_png(rgb, side, side),
@@ -94,7 +95,7 @@ pub fn encode(kind: Output, side: u32, rgb: &[u8], aux: Option<&[[f32; 4]]>) -> 
 
 /// Reads one output PNG back as its raw samples (16-bit ones as u16), with its side and channels.
 pub fn decode(path: &std::path::Path) -> Result<(Vec<u16>, u32, usize)> {
-    let bad = |what: String| Error::InvalidParameter(format!("{}: {what}", path.display()));
+    let bad = |what: String| Error::format(path, what);
     let (buf, info) = super::read_png(path)?;
     let channels = info.color_type.samples();
     let samples = match info.bit_depth {

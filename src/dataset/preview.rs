@@ -2,7 +2,7 @@
 //! and the drop point as a yellow cross, as in the reference's figures.
 
 use super::{decode_png, reader::read_labels};
-use crate::plot::{tile, Canvas};
+use crate::infra::plot::{tile, Canvas};
 use crate::{Error, Result};
 use std::path::Path;
 
@@ -32,7 +32,7 @@ pub fn mark_targets(rgb: &mut [u8], size: u32, grab: [f32; 2], drop: [f32; 2]) {
 /// Writes a contact sheet of the first `count` samples of `data` to `out` (PNG).
 pub fn contact_sheet(data: &Path, out: &Path, count: usize, kind: super::Output) -> Result<usize> {
     if count == 0 {
-        return Err(Error::InvalidParameter("--count must be at least 1".into()));
+        return Err(Error::Config("--count must be at least 1".into()));
     }
     let targets: Vec<_> = read_labels(&data.join("labels.csv"))?
         .into_iter()
@@ -40,7 +40,7 @@ pub fn contact_sheet(data: &Path, out: &Path, count: usize, kind: super::Output)
         .map(|s| (s.id, s.image, s.grab_px, s.drop_px))
         .collect();
     if targets.is_empty() {
-        return Err(Error::InvalidParameter(format!("{}: no samples", data.display())));
+        return Err(Error::Dataset(format!("{}: no samples", data.display())));
     }
     let mut tiles = Vec::new();
     for (id, image, grab, drop) in &targets {
@@ -52,7 +52,7 @@ pub fn contact_sheet(data: &Path, out: &Path, count: usize, kind: super::Output)
         tiles.push(Canvas::from_rgb(rgb, size, size));
     }
     if tiles.iter().any(|t| t.width != tiles[0].width) {
-        return Err(Error::InvalidParameter(format!("{}: images of different sizes", data.display())));
+        return Err(Error::Dataset(format!("{}: images of different sizes", data.display())));
     }
     let cols = (tiles.len() as f64).sqrt().ceil() as usize;
     tile(&tiles, cols).save(out)?;

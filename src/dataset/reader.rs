@@ -73,29 +73,22 @@ impl DatasetDir {
     /// Opens `dir`: reads `manifest.json` and `labels.csv` (images are read later, on demand).
     pub fn open(dir: &Path) -> Result<Self> {
         let mpath = dir.join("manifest.json");
-        let text = std::fs::read_to_string(&mpath).map_err(|e| Error::io(&mpath, e))?;
-        let bad = |what: String| Error::InvalidParameter(format!("{}: {what}", mpath.display()));
-        let m: serde_json::Value =
-            serde_json::from_str(&text).map_err(|e| bad(format!("not valid JSON ({e}); is the dataset finished?")))?;
-        let config = Config::from_json(&m["config"]).map_err(|e| bad(e.to_string()))?;
-        let size = m["image"]["width"].as_u64().ok_or_else(|| bad("no image.width".into()))? as u32;
+        let m = super::Manifest::read(&mpath)?;
+        let config = m.config;
+        let size = m.image.width;
         let lpath = dir.join("labels.csv");
         let text = std::fs::read_to_string(&lpath).map_err(|e| Error::io(&lpath, e))?;
         let samples = parse_labels(&lpath, &text, &config.render.camera)?;
         if samples.is_empty() {
-            return Err(Error::InvalidParameter(format!("{}: no samples", lpath.display())));
+            return Err(Error::format(&lpath, "no samples"));
         }
-        let collected = !m["collected"].is_null();
-        let states: Vec<CollectedState> = match m["collected"].get("states") {
-            Some(v) => serde_json::from_value(v.clone()).map_err(|e| bad(format!("collected.states: {e}")))?,
-            None => Vec::new(),
-        };
+        let collected = m.collected.is_some();
+        let states = m.collected.map(|c| c.states).unwrap_or_default();
         if collected && states.len() != samples.len() {
-            return Err(bad(format!(
-                "collected.states lists {} states, labels.csv {} rows",
-                states.len(),
-                samples.len()
-            )));
+            return Err(Error::format(
+                &mpath,
+                format!("collected.states lists {} states, labels.csv {} rows", states.len(), samples.len()),
+            ));
         }
         Ok(Self {
             dir: dir.to_path_buf(),
@@ -124,33 +117,27 @@ impl DatasetDir {
         let path = self.image_path(s);
         let (rgb, side) = super::decode_png(&path)?;
         if side != self.size {
-            return Err(Error::InvalidParameter(format!(
-                "{}: {side}×{side} px, the manifest says {}",
-                path.display(),
-                self.size
-            )));
+            return Err(Error::format(&path, format!("{side}×{side} px, the manifest says {}", self.size)));
         }
         Ok(rgb)
     }
 }
 
-/// Parses `labels.csv`. The flags column is last and quoted, so splitting on commas is safe for
-/// every column before it.
+/// Parses `labels.csv`.
 pub fn read_labels(path: &Path) -> Result<Vec<Sample>> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
     parse_labels(path, &text, &Camera::default())
 }
 
-/// Parses the text of `labels.csv` (`path` names it in errors); rows without camera columns
-/// (made before per-sample cameras) were taken by `camera`.
+/// Parses the text of `labels.csv` (`path` names it in errors; rows are counted from the header,
+/// row 1); rows without camera columns (made before per-sample cameras) were taken by `camera`.
 fn parse_labels(path: &Path, text: &str, camera: &Camera) -> Result<Vec<Sample>> {
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
+    // Flexible: a short row gets an error naming its missing column, not the csv crate's count.
+    let mut reader = csv::ReaderBuilder::new().flexible(true).from_reader(text.as_bytes());
+    let bad = |row: u64, what: String| Error::format(path, format!("row {row}: {what}"));
+    let header = reader.headers().map_err(|e| bad(1, e.to_string()))?.clone();
     let col = |name: &str| {
-        header
-            .iter()
-            .position(|h| *h == name)
-            .ok_or_else(|| Error::InvalidParameter(format!("{}: no column {name:?}", path.display())))
+        header.iter().position(|h| h == name).ok_or_else(|| Error::format(path, format!("no column {name:?}")))
     };
     use Column::*;
     let want = [Id, Image, Seed, Index, GrabU, GrabV, DropU, DropV, GrabX, GrabY, DropX, DropY, Healthy, CornerErrorM]
@@ -162,36 +149,23 @@ fn parse_labels(path: &Path, text: &str, camera: &Camera) -> Result<Vec<Sample>>
             .map(|c| col(c.name()).ok())
             .collect();
     let mut out = Vec::new();
-    for (k, line) in lines.enumerate() {
-        let row = k + 2;
-        if line.is_empty() {
-            continue;
-        }
-        let f: Vec<&str> = line.split(',').collect();
+    for record in reader.records() {
+        // The csv crate's errors name the line; a row is its line (blank lines are skipped).
+        let f = record.map_err(|e| Error::format(path, e.to_string()))?;
+        let row = f.position().map_or(0, |p| p.line());
         let field = |j: usize| -> Result<&str> {
-            f.get(cols[j]).copied().ok_or_else(|| {
-                Error::InvalidParameter(format!(
-                    "{}: row {row}: missing field {} (truncated row?)",
-                    path.display(),
-                    want[j]
-                ))
-            })
+            f.get(cols[j]).ok_or_else(|| bad(row, format!("missing field {} (truncated row?)", want[j])))
         };
-        let num = |j: usize| -> Result<f32> {
-            let s = field(j)?;
-            s.parse::<f32>().ok().filter(|v| v.is_finite()).ok_or_else(|| {
-                Error::InvalidParameter(format!("{}: row {row}: {} = {s:?} is not a number", path.display(), want[j]))
-            })
+        let number = |name: &str, s: &str| -> Result<f32> {
+            s.parse::<f32>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| bad(row, format!("{name} = {s:?} is not a number")))
         };
+        let num = |j: usize| number(want[j], field(j)?);
         let int = |j: usize| -> Result<u64> {
             let s = field(j)?;
-            s.parse().map_err(|_| {
-                Error::InvalidParameter(format!(
-                    "{}: row {row}: {} = {s:?} is not a whole number",
-                    path.display(),
-                    want[j]
-                ))
-            })
+            s.parse().map_err(|_| bad(row, format!("{} = {s:?} is not a whole number", want[j])))
         };
         out.push(Sample {
             id: int(0)?,
@@ -207,16 +181,7 @@ fn parse_labels(path: &Path, text: &str, camera: &Camera) -> Result<Vec<Sample>>
             camera: match &camera_cols {
                 None => camera.clone(),
                 Some(c) => {
-                    let v = |j: usize| -> Result<f32> {
-                        let s = f.get(c[j]).copied().unwrap_or("");
-                        s.parse::<f32>().ok().filter(|v| v.is_finite()).ok_or_else(|| {
-                            Error::InvalidParameter(format!(
-                                "{}: row {row}: camera column {} = {s:?} is not a number",
-                                path.display(),
-                                c[j] + 1
-                            ))
-                        })
-                    };
+                    let v = |j: usize| number(&format!("camera column {}", c[j] + 1), f.get(c[j]).unwrap_or(""));
                     Camera { height: v(0)?, tilt_deg: v(1)?, yaw_deg: v(2)?, view_width: v(3)?, target: [v(4)?, v(5)?] }
                 }
             },

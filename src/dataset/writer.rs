@@ -1,14 +1,15 @@
 //! `generate`: simulate, render, encode and write a dataset, resumably.
 
-use super::labels::{line_id, line_tally, LabelRow};
+use super::labels::{line_id, line_tally, LabelRow, Simulated};
+use super::manifest::{CameraField, CameraRecord, ImageFormat, LabelsDoc, Machinery, MadeOn, Manifest};
 use super::outputs::{self, Output};
 use super::{sha256_hex, write_atomic};
 use crate::cloth::PARTICLES;
 use crate::config::Config;
 use crate::episode::{Render, Stage, Stepper};
-use crate::gpu::GpuContext;
-use crate::machine::Machine;
-use crate::progress::{Progress, ProgressFn};
+use crate::infra::gpu_context::GpuContext;
+use crate::infra::machine::Machine;
+use crate::infra::progress::{Progress, ProgressFn};
 use crate::scene::{crumple, Scene};
 use crate::sim::health::HealthLimits;
 use crate::{Error, Result};
@@ -86,6 +87,21 @@ impl Identity {
 }
 
 impl GenerateSpec {
+    /// `instances` samples of `seed` with `config`, RGB images only, whole (no shard), in batches
+    /// that fit the device, stepped by whichever is faster, refusing to replace another dataset.
+    pub fn new(config: Config, seed: u64, instances: u64) -> Self {
+        Self {
+            config,
+            seed,
+            instances,
+            shard: None,
+            batch: None,
+            force: false,
+            stepper: Stepper::Auto,
+            outputs: vec![Output::Rgb],
+        }
+    }
+
     pub(super) fn identity(&self) -> Identity {
         Identity {
             tool: env!("CARGO_PKG_VERSION").to_string(),
@@ -138,36 +154,27 @@ pub(super) fn check_writable(out: &Path) -> Result<()> {
 /// Validates everything that can be validated before anything is written.
 fn preflight(spec: &GenerateSpec, out: &Path) -> Result<()> {
     if spec.instances == 0 {
-        return Err(Error::InvalidParameter("--instances must be at least 1".into()));
+        return Err(Error::Config("--instances must be at least 1".into()));
     }
     if spec.batch == Some(0) {
-        return Err(Error::InvalidParameter("--batch must be at least 1".into()));
+        return Err(Error::Config("--batch must be at least 1".into()));
     }
     spec.config.validate()?;
     if out.exists() && !out.is_dir() {
-        return Err(Error::InvalidParameter(format!("{} exists and is not a folder", out.display())));
+        return Err(Error::Dataset(format!("{} exists and is not a folder", out.display())));
     }
     let run = out.join(RUN);
     if run.exists() && !spec.force {
         // Compared as text: numbers read back from JSON need not equal the f32 they came from.
         let text = std::fs::read_to_string(&run).map_err(|e| Error::io(&run, e))?;
         if text != spec.identity().to_json() {
-            return Err(Error::InvalidParameter(format!(
+            return Err(Error::Dataset(format!(
                 "{} holds a dataset made with other settings (seed, count, shard or config) or by another revision of the simulator; choose another --out or pass --force to replace it",
                 out.display()
             )));
         }
     }
     Ok(())
-}
-
-/// Where a dataset's samples were made, for its manifest. Not who stepped them: both steppers write
-/// the same bytes, and `auto` decides by a timing, so recording it would make two identical runs'
-/// manifests differ.
-#[derive(Clone, Debug, Serialize)]
-struct MadeOn {
-    adapter: String,
-    machine: Machine,
 }
 
 /// Generates (or completes) the dataset `spec` describes in `out`. `progress` hears as batches
@@ -226,7 +233,7 @@ pub fn generate(
         total,
         detail: if resumed > 0 { format!("{resumed} resumed") } else { "starting".into() },
     });
-    let made_on = MadeOn { adapter: ctx.describe(), machine: Machine::this() };
+    let made_on = MadeOn::One(Machinery { adapter: ctx.describe(), machine: Machine::this() });
     let mut stepper = spec.stepper;
 
     let mut times = StageTimes::default();
@@ -243,20 +250,18 @@ pub fn generate(
         let size = spec.config.render.size;
         let surface_z = spec.config.sim.material.thickness;
 
-        // Encoders: as many threads as cores, fed while the GPU works on the next batch.
-        let workers = crate::machine::threads();
-        let (job_tx, job_rx) = mpsc::sync_channel::<(u64, Vec<u8>, Option<Vec<[f32; 4]>>, String)>(2 * batch);
-        let job_rx = std::sync::Arc::new(std::sync::Mutex::new(job_rx));
+        // Encoders: a pool of as many threads as cores, fed while the GPU works on the next batch.
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(crate::infra::machine::threads())
+            .thread_name(|k| format!("encode-{k}"))
+            .build()
+            .map_err(|e| Error::Threads(format!("the encoders: {e}")))?;
         let (done_tx, done_rx) = mpsc::channel::<Result<(u64, String, f64)>>();
-        let mut handles = Vec::new();
-        for _ in 0..workers {
-            let rx = job_rx.clone();
+        let encode = |id: u64, rgb: Vec<u8>, aux: Option<Vec<[f32; 4]>>, row: String| {
             let tx = done_tx.clone();
             let dir = out.to_path_buf();
             let kinds = spec.outputs.clone();
-            handles.push(std::thread::spawn(move || loop {
-                let job = rx.lock().expect("job queue").recv();
-                let Ok((id, rgb, aux, row)) = job else { break };
+            pool.spawn(move || {
                 let t = Instant::now();
                 let r = kinds
                     .iter()
@@ -265,12 +270,10 @@ pub fn generate(
                             .and_then(|png| write_atomic(&dir.join(k.file(id)), &png))
                     })
                     .map(|_| (id, row, t.elapsed().as_secs_f64()));
-                if tx.send(r).is_err() {
-                    break;
-                }
-            }));
-        }
-        drop(done_tx);
+                // The receiver outlives every job: `generate` waits for all it sent.
+                let _ = tx.send(r);
+            })
+        };
         // Samples durable, and samples of the batch in the simulator (fractional: the share of
         // its work behind it, counted at `SIM_SHARE` of a sample until it is written).
         const SIM_SHARE: f64 = 0.85;
@@ -315,47 +318,42 @@ pub fn generate(
             let labels: Vec<LabelRow> = (0..chunk.len())
                 .map(|k| {
                     let placed = crumpled.placed[k].last().expect("a push");
-                    LabelRow::new(
-                        chunk[k],
-                        spec.seed,
-                        &scenes[k],
+                    let sample = Simulated {
+                        scene: &scenes[k],
                         placed,
-                        &crumpled.health[k],
-                        &x[k * np..(k + 1) * np],
-                        size,
-                        surface_z,
-                    )
+                        health: &crumpled.health[k],
+                        positions: &x[k * np..(k + 1) * np],
+                    };
+                    LabelRow::new(chunk[k], spec.seed, sample, size, surface_z)
                 })
                 .collect();
             for (k, (rgb, label)) in images.into_iter().zip(labels).enumerate() {
-                if job_tx.send((chunk[k], rgb, aux.next(), label.to_csv())).is_err() {
-                    break 'batches;
-                }
+                encode(chunk[k], rgb, aux.next(), label.to_csv());
                 pending += 1;
-                while let Ok(r) = done_rx.try_recv() {
+                // At most two batches wait for their encoders (the images are held in memory).
+                while pending > 0 && failure.is_none() {
+                    let r = if pending > 2 * batch { done_rx.recv().ok() } else { done_rx.try_recv().ok() };
+                    let Some(r) = r else { break };
                     pending -= 1;
                     if let Err(e) = record(r, &mut rows, &mut done, &mut partial, &mut times, progress) {
                         failure = Some(e);
-                        break 'batches;
                     }
+                }
+                if failure.is_some() {
+                    break 'batches;
                 }
             }
             partial.sync_data().map_err(|e| Error::io(&partial_path, e))?;
         }
-        drop(job_tx);
-        while pending > 0 && failure.is_none() {
-            match done_rx.recv() {
-                Ok(r) => {
-                    pending -= 1;
-                    if let Err(e) = record(r, &mut rows, &mut done, &mut partial, &mut times, progress) {
-                        failure = Some(e);
-                    }
+        // Every job sent is waited for, failed or not, so no encoder writes after the return.
+        while pending > 0 {
+            let Ok(r) = done_rx.recv() else { break };
+            pending -= 1;
+            if failure.is_none() {
+                if let Err(e) = record(r, &mut rows, &mut done, &mut partial, &mut times, progress) {
+                    failure = Some(e);
                 }
-                Err(_) => break,
             }
-        }
-        for h in handles {
-            let _ = h.join();
         }
         if let Some(e) = failure {
             return Err(e);
@@ -364,7 +362,7 @@ pub fn generate(
     }
 
     let t = Instant::now();
-    finish(&serde_json::to_value(&made_on).expect("serialises"), spec, out, &rows, &ids)?;
+    finish(&made_on, spec, out, &rows, &ids)?;
     times.finish_s = t.elapsed().as_secs_f64();
     times.total_s = t0.elapsed().as_secs_f64();
     let (settled, flagged, crossing) = tally(&rows);
@@ -388,16 +386,16 @@ pub(super) fn tally(rows: &BTreeMap<u64, String>) -> (u64, u64, u64) {
 }
 
 /// Writes `labels.csv` (sorted) and `manifest.json`, then drops the partial file.
-/// `made_on` is where the samples were made ([`MadeOn`], or a list of them for merged shards).
+/// `made_on` is where the samples were made (one machine, or each shard's for a merged set).
 pub(super) fn finish(
-    made_on: &serde_json::Value,
+    made_on: &MadeOn,
     spec: &GenerateSpec,
     out: &Path,
     rows: &BTreeMap<u64, String>,
     ids: &[u64],
 ) -> Result<()> {
     if rows.len() != ids.len() || ids.iter().any(|i| !rows.contains_key(i)) {
-        return Err(Error::InvalidParameter(format!(
+        return Err(Error::Dataset(format!(
             "{}: {} of {} samples present; rerun the same command to complete it",
             out.display(),
             rows.len(),
@@ -418,12 +416,7 @@ pub(super) fn finish(
 }
 
 /// The manifest: settings, where the samples were made, camera, counts and a SHA-256 of every file.
-fn manifest(
-    made_on: &serde_json::Value,
-    spec: &GenerateSpec,
-    out: &Path,
-    ids: impl Iterator<Item = u64>,
-) -> Result<String> {
+fn manifest(made_on: &MadeOn, spec: &GenerateSpec, out: &Path, ids: impl Iterator<Item = u64>) -> Result<String> {
     let mut files = BTreeMap::new();
     let ids: Vec<u64> = ids.collect();
     for &id in &ids {
@@ -436,28 +429,27 @@ fn manifest(
     let labels = std::fs::read(out.join("labels.csv")).map_err(|e| Error::io(out.join("labels.csv"), e))?;
     files.insert("labels.csv".to_string(), sha256_hex(&labels));
     let size = spec.config.render.size;
-    let camera = |cam: &crate::render::Camera| {
-        serde_json::json!({
-            "intrinsics": {"fx": cam.focal_px(size), "fy": cam.focal_px(size), "cx": size as f32 * 0.5, "cy": size as f32 * 0.5, "width": size, "height": size},
-            "extrinsics": {"position_m": cam.position().to_array(), "looks_at_m": [cam.target[0], cam.target[1], 0.0], "tilt_deg": cam.tilt_deg, "yaw_deg": cam.yaw_deg, "view_matrix_col_major": cam.view().to_cols_array()},
-            "view_proj_col_major": cam.view_proj().to_cols_array(),
-        })
-    };
     // The paper preset has one camera; a random one, a camera per sample (also in its row).
-    let (cam, cameras) = match spec.config.preset {
-        crate::scene::Preset::Paper => (camera(&spec.config.render.camera), serde_json::Value::Null),
-        crate::scene::Preset::Random => (
-            serde_json::json!("one per sample: see cameras, and the camera_* columns of labels.csv"),
-            ids.iter()
-                .map(|&id| {
-                    let mut c = camera(&crate::scene::Scene::draw(&spec.config, spec.seed, id).look.camera);
-                    c["id"] = id.into();
-                    c
-                })
-                .collect(),
+    let (camera, cameras) = match spec.config.preset {
+        crate::config::Preset::Paper => {
+            (CameraField::One(CameraRecord::new(&spec.config.render.camera, size, None)), None)
+        }
+        crate::config::Preset::Random => (
+            CameraField::PerSample("one per sample: see cameras, and the camera_* columns of labels.csv".into()),
+            Some(
+                ids.iter()
+                    .map(|&id| {
+                        CameraRecord::new(
+                            &crate::scene::Scene::draw(&spec.config, spec.seed, id).look.camera,
+                            size,
+                            Some(id),
+                        )
+                    })
+                    .collect(),
+            ),
         ),
     };
-    let outputs: serde_json::Map<String, serde_json::Value> = spec
+    let outputs = spec
         .outputs
         .iter()
         .map(|k| {
@@ -467,27 +459,29 @@ fn manifest(
                 Output::Mask => "8-bit grey: 255 on the cloth, 0 on the table".to_string(),
                 Output::Uv => "16-bit RGB: R, G = flat-cloth u, v (0..65535 from the bottom-left corner, u along +x, v along +y); B = 65535 on the cloth, all 0 on the table".to_string(),
             };
-            (k.dir().to_string(), serde_json::json!(what))
+            (k.dir().to_string(), what)
         })
         .collect();
-    let m = serde_json::json!({
-        "tool": "cloth-gpu",
-        "version": env!("CARGO_PKG_VERSION"),
-        "git_commit": option_env!("CLOTH_GPU_GIT_COMMIT").unwrap_or("unknown"),
-        "data_revision": super::DATA_REVISION,
-        "made_on": made_on,
-        "seed": spec.seed,
-        "instances": spec.instances,
-        "shard": spec.shard,
-        "samples": ids.len(),
-        "preset": spec.config.preset.name(),
-        "image": {"width": size, "height": size, "channels": 3, "format": "png", "pixel_convention": "origin top-left, x right, y down, pixel centres at +0.5"},
-        "outputs": outputs,
-        "camera": cam,
-        "cameras": cameras,
-        "config": spec.config,
-        "labels": {"columns": &super::COLUMNS[..], "grab": "where the material under the last push's press point ended up (on the displaced corner)", "drop": "where the last push started (that material's place on the flat cloth after one push): the labels undo the last push", "push_sequence": "every push in order, ';'-separated origin:u:v:angle_deg:distance_m, (u, v) the pressed material's flat-cloth coordinates", "label_height_m": spec.config.sim.material.thickness},
-        "files_sha256": files,
-    });
-    Ok(serde_json::to_string_pretty(&m).expect("manifest serialises"))
+    let labels = LabelsDoc {
+        columns: super::COLUMNS.iter().map(|c| c.to_string()).collect(),
+        grab: "where the material under the last push's press point ended up (on the displaced corner)".into(),
+        drop: "where the last push started (that material's place on the flat cloth after one push): the labels undo the last push".into(),
+        push_sequence: Some("every push in order, ';'-separated origin:u:v:angle_deg:distance_m, (u, v) the pressed material's flat-cloth coordinates".into()),
+        other_columns: None,
+        label_height_m: spec.config.sim.material.thickness,
+    };
+    let m = Manifest {
+        samples: ids.len(),
+        files_sha256: files,
+        made_on: Some(made_on.clone()),
+        seed: Some(spec.seed),
+        instances: Some(spec.instances),
+        preset: Some(spec.config.preset.name().to_string()),
+        shard: Some(spec.shard),
+        outputs: Some(outputs),
+        camera: Some(camera),
+        cameras: Some(cameras),
+        ..Manifest::new(&spec.config, ImageFormat::rgb_png(size), labels)
+    };
+    Ok(m.to_json())
 }

@@ -6,11 +6,12 @@
 
 use super::coverage::coverage;
 use super::smooth::{grip_particle, model_policy, replay_identical, smoothed, Policy, Smoother, SUCCESS_COVERAGE};
+use crate::dataset::manifest::{Collected, ImageFormat, LabelsDoc, Manifest};
 use crate::dataset::{encode_png, sha256_hex, write_atomic, CollectedState, DatasetDir, LabelRow, COLUMNS};
 use crate::episode::Stepper;
-use crate::gpu::GpuContext;
+use crate::infra::gpu_context::GpuContext;
+use crate::infra::progress::{Progress, ProgressFn};
 use crate::learn::inference::Predictor;
-use crate::progress::{Progress, ProgressFn};
 use crate::{Error, Result};
 use glam::Vec3;
 use serde::Serialize;
@@ -18,7 +19,8 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 /// Which of the supervisor's motions labels a state.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum Label {
     /// The one it executes: the best of its candidates, judged in the simulator.
@@ -26,6 +28,16 @@ pub enum Label {
     /// Its first candidate (the visible material farthest from its place, dragged there), which
     /// the state decides without the simulator's judgment.
     First,
+}
+
+impl Label {
+    /// The name `--label` takes and the manifest records.
+    pub fn name(self) -> &'static str {
+        match self {
+            Label::Chosen => "chosen",
+            Label::First => "first",
+        }
+    }
 }
 
 /// What a `collect` run gathered.
@@ -49,27 +61,36 @@ pub struct CollectSummary {
     pub seconds: f64,
 }
 
+/// How `collect` rolls out and labels.
+#[derive(Clone, Copy, Debug)]
+pub struct CollectOptions {
+    /// Steps of each rollout (at least 1).
+    pub steps: usize,
+    /// Only the dataset's first cloths; all of them when `None`.
+    pub count: Option<usize>,
+    pub label: Label,
+    pub stepper: Stepper,
+    /// Replace an existing dataset at `out`.
+    pub force: bool,
+}
+
 /// Rolls out the model (DAgger) or, without one, the supervisor on the first `count` cloths of
 /// the dataset in `data` for `steps` steps, and writes every state the rollout reaches below
 /// success coverage, labelled with the supervisor's motion, into `out` (replaced when `force`).
 /// Everything is written into a folder beside `out` and renamed at the end: an interrupted run
 /// leaves no dataset behind.
-#[allow(clippy::too_many_arguments)]
 pub fn collect(
     ctx: &GpuContext,
     predictor: Option<&Predictor>,
     data: &Path,
     out: &Path,
-    steps: usize,
-    count: Option<usize>,
-    label: Label,
-    stepper: Stepper,
-    force: bool,
+    opts: &CollectOptions,
     progress: &mut ProgressFn,
 ) -> Result<CollectSummary> {
+    let CollectOptions { steps, count, label, stepper, force } = *opts;
     let t0 = std::time::Instant::now();
     if steps == 0 {
-        return Err(Error::InvalidParameter("--steps must be at least 1".into()));
+        return Err(Error::Config("--steps must be at least 1".into()));
     }
     check_replaceable(out, force)?;
     let mut test = DatasetDir::open(data)?;
@@ -171,7 +192,7 @@ pub fn collect(
             now = smoother.step(&now, &motions, &mut |f| report(done + 1, f, &act, progress))?;
         }
         if rows.is_empty() {
-            return Err(Error::InvalidParameter(format!(
+            return Err(Error::Dataset(format!(
                 "{}: every cloth is already smoothed or beyond the supervisor's help; nothing to collect",
                 data.display()
             )));
@@ -190,36 +211,30 @@ pub fn collect(
             smoothed,
             seconds: t0.elapsed().as_secs_f64(),
         };
-        let manifest = serde_json::json!({
-            "tool": "cloth-gpu",
-            "version": env!("CARGO_PKG_VERSION"),
-            "git_commit": option_env!("CLOTH_GPU_GIT_COMMIT").unwrap_or("unknown"),
-            "data_revision": crate::dataset::DATA_REVISION,
-            "collected": {
-                "from": data.display().to_string(),
-                "from_labels_sha256": test.labels_sha256,
-                "rolled_by": rolled_by,
-                "label": label,
-                "model": predictor.map(|p| &p.card),
-                "steps": steps,
-                "states": origins,
-            },
-            "samples": rows.len(),
-            "image": {"width": size, "height": size, "channels": 3, "format": "png", "pixel_convention": "origin top-left, x right, y down, pixel centres at +0.5"},
-            "config": test.config,
-            "labels": {
-                "columns": &COLUMNS[..],
-                "grab": "the supervisor's grab from the state in the image: the material it drags (seen at that material's height)",
-                "drop": "where the supervisor drops it, on the table",
-                "other columns": "those of the cloth the state was reached from, as generate wrote them (seed and index re-simulate its crumpled start); collected.states names that cloth's id, the step, the state's coverage, the motion's lift and whether the supervisor stops there (then grab = drop)",
-                "label_height_m": test.config.sim.material.thickness,
-            },
-            "files_sha256": files,
-        });
-        write_atomic(
-            &partial.join("manifest.json"),
-            serde_json::to_string_pretty(&manifest).expect("manifest serialises").as_bytes(),
-        )?;
+        let labels = LabelsDoc {
+            columns: COLUMNS.iter().map(|c| c.to_string()).collect(),
+            grab: "the supervisor's grab from the state in the image: the material it drags (seen at that material's height)".into(),
+            drop: "where the supervisor drops it, on the table".into(),
+            push_sequence: None,
+            other_columns: Some("those of the cloth the state was reached from, as generate wrote them (seed and index re-simulate its crumpled start); collected.states names that cloth's id, the step, the state's coverage, the motion's lift and whether the supervisor stops there (then grab = drop)".into()),
+            label_height_m: test.config.sim.material.thickness,
+        };
+        let card = predictor.map(|p| serde_json::to_value(&p.card).expect("a model card serialises"));
+        let manifest = Manifest {
+            samples: rows.len(),
+            files_sha256: files,
+            collected: Some(Collected {
+                from: data.display().to_string(),
+                from_labels_sha256: test.labels_sha256.clone(),
+                rolled_by: rolled_by.name().to_string(),
+                label: label.name().to_string(),
+                model: card,
+                steps,
+                states: origins,
+            }),
+            ..Manifest::new(&test.config, ImageFormat::rgb_png(size), labels)
+        };
+        write_atomic(&partial.join("manifest.json"), manifest.to_json().as_bytes())?;
         Ok(summary)
     };
     let summary = write();
@@ -254,7 +269,7 @@ fn check_replaceable(out: &Path, force: bool) -> Result<()> {
         return std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e));
     }
     if !out.is_dir() {
-        return Err(Error::InvalidParameter(format!("{} exists and is not a folder", out.display())));
+        return Err(Error::Dataset(format!("{} exists and is not a folder", out.display())));
     }
     if std::fs::read_dir(out).map_err(|e| Error::io(out, e))?.next().is_none() {
         return Ok(());
@@ -262,11 +277,11 @@ fn check_replaceable(out: &Path, force: bool) -> Result<()> {
     let collected = DatasetDir::open(out).map(|d| d.collected).unwrap_or(false);
     match (collected, force) {
         (true, true) => Ok(()),
-        (true, false) => Err(Error::InvalidParameter(format!(
+        (true, false) => Err(Error::Dataset(format!(
             "{} holds an earlier collect run; choose another --out or pass --force to replace it",
             out.display()
         ))),
-        (false, _) => Err(Error::InvalidParameter(format!(
+        (false, _) => Err(Error::Dataset(format!(
             "{} is not empty and holds no collect run; choose another --out",
             out.display()
         ))),

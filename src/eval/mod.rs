@@ -12,11 +12,11 @@ pub mod table;
 use crate::dataset::DatasetDir;
 use crate::episode::Episode;
 use crate::episode::Stepper;
-use crate::gpu::GpuContext;
-use crate::io::write_atomic;
+use crate::infra::gpu_context::GpuContext;
+use crate::infra::io::write_atomic;
+use crate::infra::plot::Canvas;
+use crate::infra::progress::{Progress, ProgressFn};
 use crate::learn::inference::Predictor;
-use crate::plot::Canvas;
-use crate::progress::{Progress, ProgressFn};
 use crate::{Error, Result};
 use serde::Serialize;
 use smooth::{Policy, PolicyReport, Smoother};
@@ -62,7 +62,7 @@ impl SmoothOptions {
     /// The policies to run, in [`Policy::ALL`]'s order, each once; the model only with one.
     pub fn order(&self, has_model: bool) -> Result<Vec<Policy>> {
         if self.policies.contains(&Policy::Model) && !has_model {
-            return Err(Error::InvalidParameter("--policies names the model but no --model was given".into()));
+            return Err(Error::Config("--policies names the model but no --model was given".into()));
         }
         Ok(Policy::ALL
             .into_iter()
@@ -83,7 +83,7 @@ pub fn smooth(
 ) -> Result<SmoothReport> {
     let (steps, count, stepper) = (opts.steps, opts.count, opts.stepper);
     if steps == 0 {
-        return Err(Error::InvalidParameter("--steps must be at least 1".into()));
+        return Err(Error::Config("--steps must be at least 1".into()));
     }
     let order = opts.order(predictor.is_some())?;
     let mut test = DatasetDir::open(test_dir)?;
@@ -143,11 +143,17 @@ pub fn smooth(
             tiles.extend(b.images.iter().take(cols).map(|i| Canvas::from_rgb(i.clone(), size, size)));
         }
     }
-    crate::plot::tile(&tiles, cols).save(&out.join("smooth_sheet.png"))?;
+    crate::infra::plot::tile(&tiles, cols).save(&out.join("smooth_sheet.png"))?;
     // Mean coverage after each step, a line per policy.
-    let colours = [crate::plot::BLUE, crate::plot::ORANGE, crate::plot::GREEN, crate::plot::RED, crate::plot::GREY];
+    let colours = [
+        crate::infra::plot::BLUE,
+        crate::infra::plot::ORANGE,
+        crate::infra::plot::GREEN,
+        crate::infra::plot::RED,
+        crate::infra::plot::GREY,
+    ];
     let names: Vec<String> = report.policies.iter().map(|p| format!("{:?}", p.policy)).collect();
-    let series: Vec<crate::plot::Series> = report
+    let series: Vec<crate::infra::plot::Series> = report
         .policies
         .iter()
         .zip(&names)
@@ -156,7 +162,7 @@ pub fn smooth(
             (name.as_str(), p.mean_coverage.iter().enumerate().map(|(k, v)| (k as f32, *v)).collect(), *c)
         })
         .collect();
-    crate::plot::line_chart("Mean coverage after each step", "step", "coverage", &series, false)
+    crate::infra::plot::line_chart("Mean coverage after each step", "step", "coverage", &series, false)
         .save(&out.join("coverage.png"))?;
     write_atomic(&out.join("smooth.md"), smooth_markdown(&report, &finals).as_bytes())?;
     Ok(report)

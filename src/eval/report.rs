@@ -5,8 +5,8 @@
 
 use crate::dataset::preview::mark_targets;
 use crate::dataset::{DatasetDir, Sample};
-use crate::io::write_atomic;
-use crate::plot::{quantile, tile, violin, Canvas, BLUE, ORANGE};
+use crate::infra::io::write_atomic;
+use crate::infra::plot::{quantile, tile, violin, Canvas, BLUE, ORANGE};
 use crate::{Error, Result};
 use serde::Serialize;
 use std::path::Path;

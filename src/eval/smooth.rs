@@ -6,9 +6,9 @@
 
 use super::coverage::{anchor_error, coverage, normalised_improvement};
 use crate::cloth;
-use crate::dataset::DatasetDir;
-use crate::episode::{Episode, Render, Stage, Stepper};
-use crate::gpu::GpuContext;
+use crate::dataset::{DatasetDir, Simulated};
+use crate::episode::{Batch, Episode, Render, Stage, Stepper};
+use crate::infra::gpu_context::GpuContext;
 use crate::render::Look;
 use crate::scene::Scene;
 use crate::sim::layout::InstanceParams;
@@ -111,7 +111,7 @@ pub struct Smoother<'a> {
 impl<'a> Smoother<'a> {
     pub fn new(ctx: &'a GpuContext, test: &DatasetDir, stepper: Stepper) -> Result<Self> {
         if test.collected {
-            return Err(crate::Error::InvalidParameter(format!(
+            return Err(crate::Error::Dataset(format!(
                 "{} holds states gathered by `collect`, not cloths to re-simulate: give a dataset made by `generate`",
                 test.dir.display()
             )));
@@ -136,16 +136,10 @@ impl<'a> Smoother<'a> {
         let ids = self.ids();
         let n = params.len().max(1) as f64;
         let looks: Vec<&Look> = self.scenes[..params.len()].iter().map(|s| &s.look).collect();
-        self.stage.run(
-            &self.test.config.sim,
-            params,
-            Some(&start.positions),
-            &ids[..params.len()],
-            Some(&looks),
-            None,
-            true,
-            &mut |at, p| progress((at as f64 + p.fraction() * p.instances as f64) / n),
-        )
+        let batch = Batch { params, start: Some(&start.positions), ids: &ids[..params.len()], looks: Some(&looks) };
+        self.stage.run(&self.test.config.sim, batch, None, true, &mut |at, p| {
+            progress((at as f64 + p.fraction() * p.instances as f64) / n)
+        })
     }
 
     /// Every sample re-simulated from (seed, index) with the dataset's settings, every push of it
@@ -170,16 +164,8 @@ impl<'a> Smoother<'a> {
     /// positions `start`; after [`Self::replay`].
     pub fn label_row(&self, k: usize, id: u64, start: &[[f32; 4]]) -> crate::dataset::LabelRow {
         let (s, placed) = (&self.test.samples[k], self.placed[k].last().expect("a replayed cloth has a push"));
-        crate::dataset::LabelRow::new(
-            id,
-            s.seed,
-            &self.scenes[k],
-            placed,
-            &self.health[k],
-            start,
-            self.test.size,
-            self.test.config.sim.material.thickness,
-        )
+        let sample = Simulated { scene: &self.scenes[k], placed, health: &self.health[k], positions: start };
+        crate::dataset::LabelRow::new(id, s.seed, sample, self.test.size, self.test.config.sim.material.thickness)
     }
 
     /// Test cloth `k`'s material (its size among it).
@@ -256,16 +242,10 @@ impl<'a> Smoother<'a> {
             let start: Vec<[f32; 4]> = active.iter().flat_map(|&k| state.cloth(k).iter().copied()).collect();
             let active_ids: Vec<u64> = active.iter().map(|&k| ids[k]).collect();
             let m = active.len() as f64;
-            let out = self.stage.run(
-                &self.test.config.sim,
-                &params,
-                Some(&start),
-                &active_ids,
-                None,
-                None,
-                false,
-                &mut |at, p| progress((c as f64 + (at as f64 + p.fraction() * p.instances as f64) / m) / width as f64),
-            )?;
+            let batch = Batch { params: &params, start: Some(&start), ids: &active_ids, looks: None };
+            let out = self.stage.run(&self.test.config.sim, batch, None, false, &mut |at, p| {
+                progress((c as f64 + (at as f64 + p.fraction() * p.instances as f64) / m) / width as f64)
+            })?;
             for (j, &k) in active.iter().enumerate() {
                 let cov = coverage(self.material(k), out.cloth(j));
                 if cov > best[k].0 {
@@ -359,12 +339,11 @@ pub fn model_policy<'p>(
 ) -> Result<Box<ImagePolicy<'p>>> {
     let size = test.size;
     if let Some(p) = predictor {
-        p.check_size(size).map_err(|e| {
-            crate::Error::InvalidParameter(format!("{e}; {} holds {size}×{size} ones", test.dir.display()))
-        })?;
+        p.check_size(size)
+            .map_err(|e| crate::Error::Dataset(format!("{e}; {} holds {size}×{size} ones", test.dir.display())))?;
     }
     Ok(Box::new(move |images: &[Vec<u8>]| {
-        let p = predictor.ok_or_else(|| crate::Error::InvalidParameter("no model".into()))?;
+        let p = predictor.ok_or_else(|| crate::Error::InvalidArgument("no model".into()))?;
         let refs: Vec<&[u8]> = images.iter().map(|i| i.as_slice()).collect();
         p.decide(&refs, size)
     }))

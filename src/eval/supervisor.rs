@@ -158,7 +158,7 @@ const APART: f32 = 0.015;
 /// The random policy's action: a visible particle, drawn uniformly, dragged 1 to 5 cm in a
 /// direction drawn uniformly; the same for the same (cloth `id`, `step`).
 pub fn random_action(cloth_now: &[[f32; 4]], id: u64, step: u64) -> [f32; 4] {
-    let mut rng = crate::rng::SplitMix64::for_instance(RANDOM_POLICY ^ step, id);
+    let mut rng = crate::infra::rng::SplitMix64::for_instance(RANDOM_POLICY ^ step, id);
     let top: Vec<usize> = on_top(cloth_now).iter().enumerate().filter(|(_, t)| **t).map(|(p, _)| p).collect();
     let p = top[((rng.next_f64() * top.len() as f64) as usize).min(top.len() - 1)];
     let (angle, distance) = (rng.uniform(0.0, std::f64::consts::TAU) as f32, rng.uniform(0.01, 0.05) as f32);

@@ -3,7 +3,7 @@
 //! (`table.md`, `table.json`).
 
 use super::evaluate;
-use crate::io::write_atomic;
+use crate::infra::io::write_atomic;
 use crate::learn::inference::Predictor;
 use crate::Result;
 use serde::Serialize;

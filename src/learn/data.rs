@@ -3,7 +3,7 @@
 //! and batches as tensors.
 
 use crate::dataset::{DatasetDir, Sample};
-use crate::rng::SplitMix64;
+use crate::infra::rng::SplitMix64;
 use crate::{Error, Result};
 use burn::tensor::{Device, Tensor, TensorData};
 use std::path::Path;
@@ -93,11 +93,11 @@ impl ImageSet {
     /// hash is the one dataset's, or for several the hash of their hashes in order.
     pub fn load_all(dirs: &[std::path::PathBuf]) -> Result<Self> {
         let mut sets = dirs.iter().map(|d| Self::load(d)).collect::<Result<Vec<_>>>()?.into_iter();
-        let mut all = sets.next().ok_or_else(|| Error::InvalidParameter("no dataset to train on".into()))?;
+        let mut all = sets.next().ok_or_else(|| Error::Config("no dataset to train on".into()))?;
         let mut hashes = vec![all.labels_sha256.clone()];
         for (set, dir) in sets.zip(&dirs[1..]) {
             if set.size != all.size {
-                return Err(Error::InvalidParameter(format!(
+                return Err(Error::Dataset(format!(
                     "{}: {} px images, {} holds {} px ones",
                     dir.display(),
                     set.size,
@@ -216,21 +216,10 @@ pub fn dihedral_image(img: &[u8], size: u32, code: u8) -> Vec<u8> {
     out
 }
 
+/// Every sample's image, decoded on every core.
 fn load_images(ds: &DatasetDir) -> Result<Vec<Vec<u8>>> {
-    let n = ds.samples.len();
-    let threads = std::thread::available_parallelism().map(|t| t.get()).unwrap_or(1).min(n);
-    let mut out: Vec<Option<Result<Vec<u8>>>> = (0..n).map(|_| None).collect();
-    std::thread::scope(|s| {
-        for (t, part) in out.chunks_mut(n.div_ceil(threads)).enumerate() {
-            let base = t * n.div_ceil(threads);
-            s.spawn(move || {
-                for (k, slot) in part.iter_mut().enumerate() {
-                    *slot = Some(ds.load_image(&ds.samples[base + k]));
-                }
-            });
-        }
-    });
-    out.into_iter().map(|r| r.expect("every image visited")).collect()
+    use rayon::prelude::*;
+    ds.samples.par_iter().map(|s| ds.load_image(s)).collect()
 }
 
 /// HWC RGB8 images → one `[n, 3, size, size]` f32 tensor scaled to 0..1.
@@ -301,12 +290,12 @@ pub fn resample_rgb(img: &[u8], from: u32, to: u32) -> Vec<u8> {
 /// depends only on the key and the seed, not on the other images.
 pub fn split_by_group(groups: &[u64], val_fraction: f64, seed: u64) -> Result<(Vec<usize>, Vec<usize>)> {
     if !(0.0..1.0).contains(&val_fraction) {
-        return Err(Error::InvalidParameter(format!("validation fraction {val_fraction} is outside 0..1")));
+        return Err(Error::Config(format!("validation fraction {val_fraction} is outside 0..1")));
     }
     let score = |g: u64| SplitMix64::for_instance(seed, g).next_u64() as f64 / u64::MAX as f64;
     let distinct: std::collections::BTreeSet<u64> = groups.iter().copied().collect();
     if distinct.len() < 2 {
-        return Err(Error::InvalidParameter(format!(
+        return Err(Error::Training(format!(
             "{} samples of {} cloth are too few to hold a cloth out for validation",
             groups.len(),
             distinct.len()
@@ -334,11 +323,11 @@ pub fn split_by_group(groups: &[u64], val_fraction: f64, seed: u64) -> Result<(V
 /// A seeded split of `0..n` into (train, validation), `val_fraction` of them (at least one) held out.
 pub fn split(n: usize, val_fraction: f64, seed: u64) -> Result<(Vec<usize>, Vec<usize>)> {
     if !(0.0..1.0).contains(&val_fraction) {
-        return Err(Error::InvalidParameter(format!("validation fraction {val_fraction} is outside 0..1")));
+        return Err(Error::Config(format!("validation fraction {val_fraction} is outside 0..1")));
     }
     let n_val = ((n as f64 * val_fraction).round() as usize).max(1);
     if n < 2 || n_val >= n {
-        return Err(Error::InvalidParameter(format!("{n} samples are too few to hold out {n_val} for validation")));
+        return Err(Error::Training(format!("{n} samples are too few to hold out {n_val} for validation")));
     }
     let mut idx: Vec<usize> = (0..n).collect();
     shuffle(&mut idx, &mut SplitMix64::new(seed));

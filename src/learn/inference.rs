@@ -35,7 +35,7 @@ pub struct ModelCard {
 pub fn read_card(run: &Path) -> Result<ModelCard> {
     let cpath = card_path(run);
     let text = std::fs::read_to_string(&cpath).map_err(|e| Error::io(&cpath, e))?;
-    serde_json::from_str(&text).map_err(|e| Error::InvalidParameter(format!("{}: {e}", cpath.display())))
+    serde_json::from_str(&text).map_err(|e| Error::format(&cpath, e.to_string()))
 }
 
 /// What a trained run does with one image, in that image's pixels.
@@ -72,7 +72,7 @@ impl Predictor {
         let card = read_card(run)?;
         let wpath = weights_path(run);
         let model = Net::load_weights(card.model, card.inputs, &wpath, &dev.device)
-            .map_err(|e| Error::InvalidParameter(format!("{}: {e:?}", wpath.display())))?;
+            .map_err(|e| Error::format(&wpath, format!("{e:?}")))?;
         Ok(Self { card, model, dev: dev.clone() })
     }
 
@@ -80,10 +80,7 @@ impl Predictor {
     /// own), the pointing networks only the side they were trained at.
     pub fn check_size(&self, size: u32) -> Result<()> {
         if self.card.model != ModelKind::Policy && size != self.card.input {
-            return Err(Error::InvalidParameter(format!(
-                "the model takes {0}×{0} images, not {size}×{size}",
-                self.card.input
-            )));
+            return Err(Error::Dataset(format!("the model takes {0}×{0} images, not {size}×{size}", self.card.input)));
         }
         Ok(())
     }
@@ -98,13 +95,13 @@ impl Predictor {
     pub fn decide(&self, images: &[&[u8]], size: u32) -> Result<Vec<Decision>> {
         self.check_size(size)?;
         if self.card.inputs != PolicyInputs::Rgb {
-            return Err(Error::InvalidParameter(format!(
+            return Err(Error::Config(format!(
                 "the model sees {}; this command gives it rgb images only",
                 self.card.inputs.name()
             )));
         }
         if let Some(bad) = images.iter().find(|i| i.len() != (size * size * 3) as usize) {
-            return Err(Error::InvalidParameter(format!("an image of {} bytes is not {size}×{size} RGB", bad.len())));
+            return Err(Error::InvalidArgument(format!("an image of {} bytes is not {size}×{size} RGB", bad.len())));
         }
         let side = self.card.input;
         let resampled: Vec<Vec<u8>> = if side == size {

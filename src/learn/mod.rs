@@ -11,13 +11,14 @@ pub mod model;
 pub mod policy;
 pub mod training;
 
-use crate::gpu::GpuContext;
+use crate::infra::gpu_context::GpuContext;
 use crate::Result;
 use burn::tensor::Device;
 use serde::{Deserialize, Serialize};
 
 /// Which Burn backend trains and predicts.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum, Default)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum BackendChoice {
     /// `wgpu` on a hardware GPU; `flex` on a software adapter, where it measured 7× faster than

@@ -19,7 +19,8 @@ use burn::tensor::TensorData;
 use serde::{Deserialize, Serialize};
 
 /// Which network to build.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum, Default)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum ModelKind {
     /// The reference CNN, 3,638,356 parameters, 256² images only.
@@ -78,7 +79,10 @@ impl ModelKind {
     }
 }
 
-/// Any of the networks, as one Burn module (saved and loaded the same way).
+/// Any of the networks, as one Burn module (saved and loaded the same way). Burn's `Module`
+/// derive takes the variants unboxed; a net is built once and moved a few times per step, so
+/// its size (under 2 KB of handles) costs nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Module, Debug)]
 pub enum Net {
     Paper(PaperCnn),

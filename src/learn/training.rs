@@ -14,9 +14,9 @@ use super::inference::{card_path, predict_normalised, weights_path, ModelCard};
 use super::model::{ModelKind, Net};
 use super::policy::PolicyInputs;
 use super::LearnDevice;
-use crate::io::write_atomic;
-use crate::plot::{line_chart, BLUE, GREEN, ORANGE};
-use crate::rng::SplitMix64;
+use crate::infra::io::write_atomic;
+use crate::infra::plot::{line_chart, BLUE, GREEN, ORANGE};
+use crate::infra::rng::SplitMix64;
 use crate::{Error, Result};
 use burn::optim::decay::WeightDecayConfig;
 use burn::optim::{AdamConfig, GradientsAccumulator, GradientsParams, ModuleOptimizer};
@@ -94,7 +94,7 @@ impl Default for TrainConfig {
 
 impl TrainConfig {
     pub fn validate(&self) -> Result<()> {
-        let bad = |m: String| Err(Error::InvalidParameter(m));
+        let bad = |m: String| Err(Error::Config(m));
         if !(self.lr > 0.0 && self.lr.is_finite()) {
             return bad(format!("learning rate must be positive, not {}", self.lr));
         }
@@ -146,7 +146,7 @@ struct TrainState {
 }
 
 /// One row of `metrics.csv`.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EpochMetrics {
     pub epoch: usize,
     pub train_loss: f32,
@@ -154,37 +154,8 @@ pub struct EpochMetrics {
     pub val_grab_px: f32,
     pub val_drop_px: f32,
     pub seconds: f64,
+    #[serde(rename = "train_img_per_s")]
     pub img_per_s: f64,
-}
-
-const METRICS_HEADER: &str = "epoch,train_loss,val_loss,val_grab_px,val_drop_px,seconds,train_img_per_s";
-
-impl EpochMetrics {
-    fn to_csv(&self) -> String {
-        format!(
-            "{},{:.6e},{:.6e},{:.4},{:.4},{:.1},{:.2}",
-            self.epoch,
-            self.train_loss,
-            self.val_loss,
-            self.val_grab_px,
-            self.val_drop_px,
-            self.seconds,
-            self.img_per_s
-        )
-    }
-
-    fn parse(line: &str) -> Option<Self> {
-        let f: Vec<&str> = line.split(',').collect();
-        Some(Self {
-            epoch: f.first()?.parse().ok()?,
-            train_loss: f.get(1)?.parse().ok()?,
-            val_loss: f.get(2)?.parse().ok()?,
-            val_grab_px: f.get(3)?.parse().ok()?,
-            val_drop_px: f.get(4)?.parse().ok()?,
-            seconds: f.get(5)?.parse().ok()?,
-            img_per_s: f.get(6)?.parse().ok()?,
-        })
-    }
 }
 
 /// Why training stopped, and the best epoch.
@@ -221,7 +192,7 @@ fn mse(pred: &[[f32; 4]], target: &[[f32; 4]]) -> f32 {
 }
 
 fn bad_file(path: &Path, e: impl std::fmt::Debug) -> Error {
-    Error::InvalidParameter(format!("{}: {e:?}", path.display()))
+    Error::format(path, format!("{e:?}"))
 }
 
 /// One optimiser step on `indices`: passes of at most `per_pass` images whose gradients are
@@ -237,22 +208,28 @@ pub fn step(
     lr: f64,
     ad: &Device,
 ) -> (Net, f32) {
-    step_augmented(model, optim, set, indices, &[], per_pass, lr, ad)
+    step_augmented(model, optim, set, Minibatch { indices, codes: &[] }, per_pass, lr, ad)
 }
 
-/// [`step`] with each image under the square symmetry `codes[k]` ([`super::data::dihedral`]);
-/// no codes: the images as they are.
-#[allow(clippy::too_many_arguments)]
+/// The images of one optimiser step: `indices` into the set, image `k` under the square
+/// symmetry `codes[k]` ([`super::data::dihedral`]); no codes: the images as they are.
+#[derive(Clone, Copy, Debug)]
+pub struct Minibatch<'a> {
+    pub indices: &'a [usize],
+    pub codes: &'a [u8],
+}
+
+/// [`step`] on a minibatch with its symmetries.
 pub fn step_augmented(
     model: Net,
     optim: &mut ModuleOptimizer,
     set: &ImageSet,
-    indices: &[usize],
-    codes: &[u8],
+    batch: Minibatch<'_>,
     per_pass: usize,
     lr: f64,
     ad: &Device,
 ) -> (Net, f32) {
+    let Minibatch { indices, codes } = batch;
     let mut acc = GradientsAccumulator::<Net>::new();
     let mut loss_sum = 0.0;
     for (k, part) in indices.chunks(per_pass).enumerate() {
@@ -325,28 +302,43 @@ fn load_checkpoint(dir: &Path, cfg: &TrainConfig, ad: &Device) -> Result<(Net, M
     let mp = dir.join("model.bpk");
     let model = Net::load_weights(cfg.model, cfg.inputs, &mp, ad).map_err(|e| bad_file(&mp, e))?;
     let op = dir.join("optim.bpk");
-    // The optimiser's state is put on Burn's default device when loaded and moves to each
-    // parameter's device at the next step; the CPU default avoids opening a second GPU runtime.
-    std::env::set_var("BURN_DEVICE", "flex");
-    let optim = new_optimizer(cfg).load(&op);
-    std::env::remove_var("BURN_DEVICE");
-    let optim = optim.map_err(|e| bad_file(&op, e))?;
+    // Burn puts a loaded optimiser state on its default device (`BURN_DEVICE`; the CLI makes it
+    // the CPU) and moves it to each parameter's device at the next step.
+    let optim = new_optimizer(cfg).load(&op).map_err(|e| bad_file(&op, e))?;
     Ok((model, optim, state))
 }
 
-fn read_metrics(path: &Path, up_to: usize) -> Vec<EpochMetrics> {
-    let text = std::fs::read_to_string(path).unwrap_or_default();
-    text.lines().skip(1).filter_map(EpochMetrics::parse).filter(|m| m.epoch <= up_to).collect()
+/// The rows of `metrics.csv` up to epoch `up_to` (none when there is no file: a new run).
+fn read_metrics(path: &Path, up_to: usize) -> Result<Vec<EpochMetrics>> {
+    let text = match std::fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => return Err(Error::io(path, e)),
+    };
+    parse_metrics(&text)
+        .map(|rows| rows.into_iter().filter(|m| m.epoch <= up_to).collect())
+        .map_err(|e| Error::format(path, e.to_string()))
+}
+
+fn parse_metrics(text: &str) -> csv::Result<Vec<EpochMetrics>> {
+    csv::Reader::from_reader(text.as_bytes()).deserialize().collect()
+}
+
+fn metrics_csv(rows: &[EpochMetrics]) -> Vec<u8> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    if rows.is_empty() {
+        // The header alone (serde writes it with the first row).
+        w.write_record(["epoch", "train_loss", "val_loss", "val_grab_px", "val_drop_px", "seconds", "train_img_per_s"])
+            .expect("writes to memory");
+    }
+    for r in rows {
+        w.serialize(r).expect("a metrics row serialises");
+    }
+    w.into_inner().expect("writes to memory")
 }
 
 fn write_metrics(path: &Path, rows: &[EpochMetrics]) -> Result<()> {
-    let mut s = String::from(METRICS_HEADER);
-    s.push('\n');
-    for r in rows {
-        s.push_str(&r.to_csv());
-        s.push('\n');
-    }
-    write_atomic(path, s.as_bytes())
+    write_atomic(path, &metrics_csv(rows))
 }
 
 /// Loss and error curves from the metrics so far.
@@ -390,12 +382,12 @@ pub fn train(
 ) -> Result<TrainSummary> {
     cfg.validate()?;
     if cfg.inputs == PolicyInputs::RgbDepth {
-        return Err(Error::InvalidParameter("training on rgb+depth needs depth images of every state, which `collect` does not write yet; train the policy on rgb".into()));
+        return Err(Error::Config("training on rgb+depth needs depth images of every state, which `collect` does not write yet; train the policy on rgb".into()));
     }
     let mut set = ImageSet::load_all(data)?;
     let names = data.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(", ");
     let side = if cfg.size > 0 { cfg.size } else { set.size };
-    cfg.model.check_input(side).map_err(|e| Error::InvalidParameter(format!("{names}: {e}")))?;
+    cfg.model.check_input(side).map_err(|e| Error::Config(format!("{names}: {e}")))?;
     set = set.resampled(side);
     let policy = cfg.model == ModelKind::Policy;
     // Only the policy learns when to stop; the pointing networks learn from the motions.
@@ -422,7 +414,7 @@ pub fn train(
             .map(|r| RunIdentity { data: identity.data.clone(), ..r } == identity)
             .unwrap_or(false);
         if !same && !force {
-            return Err(Error::InvalidParameter(format!(
+            return Err(Error::Dataset(format!(
                 "{} holds a run with other settings or data; use another --out or --force to start afresh",
                 out.display()
             )));
@@ -454,7 +446,7 @@ pub fn train(
                     let run = Path::new(run);
                     let card = super::inference::read_card(run)?;
                     if (card.model, card.input, card.inputs) != (cfg.model, side, cfg.inputs) {
-                        return Err(Error::InvalidParameter(format!(
+                        return Err(Error::Config(format!(
                             "--init {}: a {:?} network at {} px on {}, not {:?} at {side} px on {}",
                             run.display(),
                             card.model,
@@ -477,7 +469,7 @@ pub fn train(
     };
     let resumed_from = state.epoch;
     let metrics_path = out.join("metrics.csv");
-    let mut rows = read_metrics(&metrics_path, state.epoch);
+    let mut rows = read_metrics(&metrics_path, state.epoch)?;
     let train_mean = set.mean_target(&train_idx);
     let raw_val: Vec<[f32; 4]> = val_idx.iter().map(|&i| set.targets[i]).collect();
     let baseline = pixel_errors(&vec![train_mean; val_idx.len()], &raw_val, set.size);
@@ -516,7 +508,8 @@ pub fn train(
             if cfg.augment { order.iter().map(|_| (sym.next_u64() % 8) as u8).collect() } else { Vec::new() };
         for (b, batch) in order.chunks(cfg.batch).enumerate() {
             let c = if codes.is_empty() { &[][..] } else { &codes[b * cfg.batch..b * cfg.batch + batch.len()] };
-            let (m, loss) = step_augmented(model, &mut optim, &set, batch, c, per_pass, cfg.lr, &ad);
+            let (m, loss) =
+                step_augmented(model, &mut optim, &set, Minibatch { indices: batch, codes: c }, per_pass, cfg.lr, &ad);
             model = m;
             loss_sum += loss as f64 * batch.len() as f64;
             batch_progress(b as u64 + 1, batches);
@@ -544,7 +537,7 @@ pub fn train(
             img_per_s: order.len() as f64 / train_secs,
         };
         if !row.train_loss.is_finite() || !row.val_loss.is_finite() {
-            return Err(Error::InvalidParameter(format!(
+            return Err(Error::Training(format!(
                 "training diverged at epoch {} (loss not finite); try a smaller --lr",
                 state.epoch
             )));
@@ -610,9 +603,13 @@ mod tests {
             seconds: 12.5,
             img_per_s: 7.25,
         };
-        let back = EpochMetrics::parse(&m.to_csv()).unwrap();
-        assert_eq!(back, m);
-        assert_eq!(METRICS_HEADER.split(',').count(), m.to_csv().split(',').count());
+        let text = String::from_utf8(metrics_csv(&[m.clone(), m.clone()])).unwrap();
+        assert_eq!(parse_metrics(&text).unwrap(), vec![m.clone(), m]);
+        assert!(
+            text.starts_with("epoch,train_loss,val_loss,val_grab_px,val_drop_px,seconds,train_img_per_s\n"),
+            "{text}"
+        );
+        assert_eq!(parse_metrics(&String::from_utf8(metrics_csv(&[])).unwrap()).unwrap(), vec![]);
     }
 
     #[test]

@@ -1,7 +1,8 @@
 //! An atlas of tiles, one cloth per tile: its render target (multisampled or not), depth buffer
 //! and read-back buffer.
 
-use super::pipeline::DEPTH_FORMAT;
+/// The depth buffer of every atlas and of the shadow map.
+pub(super) const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 
 /// An atlas of tiles: its texture(s) and read-back buffer.
 pub(super) struct Atlas {

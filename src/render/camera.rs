@@ -36,20 +36,18 @@ impl Default for Camera {
 impl Camera {
     pub fn validate(&self) -> crate::Result<()> {
         if !(self.height.is_finite() && (0.05..=10.0).contains(&self.height)) {
-            return Err(crate::Error::InvalidParameter("camera.height must be within 0.05..10 m".into()));
+            return Err(crate::Error::Config("camera.height must be within 0.05..10 m".into()));
         }
         if !(self.view_width.is_finite() && (0.05..=1.0).contains(&self.view_width)) {
-            return Err(crate::Error::InvalidParameter("camera.view_width must be within 0.05..1 m".into()));
+            return Err(crate::Error::Config("camera.view_width must be within 0.05..1 m".into()));
         }
         if !(self.tilt_deg.is_finite() && (0.0..=60.0).contains(&self.tilt_deg) && self.yaw_deg.is_finite()) {
-            return Err(crate::Error::InvalidParameter(
+            return Err(crate::Error::Config(
                 "camera.tilt_deg must be within 0..60 degrees and camera.yaw_deg finite".into(),
             ));
         }
         if !self.target.iter().all(|t| t.is_finite() && t.abs() <= 0.5) {
-            return Err(crate::Error::InvalidParameter(
-                "camera.target must be within 0.5 m of the cloth's centre".into(),
-            ));
+            return Err(crate::Error::Config("camera.target must be within 0.5 m of the cloth's centre".into()));
         }
         Ok(())
     }

@@ -19,8 +19,11 @@ pub enum Pattern {
     Noise,
 }
 
+/// The patterns' names, in the order of [`Pattern`]'s variants (`randomize.patterns` takes them).
+pub const PATTERNS: [&str; 6] = ["plain", "stripes", "checks", "dots", "plaid", "noise"];
+
 impl Pattern {
-    /// By its name in `randomize.patterns` (`scene::randomize::PATTERNS`, same order).
+    /// By its name in [`PATTERNS`].
     pub fn from_name(name: &str) -> Option<Self> {
         use Pattern::*;
         [Plain, Stripes, Checks, Dots, Plaid, Noise].into_iter().find(|p| p.name() == name)
@@ -187,7 +190,7 @@ pub fn add_sensor_noise(rgb: &mut [u8], sigma: f32, seed: u64) {
     if sigma <= 0.0 {
         return;
     }
-    let mut rng = crate::rng::SplitMix64::new(seed);
+    let mut rng = crate::infra::rng::SplitMix64::new(seed);
     for v in rgb.iter_mut() {
         // Box–Muller, one normal per channel.
         let (u1, u2) = (rng.next_f64().max(1e-12), rng.next_f64());
@@ -205,7 +208,7 @@ mod tests {
         assert_eq!(std::mem::size_of::<LookGpu>(), 2 * 16 * 4 + 7 * 16);
         let w = LookGpu::wgsl();
         assert!(w.contains("view_proj: mat4x4<f32>") && w.contains("ids: vec4<u32>"), "{w}");
-        for name in crate::scene::randomize::PATTERNS {
+        for name in PATTERNS {
             assert_eq!(Pattern::from_name(name).map(Pattern::name), Some(name));
         }
     }

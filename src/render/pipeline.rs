@@ -3,17 +3,16 @@
 //! tiles are box-filtered down on the CPU. With `aux`, a second atlas at the saved size holds
 //! each pixel's depth and flat-cloth coordinates (the depth, mask and uv outputs).
 
-use super::atlas::Atlas;
+use super::atlas::{Atlas, DEPTH_FORMAT};
 use super::look::{add_sensor_noise, Look, LookGpu};
 use super::{Camera, RenderSettings, Shading};
 use crate::cloth::footprint::Footprint;
 use crate::cloth::{self, PARTICLES};
-use crate::gpu::GpuContext;
+use crate::infra::gpu_context::GpuContext;
 use crate::{Error, Result};
 use wgpu::util::DeviceExt;
 
 const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
-pub(super) const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 const AUX_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Float;
 const MSAA: u32 = 4;
 /// Side of one cloth's tile of the shadow atlas, px (0.86 mm a texel over the light's 22 cm).
@@ -159,7 +158,7 @@ impl ClothRenderer {
         let tile = settings.tile();
         let max_side = ctx.limits.max_texture_dimension_2d.min(4096).max(tile);
         if tile > ctx.limits.max_texture_dimension_2d {
-            return Err(Error::InvalidParameter(format!(
+            return Err(Error::Gpu(format!(
                 "a {tile}² tile exceeds this adapter's {} px texture limit; lower --size or the supersampling",
                 ctx.limits.max_texture_dimension_2d
             )));
@@ -434,26 +433,12 @@ impl ClothRenderer {
             });
             self.shadow_pass(&mut enc, &group, shadow, page);
         }
-        self.pass(
-            &mut enc,
-            &bind_group,
-            &self.atlas,
-            clear,
-            &|it| self.cloth.get(&ctx.device, it.look.pattern),
-            page,
-            self.settings.tile(),
-        );
+        let target = PassTarget { atlas: &self.atlas, clear, tile: self.settings.tile() };
+        self.pass(&mut enc, &bind_group, target, &|it| self.cloth.get(&ctx.device, it.look.pattern), page);
         self.atlas.copy_out(&mut enc);
         if let Some(aux) = &self.aux {
-            self.pass(
-                &mut enc,
-                &bind_group,
-                &aux.atlas,
-                wgpu::Color::TRANSPARENT,
-                &|_| &aux.cloth,
-                page,
-                self.settings.size,
-            );
+            let target = PassTarget { atlas: &aux.atlas, clear: wgpu::Color::TRANSPARENT, tile: self.settings.size };
+            self.pass(&mut enc, &bind_group, target, &|_| &aux.cloth, page);
             aux.atlas.copy_out(&mut enc);
         }
         ctx.queue.submit([enc.finish()]);
@@ -477,19 +462,17 @@ impl ClothRenderer {
         Ok(rgb.into_iter().zip(aux).map(|(rgb, aux)| Drawn { rgb, aux }).collect())
     }
 
-    /// Records one pass over the page into `atlas`: each cloth in its tile, with the pipeline
-    /// `cloth` gives for it.
-    #[allow(clippy::too_many_arguments)]
+    /// Records one pass over the page into the target's atlas: each cloth in its tile, with the
+    /// pipeline `cloth` gives for it.
     fn pass<'p>(
         &self,
         enc: &mut wgpu::CommandEncoder,
         bind_group: &wgpu::BindGroup,
-        atlas: &Atlas,
-        clear: wgpu::Color,
+        target: PassTarget<'_>,
         cloth: &dyn Fn(&Item) -> &'p wgpu::RenderPipeline,
         page: &[(Item, u32)],
-        tile: u32,
     ) {
+        let PassTarget { atlas, clear, tile } = target;
         let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("cloth atlas"),
             color_attachments: &[Some(wgpu::RenderPassColorAttachment {
@@ -589,23 +572,15 @@ impl ClothRenderer {
     /// table is composited, the key light casts shadows and the item brings its positions; on
     /// every core.
     fn table_shadows(&self, page: &[(Item, u32)], composite: bool) -> Vec<Option<Footprint>> {
+        use rayon::prelude::*;
         let cast = composite && self.cloth.shadows;
-        let mut out: Vec<Option<Footprint>> = page.iter().map(|_| None).collect();
-        let threads = crate::machine::threads().min(page.len().max(1));
-        let per = page.len().div_ceil(threads).max(1);
-        std::thread::scope(|s| {
-            for (items, slots) in page.chunks(per).zip(out.chunks_mut(per)) {
-                s.spawn(move || {
-                    for ((it, _), slot) in items.iter().zip(slots) {
-                        *slot = it
-                            .cloth
-                            .filter(|_| cast)
-                            .map(|c| Footprint::shadow(c, glam::Vec3::from(it.look.light_direction).normalize()));
-                    }
-                });
-            }
-        });
-        out
+        page.par_iter()
+            .map(|(it, _)| {
+                it.cloth
+                    .filter(|_| cast)
+                    .map(|c| Footprint::shadow(c, glam::Vec3::from(it.look.light_direction).normalize()))
+            })
+            .collect()
     }
 
     /// Cuts one tile out of the mapped atlas and box-filters it to `size²` RGB8; with a `look`, the
@@ -658,4 +633,12 @@ impl ClothRenderer {
         }
         img
     }
+}
+
+/// Where one atlas pass draws: the atlas, its clear colour and the side of its tiles (px).
+#[derive(Clone, Copy)]
+struct PassTarget<'a> {
+    atlas: &'a Atlas,
+    clear: wgpu::Color,
+    tile: u32,
 }

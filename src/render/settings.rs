@@ -5,7 +5,8 @@ use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
 
 /// How the cloth's surface is lit.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum Shading {
     /// One normal per triangle (screen-space derivatives): the paper preset's images, bit for bit.
@@ -63,7 +64,7 @@ impl Default for RenderSettings {
 
 impl RenderSettings {
     pub fn validate(&self) -> Result<()> {
-        let bad = |w: &str| Err(Error::InvalidParameter(w.to_string()));
+        let bad = |w: &str| Err(Error::Config(w.to_string()));
         if !(16..=4096).contains(&self.size) {
             return bad("image size must be within 16..4096 px");
         }

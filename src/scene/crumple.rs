@@ -5,8 +5,8 @@
 use super::Scene;
 use crate::cloth::PARTICLES;
 use crate::config::Config;
-use crate::episode::{Episode, Stage};
-use crate::progress::ChunkProgress;
+use crate::episode::{Batch, Episode, Stage};
+use crate::infra::progress::ChunkProgress;
 use crate::render::Look;
 use crate::sim::health::{assess, Health, HealthLimits};
 use crate::sim::layout::InstanceParams;
@@ -42,7 +42,7 @@ pub fn crumple(
     let n = scenes.len();
     let pushes = 1 + scenes.first().map_or(0, |s| s.later.len());
     if scenes.iter().any(|s| s.later.len() + 1 != pushes) {
-        return Err(crate::Error::InvalidParameter("the cloths of one batch must have as many pushes each".into()));
+        return Err(crate::Error::InvalidArgument("the cloths of one batch must have as many pushes each".into()));
     }
     let looks: Vec<&Look> = scenes.iter().map(|s| &s.look).collect();
     let mut placed: Vec<Vec<Push>> = scenes.iter().map(|s| vec![s.push.clone()]).collect();
@@ -57,16 +57,8 @@ pub fn crumple(
             progress(share, what)
         };
         let start = state.as_ref().map(|e| e.positions.as_slice());
-        let mut episode = stage.run(
-            if j == 0 { sim } else { &later },
-            &params,
-            start,
-            ids,
-            Some(&looks),
-            None,
-            render && last,
-            &mut report,
-        )?;
+        let batch = Batch { params: &params, start, ids, looks: Some(&looks) };
+        let mut episode = stage.run(if j == 0 { sim } else { &later }, batch, None, render && last, &mut report)?;
         if let Some(earlier) = &state {
             // Wall time and substeps count every push.
             episode.simulate_s += earlier.simulate_s;

@@ -3,42 +3,21 @@
 //! `--preset paper` (the default) is the reference's scene: the bottom-left corner pushed towards
 //! the centre, one material, one look; its pushes are drawn exactly as before presets existed, so
 //! its samples keep their bits. `--preset random` draws every part from the `[randomize]` ranges
-//! ([`randomize::RandomizeConfig`]), from a stream of its own per (seed, id).
+//! ([`crate::config::randomize::RandomizeConfig`]), from a stream of its own per (seed, id).
 
 pub mod crumple;
-pub mod randomize;
 
 pub use crumple::{crumple, Crumpled};
 
 use crate::cloth::Material;
+use crate::config::randomize::RandomizeConfig;
 use crate::config::Config;
+use crate::config::Preset;
+use crate::infra::rng::SplitMix64;
 use crate::render::{Camera, Look, Pattern};
-use crate::rng::SplitMix64;
 use crate::sim::layout::InstanceParams;
-use crate::sim::scenario::{Push, PushOrigin};
+use crate::sim::scenario::{Push, PushOrigin, PushPath};
 use crate::sim::SimConfig;
-use randomize::RandomizeConfig;
-use serde::{Deserialize, Serialize};
-
-/// Which scenes a dataset holds.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "lowercase")]
-pub enum Preset {
-    /// The reference's scene: one cloth, one corner, one camera, one look.
-    #[default]
-    Paper,
-    /// Every push, material, look and camera drawn from the `[randomize]` ranges.
-    Random,
-}
-
-impl Preset {
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Paper => "paper",
-            Self::Random => "random",
-        }
-    }
-}
 
 /// One sample's scene.
 #[derive(Clone, Debug, PartialEq)]
@@ -170,7 +149,8 @@ fn draw_push(r: &RandomizeConfig, sim: &SimConfig, material: &Material, rng: &mu
     // The effector ends at least this far inside the flat cloth (edge and interior pushes).
     const INSIDE: f32 = 0.005;
     let from = |origin, anchor, offset, angle, distance| {
-        Push::from_origin(&sim.scenario, material, key, origin, anchor, offset, angle, distance)
+        let path = PushPath { press_offset: offset, angle_deg: angle, distance };
+        Push::from_origin(&sim.scenario, material, key, origin, anchor, path)
     };
     if pick < w[0] as f64 {
         let k = below(rng, 4);
@@ -311,7 +291,7 @@ mod tests {
         assert!(sizes.iter().any(|&a| a > 1.3) && sizes.iter().any(|&a| a < 1.0 / 1.3), "aspects {:?}", &sizes[..8]);
         assert_eq!(origins.len(), 9, "{origins:?}");
         let patterns: std::collections::BTreeSet<_> = scenes.iter().map(|s| s.look.pattern.name()).collect();
-        assert_eq!(patterns.len(), randomize::PATTERNS.len());
+        assert_eq!(patterns.len(), crate::render::look::PATTERNS.len());
     }
 
     /// Later pushes come after the first without changing it (nor the material or look, bar the

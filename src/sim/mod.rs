@@ -92,7 +92,7 @@ impl Default for SimConfig {
 
 impl SimConfig {
     pub fn validate(&self) -> crate::Result<()> {
-        let bad = |what: &str| Err(crate::Error::InvalidParameter(what.to_string()));
+        let bad = |what: &str| Err(crate::Error::Config(what.to_string()));
         if !(self.dt.is_finite() && (1e-5..=0.01).contains(&self.dt)) {
             return bad("dt must be within 0.01..10 ms");
         }

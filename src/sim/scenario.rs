@@ -3,7 +3,7 @@
 use super::layout::InstanceParams;
 use super::{model, SimConfig};
 use crate::cloth::{self, EFFECTOR_RADIUS};
-use crate::rng::SplitMix64;
+use crate::infra::rng::SplitMix64;
 use serde::{Deserialize, Serialize};
 
 /// How pushes are drawn and executed.
@@ -54,7 +54,7 @@ impl Default for ScenarioConfig {
 
 impl ScenarioConfig {
     pub fn validate(&self) -> crate::Result<()> {
-        let bad = |what: &str| Err(crate::Error::InvalidParameter(what.to_string()));
+        let bad = |what: &str| Err(crate::Error::Config(what.to_string()));
         let v = [
             self.press_radius,
             self.min_angle_deg,
@@ -159,6 +159,17 @@ pub struct Push {
     pub end: [f32; 3],
 }
 
+/// Where a push presses and goes, relative to its anchor.
+#[derive(Clone, Copy, Debug)]
+pub struct PushPath {
+    /// The press point minus the anchor (world xy, m).
+    pub press_offset: [f32; 2],
+    /// The direction from +x.
+    pub angle_deg: f32,
+    /// The length (m).
+    pub distance: f32,
+}
+
 impl Push {
     /// Draws instance `index` of the batch seeded by `seed`; independent of every other instance.
     pub fn draw(cfg: &ScenarioConfig, material: &cloth::Material, seed: u64, index: u64) -> Self {
@@ -182,31 +193,20 @@ impl Push {
         angle_deg: f32,
         distance: f32,
     ) -> Self {
-        Self::from_origin(
-            cfg,
-            material,
-            (seed, index),
-            PushOrigin::Corner(0),
-            material.corner_xy(),
-            press_offset,
-            angle_deg,
-            distance,
-        )
+        let path = PushPath { press_offset, angle_deg, distance };
+        Self::from_origin(cfg, material, (seed, index), PushOrigin::Corner(0), material.corner_xy(), path)
     }
 
-    /// A push from any origin: `anchor` is its rest point (world xy, m), `press_offset` the press
-    /// point minus it, `angle_deg` the direction from +x and `distance` the length (m).
-    #[allow(clippy::too_many_arguments)]
+    /// A push from any origin: `anchor` is its rest point (world xy, m).
     pub fn from_origin(
         cfg: &ScenarioConfig,
         material: &cloth::Material,
         (seed, index): (u64, u64),
         origin: PushOrigin,
         anchor: [f32; 2],
-        press_offset: [f32; 2],
-        angle_deg: f32,
-        distance: f32,
+        path: PushPath,
     ) -> Self {
+        let PushPath { press_offset, angle_deg, distance } = path;
         let press_z = press_height(cfg, material);
         let (s, c) = angle_deg.to_radians().sin_cos();
         let start = [anchor[0] + press_offset[0], anchor[1] + press_offset[1], press_z];

@@ -3,7 +3,6 @@
 
 use super::health::{self, Health, HealthFlag};
 use super::scenario::Push;
-use super::SimConfig;
 use crate::{Error, Result};
 use std::fmt;
 use std::path::Path;
@@ -30,36 +29,6 @@ pub struct SimSummary {
 }
 
 impl SimSummary {
-    /// `pushes[k]` is instance k's last push and `healths[k]` its health over every push
-    /// (`scene::crumple` gives both).
-    #[allow(clippy::too_many_arguments)]
-    pub fn new(
-        cfg: &SimConfig,
-        seed: u64,
-        first: u64,
-        pushes: Vec<Push>,
-        healths: Vec<Health>,
-        substeps: u32,
-        wall_s: f64,
-        adapter: String,
-        stepper: String,
-    ) -> Self {
-        Self {
-            instances: pushes.len() as u64,
-            seed,
-            first,
-            substeps,
-            dt: cfg.dt,
-            settle_dt: cfg.settle_dt,
-            settle_time_max: cfg.settle_time_max,
-            wall_s,
-            adapter,
-            stepper,
-            pushes,
-            healths,
-        }
-    }
-
     pub fn settled(&self) -> usize {
         self.healths.iter().filter(|h| h.settled).count()
     }

@@ -2,7 +2,7 @@
 #![allow(dead_code)]
 
 use cloth_gpu::cloth::{GRID_N, PARTICLES};
-use cloth_gpu::gpu::{AdapterChoice, GpuContext};
+use cloth_gpu::infra::gpu_context::{AdapterChoice, GpuContext};
 use cloth_gpu::sim::layout::InstanceParams;
 use cloth_gpu::sim::SimConfig;
 use std::path::{Path, PathBuf};
@@ -58,7 +58,7 @@ pub const N: u32 = GRID_N;
 pub fn synthetic_dataset(dir: &Path, n: usize, seed: u64) {
     std::fs::create_dir_all(dir.join("images")).unwrap();
     let size = 256u32;
-    let mut rng = cloth_gpu::rng::SplitMix64::new(seed);
+    let mut rng = cloth_gpu::infra::rng::SplitMix64::new(seed);
     let mut csv = cloth_gpu::dataset::COLUMNS.join(",") + "\n";
     for id in 0..n {
         let (gu, gv) = (40.0 + 170.0 * rng.next_f64() as f32, 40.0 + 170.0 * rng.next_f64() as f32);
@@ -98,7 +98,18 @@ pub fn synthetic_dataset(dir: &Path, n: usize, seed: u64) {
         csv.push_str(&(fields.join(",") + "\n"));
     }
     std::fs::write(dir.join("labels.csv"), csv).unwrap();
+    // The least a manifest holds (datasets of every revision have these keys).
     let manifest =
         serde_json::json!({"config": cloth_gpu::config::Config::default(), "image": {"width": size, "height": size}});
     std::fs::write(dir.join("manifest.json"), serde_json::to_string(&manifest).unwrap()).unwrap();
+}
+
+/// `collect`'s options on the CPU stepper.
+pub fn collect_opts(
+    steps: usize,
+    count: Option<usize>,
+    label: cloth_gpu::eval::collect::Label,
+    force: bool,
+) -> cloth_gpu::eval::collect::CollectOptions {
+    cloth_gpu::eval::collect::CollectOptions { steps, count, label, stepper: cloth_gpu::episode::Stepper::Cpu, force }
 }

@@ -280,6 +280,15 @@ pub fn layer_separation(
     Some((nrm, lift[0] - lift[1]))
 }
 
+/// Which substep [`collide_particle`] finishes: `step` substeps are done, of length `dt`; whether
+/// the effector and layers collide in it.
+#[derive(Clone, Copy, Debug)]
+pub struct Substep {
+    pub step: u32,
+    pub dt: f32,
+    pub collide: bool,
+}
+
 /// Steps 4–7: everything after the constraint passes, for one particle: the effector tether, layer
 /// separation, table and effector contact, velocity. `x` holds the instance's positions at the
 /// start of the substep, `q` its positions after the constraint passes, `candidates` the
@@ -292,10 +301,9 @@ pub fn collide_particle(
     q: &[[f32; 4]],
     candidates: &[u16],
     p: u32,
-    step: u32,
-    dt: f32,
-    collide: bool,
+    clock: Substep,
 ) -> ([f32; 4], [f32; 4]) {
+    let Substep { step, dt, collide } = clock;
     let s0 = settle_step(prm, dt);
     let qv = |k: u32| v3(q[k as usize]);
     let xi = v3(x[p as usize]);
@@ -437,11 +445,11 @@ mod tests {
             let prm = crate::sim::scenario::Push::draw(&sim.scenario, &m, 1, 0).instance_params_with(&sim, &m);
             let mut x = m.flat();
             // Fold the left third of the cloth over the middle, and scatter a few particles.
-            for p in 0..PARTICLES as usize {
+            for (p, xp) in x.iter_mut().enumerate() {
                 let (i, j) = (p as u32 % GRID_N, p as u32 / GRID_N);
                 if i < GRID_N / 3 {
                     let [a, b] = m.rest_xy(2 * (GRID_N / 3) - i, j);
-                    x[p] = [a + 0.0007 * (j % 3) as f32, b, 0.0025, 1.0];
+                    *xp = [a + 0.0007 * (j % 3) as f32, b, 0.0025, 1.0];
                 }
             }
             let cells: Vec<(i32, i32)> = x.iter().map(|&p| hash_cell(v3(p), prm.hash_cell)).collect();

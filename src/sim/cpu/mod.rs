@@ -187,9 +187,9 @@ impl CpuBatch {
                 }
             }
             // 4–7. Contacts.
+            let clock = Substep { step: self.step, dt, collide };
             for p in 0..PARTICLES {
-                let (a, b) =
-                    collide_particle(prm, x, &q, &self.layer_lists[k * np + p as usize], p, self.step, dt, collide);
+                let (a, b) = collide_particle(prm, x, &q, &self.layer_lists[k * np + p as usize], p, clock);
                 nx[k * np + p as usize] = a;
                 nv[k * np + p as usize] = b;
             }
@@ -263,48 +263,44 @@ pub fn run_parallel(
     start: Option<&[[f32; 4]]>,
     limit: Option<u32>,
     threads: usize,
-    progress: &mut dyn FnMut(crate::progress::ChunkProgress),
+    progress: &mut dyn FnMut(crate::infra::progress::ChunkProgress),
 ) -> crate::Result<super::SimOutput> {
-    use std::sync::atomic::{AtomicUsize, Ordering};
+    use rayon::prelude::*;
     cfg.validate()?;
     let np = PARTICLES as usize;
     let n = params.len();
     if let Some(x) = start {
         if x.len() != n * np {
-            return Err(crate::Error::InvalidParameter(format!("{} start positions for {n} instances", x.len())));
+            return Err(crate::Error::InvalidArgument(format!("{} start positions for {n} instances", x.len())));
         }
     }
     let max_steps = cfg.max_substeps(params).min(limit.unwrap_or(u32::MAX));
-    let next = AtomicUsize::new(0);
     let (tx, rx) = std::sync::mpsc::channel::<(usize, CpuBatch)>();
     let mut positions = vec![[0f32; 4]; n * np];
     let mut states = vec![InstanceState::default(); n];
-    std::thread::scope(|scope| {
-        for _ in 0..threads.clamp(1, n.max(1)) {
-            let tx = tx.clone();
-            let next = &next;
-            scope.spawn(move || loop {
-                let k = next.fetch_add(1, Ordering::Relaxed);
-                if k >= n {
-                    break;
-                }
+    // One cloth per task, each on its own (the result does not depend on the order); this thread
+    // gathers them as they finish and reports.
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.clamp(1, n.max(1)))
+        .build()
+        .map_err(|e| crate::Error::Threads(format!("{threads} for stepping: {e}")))?;
+    pool.in_place_scope(|scope| {
+        scope.spawn(move |_| {
+            (0..n).into_par_iter().for_each_with(tx, |tx, k| {
                 let mut one = match start {
                     Some(x) => CpuBatch::with_positions(vec![params[k]], x[k * np..(k + 1) * np].to_vec()),
                     None => CpuBatch::new(vec![params[k]]),
                 };
                 one.run_to_end(cfg, max_steps);
-                if tx.send((k, one)).is_err() {
-                    break;
-                }
-            });
-        }
-        drop(tx);
+                let _ = tx.send((k, one));
+            })
+        });
         let mut last_step = 0u32;
         for (done, (k, one)) in rx.into_iter().enumerate() {
             positions[k * np..(k + 1) * np].copy_from_slice(&one.positions);
             states[k] = one.states[0];
             last_step = last_step.max(one.step);
-            progress(crate::progress::ChunkProgress {
+            progress(crate::infra::progress::ChunkProgress {
                 substeps: last_step,
                 max_substeps: max_steps,
                 done: done as u32 + 1,

@@ -21,7 +21,7 @@ pub const BINDINGS: [Binding; 8] = [
 ];
 
 // Within what `GpuContext::new` asks of a device.
-const _: () = assert!(bindings::storage_count(&BINDINGS) <= crate::gpu::STORAGE_BUFFERS_PER_STAGE);
+const _: () = assert!(bindings::storage_count(&BINDINGS) <= crate::infra::gpu_context::STORAGE_BUFFERS_PER_STAGE);
 
 pub struct CheckPipeline {
     pub layout: wgpu::BindGroupLayout,

@@ -2,7 +2,7 @@
 
 use super::{check, grid, layers, solve, Simulator, VEC4};
 use crate::cloth::{self, HASH_CAPACITY, LAYER_LIST_WORDS, PARTICLES};
-use crate::gpu::GpuContext;
+use crate::infra::gpu_context::GpuContext;
 use crate::sim::layout::{InstanceParams, InstanceState, SolveUniform, StepMotion};
 use crate::sim::{initial_positions, SimConfig};
 use crate::{Error, Result};
@@ -57,7 +57,7 @@ impl SimChunk {
         };
         match b {
             Some(b) if b.usage().contains(wgpu::BufferUsages::COPY_SRC) => ctx.read_buffer(b, b.size()),
-            _ => Err(Error::InvalidParameter(format!("no readable chunk buffer {name:?}"))),
+            _ => Err(Error::InvalidArgument(format!("no readable chunk buffer {name:?}"))),
         }
     }
 
@@ -101,7 +101,7 @@ pub(super) fn allocate(
     };
     let x0: Vec<[f32; 4]> = match start {
         Some(x) if x.len() == n * PARTICLES as usize => x.to_vec(),
-        Some(x) => return Err(Error::InvalidParameter(format!("{} start positions for {n} instances", x.len()))),
+        Some(x) => return Err(Error::InvalidArgument(format!("{} start positions for {n} instances", x.len()))),
         None => params.iter().flat_map(initial_positions).collect(),
     };
     let v0 = vec![[0f32; 4]; x0.len()];

@@ -24,7 +24,7 @@ pub const BINDINGS: [Binding; 9] = [
 ];
 
 // Within what `GpuContext::new` asks of a device.
-const _: () = assert!(bindings::storage_count(&BINDINGS) <= crate::gpu::STORAGE_BUFFERS_PER_STAGE);
+const _: () = assert!(bindings::storage_count(&BINDINGS) <= crate::infra::gpu_context::STORAGE_BUFFERS_PER_STAGE);
 
 pub struct GridPipeline {
     pub layout: wgpu::BindGroupLayout,

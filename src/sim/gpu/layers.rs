@@ -47,7 +47,7 @@ pub const EFFECTOR_SIZE_OFFSET: u64 = 12;
 // Within what `GpuContext::new` asks of a device.
 const _: () = assert!(
     bindings::storage_count(&BINDINGS) + bindings::storage_count(&SIZE_BINDINGS)
-        <= crate::gpu::STORAGE_BUFFERS_PER_STAGE
+        <= crate::infra::gpu_context::STORAGE_BUFFERS_PER_STAGE
 );
 
 pub struct LayerPipeline {

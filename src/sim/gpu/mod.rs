@@ -19,8 +19,8 @@ pub use solve::ConstraintKernel;
 use super::layout::{InstanceParams, InstanceState, PassUniform, StepUniform};
 use super::{SimConfig, SimOutput};
 use crate::cloth::{self, HASH_CAPACITY, LAYER_LIST_WORDS, PARTICLES};
-use crate::gpu::GpuContext;
-use crate::progress::ChunkProgress;
+use crate::infra::gpu_context::GpuContext;
+use crate::infra::progress::ChunkProgress;
 use crate::{Error, Result};
 use chunk::{ChunkBindings, HASH_CELLS};
 use wgpu::util::DeviceExt;
@@ -171,7 +171,7 @@ impl Simulator {
         cfg.validate()?;
         let n = params.len();
         if n == 0 || n > self.max_chunk {
-            return Err(Error::InvalidParameter(format!("a chunk holds 1..={} instances, not {n}", self.max_chunk)));
+            return Err(Error::InvalidArgument(format!("a chunk holds 1..={} instances, not {n}", self.max_chunk)));
         }
         let mut c = chunk::allocate(self, ctx, cfg, params, start)?;
         let b = chunk::bind(self, ctx, &c);
@@ -185,7 +185,7 @@ impl Simulator {
         while step < max_steps {
             let t_record = std::time::Instant::now();
             let count = SUBMIT_STEPS.min(max_steps - step);
-            let enc = self.record(ctx, cfg, &c, &b, step, count, &running, &mut uniforms);
+            let enc = self.record(ctx, cfg, (&c, &b), step..step + count, &running, &mut uniforms);
             let recorded = t_record.elapsed();
             ctx.queue.submit([enc.finish()]);
             step += count;
@@ -217,20 +217,18 @@ impl Simulator {
         Ok(c)
     }
 
-    /// Records substeps `step..step + count` over the `running` cloths (their list and the step
-    /// uniforms, staged in `data`, are written here) into one command encoder.
-    #[allow(clippy::too_many_arguments)]
+    /// Records `substeps` of chunk `c` (bound by `b`) over the `running` cloths (their list and
+    /// the step uniforms, staged in `data`, are written here) into one command encoder.
     fn record(
         &self,
         ctx: &GpuContext,
         cfg: &SimConfig,
-        c: &SimChunk,
-        b: &ChunkBindings,
-        step: u32,
-        count: u32,
+        (c, b): (&SimChunk, &ChunkBindings),
+        substeps: std::ops::Range<u32>,
         running: &[u32],
         data: &mut [u8],
     ) -> wgpu::CommandEncoder {
+        let (step, count) = (substeps.start, substeps.len() as u32);
         let na = running.len() as u32;
         let uniform = c.buffer("step_u");
         for j in 0..=count {

@@ -6,7 +6,7 @@
 
 use super::bindings::{self, binding, Access::*, Binding};
 use super::{kernel, CLOTHS_PER_GROUP};
-use crate::gpu::GpuContext;
+use crate::infra::gpu_context::GpuContext;
 
 /// The solve layout's bindings, in binding order.
 pub const BINDINGS: [Binding; 17] = [
@@ -42,11 +42,12 @@ pub const BINDINGS: [Binding; 17] = [
 
 // The most storage buffers one simulation kernel binds (the others bind fewer): what
 // `GpuContext::new` asks of a device.
-const _: () = assert!(bindings::storage_count(&BINDINGS) == crate::gpu::STORAGE_BUFFERS_PER_STAGE);
+const _: () = assert!(bindings::storage_count(&BINDINGS) == crate::infra::gpu_context::STORAGE_BUFFERS_PER_STAGE);
 
 /// How the constraint passes are parallelised. Both give bit-identical results (the edges of a
 /// pass share no particle, so their order within a pass changes nothing).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum ConstraintKernel {
     /// One workgroup per cloth, a pass's edges across its threads, a barrier between passes: for
     /// GPUs.

@@ -9,7 +9,8 @@ use std::fmt;
 pub const STORAGE_BUFFERS_PER_STAGE: u32 = 15;
 
 /// Which kind of adapter to use.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Default)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum AdapterChoice {
     /// A hardware GPU when there is one, else the software (CPU) adapter.
     #[default]

@@ -5,8 +5,7 @@
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
 
-/// Procedural cloth patterns, drawn in the cloth's own (flat) coordinates so they deform with it.
-pub const PATTERNS: [&str; 6] = ["plain", "stripes", "checks", "dots", "plaid", "noise"];
+pub use crate::render::look::PATTERNS;
 
 /// The ranges of `--preset random`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -120,7 +119,7 @@ pub const VIEW_MARGIN: f32 = 1.2;
 pub fn check_view_width(key: &str, width: f32, side: f32) -> Result<()> {
     let need = VIEW_MARGIN * side;
     if width < need {
-        return Err(Error::InvalidParameter(format!(
+        return Err(Error::Config(format!(
             "{key}: {width} m is narrower than the cloth ({side} m side) with its margin ({need:.3} m): the camera would not see the whole cloth"
         )));
     }
@@ -161,7 +160,7 @@ impl RandomizeConfig {
             ("view_width", self.view_width, 0.0, 1.0),
         ];
         for (key, [lo, hi], min, max) in ranges {
-            let bad = |why: String| Err(Error::InvalidParameter(format!("randomize.{key}: {why}")));
+            let bad = |why: String| Err(Error::Config(format!("randomize.{key}: {why}")));
             if !(lo.is_finite() && hi.is_finite()) {
                 return bad("must be finite numbers".into());
             }
@@ -175,18 +174,15 @@ impl RandomizeConfig {
         check_view_width("randomize.view_width", self.view_width[0], self.cloth_width[1].max(self.cloth_height[1]))?;
         let w = self.push_weights;
         if w.iter().any(|x| !x.is_finite() || *x < 0.0) || w.iter().sum::<f32>() <= 0.0 {
-            return Err(Error::InvalidParameter(
+            return Err(Error::Config(
                 "randomize.push_weights: three chances ≥ 0 (corner, edge, interior), not all 0".into(),
             ));
         }
         if self.patterns.is_empty() {
-            return Err(Error::InvalidParameter(format!(
-                "randomize.patterns: name at least one of {}",
-                PATTERNS.join(", ")
-            )));
+            return Err(Error::Config(format!("randomize.patterns: name at least one of {}", PATTERNS.join(", "))));
         }
         if let Some(p) = self.patterns.iter().find(|p| !PATTERNS.contains(&p.as_str())) {
-            return Err(Error::InvalidParameter(format!(
+            return Err(Error::Config(format!(
                 "randomize.patterns: unknown pattern {p:?} (known: {})",
                 PATTERNS.join(", ")
             )));

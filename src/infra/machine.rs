@@ -1,10 +1,10 @@
 //! The machine a figure came from: lavapipe's speed depends on the CPU (the same build ran ~4× slower
 //! on an AMD EPYC than on the developers' first machine), so benchmarks and manifests record it.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// The CPU this process runs on.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Machine {
     /// `model name` of /proc/cpuinfo ("unknown" elsewhere).
     pub cpu_model: String,

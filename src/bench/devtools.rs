@@ -3,7 +3,7 @@
 //! people tuning the solver; findings go to docs/experiments.md.
 
 use crate::cloth::{mesh, GRID_N, PARTICLES};
-use crate::gpu::GpuContext;
+use crate::infra::gpu_context::GpuContext;
 use crate::sim::gpu::{ConstraintKernel, Kernel, Simulator};
 use crate::sim::{cpu, scenario, SimConfig};
 use crate::Result;
@@ -136,19 +136,25 @@ pub fn physics_summary(rows: &[PushOutcome], substeps: u32) -> String {
     )
 }
 
-/// Wall time of one substep, ms, over `instances` cloths of seed 1 for their first `substeps`
-/// substeps (best of `repeats`: runs on a shared 2-core machine are noisy), with the constraint
-/// kernel `kernel` (the adapter's own when `None`).
+/// What a substep timing runs: `instances` cloths of seed 1 for their first `substeps` substeps,
+/// best of `repeats` (runs on a shared 2-core machine are noisy).
+#[derive(Clone, Copy, Debug)]
+pub struct SubstepTiming {
+    pub instances: u64,
+    pub substeps: u32,
+    pub repeats: u32,
+}
+
+/// Wall time of one substep, ms, with the constraint kernel `kernel` (the adapter's own when
+/// `None`).
 pub fn substep_cost(
     ctx: &GpuContext,
     cfg: &SimConfig,
-    instances: u64,
-    substeps: u32,
-    repeats: u32,
+    timing: SubstepTiming,
     kernel: Option<ConstraintKernel>,
 ) -> Result<f64> {
     let sim = Simulator::with_kernel(ctx, kernel.unwrap_or_else(|| ConstraintKernel::for_adapter(ctx)));
-    timed_substep(ctx, &sim, cfg, instances, substeps, repeats)
+    timed_substep(ctx, &sim, cfg, timing)
 }
 
 /// What one kernel costs per substep, ms: the substep with it dispatched twice, less the plain one.
@@ -160,35 +166,26 @@ pub struct KernelCost {
 
 /// [`substep_cost`] of the plain schedule, then each kernel's cost as the difference it makes
 /// dispatched twice (one after the other; best of `repeats` each).
-#[allow(clippy::too_many_arguments)]
 pub fn kernel_cost(
     ctx: &GpuContext,
     cfg: &SimConfig,
-    instances: u64,
-    substeps: u32,
-    repeats: u32,
+    timing: SubstepTiming,
     kernel: Option<ConstraintKernel>,
     emit: &mut dyn FnMut(Option<&KernelCost>, f64),
 ) -> Result<()> {
     let mut sim = Simulator::with_kernel(ctx, kernel.unwrap_or_else(|| ConstraintKernel::for_adapter(ctx)));
-    let base = timed_substep(ctx, &sim, cfg, instances, substeps, repeats)?;
+    let base = timed_substep(ctx, &sim, cfg, timing)?;
     emit(None, base);
     for k in [Kernel::Grid, Kernel::Motion, Kernel::Constraints, Kernel::Gather, Kernel::Collide, Kernel::Effector] {
         sim.repeat = Some(k);
-        let twice = timed_substep(ctx, &sim, cfg, instances, substeps, repeats)?;
+        let twice = timed_substep(ctx, &sim, cfg, timing)?;
         emit(Some(&KernelCost { kernel: k, ms_per_substep: twice - base }), twice);
     }
     Ok(())
 }
 
-fn timed_substep(
-    ctx: &GpuContext,
-    sim: &Simulator,
-    cfg: &SimConfig,
-    instances: u64,
-    substeps: u32,
-    repeats: u32,
-) -> Result<f64> {
+fn timed_substep(ctx: &GpuContext, sim: &Simulator, cfg: &SimConfig, timing: SubstepTiming) -> Result<f64> {
+    let SubstepTiming { instances, substeps, repeats } = timing;
     let (_, params) = cfg.reference_batch(1, 0..instances);
     let mut best = f64::INFINITY;
     for _ in 0..repeats.max(1) {

@@ -3,11 +3,33 @@
 //! `[randomize]` ranges it draws from when random ([`RandomizeConfig`]). Unknown keys are refused.
 
 use crate::render::RenderSettings;
-use crate::scene::randomize::RandomizeConfig;
-use crate::scene::Preset;
 use crate::sim::SimConfig;
 use crate::{Error, Result};
-use serde::Serialize;
+use randomize::RandomizeConfig;
+use serde::{Deserialize, Serialize};
+
+pub mod randomize;
+
+/// Which scenes a dataset holds.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
+#[serde(rename_all = "lowercase")]
+pub enum Preset {
+    /// The reference's scene: one cloth, one corner, one camera, one look.
+    #[default]
+    Paper,
+    /// Every push, material, look and camera drawn from the `[randomize]` ranges.
+    Random,
+}
+
+impl Preset {
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Paper => "paper",
+            Self::Random => "random",
+        }
+    }
+}
 
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Config {
@@ -41,16 +63,16 @@ impl Default for Config {
 impl Config {
     pub fn from_toml(text: &str, origin: &str) -> Result<Self> {
         let mut table: toml::Table =
-            toml::from_str(text).map_err(|e| Error::InvalidParameter(format!("{origin}: {}", e.message())))?;
+            toml::from_str(text).map_err(|e| Error::Config(format!("{origin}: {}", e.message())))?;
         fn section<T: serde::de::DeserializeOwned + Default>(
             table: &mut toml::Table,
             key: &str,
             origin: &str,
         ) -> Result<T> {
             match table.remove(key) {
-                Some(v) => v.try_into().map_err(|e: toml::de::Error| {
-                    Error::InvalidParameter(format!("{origin}: [{key}]: {}", e.message()))
-                }),
+                Some(v) => v
+                    .try_into()
+                    .map_err(|e: toml::de::Error| Error::Config(format!("{origin}: [{key}]: {}", e.message()))),
                 None => Ok(T::default()),
             }
         }
@@ -67,16 +89,15 @@ impl Config {
                 .remove(key)
                 .map(|v| {
                     v.try_into().map_err(|e: toml::de::Error| {
-                        Error::InvalidParameter(format!("{origin}: {key}: {} ({hint})", e.message()))
+                        Error::Config(format!("{origin}: {key}: {} ({hint})", e.message()))
                     })
                 })
                 .transpose()
         }
         let preset = key(&mut table, "preset", origin, "paper or random")?.unwrap_or_default();
         let pushes = key(&mut table, "pushes", origin, &format!("a whole number, 1 to {MAX_PUSHES}"))?.unwrap_or(1);
-        let sim: SimConfig = table
-            .try_into()
-            .map_err(|e: toml::de::Error| Error::InvalidParameter(format!("{origin}: {}", e.message())))?;
+        let sim: SimConfig =
+            table.try_into().map_err(|e: toml::de::Error| Error::Config(format!("{origin}: {}", e.message())))?;
         let cfg = Self { sim, render, preset, pushes, randomize };
         cfg.validate()?;
         Ok(cfg)
@@ -84,11 +105,9 @@ impl Config {
 
     /// The inverse of serialising a `Config` to JSON (as a manifest records it).
     pub fn from_json(value: &serde_json::Value) -> Result<Self> {
-        let bad = |e: serde_json::Error| Error::InvalidParameter(format!("recorded config: {e}"));
-        let mut map = value
-            .as_object()
-            .cloned()
-            .ok_or_else(|| Error::InvalidParameter("recorded config is not an object".into()))?;
+        let bad = |e: serde_json::Error| Error::Config(format!("recorded config: {e}"));
+        let mut map =
+            value.as_object().cloned().ok_or_else(|| Error::Config("recorded config is not an object".into()))?;
         // Recorded before these keys existed: the simulator then kept one substep length and did
         // not relax, so the samples re-simulate with the settings they were made with.
         if !map.contains_key("settle_dt") {
@@ -144,14 +163,14 @@ impl Config {
         self.render.validate()?;
         self.randomize.validate()?;
         if !(1..=MAX_PUSHES).contains(&self.pushes) {
-            return Err(Error::InvalidParameter(format!(
+            return Err(Error::Config(format!(
                 "pushes = {}: a cloth is crumpled by 1 to {MAX_PUSHES} pushes",
                 self.pushes
             )));
         }
         if self.preset == Preset::Paper {
             let side = self.sim.material.size[0].max(self.sim.material.size[1]);
-            crate::scene::randomize::check_view_width("render.camera.view_width", self.render.camera.view_width, side)?;
+            randomize::check_view_width("render.camera.view_width", self.render.camera.view_width, side)?;
         }
         Ok(())
     }
@@ -163,7 +182,7 @@ mod tests {
 
     #[test]
     fn shipped_default_config_is_the_built_in_default() {
-        let cfg = Config::from_toml(include_str!("../assets/default.toml"), "default.toml").unwrap();
+        let cfg = Config::from_toml(include_str!("../../assets/default.toml"), "default.toml").unwrap();
         assert_eq!(cfg, Config::default());
     }
 

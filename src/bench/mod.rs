@@ -1,15 +1,19 @@
-//! `cloth-gpu bench`: throughput figures as JSON lines (one object per measurement).
+//! `cloth-gpu bench`: throughput figures as JSON lines (one object per measurement); the
+//! published figures they are compared with ([`reference`]) and the developers' probes
+//! ([`devtools`], `cloth-gpu dev`).
+
+pub mod devtools;
+pub mod reference;
 
 use crate::cloth::PARTICLES;
 use crate::config::Config;
+use crate::config::Preset;
 use crate::dataset::{self, GenerateSpec};
 use crate::episode::Stepper;
-use crate::gpu::GpuContext;
+use crate::infra::gpu_context::GpuContext;
+use crate::infra::machine::Machine;
 use crate::learn::model::ModelKind;
-use crate::machine::Machine;
-use crate::reference;
 use crate::render::Shading;
-use crate::scene::Preset;
 use crate::sim::layout::InstanceState;
 use crate::sim::{cpu, gpu::Simulator, SimConfig, SimOutput};
 use serde::Serialize;
@@ -115,7 +119,7 @@ pub fn bench_sim(
     let (_, warm) = cfg.reference_batch(seed, 0..1);
     sim.run(ctx, cfg, &warm, &mut |_| {})?;
     let mut rows = Vec::new();
-    let threads = crate::machine::threads();
+    let threads = crate::infra::machine::threads();
     for &n in counts {
         let (_, params) = cfg.reference_batch(seed, 0..n);
         let t = Instant::now();
@@ -173,38 +177,34 @@ pub struct GenerateBenchRow {
     pub vs_reference_pybullet: f64,
 }
 
-/// `generate` of `instances` samples into a temporary folder (removed afterwards) with each of
-/// `steppers`, in turn.
-/// `generate` of `instances` samples per stepper and per scene variant (preset × shading), in
-/// turn; each row's `vs_first_variant` divides its time per sample by the first variant's on the
-/// same stepper in this run.
-#[allow(clippy::too_many_arguments)]
+/// What `bench generate` times: `instances` samples of `seed` per stepper and per scene variant
+/// (preset × shading).
+#[derive(Clone, Debug)]
+pub struct GenerateBench {
+    pub instances: u64,
+    pub seed: u64,
+    pub steppers: Vec<Stepper>,
+    pub variants: Vec<(Preset, Shading)>,
+}
+
+/// `generate` of the bench's samples into a temporary folder (removed afterwards) per stepper
+/// and per scene variant, in turn; each row's `vs_first_variant` divides its time per sample by
+/// the first variant's on the same stepper in this run.
 pub fn bench_generate(
     ctx: &GpuContext,
     config: &Config,
-    instances: u64,
-    seed: u64,
-    steppers: &[Stepper],
-    variants: &[(Preset, Shading)],
+    bench: &GenerateBench,
     emit: &mut dyn FnMut(&GenerateBenchRow),
 ) -> crate::Result<()> {
-    for &stepper in steppers {
+    let (instances, seed) = (bench.instances, bench.seed);
+    for &stepper in &bench.steppers {
         let mut first = None;
-        for &(preset, shading) in variants {
+        for &(preset, shading) in &bench.variants {
             let dir = std::env::temp_dir().join(format!("cloth-gpu-bench-{}-{stepper:?}", std::process::id()));
             let mut config = config.clone();
             config.preset = preset;
             config.render.shading = shading;
-            let spec = GenerateSpec {
-                config,
-                seed,
-                instances,
-                shard: None,
-                batch: None,
-                force: true,
-                stepper,
-                outputs: vec![crate::dataset::Output::Rgb],
-            };
+            let spec = GenerateSpec { force: true, stepper, ..GenerateSpec::new(config, seed, instances) };
             let summary = dataset::generate(ctx, &spec, &dir, &mut |_| {});
             let _ = std::fs::remove_dir_all(&dir);
             emit(&GenerateBenchRow::new(instances, preset, shading, &summary?, &mut first, ctx));
@@ -307,7 +307,7 @@ pub fn bench_train(
     };
     let machine = Machine::this().describe();
     let max_b = train_batches.iter().chain(infer_batches).copied().max().unwrap_or(1);
-    let mut rng = crate::rng::SplitMix64::new(7);
+    let mut rng = crate::infra::rng::SplitMix64::new(7);
     let images: Vec<Vec<u8>> =
         (0..max_b).map(|_| (0..256 * 256 * 3).map(|_| (rng.next_u64() & 0xff) as u8).collect()).collect();
     let targets: Vec<[f32; 4]> = (0..max_b).map(|_| [0.3, 0.4, 0.5, 0.6]).collect();

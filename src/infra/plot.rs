@@ -2,7 +2,8 @@
 //! and the individual values as dots (the reference's Fig. 5). Drawn with `embedded-graphics` into
 //! an RGB8 canvas, so no font or plotting library has to be installed.
 
-use crate::dataset::{encode_png, write_atomic};
+use super::io::write_atomic;
+use super::png::encode_png;
 use crate::Result;
 use embedded_graphics::mono_font::{ascii::FONT_6X10, MonoTextStyle};
 use embedded_graphics::pixelcolor::Rgb888;
