@@ -384,3 +384,78 @@ fn a_killed_training_rerun_with_the_same_command_continues_to_the_same_run() {
     assert!(std::fs::read(killed.join("model.json")).is_ok_and(|b| !b.is_empty()), "the best model is saved");
     std::fs::remove_dir_all(base).ok();
 }
+
+#[test]
+fn bench_sim_json_lines_read_back_as_rows() {
+    let out = cloth_gpu()
+        .args(["bench", "sim", "--instances", "2", "--parallel-max", "2", "--cpu-max", "0", "--json"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let rows: Vec<cloth_gpu::bench::SimBenchRow> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .filter(|l| l.starts_with('{'))
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l}")))
+        .collect();
+    let solvers: Vec<&str> = rows.iter().map(|r| r.solver.as_str()).collect();
+    assert_eq!(solvers, ["gpu", "cpu"], "one row per solver");
+    for r in &rows {
+        assert_eq!((r.instances, r.particles), (2, 2 * cloth_gpu::cloth::PARTICLES as u64));
+        assert!(r.mean_substeps > 0.0 && r.samples_per_s > 0.0 && r.wall_s > 0.0, "{r:?}");
+        assert_eq!(
+            serde_json::from_str::<cloth_gpu::bench::SimBenchRow>(&serde_json::to_string(r).unwrap()).unwrap(),
+            *r
+        );
+    }
+    assert!(rows[1].gpu_cpu_ratio.is_some(), "the CPU row compares itself with the GPU's");
+}
+
+/// `--shard env`: a scheduler's missing, non-numeric or inconsistent variables are one `error:`
+/// line naming the variable, exit 2, nothing written; a Kubernetes index makes the bytes
+/// `--shard K/N` makes.
+#[test]
+fn a_shard_from_the_scheduler_is_the_shard_its_numbers_name() {
+    let dir = common::tmp("envshard");
+    // (the scheduler's variables, more arguments, what the error names)
+    type Case<'a> = (&'a [(&'a str, &'a str)], &'a [&'a str], &'a str);
+    let cases: [Case; 4] = [
+        (&[], &[], "SLURM_ARRAY_TASK_ID"),
+        (&[("SLURM_ARRAY_TASK_ID", "one"), ("SLURM_ARRAY_TASK_COUNT", "4")], &[], "SLURM_ARRAY_TASK_ID=\"one\""),
+        (&[("JOB_COMPLETION_INDEX", "1")], &[], "--shard-count"),
+        (&[("JOB_COMPLETION_INDEX", "4")], &["--shard-count", "4"], "4/4"),
+    ];
+    for (vars, extra, named) in cases {
+        let mut cmd = cloth_gpu();
+        cmd.args(["generate", "--instances", "4", "--shard", "env"]).args(extra).arg("--out").arg(&dir);
+        for var in [
+            "SLURM_ARRAY_TASK_ID",
+            "SLURM_ARRAY_TASK_COUNT",
+            "SLURM_ARRAY_TASK_MIN",
+            "SLURM_ARRAY_TASK_MAX",
+            "JOB_COMPLETION_INDEX",
+        ] {
+            cmd.env_remove(var);
+        }
+        let out = cmd.envs(vars.iter().copied()).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{vars:?}: {err}");
+        let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("error")).collect();
+        assert!(lines.len() == 1 && lines[0].contains(named), "{vars:?}: {err}");
+        assert!(!dir.exists(), "{vars:?} wrote {}", dir.display());
+    }
+    let small = ["--instances", "5", "--size", "16", "--supersample", "1", "--stepper", "cpu"];
+    let (env, fixed) = (common::tmp("envshard-env"), common::tmp("envshard-fixed"));
+    let run = |cmd: &mut Command| assert!(cmd.output().unwrap().status.success());
+    run(cloth_gpu()
+        .arg("generate")
+        .args(small)
+        .args(["--shard", "env", "--shard-count", "2"])
+        .arg("--out")
+        .arg(&env)
+        .env("JOB_COMPLETION_INDEX", "1"));
+    run(cloth_gpu().arg("generate").args(small).args(["--shard", "1/2"]).arg("--out").arg(&fixed));
+    for name in ["labels.csv", "images/000001.png", "images/000003.png"] {
+        assert_eq!(std::fs::read(env.join(name)).unwrap(), std::fs::read(fixed.join(name)).unwrap(), "{name}");
+    }
+    assert!(!env.join("images/000000.png").exists(), "shard 1/2 holds the odd ids only");
+}

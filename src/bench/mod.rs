@@ -16,12 +16,12 @@ use crate::learn::model::ModelKind;
 use crate::render::Shading;
 use crate::sim::layout::InstanceState;
 use crate::sim::{cpu, gpu::Simulator, SimConfig, SimOutput};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::time::Instant;
 
 /// One `bench sim` measurement.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SimBenchRow {
     /// "gpu" (the WGSL kernels on the adapter), "cpu" (the Rust reference on every core, what
     /// `--stepper cpu` runs) or "cpu-serial" (the same on one thread).
@@ -45,7 +45,7 @@ pub struct SimBenchRow {
     /// The CPU (lavapipe's speed depends on it) and its cores.
     pub machine: String,
     /// For the GPU: how its constraint passes ran, "Workgroup" or "PerCloth" (`ConstraintKernel`).
-    #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub constraint_kernel: Option<String>,
     /// For the CPU rows: GPU samples/s at the same count, in the same run, divided by theirs.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -150,7 +150,7 @@ pub fn bench_sim(
 }
 
 /// One `bench generate` measurement.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct GenerateBenchRow {
     pub instances: u64,
     /// Who stepped the simulation ("gpu" or "cpu").
@@ -247,7 +247,7 @@ impl GenerateBenchRow {
 }
 
 /// One `bench train` measurement.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TrainBenchRow {
     /// "wgpu" or "flex".
     pub backend: String,

@@ -39,7 +39,25 @@ pub fn run(command: Command) -> anyhow::Result<()> {
         Command::Simulate { instances, seed, first, export_mesh, json, sim } => {
             simulate(instances, seed, first, export_mesh, json, sim)
         }
-        Command::Generate { instances, out, seed, size, supersample, batch, shard, force, outputs, pushes, sim } => {
+        Command::Generate {
+            instances,
+            out,
+            seed,
+            size,
+            supersample,
+            batch,
+            shard,
+            shard_count,
+            force,
+            outputs,
+            pushes,
+            sim,
+        } => {
+            // Before the adapter opens: a scheduler's bad variables write nothing.
+            let shard = ShardChoice::resolve(shard, shard_count)?;
+            if let Some(s) = shard {
+                eprintln!("shard {}/{}", s.k, s.n);
+            }
             let (mut config, ctx) = sim.open()?;
             config.pushes = pushes.unwrap_or(config.pushes);
             config.render.size = size.unwrap_or(config.render.size);

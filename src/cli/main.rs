@@ -79,6 +79,37 @@ struct LearnArgs {
 }
 
 /// A count from 1 to `max`.
+/// `--shard`: a slice given as K/N, or `env`: the scheduler's.
+#[derive(Clone, Copy, Debug)]
+enum ShardChoice {
+    Fixed(Shard),
+    Env,
+}
+
+impl std::str::FromStr for ShardChoice {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "env" => Ok(Self::Env),
+            s => s.parse().map(Self::Fixed).map_err(|e| format!("{e} (or env: the scheduler's)")),
+        }
+    }
+}
+
+impl ShardChoice {
+    /// The slice this process makes (`--shard-count` only with `env`).
+    fn resolve(choice: Option<Self>, count: Option<u64>) -> Result<Option<Shard>, Error> {
+        match (choice, count) {
+            (Some(Self::Env), n) => {
+                Shard::from_scheduler(&|name| std::env::var(name).ok(), n).map(Some).map_err(Error::Config)
+            }
+            (_, Some(_)) => Err(Error::Config("--shard-count goes with --shard env".into())),
+            (Some(Self::Fixed(s)), None) => Ok(Some(s)),
+            (None, None) => Ok(None),
+        }
+    }
+}
+
 fn count(max: u64) -> clap::builder::RangedU64ValueParser {
     clap::value_parser!(u64).range(1..=max)
 }
@@ -125,9 +156,16 @@ enum Command {
         /// Samples simulated and rendered together (default: what the device fits, at most 1024).
         #[arg(long, value_parser = count(100_000))]
         batch: Option<u64>,
-        /// Make only slice K of N (ids i with i mod N = K); join slices with `merge`.
+        /// Make only slice K of N (ids i with i mod N = K); join slices with `merge`. `env`: K and N
+        /// from a Slurm array task (SLURM_ARRAY_TASK_ID, with its COUNT or MIN/MAX) or a Kubernetes
+        /// Indexed Job (JOB_COMPLETION_INDEX, with --shard-count).
         #[arg(long)]
-        shard: Option<Shard>,
+        shard: Option<ShardChoice>,
+        /// With `--shard env`: N, the number of shards (the array's size, the Job's completions).
+        /// Required on Kubernetes; on Slurm it makes K the task id itself, so a rerun of one task
+        /// (`sbatch --array=K`) makes the same shard.
+        #[arg(long, value_parser = count(1_000_000))]
+        shard_count: Option<u64>,
         /// Replace a dataset in --out that was made with other settings.
         #[arg(long)]
         force: bool,

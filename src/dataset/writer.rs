@@ -43,6 +43,60 @@ impl std::str::FromStr for Shard {
     }
 }
 
+impl Shard {
+    /// The shard a scheduler's task makes, from its environment (`var` looks a variable up):
+    /// - Slurm job arrays: K = `SLURM_ARRAY_TASK_ID`. With `count` (`--shard-count N`), K is the
+    ///   task id itself, so rerunning one failed task (`sbatch --array=K`) makes the same shard;
+    ///   without, K = the id − `SLURM_ARRAY_TASK_MIN` and N = `SLURM_ARRAY_TASK_COUNT` (or
+    ///   MAX − MIN + 1), which must agree where both are set.
+    /// - Kubernetes Indexed Jobs: K = `JOB_COMPLETION_INDEX`, N = `count` (required).
+    ///
+    /// Errors name the variable that is missing, not a whole number, or inconsistent.
+    pub fn from_scheduler(
+        var: &dyn Fn(&str) -> Option<String>,
+        count: Option<u64>,
+    ) -> std::result::Result<Self, String> {
+        let num = |name: &str| -> std::result::Result<Option<u64>, String> {
+            match var(name) {
+                None => Ok(None),
+                Some(v) => v.trim().parse().map(Some).map_err(|_| format!("{name}={v:?} is not a whole number")),
+            }
+        };
+        let check = |k: u64, n: u64, from: &str| {
+            if n == 0 || k >= n {
+                Err(format!("{from} gives shard {k}/{n}: need 0 ≤ K < N"))
+            } else {
+                Ok(Self { k, n })
+            }
+        };
+        if let Some(id) = num("SLURM_ARRAY_TASK_ID")? {
+            if let Some(n) = count {
+                return check(id, n, "SLURM_ARRAY_TASK_ID with --shard-count");
+            }
+            let min = num("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
+            let span = match (num("SLURM_ARRAY_TASK_MAX")?, num("SLURM_ARRAY_TASK_COUNT")?) {
+                (Some(max), Some(c)) if max < min || max - min + 1 != c => {
+                    return Err(format!(
+                        "SLURM_ARRAY_TASK_COUNT={c} but SLURM_ARRAY_TASK_MIN..MAX = {min}..{max}: an array with a step needs --shard-count"
+                    ))
+                }
+                (_, Some(c)) => c,
+                (Some(max), None) if max >= min => max - min + 1,
+                _ => return Err("SLURM_ARRAY_TASK_ID is set but neither SLURM_ARRAY_TASK_COUNT nor a MIN..MAX range: pass --shard-count".into()),
+            };
+            if id < min {
+                return Err(format!("SLURM_ARRAY_TASK_ID={id} is below SLURM_ARRAY_TASK_MIN={min}"));
+            }
+            return check(id - min, span, "the Slurm array");
+        }
+        if let Some(k) = num("JOB_COMPLETION_INDEX")? {
+            let n = count.ok_or("JOB_COMPLETION_INDEX is set: pass --shard-count N (the Job's completions)")?;
+            return check(k, n, "JOB_COMPLETION_INDEX with --shard-count");
+        }
+        Err("--shard env: neither SLURM_ARRAY_TASK_ID (a Slurm array task) nor JOB_COMPLETION_INDEX (a Kubernetes Indexed Job) is set".into())
+    }
+}
+
 /// What to generate.
 #[derive(Clone, Debug)]
 pub struct GenerateSpec {
@@ -484,4 +538,51 @@ fn manifest(made_on: &MadeOn, spec: &GenerateSpec, out: &Path, ids: impl Iterato
         ..Manifest::new(&spec.config, ImageFormat::rgb_png(size), labels)
     };
     Ok(m.to_json())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Shard;
+
+    fn shard(vars: &[(&str, &str)], count: Option<u64>) -> Result<Shard, String> {
+        let vars: Vec<(String, String)> = vars.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
+        Shard::from_scheduler(&|name| vars.iter().find(|(k, _)| k == name).map(|(_, v)| v.clone()), count)
+    }
+
+    #[test]
+    fn a_scheduler_task_names_its_shard() {
+        let array = [("SLURM_ARRAY_TASK_ID", "5"), ("SLURM_ARRAY_TASK_MIN", "4"), ("SLURM_ARRAY_TASK_MAX", "7")];
+        assert_eq!(shard(&array, None), Ok(Shard { k: 1, n: 4 }));
+        let counted = [("SLURM_ARRAY_TASK_ID", "2"), ("SLURM_ARRAY_TASK_COUNT", "3")];
+        assert_eq!(shard(&counted, None), Ok(Shard { k: 2, n: 3 }));
+        // A failed task rerun alone (`sbatch --array=3`) is the same shard when N is given.
+        let rerun = [("SLURM_ARRAY_TASK_ID", "3"), ("SLURM_ARRAY_TASK_MIN", "3"), ("SLURM_ARRAY_TASK_COUNT", "1")];
+        assert_eq!(shard(&rerun, Some(8)), Ok(Shard { k: 3, n: 8 }));
+        assert_eq!(shard(&[("JOB_COMPLETION_INDEX", "9")], Some(10)), Ok(Shard { k: 9, n: 10 }));
+    }
+
+    #[test]
+    fn a_missing_bad_or_inconsistent_variable_is_named() {
+        let err = |vars: &[(&str, &str)], count| shard(vars, count).unwrap_err();
+        assert!(err(&[], None).contains("SLURM_ARRAY_TASK_ID") && err(&[], Some(2)).contains("JOB_COMPLETION_INDEX"));
+        assert!(err(&[("JOB_COMPLETION_INDEX", "1")], None).contains("--shard-count"));
+        assert!(err(&[("JOB_COMPLETION_INDEX", "x1")], Some(2)).contains("JOB_COMPLETION_INDEX=\"x1\""));
+        assert!(err(&[("JOB_COMPLETION_INDEX", "4")], Some(4)).contains("4/4"));
+        let e = err(
+            &[
+                ("SLURM_ARRAY_TASK_ID", "1"),
+                ("SLURM_ARRAY_TASK_MIN", "0"),
+                ("SLURM_ARRAY_TASK_MAX", "9"),
+                ("SLURM_ARRAY_TASK_COUNT", "5"),
+            ],
+            None,
+        );
+        assert!(e.contains("SLURM_ARRAY_TASK_COUNT=5"), "{e}");
+        assert!(err(&[("SLURM_ARRAY_TASK_ID", "1")], None).contains("--shard-count"));
+        assert!(err(
+            &[("SLURM_ARRAY_TASK_ID", "2"), ("SLURM_ARRAY_TASK_MIN", "3"), ("SLURM_ARRAY_TASK_MAX", "5")],
+            None
+        )
+        .contains("below"));
+    }
 }
