@@ -83,7 +83,8 @@ pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<GenerateSummary> {
                 if sums.get(&name) != Some(&sha256_hex(&bytes)) {
                     return Err(Error::format(dir.join(&name), "checksum does not match its manifest"));
                 }
-                sources.push((name, bytes));
+                // Only where it is: a merge holds one file at a time, not the dataset.
+                sources.push((dir.join(&name), name));
             }
             rows.insert(rid, line.to_string());
         }
@@ -116,8 +117,10 @@ pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<GenerateSummary> {
     for kind in &spec.outputs {
         std::fs::create_dir_all(out.join(kind.dir())).map_err(|e| Error::io(out.join(kind.dir()), e))?;
     }
-    for (name, bytes) in &sources {
-        write_atomic(&out.join(name), bytes)?;
+    // Every shard checked whole before anything is written; then copied file by file.
+    for (from, name) in &sources {
+        let bytes = std::fs::read(from).map_err(|e| Error::io(from, e))?;
+        write_atomic(&out.join(name), &bytes)?;
     }
     write_atomic(&out.join(RUN), spec.identity().to_json().as_bytes())?;
     finish(&MadeOn::Shards(made_on), &spec, out, &rows, &ids)?;

@@ -35,8 +35,7 @@ pub struct Action {
     pub lift_m: f32,
 }
 
-/// The lifts the supervisor tries every candidate motion with, m: a press and lifting grasps.
-pub const SUPERVISOR_LIFTS: [f32; 3] = [0.0, 0.015, 0.025];
+pub use crate::sim::scenario::SUPERVISOR_LIFTS;
 
 impl Action {
     /// A pressing drag (every policy's but the supervisor's, which also weighs lifting ones).

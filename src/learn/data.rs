@@ -240,7 +240,7 @@ pub fn images_tensor<'a>(images: impl ExactSizeIterator<Item = &'a [u8]>, size: 
 
 /// The grasp class of a lift (the nearest of `SUPERVISOR_LIFTS`).
 pub fn grasp_class(lift_m: f32) -> usize {
-    let lifts = crate::eval::smooth::SUPERVISOR_LIFTS;
+    let lifts = crate::sim::scenario::SUPERVISOR_LIFTS;
     (0..lifts.len()).min_by(|&a, &b| (lifts[a] - lift_m).abs().total_cmp(&(lifts[b] - lift_m).abs())).unwrap_or(0)
 }
 

@@ -113,7 +113,7 @@ impl Predictor {
             if side == size { images.to_vec() } else { resampled.iter().map(|i| i.as_slice()).collect() };
         let out = decide_normalised(&self.model, &refs, side, &self.dev)?;
         let o = self.card.target_offset;
-        let lifts = crate::eval::smooth::SUPERVISOR_LIFTS;
+        let lifts = crate::sim::scenario::SUPERVISOR_LIFTS;
         Ok(out
             .into_iter()
             .map(|d| Decision {

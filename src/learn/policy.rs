@@ -7,14 +7,14 @@
 //! - **place**: per cell, the offset from the grab to the drop point (normalised by the image
 //!   side), read at the chosen cell;
 //! - **grasp**: per cell, logits over the lifts the supervisor weighs
-//!   ([`crate::eval::smooth::SUPERVISOR_LIFTS`]: a press and two lifting grasps);
+//!   ([`SUPERVISOR_LIFTS`]: a press and two lifting grasps);
 //! - **stop**: one logit per image (mean and max of the last features): whether no action helps.
 //!
 //! Trained on the supervisor's choices ([`crate::eval::collect`]): the pick on a Gaussian at its
 //! grab, the place and grasp where that Gaussian is, the stop on every state.
 
 use super::model::{cell_centres, trunk_forward, Trunk, KEYPOINT_WIDTH as WIDTH};
-use crate::eval::smooth::SUPERVISOR_LIFTS;
+use crate::sim::scenario::SUPERVISOR_LIFTS;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{BatchNorm, Linear, LinearConfig, Relu};
 use burn::prelude::*;

@@ -159,6 +159,10 @@ pub struct Push {
     pub end: [f32; 3],
 }
 
+/// The lifts the supervisor tries every candidate motion with, m: a press and lifting grasps (a
+/// policy's grasp classes are these, in this order).
+pub const SUPERVISOR_LIFTS: [f32; 3] = [0.0, 0.015, 0.025];
+
 /// Where a push presses and goes, relative to its anchor.
 #[derive(Clone, Copy, Debug)]
 pub struct PushPath {
