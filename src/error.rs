@@ -22,6 +22,9 @@ pub enum Error {
     /// The adapter cannot do what is asked.
     #[error("GPU: {0}")]
     Gpu(String),
+    /// A figure could not be drawn.
+    #[error("drawing a plot: {0}")]
+    Plot(String),
     /// Worker threads could not be started.
     #[error("could not start threads: {0}")]
     Threads(String),

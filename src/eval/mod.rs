@@ -162,7 +162,7 @@ pub fn smooth(
             (name.as_str(), p.mean_coverage.iter().enumerate().map(|(k, v)| (k as f32, *v)).collect(), *c)
         })
         .collect();
-    crate::infra::plot::line_chart("Mean coverage after each step", "step", "coverage", &series, false)
+    crate::infra::plot::line_chart("Mean coverage after each step", "step", "coverage", &series, false)?
         .save(&out.join("coverage.png"))?;
     write_atomic(&out.join("smooth.md"), smooth_markdown(&report, &finals).as_bytes())?;
     Ok(report)

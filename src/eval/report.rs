@@ -143,7 +143,7 @@ pub fn write(
     let d: Vec<f32> = report.per_sample_px.iter().map(|r| r.2).collect();
     let marks =
         [(0, report.drop.baseline_px.mean, "mean baseline"), (1, report.grab.baseline_px.mean, "mean baseline")];
-    violin("Prediction error (px) on the test set", "error, px", &[("drop", d, BLUE), ("grab", g, ORANGE)], &marks)
+    violin("Prediction error (px) on the test set", "error, px", &[("drop", d, BLUE), ("grab", g, ORANGE)], &marks)?
         .save(&out.join("errors_violin.png"))?;
     let tiles: Vec<Canvas> = test
         .samples

@@ -1,15 +1,20 @@
-//! Small raster plots written as PNG: line charts (loss curves) and violin plots with a box, whiskers
-//! and the individual values as dots (the reference's Fig. 5). Drawn with `embedded-graphics` into
-//! an RGB8 canvas, so no font or plotting library has to be installed.
+//! Raster figures written as PNG: line charts (loss and coverage curves) and violin plots with a
+//! box, whiskers and the individual values as dots (the reference's Fig. 5), drawn by `plotters`
+//! with a bundled font (nothing to install); and an RGB8 canvas that `embedded-graphics` draws
+//! crosses and captions on, for contact sheets and overlays.
 
 use super::io::write_atomic;
 use super::png::encode_png;
-use crate::Result;
+use crate::{Error, Result};
 use embedded_graphics::mono_font::{ascii::FONT_6X10, MonoTextStyle};
 use embedded_graphics::pixelcolor::Rgb888;
 use embedded_graphics::prelude::*;
 use embedded_graphics::primitives::{Circle, Line, PrimitiveStyle, Rectangle};
 use embedded_graphics::text::{Alignment, Text};
+use plotters::drawing::IntoDrawingArea;
+use plotters::prelude as pl;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+use plotters::style::IntoFont;
 use std::path::Path;
 
 pub const BLUE: [u8; 3] = [31, 119, 180];
@@ -17,7 +22,6 @@ pub const ORANGE: [u8; 3] = [255, 127, 14];
 pub const GREEN: [u8; 3] = [44, 160, 44];
 pub const GREY: [u8; 3] = [120, 120, 120];
 pub const RED: [u8; 3] = [214, 39, 40];
-const BLACK: [u8; 3] = [0, 0, 0];
 
 /// An RGB8 image that `embedded-graphics` can draw on.
 pub struct Canvas {
@@ -128,86 +132,43 @@ pub fn tile(tiles: &[Canvas], cols: usize) -> Canvas {
     sheet
 }
 
-/// A plot area inside a canvas with data ranges on both axes.
-struct Frame {
-    x0: f32,
-    y0: f32,
-    x1: f32,
-    y1: f32,
-    xr: (f32, f32),
-    yr: (f32, f32),
-    log_y: bool,
-}
-
-impl Frame {
-    fn fy(&self, v: f32) -> f32 {
-        let t = |v: f32| if self.log_y { v.max(1e-12).log10() } else { v };
-        self.y1 - (t(v) - t(self.yr.0)) / (t(self.yr.1) - t(self.yr.0)).max(1e-12) * (self.y1 - self.y0)
-    }
-    fn fx(&self, v: f32) -> f32 {
-        self.x0 + (v - self.xr.0) / (self.xr.1 - self.xr.0).max(1e-12) * (self.x1 - self.x0)
-    }
-}
-
-fn fmt_tick(v: f32) -> String {
-    let a = v.abs();
-    if a != 0.0 && !(1e-2..1e4).contains(&a) {
-        format!("{v:.0e}")
-    } else if a >= 100.0 || v == v.round() {
-        format!("{v:.0}")
-    } else if a >= 1.0 {
-        format!("{v:.1}")
-    } else {
-        format!("{v:.3}")
-    }
-}
-
-/// "Nice" linear ticks covering `lo..hi`.
-fn ticks(lo: f32, hi: f32, n: usize) -> Vec<f32> {
-    let raw = (hi - lo).max(1e-12) / n as f32;
-    let mag = 10f32.powf(raw.log10().floor());
-    let step = [1.0, 2.0, 5.0, 10.0].iter().map(|m| m * mag).find(|s| *s >= raw).unwrap_or(10.0 * mag);
-    let mut v = (lo / step).ceil() * step;
-    let mut out = Vec::new();
-    while v <= hi + step * 1e-3 {
-        out.push(v);
-        v += step;
-    }
-    out
-}
-
-fn axes(c: &mut Canvas, f: &Frame, title: &str, xlabel: &str, ylabel: &str, xticks: bool) {
-    c.rect(f.x0, f.y0, f.x1, f.y1, None, Some(BLACK));
-    c.text(title, ((f.x0 + f.x1) / 2.0, f.y0 - 10.0), Alignment::Center, BLACK);
-    c.text(xlabel, ((f.x0 + f.x1) / 2.0, f.y1 + 30.0), Alignment::Center, BLACK);
-    c.text(ylabel, (f.x0, f.y0 - 24.0), Alignment::Left, BLACK);
-    let yt: Vec<f32> = if f.log_y {
-        let (a, b) = (f.yr.0.max(1e-12).log10().floor() as i32, f.yr.1.max(1e-12).log10().ceil() as i32);
-        (a..=b).map(|e| 10f32.powi(e)).filter(|v| *v >= f.yr.0 * 0.999 && *v <= f.yr.1 * 1.001).collect()
-    } else {
-        ticks(f.yr.0, f.yr.1, 6)
-    };
-    for v in yt {
-        let y = f.fy(v);
-        c.line((f.x0 - 4.0, y), (f.x0, y), BLACK, 1);
-        c.line((f.x0 + 1.0, y), (f.x1 - 1.0, y), [225, 225, 225], 1);
-        c.text(&fmt_tick(v), (f.x0 - 6.0, y + 3.0), Alignment::Right, BLACK);
-    }
-    if xticks {
-        for v in ticks(f.xr.0, f.xr.1, 8) {
-            let x = f.fx(v);
-            c.line((x, f.y1), (x, f.y1 + 4.0), BLACK, 1);
-            c.text(&fmt_tick(v), (x, f.y1 + 15.0), Alignment::Center, BLACK);
-        }
-    }
-}
-
-/// A line chart of several named series of (x, y) points; `log_y` for losses.
 /// A named series of (x, y) points and its colour.
 pub type Series<'a> = (&'a str, Vec<(f32, f32)>, [u8; 3]);
 
-pub fn line_chart(title: &str, xlabel: &str, ylabel: &str, series: &[Series], log_y: bool) -> Canvas {
-    let mut c = Canvas::new(720, 440);
+/// The bundled font (DejaVu Sans, assets/fonts) registered with plotters once per process: no
+/// system font is looked up.
+fn register_font() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let bytes = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+        // A font compiled into the binary either parses or never will: a test draws with it.
+        plotters::style::register_font("sans-serif", pl::FontStyle::Normal, bytes)
+            .unwrap_or_else(|_| panic!("the bundled DejaVu Sans parses"));
+    });
+}
+
+fn rgb(c: [u8; 3]) -> pl::RGBColor {
+    pl::RGBColor(c[0], c[1], c[2])
+}
+
+/// A `width × height` plot drawn by `f` with plotters into a white canvas.
+fn plot(
+    width: u32,
+    height: u32,
+    f: impl FnOnce(&pl::DrawingArea<pl::BitMapBackend, plotters::coord::Shift>) -> std::result::Result<(), String>,
+) -> Result<Canvas> {
+    register_font();
+    let mut buf = vec![255u8; (width * height * 3) as usize];
+    {
+        let root = pl::BitMapBackend::with_buffer(&mut buf, (width, height)).into_drawing_area();
+        f(&root).map_err(Error::Plot)?;
+        root.present().map_err(|e| Error::Plot(e.to_string()))?;
+    }
+    Ok(Canvas::from_rgb(buf, width, height))
+}
+
+/// A line chart of several named series of (x, y) points, with a legend; `log_y` for losses.
+pub fn line_chart(title: &str, xlabel: &str, ylabel: &str, series: &[Series], log_y: bool) -> Result<Canvas> {
     let pts =
         series.iter().flat_map(|s| s.1.iter()).filter(|p| p.0.is_finite() && p.1.is_finite() && (!log_y || p.1 > 0.0));
     let (mut xr, mut yr) = ((f32::MAX, f32::MIN), (f32::MAX, f32::MIN));
@@ -228,22 +189,58 @@ pub fn line_chart(title: &str, xlabel: &str, ylabel: &str, series: &[Series], lo
         let pad = ((yr.1 - yr.0) * 0.05).max(1e-6);
         yr = ((yr.0 - pad).min(0.0f32.max(yr.0 - pad)), yr.1 + pad);
     }
-    let f = Frame { x0: 70.0, y0: 50.0, x1: 700.0, y1: 390.0, xr, yr, log_y };
-    axes(&mut c, &f, title, xlabel, ylabel, true);
-    for (k, (name, pts, col)) in series.iter().enumerate() {
+    plot(720, 440, |root| {
+        let e = |e: pl::DrawingAreaErrorKind<_>| e.to_string();
+        root.fill(&pl::WHITE).map_err(e)?;
+        let mut b = pl::ChartBuilder::on(root);
+        b.caption(title, ("sans-serif", 16)).margin(14).x_label_area_size(40).y_label_area_size(60);
+        if log_y {
+            let mut chart = b.build_cartesian_2d(xr.0..xr.1, pl::IntoLogRange::log_scale(yr.0..yr.1)).map_err(e)?;
+            lines(&mut chart, (xlabel, ylabel), series, log_y).map_err(e)
+        } else {
+            let mut chart = b.build_cartesian_2d(xr.0..xr.1, yr.0..yr.1).map_err(e)?;
+            lines(&mut chart, (xlabel, ylabel), series, log_y).map_err(e)
+        }
+    })
+}
+
+/// The axes, the series and the legend of [`line_chart`] on either y scale.
+fn lines<'a, Y>(
+    chart: &mut pl::ChartContext<'a, pl::BitMapBackend<'a>, pl::Cartesian2d<plotters::coord::types::RangedCoordf32, Y>>,
+    (xlabel, ylabel): (&str, &str),
+    series: &[Series],
+    log_y: bool,
+) -> std::result::Result<(), pl::DrawingAreaErrorKind<plotters_bitmap::BitMapBackendError>>
+where
+    Y: pl::Ranged<ValueType = f32> + plotters::coord::ranged1d::ValueFormatter<f32>,
+{
+    use pl::Color;
+    chart
+        .configure_mesh()
+        .x_desc(xlabel)
+        .y_desc(ylabel)
+        .light_line_style(pl::RGBColor(246, 246, 246))
+        .label_style(("sans-serif", 12))
+        .draw()?;
+    for (name, pts, col) in series {
         let visible: Vec<(f32, f32)> =
             pts.iter().copied().filter(|p| p.1.is_finite() && (!log_y || p.1 > 0.0)).collect();
-        for w in visible.windows(2) {
-            c.line((f.fx(w[0].0), f.fy(w[0].1)), (f.fx(w[1].0), f.fy(w[1].1)), *col, 2);
+        let c = rgb(*col);
+        if let [one] = visible[..] {
+            chart.draw_series(std::iter::once(pl::Circle::new(one, 3, c.filled())))?;
         }
-        if visible.len() == 1 {
-            c.dot((f.fx(visible[0].0), f.fy(visible[0].1)), 5, *col);
-        }
-        let ly = f.y0 + 14.0 + 14.0 * k as f32;
-        c.line((f.x1 - 150.0, ly - 3.0), (f.x1 - 130.0, ly - 3.0), *col, 2);
-        c.text(name, (f.x1 - 124.0, ly), Alignment::Left, BLACK);
+        chart
+            .draw_series(pl::LineSeries::new(visible, c.stroke_width(2)))?
+            .label(*name)
+            .legend(move |(x, y)| pl::PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
     }
-    c
+    chart
+        .configure_series_labels()
+        .position(pl::SeriesLabelPosition::UpperRight)
+        .background_style(pl::WHITE.mix(0.85))
+        .border_style(pl::RGBColor(200, 200, 200))
+        .label_font(("sans-serif", 12))
+        .draw()
 }
 
 /// Quartiles by linear interpolation (as numpy's default).
@@ -269,85 +266,122 @@ fn bandwidth(values: &[f32]) -> f32 {
 /// Violin plots (Gaussian kernel density, Scott's bandwidth) with a box from the first to the third
 /// quartile, the median, whiskers to the extremes within 1.5 IQR, and every value as a dot beside it.
 /// `marks` draws a dashed reference line per group (e.g. the trivial baseline's mean).
-pub fn violin(title: &str, ylabel: &str, groups: &[(&str, Vec<f32>, [u8; 3])], marks: &[(usize, f32, &str)]) -> Canvas {
-    let mut c = Canvas::new(240 * groups.len().max(1) as u32 + 80, 480);
+pub fn violin(
+    title: &str,
+    ylabel: &str,
+    groups: &[(&str, Vec<f32>, [u8; 3])],
+    marks: &[(usize, f32, &str)],
+) -> Result<Canvas> {
+    use pl::Color;
     let all: Vec<f32> = groups
         .iter()
         .flat_map(|g| g.1.iter().copied())
         .chain(marks.iter().map(|m| m.1))
         .filter(|v| v.is_finite())
         .collect();
-    // Room above the largest value for the violin's tail (two bandwidths).
+    // Room above the largest value for the violin's tail (two bandwidths), and for the captions.
     let tail = groups.iter().map(|g| 2.0 * bandwidth(&g.1)).fold(0.0f32, f32::max);
-    let hi = (all.iter().copied().fold(0.0f32, f32::max) + tail).max(1e-3) * 1.05;
-    let f = Frame {
-        x0: 70.0,
-        y0: 50.0,
-        x1: c.width as f32 - 10.0,
-        y1: 430.0,
-        xr: (0.0, groups.len() as f32),
-        yr: (0.0, hi),
-        log_y: false,
-    };
-    axes(&mut c, &f, title, "", ylabel, false);
-    for (k, (name, values, col)) in groups.iter().enumerate() {
-        let mut v: Vec<f32> = values.iter().copied().filter(|x| x.is_finite()).collect();
-        v.sort_by(f32::total_cmp);
-        let centre = f.fx(k as f32 + 0.55);
-        c.text(&format!("{name} (n={})", v.len()), (f.fx(k as f32 + 0.5), f.y1 + 18.0), Alignment::Center, BLACK);
-        if v.is_empty() {
-            continue;
-        }
-        let mean = v.iter().sum::<f32>() / v.len() as f32;
-        let bw = bandwidth(&v).max(hi * 1e-3);
-        let density = |y: f32| v.iter().map(|x| (-0.5 * ((y - x) / bw).powi(2)).exp()).sum::<f32>();
-        let (ylo, yhi) = (f.fy(v[0] - 2.0 * bw).min(f.y1), f.fy(v[v.len() - 1] + 2.0 * bw).max(f.y0));
-        let rows: Vec<(i32, f32)> = (yhi as i32..=ylo as i32)
-            .map(|py| (py, density(f.yr.0 + (f.y1 - py as f32) / (f.y1 - f.y0) * (f.yr.1 - f.yr.0))))
-            .collect();
-        let peak = rows.iter().map(|r| r.1).fold(0.0f32, f32::max).max(1e-12);
-        let half = 0.30 * (f.fx(1.0) - f.fx(0.0));
-        for (py, d) in rows {
-            let w = half * d / peak;
-            for px in (centre - w).round() as i32..=(centre + w).round() as i32 {
-                c.blend(px, py, *col, 0.35);
+    let hi = (all.iter().copied().fold(0.0f32, f32::max) + tail).max(1e-3) * 1.12;
+    let n = groups.len().max(1);
+    plot(240 * n as u32 + 80, 480, |root| {
+        let e = |e: pl::DrawingAreaErrorKind<_>| e.to_string();
+        root.fill(&pl::WHITE).map_err(e)?;
+        let mut chart = pl::ChartBuilder::on(root)
+            .caption(title, ("sans-serif", 16))
+            .margin(14)
+            .x_label_area_size(10)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0f32..n as f32, 0f32..hi)
+            .map_err(e)?;
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .x_labels(0)
+            .y_desc(ylabel)
+            .light_line_style(pl::WHITE)
+            .label_style(("sans-serif", 12))
+            .draw()
+            .map_err(e)?;
+        let black = pl::BLACK;
+        let text = |s: String, at: (f32, f32)| {
+            let style = pl::TextStyle::from(("sans-serif", 12).into_font())
+                .color(&pl::BLACK)
+                .pos(Pos::new(HPos::Center, VPos::Top));
+            pl::Text::new(s, at, style)
+        };
+        for (k, (name, values, col)) in groups.iter().enumerate() {
+            let x = k as f32;
+            let mut v: Vec<f32> = values.iter().copied().filter(|x| x.is_finite()).collect();
+            v.sort_by(f32::total_cmp);
+            chart.draw_series([text(format!("{name} (n={})", v.len()), (x + 0.5, hi))]).map_err(e)?;
+            if v.is_empty() {
+                continue;
             }
+            let centre = x + 0.55;
+            let mean = v.iter().sum::<f32>() / v.len() as f32;
+            let bw = bandwidth(&v).max(hi * 1e-3);
+            let density = |y: f32| v.iter().map(|x| (-0.5 * ((y - x) / bw).powi(2)).exp()).sum::<f32>();
+            let (ylo, yhi) = ((v[0] - 2.0 * bw).max(0.0), (v[v.len() - 1] + 2.0 * bw).min(hi));
+            let rows: Vec<(f32, f32)> =
+                (0..=200).map(|i| ylo + (yhi - ylo) * i as f32 / 200.0).map(|y| (y, density(y))).collect();
+            let peak = rows.iter().map(|r| r.1).fold(0.0f32, f32::max).max(1e-12);
+            let outline: Vec<(f32, f32)> = rows
+                .iter()
+                .map(|&(y, d)| (centre - 0.30 * d / peak, y))
+                .chain(rows.iter().rev().map(|&(y, d)| (centre + 0.30 * d / peak, y)))
+                .collect();
+            chart.draw_series([pl::Polygon::new(outline, rgb(*col).mix(0.35).filled())]).map_err(e)?;
+            let (q1, med, q3) = (quantile(&v, 0.25), quantile(&v, 0.5), quantile(&v, 0.75));
+            let iqr = q3 - q1;
+            let wlo = v.iter().copied().find(|x| *x >= q1 - 1.5 * iqr).unwrap_or(v[0]);
+            let whi = v.iter().rev().copied().find(|x| *x <= q3 + 1.5 * iqr).unwrap_or(v[v.len() - 1]);
+            let bx = 0.06;
+            let path = |pts: Vec<(f32, f32)>| pl::PathElement::new(pts, black.stroke_width(1));
+            chart
+                .draw_series([
+                    path(vec![(centre, wlo), (centre, q1)]),
+                    path(vec![(centre, q3), (centre, whi)]),
+                    path(vec![(centre - bx / 2.0, wlo), (centre + bx / 2.0, wlo)]),
+                    path(vec![(centre - bx / 2.0, whi), (centre + bx / 2.0, whi)]),
+                ])
+                .map_err(e)?;
+            chart
+                .draw_series([
+                    pl::Rectangle::new([(centre - bx, q1), (centre + bx, q3)], pl::RGBColor(250, 250, 250).filled()),
+                    pl::Rectangle::new([(centre - bx, q1), (centre + bx, q3)], black.stroke_width(1)),
+                ])
+                .map_err(e)?;
+            chart
+                .draw_series([pl::PathElement::new(
+                    vec![(centre - bx, med), (centre + bx, med)],
+                    pl::RGBColor(200, 0, 0).stroke_width(2),
+                )])
+                .map_err(e)?;
+            // The individual values, jittered deterministically, left of the violin (as in Fig. 5).
+            chart
+                .draw_series(v.iter().enumerate().map(|(i, y)| {
+                    let jitter = ((i as u64).wrapping_mul(2654435761) % 1000) as f32 / 1000.0 - 0.5;
+                    pl::Circle::new((x + 0.15 + jitter * 0.12, *y), 2, pl::RGBColor(40, 40, 40).filled())
+                }))
+                .map_err(e)?;
+            chart.draw_series([text(format!("mean {mean:.2}  median {med:.2}"), (x + 0.5, hi * 0.955))]).map_err(e)?;
         }
-        let (q1, med, q3) = (quantile(&v, 0.25), quantile(&v, 0.5), quantile(&v, 0.75));
-        let iqr = q3 - q1;
-        let wlo = v.iter().copied().find(|x| *x >= q1 - 1.5 * iqr).unwrap_or(v[0]);
-        let whi = v.iter().rev().copied().find(|x| *x <= q3 + 1.5 * iqr).unwrap_or(v[v.len() - 1]);
-        let bx = 0.06 * (f.fx(1.0) - f.fx(0.0));
-        c.line((centre, f.fy(wlo)), (centre, f.fy(q1)), BLACK, 1);
-        c.line((centre, f.fy(q3)), (centre, f.fy(whi)), BLACK, 1);
-        c.line((centre - bx / 2.0, f.fy(wlo)), (centre + bx / 2.0, f.fy(wlo)), BLACK, 1);
-        c.line((centre - bx / 2.0, f.fy(whi)), (centre + bx / 2.0, f.fy(whi)), BLACK, 1);
-        c.rect(centre - bx, f.fy(q3), centre + bx, f.fy(q1), Some([250, 250, 250]), Some(BLACK));
-        c.line((centre - bx, f.fy(med)), (centre + bx, f.fy(med)), [200, 0, 0], 2);
-        // The individual values, jittered deterministically, left of the violin (as in Fig. 5).
-        let dots_x = f.fx(k as f32 + 0.15);
-        for (i, x) in v.iter().enumerate() {
-            let jitter = ((i as u64).wrapping_mul(2654435761) % 1000) as f32 / 1000.0 - 0.5;
-            c.dot((dots_x + jitter * 0.12 * (f.fx(1.0) - f.fx(0.0)), f.fy(*x)), 4, [40, 40, 40]);
+        let grey = rgb(GREY);
+        for (k, value, label) in marks {
+            let (xa, xb) = (*k as f32 + 0.05, *k as f32 + 0.95);
+            let dashes = (0..).map(|i| xa + i as f32 * 0.04).take_while(|x| *x < xb);
+            chart
+                .draw_series(dashes.map(|x| {
+                    pl::PathElement::new(vec![(x, *value), ((x + 0.025).min(xb), *value)], grey.stroke_width(1))
+                }))
+                .map_err(e)?;
+            let style = pl::TextStyle::from(("sans-serif", 11).into_font())
+                .color(&grey)
+                .pos(Pos::new(HPos::Right, VPos::Bottom));
+            chart.draw_series([pl::Text::new(label.to_string(), (xb, *value), style)]).map_err(e)?;
         }
-        c.text(
-            &format!("mean {mean:.2}  median {med:.2}"),
-            (f.fx(k as f32 + 0.5), f.y0 + 14.0),
-            Alignment::Center,
-            BLACK,
-        );
-    }
-    for (k, value, label) in marks {
-        let y = f.fy(*value);
-        let (xa, xb) = (f.fx(*k as f32 + 0.05), f.fx(*k as f32 + 0.95));
-        let mut x = xa;
-        while x < xb {
-            c.line((x, y), ((x + 6.0).min(xb), y), GREY, 1);
-            x += 10.0;
-        }
-        c.text(label, (xb, y - 3.0), Alignment::Right, GREY);
-    }
-    c
+        Ok(())
+    })
 }
 
 #[cfg(test)]
@@ -365,10 +399,10 @@ mod tests {
 
     #[test]
     fn plots_draw_their_data() {
-        let chart = line_chart("t", "x", "y", &[("a", vec![(0.0, 1.0), (10.0, 0.01)], BLUE)], true);
+        let chart = line_chart("t", "x", "y", &[("a", vec![(0.0, 1.0), (10.0, 0.01)], BLUE)], true).unwrap();
         let coloured = |c: &Canvas, col: [u8; 3]| c.rgb.chunks(3).filter(|p| *p == col).count();
         assert!(coloured(&chart, BLUE) > 100, "the series is drawn");
-        let v = violin("e", "px", &[("grab", vec![1.0, 2.0, 2.5, 3.0, 8.0], ORANGE)], &[(0, 5.0, "baseline")]);
+        let v = violin("e", "px", &[("grab", vec![1.0, 2.0, 2.5, 3.0, 8.0], ORANGE)], &[(0, 5.0, "baseline")]).unwrap();
         assert!(v.rgb.chunks(3).any(|p| p != [255, 255, 255] && p != [0, 0, 0]), "the violin is filled");
     }
 }

@@ -350,7 +350,7 @@ pub fn write_curves(out: &Path, rows: &[EpochMetrics], baseline: (f32, f32)) -> 
         "loss",
         &[("train", pts(&|r| r.train_loss), BLUE), ("validation", pts(&|r| r.val_loss), ORANGE)],
         true,
-    )
+    )?
     .save(&out.join("loss.png"))?;
     let flat = |v: f32| rows.iter().map(|r| (r.epoch as f32, v)).collect::<Vec<_>>();
     line_chart(
@@ -364,7 +364,7 @@ pub fn write_curves(out: &Path, rows: &[EpochMetrics], baseline: (f32, f32)) -> 
             ("drop, mean baseline", flat(baseline.1), GREEN),
         ],
         false,
-    )
+    )?
     .save(&out.join("errors.png"))
 }
 
