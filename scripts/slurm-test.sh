@@ -5,17 +5,21 @@
 # the same bytes. Then deploy/k8s's Indexed Job: its container command, run with
 # JOB_COMPLETION_INDEX set, must make the shard `--shard K/N` makes. Stops every daemon it started.
 #   scripts/slurm-test.sh            (CLOTH_GPU: the binary; else this checkout's release build)
-# Installs slurmctld, slurmd, slurm-client, munge and python3-yaml with apt-get when missing; skips
-# with a clear message (exit 0) only where that is impossible.
+# Installs slurmctld, slurmd, slurm-client and munge with apt-get, and PyYAML with pip, when missing;
+# skips with a clear message (exit 0) only where that is impossible.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 need=(sbatch squeue slurmctld slurmd munged)
 missing() { for c in "${need[@]}"; do command -v "$c" >/dev/null || return 0; done; python3 -c 'import yaml' 2>/dev/null || return 0; return 1; }
 if missing; then
     if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
-        DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends \
-            slurmctld slurmd slurm-client munge python3-yaml >/dev/null
+        pkgs=(slurmctld slurmd slurm-client munge)
+        export DEBIAN_FRONTEND=noninteractive
+        apt-get install -y --no-install-recommends "${pkgs[@]}" >/dev/null 2>&1 ||
+            { apt-get update -qq && apt-get install -y --no-install-recommends "${pkgs[@]}" >/dev/null; } || true
     fi
+    # The python3 on PATH may not be Debian's: PyYAML from PyPI for it.
+    python3 -c 'import yaml' 2>/dev/null || python3 -m pip install --quiet pyyaml >/dev/null 2>&1 || true
     if missing; then
         echo "slurm-test: SKIPPED: Slurm, munge or PyYAML is not installed and cannot be (not root, or no apt-get)"
         exit 0
