@@ -1,13 +1,14 @@
 //! `merge`: joins the shards of one `generate --shard K/N` run into one dataset.
 
-use super::labels::{line_id, LabelRow};
+use super::labels::{line_id, line_tally, LabelRow};
 use super::manifest::{MadeOn, Manifest, ShardMadeOn};
-use super::writer::{check_writable, finish, tally, GenerateSpec, GenerateSummary, Identity, StageTimes, RUN};
+use super::writer::{check_writable, write_manifest, GenerateSpec, GenerateSummary, Identity, StageTimes, RUN};
 use super::{sha256_hex, write_atomic};
 use crate::config::Config;
 use crate::episode::Stepper;
+use crate::infra::io::write_atomic_with;
 use crate::{Error, Result};
-use std::collections::BTreeMap;
+use std::io::BufRead;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -21,8 +22,10 @@ pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<GenerateSummary> {
     }
     let mut base: Option<Identity> = None;
     let mut seen = std::collections::BTreeSet::new();
-    let mut rows = BTreeMap::new();
-    let mut sources = Vec::new();
+    // Nothing per sample is held: the shards are read three times (checked, copied, their labels
+    // merged in id order), so memory does not grow with the dataset.
+    let (mut rows, mut tallies) = (0usize, (0u64, 0u64, 0u64));
+    let mut outputs = Vec::new();
     let mut made_on = Vec::new();
     for dir in inputs {
         let read = |name: &str| std::fs::read_to_string(dir.join(name)).map_err(|e| Error::io(dir.join(name), e));
@@ -77,17 +80,24 @@ pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<GenerateSummary> {
         for line in labels.lines().skip(1) {
             let rid =
                 line_id(line).ok_or_else(|| Error::format(dir.join("labels.csv"), format!("bad row {line:?}")))?;
+            if rid % shard.n != shard.k {
+                return Err(Error::format(
+                    dir.join("labels.csv"),
+                    format!("sample {rid} is not one of shard {}/{}", shard.k, shard.n),
+                ));
+            }
             for kind in &id.outputs {
                 let name = kind.file(rid);
                 let bytes = std::fs::read(dir.join(&name)).map_err(|e| Error::io(dir.join(&name), e))?;
                 if sums.get(&name) != Some(&sha256_hex(&bytes)) {
                     return Err(Error::format(dir.join(&name), "checksum does not match its manifest"));
                 }
-                // Only where it is: a merge holds one file at a time, not the dataset.
-                sources.push((dir.join(&name), name));
             }
-            rows.insert(rid, line.to_string());
+            rows += 1;
+            let (settled, healthy, crossing) = line_tally(line);
+            tallies = (tallies.0 + settled as u64, tallies.1 + !healthy as u64, tallies.2 + crossing as u64);
         }
+        outputs = id.outputs.clone();
         if seen.len() as u64 > shard.n {
             return Err(Error::Dataset("more shards than the run has".into()));
         }
@@ -106,10 +116,9 @@ pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<GenerateSummary> {
         outputs: identity.outputs.clone(),
     };
     let ids = spec.ids();
-    if rows.len() != ids.len() {
+    if rows != ids.len() {
         return Err(Error::Dataset(format!(
-            "the shards hold {} of {} samples (all {n} shards are needed)",
-            rows.len(),
+            "the shards hold {rows} of {} samples (all {n} shards are needed)",
             ids.len()
         )));
     }
@@ -118,13 +127,19 @@ pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<GenerateSummary> {
         std::fs::create_dir_all(out.join(kind.dir())).map_err(|e| Error::io(out.join(kind.dir()), e))?;
     }
     // Every shard checked whole before anything is written; then copied file by file.
-    for (from, name) in &sources {
-        let bytes = std::fs::read(from).map_err(|e| Error::io(from, e))?;
-        write_atomic(&out.join(name), &bytes)?;
+    for dir in inputs {
+        for rid in shard_ids(dir)? {
+            for kind in &outputs {
+                let name = kind.file(rid);
+                let bytes = std::fs::read(dir.join(&name)).map_err(|e| Error::io(dir.join(&name), e))?;
+                write_atomic(&out.join(&name), &bytes)?;
+            }
+        }
     }
     write_atomic(&out.join(RUN), spec.identity().to_json().as_bytes())?;
-    finish(&MadeOn::Shards(made_on), &spec, out, &rows, &ids)?;
-    let (settled, flagged, crossing) = tally(&rows);
+    merge_labels(inputs, &out.join("labels.csv"))?;
+    write_manifest(&MadeOn::Shards(made_on), &spec, out, &ids)?;
+    let (settled, flagged, crossing) = tallies;
     Ok(GenerateSummary {
         samples: ids.len() as u64,
         written: ids.len() as u64,
@@ -135,4 +150,59 @@ pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<GenerateSummary> {
         times: StageTimes { total_s: t0.elapsed().as_secs_f64(), ..Default::default() },
         stepper: Stepper::Auto,
     })
+}
+
+/// The sample ids of a (checked) shard, in its row order.
+fn shard_ids(dir: &Path) -> Result<Vec<u64>> {
+    let path = dir.join("labels.csv");
+    let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+    text.lines().skip(1).map(|l| line_id(l).ok_or_else(|| Error::format(&path, format!("bad row {l:?}")))).collect()
+}
+
+/// Writes the shards' `labels.csv` rows into `out` in id order: each shard's are sorted, so a
+/// k-way merge reads one line of each at a time.
+fn merge_labels(inputs: &[PathBuf], out: &Path) -> Result<()> {
+    use std::cmp::Reverse;
+    let mut readers = Vec::new();
+    for dir in inputs {
+        let path = dir.join("labels.csv");
+        let f = std::fs::File::open(&path).map_err(|e| Error::io(&path, e))?;
+        let mut lines = std::io::BufReader::new(f).lines();
+        lines.next(); // the header, checked already
+        readers.push((path, lines));
+    }
+    let next = |k: usize, readers: &mut Vec<(PathBuf, std::io::Lines<std::io::BufReader<std::fs::File>>)>| {
+        let (path, lines) = &mut readers[k];
+        match lines.next() {
+            None => Ok(None),
+            Some(line) => {
+                let line = line.map_err(|e| Error::io(&*path, e))?;
+                let id = line_id(&line).ok_or_else(|| Error::format(&*path, format!("bad row {line:?}")))?;
+                Ok(Some((id, line)))
+            }
+        }
+    };
+    let mut heap = std::collections::BinaryHeap::new();
+    for k in 0..readers.len() {
+        if let Some((id, line)) = next(k, &mut readers)? {
+            heap.push(Reverse((id, k, line)));
+        }
+    }
+    let mut failed = None;
+    write_atomic_with(out, |w| {
+        writeln!(w, "{}", LabelRow::header())?;
+        while let Some(Reverse((_, k, line))) = heap.pop() {
+            writeln!(w, "{line}")?;
+            match next(k, &mut readers) {
+                Ok(Some((id, line))) => heap.push(Reverse((id, k, line))),
+                Ok(None) => {}
+                Err(e) => {
+                    failed = Some(e);
+                    return Err(std::io::Error::other("a shard's labels could not be read"));
+                }
+            }
+        }
+        Ok(())
+    })
+    .map_err(|e| failed.take().unwrap_or(e))
 }

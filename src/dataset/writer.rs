@@ -463,7 +463,13 @@ pub(super) fn finish(
         csv.push('\n');
     }
     write_atomic(&out.join("labels.csv"), csv.as_bytes())?;
-    let manifest = manifest(made_on, spec, out, rows.keys().copied())?;
+    write_manifest(made_on, spec, out, ids)
+}
+
+/// Writes `manifest.json` of the samples `ids` (their files and `labels.csv` are in place), then
+/// drops the partial file.
+pub(super) fn write_manifest(made_on: &MadeOn, spec: &GenerateSpec, out: &Path, ids: &[u64]) -> Result<()> {
+    let manifest = manifest(made_on, spec, out, ids.iter().copied())?;
     write_atomic(&out.join("manifest.json"), manifest.as_bytes())?;
     let _ = std::fs::remove_file(out.join(PARTIAL));
     Ok(())
