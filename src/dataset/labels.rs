@@ -287,7 +287,12 @@ fn hex(c: [f32; 3]) -> String {
 
 /// The fields of one `labels.csv` line.
 fn line_fields(line: &str) -> Option<csv::StringRecord> {
-    let mut reader = csv::ReaderBuilder::new().has_headers(false).flexible(true).from_reader(line.as_bytes());
+    // One line: a buffer of its length, not the reader's default 8 KB (merge reads every row).
+    let mut reader = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .buffer_capacity(line.len().max(1))
+        .from_reader(line.as_bytes());
     reader.records().next()?.ok()
 }
 

@@ -251,11 +251,18 @@ impl Manifest {
     /// Parses the text of `path`.
     pub fn parse(path: &Path, text: &str) -> Result<Self> {
         let bad = |what: String| Error::format(path, what);
-        let value: serde_json::Value =
-            serde_json::from_str(text).map_err(|e| bad(format!("not valid JSON ({e}); is the dataset finished?")))?;
-        serde_json::from_value(value.clone()).map_err(|e| {
-            let revision = value.get("data_revision").and_then(|r| r.as_u64()).unwrap_or(0);
-            if revision == super::DATA_REVISION as u64 {
+        serde_json::from_str(text).map_err(|e| {
+            if e.is_syntax() || e.is_eof() {
+                return bad(format!("not valid JSON ({e}); is the dataset finished?"));
+            }
+            // Valid JSON of another shape: which revision wrote it says why.
+            #[derive(Deserialize)]
+            struct Revision {
+                #[serde(default)]
+                data_revision: u32,
+            }
+            let revision = serde_json::from_str::<Revision>(text).map_or(0, |r| r.data_revision);
+            if revision == super::DATA_REVISION {
                 bad(e.to_string())
             } else {
                 bad(format!(

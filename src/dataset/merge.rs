@@ -1,8 +1,8 @@
 //! `merge`: joins the shards of one `generate --shard K/N` run into one dataset.
 
-use super::labels::{line_id, line_tally, LabelRow};
+use super::labels::{line_id, LabelRow};
 use super::manifest::{MadeOn, Manifest, ShardMadeOn};
-use super::writer::{check_writable, write_manifest, GenerateSpec, GenerateSummary, Identity, StageTimes, RUN};
+use super::writer::{check_writable, tally, write_manifest, GenerateSpec, GenerateSummary, Identity, StageTimes, RUN};
 use super::{sha256_hex, write_atomic};
 use crate::config::Config;
 use crate::episode::Stepper;
@@ -22,10 +22,10 @@ pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<GenerateSummary> {
     }
     let mut base: Option<Identity> = None;
     let mut seen = std::collections::BTreeSet::new();
-    // Nothing per sample is held: the shards are read three times (checked, copied, their labels
-    // merged in id order), so memory does not grow with the dataset.
+    // Nothing per sample is held but its files' checked hashes (the merged manifest lists them):
+    // the shards are read three times (checked, copied, their labels merged in id order).
     let (mut rows, mut tallies) = (0usize, (0u64, 0u64, 0u64));
-    let mut outputs = Vec::new();
+    let mut files = std::collections::BTreeMap::new();
     let mut made_on = Vec::new();
     for dir in inputs {
         let read = |name: &str| std::fs::read_to_string(dir.join(name)).map_err(|e| Error::io(dir.join(name), e));
@@ -67,7 +67,7 @@ pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<GenerateSummary> {
         if !seen.insert(shard.k) || shard.n != id.shard.map(|s| s.n).unwrap_or(0) {
             return Err(Error::Dataset(format!("shard {}/{} given twice", shard.k, shard.n)));
         }
-        let sums = &manifest.files_sha256;
+        let mut sums = manifest.files_sha256;
         let labels = read("labels.csv")?;
         // Rows are joined under this version's header: a shard with other columns (made by
         // another version) would be misread, so it is refused.
@@ -89,15 +89,16 @@ pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<GenerateSummary> {
             for kind in &id.outputs {
                 let name = kind.file(rid);
                 let bytes = std::fs::read(dir.join(&name)).map_err(|e| Error::io(dir.join(&name), e))?;
-                if sums.get(&name) != Some(&sha256_hex(&bytes)) {
+                let sum = sha256_hex(&bytes);
+                if sums.remove(&name).as_ref() != Some(&sum) {
                     return Err(Error::format(dir.join(&name), "checksum does not match its manifest"));
                 }
+                files.insert(name, sum);
             }
             rows += 1;
-            let (settled, healthy, crossing) = line_tally(line);
-            tallies = (tallies.0 + settled as u64, tallies.1 + !healthy as u64, tallies.2 + crossing as u64);
         }
-        outputs = id.outputs.clone();
+        let t = tally(labels.lines().skip(1));
+        tallies = (tallies.0 + t.0, tallies.1 + t.1, tallies.2 + t.2);
         if seen.len() as u64 > shard.n {
             return Err(Error::Dataset("more shards than the run has".into()));
         }
@@ -105,16 +106,8 @@ pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<GenerateSummary> {
     let identity = base.expect("at least one input");
     let n = inputs.len() as u64;
     let config = Config::from_json(&identity.config)?;
-    let spec = GenerateSpec {
-        config,
-        seed: identity.seed,
-        instances: identity.instances,
-        shard: None,
-        batch: None,
-        force: false,
-        stepper: Stepper::Auto,
-        outputs: identity.outputs.clone(),
-    };
+    let spec =
+        GenerateSpec { outputs: identity.outputs, ..GenerateSpec::new(config, identity.seed, identity.instances) };
     let ids = spec.ids();
     if rows != ids.len() {
         return Err(Error::Dataset(format!(
@@ -129,7 +122,7 @@ pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<GenerateSummary> {
     // Every shard checked whole before anything is written; then copied file by file.
     for dir in inputs {
         for rid in shard_ids(dir)? {
-            for kind in &outputs {
+            for kind in &spec.outputs {
                 let name = kind.file(rid);
                 let bytes = std::fs::read(dir.join(&name)).map_err(|e| Error::io(dir.join(&name), e))?;
                 write_atomic(&out.join(&name), &bytes)?;
@@ -138,7 +131,7 @@ pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<GenerateSummary> {
     }
     write_atomic(&out.join(RUN), spec.identity().to_json().as_bytes())?;
     merge_labels(inputs, &out.join("labels.csv"))?;
-    write_manifest(&MadeOn::Shards(made_on), &spec, out, &ids)?;
+    write_manifest(&MadeOn::Shards(made_on), &spec, out, &ids, files)?;
     let (settled, flagged, crossing) = tallies;
     Ok(GenerateSummary {
         samples: ids.len() as u64,

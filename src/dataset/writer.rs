@@ -419,7 +419,7 @@ pub fn generate(
     finish(&made_on, spec, out, &rows, &ids)?;
     times.finish_s = t.elapsed().as_secs_f64();
     times.total_s = t0.elapsed().as_secs_f64();
-    let (settled, flagged, crossing) = tally(&rows);
+    let (settled, flagged, crossing) = tally(rows.values().map(String::as_str));
     Ok(GenerateSummary {
         samples: total,
         written: total - resumed,
@@ -432,9 +432,9 @@ pub fn generate(
     })
 }
 
-/// (settled, flagged, crossing) counts of the label rows.
-pub(super) fn tally(rows: &BTreeMap<u64, String>) -> (u64, u64, u64) {
-    rows.values().map(|l| line_tally(l)).fold((0, 0, 0), |(s, f, x), (settled, healthy, crossing)| {
+/// (settled, flagged, crossing) counts of label rows.
+pub(super) fn tally<'a>(rows: impl IntoIterator<Item = &'a str>) -> (u64, u64, u64) {
+    rows.into_iter().map(line_tally).fold((0, 0, 0), |(s, f, x), (settled, healthy, crossing)| {
         (s + settled as u64, f + !healthy as u64, x + crossing as u64)
     })
 }
@@ -463,29 +463,46 @@ pub(super) fn finish(
         csv.push('\n');
     }
     write_atomic(&out.join("labels.csv"), csv.as_bytes())?;
-    write_manifest(made_on, spec, out, ids)
+    write_manifest(made_on, spec, out, ids, hash_outputs(spec, out, ids)?)
 }
 
-/// Writes `manifest.json` of the samples `ids` (their files and `labels.csv` are in place), then
-/// drops the partial file.
-pub(super) fn write_manifest(made_on: &MadeOn, spec: &GenerateSpec, out: &Path, ids: &[u64]) -> Result<()> {
-    let manifest = manifest(made_on, spec, out, ids.iter().copied())?;
-    write_atomic(&out.join("manifest.json"), manifest.as_bytes())?;
-    let _ = std::fs::remove_file(out.join(PARTIAL));
-    Ok(())
-}
-
-/// The manifest: settings, where the samples were made, camera, counts and a SHA-256 of every file.
-fn manifest(made_on: &MadeOn, spec: &GenerateSpec, out: &Path, ids: impl Iterator<Item = u64>) -> Result<String> {
+/// SHA-256 of each output file of the samples `ids` in `out`, by name.
+fn hash_outputs(spec: &GenerateSpec, out: &Path, ids: &[u64]) -> Result<BTreeMap<String, String>> {
     let mut files = BTreeMap::new();
-    let ids: Vec<u64> = ids.collect();
-    for &id in &ids {
+    for &id in ids {
         for kind in &spec.outputs {
             let name = kind.file(id);
             let bytes = std::fs::read(out.join(&name)).map_err(|e| Error::io(out.join(&name), e))?;
             files.insert(name, sha256_hex(&bytes));
         }
     }
+    Ok(files)
+}
+
+/// Writes `manifest.json` of the samples `ids`, whose output files have the hashes `files` (by
+/// name) and whose `labels.csv` is in place, then drops the partial file.
+pub(super) fn write_manifest(
+    made_on: &MadeOn,
+    spec: &GenerateSpec,
+    out: &Path,
+    ids: &[u64],
+    files: BTreeMap<String, String>,
+) -> Result<()> {
+    let manifest = manifest(made_on, spec, out, ids, files)?;
+    write_atomic(&out.join("manifest.json"), manifest.as_bytes())?;
+    let _ = std::fs::remove_file(out.join(PARTIAL));
+    Ok(())
+}
+
+/// The manifest: settings, where the samples were made, camera, counts and a SHA-256 of every
+/// file (the outputs' given in `files`; `labels.csv`'s computed here).
+fn manifest(
+    made_on: &MadeOn,
+    spec: &GenerateSpec,
+    out: &Path,
+    ids: &[u64],
+    mut files: BTreeMap<String, String>,
+) -> Result<String> {
     let labels = std::fs::read(out.join("labels.csv")).map_err(|e| Error::io(out.join("labels.csv"), e))?;
     files.insert("labels.csv".to_string(), sha256_hex(&labels));
     let size = spec.config.render.size;

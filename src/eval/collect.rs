@@ -93,10 +93,7 @@ pub fn collect(
         return Err(Error::Config("--steps must be at least 1".into()));
     }
     check_replaceable(out, force)?;
-    let mut test = DatasetDir::open(data)?;
-    if let Some(c) = count {
-        test.samples.truncate(c.max(1));
-    }
+    let test = super::first_cloths(data, count)?;
     let mut model = model_policy(predictor, &test)?;
     let mut smoother = Smoother::new(ctx, &test, stepper)?;
     let rolled_by = if predictor.is_some() { Policy::Model } else { Policy::Supervisor };

@@ -73,6 +73,15 @@ impl SmoothOptions {
     }
 }
 
+/// The dataset in `dir` with its first `count` samples only (at least one; all when `None`).
+pub(crate) fn first_cloths(dir: &Path, count: Option<usize>) -> Result<DatasetDir> {
+    let mut set = DatasetDir::open(dir)?;
+    if let Some(c) = count {
+        set.samples.truncate(c.max(1));
+    }
+    Ok(set)
+}
+
 pub fn smooth(
     ctx: &GpuContext,
     predictor: Option<&Predictor>,
@@ -86,10 +95,7 @@ pub fn smooth(
         return Err(Error::Config("--steps must be at least 1".into()));
     }
     let order = opts.order(predictor.is_some())?;
-    let mut test = DatasetDir::open(test_dir)?;
-    if let Some(c) = count {
-        test.samples.truncate(c.max(1));
-    }
+    let test = first_cloths(test_dir, count)?;
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
     let mut model = smooth::model_policy(predictor, &test)?;
     let mut smoother = Smoother::new(ctx, &test, stepper)?;

@@ -1,16 +1,14 @@
 //! Raster figures written as PNG: line charts (loss and coverage curves) and violin plots with a
 //! box, whiskers and the individual values as dots (the reference's Fig. 5), drawn by `plotters`
-//! with a bundled font (nothing to install); and an RGB8 canvas that `embedded-graphics` draws
-//! crosses and captions on, for contact sheets and overlays.
+//! with a bundled font (nothing to install); and the RGB8 canvas that contact sheets are tiled
+//! from and overlays' prediction dots are drawn on (by `embedded-graphics`).
 
 use super::io::write_atomic;
 use super::png::encode_png;
 use crate::{Error, Result};
-use embedded_graphics::mono_font::{ascii::FONT_6X10, MonoTextStyle};
 use embedded_graphics::pixelcolor::Rgb888;
 use embedded_graphics::prelude::*;
-use embedded_graphics::primitives::{Circle, Line, PrimitiveStyle, Rectangle};
-use embedded_graphics::text::{Alignment, Text};
+use embedded_graphics::primitives::{Circle, PrimitiveStyle};
 use plotters::drawing::IntoDrawingArea;
 use plotters::prelude as pl;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
@@ -47,46 +45,10 @@ impl Canvas {
         write_atomic(path, &encode_png(&self.rgb, self.width, self.height)?)
     }
 
-    pub fn line(&mut self, a: (f32, f32), b: (f32, f32), c: [u8; 3], width: u32) {
-        let p = |q: (f32, f32)| Point::new(q.0.round() as i32, q.1.round() as i32);
-        Line::new(p(a), p(b)).into_styled(PrimitiveStyle::with_stroke(colour(c), width)).draw(self).ok();
-    }
-
     pub fn dot(&mut self, at: (f32, f32), diameter: u32, c: [u8; 3]) {
         let top_left =
             Point::new((at.0 - diameter as f32 / 2.0).round() as i32, (at.1 - diameter as f32 / 2.0).round() as i32);
         Circle::new(top_left, diameter).into_styled(PrimitiveStyle::with_fill(colour(c))).draw(self).ok();
-    }
-
-    pub fn rect(&mut self, x0: f32, y0: f32, x1: f32, y1: f32, fill: Option<[u8; 3]>, stroke: Option<[u8; 3]>) {
-        let r = Rectangle::with_corners(
-            Point::new(x0.round() as i32, y0.round() as i32),
-            Point::new(x1.round() as i32, y1.round() as i32),
-        );
-        let mut style = PrimitiveStyle::new();
-        style.fill_color = fill.map(colour);
-        if let Some(s) = stroke {
-            style.stroke_color = Some(colour(s));
-            style.stroke_width = 1;
-        }
-        r.into_styled(style).draw(self).ok();
-    }
-
-    /// Text with its baseline's anchor at `at`; `align` is left, centre or right of that point.
-    pub fn text(&mut self, s: &str, at: (f32, f32), align: Alignment, c: [u8; 3]) {
-        let style = MonoTextStyle::new(&FONT_6X10, colour(c));
-        Text::with_alignment(s, Point::new(at.0 as i32, at.1 as i32), style, align).draw(self).ok();
-    }
-
-    /// Blends `c` over the pixel at (x, y) with opacity `a` (0..1).
-    pub fn blend(&mut self, x: i32, y: i32, c: [u8; 3], a: f32) {
-        if x < 0 || y < 0 || x as u32 >= self.width || y as u32 >= self.height {
-            return;
-        }
-        let at = ((y as u32 * self.width + x as u32) * 3) as usize;
-        for (dst, src) in self.rgb[at..at + 3].iter_mut().zip(c) {
-            *dst = (*dst as f32 * (1.0 - a) + src as f32 * a).round() as u8;
-        }
     }
 }
 

@@ -104,13 +104,11 @@ impl Predictor {
             return Err(Error::InvalidArgument(format!("an image of {} bytes is not {size}×{size} RGB", bad.len())));
         }
         let side = self.card.input;
-        let resampled: Vec<Vec<u8>> = if side == size {
-            Vec::new()
-        } else {
-            images.iter().map(|i| super::data::resample_rgb(i, size, side)).collect()
-        };
-        let refs: Vec<&[u8]> =
-            if side == size { images.to_vec() } else { resampled.iter().map(|i| i.as_slice()).collect() };
+        let resampled: Vec<std::borrow::Cow<[u8]>> = images
+            .iter()
+            .map(|&i| if side == size { i.into() } else { super::data::resample_rgb(i, size, side).into() })
+            .collect();
+        let refs: Vec<&[u8]> = resampled.iter().map(|i| i.as_ref()).collect();
         let out = decide_normalised(&self.model, &refs, side, &self.dev)?;
         let o = self.card.target_offset;
         let lifts = crate::sim::scenario::SUPERVISOR_LIFTS;

@@ -325,12 +325,8 @@ fn parse_metrics(text: &str) -> csv::Result<Vec<EpochMetrics>> {
 }
 
 fn metrics_csv(rows: &[EpochMetrics]) -> Vec<u8> {
+    // serde writes the header, from the field names, with the first row.
     let mut w = csv::Writer::from_writer(Vec::new());
-    if rows.is_empty() {
-        // The header alone (serde writes it with the first row).
-        w.write_record(["epoch", "train_loss", "val_loss", "val_grab_px", "val_drop_px", "seconds", "train_img_per_s"])
-            .expect("writes to memory");
-    }
     for r in rows {
         w.serialize(r).expect("a metrics row serialises");
     }

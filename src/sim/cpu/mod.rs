@@ -279,21 +279,31 @@ pub fn run_parallel(
     let mut positions = vec![[0f32; 4]; n * np];
     let mut states = vec![InstanceState::default(); n];
     // One cloth per task, each on its own (the result does not depend on the order); this thread
-    // gathers them as they finish and reports.
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads.clamp(1, n.max(1)))
-        .build()
-        .map_err(|e| crate::Error::Threads(format!("{threads} for stepping: {e}")))?;
-    pool.in_place_scope(|scope| {
-        scope.spawn(move |_| {
-            (0..n).into_par_iter().for_each_with(tx, |tx, k| {
-                let mut one = match start {
-                    Some(x) => CpuBatch::with_positions(vec![params[k]], x[k * np..(k + 1) * np].to_vec()),
-                    None => CpuBatch::new(vec![params[k]]),
-                };
-                one.run_to_end(cfg, max_steps);
-                let _ = tx.send((k, one));
-            })
+    // gathers them as they finish and reports. rayon's global pool has a thread per core, so the
+    // common case starts no pool; another count (`bench sim` on one thread) gets one of its own.
+    let own = match threads == rayon::current_num_threads() {
+        true => None,
+        false => Some(
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads.clamp(1, n.max(1)))
+                .build()
+                .map_err(|e| crate::Error::Threads(format!("{threads} for stepping: {e}")))?,
+        ),
+    };
+    let step_all = move || {
+        (0..n).into_par_iter().for_each_with(tx, |tx, k| {
+            let mut one = match start {
+                Some(x) => CpuBatch::with_positions(vec![params[k]], x[k * np..(k + 1) * np].to_vec()),
+                None => CpuBatch::new(vec![params[k]]),
+            };
+            one.run_to_end(cfg, max_steps);
+            let _ = tx.send((k, one));
+        })
+    };
+    std::thread::scope(|s| {
+        s.spawn(|| match &own {
+            Some(pool) => pool.install(step_all),
+            None => step_all(),
         });
         let mut last_step = 0u32;
         for (done, (k, one)) in rx.into_iter().enumerate() {
