@@ -21,14 +21,7 @@ impl SimArgs {
     /// The config with this command line's scene choices, and the adapter.
     fn open(&self) -> anyhow::Result<(Config, GpuContext)> {
         let (mut config, ctx) = self.gpu.open()?;
-        if let Some(p) = self.preset {
-            config.preset = p;
-        }
-        config.render.shading = self.shading.unwrap_or(if config.preset == Preset::Random {
-            Shading::Smooth
-        } else {
-            config.render.shading
-        });
+        config.choose_scenes(self.preset, self.shading);
         config.validate()?;
         Ok((config, ctx))
     }

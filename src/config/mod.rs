@@ -148,6 +148,19 @@ impl Config {
         Ok(cfg)
     }
 
+    /// Chooses the scenes (the config's own preset when `None`) and the shading: the one given, or
+    /// the preset's default (random scenes shade smooth; the paper's keeps the config's).
+    pub fn choose_scenes(&mut self, preset: Option<Preset>, shading: Option<crate::render::Shading>) {
+        if let Some(p) = preset {
+            self.preset = p;
+        }
+        self.render.shading = shading.unwrap_or(if self.preset == Preset::Random {
+            crate::render::Shading::Smooth
+        } else {
+            self.render.shading
+        });
+    }
+
     pub fn load(path: Option<&std::path::Path>) -> Result<Self> {
         match path {
             None => Ok(Self::default()),

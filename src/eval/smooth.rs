@@ -13,11 +13,23 @@ use crate::render::Look;
 use crate::scene::Scene;
 use crate::sim::layout::InstanceParams;
 use crate::sim::scenario::Push;
+use crate::sim::SimConfig;
 use crate::Result;
 use serde::Serialize;
 
 /// Maps images (HWC RGB8) to a trained run's decisions, in their pixels.
-pub type ImagePolicy<'a> = dyn FnMut(&[Vec<u8>]) -> Result<Vec<crate::learn::inference::Decision>> + 'a;
+pub type ImagePolicy<'a> = dyn FnMut(&[Vec<u8>]) -> Result<Vec<Decision>> + 'a;
+
+/// What a trained run does with one image, in that image's pixels.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Decision {
+    /// Grab u, v and drop u, v, px.
+    pub motion_px: [f32; 4],
+    /// How high the grasp lifts, m (0: a press; only a policy lifts).
+    pub lift_m: f32,
+    /// It would leave the cloth alone (only a policy stops).
+    pub stop: bool,
+}
 
 /// A cloth counts as smoothed at this coverage or more; it is not acted on again.
 pub const SUCCESS_COVERAGE: f32 = 0.95;
@@ -184,75 +196,15 @@ impl<'a> Smoother<'a> {
         self.run(&params, state, progress)
     }
 
-    /// A push from the grab to the drop point. The tether grips the material point of the cloth
-    /// nearest the grab point (the top layer where layers overlap), in its flat-cloth coordinates,
-    /// and a lifting grasp raises it over the drag. Cloth `k` keeps its own material.
+    /// Cloth `k`'s push for `action` from `cloth_now` ([`motion_params`]).
     pub fn motion_params(&self, k: usize, cloth_now: &[[f32; 4]], action: Action) -> InstanceParams {
-        let m = action.motion;
-        let s = &self.test.config.sim;
-        let material = &self.scenes[k].material;
-        let [cx, cy] = material.corner_xy();
-        let (dx, dy) = (m[2] - m[0], m[3] - m[1]);
-        let distance = (dx * dx + dy * dy).sqrt().max(1e-4);
-        let push = Push::new(&s.scenario, material, 0, 0, [m[0] - cx, m[1] - cy], dy.atan2(dx).to_degrees(), distance);
-        let mut prm = push.instance_params_with(s, material);
-        let p = grip_particle(material, cloth_now, [m[0], m[1]]);
-        [prm.grip_x, prm.grip_y] = material.rest_of(p as u32);
-        // Press into the top layer only: on a fold, pressing to the single layer's height would
-        // pinch both layers and drag the cloth underneath along.
-        let lift = (cloth_now[p][2] - material.thickness).max(0.0);
-        prm.press_z += lift;
-        prm.hover_z += lift;
-        prm.grip_lift = action.lift_m;
-        prm
+        motion_params(&self.test.config.sim, self.material(k), cloth_now, action)
     }
 
-    /// The supervisor's actions: for every cloth, of its candidates ([`super::supervisor::candidates`]),
-    /// each pressed and lifted, the one whose outcome, simulated from `state`, covers most; grab =
-    /// drop (left alone) where none raises its coverage. `progress` hears the share of the
-    /// candidates simulated.
+    /// The supervisor's action for every cloth of `state` ([`supervise`]).
     fn supervise(&self, state: &Episode, progress: &mut dyn FnMut(f64)) -> Result<Vec<Action>> {
-        use super::supervisor::{candidates, stay};
-        let n = self.test.samples.len();
-        let before: Vec<f32> = (0..n).map(|k| coverage(self.material(k), state.cloth(k))).collect();
-        // A cloth already smoothed is not acted on: it needs no candidates.
-        let cands: Vec<Vec<Action>> = (0..n)
-            .map(|k| {
-                let motions = if before[k] >= SUCCESS_COVERAGE {
-                    Vec::new()
-                } else {
-                    candidates(self.material(k), state.cloth(k))
-                };
-                motions
-                    .into_iter()
-                    .flat_map(|motion| SUPERVISOR_LIFTS.map(|lift_m| Action { motion, lift_m }))
-                    .collect()
-            })
-            .collect();
-        let mut best: Vec<(f32, Action)> = (0..n).map(|k| (before[k], Action::press(stay(state.cloth(k))))).collect();
-        let width = cands.iter().map(Vec::len).max().unwrap_or(0);
-        let ids = self.ids();
-        for c in 0..width {
-            // Only the cloths with a c-th candidate run: a cloth's outcome does not depend on its
-            // batch, so acting on the chosen one later gives exactly the outcome measured here.
-            let active: Vec<usize> = (0..n).filter(|&k| c < cands[k].len()).collect();
-            let params: Vec<InstanceParams> =
-                active.iter().map(|&k| self.motion_params(k, state.cloth(k), cands[k][c])).collect();
-            let start: Vec<[f32; 4]> = active.iter().flat_map(|&k| state.cloth(k).iter().copied()).collect();
-            let active_ids: Vec<u64> = active.iter().map(|&k| ids[k]).collect();
-            let m = active.len() as f64;
-            let batch = Batch { params: &params, start: Some(&start), ids: &active_ids, looks: None };
-            let out = self.stage.run(&self.test.config.sim, batch, None, false, &mut |at, p| {
-                progress((c as f64 + (at as f64 + p.fraction() * p.instances as f64) / m) / width as f64)
-            })?;
-            for (j, &k) in active.iter().enumerate() {
-                let cov = coverage(self.material(k), out.cloth(j));
-                if cov > best[k].0 {
-                    best[k] = (cov, cands[k][c]);
-                }
-            }
-        }
-        Ok(best.into_iter().map(|b| b.1).collect())
+        let materials: Vec<&cloth::Material> = self.scenes.iter().map(|s| &s.material).collect();
+        supervise(&self.stage, &self.test.config.sim, &materials, &self.ids(), state, progress)
     }
 
     /// Executes `motions` from `now` ([`Self::act`]); a cloth already smoothed (coverage ≥
@@ -324,12 +276,87 @@ impl<'a> Smoother<'a> {
     }
 }
 
+/// A push from the grab to the drop point. The tether grips the material point of the cloth
+/// nearest the grab point (the top layer where layers overlap), in its flat-cloth coordinates,
+/// and a lifting grasp raises it over the drag. `material` is the cloth's own.
+pub fn motion_params(
+    s: &SimConfig,
+    material: &cloth::Material,
+    cloth_now: &[[f32; 4]],
+    action: Action,
+) -> InstanceParams {
+    let m = action.motion;
+    let [cx, cy] = material.corner_xy();
+    let (dx, dy) = (m[2] - m[0], m[3] - m[1]);
+    let distance = (dx * dx + dy * dy).sqrt().max(1e-4);
+    let push = Push::new(&s.scenario, material, 0, 0, [m[0] - cx, m[1] - cy], dy.atan2(dx).to_degrees(), distance);
+    let mut prm = push.instance_params_with(s, material);
+    let p = grip_particle(material, cloth_now, [m[0], m[1]]);
+    [prm.grip_x, prm.grip_y] = material.rest_of(p as u32);
+    // Press into the top layer only: on a fold, pressing to the single layer's height would
+    // pinch both layers and drag the cloth underneath along.
+    let lift = (cloth_now[p][2] - material.thickness).max(0.0);
+    prm.press_z += lift;
+    prm.hover_z += lift;
+    prm.grip_lift = action.lift_m;
+    prm
+}
+
+/// The supervisor's actions: for every cloth, of its candidates ([`super::supervisor::candidates`]),
+/// each pressed and lifted, the one whose outcome, simulated from `state`, covers most; grab =
+/// drop (left alone) where none raises its coverage. `materials[k]` and `ids[k]` are cloth k's.
+/// `progress` hears the share of the candidates simulated.
+pub fn supervise(
+    stage: &Stage,
+    sim: &SimConfig,
+    materials: &[&cloth::Material],
+    ids: &[u64],
+    state: &Episode,
+    progress: &mut dyn FnMut(f64),
+) -> Result<Vec<Action>> {
+    use super::supervisor::{candidates, stay};
+    let n = materials.len();
+    let before: Vec<f32> = (0..n).map(|k| coverage(materials[k], state.cloth(k))).collect();
+    // A cloth already smoothed is not acted on: it needs no candidates.
+    let cands: Vec<Vec<Action>> = (0..n)
+        .map(|k| {
+            let motions =
+                if before[k] >= SUCCESS_COVERAGE { Vec::new() } else { candidates(materials[k], state.cloth(k)) };
+            motions.into_iter().flat_map(|motion| SUPERVISOR_LIFTS.map(|lift_m| Action { motion, lift_m })).collect()
+        })
+        .collect();
+    let mut best: Vec<(f32, Action)> = (0..n).map(|k| (before[k], Action::press(stay(state.cloth(k))))).collect();
+    let width = cands.iter().map(Vec::len).max().unwrap_or(0);
+    for c in 0..width {
+        // Only the cloths with a c-th candidate run: a cloth's outcome does not depend on its
+        // batch, so acting on the chosen one later gives exactly the outcome measured here.
+        let active: Vec<usize> = (0..n).filter(|&k| c < cands[k].len()).collect();
+        let params: Vec<InstanceParams> =
+            active.iter().map(|&k| motion_params(sim, materials[k], state.cloth(k), cands[k][c])).collect();
+        let start: Vec<[f32; 4]> = active.iter().flat_map(|&k| state.cloth(k).iter().copied()).collect();
+        let active_ids: Vec<u64> = active.iter().map(|&k| ids[k]).collect();
+        let m = active.len() as f64;
+        let batch = Batch { params: &params, start: Some(&start), ids: &active_ids, looks: None };
+        let out = stage.run(sim, batch, None, false, &mut |at, p| {
+            progress((c as f64 + (at as f64 + p.fraction() * p.instances as f64) / m) / width as f64)
+        })?;
+        for (j, &k) in active.iter().enumerate() {
+            let cov = coverage(materials[k], out.cloth(j));
+            if cov > best[k].0 {
+                best[k] = (cov, cands[k][c]);
+            }
+        }
+    }
+    Ok(best.into_iter().map(|b| b.1).collect())
+}
+
 /// Whether a cloth of material `m` counts as smoothed (coverage ≥ [`SUCCESS_COVERAGE`]): it is
 /// not acted on again.
 pub fn smoothed(m: &cloth::Material, cloth_now: &[[f32; 4]]) -> bool {
     coverage(m, cloth_now) >= SUCCESS_COVERAGE
 }
 
+#[cfg(feature = "learn")]
 /// A trained run as an [`ImagePolicy`] for images of the test set's size; refused up front when
 /// the run takes another size, before any cloth is simulated.
 pub fn model_policy<'p>(

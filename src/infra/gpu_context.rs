@@ -27,6 +27,7 @@ pub struct GpuContext {
     // and instance, which keeps software Vulkan from crashing at exit (wgpu issue 2949).
     /// Burn's device on this same wgpu device, made on first use (Burn registers one runtime per
     /// hand-over, so it is made once per process).
+    #[cfg(feature = "learn")]
     burn: std::sync::OnceLock<burn::tensor::Device>,
     pub queue: wgpu::Queue,
     pub device: wgpu::Device,
@@ -144,11 +145,21 @@ impl GpuContext {
             limits.max_compute_invocations_per_workgroup,
             limits.max_compute_workgroups_per_dimension,
         );
-        Ok(Self { burn: std::sync::OnceLock::new(), queue, device, adapter, instance, info, limits })
+        Ok(Self {
+            #[cfg(feature = "learn")]
+            burn: std::sync::OnceLock::new(),
+            queue,
+            device,
+            adapter,
+            instance,
+            info,
+            limits,
+        })
     }
 
     /// Burn's wgpu device on this context's own instance, adapter, device and queue, so training
     /// shares the device that simulates and renders. Made once; later calls clone it.
+    #[cfg(feature = "learn")]
     pub fn burn_device(&self) -> Result<burn::tensor::Device> {
         if let Some(d) = self.burn.get() {
             return Ok(d.clone());

@@ -38,16 +38,7 @@ pub fn read_card(run: &Path) -> Result<ModelCard> {
     serde_json::from_str(&text).map_err(|e| Error::format(&cpath, e.to_string()))
 }
 
-/// What a trained run does with one image, in that image's pixels.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Decision {
-    /// Grab u, v and drop u, v, px.
-    pub motion_px: [f32; 4],
-    /// How high the grasp lifts, m (0: a press; only a policy lifts).
-    pub lift_m: f32,
-    /// It would leave the cloth alone (only a policy stops).
-    pub stop: bool,
-}
+pub use crate::eval::smooth::Decision;
 
 /// A policy stops where it judges stopping likelier than not.
 pub const STOP_THRESHOLD: f32 = 0.5;
