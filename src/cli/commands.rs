@@ -139,19 +139,41 @@ pub fn run(command: Command) -> anyhow::Result<()> {
             };
             train(data, out, cfg, force, learn)
         }
-        Command::Predict { model, image, learn } => {
-            let (rgb, size) = dataset::decode_png(&image)?;
+        Command::Predict { model, image, json, learn } => {
+            let decoded: Vec<(Vec<u8>, u32)> =
+                image.iter().map(|i| dataset::decode_png(i)).collect::<Result<_, _>>()?;
+            let size = decoded[0].1;
+            if let Some((i, _)) = image.iter().zip(&decoded).find(|(_, d)| d.1 != size) {
+                return Err(Error::Config(format!("{} is not {size}×{size} like the first image", i.display())).into());
+            }
             let (_ctx, dev) = learn.open(false)?;
             let p = Predictor::load(&model, &dev)?;
-            let d = p.decide(&[rgb.as_slice()], size)?[0];
-            let y = d.motion_px;
-            println!("grab {:.2} {:.2}", y[0], y[1]);
-            println!("drop {:.2} {:.2}", y[2], y[3]);
-            // Only a policy chooses its grasp and when to stop.
-            if p.card.model == ModelKind::Policy {
-                println!("lift_m {}", d.lift_m);
-                println!("stop {}", d.stop);
+            let refs: Vec<&[u8]> = decoded.iter().map(|d| d.0.as_slice()).collect();
+            for d in p.decide(&refs, size)? {
+                let y = d.motion_px;
+                if json {
+                    let row = serde_json::json!({
+                        "grab_px": [y[0], y[1]], "drop_px": [y[2], y[3]], "lift_m": d.lift_m,
+                        "stop": d.stop, "stop_p": d.stop_p, "size": size,
+                    });
+                    println!("{row}");
+                    continue;
+                }
+                println!("grab {:.2} {:.2}", y[0], y[1]);
+                println!("drop {:.2} {:.2}", y[2], y[3]);
+                // Only a policy chooses its grasp and when to stop.
+                if p.card.model == ModelKind::Policy {
+                    println!("lift_m {}", d.lift_m);
+                    println!("stop {}", d.stop);
+                }
             }
+            Ok(())
+        }
+        Command::Export { model, out, learn } => {
+            let (_ctx, dev) = learn.open(false)?;
+            let p = Predictor::load(&model, &dev)?;
+            p.export_safetensors(&out)?;
+            println!("{} ({:?}, {}) -> {}", model.display(), p.card.model, p.card.inputs.name(), out.display());
             Ok(())
         }
         Command::Evaluate { model, data, out, overlays, learn } => {

@@ -261,15 +261,31 @@ enum Command {
         #[command(flatten)]
         learn: LearnArgs,
     },
-    /// Predict grab and drop pixels for one image with a trained run (a policy also prints its
+    /// Predict grab and drop pixels for images with a trained run (a policy also prints its
     /// grasp lift and whether it stops).
     Predict {
         /// Run folder made by `train`.
         #[arg(long)]
         model: PathBuf,
-        /// RGB PNG at the size the model was trained on.
+        /// RGB PNG at the size the model was trained on (a policy: any size); repeat for several
+        /// (all of one size).
+        #[arg(long, required = true)]
+        image: Vec<PathBuf>,
+        /// One JSON object per image, at full precision (grab_px, drop_px, lift_m, stop, stop_p).
         #[arg(long)]
-        image: PathBuf,
+        json: bool,
+        #[command(flatten)]
+        learn: LearnArgs,
+    },
+    /// Write a trained run's weights as safetensors that PyTorch loads
+    /// (`cloth_gpu.torch.load_model`), with the model card in the file's metadata.
+    Export {
+        /// Run folder made by `train`.
+        #[arg(long)]
+        model: PathBuf,
+        /// The .safetensors file to write.
+        #[arg(long)]
+        out: PathBuf,
         #[command(flatten)]
         learn: LearnArgs,
     },

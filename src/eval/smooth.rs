@@ -29,6 +29,8 @@ pub struct Decision {
     pub lift_m: f32,
     /// It would leave the cloth alone (only a policy stops).
     pub stop: bool,
+    /// The policy's probability that no action helps (0 for the pointing networks).
+    pub stop_p: f32,
 }
 
 /// A cloth counts as smoothed at this coverage or more; it is not acted on again.

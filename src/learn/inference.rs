@@ -40,6 +40,9 @@ pub fn read_card(run: &Path) -> Result<ModelCard> {
 
 pub use crate::eval::smooth::Decision;
 
+/// The safetensors metadata key `export` stores the model card under (JSON).
+pub const CARD_METADATA_KEY: &str = "cloth_gpu.card";
+
 /// A policy stops where it judges stopping likelier than not.
 pub const STOP_THRESHOLD: f32 = 0.5;
 
@@ -65,6 +68,25 @@ impl Predictor {
         let model = Net::load_weights(card.model, card.inputs, &wpath, &dev.device)
             .map_err(|e| Error::format(&wpath, format!("{e:?}")))?;
         Ok(Self { card, model, dev: dev.clone() })
+    }
+
+    /// Writes the weights to `out` as safetensors in PyTorch's layout (Burn's PyTorch adapter:
+    /// Linear weights transposed, batch-norm gamma/beta named weight/bias), the model card as
+    /// JSON in the metadata under [`CARD_METADATA_KEY`]. Atomic: `out` is whole or as it was.
+    pub fn export_safetensors(&self, out: &Path) -> Result<()> {
+        use burn::store::{BurnToPyTorchAdapter, ModuleSnapshot, SafetensorsStore};
+        let card = serde_json::to_string(&self.card).expect("a card serialises");
+        let mut store = SafetensorsStore::from_file(out)
+            .overwrite(true)
+            .with_to_adapter(BurnToPyTorchAdapter)
+            .metadata(CARD_METADATA_KEY, card);
+        // The bare network, as `model.bpk` holds it: no enum level in the tensor names.
+        let saved = match &self.model {
+            Net::Paper(m) => m.save_into(&mut store),
+            Net::Keypoint(m) => m.save_into(&mut store),
+            Net::Policy(m) => m.save_into(&mut store),
+        };
+        saved.map_err(|e| Error::format(out, format!("writing safetensors: {e}")))
     }
 
     /// Refuses images of `size` the run cannot take: a policy takes any side (resampled to its
@@ -109,6 +131,7 @@ impl Predictor {
                 motion_px: [0, 1, 2, 3].map(|k| (d.motion[k] + o[k]) * size as f32),
                 lift_m: lifts[d.grasp.min(lifts.len() - 1)],
                 stop: d.stop_p > STOP_THRESHOLD,
+                stop_p: d.stop_p,
             })
             .collect())
     }

@@ -1,0 +1,80 @@
+"""cloth_gpu.torch against `cloth-gpu predict`: the exported weights load into the PyTorch twins
+with load_state_dict and answer as the Rust networks do, within 1e-4, on the same images."""
+
+import json
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+import cloth_gpu
+import cloth_gpu.torch as ct
+from conftest import ROOT, cli, generate
+
+
+def export(run: Path, out: Path) -> Path:
+    subprocess.run([cli(), "export", "--model", str(run), "--out", str(out)], check=True, stdout=subprocess.DEVNULL)
+    return out
+
+
+def predict(run: Path, images: list[Path]) -> list[dict]:
+    args = [cli(), "predict", "--json", "--model", str(run)]
+    for i in images:
+        args += ["--image", str(i)]
+    out = subprocess.run(args, check=True, capture_output=True, text=True).stdout
+    return [json.loads(line) for line in out.splitlines() if line.startswith("{")]
+
+
+def images_of(ds: cloth_gpu.Dataset) -> tuple[list[Path], torch.Tensor]:
+    files = [ds.file(i, "rgb") for i in range(len(ds))]
+    return files, ct.images_tensor(np.stack([ds.read(i, "rgb") for i in range(len(ds))]))
+
+
+def assert_same(rust: list[dict], twin: list[dict], size: int) -> None:
+    assert len(rust) == len(twin) == 8
+    for r, t in zip(rust, twin):
+        motion = np.array(r["grab_px"] + r["drop_px"]) / size
+        np.testing.assert_allclose(t["motion"], motion, atol=1e-4)
+        assert t["lift_m"] == pytest.approx(r["lift_m"]) and t["stop"] == r["stop"]
+        assert t["stop_p"] == pytest.approx(r["stop_p"], abs=1e-4)
+
+
+@pytest.fixture(scope="module")
+def eight(tmp_path_factory):
+    """Eight 2-push paper crumples at 128 px, seed 31 (unseen by the shipped policy)."""
+    return cloth_gpu.Dataset(generate(tmp_path_factory.mktemp("t") / "d", "--instances", "8", "--seed", "31",
+                                      "--pushes", "2", "--size", "128"))
+
+
+def test_the_shipped_policy_answers_as_predict_does(eight, tmp_path):
+    run = ROOT / "assets" / "models" / "policy-paper"
+    model = ct.load_model(export(run, tmp_path / "policy.safetensors"))
+    assert isinstance(model, torch.nn.Module) and not model.training
+    assert model.card == json.loads((run / "model.json").read_text())
+    files, x = images_of(eight)
+    maps = model(x)
+    assert maps["pick"].shape == (8, 32, 32) and maps["place"].shape == (8, 2, 32, 32)
+    assert maps["grasp"].shape == (8, 3, 32, 32) and maps["stop"].shape == (8,)
+    assert_same(predict(run, files), model.decide(x), 128)
+
+
+@pytest.mark.parametrize("kind, size", [("keypoint", 64), ("paper", 256)])
+def test_a_trained_network_answers_as_predict_does(kind, size, tmp_path):
+    data = generate(tmp_path / "d", "--instances", "8", "--seed", "4", "--size", str(size))
+    run = tmp_path / "run"
+    subprocess.run([cli(), "train", "--data", str(data), "--out", str(run), "--model", kind, "--epochs", "2"],
+                   check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    model = ct.load_model(export(run, tmp_path / f"{kind}.safetensors"))
+    files, x = images_of(cloth_gpu.Dataset(data))
+    assert model(x).shape == (8, 4)
+    assert_same(predict(run, files), model.decide(x), size)
+
+
+def test_a_file_without_a_card_is_refused(tmp_path):
+    bad = tmp_path / "bare.safetensors"
+    header = json.dumps({"w": {"dtype": "F32", "shape": [1], "data_offsets": [0, 4]}}).encode()
+    bad.write_bytes(len(header).to_bytes(8, "little") + header + b"\0\0\0\0")
+    with pytest.raises(ValueError, match="cloth_gpu.card"):
+        ct.load_model(bad)
