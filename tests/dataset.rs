@@ -3,7 +3,7 @@
 mod common;
 use cloth_gpu::cloth::{self, PARTICLES};
 use cloth_gpu::config::Config;
-use cloth_gpu::dataset::{self, GenerateSpec, Shard};
+use cloth_gpu::dataset::{self, GenerateSpec, Output, Shard};
 use cloth_gpu::episode::Stepper;
 use cloth_gpu::render::{ClothRenderer, RenderSettings};
 use cloth_gpu::sim::{gpu::Simulator, initial_positions};
@@ -325,8 +325,11 @@ fn the_union_of_shards_equals_the_whole_run() {
     for (name, bytes) in files(&s0).into_iter().skip(2) {
         assert_eq!(bytes, std::fs::read(whole.join("images").join(&name)).unwrap(), "{name}");
     }
-    assert!(dataset::merge(std::slice::from_ref(&s0), &merged).is_err(), "one shard of two is not a dataset");
-    dataset::merge(&[s1.clone(), s0.clone()], &merged).unwrap();
+    assert!(
+        dataset::merge(std::slice::from_ref(&s0), &merged, &Default::default()).is_err(),
+        "one shard of two is not a dataset"
+    );
+    dataset::merge(&[s1.clone(), s0.clone()], &merged, &Default::default()).unwrap();
     assert!(files(&whole) == files(&merged), "merged shards differ from the whole run");
     // The merged manifest keeps where each shard was made, not where it was merged.
     let m: serde_json::Value = serde_json::from_slice(&std::fs::read(merged.join("manifest.json")).unwrap()).unwrap();
@@ -338,7 +341,7 @@ fn the_union_of_shards_equals_the_whole_run() {
     let old = labels.replacen(",max_strain_off_grip", "", 1);
     std::fs::write(s1.join("labels.csv"), old).unwrap();
     let refused = tmp("refused");
-    let err = dataset::merge(&[s0.clone(), s1.clone()], &refused).unwrap_err().to_string();
+    let err = dataset::merge(&[s0.clone(), s1.clone()], &refused, &Default::default()).unwrap_err().to_string();
     assert!(err.contains("columns") && err.contains("labels.csv"), "{err}");
     assert!(!refused.join("labels.csv").exists(), "nothing written");
     std::fs::remove_dir_all(&refused).ok();
@@ -348,11 +351,76 @@ fn the_union_of_shards_equals_the_whole_run() {
     let here = format!("\"data_revision\": {}", dataset::DATA_REVISION);
     assert!(run.contains(&here), "{run}");
     std::fs::write(s0.join("run.json"), run.replace(&here, "\"data_revision\": 0")).unwrap();
-    let err = dataset::merge(&[s0.clone(), s1.clone()], &refused).unwrap_err().to_string();
+    let err = dataset::merge(&[s0.clone(), s1.clone()], &refused, &Default::default()).unwrap_err().to_string();
     assert!(err.contains("revision") && err.contains("regenerate"), "{err}");
     assert!(!refused.join("labels.csv").exists(), "nothing written");
     std::fs::remove_dir_all(&refused).ok();
     for d in [whole, s0, s1, merged] {
+        std::fs::remove_dir_all(d).unwrap();
+    }
+}
+
+/// `merge --format webdataset`: tars of the merged samples in id order, each member the bytes the
+/// folder merge holds, the label row as JSON, hashes in the manifest, the same tar bytes from the
+/// shards as from one whole run.
+#[test]
+fn webdataset_shards_hold_the_folder_datasets_bytes() {
+    use cloth_gpu::dataset::webdataset::{DatasetFormat, WebDatasetDoc};
+    let ctx = ctx();
+    let outputs = vec![Output::Rgb, Output::Depth];
+    let spec = |shard| GenerateSpec { outputs: outputs.clone(), ..spec(7, shard) };
+    let (whole, s0, s1) = (tmp("wd-whole"), tmp("wd-s0"), tmp("wd-s1"));
+    dataset::generate(&ctx, &spec(None), &whole, &mut |_| {}).unwrap();
+    dataset::generate(&ctx, &spec(Some(Shard { k: 0, n: 2 })), &s0, &mut |_| {}).unwrap();
+    dataset::generate(&ctx, &spec(Some(Shard { k: 1, n: 2 })), &s1, &mut |_| {}).unwrap();
+    let (folder, tars, packed) = (tmp("wd-folder"), tmp("wd-tars"), tmp("wd-packed"));
+    let wds = dataset::MergeOptions { format: DatasetFormat::Webdataset, shard_samples: 3 };
+    dataset::merge(&[s0.clone(), s1.clone()], &folder, &Default::default()).unwrap();
+    dataset::merge(&[s1.clone(), s0.clone()], &tars, &wds).unwrap();
+    dataset::merge(std::slice::from_ref(&whole), &packed, &wds).unwrap();
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(tars.join("manifest.json")).unwrap()).unwrap();
+    let doc: WebDatasetDoc = serde_json::from_value(manifest["webdataset"].clone()).unwrap();
+    assert_eq!(doc.shards_sha256.len(), 3, "7 samples in tars of 3");
+    let folder_manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(folder.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(manifest["files_sha256"], folder_manifest["files_sha256"], "every member's hash, as the folder's");
+    let labels = std::fs::read_to_string(folder.join("labels.csv")).unwrap();
+    assert_eq!(std::fs::read_to_string(tars.join("labels.csv")).unwrap(), labels);
+    let mut names = Vec::new();
+    for (name, sum) in &doc.shards_sha256 {
+        let bytes = std::fs::read(tars.join(name)).unwrap();
+        assert_eq!(&dataset::sha256_hex(&bytes), sum);
+        assert!(bytes == std::fs::read(packed.join(name)).unwrap(), "{name}: shards and the whole run pack alike");
+        let mut archive = tar::Archive::new(bytes.as_slice());
+        for entry in archive.entries().unwrap() {
+            let mut entry = entry.unwrap();
+            let member = entry.path().unwrap().to_string_lossy().to_string();
+            let mut content = Vec::new();
+            std::io::Read::read_to_end(&mut entry, &mut content).unwrap();
+            let id: u64 = member[..6].parse().unwrap();
+            match &member[6..] {
+                ".png" => assert!(content == std::fs::read(folder.join(Output::Rgb.file(id))).unwrap()),
+                ".depth.png" => assert!(content == std::fs::read(folder.join(Output::Depth.file(id))).unwrap()),
+                ".json" => {
+                    let row: serde_json::Value = serde_json::from_slice(&content).unwrap();
+                    assert_eq!(row["id"], id);
+                    let line = labels.lines().nth(1 + id as usize).unwrap();
+                    let grab_u: f64 = line.split(',').nth(4).unwrap().parse().unwrap();
+                    assert_eq!(row["grab_u"].as_f64(), Some(grab_u));
+                    assert!(row["health_flags"].is_string() && row["push_origin"].is_string());
+                }
+                other => panic!("unexpected member {other}"),
+            }
+            names.push(member);
+        }
+    }
+    let want: Vec<String> =
+        (0..7).flat_map(|i| [format!("{i:06}.png"), format!("{i:06}.depth.png"), format!("{i:06}.json")]).collect();
+    assert_eq!(names, want, "members in id order, a sample's together");
+    let err = dataset::DatasetDir::open(&tars).unwrap_err().to_string();
+    assert!(err.contains("WebDataset"), "{err}");
+    for d in [whole, s0, s1, folder, tars, packed] {
         std::fs::remove_dir_all(d).unwrap();
     }
 }

@@ -46,3 +46,28 @@ def test_a_folder_without_a_dataset_is_refused(tmp_path):
         cloth_gpu.Dataset(tmp_path)
     with pytest.raises(OSError):
         cloth_gpu.read_png(str(tmp_path / "none.png"))
+
+
+def test_webdataset_shards_read_with_the_webdataset_package(crumpled, tmp_path):
+    import subprocess
+
+    import webdataset as wds
+
+    from conftest import cli
+
+    out = tmp_path / "wds"
+    subprocess.run([cli(), "merge", "--format", "webdataset", "--shard-samples", "3", "--out", str(out), str(crumpled)],
+                   check=True, stdout=subprocess.DEVNULL)
+    manifest = json.loads((out / "manifest.json").read_text())
+    shards = sorted(str(out / name) for name in manifest["webdataset"]["shards_sha256"])
+    assert len(shards) == 2, "4 samples in tars of 3"
+    ds = cloth_gpu.Dataset(crumpled)
+    seen = []
+    for sample in wds.WebDataset(shards, shardshuffle=False):
+        i = int(sample["__key__"])
+        seen.append(i)
+        assert sample["png"] == ds.file(i, "rgb").read_bytes()
+        assert sample["uv.png"] == ds.file(i, "uv").read_bytes()
+        label = json.loads(sample["json"])
+        assert label["id"] == i and label["grab_u"] == pytest.approx(float(ds.labels["grab_u"][i]))
+    assert seen == [0, 1, 2, 3]

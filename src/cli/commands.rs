@@ -90,8 +90,9 @@ pub fn run(command: Command) -> anyhow::Result<()> {
             );
             Ok(())
         }
-        Command::Merge { out, shards } => {
-            let s = dataset::merge(&shards, &out)?;
+        Command::Merge { out, shards, format, shard_samples } => {
+            let opts = dataset::MergeOptions { format, shard_samples: shard_samples as usize };
+            let s = dataset::merge(&shards, &out, &opts)?;
             println!("merged {} shards: {} samples in {}", shards.len(), s.samples, out.display());
             Ok(())
         }

@@ -183,7 +183,14 @@ enum Command {
         /// Output folder.
         #[arg(long)]
         out: PathBuf,
-        /// The shard folders.
+        /// folder (one PNG per output per sample, as generate writes) or webdataset (tar shards
+        /// in shards/, for datasets of millions of samples).
+        #[arg(long, value_enum, default_value_t = dataset::webdataset::DatasetFormat::Folder)]
+        format: dataset::webdataset::DatasetFormat,
+        /// Samples per tar shard (webdataset).
+        #[arg(long, default_value_t = dataset::MergeOptions::default().shard_samples as u64, value_parser = count(100_000_000))]
+        shard_samples: u64,
+        /// The shard folders (or one whole dataset, to pack it as tars).
         #[arg(required = true)]
         shards: Vec<PathBuf>,
     },

@@ -66,6 +66,10 @@ pub struct Manifest {
     /// What `collect` rolled out and how it labelled (collected sets only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub collected: Option<Collected>,
+    /// The tar shards of a set merged with `--format webdataset` (its samples are in them, not in
+    /// folders).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub webdataset: Option<super::webdataset::WebDatasetDoc>,
 }
 
 /// The images' format.
@@ -233,6 +237,7 @@ impl Manifest {
             camera: None,
             cameras: None,
             collected: None,
+            webdataset: None,
         }
     }
 

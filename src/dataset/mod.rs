@@ -10,11 +10,12 @@ mod merge;
 pub mod outputs;
 pub mod preview;
 pub mod reader;
+pub mod webdataset;
 mod writer;
 
 pub use labels::{LabelRow, Simulated, COLUMNS};
 pub use manifest::Manifest;
-pub use merge::merge;
+pub use merge::{merge, MergeOptions};
 pub use outputs::Output;
 pub use reader::{CollectedState, DatasetDir, Sample};
 pub use writer::{generate, GenerateSpec, GenerateSummary, Shard, StageTimes};

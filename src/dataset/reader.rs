@@ -74,6 +74,12 @@ impl DatasetDir {
     pub fn open(dir: &Path) -> Result<Self> {
         let mpath = dir.join("manifest.json");
         let m = super::Manifest::read(&mpath)?;
+        if m.webdataset.is_some() {
+            return Err(Error::Dataset(format!(
+                "{} holds WebDataset tar shards, which the commands do not read: merge its source shards with --format folder",
+                dir.display()
+            )));
+        }
         let config = m.config;
         let size = m.image.width;
         let lpath = dir.join("labels.csv");

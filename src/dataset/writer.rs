@@ -463,7 +463,7 @@ pub(super) fn finish(
         csv.push('\n');
     }
     write_atomic(&out.join("labels.csv"), csv.as_bytes())?;
-    write_manifest(made_on, spec, out, ids, hash_outputs(spec, out, ids)?)
+    write_manifest(made_on, spec, out, ids, hash_outputs(spec, out, ids)?, None)
 }
 
 /// SHA-256 of each output file of the samples `ids` in `out`, by name.
@@ -487,8 +487,9 @@ pub(super) fn write_manifest(
     out: &Path,
     ids: &[u64],
     files: BTreeMap<String, String>,
+    webdataset: Option<super::webdataset::WebDatasetDoc>,
 ) -> Result<()> {
-    let manifest = manifest(made_on, spec, out, ids, files)?;
+    let manifest = manifest(made_on, spec, out, ids, files, webdataset)?;
     write_atomic(&out.join("manifest.json"), manifest.as_bytes())?;
     let _ = std::fs::remove_file(out.join(PARTIAL));
     Ok(())
@@ -502,6 +503,7 @@ fn manifest(
     out: &Path,
     ids: &[u64],
     mut files: BTreeMap<String, String>,
+    webdataset: Option<super::webdataset::WebDatasetDoc>,
 ) -> Result<String> {
     let labels = std::fs::read(out.join("labels.csv")).map_err(|e| Error::io(out.join("labels.csv"), e))?;
     files.insert("labels.csv".to_string(), sha256_hex(&labels));
@@ -558,6 +560,7 @@ fn manifest(
         outputs: Some(outputs),
         camera: Some(camera),
         cameras: Some(cameras),
+        webdataset,
         ..Manifest::new(&spec.config, ImageFormat::rgb_png(size), labels)
     };
     Ok(m.to_json())
