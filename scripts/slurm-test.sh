@@ -129,6 +129,27 @@ wait_job "${rerun%%;*}" 120
 same "$run/shards/2" "$t/shard2.before" || fail "the rerun shard differs from the first run's"
 echo "slurm-test: a failed task rerun alone completed its shard to the same bytes"
 
+# The merge job with FORMAT=webdataset: tars whose members are the folder dataset's files.
+wds=$(OUT="$run" FORMAT=webdataset DATASET="$run/wds" CLOTH_GPU="$bin" \
+    sbatch --parsable --export=ALL --chdir="$run" "$root/deploy/slurm/merge.sbatch")
+wait_job "${wds%%;*}" 120
+python3 - "$run/wds" "$run/dataset" <<'PY' || fail "the webdataset merge does not hold the folder dataset's files"
+import glob, os, sys, tarfile
+wds, folder = sys.argv[1:]
+members = 0
+for shard in sorted(glob.glob(f"{wds}/shards/*.tar")):
+    with tarfile.open(shard) as tar:
+        for m in tar.getmembers():
+            key, ext = m.name.split(".", 1)
+            if ext == "json":
+                continue
+            kind = "images" if ext == "png" else ext.split(".")[0]
+            assert tar.extractfile(m).read() == open(f"{folder}/{kind}/{key}.png", "rb").read(), m.name
+            members += 1
+assert members == len(os.listdir(f"{folder}/images")), members
+PY
+echo "slurm-test: the merge job with FORMAT=webdataset packed the same files into tars"
+
 # Kubernetes: the Indexed Job's container command, index 1 of its completions.
 python3 - "$root/deploy/k8s/generate-job.yaml" >"$t/k8s.sh" <<'PY' || fail "deploy/k8s/generate-job.yaml is not the Indexed Job the recipe needs"
 import shlex, sys, yaml

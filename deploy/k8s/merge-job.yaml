@@ -1,5 +1,6 @@
 # Joins /data/shards/* into /data/dataset once cloth-gpu-generate has completed; merge checks
-# every file against its shard's manifest and refuses a missing or foreign shard.
+# every file against its shard's manifest and refuses a missing or foreign shard. FORMAT
+# webdataset packs the samples into tar shards (/data/dataset/shards/*.tar).
 apiVersion: batch/v1
 kind: Job
 metadata:
@@ -12,10 +13,13 @@ spec:
       containers:
         - name: merge
           image: cloth-gpu:latest
+          env:
+            - name: FORMAT
+              value: folder
           command:
             - /bin/sh
             - -c
-            - exec cloth-gpu merge --out /data/dataset /data/shards/*
+            - exec cloth-gpu merge --format "${FORMAT:-folder}" --out /data/dataset /data/shards/*
           volumeMounts:
             - name: data
               mountPath: /data
