@@ -181,7 +181,7 @@ fn collect_labels_rollout_states_with_the_supervisor_and_trains_beside_generated
             Policy::Supervisor,
             0,
             &start,
-            &mut |_: &[Vec<u8>]| -> cloth_gpu::Result<Vec<cloth_gpu::learn::inference::Decision>> {
+            &mut |_: &cloth_gpu::episode::Episode| -> cloth_gpu::Result<Vec<cloth_gpu::learn::inference::Decision>> {
                 unreachable!("the supervisor reads no images")
             },
             &mut |_| {},

@@ -12,10 +12,10 @@ use common::{ctx, tmp};
 fn spec(pushes: u32, size: u32, max_steps: u32, aux: bool) -> EnvSpec {
     EnvSpec {
         config: Config::default(),
-        preset: Preset::Paper,
+        preset: Some(Preset::Paper),
         shading: None,
-        pushes,
-        size,
+        pushes: Some(pushes),
+        size: Some(size),
         aux,
         max_steps,
         success_coverage: 0.95,

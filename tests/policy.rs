@@ -38,8 +38,9 @@ fn collected_actions_train_a_policy_that_smooths_at_another_size() {
     let source = DatasetDir::open(&data).unwrap();
     let mut smoother = Smoother::new(&ctx, &source, Stepper::Cpu).unwrap();
     let start = smoother.replay(&mut |_| {}).unwrap();
-    let no_model =
-        &mut |_: &[Vec<u8>]| -> cloth_gpu::Result<Vec<Decision>> { unreachable!("the supervisor reads no images") };
+    let no_model = &mut |_: &cloth_gpu::episode::Episode| -> cloth_gpu::Result<Vec<Decision>> {
+        unreachable!("the supervisor reads no images")
+    };
     let chosen = smoother.motions(Policy::Supervisor, 0, &start, no_model, &mut |_| {}).unwrap();
     let below: Vec<usize> =
         (0..6).filter(|&k| coverage(smoother.material(k), start.cloth(k)) < SUCCESS_COVERAGE).collect();
@@ -126,13 +127,41 @@ fn collected_actions_train_a_policy_that_smooths_at_another_size() {
     let e = eval::smooth(&ctx, Some(&k), &data, &report, &opts, &mut |_| {}).unwrap_err().to_string();
     assert!(e.contains("32×32") && e.contains("64×64"), "{e}");
     let depth = TrainConfig { inputs: PolicyInputs::RgbDepth, ..cfg.clone() };
-    let e =
-        train(&dev, std::slice::from_ref(&out), &tmp("policy-depth"), &depth, false, &mut |_, _| {}, &mut |_, _| {})
-            .unwrap_err()
-            .to_string();
-    assert!(e.contains("depth"), "{e}");
-    assert!(TrainConfig { model: ModelKind::Keypoint, ..depth }.validate().unwrap_err().to_string().contains("policy"));
-    for d in [data, out, run, run_kp, report] {
+    let no_depth = TrainConfig { model: ModelKind::Policy, ..depth.clone() };
+    let e = train(
+        &dev,
+        std::slice::from_ref(&data),
+        &tmp("policy-depth"),
+        &no_depth,
+        false,
+        &mut |_, _| {},
+        &mut |_, _| {},
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("depth") && e.contains(&data.display().to_string()), "a set without depth images: {e}");
+    assert!(TrainConfig { model: ModelKind::Keypoint, ..depth.clone() }
+        .validate()
+        .unwrap_err()
+        .to_string()
+        .contains("policy"));
+
+    // rgb+depth end to end: the collected states carry depth images, a policy trains on them at
+    // 32 px and acts in `smooth` on renders of the 64-px set with their depth; given rgb alone it
+    // refuses.
+    let depth_files = std::fs::read_dir(out.join("depth")).unwrap().count();
+    assert_eq!(depth_files, s.states, "one depth image per state");
+    let (d, _, _) = dataset::outputs::decode(&out.join("depth/000000.png")).unwrap();
+    assert!(d.iter().any(|&u| (4000..6000).contains(&u)), "the table lies ~0.5 m away (in 0.1 mm units)");
+    let run_d = tmp("policy-run-depth");
+    train(&dev, std::slice::from_ref(&out), &run_d, &depth, false, &mut |_, _| {}, &mut |_, _| {}).unwrap();
+    let pd = Predictor::load(&run_d, &dev).unwrap();
+    assert_eq!(pd.card.inputs, PolicyInputs::RgbDepth);
+    let r = eval::smooth(&ctx, Some(&pd), &data, &report, &opts, &mut |_| {}).unwrap();
+    assert_eq!(r.policies[0].policy, Policy::Model);
+    let e = pd.decide(&refs, 64).unwrap_err().to_string();
+    assert!(e.contains("rgb+depth") && e.contains("rgb images only"), "{e}");
+    for d in [data, out, run, run_kp, report, run_d] {
         std::fs::remove_dir_all(d).ok();
     }
 }

@@ -44,6 +44,8 @@ class Dataset:
                 raise FileNotFoundError(f"{p} is missing: {self.path} is not a dataset made by `cloth-gpu generate`")
         with open(manifest_path, encoding="utf-8") as f:
             self.manifest: dict[str, Any] = json.load(f)
+        if self.manifest.get("webdataset"):
+            raise ValueError(f"{self.path} holds WebDataset tar shards: read them with the webdataset package")
         # health_flags is text; every other column keeps the type pandas reads.
         self.labels = pandas.read_csv(labels_path, dtype={"health_flags": str}, keep_default_na=False)
         folders = self.manifest.get("outputs") or {"images": "RGB8"}

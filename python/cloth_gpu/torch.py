@@ -190,6 +190,11 @@ class Model(nn.Module):
     def decide(self, x: torch.Tensor) -> list[dict]:
         """Per image: ``motion`` (grab u, v, drop u, v over the side, the card's offset added),
         ``lift_m`` and ``stop`` (a policy's; a press and no stop otherwise), ``stop_p``."""
+        side = int(self.card["input"])
+        if tuple(x.shape[-2:]) != (side, side):
+            # `predict` resamples a policy's images to its side first (byte block means); give
+            # them at that side here.
+            raise ValueError(f"the model takes {side}x{side} images, not {tuple(x.shape[-2:])}")
         if self.card["model"] == "policy":
             raw = decode_policy(self.net.maps_symmetric(x))
         else:

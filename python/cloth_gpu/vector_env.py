@@ -33,7 +33,8 @@ class SmoothingVectorEnv(gymnasium.vector.VectorEnv):
     """``num_envs`` cloth-smoothing episodes stepped together.
 
     Keywords: ``preset`` ("paper" or "random"), ``pushes`` (1 to 4 crumpling pushes),
-    ``image_size`` (px), ``observations`` (any of "rgb", "depth", "mask"), ``max_steps``,
+    ``image_size`` (px) — without ``config`` these default to "paper", 2 and 128; with one, to the
+    file's own —, ``observations`` (any of "rgb", "depth", "mask"), ``max_steps``,
     ``success_coverage``, ``stepper`` ("auto", "gpu", "cpu": the same bits either way),
     ``shading`` ("flat", "smooth"; the preset's when None), ``config`` (a settings TOML as
     ``--config`` takes), ``adapter`` ("auto", "gpu", "cpu").
@@ -45,9 +46,9 @@ class SmoothingVectorEnv(gymnasium.vector.VectorEnv):
         self,
         num_envs: int = 1,
         *,
-        preset: str = "paper",
-        pushes: int = 2,
-        image_size: int = 128,
+        preset: str | None = None,
+        pushes: int | None = None,
+        image_size: int | None = None,
         observations: tuple[str, ...] | list[str] = ("rgb",),
         max_steps: int = 5,
         success_coverage: float = 0.95,
@@ -63,15 +64,23 @@ class SmoothingVectorEnv(gymnasium.vector.VectorEnv):
             raise ValueError(f"observations must include 'rgb' and be among {OBSERVATIONS}, not {observations}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', not {render_mode!r}")
+        if config is None:
+            # Without a settings file: two-push paper crumples at 128 px. With one, its own
+            # preset, pushes and size unless given here (as `generate --config` keeps them).
+            preset = "paper" if preset is None else preset
+            pushes = 2 if pushes is None else pushes
+            image_size = 128 if image_size is None else image_size
         for name, value in (("num_envs", num_envs), ("pushes", pushes), ("image_size", image_size), ("max_steps", max_steps)):
+            if value is None and name in ("pushes", "image_size"):
+                continue
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise ValueError(f"{name} must be a positive integer, not {value!r}")
         self._observations = observations
         self._native = _native.NativeEnv(
             int(num_envs),
             preset=preset,
-            pushes=int(pushes),
-            image_size=int(image_size),
+            pushes=None if pushes is None else int(pushes),
+            image_size=None if image_size is None else int(image_size),
             aux=("depth" in observations or "mask" in observations),
             max_steps=int(max_steps),
             success_coverage=float(success_coverage),
@@ -82,7 +91,7 @@ class SmoothingVectorEnv(gymnasium.vector.VectorEnv):
         )
         self.num_envs = int(num_envs)
         self.render_mode = render_mode
-        h = int(image_size)
+        h = int(self._native.image_size)
         single = {"rgb": spaces.Box(0, 255, (h, h, 3), np.uint8)}
         if "depth" in observations:
             single["depth"] = spaces.Box(0.0, np.inf, (h, h), np.float32)
@@ -121,13 +130,16 @@ class SmoothingVectorEnv(gymnasium.vector.VectorEnv):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Starts every env's first episode. ``seed`` None draws one from the env's generator
         (itself seeded by the first seed given, or by the OS)."""
-        super().reset(seed=seed)
+        # Checked before anything changes, the env's generator included.
         if options:
             raise ValueError(f"reset takes no options, not {sorted(options)}")
+        if seed is not None:
+            if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**64:
+                raise ValueError(f"seed must be an integer in [0, 2**64), not {seed!r}")
+            seed = int(seed)
+        super().reset(seed=seed)
         if seed is None:
             seed = int(self.np_random.integers(0, 2**63 - 1))
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-            raise ValueError(f"seed must be a non-negative integer, not {seed!r}")
         self._native.reset(int(seed))
         self._seeded = True
         return self._obs(), self._info()

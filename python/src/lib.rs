@@ -70,16 +70,16 @@ struct NativeEnv {
 impl NativeEnv {
     #[new]
     #[pyo3(signature = (
-        num_envs, *, preset = "paper", pushes = 2, image_size = 128, aux = false, max_steps = 5,
+        num_envs, *, preset = None, pushes = None, image_size = None, aux = false, max_steps = 5,
         success_coverage = 0.95, stepper = "auto", shading = None, config = None, adapter = "auto"
     ))]
     #[allow(clippy::too_many_arguments)] // Python's keyword arguments, each with its default
     fn new(
         py: Python<'_>,
         num_envs: usize,
-        preset: &str,
-        pushes: u32,
-        image_size: u32,
+        preset: Option<&str>,
+        pushes: Option<u32>,
+        image_size: Option<u32>,
         aux: bool,
         max_steps: u32,
         success_coverage: f32,
@@ -90,7 +90,7 @@ impl NativeEnv {
     ) -> PyResult<Self> {
         let spec = EnvSpec {
             config: Config::load(config.as_deref()).map_err(py_err)?,
-            preset: parse::<Preset>("preset", preset, "paper, random")?,
+            preset: preset.map(|p| parse::<Preset>("preset", p, "paper, random")).transpose()?,
             shading: shading.map(|s| parse::<Shading>("shading", s, "flat, smooth")).transpose()?,
             pushes,
             size: image_size,
@@ -100,9 +100,9 @@ impl NativeEnv {
             stepper: parse::<Stepper>("stepper", stepper, "auto, gpu, cpu")?,
         };
         // Reject the settings before the adapter opens (seconds on a software one).
-        spec.resolved().map_err(py_err)?;
-        if image_size < 16 {
-            return Err(PyValueError::new_err(format!("image_size must be at least 16 px, not {image_size}")));
+        let side = spec.resolved().map_err(py_err)?.render.size;
+        if side < 16 {
+            return Err(PyValueError::new_err(format!("image_size must be at least 16 px, not {side}")));
         }
         let adapter = parse_adapter(adapter)?;
         let ctx = py.detach(|| context(adapter))?;
@@ -219,11 +219,15 @@ impl NativeEnv {
     }
 }
 
-/// Decodes a PNG at its full bit depth: (H, W) or (H, W, C), uint8 or uint16 (Pillow reads a
-/// 16-bit RGB PNG as 8 bits).
+/// Decodes an 8- or 16-bit grey, grey-alpha, RGB or RGBA PNG (what the dataset writes) at its
+/// bit depth: (H, W) or (H, W, C), uint8 or uint16 (Pillow reads a 16-bit RGB PNG as 8 bits).
+/// Palette and 1-, 2- or 4-bit images are refused.
 #[pyfunction]
 fn read_png<'py>(py: Python<'py>, path: std::path::PathBuf) -> PyResult<Bound<'py, PyUntypedArray>> {
     let (buf, info) = py.detach(|| cloth_gpu::infra::png::read_png(&path)).map_err(py_err)?;
+    if info.color_type == png::ColorType::Indexed {
+        return Err(PyValueError::new_err(format!("{}: a palette PNG, not one the dataset writes", path.display())));
+    }
     let (h, w, c) = (info.height as usize, info.width as usize, info.color_type.samples());
     let shape: Vec<usize> = if c == 1 { vec![h, w] } else { vec![h, w, c] };
     Ok(match info.bit_depth {

@@ -118,7 +118,7 @@ def test_expert_actions_never_lower_coverage():
     _, info = env.reset(seed=3)
     expert = env.unwrapped.expert_actions()
     assert expert.shape == (3, 5) and expert.dtype == np.float32
-    assert env.single_action_space.contains(expert[0])
+    assert env.action_space.contains(expert)
     _, reward, _, _, after = env.step(expert)
     assert np.all(reward >= 0), reward
     assert reward.max() > 0, f"the supervisor smoothed none of {info['coverage']}"
@@ -146,3 +146,24 @@ def test_step_releases_the_gil():
     during = [x for x in ticks if start < x < end]
     # With the GIL held for the whole step the counter could not run during it.
     assert len(during) >= 5, f"{len(during)} ticks in a {end - start:.3f} s step"
+
+
+def test_a_settings_file_keeps_its_own_scenes_unless_a_keyword_says_otherwise(tmp_path):
+    toml = tmp_path / "s.toml"
+    toml.write_text('preset = "random"\npushes = 1\n[render]\nsize = 40\n')
+    env = gymnasium.make_vec(cloth_gpu.ENV_ID, num_envs=1, config=str(toml), **KW)
+    obs, _ = env.reset(seed=3)
+    assert obs["rgb"].shape == (1, 40, 40, 3), "the file's size"
+    paper = gymnasium.make_vec(cloth_gpu.ENV_ID, num_envs=1, config=str(toml), preset="paper", image_size=40, **KW)
+    other, _ = paper.reset(seed=3)
+    assert not np.array_equal(obs["rgb"], other["rgb"]), "the file's random scene, not the paper's"
+
+
+def test_a_refused_seed_leaves_the_generator_as_it_was():
+    env = make(1)
+    env.reset(seed=5)
+    state = env.np_random.bit_generator.state
+    for bad in (-1, 2**64, True, 1.5):
+        with pytest.raises(ValueError, match="seed"):
+            env.reset(seed=bad)
+    assert env.np_random.bit_generator.state == state

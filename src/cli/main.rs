@@ -252,7 +252,8 @@ enum Command {
         /// dataset's; 128 for the policy]. A policy runs on images of any side later.
         #[arg(long)]
         size: Option<u32>,
-        /// What the policy sees: rgb (or rgb+depth, refused until `collect` writes depth).
+        /// What the policy sees: rgb, or rgb+depth (the depth images `collect` writes, as height
+        /// above the farthest point in view).
         #[arg(long, default_value = "rgb")]
         inputs: cloth_gpu::learn::policy::PolicyInputs,
         /// Start from this run's best weights (same network, side and inputs), e.g. the last

@@ -40,6 +40,7 @@ pub fn merge(inputs: &[PathBuf], out: &Path, opts: &MergeOptions) -> Result<Gene
     }
     let mut base: Option<Identity> = None;
     let mut seen = std::collections::BTreeSet::new();
+    let mut count: Option<u64> = None;
     // Nothing per sample is held but its files' checked hashes (the merged manifest lists them):
     // the shards are read three times (checked, copied, their labels merged in id order).
     let (mut rows, mut tallies) = (0usize, (0u64, 0u64, 0u64));
@@ -85,6 +86,19 @@ pub fn merge(inputs: &[PathBuf], out: &Path, opts: &MergeOptions) -> Result<Gene
         }
         if !seen.insert(shard.k) {
             return Err(Error::Dataset(format!("shard {}/{} given twice", shard.k, shard.n)));
+        }
+        // Shards of one split only: 0/2 with 1/3 could add up to the right count.
+        match count {
+            None => count = Some(shard.n),
+            Some(n) if n != shard.n => {
+                return Err(Error::Dataset(format!(
+                    "{} is shard {}/{}, the first shard is one of {n}",
+                    dir.display(),
+                    shard.k,
+                    shard.n
+                )))
+            }
+            _ => {}
         }
         let mut sums = manifest.files_sha256;
         let labels = read("labels.csv")?;

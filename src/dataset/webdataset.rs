@@ -75,10 +75,16 @@ pub fn row_json(line: &str) -> Result<String> {
         .ok_or_else(|| Error::InvalidArgument("an empty labels row".into()))?;
     let mut obj = serde_json::Map::new();
     for (name, field) in header.split(',').zip(record.iter()) {
-        let value = match (field.parse::<i64>(), field.parse::<f64>()) {
-            (Ok(i), _) => serde_json::Value::from(i),
-            (_, Ok(f)) if f.is_finite() => serde_json::Value::from(f),
-            _ => serde_json::Value::from(field),
+        // Integers first (a seed is a u64), then finite floats; anything else stays text.
+        let value = if let Ok(u) = field.parse::<u64>() {
+            serde_json::Value::from(u)
+        } else if let Ok(i) = field.parse::<i64>() {
+            serde_json::Value::from(i)
+        } else {
+            match field.parse::<f64>() {
+                Ok(f) if f.is_finite() => serde_json::Value::from(f),
+                _ => serde_json::Value::from(field),
+            }
         };
         obj.insert(name.to_string(), value);
     }

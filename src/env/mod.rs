@@ -37,14 +37,14 @@ pub type EnvAction = [f32; ACTION_DIM];
 #[derive(Clone, Debug)]
 pub struct EnvSpec {
     /// The settings (solver, material, camera, randomisation); the preset, shading, pushes and
-    /// image side below override its own.
+    /// image side below override its own where given.
     pub config: Config,
-    pub preset: Preset,
+    pub preset: Option<Preset>,
     /// The preset's default when `None` (as `generate` chooses it).
     pub shading: Option<Shading>,
-    pub pushes: u32,
+    pub pushes: Option<u32>,
     /// Image side, px.
-    pub size: u32,
+    pub size: Option<u32>,
     /// Also render depth and the cloth mask (one extra pass).
     pub aux: bool,
     /// An episode ends (truncated) after this many steps.
@@ -58,9 +58,9 @@ impl EnvSpec {
     /// The config the envs run: `generate`'s for the same preset, shading, pushes and size.
     pub fn resolved(&self) -> Result<Config> {
         let mut c = self.config.clone();
-        c.choose_scenes(Some(self.preset), self.shading);
-        c.pushes = self.pushes;
-        c.render.size = self.size;
+        c.choose_scenes(self.preset, self.shading);
+        c.pushes = self.pushes.unwrap_or(c.pushes);
+        c.render.size = self.size.unwrap_or(c.render.size);
         c.validate()?;
         if self.max_steps == 0 {
             return Err(Error::InvalidArgument("max_steps must be at least 1".into()));
@@ -156,61 +156,48 @@ impl<'a> SmoothingEnv<'a> {
         self.stage.stepper().stepper
     }
 
-    /// Starts every env's first episode from `seed`: env `i` shows sample `i`.
+    /// Starts every env's first episode from `seed`: env `i` shows sample `i`. On failure the
+    /// envs stay as they were.
     pub fn reset(&mut self, seed: u64) -> Result<()> {
         let all: Vec<usize> = (0..self.num_envs).collect();
+        let fresh = self.crumple_next(&all, seed, &vec![0; self.num_envs])?;
         self.seed = seed;
         self.episodes = vec![0; self.num_envs];
-        self.scenes = (0..self.num_envs).map(|i| Scene::draw(&self.config, seed, i as u64)).collect();
-        self.ids = (0..self.num_envs as u64).collect();
-        self.health = Vec::new();
-        self.state = None;
+        self.scenes = fresh.scenes.clone();
+        self.ids = fresh.ids.clone();
+        self.health = fresh.health.clone();
+        self.state = Some(fresh.episode.clone());
         self.timing = (0.0, 0.0);
-        self.begin(&all)
+        self.commit(&all, fresh);
+        Ok(())
     }
 
-    /// Starts a new episode in each env of `envs` (its next sample of the seed's stream) and
-    /// crumples them together.
-    fn begin(&mut self, envs: &[usize]) -> Result<()> {
+    /// The next episode of each env of `envs` (sample `i + N × episodes[i]` of `seed`), crumpled
+    /// together; nothing of the envs changes until [`Self::commit`].
+    fn crumple_next(&self, envs: &[usize], seed: u64, episodes: &[u64]) -> Result<Restart> {
         let n = self.num_envs as u64;
-        for &i in envs {
-            let id = i as u64 + n * self.episodes[i];
+        let ids: Vec<u64> = envs.iter().map(|&i| i as u64 + n * episodes[i]).collect();
+        let scenes: Vec<Scene> = ids.iter().map(|&id| Scene::draw(&self.config, seed, id)).collect();
+        let limits = HealthLimits::default();
+        let crumpled = crate::scene::crumple(&self.stage, &self.config, &scenes, &ids, true, &limits, &mut |_, _| {})?;
+        Ok(Restart { ids, scenes, health: crumpled.health, episode: crumpled.episode })
+    }
+
+    /// Puts the new episodes of `envs` in place: scenes, ids, cloths, images, health, coverage.
+    fn commit(&mut self, envs: &[usize], fresh: Restart) {
+        self.timing.0 += fresh.episode.simulate_s;
+        self.timing.1 += fresh.episode.render_s;
+        let state = self.state.as_mut().expect("a state to put the episodes in");
+        splice(state, &fresh.episode, envs);
+        for (j, &i) in envs.iter().enumerate() {
             self.episodes[i] += 1;
-            self.ids[i] = id;
-            self.scenes[i] = Scene::draw(&self.config, self.seed, id);
+            self.ids[i] = fresh.ids[j];
+            self.scenes[i] = fresh.scenes[j].clone();
+            self.health[i] = fresh.health[j].clone();
             self.steps[i] = 0;
             self.ended[i] = false;
+            self.coverage[i] = coverage(&self.scenes[i].material, fresh.episode.cloth(j));
         }
-        let scenes: Vec<Scene> = envs.iter().map(|&i| self.scenes[i].clone()).collect();
-        let ids: Vec<u64> = envs.iter().map(|&i| self.ids[i]).collect();
-        let crumpled = crate::scene::crumple(
-            &self.stage,
-            &self.config,
-            &scenes,
-            &ids,
-            true,
-            &HealthLimits::default(),
-            &mut |_, _| {},
-        )?;
-        let fresh = crumpled.episode;
-        self.timing.0 += fresh.simulate_s;
-        self.timing.1 += fresh.render_s;
-        match &mut self.state {
-            Some(state) => {
-                splice(state, &fresh, envs);
-                for (j, &i) in envs.iter().enumerate() {
-                    self.health[i] = crumpled.health[j].clone();
-                }
-            }
-            None => {
-                self.state = Some(fresh);
-                self.health = crumpled.health;
-            }
-        }
-        for &i in envs {
-            self.coverage[i] = coverage(&self.scenes[i].material, self.state()?.cloth(i));
-        }
-        Ok(())
     }
 
     fn state(&self) -> Result<&Episode> {
@@ -253,7 +240,6 @@ impl<'a> SmoothingEnv<'a> {
     pub fn step(&mut self, actions: &[EnvAction]) -> Result<StepOutcome> {
         self.state()?;
         self.check_actions(actions)?;
-        self.timing = (0.0, 0.0);
         let n = self.num_envs;
         let restarting: Vec<usize> = (0..n).filter(|&i| self.ended[i]).collect();
         let before = self.coverage.clone();
@@ -271,7 +257,10 @@ impl<'a> SmoothingEnv<'a> {
             })
             .collect();
         let acting: Vec<usize> = (0..n).filter(|&i| !self.ended[i] && !motions[i].stays()).collect();
-        if !acting.is_empty() {
+        // Both simulations run before anything changes: a failure leaves the envs as they were.
+        let acted = if acting.is_empty() {
+            None
+        } else {
             let state = self.state()?;
             let params: Vec<InstanceParams> = acting
                 .iter()
@@ -281,7 +270,15 @@ impl<'a> SmoothingEnv<'a> {
             let ids: Vec<u64> = acting.iter().map(|&i| self.ids[i]).collect();
             let looks: Vec<&Look> = acting.iter().map(|&i| &self.scenes[i].look).collect();
             let batch = Batch { params: &params, start: Some(&start), ids: &ids, looks: Some(&looks) };
-            let next = self.stage.run(&self.config.sim, batch, None, true, &mut |_, _| {})?;
+            Some(self.stage.run(&self.config.sim, batch, None, true, &mut |_, _| {})?)
+        };
+        let restart = if restarting.is_empty() {
+            None
+        } else {
+            Some(self.crumple_next(&restarting, self.seed, &self.episodes)?)
+        };
+        self.timing = (0.0, 0.0);
+        if let Some(next) = acted {
             self.timing = (next.simulate_s, next.render_s);
             let limits = HealthLimits::default();
             for (j, &i) in acting.iter().enumerate() {
@@ -291,8 +288,8 @@ impl<'a> SmoothingEnv<'a> {
             }
             splice(self.state.as_mut().expect("checked above"), &next, &acting);
         }
-        if !restarting.is_empty() {
-            self.begin(&restarting)?;
+        if let Some(fresh) = restart {
+            self.commit(&restarting, fresh);
         }
         let mut out = StepOutcome::default();
         for (i, was) in before.iter().enumerate() {
@@ -312,12 +309,15 @@ impl<'a> SmoothingEnv<'a> {
     }
 
     /// The supervisor's action for every env's current state, in the action space's units (a
-    /// stop is grab = drop). It weighs its candidates in the simulator, so it costs up to
-    /// 14 × 3 simulated pushes per env.
+    /// stop is grab = drop, also at the success coverage). It weighs its candidates in the
+    /// simulator, so it costs up to 14 × 3 simulated pushes per env. A point it chose outside the
+    /// image (a random scene's drop past the frame) is clamped to the image's edge, so that action
+    /// is not exactly the one it scored.
     pub fn expert_actions(&self) -> Result<Vec<EnvAction>> {
         let state = self.state()?;
         let materials: Vec<&Material> = self.scenes.iter().map(|s| &s.material).collect();
-        let chosen = supervise(&self.stage, &self.config.sim, &materials, &self.ids, state, &mut |_| {})?;
+        let done_at = self.spec.success_coverage;
+        let chosen = supervise(&self.stage, &self.config.sim, &materials, &self.ids, state, done_at, &mut |_| {})?;
         let size = self.size();
         let z = self.config.sim.material.thickness;
         Ok(chosen
@@ -386,6 +386,14 @@ impl<'a> SmoothingEnv<'a> {
     pub fn health_flags(&self) -> Vec<String> {
         self.health.iter().map(|h| flags_text(&h.flags)).collect()
     }
+}
+
+/// New episodes, crumpled but not yet in place.
+struct Restart {
+    ids: Vec<u64>,
+    scenes: Vec<Scene>,
+    health: Vec<Health>,
+    episode: Episode,
 }
 
 /// Copies cloths `envs[j]` of `into` from cloth `j` of `from`: positions, state, image and aux.

@@ -7,6 +7,7 @@
 use super::coverage::coverage;
 use super::smooth::{grip_particle, model_policy, replay_identical, smoothed, Policy, Smoother, SUCCESS_COVERAGE};
 use crate::dataset::manifest::{Collected, ImageFormat, LabelsDoc, Manifest};
+use crate::dataset::outputs::{self, Output};
 use crate::dataset::{encode_png, sha256_hex, write_atomic, CollectedState, DatasetDir, LabelRow, COLUMNS};
 use crate::episode::Stepper;
 use crate::infra::gpu_context::GpuContext;
@@ -95,7 +96,8 @@ pub fn collect(
     check_replaceable(out, force)?;
     let test = super::first_cloths(data, count)?;
     let mut model = model_policy(predictor, &test)?;
-    let mut smoother = Smoother::new(ctx, &test, stepper)?;
+    // Depth is rendered for every state: a policy on rgb+depth learns from it.
+    let mut smoother = Smoother::with_depth(ctx, &test, stepper, true)?;
     let rolled_by = if predictor.is_some() { Policy::Model } else { Policy::Supervisor };
     let n = test.samples.len() as u64;
     // Episodes of n cloths: the replay, then per step the supervisor's candidates and the act.
@@ -112,8 +114,10 @@ pub fn collect(
     }
     // Whatever stops the run before the rename, no partial folder stays behind.
     let mut write = || -> Result<CollectSummary> {
-        let images = partial.join("images");
-        std::fs::create_dir_all(&images).map_err(|e| Error::io(&images, e))?;
+        for kind in [Output::Rgb, Output::Depth] {
+            let d = partial.join(kind.dir());
+            std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, e))?;
+        }
         let mut rows = Vec::new();
         let mut origins = Vec::new();
         let mut files = BTreeMap::new();
@@ -176,6 +180,10 @@ pub fn collect(
                 let png = encode_png(&now.images[k], size, size)?;
                 write_atomic(&partial.join(&name), &png)?;
                 files.insert(name, sha256_hex(&png));
+                let depth = outputs::encode(Output::Depth, size, &now.images[k], now.aux.get(k).map(|a| a.as_slice()))?;
+                let depth_name = Output::Depth.file(id);
+                write_atomic(&partial.join(&depth_name), &depth)?;
+                files.insert(depth_name, sha256_hex(&depth));
                 rows.push(row.to_csv());
                 origins.push(CollectedState { id, source_id: s.id, step, coverage: cov, lift_m, stop });
                 written += 1;
@@ -220,6 +228,19 @@ pub fn collect(
         let manifest = Manifest {
             samples: rows.len(),
             files_sha256: files,
+            outputs: Some(
+                [
+                    (Output::Rgb.dir().to_string(), "RGB8: the state as the camera sees it".to_string()),
+                    (
+                        Output::Depth.dir().to_string(),
+                        format!(
+                            "16-bit grey: distance along the optical axis, in units of {} m",
+                            outputs::DEPTH_UNIT_M
+                        ),
+                    ),
+                ]
+                .into(),
+            ),
             collected: Some(Collected {
                 from: data.display().to_string(),
                 from_labels_sha256: test.labels_sha256.clone(),

@@ -17,8 +17,9 @@ use crate::sim::SimConfig;
 use crate::Result;
 use serde::Serialize;
 
-/// Maps images (HWC RGB8) to a trained run's decisions, in their pixels.
-pub type ImagePolicy<'a> = dyn FnMut(&[Vec<u8>]) -> Result<Vec<Decision>> + 'a;
+/// Maps the rendered states (their RGB8 images, and depth when rendered) to a trained run's
+/// decisions, in their pixels.
+pub type ImagePolicy<'a> = dyn FnMut(&Episode) -> Result<Vec<Decision>> + 'a;
 
 /// What a trained run does with one image, in that image's pixels.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -123,6 +124,12 @@ pub struct Smoother<'a> {
 
 impl<'a> Smoother<'a> {
     pub fn new(ctx: &'a GpuContext, test: &DatasetDir, stepper: Stepper) -> Result<Self> {
+        Self::with_depth(ctx, test, stepper, false)
+    }
+
+    /// A smoother that also renders each state's depth (and mask and uv) when `depth`: what a
+    /// policy on rgb+depth sees and `collect` writes.
+    pub fn with_depth(ctx: &'a GpuContext, test: &DatasetDir, stepper: Stepper, depth: bool) -> Result<Self> {
         if test.collected {
             return Err(crate::Error::Dataset(format!(
                 "{} holds states gathered by `collect`, not cloths to re-simulate: give a dataset made by `generate`",
@@ -135,7 +142,7 @@ impl<'a> Smoother<'a> {
             scenes,
             placed: Vec::new(),
             health: Vec::new(),
-            stage: Stage::new(ctx, &test.config, Render::Rgb, stepper)?,
+            stage: Stage::new(ctx, &test.config, if depth { Render::WithAux } else { Render::Rgb }, stepper)?,
         })
     }
 
@@ -206,7 +213,7 @@ impl<'a> Smoother<'a> {
     /// The supervisor's action for every cloth of `state` ([`supervise`]).
     fn supervise(&self, state: &Episode, progress: &mut dyn FnMut(f64)) -> Result<Vec<Action>> {
         let materials: Vec<&cloth::Material> = self.scenes.iter().map(|s| &s.material).collect();
-        supervise(&self.stage, &self.test.config.sim, &materials, &self.ids(), state, progress)
+        supervise(&self.stage, &self.test.config.sim, &materials, &self.ids(), state, SUCCESS_COVERAGE, progress)
     }
 
     /// Executes `motions` from `now` ([`Self::act`]); a cloth already smoothed (coverage ≥
@@ -218,6 +225,9 @@ impl<'a> Smoother<'a> {
             next.positions[k * np..(k + 1) * np].copy_from_slice(now.cloth(k));
             next.states[k] = now.states[k];
             next.images[k] = now.images[k].clone();
+            if let (Some(to), Some(from)) = (next.aux.get_mut(k), now.aux.get(k)) {
+                to.clone_from(from);
+            }
         }
         Ok(next)
     }
@@ -238,7 +248,7 @@ impl<'a> Smoother<'a> {
             Policy::Supervisor => return self.supervise(state, progress),
             // A policy's own grasp and stop: a stop is a motion that stays (grab = drop).
             Policy::Model => {
-                return Ok(model(&state.images)?
+                return Ok(model(state)?
                     .into_iter()
                     .zip(&self.test.samples)
                     .map(|(d, s)| {
@@ -306,7 +316,8 @@ pub fn motion_params(
 
 /// The supervisor's actions: for every cloth, of its candidates ([`super::supervisor::candidates`]),
 /// each pressed and lifted, the one whose outcome, simulated from `state`, covers most; grab =
-/// drop (left alone) where none raises its coverage. `materials[k]` and `ids[k]` are cloth k's.
+/// drop (left alone) where none raises its coverage or it is at `done_at` already. `materials[k]`
+/// and `ids[k]` are cloth k's.
 /// `progress` hears the share of the candidates simulated.
 pub fn supervise(
     stage: &Stage,
@@ -314,6 +325,7 @@ pub fn supervise(
     materials: &[&cloth::Material],
     ids: &[u64],
     state: &Episode,
+    done_at: f32,
     progress: &mut dyn FnMut(f64),
 ) -> Result<Vec<Action>> {
     use super::supervisor::{candidates, stay};
@@ -322,8 +334,7 @@ pub fn supervise(
     // A cloth already smoothed is not acted on: it needs no candidates.
     let cands: Vec<Vec<Action>> = (0..n)
         .map(|k| {
-            let motions =
-                if before[k] >= SUCCESS_COVERAGE { Vec::new() } else { candidates(materials[k], state.cloth(k)) };
+            let motions = if before[k] >= done_at { Vec::new() } else { candidates(materials[k], state.cloth(k)) };
             motions.into_iter().flat_map(|motion| SUPERVISOR_LIFTS.map(|lift_m| Action { motion, lift_m })).collect()
         })
         .collect();
@@ -360,7 +371,8 @@ pub fn smoothed(m: &cloth::Material, cloth_now: &[[f32; 4]]) -> bool {
 
 #[cfg(feature = "learn")]
 /// A trained run as an [`ImagePolicy`] for images of the test set's size; refused up front when
-/// the run takes another size, before any cloth is simulated.
+/// the run takes another size, before any cloth is simulated. A policy on rgb+depth is given each
+/// state's height channel beside its image (the smoother must render depth: [`needs_depth`]).
 pub fn model_policy<'p>(
     predictor: Option<&'p crate::learn::inference::Predictor>,
     test: &DatasetDir,
@@ -370,11 +382,33 @@ pub fn model_policy<'p>(
         p.check_size(size)
             .map_err(|e| crate::Error::Dataset(format!("{e}; {} holds {size}×{size} ones", test.dir.display())))?;
     }
-    Ok(Box::new(move |images: &[Vec<u8>]| {
+    Ok(Box::new(move |state: &Episode| {
         let p = predictor.ok_or_else(|| crate::Error::InvalidArgument("no model".into()))?;
-        let refs: Vec<&[u8]> = images.iter().map(|i| i.as_slice()).collect();
+        if !needs_depth(Some(p)) {
+            let refs: Vec<&[u8]> = state.images.iter().map(|i| i.as_slice()).collect();
+            return p.decide(&refs, size);
+        }
+        if state.aux.len() != state.images.len() {
+            return Err(crate::Error::InvalidArgument("the policy sees depth: render the states with it".into()));
+        }
+        let rgbh: Vec<Vec<u8>> = state
+            .images
+            .iter()
+            .zip(&state.aux)
+            .map(|(rgb, aux)| {
+                let depth: Vec<f32> = aux.iter().map(|a| a[0]).collect();
+                crate::learn::data::with_height(rgb, &crate::learn::data::height_channel(&depth))
+            })
+            .collect();
+        let refs: Vec<&[u8]> = rgbh.iter().map(|i| i.as_slice()).collect();
         p.decide(&refs, size)
     }))
+}
+
+#[cfg(feature = "learn")]
+/// Whether the run sees depth, so the states it acts on must be rendered with it.
+pub fn needs_depth(predictor: Option<&crate::learn::inference::Predictor>) -> bool {
+    predictor.is_some_and(|p| p.card.inputs == crate::learn::policy::PolicyInputs::RgbDepth)
 }
 
 /// How many re-simulated cloths of `start` render to exactly their dataset image; warns about the

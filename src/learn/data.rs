@@ -4,6 +4,7 @@
 
 use crate::dataset::{DatasetDir, Sample};
 use crate::infra::rng::SplitMix64;
+use crate::learn::policy::PolicyInputs;
 use crate::{Error, Result};
 use burn::tensor::{Device, Tensor, TensorData};
 use std::path::Path;
@@ -28,8 +29,39 @@ pub struct ImageSet {
 impl ImageSet {
     /// Loads every image of `dir` (on all cores); an unreadable image is an error naming it.
     pub fn load(dir: &Path) -> Result<Self> {
+        Self::load_inputs(dir, PolicyInputs::Rgb)
+    }
+
+    /// Loads every image of `dir` as `inputs` asks: RGB, or RGB with the height channel from the
+    /// set's depth images ([`height_channel`]; a set without them is refused).
+    pub fn load_inputs(dir: &Path, inputs: PolicyInputs) -> Result<Self> {
         let ds = DatasetDir::open(dir)?;
-        let images = load_images(&ds)?;
+        let mut images = load_images(&ds)?;
+        if inputs == PolicyInputs::RgbDepth {
+            use rayon::prelude::*;
+            let depth = crate::dataset::Output::Depth;
+            if !dir.join(depth.dir()).is_dir() {
+                return Err(Error::Dataset(format!(
+                    "{} has no depth images (depth/): collect writes them; generate with --outputs rgb,depth",
+                    dir.display()
+                )));
+            }
+            images = ds
+                .samples
+                .par_iter()
+                .zip(images.into_par_iter())
+                .map(|(s, rgb)| {
+                    let path = dir.join(depth.file(s.id));
+                    let (units, side, _) = crate::dataset::outputs::decode(&path)?;
+                    if side != ds.size {
+                        return Err(Error::format(&path, format!("{side} px, the images are {}", ds.size)));
+                    }
+                    let m: Vec<f32> =
+                        units.iter().map(|&u| (u as f64 * crate::dataset::outputs::DEPTH_UNIT_M) as f32).collect();
+                    Ok(with_height(&rgb, &height_channel(&m)))
+                })
+                .collect::<Result<_>>()?;
+        }
         let s = ds.size as f32;
         let targets = ds
             .samples
@@ -92,7 +124,12 @@ impl ImageSet {
     /// The samples of every dataset in `dirs`, in that order (one image size for all). The labels'
     /// hash is the one dataset's, or for several the hash of their hashes in order.
     pub fn load_all(dirs: &[std::path::PathBuf]) -> Result<Self> {
-        let mut sets = dirs.iter().map(|d| Self::load(d)).collect::<Result<Vec<_>>>()?.into_iter();
+        Self::load_all_inputs(dirs, PolicyInputs::Rgb)
+    }
+
+    /// [`Self::load_all`] with `inputs`' channels ([`Self::load_inputs`]).
+    pub fn load_all_inputs(dirs: &[std::path::PathBuf], inputs: PolicyInputs) -> Result<Self> {
+        let mut sets = dirs.iter().map(|d| Self::load_inputs(d, inputs)).collect::<Result<Vec<_>>>()?.into_iter();
         let mut all = sets.next().ok_or_else(|| Error::Config("no dataset to train on".into()))?;
         let mut hashes = vec![all.labels_sha256.clone()];
         for (set, dir) in sets.zip(&dirs[1..]) {
@@ -194,12 +231,14 @@ pub fn dihedral(p: [f32; 2], code: u8) -> [f32; 2] {
     [u, v]
 }
 
-/// An RGB8 image of side `size` under [`dihedral`]`(code)`: pixel centres map as points do.
+/// An 8-bit image of side `size` (RGB, or RGB and depth height: channels from its length) under
+/// [`dihedral`]`(code)`: pixel centres map as points do.
 pub fn dihedral_image(img: &[u8], size: u32, code: u8) -> Vec<u8> {
     if code == 0 {
         return img.to_vec();
     }
     let s = size as usize;
+    let c = img.len() / (s * s);
     let mut out = vec![0u8; img.len()];
     for y in 0..s {
         for x in 0..s {
@@ -210,7 +249,7 @@ pub fn dihedral_image(img: &[u8], size: u32, code: u8) -> Vec<u8> {
             if code & 2 != 0 {
                 ty = s - 1 - ty;
             }
-            out[(ty * s + tx) * 3..(ty * s + tx) * 3 + 3].copy_from_slice(&img[(y * s + x) * 3..(y * s + x) * 3 + 3]);
+            out[(ty * s + tx) * c..(ty * s + tx) * c + c].copy_from_slice(&img[(y * s + x) * c..(y * s + x) * c + c]);
         }
     }
     out
@@ -222,20 +261,43 @@ fn load_images(ds: &DatasetDir) -> Result<Vec<Vec<u8>>> {
     ds.samples.par_iter().map(|s| ds.load_image(s)).collect()
 }
 
-/// HWC RGB8 images → one `[n, 3, size, size]` f32 tensor scaled to 0..1.
+/// HWC 8-bit images (RGB; RGB and depth height for a policy on rgb+depth: channels from their
+/// length) → one `[n, c, size, size]` f32 tensor scaled to 0..1.
 pub fn images_tensor<'a>(images: impl ExactSizeIterator<Item = &'a [u8]>, size: u32, device: &Device) -> Tensor<4> {
     let n = images.len();
     let plane = (size * size) as usize;
-    let mut x = vec![0f32; n * 3 * plane];
+    let mut x = Vec::new();
+    let mut channels = 3;
     for (b, img) in images.enumerate() {
-        let base = b * 3 * plane;
-        for (p, px) in img.chunks_exact(3).enumerate() {
-            for c in 0..3 {
+        if b == 0 {
+            channels = (img.len() / plane).max(1);
+            x = vec![0f32; n * channels * plane];
+        }
+        let base = b * channels * plane;
+        for (p, px) in img.chunks_exact(channels).enumerate() {
+            for c in 0..channels {
                 x[base + c * plane + p] = px[c] as f32 * (1.0 / 255.0);
             }
         }
     }
-    Tensor::from_data(TensorData::new(x, [n, 3, size as usize, size as usize]), device)
+    Tensor::from_data(TensorData::new(x, [n, channels, size as usize, size as usize]), device)
+}
+
+/// Metres of height per step of the depth channel a policy on rgb+depth sees: 0.2 mm, so a byte
+/// spans 51 mm above the farthest point in view.
+pub const HEIGHT_STEP_M: f32 = 2e-4;
+
+/// Each pixel's height above the farthest point the image sees (its depth along the optical axis
+/// below the largest), in [`HEIGHT_STEP_M`] steps, clamped to a byte: the fourth channel of a
+/// policy on rgb+depth.
+pub fn height_channel(depth_m: &[f32]) -> Vec<u8> {
+    let far = depth_m.iter().copied().filter(|d| d.is_finite()).fold(0.0f32, f32::max);
+    depth_m.iter().map(|d| ((far - d) / HEIGHT_STEP_M).round().clamp(0.0, 255.0) as u8).collect()
+}
+
+/// RGB8 and a height channel interleaved: RGBH, 4 bytes a pixel.
+pub fn with_height(rgb: &[u8], height: &[u8]) -> Vec<u8> {
+    rgb.chunks_exact(3).zip(height).flat_map(|(p, h)| [p[0], p[1], p[2], *h]).collect()
 }
 
 /// The grasp class of a lift (the nearest of `SUPERVISOR_LIFTS`).
@@ -244,22 +306,24 @@ pub fn grasp_class(lift_m: f32) -> usize {
     (0..lifts.len()).min_by(|&a, &b| (lifts[a] - lift_m).abs().total_cmp(&(lifts[b] - lift_m).abs())).unwrap_or(0)
 }
 
-/// An RGB8 image of side `from` at side `to`: the mean of each `from/to`-square block when the
-/// sides divide, else bilinear at the new pixel centres.
+/// An 8-bit image of side `from` (RGB, or RGB and height: channels from its length) at side
+/// `to`: the mean of each `from/to`-square block when the sides divide, else bilinear at the new
+/// pixel centres.
 pub fn resample_rgb(img: &[u8], from: u32, to: u32) -> Vec<u8> {
     let (f, t) = (from as usize, to as usize);
     if f == t {
         return img.to_vec();
     }
-    let mut out = vec![0u8; t * t * 3];
+    let ch = img.len() / (f * f);
+    let mut out = vec![0u8; t * t * ch];
     if f % t == 0 {
         let k = f / t;
-        for (y, row) in out.chunks_exact_mut(t * 3).enumerate() {
-            for (x, px) in row.chunks_exact_mut(3).enumerate() {
+        for (y, row) in out.chunks_exact_mut(t * ch).enumerate() {
+            for (x, px) in row.chunks_exact_mut(ch).enumerate() {
                 for (c, v) in px.iter_mut().enumerate() {
                     let sum: u32 = (0..k)
                         .flat_map(|j| (0..k).map(move |i| (j, i)))
-                        .map(|(j, i)| img[((y * k + j) * f + x * k + i) * 3 + c] as u32)
+                        .map(|(j, i)| img[((y * k + j) * f + x * k + i) * ch + c] as u32)
                         .sum();
                     *v = ((sum + (k * k) as u32 / 2) / (k * k) as u32) as u8;
                 }
@@ -268,17 +332,17 @@ pub fn resample_rgb(img: &[u8], from: u32, to: u32) -> Vec<u8> {
         return out;
     }
     let scale = f as f32 / t as f32;
-    let at = |x: usize, y: usize, c: usize| img[(y.min(f - 1) * f + x.min(f - 1)) * 3 + c] as f32;
+    let at = |x: usize, y: usize, c: usize| img[(y.min(f - 1) * f + x.min(f - 1)) * ch + c] as f32;
     for y in 0..t {
         let sy = ((y as f32 + 0.5) * scale - 0.5).max(0.0);
         let (y0, fy) = (sy.floor() as usize, sy.fract());
         for x in 0..t {
             let sx = ((x as f32 + 0.5) * scale - 0.5).max(0.0);
             let (x0, fx) = (sx.floor() as usize, sx.fract());
-            for c in 0..3 {
+            for c in 0..ch {
                 let top = at(x0, y0, c) * (1.0 - fx) + at(x0 + 1, y0, c) * fx;
                 let bottom = at(x0, y0 + 1, c) * (1.0 - fx) + at(x0 + 1, y0 + 1, c) * fx;
-                out[(y * t + x) * 3 + c] = (top * (1.0 - fy) + bottom * fy).round().clamp(0.0, 255.0) as u8;
+                out[(y * t + x) * ch + c] = (top * (1.0 - fy) + bottom * fy).round().clamp(0.0, 255.0) as u8;
             }
         }
     }

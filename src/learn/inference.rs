@@ -103,18 +103,24 @@ impl Predictor {
         Ok(self.decide(images, size)?.into_iter().map(|d| d.motion_px).collect())
     }
 
-    /// The run's decision for each of `size`-pixel images (HWC RGB8), in their pixels; a policy
-    /// sees them resampled to its side.
+    /// The run's decision for each of `size`-pixel images, in their pixels; a policy sees them
+    /// resampled to its side. Images are HWC RGB8, or RGB and height (4 bytes a pixel:
+    /// [`super::data::with_height`]) for a policy on rgb+depth.
     pub fn decide(&self, images: &[&[u8]], size: u32) -> Result<Vec<Decision>> {
         self.check_size(size)?;
-        if self.card.inputs != PolicyInputs::Rgb {
-            return Err(Error::Config(format!(
-                "the model sees {}; this command gives it rgb images only",
+        let c = self.card.inputs.channels();
+        if let Some(bad) = images.iter().find(|i| i.len() != (size * size) as usize * c) {
+            if bad.len() == (size * size * 3) as usize && c == 4 {
+                return Err(Error::Config(format!(
+                    "the model sees {}; this command gives it rgb images only",
+                    self.card.inputs.name()
+                )));
+            }
+            return Err(Error::InvalidArgument(format!(
+                "an image of {} bytes is not {size}×{size} {}",
+                bad.len(),
                 self.card.inputs.name()
             )));
-        }
-        if let Some(bad) = images.iter().find(|i| i.len() != (size * size * 3) as usize) {
-            return Err(Error::InvalidArgument(format!("an image of {} bytes is not {size}×{size} RGB", bad.len())));
         }
         let side = self.card.input;
         let resampled: Vec<std::borrow::Cow<[u8]>> = images

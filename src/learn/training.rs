@@ -377,10 +377,7 @@ pub fn train(
     batch_progress: &mut dyn FnMut(u64, u64),
 ) -> Result<TrainSummary> {
     cfg.validate()?;
-    if cfg.inputs == PolicyInputs::RgbDepth {
-        return Err(Error::Config("training on rgb+depth needs depth images of every state, which `collect` does not write yet; train the policy on rgb".into()));
-    }
-    let mut set = ImageSet::load_all(data)?;
+    let mut set = ImageSet::load_all_inputs(data, cfg.inputs)?;
     let names = data.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(", ");
     let side = if cfg.size > 0 { cfg.size } else { set.size };
     cfg.model.check_input(side).map_err(|e| Error::Config(format!("{names}: {e}")))?;
