@@ -13,10 +13,10 @@ from typing import Any
 
 import numpy as np
 
-from ._native import DEPTH_UNIT_M, read_png
+from ._native import DEPTH_UNIT_M, OUTPUT_FOLDERS, read_png
 
-# Output kind -> its folder (as the manifest's "outputs" names them).
-FOLDERS = {"rgb": "images", "depth": "depth", "mask": "mask", "uv": "uv"}
+# Output kind -> its folder (as the manifest's "outputs" names them), from the Rust writer.
+FOLDERS = dict(OUTPUT_FOLDERS)
 
 
 class Dataset:

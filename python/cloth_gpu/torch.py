@@ -22,11 +22,14 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from . import _native
+
 # Mirrors of the Rust constants (src/learn/model.rs, src/learn/policy.rs, sim::scenario).
 KEYPOINT_WIDTH = 32
 KEYPOINT_DILATIONS = (1, 2, 4, 8)
 POLICY_DILATIONS = (1, 2, 4, 8, 1)
-SUPERVISOR_LIFTS = (0.0, 0.015, 0.025)
+SUPERVISOR_LIFTS = tuple(_native.SUPERVISOR_LIFTS)
+# learn::inference::STOP_THRESHOLD (Burn's side: not in the extension).
 STOP_THRESHOLD = 0.5
 CARD_KEY = "cloth_gpu.card"
 

@@ -247,5 +247,12 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("ACTION_DIM", ACTION_DIM)?;
     m.add("MAX_LIFT_M", MAX_LIFT_M)?;
     m.add("DEPTH_UNIT_M", cloth_gpu::dataset::outputs::DEPTH_UNIT_M)?;
+    // One source for what the Python side mirrors: output folders, the grasps' lifts.
+    let folders = pyo3::types::PyDict::new(m.py());
+    for kind in cloth_gpu::dataset::Output::ALL {
+        folders.set_item(kind.name(), kind.dir())?;
+    }
+    m.add("OUTPUT_FOLDERS", folders)?;
+    m.add("SUPERVISOR_LIFTS", cloth_gpu::sim::scenario::SUPERVISOR_LIFTS.to_vec())?;
     Ok(())
 }

@@ -256,7 +256,7 @@ struct HashingWriter(sha2::Sha256);
 impl HashingWriter {
     fn hex(self) -> String {
         use sha2::Digest;
-        self.0.finalize().iter().map(|b| format!("{b:02x}")).collect()
+        super::hex(&self.0.finalize())
     }
 }
 

@@ -29,6 +29,19 @@ pub enum Output {
 }
 
 impl Output {
+    /// Every output, in `--outputs` order.
+    pub const ALL: [Output; 4] = [Output::Rgb, Output::Depth, Output::Mask, Output::Uv];
+
+    /// Its name as `--outputs` spells it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Rgb => "rgb",
+            Self::Depth => "depth",
+            Self::Mask => "mask",
+            Self::Uv => "uv",
+        }
+    }
+
     /// Its folder in the dataset.
     pub fn dir(self) -> &'static str {
         match self {

@@ -163,10 +163,6 @@ impl<'a> SmoothingEnv<'a> {
         let fresh = self.crumple_next(&all, seed, &vec![0; self.num_envs])?;
         self.seed = seed;
         self.episodes = vec![0; self.num_envs];
-        self.scenes = fresh.scenes.clone();
-        self.ids = fresh.ids.clone();
-        self.health = fresh.health.clone();
-        self.state = Some(fresh.episode.clone());
         self.timing = (0.0, 0.0);
         self.commit(&all, fresh);
         Ok(())
@@ -184,19 +180,25 @@ impl<'a> SmoothingEnv<'a> {
     }
 
     /// Puts the new episodes of `envs` in place: scenes, ids, cloths, images, health, coverage.
+    /// `envs` is in env order (every env, for a reset).
     fn commit(&mut self, envs: &[usize], fresh: Restart) {
-        self.timing.0 += fresh.episode.simulate_s;
-        self.timing.1 += fresh.episode.render_s;
-        let state = self.state.as_mut().expect("a state to put the episodes in");
-        splice(state, &fresh.episode, envs);
+        let Restart { ids, scenes, health, episode } = fresh;
+        self.timing.0 += episode.simulate_s;
+        self.timing.1 += episode.render_s;
         for (j, &i) in envs.iter().enumerate() {
             self.episodes[i] += 1;
-            self.ids[i] = fresh.ids[j];
-            self.scenes[i] = fresh.scenes[j].clone();
-            self.health[i] = fresh.health[j].clone();
             self.steps[i] = 0;
             self.ended[i] = false;
-            self.coverage[i] = coverage(&self.scenes[i].material, fresh.episode.cloth(j));
+            self.coverage[i] = coverage(&scenes[j].material, episode.cloth(j));
+        }
+        if envs.len() == self.num_envs {
+            // Every env anew: the batch is the state, moved in whole.
+            (self.ids, self.scenes, self.health, self.state) = (ids, scenes, health, Some(episode));
+            return;
+        }
+        splice(self.state.as_mut().expect("a state to put the episodes in"), &episode, envs);
+        for (((&i, id), scene), h) in envs.iter().zip(ids).zip(scenes).zip(health) {
+            (self.ids[i], self.scenes[i], self.health[i]) = (id, scene, h);
         }
     }
 
