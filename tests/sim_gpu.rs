@@ -382,6 +382,40 @@ fn health_flags_fire_on_deliberately_broken_instances() {
     assert!(!h[0].hash_overflow && !h[2].hash_overflow);
 }
 
+/// A cloth crushed into a 2.6 mm square: its hash cells hold far more particles than their slots
+/// and every particle has far more layer candidates than its list holds. The GPU, which fills the
+/// cells in its atomics' order, still lists what the reference lists (it scans the cloth where a
+/// cell is full, and a full list keeps the lowest indices), so the two agree to the bit and the
+/// run is flagged on both.
+#[test]
+fn overflowing_cells_and_lists_give_the_cpu_reference_to_the_bit() {
+    let ctx = ctx();
+    let cfg = SimConfig::default();
+    let params = vec![idle_params(&cfg, 1, 0), idle_params(&cfg, 1, 1)];
+    let mut start: Vec<[f32; 4]> = params.iter().flat_map(initial_positions).collect();
+    for p in 0..PARTICLES as usize {
+        let (i, j) = (p % N as usize, p / N as usize);
+        start[PARTICLES as usize + p] = [1e-4 * i as f32, 1e-4 * j as f32, 0.0005 + 1e-4 * (p % 7) as f32, 1.0];
+    }
+    let steps = 48;
+    let chunk = Simulator::new(&ctx).run_chunk(&ctx, &cfg, &params, Some(&start), Some(steps), &mut |_| {}).unwrap();
+    let (gx, gs) = (chunk.read_positions(&ctx).unwrap(), chunk.read_states(&ctx).unwrap());
+    let mut cpu = cpu::CpuBatch::with_positions(params.clone(), start.clone());
+    cpu.run_to_end(&cfg, steps);
+    let crushed = &cpu.positions[PARTICLES as usize..];
+    assert!(crushed.iter().flatten().all(|v| v.is_finite()));
+    assert!(max_abs_diff(crushed, &start[PARTICLES as usize..]) > 1e-4, "the crushed cloth must move");
+    let (lists, overflow) = cpu::layer_lists(&params[1], &start[PARTICLES as usize..]);
+    assert!(overflow && lists.iter().any(|l| l.len() == cloth::LAYER_LIST_CAPACITY as usize));
+    assert_eq!((gs[0].hash_overflow, gs[1].hash_overflow), (0, 1));
+    assert!(
+        bytemuck::cast_slice::<_, u8>(&gx) == bytemuck::cast_slice::<_, u8>(&cpu.positions),
+        "{:e} m apart",
+        max_abs_diff(&gx, &cpu.positions)
+    );
+    assert_eq!(bytemuck::cast_slice::<_, u8>(&gs), bytemuck::cast_slice::<_, u8>(&cpu.states));
+}
+
 #[test]
 fn chunking_to_a_small_limit_gives_the_same_result() {
     let ctx = ctx();
@@ -536,8 +570,7 @@ fn the_parallel_cpu_run_equals_the_gpu_run() {
     );
     assert_eq!(gpu.substeps, cpu.substeps);
     // From the crumpled cloths, for a limited number of substeps (not all done by then): the same
-    // as the serial reference, and as the GPU for every cloth whose layer lists kept all their
-    // candidates (an overflow keeps different ones on each side; it is flagged).
+    // as the serial reference and as the GPU, cloth by cloth.
     let limit = Some(100);
     let g2 = sim.run_chunk(&ctx, &cfg, &params, Some(&gx), limit, &mut |_| {}).unwrap();
     let c2 = cpu::run_parallel(&cfg, &params, Some(&gx), limit, 3, &mut |_| {}).unwrap();
@@ -548,9 +581,7 @@ fn the_parallel_cpu_run_equals_the_gpu_run() {
     assert_eq!(bytemuck::cast_slice::<_, u8>(&serial.states), bytemuck::cast_slice::<_, u8>(&c2.states));
     assert_eq!((g2.substeps, c2.substeps), (100, 100));
     let (g2x, g2s) = (g2.read_positions(&ctx).unwrap(), g2.read_states(&ctx).unwrap());
-    let exact: Vec<usize> = (0..params.len()).filter(|&k| c2.states[k].hash_overflow == 0).collect();
-    assert!(!exact.is_empty());
-    for k in exact {
+    for k in 0..params.len() {
         let r = k * PARTICLES as usize..(k + 1) * PARTICLES as usize;
         assert!(bytes(&g2x[r.clone()]) == bytes(&c2.positions[r]), "cloth {k}");
         assert_eq!(bytemuck::bytes_of(&g2s[k]), bytemuck::bytes_of(&c2.states[k]), "cloth {k}");
@@ -576,11 +607,6 @@ fn gpu_matches_cpu_reference_through_a_fold_and_the_settle() {
     assert!(
         layered > 50,
         "the push must fold the cloth onto itself ({layered} particles with layer candidates at most)"
-    );
-    assert_eq!(
-        (gpu.states[0].hash_overflow, cpu.states[0].hash_overflow),
-        (0, 0),
-        "an overflowing list would differ between the two"
     );
     assert_eq!(gpu.states[0].done_step, cpu.states[0].done_step, "GPU {:?}\nCPU {:?}", gpu.states[0], cpu.states[0]);
     let diff = max_abs_diff(&gpu.positions, &cpu.positions);
@@ -620,14 +646,12 @@ fn rectangular_cloths_run_like_the_cpu_reference() {
     let mut held = 0;
     for (k, m) in materials.iter().enumerate() {
         let (g, c) = (&gpu.positions[k * np..(k + 1) * np], &cpu.positions[k * np..(k + 1) * np]);
-        if cpu.states[k].hash_overflow == 0 {
-            assert!(
-                g.iter().flatten().zip(c.iter().flatten()).all(|(a, b)| a.to_bits() == b.to_bits()),
-                "cloth {k} {:?}: {:e} m apart",
-                m.size,
-                max_abs_diff(g, c)
-            );
-        }
+        assert!(
+            g.iter().flatten().zip(c.iter().flatten()).all(|(a, b)| a.to_bits() == b.to_bits()),
+            "cloth {k} {:?}: {:e} m apart",
+            m.size,
+            max_abs_diff(g, c)
+        );
         assert!(
             mesh::max_structural_strain(m, g) < 0.01,
             "cloth {k} {:?}: rest strain {}",

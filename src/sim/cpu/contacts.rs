@@ -131,8 +131,7 @@ fn cells_adjacent(a: (i32, i32), b: (i32, i32)) -> bool {
 /// 3×3 hash cells around its own (`cells`, each particle's at the rebuild) that are not within
 /// SELF_EXCLUDE grid steps and lie less than one hash cell from it sideways at the start of the
 /// rebuilding substep (`x`). In index order: the GPU's order is its atomics', which the gather's
-/// max makes irrelevant unless a list overflows (then the two keep different candidates; the run
-/// is flagged).
+/// max makes irrelevant; a list that overflows keeps its lowest indices on both sides.
 pub fn layer_candidates(prm: &InstanceParams, x: &[[f32; 4]], cells: &[(i32, i32)], p: u32) -> Vec<u16> {
     let (i, j) = ((p % GRID_N) as i32, (p / GRID_N) as i32);
     let xi = x[p as usize];
@@ -213,7 +212,8 @@ pub fn layer_lists(prm: &InstanceParams, x: &[[f32; 4]]) -> (Vec<Vec<u16>>, bool
         })
         .collect();
     // A cell with more particles than the GPU's grid has slots: the GPU flags the cloth (grid
-    // `insert`) and, missing some candidates, follows another path; the reference flags it too.
+    // `insert`) and scans the whole cloth for the candidates the cell could not hold, so both keep
+    // the same ones; the reference flags it too.
     let mut overflow = start.windows(2).any(|w| w[1] - w[0] > HASH_CAPACITY as usize);
     let lists = (0..PARTICLES)
         .map(|p| {

@@ -7,8 +7,8 @@
 // Queued particles are packed, so the SIMD lanes of a CPU adapter (and the warps of a GPU) are not
 // spent waiting on the ~85 % of particles a flat or single-layer neighbourhood lets skip it. Each
 // particle's result depends only on its own gather, so the queue's order (set by atomics) changes
-// nothing: results are bit-identical to gathering inline, unless a layer list overflowed
-// (cloth::LAYER_LIST_CAPACITY). Mirrors cpu::layer_candidates and cpu::layer_intrusion.
+// nothing: results are bit-identical to gathering inline, overflowing cells and lists included
+// (`gather_build`). Mirrors cpu::layer_lists and cpu::layer_intrusion.
 
 @compute @workgroup_size(PARTICLE_THREADS)
 fn mark(@builtin(global_invocation_id) gid: vec3<u32>) {
@@ -57,7 +57,10 @@ fn home_cell(g: u32) -> vec2<i32> {
 // that list as `gather` does. Until the next rebuild `gather` tests these only: a layer within
 // reach then is one of them as long as neither particle of a pair drifted more than GRID_DRIFT
 // (the argument that sizes the cells), and the list is a few particles where the cells hold ~40,
-// most of them this particle's own grid neighbours. Mirrors cpu::layer_candidates.
+// most of them this particle's own grid neighbours. Mirrors cpu::layer_lists, overflow included:
+// where one of the nine cells holds more particles than its slots, the cloth's particles are
+// scanned instead (the same candidates, none lost), and a list with more candidates than it holds
+// keeps the LAYER_LIST_CAPACITY lowest indices, whatever order the atomics filled the cells in.
 @compute @workgroup_size(PARTICLE_THREADS)
 fn gather_build(@builtin(global_invocation_id) gid: vec3<u32>) {
     if gid.x >= atomicLoad(&queue_info[1]) {
@@ -65,39 +68,30 @@ fn gather_build(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
     let g = queue[gid.x];
     let inst = g / PARTICLES;
-    let p = g % PARTICLES;
-    let base = inst * PARTICLES;
-    let xi = pos_in[g].xy;
-    let i = i32(p % GRID_N);
-    let j = i32(p / GRID_N);
     let home = home_cell(g);
-    let reach_sq = params[inst].layer_list_reach_sq;
     let list = gid.x * LAYER_LIST_WORDS;
     var n = 0u;
+    var full = false;
     for (var oy = -1; oy <= 1; oy++) {
         for (var ox = -1; ox <= 1; ox++) {
-            let cell = cell_index(inst, wrap_cell(home + vec2<i32>(ox, oy)));
-            let count = min(grid_count[cell], HASH_CAPACITY);
-            for (var s = 0u; s < count; s++) {
-                let o = grid_slot[cell * HASH_CAPACITY + s];
-                let oi = i32(o % GRID_N);
-                let oj = i32(o / GRID_N);
-                if abs(oi - i) <= SELF_EXCLUDE && abs(oj - j) <= SELF_EXCLUDE {
-                    continue;
+            full = full || grid_count[cell_index(inst, wrap_cell(home + vec2<i32>(ox, oy)))] > HASH_CAPACITY;
+        }
+    }
+    if full {
+        let side = params[inst].hash_cell;
+        for (var o = 0u; o < PARTICLES; o++) {
+            let c = hash_cell(pos_in[inst * PARTICLES + o].xyz, side);
+            if cells_adjacent(c, home) {
+                n = list_candidate(g, list, n, o);
+            }
+        }
+    } else {
+        for (var oy = -1; oy <= 1; oy++) {
+            for (var ox = -1; ox <= 1; ox++) {
+                let cell = cell_index(inst, wrap_cell(home + vec2<i32>(ox, oy)));
+                for (var s = 0u; s < grid_count[cell]; s++) {
+                    n = list_candidate(g, list, n, grid_slot[cell * HASH_CAPACITY + s]);
                 }
-                let d = xi - pos_in[base + o].xy;
-                if !(d.x * d.x + d.y * d.y < reach_sq) {
-                    continue;
-                }
-                if n < LAYER_LIST_CAPACITY {
-                    let w = list + 1u + n / 2u;
-                    if n % 2u == 0u {
-                        layer_list[w] = o;
-                    } else {
-                        layer_list[w] |= o << 16u;
-                    }
-                }
-                n++;
             }
         }
     }
@@ -106,6 +100,56 @@ fn gather_build(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
     layer_list[list] = min(n, LAYER_LIST_CAPACITY);
     gather_listed(gid.x, g);
+}
+
+// Lists particle `o` of g's cloth in the list at word `list` if it is a layer candidate of g
+// (another layer, within a cell sideways), given `n` candidates so far; returns the new count.
+// Past LAYER_LIST_CAPACITY it replaces the highest index listed if `o` is lower, so a full list
+// holds the lowest indices, as the reference's sorted, truncated list does.
+fn list_candidate(g: u32, list: u32, n: u32, o: u32) -> u32 {
+    let inst = g / PARTICLES;
+    let p = g % PARTICLES;
+    let oi = i32(o % GRID_N);
+    let oj = i32(o / GRID_N);
+    if abs(oi - i32(p % GRID_N)) <= SELF_EXCLUDE && abs(oj - i32(p / GRID_N)) <= SELF_EXCLUDE {
+        return n;
+    }
+    let d = pos_in[g].xy - pos_in[inst * PARTICLES + o].xy;
+    if !(d.x * d.x + d.y * d.y < params[inst].layer_list_reach_sq) {
+        return n;
+    }
+    if n < LAYER_LIST_CAPACITY {
+        set_listed(list, n, o);
+        return n + 1u;
+    }
+    var top = 0u;
+    for (var s = 1u; s < LAYER_LIST_CAPACITY; s++) {
+        if listed(list, s) > listed(list, top) {
+            top = s;
+        }
+    }
+    if o < listed(list, top) {
+        set_listed(list, top, o);
+    }
+    return n + 1u;
+}
+
+// Entry s of the list at word `list`: two 16-bit indices a word after the count.
+fn listed(list: u32, s: u32) -> u32 {
+    return (layer_list[list + 1u + s / 2u] >> (16u * (s % 2u))) & 0xffffu;
+}
+
+fn set_listed(list: u32, s: u32, o: u32) {
+    let w = list + 1u + s / 2u;
+    let shift = 16u * (s % 2u);
+    layer_list[w] = (layer_list[w] & ~(0xffffu << shift)) | (o << shift);
+}
+
+// Whether wrapped cells a and b are the same or neighbours (cpu::layer_lists' nine cells).
+fn cells_adjacent(a: vec2<i32>, b: vec2<i32>) -> bool {
+    let d = (a - b + vec2<i32>(i32(HASH_DIM))) % vec2<i32>(i32(HASH_DIM));
+    let dim1 = i32(HASH_DIM) - 1;
+    return (d.x <= 1 || d.x == dim1) && (d.y <= 1 || d.y == dim1);
 }
 
 @compute @workgroup_size(PARTICLE_THREADS)
@@ -139,7 +183,7 @@ fn gather_listed(k: u32, g: u32) {
     let n = layer_list[list];
     var lift = vec2<f32>(0.0); // deepest intrusion from the +normal and the −normal side
     for (var s = 0u; s < n; s++) {
-        let o = base + ((layer_list[list + 1u + s / 2u] >> (16u * (s % 2u))) & 0xffffu);
+        let o = base + listed(list, s);
         let d = qi - pred[o].xyz;
         let h = dot(d, nrm);
         if length(d - nrm * h) >= reach {
