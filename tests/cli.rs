@@ -336,6 +336,51 @@ fn learning_commands_explain_bad_input() {
     std::fs::remove_dir_all(dir).ok();
 }
 
+/// The shipped paper policy sees rgb and depth: `predict` hands it each image's depth PNG and
+/// answers per image; without them, with too few, or with an rgb image as depth, it refuses
+/// clearly (exit 2).
+#[test]
+fn predict_gives_a_depth_policy_the_depth_images() {
+    let dir = common::tmp("cli-predict-depth");
+    let data = dir.join("d");
+    let gen = cloth_gpu()
+        .args(["generate", "--instances", "2", "--size", "64", "--outputs", "rgb,depth", "--stepper", "cpu", "--out"])
+        .arg(&data)
+        .output()
+        .unwrap();
+    assert!(gen.status.success(), "{}", String::from_utf8_lossy(&gen.stderr));
+    let policy = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/policy-paper");
+    let predict = |depth: &[&str], rgb_as_depth: bool| {
+        let mut c = cloth_gpu();
+        c.args(["predict", "--backend", "flex", "--json", "--model"]).arg(&policy);
+        for id in ["000000", "000001"] {
+            c.arg("--image").arg(data.join(format!("images/{id}.png")));
+        }
+        for id in depth {
+            let folder = if rgb_as_depth { "images" } else { "depth" };
+            c.arg("--depth").arg(data.join(format!("{folder}/{id}.png")));
+        }
+        c.output().unwrap()
+    };
+    let out = predict(&["000000", "000001"], false);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let rows: Vec<serde_json::Value> =
+        String::from_utf8_lossy(&out.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(rows.len(), 2);
+    assert!(rows.iter().all(|r| r["grab_px"][0].as_f64().is_some_and(|u| (0.0..64.0).contains(&u))), "{rows:?}");
+    for (depth, rgb_as_depth, says) in [
+        (&[][..], false, "--depth"),
+        (&["000000"][..], false, "one depth image per image"),
+        (&["000000", "000001"][..], true, "not a depth image"),
+    ] {
+        let out = predict(depth, rgb_as_depth);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{err}");
+        assert!(err.contains(says) && !err.contains("panicked"), "{err}");
+    }
+    std::fs::remove_dir_all(dir).ok();
+}
+
 #[test]
 fn a_killed_training_rerun_with_the_same_command_continues_to_the_same_run() {
     let base = common::tmp("kill-train");

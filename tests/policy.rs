@@ -160,7 +160,7 @@ fn collected_actions_train_a_policy_that_smooths_at_another_size() {
     let r = eval::smooth(&ctx, Some(&pd), &data, &report, &opts, &mut |_| {}).unwrap();
     assert_eq!(r.policies[0].policy, Policy::Model);
     let e = pd.decide(&refs, 64).unwrap_err().to_string();
-    assert!(e.contains("rgb+depth") && e.contains("rgb images only"), "{e}");
+    assert!(e.contains("rgb+depth") && e.contains("rgb images only") && e.contains("--depth"), "{e}");
     for d in [data, out, run, run_kp, report, run_d] {
         std::fs::remove_dir_all(d).ok();
     }
@@ -178,18 +178,19 @@ fn the_shipped_policies_load_and_decide_at_any_side() {
         let bytes: u64 = std::fs::read_dir(&run).unwrap().map(|e| e.unwrap().metadata().unwrap().len()).sum();
         assert!(bytes <= 4 << 20, "{name}: {bytes} bytes");
         let p = Predictor::load(&run, &dev).unwrap();
-        assert_eq!((p.card.model, p.card.inputs), (ModelKind::Policy, PolicyInputs::Rgb), "{name}");
+        assert_eq!(p.card.model, ModelKind::Policy, "{name}");
+        // The paper policy sees depth too; the random one rgb only.
+        let want = if name == "policy-paper" { PolicyInputs::RgbDepth } else { PolicyInputs::Rgb };
+        assert_eq!(p.card.inputs, want, "{name}");
         for side in [64u32, 256] {
-            // A grey table with a lighter square on it, as a cloth would lie.
+            // A grey table with a lighter square on it, 1 mm higher, as a cloth would lie.
             let img: Vec<u8> = (0..side * side)
                 .flat_map(|i| {
                     let (x, y) = (i % side, i / side);
                     let on = (side / 4..3 * side / 4).contains(&x) && (side / 4..3 * side / 4).contains(&y);
-                    if on {
-                        [220u8, 210, 190]
-                    } else {
-                        [70, 75, 85]
-                    }
+                    let (rgb, height) = if on { ([220u8, 210, 190], 5u8) } else { ([70, 75, 85], 0) };
+                    let px = [rgb[0], rgb[1], rgb[2], height];
+                    px[..want.channels()].to_vec()
                 })
                 .collect();
             let d = p.decide(&[img.as_slice()], side).unwrap()[0];

@@ -1,7 +1,8 @@
 """PyTorch twins of cloth-gpu's networks, loading what ``cloth-gpu export`` writes.
 
     model = cloth_gpu.torch.load_model("model.safetensors")   # a torch.nn.Module, in eval mode
-    y = model(x)           # x: [n, 3, H, W] in 0..1, as the Rust network takes it
+    x = cloth_gpu.torch.images_tensor(rgb, depth)   # depth only for a policy on rgb+depth
+    y = model(x)           # x: [n, 3 or 4, H, W] in 0..1, as the Rust network takes it
     d = model.decide(x)    # what `cloth-gpu predict` answers, normalised by the image side
 
 ``forward`` returns what the Rust network returns: ``[n, 4]`` (grab u, v, drop u, v over the
@@ -194,6 +195,12 @@ class Model(nn.Module):
         """Per image: ``motion`` (grab u, v, drop u, v over the side, the card's offset added),
         ``lift_m`` and ``stop`` (a policy's; a press and no stop otherwise), ``stop_p``."""
         side = int(self.card["input"])
+        channels = 4 if self.card.get("inputs") == "rgb+depth" else 3
+        if x.shape[1] != channels:
+            raise ValueError(
+                f"the model sees {self.card.get('inputs', 'rgb')} ({channels} channels), not {x.shape[1]}: "
+                "images_tensor(rgb, depth) gives it depth"
+            )
         if tuple(x.shape[-2:]) != (side, side):
             # `predict` resamples a policy's images to its side first (byte block means); give
             # them at that side here.
@@ -258,7 +265,16 @@ def load_model(path: str | Path) -> Model:
     return model
 
 
-def images_tensor(images: np.ndarray) -> torch.Tensor:
-    """HWC uint8 images (n, H, W, 3) as the networks take them: [n, 3, H, W] in 0..1."""
+def images_tensor(images: np.ndarray, depth: np.ndarray | None = None) -> torch.Tensor:
+    """HWC uint8 images (n, H, W, 3) as the networks take them: [n, 3, H, W] in 0..1. With
+    ``depth`` (n, H, W) float32 metres (``Dataset.read(i, "depth")``, the env's depth), a fourth
+    channel for a policy on rgb+depth: each pixel's height above the farthest point in its image,
+    in 0.2 mm steps, as ``cloth-gpu predict --depth`` computes it."""
+    x = np.ascontiguousarray(images)
+    if depth is not None:
+        if depth.shape != x.shape[:3]:
+            raise ValueError(f"depth of shape {depth.shape} for images of shape {x.shape}")
+        h = np.stack([_native.height_channel(np.ascontiguousarray(d, dtype=np.float32)) for d in depth])
+        x = np.concatenate([x, h[..., None]], axis=3)
     # Multiplied by the f32 of 1/255, as the Rust side does: the same bits.
-    return torch.from_numpy(np.ascontiguousarray(images)).permute(0, 3, 1, 2).float() * (1.0 / 255.0)
+    return torch.from_numpy(x).permute(0, 3, 1, 2).float() * (1.0 / 255.0)

@@ -9,7 +9,7 @@ use cloth_gpu::env::{EnvAction, EnvSpec, SmoothingEnv, ACTION_DIM, MAX_LIFT_M};
 use cloth_gpu::episode::Stepper;
 use cloth_gpu::infra::gpu_context::{AdapterChoice, GpuContext};
 use cloth_gpu::render::Shading;
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2, PyUntypedArray};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2, PyUntypedArray, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyOSError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use std::sync::{Mutex, OnceLock};
@@ -240,10 +240,21 @@ fn read_png<'py>(py: Python<'py>, path: std::path::PathBuf) -> PyResult<Bound<'p
     })
 }
 
+/// The height channel a policy on rgb+depth sees (`dataset::outputs::height_channel`): each
+/// pixel's height above the farthest point in view in 0.2 mm steps, uint8 (H, W), from one depth
+/// image in metres, float32 (H, W).
+#[pyfunction]
+fn height_channel<'py>(py: Python<'py>, depth: PyReadonlyArray2<'py, f32>) -> PyResult<Bound<'py, PyUntypedArray>> {
+    let shape = depth.shape().to_vec();
+    let h = cloth_gpu::dataset::outputs::height_channel(depth.as_slice()?);
+    Ok(h.into_pyarray(py).reshape(shape)?.as_untyped().clone())
+}
+
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<NativeEnv>()?;
     m.add_function(wrap_pyfunction!(read_png, m)?)?;
+    m.add_function(wrap_pyfunction!(height_channel, m)?)?;
     m.add("ACTION_DIM", ACTION_DIM)?;
     m.add("MAX_LIFT_M", MAX_LIFT_M)?;
     m.add("DEPTH_UNIT_M", cloth_gpu::dataset::outputs::DEPTH_UNIT_M)?;

@@ -19,10 +19,12 @@ def export(run: Path, out: Path) -> Path:
     return out
 
 
-def predict(run: Path, images: list[Path]) -> list[dict]:
+def predict(run: Path, images: list[Path], depth: list[Path] = ()) -> list[dict]:
     args = [cli(), "predict", "--json", "--model", str(run)]
     for i in images:
         args += ["--image", str(i)]
+    for d in depth:
+        args += ["--depth", str(d)]
     out = subprocess.run(args, check=True, capture_output=True, text=True).stdout
     return [json.loads(line) for line in out.splitlines() if line.startswith("{")]
 
@@ -43,21 +45,36 @@ def assert_same(rust: list[dict], twin: list[dict], size: int) -> None:
 
 @pytest.fixture(scope="module")
 def eight(tmp_path_factory):
-    """Eight 2-push paper crumples at 128 px, seed 31 (unseen by the shipped policy)."""
-    return cloth_gpu.Dataset(generate(tmp_path_factory.mktemp("t") / "d", "--instances", "8", "--seed", "31",
-                                      "--pushes", "2", "--size", "128"))
+    """Eight 2-push crumples at 128 px with depth, seed 31 (unseen by the shipped policies), per preset."""
+    root = tmp_path_factory.mktemp("t")
+    return {
+        preset: cloth_gpu.Dataset(generate(root / preset, "--instances", "8", "--seed", "31", "--pushes", "2",
+                                           "--size", "128", "--preset", preset, "--outputs", "rgb,depth"))
+        for preset in ("paper", "random")
+    }
 
 
-def test_the_shipped_policy_answers_as_predict_does(eight, tmp_path):
-    run = ROOT / "assets" / "models" / "policy-paper"
+@pytest.mark.parametrize("preset", ["paper", "random"])
+def test_the_shipped_policies_answer_as_predict_does(eight, preset, tmp_path):
+    run = ROOT / "assets" / "models" / f"policy-{preset}"
     model = ct.load_model(export(run, tmp_path / "policy.safetensors"))
     assert isinstance(model, torch.nn.Module) and not model.training
     assert model.card == json.loads((run / "model.json").read_text())
-    files, x = images_of(eight)
+    ds = eight[preset]
+    files, x = images_of(ds)
+    depth_files = [ds.file(i, "depth") for i in range(len(ds))]
+    if model.card["inputs"] == "rgb+depth":
+        with pytest.raises(ValueError, match="rgb\\+depth"):
+            model.decide(x)
+        x = ct.images_tensor(np.stack([ds.read(i, "rgb") for i in range(len(ds))]),
+                             np.stack([ds.read(i, "depth") for i in range(len(ds))]))
+        assert x.shape == (8, 4, 128, 128) and float(x[:, 3].max()) > 0.0
+    else:
+        depth_files = []
     maps = model(x)
     assert maps["pick"].shape == (8, 32, 32) and maps["place"].shape == (8, 2, 32, 32)
     assert maps["grasp"].shape == (8, 3, 32, 32) and maps["stop"].shape == (8,)
-    assert_same(predict(run, files), model.decide(x), 128)
+    assert_same(predict(run, files, depth_files), model.decide(x), 128)
 
 
 @pytest.mark.parametrize("kind, size", [("keypoint", 64), ("paper", 256)])

@@ -140,12 +140,31 @@ pub fn run(command: Command) -> anyhow::Result<()> {
             };
             train(data, out, cfg, force, learn)
         }
-        Command::Predict { model, image, json, learn } => {
-            let decoded: Vec<(Vec<u8>, u32)> =
+        Command::Predict { model, image, depth, json, learn } => {
+            let mut decoded: Vec<(Vec<u8>, u32)> =
                 image.iter().map(|i| dataset::decode_png(i)).collect::<Result<_, _>>()?;
             let size = decoded[0].1;
             if let Some((i, _)) = image.iter().zip(&decoded).find(|(_, d)| d.1 != size) {
                 return Err(Error::Config(format!("{} is not {size}×{size} like the first image", i.display())).into());
+            }
+            if !depth.is_empty() {
+                if depth.len() != image.len() {
+                    return Err(Error::Config(format!(
+                        "{} --depth for {} --image: give one depth image per image",
+                        depth.len(),
+                        image.len()
+                    ))
+                    .into());
+                }
+                for (d, (rgb, _)) in depth.iter().zip(&mut decoded) {
+                    let (m, side) = dataset::outputs::read_depth(d)?;
+                    if side != size {
+                        return Err(
+                            Error::Config(format!("{} is not {size}×{size} like the images", d.display())).into()
+                        );
+                    }
+                    *rgb = dataset::outputs::with_height(rgb, &dataset::outputs::height_channel(&m));
+                }
             }
             let (_ctx, dev) = learn.open(false)?;
             let p = Predictor::load(&model, &dev)?;

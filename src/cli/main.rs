@@ -279,6 +279,10 @@ enum Command {
         /// (all of one size).
         #[arg(long, required = true)]
         image: Vec<PathBuf>,
+        /// The depth PNG of each image, in the same order (a policy on rgb+depth needs them:
+        /// `generate --outputs rgb,depth` writes them).
+        #[arg(long)]
+        depth: Vec<PathBuf>,
         /// One JSON object per image, at full precision (grab_px, drop_px, lift_m, stop, stop_p).
         #[arg(long)]
         json: bool,

@@ -119,6 +119,34 @@ pub fn decode(path: &std::path::Path) -> Result<(Vec<u16>, u32, usize)> {
     Ok((samples, info.width, channels))
 }
 
+/// A depth PNG as the dataset wrote it: metres along the optical axis (in DEPTH_UNIT_M steps) and
+/// its side. Anything but one 16-bit channel is refused.
+pub fn read_depth(path: &std::path::Path) -> Result<(Vec<f32>, u32)> {
+    let (buf, info) = super::read_png(path)?;
+    if info.color_type.samples() != 1 || info.bit_depth != png::BitDepth::Sixteen {
+        return Err(Error::format(path, "not a depth image (one 16-bit channel)"));
+    }
+    let m = buf.chunks_exact(2).map(|b| (u16::from_be_bytes([b[0], b[1]]) as f64 * DEPTH_UNIT_M) as f32).collect();
+    Ok((m, info.width))
+}
+
+/// Metres of height per step of the depth channel a policy on rgb+depth sees: 0.2 mm, so a byte
+/// spans 51 mm above the farthest point in view.
+pub const HEIGHT_STEP_M: f32 = 2e-4;
+
+/// Each pixel's height above the farthest point the image sees (its depth along the optical axis
+/// below the largest), in [`HEIGHT_STEP_M`] steps, clamped to a byte: the fourth channel of a
+/// policy on rgb+depth.
+pub fn height_channel(depth_m: &[f32]) -> Vec<u8> {
+    let far = depth_m.iter().copied().filter(|d| d.is_finite()).fold(0.0f32, f32::max);
+    depth_m.iter().map(|d| ((far - d) / HEIGHT_STEP_M).round().clamp(0.0, 255.0) as u8).collect()
+}
+
+/// RGB8 and a height channel interleaved: RGBH, 4 bytes a pixel.
+pub fn with_height(rgb: &[u8], height: &[u8]) -> Vec<u8> {
+    rgb.chunks_exact(3).zip(height).flat_map(|(p, h)| [p[0], p[1], p[2], *h]).collect()
+}
+
 /// One output of a sample as RGB8 for a person to look at: depth with the nearest bright and the
 /// farthest dark, the mask in grey, uv as red = u and green = v.
 pub fn view(kind: Output, path: &std::path::Path) -> Result<(Vec<u8>, u32)> {

@@ -52,12 +52,10 @@ impl ImageSet {
                 .zip(images.into_par_iter())
                 .map(|(s, rgb)| {
                     let path = dir.join(depth.file(s.id));
-                    let (units, side, _) = crate::dataset::outputs::decode(&path)?;
+                    let (m, side) = crate::dataset::outputs::read_depth(&path)?;
                     if side != ds.size {
                         return Err(Error::format(&path, format!("{side} px, the images are {}", ds.size)));
                     }
-                    let m: Vec<f32> =
-                        units.iter().map(|&u| (u as f64 * crate::dataset::outputs::DEPTH_UNIT_M) as f32).collect();
                     Ok(with_height(&rgb, &height_channel(&m)))
                 })
                 .collect::<Result<_>>()?;
@@ -283,22 +281,7 @@ pub fn images_tensor<'a>(images: impl ExactSizeIterator<Item = &'a [u8]>, size: 
     Tensor::from_data(TensorData::new(x, [n, channels, size as usize, size as usize]), device)
 }
 
-/// Metres of height per step of the depth channel a policy on rgb+depth sees: 0.2 mm, so a byte
-/// spans 51 mm above the farthest point in view.
-pub const HEIGHT_STEP_M: f32 = 2e-4;
-
-/// Each pixel's height above the farthest point the image sees (its depth along the optical axis
-/// below the largest), in [`HEIGHT_STEP_M`] steps, clamped to a byte: the fourth channel of a
-/// policy on rgb+depth.
-pub fn height_channel(depth_m: &[f32]) -> Vec<u8> {
-    let far = depth_m.iter().copied().filter(|d| d.is_finite()).fold(0.0f32, f32::max);
-    depth_m.iter().map(|d| ((far - d) / HEIGHT_STEP_M).round().clamp(0.0, 255.0) as u8).collect()
-}
-
-/// RGB8 and a height channel interleaved: RGBH, 4 bytes a pixel.
-pub fn with_height(rgb: &[u8], height: &[u8]) -> Vec<u8> {
-    rgb.chunks_exact(3).zip(height).flat_map(|(p, h)| [p[0], p[1], p[2], *h]).collect()
-}
+pub use crate::dataset::outputs::{height_channel, with_height, HEIGHT_STEP_M};
 
 /// The grasp class of a lift (the nearest of `SUPERVISOR_LIFTS`).
 pub fn grasp_class(lift_m: f32) -> usize {

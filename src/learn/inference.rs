@@ -112,7 +112,7 @@ impl Predictor {
         if let Some(bad) = images.iter().find(|i| i.len() != (size * size) as usize * c) {
             if bad.len() == (size * size * 3) as usize && c == 4 {
                 return Err(Error::Config(format!(
-                    "the model sees {}; this command gives it rgb images only",
+                    "the model sees {}: it was given rgb images only (predict --depth gives it depth images too)",
                     self.card.inputs.name()
                 )));
             }
