@@ -581,10 +581,11 @@ fn the_parallel_cpu_run_equals_the_gpu_run() {
     assert_eq!(bytemuck::cast_slice::<_, u8>(&serial.states), bytemuck::cast_slice::<_, u8>(&c2.states));
     assert_eq!((g2.substeps, c2.substeps), (100, 100));
     let (g2x, g2s) = (g2.read_positions(&ctx).unwrap(), g2.read_states(&ctx).unwrap());
-    for k in 0..params.len() {
+    assert_eq!(g2s.len(), params.len());
+    for (k, (g, c)) in g2s.iter().zip(&c2.states).enumerate() {
         let r = k * PARTICLES as usize..(k + 1) * PARTICLES as usize;
         assert!(bytes(&g2x[r.clone()]) == bytes(&c2.positions[r]), "cloth {k}");
-        assert_eq!(bytemuck::bytes_of(&g2s[k]), bytemuck::bytes_of(&c2.states[k]), "cloth {k}");
+        assert_eq!(bytemuck::bytes_of(g), bytemuck::bytes_of(c), "cloth {k}");
     }
 }
 
