@@ -119,3 +119,24 @@ fn labels_masks_uv_and_depth_agree_under_every_camera() {
     assert!(visible >= 8, "the pressed material is in view in only {visible} of 16 images");
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// Small images fit many cloths into one atlas, each with its own 256² shadow tile: at 16 px
+/// with shadows the shadow atlas would pass the texture limit, so fewer cloths share an atlas
+/// and the set is made (it panicked in wgpu before), with the cloth in view.
+#[test]
+fn small_random_images_with_shadows_are_made() {
+    let ctx = ctx();
+    let mut s = spec(3, Stepper::Cpu, None);
+    s.config.render.size = 16;
+    assert!(s.config.render.shadows);
+    let dir = tmp("random-16px");
+    dataset::generate(&ctx, &s, &dir, &mut |_| {}).unwrap();
+    let data = DatasetDir::open(&dir).unwrap();
+    assert_eq!((data.samples.len(), data.size), (3, 16));
+    for sample in &data.samples {
+        let (mask, side, _) = decode(&dir.join(Output::Mask.file(sample.id))).unwrap();
+        assert_eq!(side, 16);
+        assert!(mask.iter().filter(|&&m| m > 0).count() > 16, "sample {}: the cloth is in view", sample.id);
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}

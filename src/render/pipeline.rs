@@ -17,6 +17,8 @@ const AUX_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Float;
 const MSAA: u32 = 4;
 /// Side of one cloth's tile of the shadow atlas, px (0.86 mm a texel over the light's 22 cm).
 const SHADOW_TILE: u32 = 256;
+/// Largest side of the shadow atlas, px (lavapipe's texture limit).
+const SHADOW_ATLAS_MAX: u32 = 16384;
 /// Depth offset of the shadow test, in the shadow map's 0..1 depth (2 mm of its 0.4 m): more than a
 /// filtered texel's slope on a table lit from 40°, less than a fold's layers (3 mm) apart.
 const SHADOW_BIAS: f32 = 0.005;
@@ -167,6 +169,12 @@ impl ClothRenderer {
         let mut per_row = (max_side / tile).max(1);
         while per_row > 1 && (per_row * tile) as u64 * (per_row * tile) as u64 * 4 * MSAA as u64 > 256 << 20 {
             per_row -= 1;
+        }
+        // Small images fit many cloths an atlas, each with a full shadow tile: fewer, so that the
+        // shadow atlas stays within the texture limit (and 16384 px whatever the device allows,
+        // so every device lays the cloths out alike). Where it fitted before, nothing changes.
+        if settings.shading == Shading::Smooth && settings.shadows {
+            per_row = per_row.min((ctx.limits.max_texture_dimension_2d.min(SHADOW_ATLAS_MAX) / SHADOW_TILE).max(1));
         }
         let atlas = Atlas::new(dev, "atlas", per_row * tile, MSAA, COLOR_FORMAT, 4);
         let per_atlas = (per_row * per_row) as u64;
