@@ -522,6 +522,7 @@ fn bench_sim_rows_carry_the_documented_keys() {
         "mean_substeps",
         "wall_s",
         "particle_substeps_per_s",
+        "est_gflop_per_s",
         "samples_per_s",
         "ms_per_sample",
         "settled",
@@ -532,6 +533,10 @@ fn bench_sim_rows_carry_the_documented_keys() {
         assert!(json.get(key).is_some(), "missing {key}");
     }
     assert_eq!(gpu.particles, PARTICLES as u64);
+    for r in &rows {
+        let want = r.particle_substeps_per_s * cloth_gpu::bench::FLOPS_PER_PARTICLE_SUBSTEP / 1e9;
+        assert!((r.est_gflop_per_s - want).abs() <= 1e-9 * want && want > 0.0, "{r:?}");
+    }
     // One instance: done at a check, within the last submission of the batch.
     let submit = cloth_gpu::sim::gpu::SUBMIT_STEPS as f64;
     assert!(

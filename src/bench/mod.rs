@@ -36,6 +36,9 @@ pub struct SimBenchRow {
     pub wall_s: f64,
     /// Particle-substeps executed per second: `particles × mean_substeps / wall_s`.
     pub particle_substeps_per_s: f64,
+    /// Estimated f32 work done per second, GFLOP/s: `particle_substeps_per_s ×`
+    /// [`FLOPS_PER_PARTICLE_SUBSTEP`] (a hand count, not a measurement).
+    pub est_gflop_per_s: f64,
     /// Whole scenarios (press, push, lift, settle) per second.
     pub samples_per_s: f64,
     pub ms_per_sample: f64,
@@ -55,8 +58,17 @@ pub struct SimBenchRow {
 impl SimBenchRow {
     pub fn header() -> String {
         format!(
-            "{:>11} {:>9} {:>9} {:>7} {:>9} {:>10} {:>14} {:>10} {:>8}",
-            "solver", "instances", "substeps", "mean", "wall_s", "samples/s", "part·substep/s", "ms/sample", "gpu/this"
+            "{:>11} {:>9} {:>9} {:>7} {:>9} {:>10} {:>14} {:>8} {:>10} {:>8}",
+            "solver",
+            "instances",
+            "substeps",
+            "mean",
+            "wall_s",
+            "samples/s",
+            "part·substep/s",
+            "GFLOP/s",
+            "ms/sample",
+            "gpu/this"
         )
     }
 }
@@ -65,7 +77,7 @@ impl fmt::Display for SimBenchRow {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "{:>11} {:>9} {:>9} {:>7.0} {:>9.3} {:>10.2} {:>14.3e} {:>10.2} {:>8}",
+            "{:>11} {:>9} {:>9} {:>7.0} {:>9.3} {:>10.2} {:>14.3e} {:>8.2} {:>10.2} {:>8}",
             self.solver,
             self.instances,
             self.substeps,
@@ -73,11 +85,18 @@ impl fmt::Display for SimBenchRow {
             self.wall_s,
             self.samples_per_s,
             self.particle_substeps_per_s,
+            self.est_gflop_per_s,
             self.ms_per_sample,
             self.gpu_cpu_ratio.map(|x| format!("{x:.2}×")).unwrap_or_default()
         )
     }
 }
+
+/// f32 operations (add, mul, div, sqrt, min/max; compares not counted) the reference does per
+/// particle and substep, counted by hand from `sim::cpu` over a typical scenario's mix of push and
+/// settle substeps (docs/architecture.md, "Where the stepper's time goes"): 330–440 by the
+/// share of compressed edges and of particles with layer candidates.
+pub const FLOPS_PER_PARTICLE_SUBSTEP: f64 = 420.0;
 
 fn row(solver: &str, adapter: &str, n: u64, out: &SimOutput, wall: f64) -> SimBenchRow {
     let particles = n * PARTICLES as u64;
@@ -92,6 +111,7 @@ fn row(solver: &str, adapter: &str, n: u64, out: &SimOutput, wall: f64) -> SimBe
         mean_substeps,
         wall_s: wall,
         particle_substeps_per_s: particles as f64 * mean_substeps / wall,
+        est_gflop_per_s: particles as f64 * mean_substeps / wall * FLOPS_PER_PARTICLE_SUBSTEP / 1e9,
         samples_per_s: n as f64 / wall,
         ms_per_sample: 1e3 * wall / n as f64,
         settled: out.states.iter().filter(|s| s.settled != 0).count() as u64,
