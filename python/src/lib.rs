@@ -42,7 +42,9 @@ fn context(adapter: AdapterChoice) -> PyResult<&'static GpuContext> {
         return Ok(ctx);
     }
     let ctx: &'static GpuContext = Box::leak(Box::new(GpuContext::new(adapter).map_err(py_err)?));
-    Ok(CTX.get_or_init(|| (adapter, ctx)).1)
+    // What "auto" opened, so that a later env asking for that adapter by name is not refused.
+    let opened = if ctx.is_software() { AdapterChoice::Cpu } else { AdapterChoice::Gpu };
+    Ok(CTX.get_or_init(|| (opened, ctx)).1)
 }
 
 /// A keyword's value as one of the library's lowercase names (serde's spelling of the enum).

@@ -113,6 +113,21 @@ def test_bad_keywords_raise_clearly(kw, words):
         make(2, **kw)
 
 
+def test_an_env_may_name_the_adapter_auto_opened():
+    """One adapter per process: after "auto", the adapter it opened may be asked for by name,
+    the other is refused."""
+    make(1).close()
+    opened = {}
+    for name in ("cpu", "gpu"):
+        try:
+            make(1, adapter=name).close()
+            opened[name] = True
+        except ValueError as e:
+            assert "one adapter per process" in str(e)
+            opened[name] = False
+    assert sorted(opened.values()) == [False, True], opened
+
+
 def test_expert_actions_never_lower_coverage():
     env = make(3, pushes=2, image_size=24)
     _, info = env.reset(seed=3)
