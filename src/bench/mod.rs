@@ -103,6 +103,7 @@ fn row(solver: &str, adapter: &str, n: u64, out: &SimOutput, wall: f64) -> SimBe
     // An instance not done by the end ran every substep.
     let ran = |s: &InstanceState| if s.done != 0 { s.done_step } else { out.substeps };
     let mean_substeps = out.states.iter().map(|s| ran(s) as f64).sum::<f64>() / n as f64;
+    let particle_substeps_per_s = particles as f64 * mean_substeps / wall;
     SimBenchRow {
         solver: solver.to_string(),
         instances: n,
@@ -110,8 +111,8 @@ fn row(solver: &str, adapter: &str, n: u64, out: &SimOutput, wall: f64) -> SimBe
         substeps: out.substeps,
         mean_substeps,
         wall_s: wall,
-        particle_substeps_per_s: particles as f64 * mean_substeps / wall,
-        est_gflop_per_s: particles as f64 * mean_substeps / wall * FLOPS_PER_PARTICLE_SUBSTEP / 1e9,
+        particle_substeps_per_s,
+        est_gflop_per_s: particle_substeps_per_s * FLOPS_PER_PARTICLE_SUBSTEP / 1e9,
         samples_per_s: n as f64 / wall,
         ms_per_sample: 1e3 * wall / n as f64,
         settled: out.states.iter().filter(|s| s.settled != 0).count() as u64,
