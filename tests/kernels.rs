@@ -159,8 +159,14 @@ fn each_kernel_matches_its_cpu_twin() {
 
         // collide and effector: the substep's end.
         for p in 0..np {
-            let (xn, vn) =
-                cpu::collide_particle(prm, x, &q, &lists[p], p as u32, cpu::Substep { step: s, dt, collide: true });
+            let (xn, vn) = cpu::collide_particle(
+                prm,
+                x,
+                &q,
+                &lists[p],
+                p as u32,
+                &cpu::Substep { step: s, dt, collide: true }.clock(prm),
+            );
             assert_eq!(
                 (bits(&gx[k * np + p]), bits(&gv[k * np + p])),
                 (bits(&xn), bits(&vn)),

@@ -281,12 +281,41 @@ pub fn layer_separation(
 }
 
 /// Which substep [`collide_particle`] finishes: `step` substeps are done, of length `dt`; whether
-/// the effector and layers collide in it.
+/// the effector and layers collide in it. [`Substep::clock`] works out once per cloth what every
+/// particle's step 4–7 reads of the clock and the effector.
 #[derive(Clone, Copy, Debug)]
 pub struct Substep {
     pub step: u32,
     pub dt: f32,
     pub collide: bool,
+}
+
+/// A substep's clock for one cloth: the same values, from the same operations, as each
+/// particle used to compute for itself (`settle_step` alone is a loop).
+#[derive(Clone, Copy, Debug)]
+pub struct Clock {
+    pub step: u32,
+    pub collide: bool,
+    /// Length of the substep, s, and whether the effector has lifted clear.
+    pub h: f32,
+    pub settling: bool,
+    /// Time at the end of the substep, s.
+    pub t_end: f32,
+    /// Effector centre at the start and the end of the substep, and whether it is still in play.
+    pub c0: Vec3,
+    pub c1: Vec3,
+    pub active: bool,
+}
+
+impl Substep {
+    pub fn clock(self, prm: &InstanceParams) -> Clock {
+        let Substep { step, dt, collide } = self;
+        let s0 = settle_step(prm, dt);
+        let t_end = step_time(prm, s0, step + 1, dt);
+        let (c0, _) = effector_at(prm, step_time(prm, s0, step, dt));
+        let (c1, active) = effector_at(prm, t_end);
+        Clock { step, collide, h: step_dt(prm, s0, step, dt), settling: settling(prm, step, dt), t_end, c0, c1, active }
+    }
 }
 
 /// Steps 4–7: everything after the constraint passes, for one particle: the effector tether, layer
@@ -301,10 +330,9 @@ pub fn collide_particle(
     q: &[[f32; 4]],
     candidates: &[u16],
     p: u32,
-    clock: Substep,
+    clock: &Clock,
 ) -> ([f32; 4], [f32; 4]) {
-    let Substep { step, dt, collide } = clock;
-    let s0 = settle_step(prm, dt);
+    let &Clock { collide, h, settling, t_end, c0, c1, active, .. } = clock;
     let qv = |k: u32| v3(q[k as usize]);
     let xi = v3(x[p as usize]);
     let qi = qv(p);
@@ -313,7 +341,7 @@ pub fn collide_particle(
     let mut dx = Vec3::ZERO;
 
     // 4. Tether to the effector's grip while it pushes.
-    dx += tether(prm, p, qi + dx, step_time(prm, s0, step + 1, dt));
+    dx += tether(prm, p, qi + dx, t_end);
 
     // 5. Layers: keep other layers of the cloth `self_distance` away along this particle's normal.
     let (nrm, separation) = match layer_separation(prm, x, q, candidates, p, collide) {
@@ -321,7 +349,7 @@ pub fn collide_particle(
         None => (None, 0.0),
     };
     if let Some(nrm) = nrm {
-        let relaxation = if settling(prm, step, dt) { prm.settle_relaxation } else { prm.relaxation };
+        let relaxation = if settling { prm.settle_relaxation } else { prm.relaxation };
         dx += nrm * (relaxation * separation);
     }
 
@@ -345,8 +373,6 @@ pub fn collide_particle(
     }
 
     // 7. Effector, against the (up to six) triangles that contain this particle.
-    let (c0, _) = effector_at(prm, step_time(prm, s0, step, dt));
-    let (c1, active) = effector_at(prm, step_time(prm, s0, step + 1, dt));
     // The particles the GPU's `collide` queues for its `effector` kernel.
     let near_effector = active && (qi - c1).length() < prm.effector_reach;
     if near_effector {
@@ -426,7 +452,7 @@ pub fn collide_particle(
 
     // Never below the table (the effector may have pressed it there).
     pn.z = pn.z.max(r);
-    let vn = (pn - xi) / step_dt(prm, s0, step, dt);
+    let vn = (pn - xi) / h;
     ([pn.x, pn.y, pn.z, 1.0], [vn.x, vn.y, vn.z, 0.0])
 }
 

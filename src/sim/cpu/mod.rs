@@ -19,10 +19,12 @@
 mod check;
 mod constraints;
 mod contacts;
+mod lanes;
 
 pub use check::*;
 pub use constraints::*;
 pub use contacts::*;
+pub use lanes::{Isa, LaneUse, LANES};
 
 use super::layout::{InstanceParams, InstanceState};
 use super::scenario::{settle_step, step_dt, step_time};
@@ -86,6 +88,38 @@ pub fn effector_at(prm: &InstanceParams, t: f32) -> (Vec3, bool) {
     }
 }
 
+/// One instance's substep after step 1: its predicted positions `q` (moved in place by the
+/// constraint passes), the substep's length `h`, s, and whether the effector has lifted clear.
+pub struct Predicted {
+    pub q: Vec<[f32; 4]>,
+    pub h: f32,
+    pub settling: bool,
+}
+
+/// Step 2 for one instance: `iterations` sweeps over the constraint passes, Gauss–Seidel from
+/// pass to pass; `x` holds its positions at the start of the substep, `x0` at the start of the
+/// motion.
+pub fn project_passes(prm: &InstanceParams, p: &mut Predicted, x: &[[f32; 4]], x0: &[[f32; 4]], iterations: u32) {
+    let q = &mut p.q;
+    for pass in (0..iterations).flat_map(|_| cloth::passes().iter()) {
+        let rest = pass_rest(prm, pass);
+        for &[a, b] in &pass.edges {
+            let (a, b) = (a as usize, b as usize);
+            let [pa, pb] = project_edge(
+                prm,
+                (pass.kind, rest),
+                [v3(q[a]), v3(q[b])],
+                [v3(x[a]), v3(x[b])],
+                [v3(x0[a]), v3(x0[b])],
+                p.settling,
+                p.h,
+            );
+            q[a] = [pa.x, pa.y, pa.z, 1.0];
+            q[b] = [pb.x, pb.y, pb.z, 1.0];
+        }
+    }
+}
+
 /// A batch simulated serially on the CPU.
 pub struct CpuBatch {
     pub params: Vec<InstanceParams>,
@@ -135,14 +169,25 @@ impl CpuBatch {
     /// constraint passes; layers if `collide`), then checks if `check` is true, relaxing the
     /// stretch of the instances the check finds done (`cfg.relax_iterations` sweeps).
     pub fn substep(&mut self, cfg: &SimConfig, check: bool, collide: bool) {
-        let (dt, iterations) = (cfg.dt, cfg.iterations);
+        let mut predicted = self.predict(cfg, collide);
+        for (k, p) in predicted.iter_mut().enumerate() {
+            if let Some(p) = p {
+                let range = k * PARTICLES as usize..(k + 1) * PARTICLES as usize;
+                project_passes(&self.params[k], p, &self.positions[range.clone()], &self.start[range], cfg.iterations);
+            }
+        }
+        self.finish(cfg, check, collide, &predicted);
+    }
+
+    /// Step 1 of a substep for every unfinished instance (`None` for a done one), after
+    /// rebuilding the layer lists when the grid is rebuilt this substep.
+    pub fn predict(&mut self, cfg: &SimConfig, collide: bool) -> Vec<Option<Predicted>> {
         let np = PARTICLES as usize;
-        let passes = cloth::passes();
-        let mut nx = self.positions.clone();
-        let mut nv = self.velocities.clone();
         let rebuild = collide && cfg.rebuilds_grid(self.step);
+        let mut out = Vec::with_capacity(self.params.len());
         for (k, prm) in self.params.iter().enumerate() {
             if self.states[k].done != 0 {
+                out.push(None);
                 continue;
             }
             let range = k * np..(k + 1) * np;
@@ -153,45 +198,37 @@ impl CpuBatch {
                 }
                 self.list_overflow[k] |= overflow;
             }
-            let (x, v, x0) =
-                (&self.positions[range.clone()], &self.velocities[range.clone()], &self.start[range.clone()]);
-            let s0 = settle_step(prm, dt);
-            let settling = self.step >= s0;
-            // This substep's length, s (`dt` is the motion's).
-            let h = step_dt(prm, s0, self.step, dt);
-            // 1. Predict.
-            let mut q: Vec<[f32; 4]> = x
+            let s0 = settle_step(prm, cfg.dt);
+            // This substep's length, s (`cfg.dt` is the motion's).
+            let h = step_dt(prm, s0, self.step, cfg.dt);
+            let q = self.positions[range.clone()]
                 .iter()
-                .zip(v)
+                .zip(&self.velocities[range])
                 .map(|(a, b)| {
                     let p = predict(v3(*a), v3(*b), prm, h);
                     [p.x, p.y, p.z, 1.0]
                 })
                 .collect();
-            // 2. Constraint passes, Gauss–Seidel from pass to pass.
-            for pass in (0..iterations).flat_map(|_| passes.iter()) {
-                let rest = pass_rest(prm, pass);
-                for &[a, b] in &pass.edges {
-                    let (a, b) = (a as usize, b as usize);
-                    let [pa, pb] = project_edge(
-                        prm,
-                        (pass.kind, rest),
-                        [v3(q[a]), v3(q[b])],
-                        [v3(x[a]), v3(x[b])],
-                        [v3(x0[a]), v3(x0[b])],
-                        settling,
-                        h,
-                    );
-                    q[a] = [pa.x, pa.y, pa.z, 1.0];
-                    q[b] = [pb.x, pb.y, pb.z, 1.0];
-                }
-            }
-            // 4–7. Contacts.
-            let clock = Substep { step: self.step, dt, collide };
-            for p in 0..PARTICLES {
-                let (a, b) = collide_particle(prm, x, &q, &self.layer_lists[k * np + p as usize], p, clock);
-                nx[k * np + p as usize] = a;
-                nv[k * np + p as usize] = b;
+            out.push(Some(Predicted { q, h, settling: self.step >= s0 }));
+        }
+        out
+    }
+
+    /// Steps 4–7 of a substep from the instances' positions after the constraint passes
+    /// (`predicted`, as [`Self::predict`] gave them and [`project_passes`] moved them), then the
+    /// check if `check` is true.
+    pub fn finish(&mut self, cfg: &SimConfig, check: bool, collide: bool, predicted: &[Option<Predicted>]) {
+        let (dt, np) = (cfg.dt, PARTICLES as usize);
+        let mut nx = self.positions.clone();
+        let mut nv = self.velocities.clone();
+        for (k, prm) in self.params.iter().enumerate() {
+            let Some(p) = &predicted[k] else { continue };
+            let x = &self.positions[k * np..(k + 1) * np];
+            let clock = Substep { step: self.step, dt, collide }.clock(prm);
+            for i in 0..PARTICLES {
+                let (a, b) = collide_particle(prm, x, &p.q, &self.layer_lists[k * np + i as usize], i, &clock);
+                nx[k * np + i as usize] = a;
+                nv[k * np + i as usize] = b;
             }
         }
         self.positions = nx;
@@ -253,9 +290,10 @@ impl CpuBatch {
 }
 
 /// Simulates `params` from `start` (flat when `None`) exactly as
-/// [`super::gpu::Simulator::run_chunk`] does on the GPU, one cloth per thread at a time on
-/// `threads` threads: the cloths of a batch never interact, and a done cloth no longer moves, so
-/// each runs alone to its end. `substeps` is what the GPU would report: its submissions of
+/// [`super::gpu::Simulator::run_chunk`] does on the GPU, on `threads` threads, each stepping
+/// [`LANES`] cloths at once in SIMD lanes (`lanes`): the cloths of a batch never interact, and a
+/// done cloth no longer moves, so each runs alone to its end and a lane takes the next cloth as
+/// soon as its own ends. `substeps` is what the GPU would report: its submissions of
 /// [`super::gpu::SUBMIT_STEPS`] end when every cloth is done. `progress` hears after each cloth.
 pub fn run_parallel(
     cfg: &SimConfig,
@@ -265,7 +303,20 @@ pub fn run_parallel(
     threads: usize,
     progress: &mut dyn FnMut(crate::infra::progress::ChunkProgress),
 ) -> crate::Result<super::SimOutput> {
-    use rayon::prelude::*;
+    Ok(run_lanes(cfg, params, start, limit, threads, Isa::Detect, progress)?.0)
+}
+
+/// [`run_parallel`] with the lanes' instructions chosen (`isa`), also saying how full the lanes
+/// were.
+pub fn run_lanes(
+    cfg: &SimConfig,
+    params: &[InstanceParams],
+    start: Option<&[[f32; 4]]>,
+    limit: Option<u32>,
+    threads: usize,
+    isa: Isa,
+    progress: &mut dyn FnMut(crate::infra::progress::ChunkProgress),
+) -> crate::Result<(super::SimOutput, LaneUse)> {
     cfg.validate()?;
     let np = PARTICLES as usize;
     let n = params.len();
@@ -278,9 +329,10 @@ pub fn run_parallel(
     let (tx, rx) = std::sync::mpsc::channel::<(usize, CpuBatch)>();
     let mut positions = vec![[0f32; 4]; n * np];
     let mut states = vec![InstanceState::default(); n];
-    // One cloth per task, each on its own (the result does not depend on the order); this thread
-    // gathers them as they finish and reports. rayon's global pool has a thread per core, so the
-    // common case starts no pool; another count (`bench sim` on one thread) gets one of its own.
+    // One group of lanes per thread (the result does not depend on which cloth runs where); this
+    // thread gathers the cloths as they end and reports. rayon's global pool has a thread per
+    // core, so the common case starts no pool; another count (`bench sim` on one thread) gets
+    // one of its own.
     let own = match threads == rayon::current_num_threads() {
         true => None,
         false => Some(
@@ -290,18 +342,9 @@ pub fn run_parallel(
                 .map_err(|e| crate::Error::Threads(format!("{threads} for stepping: {e}")))?,
         ),
     };
-    let step_all = move || {
-        (0..n).into_par_iter().for_each_with(tx, |tx, k| {
-            let mut one = match start {
-                Some(x) => CpuBatch::with_positions(vec![params[k]], x[k * np..(k + 1) * np].to_vec()),
-                None => CpuBatch::new(vec![params[k]]),
-            };
-            one.run_to_end(cfg, max_steps);
-            let _ = tx.send((k, one));
-        })
-    };
-    std::thread::scope(|s| {
-        s.spawn(|| match &own {
+    let step_all = move || lanes::run(cfg, params, start, max_steps, threads, isa, tx);
+    let usage = std::thread::scope(|s| {
+        let stepping = s.spawn(|| match &own {
             Some(pool) => pool.install(step_all),
             None => step_all(),
         });
@@ -317,9 +360,10 @@ pub fn run_parallel(
                 instances: n as u32,
             });
         }
+        stepping.join().expect("the stepping thread does not panic")
     });
     let substeps = reported_substeps(&states, max_steps);
-    Ok(super::SimOutput { positions, states, substeps })
+    Ok((super::SimOutput { positions, states, substeps }, usage))
 }
 
 /// The substeps the GPU reports for a chunk that ends in `states` after at most `max_steps`: it
