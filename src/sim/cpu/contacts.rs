@@ -55,7 +55,7 @@ pub fn closest_barycentric(p: Vec3, a: Vec3, b: Vec3, c: Vec3) -> Vec3 {
 /// Unit normal of the cloth at particle (i, j) from its row and column neighbours (one-sided at
 /// the border), or `None` where the cloth is folded flat onto itself there.
 #[inline]
-pub fn surface_normal(q: &dyn Fn(u32) -> Vec3, i: i32, j: i32) -> Option<Vec3> {
+pub fn surface_normal(q: impl Fn(u32) -> Vec3, i: i32, j: i32) -> Option<Vec3> {
     let n = GRID_N as i32;
     let at = |a: i32, b: i32| q((b.clamp(0, n - 1) * n + a.clamp(0, n - 1)) as u32);
     let u = at(i + 1, j) - at(i - 1, j);
@@ -113,9 +113,20 @@ pub fn tether(prm: &InstanceParams, p: u32, q: Vec3, t: f32) -> Vec3 {
 /// computes it; `InstanceParams::hash_cell`).
 #[inline]
 pub fn hash_cell(x: Vec3, side: f32) -> (i32, i32) {
-    let cx = (x.x / side).floor() as i32;
-    let cy = (x.y / side).floor() as i32;
+    let (cx, cy) = (floor_i32(x.x / side), floor_i32(x.y / side));
     (cx.rem_euclid(HASH_DIM as i32), cy.rem_euclid(HASH_DIM as i32))
+}
+
+/// `v.floor() as i32` for every `v` (NaN and out-of-range included), without the call to libm's
+/// `floorf` that baseline x86-64 makes for `floor` (it has no rounding instruction before SSE4.1).
+#[inline]
+fn floor_i32(v: f32) -> i32 {
+    let t = v as i32;
+    if t as f32 > v {
+        t.saturating_sub(1)
+    } else {
+        t
+    }
 }
 
 fn cells_adjacent(a: (i32, i32), b: (i32, i32)) -> bool {
@@ -177,6 +188,14 @@ fn nine_cells() -> &'static [[usize; 9]] {
 /// through the hash cells, as the GPU does, rather than by testing every pair: the same lists, in
 /// the same (index) order, at a fraction of the cost (`layer_lists_equal_the_pairwise_filter`).
 pub fn layer_lists(prm: &InstanceParams, x: &[[f32; 4]]) -> (Vec<Vec<u16>>, bool) {
+    let mut lists = vec![Vec::new(); x.len()];
+    let overflow = layer_lists_into(prm, x, &mut lists);
+    (lists, overflow)
+}
+
+/// [`layer_lists`] into `lists` (one per particle; their allocations are reused), returning
+/// whether one overflowed.
+pub fn layer_lists_into(prm: &InstanceParams, x: &[[f32; 4]], lists: &mut [Vec<u16>]) -> bool {
     let dim = HASH_DIM as i32;
     let cells: Vec<(i32, i32)> = x.iter().map(|&p| hash_cell(v3(p), prm.hash_cell)).collect();
     // The particles of each cell, in index order: cell c holds sorted[start[c]..start[c + 1]].
@@ -201,50 +220,46 @@ pub fn layer_lists(prm: &InstanceParams, x: &[[f32; 4]]) -> (Vec<Vec<u16>>, bool
         let s = &mut span[cell_of(c)];
         *s = [s[0].min(oi), s[1].max(oi), s[2].min(oj), s[3].max(oj)];
     }
-    // The union of the spans of each cell's nine.
+    // The union of the spans of each cell's nine, for the cells that hold a particle.
     let nine = nine_cells();
-    let reach: Vec<[i32; 4]> = nine
-        .iter()
-        .map(|n| {
-            n.iter().map(|&c| span[c]).fold([i32::MAX, i32::MIN, i32::MAX, i32::MIN], |a, s| {
+    let mut reach = vec![None::<[i32; 4]>; (dim * dim) as usize];
+    let mut reach_of = |c: usize| {
+        *reach[c].get_or_insert_with(|| {
+            nine[c].iter().map(|&c| span[c]).fold([i32::MAX, i32::MIN, i32::MAX, i32::MIN], |a, s| {
                 [a[0].min(s[0]), a[1].max(s[1]), a[2].min(s[2]), a[3].max(s[3])]
             })
         })
-        .collect();
+    };
     // A cell with more particles than the GPU's grid has slots: the GPU flags the cloth (grid
     // `insert`) and scans the whole cloth for the candidates the cell could not hold, so both keep
     // the same ones; the reference flags it too.
     let mut overflow = start.windows(2).any(|w| w[1] - w[0] > HASH_CAPACITY as usize);
-    let lists = (0..PARTICLES)
-        .map(|p| {
-            let (i, j) = ((p % GRID_N) as i32, (p / GRID_N) as i32);
-            let c = cell_of(cells[p as usize]);
-            let xi = x[p as usize];
-            let mut list = Vec::new();
-            let [i0, i1, j0, j1] = reach[c];
-            if (i0 - i).abs().max((i1 - i).abs()) <= SELF_EXCLUDE && (j0 - j).abs().max((j1 - j).abs()) <= SELF_EXCLUDE
-            {
-                return list;
-            }
-            for &cell in &nine[c] {
-                for &o in &sorted[start[cell]..start[cell + 1]] {
-                    let (oi, oj) = ((o as u32 % GRID_N) as i32, (o as u32 / GRID_N) as i32);
-                    if (oi - i).abs() <= SELF_EXCLUDE && (oj - j).abs() <= SELF_EXCLUDE {
-                        continue;
-                    }
-                    let (dx, dy) = (xi[0] - x[o as usize][0], xi[1] - x[o as usize][1]);
-                    if dx * dx + dy * dy < prm.layer_list_reach_sq {
-                        list.push(o);
-                    }
+    for (p, list) in (0..PARTICLES).zip(lists.iter_mut()) {
+        list.clear();
+        let (i, j) = ((p % GRID_N) as i32, (p / GRID_N) as i32);
+        let c = cell_of(cells[p as usize]);
+        let xi = x[p as usize];
+        let [i0, i1, j0, j1] = reach_of(c);
+        if (i0 - i).abs().max((i1 - i).abs()) <= SELF_EXCLUDE && (j0 - j).abs().max((j1 - j).abs()) <= SELF_EXCLUDE {
+            continue;
+        }
+        for &cell in &nine[c] {
+            for &o in &sorted[start[cell]..start[cell + 1]] {
+                let (oi, oj) = ((o as u32 % GRID_N) as i32, (o as u32 / GRID_N) as i32);
+                if (oi - i).abs() <= SELF_EXCLUDE && (oj - j).abs() <= SELF_EXCLUDE {
+                    continue;
+                }
+                let (dx, dy) = (xi[0] - x[o as usize][0], xi[1] - x[o as usize][1]);
+                if dx * dx + dy * dy < prm.layer_list_reach_sq {
+                    list.push(o);
                 }
             }
-            list.sort_unstable();
-            overflow |= list.len() > cloth::LAYER_LIST_CAPACITY as usize;
-            list.truncate(cloth::LAYER_LIST_CAPACITY as usize);
-            list
-        })
-        .collect();
-    (lists, overflow)
+        }
+        list.sort_unstable();
+        overflow |= list.len() > cloth::LAYER_LIST_CAPACITY as usize;
+        list.truncate(cloth::LAYER_LIST_CAPACITY as usize);
+    }
+    overflow
 }
 
 /// Step 5's gather for one particle (what the GPU's layer gather writes to `layer_out`): its
@@ -268,7 +283,7 @@ pub fn layer_separation(
     }
     let qv = |k: u32| v3(q[k as usize]);
     let (i, j) = ((p % GRID_N) as i32, (p / GRID_N) as i32);
-    let nrm = if collide { surface_normal(&qv, i, j) } else { None }?;
+    let nrm = if collide { surface_normal(qv, i, j) } else { None }?;
     let (qi, xi) = (qv(p), v3(x[p as usize]));
     let mut lift = [0.0f32; 2];
     for &o in candidates {
@@ -463,6 +478,17 @@ mod tests {
     /// The lists found through the hash cells are the pairwise filter's, cut to capacity, on a
     /// cloth crumpled so that layers lie over each other (and across the grid's wrap): the paper's,
     /// and a 12.5 × 9 cm one whose wider hash cells reach its 5 mm cells' layers.
+    #[test]
+    fn floor_i32_is_floor_then_cast() {
+        let mut values = vec![f32::NAN, f32::INFINITY, f32::NEG_INFINITY, 0.0, -0.0, 3e9, -3e9, 2147483520.0];
+        values.extend((-400..400).map(|k| k as f32 * 0.137));
+        values.extend((-20..20).map(|k| k as f32));
+        values.extend([-1e-30, 1e-30, -0.5, 0.5, -1.0 + f32::EPSILON, 8388607.5, -8388607.5]);
+        for v in values {
+            assert_eq!(floor_i32(v), v.floor() as i32, "{v:e}");
+        }
+    }
+
     #[test]
     fn layer_lists_equal_the_pairwise_filter() {
         let sim = crate::sim::SimConfig::default();

@@ -192,11 +192,8 @@ impl CpuBatch {
             }
             let range = k * np..(k + 1) * np;
             if rebuild {
-                let (lists, overflow) = layer_lists(prm, &self.positions[range.clone()]);
-                for (slot, list) in self.layer_lists[range.clone()].iter_mut().zip(lists) {
-                    *slot = list;
-                }
-                self.list_overflow[k] |= overflow;
+                self.list_overflow[k] |=
+                    layer_lists_into(prm, &self.positions[range.clone()], &mut self.layer_lists[range.clone()]);
             }
             let s0 = settle_step(prm, cfg.dt);
             // This substep's length, s (`cfg.dt` is the motion's).
