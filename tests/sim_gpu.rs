@@ -497,11 +497,17 @@ fn bench_sim_rows_carry_the_documented_keys() {
     let rows = cloth_gpu::bench::bench_sim(&ctx, &cfg, &[1], 1, 1, 1, &mut |_| emitted += 1).unwrap();
     assert_eq!(
         (rows.len(), emitted),
-        (3, 3),
-        "a GPU row, one for the Rust reference on every core, one for it on one thread"
+        (4, 4),
+        "a GPU row, the Rust reference in lanes on every core and on one thread, the scalar one"
     );
-    let (gpu, parallel, cpu) = (&rows[0], &rows[1], &rows[2]);
-    assert_eq!((gpu.solver.as_str(), parallel.solver.as_str(), cpu.solver.as_str()), ("gpu", "cpu", "cpu-serial"));
+    let (gpu, parallel, one, cpu) = (&rows[0], &rows[1], &rows[2], &rows[3]);
+    let solvers: Vec<&str> = rows.iter().map(|r| r.solver.as_str()).collect();
+    assert_eq!(solvers, ["gpu", "cpu", "cpu-1-thread", "cpu-serial"]);
+    // One cloth fills one lane of the group's eight at every substep.
+    let share = 1.0 / cloth_gpu::sim::cpu::LANES as f64;
+    assert_eq!((parallel.lane_occupancy, one.lane_occupancy), (Some(share), Some(share)));
+    assert_eq!((gpu.lane_occupancy, cpu.lane_occupancy), (None, None));
+    assert_eq!((one.substeps, one.mean_substeps), (gpu.substeps, gpu.mean_substeps));
     // The same scenario stepped three ways: the same work, reported alike.
     assert_eq!(
         (parallel.substeps, parallel.mean_substeps, parallel.settled),

@@ -23,8 +23,9 @@ use std::time::Instant;
 /// One `bench sim` measurement.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SimBenchRow {
-    /// "gpu" (the WGSL kernels on the adapter), "cpu" (the Rust reference on every core, what
-    /// `--stepper cpu` runs) or "cpu-serial" (the same on one thread).
+    /// "gpu" (the WGSL kernels on the adapter), "cpu" (the Rust reference in SIMD lanes on every
+    /// core, what `--stepper cpu` runs), "cpu-1-thread" (the same on one thread) or "cpu-serial"
+    /// (the scalar reference, one cloth at a time, on one thread).
     pub solver: String,
     pub instances: u64,
     pub particles: u64,
@@ -53,12 +54,16 @@ pub struct SimBenchRow {
     /// For the CPU rows: GPU samples/s at the same count, in the same run, divided by theirs.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub gpu_cpu_ratio: Option<f64>,
+    /// For the rows in SIMD lanes: the share of lane-substeps that stepped a cloth
+    /// (`sim::cpu::LaneUse`); below 1 where a group has fewer cloths than lanes left.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lane_occupancy: Option<f64>,
 }
 
 impl SimBenchRow {
     pub fn header() -> String {
         format!(
-            "{:>11} {:>9} {:>9} {:>7} {:>9} {:>10} {:>14} {:>8} {:>10} {:>8}",
+            "{:>12} {:>9} {:>9} {:>7} {:>9} {:>10} {:>14} {:>8} {:>10} {:>8} {:>6}",
             "solver",
             "instances",
             "substeps",
@@ -68,7 +73,8 @@ impl SimBenchRow {
             "part·substep/s",
             "GFLOP/s",
             "ms/sample",
-            "gpu/this"
+            "gpu/this",
+            "lanes"
         )
     }
 }
@@ -77,7 +83,7 @@ impl fmt::Display for SimBenchRow {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "{:>11} {:>9} {:>9} {:>7.0} {:>9.3} {:>10.2} {:>14.3e} {:>8.2} {:>10.2} {:>8}",
+            "{:>12} {:>9} {:>9} {:>7.0} {:>9.3} {:>10.2} {:>14.3e} {:>8.2} {:>10.2} {:>8} {:>6}",
             self.solver,
             self.instances,
             self.substeps,
@@ -87,16 +93,17 @@ impl fmt::Display for SimBenchRow {
             self.particle_substeps_per_s,
             self.est_gflop_per_s,
             self.ms_per_sample,
-            self.gpu_cpu_ratio.map(|x| format!("{x:.2}×")).unwrap_or_default()
+            self.gpu_cpu_ratio.map(|x| format!("{x:.2}×")).unwrap_or_default(),
+            self.lane_occupancy.map(|x| format!("{:.0}%", 100.0 * x)).unwrap_or_default()
         )
     }
 }
 
 /// f32 operations (add, mul, div, sqrt, min/max; compares not counted) the reference does per
 /// particle and substep, counted by hand from `sim::cpu` over a typical scenario's mix of push and
-/// settle substeps (docs/architecture.md, "Where the stepper's time goes"): 330–440 by the
+/// settle substeps (docs/architecture.md, "Where the stepper's time goes"): 290–400 by the
 /// share of compressed edges and of particles with layer candidates.
-pub const FLOPS_PER_PARTICLE_SUBSTEP: f64 = 420.0;
+pub const FLOPS_PER_PARTICLE_SUBSTEP: f64 = 380.0;
 
 fn row(solver: &str, adapter: &str, n: u64, out: &SimOutput, wall: f64) -> SimBenchRow {
     let particles = n * PARTICLES as u64;
@@ -120,6 +127,7 @@ fn row(solver: &str, adapter: &str, n: u64, out: &SimOutput, wall: f64) -> SimBe
         machine: Machine::this().describe(),
         constraint_kernel: None,
         gpu_cpu_ratio: None,
+        lane_occupancy: None,
     }
 }
 
@@ -150,18 +158,26 @@ pub fn bench_sim(
         emit(&g);
         let gpu_rate = g.samples_per_s;
         rows.push(g);
-        if n <= parallel_max {
+        let lanes = |threads: usize, solver: &str, adapter: &str| -> crate::Result<SimBenchRow> {
             let t = Instant::now();
-            let out = cpu::run_parallel(cfg, &params, None, None, threads, &mut |_| {})?;
-            let mut c = row("cpu", &format!("Rust, {threads} threads"), n, &out, t.elapsed().as_secs_f64());
+            let (out, usage) = cpu::run_lanes(cfg, &params, None, None, threads, cpu::Isa::Detect, &mut |_| {})?;
+            let mut c = row(solver, adapter, n, &out, t.elapsed().as_secs_f64());
             c.gpu_cpu_ratio = Some(gpu_rate / c.samples_per_s);
+            c.lane_occupancy = Some(usage.occupancy());
+            Ok(c)
+        };
+        if n <= parallel_max {
+            let c = lanes(threads, "cpu", &format!("Rust, {threads} threads"))?;
             emit(&c);
             rows.push(c);
         }
         if n <= cpu_max {
+            let c = lanes(1, "cpu-1-thread", "Rust, 1 thread")?;
+            emit(&c);
+            rows.push(c);
             let t = Instant::now();
             let out = cpu::run(cfg, &params, None)?;
-            let mut c = row("cpu-serial", "Rust, 1 thread", n, &out, t.elapsed().as_secs_f64());
+            let mut c = row("cpu-serial", "Rust scalar, 1 thread", n, &out, t.elapsed().as_secs_f64());
             c.gpu_cpu_ratio = Some(gpu_rate / c.samples_per_s);
             emit(&c);
             rows.push(c);

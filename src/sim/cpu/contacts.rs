@@ -91,22 +91,35 @@ pub fn layer_intrusion(prm: &InstanceParams, nrm: Vec3, q: Vec3, x: Vec3, qo: Ve
 /// passes the pull on only a few cells a substep, and the cloth behind the effector would stretch. Returns the correction
 /// for a particle (index `p`) currently at `q`.
 #[inline]
-pub fn tether(prm: &InstanceParams, p: u32, q: Vec3, t: f32) -> Vec3 {
-    let t1 = prm.t_descend;
-    if t <= t1 || t > t1 + prm.t_push + prm.t_dwell {
-        return Vec3::ZERO;
-    }
-    let (c, _) = effector_at(prm, t);
-    // Raised with the grip (c.z is press_z exactly while a press drags).
-    let anchor = Vec3::new(c.x, c.y, prm.thickness + (c.z - prm.press_z));
-    let [rx, ry] = super::rest_xy(prm, p);
-    let reach = Vec2::new(rx - prm.grip_x, ry - prm.grip_y).length() + TETHER_SLACK;
+pub fn tether(prm: &InstanceParams, p: u32, q: Vec3, anchor: Option<Vec3>) -> Vec3 {
+    let Some(anchor) = anchor else { return Vec3::ZERO };
+    let reach = tether_reach(prm, p);
     let d = q - anchor;
     let l = d.length();
     if l <= reach {
         return Vec3::ZERO;
     }
     d * ((reach - l) / l)
+}
+
+/// Where the [`tether`] pulls to at time `t` (s), or `None` when it is off: the grip, raised with
+/// it (c.z is press_z exactly while a press drags), while the effector pushes and holds.
+#[inline]
+pub fn tether_anchor(prm: &InstanceParams, t: f32) -> Option<Vec3> {
+    let t1 = prm.t_descend;
+    if t <= t1 || t > t1 + prm.t_push + prm.t_dwell {
+        return None;
+    }
+    let (c, _) = effector_at(prm, t);
+    Some(Vec3::new(c.x, c.y, prm.thickness + (c.z - prm.press_z)))
+}
+
+/// How far particle `p` may be from the [`tether_anchor`]: its distance from the gripped material
+/// point in the flat cloth plus [`TETHER_SLACK`], m.
+#[inline]
+pub fn tether_reach(prm: &InstanceParams, p: u32) -> f32 {
+    let [rx, ry] = super::rest_xy(prm, p);
+    Vec2::new(rx - prm.grip_x, ry - prm.grip_y).length() + TETHER_SLACK
 }
 
 /// Wrapped self-collision hash cell of a position in a grid of `side`-wide cells (as the GPU grid
@@ -314,8 +327,8 @@ pub struct Clock {
     /// Length of the substep, s, and whether the effector has lifted clear.
     pub h: f32,
     pub settling: bool,
-    /// Time at the end of the substep, s.
-    pub t_end: f32,
+    /// Where the tether pulls to during the substep ([`tether_anchor`] at its end).
+    pub anchor: Option<Vec3>,
     /// Effector centre at the start and the end of the substep, and whether it is still in play.
     pub c0: Vec3,
     pub c1: Vec3,
@@ -329,7 +342,8 @@ impl Substep {
         let t_end = step_time(prm, s0, step + 1, dt);
         let (c0, _) = effector_at(prm, step_time(prm, s0, step, dt));
         let (c1, active) = effector_at(prm, t_end);
-        Clock { step, collide, h: step_dt(prm, s0, step, dt), settling: settling(prm, step, dt), t_end, c0, c1, active }
+        let (h, settling) = (step_dt(prm, s0, step, dt), settling(prm, step, dt));
+        Clock { step, collide, h, settling, anchor: tether_anchor(prm, t_end), c0, c1, active }
     }
 }
 
@@ -347,7 +361,7 @@ pub fn collide_particle(
     p: u32,
     clock: &Clock,
 ) -> ([f32; 4], [f32; 4]) {
-    let &Clock { collide, h, settling, t_end, c0, c1, active, .. } = clock;
+    let &Clock { collide, h, settling, anchor, c0, c1, active, .. } = clock;
     let qv = |k: u32| v3(q[k as usize]);
     let xi = v3(x[p as usize]);
     let qi = qv(p);
@@ -356,7 +370,7 @@ pub fn collide_particle(
     let mut dx = Vec3::ZERO;
 
     // 4. Tether to the effector's grip while it pushes.
-    dx += tether(prm, p, qi + dx, t_end);
+    dx += tether(prm, p, qi + dx, anchor);
 
     // 5. Layers: keep other layers of the cloth `self_distance` away along this particle's normal.
     let (nrm, separation) = match layer_separation(prm, x, q, candidates, p, collide) {

@@ -11,7 +11,7 @@
 //! A lane whose cloth is done takes the next cloth at once, so lanes do not idle while a slow
 //! cloth settles; [`LaneUse`] counts how full the lanes were.
 
-use super::{pass_rest, v3, CpuBatch, Predicted};
+use super::{collide_particle, pass_rest, rest_height, tether_reach, v3, Clock, CpuBatch, Predicted, Substep};
 use crate::cloth::{self, PARTICLES};
 use crate::sim::layout::InstanceParams;
 use crate::sim::model::{DAMPING_MIN, SETTLE_SLACK};
@@ -146,6 +146,14 @@ impl F8 {
     fn max(self, o: F8) -> F8 {
         F8(std::array::from_fn(|l| self.0[l].max(o.0[l])))
     }
+    #[inline(always)]
+    fn min(self, o: F8) -> F8 {
+        F8(std::array::from_fn(|l| self.0[l].min(o.0[l])))
+    }
+    #[inline(always)]
+    fn sqrt(self) -> F8 {
+        self.map(f32::sqrt)
+    }
 }
 
 impl M8 {
@@ -247,6 +255,125 @@ fn project(isa: Isa, consts: &[PassLanes], q: &mut [[Lane; 3]], x: &[[Lane; 3]],
     project_portable(consts, q, x, slack0, iterations)
 }
 
+/// Per lane, what steps 4–7 of a particle read of its cloth's substep ([`Clock`]).
+#[derive(Clone, Copy, Default)]
+struct ClockLanes {
+    /// Tether anchor, and whether the tether is on (`tether_anchor` is `Some`).
+    anchor: [Lane; 3],
+    tether: [u32; LANES],
+    /// Effector centre at the end of the substep, whether it is in play, and its reach.
+    c1: [Lane; 3],
+    active: [u32; LANES],
+    effector_reach: Lane,
+    mu_s: Lane,
+    mu_k: Lane,
+    h: Lane,
+}
+
+fn clock_lanes(clocks: &[Option<(&InstanceParams, Clock)>; LANES]) -> ClockLanes {
+    let mut c = ClockLanes::default();
+    for (l, lane) in clocks.iter().enumerate() {
+        let Some((prm, k)) = lane else { continue };
+        if let Some(a) = k.anchor {
+            (c.anchor[0][l], c.anchor[1][l], c.anchor[2][l]) = (a.x, a.y, a.z);
+            c.tether[l] = u32::MAX;
+        }
+        (c.c1[0][l], c.c1[1][l], c.c1[2][l]) = (k.c1.x, k.c1.y, k.c1.z);
+        c.active[l] = if k.active { u32::MAX } else { 0 };
+        c.effector_reach[l] = prm.effector_reach;
+        c.mu_s[l] = prm.table_mu_s;
+        c.mu_k[l] = prm.table_mu_k;
+        c.h[l] = k.h;
+    }
+    c
+}
+
+/// Steps 4–7 of one particle in every lane, for a particle with no layer candidates this substep
+/// and away from the effector ([`super::collide_particle`]'s operations on that path: tether,
+/// table with friction, never below the table, velocity). Returns the new position and velocity
+/// and, per lane, whether the particle is near the effector (then this result is not its own).
+/// `r`: its rest height, `reach`: its tether reach.
+#[inline(always)]
+fn plain_particle(c: &ClockLanes, q: &[Lane; 3], x: &[Lane; 3], r: &Lane, reach: &Lane) -> ([Lane; 3], [Lane; 3], M8) {
+    let zero = F8::splat(0.0);
+    let (qi, xi, r) = ([F8(q[0]), F8(q[1]), F8(q[2])], [F8(x[0]), F8(x[1]), F8(x[2])], F8(*r));
+    // 4. Tether: `tether(prm, p, qi + 0, anchor)`, added to a zero correction.
+    let tq = [qi[0] + zero, qi[1] + zero, qi[2] + zero];
+    let d = [tq[0] - F8(c.anchor[0]), tq[1] - F8(c.anchor[1]), tq[2] - F8(c.anchor[2])];
+    let l = (((d[0] * d[0]) + (d[1] * d[1])) + (d[2] * d[2])).sqrt();
+    // The scalar tether pulls unless `l <= reach` (so also where l is NaN).
+    let pull = M8(c.tether).and(l.cmp(F8(*reach), |a, b| a <= b).not());
+    let f = (F8(*reach) - l) / l;
+    let pn = [0, 1, 2].map(|k| qi[k] + (zero + pull.select(d[k] * f, zero)));
+    // 6. Table, with static and kinetic friction.
+    let below = pn[2].cmp(r, |a, b| a < b);
+    let depth = r - pn[2];
+    let (sx, sy) = (pn[0] - xi[0], pn[1] - xi[1]);
+    let sl = ((sx * sx) + (sy * sy)).sqrt();
+    let stick = sl.cmp(F8(c.mu_s) * depth, |a, b| a < b);
+    let slide = stick.not().and(sl.cmp(zero, |a, b| a > b));
+    let k = ((F8(c.mu_k) * depth) / sl).min(F8::splat(1.0));
+    let px = below.select(stick.select(xi[0], slide.select(pn[0] - sx * k, pn[0])), pn[0]);
+    let py = below.select(stick.select(xi[1], slide.select(pn[1] - sy * k, pn[1])), pn[1]);
+    // Never below the table.
+    let pz = below.select(r, pn[2]).max(r);
+    let h = F8(c.h);
+    let v = [(px - xi[0]) / h, (py - xi[1]) / h, (pz - xi[2]) / h];
+    let e = [qi[0] - F8(c.c1[0]), qi[1] - F8(c.c1[1]), qi[2] - F8(c.c1[2])];
+    let el = (((e[0] * e[0]) + (e[1] * e[1])) + (e[2] * e[2])).sqrt();
+    let near = M8(c.active).and(el.cmp(F8(c.effector_reach), |a, b| a < b));
+    ([px.0, py.0, pz.0], [v[0].0, v[1].0, v[2].0], near)
+}
+
+/// [`plain_particle`] for every particle: positions and velocities out, SoA, and per particle the
+/// lanes where it is near the effector (bit l).
+#[inline(always)]
+fn plain_portable(
+    c: &ClockLanes,
+    q: &[[Lane; 3]],
+    x: &[[Lane; 3]],
+    rest: &[(Lane, Lane)],
+    out: &mut [([Lane; 3], [Lane; 3])],
+    near: &mut [u8],
+) {
+    for i in 0..q.len() {
+        let (p, v, m) = plain_particle(c, &q[i], &x[i], &rest[i].0, &rest[i].1);
+        out[i] = (p, v);
+        near[i] = m.0.iter().enumerate().fold(0u8, |b, (l, &m)| b | (((m != 0) as u8) << l));
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn plain_avx2(
+    c: &ClockLanes,
+    q: &[[Lane; 3]],
+    x: &[[Lane; 3]],
+    rest: &[(Lane, Lane)],
+    out: &mut [([Lane; 3], [Lane; 3])],
+    near: &mut [u8],
+) {
+    plain_portable(c, q, x, rest, out, near)
+}
+
+fn plain(
+    isa: Isa,
+    c: &ClockLanes,
+    q: &[[Lane; 3]],
+    x: &[[Lane; 3]],
+    rest: &[(Lane, Lane)],
+    out: &mut [([Lane; 3], [Lane; 3])],
+    near: &mut [u8],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if isa == Isa::Detect && std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, checked just above.
+        return unsafe { plain_avx2(c, q, x, rest, out, near) };
+    }
+    let _ = isa;
+    plain_portable(c, q, x, rest, out, near)
+}
+
 /// One group of lanes stepping cloths until none is left to take.
 struct Group<'a> {
     cfg: &'a SimConfig,
@@ -260,6 +387,11 @@ struct Group<'a> {
     slack0: Vec<Lane>,
     q: Vec<[Lane; 3]>,
     x: Vec<[Lane; 3]>,
+    /// Per particle and lane: its rest height and its tether reach.
+    rest: Vec<(Lane, Lane)>,
+    /// Steps 4–7 on the plain path, and where each particle is near the effector.
+    out: Vec<([Lane; 3], [Lane; 3])>,
+    near: Vec<u8>,
     usage: LaneUse,
 }
 
@@ -279,6 +411,9 @@ impl<'a> Group<'a> {
                 self.slack0[e][l] = if pass.kind < 2 { d.length().min(rest) } else { 0.0 };
                 e += 1;
             }
+        }
+        for (p, (r, reach)) in self.rest.iter_mut().enumerate() {
+            (r[l], reach[l]) = (rest_height(prm, p as u32), tether_reach(prm, p as u32));
         }
         self.lanes[l] = Some((k, one));
     }
@@ -308,6 +443,15 @@ impl<'a> Group<'a> {
         }
         let consts: Vec<PassLanes> = cloth::passes().iter().map(|pass| pass_lanes(&prms, pass)).collect();
         project(self.isa, &consts, &mut self.q, &self.x, &self.slack0, cfg.iterations);
+        let mut clocks: [Option<(&InstanceParams, Clock)>; LANES] = [None; LANES];
+        let params = self.params;
+        for (l, (lane, p)) in self.lanes.iter().zip(&predicted).enumerate() {
+            if let (Some((k, one)), Some((_, collide, _))) = (lane, p) {
+                let prm = &params[*k];
+                clocks[l] = Some((prm, Substep { step: one.step, dt: cfg.dt, collide: *collide }.clock(prm)));
+            }
+        }
+        plain(self.isa, &clock_lanes(&clocks), &self.q, &self.x, &self.rest, &mut self.out, &mut self.near);
         let mut ended = Vec::new();
         for (l, slot) in predicted.iter_mut().enumerate() {
             let Some((mut p, collide, check)) = slot.take() else { continue };
@@ -315,7 +459,22 @@ impl<'a> Group<'a> {
                 *q = [self.q[i][0][l], self.q[i][1][l], self.q[i][2][l], 1.0];
             }
             let (_, one) = self.lanes[l].as_mut().expect("a predicted lane holds a cloth");
-            one.finish(cfg, check, collide, &[Some(p)]);
+            let (prm, clock) = clocks[l].as_ref().expect("a predicted lane has a clock");
+            // The plain path's result, or the scalar steps 4–7 where the particle tests layers
+            // or is near the effector.
+            let (mut nx, mut nv) = (Vec::with_capacity(p.q.len()), Vec::with_capacity(p.q.len()));
+            for (i, ((pos, vel), near)) in self.out.iter().zip(&self.near).enumerate() {
+                let list = &one.layer_lists[i];
+                if (collide && !list.is_empty()) || near & (1 << l) != 0 {
+                    let (a, b) = collide_particle(prm, &one.positions, &p.q, list, i as u32, clock);
+                    nx.push(a);
+                    nv.push(b);
+                } else {
+                    nx.push([pos[0][l], pos[1][l], pos[2][l], 1.0]);
+                    nv.push([vel[0][l], vel[1][l], vel[2][l], 0.0]);
+                }
+            }
+            one.end_substep(cfg, check, nx, nv);
             self.usage.busy += 1;
             if one.step >= self.max_steps || (check && one.all_done()) {
                 ended.push(self.lanes[l].take().expect("checked above"));
@@ -360,6 +519,9 @@ pub(super) fn run(
                 slack0: vec![[0.0; LANES]; edges],
                 q: vec![[[0.0; LANES]; 3]; np],
                 x: vec![[[0.0; LANES]; 3]; np],
+                rest: vec![([0.0; LANES], [0.0; LANES]); np],
+                out: vec![([[0.0; LANES]; 3], [[0.0; LANES]; 3]); np],
+                near: vec![0; np],
                 usage: LaneUse::default(),
             };
             let claim = || Some(next.fetch_add(1, Ordering::Relaxed)).filter(|&k| k < n);

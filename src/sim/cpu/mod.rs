@@ -215,19 +215,26 @@ impl CpuBatch {
     /// (`predicted`, as [`Self::predict`] gave them and [`project_passes`] moved them), then the
     /// check if `check` is true.
     pub fn finish(&mut self, cfg: &SimConfig, check: bool, collide: bool, predicted: &[Option<Predicted>]) {
-        let (dt, np) = (cfg.dt, PARTICLES as usize);
+        let np = PARTICLES as usize;
         let mut nx = self.positions.clone();
         let mut nv = self.velocities.clone();
         for (k, prm) in self.params.iter().enumerate() {
             let Some(p) = &predicted[k] else { continue };
             let x = &self.positions[k * np..(k + 1) * np];
-            let clock = Substep { step: self.step, dt, collide }.clock(prm);
+            let clock = Substep { step: self.step, dt: cfg.dt, collide }.clock(prm);
             for i in 0..PARTICLES {
                 let (a, b) = collide_particle(prm, x, &p.q, &self.layer_lists[k * np + i as usize], i, &clock);
                 nx[k * np + i as usize] = a;
                 nv[k * np + i as usize] = b;
             }
         }
+        self.end_substep(cfg, check, nx, nv);
+    }
+
+    /// The end of a substep: the new positions `nx` and velocities `nv` of every particle (a done
+    /// instance's unchanged), then the check if `check` is true.
+    pub fn end_substep(&mut self, cfg: &SimConfig, check: bool, nx: Vec<[f32; 4]>, nv: Vec<[f32; 4]>) {
+        let (dt, np) = (cfg.dt, PARTICLES as usize);
         self.positions = nx;
         self.velocities = nv;
         self.step += 1;
