@@ -239,21 +239,35 @@ fn project_portable(consts: &[PassLanes], q: &mut [[Lane; 3]], x: &[[Lane; 3]], 
     }
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn project_avx2(consts: &[PassLanes], q: &mut [[Lane; 3]], x: &[[Lane; 3]], slack0: &[Lane], iterations: u32) {
-    project_portable(consts, q, x, slack0, iterations)
+/// Defines `$name(isa, args…)`: `$portable` built for AVX2 (as `$avx2`) where the CPU has it,
+/// checked at run time, else as it is. `$portable` is `#[inline(always)]`, so all of it is
+/// compiled for the instructions of its caller.
+macro_rules! dispatch {
+    ($name:ident, $avx2:ident, $portable:ident, ($($arg:ident: $ty:ty),*)) => {
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2")]
+        fn $avx2($($arg: $ty),*) {
+            $portable($($arg),*)
+        }
+
+        fn $name(isa: Isa, $($arg: $ty),*) {
+            #[cfg(target_arch = "x86_64")]
+            if isa == Isa::Detect && std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU has AVX2, checked just above.
+                return unsafe { $avx2($($arg),*) };
+            }
+            let _ = isa;
+            $portable($($arg),*)
+        }
+    };
 }
 
-fn project(isa: Isa, consts: &[PassLanes], q: &mut [[Lane; 3]], x: &[[Lane; 3]], slack0: &[Lane], iterations: u32) {
-    #[cfg(target_arch = "x86_64")]
-    if isa == Isa::Detect && std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU has AVX2, checked just above.
-        return unsafe { project_avx2(consts, q, x, slack0, iterations) };
-    }
-    let _ = isa;
-    project_portable(consts, q, x, slack0, iterations)
-}
+dispatch!(
+    project,
+    project_avx2,
+    project_portable,
+    (consts: &[PassLanes], q: &mut [[Lane; 3]], x: &[[Lane; 3]], slack0: &[Lane], iterations: u32)
+);
 
 /// Per lane, what steps 4–7 of a particle read of its cloth's substep ([`Clock`]).
 #[derive(Clone, Copy, Default)]
@@ -343,36 +357,19 @@ fn plain_portable(
     }
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn plain_avx2(
-    c: &ClockLanes,
-    q: &[[Lane; 3]],
-    x: &[[Lane; 3]],
-    rest: &[(Lane, Lane)],
-    out: &mut [([Lane; 3], [Lane; 3])],
-    near: &mut [u8],
-) {
-    plain_portable(c, q, x, rest, out, near)
-}
-
-fn plain(
-    isa: Isa,
-    c: &ClockLanes,
-    q: &[[Lane; 3]],
-    x: &[[Lane; 3]],
-    rest: &[(Lane, Lane)],
-    out: &mut [([Lane; 3], [Lane; 3])],
-    near: &mut [u8],
-) {
-    #[cfg(target_arch = "x86_64")]
-    if isa == Isa::Detect && std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU has AVX2, checked just above.
-        return unsafe { plain_avx2(c, q, x, rest, out, near) };
-    }
-    let _ = isa;
-    plain_portable(c, q, x, rest, out, near)
-}
+dispatch!(
+    plain,
+    plain_avx2,
+    plain_portable,
+    (
+        c: &ClockLanes,
+        q: &[[Lane; 3]],
+        x: &[[Lane; 3]],
+        rest: &[(Lane, Lane)],
+        out: &mut [([Lane; 3], [Lane; 3])],
+        near: &mut [u8]
+    )
+);
 
 /// One group of lanes stepping cloths until none is left to take.
 struct Group<'a> {
