@@ -44,37 +44,74 @@ pub fn project_edge(
         return q;
     }
     let mut c = l - rest;
-    let mut compliance = match kind {
-        0 => prm.stretch_compliance,
-        1 => prm.shear_compliance,
-        _ => prm.bend_compliance,
-    };
+    let mut compliance = edge_compliance(prm, kind);
     if kind < 2 && c < 0.0 {
         // Compressed stretch or shear edge: resisted only below the length it had when the motion
         // started, so a cloth crumpled before it is slack until pulled out to its rest length.
         // (Bending stays elastic: a fold left by an earlier motion still tends to open.)
         // While settling, resisted (softly) below about the rest length too (`SETTLE_SLACK`).
-        let floor = if settling { crate::sim::model::SETTLE_SLACK * rest } else { 0.0 };
-        let slack = (x0[0] - x0[1]).length().min(rest).max(floor);
+        let slack = start_slack(x0, rest).max(slack_floor(rest, settling));
         if l >= slack {
             return q;
         }
         c = l - slack;
-        compliance = if settling { prm.settle_compression_compliance } else { prm.compression_compliance };
+        compliance = compression_compliance(prm, settling);
     }
     let alpha = compliance / (dt * dt);
     let w = prm.inv_mass;
     let n = d / l;
-    let mut gamma = compliance * prm.constraint_damping / dt;
-    let mut closing = 0.0;
-    if gamma >= DAMPING_MIN {
-        closing = n.dot((pa - x[0]) - (pb - x[1]));
-    } else {
-        gamma = 0.0;
-    }
+    let (gamma, closing) = match edge_damping(prm, compliance, dt) {
+        Some(gamma) => (gamma, n.dot((pa - x[0]) - (pb - x[1]))),
+        None => (0.0, 0.0),
+    };
     let dlambda = (-c - gamma * closing) / ((1.0 + gamma) * (w + w) + alpha);
     let corr = n * (w * dlambda);
     [pa + corr, pb - corr]
+}
+
+/// Compliance of an elastic edge of `kind` (0 stretch, 1 shear, 2 bending), m/N.
+#[inline]
+pub fn edge_compliance(prm: &InstanceParams, kind: u32) -> f32 {
+    match kind {
+        0 => prm.stretch_compliance,
+        1 => prm.shear_compliance,
+        _ => prm.bend_compliance,
+    }
+}
+
+/// Compliance of a compressed stretch or shear edge, softer once the effector has lifted, m/N.
+#[inline]
+pub fn compression_compliance(prm: &InstanceParams, settling: bool) -> f32 {
+    if settling {
+        prm.settle_compression_compliance
+    } else {
+        prm.compression_compliance
+    }
+}
+
+/// Stiffness-proportional damping of an edge of `compliance` in a substep of `dt` s, or `None`
+/// where it is below DAMPING_MIN (then the edge is undamped).
+#[inline]
+pub fn edge_damping(prm: &InstanceParams, compliance: f32, dt: f32) -> Option<f32> {
+    let gamma = compliance * prm.constraint_damping / dt;
+    (gamma >= DAMPING_MIN).then_some(gamma)
+}
+
+/// An edge's length at the start of the motion (its ends `x0`), at most `rest`: a compressed
+/// stretch or shear edge is slack down to it.
+#[inline]
+pub fn start_slack(x0: [Vec3; 2], rest: f32) -> f32 {
+    (x0[0] - x0[1]).length().min(rest)
+}
+
+/// While settling, compression is resisted below [`SETTLE_SLACK`] of the rest length too.
+#[inline]
+pub fn slack_floor(rest: f32, settling: bool) -> f32 {
+    if settling {
+        SETTLE_SLACK * rest
+    } else {
+        0.0
+    }
 }
 
 /// Stretch relaxation of one finished cloth `x` (strain limiting at rest, after Provot 1995):

@@ -322,7 +322,6 @@ pub struct Substep {
 /// particle used to compute for itself (`settle_step` alone is a loop).
 #[derive(Clone, Copy, Debug)]
 pub struct Clock {
-    pub step: u32,
     pub collide: bool,
     /// Length of the substep, s, and whether the effector has lifted clear.
     pub h: f32,
@@ -343,7 +342,7 @@ impl Substep {
         let (c0, _) = effector_at(prm, step_time(prm, s0, step, dt));
         let (c1, active) = effector_at(prm, t_end);
         let (h, settling) = (step_dt(prm, s0, step, dt), settling(prm, step, dt));
-        Clock { step, collide, h, settling, anchor: tether_anchor(prm, t_end), c0, c1, active }
+        Clock { collide, h, settling, anchor: tether_anchor(prm, t_end), c0, c1, active }
     }
 }
 
@@ -361,7 +360,7 @@ pub fn collide_particle(
     p: u32,
     clock: &Clock,
 ) -> ([f32; 4], [f32; 4]) {
-    let &Clock { collide, h, settling, anchor, c0, c1, active, .. } = clock;
+    let &Clock { collide, h, settling, anchor, c0, c1, active } = clock;
     let qv = |k: u32| v3(q[k as usize]);
     let xi = v3(x[p as usize]);
     let qi = qv(p);

@@ -11,10 +11,12 @@
 //! A lane whose cloth is done takes the next cloth at once, so lanes do not idle while a slow
 //! cloth settles; [`LaneUse`] counts how full the lanes were.
 
-use super::{collide_particle, pass_rest, rest_height, tether_reach, v3, Clock, CpuBatch, Predicted, Substep};
+use super::{
+    collide_particle, compression_compliance, edge_compliance, edge_damping, pass_rest, rest_height, slack_floor,
+    start_slack, tether_reach, v3, Clock, CpuBatch, Predicted,
+};
 use crate::cloth::{self, PARTICLES};
 use crate::sim::layout::InstanceParams;
-use crate::sim::model::{DAMPING_MIN, SETTLE_SLACK};
 use crate::sim::SimConfig;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -55,7 +57,7 @@ impl LaneUse {
 }
 
 /// Per pass and lane, what the edge needs of its cloth this substep (the scalar edge computes
-/// the same values from `prm`, `settling` and `dt` with the same operations).
+/// the same values from `prm` and the clock's `settling` and `h` with the same operations).
 #[derive(Clone, Copy, Default)]
 struct PassLanes {
     rest: Lane,
@@ -72,20 +74,15 @@ struct PassLanes {
     floor: Lane,
 }
 
-fn pass_lanes(prms: &[Option<(&InstanceParams, bool, f32)>; LANES], pass: &cloth::ConstraintPass) -> PassLanes {
+fn pass_lanes(clocks: &[Option<(&InstanceParams, Clock)>; LANES], pass: &cloth::ConstraintPass) -> PassLanes {
     let mut c = PassLanes::default();
-    for (l, lane) in prms.iter().enumerate() {
-        let Some((prm, settling, dt)) = *lane else { continue };
+    for (l, lane) in clocks.iter().enumerate() {
+        let Some((prm, Clock { settling, h: dt, .. })) = *lane else { continue };
         let rest = pass_rest(prm, pass);
-        let compliance = match pass.kind {
-            0 => prm.stretch_compliance,
-            1 => prm.shear_compliance,
-            _ => prm.bend_compliance,
-        };
-        let compressed = if settling { prm.settle_compression_compliance } else { prm.compression_compliance };
-        let damping = |k: f32| {
-            let g = k * prm.constraint_damping / dt;
-            (if g >= DAMPING_MIN { u32::MAX } else { 0 }, if g >= DAMPING_MIN { g } else { 0.0 })
+        let (compliance, compressed) = (edge_compliance(prm, pass.kind), compression_compliance(prm, settling));
+        let damping = |k: f32| match edge_damping(prm, k, dt) {
+            Some(g) => (u32::MAX, g),
+            None => (0, 0.0),
         };
         c.rest[l] = rest;
         c.w[l] = prm.inv_mass;
@@ -93,7 +90,7 @@ fn pass_lanes(prms: &[Option<(&InstanceParams, bool, f32)>; LANES], pass: &cloth
         (c.damped[l], c.gamma[l]) = damping(compliance);
         c.alpha_c[l] = compressed / (dt * dt);
         (c.damped_c[l], c.gamma_c[l]) = damping(compressed);
-        c.floor[l] = if settling { SETTLE_SLACK * rest } else { 0.0 };
+        c.floor[l] = slack_floor(rest, settling);
     }
     c
 }
@@ -404,8 +401,8 @@ impl<'a> Group<'a> {
         for pass in cloth::passes() {
             let rest = pass_rest(prm, pass);
             for &[a, b] in &pass.edges {
-                let d = v3(one.start[a as usize]) - v3(one.start[b as usize]);
-                self.slack0[e][l] = if pass.kind < 2 { d.length().min(rest) } else { 0.0 };
+                let x0 = [v3(one.start[a as usize]), v3(one.start[b as usize])];
+                self.slack0[e][l] = if pass.kind < 2 { start_slack(x0, rest) } else { 0.0 };
                 e += 1;
             }
         }
@@ -418,52 +415,40 @@ impl<'a> Group<'a> {
     /// Steps every lane's cloth by one substep; returns the cloths that ended.
     fn substep(&mut self) -> Vec<(usize, CpuBatch)> {
         let cfg = self.cfg;
-        let mut predicted: [Option<(Predicted, bool, bool)>; LANES] = Default::default();
+        let mut predicted: [Option<(Predicted, bool)>; LANES] = Default::default();
+        // Each lane's cloth and clock (`Clock` is a copy, so `self.lanes` stays free to change).
+        let mut clocks: [Option<(&InstanceParams, Clock)>; LANES] = [None; LANES];
         for (l, lane) in self.lanes.iter_mut().enumerate() {
-            let Some((_, one)) = lane else { continue };
-            let collide = cfg.collides(one.step);
+            let Some((k, one)) = lane else { continue };
             let check = (one.step + 1).is_multiple_of(cfg.check_interval);
-            let p = one.predict(cfg, collide).pop().flatten().expect("a lane's cloth is not done");
+            let p = one.predict(cfg, cfg.collides(one.step)).pop().flatten().expect("a lane's cloth is not done");
             for (i, (q, x)) in p.q.iter().zip(&one.positions).enumerate() {
                 for d in 0..3 {
                     self.q[i][d][l] = q[d];
                     self.x[i][d][l] = x[d];
                 }
             }
-            predicted[l] = Some((p, collide, check));
+            clocks[l] = Some((&self.params[*k], p.clock));
+            predicted[l] = Some((p, check));
         }
-        let mut prms: [Option<(&InstanceParams, bool, f32)>; LANES] = [None; LANES];
-        for (l, (lane, p)) in self.lanes.iter().zip(&predicted).enumerate() {
-            if let (Some((_, one)), Some((p, _, _))) = (lane, p) {
-                prms[l] = Some((&one.params[0], p.settling, p.h));
-            }
-        }
-        let consts: Vec<PassLanes> = cloth::passes().iter().map(|pass| pass_lanes(&prms, pass)).collect();
+        let consts: Vec<PassLanes> = cloth::passes().iter().map(|pass| pass_lanes(&clocks, pass)).collect();
         project(self.isa, &consts, &mut self.q, &self.x, &self.slack0, cfg.iterations);
-        let mut clocks: [Option<(&InstanceParams, Clock)>; LANES] = [None; LANES];
-        let params = self.params;
-        for (l, (lane, p)) in self.lanes.iter().zip(&predicted).enumerate() {
-            if let (Some((k, one)), Some((_, collide, _))) = (lane, p) {
-                let prm = &params[*k];
-                clocks[l] = Some((prm, Substep { step: one.step, dt: cfg.dt, collide: *collide }.clock(prm)));
-            }
-        }
         plain(self.isa, &clock_lanes(&clocks), &self.q, &self.x, &self.rest, &mut self.out, &mut self.near);
         let mut ended = Vec::new();
         for (l, slot) in predicted.iter_mut().enumerate() {
-            let Some((mut p, collide, check)) = slot.take() else { continue };
+            let Some((mut p, check)) = slot.take() else { continue };
             for (i, q) in p.q.iter_mut().enumerate() {
                 *q = [self.q[i][0][l], self.q[i][1][l], self.q[i][2][l], 1.0];
             }
             let (_, one) = self.lanes[l].as_mut().expect("a predicted lane holds a cloth");
-            let (prm, clock) = clocks[l].as_ref().expect("a predicted lane has a clock");
+            let (prm, clock) = clocks[l].expect("a predicted lane has a clock");
             // The plain path's result, or the scalar steps 4–7 where the particle tests layers
             // or is near the effector.
             let (mut nx, mut nv) = (Vec::with_capacity(p.q.len()), Vec::with_capacity(p.q.len()));
             for (i, ((pos, vel), near)) in self.out.iter().zip(&self.near).enumerate() {
                 let list = &one.layer_lists[i];
-                if (collide && !list.is_empty()) || near & (1 << l) != 0 {
-                    let (a, b) = collide_particle(prm, &one.positions, &p.q, list, i as u32, clock);
+                if (clock.collide && !list.is_empty()) || near & (1 << l) != 0 {
+                    let (a, b) = collide_particle(prm, &one.positions, &p.q, list, i as u32, &clock);
                     nx.push(a);
                     nv.push(b);
                 } else {

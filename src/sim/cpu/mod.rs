@@ -27,7 +27,7 @@ pub use contacts::*;
 pub use lanes::{Isa, LaneUse, LANES};
 
 use super::layout::{InstanceParams, InstanceState};
-use super::scenario::{settle_step, step_dt, step_time};
+use super::scenario::{settle_step, step_time};
 use super::SimConfig;
 use crate::cloth::{self, PARTICLES};
 use glam::{Vec2, Vec3};
@@ -89,11 +89,10 @@ pub fn effector_at(prm: &InstanceParams, t: f32) -> (Vec3, bool) {
 }
 
 /// One instance's substep after step 1: its predicted positions `q` (moved in place by the
-/// constraint passes), the substep's length `h`, s, and whether the effector has lifted clear.
+/// constraint passes) and the substep's clock (its length, settling, the effector).
 pub struct Predicted {
     pub q: Vec<[f32; 4]>,
-    pub h: f32,
-    pub settling: bool,
+    pub clock: Clock,
 }
 
 /// Step 2 for one instance: `iterations` sweeps over the constraint passes, Gauss–Seidel from
@@ -111,8 +110,8 @@ pub fn project_passes(prm: &InstanceParams, p: &mut Predicted, x: &[[f32; 4]], x
                 [v3(q[a]), v3(q[b])],
                 [v3(x[a]), v3(x[b])],
                 [v3(x0[a]), v3(x0[b])],
-                p.settling,
-                p.h,
+                p.clock.settling,
+                p.clock.h,
             );
             q[a] = [pa.x, pa.y, pa.z, 1.0];
             q[b] = [pb.x, pb.y, pb.z, 1.0];
@@ -176,7 +175,7 @@ impl CpuBatch {
                 project_passes(&self.params[k], p, &self.positions[range.clone()], &self.start[range], cfg.iterations);
             }
         }
-        self.finish(cfg, check, collide, &predicted);
+        self.finish(cfg, check, &predicted);
     }
 
     /// Step 1 of a substep for every unfinished instance (`None` for a done one), after
@@ -195,18 +194,16 @@ impl CpuBatch {
                 self.list_overflow[k] |=
                     layer_lists_into(prm, &self.positions[range.clone()], &mut self.layer_lists[range.clone()]);
             }
-            let s0 = settle_step(prm, cfg.dt);
-            // This substep's length, s (`cfg.dt` is the motion's).
-            let h = step_dt(prm, s0, self.step, cfg.dt);
+            let clock = Substep { step: self.step, dt: cfg.dt, collide }.clock(prm);
             let q = self.positions[range.clone()]
                 .iter()
                 .zip(&self.velocities[range])
                 .map(|(a, b)| {
-                    let p = predict(v3(*a), v3(*b), prm, h);
+                    let p = predict(v3(*a), v3(*b), prm, clock.h);
                     [p.x, p.y, p.z, 1.0]
                 })
                 .collect();
-            out.push(Some(Predicted { q, h, settling: self.step >= s0 }));
+            out.push(Some(Predicted { q, clock }));
         }
         out
     }
@@ -214,16 +211,15 @@ impl CpuBatch {
     /// Steps 4–7 of a substep from the instances' positions after the constraint passes
     /// (`predicted`, as [`Self::predict`] gave them and [`project_passes`] moved them), then the
     /// check if `check` is true.
-    pub fn finish(&mut self, cfg: &SimConfig, check: bool, collide: bool, predicted: &[Option<Predicted>]) {
+    pub fn finish(&mut self, cfg: &SimConfig, check: bool, predicted: &[Option<Predicted>]) {
         let np = PARTICLES as usize;
         let mut nx = self.positions.clone();
         let mut nv = self.velocities.clone();
         for (k, prm) in self.params.iter().enumerate() {
             let Some(p) = &predicted[k] else { continue };
             let x = &self.positions[k * np..(k + 1) * np];
-            let clock = Substep { step: self.step, dt: cfg.dt, collide }.clock(prm);
             for i in 0..PARTICLES {
-                let (a, b) = collide_particle(prm, x, &p.q, &self.layer_lists[k * np + i as usize], i, &clock);
+                let (a, b) = collide_particle(prm, x, &p.q, &self.layer_lists[k * np + i as usize], i, &p.clock);
                 nx[k * np + i as usize] = a;
                 nv[k * np + i as usize] = b;
             }
