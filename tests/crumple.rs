@@ -213,6 +213,28 @@ fn collect_labels_rollout_states_with_the_supervisor_and_trains_beside_generated
         assert!((on_table[0] - m[0]).hypot(on_table[1] - m[1]) < 1.5e-3, "{on_table:?} vs {m:?}");
         assert_eq!(set.load_image(row).unwrap(), start.images[k], "the image is the state's");
     }
+    // Every state records each motion the supervisor weighed, with its best grasp's coverage;
+    // the first that covers most is the one it chose, and that covers more than the state.
+    for (st, row) in set.states.iter().zip(&set.samples) {
+        assert!(!st.weighed.is_empty(), "state {} weighed nothing", st.id);
+        let best = st.weighed.iter().fold(&st.weighed[0], |b, w| if w.coverage > b.coverage { w } else { b });
+        if st.stop {
+            assert!(st.weighed.iter().all(|w| w.coverage <= st.coverage), "{st:?}");
+        } else {
+            assert!(best.coverage > st.coverage && best.lift_m == st.lift_m, "{st:?}");
+            assert!((best.grab_px[0] - row.grab_px[0]).abs() < 1e-3 && (best.drop_px[1] - row.drop_px[1]).abs() < 1e-3);
+        }
+    }
+    // Taught with a temperature, the chosen drag has the largest share.
+    let taught = cloth_gpu::learn::data::ImageSet::load(&out).unwrap().with_candidate_temperature(0.02);
+    for (i, t) in taught.policy_targets(&(0..set.samples.len()).collect::<Vec<_>>()).iter().enumerate() {
+        if set.states[i].stop {
+            continue;
+        }
+        let top = t.taught.iter().fold(t.taught[0], |b, d| if d.weight > b.weight { *d } else { b });
+        assert!(top.motion.iter().zip(t.motion).all(|(a, b)| (a - b).abs() < 1e-5), "{t:?}");
+        assert!((t.taught.iter().map(|d| d.weight).sum::<f32>() - 1.0).abs() < 1e-5);
+    }
     let e = eval::smooth(
         &ctx,
         None,
@@ -268,6 +290,7 @@ fn collect_labels_rollout_states_with_the_supervisor_and_trains_beside_generated
         assert_eq!(o["lift_m"].as_f64(), Some(0.0), "the first candidate is labelled as a press");
         assert!((row.grab_m[0] - c[0]).abs() < 1e-5 && (row.drop_m[1] - c[3]).abs() < 1e-5, "{row:?} vs {c:?}");
     }
+    assert!(first.states.iter().all(|st| st.weighed.is_empty()), "the first candidate is not weighed");
     assert!(again(&out, true).is_ok(), "--force replaces an earlier collect run");
     let name = out.file_name().unwrap().to_string_lossy().to_string();
     for left in ["partial", "old"] {

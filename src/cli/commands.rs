@@ -118,6 +118,7 @@ pub fn run(command: Command) -> anyhow::Result<()> {
             inputs,
             init,
             no_augment,
+            candidate_temperature,
             force,
             learn,
         } => {
@@ -136,6 +137,7 @@ pub fn run(command: Command) -> anyhow::Result<()> {
                 inputs,
                 init: init.map(|p| p.display().to_string()),
                 augment: model == ModelKind::Policy && !no_augment,
+                candidate_temperature,
                 ..TrainConfig::default()
             };
             train(data, out, cfg, force, learn)

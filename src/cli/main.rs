@@ -263,6 +263,11 @@ enum Command {
         /// Train the policy on the images as they are, not each under a random mirror or turn.
         #[arg(long)]
         no_augment: bool,
+        /// Teach the policy every drag the supervisor weighed that gained coverage, not its choice
+        /// alone: each takes a share ∝ exp((gain − best gain) / T) of the state's target (sets
+        /// `collect`ed with `--label chosen` record them; 0: the choice alone).
+        #[arg(long, default_value_t = TrainConfig::default().candidate_temperature)]
+        candidate_temperature: f32,
         /// Start afresh in a run folder that holds another run.
         #[arg(long)]
         force: bool,

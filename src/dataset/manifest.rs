@@ -292,6 +292,7 @@ fn recorded_config<'de, D: Deserializer<'de>>(d: D) -> std::result::Result<Confi
 
 #[cfg(test)]
 mod tests {
+    use super::super::reader::WeighedMotion;
     use super::*;
 
     fn labels() -> LabelsDoc {
@@ -343,7 +344,20 @@ mod tests {
                 label: "chosen".into(),
                 model: None,
                 steps: 1,
-                states: vec![CollectedState { id: 0, source_id: 3, step: 0, coverage: 0.8, lift_m: 0.0, stop: false }],
+                states: vec![CollectedState {
+                    id: 0,
+                    source_id: 3,
+                    step: 0,
+                    coverage: 0.8,
+                    lift_m: 0.0,
+                    stop: false,
+                    weighed: vec![WeighedMotion {
+                        grab_px: [10.0, 20.5],
+                        drop_px: [30.0, 4.0],
+                        lift_m: 0.015,
+                        coverage: 0.9,
+                    }],
+                }],
             }),
             ..Manifest::new(&config, ImageFormat::rgb_png(64), labels())
         };

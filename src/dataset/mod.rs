@@ -17,7 +17,7 @@ pub use labels::{LabelRow, Simulated, COLUMNS};
 pub use manifest::Manifest;
 pub use merge::{merge, MergeOptions};
 pub use outputs::Output;
-pub use reader::{CollectedState, DatasetDir, Sample};
+pub use reader::{CollectedState, DatasetDir, Sample, WeighedMotion};
 pub use writer::{generate, GenerateSpec, GenerateSummary, Shard, StageTimes};
 
 pub use crate::infra::io::write_atomic;

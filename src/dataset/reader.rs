@@ -67,6 +67,23 @@ pub struct CollectedState {
     /// stops were recorded, which held no such states.)
     #[serde(default)]
     pub stop: bool,
+    /// Every motion the supervisor weighed from the state, in its order, each with its best
+    /// grasp and the coverage that grasp reached: what else would have smoothed, and how well.
+    /// (Empty where the supervisor weighed nothing: `--label first`, or sets made before.)
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub weighed: Vec<WeighedMotion>,
+}
+
+/// One motion the supervisor weighed ([`CollectedState::weighed`]), in the state image's pixels
+/// as `labels.csv`'s grab and drop are.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct WeighedMotion {
+    pub grab_px: [f32; 2],
+    pub drop_px: [f32; 2],
+    /// Its best grasp's lift, m (0: a press).
+    pub lift_m: f32,
+    /// The coverage that grasp's outcome reached.
+    pub coverage: f32,
 }
 
 impl DatasetDir {

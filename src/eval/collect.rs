@@ -5,10 +5,14 @@
 //! dataset that `train` reads; `train --data A --data B` learns from several such sets at once.
 
 use super::coverage::coverage;
-use super::smooth::{grip_particle, model_policy, replay_identical, smoothed, Policy, Smoother, SUCCESS_COVERAGE};
+use super::smooth::{
+    grip_particle, model_policy, replay_identical, smoothed, Action, Policy, Smoother, SUCCESS_COVERAGE,
+};
 use crate::dataset::manifest::{Collected, ImageFormat, LabelsDoc, Manifest};
 use crate::dataset::outputs::{self, Output};
-use crate::dataset::{encode_png, sha256_hex, write_atomic, CollectedState, DatasetDir, LabelRow, COLUMNS};
+use crate::dataset::{
+    encode_png, sha256_hex, write_atomic, CollectedState, DatasetDir, LabelRow, WeighedMotion, COLUMNS,
+};
 use crate::episode::Stepper;
 use crate::infra::gpu_context::GpuContext;
 use crate::infra::progress::{Progress, ProgressFn};
@@ -131,14 +135,14 @@ pub fn collect(
             // The supervisor's choice is simulated only where it is needed: to label the states
             // (`--label chosen`) or to act (its own rollout). A model's rollout labelled with the
             // first candidate needs no simulating beyond the model's own motions.
-            let chosen =
-                if label == Label::Chosen || rolled_by == Policy::Supervisor {
-                    Some(smoother.motions(Policy::Supervisor, step, &now, &mut model, &mut |f| {
-                        report(done, f, &what, progress)
-                    })?)
-                } else {
-                    None
-                };
+            let weighed = if label == Label::Chosen || rolled_by == Policy::Supervisor {
+                Some(smoother.weigh(&now, &mut |f| report(done, f, &what, progress))?)
+            } else {
+                None
+            };
+            let chosen: Option<Vec<Action>> = weighed
+                .as_ref()
+                .map(|w| w.iter().enumerate().map(|(k, w)| w.best(super::supervisor::stay(now.cloth(k)))).collect());
             let mut written = 0;
             for k in 0..test.samples.len() {
                 let material = smoother.material(k);
@@ -170,12 +174,28 @@ pub fn collect(
                 // The grab is seen at the height of the material it holds; the drop lies on the table.
                 // Projected through the camera as the source's row records it, the one `smooth` and
                 // `evaluate` unproject through.
-                let held = now.cloth(k)[grip_particle(material, now.cloth(k), [m[0], m[1]])];
                 let surface = test.config.sim.material.thickness;
+                let pixels = |m: [f32; 4]| {
+                    let held = now.cloth(k)[grip_particle(material, now.cloth(k), [m[0], m[1]])];
+                    (
+                        s.camera.project(Vec3::new(m[0], m[1], held[2]), size),
+                        s.camera.project(Vec3::new(m[2], m[3], surface), size),
+                    )
+                };
                 row.grab_m = [m[0], m[1]];
                 row.drop_m = [m[2], m[3]];
-                row.grab_px = s.camera.project(Vec3::new(m[0], m[1], held[2]), size);
-                row.drop_px = s.camera.project(Vec3::new(m[2], m[3], surface), size);
+                (row.grab_px, row.drop_px) = pixels(m);
+                let weighed_motions = match (&weighed, label) {
+                    (Some(w), Label::Chosen) => w[k]
+                        .per_motion()
+                        .into_iter()
+                        .map(|(a, coverage)| {
+                            let (grab_px, drop_px) = pixels(a.motion);
+                            WeighedMotion { grab_px, drop_px, lift_m: a.lift_m, coverage }
+                        })
+                        .collect(),
+                    _ => Vec::new(),
+                };
                 let name = LabelRow::image_name(id);
                 let png = encode_png(&now.images[k], size, size)?;
                 write_atomic(&partial.join(&name), &png)?;
@@ -185,7 +205,15 @@ pub fn collect(
                 write_atomic(&partial.join(&depth_name), &depth)?;
                 files.insert(depth_name, sha256_hex(&depth));
                 rows.push(row.to_csv());
-                origins.push(CollectedState { id, source_id: s.id, step, coverage: cov, lift_m, stop });
+                origins.push(CollectedState {
+                    id,
+                    source_id: s.id,
+                    step,
+                    coverage: cov,
+                    lift_m,
+                    stop,
+                    weighed: weighed_motions,
+                });
                 written += 1;
             }
             per_step.push(written);
@@ -221,7 +249,7 @@ pub fn collect(
             grab: "the supervisor's grab from the state in the image: the material it drags (seen at that material's height)".into(),
             drop: "where the supervisor drops it, on the table".into(),
             push_sequence: None,
-            other_columns: Some("those of the cloth the state was reached from, as generate wrote them (seed and index re-simulate its crumpled start); collected.states names that cloth's id, the step, the state's coverage, the motion's lift and whether the supervisor stops there (then grab = drop)".into()),
+            other_columns: Some("those of the cloth the state was reached from, as generate wrote them (seed and index re-simulate its crumpled start); collected.states names that cloth's id, the step, the state's coverage, the motion's lift, whether the supervisor stops there (then grab = drop) and, labelled chosen, every motion it weighed with its best grasp and that grasp's coverage".into()),
             label_height_m: test.config.sim.material.thickness,
         };
         let card = predictor.map(|p| serde_json::to_value(&p.card).expect("a model card serialises"));

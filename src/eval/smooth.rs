@@ -210,6 +210,13 @@ impl<'a> Smoother<'a> {
         motion_params(&self.test.config.sim, self.material(k), cloth_now, action)
     }
 
+    /// Every candidate the supervisor weighs for each cloth of `state`, with its outcome's
+    /// coverage ([`weigh`]); [`Weighed::best`] is its action.
+    pub fn weigh(&self, state: &Episode, progress: &mut dyn FnMut(f64)) -> Result<Vec<Weighed>> {
+        let materials: Vec<&cloth::Material> = self.scenes.iter().map(|s| &s.material).collect();
+        weigh(&self.stage, &self.test.config.sim, &materials, &self.ids(), state, SUCCESS_COVERAGE, progress)
+    }
+
     /// The supervisor's action for every cloth of `state` ([`supervise`]).
     fn supervise(&self, state: &Episode, progress: &mut dyn FnMut(f64)) -> Result<Vec<Action>> {
         let materials: Vec<&cloth::Material> = self.scenes.iter().map(|s| &s.material).collect();
@@ -314,6 +321,42 @@ pub fn motion_params(
     prm
 }
 
+/// What the supervisor found for one cloth: its coverage before, and every candidate it tried
+/// (each motion pressed and lifted) with the coverage its outcome reached.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Weighed {
+    pub before: f32,
+    pub outcomes: Vec<(Action, f32)>,
+}
+
+impl Weighed {
+    /// The supervisor's action: the first outcome that covers most, if it covers more than
+    /// `before`; else grab = drop (left alone) at `stay`.
+    pub fn best(&self, stay: [f32; 4]) -> Action {
+        let mut best = (self.before, Action::press(stay));
+        for &(a, cov) in &self.outcomes {
+            if cov > best.0 {
+                best = (cov, a);
+            }
+        }
+        best.1
+    }
+
+    /// Per candidate motion, in the supervisor's order: its best grasp and that grasp's coverage
+    /// (the first lift of the best, as [`Self::best`] breaks ties).
+    pub fn per_motion(&self) -> Vec<(Action, f32)> {
+        let mut out: Vec<(Action, f32)> = Vec::new();
+        for &(a, cov) in &self.outcomes {
+            match out.iter_mut().find(|(b, _)| b.motion == a.motion) {
+                Some(m) if cov > m.1 => *m = (a, cov),
+                Some(_) => {}
+                None => out.push((a, cov)),
+            }
+        }
+        out
+    }
+}
+
 /// The supervisor's actions: for every cloth, of its candidates ([`super::supervisor::candidates`]),
 /// each pressed and lifted, the one whose outcome, simulated from `state`, covers most; grab =
 /// drop (left alone) where none raises its coverage or it is at `done_at` already. `materials[k]`
@@ -328,7 +371,22 @@ pub fn supervise(
     done_at: f32,
     progress: &mut dyn FnMut(f64),
 ) -> Result<Vec<Action>> {
-    use super::supervisor::{candidates, stay};
+    let weighed = weigh(stage, sim, materials, ids, state, done_at, progress)?;
+    Ok(weighed.iter().enumerate().map(|(k, w)| w.best(super::supervisor::stay(state.cloth(k)))).collect())
+}
+
+/// Every cloth's candidates (each pressed and lifted) simulated from `state`, with the coverage
+/// each outcome reached ([`supervise`] keeps the best); none for a cloth at `done_at` already.
+pub fn weigh(
+    stage: &Stage,
+    sim: &SimConfig,
+    materials: &[&cloth::Material],
+    ids: &[u64],
+    state: &Episode,
+    done_at: f32,
+    progress: &mut dyn FnMut(f64),
+) -> Result<Vec<Weighed>> {
+    use super::supervisor::candidates;
     let n = materials.len();
     let before: Vec<f32> = (0..n).map(|k| coverage(materials[k], state.cloth(k))).collect();
     // A cloth already smoothed is not acted on: it needs no candidates.
@@ -338,7 +396,7 @@ pub fn supervise(
             motions.into_iter().flat_map(|motion| SUPERVISOR_LIFTS.map(|lift_m| Action { motion, lift_m })).collect()
         })
         .collect();
-    let mut best: Vec<(f32, Action)> = (0..n).map(|k| (before[k], Action::press(stay(state.cloth(k))))).collect();
+    let mut weighed: Vec<Weighed> = before.iter().map(|&b| Weighed { before: b, outcomes: Vec::new() }).collect();
     let width = cands.iter().map(Vec::len).max().unwrap_or(0);
     for c in 0..width {
         // Only the cloths with a c-th candidate run: a cloth's outcome does not depend on its
@@ -354,13 +412,10 @@ pub fn supervise(
             progress((c as f64 + (at as f64 + p.fraction() * p.instances as f64) / m) / width as f64)
         })?;
         for (j, &k) in active.iter().enumerate() {
-            let cov = coverage(materials[k], out.cloth(j));
-            if cov > best[k].0 {
-                best[k] = (cov, cands[k][c]);
-            }
+            weighed[k].outcomes.push((cands[k][c], coverage(materials[k], out.cloth(j))));
         }
     }
-    Ok(best.into_iter().map(|b| b.1).collect())
+    Ok(weighed)
 }
 
 /// Whether a cloth of material `m` counts as smoothed (coverage ≥ [`SUCCESS_COVERAGE`]): it is

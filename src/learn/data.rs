@@ -24,6 +24,22 @@ pub struct ImageSet {
     /// generated set) and whether it stops there (collected sets only).
     pub grasps: Vec<usize>,
     pub stops: Vec<bool>,
+    /// Per image, every motion the supervisor weighed there (collected sets labelled `chosen`;
+    /// empty otherwise), normalised like `targets`, with the coverage it gained.
+    pub weighed: Vec<Vec<WeighedTarget>>,
+    /// How the weighed motions share the policy's target ([`Self::with_candidate_temperature`]).
+    pub candidate_temperature: f32,
+}
+
+/// A motion the supervisor weighed at a state, as the learner reads it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WeighedTarget {
+    /// Grab u, v and drop u, v over the image side.
+    pub motion: [f32; 4],
+    /// Index into `SUPERVISOR_LIFTS` of its best grasp.
+    pub grasp: usize,
+    /// Its outcome's coverage less the state's.
+    pub gain: f32,
 }
 
 impl ImageSet {
@@ -70,7 +86,44 @@ impl ImageSet {
         let grasps =
             if ds.states.is_empty() { vec![0; n] } else { ds.states.iter().map(|st| grasp_class(st.lift_m)).collect() };
         let stops = if ds.states.is_empty() { vec![false; n] } else { ds.states.iter().map(|st| st.stop).collect() };
-        Ok(Self { size: ds.size, images, targets, samples: ds.samples, labels_sha256: ds.labels_sha256, grasps, stops })
+        let weighed = if ds.states.is_empty() {
+            vec![Vec::new(); n]
+        } else {
+            ds.states
+                .iter()
+                .map(|st| {
+                    st.weighed
+                        .iter()
+                        .map(|w| WeighedTarget {
+                            motion: [w.grab_px[0] / s, w.grab_px[1] / s, w.drop_px[0] / s, w.drop_px[1] / s],
+                            grasp: grasp_class(w.lift_m),
+                            gain: w.coverage - st.coverage,
+                        })
+                        .collect()
+                })
+                .collect()
+        };
+        Ok(Self {
+            size: ds.size,
+            images,
+            targets,
+            samples: ds.samples,
+            labels_sha256: ds.labels_sha256,
+            grasps,
+            stops,
+            weighed,
+            candidate_temperature: 0.0,
+        })
+    }
+
+    /// The set teaching a policy every weighed motion that helps, not the supervisor's choice
+    /// alone, when `temperature` > 0: at each state a motion whose outcome gained coverage takes
+    /// a share ∝ exp((gain − best gain) / temperature) of the target (0: the choice alone).
+    /// Where the supervisor tried several drags that smooth about as well, a pick on any of them
+    /// is right, and each teaches its own place.
+    pub fn with_candidate_temperature(mut self, temperature: f32) -> Self {
+        self.candidate_temperature = temperature;
+        self
     }
 
     /// The same set with its images resampled to `side` (targets are fractions of the side, so
@@ -97,6 +150,7 @@ impl ImageSet {
             keep(&mut self.samples, &stops);
         }
         keep(&mut self.grasps, &stops);
+        keep(&mut self.weighed, &stops);
         self.stops = vec![false; self.images.len()];
         self
     }
@@ -115,6 +169,7 @@ impl ImageSet {
                 motion: self.targets[i],
                 grasp: self.grasps[i],
                 stop: self.stops[i],
+                taught: taught(&self.weighed[i], self.candidate_temperature),
             })
             .collect()
     }
@@ -143,6 +198,7 @@ impl ImageSet {
             hashes.push(set.labels_sha256);
             all.grasps.extend(set.grasps);
             all.stops.extend(set.stops);
+            all.weighed.extend(set.weighed);
             all.images.extend(set.images);
             all.targets.extend(set.targets);
             all.samples.extend(set.samples);
@@ -164,6 +220,8 @@ impl ImageSet {
             labels_sha256: String::new(),
             grasps: vec![0; n],
             stops: vec![false; n],
+            weighed: vec![Vec::new(); n],
+            candidate_temperature: 0.0,
         }
     }
 
@@ -205,14 +263,35 @@ impl ImageSet {
             indices.iter().zip(codes).map(|(&i, &c)| dihedral_image(&self.images[i], self.size, c)).collect();
         let x = images_tensor(images.iter().map(|i| i.as_slice()), self.size, device);
         let mut targets = self.policy_targets(indices);
+        let turn = |m: [f32; 4], c: u8| {
+            let ([gu, gv], [du, dv]) = (dihedral([m[0], m[1]], c), dihedral([m[2], m[3]], c));
+            [gu, gv, du, dv]
+        };
         for (t, &c) in targets.iter_mut().zip(codes) {
-            let ([gu, gv], [du, dv]) =
-                (dihedral([t.motion[0], t.motion[1]], c), dihedral([t.motion[2], t.motion[3]], c));
-            t.motion = [gu, gv, du, dv];
+            t.motion = turn(t.motion, c);
+            for m in &mut t.taught {
+                m.motion = turn(m.motion, c);
+            }
         }
         let flat: Vec<f32> = targets.iter().flat_map(|t| t.motion).collect();
         (x, Tensor::from_data(TensorData::new(flat, [indices.len(), 4]), device), targets)
     }
+}
+
+/// The drags a policy is taught at a state ([`ImageSet::with_candidate_temperature`]): none (the
+/// supervisor's choice alone) at temperature 0 or where nothing weighed gained coverage.
+fn taught(weighed: &[WeighedTarget], temperature: f32) -> Vec<crate::learn::policy::Taught> {
+    let best = weighed.iter().map(|w| w.gain).fold(f32::NEG_INFINITY, f32::max);
+    if temperature <= 0.0 || best <= 0.0 {
+        return Vec::new();
+    }
+    let helps = weighed.iter().filter(|w| w.gain > 0.0);
+    let share: Vec<f32> = helps.clone().map(|w| ((w.gain - best) / temperature).exp()).collect();
+    let sum: f32 = share.iter().sum();
+    helps
+        .zip(share)
+        .map(|(w, p)| crate::learn::policy::Taught { motion: w.motion, grasp: w.grasp, weight: p / sum })
+        .collect()
 }
 
 /// One of the square's eight symmetries applied to a normalised image point: transposed when bit
@@ -459,6 +538,29 @@ mod tests {
                 && (t[3] - 0.5).abs() < 1e-6,
             "{t:?}"
         );
+    }
+
+    #[test]
+    fn the_weighed_motions_that_help_share_the_target_by_their_gain_and_turn_with_the_image() {
+        let w = |u: f32, gain: f32, grasp: usize| WeighedTarget { motion: [u, 0.25, 0.5, 0.75], grasp, gain };
+        let weighed = vec![w(0.1, 0.05, 0), w(0.2, 0.03, 1), w(0.3, -0.01, 0), w(0.4, 0.0, 2)];
+        assert!(taught(&weighed, 0.0).is_empty(), "temperature 0: the choice alone");
+        assert!(taught(&[w(0.1, -0.1, 0)], 0.02).is_empty(), "nothing helps: nothing taught");
+        let t = taught(&weighed, 0.02);
+        assert_eq!(t.iter().map(|d| (d.motion[0], d.grasp)).collect::<Vec<_>>(), [(0.1, 0), (0.2, 1)]);
+        assert!((t[0].weight + t[1].weight - 1.0).abs() < 1e-6);
+        assert!((t[1].weight / t[0].weight - (-1f32).exp()).abs() < 1e-5, "{t:?}");
+        let mut set = ImageSet::from_memory(4, vec![vec![0; 4 * 4 * 3]], vec![[0.1, 0.25, 0.5, 0.75]]);
+        set.weighed[0] = weighed;
+        assert!(set.policy_targets(&[0])[0].taught.is_empty());
+        let set = set.with_candidate_temperature(0.02);
+        let (_, _, p) = set.augmented_batch(&[0], &[5], &Device::flex());
+        for (d, plain) in p[0].taught.iter().zip(&t) {
+            let (g, to) =
+                (dihedral([plain.motion[0], plain.motion[1]], 5), dihedral([plain.motion[2], plain.motion[3]], 5));
+            assert_eq!(d.motion, [g[0], g[1], to[0], to[1]]);
+            assert_eq!((d.grasp, d.weight), (plain.grasp, plain.weight));
+        }
     }
 
     #[test]

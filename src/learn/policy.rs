@@ -104,7 +104,7 @@ pub struct PolicyMaps {
 }
 
 /// The supervisor's action on one state, as the network is taught it (image-normalised).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct PolicyTarget {
     /// Grab u, v and drop u, v over the image side.
     pub motion: [f32; 4],
@@ -112,6 +112,29 @@ pub struct PolicyTarget {
     pub grasp: usize,
     /// No action helps (the supervisor leaves the cloth alone).
     pub stop: bool,
+    /// The drags taught at this state, sharing the pick target by their weights (summing to 1):
+    /// the weighed motions that help ([`crate::learn::data::ImageSet::with_candidate_temperature`]).
+    /// Empty: `motion` and `grasp` alone.
+    pub taught: Vec<Taught>,
+}
+
+/// One drag taught at a state, and its share of the state's target.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Taught {
+    pub motion: [f32; 4],
+    pub grasp: usize,
+    pub weight: f32,
+}
+
+impl PolicyTarget {
+    /// The drags taught, with their shares: [`Self::taught`], or the choice alone.
+    pub fn drags(&self) -> Vec<Taught> {
+        if self.taught.is_empty() {
+            vec![Taught { motion: self.motion, grasp: self.grasp, weight: 1.0 }]
+        } else {
+            self.taught.clone()
+        }
+    }
 }
 
 /// One decoded answer: the motion (normalised), the grasp class and the stop probability.
@@ -156,32 +179,51 @@ impl PolicyNet {
         }
     }
 
-    /// The training objective: the pick's cross-entropy against a Gaussian at the grab, the place
-    /// offset's squared error and the grasp's cross-entropy weighted by that Gaussian (only on
-    /// states the supervisor acts on), and the stop's binary cross-entropy on every state.
+    /// The training objective: the pick's cross-entropy against a Gaussian at the grab (a
+    /// mixture of Gaussians at every taught drag's grab, by their shares), each drag's place
+    /// offset's squared error and grasp's cross-entropy weighted by its Gaussian and share (only
+    /// on states the supervisor acts on), and the stop's binary cross-entropy on every state.
     pub fn loss(&self, x: Tensor<4>, targets: &[PolicyTarget]) -> Tensor<1> {
         let m = self.maps(x);
         let [n, h, w] = m.pick.dims();
         let device = m.pick.device();
         let cells = h * w;
         let t = |v: Vec<f32>, shape: [usize; 2]| Tensor::<2>::from_data(TensorData::new(v, shape), &device);
-        let motion = t(targets.iter().flat_map(|p| p.motion).collect(), [n, 4]);
-        let acts = t(targets.iter().map(|p| if p.stop { 0.0 } else { 1.0 }).collect(), [n, 1]);
+        // Every taught drag of the batch in one list: its state, motion, grasp and share (0 on a
+        // state where the supervisor stops, which teaches only the stop).
+        let (mut owner, mut motion, mut onehot, mut share) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        for (b, target) in targets.iter().enumerate() {
+            for d in target.drags() {
+                owner.push(b as i64);
+                motion.extend(d.motion);
+                onehot.extend((0..GRASPS).map(|k| if k == d.grasp { 1.0 } else { 0.0 }));
+                share.push(if target.stop { 0.0 } else { d.weight });
+            }
+        }
+        let drags = owner.len();
+        // `[n, drags]`: row b holds the shares of state b's drags.
+        let mut mixing = vec![0f32; n * drags];
+        for (c, (&b, &p)) in owner.iter().zip(&share).enumerate() {
+            mixing[b as usize * drags + c] = p;
+        }
+        let owner = Tensor::<1, Int>::from_data(TensorData::new(owner, [drags]), &device);
+        let motion = t(motion, [drags, 4]);
+        let share = t(share, [drags, 1]).reshape([drags]);
+        let onehot = Tensor::<3>::from_data(TensorData::new(onehot, [drags, GRASPS, 1]), &device);
         let stops = t(targets.iter().map(|p| if p.stop { 1.0 } else { 0.0 }).collect(), [n, 1]).reshape([n]);
-        let onehot: Vec<f32> =
-            targets.iter().flat_map(|p| (0..GRASPS).map(move |k| if k == p.grasp { 1.0 } else { 0.0 })).collect();
-        let onehot = Tensor::<3>::from_data(TensorData::new(onehot, [n, GRASPS, 1]), &device);
+        let acting = targets.iter().filter(|p| !p.stop).count().max(1) as f32;
         let g = gaussian_at(motion.clone().narrow(1, 0, 2), h, w, PICK_SIGMA_CELLS);
-        let pick = (g.clone() * log_softmax(m.pick.reshape([n, cells]), 1)).sum_dim(1).neg();
-        let offset = (motion.clone().narrow(1, 2, 2) - motion.narrow(1, 0, 2)).reshape([n, 2, 1]);
-        let place_err = (m.place.reshape([n, 2, cells]) - offset).powi_scalar(2).sum_dim(1).reshape([n, cells]);
-        let place = (place_err * g.clone()).sum_dim(1);
-        let grasp_ce =
-            (log_softmax(m.grasp.reshape([n, GRASPS, cells]), 1) * onehot).sum_dim(1).reshape([n, cells]).neg();
-        let grasp = (grasp_ce * g).sum_dim(1);
-        let acting = acts.clone().sum().clamp_min(1.0);
-        let per_state = pick + place * PLACE_WEIGHT + grasp * GRASP_WEIGHT;
-        let act_loss = (per_state * acts).sum() / acting;
+        let pick_target = t(mixing, [n, drags]).matmul(g.clone());
+        let pick = (pick_target * log_softmax(m.pick.reshape([n, cells]), 1)).sum();
+        let offset = (motion.clone().narrow(1, 2, 2) - motion.narrow(1, 0, 2)).reshape([drags, 2, 1]);
+        let place_maps = m.place.reshape([n, 2, cells]).select(0, owner.clone());
+        let place_err = (place_maps - offset).powi_scalar(2).sum_dim(1).reshape([drags, cells]);
+        let place = (place_err * g.clone()).sum_dim(1).reshape([drags]);
+        let grasp_maps = log_softmax(m.grasp.reshape([n, GRASPS, cells]), 1).select(0, owner);
+        let grasp_ce = (grasp_maps * onehot).sum_dim(1).reshape([drags, cells]).neg();
+        let grasp = (grasp_ce * g).sum_dim(1).reshape([drags]);
+        let per_drag = (place * PLACE_WEIGHT + grasp * GRASP_WEIGHT) * share;
+        let act_loss = (per_drag.sum() - pick) / acting;
         let stop = (stops.clone() * log_sigmoid(m.stop.clone()) + (stops.neg() + 1.0) * log_sigmoid(m.stop.neg()))
             .mean()
             .neg();
@@ -411,6 +453,54 @@ mod tests {
     }
 
     #[test]
+    fn taught_drags_share_the_pick_map_and_each_teaches_its_own_place() {
+        use burn::optim::{AdamConfig, GradientsParams};
+        let device = Device::flex().autodiff();
+        device.seed(5);
+        let x = Tensor::<4>::random([1, 3, 32, 32], Distribution::Uniform(0.0, 1.0), &device);
+        let chosen = Taught { motion: [0.2, 0.2, 0.5, 0.3], grasp: 0, weight: 0.7 };
+        let other = Taught { motion: [0.8, 0.7, 0.6, 0.9], grasp: 2, weight: 0.3 };
+        let alone = PolicyTarget { motion: chosen.motion, grasp: 0, stop: false, taught: Vec::new() };
+        let net = PolicyNet::new(PolicyInputs::Rgb, &device);
+        // The choice taught alone or as the only drag is the same objective.
+        let one = PolicyTarget { taught: vec![Taught { weight: 1.0, ..chosen }], ..alone.clone() };
+        let (a, b) =
+            (net.loss(x.clone(), &[alone]).into_scalar::<f32>(), net.loss(x.clone(), &[one]).into_scalar::<f32>());
+        assert!((a - b).abs() < 1e-5 * a.abs(), "{a} against {b}");
+        let both = [PolicyTarget {
+            taught: vec![chosen, other],
+            ..PolicyTarget { motion: chosen.motion, grasp: 0, stop: false, taught: Vec::new() }
+        }];
+        let mut net = net;
+        let mut optim: burn::optim::ModuleOptimizer = AdamConfig::new().init();
+        for _ in 0..150 {
+            let l = net.loss(x.clone(), &both);
+            let grads = GradientsParams::from_grads(l.backward(), &net);
+            net = optim.step(3e-3, net, grads);
+        }
+        let m = net.maps(x);
+        let [_, h, w] = m.pick.dims();
+        let p = softmax(m.pick.reshape([1, h * w]), 1).into_data().try_into_vec::<f32>().unwrap();
+        let place = m.place.into_data().try_into_vec::<f32>().unwrap();
+        let grasp = m.grasp.into_data().try_into_vec::<f32>().unwrap();
+        let cell = |t: &Taught| ((t.motion[1] * h as f32) as usize) * w + (t.motion[0] * w as f32) as usize;
+        let near = |t: &Taught| {
+            let (ci, cj) = (cell(t) % w, cell(t) / w);
+            (0..h * w).filter(|c| (c % w).abs_diff(ci) <= 1 && (c / w).abs_diff(cj) <= 1).map(|c| p[c]).sum::<f32>()
+        };
+        let (pc, po) = (near(&chosen), near(&other));
+        assert!(pc > po && po > 0.15 && pc + po > 0.8, "pick mass near the drags: {pc}, {po}");
+        for t in [chosen, other] {
+            let c = cell(&t);
+            let want = [t.motion[2] - t.motion[0], t.motion[3] - t.motion[1]];
+            let got = [place[c], place[h * w + c]];
+            assert!((got[0] - want[0]).abs() < 0.08 && (got[1] - want[1]).abs() < 0.08, "{got:?} against {want:?}");
+            let g = (0..GRASPS).max_by(|&a, &b| grasp[a * h * w + c].total_cmp(&grasp[b * h * w + c])).unwrap();
+            assert_eq!(g, t.grasp);
+        }
+    }
+
+    #[test]
     fn the_loss_falls_when_the_maps_learn_the_target_and_stops_train_only_the_stop() {
         use burn::optim::{AdamConfig, GradientsParams};
         let device = Device::flex().autodiff();
@@ -418,8 +508,8 @@ mod tests {
         let mut net = PolicyNet::new(PolicyInputs::Rgb, &device);
         let x = Tensor::<4>::random([2, 3, 32, 32], Distribution::Uniform(0.0, 1.0), &device);
         let targets = [
-            PolicyTarget { motion: [0.2, 0.3, 0.6, 0.5], grasp: 1, stop: false },
-            PolicyTarget { motion: [0.5, 0.5, 0.5, 0.5], grasp: 0, stop: true },
+            PolicyTarget { motion: [0.2, 0.3, 0.6, 0.5], grasp: 1, stop: false, taught: Vec::new() },
+            PolicyTarget { motion: [0.5, 0.5, 0.5, 0.5], grasp: 0, stop: true, taught: Vec::new() },
         ];
         let mut optim: burn::optim::ModuleOptimizer = AdamConfig::new().init();
         let first = net.loss(x.clone(), &targets).into_scalar::<f32>();

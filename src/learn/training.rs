@@ -65,6 +65,10 @@ pub struct TrainConfig {
     /// Train on each image under a random one of the square's eight symmetries (mirrored,
     /// transposed), its targets moved alike; `train` sets it for the policy.
     pub augment: bool,
+    /// The policy learns every drag the supervisor weighed that helps, each with a share ∝
+    /// exp((gain − best gain) / this), not its choice alone (0: the choice alone; runs before
+    /// it had none). See [`ImageSet::with_candidate_temperature`].
+    pub candidate_temperature: f32,
 }
 
 /// Seeds the symmetries' draws apart from the epochs' order.
@@ -88,6 +92,7 @@ impl Default for TrainConfig {
             inputs: PolicyInputs::Rgb,
             init: None,
             augment: false,
+            candidate_temperature: 0.0,
         }
     }
 }
@@ -113,8 +118,12 @@ impl TrainConfig {
             || self.weight_decay < 0.0
             || self.time_limit_s.is_nan()
             || self.time_limit_s < 0.0
+            || !(self.candidate_temperature >= 0.0 && self.candidate_temperature.is_finite())
         {
-            return bad("weight decay and the time limit must not be negative".into());
+            return bad("weight decay, the time limit and the candidate temperature must not be negative".into());
+        }
+        if self.candidate_temperature > 0.0 && self.model != ModelKind::Policy {
+            return bad("--candidate-temperature is for the policy network".into());
         }
         Ok(())
     }
@@ -377,7 +386,7 @@ pub fn train(
     batch_progress: &mut dyn FnMut(u64, u64),
 ) -> Result<TrainSummary> {
     cfg.validate()?;
-    let mut set = ImageSet::load_all_inputs(data, cfg.inputs)?;
+    let mut set = ImageSet::load_all_inputs(data, cfg.inputs)?.with_candidate_temperature(cfg.candidate_temperature);
     let names = data.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(", ");
     let side = if cfg.size > 0 { cfg.size } else { set.size };
     cfg.model.check_input(side).map_err(|e| Error::Config(format!("{names}: {e}")))?;
