@@ -8,7 +8,7 @@
 ``forward`` returns what the Rust network returns: ``[n, 4]`` (grab u, v, drop u, v over the
 image side, before the card's ``target_offset``) for ``paper`` and ``keypoint``; for ``policy`` its
 maps (pick logits ``[n, h, w]``, place offsets ``[n, 2, h, w]``, grasp logits ``[n, 3, h, w]``, stop
-logits ``[n]``). The model card rides in the file's metadata (``model.card``). torch is imported
+logits ``[n]`` and, for policies trained with one, coverage gains ``[n, h, w]``). The model card rides in the file's metadata (``model.card``). torch is imported
 here only: ``import cloth_gpu`` never needs it.
 """
 
@@ -32,6 +32,8 @@ POLICY_DILATIONS = (1, 2, 4, 8, 1)
 SUPERVISOR_LIFTS = tuple(_native.SUPERVISOR_LIFTS)
 # learn::inference::STOP_THRESHOLD (Burn's side: not in the extension).
 STOP_THRESHOLD = 0.5
+# learn::policy::GAIN_STOP_BELOW: a policy with a gain map stops where its drag would gain less.
+GAIN_STOP_BELOW = 0.0
 CARD_KEY = "cloth_gpu.card"
 
 
@@ -110,19 +112,24 @@ class KeypointNet(Trunk):
 
 
 class PolicyNet(Trunk):
-    """The smoothing policy: pick, place, grasp and stop maps."""
+    """The smoothing policy: pick, place, grasp and stop maps, and a gain map (runs saved before
+    it have none: ``gain=False``)."""
 
-    def __init__(self, channels: int = 3) -> None:
+    def __init__(self, channels: int = 3, gain: bool = True) -> None:
         super().__init__(channels, POLICY_DILATIONS)
         self.head = nn.Conv2d(KEYPOINT_WIDTH, 3 + len(SUPERVISOR_LIFTS), 1)
         self.stop = nn.Linear(2 * KEYPOINT_WIDTH, 1)
+        self.gain = nn.Conv2d(KEYPOINT_WIDTH, 1, 1) if gain else None
 
     def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
         f = self.features(x)
         n, _, h, w = f.shape
         pooled = torch.cat([f.mean((2, 3)), f.amax((2, 3))], 1)
         y = self.head(f)
-        return {"pick": y[:, 0], "place": y[:, 1:3], "grasp": y[:, 3:], "stop": self.stop(pooled).reshape(n)}
+        out = {"pick": y[:, 0], "place": y[:, 1:3], "grasp": y[:, 3:], "stop": self.stop(pooled).reshape(n)}
+        if self.gain is not None:
+            out["gain"] = self.gain(f)[:, 0]
+        return out
 
     def maps_symmetric(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
         """The maps averaged over the square's eight symmetries, as the Rust policy answers."""
@@ -152,6 +159,8 @@ class PolicyNet(Trunk):
                 dv = -dv
             place = torch.cat([dv, du] if code & 4 else [du, dv], 1)
             one = {"pick": pick[:, 0], "place": place, "grasp": back(m["grasp"]), "stop": m["stop"]}
+            if "gain" in m:
+                one["gain"] = back(m["gain"][:, None])[:, 0]
             total = one if total is None else {k: total[k] + one[k] for k in one}
         return {k: v / 8 for k, v in total.items()}
 
@@ -160,6 +169,7 @@ def decode_policy(maps: dict[str, torch.Tensor]) -> list[dict]:
     """Each image's decision from its maps: the best cell refined by its 3x3 soft-argmax."""
     out = []
     pick, place, grasp, stop = (maps[k].detach().cpu().numpy() for k in ("pick", "place", "grasp", "stop"))
+    gain = maps["gain"].detach().cpu().numpy() if "gain" in maps else None
     n, h, w = pick.shape
     for b in range(n):
         p = pick[b].reshape(-1)
@@ -175,7 +185,12 @@ def decode_policy(maps: dict[str, torch.Tensor]) -> list[dict]:
         du, dv = float(place[b, 0].reshape(-1)[best]), float(place[b, 1].reshape(-1)[best])
         g = grasp[b].reshape(grasp.shape[1], -1)[:, best]
         k = len(g) - 1 - int(np.argmax(g[::-1]))
-        out.append({"motion": [u, v, u + du, v + dv], "grasp": k, "stop_p": float(1 / (1 + np.exp(-stop[b])))})
+        out.append({
+            "motion": [u, v, u + du, v + dv],
+            "grasp": k,
+            "stop_p": float(1 / (1 + np.exp(-stop[b]))),
+            "gain": None if gain is None else float(gain[b].reshape(-1)[best]),
+        })
     return out
 
 
@@ -193,7 +208,8 @@ class Model(nn.Module):
     @torch.no_grad()
     def decide(self, x: torch.Tensor) -> list[dict]:
         """Per image: ``motion`` (grab u, v, drop u, v over the side, the card's offset added),
-        ``lift_m`` and ``stop`` (a policy's; a press and no stop otherwise), ``stop_p``."""
+        ``lift_m`` and ``stop`` (a policy's; a press and no stop otherwise), ``stop_p`` and ``gain``
+        (the coverage a policy with a gain map expects its drag to gain; None otherwise)."""
         side = int(self.card["input"])
         channels = 4 if self.card.get("inputs") == "rgb+depth" else 3
         if x.shape[1] != channels:
@@ -208,14 +224,15 @@ class Model(nn.Module):
         if self.card["model"] == "policy":
             raw = decode_policy(self.net.maps_symmetric(x))
         else:
-            raw = [{"motion": m, "grasp": 0, "stop_p": 0.0} for m in self.net(x).tolist()]
+            raw = [{"motion": m, "grasp": 0, "stop_p": 0.0, "gain": None} for m in self.net(x).tolist()]
         o = self.card.get("target_offset", [0.0] * 4)
         return [
             {
                 "motion": [m + d for m, d in zip(r["motion"], o)],
                 "lift_m": SUPERVISOR_LIFTS[min(r["grasp"], len(SUPERVISOR_LIFTS) - 1)],
-                "stop": r["stop_p"] > STOP_THRESHOLD,
+                "stop": r["stop_p"] > STOP_THRESHOLD or (r["gain"] is not None and r["gain"] < GAIN_STOP_BELOW),
                 "stop_p": r["stop_p"],
+                "gain": r["gain"],
             }
             for r in raw
         ]
@@ -251,7 +268,7 @@ def load_model(path: str | Path) -> Model:
     elif kind == "keypoint":
         net = KeypointNet()
     elif kind == "policy":
-        net = PolicyNet(4 if card.get("inputs") == "rgb+depth" else 3)
+        net = PolicyNet(4 if card.get("inputs") == "rgb+depth" else 3, gain="gain.weight" in tensors)
     else:
         raise ValueError(f"{path}: unknown model {kind!r}")
     state = {k: torch.from_numpy(v) for k, v in tensors.items()}

@@ -41,6 +41,9 @@ def assert_same(rust: list[dict], twin: list[dict], size: int) -> None:
         np.testing.assert_allclose(t["motion"], motion, atol=1e-4)
         assert t["lift_m"] == pytest.approx(r["lift_m"]) and t["stop"] == r["stop"]
         assert t["stop_p"] == pytest.approx(r["stop_p"], abs=1e-4)
+        assert (t["gain"] is None) == (r["gain"] is None)
+        if r["gain"] is not None:
+            assert t["gain"] == pytest.approx(r["gain"], abs=1e-4)
 
 
 @pytest.fixture(scope="module")
@@ -77,15 +80,20 @@ def test_the_shipped_policies_answer_as_predict_does(eight, preset, tmp_path):
     assert_same(predict(run, files, depth_files), model.decide(x), 128)
 
 
-@pytest.mark.parametrize("kind, size", [("keypoint", 64), ("paper", 256)])
+@pytest.mark.parametrize("kind, size", [("keypoint", 64), ("paper", 256), ("policy", 64)])
 def test_a_trained_network_answers_as_predict_does(kind, size, tmp_path):
     data = generate(tmp_path / "d", "--instances", "8", "--seed", "4", "--size", str(size))
     run = tmp_path / "run"
-    subprocess.run([cli(), "train", "--data", str(data), "--out", str(run), "--model", kind, "--epochs", "2"],
-                   check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    subprocess.run([cli(), "train", "--data", str(data), "--out", str(run), "--model", kind, "--epochs", "2",
+                    "--size", str(size)], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     model = ct.load_model(export(run, tmp_path / f"{kind}.safetensors"))
     files, x = images_of(cloth_gpu.Dataset(data))
-    assert model(x).shape == (8, 4)
+    if kind == "policy":
+        # A policy trained today has a gain map, and its twin reads it.
+        assert model(x)["gain"].shape == (8, size // 4, size // 4)
+        assert all(d["gain"] is not None for d in model.decide(x))
+    else:
+        assert model(x).shape == (8, 4)
     assert_same(predict(run, files), model.decide(x), size)
 
 

@@ -176,7 +176,7 @@ pub fn run(command: Command) -> anyhow::Result<()> {
                 if json {
                     let row = serde_json::json!({
                         "grab_px": [y[0], y[1]], "drop_px": [y[2], y[3]], "lift_m": d.lift_m,
-                        "stop": d.stop, "stop_p": d.stop_p, "size": size,
+                        "stop": d.stop, "stop_p": d.stop_p, "gain": d.gain, "size": size,
                     });
                     println!("{row}");
                     continue;
@@ -187,6 +187,9 @@ pub fn run(command: Command) -> anyhow::Result<()> {
                 if p.card.model == ModelKind::Policy {
                     println!("lift_m {}", d.lift_m);
                     println!("stop {}", d.stop);
+                    if let Some(g) = d.gain {
+                        println!("gain {g:.4}");
+                    }
                 }
             }
             Ok(())

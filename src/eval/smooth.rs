@@ -32,6 +32,8 @@ pub struct Decision {
     pub stop: bool,
     /// The policy's probability that no action helps (0 for the pointing networks).
     pub stop_p: f32,
+    /// The coverage the policy expects its drag to gain (policies with a gain map).
+    pub gain: Option<f32>,
 }
 
 /// A cloth counts as smoothed at this coverage or more; it is not acted on again.

@@ -170,6 +170,7 @@ impl ImageSet {
                 grasp: self.grasps[i],
                 stop: self.stops[i],
                 taught: taught(&self.weighed[i], self.candidate_temperature),
+                gains: self.weighed[i].iter().map(|w| ([w.motion[0], w.motion[1]], w.gain)).collect(),
             })
             .collect()
     }
@@ -271,6 +272,9 @@ impl ImageSet {
             t.motion = turn(t.motion, c);
             for m in &mut t.taught {
                 m.motion = turn(m.motion, c);
+            }
+            for (grab, _) in &mut t.gains {
+                *grab = dihedral(*grab, c);
             }
         }
         let flat: Vec<f32> = targets.iter().flat_map(|t| t.motion).collect();

@@ -136,8 +136,9 @@ impl Predictor {
             .map(|d| Decision {
                 motion_px: [0, 1, 2, 3].map(|k| (d.motion[k] + o[k]) * size as f32),
                 lift_m: lifts[d.grasp.min(lifts.len() - 1)],
-                stop: d.stop_p > STOP_THRESHOLD,
+                stop: d.stops(STOP_THRESHOLD),
                 stop_p: d.stop_p,
+                gain: d.gain,
             })
             .collect())
     }

@@ -126,8 +126,21 @@ impl Net {
         Ok(match kind {
             ModelKind::Paper => Self::Paper(PaperCnn::new(device).try_load_file(path)?),
             ModelKind::Keypoint => Self::Keypoint(KeypointNet::new(device).try_load_file(path)?),
-            ModelKind::Policy => Self::Policy(PolicyNet::new(inputs, device).try_load_file(path)?),
+            // A run saved before the gain map has none: loaded as it was saved.
+            ModelKind::Policy => Self::Policy(match PolicyNet::new(inputs, device).try_load_file(path) {
+                Ok(net) => net,
+                Err(e) => PolicyNet::new(inputs, device).without_gain().try_load_file(path).map_err(|_| e)?,
+            }),
         })
+    }
+
+    /// The network with every head it has today: a policy of before the gain map gets a fresh
+    /// one (`train --init` from such a run).
+    pub fn with_every_head(self, device: &Device) -> Self {
+        match self {
+            Self::Policy(p) => Self::Policy(p.with_gain(device)),
+            other => other,
+        }
     }
 
     pub fn kind(&self) -> ModelKind {
@@ -156,7 +169,7 @@ impl Net {
         };
         let y = motions.into_data().try_into_vec::<f32>().map_err(|e| format!("{e:?}"))?;
         Ok(y.chunks_exact(4)
-            .map(|c| PolicyDecision { motion: [c[0], c[1], c[2], c[3]], grasp: 0, stop_p: 0.0 })
+            .map(|c| PolicyDecision { motion: [c[0], c[1], c[2], c[3]], grasp: 0, stop_p: 0.0, gain: None })
             .collect())
     }
 
@@ -401,6 +414,31 @@ pub(crate) fn cell_centres(h: usize, w: usize) -> (Vec<f32>, Vec<f32>) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_policy_saved_before_the_gain_map_loads_without_it_and_trains_on_with_one() {
+        let device = Device::flex();
+        let dir = std::env::temp_dir().join(format!("cloth-gpu-gain-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (old, new) = (dir.join("old.bpk"), dir.join("new.bpk"));
+        let before = PolicyNet::new(PolicyInputs::Rgb, &device).without_gain();
+        let x = Tensor::<4>::ones([1, 3, 32, 32], &device);
+        let want = before.decide(x.clone()).unwrap();
+        Net::Policy(before).save_weights(&old).unwrap();
+        Net::build(ModelKind::Policy, PolicyInputs::Rgb, &device).save_weights(&new).unwrap();
+        let loaded = Net::load_weights(ModelKind::Policy, PolicyInputs::Rgb, &old, &device).unwrap();
+        let Net::Policy(p) = &loaded else { panic!("a policy") };
+        assert!(!p.has_gain());
+        assert_eq!(loaded.decide(x.clone()).unwrap(), want, "the same network, no gain read");
+        let Net::Policy(p) = loaded.with_every_head(&device) else { panic!("a policy") };
+        assert!(p.has_gain() && p.decide(x).unwrap()[0].gain.is_some());
+        let Net::Policy(p) = Net::load_weights(ModelKind::Policy, PolicyInputs::Rgb, &new, &device).unwrap() else {
+            panic!("a policy")
+        };
+        assert!(p.has_gain());
+        assert!(Net::load_weights(ModelKind::Keypoint, PolicyInputs::Rgb, &old, &device).is_err());
+        std::fs::remove_dir_all(dir).ok();
+    }
 
     #[test]
     fn paper_model_has_the_published_shape() {

@@ -8,10 +8,14 @@
 //!   side), read at the chosen cell;
 //! - **grasp**: per cell, logits over the lifts the supervisor weighs
 //!   ([`SUPERVISOR_LIFTS`]: a press and two lifting grasps);
-//! - **stop**: one logit per image (mean and max of the last features): whether no action helps.
+//! - **stop**: one logit per image (mean and max of the last features): whether no action helps;
+//! - **gain**: per cell, the coverage a drag from there gains (the supervisor's drag from that
+//!   material, as it weighed it): where the chosen cell's gain is below [`GAIN_STOP_BELOW`], the
+//!   policy stops rather than make the cloth worse. (Runs saved before it have no gain map.)
 //!
 //! Trained on the supervisor's choices ([`crate::eval::collect`]): the pick on a Gaussian at its
-//! grab, the place and grasp where that Gaussian is, the stop on every state.
+//! grab (or a mixture at every drag taught), the place and grasp where that Gaussian is, the stop
+//! on every state, the gain at every motion the supervisor weighed.
 
 use super::model::{cell_centres, trunk_forward, Trunk, KEYPOINT_WIDTH as WIDTH};
 use crate::sim::scenario::SUPERVISOR_LIFTS;
@@ -73,6 +77,11 @@ const PICK_SIGMA_CELLS: f32 = 1.0;
 const PLACE_WEIGHT: f32 = 100.0;
 const GRASP_WEIGHT: f32 = 1.0;
 const STOP_WEIGHT: f32 = 1.0;
+/// The gain's squared error (coverage units; gains are a few hundredths) weighs like the place's.
+const GAIN_WEIGHT: f32 = 100.0;
+/// A policy with a gain map stops where the gain it predicts at its pick is below this: the drag
+/// would leave the cloth less covered than it is.
+pub const GAIN_STOP_BELOW: f32 = 0.0;
 
 #[derive(Module, Debug)]
 pub struct PolicyNet {
@@ -88,6 +97,8 @@ pub struct PolicyNet {
     head: Conv2d,
     /// Mean and max of the last features → the stop logit.
     stop: Linear,
+    /// 1×1 to the gain per cell (absent in runs saved before it).
+    gain: Option<Conv2d>,
     relu: Relu,
 }
 
@@ -101,6 +112,8 @@ pub struct PolicyMaps {
     pub grasp: Tensor<4>,
     /// `[n]` stop logits.
     pub stop: Tensor<1>,
+    /// `[n, h, w]` coverage gains (networks with a gain map).
+    pub gain: Option<Tensor<3>>,
 }
 
 /// The supervisor's action on one state, as the network is taught it (image-normalised).
@@ -116,6 +129,9 @@ pub struct PolicyTarget {
     /// the weighed motions that help ([`crate::learn::data::ImageSet::with_candidate_temperature`]).
     /// Empty: `motion` and `grasp` alone.
     pub taught: Vec<Taught>,
+    /// Every motion the supervisor weighed here: its grab (u, v) and the coverage it gained,
+    /// what the gain map learns (none in sets that do not record them).
+    pub gains: Vec<([f32; 2], f32)>,
 }
 
 /// One drag taught at a state, and its share of the state's target.
@@ -137,12 +153,22 @@ impl PolicyTarget {
     }
 }
 
-/// One decoded answer: the motion (normalised), the grasp class and the stop probability.
+/// One decoded answer: the motion (normalised), the grasp class, the stop probability and the
+/// gain predicted at the pick (networks with a gain map).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PolicyDecision {
     pub motion: [f32; 4],
     pub grasp: usize,
     pub stop_p: f32,
+    pub gain: Option<f32>,
+}
+
+impl PolicyDecision {
+    /// Whether the policy leaves the cloth alone: it judges stopping likelier than not, or the
+    /// drag it would make gains less than [`GAIN_STOP_BELOW`].
+    pub fn stops(&self, stop_threshold: f32) -> bool {
+        self.stop_p > stop_threshold || self.gain.is_some_and(|g| g < GAIN_STOP_BELOW)
+    }
 }
 
 impl PolicyNet {
@@ -155,8 +181,26 @@ impl PolicyNet {
             norms,
             head: Conv2dConfig::new([WIDTH, 3 + GRASPS], [1, 1]).init(device),
             stop: LinearConfig::new(2 * WIDTH, 1).init(device),
+            gain: Some(Conv2dConfig::new([WIDTH, 1], [1, 1]).init(device)),
             relu: Relu::new(),
         }
+    }
+
+    /// The network as runs saved before the gain map were: without it.
+    pub fn without_gain(self) -> Self {
+        Self { gain: None, ..self }
+    }
+
+    /// The network with a gain map, a fresh one where it had none (a run of before it, trained on).
+    pub fn with_gain(self, device: &Device) -> Self {
+        match self.gain {
+            Some(_) => self,
+            None => Self { gain: Some(Conv2dConfig::new([WIDTH, 1], [1, 1]).init(device)), ..self },
+        }
+    }
+
+    pub fn has_gain(&self) -> bool {
+        self.gain.is_some()
     }
 
     /// Input channels the stem takes (3: rgb, 4: rgb+depth).
@@ -170,12 +214,14 @@ impl PolicyNet {
         let pooled = Tensor::cat(vec![x.clone().mean_dim(3).mean_dim(2), x.clone().max_dim(3).max_dim(2)], 1)
             .reshape([n, 2 * WIDTH]);
         let stop = self.stop.forward(pooled).reshape([n]);
+        let gain = self.gain.as_ref().map(|g| g.forward(x.clone()).reshape([n, h, w]));
         let y = self.head.forward(x);
         PolicyMaps {
             pick: y.clone().narrow(1, 0, 1).reshape([n, h, w]),
             place: y.clone().narrow(1, 1, 2),
             grasp: y.narrow(1, 3, GRASPS),
             stop,
+            gain,
         }
     }
 
@@ -227,7 +273,13 @@ impl PolicyNet {
         let stop = (stops.clone() * log_sigmoid(m.stop.clone()) + (stops.neg() + 1.0) * log_sigmoid(m.stop.neg()))
             .mean()
             .neg();
-        act_loss + stop * STOP_WEIGHT
+        let loss = act_loss + stop * STOP_WEIGHT;
+        match m.gain {
+            Some(gain) if targets.iter().any(|t| !t.gains.is_empty()) => {
+                loss + gain_loss(gain, targets) * GAIN_WEIGHT
+            }
+            _ => loss,
+        }
     }
 
     /// The maps averaged over the square's eight symmetries (test-time augmentation): each
@@ -251,8 +303,14 @@ impl PolicyNet {
                 dv = dv.neg();
             }
             place = if code & 4 != 0 { Tensor::cat(vec![dv, du], 1) } else { Tensor::cat(vec![du, dv], 1) };
-            let m =
-                PolicyMaps { pick: pick.reshape([n, h, w]), place, grasp: from_symmetry(m.grasp, code), stop: m.stop };
+            let gain = m.gain.map(|g| from_symmetry(g.reshape([n, 1, h, w]), code).reshape([n, h, w]));
+            let m = PolicyMaps {
+                pick: pick.reshape([n, h, w]),
+                place,
+                grasp: from_symmetry(m.grasp, code),
+                stop: m.stop,
+                gain,
+            };
             sum = Some(match sum {
                 None => m,
                 Some(s) => PolicyMaps {
@@ -260,11 +318,18 @@ impl PolicyNet {
                     place: s.place + m.place,
                     grasp: s.grasp + m.grasp,
                     stop: s.stop + m.stop,
+                    gain: s.gain.zip(m.gain).map(|(a, b)| a + b),
                 },
             });
         }
         let s = sum.expect("eight symmetries");
-        PolicyMaps { pick: s.pick / 8.0, place: s.place / 8.0, grasp: s.grasp / 8.0, stop: s.stop / 8.0 }
+        PolicyMaps {
+            pick: s.pick / 8.0,
+            place: s.place / 8.0,
+            grasp: s.grasp / 8.0,
+            stop: s.stop / 8.0,
+            gain: s.gain.map(|g| g / 8.0),
+        }
     }
 
     /// Decodes the symmetry-averaged maps of a batch on the CPU: the most likely cell, refined to
@@ -283,16 +348,19 @@ pub fn decode(m: PolicyMaps) -> Result<Vec<PolicyDecision>, String> {
     let place = read(m.place.into_data())?;
     let grasp = read(m.grasp.into_data())?;
     let stop = read(m.stop.into_data())?;
+    let gain = m.gain.map(|g| read(g.into_data())).transpose()?;
     Ok((0..n)
         .map(|b| {
-            decode_one(
+            let mut d = decode_one(
                 &pick[b * h * w..(b + 1) * h * w],
                 &place[b * 2 * h * w..(b + 1) * 2 * h * w],
                 &grasp[b * GRASPS * h * w..(b + 1) * GRASPS * h * w],
                 stop[b],
                 h,
                 w,
-            )
+            );
+            d.gain = gain.as_ref().map(|g| g[b * h * w + best_cell(&pick[b * h * w..(b + 1) * h * w])]);
+            d
         })
         .collect())
 }
@@ -300,7 +368,7 @@ pub fn decode(m: PolicyMaps) -> Result<Vec<PolicyDecision>, String> {
 /// One image's decision from its maps (row-major `h × w` cells; channel-major offsets and grasps).
 pub fn decode_one(pick: &[f32], place: &[f32], grasp: &[f32], stop_logit: f32, h: usize, w: usize) -> PolicyDecision {
     let cells = h * w;
-    let best = (0..cells).max_by(|&a, &b| pick[a].total_cmp(&pick[b])).unwrap_or(0);
+    let best = best_cell(pick);
     let (bi, bj) = (best % w, best / w);
     // Soft-argmax over the 3×3 neighbourhood: a pick between two cells lands between them.
     let (mut su, mut sv, mut sp) = (0.0f32, 0.0f32, 0.0f32);
@@ -315,7 +383,38 @@ pub fn decode_one(pick: &[f32], place: &[f32], grasp: &[f32], stop_logit: f32, h
     let (u, v) = (su / sp / w as f32, sv / sp / h as f32);
     let (du, dv) = (place[best], place[cells + best]);
     let g = (0..GRASPS).max_by(|&a, &b| grasp[a * cells + best].total_cmp(&grasp[b * cells + best])).unwrap_or(0);
-    PolicyDecision { motion: [u, v, u + du, v + dv], grasp: g, stop_p: 1.0 / (1.0 + (-stop_logit).exp()) }
+    PolicyDecision { motion: [u, v, u + du, v + dv], grasp: g, stop_p: 1.0 / (1.0 + (-stop_logit).exp()), gain: None }
+}
+
+/// The most likely cell of a pick map (the last of equal maxima).
+fn best_cell(pick: &[f32]) -> usize {
+    (0..pick.len()).max_by(|&a, &b| pick[a].total_cmp(&pick[b])).unwrap_or(0)
+}
+
+/// Mean over the states with weighed motions of the gain map's squared error at each motion's
+/// grab (a Gaussian of [`PICK_SIGMA_CELLS`] there), every motion of a state weighing alike.
+fn gain_loss(gain: Tensor<3>, targets: &[PolicyTarget]) -> Tensor<1> {
+    let [n, h, w] = gain.dims();
+    let device = gain.device();
+    let (mut owner, mut grab, mut value, mut weight) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for (b, t) in targets.iter().enumerate() {
+        for &(g, v) in &t.gains {
+            owner.push(b as i64);
+            grab.extend(g);
+            value.push(v);
+            weight.push(1.0 / t.gains.len() as f32);
+        }
+    }
+    let k = owner.len();
+    let states = targets.iter().filter(|t| !t.gains.is_empty()).count() as f32;
+    let owner = Tensor::<1, Int>::from_data(TensorData::new(owner, [k]), &device);
+    let grab = Tensor::<2>::from_data(TensorData::new(grab, [k, 2]), &device);
+    let value = Tensor::<2>::from_data(TensorData::new(value, [k, 1]), &device);
+    let weight = Tensor::<1>::from_data(TensorData::new(weight, [k]), &device);
+    let g = gaussian_at(grab, h, w, PICK_SIGMA_CELLS);
+    let maps = gain.reshape([n, h * w]).select(0, owner);
+    let err = ((maps - value).powi_scalar(2) * g).sum_dim(1).reshape([k]);
+    (err * weight).sum() / states
 }
 
 /// `[n, c, h, w]` images under [`crate::learn::data::dihedral`]`(code)`: transposed, then
@@ -371,7 +470,7 @@ mod tests {
             let net = PolicyNet::new(inputs, &device);
             assert_eq!(net.channels(), inputs.channels());
             // The keypoint network's trunk (one more context layer), the 1×1 head, the stop.
-            assert_eq!(net.num_params(), if inputs == PolicyInputs::Rgb { 53_767 } else { 54_167 });
+            assert_eq!(net.num_params(), if inputs == PolicyInputs::Rgb { 53_800 } else { 54_200 });
             let x = Tensor::<4>::random([2, inputs.channels(), size, size], Distribution::Uniform(0.0, 1.0), &device);
             let m = net.maps(x.clone());
             let q = size / 4;
@@ -449,6 +548,7 @@ mod tests {
                 b.motion
             );
             assert!((a.stop_p - b.stop_p).abs() < 1e-4 && a.grasp == b.grasp);
+            assert!((a.gain.unwrap() - b.gain.unwrap()).abs() < 1e-4, "{a:?} against {b:?}");
         }
     }
 
@@ -460,7 +560,7 @@ mod tests {
         let x = Tensor::<4>::random([1, 3, 32, 32], Distribution::Uniform(0.0, 1.0), &device);
         let chosen = Taught { motion: [0.2, 0.2, 0.5, 0.3], grasp: 0, weight: 0.7 };
         let other = Taught { motion: [0.8, 0.7, 0.6, 0.9], grasp: 2, weight: 0.3 };
-        let alone = PolicyTarget { motion: chosen.motion, grasp: 0, stop: false, taught: Vec::new() };
+        let alone = PolicyTarget { motion: chosen.motion, grasp: 0, stop: false, taught: Vec::new(), gains: Vec::new() };
         let net = PolicyNet::new(PolicyInputs::Rgb, &device);
         // The choice taught alone or as the only drag is the same objective.
         let one = PolicyTarget { taught: vec![Taught { weight: 1.0, ..chosen }], ..alone.clone() };
@@ -469,7 +569,7 @@ mod tests {
         assert!((a - b).abs() < 1e-5 * a.abs(), "{a} against {b}");
         let both = [PolicyTarget {
             taught: vec![chosen, other],
-            ..PolicyTarget { motion: chosen.motion, grasp: 0, stop: false, taught: Vec::new() }
+            ..PolicyTarget { motion: chosen.motion, grasp: 0, stop: false, taught: Vec::new(), gains: Vec::new() }
         }];
         let mut net = net;
         let mut optim: burn::optim::ModuleOptimizer = AdamConfig::new().init();
@@ -507,20 +607,30 @@ mod tests {
         device.seed(3);
         let mut net = PolicyNet::new(PolicyInputs::Rgb, &device);
         let x = Tensor::<4>::random([2, 3, 32, 32], Distribution::Uniform(0.0, 1.0), &device);
+        // Of the weighed drags, the one from (0.2, 0.3) gains and the one from (0.75, 0.8) loses.
+        let gains = vec![([0.2, 0.3], 0.08), ([0.75, 0.8], -0.05)];
         let targets = [
-            PolicyTarget { motion: [0.2, 0.3, 0.6, 0.5], grasp: 1, stop: false, taught: Vec::new() },
-            PolicyTarget { motion: [0.5, 0.5, 0.5, 0.5], grasp: 0, stop: true, taught: Vec::new() },
+            PolicyTarget { motion: [0.2, 0.3, 0.6, 0.5], grasp: 1, stop: false, taught: Vec::new(), gains },
+            PolicyTarget { motion: [0.5, 0.5, 0.5, 0.5], grasp: 0, stop: true, taught: Vec::new(), gains: Vec::new() },
         ];
         let mut optim: burn::optim::ModuleOptimizer = AdamConfig::new().init();
         let first = net.loss(x.clone(), &targets).into_scalar::<f32>();
-        for _ in 0..60 {
+        for _ in 0..120 {
             let l = net.loss(x.clone(), &targets);
             let grads = GradientsParams::from_grads(l.backward(), &net);
             net = optim.step(3e-3, net, grads);
         }
         let last = net.loss(x.clone(), &targets).into_scalar::<f32>();
         assert!(last < 0.5 * first, "loss {first} → {last}");
-        let d = decode(net.maps(x)).unwrap();
+        let m = net.maps(x);
+        let gain = m.gain.clone().unwrap().into_data().try_into_vec::<f32>().unwrap();
+        let [_, h, w] = m.pick.dims();
+        let at = |u: f32, v: f32| gain[(v * h as f32) as usize * w + (u * w as f32) as usize];
+        assert!((at(0.2, 0.3) - 0.08).abs() < 0.03 && (at(0.75, 0.8) + 0.05).abs() < 0.03, "{gain:?}");
+        let d = decode(m).unwrap();
+        assert!((d[0].gain.unwrap() - at(0.2, 0.3)).abs() < 0.02, "the gain is read at the pick: {d:?}");
+        assert!(!d[0].stops(0.5) && d[1].stops(0.5), "{d:?}");
+        assert!(PolicyDecision { gain: Some(-0.01), ..d[0] }.stops(0.5), "a drag that loses coverage stops");
         assert!(d[1].stop_p > 0.5 && d[0].stop_p < 0.5, "{d:?}");
         assert_eq!(d[0].grasp, 1);
         assert!((d[0].motion[0] - 0.2).abs() < 0.1 && (d[0].motion[1] - 0.3).abs() < 0.1, "{d:?}");
