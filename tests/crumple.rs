@@ -291,6 +291,12 @@ fn collect_labels_rollout_states_with_the_supervisor_and_trains_beside_generated
         assert!((row.grab_m[0] - c[0]).abs() < 1e-5 && (row.drop_m[1] - c[3]).abs() < 1e-5, "{row:?} vs {c:?}");
     }
     assert!(first.states.iter().all(|st| st.weighed.is_empty()), "the first candidate is not weighed");
+    // A policy's rollout records the drag it made from each state and the coverage it reached.
+    assert!(set.states.iter().all(|st| st.rolled.is_none()), "the supervisor's drags are among those weighed");
+    for st in &first.states {
+        let r = st.rolled.as_ref().expect("the keypoint network never stops");
+        assert!((0.0..=1.0).contains(&r.coverage) && r.coverage != st.coverage, "{st:?}");
+    }
     assert!(again(&out, true).is_ok(), "--force replaces an earlier collect run");
     let name = out.file_name().unwrap().to_string_lossy().to_string();
     for left in ["partial", "old"] {

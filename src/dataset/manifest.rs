@@ -357,6 +357,12 @@ mod tests {
                         lift_m: 0.015,
                         coverage: 0.9,
                     }],
+                    rolled: Some(WeighedMotion {
+                        grab_px: [1.0, 2.0],
+                        drop_px: [3.0, 4.0],
+                        lift_m: 0.0,
+                        coverage: 0.7,
+                    }),
                 }],
             }),
             ..Manifest::new(&config, ImageFormat::rgb_png(64), labels())

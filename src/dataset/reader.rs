@@ -72,17 +72,21 @@ pub struct CollectedState {
     /// (Empty where the supervisor weighed nothing: `--label first`, or sets made before.)
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub weighed: Vec<WeighedMotion>,
+    /// In a policy's rollout, the drag the policy made from the state and the coverage it
+    /// reached (absent where it stopped, in the supervisor's rollouts and in older sets).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rolled: Option<WeighedMotion>,
 }
 
-/// One motion the supervisor weighed ([`CollectedState::weighed`]), in the state image's pixels
-/// as `labels.csv`'s grab and drop are.
+/// One motion tried from a state and how it ended ([`CollectedState::weighed`],
+/// [`CollectedState::rolled`]), in the state image's pixels as `labels.csv`'s grab and drop are.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct WeighedMotion {
     pub grab_px: [f32; 2],
     pub drop_px: [f32; 2],
-    /// Its best grasp's lift, m (0: a press).
+    /// Its (best) grasp's lift, m (0: a press).
     pub lift_m: f32,
-    /// The coverage that grasp's outcome reached.
+    /// The coverage its outcome reached.
     pub coverage: f32,
 }
 

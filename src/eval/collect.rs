@@ -57,8 +57,8 @@ pub struct CollectSummary {
     /// Of the states written, those where the supervisor stops (no candidate raises coverage):
     /// labelled as stops, each state once.
     pub stops: usize,
-    /// States below success coverage not written: a stop state seen again unchanged (a cloth left
-    /// alone stays as it is), or, for a model's rollout labelled `first`, one where the
+    /// States below success coverage not written: a state seen again unchanged (a cloth left
+    /// alone, by the supervisor or by a policy that stops, stays as it is), or, for a model's rollout labelled `first`, one where the
     /// supervisor has no candidate.
     pub left_alone: usize,
     /// Cloths at coverage ≥ 0.95 after the last step.
@@ -126,8 +126,9 @@ pub fn collect(
         let mut origins = Vec::new();
         let mut files = BTreeMap::new();
         let (mut per_step, mut left_alone, mut stops) = (Vec::new(), 0, 0);
-        // Each cloth's last state written as a stop: seen again unchanged, it is not written twice.
-        let mut stopped_at: Vec<Option<Vec<[f32; 4]>>> = vec![None; test.samples.len()];
+        // Each cloth's last state written: seen again unchanged (the supervisor or the policy left
+        // it alone), it is not written twice.
+        let mut written_at: Vec<Option<Vec<[f32; 4]>>> = vec![None; test.samples.len()];
         let mut now = start.clone();
         for step in 0..steps {
             let done = 1 + 2 * step as u64;
@@ -143,6 +144,13 @@ pub fn collect(
             let chosen: Option<Vec<Action>> = weighed
                 .as_ref()
                 .map(|w| w.iter().enumerate().map(|(k, w)| w.best(super::supervisor::stay(now.cloth(k)))).collect());
+            let act = format!("step {}/{steps}: {rolled_by:?} acts", step + 1);
+            let motions = match &chosen {
+                Some(c) if rolled_by == Policy::Supervisor => c.clone(),
+                _ => smoother.motions(rolled_by, step, &now, &mut model, &mut |_| {})?,
+            };
+            // A policy's own drag from each state written, whose outcome the step measures.
+            let mut rolled: Vec<Option<(usize, WeighedMotion)>> = vec![None; test.samples.len()];
             let mut written = 0;
             for k in 0..test.samples.len() {
                 let material = smoother.material(k);
@@ -162,11 +170,11 @@ pub fn collect(
                     left_alone += 1;
                     continue;
                 };
-                if stop && stopped_at[k].as_deref() == Some(now.cloth(k)) {
+                if written_at[k].as_deref() == Some(now.cloth(k)) {
                     left_alone += 1;
                     continue;
                 }
-                stopped_at[k] = stop.then(|| now.cloth(k).to_vec());
+                written_at[k] = Some(now.cloth(k).to_vec());
                 stops += stop as usize;
                 let id = rows.len() as u64;
                 let s = &test.samples[k];
@@ -196,6 +204,11 @@ pub fn collect(
                         .collect(),
                     _ => Vec::new(),
                 };
+                if rolled_by == Policy::Model && !motions[k].stays() {
+                    let (grab_px, drop_px) = pixels(motions[k].motion);
+                    let made = WeighedMotion { grab_px, drop_px, lift_m: motions[k].lift_m, coverage: f32::NAN };
+                    rolled[k] = Some((origins.len(), made));
+                }
                 let name = LabelRow::image_name(id);
                 let png = encode_png(&now.images[k], size, size)?;
                 write_atomic(&partial.join(&name), &png)?;
@@ -213,16 +226,18 @@ pub fn collect(
                     lift_m,
                     stop,
                     weighed: weighed_motions,
+                    rolled: None,
                 });
                 written += 1;
             }
             per_step.push(written);
-            let act = format!("step {}/{steps}: {rolled_by:?} acts", step + 1);
-            let motions = match chosen {
-                Some(c) if rolled_by == Policy::Supervisor => c,
-                _ => smoother.motions(rolled_by, step, &now, &mut model, &mut |_| {})?,
-            };
             now = smoother.step(&now, &motions, &mut |f| report(done + 1, f, &act, progress))?;
+            for (k, r) in rolled.into_iter().enumerate() {
+                if let Some((i, made)) = r {
+                    let coverage = coverage(smoother.material(k), now.cloth(k));
+                    origins[i].rolled = Some(WeighedMotion { coverage, ..made });
+                }
+            }
         }
         if rows.is_empty() {
             return Err(Error::Dataset(format!(

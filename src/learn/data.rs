@@ -27,6 +27,8 @@ pub struct ImageSet {
     /// Per image, every motion the supervisor weighed there (collected sets labelled `chosen`;
     /// empty otherwise), normalised like `targets`, with the coverage it gained.
     pub weighed: Vec<Vec<WeighedTarget>>,
+    /// Per image of a policy's rollout, the drag the policy made there and what it gained.
+    pub rolled: Vec<Option<WeighedTarget>>,
     /// How the weighed motions share the policy's target ([`Self::with_candidate_temperature`]).
     pub candidate_temperature: f32,
 }
@@ -86,22 +88,18 @@ impl ImageSet {
         let grasps =
             if ds.states.is_empty() { vec![0; n] } else { ds.states.iter().map(|st| grasp_class(st.lift_m)).collect() };
         let stops = if ds.states.is_empty() { vec![false; n] } else { ds.states.iter().map(|st| st.stop).collect() };
-        let weighed = if ds.states.is_empty() {
-            vec![Vec::new(); n]
+        let read = |st: &crate::dataset::CollectedState, w: &crate::dataset::WeighedMotion| WeighedTarget {
+            motion: [w.grab_px[0] / s, w.grab_px[1] / s, w.drop_px[0] / s, w.drop_px[1] / s],
+            grasp: grasp_class(w.lift_m),
+            gain: w.coverage - st.coverage,
+        };
+        let (weighed, rolled) = if ds.states.is_empty() {
+            (vec![Vec::new(); n], vec![None; n])
         } else {
-            ds.states
-                .iter()
-                .map(|st| {
-                    st.weighed
-                        .iter()
-                        .map(|w| WeighedTarget {
-                            motion: [w.grab_px[0] / s, w.grab_px[1] / s, w.drop_px[0] / s, w.drop_px[1] / s],
-                            grasp: grasp_class(w.lift_m),
-                            gain: w.coverage - st.coverage,
-                        })
-                        .collect()
-                })
-                .collect()
+            (
+                ds.states.iter().map(|st| st.weighed.iter().map(|w| read(st, w)).collect()).collect(),
+                ds.states.iter().map(|st| st.rolled.as_ref().map(|w| read(st, w))).collect(),
+            )
         };
         Ok(Self {
             size: ds.size,
@@ -112,6 +110,7 @@ impl ImageSet {
             grasps,
             stops,
             weighed,
+            rolled,
             candidate_temperature: 0.0,
         })
     }
@@ -151,6 +150,7 @@ impl ImageSet {
         }
         keep(&mut self.grasps, &stops);
         keep(&mut self.weighed, &stops);
+        keep(&mut self.rolled, &stops);
         self.stops = vec![false; self.images.len()];
         self
     }
@@ -170,7 +170,11 @@ impl ImageSet {
                 grasp: self.grasps[i],
                 stop: self.stops[i],
                 taught: taught(&self.weighed[i], self.candidate_temperature),
-                gains: self.weighed[i].iter().map(|w| ([w.motion[0], w.motion[1]], w.gain)).collect(),
+                gains: self.weighed[i]
+                    .iter()
+                    .chain(&self.rolled[i])
+                    .map(|w| ([w.motion[0], w.motion[1]], w.gain))
+                    .collect(),
             })
             .collect()
     }
@@ -200,6 +204,7 @@ impl ImageSet {
             all.grasps.extend(set.grasps);
             all.stops.extend(set.stops);
             all.weighed.extend(set.weighed);
+            all.rolled.extend(set.rolled);
             all.images.extend(set.images);
             all.targets.extend(set.targets);
             all.samples.extend(set.samples);
@@ -222,6 +227,7 @@ impl ImageSet {
             grasps: vec![0; n],
             stops: vec![false; n],
             weighed: vec![Vec::new(); n],
+            rolled: vec![None; n],
             candidate_temperature: 0.0,
         }
     }

@@ -129,8 +129,9 @@ pub struct PolicyTarget {
     /// the weighed motions that help ([`crate::learn::data::ImageSet::with_candidate_temperature`]).
     /// Empty: `motion` and `grasp` alone.
     pub taught: Vec<Taught>,
-    /// Every motion the supervisor weighed here: its grab (u, v) and the coverage it gained,
-    /// what the gain map learns (none in sets that do not record them).
+    /// Every motion the supervisor weighed here, and in a policy's rollout the drag it made: its
+    /// grab (u, v) and the coverage it gained, what the gain map learns (none in sets that do
+    /// not record them).
     pub gains: Vec<([f32; 2], f32)>,
 }
 
@@ -275,9 +276,7 @@ impl PolicyNet {
             .neg();
         let loss = act_loss + stop * STOP_WEIGHT;
         match m.gain {
-            Some(gain) if targets.iter().any(|t| !t.gains.is_empty()) => {
-                loss + gain_loss(gain, targets) * GAIN_WEIGHT
-            }
+            Some(gain) if targets.iter().any(|t| !t.gains.is_empty()) => loss + gain_loss(gain, targets) * GAIN_WEIGHT,
             _ => loss,
         }
     }
@@ -560,7 +559,8 @@ mod tests {
         let x = Tensor::<4>::random([1, 3, 32, 32], Distribution::Uniform(0.0, 1.0), &device);
         let chosen = Taught { motion: [0.2, 0.2, 0.5, 0.3], grasp: 0, weight: 0.7 };
         let other = Taught { motion: [0.8, 0.7, 0.6, 0.9], grasp: 2, weight: 0.3 };
-        let alone = PolicyTarget { motion: chosen.motion, grasp: 0, stop: false, taught: Vec::new(), gains: Vec::new() };
+        let alone =
+            PolicyTarget { motion: chosen.motion, grasp: 0, stop: false, taught: Vec::new(), gains: Vec::new() };
         let net = PolicyNet::new(PolicyInputs::Rgb, &device);
         // The choice taught alone or as the only drag is the same objective.
         let one = PolicyTarget { taught: vec![Taught { weight: 1.0, ..chosen }], ..alone.clone() };

@@ -459,7 +459,9 @@ pub fn train(
                         )));
                     }
                     let wp = weights_path(run);
-                    Net::load_weights(cfg.model, cfg.inputs, &wp, &ad).map_err(|e| bad_file(&wp, e))?.with_every_head(&ad)
+                    Net::load_weights(cfg.model, cfg.inputs, &wp, &ad)
+                        .map_err(|e| bad_file(&wp, e))?
+                        .with_every_head(&ad)
                 }
             };
             (
