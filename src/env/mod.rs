@@ -14,7 +14,7 @@ use crate::cloth::{Material, PARTICLES};
 use crate::config::{Config, Preset};
 use crate::episode::{Batch, Episode, Render, Stage, Stepper};
 use crate::eval::coverage::coverage;
-use crate::eval::smooth::{motion_params, supervise, Action};
+use crate::eval::smooth::{motion_params, Action, Supervisor};
 use crate::infra::gpu_context::GpuContext;
 use crate::render::{Look, Shading};
 use crate::scene::Scene;
@@ -319,7 +319,9 @@ impl<'a> SmoothingEnv<'a> {
         let state = self.state()?;
         let materials: Vec<&Material> = self.scenes.iter().map(|s| &s.material).collect();
         let done_at = self.spec.success_coverage;
-        let chosen = supervise(&self.stage, &self.config.sim, &materials, &self.ids, state, done_at, &mut |_| {})?;
+        let sup =
+            Supervisor { stage: &self.stage, sim: &self.config.sim, materials: &materials, ids: &self.ids, done_at };
+        let chosen = sup.actions(state, &mut |_| {})?;
         let size = self.size();
         let z = self.config.sim.material.thickness;
         Ok(chosen

@@ -215,14 +215,25 @@ impl<'a> Smoother<'a> {
     /// Every candidate the supervisor weighs for each cloth of `state`, with its outcome's
     /// coverage ([`weigh`]); [`Weighed::best`] is its action.
     pub fn weigh(&self, state: &Episode, progress: &mut dyn FnMut(f64)) -> Result<Vec<Weighed>> {
-        let materials: Vec<&cloth::Material> = self.scenes.iter().map(|s| &s.material).collect();
-        weigh(&self.stage, &self.test.config.sim, &materials, &self.ids(), state, SUCCESS_COVERAGE, progress)
+        self.with_supervisor(|s| s.weigh(state, progress))
     }
 
-    /// The supervisor's action for every cloth of `state` ([`supervise`]).
+    /// The supervisor's action for every cloth of `state` ([`Supervisor::actions`]).
     fn supervise(&self, state: &Episode, progress: &mut dyn FnMut(f64)) -> Result<Vec<Action>> {
+        self.with_supervisor(|s| s.actions(state, progress))
+    }
+
+    /// `f` of the test cloths' supervisor, which leaves a cloth alone at success coverage.
+    fn with_supervisor<R>(&self, f: impl FnOnce(&Supervisor) -> R) -> R {
         let materials: Vec<&cloth::Material> = self.scenes.iter().map(|s| &s.material).collect();
-        supervise(&self.stage, &self.test.config.sim, &materials, &self.ids(), state, SUCCESS_COVERAGE, progress)
+        let ids = self.ids();
+        f(&Supervisor {
+            stage: &self.stage,
+            sim: &self.test.config.sim,
+            materials: &materials,
+            ids: &ids,
+            done_at: SUCCESS_COVERAGE,
+        })
     }
 
     /// Executes `motions` from `now` ([`Self::act`]); a cloth already smoothed (coverage ≥
@@ -359,27 +370,38 @@ impl Weighed {
     }
 }
 
-/// The supervisor's actions: for every cloth, of its candidates ([`super::supervisor::candidates`]),
-/// each pressed and lifted, the one whose outcome, simulated from `state`, covers most; grab =
-/// drop (left alone) where none raises its coverage or it is at `done_at` already. `materials[k]`
-/// and `ids[k]` are cloth k's.
-/// `progress` hears the share of the candidates simulated.
-pub fn supervise(
-    stage: &Stage,
-    sim: &SimConfig,
-    materials: &[&cloth::Material],
-    ids: &[u64],
-    state: &Episode,
-    done_at: f32,
-    progress: &mut dyn FnMut(f64),
-) -> Result<Vec<Action>> {
-    let weighed = weigh(stage, sim, materials, ids, state, done_at, progress)?;
-    Ok(weighed.iter().enumerate().map(|(k, w)| w.best(super::supervisor::stay(state.cloth(k)))).collect())
+/// The supervisor of a batch of cloths: the stage and settings it simulates its candidates with,
+/// each cloth's material and id (`materials[k]`, `ids[k]`), and the coverage at which it leaves
+/// a cloth alone.
+pub struct Supervisor<'s, 'a> {
+    pub stage: &'s Stage<'a>,
+    pub sim: &'s SimConfig,
+    pub materials: &'s [&'s cloth::Material],
+    pub ids: &'s [u64],
+    pub done_at: f32,
 }
 
-/// Every cloth's candidates (each pressed and lifted) simulated from `state`, with the coverage
-/// each outcome reached ([`supervise`] keeps the best); none for a cloth at `done_at` already.
-pub fn weigh(
+impl Supervisor<'_, '_> {
+    /// The supervisor's actions: for every cloth, of its candidates
+    /// ([`super::supervisor::candidates`]), each pressed and lifted, the one whose outcome,
+    /// simulated from `state`, covers most; grab = drop (left alone) where none raises its
+    /// coverage or it is at `done_at` already. `progress` hears the share of the candidates
+    /// simulated.
+    pub fn actions(&self, state: &Episode, progress: &mut dyn FnMut(f64)) -> Result<Vec<Action>> {
+        let weighed = self.weigh(state, progress)?;
+        Ok(weighed.iter().enumerate().map(|(k, w)| w.best(super::supervisor::stay(state.cloth(k)))).collect())
+    }
+
+    /// Every cloth's candidates (each pressed and lifted) simulated from `state`, with the
+    /// coverage each outcome reached ([`Self::actions`] keeps the best); none for a cloth at
+    /// `done_at` already.
+    pub fn weigh(&self, state: &Episode, progress: &mut dyn FnMut(f64)) -> Result<Vec<Weighed>> {
+        let Self { stage, sim, materials, ids, done_at } = *self;
+        weigh(stage, sim, materials, ids, state, done_at, progress)
+    }
+}
+
+fn weigh(
     stage: &Stage,
     sim: &SimConfig,
     materials: &[&cloth::Material],
