@@ -223,6 +223,9 @@ class Model(nn.Module):
             raise ValueError(f"the model takes {side}x{side} images, not {tuple(x.shape[-2:])}")
         if self.card["model"] == "policy":
             raw = decode_policy(self.net.maps_symmetric(x))
+            if not self.card.get("gain_learned", False):
+                # A gain map that learned from no rollout's drags is not used (as in Rust).
+                raw = [{**r, "gain": None} for r in raw]
         else:
             raw = [{"motion": m, "grasp": 0, "stop_p": 0.0, "gain": None} for m in self.net(x).tolist()]
         o = self.card.get("target_offset", [0.0] * 4)

@@ -89,9 +89,9 @@ def test_a_trained_network_answers_as_predict_does(kind, size, tmp_path):
     model = ct.load_model(export(run, tmp_path / f"{kind}.safetensors"))
     files, x = images_of(cloth_gpu.Dataset(data))
     if kind == "policy":
-        # A policy trained today has a gain map, and its twin reads it.
+        # A policy trained today has a gain map; learned from no rollout's drags, it decides nothing.
         assert model(x)["gain"].shape == (8, size // 4, size // 4)
-        assert all(d["gain"] is not None for d in model.decide(x))
+        assert not model.card["gain_learned"] and all(d["gain"] is None for d in model.decide(x))
     else:
         assert model(x).shape == (8, 4)
     assert_same(predict(run, files), model.decide(x), size)

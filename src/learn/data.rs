@@ -170,11 +170,7 @@ impl ImageSet {
                 grasp: self.grasps[i],
                 stop: self.stops[i],
                 taught: taught(&self.weighed[i], self.candidate_temperature),
-                gains: self.weighed[i]
-                    .iter()
-                    .chain(&self.rolled[i])
-                    .map(|w| ([w.motion[0], w.motion[1]], w.gain))
-                    .collect(),
+                gains: self.rolled[i].iter().map(|w| ([w.motion[0], w.motion[1]], w.gain)).collect(),
             })
             .collect()
     }

@@ -29,6 +29,10 @@ pub struct ModelCard {
     /// What the network sees (a policy may see depth too; cards before it: rgb).
     #[serde(default)]
     pub inputs: PolicyInputs,
+    /// A policy whose gain map learned from a policy's own drags (DAgger rounds), so that its
+    /// gain decides stops; false for earlier cards and where it learned from none.
+    #[serde(default)]
+    pub gain_learned: bool,
 }
 
 /// A run folder's `model.json`.
@@ -133,6 +137,7 @@ impl Predictor {
         let lifts = crate::sim::scenario::SUPERVISOR_LIFTS;
         Ok(out
             .into_iter()
+            .map(|d| if self.card.gain_learned { d } else { PolicyDecision { gain: None, ..d } })
             .map(|d| Decision {
                 motion_px: [0, 1, 2, 3].map(|k| (d.motion[k] + o[k]) * size as f32),
                 lift_m: lifts[d.grasp.min(lifts.len() - 1)],

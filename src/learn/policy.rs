@@ -9,13 +9,14 @@
 //! - **grasp**: per cell, logits over the lifts the supervisor weighs
 //!   ([`SUPERVISOR_LIFTS`]: a press and two lifting grasps);
 //! - **stop**: one logit per image (mean and max of the last features): whether no action helps;
-//! - **gain**: per cell, the coverage a drag from there gains (the supervisor's drag from that
-//!   material, as it weighed it): where the chosen cell's gain is below [`GAIN_STOP_BELOW`], the
-//!   policy stops rather than make the cloth worse. (Runs saved before it have no gain map.)
+//! - **gain**: per cell, the coverage the policy's own drag from there gains, learned from the
+//!   drags of its DAgger rollouts: where the chosen cell's gain is below [`GAIN_STOP_BELOW`], the
+//!   policy stops rather than make the cloth worse. (Runs saved before it have no gain map; a run
+//!   that learned from no rollout's drags does not use it: `ModelCard::gain_learned`.)
 //!
 //! Trained on the supervisor's choices ([`crate::eval::collect`]): the pick on a Gaussian at its
 //! grab (or a mixture at every drag taught), the place and grasp where that Gaussian is, the stop
-//! on every state, the gain at every motion the supervisor weighed.
+//! on every state, the gain at every drag a rolled-out policy made.
 
 use super::model::{cell_centres, trunk_forward, Trunk, KEYPOINT_WIDTH as WIDTH};
 use crate::sim::scenario::SUPERVISOR_LIFTS;
@@ -129,9 +130,10 @@ pub struct PolicyTarget {
     /// the weighed motions that help ([`crate::learn::data::ImageSet::with_candidate_temperature`]).
     /// Empty: `motion` and `grasp` alone.
     pub taught: Vec<Taught>,
-    /// Every motion the supervisor weighed here, and in a policy's rollout the drag it made: its
-    /// grab (u, v) and the coverage it gained, what the gain map learns (none in sets that do
-    /// not record them).
+    /// In a policy's rollout, the drag the policy made from here: its grab (u, v) and the
+    /// coverage it gained, what the gain map learns (none elsewhere). The supervisor's weighed
+    /// drags are not taught to it: from the same cell they gain where the policy's own drag,
+    /// to its own place, may lose, and a map of one value per cell cannot tell the two apart.
     pub gains: Vec<([f32; 2], f32)>,
 }
 

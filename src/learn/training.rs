@@ -475,6 +475,13 @@ pub fn train(
     let metrics_path = out.join("metrics.csv");
     let mut rows = read_metrics(&metrics_path, state.epoch)?;
     let train_mean = set.mean_target(&train_idx);
+    // The gain map decides stops only once it has learned from some policy's own drags (a DAgger
+    // round): untrained, its values are noise. Learned once, a run trained on from it keeps it.
+    let init_learned = match &cfg.init {
+        Some(run) => super::inference::read_card(Path::new(run))?.gain_learned,
+        None => false,
+    };
+    let gain_learned = policy && (init_learned || train_idx.iter().any(|&i| set.rolled[i].is_some()));
     let raw_val: Vec<[f32; 4]> = val_idx.iter().map(|&i| set.targets[i]).collect();
     let baseline = pixel_errors(&vec![train_mean; val_idx.len()], &raw_val, set.size);
     let target_offset = if cfg.center_targets && cfg.model.regresses() { train_mean } else { [0.0; 4] };
@@ -563,6 +570,7 @@ pub fn train(
                 train_mean,
                 target_offset,
                 data: names.clone(),
+                gain_learned,
             };
             write_atomic(&card_path(out), serde_json::to_string_pretty(&card).expect("card serialises").as_bytes())?;
             best = Some(row.clone());
