@@ -233,7 +233,8 @@ class Model(nn.Module):
             {
                 "motion": [m + d for m, d in zip(r["motion"], o)],
                 "lift_m": SUPERVISOR_LIFTS[min(r["grasp"], len(SUPERVISOR_LIFTS) - 1)],
-                "stop": r["stop_p"] > STOP_THRESHOLD or (r["gain"] is not None and r["gain"] < GAIN_STOP_BELOW),
+                "stop": r["stop_p"] > STOP_THRESHOLD
+                or (r["gain"] is not None and r["gain"] < self.card.get("gain_stop_below", GAIN_STOP_BELOW)),
                 "stop_p": r["stop_p"],
                 "gain": r["gain"],
             }

@@ -3,7 +3,7 @@
 
 use super::data::images_tensor;
 use super::model::{ModelKind, Net};
-use super::policy::{PolicyDecision, PolicyInputs};
+use super::policy::{PolicyDecision, PolicyInputs, GAIN_STOP_BELOW};
 use super::LearnDevice;
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
@@ -33,6 +33,14 @@ pub struct ModelCard {
     /// gain decides stops; false for earlier cards and where it learned from none.
     #[serde(default)]
     pub gain_learned: bool,
+    /// Such a policy stops where the gain at its pick is below this ([`GAIN_STOP_BELOW`] unless
+    /// the card says otherwise: lower, it acts more and stops fewer harmful drags).
+    #[serde(default = "default_gain_stop_below")]
+    pub gain_stop_below: f32,
+}
+
+fn default_gain_stop_below() -> f32 {
+    GAIN_STOP_BELOW
 }
 
 /// A run folder's `model.json`.
@@ -141,7 +149,7 @@ impl Predictor {
             .map(|d| Decision {
                 motion_px: [0, 1, 2, 3].map(|k| (d.motion[k] + o[k]) * size as f32),
                 lift_m: lifts[d.grasp.min(lifts.len() - 1)],
-                stop: d.stops(STOP_THRESHOLD),
+                stop: d.stops(STOP_THRESHOLD, self.card.gain_stop_below),
                 stop_p: d.stop_p,
                 gain: d.gain,
             })

@@ -81,7 +81,8 @@ const STOP_WEIGHT: f32 = 1.0;
 /// The gain's squared error (coverage units; gains are a few hundredths) weighs like the place's.
 const GAIN_WEIGHT: f32 = 100.0;
 /// A policy with a gain map stops where the gain it predicts at its pick is below this: the drag
-/// would leave the cloth less covered than it is.
+/// would leave the cloth less covered than it is. The default of a run's card
+/// (`ModelCard::gain_stop_below`), which may set another.
 pub const GAIN_STOP_BELOW: f32 = 0.0;
 
 #[derive(Module, Debug)]
@@ -167,10 +168,10 @@ pub struct PolicyDecision {
 }
 
 impl PolicyDecision {
-    /// Whether the policy leaves the cloth alone: it judges stopping likelier than not, or the
-    /// drag it would make gains less than [`GAIN_STOP_BELOW`].
-    pub fn stops(&self, stop_threshold: f32) -> bool {
-        self.stop_p > stop_threshold || self.gain.is_some_and(|g| g < GAIN_STOP_BELOW)
+    /// Whether the policy leaves the cloth alone: it judges stopping likelier than
+    /// `stop_threshold`, or the drag it would make gains less than `gain_below`.
+    pub fn stops(&self, stop_threshold: f32, gain_below: f32) -> bool {
+        self.stop_p > stop_threshold || self.gain.is_some_and(|g| g < gain_below)
     }
 }
 
@@ -631,8 +632,9 @@ mod tests {
         assert!((at(0.2, 0.3) - 0.08).abs() < 0.03 && (at(0.75, 0.8) + 0.05).abs() < 0.03, "{gain:?}");
         let d = decode(m).unwrap();
         assert!((d[0].gain.unwrap() - at(0.2, 0.3)).abs() < 0.02, "the gain is read at the pick: {d:?}");
-        assert!(!d[0].stops(0.5) && d[1].stops(0.5), "{d:?}");
-        assert!(PolicyDecision { gain: Some(-0.01), ..d[0] }.stops(0.5), "a drag that loses coverage stops");
+        assert!(!d[0].stops(0.5, GAIN_STOP_BELOW) && d[1].stops(0.5, GAIN_STOP_BELOW), "{d:?}");
+        let losing = PolicyDecision { gain: Some(-0.01), ..d[0] };
+        assert!(losing.stops(0.5, 0.0) && !losing.stops(0.5, -0.02), "a drag that loses more than allowed stops");
         assert!(d[1].stop_p > 0.5 && d[0].stop_p < 0.5, "{d:?}");
         assert_eq!(d[0].grasp, 1);
         assert!((d[0].motion[0] - 0.2).abs() < 0.1 && (d[0].motion[1] - 0.3).abs() < 0.1, "{d:?}");

@@ -571,6 +571,7 @@ pub fn train(
                 target_offset,
                 data: names.clone(),
                 gain_learned,
+                gain_stop_below: super::policy::GAIN_STOP_BELOW,
             };
             write_atomic(&card_path(out), serde_json::to_string_pretty(&card).expect("card serialises").as_bytes())?;
             best = Some(row.clone());
