@@ -91,10 +91,23 @@ def test_a_trained_network_answers_as_predict_does(kind, size, tmp_path):
     if kind == "policy":
         # A policy trained today has a gain map; learned from no rollout's drags, it decides nothing.
         assert model(x)["gain"].shape == (8, size // 4, size // 4)
-        assert not model.card["gain_learned"] and all(d["gain"] is None for d in model.decide(x))
+        assert not model.card.get("gain_learned", False) and all(d["gain"] is None for d in model.decide(x))
+        assert_same(predict(run, files), model.decide(x), size)
+        # Marked learned, with a threshold between its gains, both sides read and stop alike.
+        card_file = run / "model.json"
+        card = json.loads(card_file.read_text())
+        # Halfway between the 4th and 5th of the eight picks' gains: four stop, four act.
+        maps = model.net.maps_symmetric(x)
+        gains = sorted(r["gain"] for r in ct.decode_policy({k: v.detach() for k, v in maps.items()}))
+        card.update(gain_learned=True, gain_stop_below=(gains[3] + gains[4]) / 2)
+        card_file.write_text(json.dumps(card))
+        model = ct.load_model(export(run, tmp_path / "learned.safetensors"))
+        decided = model.decide(x)
+        assert all(d["gain"] is not None for d in decided) and sum(d["stop"] for d in decided) == 4
     else:
         assert model(x).shape == (8, 4)
-    assert_same(predict(run, files), model.decide(x), size)
+        decided = model.decide(x)
+    assert_same(predict(run, files), decided, size)
 
 
 def test_a_file_without_a_card_is_refused(tmp_path):

@@ -288,7 +288,7 @@ enum Command {
         /// `generate --outputs rgb,depth` writes them).
         #[arg(long)]
         depth: Vec<PathBuf>,
-        /// One JSON object per image, at full precision (grab_px, drop_px, lift_m, stop, stop_p, and gain: the coverage a policy with a gain map expects its drag to gain, else null).
+        /// One JSON object per image, at full precision (grab_px, drop_px, lift_m, stop, stop_p, and gain: the coverage a policy whose gain map has learned expects its drag to gain, else null).
         #[arg(long)]
         json: bool,
         #[command(flatten)]

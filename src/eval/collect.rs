@@ -150,7 +150,9 @@ pub fn collect(
                 _ => smoother.motions(rolled_by, step, &now, &mut model, &mut |_| {})?,
             };
             // A policy's own drag from each state written, whose outcome the step measures.
-            let mut rolled: Vec<Option<(usize, WeighedMotion)>> = vec![None; test.samples.len()];
+            // (the state's index among those written, its grab and drop pixels)
+            type Made = (usize, [f32; 2], [f32; 2]);
+            let mut rolled: Vec<Option<Made>> = vec![None; test.samples.len()];
             let mut written = 0;
             for k in 0..test.samples.len() {
                 let material = smoother.material(k);
@@ -206,8 +208,7 @@ pub fn collect(
                 };
                 if rolled_by == Policy::Model && !motions[k].stays() {
                     let (grab_px, drop_px) = pixels(motions[k].motion);
-                    let made = WeighedMotion { grab_px, drop_px, lift_m: motions[k].lift_m, coverage: f32::NAN };
-                    rolled[k] = Some((origins.len(), made));
+                    rolled[k] = Some((origins.len(), grab_px, drop_px));
                 }
                 let name = LabelRow::image_name(id);
                 let png = encode_png(&now.images[k], size, size)?;
@@ -233,9 +234,9 @@ pub fn collect(
             per_step.push(written);
             now = smoother.step(&now, &motions, &mut |f| report(done + 1, f, &act, progress))?;
             for (k, r) in rolled.into_iter().enumerate() {
-                if let Some((i, made)) = r {
+                if let Some((i, grab_px, drop_px)) = r {
                     let coverage = coverage(smoother.material(k), now.cloth(k));
-                    origins[i].rolled = Some(WeighedMotion { coverage, ..made });
+                    origins[i].rolled = Some(WeighedMotion { grab_px, drop_px, lift_m: motions[k].lift_m, coverage });
                 }
             }
         }

@@ -31,16 +31,21 @@ pub struct ModelCard {
     pub inputs: PolicyInputs,
     /// A policy whose gain map learned from a policy's own drags (DAgger rounds), so that its
     /// gain decides stops; false for earlier cards and where it learned from none.
-    #[serde(default)]
+    // Left out at their defaults, so cards of before them serialise (and export) unchanged.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub gain_learned: bool,
     /// Such a policy stops where the gain at its pick is below this ([`GAIN_STOP_BELOW`] unless
     /// the card says otherwise: lower, it acts more and stops fewer harmful drags).
-    #[serde(default = "default_gain_stop_below")]
+    #[serde(default = "default_gain_stop_below", skip_serializing_if = "is_default_gain_stop_below")]
     pub gain_stop_below: f32,
 }
 
 fn default_gain_stop_below() -> f32 {
     GAIN_STOP_BELOW
+}
+
+fn is_default_gain_stop_below(g: &f32) -> bool {
+    *g == GAIN_STOP_BELOW
 }
 
 /// A run folder's `model.json`.

@@ -477,9 +477,13 @@ pub fn train(
     let train_mean = set.mean_target(&train_idx);
     // The gain map decides stops only once it has learned from some policy's own drags (a DAgger
     // round): untrained, its values are noise. Learned once, a run trained on from it keeps it.
-    let init_learned = match &cfg.init {
-        Some(run) => super::inference::read_card(Path::new(run))?.gain_learned,
-        None => false,
+    // A threshold chosen for the run trained on is kept.
+    let (init_learned, gain_stop_below) = match &cfg.init {
+        Some(run) => {
+            let c = super::inference::read_card(Path::new(run))?;
+            (c.gain_learned, c.gain_stop_below)
+        }
+        None => (false, super::policy::GAIN_STOP_BELOW),
     };
     let gain_learned = policy && (init_learned || train_idx.iter().any(|&i| set.rolled[i].is_some()));
     let raw_val: Vec<[f32; 4]> = val_idx.iter().map(|&i| set.targets[i]).collect();
@@ -571,7 +575,7 @@ pub fn train(
                 target_offset,
                 data: names.clone(),
                 gain_learned,
-                gain_stop_below: super::policy::GAIN_STOP_BELOW,
+                gain_stop_below,
             };
             write_atomic(&card_path(out), serde_json::to_string_pretty(&card).expect("card serialises").as_bytes())?;
             best = Some(row.clone());
