@@ -555,6 +555,62 @@ mod tests {
     }
 
     #[test]
+    fn the_loss_of_the_choice_alone_is_its_definition_computed_cell_by_cell() {
+        // The batched objective against the documented one, written out per state and cell:
+        // pick cross-entropy against the Gaussian, place and grasp under it, only where the
+        // supervisor acts; the stop's binary cross-entropy on every state.
+        let device = Device::flex();
+        device.seed(11);
+        let net = PolicyNet::new(PolicyInputs::Rgb, &device);
+        let x = Tensor::<4>::random([3, 3, 32, 32], Distribution::Uniform(0.0, 1.0), &device);
+        let t = |motion: [f32; 4], grasp: usize, stop: bool| PolicyTarget {
+            motion,
+            grasp,
+            stop,
+            taught: Vec::new(),
+            gains: Vec::new(),
+        };
+        let targets =
+            [t([0.2, 0.3, 0.6, 0.5], 1, false), t([0.5, 0.5, 0.5, 0.5], 0, true), t([0.8, 0.1, 0.4, 0.4], 2, false)];
+        let got = net.loss(x.clone(), &targets).into_scalar::<f32>();
+        let m = net.maps(x);
+        let [n, h, w] = m.pick.dims();
+        let cells = h * w;
+        let v = |t: Tensor<4>| t.into_data().try_into_vec::<f32>().unwrap();
+        let (pick, place, grasp) = (v(m.pick.reshape([n, 1, h, w])), v(m.place), v(m.grasp));
+        let stop = m.stop.into_data().try_into_vec::<f32>().unwrap();
+        let log_softmax = |z: &[f32]| {
+            let mx = z.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+            let lse = mx + z.iter().map(|a| (a - mx).exp()).sum::<f32>().ln();
+            z.iter().map(|a| a - lse).collect::<Vec<f32>>()
+        };
+        let (mut act, mut acting, mut stop_ce) = (0.0f32, 0.0f32, 0.0f32);
+        for (b, tg) in targets.iter().enumerate() {
+            let grab = Tensor::<2>::from_data(TensorData::new(tg.motion[..2].to_vec(), [1, 2]), &device);
+            let g = gaussian_at(grab, h, w, PICK_SIGMA_CELLS).into_data().try_into_vec::<f32>().unwrap();
+            let lp = log_softmax(&pick[b * cells..(b + 1) * cells]);
+            let (du, dv) = (tg.motion[2] - tg.motion[0], tg.motion[3] - tg.motion[1]);
+            let mut per = 0.0;
+            for c in 0..cells {
+                let (pu, pv) = (place[(b * 2) * cells + c], place[(b * 2 + 1) * cells + c]);
+                let z: Vec<f32> = (0..GRASPS).map(|k| grasp[(b * GRASPS + k) * cells + c]).collect();
+                per += g[c]
+                    * (-lp[c] + PLACE_WEIGHT * ((pu - du).powi(2) + (pv - dv).powi(2))
+                        - GRASP_WEIGHT * log_softmax(&z)[tg.grasp]);
+            }
+            if !tg.stop {
+                act += per;
+                acting += 1.0;
+            }
+            let (s, z) = (if tg.stop { 1.0 } else { 0.0 }, stop[b]);
+            let log_sig = |a: f32| -(1.0 + (-a).exp()).ln();
+            stop_ce -= s * log_sig(z) + (1.0 - s) * log_sig(-z);
+        }
+        let want = act / acting + STOP_WEIGHT * stop_ce / n as f32;
+        assert!((got - want).abs() < 1e-4 * want.abs(), "{got} against {want}");
+    }
+
+    #[test]
     fn taught_drags_share_the_pick_map_and_each_teaches_its_own_place() {
         use burn::optim::{AdamConfig, GradientsParams};
         let device = Device::flex().autodiff();
