@@ -6,7 +6,7 @@
 
 use super::coverage::coverage;
 use super::smooth::{
-    grip_particle, model_policy, replay_identical, smoothed, Action, Policy, Smoother, SUCCESS_COVERAGE,
+    best_actions, grip_particle, model_policy, replay_identical, smoothed, Action, Policy, Smoother, SUCCESS_COVERAGE,
 };
 use crate::dataset::manifest::{Collected, ImageFormat, LabelsDoc, Manifest};
 use crate::dataset::outputs::{self, Output};
@@ -141,9 +141,7 @@ pub fn collect(
             } else {
                 None
             };
-            let chosen: Option<Vec<Action>> = weighed
-                .as_ref()
-                .map(|w| w.iter().enumerate().map(|(k, w)| w.best(super::supervisor::stay(now.cloth(k)))).collect());
+            let chosen: Option<Vec<Action>> = weighed.as_ref().map(|w| best_actions(w, &now));
             let act = format!("step {}/{steps}: {rolled_by:?} acts", step + 1);
             let motions = match &chosen {
                 Some(c) if rolled_by == Policy::Supervisor => c.clone(),

@@ -334,6 +334,11 @@ pub fn motion_params(
     prm
 }
 
+/// The supervisor's action for each cloth of `state` from what it weighed ([`Weighed::best`]).
+pub fn best_actions(weighed: &[Weighed], state: &Episode) -> Vec<Action> {
+    weighed.iter().enumerate().map(|(k, w)| w.best(super::supervisor::stay(state.cloth(k)))).collect()
+}
+
 /// What the supervisor found for one cloth: its coverage before, and every candidate it tried
 /// (each motion pressed and lifted) with the coverage its outcome reached.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -388,58 +393,48 @@ impl Supervisor<'_, '_> {
     /// coverage or it is at `done_at` already. `progress` hears the share of the candidates
     /// simulated.
     pub fn actions(&self, state: &Episode, progress: &mut dyn FnMut(f64)) -> Result<Vec<Action>> {
-        let weighed = self.weigh(state, progress)?;
-        Ok(weighed.iter().enumerate().map(|(k, w)| w.best(super::supervisor::stay(state.cloth(k)))).collect())
+        Ok(best_actions(&self.weigh(state, progress)?, state))
     }
 
     /// Every cloth's candidates (each pressed and lifted) simulated from `state`, with the
     /// coverage each outcome reached ([`Self::actions`] keeps the best); none for a cloth at
     /// `done_at` already.
     pub fn weigh(&self, state: &Episode, progress: &mut dyn FnMut(f64)) -> Result<Vec<Weighed>> {
+        use super::supervisor::candidates;
         let Self { stage, sim, materials, ids, done_at } = *self;
-        weigh(stage, sim, materials, ids, state, done_at, progress)
-    }
-}
-
-fn weigh(
-    stage: &Stage,
-    sim: &SimConfig,
-    materials: &[&cloth::Material],
-    ids: &[u64],
-    state: &Episode,
-    done_at: f32,
-    progress: &mut dyn FnMut(f64),
-) -> Result<Vec<Weighed>> {
-    use super::supervisor::candidates;
-    let n = materials.len();
-    let before: Vec<f32> = (0..n).map(|k| coverage(materials[k], state.cloth(k))).collect();
-    // A cloth already smoothed is not acted on: it needs no candidates.
-    let cands: Vec<Vec<Action>> = (0..n)
-        .map(|k| {
-            let motions = if before[k] >= done_at { Vec::new() } else { candidates(materials[k], state.cloth(k)) };
-            motions.into_iter().flat_map(|motion| SUPERVISOR_LIFTS.map(|lift_m| Action { motion, lift_m })).collect()
-        })
-        .collect();
-    let mut weighed: Vec<Weighed> = before.iter().map(|&b| Weighed { before: b, outcomes: Vec::new() }).collect();
-    let width = cands.iter().map(Vec::len).max().unwrap_or(0);
-    for c in 0..width {
-        // Only the cloths with a c-th candidate run: a cloth's outcome does not depend on its
-        // batch, so acting on the chosen one later gives exactly the outcome measured here.
-        let active: Vec<usize> = (0..n).filter(|&k| c < cands[k].len()).collect();
-        let params: Vec<InstanceParams> =
-            active.iter().map(|&k| motion_params(sim, materials[k], state.cloth(k), cands[k][c])).collect();
-        let start: Vec<[f32; 4]> = active.iter().flat_map(|&k| state.cloth(k).iter().copied()).collect();
-        let active_ids: Vec<u64> = active.iter().map(|&k| ids[k]).collect();
-        let m = active.len() as f64;
-        let batch = Batch { params: &params, start: Some(&start), ids: &active_ids, looks: None };
-        let out = stage.run(sim, batch, None, false, &mut |at, p| {
-            progress((c as f64 + (at as f64 + p.fraction() * p.instances as f64) / m) / width as f64)
-        })?;
-        for (j, &k) in active.iter().enumerate() {
-            weighed[k].outcomes.push((cands[k][c], coverage(materials[k], out.cloth(j))));
+        let n = materials.len();
+        let before: Vec<f32> = (0..n).map(|k| coverage(materials[k], state.cloth(k))).collect();
+        // A cloth already smoothed is not acted on: it needs no candidates.
+        let cands: Vec<Vec<Action>> = (0..n)
+            .map(|k| {
+                let motions = if before[k] >= done_at { Vec::new() } else { candidates(materials[k], state.cloth(k)) };
+                motions
+                    .into_iter()
+                    .flat_map(|motion| SUPERVISOR_LIFTS.map(|lift_m| Action { motion, lift_m }))
+                    .collect()
+            })
+            .collect();
+        let mut weighed: Vec<Weighed> = before.iter().map(|&b| Weighed { before: b, outcomes: Vec::new() }).collect();
+        let width = cands.iter().map(Vec::len).max().unwrap_or(0);
+        for c in 0..width {
+            // Only the cloths with a c-th candidate run: a cloth's outcome does not depend on its
+            // batch, so acting on the chosen one later gives exactly the outcome measured here.
+            let active: Vec<usize> = (0..n).filter(|&k| c < cands[k].len()).collect();
+            let params: Vec<InstanceParams> =
+                active.iter().map(|&k| motion_params(sim, materials[k], state.cloth(k), cands[k][c])).collect();
+            let start: Vec<[f32; 4]> = active.iter().flat_map(|&k| state.cloth(k).iter().copied()).collect();
+            let active_ids: Vec<u64> = active.iter().map(|&k| ids[k]).collect();
+            let m = active.len() as f64;
+            let batch = Batch { params: &params, start: Some(&start), ids: &active_ids, looks: None };
+            let out = stage.run(sim, batch, None, false, &mut |at, p| {
+                progress((c as f64 + (at as f64 + p.fraction() * p.instances as f64) / m) / width as f64)
+            })?;
+            for (j, &k) in active.iter().enumerate() {
+                weighed[k].outcomes.push((cands[k][c], coverage(materials[k], out.cloth(j))));
+            }
         }
+        Ok(weighed)
     }
-    Ok(weighed)
 }
 
 /// Whether a cloth of material `m` counts as smoothed (coverage ≥ [`SUCCESS_COVERAGE`]): it is

@@ -185,7 +185,7 @@ impl PolicyNet {
             norms,
             head: Conv2dConfig::new([WIDTH, 3 + GRASPS], [1, 1]).init(device),
             stop: LinearConfig::new(2 * WIDTH, 1).init(device),
-            gain: Some(Conv2dConfig::new([WIDTH, 1], [1, 1]).init(device)),
+            gain: Some(gain_head(device)),
             relu: Relu::new(),
         }
     }
@@ -199,7 +199,7 @@ impl PolicyNet {
     pub fn with_gain(self, device: &Device) -> Self {
         match self.gain {
             Some(_) => self,
-            None => Self { gain: Some(Conv2dConfig::new([WIDTH, 1], [1, 1]).init(device)), ..self },
+            None => Self { gain: Some(gain_head(device)), ..self },
         }
     }
 
@@ -386,6 +386,11 @@ pub fn decode_one(pick: &[f32], place: &[f32], grasp: &[f32], stop_logit: f32, h
     let (du, dv) = (place[best], place[cells + best]);
     let g = (0..GRASPS).max_by(|&a, &b| grasp[a * cells + best].total_cmp(&grasp[b * cells + best])).unwrap_or(0);
     PolicyDecision { motion: [u, v, u + du, v + dv], grasp: g, stop_p: 1.0 / (1.0 + (-stop_logit).exp()), gain: None }
+}
+
+/// A fresh 1×1 gain head.
+fn gain_head(device: &Device) -> Conv2d {
+    Conv2dConfig::new([WIDTH, 1], [1, 1]).init(device)
 }
 
 /// The most likely cell of a pick map (the last of equal maxima).

@@ -438,15 +438,16 @@ pub fn train(
     }
     write_atomic(&id_path, serde_json::to_string_pretty(&identity).expect("identity serialises").as_bytes())?;
 
+    // The run trained on (`--init`): its card decides the architecture check, whether the gain
+    // map has learned and the stop threshold kept.
+    let init_card = cfg.init.as_ref().map(|run| super::inference::read_card(Path::new(run))).transpose()?;
     let (mut model, mut optim, mut state) = match &resume {
         Some(dir) => load_checkpoint(dir, cfg, &ad)?,
         None => {
             ad.seed(cfg.seed);
-            let net = match &cfg.init {
-                None => Net::build(cfg.model, cfg.inputs, &ad),
-                Some(run) => {
+            let net = match (&cfg.init, &init_card) {
+                (Some(run), Some(card)) => {
                     let run = Path::new(run);
-                    let card = super::inference::read_card(run)?;
                     if (card.model, card.input, card.inputs) != (cfg.model, side, cfg.inputs) {
                         return Err(Error::Config(format!(
                             "--init {}: a {:?} network at {} px on {}, not {:?} at {side} px on {}",
@@ -463,6 +464,8 @@ pub fn train(
                         .map_err(|e| bad_file(&wp, e))?
                         .with_every_head(&ad)
                 }
+                // A card is read exactly where there is an --init.
+                _ => Net::build(cfg.model, cfg.inputs, &ad),
             };
             (
                 net,
@@ -478,13 +481,8 @@ pub fn train(
     // The gain map decides stops only once it has learned from some policy's own drags (a DAgger
     // round): untrained, its values are noise. Learned once, a run trained on from it keeps it.
     // A threshold chosen for the run trained on is kept.
-    let (init_learned, gain_stop_below) = match &cfg.init {
-        Some(run) => {
-            let c = super::inference::read_card(Path::new(run))?;
-            (c.gain_learned, c.gain_stop_below)
-        }
-        None => (false, super::policy::GAIN_STOP_BELOW),
-    };
+    let (init_learned, gain_stop_below) =
+        init_card.as_ref().map_or((false, super::policy::GAIN_STOP_BELOW), |c| (c.gain_learned, c.gain_stop_below));
     let gain_learned = policy && (init_learned || train_idx.iter().any(|&i| set.rolled[i].is_some()));
     let raw_val: Vec<[f32; 4]> = val_idx.iter().map(|&i| set.targets[i]).collect();
     let baseline = pixel_errors(&vec![train_mean; val_idx.len()], &raw_val, set.size);
