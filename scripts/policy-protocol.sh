@@ -15,6 +15,7 @@
 #   scripts/policy-protocol.sh [--out DIR] [--preset paper|random] [--config FILE] [--train N]
 #       [--pushes "2 3"] [--rounds R] [--dagger N] [--val N] [--steps S] [--epochs E]
 #       [--round-epochs E] [--size PX] [--inputs rgb|rgb+depth] [--candidate-temperature T]
+#       [--teach-homes]
 #
 # Defaults fit 2 CPU cores in under 2 hours. CLOTH_GPU_BIN=PATH uses that binary.
 set -euo pipefail
@@ -34,6 +35,7 @@ round_epochs=6
 size=128
 inputs=rgb
 temperature=0
+homes=()
 while [ $# -gt 0 ]; do
     case "$1" in
         --out) out="$2"; shift ;;
@@ -50,7 +52,8 @@ while [ $# -gt 0 ]; do
         --size) size="$2"; shift ;;
         --inputs) inputs="$2"; shift ;;
         --candidate-temperature) temperature="$2"; shift ;;
-        -h|--help) sed -n 2,18p "$0"; exit 0 ;;
+        --teach-homes) homes=(--teach-homes) ;;
+        -h|--help) sed -n 2,19p "$0"; exit 0 ;;
         *) echo "error: unknown argument $1 (see --help)" >&2; exit 2 ;;
     esac
     shift
@@ -95,7 +98,7 @@ table() {
 }
 
 stamp "train the policy on the supervisor's states ($epochs epochs at $size px, $inputs)"
-run train --model policy --size "$size" --inputs "$inputs" --candidate-temperature "$temperature" "${sets[@]}" --out "$out/run-0" --epochs "$epochs" --patience "$epochs"
+run train --model policy --size "$size" --inputs "$inputs" --candidate-temperature "$temperature" "${homes[@]}" "${sets[@]}" --out "$out/run-0" --epochs "$epochs" --patience "$epochs"
 table "$out/run-0" 0
 last="$out/run-0"
 for r in $(seq 1 "$rounds"); do
@@ -107,7 +110,7 @@ for r in $(seq 1 "$rounds"); do
         sets+=(--data "$out/data/dagger$r-k$k")
     done
     stamp "round $r: train on every state so far, from $last ($round_epochs epochs)"
-    run train --model policy --size "$size" --inputs "$inputs" --candidate-temperature "$temperature" "${sets[@]}" --out "$out/run-$r" --init "$last" --epochs "$round_epochs" --patience "$round_epochs"
+    run train --model policy --size "$size" --inputs "$inputs" --candidate-temperature "$temperature" "${homes[@]}" "${sets[@]}" --out "$out/run-$r" --init "$last" --epochs "$round_epochs" --patience "$round_epochs"
     table "$out/run-$r" "$r"
     last="$out/run-$r"
 done

@@ -212,6 +212,28 @@ fn collect_labels_rollout_states_with_the_supervisor_and_trains_beside_generated
         let on_table = set.table_point(row, row.grab_px);
         assert!((on_table[0] - m[0]).hypot(on_table[1] - m[1]) < 1.5e-3, "{on_table:?} vs {m:?}");
         assert_eq!(set.load_image(row).unwrap(), start.images[k], "the image is the state's");
+        // The home map gives, where each top-layer particle is seen, where that material belongs:
+        // its place in the supervisor's fit of the state, on the table (measured: a median 0.22
+        // cells off, as the pixel sees the surface around the particle).
+        let (homes, side) = dataset::outputs::read_home(&out.join(dataset::outputs::home_file(row.id))).unwrap();
+        let (material, cloth) = (smoother.material(k), start.cloth(k));
+        let fit = eval::supervisor::home_fit(material, cloth);
+        let top = eval::supervisor::on_top(cloth);
+        let mut off: Vec<f32> = (0..cloth.len())
+            .filter(|&p| top[p])
+            .filter_map(|p| {
+                let q = cloth[p];
+                let [u, v] = row.camera.project(glam::Vec3::new(q[0], q[1], q[2]), side);
+                let at = |c: f32| (c.max(0.0) as usize).min(side as usize - 1);
+                let [hu, hv] = homes[at(v) * side as usize + at(u)]?;
+                let seen = set.table_point(row, [hu * side as f32, hv * side as f32]);
+                let place = fit(glam::Vec2::from(material.rest_of(p as u32)));
+                Some((seen[0] - place.x).hypot(seen[1] - place.y) / material.cell()[0])
+            })
+            .collect();
+        // (Folds and edges, where a pixel sees another layer than the particle's, make the tail.)
+        off.sort_by(f32::total_cmp);
+        assert!(off.len() > 100 && off[off.len() / 2] < 0.5, "state {}: median {} cells", row.id, off[off.len() / 2]);
     }
     // Every state records each motion the supervisor weighed, with its best grasp's coverage;
     // the first that covers most is the one it chose, and that covers more than the state.

@@ -119,6 +119,7 @@ pub fn run(command: Command) -> anyhow::Result<()> {
             init,
             no_augment,
             candidate_temperature,
+            teach_homes,
             force,
             learn,
         } => {
@@ -138,6 +139,7 @@ pub fn run(command: Command) -> anyhow::Result<()> {
                 init: init.map(|p| p.display().to_string()),
                 augment: model == ModelKind::Policy && !no_augment,
                 candidate_temperature,
+                teach_homes,
                 ..TrainConfig::default()
             };
             train(data, out, cfg, force, learn)

@@ -130,6 +130,46 @@ pub fn read_depth(path: &std::path::Path) -> Result<(Vec<f32>, u32)> {
     Ok((m, info.width))
 }
 
+/// The folder of a collected set's home maps: per pixel, where the material seen there belongs
+/// (the supervisor's place for it), written by `collect` beside `depth/`.
+pub const HOME_DIR: &str = "home";
+
+/// Sample `id`'s home map, relative to the dataset folder.
+pub fn home_file(id: u64) -> String {
+    format!("{HOME_DIR}/{id:06}.png")
+}
+
+/// Home coordinates (fractions of the image side) span [`HOME_RANGE`] across 0..65535, so that a
+/// place beyond the image's edge is kept, not clamped.
+pub const HOME_RANGE: [f32; 2] = [-0.5, 1.5];
+
+/// A home map as a 16-bit RGB PNG: R, G = each cloth pixel's home (u, v over the image side,
+/// [`HOME_RANGE`] across 0..65535), B = 65535 on the cloth; 0 0 0 on the table.
+pub fn encode_home(side: u32, homes: &[Option<[f32; 2]>]) -> Result<Vec<u8>> {
+    let [lo, hi] = HOME_RANGE;
+    let u16s = |v: f32| (((v - lo) / (hi - lo) * 65535.0).round().clamp(0.0, 65535.0) as u16).to_be_bytes();
+    let data: Vec<u8> = homes
+        .iter()
+        .flat_map(|h| match h {
+            Some([u, v]) => [u16s(*u), u16s(*v), [0xFF, 0xFF]].concat(),
+            None => vec![0; 6],
+        })
+        .collect();
+    png(&data, side, png::ColorType::Rgb, png::BitDepth::Sixteen)
+}
+
+/// A home map as [`encode_home`] wrote it, with its side.
+pub fn read_home(path: &std::path::Path) -> Result<(Vec<Option<[f32; 2]>>, u32)> {
+    let (samples, side, channels) = decode(path)?;
+    if channels != 3 || samples.len() != (side * side * 3) as usize {
+        return Err(Error::format(path, "not a home map (16-bit RGB)"));
+    }
+    let [lo, hi] = HOME_RANGE;
+    let at = |v: u16| lo + v as f32 / 65535.0 * (hi - lo);
+    let homes = samples.chunks_exact(3).map(|p| (p[2] == 65535).then(|| [at(p[0]), at(p[1])])).collect();
+    Ok((homes, side))
+}
+
 /// Metres of height per step of the depth channel a policy on rgb+depth sees: 0.2 mm, so a byte
 /// spans 51 mm above the farthest point in view.
 pub const HEIGHT_STEP_M: f32 = 2e-4;
@@ -168,6 +208,28 @@ pub fn view(kind: Output, path: &std::path::Path) -> Result<(Vec<u8>, u32)> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A home map reads back to its homes within a step of [`HOME_RANGE`]'s quantisation, places
+    /// beyond the image's edge included, and the table stays without one.
+    #[test]
+    fn home_maps_round_trip_beyond_the_image_edge() {
+        let homes = [Some([0.25, 0.75]), None, Some([-0.3, 1.2]), Some([1.0, 0.0])];
+        let dir = std::env::temp_dir().join(format!("cloth-gpu-home-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("home.png");
+        std::fs::write(&path, encode_home(2, &homes).unwrap()).unwrap();
+        let (back, side) = read_home(&path).unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
+        assert_eq!(side, 2);
+        let step = (HOME_RANGE[1] - HOME_RANGE[0]) / 65535.0;
+        for (a, b) in homes.iter().zip(&back) {
+            match (a, b) {
+                (Some(a), Some(b)) => assert!(a.iter().zip(b).all(|(x, y)| (x - y).abs() <= step), "{a:?} {b:?}"),
+                (None, None) => {}
+                _ => panic!("{a:?} read back as {b:?}"),
+            }
+        }
+    }
 
     #[test]
     fn outputs_need_rgb_and_encode_their_units() {

@@ -118,8 +118,8 @@ pub fn collect(
     }
     // Whatever stops the run before the rename, no partial folder stays behind.
     let mut write = || -> Result<CollectSummary> {
-        for kind in [Output::Rgb, Output::Depth] {
-            let d = partial.join(kind.dir());
+        for d in [Output::Rgb.dir(), Output::Depth.dir(), outputs::HOME_DIR] {
+            let d = partial.join(d);
             std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, e))?;
         }
         let mut rows = Vec::new();
@@ -216,6 +216,12 @@ pub fn collect(
                 let depth_name = Output::Depth.file(id);
                 write_atomic(&partial.join(&depth_name), &depth)?;
                 files.insert(depth_name, sha256_hex(&depth));
+                let aux =
+                    now.aux.get(k).ok_or_else(|| Error::InvalidArgument("collect renders the aux pass".into()))?;
+                let home = outputs::encode_home(size, &homes(material, now.cloth(k), &s.camera, surface, size, aux))?;
+                let home_name = outputs::home_file(id);
+                write_atomic(&partial.join(&home_name), &home)?;
+                files.insert(home_name, sha256_hex(&home));
                 rows.push(row.to_csv());
                 origins.push(CollectedState {
                     id,
@@ -280,6 +286,13 @@ pub fn collect(
                             outputs::DEPTH_UNIT_M
                         ),
                     ),
+                    (
+                        outputs::HOME_DIR.to_string(),
+                        format!(
+                            "16-bit RGB: where the material seen at each cloth pixel belongs (the supervisor's place for it, on the table), R = u and G = v over the image side, {:?} across 0..65535, B = 65535 on the cloth",
+                            outputs::HOME_RANGE
+                        ),
+                    ),
                 ]
                 .into(),
             ),
@@ -316,6 +329,31 @@ pub fn collect(
 
 /// A hidden folder beside `out`: `.NAME.partial`, where a run writes before it is renamed to
 /// `out`, or `.NAME.old`, where an earlier run waits while it is.
+/// Per pixel of a state's image (`size`², its aux pass `aux`: depth, u, v, cloth), where the
+/// material seen there belongs: its flat-cloth point under the supervisor's fit of the cloth
+/// ([`super::supervisor::home_fit`]), projected onto the table (at `surface`, m, where the drops lie), over the image side; `None` off
+/// the cloth. A policy's place map learns it at every pixel, not only at the supervisor's grab.
+fn homes(
+    material: &crate::cloth::Material,
+    cloth_now: &[[f32; 4]],
+    camera: &crate::render::Camera,
+    surface: f32,
+    size: u32,
+    aux: &[[f32; 4]],
+) -> Vec<Option<[f32; 2]>> {
+    let fit = super::supervisor::home_fit(material, cloth_now);
+    let [sx, sy] = material.size;
+    aux.iter()
+        .map(|a| {
+            (a[3] >= 0.5).then(|| {
+                let home = fit(glam::Vec2::new((a[1] - 0.5) * sx, (a[2] - 0.5) * sy));
+                let [u, v] = camera.project(home.extend(surface), size);
+                [u / size as f32, v / size as f32]
+            })
+        })
+        .collect()
+}
+
 fn sibling(out: &Path, what: &str) -> std::path::PathBuf {
     let name = out.file_name().map_or("collected".into(), |n| n.to_string_lossy().into_owned());
     out.with_file_name(format!(".{name}.{what}"))
@@ -345,5 +383,65 @@ fn check_replaceable(out: &Path, force: bool) -> Result<()> {
             "{} is not empty and holds no collect run; choose another --out",
             out.display()
         ))),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cloth::{self, Material, GRID_N};
+    use glam::Vec2;
+
+    /// Aux pixels that see the flat-cloth points `uv` (the depth is not read).
+    fn seeing(uv: &[[f32; 2]]) -> Vec<[f32; 4]> {
+        uv.iter().map(|&[u, v]| [0.4, u, v, 1.0]).collect()
+    }
+
+    /// A flat cloth moved anywhere: the material seen at each pixel belongs where it lies, so
+    /// its home is its own point on the moved cloth, in the camera's pixels; the table has none.
+    #[test]
+    fn the_homes_of_a_flat_cloth_are_where_its_material_lies() {
+        let m = Material::default();
+        let (rot, shift) = (Vec2::from_angle(0.3), Vec2::new(0.012, -0.008));
+        let at = |r: Vec2| rot.rotate(r) + shift;
+        let x: Vec<[f32; 4]> = (0..cloth::PARTICLES)
+            .map(|p| at(Vec2::from(m.rest_of(p))).extend(m.thickness).extend(1.0).to_array())
+            .collect();
+        let camera = crate::render::Camera::default();
+        let uv = [[0.0, 0.0], [1.0, 0.0], [0.25, 0.75], [0.5, 0.5]];
+        let mut aux = seeing(&uv);
+        aux.push([0.5, 0.0, 0.0, 0.0]);
+        let h = homes(&m, &x, &camera, m.thickness, 64, &aux);
+        assert_eq!(h[4], None, "the table has no home");
+        for (got, [u, v]) in h.iter().zip(uv) {
+            let p = at(Vec2::new((u - 0.5) * m.size[0], (v - 0.5) * m.size[1]));
+            let [pu, pv] = camera.project(p.extend(m.thickness), 64);
+            let got = got.expect("a cloth pixel has a home");
+            assert!(
+                (got[0] - pu / 64.0).abs() < 1e-4 && (got[1] - pv / 64.0).abs() < 1e-4,
+                "{got:?} against {pu}, {pv}"
+            );
+        }
+    }
+
+    /// A corner folded over onto the cloth: the flap's material (seen where it now lies) belongs
+    /// at the corner's place, not where it is seen.
+    #[test]
+    fn a_folded_corner_is_seen_where_it_lies_and_belongs_at_the_corner() {
+        let m = Material::default();
+        let mut x = m.flat();
+        for j in 0..6 {
+            for i in 0..6 - j {
+                let [fx, fy] = m.rest_xy(6 - j, 6 - i);
+                x[cloth::particle_index(i, j) as usize] = [fx, fy, 0.0035, 1.0];
+            }
+        }
+        let camera = crate::render::Camera::default();
+        let corner = 1.0 / (GRID_N - 1) as f32;
+        let h = homes(&m, &x, &camera, m.thickness, 128, &seeing(&[[corner, corner]]))[0].unwrap();
+        let [pu, pv] = camera.project(Vec2::from(m.rest_xy(1, 1)).extend(m.thickness), 128);
+        assert!((h[0] * 128.0 - pu).abs() < 1.0 && (h[1] * 128.0 - pv).abs() < 1.0, "{h:?} against {pu}, {pv}");
+        let [su, sv] = camera.project(Vec2::from(m.rest_xy(5, 5)).extend(0.0035), 128);
+        assert!((h[0] * 128.0 - su).abs() > 5.0, "not where the flap lies ({su}, {sv})");
     }
 }

@@ -44,24 +44,29 @@ pub fn on_top(cloth_now: &[[f32; 4]]) -> Vec<bool> {
     cloth_now.iter().map(|q| q[2] >= highest[&cell(q)] - TOP_SLACK).collect()
 }
 
-/// Where each particle belongs given where the rest of the cloth lies: the rest grid under the
-/// rigid fit, fitted on every particle and then again on the 80 % that fit best (so a fold does
-/// not drag the fit); with each particle's distance (xy) from its place, m.
-fn places(m: &Material, cloth_now: &[[f32; 4]]) -> (Vec<Vec2>, Vec<f32>) {
-    let rest = |p: usize| Vec2::from(m.rest_of(p as u32));
-    let residuals = |place: &[Vec2]| -> Vec<f32> {
-        place.iter().zip(cloth_now).map(|(t, q)| (Vec2::new(q[0], q[1]) - *t).length()).collect()
-    };
+/// Where the flat cloth would lie given where the cloth now is, as a function from rest xy to
+/// world xy: the rigid fit on every particle, then again on the 80 % that fit best (so a fold
+/// does not drag the fit).
+pub fn home_fit(m: &Material, cloth_now: &[[f32; 4]]) -> impl Fn(Vec2) -> Vec2 {
     let fit = rigid_fit(m, cloth_now, &vec![1.0; cloth_now.len()]);
-    let first: Vec<Vec2> = (0..cloth_now.len()).map(|p| fit(rest(p))).collect();
-    let r = residuals(&first);
+    let r: Vec<f32> = cloth_now
+        .iter()
+        .enumerate()
+        .map(|(p, q)| (Vec2::new(q[0], q[1]) - fit(Vec2::from(m.rest_of(p as u32)))).length())
+        .collect();
     let mut sorted = r.clone();
     sorted.sort_by(f32::total_cmp);
     let cut = sorted[(sorted.len() * 8) / 10];
     let weights: Vec<f32> = r.iter().map(|&x| if x <= cut { 1.0 } else { 0.0 }).collect();
-    let fit = rigid_fit(m, cloth_now, &weights);
-    let place: Vec<Vec2> = (0..cloth_now.len()).map(|p| fit(rest(p))).collect();
-    let r = residuals(&place);
+    rigid_fit(m, cloth_now, &weights)
+}
+
+/// Where each particle belongs ([`home_fit`] of its rest position), with its distance (xy) from
+/// there, m.
+fn places(m: &Material, cloth_now: &[[f32; 4]]) -> (Vec<Vec2>, Vec<f32>) {
+    let fit = home_fit(m, cloth_now);
+    let place: Vec<Vec2> = (0..cloth_now.len()).map(|p| fit(Vec2::from(m.rest_of(p as u32)))).collect();
+    let r = place.iter().zip(cloth_now).map(|(t, q)| (Vec2::new(q[0], q[1]) - *t).length()).collect();
     (place, r)
 }
 

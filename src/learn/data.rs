@@ -31,7 +31,15 @@ pub struct ImageSet {
     pub rolled: Vec<Option<WeighedTarget>>,
     /// How the weighed motions share the policy's target ([`Self::with_candidate_temperature`]).
     pub candidate_temperature: f32,
+    /// Per image of a collected set with home maps, where the material seen belongs, on a grid
+    /// of [`HOME_GRID`]² points: `[u, v, home_u, home_v]` over the image side, cloth points only.
+    pub homes: Vec<Vec<[f32; 4]>>,
+    /// Whether the policy is taught the homes ([`Self::with_homes`]).
+    pub teach_homes: bool,
 }
+
+/// Points per side of the grid a home map is read at: the cells of a policy at 128 px.
+pub const HOME_GRID: usize = 32;
 
 /// A motion the supervisor weighed at a state, as the learner reads it.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -101,6 +109,7 @@ impl ImageSet {
                 ds.states.iter().map(|st| st.rolled.as_ref().map(|w| read(st, w))).collect(),
             )
         };
+        let homes = read_homes(dir, &ds)?;
         Ok(Self {
             size: ds.size,
             images,
@@ -112,7 +121,16 @@ impl ImageSet {
             weighed,
             rolled,
             candidate_temperature: 0.0,
+            homes,
+            teach_homes: false,
         })
+    }
+
+    /// The set teaching a policy's place map, beside the supervisor's drop at its grab, where the
+    /// material at every cloth point belongs (its home maps; sets without them teach none).
+    pub fn with_homes(mut self, teach: bool) -> Self {
+        self.teach_homes = teach;
+        self
     }
 
     /// The set teaching a policy every weighed motion that helps, not the supervisor's choice
@@ -151,6 +169,7 @@ impl ImageSet {
         keep(&mut self.grasps, &stops);
         keep(&mut self.weighed, &stops);
         keep(&mut self.rolled, &stops);
+        keep(&mut self.homes, &stops);
         self.stops = vec![false; self.images.len()];
         self
     }
@@ -171,6 +190,7 @@ impl ImageSet {
                 stop: self.stops[i],
                 taught: taught(&self.weighed[i], self.candidate_temperature),
                 gains: self.rolled[i].iter().map(|w| ([w.motion[0], w.motion[1]], w.gain)).collect(),
+                homes: if self.teach_homes { self.homes[i].clone() } else { Vec::new() },
             })
             .collect()
     }
@@ -201,6 +221,7 @@ impl ImageSet {
             all.stops.extend(set.stops);
             all.weighed.extend(set.weighed);
             all.rolled.extend(set.rolled);
+            all.homes.extend(set.homes);
             all.images.extend(set.images);
             all.targets.extend(set.targets);
             all.samples.extend(set.samples);
@@ -225,6 +246,8 @@ impl ImageSet {
             weighed: vec![Vec::new(); n],
             rolled: vec![None; n],
             candidate_temperature: 0.0,
+            homes: vec![Vec::new(); n],
+            teach_homes: false,
         }
     }
 
@@ -277,6 +300,9 @@ impl ImageSet {
             }
             for (grab, _) in &mut t.gains {
                 *grab = dihedral(*grab, c);
+            }
+            for h in &mut t.homes {
+                *h = turn(*h, c);
             }
         }
         let flat: Vec<f32> = targets.iter().flat_map(|t| t.motion).collect();
@@ -336,6 +362,36 @@ pub fn dihedral_image(img: &[u8], size: u32, code: u8) -> Vec<u8> {
         }
     }
     out
+}
+
+/// Each sample's home map read at [`HOME_GRID`]² points ([`ImageSet::homes`]), on every core;
+/// none for a set without home maps.
+fn read_homes(dir: &Path, ds: &DatasetDir) -> Result<Vec<Vec<[f32; 4]>>> {
+    use rayon::prelude::*;
+    if !dir.join(crate::dataset::outputs::HOME_DIR).is_dir() {
+        return Ok(vec![Vec::new(); ds.samples.len()]);
+    }
+    ds.samples
+        .par_iter()
+        .map(|s| {
+            let path = dir.join(crate::dataset::outputs::home_file(s.id));
+            let (map, side) = crate::dataset::outputs::read_home(&path)?;
+            if side != ds.size {
+                return Err(Error::format(&path, format!("{side} px, the images are {}", ds.size)));
+            }
+            let mut out = Vec::new();
+            for j in 0..HOME_GRID {
+                for i in 0..HOME_GRID {
+                    let (u, v) = ((i as f32 + 0.5) / HOME_GRID as f32, (j as f32 + 0.5) / HOME_GRID as f32);
+                    let px = |t: f32| ((t * side as f32) as usize).min(side as usize - 1);
+                    if let Some([hu, hv]) = map[px(v) * side as usize + px(u)] {
+                        out.push([u, v, hu, hv]);
+                    }
+                }
+            }
+            Ok(out)
+        })
+        .collect()
 }
 
 /// Every sample's image, decoded on every core.

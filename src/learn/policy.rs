@@ -80,6 +80,9 @@ const GRASP_WEIGHT: f32 = 1.0;
 const STOP_WEIGHT: f32 = 1.0;
 /// The gain's squared error (coverage units; gains are a few hundredths) weighs like the place's.
 const GAIN_WEIGHT: f32 = 100.0;
+/// The homes' squared offset error, averaged over a state's cloth points, weighs like the place
+/// at the grab.
+const HOME_WEIGHT: f32 = PLACE_WEIGHT;
 /// A policy with a gain map stops where the gain it predicts at its pick is below this: the drag
 /// would leave the cloth less covered than it is. The default of a run's card
 /// (`ModelCard::gain_stop_below`), which may set another.
@@ -136,6 +139,10 @@ pub struct PolicyTarget {
     /// drags are not taught to it: from the same cell they gain where the policy's own drag,
     /// to its own place, may lose, and a map of one value per cell cannot tell the two apart.
     pub gains: Vec<([f32; 2], f32)>,
+    /// Where the material at cloth points belongs, `[u, v, home_u, home_v]` (image-normalised):
+    /// the place map learns the drag from each point to its home, the supervisor's rule, at
+    /// every point and not only at its grab (empty: not taught).
+    pub homes: Vec<[f32; 4]>,
 }
 
 /// One drag taught at a state, and its share of the state's target.
@@ -266,7 +273,7 @@ impl PolicyNet {
         let pick_target = t(mixing, [n, drags]).matmul(g.clone());
         let pick = (pick_target * log_softmax(m.pick.reshape([n, cells]), 1)).sum();
         let offset = (motion.clone().narrow(1, 2, 2) - motion.narrow(1, 0, 2)).reshape([drags, 2, 1]);
-        let place_maps = m.place.reshape([n, 2, cells]).select(0, owner.clone());
+        let place_maps = m.place.clone().reshape([n, 2, cells]).select(0, owner.clone());
         let place_err = (place_maps - offset).powi_scalar(2).sum_dim(1).reshape([drags, cells]);
         let place = (place_err * g.clone()).sum_dim(1).reshape([drags]);
         let grasp_maps = log_softmax(m.grasp.reshape([n, GRASPS, cells]), 1).select(0, owner);
@@ -277,7 +284,10 @@ impl PolicyNet {
         let stop = (stops.clone() * log_sigmoid(m.stop.clone()) + (stops.neg() + 1.0) * log_sigmoid(m.stop.neg()))
             .mean()
             .neg();
-        let loss = act_loss + stop * STOP_WEIGHT;
+        let mut loss = act_loss + stop * STOP_WEIGHT;
+        if targets.iter().any(|t| !t.homes.is_empty()) {
+            loss = loss + home_loss(m.place, targets) * HOME_WEIGHT;
+        }
         match m.gain {
             Some(gain) if targets.iter().any(|t| !t.gains.is_empty()) => loss + gain_loss(gain, targets) * GAIN_WEIGHT,
             _ => loss,
@@ -421,6 +431,31 @@ fn gain_loss(gain: Tensor<3>, targets: &[PolicyTarget]) -> Tensor<1> {
     let g = gaussian_at(grab, h, w, PICK_SIGMA_CELLS);
     let maps = gain.reshape([n, h * w]).select(0, owner);
     let err = ((maps - value).powi_scalar(2) * g).sum_dim(1).reshape([k]);
+    (err * weight).sum() / states
+}
+
+/// Mean over the states with homes of the place map's squared error, averaged over the state's
+/// points, against each point's drag home (`home − point`), read at the point's cell.
+fn home_loss(place: Tensor<4>, targets: &[PolicyTarget]) -> Tensor<1> {
+    let [n, _, h, w] = place.dims();
+    let device = place.device();
+    let (mut at, mut offset, mut weight) = (Vec::new(), Vec::new(), Vec::new());
+    for (b, t) in targets.iter().enumerate() {
+        for p in &t.homes {
+            let cell = |c: f32, side: usize| ((c * side as f32).floor().max(0.0) as usize).min(side - 1);
+            at.push((b * h * w + cell(p[1], h) * w + cell(p[0], w)) as i64);
+            offset.extend([p[2] - p[0], p[3] - p[1]]);
+            weight.push(1.0 / t.homes.len() as f32);
+        }
+    }
+    let k = at.len();
+    let states = targets.iter().filter(|t| !t.homes.is_empty()).count() as f32;
+    let at = Tensor::<1, Int>::from_data(TensorData::new(at, [k]), &device);
+    let offset = Tensor::<2>::from_data(TensorData::new(offset, [k, 2]), &device);
+    let weight = Tensor::<1>::from_data(TensorData::new(weight, [k]), &device);
+    // `[n·h·w, 2]`: each cell's offset, rows in the order `at` counts them.
+    let cells = place.reshape([n, 2, h * w]).swap_dims(1, 2).reshape([n * h * w, 2]);
+    let err = (cells.select(0, at) - offset).powi_scalar(2).sum_dim(1).reshape([k]);
     (err * weight).sum() / states
 }
 
@@ -574,6 +609,7 @@ mod tests {
             stop,
             taught: Vec::new(),
             gains: Vec::new(),
+            homes: Vec::new(),
         };
         let targets =
             [t([0.2, 0.3, 0.6, 0.5], 1, false), t([0.5, 0.5, 0.5, 0.5], 0, true), t([0.8, 0.1, 0.4, 0.4], 2, false)];
@@ -616,6 +652,44 @@ mod tests {
     }
 
     #[test]
+    fn the_homes_add_their_definition_the_place_maps_error_at_each_points_cell() {
+        let device = Device::flex();
+        device.seed(13);
+        let net = PolicyNet::new(PolicyInputs::Rgb, &device);
+        let x = Tensor::<4>::random([2, 3, 32, 32], Distribution::Uniform(0.0, 1.0), &device);
+        let bare = |motion: [f32; 4]| PolicyTarget {
+            motion,
+            grasp: 0,
+            stop: false,
+            taught: Vec::new(),
+            gains: Vec::new(),
+            homes: Vec::new(),
+        };
+        let plain = [bare([0.2, 0.3, 0.6, 0.5]), bare([0.7, 0.6, 0.4, 0.4])];
+        // Two points in the first state (one beyond the image's edge at home), three in the second.
+        let homes = [
+            vec![[0.1, 0.1, 0.3, 0.2], [0.55, 0.9, 1.2, 0.8]],
+            vec![[0.5, 0.5, 0.5, 0.5], [0.99, 0.01, 0.7, 0.2], [0.3, 0.6, 0.1, 0.65]],
+        ];
+        let with: Vec<PolicyTarget> =
+            plain.iter().zip(&homes).map(|(t, h)| PolicyTarget { homes: h.clone(), ..t.clone() }).collect();
+        let added = net.loss(x.clone(), &with).into_scalar::<f32>() - net.loss(x.clone(), &plain).into_scalar::<f32>();
+        let place = net.maps(x).place.into_data().try_into_vec::<f32>().unwrap();
+        let (h, w) = (8usize, 8usize);
+        let mut want = 0.0;
+        for (b, hs) in homes.iter().enumerate() {
+            let mut per = 0.0;
+            for p in hs {
+                let c = ((p[1] * h as f32) as usize) * w + (p[0] * w as f32) as usize;
+                let (pu, pv) = (place[(b * 2) * h * w + c], place[(b * 2 + 1) * h * w + c]);
+                per += ((pu - (p[2] - p[0])).powi(2) + (pv - (p[3] - p[1])).powi(2)) / hs.len() as f32;
+            }
+            want += HOME_WEIGHT * per / homes.len() as f32;
+        }
+        assert!(want > 1.0 && (added - want).abs() < 1e-3 * want, "{added} against {want}");
+    }
+
+    #[test]
     fn taught_drags_share_the_pick_map_and_each_teaches_its_own_place() {
         use burn::optim::{AdamConfig, GradientsParams};
         let device = Device::flex().autodiff();
@@ -623,8 +697,14 @@ mod tests {
         let x = Tensor::<4>::random([1, 3, 32, 32], Distribution::Uniform(0.0, 1.0), &device);
         let chosen = Taught { motion: [0.2, 0.2, 0.5, 0.3], grasp: 0, weight: 0.7 };
         let other = Taught { motion: [0.8, 0.7, 0.6, 0.9], grasp: 2, weight: 0.3 };
-        let alone =
-            PolicyTarget { motion: chosen.motion, grasp: 0, stop: false, taught: Vec::new(), gains: Vec::new() };
+        let alone = PolicyTarget {
+            motion: chosen.motion,
+            grasp: 0,
+            stop: false,
+            taught: Vec::new(),
+            gains: Vec::new(),
+            homes: Vec::new(),
+        };
         let net = PolicyNet::new(PolicyInputs::Rgb, &device);
         // The choice taught alone or as the only drag is the same objective.
         let one = PolicyTarget { taught: vec![Taught { weight: 1.0, ..chosen }], ..alone.clone() };
@@ -633,7 +713,14 @@ mod tests {
         assert!((a - b).abs() < 1e-5 * a.abs(), "{a} against {b}");
         let both = [PolicyTarget {
             taught: vec![chosen, other],
-            ..PolicyTarget { motion: chosen.motion, grasp: 0, stop: false, taught: Vec::new(), gains: Vec::new() }
+            ..PolicyTarget {
+                motion: chosen.motion,
+                grasp: 0,
+                stop: false,
+                taught: Vec::new(),
+                gains: Vec::new(),
+                homes: Vec::new(),
+            }
         }];
         let mut net = net;
         let mut optim: burn::optim::ModuleOptimizer = AdamConfig::new().init();
@@ -674,8 +761,22 @@ mod tests {
         // Of the weighed drags, the one from (0.2, 0.3) gains and the one from (0.75, 0.8) loses.
         let gains = vec![([0.2, 0.3], 0.08), ([0.75, 0.8], -0.05)];
         let targets = [
-            PolicyTarget { motion: [0.2, 0.3, 0.6, 0.5], grasp: 1, stop: false, taught: Vec::new(), gains },
-            PolicyTarget { motion: [0.5, 0.5, 0.5, 0.5], grasp: 0, stop: true, taught: Vec::new(), gains: Vec::new() },
+            PolicyTarget {
+                motion: [0.2, 0.3, 0.6, 0.5],
+                grasp: 1,
+                stop: false,
+                taught: Vec::new(),
+                gains,
+                homes: Vec::new(),
+            },
+            PolicyTarget {
+                motion: [0.5, 0.5, 0.5, 0.5],
+                grasp: 0,
+                stop: true,
+                taught: Vec::new(),
+                gains: Vec::new(),
+                homes: Vec::new(),
+            },
         ];
         let mut optim: burn::optim::ModuleOptimizer = AdamConfig::new().init();
         let first = net.loss(x.clone(), &targets).into_scalar::<f32>();

@@ -69,6 +69,9 @@ pub struct TrainConfig {
     /// exp((gain − best gain) / this), not its choice alone (0: the choice alone; runs before
     /// it had none). See [`ImageSet::with_candidate_temperature`].
     pub candidate_temperature: f32,
+    /// The policy's place map also learns, at every cloth point of a collected set's home maps,
+    /// the drag to where that material belongs ([`ImageSet::with_homes`]).
+    pub teach_homes: bool,
 }
 
 /// Seeds the symmetries' draws apart from the epochs' order.
@@ -93,6 +96,7 @@ impl Default for TrainConfig {
             init: None,
             augment: false,
             candidate_temperature: 0.0,
+            teach_homes: false,
         }
     }
 }
@@ -124,6 +128,9 @@ impl TrainConfig {
         }
         if self.candidate_temperature > 0.0 && self.model != ModelKind::Policy {
             return bad("--candidate-temperature is for the policy network".into());
+        }
+        if self.teach_homes && self.model != ModelKind::Policy {
+            return bad("--teach-homes is for the policy network".into());
         }
         Ok(())
     }
@@ -386,7 +393,15 @@ pub fn train(
     batch_progress: &mut dyn FnMut(u64, u64),
 ) -> Result<TrainSummary> {
     cfg.validate()?;
-    let mut set = ImageSet::load_all_inputs(data, cfg.inputs)?.with_candidate_temperature(cfg.candidate_temperature);
+    let mut set = ImageSet::load_all_inputs(data, cfg.inputs)?
+        .with_candidate_temperature(cfg.candidate_temperature)
+        .with_homes(cfg.teach_homes);
+    if cfg.teach_homes && set.homes.iter().all(|h| h.is_empty()) {
+        return Err(Error::Config(format!(
+            "--teach-homes: {} holds no home maps (home/): collect writes them",
+            data.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(", ")
+        )));
+    }
     let names = data.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(", ");
     let side = if cfg.size > 0 { cfg.size } else { set.size };
     cfg.model.check_input(side).map_err(|e| Error::Config(format!("{names}: {e}")))?;
@@ -633,5 +648,8 @@ mod tests {
         assert!((g - 5.0).abs() < 1e-4 && d == 0.0);
         assert!(TrainConfig { lr: 0.0, ..TrainConfig::default() }.validate().is_err());
         assert!(TrainConfig { batch: 0, ..TrainConfig::default() }.validate().is_err());
+        let homes = TrainConfig { teach_homes: true, ..TrainConfig::default() };
+        assert!(homes.validate().unwrap_err().to_string().contains("policy"), "the paper network has no place map");
+        assert!(TrainConfig { model: ModelKind::Policy, ..homes }.validate().is_ok());
     }
 }
