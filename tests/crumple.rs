@@ -319,18 +319,40 @@ fn collect_labels_rollout_states_with_the_supervisor_and_trains_beside_generated
         let r = st.rolled.as_ref().expect("the keypoint network never stops");
         assert!((0.0..=1.0).contains(&r.coverage) && r.coverage != st.coverage, "{st:?}");
     }
-    // A policy's gain map decides stops once it has learned from a rollout's own drags.
+    // A policy's gain map decides stops once it has learned from a rollout's own drags; one
+    // taught the homes drops at them (the first taught them, the second not).
     for (set, learned) in [(&out, false), (&dagger, true)] {
         let r = tmp(if learned { "collect-gain" } else { "collect-nogain" });
-        let cfg = TrainConfig { model: ModelKind::Policy, max_epochs: 1, batch: 4, size: 64, ..TrainConfig::default() };
+        let cfg = TrainConfig {
+            model: ModelKind::Policy,
+            max_epochs: 1,
+            batch: 4,
+            size: 64,
+            teach_homes: !learned,
+            ..TrainConfig::default()
+        };
         train(&dev, std::slice::from_ref(set), &r, &cfg, false, &mut |_, _| {}, &mut |_, _| {}).unwrap();
         let p = Predictor::load(&r, &dev).unwrap();
         assert_eq!(p.card.gain_learned, learned);
+        assert_eq!(p.card.home_reach, (!learned).then_some(cloth_gpu::learn::inference::HOME_REACH));
         let ds = DatasetDir::open(set).unwrap();
         let img = ds.load_image(&ds.samples[0]).unwrap();
         assert_eq!(p.decide(&[&img], 64).unwrap()[0].gain.is_some(), learned);
         std::fs::remove_dir_all(r).ok();
     }
+    let homes = TrainConfig { model: ModelKind::Policy, max_epochs: 1, teach_homes: true, ..TrainConfig::default() };
+    let e = train(
+        &dev,
+        std::slice::from_ref(&data),
+        &tmp("collect-nohomes"),
+        &homes,
+        false,
+        &mut |_, _| {},
+        &mut |_, _| {},
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("no home maps"), "a generated set has none: {e}");
     assert!(again(&out, true).is_ok(), "--force replaces an earlier collect run");
     let name = out.file_name().unwrap().to_string_lossy().to_string();
     for left in ["partial", "old"] {

@@ -8,7 +8,8 @@
 ``forward`` returns what the Rust network returns: ``[n, 4]`` (grab u, v, drop u, v over the
 image side, before the card's ``target_offset``) for ``paper`` and ``keypoint``; for ``policy`` its
 maps (pick logits ``[n, h, w]``, place offsets ``[n, 2, h, w]``, grasp logits ``[n, 3, h, w]``, stop
-logits ``[n]`` and, for policies trained with one, coverage gains ``[n, h, w]``). The model card rides in the file's metadata (``model.card``). torch is imported
+logits ``[n]`` and, for policies trained with them, coverage gains ``[n, h, w]`` and home offsets
+``[n, 2, h, w]``). The model card rides in the file's metadata (``model.card``). torch is imported
 here only: ``import cloth_gpu`` never needs it.
 """
 
@@ -112,14 +113,15 @@ class KeypointNet(Trunk):
 
 
 class PolicyNet(Trunk):
-    """The smoothing policy: pick, place, grasp and stop maps, and a gain map (runs saved before
-    it have none: ``gain=False``)."""
+    """The smoothing policy: pick, place, grasp and stop maps, a gain map (runs saved before it
+    have none: ``gain=False``) and, in runs taught the homes, a home map (``home=True``)."""
 
-    def __init__(self, channels: int = 3, gain: bool = True) -> None:
+    def __init__(self, channels: int = 3, gain: bool = True, home: bool = False) -> None:
         super().__init__(channels, POLICY_DILATIONS)
         self.head = nn.Conv2d(KEYPOINT_WIDTH, 3 + len(SUPERVISOR_LIFTS), 1)
         self.stop = nn.Linear(2 * KEYPOINT_WIDTH, 1)
         self.gain = nn.Conv2d(KEYPOINT_WIDTH, 1, 1) if gain else None
+        self.home = nn.Conv2d(KEYPOINT_WIDTH, 2, 1) if home else None
 
     def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
         f = self.features(x)
@@ -129,6 +131,8 @@ class PolicyNet(Trunk):
         out = {"pick": y[:, 0], "place": y[:, 1:3], "grasp": y[:, 3:], "stop": self.stop(pooled).reshape(n)}
         if self.gain is not None:
             out["gain"] = self.gain(f)[:, 0]
+        if self.home is not None:
+            out["home"] = self.home(f)
         return out
 
     def maps_symmetric(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -150,17 +154,23 @@ class PolicyNet(Trunk):
                     a = a.flip(2)
                 return a.transpose(2, 3) if code & 4 else a
 
+            def offsets_back(a: torch.Tensor) -> torch.Tensor:
+                # An offset is a vector: a mirror turns its component back, a transpose swaps them.
+                a = back(a)
+                du, dv = a[:, :1], a[:, 1:]
+                if code & 1:
+                    du = -du
+                if code & 2:
+                    dv = -dv
+                return torch.cat([dv, du] if code & 4 else [du, dv], 1)
+
             pick = back(torch.log_softmax(m["pick"].reshape(n, h * w), 1).reshape(n, 1, h, w))
-            place = back(m["place"])
-            du, dv = place[:, :1], place[:, 1:]
-            if code & 1:
-                du = -du
-            if code & 2:
-                dv = -dv
-            place = torch.cat([dv, du] if code & 4 else [du, dv], 1)
+            place = offsets_back(m["place"])
             one = {"pick": pick[:, 0], "place": place, "grasp": back(m["grasp"]), "stop": m["stop"]}
             if "gain" in m:
                 one["gain"] = back(m["gain"][:, None])[:, 0]
+            if "home" in m:
+                one["home"] = offsets_back(m["home"])
             total = one if total is None else {k: total[k] + one[k] for k in one}
         return {k: v / 8 for k, v in total.items()}
 
@@ -170,6 +180,7 @@ def decode_policy(maps: dict[str, torch.Tensor]) -> list[dict]:
     out = []
     pick, place, grasp, stop = (maps[k].detach().cpu().numpy() for k in ("pick", "place", "grasp", "stop"))
     gain = maps["gain"].detach().cpu().numpy() if "gain" in maps else None
+    home = maps["home"].detach().cpu().numpy() if "home" in maps else None
     n, h, w = pick.shape
     for b in range(n):
         p = pick[b].reshape(-1)
@@ -190,6 +201,7 @@ def decode_policy(maps: dict[str, torch.Tensor]) -> list[dict]:
             "grasp": k,
             "stop_p": float(1 / (1 + np.exp(-stop[b]))),
             "gain": None if gain is None else float(gain[b].reshape(-1)[best]),
+            "home": None if home is None else [float(home[b, 0].reshape(-1)[best]), float(home[b, 1].reshape(-1)[best])],
         })
     return out
 
@@ -226,6 +238,15 @@ class Model(nn.Module):
             if not self.card.get("gain_learned", False):
                 # A gain map that learned from no rollout's drags is not used (as in Rust).
                 raw = [{**r, "gain": None} for r in raw]
+            reach = self.card.get("home_reach")
+            if reach is not None:
+                # Dropped at `home_reach` times the way home from the grab (PolicyDecision::dropping_home).
+                raw = [
+                    r if r["home"] is None else {**r, "motion": [r["motion"][0], r["motion"][1],
+                        np.float32(r["motion"][0]) + np.float32(reach) * np.float32(r["home"][0]),
+                        np.float32(r["motion"][1]) + np.float32(reach) * np.float32(r["home"][1])]}
+                    for r in raw
+                ]
         else:
             raw = [{"motion": m, "grasp": 0, "stop_p": 0.0, "gain": None} for m in self.net(x).tolist()]
         o = self.card.get("target_offset", [0.0] * 4)
@@ -272,7 +293,9 @@ def load_model(path: str | Path) -> Model:
     elif kind == "keypoint":
         net = KeypointNet()
     elif kind == "policy":
-        net = PolicyNet(4 if card.get("inputs") == "rgb+depth" else 3, gain="gain.weight" in tensors)
+        net = PolicyNet(
+            4 if card.get("inputs") == "rgb+depth" else 3, gain="gain.weight" in tensors, home="home.weight" in tensors
+        )
     else:
         raise ValueError(f"{path}: unknown model {kind!r}")
     state = {k: torch.from_numpy(v) for k, v in tensors.items()}

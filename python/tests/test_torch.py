@@ -116,3 +116,28 @@ def test_a_file_without_a_card_is_refused(tmp_path):
     bad.write_bytes(len(header).to_bytes(8, "little") + header + b"\0\0\0\0")
     with pytest.raises(ValueError, match="cloth_gpu.card"):
         ct.load_model(bad)
+
+
+def test_a_policy_taught_the_homes_drops_at_them_as_predict_does(tmp_path):
+    """`collect` writes home maps, `train --teach-homes` gives the policy a home map and a card
+    that drops at home: the twin reads it and drops where `predict` does, not at the place map's."""
+    data = generate(tmp_path / "d", "--instances", "8", "--seed", "4", "--pushes", "2", "--size", "64")
+    states = tmp_path / "c"
+    subprocess.run([cli(), "collect", "--data", str(data), "--out", str(states), "--steps", "1", "--stepper", "cpu"],
+                   check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    run = tmp_path / "run"
+    subprocess.run([cli(), "train", "--data", str(states), "--out", str(run), "--model", "policy", "--epochs", "1",
+                    "--size", "64", "--teach-homes"], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    card_file = run / "model.json"
+    card = json.loads(card_file.read_text())
+    assert card["home_reach"] == 1.0
+    files, x = images_of(cloth_gpu.Dataset(data))
+    model = ct.load_model(export(run, tmp_path / "home.safetensors"))
+    assert model(x)["home"].shape == (8, 2, 16, 16)
+    at_home = model.decide(x)
+    assert_same(predict(run, files), at_home, 64)
+    del card["home_reach"]
+    card_file.write_text(json.dumps(card))
+    at_place = ct.load_model(export(run, tmp_path / "place.safetensors")).decide(x)
+    assert_same(predict(run, files), at_place, 64)
+    assert all(abs(a["motion"][2] - b["motion"][2]) > 1e-4 for a, b in zip(at_home, at_place))

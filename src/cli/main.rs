@@ -268,9 +268,9 @@ enum Command {
         /// `collect`ed with `--label chosen` record them; 0: the choice alone).
         #[arg(long, default_value_t = TrainConfig::default().candidate_temperature)]
         candidate_temperature: f32,
-        /// Teach the policy's place map, at every cloth point, the drag to where that material
-        /// belongs (the home maps `collect` writes: the supervisor's own rule), not only the
-        /// supervisor's drop at its grab.
+        /// Teach the policy's home map, at every cloth point, the drag to where that material
+        /// belongs (the home maps `collect` writes: the supervisor's own rule); the run then drops
+        /// there (`home_reach` in its card), not at its place map's drop.
         #[arg(long)]
         teach_homes: bool,
         /// Start afresh in a run folder that holds another run.

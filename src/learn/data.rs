@@ -126,8 +126,8 @@ impl ImageSet {
         })
     }
 
-    /// The set teaching a policy's place map, beside the supervisor's drop at its grab, where the
-    /// material at every cloth point belongs (its home maps; sets without them teach none).
+    /// The set teaching a policy's home map where the material at every cloth point belongs (its
+    /// home maps; sets without them teach none).
     pub fn with_homes(mut self, teach: bool) -> Self {
         self.teach_homes = teach;
         self

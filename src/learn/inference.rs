@@ -3,6 +3,7 @@
 
 use super::data::images_tensor;
 use super::model::{ModelKind, Net};
+pub use super::policy::HOME_REACH;
 use super::policy::{PolicyDecision, PolicyInputs, GAIN_STOP_BELOW};
 use super::LearnDevice;
 use crate::{Error, Result};
@@ -38,6 +39,10 @@ pub struct ModelCard {
     /// the card says otherwise: lower, it acts more and stops fewer harmful drags).
     #[serde(default = "default_gain_stop_below", skip_serializing_if = "is_default_gain_stop_below")]
     pub gain_stop_below: f32,
+    /// A policy whose home map learned (`train --teach-homes`) drops at this many times the way
+    /// home from its grab ([`HOME_REACH`] as trained); absent: at its place map's drop.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub home_reach: Option<f32>,
 }
 
 fn default_gain_stop_below() -> f32 {
@@ -151,6 +156,10 @@ impl Predictor {
         Ok(out
             .into_iter()
             .map(|d| if self.card.gain_learned { d } else { PolicyDecision { gain: None, ..d } })
+            .map(|d| match self.card.home_reach {
+                Some(reach) => d.dropping_home(reach),
+                None => d,
+            })
             .map(|d| Decision {
                 motion_px: [0, 1, 2, 3].map(|k| (d.motion[k] + o[k]) * size as f32),
                 lift_m: lifts[d.grasp.min(lifts.len() - 1)],

@@ -126,10 +126,15 @@ impl Net {
         Ok(match kind {
             ModelKind::Paper => Self::Paper(PaperCnn::new(device).try_load_file(path)?),
             ModelKind::Keypoint => Self::Keypoint(KeypointNet::new(device).try_load_file(path)?),
-            // A run saved before the gain map has none: loaded as it was saved.
+            // A run taught the homes has a home map, one saved before the gain map no gain map:
+            // loaded as it was saved.
             ModelKind::Policy => Self::Policy(match PolicyNet::new(inputs, device).try_load_file(path) {
                 Ok(net) => net,
-                Err(e) => PolicyNet::new(inputs, device).without_gain().try_load_file(path).map_err(|_| e)?,
+                Err(e) => PolicyNet::new(inputs, device)
+                    .with_home(device)
+                    .try_load_file(path)
+                    .or_else(|_| PolicyNet::new(inputs, device).without_gain().try_load_file(path))
+                    .map_err(|_| e)?,
             }),
         })
     }
@@ -169,7 +174,7 @@ impl Net {
         };
         let y = motions.into_data().try_into_vec::<f32>().map_err(|e| format!("{e:?}"))?;
         Ok(y.chunks_exact(4)
-            .map(|c| PolicyDecision { motion: [c[0], c[1], c[2], c[3]], grasp: 0, stop_p: 0.0, gain: None })
+            .map(|c| PolicyDecision { motion: [c[0], c[1], c[2], c[3]], grasp: 0, stop_p: 0.0, gain: None, home: None })
             .collect())
     }
 
@@ -415,28 +420,32 @@ pub(crate) fn cell_centres(h: usize, w: usize) -> (Vec<f32>, Vec<f32>) {
 mod tests {
     use super::*;
 
+    /// Policies of three kinds load as they were saved (before the gain map, today's, one taught
+    /// the homes), decide as before, and `--init` gives them the gain map.
     #[test]
-    fn a_policy_saved_before_the_gain_map_loads_without_it_and_trains_on_with_one() {
+    fn a_policy_saved_before_the_gain_or_home_map_loads_without_them_and_trains_on_with_them() {
         let device = Device::flex();
         let dir = std::env::temp_dir().join(format!("cloth-gpu-gain-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let (old, new) = (dir.join("old.bpk"), dir.join("new.bpk"));
-        let before = PolicyNet::new(PolicyInputs::Rgb, &device).without_gain();
         let x = Tensor::<4>::ones([1, 3, 32, 32], &device);
-        let want = before.decide(x.clone()).unwrap();
-        Net::Policy(before).save_weights(&old).unwrap();
-        Net::build(ModelKind::Policy, PolicyInputs::Rgb, &device).save_weights(&new).unwrap();
-        let loaded = Net::load_weights(ModelKind::Policy, PolicyInputs::Rgb, &old, &device).unwrap();
-        let Net::Policy(p) = &loaded else { panic!("a policy") };
-        assert!(!p.has_gain());
-        assert_eq!(loaded.decide(x.clone()).unwrap(), want, "the same network, no gain read");
-        let Net::Policy(p) = loaded.with_every_head(&device) else { panic!("a policy") };
-        assert!(p.has_gain() && p.decide(x).unwrap()[0].gain.is_some());
-        let Net::Policy(p) = Net::load_weights(ModelKind::Policy, PolicyInputs::Rgb, &new, &device).unwrap() else {
-            panic!("a policy")
-        };
-        assert!(p.has_gain());
-        assert!(Net::load_weights(ModelKind::Keypoint, PolicyInputs::Rgb, &old, &device).is_err());
+        let fresh = || PolicyNet::new(PolicyInputs::Rgb, &device);
+        for (name, net, gain, home) in [
+            ("before-gain", fresh().without_gain(), false, false),
+            ("today", fresh(), true, false),
+            ("homes", fresh().with_home(&device), true, true),
+        ] {
+            let path = dir.join(format!("{name}.bpk"));
+            let want = net.decide(x.clone()).unwrap();
+            Net::Policy(net).save_weights(&path).unwrap();
+            let loaded = Net::load_weights(ModelKind::Policy, PolicyInputs::Rgb, &path, &device).unwrap();
+            let Net::Policy(p) = &loaded else { panic!("a policy") };
+            assert_eq!((p.has_gain(), p.has_home()), (gain, home), "{name}");
+            assert_eq!(loaded.decide(x.clone()).unwrap(), want, "{name}: the same network");
+            let Net::Policy(p) = loaded.with_every_head(&device) else { panic!("a policy") };
+            let d = p.decide(x.clone()).unwrap()[0];
+            assert!(p.has_gain() && d.gain.is_some() && p.has_home() == home && d.home.is_some() == home, "{name}");
+            assert!(Net::load_weights(ModelKind::Keypoint, PolicyInputs::Rgb, &path, &device).is_err());
+        }
         std::fs::remove_dir_all(dir).ok();
     }
 

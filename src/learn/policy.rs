@@ -9,6 +9,10 @@
 //! - **grasp**: per cell, logits over the lifts the supervisor weighs
 //!   ([`SUPERVISOR_LIFTS`]: a press and two lifting grasps);
 //! - **stop**: one logit per image (mean and max of the last features): whether no action helps;
+//! - **home**: per cell, the drag to where the material there belongs (the supervisor's rule for
+//!   a grabbed point), learned at every cloth cell from `collect`'s home maps (`train
+//!   --teach-homes`); a card with `home_reach` drops at that many times the way home instead of
+//!   at the place map's drop;
 //! - **gain**: per cell, the coverage the policy's own drag from there gains, learned from the
 //!   drags of its DAgger rollouts: where the chosen cell's gain is below [`GAIN_STOP_BELOW`], the
 //!   policy stops rather than make the cloth worse. (Runs saved before it have no gain map; a run
@@ -80,8 +84,11 @@ const GRASP_WEIGHT: f32 = 1.0;
 const STOP_WEIGHT: f32 = 1.0;
 /// The gain's squared error (coverage units; gains are a few hundredths) weighs like the place's.
 const GAIN_WEIGHT: f32 = 100.0;
-/// The homes' squared offset error, averaged over a state's cloth points, weighs like the place
-/// at the grab.
+/// A policy trained on homes drops this many times the way home from its grab: where the material
+/// belongs (the supervisor's first candidate; its choice overshoots by a quarter as often).
+pub const HOME_REACH: f32 = 1.0;
+/// The home map's squared offset error, averaged over a state's cloth points, weighs like the
+/// place at the grab.
 const HOME_WEIGHT: f32 = PLACE_WEIGHT;
 /// A policy with a gain map stops where the gain it predicts at its pick is below this: the drag
 /// would leave the cloth less covered than it is. The default of a run's card
@@ -104,6 +111,8 @@ pub struct PolicyNet {
     stop: Linear,
     /// 1×1 to the gain per cell (absent in runs saved before it).
     gain: Option<Conv2d>,
+    /// 1×1 to the home offset per cell (only in runs taught the homes).
+    home: Option<Conv2d>,
     relu: Relu,
 }
 
@@ -119,6 +128,9 @@ pub struct PolicyMaps {
     pub stop: Tensor<1>,
     /// `[n, h, w]` coverage gains (networks with a gain map).
     pub gain: Option<Tensor<3>>,
+    /// `[n, 2, h, w]` per cell, where the material there belongs less where it is, normalised by
+    /// the image side (networks with a home map).
+    pub home: Option<Tensor<4>>,
 }
 
 /// The supervisor's action on one state, as the network is taught it (image-normalised).
@@ -140,8 +152,8 @@ pub struct PolicyTarget {
     /// to its own place, may lose, and a map of one value per cell cannot tell the two apart.
     pub gains: Vec<([f32; 2], f32)>,
     /// Where the material at cloth points belongs, `[u, v, home_u, home_v]` (image-normalised):
-    /// the place map learns the drag from each point to its home, the supervisor's rule, at
-    /// every point and not only at its grab (empty: not taught).
+    /// the home map learns the drag from each point to its home, the supervisor's rule, at every
+    /// cloth point (empty: not taught).
     pub homes: Vec<[f32; 4]>,
 }
 
@@ -172,6 +184,8 @@ pub struct PolicyDecision {
     pub grasp: usize,
     pub stop_p: f32,
     pub gain: Option<f32>,
+    /// The home offset at the pick (networks with a home map): the drag home, normalised.
+    pub home: Option<[f32; 2]>,
 }
 
 impl PolicyDecision {
@@ -179,6 +193,18 @@ impl PolicyDecision {
     /// `stop_threshold`, or the drag it would make gains less than `gain_below`.
     pub fn stops(&self, stop_threshold: f32, gain_below: f32) -> bool {
         self.stop_p > stop_threshold || self.gain.is_some_and(|g| g < gain_below)
+    }
+
+    /// The decision dropping at `reach` times the way home from the grab, not at the place map's
+    /// drop (unchanged without a home map).
+    pub fn dropping_home(self, reach: f32) -> Self {
+        match self.home {
+            Some([du, dv]) => {
+                let [u, v, _, _] = self.motion;
+                Self { motion: [u, v, u + reach * du, v + reach * dv], ..self }
+            }
+            None => self,
+        }
     }
 }
 
@@ -193,13 +219,28 @@ impl PolicyNet {
             head: Conv2dConfig::new([WIDTH, 3 + GRASPS], [1, 1]).init(device),
             stop: LinearConfig::new(2 * WIDTH, 1).init(device),
             gain: Some(gain_head(device)),
+            // Only a run taught the homes has one ([`Self::with_home`]): measured, it dropped
+            // worse than the place map (docs/experiments.md, 2026-12-24).
+            home: None,
             relu: Relu::new(),
         }
     }
 
-    /// The network as runs saved before the gain map were: without it.
+    /// The network as runs saved before the gain map were: without it (nor the home map).
     pub fn without_gain(self) -> Self {
-        Self { gain: None, ..self }
+        Self { gain: None, home: None, ..self }
+    }
+
+    /// The network with a home map (`train --teach-homes`), a fresh one where it had none.
+    pub fn with_home(self, device: &Device) -> Self {
+        match self.home {
+            Some(_) => self,
+            None => Self { home: Some(home_head(device)), ..self },
+        }
+    }
+
+    pub fn has_home(&self) -> bool {
+        self.home.is_some()
     }
 
     /// The network with a gain map, a fresh one where it had none (a run of before it, trained on).
@@ -226,6 +267,7 @@ impl PolicyNet {
             .reshape([n, 2 * WIDTH]);
         let stop = self.stop.forward(pooled).reshape([n]);
         let gain = self.gain.as_ref().map(|g| g.forward(x.clone()).reshape([n, h, w]));
+        let home = self.home.as_ref().map(|g| g.forward(x.clone()));
         let y = self.head.forward(x);
         PolicyMaps {
             pick: y.clone().narrow(1, 0, 1).reshape([n, h, w]),
@@ -233,6 +275,7 @@ impl PolicyNet {
             grasp: y.narrow(1, 3, GRASPS),
             stop,
             gain,
+            home,
         }
     }
 
@@ -285,8 +328,8 @@ impl PolicyNet {
             .mean()
             .neg();
         let mut loss = act_loss + stop * STOP_WEIGHT;
-        if targets.iter().any(|t| !t.homes.is_empty()) {
-            loss = loss + home_loss(m.place, targets) * HOME_WEIGHT;
+        if let Some(home) = m.home.filter(|_| targets.iter().any(|t| !t.homes.is_empty())) {
+            loss = loss + home_loss(home, targets) * HOME_WEIGHT;
         }
         match m.gain {
             Some(gain) if targets.iter().any(|t| !t.gains.is_empty()) => loss + gain_loss(gain, targets) * GAIN_WEIGHT,
@@ -305,23 +348,14 @@ impl PolicyNet {
             let m = self.maps(to_symmetry(x.clone(), code));
             let [_, h, w] = m.pick.dims();
             let pick = from_symmetry(log_softmax(m.pick.reshape([n, h * w]), 1).reshape([n, 1, h, w]), code);
-            let mut place = from_symmetry(m.place, code);
-            // An offset is a vector: a mirror turns its component back, a transpose swaps them.
-            let (mut du, mut dv) = (place.clone().narrow(1, 0, 1), place.narrow(1, 1, 1));
-            if code & 1 != 0 {
-                du = du.neg();
-            }
-            if code & 2 != 0 {
-                dv = dv.neg();
-            }
-            place = if code & 4 != 0 { Tensor::cat(vec![dv, du], 1) } else { Tensor::cat(vec![du, dv], 1) };
             let gain = m.gain.map(|g| from_symmetry(g.reshape([n, 1, h, w]), code).reshape([n, h, w]));
             let m = PolicyMaps {
                 pick: pick.reshape([n, h, w]),
-                place,
+                place: offsets_from_symmetry(m.place, code),
                 grasp: from_symmetry(m.grasp, code),
                 stop: m.stop,
                 gain,
+                home: m.home.map(|t| offsets_from_symmetry(t, code)),
             };
             sum = Some(match sum {
                 None => m,
@@ -331,6 +365,7 @@ impl PolicyNet {
                     grasp: s.grasp + m.grasp,
                     stop: s.stop + m.stop,
                     gain: s.gain.zip(m.gain).map(|(a, b)| a + b),
+                    home: s.home.zip(m.home).map(|(a, b)| a + b),
                 },
             });
         }
@@ -341,6 +376,7 @@ impl PolicyNet {
             grasp: s.grasp / 8.0,
             stop: s.stop / 8.0,
             gain: s.gain.map(|g| g / 8.0),
+            home: s.home.map(|g| g / 8.0),
         }
     }
 
@@ -361,6 +397,7 @@ pub fn decode(m: PolicyMaps) -> Result<Vec<PolicyDecision>, String> {
     let grasp = read(m.grasp.into_data())?;
     let stop = read(m.stop.into_data())?;
     let gain = m.gain.map(|g| read(g.into_data())).transpose()?;
+    let home = m.home.map(|g| read(g.into_data())).transpose()?;
     Ok((0..n)
         .map(|b| {
             let mut d = decode_one(
@@ -371,7 +408,9 @@ pub fn decode(m: PolicyMaps) -> Result<Vec<PolicyDecision>, String> {
                 h,
                 w,
             );
-            d.gain = gain.as_ref().map(|g| g[b * h * w + best_cell(&pick[b * h * w..(b + 1) * h * w])]);
+            let best = best_cell(&pick[b * h * w..(b + 1) * h * w]);
+            d.gain = gain.as_ref().map(|g| g[b * h * w + best]);
+            d.home = home.as_ref().map(|g| [g[b * 2 * h * w + best], g[(b * 2 + 1) * h * w + best]]);
             d
         })
         .collect())
@@ -395,12 +434,41 @@ pub fn decode_one(pick: &[f32], place: &[f32], grasp: &[f32], stop_logit: f32, h
     let (u, v) = (su / sp / w as f32, sv / sp / h as f32);
     let (du, dv) = (place[best], place[cells + best]);
     let g = (0..GRASPS).max_by(|&a, &b| grasp[a * cells + best].total_cmp(&grasp[b * cells + best])).unwrap_or(0);
-    PolicyDecision { motion: [u, v, u + du, v + dv], grasp: g, stop_p: 1.0 / (1.0 + (-stop_logit).exp()), gain: None }
+    PolicyDecision {
+        motion: [u, v, u + du, v + dv],
+        grasp: g,
+        stop_p: 1.0 / (1.0 + (-stop_logit).exp()),
+        gain: None,
+        home: None,
+    }
 }
 
 /// A fresh 1×1 gain head.
 fn gain_head(device: &Device) -> Conv2d {
     Conv2dConfig::new([WIDTH, 1], [1, 1]).init(device)
+}
+
+/// A fresh 1×1 home head (two offset channels).
+fn home_head(device: &Device) -> Conv2d {
+    Conv2dConfig::new([WIDTH, 2], [1, 1]).init(device)
+}
+
+/// `[n, 2, h, w]` offset maps of a turned image turned back: the cells by [`from_symmetry`],
+/// and each offset, a vector, too (a mirror turns its component back, a transpose swaps them).
+fn offsets_from_symmetry(t: Tensor<4>, code: u8) -> Tensor<4> {
+    let t = from_symmetry(t, code);
+    let (mut du, mut dv) = (t.clone().narrow(1, 0, 1), t.narrow(1, 1, 1));
+    if code & 1 != 0 {
+        du = du.neg();
+    }
+    if code & 2 != 0 {
+        dv = dv.neg();
+    }
+    if code & 4 != 0 {
+        Tensor::cat(vec![dv, du], 1)
+    } else {
+        Tensor::cat(vec![du, dv], 1)
+    }
 }
 
 /// The most likely cell of a pick map (the last of equal maxima).
@@ -434,7 +502,7 @@ fn gain_loss(gain: Tensor<3>, targets: &[PolicyTarget]) -> Tensor<1> {
     (err * weight).sum() / states
 }
 
-/// Mean over the states with homes of the place map's squared error, averaged over the state's
+/// Mean over the states with homes of the home map's squared error, averaged over the state's
 /// points, against each point's drag home (`home − point`), read at the point's cell.
 fn home_loss(place: Tensor<4>, targets: &[PolicyTarget]) -> Tensor<1> {
     let [n, _, h, w] = place.dims();
@@ -511,8 +579,9 @@ mod tests {
         for (inputs, size) in [(PolicyInputs::Rgb, 64usize), (PolicyInputs::RgbDepth, 96)] {
             let net = PolicyNet::new(inputs, &device);
             assert_eq!(net.channels(), inputs.channels());
-            // The keypoint network's trunk (one more context layer), the 1×1 head, the stop.
+            // The keypoint network's trunk (one more context layer), the 1×1 heads, the stop.
             assert_eq!(net.num_params(), if inputs == PolicyInputs::Rgb { 53_800 } else { 54_200 });
+            assert_eq!(net.clone().with_home(&device).num_params() - net.num_params(), 2 * WIDTH + 2);
             let x = Tensor::<4>::random([2, inputs.channels(), size, size], Distribution::Uniform(0.0, 1.0), &device);
             let m = net.maps(x.clone());
             let q = size / 4;
@@ -574,21 +643,25 @@ mod tests {
     #[test]
     fn the_symmetric_maps_answer_a_turned_image_with_the_turned_decision() {
         let device = Device::flex();
-        let net = PolicyNet::new(PolicyInputs::Rgb, &device);
+        let net = PolicyNet::new(PolicyInputs::Rgb, &device).with_home(&device);
         let x = Tensor::<4>::random([1, 3, 64, 64], Distribution::Uniform(0.0, 1.0), &device);
         let a = net.decide(x.clone()).unwrap()[0];
         for code in [1u8, 4, 6] {
             let b = net.decide(to_symmetry(x.clone(), code)).unwrap()[0];
-            let (g, d) = (
-                crate::learn::data::dihedral([a.motion[0], a.motion[1]], code),
-                crate::learn::data::dihedral([a.motion[2], a.motion[3]], code),
-            );
-            let want = [g[0], g[1], d[0], d[1]];
-            assert!(
-                want.iter().zip(b.motion).all(|(w, m)| (w - m).abs() < 2e-3),
-                "code {code}: {:?} against {want:?}",
-                b.motion
-            );
+            // The drop at the place map's offset and the one home, turned as points are.
+            for (a, b) in [(a, b), (a.dropping_home(1.0), b.dropping_home(1.0))] {
+                let (g, d) = (
+                    crate::learn::data::dihedral([a.motion[0], a.motion[1]], code),
+                    crate::learn::data::dihedral([a.motion[2], a.motion[3]], code),
+                );
+                let want = [g[0], g[1], d[0], d[1]];
+                assert!(
+                    want.iter().zip(b.motion).all(|(w, m)| (w - m).abs() < 2e-3),
+                    "code {code}: {:?} against {want:?}",
+                    b.motion
+                );
+            }
+            assert_ne!(a.dropping_home(1.0).motion, a.motion, "the home map has its own offsets");
             assert!((a.stop_p - b.stop_p).abs() < 1e-4 && a.grasp == b.grasp);
             assert!((a.gain.unwrap() - b.gain.unwrap()).abs() < 1e-4, "{a:?} against {b:?}");
         }
@@ -652,10 +725,10 @@ mod tests {
     }
 
     #[test]
-    fn the_homes_add_their_definition_the_place_maps_error_at_each_points_cell() {
+    fn the_homes_add_their_definition_the_home_maps_error_at_each_points_cell() {
         let device = Device::flex();
         device.seed(13);
-        let net = PolicyNet::new(PolicyInputs::Rgb, &device);
+        let net = PolicyNet::new(PolicyInputs::Rgb, &device).with_home(&device);
         let x = Tensor::<4>::random([2, 3, 32, 32], Distribution::Uniform(0.0, 1.0), &device);
         let bare = |motion: [f32; 4]| PolicyTarget {
             motion,
@@ -674,7 +747,7 @@ mod tests {
         let with: Vec<PolicyTarget> =
             plain.iter().zip(&homes).map(|(t, h)| PolicyTarget { homes: h.clone(), ..t.clone() }).collect();
         let added = net.loss(x.clone(), &with).into_scalar::<f32>() - net.loss(x.clone(), &plain).into_scalar::<f32>();
-        let place = net.maps(x).place.into_data().try_into_vec::<f32>().unwrap();
+        let place = net.maps(x).home.unwrap().into_data().try_into_vec::<f32>().unwrap();
         let (h, w) = (8usize, 8usize);
         let mut want = 0.0;
         for (b, hs) in homes.iter().enumerate() {

@@ -10,7 +10,7 @@
 //! - `loss.png`, `errors.png`: the curves.
 
 use super::data::{shuffle, split, ImageSet};
-use super::inference::{card_path, predict_normalised, weights_path, ModelCard};
+use super::inference::{card_path, decide_normalised, weights_path, ModelCard};
 use super::model::{ModelKind, Net};
 use super::policy::PolicyInputs;
 use super::LearnDevice;
@@ -69,8 +69,8 @@ pub struct TrainConfig {
     /// exp((gain − best gain) / this), not its choice alone (0: the choice alone; runs before
     /// it had none). See [`ImageSet::with_candidate_temperature`].
     pub candidate_temperature: f32,
-    /// The policy's place map also learns, at every cloth point of a collected set's home maps,
-    /// the drag to where that material belongs ([`ImageSet::with_homes`]).
+    /// The policy's home map learns, at every cloth point of a collected set's home maps, the
+    /// drag to where that material belongs ([`ImageSet::with_homes`]), and the run drops there.
     pub teach_homes: bool,
 }
 
@@ -482,6 +482,10 @@ pub fn train(
                 // A card is read exactly where there is an --init.
                 _ => Net::build(cfg.model, cfg.inputs, &ad),
             };
+            let net = match net {
+                Net::Policy(p) if cfg.teach_homes => Net::Policy(p.with_home(&ad)),
+                other => other,
+            };
             (
                 net,
                 new_optimizer(cfg),
@@ -499,6 +503,12 @@ pub fn train(
     let (init_learned, gain_stop_below) =
         init_card.as_ref().map_or((false, super::policy::GAIN_STOP_BELOW), |c| (c.gain_learned, c.gain_stop_below));
     let gain_learned = policy && (init_learned || train_idx.iter().any(|&i| set.rolled[i].is_some()));
+    // A home map drops only once it has learned, here or in the run trained on (at its reach).
+    let home_reach = if cfg.teach_homes {
+        Some(init_card.as_ref().and_then(|c| c.home_reach).unwrap_or(super::policy::HOME_REACH))
+    } else {
+        init_card.as_ref().and_then(|c| c.home_reach)
+    };
     let raw_val: Vec<[f32; 4]> = val_idx.iter().map(|&i| set.targets[i]).collect();
     let baseline = pixel_errors(&vec![train_mean; val_idx.len()], &raw_val, set.size);
     let target_offset = if cfg.center_targets && cfg.model.regresses() { train_mean } else { [0.0; 4] };
@@ -544,7 +554,11 @@ pub fn train(
         }
         let train_secs = t0.elapsed().as_secs_f64();
         let valid = model.valid();
-        let pred = predict_normalised(&valid, &val_images, set.size, dev)?;
+        // Where a policy drops: at home for a run whose home map decides its drops.
+        let pred: Vec<[f32; 4]> = decide_normalised(&valid, &val_images, set.size, dev)?
+            .into_iter()
+            .map(|d| home_reach.map_or(d, |r| d.dropping_home(r)).motion)
+            .collect();
         let (g, d) = if policy {
             let pick = |v: &[[f32; 4]]| val_acting.iter().map(|&j| v[j]).collect::<Vec<_>>();
             pixel_errors(&pick(&pred), &pick(&val_targets), set.size)
@@ -589,6 +603,7 @@ pub fn train(
                 data: names.clone(),
                 gain_learned,
                 gain_stop_below,
+                home_reach,
             };
             write_atomic(&card_path(out), serde_json::to_string_pretty(&card).expect("card serialises").as_bytes())?;
             best = Some(row.clone());
