@@ -781,20 +781,12 @@ mod tests {
         let net = PolicyNet::new(PolicyInputs::Rgb, &device);
         // The choice taught alone or as the only drag is the same objective.
         let one = PolicyTarget { taught: vec![Taught { weight: 1.0, ..chosen }], ..alone.clone() };
-        let (a, b) =
-            (net.loss(x.clone(), &[alone]).into_scalar::<f32>(), net.loss(x.clone(), &[one]).into_scalar::<f32>());
+        let (a, b) = (
+            net.loss(x.clone(), &[alone.clone()]).into_scalar::<f32>(),
+            net.loss(x.clone(), &[one]).into_scalar::<f32>(),
+        );
         assert!((a - b).abs() < 1e-5 * a.abs(), "{a} against {b}");
-        let both = [PolicyTarget {
-            taught: vec![chosen, other],
-            ..PolicyTarget {
-                motion: chosen.motion,
-                grasp: 0,
-                stop: false,
-                taught: Vec::new(),
-                gains: Vec::new(),
-                homes: Vec::new(),
-            }
-        }];
+        let both = [PolicyTarget { taught: vec![chosen, other], ..alone }];
         let mut net = net;
         let mut optim: burn::optim::ModuleOptimizer = AdamConfig::new().init();
         for _ in 0..150 {
