@@ -782,7 +782,7 @@ mod tests {
         // The choice taught alone or as the only drag is the same objective.
         let one = PolicyTarget { taught: vec![Taught { weight: 1.0, ..chosen }], ..alone.clone() };
         let (a, b) = (
-            net.loss(x.clone(), &[alone.clone()]).into_scalar::<f32>(),
+            net.loss(x.clone(), std::slice::from_ref(&alone)).into_scalar::<f32>(),
             net.loss(x.clone(), &[one]).into_scalar::<f32>(),
         );
         assert!((a - b).abs() < 1e-5 * a.abs(), "{a} against {b}");
