@@ -174,7 +174,8 @@ fn collect_labels_rollout_states_with_the_supervisor_and_trains_beside_generated
     assert!(set.collected && !source.collected);
     assert_eq!(set.samples.len(), s.states);
     // The first step's labels are the supervisor's motions from the crumpled cloths.
-    let mut smoother = Smoother::new(&ctx, &source, Stepper::Cpu).unwrap();
+    // With the aux pass: what the camera sees of each state tells what a seeing supervisor grabs.
+    let mut smoother = Smoother::with_depth(&ctx, &source, Stepper::Cpu, true).unwrap();
     let start = smoother.replay(&mut |_| {}).unwrap();
     let chosen = smoother
         .motions(
@@ -340,6 +341,25 @@ fn collect_labels_rollout_states_with_the_supervisor_and_trains_beside_generated
         assert_eq!(p.decide(&[&img], 64).unwrap()[0].gain.is_some(), learned);
         std::fs::remove_dir_all(r).ok();
     }
+    // A supervisor that sees grabs only particles the camera sees, and says so in the manifest.
+    let sees = tmp("collect-sees");
+    let opts = eval::collect::CollectOptions { seeing: true, ..collect_opts(1, None, Label::Chosen, false) };
+    eval::collect::collect(&ctx, None, &data, &sees, &opts, &mut |_| {}).unwrap();
+    let seeing = DatasetDir::open(&sees).unwrap();
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(sees.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(m["collected"]["supervisor_sees"], true);
+    let mut acted = 0;
+    for (st, row) in seeing.states.iter().zip(&seeing.samples).filter(|(st, _)| !st.stop) {
+        let (k, cloth) = (st.source_id as usize, start.cloth(st.source_id as usize));
+        let seen = eval::supervisor::seen_in_image(cloth, &row.camera, seeing.size, &start.aux[k]);
+        let p = (0..cloth.len())
+            .find(|&p| (cloth[p][0] - row.grab_m[0]).abs() < 1e-6 && (cloth[p][1] - row.grab_m[1]).abs() < 1e-6);
+        assert!(seen[p.expect("a grab is a particle's place")], "state {}: grabs what the camera does not see", st.id);
+        acted += 1;
+    }
+    assert!(acted > 0);
+    std::fs::remove_dir_all(sees).ok();
     let homes = TrainConfig { model: ModelKind::Policy, max_epochs: 1, teach_homes: true, ..TrainConfig::default() };
     let e = train(
         &dev,

@@ -250,7 +250,7 @@ pub fn run(command: Command) -> anyhow::Result<()> {
             println!("report: {}", out.join("smooth.md").display());
             Ok(())
         }
-        Command::Collect { data, model, out, steps, count, label, stepper, force, learn } => {
+        Command::Collect { data, model, out, steps, count, label, stepper, force, supervisor_sees, learn } => {
             let (ctx, dev) = learn.open(true)?;
             let ctx = ctx.expect("collecting opens the GPU context");
             let p = model.as_deref().map(|m| Predictor::load(m, &dev)).transpose()?;
@@ -260,7 +260,14 @@ pub fn run(command: Command) -> anyhow::Result<()> {
                 p.as_ref(),
                 &data,
                 &out,
-                &eval::collect::CollectOptions { steps: steps as usize, count, label, stepper, force },
+                &eval::collect::CollectOptions {
+                    steps: steps as usize,
+                    count,
+                    label,
+                    stepper,
+                    force,
+                    seeing: supervisor_sees,
+                },
                 &mut |x| bar.update(x),
             );
             bar.finish();

@@ -378,6 +378,10 @@ enum Command {
         /// Replace an earlier collect run in --out.
         #[arg(long)]
         force: bool,
+        /// The supervisor grabs only material the camera sees (the rendered surface where a
+        /// particle projects is its own), not what its particles' layers call on top.
+        #[arg(long)]
+        supervisor_sees: bool,
         #[command(flatten)]
         learn: LearnArgs,
     },

@@ -211,6 +211,10 @@ pub struct Collected {
     /// The rolled-out model's card (`model.json` of its run), null for the supervisor.
     pub model: Option<serde_json::Value>,
     pub steps: usize,
+    /// The supervisor grabbed only what the camera sees (`collect --supervisor-sees`); absent:
+    /// what its particles' layers call on top.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub supervisor_sees: bool,
     /// What the supervisor does from each state, in id order.
     pub states: Vec<CollectedState>,
 }
@@ -344,6 +348,7 @@ mod tests {
                 label: "chosen".into(),
                 model: None,
                 steps: 1,
+                supervisor_sees: false,
                 states: vec![CollectedState {
                     id: 0,
                     source_id: 3,

@@ -319,8 +319,14 @@ impl<'a> SmoothingEnv<'a> {
         let state = self.state()?;
         let materials: Vec<&Material> = self.scenes.iter().map(|s| &s.material).collect();
         let done_at = self.spec.success_coverage;
-        let sup =
-            Supervisor { stage: &self.stage, sim: &self.config.sim, materials: &materials, ids: &self.ids, done_at };
+        let sup = Supervisor {
+            stage: &self.stage,
+            sim: &self.config.sim,
+            materials: &materials,
+            ids: &self.ids,
+            done_at,
+            seen: None,
+        };
         let chosen = sup.actions(state, &mut |_| {})?;
         let size = self.size();
         let z = self.config.sim.material.thickness;

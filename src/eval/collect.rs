@@ -77,6 +77,8 @@ pub struct CollectOptions {
     pub stepper: Stepper,
     /// Replace an existing dataset at `out`.
     pub force: bool,
+    /// The supervisor grabs only material the camera sees ([`Smoother::seeing`]).
+    pub seeing: bool,
 }
 
 /// Rolls out the model (DAgger) or, without one, the supervisor on the first `count` cloths of
@@ -92,7 +94,7 @@ pub fn collect(
     opts: &CollectOptions,
     progress: &mut ProgressFn,
 ) -> Result<CollectSummary> {
-    let CollectOptions { steps, count, label, stepper, force } = *opts;
+    let CollectOptions { steps, count, label, stepper, force, seeing } = *opts;
     let t0 = std::time::Instant::now();
     if steps == 0 {
         return Err(Error::Config("--steps must be at least 1".into()));
@@ -102,6 +104,9 @@ pub fn collect(
     let mut model = model_policy(predictor, &test)?;
     // Depth is rendered for every state: a policy on rgb+depth learns from it.
     let mut smoother = Smoother::with_depth(ctx, &test, stepper, true)?;
+    if seeing {
+        smoother = smoother.seeing();
+    }
     let rolled_by = if predictor.is_some() { Policy::Model } else { Policy::Supervisor };
     let n = test.samples.len() as u64;
     // Episodes of n cloths: the replay, then per step the supervisor's candidates and the act.
@@ -303,6 +308,7 @@ pub fn collect(
                 label: label.name().to_string(),
                 model: card,
                 steps,
+                supervisor_sees: seeing,
                 states: origins,
             }),
             ..Manifest::new(&test.config, ImageFormat::rgb_png(size), labels)

@@ -122,6 +122,8 @@ pub struct Smoother<'a> {
     /// Each test cloth's health over its pushes ([`Self::replay`] fills them in).
     health: Vec<crate::sim::health::Health>,
     stage: Stage<'a>,
+    /// The supervisor tells what it can grab by what the camera sees ([`Self::seeing`]).
+    sees: bool,
 }
 
 impl<'a> Smoother<'a> {
@@ -145,6 +147,7 @@ impl<'a> Smoother<'a> {
             placed: Vec::new(),
             health: Vec::new(),
             stage: Stage::new(ctx, &test.config, if depth { Render::WithAux } else { Render::Rgb }, stepper)?,
+            sees: false,
         })
     }
 
@@ -212,27 +215,50 @@ impl<'a> Smoother<'a> {
         motion_params(&self.test.config.sim, self.material(k), cloth_now, action)
     }
 
+    /// The smoother whose supervisor grabs only what the camera sees
+    /// ([`super::supervisor::seen_in_image`]), not what its particles' layers call on top: for
+    /// a smoother made [`Self::with_depth`], whose states carry the aux pass that tells.
+    pub fn seeing(mut self) -> Self {
+        self.sees = true;
+        self
+    }
+
     /// Every candidate the supervisor weighs for each cloth of `state`, with its outcome's
     /// coverage ([`weigh`]); [`Weighed::best`] is its action.
     pub fn weigh(&self, state: &Episode, progress: &mut dyn FnMut(f64)) -> Result<Vec<Weighed>> {
-        self.with_supervisor(|s| s.weigh(state, progress))
+        self.with_supervisor(state, |s| s.weigh(state, progress))
     }
 
     /// The supervisor's action for every cloth of `state` ([`Supervisor::actions`]).
     fn supervise(&self, state: &Episode, progress: &mut dyn FnMut(f64)) -> Result<Vec<Action>> {
-        self.with_supervisor(|s| s.actions(state, progress))
+        self.with_supervisor(state, |s| s.actions(state, progress))
     }
 
-    /// `f` of the test cloths' supervisor, which leaves a cloth alone at success coverage.
-    fn with_supervisor<R>(&self, f: impl FnOnce(&Supervisor) -> R) -> R {
+    /// `f` of the test cloths' supervisor for `state`, which leaves a cloth alone at success
+    /// coverage.
+    fn with_supervisor<R>(&self, state: &Episode, f: impl FnOnce(&Supervisor) -> R) -> R {
         let materials: Vec<&cloth::Material> = self.scenes.iter().map(|s| &s.material).collect();
         let ids = self.ids();
+        debug_assert!(!self.sees || state.aux.len() == materials.len(), "a seeing supervisor needs the aux pass");
+        let seen: Option<Vec<Vec<bool>>> = (self.sees && state.aux.len() == materials.len()).then(|| {
+            (0..materials.len())
+                .map(|k| {
+                    super::supervisor::seen_in_image(
+                        state.cloth(k),
+                        &self.test.samples[k].camera,
+                        self.test.size,
+                        &state.aux[k],
+                    )
+                })
+                .collect()
+        });
         f(&Supervisor {
             stage: &self.stage,
             sim: &self.test.config.sim,
             materials: &materials,
             ids: &ids,
             done_at: SUCCESS_COVERAGE,
+            seen: seen.as_deref(),
         })
     }
 
@@ -384,6 +410,9 @@ pub struct Supervisor<'s, 'a> {
     pub materials: &'s [&'s cloth::Material],
     pub ids: &'s [u64],
     pub done_at: f32,
+    /// Per cloth, the particles the camera sees ([`super::supervisor::seen_in_image`]); `None`:
+    /// those [`super::supervisor::on_top`] calls on top.
+    pub seen: Option<&'s [Vec<bool>]>,
 }
 
 impl Supervisor<'_, '_> {
@@ -400,14 +429,18 @@ impl Supervisor<'_, '_> {
     /// coverage each outcome reached ([`Self::actions`] keeps the best); none for a cloth at
     /// `done_at` already.
     pub fn weigh(&self, state: &Episode, progress: &mut dyn FnMut(f64)) -> Result<Vec<Weighed>> {
-        use super::supervisor::candidates;
-        let Self { stage, sim, materials, ids, done_at } = *self;
+        use super::supervisor::{candidates, candidates_seeing};
+        let Self { stage, sim, materials, ids, done_at, seen } = *self;
         let n = materials.len();
         let before: Vec<f32> = (0..n).map(|k| coverage(materials[k], state.cloth(k))).collect();
         // A cloth already smoothed is not acted on: it needs no candidates.
         let cands: Vec<Vec<Action>> = (0..n)
             .map(|k| {
-                let motions = if before[k] >= done_at { Vec::new() } else { candidates(materials[k], state.cloth(k)) };
+                let motions = match seen {
+                    _ if before[k] >= done_at => Vec::new(),
+                    Some(seen) => candidates_seeing(materials[k], state.cloth(k), &seen[k]),
+                    None => candidates(materials[k], state.cloth(k)),
+                };
                 motions
                     .into_iter()
                     .flat_map(|motion| SUPERVISOR_LIFTS.map(|lift_m| Action { motion, lift_m }))

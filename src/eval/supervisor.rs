@@ -33,6 +33,28 @@ fn rigid_fit(m: &Material, cloth_now: &[[f32; 4]], weights: &[f32]) -> impl Fn(V
     move |r: Vec2| c0 + rot.rotate(r - r0)
 }
 
+/// Which particles the camera sees: where a particle projects (through `camera`, into an image of
+/// `size` px whose aux pass is `aux`: depth, u, v, cloth), the surface drawn is its own material,
+/// its flat-cloth point within a cell of the particle's. [`on_top`] judges by the particles'
+/// heights in 2 mm cells, and the mesh between particles 4 mm apart hides some it calls on top.
+pub fn seen_in_image(cloth_now: &[[f32; 4]], camera: &crate::render::Camera, size: u32, aux: &[[f32; 4]]) -> Vec<bool> {
+    let n = GRID_N as usize;
+    let cell = 1.0 / (n - 1) as f32;
+    cloth_now
+        .iter()
+        .enumerate()
+        .map(|(p, q)| {
+            let [x, y] = camera.project(glam::Vec3::new(q[0], q[1], q[2]), size);
+            if !(x >= 0.0 && y >= 0.0 && x < size as f32 && y < size as f32) {
+                return false;
+            }
+            let a = aux[y as usize * size as usize + x as usize];
+            let (u, v) = ((p % n) as f32 * cell, (p / n) as f32 * cell);
+            a[3] >= 0.5 && (a[1] - u).abs() <= cell && (a[2] - v).abs() <= cell
+        })
+        .collect()
+}
+
 /// Which particles are on top where they lie (no other layer above them in their 2 mm cell).
 pub fn on_top(cloth_now: &[[f32; 4]]) -> Vec<bool> {
     let cell = |q: &[f32; 4]| ((q[0] / TOP_CELL).floor() as i64, (q[1] / TOP_CELL).floor() as i64);
@@ -93,8 +115,13 @@ pub fn stay(cloth_now: &[[f32; 4]]) -> [f32; 4] {
 /// ([`UNROLL`]). Only particles more than [`SETTLED_ENOUGH`] from their place (none for a cloth
 /// that lies flat). `m` is the cloth's material (its size).
 pub fn candidates(m: &Material, cloth_now: &[[f32; 4]]) -> Vec<[f32; 4]> {
+    candidates_seeing(m, cloth_now, &on_top(cloth_now))
+}
+
+/// [`candidates`] with `top` telling which particles are visible (on top where they lie), for
+/// instance the camera's view ([`seen_in_image`]) instead of the particles' layers.
+pub fn candidates_seeing(m: &Material, cloth_now: &[[f32; 4]], top: &[bool]) -> Vec<[f32; 4]> {
     let (place, r) = places(m, cloth_now);
-    let top = on_top(cloth_now);
     let at = |p: usize| Vec2::new(cloth_now[p][0], cloth_now[p][1]);
     let drag = |p: usize, reach: f32| {
         let to = at(p) + (place[p] - at(p)) * reach;
@@ -288,6 +315,47 @@ mod tests {
                 "corner ({i}, {j}) to {to}: {c:?}"
             );
         }
+    }
+
+    /// An aux pass of `x` drawn crudely: each pixel shows the highest particle within half a
+    /// cell of where it looks on the table (its u, v), or the table.
+    fn splat(x: &[[f32; 4]], camera: &crate::render::Camera, size: u32) -> Vec<[f32; 4]> {
+        let n = GRID_N as usize;
+        let half = 0.5 * Material::default().cell()[0];
+        (0..size * size)
+            .map(|i| {
+                let at = camera.unproject_to_plane([(i % size) as f32 + 0.5, (i / size) as f32 + 0.5], size, 0.0);
+                let near = (0..x.len())
+                    .filter(|&p| (x[p][0] - at.x).abs() <= half && (x[p][1] - at.y).abs() <= half)
+                    .max_by(|&a, &b| x[a][2].total_cmp(&x[b][2]));
+                near.map_or([0.5, 0.0, 0.0, 0.0], |p| {
+                    [0.4, (p % n) as f32 / (n - 1) as f32, (p / n) as f32 / (n - 1) as f32, 1.0]
+                })
+            })
+            .collect()
+    }
+
+    /// Seen from the camera, a flat cloth shows every particle; with a corner folded over it, the
+    /// flap shows and the cloth under the flap does not (which the particles' 2 mm cells do not
+    /// all tell).
+    #[test]
+    fn the_camera_sees_the_flap_and_not_the_cloth_under_it() {
+        let camera = crate::render::Camera::default();
+        let size = 128;
+        let flat = flat(|r| r);
+        assert!(seen_in_image(&flat, &camera, size, &splat(&flat, &camera, size)).iter().all(|&s| s));
+        let mut x = flat.clone();
+        for j in 0..6 {
+            for i in 0..6 - j {
+                let [fx, fy] = rest_xy(6 - j, 6 - i);
+                x[cloth::particle_index(i, j) as usize] = [fx, fy, 0.0035, 1.0];
+            }
+        }
+        let seen = seen_in_image(&x, &camera, size, &splat(&x, &camera, size));
+        let at = |i, j| seen[cloth::particle_index(i, j) as usize];
+        assert!(at(0, 0) && at(2, 1), "the flap shows");
+        assert!(!at(6, 6) && !at(5, 4), "the cloth under it does not");
+        assert!(at(10, 10) && at(3, 3), "beyond the flap and where it came from, the cloth shows");
     }
 
     /// The random policy grabs the cloth, moves 1 to 5 cm, and repeats itself for the same draw.

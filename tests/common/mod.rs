@@ -111,5 +111,12 @@ pub fn collect_opts(
     label: cloth_gpu::eval::collect::Label,
     force: bool,
 ) -> cloth_gpu::eval::collect::CollectOptions {
-    cloth_gpu::eval::collect::CollectOptions { steps, count, label, stepper: cloth_gpu::episode::Stepper::Cpu, force }
+    cloth_gpu::eval::collect::CollectOptions {
+        steps,
+        count,
+        label,
+        stepper: cloth_gpu::episode::Stepper::Cpu,
+        force,
+        seeing: false,
+    }
 }
