@@ -335,7 +335,7 @@ fn collect_labels_rollout_states_with_the_supervisor_and_trains_beside_generated
         train(&dev, std::slice::from_ref(set), &r, &cfg, false, &mut |_, _| {}, &mut |_, _| {}).unwrap();
         let p = Predictor::load(&r, &dev).unwrap();
         assert_eq!(p.card.gain_learned, learned);
-        assert_eq!(p.card.home_reach, (!learned).then_some(cloth_gpu::learn::inference::HOME_REACH));
+        assert_eq!(p.card.home_reach, (!learned).then_some(cloth_gpu::learn::policy::HOME_REACH));
         let ds = DatasetDir::open(set).unwrap();
         let img = ds.load_image(&ds.samples[0]).unwrap();
         assert_eq!(p.decide(&[&img], 64).unwrap()[0].gain.is_some(), learned);
@@ -352,7 +352,8 @@ fn collect_labels_rollout_states_with_the_supervisor_and_trains_beside_generated
     let mut acted = 0;
     for (st, row) in seeing.states.iter().zip(&seeing.samples).filter(|(st, _)| !st.stop) {
         let (k, cloth) = (st.source_id as usize, start.cloth(st.source_id as usize));
-        let seen = eval::supervisor::seen_in_image(cloth, &row.camera, seeing.size, &start.aux[k]);
+        let seen =
+            eval::supervisor::seen_in_image(smoother.material(k), cloth, &row.camera, seeing.size, &start.aux[k]);
         let p = (0..cloth.len())
             .find(|&p| (cloth[p][0] - row.grab_m[0]).abs() < 1e-6 && (cloth[p][1] - row.grab_m[1]).abs() < 1e-6);
         assert!(seen[p.expect("a grab is a particle's place")], "state {}: grabs what the camera does not see", st.id);

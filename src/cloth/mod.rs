@@ -324,6 +324,12 @@ impl Material {
         [(xy[0] - cx) / self.size[0], (xy[1] - cy) / self.size[1]]
     }
 
+    /// The flat-cloth point (rest xy, m) at flat-cloth coordinates `uv` ([`Self::cloth_uv`]'s
+    /// inverse, for a cloth centred on the origin: the rest grid).
+    pub fn rest_at_uv(&self, uv: [f32; 2]) -> [f32; 2] {
+        [(uv[0] - 0.5) * self.size[0], (uv[1] - 0.5) * self.size[1]]
+    }
+
     /// Checks the ranges the solver is built for.
     pub fn validate(&self) -> crate::Result<()> {
         let bad = |what: &str| Err(crate::Error::Config(what.to_string()));

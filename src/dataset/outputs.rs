@@ -75,6 +75,11 @@ fn png(data: &[u8], side: u32, color: png::ColorType, depth: png::BitDepth) -> R
     super::encode_png_as(data, side, side, color, depth)
 }
 
+/// Whether an aux pixel (depth, u, v, cloth coverage) shows the cloth.
+pub fn on_cloth(aux: &[f32; 4]) -> bool {
+    aux[3] >= 0.5
+}
+
 /// Encodes one output of one sample: `rgb` is its RGB8 image, `aux` its per-pixel depth (m),
 /// u, v and cloth coverage (required for every kind but rgb).
 pub fn encode(kind: Output, side: u32, rgb: &[u8], aux: Option<&[[f32; 4]]>) -> Result<Vec<u8>> {
@@ -89,14 +94,14 @@ pub fn encode(kind: Output, side: u32, rgb: &[u8], aux: Option<&[[f32; 4]]>) -> 
             png(&data, side, ColorType::Grayscale, BitDepth::Sixteen)
         }
         Output::Mask => {
-            let data: Vec<u8> = aux()?.iter().map(|p| if p[3] >= 0.5 { 255 } else { 0 }).collect();
+            let data: Vec<u8> = aux()?.iter().map(|p| if on_cloth(p) { 255 } else { 0 }).collect();
             png(&data, side, ColorType::Grayscale, BitDepth::Eight)
         }
         Output::Uv => {
             let data: Vec<u8> = aux()?
                 .iter()
                 .flat_map(|p| {
-                    let on = p[3] >= 0.5;
+                    let on = on_cloth(p);
                     let c = |v: f32| u16s(if on { v as f64 * 65535.0 } else { 0.0 });
                     [c(p[1]), c(p[2]), u16s(if on { 65535.0 } else { 0.0 })].concat()
                 })

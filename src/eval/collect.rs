@@ -217,12 +217,12 @@ pub fn collect(
                 let png = encode_png(&now.images[k], size, size)?;
                 write_atomic(&partial.join(&name), &png)?;
                 files.insert(name, sha256_hex(&png));
-                let depth = outputs::encode(Output::Depth, size, &now.images[k], now.aux.get(k).map(|a| a.as_slice()))?;
+                let aux =
+                    now.aux.get(k).ok_or_else(|| Error::InvalidArgument("collect renders the aux pass".into()))?;
+                let depth = outputs::encode(Output::Depth, size, &now.images[k], Some(aux))?;
                 let depth_name = Output::Depth.file(id);
                 write_atomic(&partial.join(&depth_name), &depth)?;
                 files.insert(depth_name, sha256_hex(&depth));
-                let aux =
-                    now.aux.get(k).ok_or_else(|| Error::InvalidArgument("collect renders the aux pass".into()))?;
                 let home = outputs::encode_home(size, &homes(material, now.cloth(k), &s.camera, surface, size, aux))?;
                 let home_name = outputs::home_file(id);
                 write_atomic(&partial.join(&home_name), &home)?;
@@ -333,12 +333,10 @@ pub fn collect(
     Ok(summary)
 }
 
-/// A hidden folder beside `out`: `.NAME.partial`, where a run writes before it is renamed to
-/// `out`, or `.NAME.old`, where an earlier run waits while it is.
 /// Per pixel of a state's image (`size`², its aux pass `aux`: depth, u, v, cloth), where the
 /// material seen there belongs: its flat-cloth point under the supervisor's fit of the cloth
-/// ([`super::supervisor::home_fit`]), projected onto the table (at `surface`, m, where the drops lie), over the image side; `None` off
-/// the cloth. A policy's place map learns it at every pixel, not only at the supervisor's grab.
+/// ([`super::supervisor::home_fit`]), projected onto the table (at `surface`, m, where the drops
+/// lie), over the image side; `None` off the cloth. A policy's home map learns it.
 fn homes(
     material: &crate::cloth::Material,
     cloth_now: &[[f32; 4]],
@@ -348,11 +346,10 @@ fn homes(
     aux: &[[f32; 4]],
 ) -> Vec<Option<[f32; 2]>> {
     let fit = super::supervisor::home_fit(material, cloth_now);
-    let [sx, sy] = material.size;
     aux.iter()
         .map(|a| {
-            (a[3] >= 0.5).then(|| {
-                let home = fit(glam::Vec2::new((a[1] - 0.5) * sx, (a[2] - 0.5) * sy));
+            outputs::on_cloth(a).then(|| {
+                let home = fit(glam::Vec2::from(material.rest_at_uv([a[1], a[2]])));
                 let [u, v] = camera.project(home.extend(surface), size);
                 [u / size as f32, v / size as f32]
             })
@@ -360,6 +357,8 @@ fn homes(
         .collect()
 }
 
+/// A hidden folder beside `out`: `.NAME.partial`, where a run writes before it is renamed to
+/// `out`, or `.NAME.old`, where an earlier run waits while it is.
 fn sibling(out: &Path, what: &str) -> std::path::PathBuf {
     let name = out.file_name().map_or("collected".into(), |n| n.to_string_lossy().into_owned());
     out.with_file_name(format!(".{name}.{what}"))
@@ -420,7 +419,7 @@ mod tests {
         let h = homes(&m, &x, &camera, m.thickness, 64, &aux);
         assert_eq!(h[4], None, "the table has no home");
         for (got, [u, v]) in h.iter().zip(uv) {
-            let p = at(Vec2::new((u - 0.5) * m.size[0], (v - 0.5) * m.size[1]));
+            let p = at(Vec2::from(m.rest_at_uv([u, v])));
             let [pu, pv] = camera.project(p.extend(m.thickness), 64);
             let got = got.expect("a cloth pixel has a home");
             assert!(

@@ -244,6 +244,7 @@ impl<'a> Smoother<'a> {
             (0..materials.len())
                 .map(|k| {
                     super::supervisor::seen_in_image(
+                        materials[k],
                         state.cloth(k),
                         &self.test.samples[k].camera,
                         self.test.size,

@@ -33,13 +33,19 @@ fn rigid_fit(m: &Material, cloth_now: &[[f32; 4]], weights: &[f32]) -> impl Fn(V
     move |r: Vec2| c0 + rot.rotate(r - r0)
 }
 
-/// Which particles the camera sees: where a particle projects (through `camera`, into an image of
-/// `size` px whose aux pass is `aux`: depth, u, v, cloth), the surface drawn is its own material,
-/// its flat-cloth point within a cell of the particle's. [`on_top`] judges by the particles'
-/// heights in 2 mm cells, and the mesh between particles 4 mm apart hides some it calls on top.
-pub fn seen_in_image(cloth_now: &[[f32; 4]], camera: &crate::render::Camera, size: u32, aux: &[[f32; 4]]) -> Vec<bool> {
-    let n = GRID_N as usize;
-    let cell = 1.0 / (n - 1) as f32;
+/// Which particles of a cloth of material `m` the camera sees: where a particle projects
+/// (through `camera`, into an image of `size` px whose aux pass is `aux`: depth, u, v, cloth),
+/// the surface drawn is its own material, its flat-cloth point within a cell of the particle's.
+/// [`on_top`] judges by the particles' heights in 2 mm cells, and the mesh between particles 4 mm
+/// apart hides some it calls on top.
+pub fn seen_in_image(
+    m: &Material,
+    cloth_now: &[[f32; 4]],
+    camera: &crate::render::Camera,
+    size: u32,
+    aux: &[[f32; 4]],
+) -> Vec<bool> {
+    let cell = 1.0 / (GRID_N - 1) as f32;
     cloth_now
         .iter()
         .enumerate()
@@ -48,9 +54,9 @@ pub fn seen_in_image(cloth_now: &[[f32; 4]], camera: &crate::render::Camera, siz
             if !(x >= 0.0 && y >= 0.0 && x < size as f32 && y < size as f32) {
                 return false;
             }
-            let a = aux[y as usize * size as usize + x as usize];
-            let (u, v) = ((p % n) as f32 * cell, (p / n) as f32 * cell);
-            a[3] >= 0.5 && (a[1] - u).abs() <= cell && (a[2] - v).abs() <= cell
+            let a = &aux[y as usize * size as usize + x as usize];
+            let [u, v] = m.cloth_uv(m.rest_of(p as u32));
+            crate::dataset::outputs::on_cloth(a) && (a[1] - u).abs() <= cell && (a[2] - v).abs() <= cell
         })
         .collect()
 }
@@ -320,8 +326,8 @@ mod tests {
     /// An aux pass of `x` drawn crudely: each pixel shows the highest particle within half a
     /// cell of where it looks on the table (its u, v), or the table.
     fn splat(x: &[[f32; 4]], camera: &crate::render::Camera, size: u32) -> Vec<[f32; 4]> {
-        let n = GRID_N as usize;
-        let half = 0.5 * Material::default().cell()[0];
+        let m = Material::default();
+        let half = 0.5 * m.cell()[0];
         (0..size * size)
             .map(|i| {
                 let at = camera.unproject_to_plane([(i % size) as f32 + 0.5, (i / size) as f32 + 0.5], size, 0.0);
@@ -329,7 +335,8 @@ mod tests {
                     .filter(|&p| (x[p][0] - at.x).abs() <= half && (x[p][1] - at.y).abs() <= half)
                     .max_by(|&a, &b| x[a][2].total_cmp(&x[b][2]));
                 near.map_or([0.5, 0.0, 0.0, 0.0], |p| {
-                    [0.4, (p % n) as f32 / (n - 1) as f32, (p / n) as f32 / (n - 1) as f32, 1.0]
+                    let [u, v] = m.cloth_uv(m.rest_of(p as u32));
+                    [0.4, u, v, 1.0]
                 })
             })
             .collect()
@@ -343,7 +350,8 @@ mod tests {
         let camera = crate::render::Camera::default();
         let size = 128;
         let flat = flat(|r| r);
-        assert!(seen_in_image(&flat, &camera, size, &splat(&flat, &camera, size)).iter().all(|&s| s));
+        let m = Material::default();
+        assert!(seen_in_image(&m, &flat, &camera, size, &splat(&flat, &camera, size)).iter().all(|&s| s));
         let mut x = flat.clone();
         for j in 0..6 {
             for i in 0..6 - j {
@@ -351,7 +359,7 @@ mod tests {
                 x[cloth::particle_index(i, j) as usize] = [fx, fy, 0.0035, 1.0];
             }
         }
-        let seen = seen_in_image(&x, &camera, size, &splat(&x, &camera, size));
+        let seen = seen_in_image(&m, &x, &camera, size, &splat(&x, &camera, size));
         let at = |i, j| seen[cloth::particle_index(i, j) as usize];
         assert!(at(0, 0) && at(2, 1), "the flap shows");
         assert!(!at(6, 6) && !at(5, 4), "the cloth under it does not");

@@ -31,11 +31,10 @@ pub struct ImageSet {
     pub rolled: Vec<Option<WeighedTarget>>,
     /// How the weighed motions share the policy's target ([`Self::with_candidate_temperature`]).
     pub candidate_temperature: f32,
-    /// Per image of a collected set with home maps, where the material seen belongs, on a grid
-    /// of [`HOME_GRID`]² points: `[u, v, home_u, home_v]` over the image side, cloth points only.
+    /// Per image, where the material seen belongs, on a grid of [`HOME_GRID`]² points: `[u, v,
+    /// home_u, home_v]` over the image side, cloth points only; empty unless read from the
+    /// sets' home maps ([`Self::with_homes`]), and then taught to a policy.
     pub homes: Vec<Vec<[f32; 4]>>,
-    /// Whether the policy is taught the homes ([`Self::with_homes`]).
-    pub teach_homes: bool,
 }
 
 /// Points per side of the grid a home map is read at: the cells of a policy at 128 px.
@@ -109,7 +108,6 @@ impl ImageSet {
                 ds.states.iter().map(|st| st.rolled.as_ref().map(|w| read(st, w))).collect(),
             )
         };
-        let homes = read_homes(dir, &ds)?;
         Ok(Self {
             size: ds.size,
             images,
@@ -121,16 +119,22 @@ impl ImageSet {
             weighed,
             rolled,
             candidate_temperature: 0.0,
-            homes,
-            teach_homes: false,
+            homes: vec![Vec::new(); n],
         })
     }
 
-    /// The set teaching a policy's home map where the material at every cloth point belongs (its
-    /// home maps; sets without them teach none).
-    pub fn with_homes(mut self, teach: bool) -> Self {
-        self.teach_homes = teach;
-        self
+    /// The set, loaded from `dirs` in that order, teaching a policy's home map where the material
+    /// at every cloth point belongs: each set's home maps read (a set without them teaches none).
+    pub fn with_homes(mut self, dirs: &[std::path::PathBuf]) -> Result<Self> {
+        let mut homes = Vec::with_capacity(self.len());
+        for dir in dirs {
+            homes.extend(read_homes(dir, &DatasetDir::open(dir)?)?);
+        }
+        if homes.len() != self.len() {
+            return Err(Error::Dataset(format!("{} home map rows for {} images", homes.len(), self.len())));
+        }
+        self.homes = homes;
+        Ok(self)
     }
 
     /// The set teaching a policy every weighed motion that helps, not the supervisor's choice
@@ -190,7 +194,7 @@ impl ImageSet {
                 stop: self.stops[i],
                 taught: taught(&self.weighed[i], self.candidate_temperature),
                 gains: self.rolled[i].iter().map(|w| ([w.motion[0], w.motion[1]], w.gain)).collect(),
-                homes: if self.teach_homes { self.homes[i].clone() } else { Vec::new() },
+                homes: self.homes[i].clone(),
             })
             .collect()
     }
@@ -247,7 +251,6 @@ impl ImageSet {
             rolled: vec![None; n],
             candidate_temperature: 0.0,
             homes: vec![Vec::new(); n],
-            teach_homes: false,
         }
     }
 
@@ -379,17 +382,13 @@ fn read_homes(dir: &Path, ds: &DatasetDir) -> Result<Vec<Vec<[f32; 4]>>> {
             if side != ds.size {
                 return Err(Error::format(&path, format!("{side} px, the images are {}", ds.size)));
             }
-            let mut out = Vec::new();
-            for j in 0..HOME_GRID {
-                for i in 0..HOME_GRID {
-                    let (u, v) = ((i as f32 + 0.5) / HOME_GRID as f32, (j as f32 + 0.5) / HOME_GRID as f32);
-                    let px = |t: f32| ((t * side as f32) as usize).min(side as usize - 1);
-                    if let Some([hu, hv]) = map[px(v) * side as usize + px(u)] {
-                        out.push([u, v, hu, hv]);
-                    }
-                }
-            }
-            Ok(out)
+            let (us, vs) = crate::learn::model::cell_centres(HOME_GRID, HOME_GRID);
+            let px = |t: f32| ((t * side as f32) as usize).min(side as usize - 1);
+            Ok(us
+                .into_iter()
+                .zip(vs)
+                .filter_map(|(u, v)| map[px(v) * side as usize + px(u)].map(|[hu, hv]| [u, v, hu, hv]))
+                .collect())
         })
         .collect()
 }

@@ -3,7 +3,6 @@
 
 use super::data::images_tensor;
 use super::model::{ModelKind, Net};
-pub use super::policy::HOME_REACH;
 use super::policy::{PolicyDecision, PolicyInputs, GAIN_STOP_BELOW};
 use super::LearnDevice;
 use crate::{Error, Result};
@@ -40,7 +39,8 @@ pub struct ModelCard {
     #[serde(default = "default_gain_stop_below", skip_serializing_if = "is_default_gain_stop_below")]
     pub gain_stop_below: f32,
     /// A policy whose home map learned (`train --teach-homes`) drops at this many times the way
-    /// home from its grab ([`HOME_REACH`] as trained); absent: at its place map's drop.
+    /// home from its grab ([`super::policy::HOME_REACH`] as trained); absent: at its place map's
+    /// drop.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub home_reach: Option<f32>,
 }

@@ -393,16 +393,16 @@ pub fn train(
     batch_progress: &mut dyn FnMut(u64, u64),
 ) -> Result<TrainSummary> {
     cfg.validate()?;
-    let mut set = ImageSet::load_all_inputs(data, cfg.inputs)?
-        .with_candidate_temperature(cfg.candidate_temperature)
-        .with_homes(cfg.teach_homes);
-    if cfg.teach_homes && set.homes.iter().all(|h| h.is_empty()) {
-        return Err(Error::Config(format!(
-            "--teach-homes: {} holds no home maps (home/): collect writes them",
-            data.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(", ")
-        )));
-    }
+    let mut set = ImageSet::load_all_inputs(data, cfg.inputs)?.with_candidate_temperature(cfg.candidate_temperature);
     let names = data.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(", ");
+    if cfg.teach_homes {
+        set = set.with_homes(data)?;
+        if set.homes.iter().all(|h| h.is_empty()) {
+            return Err(Error::Config(format!(
+                "--teach-homes: {names} holds no home maps (home/): collect writes them"
+            )));
+        }
+    }
     let side = if cfg.size > 0 { cfg.size } else { set.size };
     cfg.model.check_input(side).map_err(|e| Error::Config(format!("{names}: {e}")))?;
     set = set.resampled(side);
