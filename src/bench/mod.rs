@@ -3,6 +3,7 @@
 //! ([`devtools`], `cloth-gpu dev`).
 
 pub mod devtools;
+pub mod png;
 pub mod reference;
 
 use crate::cloth::PARTICLES;

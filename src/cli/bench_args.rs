@@ -53,6 +53,21 @@ pub enum BenchWhat {
         #[arg(long, value_enum, default_value_t = AdapterChoice::Auto)]
         adapter: AdapterChoice,
     },
+    /// The PNG settings a dataset could be written with, on a dataset's own images: encoding
+    /// ms and KB per image per output kind, each checked to decode to the same samples.
+    Png {
+        /// A dataset folder (its images/, depth/, mask/, uv/ are read).
+        #[arg(long, default_value = "data/train")]
+        data: std::path::PathBuf,
+        /// Images of each kind to encode (the first by name).
+        #[arg(long, default_value_t = 200)]
+        images: usize,
+        /// Rounds of every setting in turn; the fastest round counts.
+        #[arg(long, default_value_t = 3)]
+        rounds: usize,
+        #[arg(long)]
+        json: bool,
+    },
     /// Whole scenarios per second at several batch sizes: the WGSL kernels, the Rust reference on
     /// every core, and on one thread.
     Sim {

@@ -438,6 +438,19 @@ fn bench_cmd(what: BenchWhat) -> anyhow::Result<()> {
                 println!("{}", text.expect("row serialises"));
             })?;
         }
+        BenchWhat::Png { data, images, rounds, json } => {
+            if !json {
+                eprintln!("machine: {machine}");
+                println!("{}", bench::png::PngBenchRow::header());
+            }
+            bench::png::bench_png(&data, images, rounds, &mut |r| {
+                if json {
+                    println!("{}", serde_json::to_string(r).expect("row serialises"));
+                } else {
+                    println!("{r}");
+                }
+            })?;
+        }
         BenchWhat::Train { models, backends, train_batches, infer_batches, steps, json, adapter } => {
             if steps == 0 || train_batches.contains(&0) || infer_batches.contains(&0) {
                 return Err(Error::Config("--steps and batch sizes must be at least 1".into()).into());

@@ -33,8 +33,10 @@ pub use crate::infra::io::write_atomic;
 /// flat or smooth, are unchanged). 5: cloths of their own width and height (random scenes draw
 /// them; labels.csv gains `cloth_width_m` and `cloth_height_m`; the paper preset's bytes and
 /// earlier columns are unchanged). 6: pushes after a cloth's first run at finer substeps with two
-/// sweeps (`later_push_dt`, `later_push_iterations`; one-push samples are unchanged).
-pub const DATA_REVISION: u32 = 6;
+/// sweeps (`later_push_dt`, `later_push_iterations`; one-push samples are unchanged). 7: every
+/// image compressed faster ([`outputs::Output::png_settings`], chosen by `bench png`): the same
+/// decoded pixels and labels, other PNG bytes.
+pub const DATA_REVISION: u32 = 7;
 
 /// SHA-256 of a byte string, hex.
 pub fn sha256_hex(bytes: &[u8]) -> String {
@@ -47,5 +49,6 @@ pub fn hex(digest: &[u8]) -> String {
     digest.iter().map(|b| format!("{b:02x}")).collect()
 }
 
+pub use crate::infra::png::PngSettings;
 pub use crate::infra::png::{decode_png, encode_png};
 pub(crate) use crate::infra::png::{encode_png_as, read_png};

@@ -12,6 +12,7 @@
 //! The depth, mask and uv images come from one unsupersampled pass at the saved size, so their
 //! edges are hard and fall on pixel centres.
 
+use super::PngSettings;
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
 
@@ -71,8 +72,22 @@ pub fn normalise(list: &[Output]) -> Result<Vec<Output>> {
     Ok(v)
 }
 
-fn png(data: &[u8], side: u32, color: png::ColorType, depth: png::BitDepth) -> Result<Vec<u8>> {
-    super::encode_png_as(data, side, side, color, depth)
+impl Output {
+    /// How its files are compressed: the fastest setting `bench png` found within ~25 % of the
+    /// smallest files (2026-12-24, docs/experiments.md): ~18× faster than zlib 6 for rgb and mask,
+    /// ~10× for depth and uv.
+    pub fn png_settings(self) -> PngSettings {
+        match self {
+            Self::Rgb | Self::Mask => PngSettings::FDEFLATE_ADAPTIVE,
+            Self::Depth => PngSettings::FDEFLATE_PAETH,
+            // Two 16-bit gradients: fdeflate's files are 1.8× zlib's here, zlib 1 with Up 1.2×.
+            Self::Uv => PngSettings::ZLIB_1_UP,
+        }
+    }
+}
+
+fn png(kind: Output, data: &[u8], side: u32, color: png::ColorType, depth: png::BitDepth) -> Result<Vec<u8>> {
+    super::encode_png_as(data, side, side, color, depth, kind.png_settings())
 }
 
 /// Whether an aux pixel (depth, u, v, cloth coverage) shows the cloth.
@@ -88,14 +103,14 @@ pub fn encode(kind: Output, side: u32, rgb: &[u8], aux: Option<&[[f32; 4]]>) -> 
         || aux.ok_or_else(|| Error::InvalidArgument(format!("the {kind:?} output needs the renderer's aux pass")));
     let u16s = |v: f64| (v.round().clamp(0.0, 65535.0) as u16).to_be_bytes();
     match kind {
-        Output::Rgb => super::encode_png(rgb, side, side),
+        Output::Rgb => png(kind, rgb, side, ColorType::Rgb, BitDepth::Eight),
         Output::Depth => {
             let data: Vec<u8> = aux()?.iter().flat_map(|p| u16s(p[0] as f64 / DEPTH_UNIT_M)).collect();
-            png(&data, side, ColorType::Grayscale, BitDepth::Sixteen)
+            png(kind, &data, side, ColorType::Grayscale, BitDepth::Sixteen)
         }
         Output::Mask => {
             let data: Vec<u8> = aux()?.iter().map(|p| if on_cloth(p) { 255 } else { 0 }).collect();
-            png(&data, side, ColorType::Grayscale, BitDepth::Eight)
+            png(kind, &data, side, ColorType::Grayscale, BitDepth::Eight)
         }
         Output::Uv => {
             let data: Vec<u8> = aux()?
@@ -106,7 +121,7 @@ pub fn encode(kind: Output, side: u32, rgb: &[u8], aux: Option<&[[f32; 4]]>) -> 
                     [c(p[1]), c(p[2]), u16s(if on { 65535.0 } else { 0.0 })].concat()
                 })
                 .collect();
-            png(&data, side, ColorType::Rgb, BitDepth::Sixteen)
+            png(kind, &data, side, ColorType::Rgb, BitDepth::Sixteen)
         }
     }
 }
@@ -160,7 +175,8 @@ pub fn encode_home(side: u32, homes: &[Option<[f32; 2]>]) -> Result<Vec<u8>> {
             None => vec![0; 6],
         })
         .collect();
-    png(&data, side, png::ColorType::Rgb, png::BitDepth::Sixteen)
+    // Laid out as uv is.
+    png(Output::Uv, &data, side, png::ColorType::Rgb, png::BitDepth::Sixteen)
 }
 
 /// A home map as [`encode_home`] wrote it, with its side.

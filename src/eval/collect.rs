@@ -10,9 +10,7 @@ use super::smooth::{
 };
 use crate::dataset::manifest::{Collected, ImageFormat, LabelsDoc, Manifest};
 use crate::dataset::outputs::{self, Output};
-use crate::dataset::{
-    encode_png, sha256_hex, write_atomic, CollectedState, DatasetDir, LabelRow, WeighedMotion, COLUMNS,
-};
+use crate::dataset::{sha256_hex, write_atomic, CollectedState, DatasetDir, LabelRow, WeighedMotion, COLUMNS};
 use crate::episode::Stepper;
 use crate::infra::gpu_context::GpuContext;
 use crate::infra::progress::{Progress, ProgressFn};
@@ -214,7 +212,7 @@ pub fn collect(
                     rolled[k] = Some((origins.len(), grab_px, drop_px));
                 }
                 let name = LabelRow::image_name(id);
-                let png = encode_png(&now.images[k], size, size)?;
+                let png = outputs::encode(Output::Rgb, size, &now.images[k], None)?;
                 write_atomic(&partial.join(&name), &png)?;
                 files.insert(name, sha256_hex(&png));
                 let aux =
