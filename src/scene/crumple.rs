@@ -12,6 +12,7 @@ use crate::sim::health::{assess, Health, HealthLimits};
 use crate::sim::layout::InstanceParams;
 use crate::sim::scenario::Push;
 use crate::Result;
+use rayon::prelude::*;
 
 /// Cloths after their last push.
 pub struct Crumpled {
@@ -65,7 +66,9 @@ pub fn crumple(
             episode.render_s += earlier.render_s;
             episode.substeps += earlier.substeps;
         }
+        // Each cloth's layer test is independent and costs ~4 ms: on every core.
         health = (0..n)
+            .into_par_iter()
             .map(|k| {
                 let now = assess(sim, &scenes[k].material, limits, &episode.states[k], episode.cloth(k));
                 match health.get(k) {
