@@ -49,6 +49,5 @@ pub fn hex(digest: &[u8]) -> String {
     digest.iter().map(|b| format!("{b:02x}")).collect()
 }
 
-pub use crate::infra::png::PngSettings;
-pub use crate::infra::png::{decode_png, encode_png};
+pub use crate::infra::png::{decode_png, encode_png, PngSettings};
 pub(crate) use crate::infra::png::{encode_png_as, read_png};
