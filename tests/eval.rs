@@ -78,3 +78,36 @@ fn the_oracle_smooths_and_doing_nothing_does_not() {
     std::fs::remove_dir_all(&data).ok();
     std::fs::remove_dir_all(&out).ok();
 }
+
+/// The supervisor simulates only the cloths it is asked to weigh (`collect` does not weigh a cloth
+/// left alone twice), and what it finds for a cloth does not depend on the others weighed with
+/// it, so the outcomes `collect` keeps are those weighing again would give.
+#[test]
+fn the_supervisor_weighs_the_cloths_asked_for_and_each_alike_in_any_company() {
+    use cloth_gpu::dataset::DatasetDir;
+    use cloth_gpu::eval::smooth::{Smoother, SUCCESS_COVERAGE};
+    let ctx = common::ctx();
+    let data = tmp("weigh-data");
+    let mut config = Config { pushes: 2, ..Config::default() };
+    config.render.size = 64;
+    config.render.supersample = 1;
+    let spec = GenerateSpec { stepper: Stepper::Cpu, ..GenerateSpec::new(config, 7, 3) };
+    dataset::generate(&ctx, &spec, &data, &mut |_| {}).unwrap();
+    let source = DatasetDir::open(&data).unwrap();
+    let mut smoother = Smoother::new(&ctx, &source, Stepper::Cpu).unwrap();
+    let start = smoother.replay(&mut |_| {}).unwrap();
+    let below: Vec<bool> = (0..3).map(|k| coverage(smoother.material(k), start.cloth(k)) < SUCCESS_COVERAGE).collect();
+    let asked = below.iter().position(|&b| b).expect("a crumpled cloth below success");
+    let all = smoother.weigh(&start, &[true; 3], &mut |_| {}).unwrap();
+    let one = smoother.weigh(&start, &[asked == 0, asked == 1, asked == 2], &mut |_| {}).unwrap();
+    for k in 0..3 {
+        assert_eq!(all[k].outcomes.is_empty(), !below[k], "cloth {k}: only a cloth below success has candidates");
+        assert_eq!(one[k].before, all[k].before);
+        if k == asked {
+            assert_eq!(one[k], all[k], "a cloth's outcomes alone are those it had beside the others");
+        } else {
+            assert!(one[k].outcomes.is_empty(), "cloth {k} was not asked for: {:?}", one[k]);
+        }
+    }
+    std::fs::remove_dir_all(data).unwrap();
+}

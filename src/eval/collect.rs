@@ -6,7 +6,8 @@
 
 use super::coverage::coverage;
 use super::smooth::{
-    best_actions, grip_particle, model_policy, replay_identical, smoothed, Action, Policy, Smoother, SUCCESS_COVERAGE,
+    best_actions, grip_particle, model_policy, replay_identical, smoothed, Action, Policy, Smoother, Weighed,
+    SUCCESS_COVERAGE,
 };
 use crate::dataset::manifest::{Collected, ImageFormat, LabelsDoc, Manifest};
 use crate::dataset::outputs::{self, Output};
@@ -132,6 +133,9 @@ pub fn collect(
         // Each cloth's last state written: seen again unchanged (the supervisor or the policy left
         // it alone), it is not written twice.
         let mut written_at: Vec<Option<Vec<[f32; 4]>>> = vec![None; test.samples.len()];
+        // Each cloth's last state the supervisor weighed, and what it found: one left alone (by a
+        // policy that stopped, or the supervisor) is not simulated again, its outcomes are the same.
+        let mut weighed_at: Vec<Option<(Vec<[f32; 4]>, Weighed)>> = vec![None; test.samples.len()];
         let mut now = start.clone();
         for step in 0..steps {
             let done = 1 + 2 * step as u64;
@@ -140,7 +144,18 @@ pub fn collect(
             // (`--label chosen`) or to act (its own rollout). A model's rollout labelled with the
             // first candidate needs no simulating beyond the model's own motions.
             let weighed = if label == Label::Chosen || rolled_by == Policy::Supervisor {
-                Some(smoother.weigh(&now, &mut |f| report(done, f, &what, progress))?)
+                let known: Vec<bool> = (0..test.samples.len())
+                    .map(|k| weighed_at[k].as_ref().is_some_and(|(at, _)| at.as_slice() == now.cloth(k)))
+                    .collect();
+                let wanted: Vec<bool> = known.iter().map(|k| !k).collect();
+                let mut w = smoother.weigh(&now, &wanted, &mut |f| report(done, f, &what, progress))?;
+                for (k, slot) in weighed_at.iter_mut().enumerate() {
+                    match slot {
+                        Some((_, before)) if known[k] => w[k].clone_from(before),
+                        _ => *slot = Some((now.cloth(k).to_vec(), w[k].clone())),
+                    }
+                }
+                Some(w)
             } else {
                 None
             };

@@ -225,8 +225,9 @@ impl<'a> Smoother<'a> {
 
     /// Every candidate the supervisor weighs for each cloth of `state`, with its outcome's
     /// coverage ([`weigh`]); [`Weighed::best`] is its action.
-    pub fn weigh(&self, state: &Episode, progress: &mut dyn FnMut(f64)) -> Result<Vec<Weighed>> {
-        self.with_supervisor(state, |s| s.weigh(state, progress))
+    /// [`Supervisor::weigh_some`] of the cloths of `state` where `wanted` holds.
+    pub fn weigh(&self, state: &Episode, wanted: &[bool], progress: &mut dyn FnMut(f64)) -> Result<Vec<Weighed>> {
+        self.with_supervisor(state, |s| s.weigh_some(state, wanted, progress))
     }
 
     /// The supervisor's action for every cloth of `state` ([`Supervisor::actions`]).
@@ -430,15 +431,22 @@ impl Supervisor<'_, '_> {
     /// coverage each outcome reached ([`Self::actions`] keeps the best); none for a cloth at
     /// `done_at` already.
     pub fn weigh(&self, state: &Episode, progress: &mut dyn FnMut(f64)) -> Result<Vec<Weighed>> {
+        self.weigh_some(state, &vec![true; self.materials.len()], progress)
+    }
+
+    /// [`Self::weigh`] of the cloths where `wanted` holds; the others, like a cloth at `done_at`,
+    /// get no outcomes and cost no simulating (a caller that weighed them unchanged before).
+    pub fn weigh_some(&self, state: &Episode, wanted: &[bool], progress: &mut dyn FnMut(f64)) -> Result<Vec<Weighed>> {
         use super::supervisor::{candidates, candidates_seeing};
         let Self { stage, sim, materials, ids, done_at, seen } = *self;
         let n = materials.len();
+        assert_eq!(wanted.len(), n, "one wish per cloth");
         let before: Vec<f32> = (0..n).map(|k| coverage(materials[k], state.cloth(k))).collect();
         // A cloth already smoothed is not acted on: it needs no candidates.
         let cands: Vec<Vec<Action>> = (0..n)
             .map(|k| {
                 let motions = match seen {
-                    _ if before[k] >= done_at => Vec::new(),
+                    _ if before[k] >= done_at || !wanted[k] => Vec::new(),
                     Some(seen) => candidates_seeing(materials[k], state.cloth(k), &seen[k]),
                     None => candidates(materials[k], state.cloth(k)),
                 };
