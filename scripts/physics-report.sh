@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The physics report of issue #32: for each preset and each number of pushes K, generate N cloths
 # (16-px images: the simulation is the cost) and summarise their label rows: crossed layers in the
-# final mesh, settled within the cap, the worst edge's stretch at rest, the largest strain during
-# the run away from the grip and with it. One markdown table on stdout.
+# final mesh, settled within the cap (and how fast the others still moved when the cap stopped
+# them), the worst edge's stretch and compression at rest, the largest strain during the run away
+# from the grip and with it. One markdown table on stdout.
 #   scripts/physics-report.sh [--instances 400] [--seed 1] [--pushes 1,2,3,4] [--presets paper,random] [--out DIR]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -29,8 +30,8 @@ fi
 echo "CPU: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2- | xargs), family $(grep -m1 'cpu family' /proc/cpuinfo | cut -d: -f2 | xargs), model $(grep -m1 '^model' /proc/cpuinfo | cut -d: -f2 | xargs); commit $(git rev-parse --short HEAD 2>/dev/null || echo unknown)"
 echo "command: generate --instances $instances --seed $seed --pushes K --preset P --size 16 --stepper cpu"
 echo
-echo "| preset | K | crossed layers | settled | rest stretch: median / worst | strain during the run off the grip: median / worst | with the grip: median / worst | s |"
-echo "|---|---|---|---|---|---|---|---|"
+echo "| preset | K | crossed layers | settled | unsettled: final speed, median / worst | rest stretch: median / worst | rest compression: median / worst | strain during the run off the grip: median / worst | with the grip: median / worst | s |"
+echo "|---|---|---|---|---|---|---|---|---|---|"
 for preset in ${presets//,/ }; do
     for k in ${pushes//,/ }; do
         dir="$out/$preset-k$k"
@@ -49,8 +50,10 @@ settled = sum(r["settled"] in ("1", "true") for r in rows)
 def spread(key):
     v = [100 * float(r[key]) for r in rows]
     return f"{statistics.median(v):.1f} % / {max(v):.1f} %"
-print(f"| {preset} | {k} | {pct(crossed)} | {pct(settled)} | {spread('rest_strain')} | "
-      f"{spread('max_strain_off_grip')} | {spread('max_strain')} | {secs} |")
+moving = [1e3 * float(r["final_speed_m_s"]) for r in rows if r["settled"] not in ("1", "true")]
+speeds = f"{statistics.median(moving):.0f} / {max(moving):.0f} mm/s" if moving else "none"
+print(f"| {preset} | {k} | {pct(crossed)} | {pct(settled)} | {speeds} | {spread('rest_strain')} | "
+      f"{spread('rest_compression')} | {spread('max_strain_off_grip')} | {spread('max_strain')} | {secs} |")
 EOF
     done
 done

@@ -233,10 +233,16 @@ fn the_grab_label_is_where_the_pressed_material_ended_up() {
         assert_eq!(f[col("max_strain_off_grip")], format!("{:.4}", h.max_strain_off_grip), "sample {k}");
         assert!(h.max_strain_off_grip <= h.max_strain, "sample {k}");
         assert_eq!(f[col("rest_strain")], format!("{:.4}", h.rest_strain), "sample {k}");
+        assert_eq!(f[col("rest_compression")], format!("{:.4}", h.rest_compression), "sample {k}");
+        assert_eq!(f[col("final_speed_m_s")], format!("{:.6}", h.final_speed), "sample {k}");
+        // Settled means at rest: no particle moved faster than the settle speed over the last
+        // check; a cloth stopped by the cap was still moving at least that fast.
+        let settle_speed = spec.config.sim.settle_speed;
+        assert_eq!(f[col("settled")] == "1", h.final_speed < settle_speed, "sample {k}: {h:?}");
         assert_eq!(f[col("effector_penetration_m")], format!("{:.6}", h.max_effector_penetration), "sample {k}");
         assert_eq!(f[col("self_intersections")], h.self_intersections.to_string(), "sample {k}");
         assert!(
-            h.rest_strain > 0.0 && h.max_effector_penetration > 0.0,
+            h.rest_strain > 0.0 && h.rest_compression > 0.0 && h.final_speed > 0.0 && h.max_effector_penetration > 0.0,
             "sample {k}: the measurements are not all zero"
         );
     }

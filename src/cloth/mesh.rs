@@ -154,6 +154,12 @@ pub fn max_structural_strain(m: &Material, positions: &[[f32; 4]]) -> f32 {
     structural_strains(m, positions).fold(0.0, f32::max)
 }
 
+/// Largest shortening (1 − length/rest, compression only) over the structural edges of one cloth:
+/// how far the solver let an edge give in where real fabric would buckle.
+pub fn max_structural_compression(m: &Material, positions: &[[f32; 4]]) -> f32 {
+    structural_strains(m, positions).fold(0.0, |worst, s| worst.max(-s))
+}
+
 /// Where the material point that lies at `rest` (world xy on the flat cloth, m) is in the deformed
 /// cloth `positions` of material `m`: the same barycentric weights in the same triangle of the grid (each cell is
 /// split along its (i, j)–(i+1, j+1) diagonal, as [`triangles`] splits it). Points off the cloth
@@ -201,6 +207,24 @@ mod tests {
         let x = flat(0.0005);
         assert_eq!(self_intersections(&x), 0);
         assert!(max_structural_strain(&paper(), &x) < 1e-5);
+        assert!(max_structural_compression(&paper(), &x) < 1e-5);
+    }
+
+    /// One column of particles moved 30 % of a cell towards its left neighbour: its left edges
+    /// shorten by 30 % and its right ones stretch as much; stretch and compression are told apart.
+    #[test]
+    fn compression_and_stretch_are_measured_apart() {
+        let mut x = flat(0.0005);
+        let cell = paper().cell()[0];
+        for p in (0..PARTICLES).filter(|p| p % GRID_N == 5) {
+            x[p as usize][0] -= 0.3 * cell;
+        }
+        let (squeezed, stretched) = (max_structural_compression(&paper(), &x), max_structural_strain(&paper(), &x));
+        assert!((squeezed - 0.3).abs() < 1e-4 && (stretched - 0.3).abs() < 1e-4, "{squeezed} {stretched}");
+        for p in (0..PARTICLES).filter(|p| p % GRID_N == 5) {
+            x[p as usize][0] += 0.6 * cell;
+        }
+        assert!(max_structural_compression(&paper(), &x) > 0.29);
     }
 
     #[test]

@@ -35,8 +35,10 @@ pub use crate::infra::io::write_atomic;
 /// earlier columns are unchanged). 6: pushes after a cloth's first run at finer substeps with two
 /// sweeps (`later_push_dt`, `later_push_iterations`; one-push samples are unchanged). 7: every
 /// image compressed faster ([`outputs::Output::png_settings`], chosen by `bench png`): the same
-/// decoded pixels and labels, other PNG bytes.
-pub const DATA_REVISION: u32 = 7;
+/// decoded pixels and labels, other PNG bytes. 8: the settle cap 0.4 → 0.8 s (the cloths still
+/// moving at 0.4 s settle: their images and labels change, the others' do not), and labels.csv
+/// gains `final_speed_m_s` (what the settle test read when the run ended) and `rest_compression`.
+pub const DATA_REVISION: u32 = 8;
 
 /// SHA-256 of a byte string, hex.
 pub fn sha256_hex(bytes: &[u8]) -> String {

@@ -89,6 +89,12 @@ pub struct Health {
     /// The same, leaving out the edges at the grip (what the limit applies to).
     pub max_strain_off_grip: f32,
     pub rest_strain: f32,
+    /// Largest structural edge shortening of the final cloth, 1 − length/rest.
+    pub rest_compression: f32,
+    /// The fastest particle's speed over the last check's interval, m/s: what the settle test
+    /// read when the run ended (below `settle_speed` where it settled; the cloth's kinetic energy
+    /// is at most half its mass times its square).
+    pub final_speed: f32,
     pub max_ground_penetration: f32,
     pub max_effector_penetration: f32,
     pub hash_overflow: bool,
@@ -103,7 +109,8 @@ impl Health {
     }
 
     /// The health of a cloth's last push after `earlier` pushes of it: the extremes over every
-    /// push, the final state's measures (rest strain, crossings, settled) from the last one.
+    /// push, the final state's measures (rest strain and compression, crossings, settled, final
+    /// speed) from the last one.
     /// A flag raised while an earlier push ran is kept unless the last push raised its kind too;
     /// an earlier final state's flags (rest strain, crossings) are superseded.
     pub fn after(mut self, earlier: &Health) -> Health {
@@ -138,10 +145,14 @@ pub fn assess(
     positions: &[[f32; 4]],
 ) -> Health {
     let non_finite = st.non_finite != 0 || positions.iter().any(|p| p.iter().any(|c| !c.is_finite()));
-    let (rest_strain, self_intersections) = if non_finite {
-        (f32::NAN, 0)
+    let (rest_strain, rest_compression, self_intersections) = if non_finite {
+        (f32::NAN, f32::NAN, 0)
     } else {
-        (mesh::max_structural_strain(m, positions), mesh::self_intersections(positions))
+        (
+            mesh::max_structural_strain(m, positions),
+            mesh::max_structural_compression(m, positions),
+            mesh::self_intersections(positions),
+        )
     };
     let mut flags = Vec::new();
     if non_finite {
@@ -173,6 +184,8 @@ pub fn assess(
         max_strain: st.max_strain,
         max_strain_off_grip: st.max_strain_off_grip,
         rest_strain,
+        rest_compression,
+        final_speed: st.max_speed,
         max_ground_penetration: st.max_ground_penetration,
         max_effector_penetration: st.max_effector_penetration,
         hash_overflow: st.hash_overflow != 0,
@@ -193,6 +206,8 @@ mod tests {
             max_strain,
             max_strain_off_grip: max_strain,
             rest_strain: 0.01,
+            rest_compression: 0.01,
+            final_speed: 0.001,
             max_ground_penetration: 0.0,
             max_effector_penetration: 0.0,
             hash_overflow: false,

@@ -82,7 +82,7 @@ impl Default for SimConfig {
             self_collision_interval: 1,
             layer_grid_interval: 3,
             settle_speed: 0.01,
-            settle_time_max: 0.4,
+            settle_time_max: 0.8,
             relax_iterations: 40,
             material: Material::default(),
             scenario: scenario::ScenarioConfig::default(),
