@@ -503,4 +503,6 @@ fn a_shard_from_the_scheduler_is_the_shard_its_numbers_name() {
         assert_eq!(std::fs::read(env.join(name)).unwrap(), std::fs::read(fixed.join(name)).unwrap(), "{name}");
     }
     assert!(!env.join("images/000000.png").exists(), "shard 1/2 holds the odd ids only");
+    std::fs::remove_dir_all(env).unwrap();
+    std::fs::remove_dir_all(fixed).unwrap();
 }

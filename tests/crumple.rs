@@ -258,17 +258,19 @@ fn collect_labels_rollout_states_with_the_supervisor_and_trains_beside_generated
         assert!(top.motion.iter().zip(t.motion).all(|(a, b)| (a - b).abs() < 1e-5), "{t:?}");
         assert!((t.taught.iter().map(|d| d.weight).sum::<f32>() - 1.0).abs() < 1e-5);
     }
+    let report = tmp("collect-smooth");
     let e = eval::smooth(
         &ctx,
         None,
         &out,
-        &tmp("collect-smooth"),
+        &report,
         &eval::SmoothOptions { steps: 1, count: None, stepper: Stepper::Cpu, policies: vec![] },
         &mut |_| {},
     )
     .unwrap_err()
     .to_string();
     assert!(e.contains("collect"), "{e}");
+    assert!(!report.exists(), "a refused smooth leaves no report folder");
     let again = |dir: &Path, force: bool| {
         eval::collect::collect(&ctx, None, &data, dir, &collect_opts(1, Some(2), Label::Chosen, force), &mut |_| {})
     };

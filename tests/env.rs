@@ -54,6 +54,7 @@ fn env_i_after_reset_is_sample_i_of_generate() {
         assert!(m.iter().map(|&v| u8::from(v > 0)).eq(mask[i * px..(i + 1) * px].iter().copied()));
     }
     assert_eq!(env.sample_ids(), &[0, 1, 2]);
+    std::fs::remove_dir_all(dir).unwrap();
 }
 
 #[test]

@@ -88,9 +88,10 @@ pub fn smooth(
     }
     let order = opts.order(predictor.is_some())?;
     let test = first_cloths(test_dir, count)?;
-    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
     let mut model = smooth::model_policy(predictor, &test)?;
     let mut smoother = Smoother::with_depth(ctx, &test, stepper, smooth::needs_depth(predictor))?;
+    // Made once the inputs are accepted: a refused run leaves no empty report folder behind.
+    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
     let n = test.samples.len() as u64;
     let acting = order.iter().filter(|p| **p != Policy::Nothing).count() as u64;
     let episodes = 1 + acting * steps as u64;
