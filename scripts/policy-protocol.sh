@@ -7,8 +7,9 @@
 #      relabel every state it visits with the supervisor, train on everything so far (starting
 #      from the last round's weights), and print the round's table: the policy and doing nothing
 #      on held-out validation cloths (seed 3, two pushes).
-# The round whose policy leaves the validation cloths with the highest mean coverage is copied to
-# DIR/policy; DIR/protocol.log has every command's output with times.
+# The round whose policy leaves the validation cloths with the highest mean coverage (or, within
+# 0.01 of it, brings more of them to 0.95) is copied to DIR/policy; DIR/protocol.log has every
+# command's output with times.
 # Rerun with the same arguments after an interruption, it goes on where it stopped: finished
 # datasets and collections are kept, training resumes from its checkpoint.
 #
@@ -53,7 +54,7 @@ while [ $# -gt 0 ]; do
         --inputs) inputs="$2"; shift ;;
         --candidate-temperature) temperature="$2"; shift ;;
         --teach-homes) homes=(--teach-homes) ;;
-        -h|--help) sed -n 2,19p "$0"; exit 0 ;;
+        -h|--help) sed -n 2,21p "$0"; exit 0 ;;
         *) echo "error: unknown argument $1 (see --help)" >&2; exit 2 ;;
     esac
     shift
@@ -86,15 +87,22 @@ done
 run generate "${scene[@]}" --instances "$val_n" --seed 3 --pushes 2 --out "$out/data/val" --stepper cpu
 
 # The round table; the run whose policy leaves the validation cloths with the highest mean
-# coverage is the one kept (the share at 0.95 of 100 cloths moves by a few cloths between rounds).
+# coverage is the one kept, except that a later round within 0.01 of it (what 100 cloths resolve)
+# that brings more of them to 0.95 is preferred.
 best_cov=-1
+best_success=-1
 best=
 table() {
-    local cov
-    cov=$(run smooth --model "$1" --data "$out/data/val" --out "$out/val-$2" --steps 5 --policies model,nothing --stepper cpu |
-        awk '/^Model:/ {print $5 + 0}')
-    stamp "round $2: the policy's mean coverage on the validation cloths $cov"
-    if awk -v a="$cov" -v b="$best_cov" 'BEGIN { exit !(a > b) }'; then best_cov=$cov; best=$1; fi
+    local cov success
+    read -r cov success < <(run smooth --model "$1" --data "$out/data/val" --out "$out/val-$2" --steps 5 --policies model,nothing --stepper cpu |
+        awk '/^Model:/ { match($0, /success [0-9]+%/); print $5 + 0, substr($0, RSTART + 8, RLENGTH - 9) + 0 }')
+    stamp "round $2: the policy's mean coverage on the validation cloths $cov, $success % at 0.95"
+    if better "$cov" "$success" "$best_cov" "$best_success"; then best_cov=$cov; best_success=$success; best=$1; fi
+}
+# Whether mean coverage $1 with $2 % at 0.95 beats $3 with $4 %.
+better() {
+    awk -v a="$1" -v sa="$2" -v b="$3" -v sb="$4" \
+        'BEGIN { exit !(a > b + 0.01 || (a >= b - 0.01 && sa > sb) || (a > b && sa >= sb)) }'
 }
 
 stamp "train the policy on the supervisor's states ($epochs epochs at $size px, $inputs)"
