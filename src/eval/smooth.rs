@@ -223,9 +223,8 @@ impl<'a> Smoother<'a> {
         self
     }
 
-    /// Every candidate the supervisor weighs for each cloth of `state`, with its outcome's
-    /// coverage ([`weigh`]); [`Weighed::best`] is its action.
-    /// [`Supervisor::weigh_some`] of the cloths of `state` where `wanted` holds.
+    /// Every candidate the supervisor weighs for each cloth of `state` where `wanted` holds, with
+    /// its outcome's coverage ([`Supervisor::weigh_some`]); [`Weighed::best`] is its action.
     pub fn weigh(&self, state: &Episode, wanted: &[bool], progress: &mut dyn FnMut(f64)) -> Result<Vec<Weighed>> {
         self.with_supervisor(state, |s| s.weigh_some(state, wanted, progress))
     }
