@@ -46,11 +46,12 @@ rows = list(csv.DictReader(open(path)))
 n = len(rows)
 pct = lambda c: f"{100 * c / n:.1f} % ({c})"
 crossed = sum(int(r["self_intersections"]) > 0 for r in rows)
-settled = sum(r["settled"] in ("1", "true") for r in rows)
+at_rest = lambda r: r["settled"] in ("1", "true")
+settled = sum(map(at_rest, rows))
 def spread(key):
     v = [100 * float(r[key]) for r in rows]
     return f"{statistics.median(v):.1f} % / {max(v):.1f} %"
-moving = [1e3 * float(r["final_speed_m_s"]) for r in rows if r["settled"] not in ("1", "true")]
+moving = [1e3 * float(r["final_speed_m_s"]) for r in rows if not at_rest(r)]
 speeds = f"{statistics.median(moving):.0f} / {max(moving):.0f} mm/s" if moving else "none"
 print(f"| {preset} | {k} | {pct(crossed)} | {pct(settled)} | {speeds} | {spread('rest_strain')} | "
       f"{spread('rest_compression')} | {spread('max_strain_off_grip')} | {spread('max_strain')} | {secs} |")

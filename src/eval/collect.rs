@@ -133,9 +133,10 @@ pub fn collect(
         // Each cloth's last state written: seen again unchanged (the supervisor or the policy left
         // it alone), it is not written twice.
         let mut written_at: Vec<Option<Vec<[f32; 4]>>> = vec![None; test.samples.len()];
-        // Each cloth's last state the supervisor weighed, and what it found: one left alone (by a
-        // policy that stopped, or the supervisor) is not simulated again, its outcomes are the same.
-        let mut weighed_at: Vec<Option<(Vec<[f32; 4]>, Weighed)>> = vec![None; test.samples.len()];
+        // What the supervisor found at the previous step, and which cloths that step left as they
+        // were (a policy's stop, the supervisor's, or smoothed): those are not simulated again,
+        // their outcomes are the same.
+        let mut previous: Option<(Vec<Weighed>, Vec<bool>)> = None;
         let mut now = start.clone();
         for step in 0..steps {
             let done = 1 + 2 * step as u64;
@@ -144,15 +145,12 @@ pub fn collect(
             // (`--label chosen`) or to act (its own rollout). A model's rollout labelled with the
             // first candidate needs no simulating beyond the model's own motions.
             let weighed = if label == Label::Chosen || rolled_by == Policy::Supervisor {
-                let known: Vec<bool> = (0..test.samples.len())
-                    .map(|k| weighed_at[k].as_ref().is_some_and(|(at, _)| at.as_slice() == now.cloth(k)))
-                    .collect();
-                let wanted: Vec<bool> = known.iter().map(|k| !k).collect();
+                let unchanged = |k: usize| previous.as_ref().is_some_and(|(_, alone)| alone[k]);
+                let wanted: Vec<bool> = (0..test.samples.len()).map(|k| !unchanged(k)).collect();
                 let mut w = smoother.weigh(&now, &wanted, &mut |f| report(done, f, &what, progress))?;
-                for (k, slot) in weighed_at.iter_mut().enumerate() {
-                    match slot {
-                        Some((_, before)) if known[k] => w[k].clone_from(before),
-                        _ => *slot = Some((now.cloth(k).to_vec(), w[k].clone())),
+                if let Some((before, alone)) = previous.take() {
+                    for (k, was) in before.into_iter().enumerate().filter(|&(k, _)| alone[k]) {
+                        w[k] = was;
                     }
                 }
                 Some(w)
@@ -254,6 +252,7 @@ pub fn collect(
                 written += 1;
             }
             per_step.push(written);
+            previous = weighed.map(|w| (w, smoother.leaves_alone(&now, &motions)));
             now = smoother.step(&now, &motions, &mut |f| report(done + 1, f, &act, progress))?;
             for (k, r) in rolled.into_iter().enumerate() {
                 if let Some((i, grab_px, drop_px)) = r {

@@ -263,12 +263,19 @@ impl<'a> Smoother<'a> {
         })
     }
 
-    /// Executes `motions` from `now` ([`Self::act`]); a cloth already smoothed (coverage ≥
-    /// [`SUCCESS_COVERAGE`]), or one its policy leaves alone (grab = drop), stays as it was.
+    /// Per cloth, whether [`Self::step`] leaves it as it was: already smoothed (coverage ≥
+    /// [`SUCCESS_COVERAGE`]), or left alone by its policy (grab = drop).
+    pub fn leaves_alone(&self, now: &Episode, motions: &[Action]) -> Vec<bool> {
+        (0..motions.len()).map(|k| smoothed(self.material(k), now.cloth(k)) || motions[k].stays()).collect()
+    }
+
+    /// Executes `motions` from `now` ([`Self::act`]); a cloth it [leaves alone](Self::leaves_alone)
+    /// stays as it was.
     pub fn step(&self, now: &Episode, motions: &[Action], progress: &mut dyn FnMut(f64)) -> Result<Episode> {
         let mut next = self.act(now, motions, progress)?;
         let np = cloth::PARTICLES as usize;
-        for k in (0..motions.len()).filter(|&k| smoothed(self.material(k), now.cloth(k)) || motions[k].stays()) {
+        let alone = self.leaves_alone(now, motions);
+        for k in (0..motions.len()).filter(|&k| alone[k]) {
             next.positions[k * np..(k + 1) * np].copy_from_slice(now.cloth(k));
             next.states[k] = now.states[k];
             next.images[k] = now.images[k].clone();
