@@ -1,22 +1,26 @@
 #!/usr/bin/env bash
 # Iterated DAgger for the smoothing policy, into one folder:
-#   1. crumple training cloths (--pushes, seed 1) and roll the supervisor out on them (`collect`:
-#      every state labelled with the supervisor's action, its stops and grasps included);
+#   1. crumple training cloths (--pushes; --train N of each seed of --train-seeds, 1 by default)
+#      and roll the supervisor out on them (`collect`: every state labelled with the supervisor's
+#      action, its stops and grasps included);
 #   2. train the policy network on those states;
 #   3. each round: crumple new cloths (seed 100 + round), roll the current policy out on them and
 #      relabel every state it visits with the supervisor, train on everything so far (starting
-#      from the last round's weights), and print the round's table: the policy and doing nothing
-#      on held-out validation cloths (seed 3, two pushes).
+#      from the last round's weights; --round-epochs "10 8": 10 in round 1, 8 from round 2 on), and
+#      print the round's table: the policy and doing nothing on held-out validation cloths (seed 3,
+#      two pushes).
 # The round whose policy leaves the validation cloths with the highest mean coverage (or, within
 # 0.01 of it, brings more of them to 0.95) is copied to DIR/policy; DIR/protocol.log has every
 # command's output with times.
 # Rerun with the same arguments after an interruption, it goes on where it stopped: finished
 # datasets and collections are kept, training resumes from its checkpoint.
 #
-#   scripts/policy-protocol.sh [--out DIR] [--preset paper|random] [--config FILE] [--train N]
-#       [--pushes "2 3"] [--rounds R] [--dagger N] [--val N] [--steps S] [--epochs E]
-#       [--round-epochs E] [--size PX] [--inputs rgb|rgb+depth] [--candidate-temperature T]
-#       [--teach-homes]
+#   scripts/policy-protocol.sh [--out DIR] [--preset paper|random] [--config FILE] [--train "N..."]
+#       [--train-seeds "S..."] [--pushes "2 3"] [--rounds R] [--dagger N] [--val N] [--steps S]
+#       [--epochs E] [--round-epochs "E..."] [--size PX] [--inputs rgb|rgb+depth]
+#       [--candidate-temperature T] [--teach-homes]
+# A list gives one value per training seed or round, its last repeating: --train "400 800"
+# --train-seeds "1 11" crumples 400 cloths of seed 1 and 800 of seed 11.
 #
 # Defaults fit 2 CPU cores in under 2 hours. CLOTH_GPU_BIN=PATH uses that binary.
 set -euo pipefail
@@ -26,6 +30,7 @@ out=policy-protocol
 preset=paper
 config=
 train_n=300
+train_seeds=1
 pushes="2 3"
 rounds=2
 dagger_n=200
@@ -43,6 +48,7 @@ while [ $# -gt 0 ]; do
         --preset) preset="$2"; shift ;;
         --config) config="$2"; shift ;;
         --train) train_n="$2"; shift ;;
+        --train-seeds) train_seeds="$2"; shift ;;
         --pushes) pushes="$2"; shift ;;
         --rounds) rounds="$2"; shift ;;
         --dagger) dagger_n="$2"; shift ;;
@@ -54,7 +60,7 @@ while [ $# -gt 0 ]; do
         --inputs) inputs="$2"; shift ;;
         --candidate-temperature) temperature="$2"; shift ;;
         --teach-homes) homes=(--teach-homes) ;;
-        -h|--help) sed -n 2,21p "$0"; exit 0 ;;
+        -h|--help) sed -n 2,25p "$0"; exit 0 ;;
         *) echo "error: unknown argument $1 (see --help)" >&2; exit 2 ;;
     esac
     shift
@@ -72,17 +78,26 @@ stamp() { echo "[$(( $(date +%s) - start )) s] $*" | tee -a "$log"; }
 run() { "$bin" "$@" 2>>"$log" | tee -a "$log"; }
 # collect, unless an earlier run of this protocol finished that set.
 collect() { local dest="${*: -1}"; [ -f "$dest/manifest.json" ] && { stamp "kept $dest"; return; }; run collect --stepper cpu --steps "$steps" "$@"; }
+# The $1-th (from 1) of the list $2, its last word past its end.
+nth() { local words=($2); echo "${words[$(( $1 <= ${#words[@]} ? $1 - 1 : ${#words[@]} - 1 ))]}"; }
 scene=(--preset "$preset")
 [ -n "$config" ] && scene+=(--config "$config")
 grep -m1 'model name' /proc/cpuinfo | tee -a "$log" || true
 
-stamp "generate: $train_n training cloths per K in {$pushes} (seed 1), $val_n validation cloths (seed 3, 2 pushes)"
+stamp "generate: {$train_n} training cloths per K in {$pushes} (seeds {$train_seeds}), $val_n validation cloths (seed 3, 2 pushes)"
 sets=()
-for k in $pushes; do
-    run generate "${scene[@]}" --instances "$train_n" --seed 1 --pushes "$k" --out "$out/data/train-k$k" --stepper cpu
-    stamp "collect: the supervisor's rollouts on train-k$k ($steps steps)"
-    collect --data "$out/data/train-k$k" --out "$out/data/sup-k$k"
-    sets+=(--data "$out/data/sup-k$k")
+i=0
+for seed in $train_seeds; do
+    i=$((i + 1))
+    n=$(nth "$i" "$train_n")
+    # The first seed's folders keep the names they had before there could be more.
+    tag=$([ "$i" = 1 ] || echo "-s$seed")
+    for k in $pushes; do
+        run generate "${scene[@]}" --instances "$n" --seed "$seed" --pushes "$k" --out "$out/data/train$tag-k$k" --stepper cpu
+        stamp "collect: the supervisor's rollouts on train$tag-k$k ($steps steps)"
+        collect --data "$out/data/train$tag-k$k" --out "$out/data/sup$tag-k$k"
+        sets+=(--data "$out/data/sup$tag-k$k")
+    done
 done
 run generate "${scene[@]}" --instances "$val_n" --seed 3 --pushes 2 --out "$out/data/val" --stepper cpu
 
@@ -117,8 +132,9 @@ for r in $(seq 1 "$rounds"); do
         collect --data "$out/data/round$r-k$k" --model "$last" --out "$out/data/dagger$r-k$k"
         sets+=(--data "$out/data/dagger$r-k$k")
     done
-    stamp "round $r: train on every state so far, from $last ($round_epochs epochs)"
-    run train --model policy --size "$size" --inputs "$inputs" --candidate-temperature "$temperature" "${homes[@]}" "${sets[@]}" --out "$out/run-$r" --init "$last" --epochs "$round_epochs" --patience "$round_epochs"
+    e=$(nth "$r" "$round_epochs")
+    stamp "round $r: train on every state so far, from $last ($e epochs)"
+    run train --model policy --size "$size" --inputs "$inputs" --candidate-temperature "$temperature" "${homes[@]}" "${sets[@]}" --out "$out/run-$r" --init "$last" --epochs "$e" --patience "$e"
     table "$out/run-$r" "$r"
     last="$out/run-$r"
 done
