@@ -179,8 +179,8 @@ fn the_shipped_policies_load_and_decide_at_any_side() {
         assert!(bytes <= 4 << 20, "{name}: {bytes} bytes");
         let p = Predictor::load(&run, &dev).unwrap();
         assert_eq!(p.card.model, ModelKind::Policy, "{name}");
-        // The paper policy sees depth too; the random one rgb only.
-        let want = if name == "policy-paper" { PolicyInputs::RgbDepth } else { PolicyInputs::Rgb };
+        // Both see depth as well as colour.
+        let want = PolicyInputs::RgbDepth;
         assert_eq!(p.card.inputs, want, "{name}");
         for side in [64u32, 256] {
             // A grey table with a lighter square on it, 1 mm higher, as a cloth would lie.
