@@ -10,15 +10,18 @@
 #      print the round's table: the policy and doing nothing on held-out validation cloths (seed 3,
 #      two pushes).
 # The round whose policy leaves the validation cloths with the highest mean coverage (or, within
-# 0.01 of it, brings more of them to 0.95) is copied to DIR/policy; DIR/protocol.log has every
-# command's output with times.
+# 0.01 of it, brings more of them to 0.95) is copied to DIR/policy; with --stop-below "-0.01 0.01"
+# that round is also tried with each of those `gain_stop_below` in its card (it stops where the
+# gain it predicts at its pick is below it), and the one that brings the most validation cloths to
+# 0.95 for at most 0.01 of the round's mean coverage is kept. DIR/protocol.log has every command's
+# output with times.
 # Rerun with the same arguments after an interruption, it goes on where it stopped: finished
 # datasets and collections are kept, training resumes from its checkpoint.
 #
 #   scripts/policy-protocol.sh [--out DIR] [--preset paper|random] [--config FILE] [--train "N..."]
 #       [--train-seeds "S..."] [--pushes "2 3"] [--rounds R] [--dagger N] [--val N] [--steps S]
 #       [--epochs E] [--round-epochs "E..."] [--size PX] [--inputs rgb|rgb+depth]
-#       [--candidate-temperature T] [--teach-homes]
+#       [--candidate-temperature T] [--teach-homes] [--stop-below "G..."]
 # A list gives one value per training seed or round, its last repeating: --train "400 800"
 # --train-seeds "1 11" crumples 400 cloths of seed 1 and 800 of seed 11.
 #
@@ -42,6 +45,7 @@ size=128
 inputs=rgb
 temperature=0
 homes=()
+stop_below=
 while [ $# -gt 0 ]; do
     case "$1" in
         --out) out="$2"; shift ;;
@@ -60,7 +64,8 @@ while [ $# -gt 0 ]; do
         --inputs) inputs="$2"; shift ;;
         --candidate-temperature) temperature="$2"; shift ;;
         --teach-homes) homes=(--teach-homes) ;;
-        -h|--help) sed -n 2,25p "$0"; exit 0 ;;
+        --stop-below) stop_below="$2"; shift ;;
+        -h|--help) sed -n 2,27p "$0"; exit 0 ;;
         *) echo "error: unknown argument $1 (see --help)" >&2; exit 2 ;;
     esac
     shift
@@ -107,11 +112,14 @@ run generate "${scene[@]}" --instances "$val_n" --seed 3 --pushes 2 --out "$out/
 best_cov=-1
 best_success=-1
 best=
-table() {
-    local cov success
+# The run $1 on the validation cloths (report in val-$2): sets cov and success.
+measure() {
     read -r cov success < <(run smooth --model "$1" --data "$out/data/val" --out "$out/val-$2" --steps 5 --policies model,nothing --stepper cpu |
         awk '/^Model:/ { match($0, /success [0-9]+%/); print $5 + 0, substr($0, RSTART + 8, RLENGTH - 9) + 0 }')
-    stamp "round $2: the policy's mean coverage on the validation cloths $cov, $success % at 0.95"
+    stamp "$2: the policy's mean coverage on the validation cloths $cov, $success % at 0.95"
+}
+table() {
+    measure "$1" "$2"
     if better "$cov" "$success" "$best_cov" "$best_success"; then best_cov=$cov; best_success=$success; best=$1; fi
 }
 # Whether mean coverage $1 with $2 % at 0.95 beats $3 with $4 %.
@@ -122,7 +130,7 @@ better() {
 
 stamp "train the policy on the supervisor's states ($epochs epochs at $size px, $inputs)"
 run train --model policy --size "$size" --inputs "$inputs" --candidate-temperature "$temperature" "${homes[@]}" "${sets[@]}" --out "$out/run-0" --epochs "$epochs" --patience "$epochs"
-table "$out/run-0" 0
+table "$out/run-0" round0
 last="$out/run-0"
 for r in $(seq 1 "$rounds"); do
     seed=$((100 + r))
@@ -135,8 +143,29 @@ for r in $(seq 1 "$rounds"); do
     e=$(nth "$r" "$round_epochs")
     stamp "round $r: train on every state so far, from $last ($e epochs)"
     run train --model policy --size "$size" --inputs "$inputs" --candidate-temperature "$temperature" "${homes[@]}" "${sets[@]}" --out "$out/run-$r" --init "$last" --epochs "$e" --patience "$e"
-    table "$out/run-$r" "$r"
+    table "$out/run-$r" "round$r"
     last="$out/run-$r"
+done
+# The kept round with other stops (a copy whose card says where it stops): the one that finishes
+# the most validation cloths for at most 0.01 of the round's mean coverage.
+round=$best
+round_cov=$best_cov
+for g in $stop_below; do
+    rm -rf "$out/stop$g"
+    cp -r "$round" "$out/stop$g"
+    rm -rf "$out/stop$g/checkpoint" "$out/stop$g/checkpoint.old"
+    python3 - "$out/stop$g/model.json" "$g" <<'EOF'
+import json, sys
+path, g = sys.argv[1], float(sys.argv[2])
+card = json.load(open(path))
+card["gain_stop_below"] = g
+json.dump(card, open(path, "w"), indent=2)
+EOF
+    measure "$out/stop$g" "stop$g"
+    if awk -v a="$cov" -v sa="$success" -v r="$round_cov" -v b="$best_cov" -v sb="$best_success" \
+        'BEGIN { exit !(a >= r - 0.01 && (sa > sb || (sa == sb && a > b))) }'; then
+        best_cov=$cov; best_success=$success; best="$out/stop$g"
+    fi
 done
 rm -rf "$out/policy"
 cp -r "$best" "$out/policy"
