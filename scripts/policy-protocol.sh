@@ -122,6 +122,12 @@ table() {
     measure "$1" "$2"
     if better "$cov" "$success" "$best_cov" "$best_success"; then best_cov=$cov; best_success=$success; best=$1; fi
 }
+# Whether a stop with mean coverage $1 and $2 % at 0.95 beats $3 with $4 %: more at 0.95 (or as
+# many, more coverage) for at most 0.01 of the round's mean $5.
+finishes_more() {
+    awk -v a="$1" -v sa="$2" -v b="$3" -v sb="$4" -v r="$5" \
+        'BEGIN { exit !(a >= r - 0.01 && (sa > sb || (sa == sb && a > b))) }'
+}
 # Whether mean coverage $1 with $2 % at 0.95 beats $3 with $4 %.
 better() {
     awk -v a="$1" -v sa="$2" -v b="$3" -v sb="$4" \
@@ -162,8 +168,7 @@ card["gain_stop_below"] = g
 json.dump(card, open(path, "w"), indent=2)
 EOF
     measure "$out/stop$g" "stop$g"
-    if awk -v a="$cov" -v sa="$success" -v r="$round_cov" -v b="$best_cov" -v sb="$best_success" \
-        'BEGIN { exit !(a >= r - 0.01 && (sa > sb || (sa == sb && a > b))) }'; then
+    if finishes_more "$cov" "$success" "$best_cov" "$best_success" "$round_cov"; then
         best_cov=$cov; best_success=$success; best="$out/stop$g"
     fi
 done
