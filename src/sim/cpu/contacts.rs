@@ -206,36 +206,53 @@ pub fn layer_lists(prm: &InstanceParams, x: &[[f32; 4]]) -> (Vec<Vec<u16>>, bool
     (lists, overflow)
 }
 
+/// A particle as the candidate scan reads it: sideways position, index and grid place, stored
+/// cell by cell, so the scan reads memory in order and divides nothing (the same values and tests
+/// as reading `x` by index).
+#[derive(Clone, Copy, Default)]
+struct Slot {
+    x: f32,
+    y: f32,
+    o: u16,
+    i: i16,
+    j: i16,
+}
+
 /// [`layer_lists`] into `lists` (one per particle; their allocations are reused), returning
 /// whether one overflowed.
 pub fn layer_lists_into(prm: &InstanceParams, x: &[[f32; 4]], lists: &mut [Vec<u16>]) -> bool {
-    let dim = HASH_DIM as i32;
-    let cells: Vec<(i32, i32)> = x.iter().map(|&p| hash_cell(v3(p), prm.hash_cell)).collect();
-    // The particles of each cell, in index order: cell c holds sorted[start[c]..start[c + 1]].
-    let cell_of = |c: (i32, i32)| (c.1 * dim + c.0) as usize;
-    let mut start = vec![0usize; (dim * dim) as usize + 1];
+    let dim = HASH_DIM as usize;
+    let cells: Vec<usize> = x
+        .iter()
+        .map(|&p| {
+            let (cx, cy) = hash_cell(v3(p), prm.hash_cell);
+            cy as usize * dim + cx as usize
+        })
+        .collect();
+    // The particles of each cell, in index order: cell c holds slots[start[c]..start[c + 1]].
+    let mut start = vec![0usize; dim * dim + 1];
     for &c in &cells {
-        start[cell_of(c) + 1] += 1;
+        start[c + 1] += 1;
     }
     for k in 1..start.len() {
         start[k] += start[k - 1];
     }
     let mut fill = start.clone();
-    let mut sorted = vec![0u16; cells.len()];
+    let mut slots = vec![Slot::default(); cells.len()];
     // Per cell, the smallest and largest grid column and row of its particles: a particle whose
     // nine cells hold only particles within SELF_EXCLUDE of it has no candidates (the GPU's `mark`
     // skips it the same way, through its grid spans).
-    let mut span = vec![[i32::MAX, i32::MIN, i32::MAX, i32::MIN]; (dim * dim) as usize];
+    let mut span = vec![[i32::MAX, i32::MIN, i32::MAX, i32::MIN]; dim * dim];
     for (o, &c) in cells.iter().enumerate() {
-        sorted[fill[cell_of(c)]] = o as u16;
-        fill[cell_of(c)] += 1;
         let (oi, oj) = ((o as u32 % GRID_N) as i32, (o as u32 / GRID_N) as i32);
-        let s = &mut span[cell_of(c)];
+        slots[fill[c]] = Slot { x: x[o][0], y: x[o][1], o: o as u16, i: oi as i16, j: oj as i16 };
+        fill[c] += 1;
+        let s = &mut span[c];
         *s = [s[0].min(oi), s[1].max(oi), s[2].min(oj), s[3].max(oj)];
     }
     // The union of the spans of each cell's nine, for the cells that hold a particle.
     let nine = nine_cells();
-    let mut reach = vec![None::<[i32; 4]>; (dim * dim) as usize];
+    let mut reach = vec![None::<[i32; 4]>; dim * dim];
     let mut reach_of = |c: usize| {
         *reach[c].get_or_insert_with(|| {
             nine[c].iter().map(|&c| span[c]).fold([i32::MAX, i32::MIN, i32::MAX, i32::MIN], |a, s| {
@@ -247,27 +264,28 @@ pub fn layer_lists_into(prm: &InstanceParams, x: &[[f32; 4]], lists: &mut [Vec<u
     // `insert`) and scans the whole cloth for the candidates the cell could not hold, so both keep
     // the same ones; the reference flags it too.
     let mut overflow = start.windows(2).any(|w| w[1] - w[0] > HASH_CAPACITY as usize);
+    let mut found = vec![0u16; slots.len()];
     for (p, list) in (0..PARTICLES).zip(lists.iter_mut()) {
         list.clear();
         let (i, j) = ((p % GRID_N) as i32, (p / GRID_N) as i32);
-        let c = cell_of(cells[p as usize]);
+        let c = cells[p as usize];
         let xi = x[p as usize];
         let [i0, i1, j0, j1] = reach_of(c);
         if (i0 - i).abs().max((i1 - i).abs()) <= SELF_EXCLUDE && (j0 - j).abs().max((j1 - j).abs()) <= SELF_EXCLUDE {
             continue;
         }
+        // Branch-free: every slot is written and kept only where it passes (which slot passes
+        // is unpredictable, and the nine cells hold each particle at most once, so `found` has room).
+        let mut n = 0;
         for &cell in &nine[c] {
-            for &o in &sorted[start[cell]..start[cell + 1]] {
-                let (oi, oj) = ((o as u32 % GRID_N) as i32, (o as u32 / GRID_N) as i32);
-                if (oi - i).abs() <= SELF_EXCLUDE && (oj - j).abs() <= SELF_EXCLUDE {
-                    continue;
-                }
-                let (dx, dy) = (xi[0] - x[o as usize][0], xi[1] - x[o as usize][1]);
-                if dx * dx + dy * dy < prm.layer_list_reach_sq {
-                    list.push(o);
-                }
+            for s in &slots[start[cell]..start[cell + 1]] {
+                let own = (s.i as i32 - i).abs() <= SELF_EXCLUDE && (s.j as i32 - j).abs() <= SELF_EXCLUDE;
+                let (dx, dy) = (xi[0] - s.x, xi[1] - s.y);
+                found[n] = s.o;
+                n += (!own & (dx * dx + dy * dy < prm.layer_list_reach_sq)) as usize;
             }
         }
+        list.extend_from_slice(&found[..n]);
         list.sort_unstable();
         overflow |= list.len() > cloth::LAYER_LIST_CAPACITY as usize;
         list.truncate(cloth::LAYER_LIST_CAPACITY as usize);

@@ -6,14 +6,15 @@
 //! instructions. Each lane does exactly the operations of the scalar edge, in its order (branches
 //! become selects; rustc never fuses a multiply and an add), and IEEE arithmetic is the same lane
 //! by lane, so every bit equals the scalar reference's (`lanes_equal_the_serial_reference`).
-//! Predict and steps 4–7 stay scalar per cloth ([`CpuBatch::predict`], [`CpuBatch::finish`]).
+//! Step 1 and steps 4–7 of particles that test layers or are near the effector stay scalar per
+//! cloth; the other particles' steps 4–7 run in lanes too ([`plain_particle`]).
 //!
 //! A lane whose cloth is done takes the next cloth at once, so lanes do not idle while a slow
 //! cloth settles; [`LaneUse`] counts how full the lanes were.
 
 use super::{
-    collide_particle, compression_compliance, edge_compliance, edge_damping, pass_rest, rest_height, slack_floor,
-    start_slack, tether_reach, v3, Clock, CpuBatch, Predicted,
+    collide_particle, compression_compliance, edge_compliance, edge_damping, pass_rest, predict, rest_height,
+    slack_floor, start_slack, tether_reach, v3, Clock, CpuBatch,
 };
 use crate::cloth::{self, PARTICLES};
 use crate::sim::layout::InstanceParams;
@@ -386,6 +387,11 @@ struct Group<'a> {
     /// Steps 4–7 on the plain path, and where each particle is near the effector.
     out: Vec<([Lane; 3], [Lane; 3])>,
     near: Vec<u8>,
+    /// One lane's positions after the passes, for the scalar steps 4–7, and the new positions
+    /// and velocities of a lane's cloth (buffers its `end_substep` swaps with its own).
+    pq: Vec<[f32; 4]>,
+    nx: Vec<[f32; 4]>,
+    nv: Vec<[f32; 4]>,
     usage: LaneUse,
 }
 
@@ -415,50 +421,54 @@ impl<'a> Group<'a> {
     /// Steps every lane's cloth by one substep; returns the cloths that ended.
     fn substep(&mut self) -> Vec<(usize, CpuBatch)> {
         let cfg = self.cfg;
-        let mut predicted: [Option<(Predicted, bool)>; LANES] = Default::default();
+        let mut checks = [false; LANES];
         // Each lane's cloth and clock (`Clock` is a copy, so `self.lanes` stays free to change).
         let mut clocks: [Option<(&InstanceParams, Clock)>; LANES] = [None; LANES];
         for (l, lane) in self.lanes.iter_mut().enumerate() {
             let Some((k, one)) = lane else { continue };
-            let check = (one.step + 1).is_multiple_of(cfg.check_interval);
-            let p = one.predict(cfg, cfg.collides(one.step)).pop().flatten().expect("a lane's cloth is not done");
-            for (i, (q, x)) in p.q.iter().zip(&one.positions).enumerate() {
+            checks[l] = (one.step + 1).is_multiple_of(cfg.check_interval);
+            let prm = &self.params[*k];
+            let clock = one.begin_substep(cfg, cfg.collides(one.step), 0).expect("a lane's cloth is not done");
+            // Step 1 straight into the lanes ([`CpuBatch::predict`]'s operations).
+            for (i, (x, v)) in one.positions.iter().zip(&one.velocities).enumerate() {
+                let q = predict(v3(*x), v3(*v), prm, clock.h);
+                (self.q[i][0][l], self.q[i][1][l], self.q[i][2][l]) = (q.x, q.y, q.z);
                 for d in 0..3 {
-                    self.q[i][d][l] = q[d];
                     self.x[i][d][l] = x[d];
                 }
             }
-            clocks[l] = Some((&self.params[*k], p.clock));
-            predicted[l] = Some((p, check));
+            clocks[l] = Some((prm, clock));
         }
         let consts: Vec<PassLanes> = cloth::passes().iter().map(|pass| pass_lanes(&clocks, pass)).collect();
         project(self.isa, &consts, &mut self.q, &self.x, &self.slack0, cfg.iterations);
         plain(self.isa, &clock_lanes(&clocks), &self.q, &self.x, &self.rest, &mut self.out, &mut self.near);
         let mut ended = Vec::new();
-        for (l, slot) in predicted.iter_mut().enumerate() {
-            let Some((mut p, check)) = slot.take() else { continue };
-            for (i, q) in p.q.iter_mut().enumerate() {
-                *q = [self.q[i][0][l], self.q[i][1][l], self.q[i][2][l], 1.0];
-            }
-            let (_, one) = self.lanes[l].as_mut().expect("a predicted lane holds a cloth");
-            let (prm, clock) = clocks[l].expect("a predicted lane has a clock");
+        for (l, lane) in clocks.iter().enumerate() {
+            let Some((prm, clock)) = *lane else { continue };
+            let (_, one) = self.lanes[l].as_mut().expect("a stepped lane holds a cloth");
             // The plain path's result, or the scalar steps 4–7 where the particle tests layers
-            // or is near the effector.
-            let (mut nx, mut nv) = (Vec::with_capacity(p.q.len()), Vec::with_capacity(p.q.len()));
-            for (i, ((pos, vel), near)) in self.out.iter().zip(&self.near).enumerate() {
-                let list = &one.layer_lists[i];
-                if (clock.collide && !list.is_empty()) || near & (1 << l) != 0 {
-                    let (a, b) = collide_particle(prm, &one.positions, &p.q, list, i as u32, &clock);
-                    nx.push(a);
-                    nv.push(b);
-                } else {
-                    nx.push([pos[0][l], pos[1][l], pos[2][l], 1.0]);
-                    nv.push([vel[0][l], vel[1][l], vel[2][l], 0.0]);
+            // or is near the effector; those read every particle's position after the passes,
+            // unpacked from the lanes only when some particle needs them.
+            let scalar = |i: usize| (clock.collide && !one.layer_lists[i].is_empty()) || self.near[i] & (1 << l) != 0;
+            if (0..self.q.len()).any(scalar) {
+                for (q, lanes) in self.pq.iter_mut().zip(&self.q) {
+                    *q = [lanes[0][l], lanes[1][l], lanes[2][l], 1.0];
                 }
             }
-            one.end_substep(cfg, check, nx, nv);
+            // Each branch stores its own result (a shared tuple went through the stack, and its
+            // wide reload of narrow stores stalled: half of this loop's time).
+            for (i, (pos, vel)) in self.out.iter().enumerate() {
+                if scalar(i) {
+                    (self.nx[i], self.nv[i]) =
+                        collide_particle(prm, &one.positions, &self.pq, &one.layer_lists[i], i as u32, &clock);
+                } else {
+                    self.nx[i] = [pos[0][l], pos[1][l], pos[2][l], 1.0];
+                    self.nv[i] = [vel[0][l], vel[1][l], vel[2][l], 0.0];
+                }
+            }
+            one.end_substep(cfg, checks[l], &mut self.nx, &mut self.nv);
             self.usage.busy += 1;
-            if one.step >= self.max_steps || (check && one.all_done()) {
+            if one.step >= self.max_steps || (checks[l] && one.all_done()) {
                 ended.push(self.lanes[l].take().expect("checked above"));
             }
         }
@@ -504,6 +514,9 @@ pub(super) fn run(
                 rest: vec![([0.0; LANES], [0.0; LANES]); np],
                 out: vec![([[0.0; LANES]; 3], [[0.0; LANES]; 3]); np],
                 near: vec![0; np],
+                pq: vec![[0.0; 4]; np],
+                nx: vec![[0.0; 4]; np],
+                nv: vec![[0.0; 4]; np],
                 usage: LaneUse::default(),
             };
             let claim = || Some(next.fetch_add(1, Ordering::Relaxed)).filter(|&k| k < n);

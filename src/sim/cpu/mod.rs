@@ -182,30 +182,35 @@ impl CpuBatch {
     /// rebuilding the layer lists when the grid is rebuilt this substep.
     pub fn predict(&mut self, cfg: &SimConfig, collide: bool) -> Vec<Option<Predicted>> {
         let np = PARTICLES as usize;
-        let rebuild = collide && cfg.rebuilds_grid(self.step);
-        let mut out = Vec::with_capacity(self.params.len());
-        for (k, prm) in self.params.iter().enumerate() {
-            if self.states[k].done != 0 {
-                out.push(None);
-                continue;
-            }
-            let range = k * np..(k + 1) * np;
-            if rebuild {
-                self.list_overflow[k] |=
-                    layer_lists_into(prm, &self.positions[range.clone()], &mut self.layer_lists[range.clone()]);
-            }
-            let clock = Substep { step: self.step, dt: cfg.dt, collide }.clock(prm);
-            let q = self.positions[range.clone()]
-                .iter()
-                .zip(&self.velocities[range])
-                .map(|(a, b)| {
-                    let p = predict(v3(*a), v3(*b), prm, clock.h);
-                    [p.x, p.y, p.z, 1.0]
-                })
-                .collect();
-            out.push(Some(Predicted { q, clock }));
+        (0..self.params.len())
+            .map(|k| {
+                let clock = self.begin_substep(cfg, collide, k)?;
+                let (prm, range) = (&self.params[k], k * np..(k + 1) * np);
+                let q = self.positions[range.clone()]
+                    .iter()
+                    .zip(&self.velocities[range])
+                    .map(|(a, b)| {
+                        let p = predict(v3(*a), v3(*b), prm, clock.h);
+                        [p.x, p.y, p.z, 1.0]
+                    })
+                    .collect();
+                Some(Predicted { q, clock })
+            })
+            .collect()
+    }
+
+    /// What instance `k`'s substep starts with: its layer lists rebuilt when the grid is rebuilt
+    /// this substep, and its clock; `None` for a done instance.
+    pub fn begin_substep(&mut self, cfg: &SimConfig, collide: bool, k: usize) -> Option<Clock> {
+        if self.states[k].done != 0 {
+            return None;
         }
-        out
+        let (prm, range) = (&self.params[k], k * PARTICLES as usize..(k + 1) * PARTICLES as usize);
+        if collide && cfg.rebuilds_grid(self.step) {
+            self.list_overflow[k] |=
+                layer_lists_into(prm, &self.positions[range.clone()], &mut self.layer_lists[range]);
+        }
+        Some(Substep { step: self.step, dt: cfg.dt, collide }.clock(prm))
     }
 
     /// Steps 4–7 of a substep from the instances' positions after the constraint passes
@@ -213,8 +218,7 @@ impl CpuBatch {
     /// check if `check` is true.
     pub fn finish(&mut self, cfg: &SimConfig, check: bool, predicted: &[Option<Predicted>]) {
         let np = PARTICLES as usize;
-        let mut nx = self.positions.clone();
-        let mut nv = self.velocities.clone();
+        let (mut nx, mut nv) = (self.positions.clone(), self.velocities.clone());
         for (k, prm) in self.params.iter().enumerate() {
             let Some(p) = &predicted[k] else { continue };
             let x = &self.positions[k * np..(k + 1) * np];
@@ -224,15 +228,16 @@ impl CpuBatch {
                 nv[k * np + i as usize] = b;
             }
         }
-        self.end_substep(cfg, check, nx, nv);
+        self.end_substep(cfg, check, &mut nx, &mut nv);
     }
 
     /// The end of a substep: the new positions `nx` and velocities `nv` of every particle (a done
-    /// instance's unchanged), then the check if `check` is true.
-    pub fn end_substep(&mut self, cfg: &SimConfig, check: bool, nx: Vec<[f32; 4]>, nv: Vec<[f32; 4]>) {
+    /// instance's unchanged), then the check if `check` is true. `nx` and `nv` get the old ones
+    /// back, so a caller stepping one cloth again and again reuses two buffers.
+    pub fn end_substep(&mut self, cfg: &SimConfig, check: bool, nx: &mut Vec<[f32; 4]>, nv: &mut Vec<[f32; 4]>) {
         let (dt, np) = (cfg.dt, PARTICLES as usize);
-        self.positions = nx;
-        self.velocities = nv;
+        std::mem::swap(&mut self.positions, nx);
+        std::mem::swap(&mut self.velocities, nv);
         self.step += 1;
         if check {
             for (k, prm) in self.params.iter().enumerate() {
