@@ -433,9 +433,7 @@ impl<'a> Group<'a> {
             for (i, (x, v)) in one.positions.iter().zip(&one.velocities).enumerate() {
                 let q = predict(v3(*x), v3(*v), prm, clock.h);
                 (self.q[i][0][l], self.q[i][1][l], self.q[i][2][l]) = (q.x, q.y, q.z);
-                for d in 0..3 {
-                    self.x[i][d][l] = x[d];
-                }
+                (self.x[i][0][l], self.x[i][1][l], self.x[i][2][l]) = (x[0], x[1], x[2]);
             }
             clocks[l] = Some((prm, clock));
         }
