@@ -13,15 +13,16 @@
 # 0.01 of it, brings more of them to 0.95) is copied to DIR/policy; with --stop-below "-0.01 0.01"
 # that round is also tried with each of those `gain_stop_below` in its card (it stops where the
 # gain it predicts at its pick is below it), and the one that brings the most validation cloths to
-# 0.95 for at most 0.01 of the round's mean coverage is kept. DIR/protocol.log has every command's
-# output with times.
+# 0.95 for at most 0.01 of the round's mean coverage is kept. With --rollout-stop G the rounds'
+# rollouts use the last round's policy stopping below G (a copy of its card) instead of its own
+# stop. DIR/protocol.log has every command's output with times.
 # Rerun with the same arguments after an interruption, it goes on where it stopped: finished
 # datasets and collections are kept, training resumes from its checkpoint.
 #
 #   scripts/policy-protocol.sh [--out DIR] [--preset paper|random] [--config FILE] [--train "N..."]
 #       [--train-seeds "S..."] [--pushes "2 3"] [--rounds R] [--dagger N] [--val N] [--steps S]
 #       [--epochs E] [--round-epochs "E..."] [--size PX] [--inputs rgb|rgb+depth]
-#       [--candidate-temperature T] [--teach-homes] [--stop-below "G..."]
+#       [--candidate-temperature T] [--teach-homes] [--stop-below "G..."] [--rollout-stop G]
 # A list gives one value per training seed or round, its last repeating: --train "400 800"
 # --train-seeds "1 11" crumples 400 cloths of seed 1 and 800 of seed 11.
 #
@@ -46,6 +47,7 @@ inputs=rgb
 temperature=0
 homes=()
 stop_below=
+rollout_stop=
 while [ $# -gt 0 ]; do
     case "$1" in
         --out) out="$2"; shift ;;
@@ -65,7 +67,8 @@ while [ $# -gt 0 ]; do
         --candidate-temperature) temperature="$2"; shift ;;
         --teach-homes) homes=(--teach-homes) ;;
         --stop-below) stop_below="$2"; shift ;;
-        -h|--help) sed -n 2,27p "$0"; exit 0 ;;
+        --rollout-stop) rollout_stop="$2"; shift ;;
+        -h|--help) sed -n 2,29p "$0"; exit 0 ;;
         *) echo "error: unknown argument $1 (see --help)" >&2; exit 2 ;;
     esac
     shift
@@ -134,6 +137,20 @@ better() {
         'BEGIN { exit !(a > b + 0.01 || (a >= b - 0.01 && sa > sb) || (a > b && sa >= sb)) }'
 }
 
+# A copy of run $1 in $2 whose card stops below gain $3 (no checkpoint: nothing trains from it).
+with_stop() {
+    rm -rf "$2"
+    cp -r "$1" "$2"
+    rm -rf "$2/checkpoint" "$2/checkpoint.old"
+    python3 - "$2/model.json" "$3" <<'EOF'
+import json, sys
+path, g = sys.argv[1], float(sys.argv[2])
+card = json.load(open(path))
+card["gain_stop_below"] = g
+json.dump(card, open(path, "w"), indent=2)
+EOF
+}
+
 stamp "train the policy on the supervisor's states ($epochs epochs at $size px, $inputs)"
 run train --model policy --size "$size" --inputs "$inputs" --candidate-temperature "$temperature" "${homes[@]}" "${sets[@]}" --out "$out/run-0" --epochs "$epochs" --patience "$epochs"
 table "$out/run-0" round0
@@ -141,9 +158,14 @@ last="$out/run-0"
 for r in $(seq 1 "$rounds"); do
     seed=$((100 + r))
     stamp "round $r: $dagger_n new cloths (seed $seed, K in {$pushes}), the policy rolls out, the supervisor relabels"
+    rollout=$last
+    if [ -n "$rollout_stop" ]; then
+        rollout="$out/rollout$r"
+        with_stop "$last" "$rollout" "$rollout_stop"
+    fi
     for k in $pushes; do
         run generate "${scene[@]}" --instances "$dagger_n" --seed "$seed" --pushes "$k" --out "$out/data/round$r-k$k" --stepper cpu
-        collect --data "$out/data/round$r-k$k" --model "$last" --out "$out/data/dagger$r-k$k"
+        collect --data "$out/data/round$r-k$k" --model "$rollout" --out "$out/data/dagger$r-k$k"
         sets+=(--data "$out/data/dagger$r-k$k")
     done
     e=$(nth "$r" "$round_epochs")
@@ -157,16 +179,7 @@ done
 round=$best
 round_cov=$best_cov
 for g in $stop_below; do
-    rm -rf "$out/stop$g"
-    cp -r "$round" "$out/stop$g"
-    rm -rf "$out/stop$g/checkpoint" "$out/stop$g/checkpoint.old"
-    python3 - "$out/stop$g/model.json" "$g" <<'EOF'
-import json, sys
-path, g = sys.argv[1], float(sys.argv[2])
-card = json.load(open(path))
-card["gain_stop_below"] = g
-json.dump(card, open(path, "w"), indent=2)
-EOF
+    with_stop "$round" "$out/stop$g" "$g"
     measure "$out/stop$g" "stop$g"
     if finishes_more "$cov" "$success" "$best_cov" "$best_success" "$round_cov"; then
         best_cov=$cov; best_success=$success; best="$out/stop$g"
