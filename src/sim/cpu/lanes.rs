@@ -390,6 +390,8 @@ struct Group<'a> {
     /// One lane's positions after the passes, for the scalar steps 4–7, and the new positions
     /// and velocities of a lane's cloth (buffers its `end_substep` swaps with its own).
     pq: Vec<[f32; 4]>,
+    /// Per pass, what its edges need of each lane's cloth this substep (refilled every substep).
+    consts: Vec<PassLanes>,
     nx: Vec<[f32; 4]>,
     nv: Vec<[f32; 4]>,
     usage: LaneUse,
@@ -437,8 +439,10 @@ impl<'a> Group<'a> {
             }
             clocks[l] = Some((prm, clock));
         }
-        let consts: Vec<PassLanes> = cloth::passes().iter().map(|pass| pass_lanes(&clocks, pass)).collect();
-        project(self.isa, &consts, &mut self.q, &self.x, &self.slack0, cfg.iterations);
+        for (c, pass) in self.consts.iter_mut().zip(cloth::passes()) {
+            *c = pass_lanes(&clocks, pass);
+        }
+        project(self.isa, &self.consts, &mut self.q, &self.x, &self.slack0, cfg.iterations);
         plain(self.isa, &clock_lanes(&clocks), &self.q, &self.x, &self.rest, &mut self.out, &mut self.near);
         let mut ended = Vec::new();
         for (l, lane) in clocks.iter().enumerate() {
@@ -513,6 +517,7 @@ pub(super) fn run(
                 out: vec![([[0.0; LANES]; 3], [[0.0; LANES]; 3]); np],
                 near: vec![0; np],
                 pq: vec![[0.0; 4]; np],
+                consts: vec![PassLanes::default(); cloth::passes().len()],
                 nx: vec![[0.0; 4]; np],
                 nv: vec![[0.0; 4]; np],
                 usage: LaneUse::default(),
