@@ -38,7 +38,10 @@ pub use crate::infra::io::write_atomic;
 /// decoded pixels and labels, other PNG bytes. 8: the settle cap 0.4 → 0.8 s (the cloths still
 /// moving at 0.4 s settle: their images and labels change, the others' do not), and labels.csv
 /// gains `final_speed_m_s` (what the settle test read when the run ended) and `rest_compression`.
-pub const DATA_REVISION: u32 = 8;
+/// 9: layer contacts inelastic while settling (a particle's velocity loses its part along a layer
+/// contact's normal once the effector has lifted): every cloth whose layers touch while it settles
+/// changes, flat pushes that never fold do not.
+pub const DATA_REVISION: u32 = 9;
 
 /// SHA-256 of a byte string, hex.
 pub fn sha256_hex(bytes: &[u8]) -> String {

@@ -471,8 +471,11 @@ pub fn collide_particle(
         }
     }
 
+    // A layer contact: a normal and something to separate (friction and, while settling, the
+    // inelastic velocity below act only there).
+    let contact = nrm.filter(|_| separation != 0.0);
     // Friction against the layer this particle rests on (taken as still), as on the table.
-    if let (Some(nrm), true) = (nrm, separation != 0.0) {
+    if let Some(nrm) = contact {
         let mut slip = pn - xi;
         slip -= nrm * slip.dot(nrm);
         let sl = slip.length();
@@ -498,7 +501,13 @@ pub fn collide_particle(
 
     // Never below the table (the effector may have pressed it there).
     pn.z = pn.z.max(r);
-    let vn = (pn - xi) / h;
+    let mut vn = (pn - xi) / h;
+    // While settling a layer contact is inelastic: the velocity along its normal goes, so a layer
+    // that was pushed apart does not bounce back through its neighbour (fewer crossings at rest;
+    // during the push it would hold the layers together and cross more: docs/experiments.md).
+    if let (Some(nrm), true) = (contact, settling) {
+        vn -= nrm * vn.dot(nrm);
+    }
     ([pn.x, pn.y, pn.z, 1.0], [vn.x, vn.y, vn.z, 0.0])
 }
 
@@ -518,6 +527,52 @@ mod tests {
         for v in values {
             assert_eq!(floor_i32(v), v.floor() as i32, "{v:e}");
         }
+    }
+
+    /// While settling, a layer contact takes the velocity along its normal and nothing else: on a
+    /// fold whose top layer moves down into the one under it, every particle in contact ends with
+    /// the pushing substep's velocity less its normal component, the others with the same one.
+    #[test]
+    fn layer_contacts_are_inelastic_while_settling() {
+        let sim = crate::sim::SimConfig::default();
+        let m = cloth::Material::default();
+        let mut prm = crate::sim::scenario::Push::draw(&sim.scenario, &m, 1, 0).instance_params_with(&sim, &m);
+        // The same relaxation either way, so that only the velocity may differ.
+        prm.settle_relaxation = prm.relaxation;
+        let mut x = m.flat();
+        for (p, xp) in x.iter_mut().enumerate() {
+            let (i, j) = (p as u32 % GRID_N, p as u32 / GRID_N);
+            if i < GRID_N / 3 {
+                let [a, b] = m.rest_xy(2 * (GRID_N / 3) - i, j);
+                *xp = [a + 0.0003 * (j % 2) as f32, b, 0.0025, 1.0];
+            }
+        }
+        // The top layer moves down and sideways during the substep.
+        let q: Vec<[f32; 4]> = x
+            .iter()
+            .map(|&[a, b, z, w]| if z > 0.002 { [a + 0.0001, b, z - 0.0008, w] } else { [a, b, z, w] })
+            .collect();
+        let (lists, _) = layer_lists(&prm, &x);
+        let far = Vec3::new(1.0, 1.0, 1.0);
+        let clock =
+            |settling| Clock { collide: true, h: 1e-3, settling, anchor: None, c0: far, c1: far, active: false };
+        let mut contacts = 0;
+        for p in 0..PARTICLES {
+            let pushing = collide_particle(&prm, &x, &q, &lists[p as usize], p, &clock(false));
+            let settling = collide_particle(&prm, &x, &q, &lists[p as usize], p, &clock(true));
+            assert_eq!(pushing.0, settling.0, "particle {p}: the position does not depend on it");
+            let (v0, v1) = (v3(pushing.1), v3(settling.1));
+            match layer_separation(&prm, &x, &q, &lists[p as usize], p, true) {
+                Some((nrm, separation)) if separation != 0.0 => {
+                    // Those that had a normal part to lose (the layer under a fold rests on the table).
+                    contacts += (v0.dot(nrm).abs() > 1e-3) as usize;
+                    assert!(v1.dot(nrm).abs() <= 1e-5 * v0.length(), "particle {p}: {v1} along {nrm}");
+                    assert!((v1 - (v0 - nrm * v0.dot(nrm))).length() < 1e-6 * v0.length(), "particle {p}");
+                }
+                _ => assert_eq!(pushing.1, settling.1, "particle {p}: no layer contact"),
+            }
+        }
+        assert!(contacts > 50, "{contacts} particles in layer contact moving along its normal");
     }
 
     #[test]

@@ -60,7 +60,7 @@ fn collide(@builtin(global_invocation_id) gid: vec3<u32>) {
         queue[effector_queue() + atomicAdd(&queue_info[2], 1u)] = g;
         return;
     }
-    finish(prm, g, p, xi, pn, layer, m.dt, vec4<f32>(0.0));
+    finish(prm, g, p, xi, pn, layer, m.dt, m.settling != 0u, vec4<f32>(0.0));
 }
 
 // 7. Effector against the triangles containing each queued particle (its position after 4–6 is
@@ -137,7 +137,7 @@ fn effector(@builtin(global_invocation_id) gid: vec3<u32>) {
         }
     }
     let layer = layer_result(g);
-    finish(prm, g, p, xi, pn, layer, m.dt, vec4<f32>(c1, 1.0));
+    finish(prm, g, p, xi, pn, layer, m.dt, m.settling != 0u, vec4<f32>(c1, 1.0));
 }
 
 // Where the effector queue starts: the second half of the queue buffer (the layer gather's
@@ -155,13 +155,15 @@ fn layer_result(g: u32) -> vec4<f32> {
 }
 
 // The end of `collide`: friction against the layer the particle rests on (`layer`, the layer
-// gather's result), the table as a floor, the new position and velocity.
-fn finish(prm: InstanceParams, g: u32, p: u32, xi: vec3<f32>, pn_in: vec3<f32>, layer: vec4<f32>, dt: f32, effector: vec4<f32>) {
+// gather's result), the table as a floor, the new position and velocity (inelastic along a layer
+// contact's normal while `settling`).
+fn finish(prm: InstanceParams, g: u32, p: u32, xi: vec3<f32>, pn_in: vec3<f32>, layer: vec4<f32>, dt: f32, settling: bool, effector: vec4<f32>) {
     var pn = pn_in;
     let nrm = layer.xyz;
     let separation = layer.w;
+    let contact = dot(nrm, nrm) > 0.5 && separation != 0.0;
     // Friction against the layer this particle rests on (taken as still).
-    if dot(nrm, nrm) > 0.5 && separation != 0.0 {
+    if contact {
         var slip = pn - xi;
         slip -= nrm * dot(slip, nrm);
         let sl = length(slip);
@@ -187,7 +189,11 @@ fn finish(prm: InstanceParams, g: u32, p: u32, xi: vec3<f32>, pn_in: vec3<f32>, 
     // Never below the table.
     pn.z = max(pn.z, rest_height(prm, p));
     pos_out[g] = vec4<f32>(pn, 1.0);
-    vel[g] = vec4<f32>((pn - xi) / dt, 0.0);
+    var v = (pn - xi) / dt;
+    if settling && contact {
+        v -= nrm * dot(v, nrm);
+    }
+    vel[g] = vec4<f32>(v, 0.0);
 }
 
 // `c` is the effector's centre at time t (cpu::tether).
