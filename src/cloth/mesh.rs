@@ -88,10 +88,11 @@ fn segment_hits_triangle(p: Vec3, q: Vec3, a: Vec3, b: Vec3, c: Vec3) -> bool {
 pub fn self_intersections(positions: &[[f32; 4]]) -> u32 {
     let tris = triangles();
     // Bin triangles into an 8 mm xy grid by their bounding boxes; an edge only meets triangles in
-    // the cells its own box covers.
+    // the cells its own box covers. The bins are (cell, triangle) pairs sorted by cell, so that a
+    // cell's triangles are one run (one allocation, not a vector per cell).
     const BIN: f32 = 0.008;
     let cell = |x: f32| (x / BIN).floor() as i32;
-    let mut bins: std::collections::HashMap<(i32, i32), Vec<u32>> = std::collections::HashMap::new();
+    let key = |cx: i32, cy: i32| ((cy as i64) << 32) | cx as u32 as i64;
     let boxes: Vec<(Vec3, Vec3)> = tris
         .iter()
         .map(|t| {
@@ -99,21 +100,24 @@ pub fn self_intersections(positions: &[[f32; 4]]) -> u32 {
             (a.min(b).min(c), a.max(b).max(c))
         })
         .collect();
+    let mut bins: Vec<(i64, u32)> = Vec::with_capacity(4 * boxes.len());
     for (k, (lo, hi)) in boxes.iter().enumerate() {
         for cy in cell(lo.y)..=cell(hi.y) {
             for cx in cell(lo.x)..=cell(hi.x) {
-                bins.entry((cx, cy)).or_default().push(k as u32);
+                bins.push((key(cx, cy), k as u32));
             }
         }
     }
+    bins.sort_unstable();
     let mut count = 0;
     for [ea, eb] in edges() {
         let (p, q) = (v3(positions[ea as usize]), v3(positions[eb as usize]));
         let (lo, hi) = (p.min(q), p.max(q));
         for cy in cell(lo.y)..=cell(hi.y) {
             for cx in cell(lo.x)..=cell(hi.x) {
-                let Some(list) = bins.get(&(cx, cy)) else { continue };
-                for &k in list {
+                let here = key(cx, cy);
+                let from = bins.partition_point(|&(c, _)| c < here);
+                for &(_, k) in bins[from..].iter().take_while(|&&(c, _)| c == here) {
                     let (tlo, thi) = boxes[k as usize];
                     // Count each pair once: in the cell holding the low corner of the boxes' overlap.
                     let ox = lo.x.max(tlo.x);
@@ -244,6 +248,35 @@ mod tests {
         let k = particle_index(3, 12) as usize;
         x[k][2] = -0.003;
         assert!(self_intersections(&x) > 0);
+    }
+
+    /// The binned count equals testing every edge against every triangle, on a cloth crumpled
+    /// at random (seeded) so that its layers cross in many places.
+    #[test]
+    fn binned_intersections_equal_every_pair() {
+        let mut rng = crate::infra::rng::SplitMix64::new(7);
+        let mut noise = |r: f64| rng.uniform(-r, r) as f32;
+        let mut x = flat(0.0005);
+        for (p, xp) in x.iter_mut().enumerate() {
+            let (i, j) = (p as u32 % GRID_N, p as u32 / GRID_N);
+            // Folded in three along x, with noise in every direction.
+            let fold = (i / 9) as f32;
+            let [a, b] = rest_xy(if i / 9 == 1 { 17 - i } else { i % 9 + 4 }, j);
+            *xp = [a + noise(1e-3), b, 0.0005 + 0.001 * fold + noise(2e-3), 1.0];
+        }
+        let tris = triangles();
+        let mut every = 0;
+        for [ea, eb] in edges() {
+            let (p, q) = (v3(x[ea as usize]), v3(x[eb as usize]));
+            for t in &tris {
+                if !t.contains(&ea) && !t.contains(&eb) {
+                    let [a, b, c] = t.map(|m| v3(x[m as usize]));
+                    every += segment_hits_triangle(p, q, a, b, c) as u32;
+                }
+            }
+        }
+        assert!(every > 100, "{every} crossings: the crumple must cross itself");
+        assert_eq!(self_intersections(&x), every);
     }
 
     #[test]
