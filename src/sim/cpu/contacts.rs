@@ -206,21 +206,74 @@ pub fn layer_lists(prm: &InstanceParams, x: &[[f32; 4]]) -> (Vec<Vec<u16>>, bool
     (lists, overflow)
 }
 
-/// A particle as the candidate scan reads it: sideways position, index and grid place, stored
-/// cell by cell, so the scan reads memory in order and divides nothing (the same values and tests
-/// as reading `x` by index).
-#[derive(Clone, Copy, Default)]
-struct Slot {
-    x: f32,
-    y: f32,
-    o: u16,
-    i: i16,
-    j: i16,
+/// The particles as the candidate scan reads them: sideways position, index and grid place,
+/// stored cell by cell (the scan reads memory in order and divides nothing), one array per field
+/// and padded by a chunk, so that [`scan_run`] tests SCAN_CHUNK slots at once (the same values and
+/// tests as reading `x` by index).
+struct Slots {
+    x: Vec<f32>,
+    y: Vec<f32>,
+    i: Vec<i32>,
+    j: Vec<i32>,
+    o: Vec<u16>,
+}
+
+const SCAN_CHUNK: usize = 8;
+
+/// Appends to `found` (from `n` on) the slots `a..b` that are layer candidates of the particle at
+/// grid place `(i, j)` and sideways position `(x, y)`; returns the new length. Each chunk's tests
+/// are branch-free (the compiler makes them vector operations); only its passing slots are walked.
+#[inline(always)]
+fn scan_run(
+    s: &Slots,
+    [a, b]: [usize; 2],
+    (i, j): (i32, i32),
+    (x, y): (f32, f32),
+    reach_sq: f32,
+    found: &mut [u16],
+    mut n: usize,
+) -> usize {
+    let mut k = a;
+    while k < b {
+        let chunk = k..k + SCAN_CHUNK;
+        let (sx, sy): (&[f32; SCAN_CHUNK], &[f32; SCAN_CHUNK]) =
+            (s.x[chunk.clone()].try_into().unwrap(), s.y[chunk.clone()].try_into().unwrap());
+        let (si, sj): (&[i32; SCAN_CHUNK], &[i32; SCAN_CHUNK]) =
+            (s.i[chunk.clone()].try_into().unwrap(), s.j[chunk].try_into().unwrap());
+        let mut pass = [0u32; SCAN_CHUNK];
+        for l in 0..SCAN_CHUNK {
+            let own = ((si[l] - i).abs() <= SELF_EXCLUDE) & ((sj[l] - j).abs() <= SELF_EXCLUDE);
+            let (dx, dy) = (x - sx[l], y - sy[l]);
+            pass[l] = (!own & (dx * dx + dy * dy < reach_sq) & (k + l < b)) as u32;
+        }
+        let mut bits = pass.iter().enumerate().fold(0u32, |bits, (l, &m)| bits | m << l);
+        while bits != 0 {
+            found[n] = s.o[k + bits.trailing_zeros() as usize];
+            n += 1;
+            bits &= bits - 1;
+        }
+        k += SCAN_CHUNK;
+    }
+    n
 }
 
 /// [`layer_lists`] into `lists` (one per particle; their allocations are reused), returning
 /// whether one overflowed.
 pub fn layer_lists_into(prm: &InstanceParams, x: &[[f32; 4]], lists: &mut [Vec<u16>]) -> bool {
+    layer_lists_isa(super::Isa::Detect, prm, x, lists)
+}
+
+// Built for AVX2 where the CPU has it: the scan's chunks are one vector each.
+dispatch!(
+    layer_lists_isa,
+    layer_lists_avx2,
+    layer_lists_portable,
+    (prm: &InstanceParams, x: &[[f32; 4]], lists: &mut [Vec<u16>]) -> bool
+);
+
+/// [`layer_lists_into`] for the target's baseline instructions (inlined into the AVX2 build).
+#[inline(always)]
+fn layer_lists_portable(prm: &InstanceParams, x: &[[f32; 4]], lists: &mut [Vec<u16>]) -> bool {
     let dim = HASH_DIM as usize;
     let cells: Vec<usize> = x
         .iter()
@@ -229,7 +282,7 @@ pub fn layer_lists_into(prm: &InstanceParams, x: &[[f32; 4]], lists: &mut [Vec<u
             cy as usize * dim + cx as usize
         })
         .collect();
-    // The particles of each cell, in index order: cell c holds slots[start[c]..start[c + 1]].
+    // The particles of each cell, in index order: cell c holds slots start[c]..start[c + 1].
     let mut start = vec![0usize; dim * dim + 1];
     for &c in &cells {
         start[c + 1] += 1;
@@ -238,14 +291,22 @@ pub fn layer_lists_into(prm: &InstanceParams, x: &[[f32; 4]], lists: &mut [Vec<u
         start[k] += start[k - 1];
     }
     let mut fill = start.clone();
-    let mut slots = vec![Slot::default(); cells.len()];
+    let padded = cells.len() + SCAN_CHUNK;
+    let mut slots = Slots {
+        x: vec![0.0; padded],
+        y: vec![0.0; padded],
+        i: vec![0; padded],
+        j: vec![0; padded],
+        o: vec![0; padded],
+    };
     // Per cell, the smallest and largest grid column and row of its particles: a particle whose
     // nine cells hold only particles within SELF_EXCLUDE of it has no candidates (the GPU's `mark`
     // skips it the same way, through its grid spans).
     let mut span = vec![[i32::MAX, i32::MIN, i32::MAX, i32::MIN]; dim * dim];
     for (o, &c) in cells.iter().enumerate() {
         let (oi, oj) = ((o as u32 % GRID_N) as i32, (o as u32 / GRID_N) as i32);
-        slots[fill[c]] = Slot { x: x[o][0], y: x[o][1], o: o as u16, i: oi as i16, j: oj as i16 };
+        let f = fill[c];
+        (slots.x[f], slots.y[f], slots.i[f], slots.j[f], slots.o[f]) = (x[o][0], x[o][1], oi, oj, o as u16);
         fill[c] += 1;
         let s = &mut span[c];
         *s = [s[0].min(oi), s[1].max(oi), s[2].min(oj), s[3].max(oj)];
@@ -264,7 +325,8 @@ pub fn layer_lists_into(prm: &InstanceParams, x: &[[f32; 4]], lists: &mut [Vec<u
     // `insert`) and scans the whole cloth for the candidates the cell could not hold, so both keep
     // the same ones; the reference flags it too.
     let mut overflow = start.windows(2).any(|w| w[1] - w[0] > HASH_CAPACITY as usize);
-    let mut found = vec![0u16; slots.len()];
+    // The nine cells hold each particle at most once, so `found` has room.
+    let mut found = vec![0u16; cells.len()];
     for (p, list) in (0..PARTICLES).zip(lists.iter_mut()) {
         list.clear();
         let (i, j) = ((p % GRID_N) as i32, (p / GRID_N) as i32);
@@ -274,16 +336,17 @@ pub fn layer_lists_into(prm: &InstanceParams, x: &[[f32; 4]], lists: &mut [Vec<u
         if (i0 - i).abs().max((i1 - i).abs()) <= SELF_EXCLUDE && (j0 - j).abs().max((j1 - j).abs()) <= SELF_EXCLUDE {
             continue;
         }
-        // Branch-free: every slot is written and kept only where it passes (which slot passes
-        // is unpredictable, and the nine cells hold each particle at most once, so `found` has room).
-        let mut n = 0;
-        for &cell in &nine[c] {
-            for s in &slots[start[cell]..start[cell + 1]] {
-                let own = (s.i as i32 - i).abs() <= SELF_EXCLUDE && (s.j as i32 - j).abs() <= SELF_EXCLUDE;
-                let (dx, dy) = (xi[0] - s.x, xi[1] - s.y);
-                found[n] = s.o;
-                n += (!own & (dx * dx + dy * dy < prm.layer_list_reach_sq)) as usize;
+        // The nine cells as runs of consecutive cells (a row of three, unless it wraps), whose
+        // slots are consecutive too.
+        let (mut n, mut k) = (0, 0);
+        while k < 9 {
+            let first = nine[c][k];
+            while k + 1 < 9 && nine[c][k + 1] == nine[c][k] + 1 {
+                k += 1;
             }
+            let run = [start[first], start[nine[c][k] + 1]];
+            n = scan_run(&slots, run, (i, j), (xi[0], xi[1]), prm.layer_list_reach_sq, &mut found, n);
+            k += 1;
         }
         list.extend_from_slice(&found[..n]);
         list.sort_unstable();
@@ -592,6 +655,10 @@ mod tests {
             }
             let cells: Vec<(i32, i32)> = x.iter().map(|&p| hash_cell(v3(p), prm.hash_cell)).collect();
             let (lists, _) = layer_lists(&prm, &x);
+            // The build for the baseline instructions finds the same (the CPU's may be AVX2's).
+            let mut portable = vec![Vec::new(); x.len()];
+            layer_lists_portable(&prm, &x, &mut portable);
+            assert_eq!(portable, lists, "{size:?}: the portable build");
             let mut layered = 0;
             for p in 0..PARTICLES {
                 let mut want = layer_candidates(&prm, &x, &cells, p);

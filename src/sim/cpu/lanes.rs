@@ -237,29 +237,6 @@ fn project_portable(consts: &[PassLanes], q: &mut [[Lane; 3]], x: &[[Lane; 3]], 
     }
 }
 
-/// Defines `$name(isa, args…)`: `$portable` built for AVX2 (as `$avx2`) where the CPU has it,
-/// checked at run time, else as it is. `$portable` is `#[inline(always)]`, so all of it is
-/// compiled for the instructions of its caller.
-macro_rules! dispatch {
-    ($name:ident, $avx2:ident, $portable:ident, ($($arg:ident: $ty:ty),*)) => {
-        #[cfg(target_arch = "x86_64")]
-        #[target_feature(enable = "avx2")]
-        fn $avx2($($arg: $ty),*) {
-            $portable($($arg),*)
-        }
-
-        fn $name(isa: Isa, $($arg: $ty),*) {
-            #[cfg(target_arch = "x86_64")]
-            if isa == Isa::Detect && std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: the CPU has AVX2, checked just above.
-                return unsafe { $avx2($($arg),*) };
-            }
-            let _ = isa;
-            $portable($($arg),*)
-        }
-    };
-}
-
 dispatch!(
     project,
     project_avx2,
@@ -431,11 +408,13 @@ impl<'a> Group<'a> {
             checks[l] = (one.step + 1).is_multiple_of(cfg.check_interval);
             let prm = &self.params[*k];
             let clock = one.begin_substep(cfg, cfg.collides(one.step), 0).expect("a lane's cloth is not done");
-            // Step 1 straight into the lanes ([`CpuBatch::predict`]'s operations).
-            for (i, (x, v)) in one.positions.iter().zip(&one.velocities).enumerate() {
+            // Step 1 straight into the lanes ([`CpuBatch::predict`]'s operations), through
+            // iterators: indexing `self`'s vectors reloaded and checked them at every store.
+            let lanes = self.q.iter_mut().zip(self.x.iter_mut());
+            for ((x, v), (ql, xl)) in one.positions.iter().zip(&one.velocities).zip(lanes) {
                 let q = predict(v3(*x), v3(*v), prm, clock.h);
-                (self.q[i][0][l], self.q[i][1][l], self.q[i][2][l]) = (q.x, q.y, q.z);
-                (self.x[i][0][l], self.x[i][1][l], self.x[i][2][l]) = (x[0], x[1], x[2]);
+                (ql[0][l], ql[1][l], ql[2][l]) = (q.x, q.y, q.z);
+                (xl[0][l], xl[1][l], xl[2][l]) = (x[0], x[1], x[2]);
             }
             clocks[l] = Some((prm, clock));
         }
@@ -451,21 +430,22 @@ impl<'a> Group<'a> {
             // The plain path's result, or the scalar steps 4–7 where the particle tests layers
             // or is near the effector; those read every particle's position after the passes,
             // unpacked from the lanes only when some particle needs them.
-            let scalar = |i: usize| (clock.collide && !one.layer_lists[i].is_empty()) || self.near[i] & (1 << l) != 0;
-            if (0..self.q.len()).any(scalar) {
+            let scalar = |near: u8, list: &Vec<u16>| (clock.collide && !list.is_empty()) || near & (1 << l) != 0;
+            if self.near.iter().zip(&one.layer_lists).any(|(&m, list)| scalar(m, list)) {
                 for (q, lanes) in self.pq.iter_mut().zip(&self.q) {
                     *q = [lanes[0][l], lanes[1][l], lanes[2][l], 1.0];
                 }
             }
             // Each branch stores its own result (a shared tuple went through the stack, and its
             // wide reload of narrow stores stalled: half of this loop's time).
-            for (i, (pos, vel)) in self.out.iter().enumerate() {
-                if scalar(i) {
-                    (self.nx[i], self.nv[i]) =
-                        collide_particle(prm, &one.positions, &self.pq, &one.layer_lists[i], i as u32, &clock);
+            let (nx, nv, pq) = (&mut self.nx, &mut self.nv, &self.pq);
+            let each = self.out.iter().zip(&self.near).zip(&one.layer_lists).zip(nx.iter_mut().zip(nv.iter_mut()));
+            for (i, ((((pos, vel), &near), list), (x, v))) in each.enumerate() {
+                if scalar(near, list) {
+                    (*x, *v) = collide_particle(prm, &one.positions, pq, list, i as u32, &clock);
                 } else {
-                    self.nx[i] = [pos[0][l], pos[1][l], pos[2][l], 1.0];
-                    self.nv[i] = [vel[0][l], vel[1][l], vel[2][l], 0.0];
+                    *x = [pos[0][l], pos[1][l], pos[2][l], 1.0];
+                    *v = [vel[0][l], vel[1][l], vel[2][l], 0.0];
                 }
             }
             one.end_substep(cfg, checks[l], &mut self.nx, &mut self.nv);

@@ -16,6 +16,30 @@
 //! (`scenario::step_time`). When a check finds an instance done, its stretch is relaxed
 //! ([`relax_stretch`]).
 
+/// Defines `$name(isa, args…)`: `$portable` built for AVX2 (as `$avx2`) where the CPU has it,
+/// checked at run time, else as it is. `$portable` is `#[inline(always)]`, so all of it is
+/// compiled for the instructions of its caller. Defined before the modules that use it (the lanes'
+/// passes and steps 4–7, the layer lists).
+macro_rules! dispatch {
+    ($name:ident, $avx2:ident, $portable:ident, ($($arg:ident: $ty:ty),*) $(-> $ret:ty)?) => {
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2")]
+        fn $avx2($($arg: $ty),*) $(-> $ret)? {
+            $portable($($arg),*)
+        }
+
+        fn $name(isa: $crate::sim::cpu::Isa, $($arg: $ty),*) $(-> $ret)? {
+            #[cfg(target_arch = "x86_64")]
+            if isa == $crate::sim::cpu::Isa::Detect && std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU has AVX2, checked just above.
+                return unsafe { $avx2($($arg),*) };
+            }
+            let _ = isa;
+            $portable($($arg),*)
+        }
+    };
+}
+
 mod check;
 mod constraints;
 mod contacts;
