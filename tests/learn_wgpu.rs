@@ -24,12 +24,13 @@ fn wgpu_on_the_shared_device_matches_flex() {
         (0..5).map(|_| (0..256 * 256 * 3).map(|_| (rng.next_u64() & 0xff) as u8).collect()).collect();
     let refs: Vec<&[u8]> = images.iter().map(|i| i.as_slice()).collect();
     for kind in [ModelKind::Paper, ModelKind::Keypoint] {
-        // Pretend the device holds only 2 images per buffer, so 5 images take 3 passes.
-        let small = LearnDevice { max_buffer: 2 * kind.largest_activation_bytes(256), ..gpu.clone() };
-        assert_eq!(small.images_per_pass(kind, 256), 2);
         cpu.device.seed(3);
         let path = dir.join(format!("{kind:?}.bpk"));
-        Net::new(kind, &cpu.device).save_weights(&path).unwrap();
+        let net = Net::new(kind, &cpu.device);
+        // Pretend the device holds only 2 images per buffer, so 5 images take 3 passes.
+        let small = LearnDevice { max_buffer: 2 * kind.largest_activation_bytes(256, net.width()), ..gpu.clone() };
+        assert_eq!(small.images_per_pass(&net, 256), 2);
+        net.save_weights(&path).unwrap();
         let on_cpu = Net::load_weights(kind, cloth_gpu::learn::policy::PolicyInputs::Rgb, &path, &cpu.device).unwrap();
         let on_gpu = Net::load_weights(kind, cloth_gpu::learn::policy::PolicyInputs::Rgb, &path, &gpu.device).unwrap();
         let a = predict_normalised(&on_cpu, &refs, 256, &cpu).unwrap();

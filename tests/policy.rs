@@ -94,6 +94,7 @@ fn collected_actions_train_a_policy_that_smooths_at_another_size() {
     assert_eq!(t.train_samples + t.val_samples, s.states);
     let p = Predictor::load(&run, &dev).unwrap();
     assert_eq!((p.card.model, p.card.input, p.card.inputs), (ModelKind::Policy, 32, PolicyInputs::Rgb));
+    assert_eq!(p.card.width, cloth_gpu::learn::policy::DEFAULT_WIDTH);
     let refs: Vec<&[u8]> = start.images.iter().map(|i| i.as_slice()).collect();
     let d = p.decide(&refs, 64).unwrap();
     assert_eq!(d.len(), 6);
@@ -146,22 +147,30 @@ fn collected_actions_train_a_policy_that_smooths_at_another_size() {
         .to_string()
         .contains("policy"));
 
-    // rgb+depth end to end: the collected states carry depth images, a policy trains on them at
-    // 32 px and acts in `smooth` on renders of the 64-px set with their depth; given rgb alone it
-    // refuses.
+    // rgb+depth end to end: the collected states carry depth images, a policy 12 channels wide
+    // trains on them at 32 px and acts in `smooth` on renders of the 64-px set with their depth;
+    // given rgb alone it refuses.
     let depth_files = std::fs::read_dir(out.join("depth")).unwrap().count();
     assert_eq!(depth_files, s.states, "one depth image per state");
     let (d, _, _) = dataset::outputs::decode(&out.join("depth/000000.png")).unwrap();
     assert!(d.iter().any(|&u| (4000..6000).contains(&u)), "the table lies ~0.5 m away (in 0.1 mm units)");
     let run_d = tmp("policy-run-depth");
-    train(&dev, std::slice::from_ref(&out), &run_d, &depth, false, &mut |_, _| {}, &mut |_, _| {}).unwrap();
+    let wide = TrainConfig { width: 12, ..depth.clone() };
+    train(&dev, std::slice::from_ref(&out), &run_d, &wide, false, &mut |_, _| {}, &mut |_, _| {}).unwrap();
     let pd = Predictor::load(&run_d, &dev).unwrap();
-    assert_eq!(pd.card.inputs, PolicyInputs::RgbDepth);
+    assert_eq!((pd.card.inputs, pd.card.width), (PolicyInputs::RgbDepth, 12));
+    // A DAgger round on from it at another width is refused, naming both.
+    let init = TrainConfig { init: Some(run_d.display().to_string()), ..depth.clone() };
+    let run_i = tmp("policy-init");
+    let e = train(&dev, std::slice::from_ref(&out), &run_i, &init, false, &mut |_, _| {}, &mut |_, _| {})
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("12 channels wide") && e.contains("32 wide"), "{e}");
     let r = eval::smooth(&ctx, Some(&pd), &data, &report, &opts, &mut |_| {}).unwrap();
     assert_eq!(r.policies[0].policy, Policy::Model);
     let e = pd.decide(&refs, 64).unwrap_err().to_string();
     assert!(e.contains("rgb+depth") && e.contains("rgb images only") && e.contains("--depth"), "{e}");
-    for d in [data, out, run, run_kp, report, run_d] {
+    for d in [data, out, run, run_kp, report, run_d, run_i] {
         std::fs::remove_dir_all(d).ok();
     }
 }

@@ -70,9 +70,8 @@ def cell_centres(h: int, w: int, device=None) -> tuple[torch.Tensor, torch.Tenso
 class Trunk(nn.Module):
     """The fully convolutional trunk the keypoint network and the policy share."""
 
-    def __init__(self, channels: int, dilations: tuple[int, ...]) -> None:
+    def __init__(self, channels: int, dilations: tuple[int, ...], w: int = KEYPOINT_WIDTH) -> None:
         super().__init__()
-        w = KEYPOINT_WIDTH
         self.stem = nn.Conv2d(channels, 16, 5, stride=2, padding=2)
         self.down = nn.Conv2d(16, w, 3, stride=2, padding=1)
         self.context = nn.ModuleList(
@@ -114,14 +113,15 @@ class KeypointNet(Trunk):
 
 class PolicyNet(Trunk):
     """The smoothing policy: pick, place, grasp and stop maps, a gain map (runs saved before it
-    have none: ``gain=False``) and, in runs taught the homes, a home map (``home=True``)."""
+    have none: ``gain=False``) and, in runs taught the homes, a home map (``home=True``); its
+    features ``width`` channels wide (the card's ``width``)."""
 
-    def __init__(self, channels: int = 3, gain: bool = True, home: bool = False) -> None:
-        super().__init__(channels, POLICY_DILATIONS)
-        self.head = nn.Conv2d(KEYPOINT_WIDTH, 3 + len(SUPERVISOR_LIFTS), 1)
-        self.stop = nn.Linear(2 * KEYPOINT_WIDTH, 1)
-        self.gain = nn.Conv2d(KEYPOINT_WIDTH, 1, 1) if gain else None
-        self.home = nn.Conv2d(KEYPOINT_WIDTH, 2, 1) if home else None
+    def __init__(self, channels: int = 3, gain: bool = True, home: bool = False, width: int = KEYPOINT_WIDTH) -> None:
+        super().__init__(channels, POLICY_DILATIONS, width)
+        self.head = nn.Conv2d(width, 3 + len(SUPERVISOR_LIFTS), 1)
+        self.stop = nn.Linear(2 * width, 1)
+        self.gain = nn.Conv2d(width, 1, 1) if gain else None
+        self.home = nn.Conv2d(width, 2, 1) if home else None
 
     def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
         f = self.features(x)
@@ -294,7 +294,10 @@ def load_model(path: str | Path) -> Model:
         net = KeypointNet()
     elif kind == "policy":
         net = PolicyNet(
-            4 if card.get("inputs") == "rgb+depth" else 3, gain="gain.weight" in tensors, home="home.weight" in tensors
+            4 if card.get("inputs") == "rgb+depth" else 3,
+            gain="gain.weight" in tensors,
+            home="home.weight" in tensors,
+            width=int(card.get("width", KEYPOINT_WIDTH)),
         )
     else:
         raise ValueError(f"{path}: unknown model {kind!r}")

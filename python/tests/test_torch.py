@@ -80,13 +80,18 @@ def test_the_shipped_policies_answer_as_predict_does(eight, preset, tmp_path):
     assert_same(predict(run, files, depth_files), model.decide(x), 128)
 
 
-@pytest.mark.parametrize("kind, size", [("keypoint", 64), ("paper", 256), ("policy", 64)])
-def test_a_trained_network_answers_as_predict_does(kind, size, tmp_path):
+@pytest.mark.parametrize("kind, size, width", [("keypoint", 64, None), ("paper", 256, None), ("policy", 64, None),
+                                               ("policy", 64, 12)])
+def test_a_trained_network_answers_as_predict_does(kind, size, width, tmp_path):
     data = generate(tmp_path / "d", "--instances", "8", "--seed", "4", "--size", str(size))
     run = tmp_path / "run"
     subprocess.run([cli(), "train", "--data", str(data), "--out", str(run), "--model", kind, "--epochs", "2",
-                    "--size", str(size)], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                    "--size", str(size)] + (["--width", str(width)] if width else []),
+                   check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     model = ct.load_model(export(run, tmp_path / f"{kind}.safetensors"))
+    if width:
+        # A wider (here narrower) policy's card says so, and PyTorch builds it at that width.
+        assert model.card["width"] == width and model.net.head.in_channels == width
     files, x = images_of(cloth_gpu.Dataset(data))
     if kind == "policy":
         # A policy trained today has a gain map; learned from no rollout's drags, it decides nothing.

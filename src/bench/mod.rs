@@ -369,7 +369,7 @@ pub fn bench_train(
             let mut model = Net::new(kind, &ad);
             let mut optim = training::new_optimizer(&training::TrainConfig::default());
             let idx: Vec<usize> = (0..b).collect();
-            let per_pass = dev.images_per_pass(kind, 256).min(b);
+            let per_pass = dev.images_per_pass(&model, 256).min(b);
             let mut time = 0.0;
             for s in 0..=steps {
                 let t = Instant::now();
@@ -393,7 +393,7 @@ pub fn bench_train(
                     time += t.elapsed().as_secs_f64();
                 }
             }
-            emit(&row("infer", b, dev.images_per_pass(kind, 256).min(b).min(64), (b * steps) as f64 / time));
+            emit(&row("infer", b, dev.images_per_pass(&model, 256).min(b).min(64), (b * steps) as f64 / time));
         }
     }
     Ok(())

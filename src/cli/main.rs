@@ -256,7 +256,11 @@ enum Command {
         /// above the farthest point in view).
         #[arg(long, default_value = "rgb")]
         inputs: cloth_gpu::learn::policy::PolicyInputs,
-        /// Start from this run's best weights (same network, side and inputs), e.g. the last
+        /// Channels of the policy's features (its trunk's quarter-resolution layers): wider
+        /// learns more and costs ~(width/32)² the training time.
+        #[arg(long, default_value_t = TrainConfig::default().width)]
+        width: usize,
+        /// Start from this run's best weights (same network, side, inputs and width), e.g. the last
         /// DAgger round's.
         #[arg(long)]
         init: Option<PathBuf>,

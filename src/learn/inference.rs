@@ -29,6 +29,10 @@ pub struct ModelCard {
     /// What the network sees (a policy may see depth too; cards before it: rgb).
     #[serde(default)]
     pub inputs: PolicyInputs,
+    /// Channels of a policy's features (`train --width`; cards without it: the default). Left
+    /// out at the default, so that cards of before it serialise unchanged.
+    #[serde(default = "default_width", skip_serializing_if = "is_default_width")]
+    pub width: usize,
     /// A policy whose gain map learned from a policy's own drags (DAgger rounds), so that its
     /// gain decides stops; false for earlier cards and where it learned from none.
     // Left out at their defaults, so cards of before them serialise (and export) unchanged.
@@ -43,6 +47,14 @@ pub struct ModelCard {
     /// drop.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub home_reach: Option<f32>,
+}
+
+fn default_width() -> usize {
+    super::policy::DEFAULT_WIDTH
+}
+
+fn is_default_width(w: &usize) -> bool {
+    *w == super::policy::DEFAULT_WIDTH
 }
 
 fn default_gain_stop_below() -> f32 {
@@ -87,7 +99,8 @@ impl Predictor {
     pub fn load(run: &Path, dev: &LearnDevice) -> Result<Self> {
         let card = read_card(run)?;
         let wpath = weights_path(run);
-        let model = Net::load_weights(card.model, card.inputs, &wpath, &dev.device)
+        let shape = super::policy::PolicyShape { inputs: card.inputs, width: card.width };
+        let model = Net::load_weights(card.model, shape, &wpath, &dev.device)
             .map_err(|e| Error::format(&wpath, format!("{e:?}")))?;
         Ok(Self { card, model, dev: dev.clone() })
     }
@@ -180,7 +193,7 @@ pub fn predict_normalised(model: &Net, images: &[&[u8]], size: u32, dev: &LearnD
 /// Every network's full decision ([`Net::decide`]) for `images`, in passes as above.
 pub fn decide_normalised(model: &Net, images: &[&[u8]], size: u32, dev: &LearnDevice) -> Result<Vec<PolicyDecision>> {
     let mut out = Vec::with_capacity(images.len());
-    for part in images.chunks(dev.images_per_pass(model.kind(), size).min(64)) {
+    for part in images.chunks(dev.images_per_pass(model, size).min(64)) {
         let x = images_tensor(part.iter().copied(), size, &dev.device);
         out.extend(model.decide(x).map_err(Error::ReadBack)?);
     }

@@ -68,10 +68,11 @@ impl LearnDevice {
         self.device.clone().autodiff()
     }
 
-    /// How many `size`-pixel images one forward (or forward and backward) pass of `kind` may
+    /// How many `size`-pixel images one forward (or forward and backward) pass of `net` may
     /// hold so that its largest activation fits one buffer.
-    pub fn images_per_pass(&self, kind: model::ModelKind, size: u32) -> usize {
-        (self.max_buffer / kind.largest_activation_bytes(size).max(1)).clamp(1, 1 << 20) as usize
+    pub fn images_per_pass(&self, net: &model::Net, size: u32) -> usize {
+        let bytes = net.kind().largest_activation_bytes(size, net.width());
+        (self.max_buffer / bytes.max(1)).clamp(1, 1 << 20) as usize
     }
 
     /// Waits for queued Burn work, so our own queue work can read what Burn wrote.

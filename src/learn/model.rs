@@ -9,7 +9,7 @@
 //!   is then the same job everywhere in the image, which 400 training images teach far better
 //!   than a dense layer that must learn each position on its own.
 
-use super::policy::{PolicyDecision, PolicyInputs, PolicyNet, PolicyTarget};
+use super::policy::{PolicyDecision, PolicyInputs, PolicyNet, PolicyShape, PolicyTarget};
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
 use burn::nn::{BatchNorm, BatchNormConfig, Linear, LinearConfig, PaddingConfig2d, Relu};
@@ -49,15 +49,17 @@ impl ModelKind {
         }
     }
 
-    /// Bytes of the largest activation one image of side `size` makes in a forward pass, which
-    /// decides how many images one GPU buffer (binding) can hold.
-    pub fn largest_activation_bytes(self, size: u32) -> u64 {
+    /// Bytes of the largest activation one image of side `size` makes in a forward pass of a
+    /// network whose features have `width` channels ([`Net::width`]), which decides how many
+    /// images one GPU buffer (binding) can hold.
+    pub fn largest_activation_bytes(self, size: u32, width: usize) -> u64 {
         match self {
             Self::Paper => PAPER_LARGEST_ACTIVATION_BYTES,
-            // The stem's 16 channels at half resolution, or the context layers' 34 at a quarter.
+            // The stem's 16 channels at half resolution, or the first context layer's input
+            // (the features and two coordinate channels) at a quarter.
             Self::Keypoint | Self::Policy => {
                 let (half, quarter) = ((size as u64 / 2).pow(2), (size as u64 / 4).pow(2));
-                4 * (16 * half).max((KEYPOINT_WIDTH as u64 + 2) * quarter)
+                4 * (16 * half).max((width as u64 + 2) * quarter)
             }
         }
     }
@@ -96,12 +98,14 @@ impl Net {
         Self::build(kind, PolicyInputs::Rgb, device)
     }
 
-    /// A fresh network of `kind`; `inputs` sets a policy's channels (the others take rgb).
-    pub fn build(kind: ModelKind, inputs: PolicyInputs, device: &Device) -> Self {
+    /// A fresh network of `kind`; `shape` sets a policy's inputs and width (the others take rgb
+    /// at their own).
+    pub fn build(kind: ModelKind, shape: impl Into<PolicyShape>, device: &Device) -> Self {
+        let PolicyShape { inputs, width } = shape.into();
         match kind {
             ModelKind::Paper => Self::Paper(PaperCnn::new(device)),
             ModelKind::Keypoint => Self::Keypoint(KeypointNet::new(device)),
-            ModelKind::Policy => Self::Policy(PolicyNet::new(inputs, device)),
+            ModelKind::Policy => Self::Policy(PolicyNet::with_width(inputs, width, device)),
         }
     }
 
@@ -119,21 +123,22 @@ impl Net {
     /// weights are refused (their tensor names differ).
     pub fn load_weights(
         kind: ModelKind,
-        inputs: PolicyInputs,
+        shape: impl Into<PolicyShape>,
         path: &std::path::Path,
         device: &Device,
     ) -> Result<Self, burn::store::RecordError> {
+        let PolicyShape { inputs, width } = shape.into();
         Ok(match kind {
             ModelKind::Paper => Self::Paper(PaperCnn::new(device).try_load_file(path)?),
             ModelKind::Keypoint => Self::Keypoint(KeypointNet::new(device).try_load_file(path)?),
             // A run taught the homes has a home map, one saved before the gain map no gain map:
             // loaded as it was saved.
-            ModelKind::Policy => Self::Policy(match PolicyNet::new(inputs, device).try_load_file(path) {
+            ModelKind::Policy => Self::Policy(match PolicyNet::with_width(inputs, width, device).try_load_file(path) {
                 Ok(net) => net,
-                Err(e) => PolicyNet::new(inputs, device)
+                Err(e) => PolicyNet::with_width(inputs, width, device)
                     .with_home(device)
                     .try_load_file(path)
-                    .or_else(|_| PolicyNet::new(inputs, device).without_gain().try_load_file(path))
+                    .or_else(|_| PolicyNet::with_width(inputs, width, device).without_gain().try_load_file(path))
                     .map_err(|_| e)?,
             }),
         })
@@ -161,6 +166,16 @@ impl Net {
         match self {
             Self::Policy(m) => m.channels(),
             _ => 3,
+        }
+    }
+
+    /// Channels of the quarter-resolution features of a fully convolutional network (the paper's
+    /// CNN has none: 0).
+    pub fn width(&self) -> usize {
+        match self {
+            Self::Policy(m) => m.width(),
+            Self::Keypoint(_) => KEYPOINT_WIDTH,
+            Self::Paper(_) => 0,
         }
     }
 
@@ -310,7 +325,7 @@ pub struct KeypointNet {
 
 impl KeypointNet {
     pub fn new(device: &Device) -> Self {
-        let Trunk { stem, down, context, norms } = Trunk::new(3, &KEYPOINT_DILATIONS, device);
+        let Trunk { stem, down, context, norms } = Trunk::new(3, KEYPOINT_WIDTH, &KEYPOINT_DILATIONS, device);
         Self {
             stem,
             down,
@@ -345,8 +360,7 @@ pub(crate) struct Trunk {
 }
 
 impl Trunk {
-    pub fn new(channels: usize, dilations: &[usize], device: &Device) -> Self {
-        let w = KEYPOINT_WIDTH;
+    pub fn new(channels: usize, w: usize, dilations: &[usize], device: &Device) -> Self {
         let pad = |p| PaddingConfig2d::Explicit(p, p, p, p);
         let norms = std::iter::once(16)
             .chain(std::iter::repeat_n(w, 1 + dilations.len()))
@@ -419,6 +433,25 @@ pub(crate) fn cell_centres(h: usize, w: usize) -> (Vec<f32>, Vec<f32>) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A policy of another width saves and loads at its width and decides as it did; read as
+    /// one of the default width, its weights are refused.
+    #[test]
+    fn a_policy_of_another_width_loads_at_its_width() {
+        let device = Device::flex();
+        let path = std::env::temp_dir().join(format!("cloth-gpu-width-{}.bpk", std::process::id()));
+        let net = PolicyNet::with_width(PolicyInputs::RgbDepth, 12, &device);
+        let x = Tensor::<4>::ones([1, 4, 32, 32], &device);
+        let want = net.decide(x.clone()).unwrap();
+        let m = net.maps(x.clone());
+        assert_eq!((net.width(), m.pick.dims(), m.place.dims()), (12, [1, 8, 8], [1, 2, 8, 8]));
+        Net::Policy(net).save_weights(&path).unwrap();
+        let shape = PolicyShape { inputs: PolicyInputs::RgbDepth, width: 12 };
+        let loaded = Net::load_weights(ModelKind::Policy, shape, &path, &device).unwrap();
+        assert_eq!((loaded.width(), loaded.decide(x).unwrap()), (12, want));
+        assert!(Net::load_weights(ModelKind::Policy, PolicyInputs::RgbDepth, &path, &device).is_err());
+        std::fs::remove_file(path).ok();
+    }
 
     /// Policies of three kinds load as they were saved (before the gain map, today's, one taught
     /// the homes), decide as before, and `--init` gives them the gain map.

@@ -22,7 +22,7 @@
 //! grab (or a mixture at every drag taught), the place and grasp where that Gaussian is, the stop
 //! on every state, the gain at every drag a rolled-out policy made.
 
-use super::model::{cell_centres, trunk_forward, Trunk, KEYPOINT_WIDTH as WIDTH};
+use super::model::{cell_centres, trunk_forward, Trunk, KEYPOINT_WIDTH};
 use crate::sim::scenario::SUPERVISOR_LIFTS;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{BatchNorm, Linear, LinearConfig, Relu};
@@ -30,6 +30,24 @@ use burn::prelude::*;
 use burn::tensor::activation::{log_sigmoid, log_softmax, softmax};
 use burn::tensor::TensorData;
 use serde::{Deserialize, Serialize};
+
+/// Channels of the policy's features (its trunk's quarter-resolution layers) unless `train
+/// --width` says otherwise: the keypoint network's. A card records its run's (`ModelCard::width`).
+pub const DEFAULT_WIDTH: usize = KEYPOINT_WIDTH;
+
+/// What a policy network is built of beyond its kind: the inputs it sees and its features'
+/// channels (a card's `inputs` and `width`). Inputs alone mean the default width.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PolicyShape {
+    pub inputs: PolicyInputs,
+    pub width: usize,
+}
+
+impl From<PolicyInputs> for PolicyShape {
+    fn from(inputs: PolicyInputs) -> Self {
+        Self { inputs, width: DEFAULT_WIDTH }
+    }
+}
 
 /// Grasp classes: index `k` lifts [`SUPERVISOR_LIFTS`]`[k]`.
 pub const GRASPS: usize = SUPERVISOR_LIFTS.len();
@@ -209,16 +227,22 @@ impl PolicyDecision {
 }
 
 impl PolicyNet {
+    /// A fresh network of [`DEFAULT_WIDTH`] channels.
     pub fn new(inputs: PolicyInputs, device: &Device) -> Self {
-        let Trunk { stem, down, context, norms } = Trunk::new(inputs.channels(), &DILATIONS, device);
+        Self::with_width(inputs, DEFAULT_WIDTH, device)
+    }
+
+    /// A fresh network whose features have `width` channels.
+    pub fn with_width(inputs: PolicyInputs, width: usize, device: &Device) -> Self {
+        let Trunk { stem, down, context, norms } = Trunk::new(inputs.channels(), width, &DILATIONS, device);
         Self {
             stem,
             down,
             context,
             norms,
-            head: Conv2dConfig::new([WIDTH, 3 + GRASPS], [1, 1]).init(device),
-            stop: LinearConfig::new(2 * WIDTH, 1).init(device),
-            gain: Some(gain_head(device)),
+            head: Conv2dConfig::new([width, 3 + GRASPS], [1, 1]).init(device),
+            stop: LinearConfig::new(2 * width, 1).init(device),
+            gain: Some(gain_head(width, device)),
             // Only a run taught the homes has one ([`Self::with_home`]): measured, it dropped
             // worse than the place map (docs/experiments.md, 2026-12-24).
             home: None,
@@ -235,7 +259,7 @@ impl PolicyNet {
     pub fn with_home(self, device: &Device) -> Self {
         match self.home {
             Some(_) => self,
-            None => Self { home: Some(home_head(device)), ..self },
+            None => Self { home: Some(home_head(self.width(), device)), ..self },
         }
     }
 
@@ -247,7 +271,7 @@ impl PolicyNet {
     pub fn with_gain(self, device: &Device) -> Self {
         match self.gain {
             Some(_) => self,
-            None => Self { gain: Some(gain_head(device)), ..self },
+            None => Self { gain: Some(gain_head(self.width(), device)), ..self },
         }
     }
 
@@ -260,11 +284,16 @@ impl PolicyNet {
         self.stem.weight.dims()[1]
     }
 
+    /// Channels of its features (what the heads read).
+    pub fn width(&self) -> usize {
+        self.head.weight.dims()[1]
+    }
+
     pub fn maps(&self, x: Tensor<4>) -> PolicyMaps {
         let x = trunk_forward(&self.stem, &self.down, &self.context, &self.norms, &self.relu, x);
         let [n, _, h, w] = x.dims();
         let pooled = Tensor::cat(vec![x.clone().mean_dim(3).mean_dim(2), x.clone().max_dim(3).max_dim(2)], 1)
-            .reshape([n, 2 * WIDTH]);
+            .reshape([n, 2 * self.width()]);
         let stop = self.stop.forward(pooled).reshape([n]);
         let gain = self.gain.as_ref().map(|g| g.forward(x.clone()).reshape([n, h, w]));
         let home = self.home.as_ref().map(|g| g.forward(x.clone()));
@@ -444,13 +473,13 @@ pub fn decode_one(pick: &[f32], place: &[f32], grasp: &[f32], stop_logit: f32, h
 }
 
 /// A fresh 1×1 gain head.
-fn gain_head(device: &Device) -> Conv2d {
-    Conv2dConfig::new([WIDTH, 1], [1, 1]).init(device)
+fn gain_head(width: usize, device: &Device) -> Conv2d {
+    Conv2dConfig::new([width, 1], [1, 1]).init(device)
 }
 
 /// A fresh 1×1 home head (two offset channels).
-fn home_head(device: &Device) -> Conv2d {
-    Conv2dConfig::new([WIDTH, 2], [1, 1]).init(device)
+fn home_head(width: usize, device: &Device) -> Conv2d {
+    Conv2dConfig::new([width, 2], [1, 1]).init(device)
 }
 
 /// `[n, 2, h, w]` offset maps of a turned image turned back: the cells by [`from_symmetry`],
@@ -581,7 +610,7 @@ mod tests {
             assert_eq!(net.channels(), inputs.channels());
             // The keypoint network's trunk (one more context layer), the 1×1 heads, the stop.
             assert_eq!(net.num_params(), if inputs == PolicyInputs::Rgb { 53_800 } else { 54_200 });
-            assert_eq!(net.clone().with_home(&device).num_params() - net.num_params(), 2 * WIDTH + 2);
+            assert_eq!(net.clone().with_home(&device).num_params() - net.num_params(), 2 * DEFAULT_WIDTH + 2);
             let x = Tensor::<4>::random([2, inputs.channels(), size, size], Distribution::Uniform(0.0, 1.0), &device);
             let m = net.maps(x.clone());
             let q = size / 4;

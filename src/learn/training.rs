@@ -59,6 +59,8 @@ pub struct TrainConfig {
     pub size: u32,
     /// What a policy sees.
     pub inputs: PolicyInputs,
+    /// Channels of a policy's features ([`crate::learn::policy::DEFAULT_WIDTH`] unless told).
+    pub width: usize,
     /// Start from the weights of this run folder's best model (same network, side and inputs)
     /// instead of a seeded initialisation: a DAgger round goes on from the last one.
     pub init: Option<String>,
@@ -93,6 +95,7 @@ impl Default for TrainConfig {
             center_targets: true,
             size: 0,
             inputs: PolicyInputs::Rgb,
+            width: crate::learn::policy::DEFAULT_WIDTH,
             init: None,
             augment: false,
             candidate_temperature: 0.0,
@@ -102,6 +105,11 @@ impl Default for TrainConfig {
 }
 
 impl TrainConfig {
+    /// The policy's inputs and width.
+    pub fn shape(&self) -> crate::learn::policy::PolicyShape {
+        crate::learn::policy::PolicyShape { inputs: self.inputs, width: self.width }
+    }
+
     pub fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(Error::Config(m));
         if !(self.lr > 0.0 && self.lr.is_finite()) {
@@ -109,6 +117,12 @@ impl TrainConfig {
         }
         if self.batch == 0 || self.max_epochs == 0 || self.patience == 0 {
             return bad("--batch, --epochs and --patience must be at least 1".into());
+        }
+        if self.width != crate::learn::policy::DEFAULT_WIDTH && self.model != ModelKind::Policy {
+            return bad(format!("--width is for the policy network, not the {:?} network", self.model).to_lowercase());
+        }
+        if !(4..=256).contains(&self.width) {
+            return bad(format!("--width must be from 4 to 256 channels, not {}", self.width));
         }
         if self.inputs != PolicyInputs::Rgb && self.model != ModelKind::Policy {
             return bad(format!(
@@ -316,7 +330,7 @@ fn load_checkpoint(dir: &Path, cfg: &TrainConfig, ad: &Device) -> Result<(Net, M
     let text = std::fs::read_to_string(&sp).map_err(|e| Error::io(&sp, e))?;
     let state: TrainState = serde_json::from_str(&text).map_err(|e| bad_file(&sp, e))?;
     let mp = dir.join("model.bpk");
-    let model = Net::load_weights(cfg.model, cfg.inputs, &mp, ad).map_err(|e| bad_file(&mp, e))?;
+    let model = Net::load_weights(cfg.model, cfg.shape(), &mp, ad).map_err(|e| bad_file(&mp, e))?;
     let op = dir.join("optim.bpk");
     // Burn puts a loaded optimiser state on its default device (`BURN_DEVICE`; the CLI makes it
     // the CPU) and moves it to each parameter's device at the next step.
@@ -463,24 +477,26 @@ pub fn train(
             let net = match (&cfg.init, &init_card) {
                 (Some(run), Some(card)) => {
                     let run = Path::new(run);
-                    if (card.model, card.input, card.inputs) != (cfg.model, side, cfg.inputs) {
+                    if (card.model, card.input, card.inputs, card.width) != (cfg.model, side, cfg.inputs, cfg.width) {
                         return Err(Error::Config(format!(
-                            "--init {}: a {:?} network at {} px on {}, not {:?} at {side} px on {}",
+                            "--init {}: a {:?} network at {} px on {}, {} channels wide, not {:?} at {side} px on {}, {} wide",
                             run.display(),
                             card.model,
                             card.input,
                             card.inputs.name(),
+                            card.width,
                             cfg.model,
-                            cfg.inputs.name()
+                            cfg.inputs.name(),
+                            cfg.width
                         )));
                     }
                     let wp = weights_path(run);
-                    Net::load_weights(cfg.model, cfg.inputs, &wp, &ad)
+                    Net::load_weights(cfg.model, cfg.shape(), &wp, &ad)
                         .map_err(|e| bad_file(&wp, e))?
                         .with_every_head(&ad)
                 }
                 // A card is read exactly where there is an --init.
-                _ => Net::build(cfg.model, cfg.inputs, &ad),
+                _ => Net::build(cfg.model, cfg.shape(), &ad),
             };
             let net = match net {
                 Net::Policy(p) if cfg.teach_homes => Net::Policy(p.with_home(&ad)),
@@ -520,7 +536,7 @@ pub fn train(
     let val_targets: Vec<[f32; 4]> = val_idx.iter().map(|&i| set.targets[i]).collect();
     // A policy's pointing errors are measured where the supervisor acts.
     let val_acting: Vec<usize> = (0..val_idx.len()).filter(|&j| !set.stops[val_idx[j]]).collect();
-    let per_pass = dev.images_per_pass(cfg.model, set.size).min(cfg.batch);
+    let per_pass = dev.images_per_pass(&model, set.size).min(cfg.batch);
     let mut best = rows.iter().find(|r| r.epoch == state.best_epoch).cloned();
     let mut stopped = format!("reached --epochs {}", cfg.max_epochs);
     let val_images: Vec<&[u8]> = val_idx.iter().map(|&i| set.images[i].as_slice()).collect();
@@ -594,6 +610,7 @@ pub fn train(
                 model: cfg.model,
                 input: set.size,
                 inputs: cfg.inputs,
+                width: cfg.width,
                 epoch: state.epoch,
                 val_loss: row.val_loss,
                 val_grab_px: g,
@@ -666,5 +683,9 @@ mod tests {
         let homes = TrainConfig { teach_homes: true, ..TrainConfig::default() };
         assert!(homes.validate().unwrap_err().to_string().contains("policy"), "the paper network has no place map");
         assert!(TrainConfig { model: ModelKind::Policy, ..homes }.validate().is_ok());
+        let wide = TrainConfig { width: 64, ..TrainConfig::default() };
+        assert!(wide.validate().unwrap_err().to_string().contains("--width is for the policy"));
+        assert!(TrainConfig { model: ModelKind::Policy, ..wide.clone() }.validate().is_ok());
+        assert!(TrainConfig { model: ModelKind::Policy, width: 0, ..wide }.validate().is_err());
     }
 }
