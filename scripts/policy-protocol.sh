@@ -21,7 +21,7 @@
 #
 #   scripts/policy-protocol.sh [--out DIR] [--preset paper|random] [--config FILE] [--train "N..."]
 #       [--train-seeds "S..."] [--pushes "2 3"] [--rounds R] [--dagger N] [--val N] [--steps S]
-#       [--epochs E] [--round-epochs "E..."] [--size PX] [--inputs rgb|rgb+depth]
+#       [--epochs E] [--round-epochs "E..."] [--size PX] [--inputs rgb|rgb+depth] [--width C]
 #       [--candidate-temperature T] [--teach-homes] [--stop-below "G..."] [--rollout-stop G]
 # A list gives one value per training seed or round, its last repeating: --train "400 800"
 # --train-seeds "1 11" crumples 400 cloths of seed 1 and 800 of seed 11.
@@ -44,6 +44,7 @@ epochs=12
 round_epochs=6
 size=128
 inputs=rgb
+width=32
 temperature=0
 homes=()
 stop_below=
@@ -64,6 +65,7 @@ while [ $# -gt 0 ]; do
         --round-epochs) round_epochs="$2"; shift ;;
         --size) size="$2"; shift ;;
         --inputs) inputs="$2"; shift ;;
+        --width) width="$2"; shift ;;
         --candidate-temperature) temperature="$2"; shift ;;
         --teach-homes) homes=(--teach-homes) ;;
         --stop-below) stop_below="$2"; shift ;;
@@ -152,7 +154,7 @@ EOF
 }
 
 stamp "train the policy on the supervisor's states ($epochs epochs at $size px, $inputs)"
-run train --model policy --size "$size" --inputs "$inputs" --candidate-temperature "$temperature" "${homes[@]}" "${sets[@]}" --out "$out/run-0" --epochs "$epochs" --patience "$epochs"
+run train --model policy --size "$size" --inputs "$inputs" --width "$width" --candidate-temperature "$temperature" "${homes[@]}" "${sets[@]}" --out "$out/run-0" --epochs "$epochs" --patience "$epochs"
 table "$out/run-0" round0
 last="$out/run-0"
 for r in $(seq 1 "$rounds"); do
@@ -170,7 +172,7 @@ for r in $(seq 1 "$rounds"); do
     done
     e=$(nth "$r" "$round_epochs")
     stamp "round $r: train on every state so far, from $last ($e epochs)"
-    run train --model policy --size "$size" --inputs "$inputs" --candidate-temperature "$temperature" "${homes[@]}" "${sets[@]}" --out "$out/run-$r" --init "$last" --epochs "$e" --patience "$e"
+    run train --model policy --size "$size" --inputs "$inputs" --width "$width" --candidate-temperature "$temperature" "${homes[@]}" "${sets[@]}" --out "$out/run-$r" --init "$last" --epochs "$e" --patience "$e"
     table "$out/run-$r" "round$r"
     last="$out/run-$r"
 done
