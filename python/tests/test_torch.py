@@ -108,7 +108,11 @@ def test_a_trained_network_answers_as_predict_does(kind, size, width, tmp_path):
         card_file.write_text(json.dumps(card))
         model = ct.load_model(export(run, tmp_path / "learned.safetensors"))
         decided = model.decide(x)
-        assert all(d["gain"] is not None for d in decided) and sum(d["stop"] for d in decided) == 4
+        # Four fall below the threshold; each stops by it or by its stop head (near 0.5 in a
+        # barely trained net, so either way), as the card's rule says.
+        thr = card["gain_stop_below"]
+        assert all(d["gain"] is not None for d in decided) and sum(d["gain"] < thr for d in decided) == 4
+        assert all(d["stop"] == (d["stop_p"] > ct.STOP_THRESHOLD or d["gain"] < thr) for d in decided)
     else:
         assert model(x).shape == (8, 4)
         decided = model.decide(x)

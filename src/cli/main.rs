@@ -256,8 +256,8 @@ enum Command {
         /// above the farthest point in view).
         #[arg(long, default_value = "rgb")]
         inputs: cloth_gpu::learn::policy::PolicyInputs,
-        /// Channels of the policy's features (its trunk's quarter-resolution layers): wider
-        /// learns more and costs ~(width/32)² the training time.
+        /// Channels of the policy's features (its trunk's quarter-resolution layers; the card
+        /// records it). 48 measured no better than 32 on 2485 paper states (docs/experiments.md).
         #[arg(long, default_value_t = TrainConfig::default().width)]
         width: usize,
         /// Start from this run's best weights (same network, side, inputs and width), e.g. the last
