@@ -284,9 +284,11 @@ impl PolicyNet {
         self.stem.weight.dims()[1]
     }
 
-    /// Channels of its features (what the heads read).
+    /// Channels of its features (what the heads read), read without initialising the head:
+    /// Burn initialises parameters lazily, in the order they are first read, so reading one
+    /// early would change a fresh network's draws.
     pub fn width(&self) -> usize {
-        self.head.weight.dims()[1]
+        self.head.weight.lazy_shape()[1]
     }
 
     pub fn maps(&self, x: Tensor<4>) -> PolicyMaps {
@@ -601,6 +603,20 @@ fn gaussian_at(points: Tensor<2>, h: usize, w: usize, sigma: f32) -> Tensor<2> {
 mod tests {
     use super::*;
     use burn::tensor::Distribution;
+
+    /// A fresh network draws the same weights from a seed whether or not its width is read
+    /// first (training reads it before the first pass).
+    #[test]
+    fn reading_the_width_leaves_a_fresh_networks_draws_alone() {
+        let device = Device::flex();
+        let x = Tensor::<4>::ones([1, 3, 32, 32], &device);
+        device.seed(5);
+        let plain = PolicyNet::new(PolicyInputs::Rgb, &device).decide(x.clone()).unwrap();
+        device.seed(5);
+        let net = PolicyNet::new(PolicyInputs::Rgb, &device);
+        assert_eq!(net.width(), DEFAULT_WIDTH);
+        assert_eq!(net.decide(x).unwrap(), plain);
+    }
 
     #[test]
     fn maps_have_the_documented_shapes_for_both_inputs() {
