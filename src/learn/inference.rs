@@ -3,7 +3,7 @@
 
 use super::data::images_tensor;
 use super::model::{ModelKind, Net};
-use super::policy::{PolicyDecision, PolicyInputs, GAIN_STOP_BELOW};
+use super::policy::{PolicyDecision, PolicyInputs, PolicyShape, DEFAULT_WIDTH, GAIN_STOP_BELOW};
 use super::LearnDevice;
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
@@ -49,12 +49,19 @@ pub struct ModelCard {
     pub home_reach: Option<f32>,
 }
 
+impl ModelCard {
+    /// The policy's inputs and width, as the card records them.
+    pub fn shape(&self) -> PolicyShape {
+        PolicyShape { inputs: self.inputs, width: self.width }
+    }
+}
+
 fn default_width() -> usize {
-    super::policy::DEFAULT_WIDTH
+    DEFAULT_WIDTH
 }
 
 fn is_default_width(w: &usize) -> bool {
-    *w == super::policy::DEFAULT_WIDTH
+    *w == DEFAULT_WIDTH
 }
 
 fn default_gain_stop_below() -> f32 {
@@ -99,8 +106,7 @@ impl Predictor {
     pub fn load(run: &Path, dev: &LearnDevice) -> Result<Self> {
         let card = read_card(run)?;
         let wpath = weights_path(run);
-        let shape = super::policy::PolicyShape { inputs: card.inputs, width: card.width };
-        let model = Net::load_weights(card.model, shape, &wpath, &dev.device)
+        let model = Net::load_weights(card.model, card.shape(), &wpath, &dev.device)
             .map_err(|e| Error::format(&wpath, format!("{e:?}")))?;
         Ok(Self { card, model, dev: dev.clone() })
     }

@@ -12,7 +12,7 @@
 use super::data::{shuffle, split, ImageSet};
 use super::inference::{card_path, decide_normalised, weights_path, ModelCard};
 use super::model::{ModelKind, Net};
-use super::policy::PolicyInputs;
+use super::policy::{PolicyInputs, PolicyShape, DEFAULT_WIDTH};
 use super::LearnDevice;
 use crate::infra::io::write_atomic;
 use crate::infra::plot::{line_chart, BLUE, GREEN, ORANGE};
@@ -59,7 +59,7 @@ pub struct TrainConfig {
     pub size: u32,
     /// What a policy sees.
     pub inputs: PolicyInputs,
-    /// Channels of a policy's features ([`crate::learn::policy::DEFAULT_WIDTH`] unless told).
+    /// Channels of a policy's features ([`DEFAULT_WIDTH`] unless told).
     pub width: usize,
     /// Start from the weights of this run folder's best model (same network, side and inputs)
     /// instead of a seeded initialisation: a DAgger round goes on from the last one.
@@ -95,7 +95,7 @@ impl Default for TrainConfig {
             center_targets: true,
             size: 0,
             inputs: PolicyInputs::Rgb,
-            width: crate::learn::policy::DEFAULT_WIDTH,
+            width: DEFAULT_WIDTH,
             init: None,
             augment: false,
             candidate_temperature: 0.0,
@@ -106,8 +106,8 @@ impl Default for TrainConfig {
 
 impl TrainConfig {
     /// The policy's inputs and width.
-    pub fn shape(&self) -> crate::learn::policy::PolicyShape {
-        crate::learn::policy::PolicyShape { inputs: self.inputs, width: self.width }
+    pub fn shape(&self) -> PolicyShape {
+        PolicyShape { inputs: self.inputs, width: self.width }
     }
 
     pub fn validate(&self) -> Result<()> {
@@ -118,7 +118,7 @@ impl TrainConfig {
         if self.batch == 0 || self.max_epochs == 0 || self.patience == 0 {
             return bad("--batch, --epochs and --patience must be at least 1".into());
         }
-        if self.width != crate::learn::policy::DEFAULT_WIDTH && self.model != ModelKind::Policy {
+        if self.width != DEFAULT_WIDTH && self.model != ModelKind::Policy {
             return bad(format!("--width is for the policy network, not the {:?} network", self.model).to_lowercase());
         }
         if !(4..=256).contains(&self.width) {
@@ -477,7 +477,7 @@ pub fn train(
             let net = match (&cfg.init, &init_card) {
                 (Some(run), Some(card)) => {
                     let run = Path::new(run);
-                    if (card.model, card.input, card.inputs, card.width) != (cfg.model, side, cfg.inputs, cfg.width) {
+                    if (card.model, card.input, card.shape()) != (cfg.model, side, cfg.shape()) {
                         return Err(Error::Config(format!(
                             "--init {}: a {:?} network at {} px on {}, {} channels wide, not {:?} at {side} px on {}, {} wide",
                             run.display(),
