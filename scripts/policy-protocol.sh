@@ -13,7 +13,9 @@
 # 0.01 of it, brings more of them to 0.95) is copied to DIR/policy; with --stop-below "-0.01 0.01"
 # that round is also tried with each of those `gain_stop_below` in its card (it stops where the
 # gain it predicts at its pick is below it), and the one that brings the most validation cloths to
-# 0.95 for at most 0.01 of the round's mean coverage is kept. With --rollout-stop G the rounds'
+# 0.95 for at most 0.01 of the round's mean coverage is kept; with --gain-peaks "2 3" each of
+# those stops (its own too) is also tried grabbing at the best of that many peaks of its pick map
+# by their gain (the card's `gain_peaks`), by the same rule. With --rollout-stop G the rounds'
 # rollouts use the last round's policy stopping below G (a copy of its card) instead of its own
 # stop. DIR/protocol.log has every command's output with times.
 # Rerun with the same arguments after an interruption, it goes on where it stopped: finished
@@ -22,7 +24,8 @@
 #   scripts/policy-protocol.sh [--out DIR] [--preset paper|random] [--config FILE] [--train "N..."]
 #       [--train-seeds "S..."] [--pushes "2 3"] [--rounds R] [--dagger N] [--val N] [--steps S]
 #       [--epochs E] [--round-epochs "E..."] [--size PX] [--inputs rgb|rgb+depth] [--width C]
-#       [--candidate-temperature T] [--teach-homes] [--stop-below "G..."] [--rollout-stop G]
+#       [--candidate-temperature T] [--teach-homes] [--stop-below "G..."] [--gain-peaks "K..."]
+#       [--rollout-stop G]
 # A list gives one value per training seed or round, its last repeating: --train "400 800"
 # --train-seeds "1 11" crumples 400 cloths of seed 1 and 800 of seed 11.
 #
@@ -48,6 +51,7 @@ width=32
 temperature=0
 homes=()
 stop_below=
+gain_peaks=
 rollout_stop=
 while [ $# -gt 0 ]; do
     case "$1" in
@@ -69,8 +73,9 @@ while [ $# -gt 0 ]; do
         --candidate-temperature) temperature="$2"; shift ;;
         --teach-homes) homes=(--teach-homes) ;;
         --stop-below) stop_below="$2"; shift ;;
+        --gain-peaks) gain_peaks="$2"; shift ;;
         --rollout-stop) rollout_stop="$2"; shift ;;
-        -h|--help) sed -n 2,29p "$0"; exit 0 ;;
+        -h|--help) sed -n 2,32p "$0"; exit 0 ;;
         *) echo "error: unknown argument $1 (see --help)" >&2; exit 2 ;;
     esac
     shift
@@ -139,16 +144,20 @@ better() {
         'BEGIN { exit !(a > b + 0.01 || (a >= b - 0.01 && sa > sb) || (a > b && sa >= sb)) }'
 }
 
-# A copy of run $1 in $2 whose card stops below gain $3 (no checkpoint: nothing trains from it).
+# A copy of run $1 in $2 whose card stops below gain $3 (empty: the run's own stop) and grabs at
+# the best of $4 peaks (default 1: the likeliest); no checkpoint: nothing trains from it.
 with_stop() {
     rm -rf "$2"
     cp -r "$1" "$2"
     rm -rf "$2/checkpoint" "$2/checkpoint.old"
-    python3 - "$2/model.json" "$3" <<'EOF'
+    python3 - "$2/model.json" "$3" "${4:-1}" <<'EOF'
 import json, sys
-path, g = sys.argv[1], float(sys.argv[2])
+path, g, peaks = sys.argv[1], sys.argv[2], int(sys.argv[3])
 card = json.load(open(path))
-card["gain_stop_below"] = g
+if g:
+    card["gain_stop_below"] = float(g)
+if peaks != 1:
+    card["gain_peaks"] = peaks
 json.dump(card, open(path, "w"), indent=2)
 EOF
 }
@@ -176,16 +185,21 @@ for r in $(seq 1 "$rounds"); do
     table "$out/run-$r" "round$r"
     last="$out/run-$r"
 done
-# The kept round with other stops (a copy whose card says where it stops): the one that finishes
-# the most validation cloths for at most 0.01 of the round's mean coverage.
+# The kept round with other stops and peaks (a copy whose card says where it stops and how many
+# peaks it weighs): the one that finishes the most validation cloths for at most 0.01 of the
+# round's mean coverage.
 round=$best
 round_cov=$best_cov
-for g in $stop_below; do
-    with_stop "$round" "$out/stop$g" "$g"
-    measure "$out/stop$g" "stop$g"
-    if finishes_more "$cov" "$success" "$best_cov" "$best_success" "$round_cov"; then
-        best_cov=$cov; best_success=$success; best="$out/stop$g"
-    fi
+for k in 1 $gain_peaks; do
+    for g in "" $stop_below; do
+        [ "$k" = 1 ] && [ -z "$g" ] && continue
+        name=$([ "$k" = 1 ] || echo "peaks$k${g:+-}")$([ -z "$g" ] || echo "stop$g")
+        with_stop "$round" "$out/$name" "$g" "$k"
+        measure "$out/$name" "$name"
+        if finishes_more "$cov" "$success" "$best_cov" "$best_success" "$round_cov"; then
+            best_cov=$cov; best_success=$success; best="$out/$name"
+        fi
+    done
 done
 rm -rf "$out/policy"
 cp -r "$best" "$out/policy"

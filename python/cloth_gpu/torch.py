@@ -175,8 +175,33 @@ class PolicyNet(Trunk):
         return {k: v / 8 for k, v in total.items()}
 
 
-def decode_policy(maps: dict[str, torch.Tensor]) -> list[dict]:
-    """Each image's decision from its maps: the best cell refined by its 3x3 soft-argmax."""
+def pick_cell(p: np.ndarray, gain: np.ndarray | None, w: int, peaks: int) -> int:
+    """Rust's ``pick_cell``: the likeliest cell, or with a gain map and ``peaks`` > 1, of the
+    ``peaks`` likeliest local maxima of the pick map the one with the highest gain."""
+    # Rust's max_by keeps the last of equal maxima.
+    best = len(p) - 1 - int(np.argmax(p[::-1]))
+    if gain is None or peaks <= 1:
+        return best
+    h = len(p) // w
+
+    def local_max(c: int) -> bool:
+        i, j = c % w, c // w
+        return all(
+            p[o] < p[c] or (p[o] == p[c] and o <= c)
+            for o in (y * w + x for y in range(max(j - 1, 0), min(j + 2, h)) for x in range(max(i - 1, 0), min(i + 2, w)))
+        )
+
+    maxima = sorted((c for c in range(len(p)) if local_max(c)), key=lambda c: (-p[c], -c))[:peaks]
+    chosen = maxima[0]
+    for c in maxima[1:]:
+        if gain[c] > gain[chosen]:
+            chosen = c
+    return chosen
+
+
+def decode_policy(maps: dict[str, torch.Tensor], peaks: int = 1) -> list[dict]:
+    """Each image's decision from its maps: the best cell (``pick_cell``) refined by its 3x3
+    soft-argmax."""
     out = []
     pick, place, grasp, stop = (maps[k].detach().cpu().numpy() for k in ("pick", "place", "grasp", "stop"))
     gain = maps["gain"].detach().cpu().numpy() if "gain" in maps else None
@@ -184,8 +209,7 @@ def decode_policy(maps: dict[str, torch.Tensor]) -> list[dict]:
     n, h, w = pick.shape
     for b in range(n):
         p = pick[b].reshape(-1)
-        # Rust's max_by keeps the last of equal maxima.
-        best = len(p) - 1 - int(np.argmax(p[::-1]))
+        best = pick_cell(p, None if gain is None else gain[b].reshape(-1), w, peaks)
         bi, bj = best % w, best // w
         su = sv = sp = 0.0
         for j in range(max(bj - 1, 0), min(bj + 2, h)):
@@ -234,8 +258,9 @@ class Model(nn.Module):
             # them at that side here.
             raise ValueError(f"the model takes {side}x{side} images, not {tuple(x.shape[-2:])}")
         if self.card["model"] == "policy":
-            raw = decode_policy(self.net.maps_symmetric(x))
-            if not self.card.get("gain_learned", False):
+            learned = self.card.get("gain_learned", False)
+            raw = decode_policy(self.net.maps_symmetric(x), self.card.get("gain_peaks", 1) if learned else 1)
+            if not learned:
                 # A gain map that learned from no rollout's drags is not used (as in Rust).
                 raw = [{**r, "gain": None} for r in raw]
             reach = self.card.get("home_reach")

@@ -113,6 +113,15 @@ def test_a_trained_network_answers_as_predict_does(kind, size, width, tmp_path):
         thr = card["gain_stop_below"]
         assert all(d["gain"] is not None for d in decided) and sum(d["gain"] < thr for d in decided) == 4
         assert all(d["stop"] == (d["stop_p"] > ct.STOP_THRESHOLD or d["gain"] < thr) for d in decided)
+        assert_same(predict(run, files), decided, size)
+        # Picking among three peaks by their gain: another grab for some, where predict grabs.
+        card.update(gain_peaks=3)
+        card_file.write_text(json.dumps(card))
+        model = ct.load_model(export(run, tmp_path / "peaks.safetensors"))
+        among = model.decide(x)
+        assert any(a["motion"][:2] != d["motion"][:2] for a, d in zip(among, decided))
+        assert all(a["gain"] >= d["gain"] for a, d in zip(among, decided)), "the likeliest peak is one of the three"
+        decided = among
     else:
         assert model(x).shape == (8, 4)
         decided = model.decide(x)

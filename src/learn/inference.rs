@@ -47,6 +47,10 @@ pub struct ModelCard {
     /// drop.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub home_reach: Option<f32>,
+    /// Such a policy grabs, of its pick map's this many likeliest peaks, at the one whose drag
+    /// it predicts gains most (absent: 1, the likeliest; [`super::policy::pick_cell`]).
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub gain_peaks: usize,
 }
 
 impl ModelCard {
@@ -62,6 +66,14 @@ fn default_width() -> usize {
 
 fn is_default_width(w: &usize) -> bool {
     *w == DEFAULT_WIDTH
+}
+
+fn one() -> usize {
+    1
+}
+
+fn is_one(n: &usize) -> bool {
+    *n == 1
 }
 
 fn default_gain_stop_below() -> f32 {
@@ -169,7 +181,8 @@ impl Predictor {
             .map(|&i| if side == size { i.into() } else { super::data::resample_rgb(i, size, side).into() })
             .collect();
         let refs: Vec<&[u8]> = resampled.iter().map(|i| i.as_ref()).collect();
-        let out = decide_normalised(&self.model, &refs, side, &self.dev)?;
+        let peaks = if self.card.gain_learned { self.card.gain_peaks } else { 1 };
+        let out = decide_among(&self.model, &refs, side, peaks, &self.dev)?;
         let o = self.card.target_offset;
         let lifts = crate::sim::scenario::SUPERVISOR_LIFTS;
         Ok(out
@@ -198,10 +211,21 @@ pub fn predict_normalised(model: &Net, images: &[&[u8]], size: u32, dev: &LearnD
 
 /// Every network's full decision ([`Net::decide`]) for `images`, in passes as above.
 pub fn decide_normalised(model: &Net, images: &[&[u8]], size: u32, dev: &LearnDevice) -> Result<Vec<PolicyDecision>> {
+    decide_among(model, images, size, 1, dev)
+}
+
+/// [`decide_normalised`], a policy picking among `peaks` peaks by their gain ([`Net::decide_among`]).
+fn decide_among(
+    model: &Net,
+    images: &[&[u8]],
+    size: u32,
+    peaks: usize,
+    dev: &LearnDevice,
+) -> Result<Vec<PolicyDecision>> {
     let mut out = Vec::with_capacity(images.len());
     for part in images.chunks(dev.images_per_pass(model, size).min(64)) {
         let x = images_tensor(part.iter().copied(), size, &dev.device);
-        out.extend(model.decide(x).map_err(Error::ReadBack)?);
+        out.extend(model.decide_among(x, peaks).map_err(Error::ReadBack)?);
     }
     Ok(out)
 }

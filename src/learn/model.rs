@@ -182,8 +182,14 @@ impl Net {
     /// Every network's decision for a batch: grab and drop (normalised; for a regressing network
     /// before its card's offset is added), and for a policy its grasp and stop.
     pub fn decide(&self, x: Tensor<4>) -> Result<Vec<PolicyDecision>, String> {
+        self.decide_among(x, 1)
+    }
+
+    /// [`Self::decide`], a policy picking among `peaks` peaks of its pick map by their gain
+    /// ([`super::policy::pick_cell`]).
+    pub fn decide_among(&self, x: Tensor<4>, peaks: usize) -> Result<Vec<PolicyDecision>, String> {
         let motions = match self {
-            Self::Policy(m) => return m.decide(x),
+            Self::Policy(m) => return m.decide_among(x, peaks),
             Self::Paper(m) => m.forward(x),
             Self::Keypoint(m) => m.forward(x),
         };

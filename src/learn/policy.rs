@@ -135,6 +135,7 @@ pub struct PolicyNet {
 }
 
 /// The network's answer for a batch, as maps (`h × w` cells at a quarter of the input side).
+#[derive(Clone)]
 pub struct PolicyMaps {
     /// `[n, h, w]` pick logits.
     pub pick: Tensor<3>,
@@ -415,12 +416,23 @@ impl PolicyNet {
     /// the soft-argmax of its 3×3 neighbourhood, its place offset and grasp, and the stop
     /// probability.
     pub fn decide(&self, x: Tensor<4>) -> Result<Vec<PolicyDecision>, String> {
-        decode(self.maps_symmetric(x))
+        self.decide_among(x, 1)
+    }
+
+    /// [`Self::decide`], picking among the `peaks` most likely peaks of the pick map the one
+    /// whose drag the gain map predicts gains most ([`pick_cell`]).
+    pub fn decide_among(&self, x: Tensor<4>, peaks: usize) -> Result<Vec<PolicyDecision>, String> {
+        decode_among(self.maps_symmetric(x), peaks)
     }
 }
 
-/// Each image's decision from a batch's maps ([`decode_one`]).
+/// Each image's decision from a batch's maps ([`decode_one`]): the most likely cell.
 pub fn decode(m: PolicyMaps) -> Result<Vec<PolicyDecision>, String> {
+    decode_among(m, 1)
+}
+
+/// [`decode`] with the pick chosen among `peaks` peaks by their gain ([`pick_cell`]).
+pub fn decode_among(m: PolicyMaps, peaks: usize) -> Result<Vec<PolicyDecision>, String> {
     let [n, h, w] = m.pick.dims();
     let read = |t: TensorData| t.convert::<f32>().try_into_vec::<f32>().map_err(|e| format!("{e:?}"));
     let pick = read(m.pick.into_data())?;
@@ -431,15 +443,18 @@ pub fn decode(m: PolicyMaps) -> Result<Vec<PolicyDecision>, String> {
     let home = m.home.map(|g| read(g.into_data())).transpose()?;
     Ok((0..n)
         .map(|b| {
-            let mut d = decode_one(
-                &pick[b * h * w..(b + 1) * h * w],
+            fn own(m: &[f32], b: usize, cells: usize) -> &[f32] {
+                &m[b * cells..(b + 1) * cells]
+            }
+            let best = pick_cell(own(&pick, b, h * w), gain.as_deref().map(|g| own(g, b, h * w)), w, peaks);
+            let mut d = decode_at(
+                own(&pick, b, h * w),
                 &place[b * 2 * h * w..(b + 1) * 2 * h * w],
                 &grasp[b * GRASPS * h * w..(b + 1) * GRASPS * h * w],
                 stop[b],
-                h,
-                w,
+                (h, w),
+                best,
             );
-            let best = best_cell(&pick[b * h * w..(b + 1) * h * w]);
             d.gain = gain.as_ref().map(|g| g[b * h * w + best]);
             d.home = home.as_ref().map(|g| [g[b * 2 * h * w + best], g[(b * 2 + 1) * h * w + best]]);
             d
@@ -449,8 +464,41 @@ pub fn decode(m: PolicyMaps) -> Result<Vec<PolicyDecision>, String> {
 
 /// One image's decision from its maps (row-major `h × w` cells; channel-major offsets and grasps).
 pub fn decode_one(pick: &[f32], place: &[f32], grasp: &[f32], stop_logit: f32, h: usize, w: usize) -> PolicyDecision {
+    decode_at(pick, place, grasp, stop_logit, (h, w), best_cell(pick))
+}
+
+/// The cell a policy grabs at: the pick map's most likely cell, or, with a gain map and
+/// `peaks` > 1, of the `peaks` most likely local maxima of the pick map (cells no 3×3 neighbour
+/// exceeds; ties by the higher index, as [`best_cell`]) the one with the highest gain (ties: the
+/// likelier). The most likely drag is one guess of where to act; its gain decides whether to stop,
+/// so a policy whose likeliest drag would lose may still make another that gains.
+pub fn pick_cell(pick: &[f32], gain: Option<&[f32]>, w: usize, peaks: usize) -> usize {
+    let Some(gain) = gain.filter(|_| peaks > 1) else { return best_cell(pick) };
+    let h = pick.len() / w;
+    let local_max = |c: usize| {
+        let (i, j) = (c % w, c / w);
+        (j.saturating_sub(1)..(j + 2).min(h))
+            .flat_map(|y| (i.saturating_sub(1)..(i + 2).min(w)).map(move |x| y * w + x))
+            .all(|o| pick[o] < pick[c] || (pick[o] == pick[c] && o <= c))
+    };
+    let mut maxima: Vec<usize> = (0..pick.len()).filter(|&c| local_max(c)).collect();
+    // Likeliest first; equal likelihoods by the higher index first.
+    maxima.sort_by(|&a, &b| pick[b].total_cmp(&pick[a]).then(b.cmp(&a)));
+    maxima.truncate(peaks);
+    // The first (likeliest) of the highest gains.
+    maxima.iter().copied().reduce(|a, c| if gain[c] > gain[a] { c } else { a }).unwrap_or_else(|| best_cell(pick))
+}
+
+/// One image's decision grabbing at cell `best` (its 3×3 soft-argmax).
+fn decode_at(
+    pick: &[f32],
+    place: &[f32],
+    grasp: &[f32],
+    stop_logit: f32,
+    (h, w): (usize, usize),
+    best: usize,
+) -> PolicyDecision {
     let cells = h * w;
-    let best = best_cell(pick);
     let (bi, bj) = (best % w, best / w);
     // Soft-argmax over the 3×3 neighbourhood: a pick between two cells lands between them.
     let (mut su, mut sv, mut sp) = (0.0f32, 0.0f32, 0.0f32);
@@ -683,6 +731,42 @@ mod tests {
         pick[5 * w + 3] = 40.0;
         let d = decode_one(&pick, &place, &grasp, 0.0, h, w);
         assert!((d.motion[0] - 3.0 / 8.0).abs() < 1e-3, "{d:?}");
+    }
+
+    #[test]
+    fn a_policy_picks_among_its_likeliest_peaks_the_one_that_gains_most() {
+        let (h, w) = (8usize, 8usize);
+        let mut pick = vec![0f32; h * w];
+        let mut gain = vec![0.5f32; h * w];
+        // The likeliest peak, a neighbour on its shoulder, a second and a third peak.
+        let (first, shoulder, second, third) = (w + 1, w + 2, 5 * w + 5, 7 * w);
+        for (c, p, g) in [(first, 9.0, -0.02), (shoulder, 8.0, 0.9), (second, 7.0, 0.03), (third, 6.0, 0.06)] {
+            pick[c] = p;
+            gain[c] = g;
+        }
+        assert_eq!(pick_cell(&pick, Some(&gain), w, 1), first, "one peak: the likeliest");
+        assert_eq!(pick_cell(&pick, None, w, 3), first, "no gain map: the likeliest");
+        assert_eq!(pick_cell(&pick, Some(&gain), w, 2), second, "a shoulder of a peak is not a peak");
+        assert_eq!(pick_cell(&pick, Some(&gain), w, 3), third);
+        // Equal gains: the likelier.
+        gain[third] = 0.03;
+        assert_eq!(pick_cell(&pick, Some(&gain), w, 3), second);
+        // The decision grabs there, with that cell's offset and gain.
+        let maps = |t: Vec<f32>, c: usize| Tensor::<4>::from_data(TensorData::new(t, [1, c, h, w]), &Device::flex());
+        let mut place = vec![0f32; 2 * h * w];
+        place[second] = 0.25;
+        let m = PolicyMaps {
+            pick: maps(pick, 1).reshape([1, h, w]),
+            place: maps(place, 2),
+            grasp: maps(vec![0.0; GRASPS * h * w], GRASPS),
+            stop: Tensor::<1>::zeros([1], &Device::flex()),
+            gain: Some(maps(gain, 1).reshape([1, h, w])),
+            home: None,
+        };
+        let d = decode_among(m.clone(), 2).unwrap()[0];
+        assert_eq!(d.gain, Some(0.03));
+        assert!((d.motion[0] - 5.5 / 8.0).abs() < 1e-3 && (d.motion[2] - d.motion[0] - 0.25).abs() < 1e-6, "{d:?}");
+        assert_eq!(decode(m).unwrap()[0].gain, Some(-0.02), "decode grabs at the likeliest");
     }
 
     #[test]

@@ -516,8 +516,9 @@ pub fn train(
     // The gain map decides stops only once it has learned from some policy's own drags (a DAgger
     // round): untrained, its values are noise. Learned once, a run trained on from it keeps it.
     // A threshold chosen for the run trained on is kept.
-    let (init_learned, gain_stop_below) =
-        init_card.as_ref().map_or((false, super::policy::GAIN_STOP_BELOW), |c| (c.gain_learned, c.gain_stop_below));
+    let (init_learned, gain_stop_below, gain_peaks) = init_card
+        .as_ref()
+        .map_or((false, super::policy::GAIN_STOP_BELOW, 1), |c| (c.gain_learned, c.gain_stop_below, c.gain_peaks));
     let gain_learned = policy && (init_learned || train_idx.iter().any(|&i| set.rolled[i].is_some()));
     // A home map drops only once it has learned, here or in the run trained on (at its reach).
     let home_reach = if cfg.teach_homes {
@@ -620,6 +621,7 @@ pub fn train(
                 data: names.clone(),
                 gain_learned,
                 gain_stop_below,
+                gain_peaks,
                 home_reach,
             };
             write_atomic(&card_path(out), serde_json::to_string_pretty(&card).expect("card serialises").as_bytes())?;
