@@ -208,3 +208,44 @@ fn the_shipped_policies_load_and_decide_at_any_side() {
         }
     }
 }
+
+/// `evaluate` gives a policy that sees depth each test image's depth image (its predictions are
+/// `predict`'s on the same images and heights), and refuses a test set without depth images,
+/// saying how to make them.
+#[test]
+fn evaluate_gives_a_depth_policy_the_depth_images() {
+    let ctx = ctx();
+    let dev = LearnDevice::new(None, BackendChoice::Flex).unwrap();
+    let run = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/policy-random");
+    let p = Predictor::load(&run, &dev).unwrap();
+    let (with, without, out) = (tmp("eval-depth"), tmp("eval-rgb"), tmp("eval-depth-out"));
+    let mut config = Config { pushes: 2, ..Config::default() };
+    config.render.size = 64;
+    config.render.supersample = 1;
+    let spec = GenerateSpec { stepper: Stepper::Cpu, ..GenerateSpec::new(config, 9, 3) };
+    dataset::generate(
+        &ctx,
+        &GenerateSpec { outputs: vec![dataset::Output::Rgb, dataset::Output::Depth], ..spec.clone() },
+        &with,
+        &mut |_| {},
+    )
+    .unwrap();
+    dataset::generate(&ctx, &spec, &without, &mut |_| {}).unwrap();
+    let r = eval::evaluate(&p, &with, &out, 2).unwrap();
+    assert_eq!(r.samples, 3);
+    let set = DatasetDir::open(&with).unwrap();
+    let rgb: Vec<Vec<u8>> = set.samples.iter().map(|s| set.load_image(s).unwrap()).collect();
+    let seen = cloth_gpu::learn::data::with_depth(&with, &set, &rgb).unwrap();
+    assert!(seen.iter().all(|i| i.len() == 64 * 64 * 4 && i.chunks(4).any(|px| px[3] > 0)), "heights of the cloth");
+    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+    for ((s, img), row) in set.samples.iter().zip(&seen).zip(json["per_sample_px"].as_array().unwrap()) {
+        let y = p.predict_px(&[img.as_slice()], 64).unwrap()[0];
+        let g = ((y[0] - s.grab_px[0]).powi(2) + (y[1] - s.grab_px[1]).powi(2)).sqrt();
+        assert!((row[1].as_f64().unwrap() as f32 - g).abs() < 1e-3, "{row} against {g}");
+    }
+    let e = eval::evaluate(&p, &without, &out, 2).expect_err("no depth images").to_string();
+    assert!(e.contains("no depth images") && e.contains("--outputs rgb,depth"), "{e}");
+    for d in [with, without, out] {
+        std::fs::remove_dir_all(d).ok();
+    }
+}

@@ -14,11 +14,16 @@ use crate::{Error, Result};
 use serde::Serialize;
 use std::path::Path;
 
-/// `cloth-gpu evaluate`: predicts every test image, writes the report into `out`.
+/// `cloth-gpu evaluate`: predicts every test image (with its depth image for a policy that sees
+/// depth), writes the report into `out`.
 pub fn evaluate(predictor: &Predictor, test_dir: &Path, out: &Path, overlays: usize) -> Result<report::EvalReport> {
     let test = DatasetDir::open(test_dir)?;
     let images: Vec<Vec<u8>> = test.samples.iter().map(|s| test.load_image(s)).collect::<Result<_>>()?;
-    let refs: Vec<&[u8]> = images.iter().map(|i| i.as_slice()).collect();
+    let with_depth = match smooth::needs_depth(Some(predictor)) {
+        true => Some(crate::learn::data::with_depth(test_dir, &test, &images)?),
+        false => None,
+    };
+    let refs: Vec<&[u8]> = with_depth.as_ref().unwrap_or(&images).iter().map(|i| i.as_slice()).collect();
     let pred = predictor.predict_px(&refs, test.size)?;
     let baseline = predictor.card.train_mean.map(|v| v * test.size as f32);
     let rep = report::build(&test, &pred, baseline, predictor.card.epoch);

@@ -63,27 +63,7 @@ impl ImageSet {
         let ds = DatasetDir::open(dir)?;
         let mut images = load_images(&ds)?;
         if inputs == PolicyInputs::RgbDepth {
-            use rayon::prelude::*;
-            let depth = crate::dataset::Output::Depth;
-            if !dir.join(depth.dir()).is_dir() {
-                return Err(Error::Dataset(format!(
-                    "{} has no depth images (depth/): collect writes them; generate with --outputs rgb,depth",
-                    dir.display()
-                )));
-            }
-            images = ds
-                .samples
-                .par_iter()
-                .zip(images.into_par_iter())
-                .map(|(s, rgb)| {
-                    let path = dir.join(depth.file(s.id));
-                    let (m, side) = crate::dataset::outputs::read_depth(&path)?;
-                    if side != ds.size {
-                        return Err(Error::format(&path, format!("{side} px, the images are {}", ds.size)));
-                    }
-                    Ok(with_height(&rgb, &height_channel(&m)))
-                })
-                .collect::<Result<_>>()?;
+            images = with_depth(dir, &ds, &images)?;
         }
         let s = ds.size as f32;
         let targets = ds
@@ -422,6 +402,32 @@ pub fn images_tensor<'a>(images: impl ExactSizeIterator<Item = &'a [u8]>, size: 
 }
 
 pub use crate::dataset::outputs::{height_channel, with_height, HEIGHT_STEP_M};
+
+/// The RGB `images` of the samples of `ds` (the dataset in `dir`), each with the height channel
+/// of its depth image ([`height_channel`]), what a policy on rgb+depth sees; a set without depth
+/// images is refused, naming how to make them.
+pub fn with_depth(dir: &Path, ds: &DatasetDir, images: &[Vec<u8>]) -> Result<Vec<Vec<u8>>> {
+    use rayon::prelude::*;
+    let depth = crate::dataset::Output::Depth;
+    if !dir.join(depth.dir()).is_dir() {
+        return Err(Error::Dataset(format!(
+            "{} has no depth images (depth/): collect writes them; generate with --outputs rgb,depth",
+            dir.display()
+        )));
+    }
+    ds.samples
+        .par_iter()
+        .zip(images.par_iter())
+        .map(|(s, rgb)| {
+            let path = dir.join(depth.file(s.id));
+            let (m, side) = crate::dataset::outputs::read_depth(&path)?;
+            if side != ds.size {
+                return Err(Error::format(&path, format!("{side} px, the images are {}", ds.size)));
+            }
+            Ok(with_height(rgb, &height_channel(&m)))
+        })
+        .collect()
+}
 
 /// The grasp class of a lift (the nearest of `SUPERVISOR_LIFTS`).
 pub fn grasp_class(lift_m: f32) -> usize {
