@@ -166,11 +166,21 @@ fn collected_actions_train_a_policy_that_smooths_at_another_size() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("12 channels wide") && e.contains("32 wide"), "{e}");
+    // At its width a round goes on from it, and keeps the stop and peaks its card decides by.
+    let card_file = run_d.join("model.json");
+    let mut card: serde_json::Value = serde_json::from_slice(&std::fs::read(&card_file).unwrap()).unwrap();
+    (card["gain_peaks"], card["gain_stop_below"]) = (3.into(), (-0.02).into());
+    std::fs::write(&card_file, card.to_string()).unwrap();
+    let run_k = tmp("policy-init-kept");
+    let on = TrainConfig { init: Some(run_d.display().to_string()), ..wide.clone() };
+    train(&dev, std::slice::from_ref(&out), &run_k, &on, false, &mut |_, _| {}, &mut |_, _| {}).unwrap();
+    let card = Predictor::load(&run_k, &dev).unwrap().card;
+    assert_eq!((card.width, card.gain_peaks, card.gain_stop_below), (12, 3, -0.02));
     let r = eval::smooth(&ctx, Some(&pd), &data, &report, &opts, &mut |_| {}).unwrap();
     assert_eq!(r.policies[0].policy, Policy::Model);
     let e = pd.decide(&refs, 64).unwrap_err().to_string();
     assert!(e.contains("rgb+depth") && e.contains("rgb images only") && e.contains("--depth"), "{e}");
-    for d in [data, out, run, run_kp, report, run_d, run_i] {
+    for d in [data, out, run, run_kp, report, run_d, run_i, run_k] {
         std::fs::remove_dir_all(d).ok();
     }
 }
