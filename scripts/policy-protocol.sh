@@ -3,12 +3,14 @@
 #   1. crumple training cloths (--pushes; --train N of each seed of --train-seeds, 1 by default)
 #      and roll the supervisor out on them (`collect`: every state labelled with the supervisor's
 #      action, its stops and grasps included);
-#   2. train the policy network on those states;
+#   2. train the policy network on those states (with --init MODEL: MODEL is round 0's policy,
+#      nothing is trained: a shipped policy goes on with more rounds);
 #   3. each round: crumple new cloths (seed 100 + round), roll the current policy out on them and
 #      relabel every state it visits with the supervisor, train on everything so far (starting
 #      from the last round's weights; --round-epochs "10 8": 10 in round 1, 8 from round 2 on), and
 #      print the round's table: the policy and doing nothing on held-out validation cloths (seed 3,
-#      two pushes).
+#      two pushes). --first-round R numbers the rounds from R (their seeds 100 + R on), so
+#      that a policy's later rounds crumple cloths its earlier ones did not.
 # The round whose policy leaves the validation cloths with the highest mean coverage (or, within
 # 0.01 of it, brings more of them to 0.95) is copied to DIR/policy; with --stop-below "-0.01 0.01"
 # that round is also tried with each of those `gain_stop_below` in its card (it stops where the
@@ -25,7 +27,7 @@
 #       [--train-seeds "S..."] [--pushes "2 3"] [--rounds R] [--dagger N] [--val N] [--steps S]
 #       [--epochs E] [--round-epochs "E..."] [--size PX] [--inputs rgb|rgb+depth] [--width C]
 #       [--candidate-temperature T] [--teach-homes] [--stop-below "G..."] [--gain-peaks "K..."]
-#       [--rollout-stop G]
+#       [--rollout-stop G] [--init MODEL] [--first-round R]
 # A list gives one value per training seed or round, its last repeating: --train "400 800"
 # --train-seeds "1 11" crumples 400 cloths of seed 1 and 800 of seed 11.
 #
@@ -53,6 +55,8 @@ homes=()
 stop_below=
 gain_peaks=
 rollout_stop=
+init_model=
+first_round=1
 while [ $# -gt 0 ]; do
     case "$1" in
         --out) out="$2"; shift ;;
@@ -75,12 +79,18 @@ while [ $# -gt 0 ]; do
         --stop-below) stop_below="$2"; shift ;;
         --gain-peaks) gain_peaks="$2"; shift ;;
         --rollout-stop) rollout_stop="$2"; shift ;;
-        -h|--help) sed -n 2,32p "$0"; exit 0 ;;
+        --init) init_model="$2"; shift ;;
+        --first-round) first_round="$2"; shift ;;
+        -h|--help) sed -n 2,34p "$0"; exit 0 ;;
         *) echo "error: unknown argument $1 (see --help)" >&2; exit 2 ;;
     esac
     shift
 done
 
+if [ -n "$init_model" ] && [ ! -f "$init_model/model.json" ]; then
+    echo "error: --init $init_model has no model.json (a run folder of train)" >&2
+    exit 2
+fi
 bin="${CLOTH_GPU_BIN:-}"
 if [ -z "$bin" ]; then
     cargo build --release --quiet
@@ -162,11 +172,18 @@ json.dump(card, open(path, "w"), indent=2)
 EOF
 }
 
-stamp "train the policy on the supervisor's states ($epochs epochs at $size px, $inputs)"
-run train --model policy --size "$size" --inputs "$inputs" --width "$width" --candidate-temperature "$temperature" "${homes[@]}" "${sets[@]}" --out "$out/run-0" --epochs "$epochs" --patience "$epochs"
+if [ -n "$init_model" ]; then
+    stamp "round 0 is $init_model (--init): not trained"
+    rm -rf "$out/run-0"
+    cp -r "$init_model" "$out/run-0"
+    rm -rf "$out/run-0/checkpoint" "$out/run-0/checkpoint.old"
+else
+    stamp "train the policy on the supervisor's states ($epochs epochs at $size px, $inputs)"
+    run train --model policy --size "$size" --inputs "$inputs" --width "$width" --candidate-temperature "$temperature" "${homes[@]}" "${sets[@]}" --out "$out/run-0" --epochs "$epochs" --patience "$epochs"
+fi
 table "$out/run-0" round0
 last="$out/run-0"
-for r in $(seq 1 "$rounds"); do
+for r in $(seq "$first_round" $((first_round + rounds - 1))); do
     seed=$((100 + r))
     stamp "round $r: $dagger_n new cloths (seed $seed, K in {$pushes}), the policy rolls out, the supervisor relabels"
     rollout=$last
