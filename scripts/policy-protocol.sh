@@ -154,13 +154,13 @@ better() {
         'BEGIN { exit !(a > b + 0.01 || (a >= b - 0.01 && sa > sb) || (a > b && sa >= sb)) }'
 }
 
-# A copy of run $1 in $2 whose card stops below gain $3 (empty: the run's own stop) and grabs at
-# the best of $4 peaks (default 1: the likeliest); no checkpoint: nothing trains from it.
-with_stop() {
+# A copy of run $1 in $2 whose card stops below gain $3 (empty or absent: the run's own stop)
+# and grabs at the best of $4 peaks (absent: 1, the likeliest); no checkpoint.
+with_card() {
     rm -rf "$2"
     cp -r "$1" "$2"
     rm -rf "$2/checkpoint" "$2/checkpoint.old"
-    python3 - "$2/model.json" "$3" "${4:-1}" <<'EOF'
+    python3 - "$2/model.json" "${3:-}" "${4:-1}" <<'EOF'
 import json, sys
 path, g, peaks = sys.argv[1], sys.argv[2], int(sys.argv[3])
 card = json.load(open(path))
@@ -174,9 +174,7 @@ EOF
 
 if [ -n "$init_model" ]; then
     stamp "round 0 is $init_model (--init): not trained"
-    rm -rf "$out/run-0"
-    cp -r "$init_model" "$out/run-0"
-    rm -rf "$out/run-0/checkpoint" "$out/run-0/checkpoint.old"
+    with_card "$init_model" "$out/run-0"
 else
     stamp "train the policy on the supervisor's states ($epochs epochs at $size px, $inputs)"
     run train --model policy --size "$size" --inputs "$inputs" --width "$width" --candidate-temperature "$temperature" "${homes[@]}" "${sets[@]}" --out "$out/run-0" --epochs "$epochs" --patience "$epochs"
@@ -189,7 +187,7 @@ for r in $(seq "$first_round" $((first_round + rounds - 1))); do
     rollout=$last
     if [ -n "$rollout_stop" ]; then
         rollout="$out/rollout$r"
-        with_stop "$last" "$rollout" "$rollout_stop"
+        with_card "$last" "$rollout" "$rollout_stop"
     fi
     for k in $pushes; do
         run generate "${scene[@]}" --instances "$dagger_n" --seed "$seed" --pushes "$k" --out "$out/data/round$r-k$k" --stepper cpu
@@ -211,7 +209,7 @@ for k in 1 $gain_peaks; do
     for g in "" $stop_below; do
         [ "$k" = 1 ] && [ -z "$g" ] && continue
         name=$([ "$k" = 1 ] || echo "peaks$k${g:+-}")$([ -z "$g" ] || echo "stop$g")
-        with_stop "$round" "$out/$name" "$g" "$k"
+        with_card "$round" "$out/$name" "$g" "$k"
         measure "$out/$name" "$name"
         if finishes_more "$cov" "$success" "$best_cov" "$best_success" "$round_cov"; then
             best_cov=$cov; best_success=$success; best="$out/$name"

@@ -19,9 +19,10 @@ use std::path::Path;
 pub fn evaluate(predictor: &Predictor, test_dir: &Path, out: &Path, overlays: usize) -> Result<report::EvalReport> {
     let test = DatasetDir::open(test_dir)?;
     let images: Vec<Vec<u8>> = test.samples.iter().map(|s| test.load_image(s)).collect::<Result<_>>()?;
-    let with_depth = match smooth::needs_depth(Some(predictor)) {
-        true => Some(crate::learn::data::with_depth(test_dir, &test, &images)?),
-        false => None,
+    let with_depth = if smooth::needs_depth(Some(predictor)) {
+        Some(crate::learn::data::with_depth(test_dir, &test, &images)?)
+    } else {
+        None
     };
     let refs: Vec<&[u8]> = with_depth.as_ref().unwrap_or(&images).iter().map(|i| i.as_slice()).collect();
     let pred = predictor.predict_px(&refs, test.size)?;

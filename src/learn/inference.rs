@@ -182,7 +182,7 @@ impl Predictor {
             .collect();
         let refs: Vec<&[u8]> = resampled.iter().map(|i| i.as_ref()).collect();
         let peaks = if self.card.gain_learned { self.card.gain_peaks } else { 1 };
-        let out = decide_among(&self.model, &refs, side, peaks, &self.dev)?;
+        let out = decide_normalised(&self.model, &refs, side, peaks, &self.dev)?;
         let o = self.card.target_offset;
         let lifts = crate::sim::scenario::SUPERVISOR_LIFTS;
         Ok(out
@@ -206,16 +206,12 @@ impl Predictor {
 /// Normalised predictions of `model` (plain, not autodiff) for `images`, in passes of at most
 /// [`LearnDevice::images_per_pass`] images.
 pub fn predict_normalised(model: &Net, images: &[&[u8]], size: u32, dev: &LearnDevice) -> Result<Vec<[f32; 4]>> {
-    Ok(decide_normalised(model, images, size, dev)?.into_iter().map(|d| d.motion).collect())
+    Ok(decide_normalised(model, images, size, 1, dev)?.into_iter().map(|d| d.motion).collect())
 }
 
-/// Every network's full decision ([`Net::decide`]) for `images`, in passes as above.
-pub fn decide_normalised(model: &Net, images: &[&[u8]], size: u32, dev: &LearnDevice) -> Result<Vec<PolicyDecision>> {
-    decide_among(model, images, size, 1, dev)
-}
-
-/// [`decide_normalised`], a policy picking among `peaks` peaks by their gain ([`Net::decide_among`]).
-fn decide_among(
+/// Every network's full decision ([`Net::decide_among`]: a policy picks among `peaks` peaks by
+/// their gain, 1 the likeliest) for `images`, in passes as above.
+pub fn decide_normalised(
     model: &Net,
     images: &[&[u8]],
     size: u32,

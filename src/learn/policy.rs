@@ -422,17 +422,13 @@ impl PolicyNet {
     /// [`Self::decide`], picking among the `peaks` most likely peaks of the pick map the one
     /// whose drag the gain map predicts gains most ([`pick_cell`]).
     pub fn decide_among(&self, x: Tensor<4>, peaks: usize) -> Result<Vec<PolicyDecision>, String> {
-        decode_among(self.maps_symmetric(x), peaks)
+        decode(self.maps_symmetric(x), peaks)
     }
 }
 
-/// Each image's decision from a batch's maps ([`decode_one`]): the most likely cell.
-pub fn decode(m: PolicyMaps) -> Result<Vec<PolicyDecision>, String> {
-    decode_among(m, 1)
-}
-
-/// [`decode`] with the pick chosen among `peaks` peaks by their gain ([`pick_cell`]).
-pub fn decode_among(m: PolicyMaps, peaks: usize) -> Result<Vec<PolicyDecision>, String> {
+/// Each image's decision from a batch's maps ([`decode_one`]), grabbing at the cell
+/// [`pick_cell`] chooses among `peaks` peaks (1: the most likely).
+pub fn decode(m: PolicyMaps, peaks: usize) -> Result<Vec<PolicyDecision>, String> {
     let [n, h, w] = m.pick.dims();
     let read = |t: TensorData| t.convert::<f32>().try_into_vec::<f32>().map_err(|e| format!("{e:?}"));
     let pick = read(m.pick.into_data())?;
@@ -441,16 +437,18 @@ pub fn decode_among(m: PolicyMaps, peaks: usize) -> Result<Vec<PolicyDecision>, 
     let stop = read(m.stop.into_data())?;
     let gain = m.gain.map(|g| read(g.into_data())).transpose()?;
     let home = m.home.map(|g| read(g.into_data())).transpose()?;
+    // Image b's part of a batch's map of `len` values an image.
+    fn own(m: &[f32], b: usize, len: usize) -> &[f32] {
+        &m[b * len..(b + 1) * len]
+    }
+    let cells = h * w;
     Ok((0..n)
         .map(|b| {
-            fn own(m: &[f32], b: usize, cells: usize) -> &[f32] {
-                &m[b * cells..(b + 1) * cells]
-            }
-            let best = pick_cell(own(&pick, b, h * w), gain.as_deref().map(|g| own(g, b, h * w)), w, peaks);
+            let best = pick_cell(own(&pick, b, cells), gain.as_deref().map(|g| own(g, b, cells)), w, peaks);
             let mut d = decode_at(
-                own(&pick, b, h * w),
-                &place[b * 2 * h * w..(b + 1) * 2 * h * w],
-                &grasp[b * GRASPS * h * w..(b + 1) * GRASPS * h * w],
+                own(&pick, b, cells),
+                own(&place, b, 2 * cells),
+                own(&grasp, b, GRASPS * cells),
                 stop[b],
                 (h, w),
                 best,
@@ -763,10 +761,10 @@ mod tests {
             gain: Some(maps(gain, 1).reshape([1, h, w])),
             home: None,
         };
-        let d = decode_among(m.clone(), 2).unwrap()[0];
+        let d = decode(m.clone(), 2).unwrap()[0];
         assert_eq!(d.gain, Some(0.03));
         assert!((d.motion[0] - 5.5 / 8.0).abs() < 1e-3 && (d.motion[2] - d.motion[0] - 0.25).abs() < 1e-6, "{d:?}");
-        assert_eq!(decode(m).unwrap()[0].gain, Some(-0.02), "decode grabs at the likeliest");
+        assert_eq!(decode(m, 1).unwrap()[0].gain, Some(-0.02), "decode grabs at the likeliest");
     }
 
     #[test]
@@ -986,7 +984,7 @@ mod tests {
         let [_, h, w] = m.pick.dims();
         let at = |u: f32, v: f32| gain[(v * h as f32) as usize * w + (u * w as f32) as usize];
         assert!((at(0.2, 0.3) - 0.08).abs() < 0.03 && (at(0.75, 0.8) + 0.05).abs() < 0.03, "{gain:?}");
-        let d = decode(m).unwrap();
+        let d = decode(m, 1).unwrap();
         assert!((d[0].gain.unwrap() - at(0.2, 0.3)).abs() < 0.02, "the gain is read at the pick: {d:?}");
         assert!(!d[0].stops(0.5, GAIN_STOP_BELOW) && d[1].stops(0.5, GAIN_STOP_BELOW), "{d:?}");
         let losing = PolicyDecision { gain: Some(-0.01), ..d[0] };

@@ -572,7 +572,7 @@ pub fn train(
         let train_secs = t0.elapsed().as_secs_f64();
         let valid = model.valid();
         // Where a policy drops: at home for a run whose home map decides its drops.
-        let pred: Vec<[f32; 4]> = decide_normalised(&valid, &val_images, set.size, dev)?
+        let pred: Vec<[f32; 4]> = decide_normalised(&valid, &val_images, set.size, 1, dev)?
             .into_iter()
             .map(|d| home_reach.map_or(d, |r| d.dropping_home(r)).motion)
             .collect();
