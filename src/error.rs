@@ -33,12 +33,9 @@ pub enum Error {
     InvalidArgument(String),
     #[error("GPU read-back failed: {0}")]
     ReadBack(String),
-    #[error("{path}: {source}")]
-    Io {
-        path: String,
-        #[source]
-        source: std::io::Error,
-    },
+    /// The io error is in the message and not a `source`, so a chain printed with `{:#}` says it once.
+    #[error("{path}: {error}")]
+    Io { path: String, error: std::io::Error },
     /// A file is not what its format says: a manifest, labels, an image, a model card, a run.
     #[error("{path}: {what}")]
     Format { path: String, what: String },
@@ -56,7 +53,7 @@ impl Error {
 
 impl Error {
     pub fn io(path: impl AsRef<std::path::Path>, source: std::io::Error) -> Self {
-        Error::Io { path: path.as_ref().display().to_string(), source }
+        Error::Io { path: path.as_ref().display().to_string(), error: source }
     }
 
     pub fn format(path: impl AsRef<std::path::Path>, what: impl Into<String>) -> Self {

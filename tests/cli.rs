@@ -88,6 +88,28 @@ fn generate_refuses_bad_input_with_exit_code_2_and_writes_nothing() {
     assert_eq!(err.lines().filter(|l| l.starts_with("error")).count(), 1, "{err}");
 }
 
+/// A file that cannot be read: one `error:` line naming it, the system's reason said once (not
+/// again as the error's cause), exit code 2.
+#[test]
+fn an_unreadable_input_is_named_with_its_reason_once() {
+    let missing = common::tmp("no-such-image").join("000000.png");
+    let reason = std::fs::read(&missing).unwrap_err().to_string();
+    let policy = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/policy-paper");
+    let out = cloth_gpu()
+        .args(["predict", "--backend", "flex", "--model"])
+        .arg(&policy)
+        .arg("--image")
+        .arg(&missing)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("error")).collect();
+    assert_eq!(lines.len(), 1, "{err}");
+    assert!(lines[0].contains(&missing.display().to_string()), "{err}");
+    assert_eq!(lines[0].matches(&reason).count(), 1, "{err}");
+}
+
 /// A bad `[randomize]` range, a cloth size out of range or wider than the camera sees, an unknown
 /// pattern or preset, a push count outside 1..=4: one `error:` line naming the key, exit code 2, nothing written.
 #[test]
