@@ -52,8 +52,8 @@ impl Error {
 }
 
 impl Error {
-    pub fn io(path: impl AsRef<std::path::Path>, source: std::io::Error) -> Self {
-        Error::Io { path: path.as_ref().display().to_string(), error: source }
+    pub fn io(path: impl AsRef<std::path::Path>, error: std::io::Error) -> Self {
+        Error::Io { path: path.as_ref().display().to_string(), error }
     }
 
     pub fn format(path: impl AsRef<std::path::Path>, what: impl Into<String>) -> Self {

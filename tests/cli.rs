@@ -7,6 +7,11 @@ fn cloth_gpu() -> Command {
     Command::new(env!("CARGO_BIN_EXE_cloth-gpu"))
 }
 
+/// The lines of a run's stderr that report an error (the CLI writes each as `error: ...`).
+fn error_lines(stderr: &str) -> Vec<&str> {
+    stderr.lines().filter(|l| l.starts_with("error")).collect()
+}
+
 #[test]
 fn zero_instances_is_a_usage_error() {
     let out = cloth_gpu().args(["simulate", "--instances", "0"]).output().unwrap();
@@ -24,7 +29,7 @@ fn missing_adapter_is_one_clear_error_line() {
         .unwrap();
     assert_eq!(out.status.code(), Some(1));
     let err = String::from_utf8_lossy(&out.stderr);
-    let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("error")).collect();
+    let lines = error_lines(&err);
     assert_eq!(lines.len(), 1, "{err}");
     assert!(lines[0].contains("mesa-vulkan-drivers"), "{err}");
     assert!(!err.contains("panicked"), "{err}");
@@ -85,7 +90,7 @@ fn generate_refuses_bad_input_with_exit_code_2_and_writes_nothing() {
         .unwrap();
     assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(err.lines().filter(|l| l.starts_with("error")).count(), 1, "{err}");
+    assert_eq!(error_lines(&err).len(), 1, "{err}");
 }
 
 /// A file that cannot be read: one `error:` line naming it, the system's reason said once (not
@@ -94,7 +99,7 @@ fn generate_refuses_bad_input_with_exit_code_2_and_writes_nothing() {
 fn an_unreadable_input_is_named_with_its_reason_once() {
     let missing = common::tmp("no-such-image").join("000000.png");
     let reason = std::fs::read(&missing).unwrap_err().to_string();
-    let policy = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/policy-paper");
+    let policy = common::shipped("policy-paper");
     let out = cloth_gpu()
         .args(["predict", "--backend", "flex", "--model"])
         .arg(&policy)
@@ -104,7 +109,7 @@ fn an_unreadable_input_is_named_with_its_reason_once() {
         .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
-    let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("error")).collect();
+    let lines = error_lines(&err);
     assert_eq!(lines.len(), 1, "{err}");
     assert!(lines[0].contains(&missing.display().to_string()), "{err}");
     assert_eq!(lines[0].matches(&reason).count(), 1, "{err}");
@@ -145,7 +150,7 @@ fn bad_scene_settings_name_their_key_and_write_nothing() {
             .unwrap();
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{text}: {err}");
-        let errors: Vec<&str> = err.lines().filter(|l| l.starts_with("error")).collect();
+        let errors = error_lines(&err);
         assert!(errors.len() == 1 && errors[0].contains(key), "{text}: {err}");
         assert!(!dir.exists(), "{text} wrote {}", dir.display());
     }
@@ -371,7 +376,7 @@ fn predict_gives_a_depth_policy_the_depth_images() {
         .output()
         .unwrap();
     assert!(gen.status.success(), "{}", String::from_utf8_lossy(&gen.stderr));
-    let policy = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/policy-paper");
+    let policy = common::shipped("policy-paper");
     let predict = |depth: &[&str], rgb_as_depth: bool| {
         let mut c = cloth_gpu();
         c.args(["predict", "--backend", "flex", "--json", "--model"]).arg(&policy);
@@ -506,7 +511,7 @@ fn a_shard_from_the_scheduler_is_the_shard_its_numbers_name() {
         let out = cmd.envs(vars.iter().copied()).output().unwrap();
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{vars:?}: {err}");
-        let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("error")).collect();
+        let lines = error_lines(&err);
         assert!(lines.len() == 1 && lines[0].contains(named), "{vars:?}: {err}");
         assert!(!dir.exists(), "{vars:?} wrote {}", dir.display());
     }

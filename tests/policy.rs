@@ -191,9 +191,8 @@ fn collected_actions_train_a_policy_that_smooths_at_another_size() {
 #[test]
 fn the_shipped_policies_load_and_decide_at_any_side() {
     let dev = LearnDevice::new(None, BackendChoice::Flex).unwrap();
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models");
     for name in ["policy-paper", "policy-random"] {
-        let run = root.join(name);
+        let run = common::shipped(name);
         let bytes: u64 = std::fs::read_dir(&run).unwrap().map(|e| e.unwrap().metadata().unwrap().len()).sum();
         assert!(bytes <= 4 << 20, "{name}: {bytes} bytes");
         let p = Predictor::load(&run, &dev).unwrap();
@@ -226,7 +225,7 @@ fn the_shipped_policies_load_and_decide_at_any_side() {
 fn evaluate_gives_a_depth_policy_the_depth_images() {
     let ctx = ctx();
     let dev = LearnDevice::new(None, BackendChoice::Flex).unwrap();
-    let run = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/policy-random");
+    let run = common::shipped("policy-random");
     let p = Predictor::load(&run, &dev).unwrap();
     let (with, without, out) = (tmp("eval-depth"), tmp("eval-rgb"), tmp("eval-depth-out"));
     let mut config = Config { pushes: 2, ..Config::default() };

@@ -7,6 +7,11 @@ use cloth_gpu::sim::layout::InstanceParams;
 use cloth_gpu::sim::SimConfig;
 use std::path::{Path, PathBuf};
 
+/// A policy shipped in `assets/models/`.
+pub fn shipped(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models").join(name)
+}
+
 /// A folder under the temp dir for this process only, removed first if an earlier run left it.
 pub fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("cloth-gpu-test-{}-{name}", std::process::id()));
