@@ -770,11 +770,41 @@ mod tests {
     #[test]
     fn the_symmetric_maps_answer_a_turned_image_with_the_turned_decision() {
         let device = Device::flex();
-        let net = PolicyNet::new(PolicyInputs::Rgb, &device).with_home(&device);
-        let x = Tensor::<4>::random([1, 3, 64, 64], Distribution::Uniform(0.0, 1.0), &device);
+        device.seed(7);
+        let mut net = PolicyNet::new(PolicyInputs::Rgb, &device).with_home(&device);
+        // A fresh network's pick map is nearly flat (its likeliest cell leads by a few float
+        // steps, or ties), and a near tie may turn into either cell under rounding: the pick
+        // logits made steeper, and an image drawn with a clear likeliest cell.
+        let steeper: Vec<f32> = (0..3 + GRASPS).map(|c| if c == 0 { 1000.0 } else { 1.0 }).collect();
+        let steeper =
+            Tensor::<1>::from_data(TensorData::new(steeper, [3 + GRASPS]), &device).reshape([3 + GRASPS, 1, 1, 1]);
+        net.head.weight = net.head.weight.map(|w| w * steeper);
+        let lead = |x: &Tensor<4>| {
+            let mut p = net.maps_symmetric(x.clone()).pick.into_data().try_into_vec::<f32>().unwrap();
+            p.sort_by(|a, b| b.total_cmp(a));
+            p[0] - p[1]
+        };
+        let x = (0..16)
+            .map(|_| Tensor::<4>::random([1, 3, 64, 64], Distribution::Uniform(0.0, 1.0), &device))
+            .find(|x| lead(x) > 1e-3)
+            .expect("an image with one likeliest cell");
+        let m = net.maps_symmetric(x.clone());
         let a = net.decide(x.clone()).unwrap()[0];
+        let close = |p: Tensor<4>, q: Tensor<4>, what: &str, code: u8| {
+            let (p, q) = (p.into_data().try_into_vec::<f32>().unwrap(), q.into_data().try_into_vec::<f32>().unwrap());
+            let worst = p.iter().zip(&q).map(|(p, q)| (p - q).abs()).fold(0.0f32, f32::max);
+            assert!(worst < 1e-4, "code {code}: the {what} map is off by {worst} turned");
+        };
         for code in [1u8, 4, 6] {
-            let b = net.decide(to_symmetry(x.clone(), code)).unwrap()[0];
+            let turned = to_symmetry(x.clone(), code);
+            // Every cell's pick, grasp and gain: the turned image's maps are the maps turned.
+            let t = net.maps_symmetric(turned.clone());
+            let [n, h, w] = t.pick.dims();
+            let cells = |t: Tensor<3>| t.reshape([n, 1, h, w]);
+            close(t.pick.clone().reshape([n, 1, h, w]), to_symmetry(cells(m.pick.clone()), code), "pick", code);
+            close(t.grasp, to_symmetry(m.grasp.clone(), code), "grasp", code);
+            close(cells(t.gain.unwrap()), to_symmetry(cells(m.gain.clone().unwrap()), code), "gain", code);
+            let b = net.decide(turned).unwrap()[0];
             // The drop at the place map's offset and the one home, turned as points are.
             for (a, b) in [(a, b), (a.dropping_home(1.0), b.dropping_home(1.0))] {
                 let (g, d) = (
