@@ -121,6 +121,7 @@ pub fn run(command: Command) -> anyhow::Result<()> {
             no_augment,
             candidate_temperature,
             teach_homes,
+            teach_chosen_gains,
             force,
             learn,
         } => {
@@ -142,6 +143,7 @@ pub fn run(command: Command) -> anyhow::Result<()> {
                 augment: model == ModelKind::Policy && !no_augment,
                 candidate_temperature,
                 teach_homes,
+                chosen_gains: teach_chosen_gains,
                 ..TrainConfig::default()
             };
             train(data, out, cfg, force, learn)

@@ -277,6 +277,12 @@ enum Command {
         /// there (`home_reach` in its card), not at its place map's drop.
         #[arg(long)]
         teach_homes: bool,
+        /// Teach the policy's gain map, besides its own drags in a DAgger set, the supervisor's
+        /// chosen drag and what it gained at every state the supervisor acts in (sets `collect`ed
+        /// with `--label chosen`): at the cells the policy never grabbed at, the gain it would
+        /// otherwise guess.
+        #[arg(long)]
+        teach_chosen_gains: bool,
         /// Start afresh in a run folder that holds another run.
         #[arg(long)]
         force: bool,

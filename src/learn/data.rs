@@ -31,6 +31,8 @@ pub struct ImageSet {
     pub rolled: Vec<Option<WeighedTarget>>,
     /// How the weighed motions share the policy's target ([`Self::with_candidate_temperature`]).
     pub candidate_temperature: f32,
+    /// Whether the gain map also learns the supervisor's chosen drags ([`Self::with_chosen_gains`]).
+    pub chosen_gains: bool,
     /// Per image, where the material seen belongs, on a grid of [`HOME_GRID`]² points: `[u, v,
     /// home_u, home_v]` over the image side, cloth points only; empty unless read from the
     /// sets' home maps ([`Self::with_homes`]), and then taught to a policy.
@@ -99,6 +101,7 @@ impl ImageSet {
             weighed,
             rolled,
             candidate_temperature: 0.0,
+            chosen_gains: false,
             homes: vec![Vec::new(); n],
         })
     }
@@ -124,6 +127,17 @@ impl ImageSet {
     /// is right, and each teaches its own place.
     pub fn with_candidate_temperature(mut self, temperature: f32) -> Self {
         self.candidate_temperature = temperature;
+        self
+    }
+
+    /// The set teaching a policy's gain map, besides the drag the policy made at a state (a
+    /// rollout's `rolled`), the supervisor's chosen drag where it acts: the best it weighed, with
+    /// the coverage that gained, at its grab. That drag is what the place map learns there, so it
+    /// is the one the policy makes from that grab; without it the gain map judges every cell the
+    /// policy never grabbed at by extrapolation, and on random scenes it rated the likeliest
+    /// drags as losing where the supervisor's nearby drag gained (docs/experiments.md, 2026-12-25).
+    pub fn with_chosen_gains(mut self, on: bool) -> Self {
+        self.chosen_gains = on;
         self
     }
 
@@ -164,6 +178,13 @@ impl ImageSet {
         self.samples.iter().map(|s| SplitMix64::for_instance(s.seed, s.index).next_u64()).collect()
     }
 
+    /// The supervisor's chosen drag at state `i` when the gain map learns it
+    /// ([`Self::with_chosen_gains`]): the best weighed motion, none where the supervisor stops.
+    fn chosen(&self, i: usize) -> Option<&WeighedTarget> {
+        let best = self.weighed[i].iter().max_by(|a, b| a.gain.total_cmp(&b.gain));
+        best.filter(|_| self.chosen_gains && !self.stops[i])
+    }
+
     /// The policy's targets of the given samples.
     pub fn policy_targets(&self, indices: &[usize]) -> Vec<crate::learn::policy::PolicyTarget> {
         indices
@@ -173,7 +194,11 @@ impl ImageSet {
                 grasp: self.grasps[i],
                 stop: self.stops[i],
                 taught: taught(&self.weighed[i], self.candidate_temperature),
-                gains: self.rolled[i].iter().map(|w| ([w.motion[0], w.motion[1]], w.gain)).collect(),
+                gains: self.rolled[i]
+                    .iter()
+                    .chain(self.chosen(i))
+                    .map(|w| ([w.motion[0], w.motion[1]], w.gain))
+                    .collect(),
                 homes: self.homes[i].clone(),
             })
             .collect()
@@ -230,6 +255,7 @@ impl ImageSet {
             weighed: vec![Vec::new(); n],
             rolled: vec![None; n],
             candidate_temperature: 0.0,
+            chosen_gains: false,
             homes: vec![Vec::new(); n],
         }
     }
@@ -628,6 +654,30 @@ mod tests {
             assert_eq!(d.motion, [g[0], g[1], to[0], to[1]]);
             assert_eq!((d.grasp, d.weight), (plain.grasp, plain.weight));
         }
+    }
+
+    #[test]
+    fn the_gain_map_learns_the_supervisors_chosen_drag_only_when_told_and_never_where_it_stops() {
+        let w = |u: f32, gain: f32| WeighedTarget { motion: [u, 0.25, 0.5, 0.75], grasp: 0, gain };
+        let mut set = ImageSet::from_memory(4, vec![vec![0; 4 * 4 * 3]; 3], vec![[0.1, 0.25, 0.5, 0.75]; 3]);
+        // State 0: the supervisor acts (best weighed at u 0.3), the policy dragged from u 0.7;
+        // state 1: the supervisor stops; state 2: no rollout, the supervisor acts.
+        set.weighed = vec![vec![w(0.1, 0.02), w(0.3, 0.09), w(0.2, -0.2)], vec![w(0.4, -0.01)], vec![w(0.6, 0.05)]];
+        set.rolled = vec![Some(w(0.7, -0.03)), Some(w(0.8, -0.04)), None];
+        set.stops = vec![false, true, false];
+        let gains = |set: &ImageSet, codes: &[u8]| {
+            let (_, _, t) = set.augmented_batch(&[0, 1, 2], codes, &Device::flex());
+            t.into_iter().map(|t| t.gains).collect::<Vec<_>>()
+        };
+        let own = [vec![([0.7, 0.25], -0.03)], vec![([0.8, 0.25], -0.04)], vec![]];
+        assert_eq!(gains(&set, &[0, 0, 0]), own, "off: the policy's own drags alone");
+        let set = set.with_chosen_gains(true);
+        let both =
+            [vec![([0.7, 0.25], -0.03), ([0.3, 0.25], 0.09)], vec![([0.8, 0.25], -0.04)], vec![([0.6, 0.25], 0.05)]];
+        assert_eq!(gains(&set, &[0, 0, 0]), both);
+        let turned: Vec<Vec<([f32; 2], f32)>> =
+            both.iter().map(|g| g.iter().map(|&(p, v)| (dihedral(p, 3), v)).collect()).collect();
+        assert_eq!(gains(&set, &[3, 3, 3]), turned, "the chosen grab turns with the image");
     }
 
     #[test]

@@ -74,6 +74,9 @@ pub struct TrainConfig {
     /// The policy's home map learns, at every cloth point of a collected set's home maps, the
     /// drag to where that material belongs ([`ImageSet::with_homes`]), and the run drops there.
     pub teach_homes: bool,
+    /// The policy's gain map also learns the supervisor's chosen drag at every state it acts in,
+    /// not only the policy's own drags ([`ImageSet::with_chosen_gains`]; runs before it had it off).
+    pub chosen_gains: bool,
 }
 
 /// Seeds the symmetries' draws apart from the epochs' order.
@@ -100,6 +103,7 @@ impl Default for TrainConfig {
             augment: false,
             candidate_temperature: 0.0,
             teach_homes: false,
+            chosen_gains: false,
         }
     }
 }
@@ -145,6 +149,9 @@ impl TrainConfig {
         }
         if self.teach_homes && self.model != ModelKind::Policy {
             return bad("--teach-homes is for the policy network".into());
+        }
+        if self.chosen_gains && self.model != ModelKind::Policy {
+            return bad("--teach-chosen-gains is for the policy network".into());
         }
         Ok(())
     }
@@ -407,7 +414,9 @@ pub fn train(
     batch_progress: &mut dyn FnMut(u64, u64),
 ) -> Result<TrainSummary> {
     cfg.validate()?;
-    let mut set = ImageSet::load_all_inputs(data, cfg.inputs)?.with_candidate_temperature(cfg.candidate_temperature);
+    let mut set = ImageSet::load_all_inputs(data, cfg.inputs)?
+        .with_candidate_temperature(cfg.candidate_temperature)
+        .with_chosen_gains(cfg.chosen_gains);
     let names = data.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(", ");
     if cfg.teach_homes {
         set = set.with_homes(data)?;
