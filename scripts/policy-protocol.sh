@@ -26,7 +26,8 @@
 #   scripts/policy-protocol.sh [--out DIR] [--preset paper|random] [--config FILE] [--train "N..."]
 #       [--train-seeds "S..."] [--pushes "2 3"] [--rounds R] [--dagger N] [--val N] [--steps S]
 #       [--epochs E] [--round-epochs "E..."] [--size PX] [--inputs rgb|rgb+depth] [--width C]
-#       [--candidate-temperature T] [--teach-homes] [--stop-below "G..."] [--gain-peaks "K..."]
+#       [--candidate-temperature T] [--teach-homes] [--teach-chosen-gains] [--stop-below "G..."]
+#       [--gain-peaks "K..."]
 #       [--rollout-stop G] [--init MODEL] [--first-round R]
 # A list gives one value per training seed or round, its last repeating: --train "400 800"
 # --train-seeds "1 11" crumples 400 cloths of seed 1 and 800 of seed 11.
@@ -52,6 +53,7 @@ inputs=rgb
 width=32
 temperature=0
 homes=()
+chosen_gains=()
 stop_below=
 gain_peaks=
 rollout_stop=
@@ -76,6 +78,7 @@ while [ $# -gt 0 ]; do
         --width) width="$2"; shift ;;
         --candidate-temperature) temperature="$2"; shift ;;
         --teach-homes) homes=(--teach-homes) ;;
+        --teach-chosen-gains) chosen_gains=(--teach-chosen-gains) ;;
         --stop-below) stop_below="$2"; shift ;;
         --gain-peaks) gain_peaks="$2"; shift ;;
         --rollout-stop) rollout_stop="$2"; shift ;;
@@ -177,7 +180,7 @@ if [ -n "$init_model" ]; then
     with_card "$init_model" "$out/run-0"
 else
     stamp "train the policy on the supervisor's states ($epochs epochs at $size px, $inputs)"
-    run train --model policy --size "$size" --inputs "$inputs" --width "$width" --candidate-temperature "$temperature" "${homes[@]}" "${sets[@]}" --out "$out/run-0" --epochs "$epochs" --patience "$epochs"
+    run train --model policy --size "$size" --inputs "$inputs" --width "$width" --candidate-temperature "$temperature" "${homes[@]}" "${chosen_gains[@]}" "${sets[@]}" --out "$out/run-0" --epochs "$epochs" --patience "$epochs"
 fi
 table "$out/run-0" round0
 last="$out/run-0"
@@ -196,7 +199,7 @@ for r in $(seq "$first_round" $((first_round + rounds - 1))); do
     done
     e=$(nth "$r" "$round_epochs")
     stamp "round $r: train on every state so far, from $last ($e epochs)"
-    run train --model policy --size "$size" --inputs "$inputs" --width "$width" --candidate-temperature "$temperature" "${homes[@]}" "${sets[@]}" --out "$out/run-$r" --init "$last" --epochs "$e" --patience "$e"
+    run train --model policy --size "$size" --inputs "$inputs" --width "$width" --candidate-temperature "$temperature" "${homes[@]}" "${chosen_gains[@]}" "${sets[@]}" --out "$out/run-$r" --init "$last" --epochs "$e" --patience "$e"
     table "$out/run-$r" "round$r"
     last="$out/run-$r"
 done
