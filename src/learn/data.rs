@@ -181,8 +181,10 @@ impl ImageSet {
     /// The supervisor's chosen drag at state `i` when the gain map learns it
     /// ([`Self::with_chosen_gains`]): the best weighed motion, none where the supervisor stops.
     fn chosen(&self, i: usize) -> Option<&WeighedTarget> {
-        let best = self.weighed[i].iter().max_by(|a, b| a.gain.total_cmp(&b.gain));
-        best.filter(|_| self.chosen_gains && !self.stops[i])
+        if !self.chosen_gains || self.stops[i] {
+            return None;
+        }
+        self.weighed[i].iter().max_by(|a, b| a.gain.total_cmp(&b.gain))
     }
 
     /// The policy's targets of the given samples.

@@ -801,7 +801,7 @@ mod tests {
             let t = net.maps_symmetric(turned.clone());
             let [n, h, w] = t.pick.dims();
             let cells = |t: Tensor<3>| t.reshape([n, 1, h, w]);
-            close(t.pick.clone().reshape([n, 1, h, w]), to_symmetry(cells(m.pick.clone()), code), "pick", code);
+            close(cells(t.pick), to_symmetry(cells(m.pick.clone()), code), "pick", code);
             close(t.grasp, to_symmetry(m.grasp.clone(), code), "grasp", code);
             close(cells(t.gain.unwrap()), to_symmetry(cells(m.gain.clone().unwrap()), code), "gain", code);
             let b = net.decide(turned).unwrap()[0];
